@@ -1,0 +1,124 @@
+"""YAML in with source positions, and atomic writes of output files."""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import sys
+import tempfile
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from .errors import PrrucalError
+
+Marks = dict[tuple, tuple[int, int]]
+
+
+def read_text(path: str | Path) -> str:
+    """The text of ``path`` (``-`` is standard input), BOM stripped, newlines normalised."""
+    try:
+        if str(path) == "-":
+            raw = sys.stdin.buffer.read()
+        else:
+            raw = Path(path).read_bytes()
+    except FileNotFoundError:
+        raise PrrucalError("file not found", path) from None
+    except IsADirectoryError:
+        raise PrrucalError("is a directory, not a file", path) from None
+    except OSError as exc:
+        raise PrrucalError(f"cannot read file ({exc.strerror})", path) from None
+    try:
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise PrrucalError(f"not UTF-8 text (byte {exc.start})", path) from None
+    return text.replace("\r\n", "\n").replace("\r", "\n")
+
+
+def _construct(node: yaml.Node, key: tuple, marks: Marks, path: str) -> Any:
+    """Plain Python value of a composed YAML node; records each node's (line, column)."""
+    marks[key] = (node.start_mark.line + 1, node.start_mark.column + 1)
+    if isinstance(node, yaml.MappingNode):
+        out: dict[Any, Any] = {}
+        for knode, vnode in node.value:
+            line, col = knode.start_mark.line + 1, knode.start_mark.column + 1
+            if not isinstance(knode, yaml.ScalarNode):
+                raise PrrucalError("a mapping key must be a plain value", path, line, col)
+            k = _scalar(knode)
+            if k in out:
+                raise PrrucalError(f"duplicate key '{k}'", path, line, col)
+            out[k] = _construct(vnode, (*key, k), marks, path)
+        return out
+    if isinstance(node, yaml.SequenceNode):
+        return [_construct(v, (*key, i), marks, path) for i, v in enumerate(node.value)]
+    return _scalar(node)
+
+
+def _scalar(node: yaml.ScalarNode) -> Any:
+    loader = yaml.SafeLoader("")
+    try:
+        return loader.construct_object(node)
+    finally:
+        loader.dispose()
+
+
+def load_yaml(path: str | Path, text: str | None = None) -> tuple[Any, Marks]:
+    """Parse a YAML file safely; returns the data and a map key-path → (line, column)."""
+    text = read_text(path) if text is None else text
+    try:
+        node = yaml.compose(text, Loader=yaml.SafeLoader)
+    except yaml.MarkedYAMLError as exc:
+        mark = exc.problem_mark or exc.context_mark
+        line, col = (mark.line + 1, mark.column + 1) if mark else (None, None)
+        problem = exc.problem or exc.context or "invalid YAML"
+        raise PrrucalError(f"not valid YAML: {problem}", path, line, col) from None
+    except yaml.YAMLError as exc:
+        raise PrrucalError(f"not valid YAML: {exc}", path) from None
+    marks: Marks = {}
+    if node is None:
+        raise PrrucalError("empty YAML file", path)
+    try:
+        data = _construct(node, (), marks, str(path))
+    except yaml.constructor.ConstructorError as exc:
+        mark = exc.problem_mark
+        line, col = (mark.line + 1, mark.column + 1) if mark else (None, None)
+        raise PrrucalError(f"not valid YAML: {exc.problem}", path, line, col) from None
+    return data, marks
+
+
+@contextlib.contextmanager
+def atomic_write(path: str | Path | None, binary: bool = False) -> Iterator[Any]:
+    """Write to a temporary file next to ``path`` and rename it into place on success.
+
+    ``None`` or ``-`` writes to standard output. On any exception nothing is left behind.
+    """
+    if path is None or str(path) == "-":
+        yield sys.stdout.buffer if binary else sys.stdout
+        sys.stdout.flush()
+        return
+    target = Path(path)
+    directory = target.parent if str(target.parent) else Path(".")
+    if not directory.is_dir():
+        raise PrrucalError("output folder does not exist", directory)
+    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=directory)
+    try:
+        with os.fdopen(fd, "wb" if binary else "w", newline=None if binary else "") as fh:
+            yield fh
+        os.replace(tmp, target)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
+        raise
+
+
+def write_text(path: str | Path | None, text: str) -> None:
+    """Write ``text`` atomically to ``path`` (``None``/``-``: standard output)."""
+    with atomic_write(path) as fh:
+        fh.write(text)
+
+
+def dump_yaml(data: Any) -> str:
+    """YAML text of plain data, keys in the given order."""
+    return yaml.safe_dump(data, sort_keys=False, default_flow_style=None, width=100)
