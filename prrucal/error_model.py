@@ -1,0 +1,87 @@
+"""The calibration model (DESIGN §5, METHOD §2–4): parameter errors → platform and target errors.
+
+Per limb, δX = J_ε·δε + J_a·δd + J_p·δq. The passive motion errors δq are removed with N_i,
+the rows spanning the left null space of J_p (N_i·J_p = 0); stacking the three limbs gives
+N·δX = G·δε, so δX = N⁻¹·G·δε. A target at p (in {A}) moves by δp = δv + δω × p.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import kinematics as kin
+from .limb import PARAMS_PER_LIMB
+
+REGISTRATION_NAMES = ["REG.rx", "REG.ry", "REG.rz", "REG.x", "REG.y", "REG.z"]
+"""Small rotation (rad) and translation (mm) of {A} as the tracker sees it, in {A}."""
+
+
+def platform_error_matrix(model: kin.Model, coords: np.ndarray, joints: np.ndarray,
+                          ) -> np.ndarray:
+    """M (N,6,72) with δX = M·δε at poses ``coords`` (N,6), ``joints`` (N,3,5)."""
+    n = coords.shape[0]
+    N_rows, G = [], np.zeros((n, 6, 3 * PARAMS_PER_LIMB))
+    for i in range(3):
+        _, _, J_p, J_eps = kin.limb_jacobians(model, i, joints[:, i])
+        N_i = kin.left_null_space(J_p)
+        N_rows.append(N_i)
+        cols = slice(i * PARAMS_PER_LIMB, (i + 1) * PARAMS_PER_LIMB)
+        G[:, 2 * i:2 * i + 2, cols] = N_i @ J_eps
+    return np.linalg.solve(np.concatenate(N_rows, axis=1), G)
+
+
+def skew(v: np.ndarray) -> np.ndarray:
+    """[v]× (…,3,3) with [v]×·u = v × u."""
+    S = np.zeros((*v.shape[:-1], 3, 3))
+    S[..., 0, 1], S[..., 0, 2] = -v[..., 2], v[..., 1]
+    S[..., 1, 0], S[..., 1, 2] = v[..., 2], -v[..., 0]
+    S[..., 2, 0], S[..., 2, 1] = -v[..., 1], v[..., 0]
+    return S
+
+
+def target_positions(T: np.ndarray, targets: np.ndarray) -> np.ndarray:
+    """Targets (K,3) in {B} → positions (N,K,3) in {A} for platform poses T (N,4,4)."""
+    return np.einsum("nij,kj->nki", T[:, :3, :3], targets) + T[:, None, :3, 3]
+
+
+def target_error_matrix(M: np.ndarray, positions: np.ndarray) -> np.ndarray:
+    """(N,K,3,72): δp_k = [−[p_k]×, I]·δX with δX = M·δε."""
+    P = np.concatenate([-skew(positions), np.broadcast_to(np.eye(3), positions.shape + (3,))],
+                       axis=-1)
+    return np.einsum("nkij,njp->nkip", P, M)
+
+
+def registration_error_matrix(positions: np.ndarray) -> np.ndarray:
+    """(N,K,3,6): a small error (δφ, δt) of the registration moves a point p by δφ × p + δt."""
+    P = np.concatenate([-skew(positions), np.broadcast_to(np.eye(3), positions.shape + (3,))],
+                       axis=-1)
+    return P
+
+
+@dataclass
+class Prediction:
+    """Model prediction of the measured targets at commanded setpoints."""
+
+    fk: kin.KinematicsResult
+    positions: np.ndarray
+    """(N,K,3) targets in {A}."""
+    jacobian: np.ndarray | None
+    """(N,K,3,72) ∂positions/∂ε, or None."""
+
+
+def predict(model: kin.Model, d: np.ndarray, targets: np.ndarray, jacobian: bool = True,
+            guess: np.ndarray | None = None) -> Prediction:
+    """Numerical FK at setpoints d (N,3), target positions and (optionally) their Jacobian."""
+    fk = kin.forward(model, d, guess)
+    positions = target_positions(fk.T, targets)
+    J = None
+    if jacobian:
+        J = np.full((d.shape[0], targets.shape[0], 3, 3 * PARAMS_PER_LIMB), np.nan)
+        good = np.isfinite(fk.coords).all(axis=1) & (fk.status != "not_converged") \
+            & (fk.status != "no_solution")
+        if good.any():
+            M = platform_error_matrix(model, fk.coords[good], fk.joints[good])
+            J[good] = target_error_matrix(M, positions[good])
+    return Prediction(fk, positions, J)

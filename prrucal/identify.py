@@ -1,0 +1,339 @@
+"""Identification (DESIGN §7, METHOD §5): identifiability, iterative TLS / LS, outliers.
+
+Unknowns are parameter deviations δε in their units (mm, rad), scaled for the solvers to
+typical sizes (1 mm, 1 mrad) so that lengths and angles are comparable.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.linalg as sla
+
+from . import error_model as em
+from . import kinematics as kin
+from .errors import PrrucalError
+from .measurements import Measurements
+from .robot import Robot
+from .tracker import rigid_fit
+
+MODELS = ("complete", "u-ignored")
+SOLVERS = ("tls", "ls")
+ANGLE_SCALE = 1e-3
+"""Typical size of an angle error (rad); lengths use 1 mm."""
+RANK_TOL = 1e-4
+"""A pivot |R_kk| below RANK_TOL·|R_11| of the scaled matrix is not identifiable."""
+DATA_RANK_TOL = 1e-5
+"""The measured poses must keep every structurally identifiable pivot above this."""
+STEP_TOL = 1e-6
+"""Iteration stops when the largest scaled step is below this (1 nm / 1 nrad)."""
+MAX_ITER = 25
+OUTLIER_THRESHOLD = 5.0
+"""A point whose residual exceeds this many robust σ (3-D) is excluded."""
+CHI3_MEDIAN = 1.5382
+"""Median of the χ distribution with 3 degrees of freedom (3-D residual norm / σ)."""
+
+
+def candidate_parameters(model: kin.Model, kind: str) -> np.ndarray:
+    """Indices of the parameters a model kind may identify (never passive offsets)."""
+    if kind not in MODELS:
+        raise PrrucalError(f"unknown model '{kind}' (choose {' or '.join(MODELS)})")
+    return np.array([k for k, p in enumerate(model.catalogue)
+                     if not p.passive_offset and not (kind == "u-ignored" and p.u_defect)])
+
+
+def column_scale(model: kin.Model, idx: np.ndarray, registration: bool) -> np.ndarray:
+    """Typical sizes of the unknowns: 1 mm for lengths, ANGLE_SCALE rad for angles."""
+    s = [ANGLE_SCALE if model.catalogue[k].is_angle else 1.0 for k in idx]
+    if registration:
+        s += [ANGLE_SCALE] * 3 + [1.0] * 3
+    return np.array(s)
+
+
+@dataclass
+class Identifiability:
+    """Which unknowns the pose set determines (indices into the unknown list)."""
+
+    rank: int
+    condition: float
+    identified: np.ndarray
+    unidentifiable: np.ndarray
+    combinations: dict[int, list[tuple[int, float]]] = field(default_factory=dict)
+    """For each unidentifiable unknown, the identified ones its effect is made of."""
+
+
+def analyse(Phi_s: np.ndarray, tol: float = RANK_TOL) -> Identifiability:
+    """Pivoted QR of the scaled identification matrix (METHOD §5)."""
+    _, R, piv = sla.qr(Phi_s, mode="economic", pivoting=True)
+    diag = np.abs(np.diag(R))
+    rank = int(np.sum(diag > tol * diag[0])) if diag.size and diag[0] > 0 else 0
+    ident, rest = np.sort(piv[:rank]), piv[rank:]
+    combos: dict[int, list[tuple[int, float]]] = {}
+    if rest.size:
+        # column_j ≈ R11⁻¹ R12 combination of the identified pivots
+        coef = sla.solve_triangular(R[:rank, :rank], R[:rank, rank:])
+        for c, j in enumerate(rest):
+            order = np.argsort(-np.abs(coef[:, c]))[:4]
+            combos[int(j)] = [(int(piv[k]), float(coef[k, c])) for k in order
+                              if abs(coef[k, c]) > 1e-3]
+    sv = np.linalg.svd(Phi_s[:, ident], compute_uv=False) if rank else np.array([1.0])
+    return Identifiability(rank, float(sv[0] / sv[-1]), ident, np.sort(rest), combos)
+
+
+def reference_poses(robot: Robot, n: int = 150, seed: int = 12345) -> np.ndarray:
+    """Random (z, α, β) (n,3) spread over the robot's limits, reachable under the nominal model."""
+    rng = np.random.default_rng(seed)
+    model = kin.Model.nominal(robot)
+    out = np.zeros((0, 3))
+    while out.shape[0] < n:
+        zab = np.column_stack([rng.uniform(*robot.z_limits, 4 * n),
+                               rng.uniform(-robot.tilt, robot.tilt, (4 * n, 2))])
+        ok = kin.inverse(model, *zab.T).ok
+        out = np.vstack([out, zab[ok]])
+    return out[:n]
+
+
+@dataclass
+class Registration:
+    """Tracker frame from {A}: y_tracker = R·p_A + t."""
+
+    R: np.ndarray
+    t: np.ndarray
+    identified: bool
+    """True when fitted together with the parameters (fewer than 3 base references)."""
+    residuals: dict[str, float] = field(default_factory=dict)
+    """Per base reference: distance between measured and fitted position (mm)."""
+
+    def to_base(self, points: np.ndarray) -> np.ndarray:
+        """Tracker-frame points (…,3) → {A}."""
+        return (points - self.t) @ self.R
+
+    def to_tracker(self, points: np.ndarray) -> np.ndarray:
+        return points @ self.R.T + self.t
+
+
+def register_base(robot: Robot, base: dict[str, np.ndarray]) -> Registration | None:
+    """Rigid fit of the measured base references, or None with fewer than 3 usable ones."""
+    names = [n for n in robot.base_references if n in base]
+    if len(names) < 3:
+        return None
+    src = np.array([robot.base_references[n] for n in names])
+    dst = np.array([base[n] for n in names])
+    centred = src - src.mean(axis=0)
+    if np.linalg.matrix_rank(centred, tol=1e-6 * np.abs(centred).max()) < 2:
+        return None
+    R, t, res = rigid_fit(src, dst)
+    return Registration(R, t, False, dict(zip(names, map(float, res))))
+
+
+def _initial_registration(model: kin.Model, meas: Measurements) -> Registration:
+    """Without base references: rigid fit of nominal target predictions to the measurements."""
+    pred = em.predict(model, meas.d, model.robot.target_array, jacobian=False)
+    src, dst = pred.positions[meas.mask], meas.points[meas.mask]
+    R, t, _ = rigid_fit(src, dst)
+    return Registration(R, t, True)
+
+
+def solve_step(Phi_s: np.ndarray, r: np.ndarray, solver: str) -> np.ndarray:
+    """Scaled step δ with Φ_s·δ ≈ r: total least squares (METHOD §5) or least squares.
+
+    TLS: with v the last right singular vector of [Φ_s | w·r], δ = −v[:n] / (w·v[n]).
+    w = 1 is the plain TLS of METHOD §5; when ‖r‖ exceeds half the smallest singular value
+    of Φ_s that problem is ill posed (v would be a parameter direction, not the data's), so the
+    data column is down-weighted to w = σ_min / (2‖r‖) (generalised TLS). Either way the
+    iteration stops where r ⟂ range(Φ_s), the least-squares point.
+    """
+    if solver == "ls":
+        return np.linalg.lstsq(Phi_s, r, rcond=None)[0]
+    if solver != "tls":
+        raise PrrucalError(f"unknown solver '{solver}' (choose tls or ls)")
+    norm = float(np.linalg.norm(r))
+    if norm == 0.0:
+        return np.zeros(Phi_s.shape[1])
+    s_min = np.linalg.svd(Phi_s, compute_uv=False)[-1]
+    w = min(1.0, 0.5 * s_min / norm)
+    v = np.linalg.svd(np.column_stack([Phi_s, w * r]), full_matrices=False)[2][-1]
+    if abs(v[-1]) < 1e-12:
+        raise PrrucalError("total least squares has no solution for these data (the residual "
+                           "is orthogonal to the data column); use --solver ls")
+    return -v[:-1] / (w * v[-1])
+
+
+@dataclass
+class Fit:
+    """Residual statistics of one model on the measured points (3-D distances, mm)."""
+
+    rms: float
+    max: float
+    mean: float
+
+    @classmethod
+    def of(cls, residuals: np.ndarray) -> Fit:
+        e = np.linalg.norm(residuals, axis=-1)
+        if e.size == 0:
+            return cls(float("nan"), float("nan"), float("nan"))
+        return cls(float(np.sqrt(np.mean(e**2))), float(e.max()), float(e.mean()))
+
+
+@dataclass
+class Result:
+    """The outcome of :func:`identify`."""
+
+    model: kin.Model
+    kind: str
+    solver: str
+    registration: Registration
+    unknowns: list[str]
+    """Names of all candidate unknowns (parameters, then REG.* when identified)."""
+    identified: list[str]
+    unidentifiable: dict[str, list[tuple[str, float]]]
+    std_errors: dict[str, float]
+    rank: int
+    condition: float
+    poses: int
+    equations: int
+    iterations: int
+    before: Fit
+    after: Fit
+    sigma: float
+    """Estimated noise per coordinate, √(‖r‖² / (m − rank)) (mm)."""
+    outliers: list[tuple[str, str, float]]
+    """(pose_id, target, residual mm) of excluded points."""
+
+
+def _residuals(model: kin.Model, meas: Measurements, reg: Registration, mask: np.ndarray,
+               jacobian: bool) -> tuple[em.Prediction, np.ndarray]:
+    pred = em.predict(model, meas.d, model.robot.target_array, jacobian=jacobian)
+    bad = ~np.isin(pred.fk.status, ("ok", "actuator_limit", "singular", "u_joint_limit"))
+    if bad.any():
+        ids = ", ".join(meas.pose_ids[k] for k in np.flatnonzero(bad)[:5])
+        raise PrrucalError(f"forward kinematics failed for {int(bad.sum())} pose(s): {ids}")
+    return pred, reg.to_base(meas.points) - pred.positions
+
+
+def _system(pred: em.Prediction, r: np.ndarray, mask: np.ndarray, idx: np.ndarray,
+            scale: np.ndarray, reg: Registration) -> tuple[np.ndarray, np.ndarray]:
+    """Scaled Φ (m, n) and residual vector (m,) over the used points."""
+    Phi = pred.jacobian[mask][:, :, idx]
+    if reg.identified:
+        Phi = np.concatenate([Phi, em.registration_error_matrix(pred.positions[mask])], axis=2)
+    return Phi.reshape(-1, Phi.shape[2]) * scale, r[mask].reshape(-1)
+
+
+def _apply(model: kin.Model, reg: Registration, idx: np.ndarray, step: np.ndarray,
+           ) -> tuple[kin.Model, Registration]:
+    dev = model.deviation.copy()
+    dev[idx] += step[:idx.size]
+    if reg.identified:
+        # the measurement in {A} is exp(δφ)·p + δt: fold it into the registration
+        dphi, dt = step[idx.size:idx.size + 3], step[idx.size + 3:]
+        from scipy.spatial.transform import Rotation
+
+        R = reg.R @ Rotation.from_rotvec(-dphi).as_matrix()
+        reg = Registration(R, reg.t - R @ dt, True)
+    return model.with_deviation(dev), reg
+
+
+def _needed(robot: Robot, n_unknowns: int, meas: Measurements, rank: int) -> str:
+    per_pose = min(6, 3 * int(meas.mask.sum(axis=1).max()))
+    have = meas.n_poses
+    need = max(int(np.ceil(n_unknowns / per_pose)) - have, int(np.ceil((n_unknowns - rank)
+                                                                      / per_pose)), 1)
+    return (f"the {have} poses determine only {rank} of {n_unknowns} identifiable parameter "
+            f"combinations; add at least {need} more poses spread over the workspace "
+            f"(z, α and β all varied; see 'prrucal plan')")
+
+
+def identify(robot: Robot, meas: Measurements, kind: str = "complete", solver: str = "tls",
+             outliers: bool = True, start: kin.Model | None = None) -> Result:
+    """Iterate FK → linearize → solve → update until the step is negligible (DESIGN §7)."""
+    if solver not in SOLVERS:
+        raise PrrucalError(f"unknown solver '{solver}' (choose tls or ls)")
+    model = start or kin.Model.nominal(robot)
+    idx = candidate_parameters(model, kind)
+    reg = register_base(robot, meas.base) or _initial_registration(model, meas)
+    scale = column_scale(model, idx, reg.identified)
+    names = [model.catalogue[k].name for k in idx] + (
+        em.REGISTRATION_NAMES if reg.identified else [])
+    structural = structural_identifiability(robot, kind, reg.identified)
+    sel = structural.identified
+    mask = meas.mask.copy()
+    m = int(mask.sum()) * 3
+    if m < sel.size:
+        raise PrrucalError(_needed(robot, sel.size, meas, m // 3))
+    pred, r = _residuals(model, meas, reg, mask, True)
+    before = Fit.of(r[mask])
+    Phi_s, rv = _system(pred, r, mask, idx, scale, reg)
+    data = analyse(Phi_s[:, sel], DATA_RANK_TOL)
+    if data.rank < sel.size:
+        raise PrrucalError(_needed(robot, sel.size, meas, data.rank))
+    excluded: list[tuple[str, str, float]] = []
+    iterations = 0
+    for _ in range(4 if outliers else 1):
+        for iterations in range(1, MAX_ITER + 1):  # noqa: B007
+            step = np.zeros(idx.size + (6 if reg.identified else 0))
+            step[sel] = solve_step(Phi_s[:, sel], rv, solver) * scale[sel]
+            model, reg = _apply(model, reg, idx, step)
+            pred, r = _residuals(model, meas, reg, mask, True)
+            Phi_s, rv = _system(pred, r, mask, idx, scale, reg)
+            if np.max(np.abs(step[sel] / scale[sel])) < STEP_TOL:
+                break
+        if not outliers:
+            break
+        new_mask = _inliers(r, meas.mask)
+        if np.array_equal(new_mask, mask):
+            break
+        mask = new_mask
+        Phi_s, rv = _system(pred, r, mask, idx, scale, reg)
+    if outliers:
+        e = np.linalg.norm(r, axis=2)
+        excluded = [(meas.pose_ids[p], robot.target_names[k], float(e[p, k]))
+                    for p, k in zip(*np.nonzero(meas.mask & ~mask))]
+    final = analyse(Phi_s[:, sel], 0.0)
+    dof = rv.size - sel.size
+    sigma = float(np.sqrt(rv @ rv / dof)) if dof > 0 else float("nan")
+    std = _std_errors(Phi_s[:, sel], sigma) * scale[sel]
+    id_names = [names[k] for k in sel]
+    return Result(
+        model=model, kind=kind, solver=solver, registration=reg, unknowns=names,
+        identified=id_names,
+        unidentifiable={names[j]: [(names[k], c) for k, c in structural.combinations.get(j, [])]
+                        for j in structural.unidentifiable},
+        std_errors=dict(zip(id_names, map(float, std))),
+        rank=int(sel.size), condition=final.condition, poses=meas.n_poses,
+        equations=int(rv.size), iterations=iterations, before=before,
+        after=Fit.of(r[mask]), sigma=sigma, outliers=excluded)
+
+
+def _std_errors(Phi_s: np.ndarray, sigma: float) -> np.ndarray:
+    """√diag(σ²·(ΦᵀΦ)⁻¹) of the scaled unknowns."""
+    _, s, Vt = np.linalg.svd(Phi_s, full_matrices=False)
+    return sigma * np.sqrt(np.sum((Vt / s[:, None]) ** 2, axis=0))
+
+
+def _inliers(r: np.ndarray, measured: np.ndarray) -> np.ndarray:
+    """Points whose 3-D residual is within OUTLIER_THRESHOLD robust σ (median/χ₃ median)."""
+    e = np.linalg.norm(np.where(measured[..., None], r, 0.0), axis=2)
+    sigma = np.median(e[measured]) / CHI3_MEDIAN
+    return measured & (e <= OUTLIER_THRESHOLD * max(sigma, 1e-9) * CHI3_MEDIAN)
+
+
+_STRUCTURAL: dict[tuple, Identifiability] = {}
+
+
+def structural_identifiability(robot: Robot, kind: str, registration: bool) -> Identifiability:
+    """Identifiability of a model kind over reference poses spread across the workspace."""
+    key = (robot.sha256, robot.source, kind, registration)
+    if key not in _STRUCTURAL:
+        model = kin.Model.nominal(robot)
+        zab = reference_poses(robot)
+        d = kin.inverse(model, *zab.T).d
+        pred = em.predict(model, d, robot.target_array)
+        idx = candidate_parameters(model, kind)
+        reg = Registration(np.eye(3), np.zeros(3), registration)
+        mask = np.ones(pred.positions.shape[:2], bool)
+        Phi_s, _ = _system(pred, pred.positions * 0, mask, idx,
+                           column_scale(model, idx, registration), reg)
+        _STRUCTURAL[key] = analyse(Phi_s)
+    return _STRUCTURAL[key]

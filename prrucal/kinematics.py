@@ -1,0 +1,400 @@
+"""The manipulator: batch inverse and forward kinematics for any parameter vector.
+
+Poses are task coordinates (x, y, z, α, β, γ) with R_AB = Rx(α)·Ry(β)·Rz(γ) (DESIGN §2);
+arrays are batch-first, angles in radians, lengths in mm.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from . import limb as lb
+from .robot import LIMB_AZIMUTHS, Robot
+
+NEWTON_TOL = 1e-11
+"""Closure residual (mm, and rad × platform radius) at which Newton stops."""
+NEWTON_MAX_ITER = 30
+
+
+@dataclass(frozen=True)
+class Model:
+    """A robot and a full parameter vector (nominal + deviation), 24 entries per limb."""
+
+    robot: Robot
+    params: np.ndarray
+    catalogue: list[lb.Parameter] = field(repr=False, default_factory=list)
+
+    @classmethod
+    def nominal(cls, robot: Robot) -> Model:
+        cat = lb.catalogue(robot)
+        return cls(robot, np.array([p.nominal for p in cat]), cat)
+
+    def with_deviation(self, deviation: np.ndarray) -> Model:
+        """The model with ``deviation`` (72,) added to the nominal parameters."""
+        nominal = np.array([p.nominal for p in self.catalogue])
+        return Model(self.robot, nominal + np.asarray(deviation, float), self.catalogue)
+
+    @property
+    def deviation(self) -> np.ndarray:
+        return self.params - np.array([p.nominal for p in self.catalogue])
+
+    @property
+    def is_nominal(self) -> bool:
+        return not np.any(self.deviation)
+
+    def limb_params(self, i: int) -> np.ndarray:
+        return self.params[i * lb.PARAMS_PER_LIMB:(i + 1) * lb.PARAMS_PER_LIMB]
+
+
+_ELEMENTS = [lb.limb_elements(i) for i in range(3)]
+
+
+def limb_pose(model: Model, i: int, joints: np.ndarray) -> np.ndarray:
+    """End pose (N,4,4) of limb ``i`` at ``joints`` (N,5)."""
+    return lb.chain(_ELEMENTS[i], model.limb_params(i), joints, False)[0]
+
+
+def limb_jacobians(model: Model, i: int, joints: np.ndarray, parameters: bool = True,
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """End pose and J_a (N,6), J_p (N,6,4), J_ε (N,6,24) of limb ``i`` (METHOD §2).
+
+    With ``parameters=False`` J_ε is left zero (faster: joint twists only).
+    """
+    T, J_joint, J_eps = lb.chain(_ELEMENTS[i], model.limb_params(i), joints, parameters)
+    return T, J_joint[:, :, 0], J_joint[:, :, 1:], J_eps
+
+
+# ---------------------------------------------------------------- poses
+
+
+def euler_matrix(angles: np.ndarray) -> np.ndarray:
+    """(N,3) (α, β, γ) → (N,3,3) Rx(α)·Ry(β)·Rz(γ) (scipy "XYZ", written out for speed)."""
+    ca, cb, cg = np.cos(angles).T
+    sa, sb, sg = np.sin(angles).T
+    return np.stack([
+        np.stack([cb * cg, -cb * sg, sb], axis=-1),
+        np.stack([sa * sb * cg + ca * sg, -sa * sb * sg + ca * cg, -sa * cb], axis=-1),
+        np.stack([-ca * sb * cg + sa * sg, ca * sb * sg + sa * cg, ca * cb], axis=-1),
+    ], axis=-2)
+
+
+def pose_matrix(coords: np.ndarray) -> np.ndarray:
+    """(N,6) (x, y, z, α, β, γ) → (N,4,4) homogeneous T_AB."""
+    coords = np.atleast_2d(coords)
+    T = np.zeros((coords.shape[0], 4, 4))
+    T[:, :3, :3] = euler_matrix(coords[:, 3:])
+    T[:, :3, 3] = coords[:, :3]
+    T[:, 3, 3] = 1.0
+    return T
+
+
+def pose_coords(T: np.ndarray) -> np.ndarray:
+    """(N,4,4) → (N,6) (x, y, z, α, β, γ)."""
+    angles = Rotation.from_matrix(T[:, :3, :3]).as_euler("XYZ")
+    return np.hstack([T[:, :3, 3], angles])
+
+
+def coordinate_twist_map(coords: np.ndarray) -> np.ndarray:
+    """E (N,6,6) with δX = E·δcoords, δX the spatial twist (δω; δv), δv = δp + p × δω."""
+    n = coords.shape[0]
+    alpha, beta = coords[:, 3], coords[:, 4]
+    W = np.zeros((n, 3, 3))
+    W[:, 0, 0] = 1.0
+    W[:, :, 1] = np.stack([np.zeros(n), np.cos(alpha), np.sin(alpha)], axis=1)
+    W[:, :, 2] = np.stack([np.sin(beta), -np.sin(alpha) * np.cos(beta),
+                           np.cos(alpha) * np.cos(beta)], axis=1)
+    E = np.zeros((n, 6, 6))
+    E[:, :3, 3:] = W
+    E[:, 3:, :3] = np.eye(3)
+    E[:, 3:, 3:] = np.cross(coords[:, None, :3], W.transpose(0, 2, 1)).transpose(0, 2, 1)
+    return E
+
+
+def closure_residual(T_limb: np.ndarray, T: np.ndarray) -> np.ndarray:
+    """Spatial error twist (N,6) taking T to T_limb, to first order: (vee(skew ΔR); Δp)."""
+    dR = T_limb[:, :3, :3] @ T[:, :3, :3].transpose(0, 2, 1)
+    omega = 0.5 * np.stack([dR[:, 2, 1] - dR[:, 1, 2], dR[:, 0, 2] - dR[:, 2, 0],
+                            dR[:, 1, 0] - dR[:, 0, 1]], axis=1)
+    dp = T_limb[:, :3, 3] - np.einsum("nij,nj->ni", dR, T[:, :3, 3])
+    return np.hstack([omega, dp])
+
+
+# ---------------------------------------------------------------- results
+
+
+@dataclass
+class KinematicsResult:
+    """Poses (N,6) with joints (N,3,5) = (d, q1..q4) per limb, and per-pose status."""
+
+    coords: np.ndarray
+    joints: np.ndarray
+    status: np.ndarray
+    """'ok', 'actuator_limit', 'no_solution', 'singular', 'u_joint_limit', 'not_converged'."""
+    condition: np.ndarray
+    """Condition number of the scaled 6×6 wrench matrix (inf where not computed)."""
+
+    @property
+    def d(self) -> np.ndarray:
+        return self.joints[:, :, 0]
+
+    @property
+    def ok(self) -> np.ndarray:
+        return self.status == "ok"
+
+    @property
+    def T(self) -> np.ndarray:
+        return pose_matrix(self.coords)
+
+
+# ---------------------------------------------------------------- nominal closed form
+
+
+def _to_limb(v: np.ndarray, i: int) -> np.ndarray:
+    """Vectors (N,3) in {A} → limb frame {L_i} (turned by φ_i about z)."""
+    c, s = np.cos(LIMB_AZIMUTHS[i]), np.sin(LIMB_AZIMUTHS[i])
+    return np.stack([c * v[:, 0] + s * v[:, 1], -s * v[:, 0] + c * v[:, 1], v[:, 2]], axis=1)
+
+
+def parasitic(robot: Robot, alpha: np.ndarray, beta: np.ndarray,
+              z: np.ndarray) -> np.ndarray:
+    """Nominal (x, y, γ) from the three planar constraints (DESIGN §4), closed form.
+
+    Σ_i n_iᵀ R u_i = 0 gives tan γ = −sin α sin β / (cos α + cos β); then
+    n_i·p = −r2·n_iᵀ R u_i, solved for (x, y) in least squares (AᵀA = 3/2·I).
+    """
+    gamma = np.arctan2(-np.sin(alpha) * np.sin(beta), np.cos(alpha) + np.cos(beta))
+    R = euler_matrix(np.stack([alpha, beta, gamma], axis=1))
+    xy = np.zeros((alpha.shape[0], 2))
+    for phi in LIMB_AZIMUTHS:
+        u = np.array([np.cos(phi), np.sin(phi), 0.0])
+        n = np.array([-np.sin(phi), np.cos(phi), 0.0])
+        rhs = -robot.platform_radius * (n @ R @ u)
+        xy += (2.0 / 3.0) * rhs[:, None] * n[:2]
+    return np.stack([xy[:, 0], xy[:, 1], z, alpha, beta, gamma], axis=1)
+
+
+def _angle(c: np.ndarray, s: np.ndarray, ref: float) -> np.ndarray:
+    """atan2(s, c) unwrapped to the branch nearest ``ref``."""
+    a = np.arctan2(s, c)
+    return a + 2 * np.pi * np.round((ref - a) / (2 * np.pi))
+
+
+def nominal_limb_joints(robot: Robot, coords: np.ndarray, i: int,
+                        ) -> tuple[np.ndarray, np.ndarray]:
+    """Joints (N,5) of limb i for platform poses (N,6), nominal geometry, and solvability.
+
+    B = p + R·b_i; link 2 runs along the unit projection e2 of the platform normal w onto the
+    limb plane; C = B − l2·e2; d = C_z − √(l1² − (C_x − r1)²) (slider below R2). Passive
+    angles follow the limb.py frames: x2 ∥ C − S, x3 ∥ e2, U1 = y_L × w / |·|,
+    x4 = w × U1, x5 = R·u_i.
+    """
+    r1, r2, l1, l2 = robot.base_radius, robot.platform_radius, robot.link1, robot.link2
+    phi = LIMB_AZIMUTHS[i]
+    R = euler_matrix(coords[:, 3:])
+    b = r2 * np.array([np.cos(phi), np.sin(phi), 0.0])
+    B = _to_limb(coords[:, :3] + R @ b, i)
+    w = _to_limb(R[:, :, 2], i)
+    e2 = w * np.array([1.0, 0.0, 1.0])
+    e2 /= np.linalg.norm(e2, axis=1, keepdims=True)
+    C = B - l2 * e2
+    disc = l1**2 - (C[:, 0] - r1) ** 2
+    solvable = disc > 0
+    d = C[:, 2] - np.sqrt(np.where(solvable, disc, 0.0))
+    link1 = np.stack([C[:, 0] - r1, C[:, 2] - d], axis=1)
+    q_ref = lb.reference_passive_angles(robot)
+    q1 = _angle(link1[:, 0], -link1[:, 1], q_ref[0])
+    q2 = _angle(e2[:, 0], -e2[:, 2], q_ref[0] + q_ref[1]) - q1
+    u1 = np.stack([w[:, 2], np.zeros_like(d), -w[:, 0]], axis=1)
+    u1 /= np.linalg.norm(u1, axis=1, keepdims=True)
+    x4 = np.cross(w, u1)
+    q3 = _angle(np.einsum("ni,ni->n", x4, e2), -x4[:, 1], q_ref[2])
+    x5 = _to_limb(R @ np.array([np.cos(phi), np.sin(phi), 0.0]), i)
+    q4 = _angle(np.einsum("ni,ni->n", x5, x4), -np.einsum("ni,ni->n", x5, u1), q_ref[3])
+    return np.stack([d, q1, q2, q3, q4], axis=1), solvable
+
+
+def _nominal_ik(robot: Robot, z, alpha, beta) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    coords = parasitic(robot, alpha, beta, z)
+    parts = [nominal_limb_joints(robot, coords, i) for i in range(3)]
+    joints = np.stack([p[0] for p in parts], axis=1)
+    solvable = np.all([p[1] for p in parts], axis=0)
+    return coords, joints, solvable
+
+
+# ---------------------------------------------------------------- Newton on the closure
+
+
+def _solve_closure(model: Model, coords: np.ndarray, joints: np.ndarray,
+                   free_pose: np.ndarray, free_joints: np.ndarray,
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Newton on T_i(joints_i) = T(coords) for the three limbs, all poses at once.
+
+    ``free_pose`` (6,) and ``free_joints`` (5,) are boolean masks of the unknowns; three
+    limbs × 6 equations = 18 = 3·Σfree_joints + Σfree_pose. Returns coords, joints, converged.
+    """
+    coords, joints = coords.copy(), joints.copy()
+    n = coords.shape[0]
+    nj, npose = int(free_joints.sum()), int(free_pose.sum())
+    scale = np.array([model.robot.platform_radius] * 3 + [1.0] * 3)
+    converged = np.zeros(n, bool)
+    active = np.arange(n)
+    for _ in range(NEWTON_MAX_ITER):
+        c, j = coords[active], joints[active]
+        T = pose_matrix(c)
+        A = np.zeros((active.size, 18, 18))
+        rhs = np.zeros((active.size, 18))
+        E = coordinate_twist_map(c)[:, :, free_pose]
+        for i in range(3):
+            T_i, J_a, J_p, _ = limb_jacobians(model, i, j[:, i], parameters=False)
+            J = np.concatenate([J_a[:, :, None], J_p], axis=2)[:, :, free_joints]
+            rows = slice(6 * i, 6 * i + 6)
+            A[:, rows, nj * i:nj * (i + 1)] = J
+            A[:, rows, 3 * nj:] = -E
+            rhs[:, rows] = -closure_residual(T_i, T)
+        err = np.abs(rhs.reshape(-1, 3, 6) * scale).max(axis=(1, 2))
+        done = err < NEWTON_TOL
+        converged[active[done]] = True
+        keep = ~done & np.isfinite(err)
+        active, A, rhs = active[keep], A[keep], rhs[keep]
+        if active.size == 0:
+            break
+        step = _batch_solve(A, rhs)
+        finite = np.all(np.isfinite(step), axis=1)
+        active, step = active[finite], step[finite]
+        dj = step[:, :3 * nj].reshape(-1, 3, nj)
+        jj = joints[active]
+        jj[:, :, free_joints] += dj
+        joints[active] = jj
+        cc = coords[active]
+        cc[:, free_pose] += step[:, 3 * nj:3 * nj + npose]
+        coords[active] = cc
+    return coords, joints, converged
+
+
+def _batch_solve(A: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Solve A x = b for a batch; singular systems give NaN instead of failing the batch."""
+    try:
+        return np.linalg.solve(A, b[..., None])[..., 0]
+    except np.linalg.LinAlgError:
+        out = np.full_like(b, np.nan)
+        for k in range(A.shape[0]):  # rare: only when some system of the batch is singular
+            try:
+                out[k] = np.linalg.solve(A[k], b[k])
+            except np.linalg.LinAlgError:
+                pass
+        return out
+
+
+# ---------------------------------------------------------------- conditioning
+
+
+def left_null_space(J_p: np.ndarray) -> np.ndarray:
+    """(N,2,6) orthonormal rows n with n·J_p = 0, from a complete QR of J_p (N,6,4)."""
+    Q = np.linalg.qr(J_p, mode="complete")[0]
+    return Q[:, :, 4:].transpose(0, 2, 1)
+
+
+def wrench_matrix(model: Model, coords: np.ndarray, joints: np.ndarray) -> np.ndarray:
+    """N (n,6,6): per limb the 2 rows spanning the left null space of J_p (METHOD §3)."""
+    rows = []
+    for i in range(3):
+        _, _, J_p, _ = limb_jacobians(model, i, joints[:, i], parameters=False)
+        rows.append(left_null_space(J_p))
+    return np.concatenate(rows, axis=1)
+
+
+def condition_number(model: Model, coords: np.ndarray, joints: np.ndarray) -> np.ndarray:
+    """cond of the wrench matrix with ω scaled by the platform radius and unit rows."""
+    Nw = wrench_matrix(model, coords, joints)
+    Nw = Nw / np.array([model.robot.platform_radius] * 3 + [1.0] * 3)
+    Nw /= np.linalg.norm(Nw, axis=2, keepdims=True)
+    eig = np.linalg.eigvalsh(Nw.transpose(0, 2, 1) @ Nw)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.sqrt(eig[:, -1] / np.maximum(eig[:, 0], 0.0))
+
+
+def _classify(model: Model, joints: np.ndarray, condition: np.ndarray,
+              status: np.ndarray) -> np.ndarray:
+    """Mark actuator-limit, U-joint-limit and near-singular poses (keeps earlier failures)."""
+    robot = model.robot
+    status = status.copy()
+    lo, hi = robot.actuator_limits
+    d = joints[:, :, 0]
+    ok = status == "ok"
+    status[ok & ~np.all((d >= lo) & (d <= hi), axis=1)] = "actuator_limit"
+    if robot.u_joint_limit is not None:
+        q_ref = lb.reference_passive_angles(robot)[2:]
+        dev = np.abs(joints[:, :, 3:] - q_ref).max(axis=(1, 2))
+        status[(status == "ok") & (dev > robot.u_joint_limit)] = "u_joint_limit"
+    status[(status == "ok") & ~(condition < robot.max_condition)] = "singular"
+    return status
+
+
+# ---------------------------------------------------------------- public API
+
+
+def inverse(model: Model, z, alpha, beta) -> KinematicsResult:
+    """Inverse kinematics: (z, α, β) (N,) → d, parasitic x, y, γ, passive angles, status.
+
+    Nominal geometry is closed form; otherwise Newton from the nominal solution.
+    """
+    z, alpha, beta = (np.atleast_1d(np.asarray(v, float)) for v in (z, alpha, beta))
+    coords, joints, solvable = _nominal_ik(model.robot, z, alpha, beta)
+    status = np.where(solvable, "ok", "no_solution").astype(object)
+    if not model.is_nominal:
+        idx = np.flatnonzero(solvable)
+        free_pose = np.array([True, True, False, False, False, True])
+        c, j, conv = _solve_closure(model, coords[idx], joints[idx], free_pose,
+                                    np.ones(5, bool))
+        coords[idx], joints[idx] = c, j
+        status[idx[~conv]] = "not_converged"
+    condition = np.full(z.shape[0], np.inf)
+    good = status == "ok"
+    if good.any():
+        condition[good] = condition_number(model, coords[good], joints[good])
+    return KinematicsResult(coords, joints, _classify(model, joints, condition, status),
+                            condition)
+
+
+def forward(model: Model, d: np.ndarray, guess: np.ndarray | None = None) -> KinematicsResult:
+    """Forward kinematics: actuator values d (N,3) → pose by Newton on the closure.
+
+    ``guess`` (N,6) coordinates to start from; by default the reference pose raised by the
+    mean stroke, tilted by a linear estimate from the stroke differences.
+    """
+    d = np.atleast_2d(np.asarray(d, float))
+    if guess is None:
+        guess = _initial_guess(model.robot, d)
+    coords, joints, solvable = _nominal_ik(model.robot, guess[:, 2], guess[:, 3], guess[:, 4])
+    joints[:, :, 0] = d
+    solvable &= np.all(np.isfinite(d), axis=1)
+    idx = np.flatnonzero(solvable)
+    status = np.full(d.shape[0], "no_solution", dtype=object)
+    free_joints = np.array([False, True, True, True, True])
+    c, j, conv = _solve_closure(model, coords[idx], joints[idx], np.ones(6, bool), free_joints)
+    coords[idx], joints[idx] = c, j
+    status[idx] = np.where(conv, "ok", "not_converged")
+    condition = np.full(d.shape[0], np.inf)
+    good = status == "ok"
+    if good.any():
+        condition[good] = condition_number(model, coords[good], joints[good])
+    return KinematicsResult(coords, joints, _classify(model, joints, condition, status),
+                            condition)
+
+
+def _initial_guess(robot: Robot, d: np.ndarray) -> np.ndarray:
+    """Level-ish start for FK: z from the mean stroke, α, β from the stroke tilt plane."""
+    dz = d - robot.d_ref
+    phi = LIMB_AZIMUTHS
+    # a plane through the three U centres: dz_i ≈ z0 + r2·(β·cos φ_i − α·sin φ_i)
+    z0 = dz.mean(axis=1)
+    beta = (2.0 / 3.0) * (dz @ np.cos(phi)) / robot.platform_radius
+    alpha = -(2.0 / 3.0) * (dz @ np.sin(phi)) / robot.platform_radius
+    coords = np.zeros((d.shape[0], 6))
+    coords[:, 2] = robot.reference_height + z0
+    coords[:, 3] = np.clip(alpha, -0.6, 0.6)
+    coords[:, 4] = np.clip(beta, -0.6, 0.6)
+    return coords

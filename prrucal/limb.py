@@ -1,0 +1,223 @@
+"""One P-R-R-R-R limb as a modified Denavit–Hartenberg chain, and the parameter catalogue.
+
+Limb i runs from {A} to {B} (METHOD §1); with φ_i its azimuth and (q1..q4) the passive
+angles of R1, R2, U1, U2 (q0 = d is the actuator value):
+
+    T_i = Rz(φ_i)
+          · Rx(P.alpha) Ry(P.beta) Tx(P.a) Rz(P.theta) Tz(d + P.offset)     P   (Hayati tilt β)
+          · Rx(R1.alpha) Rz(q1 + R1.theta) Tz(R1.d)                         R1  (Craig MDH)
+          · Rx(R2.alpha) Ry(R2.beta) Tx(R2.a) Rz(q2 + R2.theta)             R2  (Hayati: ∥ R1)
+          · Rx(U1.alpha) Tx(U1.a) Rz(q3 + U1.theta) Tz(U1.d)                U1
+          · Rx(U.alpha) Tx(U.a) Rz(q4 + U2.theta)                           U2  (U defects)
+          · [Trans(B.x, B.y, B.z) · Rz(φ_i) · Rx(B.rx) · Ry(B.ry)]⁻¹         tool: U2 frame in {B}
+
+Each MDH row is A_j = Rx(α_{j−1}) · Tx(a_{j−1}) · Rz(θ_j) · Tz(d_j) (Craig); for the nominally
+parallel pair R1 ∥ R2 the row is Rx(α) · Ry(β) · Tx(a) · Rz(θ) (Hayati), with no d. Redundant
+entries are left out: R1's a (same as P.a), R2's d (replaced by β), U2's d (same as B.z).
+That leaves 20 geometric parameters per limb plus 4 passive-joint offsets, which can never be
+identified (the passive joints are not measured) and are kept only so that the chain is written
+in full. Nominal values reproduce DESIGN §3 exactly with these reference passive angles:
+q1 = atan2(−H, −(r1 − r2)), q2 = −π/2 − q1, q3 = −π/2, q4 = −π/2, H = √(l1² − (r1 − r2)²).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .robot import LIMB_AZIMUTHS, Robot
+
+N_JOINTS = 5
+"""Joint variables per limb: d (actuated), then q1..q4 (passive)."""
+
+AXES = {"Rx": (0, True), "Ry": (1, True), "Rz": (2, True),
+        "Tx": (0, False), "Ty": (1, False), "Tz": (2, False)}
+"""Elementary transform → (local axis index, is a rotation)."""
+
+
+@dataclass(frozen=True)
+class Parameter:
+    """One entry of the parameter vector."""
+
+    name: str
+    """Stable name, ``L{i}.{joint}.{symbol}``."""
+    limb: int
+    """0-based limb index."""
+    unit: str
+    """``mm`` or ``rad`` (files show ``deg`` for angles)."""
+    nominal: float
+    meaning: str
+    passive_offset: bool = False
+    """A passive joint's zero offset: never identifiable."""
+    u_defect: bool = False
+    """U1–U2 distance or angle: held at nominal by the u-ignored model."""
+
+    @property
+    def is_angle(self) -> bool:
+        return self.unit == "rad"
+
+
+@dataclass(frozen=True)
+class Element:
+    """One elementary transform of a limb chain: kind(sign · value [+ joint variable])."""
+
+    kind: str
+    param: int | None
+    """Index into the limb's parameter list, or None for a fixed value."""
+    sign: float = 1.0
+    joint: int | None = None
+    """Joint variable added to the value (0 = d, 1..4 = q1..q4)."""
+    fixed: float = 0.0
+    """Value used when ``param`` is None."""
+
+
+# (joint, symbol, unit, meaning, passive offset, U defect)
+_SPEC = [
+    ("P", "alpha", "rad", "tilt of the slider axis about the limb's radial direction"),
+    ("P", "beta", "rad", "tilt of the slider axis about the limb's tangential direction"),
+    ("P", "a", "mm", "radial position of the R1 axis (base radius)"),
+    ("P", "theta", "rad", "yaw of the R1 axis about the slider axis"),
+    ("P", "offset", "mm", "actuator zero offset (R1 height at a reading of 0)"),
+    ("R1", "alpha", "rad", "angle between slider and R1 axes (nominal −90°)"),
+    ("R1", "theta", "rad", "R1 passive-joint zero offset"),
+    ("R1", "d", "mm", "position of link 1 along the R1 axis"),
+    ("R2", "alpha", "rad", "tilt of R2 relative to R1 about link 1"),
+    ("R2", "beta", "rad", "Hayati tilt of R2 relative to R1 (in place of d)"),
+    ("R2", "a", "mm", "length of link 1 (R1 to R2)"),
+    ("R2", "theta", "rad", "R2 passive-joint zero offset"),
+    ("U1", "alpha", "rad", "angle between R2 and U1 axes (nominal −90°)"),
+    ("U1", "a", "mm", "length of link 2 (R2 to U1)"),
+    ("U1", "theta", "rad", "U1 passive-joint zero offset"),
+    ("U1", "d", "mm", "position of the U cross along the U1 axis"),
+    ("U", "alpha", "rad", "angle between U1 and U2 (nominal −90°): U-joint defect"),
+    ("U", "a", "mm", "distance between U1 and U2 axes: U-joint defect"),
+    ("U2", "theta", "rad", "U2 passive-joint zero offset"),
+    ("B", "x", "mm", "U centre in {B}, x"),
+    ("B", "y", "mm", "U centre in {B}, y"),
+    ("B", "z", "mm", "U centre in {B}, z"),
+    ("B", "rx", "rad", "tilt of the U2 axis in {B} about the limb's radial direction"),
+    ("B", "ry", "rad", "tilt of the U2 axis in {B} about the limb's tangential direction"),
+]
+PARAMS_PER_LIMB = len(_SPEC)
+_INDEX = {f"{j}.{s}": k for k, (j, s, _, _) in enumerate(_SPEC)}
+
+
+def _p(key: str) -> int:
+    return _INDEX[key]
+
+
+def limb_elements(limb: int) -> list[Element]:
+    """The chain of limb ``limb`` (0-based) as elementary transforms, in order."""
+    phi = float(LIMB_AZIMUTHS[limb])
+    E = Element
+    return [
+        E("Rz", None, fixed=phi),
+        E("Rx", _p("P.alpha")), E("Ry", _p("P.beta")), E("Tx", _p("P.a")),
+        E("Rz", _p("P.theta")), E("Tz", _p("P.offset"), joint=0),
+        E("Rx", _p("R1.alpha")), E("Rz", _p("R1.theta"), joint=1), E("Tz", _p("R1.d")),
+        E("Rx", _p("R2.alpha")), E("Ry", _p("R2.beta")), E("Tx", _p("R2.a")),
+        E("Rz", _p("R2.theta"), joint=2),
+        E("Rx", _p("U1.alpha")), E("Tx", _p("U1.a")), E("Rz", _p("U1.theta"), joint=3),
+        E("Tz", _p("U1.d")),
+        E("Rx", _p("U.alpha")), E("Tx", _p("U.a")), E("Rz", _p("U2.theta"), joint=4),
+        E("Ry", _p("B.ry"), sign=-1.0), E("Rx", _p("B.rx"), sign=-1.0),
+        E("Rz", None, fixed=-phi),
+        E("Tx", _p("B.x"), sign=-1.0), E("Ty", _p("B.y"), sign=-1.0),
+        E("Tz", _p("B.z"), sign=-1.0),
+    ]
+
+
+def catalogue(robot: Robot) -> list[Parameter]:
+    """All parameters of the three limbs with nominal values from DESIGN §3 (72 entries)."""
+    r1, r2 = robot.base_radius, robot.platform_radius
+    out = []
+    for i in range(3):
+        phi = LIMB_AZIMUTHS[i]
+        nominal = {"P.a": r1, "R1.alpha": -np.pi / 2, "R2.a": robot.link1,
+                   "U1.alpha": -np.pi / 2, "U1.a": robot.link2, "U.alpha": -np.pi / 2,
+                   "B.x": r2 * np.cos(phi), "B.y": r2 * np.sin(phi)}
+        for joint, sym, unit, meaning in _SPEC:
+            key = f"{joint}.{sym}"
+            out.append(Parameter(
+                name=f"L{i + 1}.{key}", limb=i, unit=unit,
+                nominal=float(nominal.get(key, 0.0)), meaning=meaning,
+                passive_offset=sym == "theta" and joint in ("R1", "R2", "U1", "U2"),
+                u_defect=joint == "U"))
+    return out
+
+
+def reference_passive_angles(robot: Robot) -> np.ndarray:
+    """Nominal q1..q4 (rad) at the reference pose, identical for the three limbs."""
+    dr = robot.base_radius - robot.platform_radius
+    H = np.sqrt(robot.link1**2 - dr**2)
+    q1 = np.arctan2(-H, -dr)
+    return np.array([q1, -np.pi / 2 - q1, -np.pi / 2, -np.pi / 2])
+
+
+def _rotation_entries(axis: int) -> tuple[int, int]:
+    """(i, j) with R[i,i] = R[j,j] = cos, R[i,j] = −sin, R[j,i] = sin for a rotation about axis."""
+    return {0: (1, 2), 1: (2, 0), 2: (0, 1)}[axis]
+
+
+def elementary(kind: str, value: np.ndarray) -> np.ndarray:
+    """Homogeneous transforms (N, 4, 4) of one elementary motion by ``value`` (N,)."""
+    axis, rotation = AXES[kind]
+    T = np.zeros((value.shape[0], 4, 4))
+    T[:, 3, 3] = 1.0
+    if not rotation:
+        T[:, 0, 0] = T[:, 1, 1] = T[:, 2, 2] = 1.0
+        T[:, axis, 3] = value
+        return T
+    c, s = np.cos(value), np.sin(value)
+    i, j = _rotation_entries(axis)
+    T[:, axis, axis] = 1.0
+    T[:, i, i] = c
+    T[:, j, j] = c
+    T[:, i, j] = -s
+    T[:, j, i] = s
+    return T
+
+
+def _unit_twist(F: np.ndarray, kind: str) -> np.ndarray:
+    """Spatial twist (N,6) of a unit elementary motion acting in frame F (N,4,4).
+
+    Rotation about unit axis w through point p: (w; p × w); translation along t: (0; t).
+    """
+    axis, rotation = AXES[kind]
+    direction = F[:, :3, axis]
+    if rotation:
+        return np.hstack([direction, np.cross(F[:, :3, 3], direction)])
+    return np.hstack([np.zeros_like(direction), direction])
+
+
+def chain(elements: list[Element], params: np.ndarray, joints: np.ndarray,
+          parameters: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """Forward chain of one limb and its twists (METHOD §2).
+
+    ``params`` (PARAMS_PER_LIMB,), ``joints`` (N, 5). Returns the end pose T (N, 4, 4), the
+    joint twists (N, 6, 5) and the parameter twists J_ε (N, 6, PARAMS_PER_LIMB) (``None``
+    when ``parameters`` is False: then runs of constant elements are multiplied only once).
+    Twists are spatial, in {A}, so that δT·T⁻¹ = J_joint·δjoints + J_ε·δε.
+    """
+    n = joints.shape[0]
+    F = np.broadcast_to(np.eye(4), (n, 4, 4)).copy()
+    pending = np.eye(4)
+    J_joint = np.zeros((n, 6, N_JOINTS))
+    J_eps = np.zeros((n, 6, PARAMS_PER_LIMB)) if parameters else None
+    for el in elements:
+        value = el.fixed if el.param is None else el.sign * params[el.param]
+        if el.joint is None and not parameters:
+            pending = pending @ elementary(el.kind, np.array([value]))[0]
+            continue
+        value = np.full(n, value)
+        if el.joint is not None:
+            value = value + joints[:, el.joint]
+        F = F @ (pending @ elementary(el.kind, value))
+        pending = np.eye(4)
+        twist = _unit_twist(F, el.kind)
+        if el.joint is not None:
+            J_joint[:, :, el.joint] = twist
+        if J_eps is not None and el.param is not None:
+            J_eps[:, :, el.param] += el.sign * twist
+    return F @ pending, J_joint, J_eps
