@@ -29,6 +29,12 @@ DATA_RANK_TOL = 1e-5
 STEP_TOL = 1e-6
 """Iteration stops when the largest scaled step is below this (1 nm / 1 nrad)."""
 MAX_ITER = 25
+MAX_ROUNDS = 6
+"""Rounds of (iterate, exclude outliers, widen the identified set)."""
+MAX_SCALED_STD = 1.0
+"""Widening: a data pivot joins when its standard error is below 1 mm / 1 mrad."""
+WIDEN_FLOOR = 1e-9
+"""Widening never goes below this relative pivot size (numerical rank)."""
 OUTLIER_THRESHOLD = 5.0
 """A point whose residual exceeds this many robust σ (3-D) is excluded."""
 CHI3_MEDIAN = 1.5382
@@ -247,7 +253,12 @@ def _needed(robot: Robot, n_unknowns: int, meas: Measurements, rank: int) -> str
 
 def identify(robot: Robot, meas: Measurements, kind: str = "complete", solver: str = "tls",
              outliers: bool = True, start: kin.Model | None = None) -> Result:
-    """Iterate FK → linearize → solve → update until the step is negligible (DESIGN §7)."""
+    """Iterate FK → linearize → solve → update until the step is negligible (DESIGN §7).
+
+    Rounds: iterate to convergence; exclude outliers (robust residual test); widen the
+    identified set where the data determine more than the structural set (noise small
+    enough that a pivot's scaled standard error is below MAX_SCALED_STD); repeat until stable.
+    """
     if solver not in SOLVERS:
         raise PrrucalError(f"unknown solver '{solver}' (choose tls or ls)")
     model = start or kin.Model.nominal(robot)
@@ -259,19 +270,18 @@ def identify(robot: Robot, meas: Measurements, kind: str = "complete", solver: s
     structural = structural_identifiability(robot, kind, reg.identified)
     sel = structural.identified
     mask = meas.mask.copy()
-    m = int(mask.sum()) * 3
-    if m < sel.size:
-        raise PrrucalError(_needed(robot, sel.size, meas, m // 3))
+    if 3 * int(mask.sum()) < sel.size:
+        raise PrrucalError(_needed(robot, sel.size, meas, 3 * int(mask.sum())))
     pred, r = _residuals(model, meas, reg, mask, True)
     before = Fit.of(r[mask])
     Phi_s, rv = _system(pred, r, mask, idx, scale, reg)
     data = analyse(Phi_s[:, sel], DATA_RANK_TOL)
     if data.rank < sel.size:
         raise PrrucalError(_needed(robot, sel.size, meas, data.rank))
-    excluded: list[tuple[str, str, float]] = []
     iterations = 0
-    for _ in range(4 if outliers else 1):
-        for iterations in range(1, MAX_ITER + 1):  # noqa: B007
+    for _ in range(MAX_ROUNDS):
+        for _ in range(MAX_ITER):
+            iterations += 1
             step = np.zeros(idx.size + (6 if reg.identified else 0))
             step[sel] = solve_step(Phi_s[:, sel], rv, solver) * scale[sel]
             model, reg = _apply(model, reg, idx, step)
@@ -279,31 +289,49 @@ def identify(robot: Robot, meas: Measurements, kind: str = "complete", solver: s
             Phi_s, rv = _system(pred, r, mask, idx, scale, reg)
             if np.max(np.abs(step[sel] / scale[sel])) < STEP_TOL:
                 break
-        if not outliers:
+        new_mask = _inliers(r, meas.mask) if outliers else mask
+        wider = _widen(Phi_s, rv, sel)
+        if np.array_equal(new_mask, mask) and wider.size == sel.size:
             break
-        new_mask = _inliers(r, meas.mask)
-        if np.array_equal(new_mask, mask):
-            break
-        mask = new_mask
+        mask, sel = new_mask, wider
         Phi_s, rv = _system(pred, r, mask, idx, scale, reg)
-    if outliers:
-        e = np.linalg.norm(r, axis=2)
-        excluded = [(meas.pose_ids[p], robot.target_names[k], float(e[p, k]))
-                    for p, k in zip(*np.nonzero(meas.mask & ~mask))]
+    e = np.linalg.norm(r, axis=2)
+    excluded = [(meas.pose_ids[p], robot.target_names[k], float(e[p, k]))
+                for p, k in zip(*np.nonzero(meas.mask & ~mask))]
     final = analyse(Phi_s[:, sel], 0.0)
     dof = rv.size - sel.size
     sigma = float(np.sqrt(rv @ rv / dof)) if dof > 0 else float("nan")
     std = _std_errors(Phi_s[:, sel], sigma) * scale[sel]
     id_names = [names[k] for k in sel]
+    rest = np.setdiff1d(np.arange(len(names)), sel)
     return Result(
         model=model, kind=kind, solver=solver, registration=reg, unknowns=names,
         identified=id_names,
-        unidentifiable={names[j]: [(names[k], c) for k, c in structural.combinations.get(j, [])]
-                        for j in structural.unidentifiable},
+        unidentifiable={names[j]: [(names[k], c) for k, c in structural.combinations.get(j, [])
+                                   if k in sel] for j in rest},
         std_errors=dict(zip(id_names, map(float, std))),
         rank=int(sel.size), condition=final.condition, poses=meas.n_poses,
         equations=int(rv.size), iterations=iterations, before=before,
         after=Fit.of(r[mask]), sigma=sigma, outliers=excluded)
+
+
+def _widen(Phi_s: np.ndarray, rv: np.ndarray, sel: np.ndarray) -> np.ndarray:
+    """The identified set, widened to the data's pivots whose scaled std σ/|R_kk| is small.
+
+    Only for data much less noisy than the structural tolerance assumes (e.g. noise-free
+    simulations); never narrower than ``sel``.
+    """
+    dof = rv.size - sel.size
+    if dof <= 0:
+        return sel
+    sigma = float(np.sqrt(rv @ rv / dof))
+    _, R, piv = sla.qr(Phi_s, mode="economic", pivoting=True)
+    diag = np.abs(np.diag(R))
+    floor = max(sigma / MAX_SCALED_STD, WIDEN_FLOOR * diag[0])
+    rank = int(np.sum(diag > floor))
+    if rank <= sel.size:
+        return sel
+    return np.sort(piv[:rank])
 
 
 def _std_errors(Phi_s: np.ndarray, sigma: float) -> np.ndarray:

@@ -121,4 +121,5 @@ def write_text(path: str | Path | None, text: str) -> None:
 
 def dump_yaml(data: Any) -> str:
     """YAML text of plain data, keys in the given order."""
-    return yaml.safe_dump(data, sort_keys=False, default_flow_style=None, width=100)
+    return yaml.safe_dump(data, sort_keys=False, default_flow_style=None, width=100,
+                          allow_unicode=True)

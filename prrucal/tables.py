@@ -371,7 +371,7 @@ def _cells(series: pd.Series, float_format: str) -> list[str]:
             for v in series.tolist()]
 
 
-def write_table(df: pd.DataFrame, path: str | Path | None, float_format: str = "%.10g") -> None:
+def write_table(df: pd.DataFrame, path: str | Path | None, float_format: str = "%.12g") -> None:
     """Write ``df`` as CSV (header, commas, ``\\n``) atomically; ``None``/``-``: stdout."""
     columns = [_cells(df[c], float_format) for c in df.columns]
     with atomic_write(path) as fh:

@@ -1,0 +1,141 @@
+"""The calibration YAML (DESIGN §8): identified deviations, registration, fit statistics.
+
+Angles are degrees in the file, radians in memory. Loading checks that the calibration was
+made for the same robot.yaml (sha256 of its text).
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from . import kinematics as kin
+from .errors import PrrucalError
+from .identify import Registration, Result
+from .io import dump_yaml, load_yaml
+from .robot import Robot
+
+FORMAT = "prrucal-calibration/1"
+
+
+@dataclass
+class Calibration:
+    """A loaded calibration: the calibrated model and the tracker registration it used."""
+
+    model: kin.Model
+    registration: Registration
+    kind: str
+    source: str
+    data: dict[str, Any]
+
+
+def _deg(value: float, unit: str) -> float:
+    return math.degrees(value) if unit == "rad" else value
+
+
+def to_dict(result: Result, robot: Robot, measurements: str = "") -> dict[str, Any]:
+    """Plain data for the calibration YAML."""
+    model = result.model
+    rows = []
+    for p, value in zip(model.catalogue, model.deviation):
+        unit = "deg" if p.unit == "rad" else p.unit
+        se = result.std_errors.get(p.name)
+        status = ("identified" if p.name in result.std_errors else
+                  "passive offset (never identified)" if p.passive_offset else
+                  "held at nominal (u-ignored)" if p.u_defect and result.kind == "u-ignored"
+                  else "unidentifiable")
+        rows.append({
+            "name": p.name, "unit": unit, "nominal": _deg(p.nominal, p.unit),
+            "deviation": _deg(float(value), p.unit),
+            "std_error": None if se is None else _deg(se, p.unit),
+            "status": status, "meaning": p.meaning,
+        })
+    reg = result.registration
+    return {
+        "format": FORMAT,
+        "robot": {"name": robot.name, "file": Path(robot.source).name, "sha256": robot.sha256},
+        "created": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"),
+        "measurements": measurements,
+        "model": result.kind,
+        "solver": result.solver,
+        "units": {"length": "mm", "angle": "deg"},
+        "fit": {
+            "poses": result.poses, "equations": result.equations,
+            "identified": len(result.identified), "rank": result.rank,
+            "condition_number": result.condition, "iterations": result.iterations,
+            "sigma": result.sigma,
+            "rms_before": result.before.rms, "max_before": result.before.max,
+            "rms_after": result.after.rms, "max_after": result.after.max,
+            "outliers": [{"pose_id": p, "target": t, "residual": e}
+                         for p, t, e in result.outliers],
+        },
+        "registration": {
+            "convention": "p_tracker = R · p_A + t",
+            "identified_with_parameters": reg.identified,
+            "R": reg.R.tolist(), "t": reg.t.tolist(),
+            "base_reference_residuals": reg.residuals,
+        },
+        "unidentifiable": {name: [{"with": n, "coefficient": c} for n, c in combo]
+                           for name, combo in result.unidentifiable.items()},
+        "parameters": rows,
+    }
+
+
+def dumps(result: Result, robot: Robot, measurements: str = "") -> str:
+    return dump_yaml(to_dict(result, robot, measurements))
+
+
+def load_calibration(path: str | Path, robot: Robot) -> Calibration:
+    """Read a calibration YAML made for ``robot``; refuses one made for another robot.yaml."""
+    data, marks = load_yaml(path)
+
+    def fail(key: tuple, message: str) -> PrrucalError:
+        line, col = marks.get(key, marks.get(key[:1], (None, None)))
+        return PrrucalError(message, path, line, col)
+
+    if not isinstance(data, dict) or data.get("format") != FORMAT:
+        raise fail(("format",), f"not a prrucal calibration (expected format: {FORMAT})")
+    sha = (data.get("robot") or {}).get("sha256") if isinstance(data.get("robot"), dict) else None
+    if sha != robot.sha256:
+        raise fail(("robot",), f"made for another robot.yaml (sha256 {str(sha)[:12]}…, "
+                               f"but {Path(robot.source).name} has {robot.sha256[:12]}…)")
+    model = kin.Model.nominal(robot)
+    index = {p.name: k for k, p in enumerate(model.catalogue)}
+    dev = np.zeros(len(index))
+    params = data.get("parameters")
+    if not isinstance(params, list):
+        raise fail(("parameters",), "'parameters' must be a list")
+    for k, row in enumerate(params):
+        if not isinstance(row, dict) or row.get("name") not in index:
+            raise fail(("parameters", k), f"unknown parameter entry {row!r:.60}")
+        value = row.get("deviation")
+        if isinstance(value, bool) or not isinstance(value, (int, float)) \
+                or not math.isfinite(value):
+            raise fail(("parameters", k, "deviation"), f"deviation of {row['name']} must be "
+                                                        "a finite number")
+        p = model.catalogue[index[row["name"]]]
+        dev[index[row["name"]]] = math.radians(value) if p.unit == "rad" else value
+    reg = data.get("registration") or {}
+    try:
+        R = np.array(reg["R"], float).reshape(3, 3)
+        t = np.array(reg["t"], float).reshape(3)
+    except (KeyError, TypeError, ValueError):
+        raise fail(("registration",), "registration needs R (3×3) and t (3)") from None
+    if not np.all(np.isfinite(R)) or abs(np.linalg.det(R) - 1) > 1e-6:
+        raise fail(("registration", "R"), "registration R is not a rotation matrix")
+    registration = Registration(R, t, bool(reg.get("identified_with_parameters", False)),
+                                dict(reg.get("base_reference_residuals") or {}))
+    return Calibration(model.with_deviation(dev), registration, str(data.get("model")),
+                       str(path), data)
+
+
+def model_for(robot: Robot, calibration: str | Path | None) -> kin.Model:
+    """The nominal model, or the calibrated one when a calibration file is given."""
+    if calibration is None:
+        return kin.Model.nominal(robot)
+    return load_calibration(calibration, robot).model

@@ -1,0 +1,245 @@
+"""prrucal command line: parse options, read and write files, print. The work is in the library."""
+
+from __future__ import annotations
+
+import functools
+import sys
+from collections.abc import Callable
+from pathlib import Path
+from typing import Annotated, Any, TypeVar
+
+import numpy as np
+import pandas as pd
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from . import calibration as cal
+from . import identify as ident
+from . import kinematics as kin
+from . import simulate as sim
+from . import tables, tracker
+from .errors import PrrucalError
+from .io import dump_yaml, write_text
+from .measurements import from_table
+from .robot import Robot, load_robot
+
+app = typer.Typer(add_completion=False, no_args_is_help=True,
+                  help="Calibrate a 3-PRRU parallel manipulator measured with a laser tracker.")
+err = Console(stderr=True, highlight=False)
+F = TypeVar("F", bound=Callable[..., Any])
+
+RobotOpt = Annotated[Path, typer.Option("--robot", "-r", help="robot.yaml (nominal description)")]
+CalOpt = Annotated[Path | None, typer.Option("--calibration", "-c",
+                                             help="calibration YAML from 'prrucal identify'")]
+OutOpt = Annotated[str | None, typer.Option("--output", "-o",
+                                            help="output file (default: standard output)")]
+
+
+def command(fn: F) -> F:
+    """Run a command; a PrrucalError becomes one line on stderr and exit status 1."""
+    @functools.wraps(fn)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        try:
+            return fn(*args, **kwargs)
+        except PrrucalError as exc:
+            err.print(f"prrucal: error: {exc}", markup=False, soft_wrap=True)
+            raise typer.Exit(1) from None
+        except KeyboardInterrupt:
+            err.print("prrucal: interrupted", markup=False)
+            raise typer.Exit(130) from None
+        except (typer.Exit, typer.Abort):
+            raise
+        except Exception as exc:  # a bug: say so in one line, never a traceback
+            err.print(f"prrucal: internal error ({type(exc).__name__}: {exc}); please report it",
+                      markup=False, soft_wrap=True)
+            raise typer.Exit(70) from None
+    return wrapper  # type: ignore[return-value]
+
+
+def _robot(path: Path) -> Robot:
+    return load_robot(path)
+
+
+def _deg(a: np.ndarray) -> np.ndarray:
+    return np.degrees(a)
+
+
+# ---------------------------------------------------------------- ik / fk
+
+
+def ik_table(model: kin.Model, poses: pd.DataFrame) -> pd.DataFrame:
+    """``pose_id,d1,d2,d3,x,y,gamma,reachable,status,condition`` + passive angles (deg)."""
+    zab = poses[["z", "alpha", "beta"]].to_numpy(float)
+    res = kin.inverse(model, zab[:, 0], np.radians(zab[:, 1]), np.radians(zab[:, 2]))
+    solved = res.status != "no_solution"
+    out = pd.DataFrame({"pose_id": poses["pose_id"].to_numpy()})
+    for i in range(3):
+        out[f"d{i + 1}"] = np.where(solved, res.d[:, i], np.nan)
+    out["x"], out["y"] = res.coords[:, 0], res.coords[:, 1]
+    out["gamma"] = _deg(res.coords[:, 5])
+    out["reachable"] = np.where(res.ok, "true", "false")
+    out["status"] = res.status
+    out["condition"] = res.condition
+    for i in range(3):
+        for j in range(4):
+            out[f"L{i + 1}.q{j + 1}"] = np.where(solved, _deg(res.joints[:, i, j + 1]), np.nan)
+    if "set" in poses.columns:
+        out["set"] = poses["set"].to_numpy()
+    return out
+
+
+@app.command()
+@command
+def ik(poses: Annotated[str, typer.Argument(help="poses CSV pose_id,z,alpha,beta (mm, deg); - for stdin")],
+       robot: RobotOpt, calibration: CalOpt = None, output: OutOpt = None) -> None:
+    """Setpoints d1..d3 (and parasitic x, y, γ) for poses (z, α, β)."""
+    rb = _robot(robot)
+    model = cal.model_for(rb, calibration)
+    table = ik_table(model, tables.read_poses(poses))
+    tables.write_table(table, output)
+    bad = table["reachable"] != "true"
+    if bad.any():
+        err.print(f"{int(bad.sum())} of {len(table)} poses are not reachable "
+                  f"(reachable=false, see the status column)", markup=False)
+
+
+def fk_table(model: kin.Model, setpoints: pd.DataFrame) -> pd.DataFrame:
+    """``pose_id,x,y,z,alpha,beta,gamma,status,condition`` (mm, deg)."""
+    d = setpoints[["d1", "d2", "d3"]].to_numpy(float)
+    res = kin.forward(model, d)
+    solved = np.isin(res.status, ("ok", "actuator_limit", "singular", "u_joint_limit"))
+    out = pd.DataFrame({"pose_id": setpoints["pose_id"].to_numpy()})
+    for k, name in enumerate(["x", "y", "z", "alpha", "beta", "gamma"]):
+        v = res.coords[:, k] if k < 3 else _deg(res.coords[:, k])
+        out[name] = np.where(solved, v, np.nan)
+    out["status"] = res.status
+    out["condition"] = res.condition
+    return out
+
+
+@app.command()
+@command
+def fk(setpoints: Annotated[str, typer.Argument(help="setpoints CSV pose_id,d1,d2,d3 (mm); - for stdin")],
+       robot: RobotOpt, calibration: CalOpt = None, output: OutOpt = None) -> None:
+    """Platform poses for actuator setpoints, by Newton on the closure equations."""
+    rb = _robot(robot)
+    model = cal.model_for(rb, calibration)
+    table = fk_table(model, tables.read_setpoints(setpoints))
+    tables.write_table(table, output)
+    bad = table["status"] != "ok"
+    if bad.any():
+        err.print(f"{int(bad.sum())} of {len(table)} setpoints gave no valid pose "
+                  f"(see the status column)", markup=False)
+
+
+# ---------------------------------------------------------------- simulate / import
+
+
+@app.command()
+@command
+def simulate(
+    setpoints: Annotated[str, typer.Argument(help="setpoints CSV (e.g. from 'prrucal ik')")],
+    robot: RobotOpt,
+    seed: Annotated[int, typer.Option(help="random seed of the virtual machine and noise")] = 0,
+    noise: Annotated[float, typer.Option(help="tracker noise σ per coordinate (mm)")] = 0.01,
+    error_scale: Annotated[float, typer.Option(help="scale of the geometric errors")] = 1.0,
+    no_u_defects: Annotated[bool, typer.Option("--no-u-defects",
+                                               help="perfect U joints")] = False,
+    truth: Annotated[Path | None, typer.Option(help="write the true errors to this YAML")] = None,
+    output: OutOpt = None,
+) -> None:
+    """Measure a virtual machine with random geometric errors: writes a generic tracker CSV."""
+    if noise < 0 or error_scale < 0:
+        raise PrrucalError("--noise and --error-scale must be ≥ 0")
+    rb = _robot(robot)
+    sp = tables.read_setpoints(setpoints)
+    if "reachable" in sp.columns:
+        bad = sp["pose_id"][sp["reachable"].str.lower() == "false"].tolist()
+        if bad:
+            raise PrrucalError(f"{len(bad)} setpoints are marked reachable=false "
+                               f"({', '.join(bad[:5])}); remove them first", setpoints)
+    rng = np.random.default_rng(seed)
+    machine = sim.make_machine(rb, rng, error_scale=error_scale, u_defects=not no_u_defects)
+    rows = sim.simulate_tracker(rb, machine, sp[["d1", "d2", "d3"]].to_numpy(float),
+                                sp["pose_id"].tolist(), rng, noise)
+    if truth is not None:
+        write_text(truth, dump_yaml(sim.machine_truth(machine)))
+    tables.write_table(rows, output, float_format="%.6f")
+
+
+@app.command(name="import")
+@command
+def import_(
+    tracker_csv: Annotated[str, typer.Argument(metavar="TRACKER.csv",
+                                               help="tracker export; - for stdin")],
+    setpoints: Annotated[str, typer.Option(help="setpoints CSV the poses were driven with")],
+    robot: RobotOpt,
+    fmt: Annotated[str, typer.Option("--format", help="auto, generic or sa")] = "auto",
+    units: Annotated[str, typer.Option(help="length unit of the tracker file: mm, m or in")] = "mm",
+    pattern: Annotated[str | None, typer.Option(
+        help="SA names: regex with groups 'pose' and 'target' applied to 'Group.Point'")] = None,
+    output: OutOpt = None,
+) -> None:
+    """Join a tracker log with its setpoints into the measurement CSV."""
+    rb = _robot(robot)
+    table, report = tracker.import_tracker(tracker_csv, setpoints, rb, fmt=fmt, units=units,
+                                           pattern=pattern)
+    tables.write_table(table, output)
+    for line in report.summary():
+        err.print(line, markup=False)
+
+
+# ---------------------------------------------------------------- identify
+
+
+def identify_report(res: ident.Result) -> Table:
+    """A short Rich table of an identification result."""
+    t = Table(title=f"identification: {res.kind} model, {res.solver} solver", show_header=False)
+    t.add_column("item")
+    t.add_column("value")
+    t.add_row("poses / equations", f"{res.poses} / {res.equations}")
+    t.add_row("identified parameters", str(len(res.identified)))
+    t.add_row("unidentifiable", ", ".join(res.unidentifiable) or "none")
+    t.add_row("condition number (scaled)", f"{res.condition:.3g}")
+    t.add_row("registration", "identified with the parameters (fewer than 3 base references)"
+              if res.registration.identified else "fixed by the base references")
+    t.add_row("residual RMS / max before", f"{res.before.rms:.4f} / {res.before.max:.4f} mm")
+    t.add_row("residual RMS / max after", f"{res.after.rms:.4f} / {res.after.max:.4f} mm")
+    t.add_row("noise estimate σ", f"{res.sigma:.4f} mm")
+    t.add_row("iterations", str(res.iterations))
+    if res.outliers:
+        t.add_row("outliers excluded", ", ".join(f"{p}/{k} ({e:.3f} mm)"
+                                                 for p, k, e in res.outliers[:8])
+                  + (" …" if len(res.outliers) > 8 else ""))
+    return t
+
+
+@app.command()
+@command
+def identify(
+    measurements: Annotated[str, typer.Argument(help="measurement CSV from 'prrucal import'")],
+    robot: RobotOpt,
+    model: Annotated[str, typer.Option(help="complete or u-ignored")] = "complete",
+    solver: Annotated[str, typer.Option(help="tls or ls")] = "tls",
+    no_outliers: Annotated[bool, typer.Option("--no-outliers",
+                                              help="keep every point (no outlier test)")] = False,
+    output: OutOpt = None,
+) -> None:
+    """Identify the geometric errors; writes the calibration YAML."""
+    rb = _robot(robot)
+    if model not in ident.MODELS:
+        raise PrrucalError(f"--model must be one of {', '.join(ident.MODELS)}, not '{model}'")
+    meas = from_table(tables.read_measurements(measurements), rb, measurements)
+    res = ident.identify(rb, meas, model, solver, outliers=not no_outliers)
+    write_text(output, cal.dumps(res, rb, Path(measurements).name))
+    err.print(identify_report(res))
+
+
+def main() -> None:
+    """Console entry point."""
+    app(prog_name="prrucal")
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,36 @@
+"""Shared fixtures: the sample robot and a second, different geometry."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from prrucal.robot import Robot, load_robot
+
+SAMPLE_ROBOT_YAML = Path(__file__).resolve().parent.parent / "sample_data" / "robot.yaml"
+
+
+@pytest.fixture(scope="session")
+def sample_robot() -> Robot:
+    """sample_data/robot.yaml (DESIGN §8 values)."""
+    return load_robot(SAMPLE_ROBOT_YAML)
+
+
+@pytest.fixture(scope="session")
+def other_robot(sample_robot: Robot) -> Robot:
+    """r1 190, r2 145, l1 230, l2 45, h 380 (z ±40 mm, tilt 15°), gauge points scaled."""
+    c, s = math.cos(math.radians(120.0)), math.sin(math.radians(120.0))
+    return dataclasses.replace(
+        sample_robot, name="other", base_radius=190.0, platform_radius=145.0, link1=230.0,
+        link2=45.0, reference_height=380.0, actuator_limits=(10.0, 260.0),
+        z_limits=(340.0, 420.0), tilt=math.radians(15.0),
+        targets={"T1": np.array([60.0, 0.0, 25.0]), "T2": np.array([60.0 * c, 60.0 * s, 25.0]),
+                 "T3": np.array([60.0 * c, -60.0 * s, 25.0])},
+        base_references={"A1": np.array([285.0, 0.0, 0.0]),
+                         "A2": np.array([285.0 * c, 285.0 * s, 0.0]),
+                         "A3": np.array([285.0 * c, -285.0 * s, 0.0])},
+        sha256="", source="")
