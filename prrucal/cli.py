@@ -22,7 +22,7 @@ from . import tables, tracker
 from .errors import PrrucalError
 from .io import dump_yaml, write_text
 from .measurements import from_table
-from .robot import Robot, load_robot
+from .robot import Robot, load_robot, sample_robot_path
 
 app = typer.Typer(add_completion=False, no_args_is_help=True,
                   help="Calibrate a 3-PRRU parallel manipulator measured with a laser tracker.")
@@ -234,6 +234,52 @@ def identify(
     res = ident.identify(rb, meas, model, solver, outliers=not no_outliers)
     write_text(output, cal.dumps(res, rb, Path(measurements).name))
     err.print(identify_report(res))
+
+
+# ---------------------------------------------------------------- study
+
+
+@app.command()
+@command
+def study(
+    robot: Annotated[Path | None, typer.Option("--robot", "-r",
+                                               help="robot.yaml (default: the sample robot)")
+                     ] = None,
+    trials: Annotated[int, typer.Option(help="virtual machines per case")] = 20,
+    seed: Annotated[int, typer.Option(help="random seed")] = 0,
+    poses: Annotated[int, typer.Option(help="calibration poses per trial")] = 60,
+    noise: Annotated[float, typer.Option(help="tracker noise σ per coordinate (mm)")] = 0.01,
+    jobs: Annotated[int, typer.Option(help="parallel processes")] = 1,
+    output: OutOpt = None,
+) -> None:
+    """Monte Carlo: complete vs u-ignored model on machines with and without U defects."""
+    from rich.progress import Progress
+
+    from . import study as st
+
+    if trials < 2 or poses < 1 or noise < 0 or jobs < 1:
+        raise PrrucalError("need --trials ≥ 2, --poses ≥ 1, --noise ≥ 0, --jobs ≥ 1")
+    rb = _robot(robot or sample_robot_path())
+    config = st.StudyConfig(trials=trials, seed=seed, poses=poses, noise=noise)
+    with Progress(console=err, transient=True) as bar:
+        task = bar.add_task("trials", total=trials)
+        rows = st.run_study(rb, config, jobs, lambda done, _: bar.update(task, completed=done))
+    summary = st.summarise(rows)
+    tables.write_table(summary, output, float_format="%.6g")
+    err.print(study_table(summary, config))
+
+
+def study_table(summary: pd.DataFrame, config: Any) -> Table:
+    """Rich table of the study summary (µm, %)."""
+    t = Table(title=f"held-out target error, {config.trials} trials × {config.poses} poses, "
+                    f"σ = {config.noise} mm")
+    for c in ("machine", "model", "before (µm)", "after (µm)", "improvement (%)"):
+        t.add_column(c)
+    for r in summary.itertuples():
+        t.add_row(r.machine, r.model, f"{1e3 * r.before_mean:.1f} ± {1e3 * r.before_std:.1f}",
+                  f"{1e3 * r.after_mean:.2f} ± {1e3 * r.after_std:.2f}",
+                  f"{r.improvement_mean:.2f} ± {r.improvement_std:.2f}")
+    return t
 
 
 def main() -> None:

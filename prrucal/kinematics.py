@@ -132,7 +132,8 @@ class KinematicsResult:
     coords: np.ndarray
     joints: np.ndarray
     status: np.ndarray
-    """'ok', 'actuator_limit', 'no_solution', 'singular', 'u_joint_limit', 'not_converged'."""
+    """'ok', 'actuator_limit', 'no_solution', 'singular', 'u_joint_limit', 'not_converged',
+    'other_assembly' (FK closed in another assembly mode than the design one)."""
     condition: np.ndarray
     """Condition number of the scaled 6×6 wrench matrix (inf where not computed)."""
 
@@ -342,7 +343,10 @@ def inverse(model: Model, z, alpha, beta) -> KinematicsResult:
     Nominal geometry is closed form; otherwise Newton from the nominal solution.
     """
     z, alpha, beta = (np.atleast_1d(np.asarray(v, float)) for v in (z, alpha, beta))
+    finite = np.isfinite(z) & np.isfinite(alpha) & np.isfinite(beta)
+    z, alpha, beta = (np.where(finite, v, 0.0) for v in (z, alpha, beta))
     coords, joints, solvable = _nominal_ik(model.robot, z, alpha, beta)
+    solvable &= finite
     status = np.where(solvable, "ok", "no_solution").astype(object)
     if not model.is_nominal:
         idx = np.flatnonzero(solvable)
@@ -375,8 +379,9 @@ def forward(model: Model, d: np.ndarray, guess: np.ndarray | None = None) -> Kin
     status = np.full(d.shape[0], "no_solution", dtype=object)
     free_joints = np.array([False, True, True, True, True])
     c, j, conv = _solve_closure(model, coords[idx], joints[idx], np.ones(6, bool), free_joints)
+    j, design = _design_mode(model.robot, j)
     coords[idx], joints[idx] = c, j
-    status[idx] = np.where(conv, "ok", "not_converged")
+    status[idx] = np.where(conv, np.where(design, "ok", "other_assembly"), "not_converged")
     condition = np.full(d.shape[0], np.inf)
     good = status == "ok"
     if good.any():
@@ -385,14 +390,26 @@ def forward(model: Model, d: np.ndarray, guess: np.ndarray | None = None) -> Kin
                             condition)
 
 
+def _design_mode(robot: Robot, joints: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Passive angles wrapped to within π of their reference values, and whether every one
+    is within π/2 of it (the design assembly: slider below R2, link 2 up, U cross unflipped).
+    """
+    q_ref = lb.reference_passive_angles(robot)
+    q = joints[:, :, 1:]
+    q = q_ref + (q - q_ref + np.pi) % (2 * np.pi) - np.pi
+    out = joints.copy()
+    out[:, :, 1:] = q
+    return out, np.all(np.abs(q - q_ref) < np.pi / 2, axis=(1, 2))
+
+
 def _initial_guess(robot: Robot, d: np.ndarray) -> np.ndarray:
     """Level-ish start for FK: z from the mean stroke, α, β from the stroke tilt plane."""
     dz = d - robot.d_ref
     phi = LIMB_AZIMUTHS
-    # a plane through the three U centres: dz_i ≈ z0 + r2·(β·cos φ_i − α·sin φ_i)
+    # a plane through the three U centres: dz_i ≈ z0 + r2·(α·sin φ_i − β·cos φ_i)
     z0 = dz.mean(axis=1)
-    beta = (2.0 / 3.0) * (dz @ np.cos(phi)) / robot.platform_radius
-    alpha = -(2.0 / 3.0) * (dz @ np.sin(phi)) / robot.platform_radius
+    beta = -(2.0 / 3.0) * (dz @ np.cos(phi)) / robot.platform_radius
+    alpha = (2.0 / 3.0) * (dz @ np.sin(phi)) / robot.platform_radius
     coords = np.zeros((d.shape[0], 6))
     coords[:, 2] = robot.reference_height + z0
     coords[:, 3] = np.clip(alpha, -0.6, 0.6)

@@ -353,7 +353,7 @@ def build_measurements(tracker: pd.DataFrame, setpoints: pd.DataFrame, robot: Ro
     """Join tracker rows with setpoints by pose_id → the measurement table (DESIGN §8).
 
     Base rows come first (empty d1..d3), then the pose rows, each in file order; generic
-    tracker extra columns are carried through. Errors: duplicate (pose_id, target), unknown
+    tracker extra columns are carried through, and so is the setpoints' ``set`` column. Errors: duplicate (pose_id, target), unknown
     target or base reference, base distances off (see :func:`check_units`), tracker poses
     without setpoints, no measured pose at all.
     """
@@ -396,6 +396,9 @@ def _assemble(base: pd.DataFrame, poses: pd.DataFrame, setpoints: pd.DataFrame,
     for c in both.columns:
         if c not in MEASUREMENT_COLUMNS:
             out[str(c)] = both[c].tolist()
+    if "set" in setpoints.columns and "set" not in out:
+        # the calibration/validation split of 'prrucal plan' follows the poses
+        out["set"] = [""] * len(base) + setpoints["set"].astype(str).to_numpy()[index].tolist()
     return pd.DataFrame(out)
 
 

@@ -1,0 +1,103 @@
+"""`prrucal demo`: the whole workflow on the sample robot, command by command.
+
+plan → ik → simulate → import → identify (complete, u-ignored) → validate → compensate, then
+the compensated setpoints are driven on the virtual machine to show what the user gains.
+"""
+
+from __future__ import annotations
+
+import shutil
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from . import kinematics as kin
+from . import simulate as sim
+from .calibration import load_calibration
+from .errors import PrrucalError
+from .robot import load_robot, sample_robot_path
+
+SEED = 7
+"""Seed of the virtual machine (and its tracker noise) used by the demo."""
+GRID = "z=370:430:30,alpha=-10:10:10,beta=-10:10:10"
+
+
+def steps() -> list[tuple[str, list[str]]]:
+    """(what it does, prrucal arguments) of each step, run in the work folder."""
+    r = ["--robot", "robot.yaml"]
+    return [
+        ("plan 40 calibration and 20 validation poses",
+         ["plan", *r, "--count", "40", "--validation", "20", "--seed", "1", "-o", "poses.csv"]),
+        ("setpoints of the nominal model", ["ik", *r, "poses.csv", "-o", "setpoints.csv"]),
+        ("measure a virtual machine with a virtual tracker",
+         ["simulate", *r, "setpoints.csv", "--seed", str(SEED), "--truth", "truth.yaml",
+          "-o", "tracker.csv"]),
+        ("join tracker points with setpoints",
+         ["import", "tracker.csv", "--setpoints", "setpoints.csv", *r, "-o",
+          "measurements.csv"]),
+        ("identify, complete model",
+         ["identify", *r, "measurements.csv", "--set", "calibration", "-o", "cal-complete.yaml"]),
+        ("identify, U joints assumed perfect",
+         ["identify", *r, "measurements.csv", "--set", "calibration", "--model", "u-ignored",
+          "-o", "cal-u-ignored.yaml"]),
+        ("validate the complete model on the held-out poses",
+         ["validate", *r, "--calibration", "cal-complete.yaml", "measurements.csv",
+          "--set", "validation", "-o", "validation-complete.json"]),
+        ("validate the u-ignored model on the held-out poses",
+         ["validate", *r, "--calibration", "cal-u-ignored.yaml", "measurements.csv",
+          "--set", "validation", "-o", "validation-u-ignored.json"]),
+        ("compensation table for the controller",
+         ["compensate", *r, "--calibration", "cal-complete.yaml", "--grid", GRID,
+          "-o", "compensation.yaml"]),
+    ]
+
+
+@dataclass
+class Driven:
+    """Task-coordinate errors (z mm, α and β deg) achieved on the virtual machine."""
+
+    nominal_rms: np.ndarray
+    corrected_rms: np.ndarray
+
+
+def drive_compensated(workdir: Path, calibration: str = "cal-complete.yaml",
+                      n: int = 50) -> Driven:
+    """Command n random poses with nominal and with calibrated setpoints on the demo machine.
+
+    The machine is the one ``prrucal simulate --seed SEED`` measured (same random draws).
+    """
+    robot = load_robot(workdir / "robot.yaml")
+    machine = sim.make_machine(robot, np.random.default_rng(SEED))
+    model = load_calibration(workdir / calibration, robot).model
+    rng = np.random.default_rng(99)
+    zab = np.column_stack([rng.uniform(*robot.z_limits, n),
+                           rng.uniform(-robot.tilt, robot.tilt, (n, 2)) * 0.8])
+    nominal = kin.inverse(kin.Model.nominal(robot), *zab.T)
+    corrected = kin.inverse(model, *zab.T)
+    ok = nominal.ok & corrected.ok
+    out = []
+    for res in (nominal, corrected):
+        T, reached = machine.forward(res.d[ok])
+        got = kin.pose_coords(T[reached])[:, 2:5]
+        err = got - zab[ok][reached]
+        err[:, 1:] = np.degrees(err[:, 1:])
+        out.append(np.sqrt(np.mean(err**2, axis=0)))
+    return Driven(out[0], out[1])
+
+
+def prepare(workdir: Path) -> None:
+    """Copy the sample robot into an empty (or new) work folder."""
+    workdir.mkdir(parents=True, exist_ok=True)
+    shutil.copy(sample_robot_path(), workdir / "robot.yaml")
+
+
+def run(workdir: Path, invoke: Callable[[list[str]], int],
+        announce: Callable[[str, list[str]], None]) -> None:
+    """Run every step through ``invoke`` (the CLI), announcing each command first."""
+    prepare(workdir)
+    for what, args in steps():
+        announce(what, args)
+        if invoke(args) != 0:
+            raise PrrucalError(f"demo step failed: prrucal {' '.join(args)} (in {workdir})")
