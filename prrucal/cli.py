@@ -91,7 +91,8 @@ def ik_table(model: kin.Model, poses: pd.DataFrame) -> pd.DataFrame:
 
 @app.command()
 @command
-def ik(poses: Annotated[str, typer.Argument(help="poses CSV pose_id,z,alpha,beta (mm, deg); - for stdin")],
+def ik(poses: Annotated[str, typer.Argument(
+           help="poses CSV pose_id,z,alpha,beta (mm, deg); - for stdin")],
        robot: RobotOpt, calibration: CalOpt = None, output: OutOpt = None) -> None:
     """Setpoints d1..d3 (and parasitic x, y, γ) for poses (z, α, β)."""
     rb = _robot(robot)
@@ -120,7 +121,8 @@ def fk_table(model: kin.Model, setpoints: pd.DataFrame) -> pd.DataFrame:
 
 @app.command()
 @command
-def fk(setpoints: Annotated[str, typer.Argument(help="setpoints CSV pose_id,d1,d2,d3 (mm); - for stdin")],
+def fk(setpoints: Annotated[str, typer.Argument(
+           help="setpoints CSV pose_id,d1,d2,d3 (mm); - for stdin")],
        robot: RobotOpt, calibration: CalOpt = None, output: OutOpt = None) -> None:
     """Platform poses for actuator setpoints, by Newton on the closure equations."""
     rb = _robot(robot)

@@ -48,14 +48,14 @@ def target_positions(T: np.ndarray, targets: np.ndarray) -> np.ndarray:
 
 def target_error_matrix(M: np.ndarray, positions: np.ndarray) -> np.ndarray:
     """(N,K,3,72): δp_k = [−[p_k]×, I]·δX with δX = M·δε."""
-    P = np.concatenate([-skew(positions), np.broadcast_to(np.eye(3), positions.shape + (3,))],
+    P = np.concatenate([-skew(positions), np.broadcast_to(np.eye(3), (*positions.shape, 3))],
                        axis=-1)
     return np.einsum("nkij,njp->nkip", P, M)
 
 
 def registration_error_matrix(positions: np.ndarray) -> np.ndarray:
     """(N,K,3,6): a small error (δφ, δt) of the registration moves a point p by δφ × p + δt."""
-    P = np.concatenate([-skew(positions), np.broadcast_to(np.eye(3), positions.shape + (3,))],
+    P = np.concatenate([-skew(positions), np.broadcast_to(np.eye(3), (*positions.shape, 3))],
                        axis=-1)
     return P
 

@@ -20,10 +20,7 @@ Marks = dict[tuple, tuple[int, int]]
 def read_text(path: str | Path) -> str:
     """The text of ``path`` (``-`` is standard input), BOM stripped, newlines normalised."""
     try:
-        if str(path) == "-":
-            raw = sys.stdin.buffer.read()
-        else:
-            raw = Path(path).read_bytes()
+        raw = sys.stdin.buffer.read() if str(path) == "-" else Path(path).read_bytes()
     except FileNotFoundError:
         raise PrrucalError("file not found", path) from None
     except IsADirectoryError:

@@ -6,6 +6,7 @@ arrays are batch-first, angles in radians, lengths in mm.
 
 from __future__ import annotations
 
+import contextlib
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -282,10 +283,8 @@ def _batch_solve(A: np.ndarray, b: np.ndarray) -> np.ndarray:
     except np.linalg.LinAlgError:
         out = np.full_like(b, np.nan)
         for k in range(A.shape[0]):  # rare: only when some system of the batch is singular
-            try:
+            with contextlib.suppress(np.linalg.LinAlgError):
                 out[k] = np.linalg.solve(A[k], b[k])
-            except np.linalg.LinAlgError:
-                pass
         return out
 
 

@@ -353,9 +353,10 @@ def build_measurements(tracker: pd.DataFrame, setpoints: pd.DataFrame, robot: Ro
     """Join tracker rows with setpoints by pose_id → the measurement table (DESIGN §8).
 
     Base rows come first (empty d1..d3), then the pose rows, each in file order; generic
-    tracker extra columns are carried through, and so is the setpoints' ``set`` column. Errors: duplicate (pose_id, target), unknown
-    target or base reference, base distances off (see :func:`check_units`), tracker poses
-    without setpoints, no measured pose at all.
+    tracker extra columns are carried through, and so is the setpoints' ``set`` column.
+    Errors: duplicate (pose_id, target), unknown target or base reference, base
+    distances off (see :func:`check_units`), tracker poses without setpoints, no measured
+    pose at all.
     """
     tracker_path, setpoints_path = str(tracker_path), str(setpoints_path)
     check_unique(tracker, ["pose_id", "target"], tracker_path)

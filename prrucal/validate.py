@@ -363,7 +363,9 @@ def iso9283(report: ValidationReport, tol: float = REPEAT_TOL) -> dict[str, Any]
 
     return {"definition": "AP_p = |mean attained − commanded position|; RP_l = l̄ + 3·S_l, "
                           "l_j = |P_j − mean P| (ISO 9283 §7.2)",
-            "commanded": "model prediction in the tracker frame",
+            "commanded": ("target at the commanded pose (calibrated IK)"
+                          if report.mode == "commanded"
+                          else "model prediction at the setpoints, tracker frame"),
             "repeated_poses": len(rows), "groups": rows,
             "ap_max_before": worst("ap_before"), "ap_max_after": worst("ap_after"),
             "rp_max": worst("rp")}
@@ -432,11 +434,11 @@ def summary_lines(report: ValidationReport | dict[str, Any]) -> list[str]:
     for name, row in j["per_target"].items():
         lines.append(f"{name + ' (' + str(row['points']) + ')':<16}" + "".join(
             f"{_f(row[k]['rms'], 16)}{_f(row[k]['max'])}" for k in keys))
-    lines += ["", f"{'per axis RMS':<16}" + "".join(f"{names[k] + ' ' + a:>12}"
-                                                    for k in keys for a in "xyz")]
-    for frame, label in (("tracker", "tracker frame"), ("base", "base {A}")):
-        lines.append(f"{label:<16}" + "".join(_f(j["per_axis"][frame][k][a], 12)
-                                             for k in keys for a in "xyz"))
+    lines += ["", f"{'per axis RMS':<28}{'x':>9}{'y':>9}{'z':>9}"]
+    for k in keys:
+        for frame, label in (("tracker", "tracker frame"), ("base", "base {A}")):
+            r = j["per_axis"][frame][k]
+            lines.append(f"{names[k] + ', ' + label:<28}" + "".join(_f(r[a]) for a in "xyz"))
     iso = j["iso9283"]
     if iso is not None:
         lines += ["", f"ISO 9283 over {iso['repeated_poses']} repeated pose(s): "
