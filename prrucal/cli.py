@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import functools
+import os
 import sys
 from collections.abc import Callable
 from pathlib import Path
@@ -45,6 +46,9 @@ def command(fn: F) -> F:
         except PrrucalError as exc:
             err.print(f"prrucal: error: {exc}", markup=False, soft_wrap=True)
             raise typer.Exit(1) from None
+        except BrokenPipeError:  # e.g. '| head': the reader went away; stay quiet
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+            raise typer.Exit(141) from None
         except KeyboardInterrupt:
             err.print("prrucal: interrupted", markup=False)
             raise typer.Exit(130) from None
@@ -133,6 +137,44 @@ def fk(setpoints: Annotated[str, typer.Argument(
     if bad.any():
         err.print(f"{int(bad.sum())} of {len(table)} setpoints gave no valid pose "
                   f"(see the status column)", markup=False)
+
+
+# ---------------------------------------------------------------- plan
+
+
+@app.command()
+@command
+def plan(
+    robot: RobotOpt,
+    count: Annotated[int, typer.Option(help="number of calibration poses")],
+    validation: Annotated[int, typer.Option(help="number of validation poses")] = 0,
+    model: Annotated[str, typer.Option(help="complete or u-ignored")] = "complete",
+    seed: Annotated[int, typer.Option(help="random seed of the candidate poses")] = 0,
+    output: OutOpt = None,
+) -> None:
+    """Measurement poses that maximise observability (D-optimal, O1), plus validation poses."""
+    from rich.progress import Progress
+
+    from .plan import plan_poses
+
+    rb = _robot(robot)
+    with Progress(console=err, transient=True) as bar:
+        task = bar.add_task("selecting poses", total=None)
+        table, rep = plan_poses(rb, count, validation, model, seed,
+                                progress=lambda d, t: bar.update(task, completed=d, total=t))
+    tables.write_table(table, output)
+    t = Table(title=f"plan: {rep.count} calibration + {rep.validation} validation poses "
+                    f"({rep.kind} model)", show_header=False)
+    t.add_column("item")
+    t.add_column("value")
+    t.add_row("feasible candidates", str(rep.candidates))
+    t.add_row("observability O1 (planned)", f"{rep.index:.4g}")
+    t.add_row("O1 of random feasible sets", f"mean {rep.random_index_mean:.4g}, "
+                                             f"max {rep.random_index_max:.4g}")
+    t.add_row("condition number (planned)", f"{rep.condition:.4g}")
+    t.add_row("condition number (random, median)", f"{rep.random_condition_median:.4g}")
+    t.add_row("smallest N for full rank", f"{rep.full_rank_count} (rank {rep.rank})")
+    err.print(t)
 
 
 # ---------------------------------------------------------------- simulate / import

@@ -350,9 +350,17 @@ def _inliers(r: np.ndarray, measured: np.ndarray) -> np.ndarray:
 _STRUCTURAL: dict[tuple, Identifiability] = {}
 
 
+def _geometry_key(robot: Robot) -> tuple:
+    """What structural identifiability depends on: geometry, limits, targets."""
+    return (robot.base_radius, robot.platform_radius, robot.link1, robot.link2,
+            robot.reference_height, robot.actuator_limits, robot.z_limits, robot.tilt,
+            robot.u_joint_limit, robot.max_condition,
+            tuple((k, tuple(v)) for k, v in robot.targets.items()))
+
+
 def structural_identifiability(robot: Robot, kind: str, registration: bool) -> Identifiability:
     """Identifiability of a model kind over reference poses spread across the workspace."""
-    key = (robot.sha256, robot.source, kind, registration)
+    key = (_geometry_key(robot), kind, registration)
     if key not in _STRUCTURAL:
         model = kin.Model.nominal(robot)
         zab = reference_poses(robot)

@@ -135,8 +135,10 @@ def choose_registration(robot: Robot, meas: Measurements, calibration: Calibrati
                  for name, res in reg.residuals.items() if res > BASE_RESIDUAL_NOTE]
         return reg, "base references", notes
     usable = len([n for n in robot.base_references if n in meas.base])
-    note = (f"the file has {usable} usable base reference(s), fewer than 3: using the "
-            f"calibration's registration (valid only if the tracker has not moved since)")
+    why = (f"{usable} usable base reference(s), fewer than 3" if usable < 3
+           else f"{usable} base references, but they are collinear")
+    note = (f"the file has {why}: using the calibration's registration (valid only if the "
+            f"tracker has not moved since)")
     notes = [note]
     if calibration.registration.identified:
         notes.append("the calibration's registration was itself identified with the "
@@ -406,7 +408,9 @@ def to_json(report: ValidationReport) -> dict[str, Any]:
 
 
 def _f(value: float | None, width: int = 9, digits: int = 4) -> str:
-    return f"{'—':>{width}}" if value is None else f"{value:{width}.{digits}f}"
+    """A right-aligned number with at least one space before it ("—" for None)."""
+    w = max(width - 1, 0)
+    return " " + (f"{'—':>{w}}" if value is None else f"{value:{w}.{digits}f}")
 
 
 def summary_lines(report: ValidationReport | dict[str, Any]) -> list[str]:
@@ -442,8 +446,8 @@ def summary_lines(report: ValidationReport | dict[str, Any]) -> list[str]:
     iso = j["iso9283"]
     if iso is not None:
         lines += ["", f"ISO 9283 over {iso['repeated_poses']} repeated pose(s): "
-                      + ", ".join(f"AP max {names[k]} {_f(iso['ap_max_' + k], 0)} mm"
-                                  for k in keys) + f", RP max {_f(iso['rp_max'], 0)} mm"]
+                      + ", ".join(f"AP max {names[k]} {_f(iso['ap_max_' + k], 0).strip()} mm"
+                                  for k in keys) + f", RP max {_f(iso['rp_max'], 0).strip()} mm"]
     for item in j["failures"]:
         lines.append(f"failed: pose {item['pose_id']} ({item['model']}: {item['status']}), "
                      f"not in the statistics")

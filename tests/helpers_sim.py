@@ -24,8 +24,7 @@ T4 = np.array([0.0, 0.0, 60.0])
 
 
 def with_t4(robot: Robot) -> Robot:
-    """``robot`` with target T4 added, and its own sha256 (it is another robot description;
-    identify's structural-identifiability cache is keyed by sha256 and file name)."""
+    """``robot`` with target T4 added; another robot description, so another sha256."""
     sha = hashlib.sha256(f"{robot.sha256}+T4".encode()).hexdigest()
     return dataclasses.replace(robot, targets={**robot.targets, "T4": T4}, sha256=sha)
 
