@@ -22,7 +22,7 @@ from . import simulate as sim
 from . import tables, tracker
 from .errors import PrrucalError
 from .io import dump_yaml, write_text
-from .measurements import from_table
+from .measurements import Measurements, from_table
 from .robot import Robot, load_robot, sample_robot_path
 
 app = typer.Typer(add_completion=False, no_args_is_help=True,
@@ -61,8 +61,27 @@ def command(fn: F) -> F:
     return wrapper  # type: ignore[return-value]
 
 
+SetOpt = Annotated[str | None, typer.Option(
+    "--set", help="use only poses whose 'set' column has this value (e.g. calibration)")]
+
+
 def _robot(path: Path) -> Robot:
     return load_robot(path)
+
+
+def _measurements(path: str, robot: Robot, subset: str | None) -> Measurements:
+    """The measurement table, restricted to one ``set`` (base references always kept)."""
+    df = tables.read_measurements(path)
+    if subset is not None:
+        if "set" not in df.columns:
+            raise PrrucalError(f"--set {subset}: the table has no 'set' column", path)
+        keep = (df["pose_id"] == "base") | (df["set"].astype(str) == subset)
+        if not (keep & (df["pose_id"] != "base")).any():
+            found = sorted(set(df["set"].astype(str)) - {"", "nan"})
+            raise PrrucalError(f"--set {subset}: no poses in that set (sets: "
+                               f"{', '.join(found) or 'none'})", path)
+        df = df[keep].reset_index(drop=True)
+    return from_table(df, robot, path)
 
 
 def _deg(a: np.ndarray) -> np.ndarray:
@@ -268,16 +287,83 @@ def identify(
     solver: Annotated[str, typer.Option(help="tls or ls")] = "tls",
     no_outliers: Annotated[bool, typer.Option("--no-outliers",
                                               help="keep every point (no outlier test)")] = False,
+    subset: SetOpt = None,
     output: OutOpt = None,
 ) -> None:
     """Identify the geometric errors; writes the calibration YAML."""
     rb = _robot(robot)
     if model not in ident.MODELS:
         raise PrrucalError(f"--model must be one of {', '.join(ident.MODELS)}, not '{model}'")
-    meas = from_table(tables.read_measurements(measurements), rb, measurements)
+    meas = _measurements(measurements, rb, subset)
     res = ident.identify(rb, meas, model, solver, outliers=not no_outliers)
     write_text(output, cal.dumps(res, rb, Path(measurements).name))
     err.print(identify_report(res))
+
+
+# ---------------------------------------------------------------- validate / compensate
+
+
+@app.command()
+@command
+def validate(
+    measurements: Annotated[str, typer.Argument(help="measurement CSV of held-out poses")],
+    robot: RobotOpt,
+    calibration: Annotated[Path, typer.Option("--calibration", "-c",
+                                              help="calibration YAML to check")],
+    subset: SetOpt = None,
+    commanded: Annotated[str | None, typer.Option(
+        help="poses CSV that was commanded (measurements taken after compensation)")] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="print JSON (mm)")] = False,
+    output: OutOpt = None,
+) -> None:
+    """Nominal vs calibrated model errors on measurements (DESIGN §8 validation figures)."""
+    import json
+
+    from . import validate as val
+
+    rb = _robot(robot)
+    calib = cal.load_calibration(calibration, rb)
+    meas = _measurements(measurements, rb, subset)
+    if commanded is None:
+        rep = val.validate(rb, calib, meas)
+    else:
+        rep = val.validate_commanded(rb, calib, meas, tables.read_poses(commanded), commanded)
+    if as_json or (output is not None and output.endswith(".json")):
+        write_text(output, json.dumps(val.to_json(rep), indent=2) + "\n")
+    else:
+        write_text(output, "\n".join(val.summary_lines(rep)) + "\n")
+
+
+@app.command()
+@command
+def compensate(
+    robot: RobotOpt,
+    calibration: Annotated[Path, typer.Option("--calibration", "-c",
+                                              help="calibration YAML")],
+    poses: Annotated[str | None, typer.Argument(help="poses CSV (or use --grid)")] = None,
+    grid: Annotated[str | None, typer.Option(
+        help='grid "z=350:410:30,alpha=-10:10:10,beta=-10:10:10" (start:stop:step, '
+             "inclusive; mm, deg)")] = None,
+    output: OutOpt = None,
+) -> None:
+    """Compensation table: nominal and corrected setpoints per grid node or pose."""
+    from . import compensate as comp
+
+    if (poses is None) == (grid is None):
+        raise PrrucalError("give either a poses CSV or --grid, not both or neither")
+    rb = _robot(robot)
+    calib = cal.load_calibration(calibration, rb)
+    if grid is not None:
+        g = comp.parse_grid(grid)
+        table = comp.compensation_table(rb, calib, comp.grid_nodes(g), grid=g)
+    else:
+        df = tables.read_poses(poses)
+        table = comp.compensation_table(rb, calib, df[["z", "alpha", "beta"]].to_numpy(float),
+                                        pose_ids=df["pose_id"].tolist(), source=poses)
+    write_text(output, comp.dumps(table))
+    counts = table.get("counts", {})
+    err.print(f"{counts.get('nodes', '?')} nodes, {counts.get('unreachable', 0)} unreachable "
+              f"(listed under 'unreachable')", markup=False)
 
 
 # ---------------------------------------------------------------- study
@@ -323,6 +409,70 @@ def study_table(summary: pd.DataFrame, config: Any) -> Table:
         t.add_row(r.machine, r.model, f"{1e3 * r.before_mean:.1f} ± {1e3 * r.before_std:.1f}",
                   f"{1e3 * r.after_mean:.2f} ± {1e3 * r.after_std:.2f}",
                   f"{r.improvement_mean:.2f} ± {r.improvement_std:.2f}")
+    return t
+
+
+# ---------------------------------------------------------------- demo
+
+
+@app.command()
+@command
+def demo(workdir: Annotated[Path | None, typer.Option(
+        help="folder for the demo's files (default: a temporary folder, removed at the end)")
+        ] = None) -> None:
+    """The whole workflow on the sample robot: plan → … → compensate, with a summary."""
+    import tempfile
+    import time
+
+    from . import demo as dm
+
+    click_cmd = typer.main.get_command(app)
+    started = time.perf_counter()
+
+    def invoke(args: list[str]) -> int:
+        code = click_cmd.main(args=args, prog_name="prrucal", standalone_mode=False)
+        return int(code or 0)
+
+    def announce(what: str, args: list[str]) -> None:
+        err.print(f"\n[bold]# {what}[/bold]\n$ prrucal {' '.join(_quote(a) for a in args)}")
+
+    with tempfile.TemporaryDirectory(prefix="prrucal-demo-") as tmp:
+        folder = workdir or Path(tmp)
+        dm.run(folder, invoke, announce)
+        err.print(demo_summary(folder, time.perf_counter() - started))
+        if workdir is None:
+            err.print("(the files were in a temporary folder; use --workdir DIR to keep them)")
+
+
+def _quote(arg: str) -> str:
+    return f'"{arg}"' if any(c in arg for c in " ,;") else arg
+
+
+def demo_summary(folder: Path, seconds: float) -> Table:
+    """Final table of the demo: held-out errors and what the compensation achieves."""
+    import json
+
+    from . import demo as dm
+
+    t = Table(title=f"prrucal demo summary ({seconds:.0f} s)")
+    for c in ("", "nominal", "complete model", "u-ignored model"):
+        t.add_column(c)
+    v = {k: json.loads((folder / f"validation-{k}.json").read_text())
+         for k in ("complete", "u-ignored")}
+    t.add_row("held-out RMS (mm, tracker)", f"{v['complete']['before']['rms']:.4f}",
+              f"{v['complete']['after']['rms']:.4f}", f"{v['u-ignored']['after']['rms']:.4f}")
+    t.add_row("held-out max (mm)", f"{v['complete']['before']['max']:.4f}",
+              f"{v['complete']['after']['max']:.4f}", f"{v['u-ignored']['after']['max']:.4f}")
+    t.add_row("improvement", "", f"{v['complete']['improvement_percent']:.1f} %",
+              f"{v['u-ignored']['improvement_percent']:.1f} %")
+    driven = {k: dm.drive_compensated(folder, f"cal-{k}.yaml") for k in ("complete", "u-ignored")}
+    t.add_row("virtual machine: z RMS (mm)", f"{driven['complete'].nominal_rms[0]:.4f}",
+              f"{driven['complete'].corrected_rms[0]:.4f}",
+              f"{driven['u-ignored'].corrected_rms[0]:.4f}")
+    for k, name in ((1, "α"), (2, "β")):
+        t.add_row(f"virtual machine: {name} RMS (deg)", f"{driven['complete'].nominal_rms[k]:.5f}",
+                  f"{driven['complete'].corrected_rms[k]:.5f}",
+                  f"{driven['u-ignored'].corrected_rms[k]:.5f}")
     return t
 
 

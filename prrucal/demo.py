@@ -6,6 +6,7 @@ the compensated setpoints are driven on the virtual machine to show what the use
 
 from __future__ import annotations
 
+import os
 import shutil
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -97,7 +98,12 @@ def run(workdir: Path, invoke: Callable[[list[str]], int],
         announce: Callable[[str, list[str]], None]) -> None:
     """Run every step through ``invoke`` (the CLI), announcing each command first."""
     prepare(workdir)
-    for what, args in steps():
-        announce(what, args)
-        if invoke(args) != 0:
-            raise PrrucalError(f"demo step failed: prrucal {' '.join(args)} (in {workdir})")
+    here = Path.cwd()
+    os.chdir(workdir)
+    try:
+        for what, args in steps():
+            announce(what, args)
+            if invoke(args) != 0:
+                raise PrrucalError(f"demo step failed: prrucal {' '.join(args)} (in {workdir})")
+    finally:
+        os.chdir(here)

@@ -267,6 +267,24 @@ def test_without_base_references_noise_free(sample_robot):
     assert len(result.unknowns) - result.rank == len(result.unidentifiable)
 
 
+@pytest.mark.xfail(strict=True, reason=SIGN_BUG + (
+    "; and once that is fixed: result.unidentifiable takes the combinations from the "
+    "structural analysis, so a parameter that the structural tolerance counted as "
+    "identified but the (widened) data set leaves out is reported with an empty list "
+    "(e.g. L3.P.offset, L2.P.a)"))
+def test_without_base_references_names_combinations(sample_robot):
+    """DESIGN §6 / METHOD §5: every unidentifiable unknown is reported with what it
+    combines with, and without base references those combinations involve REG.*."""
+    machine = make_machine(sample_robot, np.random.default_rng(41))
+    meas = machine_measurements(sample_robot, machine, setpoints(sample_robot, 40, 3),
+                                np.random.default_rng(0), 0.0)
+    result = identify(sample_robot, dataclasses.replace(meas, base={}))
+    assert result.unidentifiable
+    for name, combination in result.unidentifiable.items():
+        assert combination, name
+    assert any(n.startswith("REG.") for c in result.unidentifiable.values() for n, _ in c)
+
+
 @pytest.mark.xfail(strict=True, raises=PrrucalError, reason=SIGN_BUG)
 def test_without_base_references_noisy(calibrated, robot4):
     """σ = 0.01 mm, no base references: registration identified, the fit converges to the
