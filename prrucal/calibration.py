@@ -80,6 +80,9 @@ def to_dict(result: Result, robot: Robot, measurements: str = "") -> dict[str, A
             "R": reg.R.tolist(), "t": reg.t.tolist(),
             "base_reference_residuals": reg.residuals,
         },
+        "unidentifiable_note": "held at nominal; the effect of 1 mm or 1 mrad of each equals "
+                               "Σ coefficient × the effect of 1 mm or 1 mrad of the listed "
+                               "identified parameters, which absorb it",
         "unidentifiable": {name: [{"with": n, "coefficient": c} for n, c in combo]
                            for name, combo in result.unidentifiable.items()},
         "parameters": rows,

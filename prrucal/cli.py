@@ -95,7 +95,7 @@ def ik_table(model: kin.Model, poses: pd.DataFrame) -> pd.DataFrame:
     """``pose_id,d1,d2,d3,x,y,gamma,reachable,status,condition`` + passive angles (deg)."""
     zab = poses[["z", "alpha", "beta"]].to_numpy(float)
     res = kin.inverse(model, zab[:, 0], np.radians(zab[:, 1]), np.radians(zab[:, 2]))
-    solved = res.status != "no_solution"
+    solved = res.solved
     out = pd.DataFrame({"pose_id": poses["pose_id"].to_numpy()})
     for i in range(3):
         out[f"d{i + 1}"] = np.where(solved, res.d[:, i], np.nan)
@@ -132,7 +132,7 @@ def fk_table(model: kin.Model, setpoints: pd.DataFrame) -> pd.DataFrame:
     """``pose_id,x,y,z,alpha,beta,gamma,status,condition`` (mm, deg)."""
     d = setpoints[["d1", "d2", "d3"]].to_numpy(float)
     res = kin.forward(model, d)
-    solved = np.isin(res.status, ("ok", "actuator_limit", "singular", "u_joint_limit"))
+    solved = res.solved
     out = pd.DataFrame({"pose_id": setpoints["pose_id"].to_numpy()})
     for k, name in enumerate(["x", "y", "z", "alpha", "beta", "gamma"]):
         v = res.coords[:, k] if k < 3 else _deg(res.coords[:, k])
@@ -265,8 +265,13 @@ def identify_report(res: ident.Result) -> Table:
     t.add_row("identified parameters", str(len(res.identified)))
     t.add_row("unidentifiable", ", ".join(res.unidentifiable) or "none")
     t.add_row("condition number (scaled)", f"{res.condition:.3g}")
-    t.add_row("registration", "identified with the parameters (fewer than 3 base references)"
-              if res.registration.identified else "fixed by the base references")
+    reg = res.registration
+    t.add_row("registration", "identified with the parameters (fewer than 3 usable base "
+              "references)" if reg.identified else "least-squares fit of the base references")
+    if reg.residuals:
+        t.add_row("base reference residuals", ", ".join(f"{k} {v:.4f}"
+                                                         for k, v in reg.residuals.items())
+                  + " mm")
     t.add_row("residual RMS / max before", f"{res.before.rms:.4f} / {res.before.max:.4f} mm")
     t.add_row("residual RMS / max after", f"{res.after.rms:.4f} / {res.after.max:.4f} mm")
     t.add_row("noise estimate σ", f"{res.sigma:.4f} mm")

@@ -79,8 +79,7 @@ def predict(model: kin.Model, d: np.ndarray, targets: np.ndarray, jacobian: bool
     J = None
     if jacobian:
         J = np.full((d.shape[0], targets.shape[0], 3, 3 * PARAMS_PER_LIMB), np.nan)
-        good = np.isfinite(fk.coords).all(axis=1) & (fk.status != "not_converged") \
-            & (fk.status != "no_solution")
+        good = fk.solved
         if good.any():
             M = platform_error_matrix(model, fk.coords[good], fk.joints[good])
             J[good] = target_error_matrix(M, positions[good])

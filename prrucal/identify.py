@@ -10,6 +10,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.linalg as sla
+from scipy.spatial.transform import Rotation
 
 from . import error_model as em
 from . import kinematics as kin
@@ -22,13 +23,18 @@ MODELS = ("complete", "u-ignored")
 SOLVERS = ("tls", "ls")
 ANGLE_SCALE = 1e-3
 """Typical size of an angle error (rad); lengths use 1 mm."""
-RANK_TOL = 1e-4
-"""A pivot |R_kk| below RANK_TOL·|R_11| of the scaled matrix is not identifiable."""
-DATA_RANK_TOL = 1e-5
-"""The measured poses must keep every structurally identifiable pivot above this."""
+RANK_TOL = 3e-5
+"""A pivot with |R_kk|/√m below this is not identifiable: 1 mm or 1 mrad of that combination
+moves the targets by less than RANK_TOL mm RMS (0.03 µm) beyond what the others absorb."""
+DATA_RANK_TOL = 3e-6
+"""The measured poses must keep every structurally identifiable pivot above this (mm RMS)."""
+ROBUST_SV = 1e-2
+"""Robust start: singular values below this fraction of the largest are truncated."""
 STEP_TOL = 1e-6
 """Iteration stops when the largest scaled step is below this (1 nm / 1 nrad)."""
 MAX_ITER = 25
+TLS_MARGIN = 0.1
+"""TLS weighting: the data column is scaled to at most this fraction of σ_min(Φ_s)."""
 MAX_ROUNDS = 6
 """Rounds of (iterate, exclude outliers, widen the identified set)."""
 MAX_SCALED_STD = 1.0
@@ -70,21 +76,31 @@ class Identifiability:
 
 
 def analyse(Phi_s: np.ndarray, tol: float = RANK_TOL) -> Identifiability:
-    """Pivoted QR of the scaled identification matrix (METHOD §5)."""
+    """Pivoted QR of the scaled identification matrix Φ_s (m rows, METHOD §5).
+
+    The numerical rank counts pivots with |R_kk|/√m > ``tol`` (mm RMS per 1 mm / 1 mrad).
+    """
     _, R, piv = sla.qr(Phi_s, mode="economic", pivoting=True)
-    diag = np.abs(np.diag(R))
-    rank = int(np.sum(diag > tol * diag[0])) if diag.size and diag[0] > 0 else 0
-    ident, rest = np.sort(piv[:rank]), piv[rank:]
-    combos: dict[int, list[tuple[int, float]]] = {}
-    if rest.size:
-        # column_j ≈ R11⁻¹ R12 combination of the identified pivots
-        coef = sla.solve_triangular(R[:rank, :rank], R[:rank, rank:])
-        for c, j in enumerate(rest):
-            order = np.argsort(-np.abs(coef[:, c]))[:4]
-            combos[int(j)] = [(int(piv[k]), float(coef[k, c])) for k in order
-                              if abs(coef[k, c]) > 1e-3]
+    diag = np.abs(np.diag(R)) / np.sqrt(max(Phi_s.shape[0], 1))
+    rank = int(np.sum(diag > tol))
+    ident, rest = np.sort(piv[:rank]), np.sort(piv[rank:])
     sv = np.linalg.svd(Phi_s[:, ident], compute_uv=False) if rank else np.array([1.0])
-    return Identifiability(rank, float(sv[0] / sv[-1]), ident, np.sort(rest), combos)
+    return Identifiability(rank, float(sv[0] / sv[-1]), ident, rest,
+                           combinations(Phi_s, ident, rest))
+
+
+def combinations(Phi_s: np.ndarray, ident: np.ndarray, rest: np.ndarray,
+                 ) -> dict[int, list[tuple[int, float]]]:
+    """For each column j of ``rest``: the largest coefficients c of Φ_s[:, j] ≈ Φ_s[:, ident]·c."""
+    if rest.size == 0 or ident.size == 0:
+        return {}
+    coef = np.linalg.lstsq(Phi_s[:, ident], Phi_s[:, rest], rcond=None)[0]
+    out = {}
+    for c, j in enumerate(rest):
+        order = np.argsort(-np.abs(coef[:, c]))[:4]
+        out[int(j)] = [(int(ident[k]), float(coef[k, c])) for k in order
+                       if abs(coef[k, c]) > 1e-3]
+    return out
 
 
 def reference_poses(robot: Robot, n: int = 150, seed: int = 12345) -> np.ndarray:
@@ -145,10 +161,11 @@ def solve_step(Phi_s: np.ndarray, r: np.ndarray, solver: str) -> np.ndarray:
     """Scaled step δ with Φ_s·δ ≈ r: total least squares (METHOD §5) or least squares.
 
     TLS: with v the last right singular vector of [Φ_s | w·r], δ = −v[:n] / (w·v[n]).
-    w = 1 is the plain TLS of METHOD §5; when ‖r‖ exceeds half the smallest singular value
-    of Φ_s that problem is ill posed (v would be a parameter direction, not the data's), so the
-    data column is down-weighted to w = σ_min / (2‖r‖) (generalised TLS). Either way the
-    iteration stops where r ⟂ range(Φ_s), the least-squares point.
+    w = 1 is the plain TLS of METHOD §5; when ‖r‖ exceeds TLS_MARGIN times the smallest
+    singular value of Φ_s that problem is ill posed or nearly so (v would lean towards a weak
+    parameter direction rather than the data's), so the data column is down-weighted to
+    w = TLS_MARGIN·σ_min / ‖r‖ (generalised TLS). Either way the iteration stops where
+    r ⟂ range(Φ_s), the least-squares point.
     """
     if solver == "ls":
         return np.linalg.lstsq(Phi_s, r, rcond=None)[0]
@@ -158,7 +175,7 @@ def solve_step(Phi_s: np.ndarray, r: np.ndarray, solver: str) -> np.ndarray:
     if norm == 0.0:
         return np.zeros(Phi_s.shape[1])
     s_min = np.linalg.svd(Phi_s, compute_uv=False)[-1]
-    w = min(1.0, 0.5 * s_min / norm)
+    w = min(1.0, TLS_MARGIN * s_min / norm)
     v = np.linalg.svd(np.column_stack([Phi_s, w * r]), full_matrices=False)[2][-1]
     if abs(v[-1]) < 1e-12:
         raise PrrucalError("total least squares has no solution for these data (the residual "
@@ -208,16 +225,6 @@ class Result:
     """(pose_id, target, residual mm) of excluded points."""
 
 
-def _residuals(model: kin.Model, meas: Measurements, reg: Registration, mask: np.ndarray,
-               jacobian: bool) -> tuple[em.Prediction, np.ndarray]:
-    pred = em.predict(model, meas.d, model.robot.target_array, jacobian=jacobian)
-    bad = ~np.isin(pred.fk.status, ("ok", "actuator_limit", "singular", "u_joint_limit"))
-    if bad.any():
-        ids = ", ".join(meas.pose_ids[k] for k in np.flatnonzero(bad)[:5])
-        raise PrrucalError(f"forward kinematics failed for {int(bad.sum())} pose(s): {ids}")
-    return pred, reg.to_base(meas.points) - pred.positions
-
-
 def _system(pred: em.Prediction, r: np.ndarray, mask: np.ndarray, idx: np.ndarray,
             scale: np.ndarray, reg: Registration) -> tuple[np.ndarray, np.ndarray]:
     """Scaled Φ (m, n) and residual vector (m,) over the used points."""
@@ -232,16 +239,19 @@ def _apply(model: kin.Model, reg: Registration, idx: np.ndarray, step: np.ndarra
     dev = model.deviation.copy()
     dev[idx] += step[:idx.size]
     if reg.identified:
-        # the measurement in {A} is exp(δφ)·p + δt: fold it into the registration
+        # measured in {A}: Rᵀ(y − t) = exp(δφ)·p + δt, so R ← R·exp(δφ), t ← t + R·δt
         dphi, dt = step[idx.size:idx.size + 3], step[idx.size + 3:]
-        from scipy.spatial.transform import Rotation
-
-        R = reg.R @ Rotation.from_rotvec(-dphi).as_matrix()
-        reg = Registration(R, reg.t - R @ dt, True)
+        reg = Registration(reg.R @ Rotation.from_rotvec(dphi).as_matrix(), reg.t + reg.R @ dt,
+                           True)
     return model.with_deviation(dev), reg
 
 
-def _needed(robot: Robot, n_unknowns: int, meas: Measurements, rank: int) -> str:
+def _max_rank(meas: Measurements) -> int:
+    """Most independent equations the poses can give: ≤ 6 per pose, ≤ 3 per point."""
+    return int(np.minimum(6, 3 * meas.mask.sum(axis=1)).sum())
+
+
+def _needed(n_unknowns: int, meas: Measurements, rank: int) -> str:
     per_pose = min(6, 3 * int(meas.mask.sum(axis=1).max()))
     have = meas.n_poses
     need = max(int(np.ceil(n_unknowns / per_pose)) - have, int(np.ceil((n_unknowns - rank)
@@ -251,68 +261,148 @@ def _needed(robot: Robot, n_unknowns: int, meas: Measurements, rank: int) -> str
             f"(z, α and β all varied; see 'prrucal plan')")
 
 
+@dataclass
+class _State:
+    """The iteration's current estimate and its linearisation."""
+
+    model: kin.Model
+    reg: Registration
+    pred: em.Prediction
+    r: np.ndarray
+    """(N,K,3) residuals in {A}."""
+
+
+class _Problem:
+    """Fixed data of one identification: unknowns, scaling, measurements."""
+
+    def __init__(self, robot: Robot, meas: Measurements, kind: str, solver: str,
+                 start: kin.Model | None) -> None:
+        self.robot, self.meas, self.solver = robot, meas, solver
+        model = start or kin.Model.nominal(robot)
+        self.idx = candidate_parameters(model, kind)
+        reg = register_base(robot, meas.base) or _initial_registration(model, meas)
+        self.registration = reg.identified
+        self.scale = column_scale(model, self.idx, reg.identified)
+        self.names = [model.catalogue[k].name for k in self.idx] + (
+            em.REGISTRATION_NAMES if reg.identified else [])
+        self.first = self.evaluate(model, reg)
+
+    def evaluate(self, model: kin.Model, reg: Registration) -> _State | None:
+        """Prediction and residuals, or None when FK fails at some pose."""
+        pred = em.predict(model, self.meas.d, self.robot.target_array)
+        if not pred.fk.solved.all():
+            return None
+        return _State(model, reg, pred, reg.to_base(self.meas.points) - pred.positions)
+
+    def system(self, st: _State, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return _system(st.pred, st.r, mask, self.idx, self.scale, st.reg)
+
+    def step(self, st: _State, mask: np.ndarray, sel: np.ndarray, robust: bool,
+             ) -> tuple[_State, float]:
+        """One Gauss–Newton step on ``sel``; halved until FK succeeds at every pose."""
+        Phi_s, rv = self.system(st, mask)
+        if robust:
+            scaled = _truncated_lstsq(Phi_s[:, sel], rv, ROBUST_SV)
+        else:
+            scaled = solve_step(Phi_s[:, sel], rv, self.solver)
+        for _ in range(8):
+            step = np.zeros(len(self.names))
+            step[sel] = scaled * self.scale[sel]
+            new = self.evaluate(*_apply(st.model, st.reg, self.idx, step))
+            if new is not None:
+                return new, float(np.max(np.abs(scaled)))
+            scaled = scaled / 2
+        bad = ~em.predict(_apply(st.model, st.reg, self.idx, step)[0], self.meas.d,
+                          self.robot.target_array, jacobian=False).fk.solved
+        ids = ", ".join(self.meas.pose_ids[k] for k in np.flatnonzero(bad)[:5])
+        raise PrrucalError(f"identification diverged: forward kinematics fails at pose(s) {ids} "
+                           "for every step length; check the setpoints and the robot file")
+
+    def converge(self, st: _State, mask: np.ndarray, sel: np.ndarray, robust: bool = False,
+                 ) -> tuple[_State, int]:
+        """Steps until the largest scaled step is below STEP_TOL (or MAX_ITER)."""
+        it = 0
+        while it < MAX_ITER:
+            it += 1
+            st, size = self.step(st, mask, sel, robust)
+            if size < STEP_TOL:
+                break
+        return st, it
+
+
 def identify(robot: Robot, meas: Measurements, kind: str = "complete", solver: str = "tls",
              outliers: bool = True, start: kin.Model | None = None) -> Result:
     """Iterate FK → linearize → solve → update until the step is negligible (DESIGN §7).
 
-    Rounds: iterate to convergence; exclude outliers (robust residual test); widen the
-    identified set where the data determine more than the structural set (noise small
-    enough that a pivot's scaled standard error is below MAX_SCALED_STD); repeat until stable.
+    With ``outliers``, a robust start (least squares truncated to the well-determined
+    directions, so gross errors cannot throw weak combinations far) finds the outliers first.
+    Then rounds: iterate to convergence; re-test outliers (robust residual test); widen the
+    identified set where the data determine more than the structural set (a pivot's scaled
+    standard error below MAX_SCALED_STD); repeat until stable.
     """
     if solver not in SOLVERS:
         raise PrrucalError(f"unknown solver '{solver}' (choose tls or ls)")
-    model = start or kin.Model.nominal(robot)
-    idx = candidate_parameters(model, kind)
-    reg = register_base(robot, meas.base) or _initial_registration(model, meas)
-    scale = column_scale(model, idx, reg.identified)
-    names = [model.catalogue[k].name for k in idx] + (
-        em.REGISTRATION_NAMES if reg.identified else [])
-    structural = structural_identifiability(robot, kind, reg.identified)
+    pb = _Problem(robot, meas, kind, solver, start)
+    if pb.first is None:
+        raise PrrucalError("forward kinematics fails at some measured setpoints with the "
+                           "starting model; check the setpoints against robot.yaml")
+    structural = structural_identifiability(robot, kind, pb.registration)
     sel = structural.identified
     mask = meas.mask.copy()
-    if 3 * int(mask.sum()) < sel.size:
-        raise PrrucalError(_needed(robot, sel.size, meas, 3 * int(mask.sum())))
-    pred, r = _residuals(model, meas, reg, mask, True)
-    before = Fit.of(r[mask])
-    Phi_s, rv = _system(pred, r, mask, idx, scale, reg)
+    if _max_rank(meas) < sel.size:
+        raise PrrucalError(_needed(sel.size, meas, _max_rank(meas)))
+    Phi_s, _ = pb.system(pb.first, mask)
     data = analyse(Phi_s[:, sel], DATA_RANK_TOL)
     if data.rank < sel.size:
-        raise PrrucalError(_needed(robot, sel.size, meas, data.rank))
-    iterations = 0
+        raise PrrucalError(_needed(sel.size, meas, data.rank))
+    st, iterations = pb.first, 0
+    if outliers:
+        st, iterations = pb.converge(st, mask, sel, robust=True)
+        mask = _inliers(st.r, meas.mask)
     for _ in range(MAX_ROUNDS):
-        for _ in range(MAX_ITER):
-            iterations += 1
-            step = np.zeros(idx.size + (6 if reg.identified else 0))
-            step[sel] = solve_step(Phi_s[:, sel], rv, solver) * scale[sel]
-            model, reg = _apply(model, reg, idx, step)
-            pred, r = _residuals(model, meas, reg, mask, True)
-            Phi_s, rv = _system(pred, r, mask, idx, scale, reg)
-            if np.max(np.abs(step[sel] / scale[sel])) < STEP_TOL:
-                break
-        new_mask = _inliers(r, meas.mask) if outliers else mask
+        st, its = pb.converge(st, mask, sel)
+        iterations += its
+        new_mask = _inliers(st.r, meas.mask) if outliers else mask
+        Phi_s, rv = pb.system(st, mask)
         wider = _widen(Phi_s, rv, sel)
         if np.array_equal(new_mask, mask) and wider.size == sel.size:
             break
         mask, sel = new_mask, wider
-        Phi_s, rv = _system(pred, r, mask, idx, scale, reg)
-    e = np.linalg.norm(r, axis=2)
-    excluded = [(meas.pose_ids[p], robot.target_names[k], float(e[p, k]))
+    return _result(pb, st, mask, sel, kind, iterations)
+
+
+def _result(pb: _Problem, st: _State, mask: np.ndarray, sel: np.ndarray, kind: str,
+            iterations: int) -> Result:
+    """Statistics, standard errors and the unidentifiable combinations at the estimate."""
+    meas = pb.meas
+    Phi_s, rv = pb.system(st, mask)
+    e = np.linalg.norm(st.r, axis=2)
+    excluded = [(meas.pose_ids[p], pb.robot.target_names[k], float(e[p, k]))
                 for p, k in zip(*np.nonzero(meas.mask & ~mask))]
-    final = analyse(Phi_s[:, sel], 0.0)
     dof = rv.size - sel.size
     sigma = float(np.sqrt(rv @ rv / dof)) if dof > 0 else float("nan")
-    std = _std_errors(Phi_s[:, sel], sigma) * scale[sel]
+    std = _std_errors(Phi_s[:, sel], sigma) * pb.scale[sel]
+    rest = np.setdiff1d(np.arange(len(pb.names)), sel)
+    combos = combinations(Phi_s, sel, rest)
+    names = pb.names
     id_names = [names[k] for k in sel]
-    rest = np.setdiff1d(np.arange(len(names)), sel)
+    sv = np.linalg.svd(Phi_s[:, sel], compute_uv=False)
     return Result(
-        model=model, kind=kind, solver=solver, registration=reg, unknowns=names,
+        model=st.model, kind=kind, solver=pb.solver, registration=st.reg, unknowns=names,
         identified=id_names,
-        unidentifiable={names[j]: [(names[k], c) for k, c in structural.combinations.get(j, [])
-                                   if k in sel] for j in rest},
+        unidentifiable={names[j]: [(names[k], c) for k, c in combos.get(int(j), [])]
+                        for j in rest},
         std_errors=dict(zip(id_names, map(float, std))),
-        rank=int(sel.size), condition=final.condition, poses=meas.n_poses,
-        equations=int(rv.size), iterations=iterations, before=before,
-        after=Fit.of(r[mask]), sigma=sigma, outliers=excluded)
+        rank=int(sel.size), condition=float(sv[0] / sv[-1]), poses=meas.n_poses,
+        equations=int(rv.size), iterations=iterations, before=Fit.of(pb.first.r[meas.mask]),
+        after=Fit.of(st.r[mask]), sigma=sigma, outliers=excluded)
+
+
+def _truncated_lstsq(Phi_s: np.ndarray, r: np.ndarray, rel: float) -> np.ndarray:
+    """Least squares on the singular directions with σ_i ≥ rel·σ_max (the rest left at 0)."""
+    U, s, Vt = np.linalg.svd(Phi_s, full_matrices=False)
+    keep = s >= rel * s[0]
+    return Vt[keep].T @ ((U[:, keep].T @ r) / s[keep])
 
 
 def _widen(Phi_s: np.ndarray, rv: np.ndarray, sel: np.ndarray) -> np.ndarray:
@@ -327,7 +417,7 @@ def _widen(Phi_s: np.ndarray, rv: np.ndarray, sel: np.ndarray) -> np.ndarray:
     sigma = float(np.sqrt(rv @ rv / dof))
     _, R, piv = sla.qr(Phi_s, mode="economic", pivoting=True)
     diag = np.abs(np.diag(R))
-    floor = max(sigma / MAX_SCALED_STD, WIDEN_FLOOR * diag[0])
+    floor = max(sigma / MAX_SCALED_STD, WIDEN_FLOOR * diag[0]) if diag.size else np.inf
     rank = int(np.sum(diag > floor))
     if rank <= sel.size:
         return sel

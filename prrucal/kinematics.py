@@ -18,6 +18,8 @@ from .robot import LIMB_AZIMUTHS, Robot
 NEWTON_TOL = 1e-11
 """Closure residual (mm, and rad × platform radius) at which Newton stops."""
 NEWTON_MAX_ITER = 30
+SOLVED = ("ok", "actuator_limit", "singular", "u_joint_limit")
+"""Statuses of poses that exist (the others: no_solution, not_converged, other_assembly)."""
 
 
 @dataclass(frozen=True)
@@ -145,6 +147,11 @@ class KinematicsResult:
     @property
     def ok(self) -> np.ndarray:
         return self.status == "ok"
+
+    @property
+    def solved(self) -> np.ndarray:
+        """A pose exists (it may still be flagged: actuator limit, singular, U-joint limit)."""
+        return np.isin(self.status, SOLVED)
 
     @property
     def T(self) -> np.ndarray:

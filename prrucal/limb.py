@@ -185,10 +185,17 @@ def _unit_twist(F: np.ndarray, kind: str) -> np.ndarray:
     Rotation about unit axis w through point p: (w; p × w); translation along t: (0; t).
     """
     axis, rotation = AXES[kind]
-    direction = F[:, :3, axis]
-    if rotation:
-        return np.hstack([direction, np.cross(F[:, :3, 3], direction)])
-    return np.hstack([np.zeros_like(direction), direction])
+    out = np.zeros((F.shape[0], 6))
+    w = F[:, :3, axis]
+    if not rotation:
+        out[:, 3:] = w
+        return out
+    p = F[:, :3, 3]
+    out[:, :3] = w
+    out[:, 3] = p[:, 1] * w[:, 2] - p[:, 2] * w[:, 1]
+    out[:, 4] = p[:, 2] * w[:, 0] - p[:, 0] * w[:, 2]
+    out[:, 5] = p[:, 0] * w[:, 1] - p[:, 1] * w[:, 0]
+    return out
 
 
 def chain(elements: list[Element], params: np.ndarray, joints: np.ndarray,

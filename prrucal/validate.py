@@ -51,8 +51,6 @@ from .tables import read_measurements
 
 REPEAT_TOL = 1e-6
 """Two poses repeat when every |d_i − d_i'| ≤ REPEAT_TOL (mm)."""
-FAILED = ("no_solution", "not_converged")
-"""Kinematics statuses without a usable pose."""
 BASE_RESIDUAL_NOTE = 0.5
 """A base reference further than this (mm) from the rigid fit gets a note."""
 SETPOINT_NOTE = 1e-3
@@ -153,7 +151,7 @@ def _in_tracker(label: str, res: kin.KinematicsResult, targets: np.ndarray,
                 reg: Registration) -> Prediction:
     """Target positions of poses ``res`` mapped to the tracker; NaN where the pose failed."""
     pos = target_positions(res.T, targets)
-    bad = np.isin(res.status, FAILED) | ~np.isfinite(res.coords).all(axis=1)
+    bad = ~res.solved | ~np.isfinite(res.coords).all(axis=1)
     pos[bad] = np.nan
     return Prediction(label, reg.to_tracker(pos), res.status.copy())
 

@@ -211,10 +211,6 @@ def test_too_few_poses_refused_with_count(sample_robot, machine3):
     assert _needed(str(err.value)) >= math.ceil(n / 6) - 5
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "identify's first size check passes 3·(measured points) as the rank to _needed, so with "
-    "5 poses × 3 targets the message says 'the 5 poses determine only 45 of 48 ...' although "
-    "5 poses can determine at most 30 (6 per pose)"))
 def test_too_few_poses_message_states_a_possible_rank(sample_robot, machine3):
     meas = machine_measurements(sample_robot, machine3, setpoints(sample_robot, 5, 1),
                                 np.random.default_rng(0), NOISE)
@@ -243,14 +239,6 @@ def test_poorly_spread_poses_refused(sample_robot, machine3, layout):
 
 # ---------------------------------------------------------------- 6. no base references
 
-SIGN_BUG = (
-    "identify._apply folds the registration step into the registration with the wrong sign "
-    "(R·exp(−δφ) and t − R·δt instead of R·exp(+δφ) and t + R'·δt for the columns "
-    "δφ×p + δt of error_model.registration_error_matrix), so without base references the "
-    "residual doubles every iteration until forward kinematics fails for every pose")
-
-
-@pytest.mark.xfail(strict=True, raises=PrrucalError, reason=SIGN_BUG)
 def test_without_base_references_noise_free(sample_robot):
     """No base references: the registration is identified with the parameters, the fit is
     exact on noise-free data, and exactly 6 more unknowns (the rigid motion of {A}, which
@@ -267,11 +255,6 @@ def test_without_base_references_noise_free(sample_robot):
     assert len(result.unknowns) - result.rank == len(result.unidentifiable)
 
 
-@pytest.mark.xfail(strict=True, reason=SIGN_BUG + (
-    "; and once that is fixed: result.unidentifiable takes the combinations from the "
-    "structural analysis, so a parameter that the structural tolerance counted as "
-    "identified but the (widened) data set leaves out is reported with an empty list "
-    "(e.g. L3.P.offset, L2.P.a)"))
 def test_without_base_references_names_combinations(sample_robot):
     """DESIGN §6 / METHOD §5: every unidentifiable unknown is reported with what it
     combines with, and without base references those combinations involve REG.*."""
@@ -285,7 +268,6 @@ def test_without_base_references_names_combinations(sample_robot):
     assert any(n.startswith("REG.") for c in result.unidentifiable.values() for n, _ in c)
 
 
-@pytest.mark.xfail(strict=True, raises=PrrucalError, reason=SIGN_BUG)
 def test_without_base_references_noisy(calibrated, robot4):
     """σ = 0.01 mm, no base references: registration identified, the fit converges to the
     noise level and is no worse than with the registration fixed by base references."""
@@ -296,12 +278,6 @@ def test_without_base_references_noisy(calibrated, robot4):
     assert result.after.rms <= 1.02 * case["complete"].after.rms
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "the relative pivot tolerance RANK_TOL·|R_11| is referenced to the largest scaled "
-    "column, which with the registration unknowns is a REG rotation (lever arm ≈ 0.4 m), so "
-    "a weak but identifiable limb combination drops below it: structural rank 47 instead of "
-    "48 (3 targets; 46 with T4), i.e. 7 (8) more unidentifiable instead of the 6 gauge "
-    "freedoms of {A}"))
 @pytest.mark.parametrize("kind", ["complete", "u-ignored"])
 def test_registration_adds_exactly_six_unidentifiable(sample_robot, kind):
     with_refs = structural_identifiability(sample_robot, kind, False)
@@ -335,12 +311,6 @@ def test_outliers_excluded(calibrated, robot4, split):
     _check_outliers(calibrated, robot4, split, (0.2, 0.5), 700)
 
 
-@pytest.mark.xfail(strict=True, raises=PrrucalError, reason=(
-    "gross errors of 1–3 mm in 5 % of the points: identify iterates to convergence on all "
-    "points before its outlier test, and the contaminated steps drive the weakly determined "
-    "combinations (e.g. P.offset with R2.a, SE ≈ 7 mm at σ = 0.01) by hundreds of mm, so "
-    "forward kinematics fails ('forward kinematics failed for N pose(s)') before any point "
-    "is excluded (12 of 15 random draws)"))
 def test_gross_outliers_excluded(calibrated, robot4, split):
     """As above with the issue's 1–3 mm gross errors."""
     _check_outliers(calibrated, robot4, split, (1.0, 3.0), 800)
