@@ -14,6 +14,7 @@ import pandas as pd
 import typer
 from rich.console import Console
 from rich.table import Table
+from threadpoolctl import threadpool_limits
 
 from . import calibration as cal
 from . import identify as ident
@@ -81,6 +82,11 @@ def _measurements(path: str, robot: Robot, subset: str | None) -> Measurements:
             raise PrrucalError(f"--set {subset}: no poses in that set (sets: "
                                f"{', '.join(found) or 'none'})", path)
         df = df[keep].reset_index(drop=True)
+    elif "set" in df.columns:
+        sets = sorted(set(df.loc[df["pose_id"] != "base", "set"].astype(str)) - {"", "nan"})
+        if len(sets) > 1:
+            err.print(f"note: using the poses of every set ({', '.join(sets)}); "
+                      f"--set NAME selects one", markup=False)
     return from_table(df, robot, path)
 
 
@@ -385,6 +391,8 @@ def study(
     poses: Annotated[int, typer.Option(help="calibration poses per trial")] = 60,
     noise: Annotated[float, typer.Option(help="tracker noise σ per coordinate (mm)")] = 0.01,
     jobs: Annotated[int, typer.Option(help="parallel processes")] = 1,
+    u_scale: Annotated[float, typer.Option(
+        help="scale of the U-joint defects (1: ~0.08 mm and ~1 mrad)")] = 1.0,
     output: OutOpt = None,
 ) -> None:
     """Monte Carlo: complete vs u-ignored model on machines with and without U defects."""
@@ -392,10 +400,12 @@ def study(
 
     from . import study as st
 
-    if trials < 2 or poses < 1 or noise < 0 or jobs < 1:
-        raise PrrucalError("need --trials ≥ 2, --poses ≥ 1, --noise ≥ 0, --jobs ≥ 1")
+    if trials < 2 or poses < 1 or noise < 0 or jobs < 1 or u_scale < 0:
+        raise PrrucalError("need --trials ≥ 2, --poses ≥ 1, --noise ≥ 0, --jobs ≥ 1, "
+                           "--u-scale ≥ 0")
     rb = _robot(robot or sample_robot_path())
-    config = st.StudyConfig(trials=trials, seed=seed, poses=poses, noise=noise)
+    config = st.StudyConfig(trials=trials, seed=seed, poses=poses, noise=noise,
+                            u_scale=u_scale)
     with Progress(console=err, transient=True) as bar:
         task = bar.add_task("trials", total=trials)
         rows = st.run_study(rb, config, jobs, lambda done, _: bar.update(task, completed=done))
@@ -407,7 +417,7 @@ def study(
 def study_table(summary: pd.DataFrame, config: Any) -> Table:
     """Rich table of the study summary (µm, %)."""
     t = Table(title=f"held-out target error, {config.trials} trials × {config.poses} poses, "
-                    f"σ = {config.noise} mm")
+                    f"σ = {config.noise} mm, U defects × {config.u_scale:g}")
     for c in ("machine", "model", "before (µm)", "after (µm)", "improvement (%)"):
         t.add_column(c)
     for r in summary.itertuples():
@@ -482,8 +492,9 @@ def demo_summary(folder: Path, seconds: float) -> Table:
 
 
 def main() -> None:
-    """Console entry point."""
-    app(prog_name="prrucal")
+    """Console entry point (BLAS on one thread: the matrices here are small, see README)."""
+    with threadpool_limits(limits=1, user_api="blas"):
+        app(prog_name="prrucal")
 
 
 if __name__ == "__main__":

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
+from threadpoolctl import threadpool_limits
 
 from . import error_model as em
 from . import identify as ident
@@ -35,6 +36,8 @@ class StudyConfig:
     poses: int = 60
     noise: float = 0.01
     solver: str = "tls"
+    u_scale: float = 1.0
+    """Scale of the U-joint defects (1: ~0.08 mm and ~1 mrad)."""
 
 
 def _measure(robot: Robot, machine: sim.VirtualMachine, d: np.ndarray,
@@ -61,6 +64,11 @@ def held_out_rms(model: kin.Model, reg: ident.Registration, machine: sim.Virtual
 
 def run_trial(robot: Robot, config: StudyConfig, trial: int) -> list[dict]:
     """One trial: both machines × both models → rows of held-out RMS before/after."""
+    with threadpool_limits(limits=1, user_api="blas"):  # small matrices: threads only cost
+        return _trial(robot, config, trial)
+
+
+def _trial(robot: Robot, config: StudyConfig, trial: int) -> list[dict]:
     nominal = kin.Model.nominal(robot)
     zab = ident.reference_poses(robot, config.poses + HELD_OUT, seed=10_000 + trial)
     d = kin.inverse(nominal, *zab.T).d
@@ -68,7 +76,11 @@ def run_trial(robot: Robot, config: StudyConfig, trial: int) -> list[dict]:
     rows = []
     for machine_kind in MACHINES:
         rng = np.random.default_rng([config.seed, trial])
-        machine = sim.make_machine(robot, rng, u_defects=machine_kind == MACHINES[0])
+        base = sim.ErrorSizes()
+        sizes = sim.ErrorSizes(u_distance=base.u_distance * config.u_scale,
+                               u_angle=base.u_angle * config.u_scale)
+        machine = sim.make_machine(robot, rng, u_defects=machine_kind == MACHINES[0],
+                                   sizes=sizes)
         meas = _measure(robot, machine, d_cal, rng, config.noise)
         before_reg = ident.register_base(robot, meas.base)
         for kind in ident.MODELS:

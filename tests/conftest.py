@@ -8,10 +8,18 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from threadpoolctl import threadpool_limits
 
 from prrucal.robot import Robot, load_robot
 
 SAMPLE_ROBOT_YAML = Path(__file__).resolve().parent.parent / "sample_data" / "robot.yaml"
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _single_threaded_blas():
+    """As the CLI does: the matrices are small, and BLAS threads only contend for the cores."""
+    with threadpool_limits(limits=1, user_api="blas"):
+        yield
 
 
 @pytest.fixture(scope="session")
