@@ -5,8 +5,8 @@ tracker noise σ = 0.01 mm, complete model, TLS. Goal: ≤ 2 s for 200 poses on 
 
     python bench/identify.py [--poses 50 100 200 400] [--repeat 3] [--blas-threads N]
 
-``--blas-threads`` sets OPENBLAS_NUM_THREADS / OMP_NUM_THREADS before numpy is imported
-(the matrices here are small; on a busy machine BLAS threads can cost more than they save).
+``--blas-threads`` (default 1, as the CLI runs) sets OPENBLAS_NUM_THREADS / OMP_NUM_THREADS
+before numpy is imported (the matrices here are small; BLAS threads cost more than they save).
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ def _args() -> argparse.Namespace:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--poses", type=int, nargs="+", default=[50, 100, 200, 400])
     ap.add_argument("--repeat", type=int, default=3, help="timed runs per size (median shown)")
-    ap.add_argument("--blas-threads", type=int, default=None)
+    ap.add_argument("--blas-threads", type=int, default=1)
     ap.add_argument("--seed", type=int, default=1)
     return ap.parse_args()
 

@@ -16,6 +16,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from prrucal import kinematics as kin
 from prrucal import limb as lb
@@ -43,6 +44,7 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
 
+    threadpool_limits(limits=1, user_api="blas")  # as the CLI runs
     robot = load_robot(ROBOT_YAML)
     rng = np.random.default_rng(args.seed)
     n = args.n
@@ -60,11 +62,17 @@ def main() -> None:
         t_ik, ik = best_time(lambda m=model: kin.inverse(m, z, alpha, beta), args.repeat)
         t_fk, fk = best_time(lambda m=model, d=ik.d: kin.forward(m, d), args.repeat)
         err = np.abs(fk.coords - ik.coords).max()
-        print(f"{label:>10} IK {n / t_ik:>12,.0f} poses/s  (goal ≥ {GOAL_IK:,.0f}"
-              f"{'' if n / t_ik >= GOAL_IK else ', MISSED'})  ok {ik.ok.mean():.1%}")
-        print(f"{label:>10} FK {n / t_fk:>12,.0f} poses/s  (goal ≥ {GOAL_FK:,.0f}"
-              f"{'' if n / t_fk >= GOAL_FK else ', MISSED'})  ok {fk.ok.mean():.1%}"
-              f"  max |FK(IK) − pose| {err:.1e}")
+        print(f"{label:>10} IK {n / t_ik:>12,.0f} poses/s{_goal(label, n / t_ik, GOAL_IK)}"
+              f"  ok {ik.ok.mean():.1%}")
+        print(f"{label:>10} FK {n / t_fk:>12,.0f} poses/s{_goal(label, n / t_fk, GOAL_FK)}"
+              f"  ok {fk.ok.mean():.1%}  max |FK(IK) − pose| {err:.1e}")
+
+
+def _goal(label: str, rate: float, goal: float) -> str:
+    """The issue's goals are for the nominal model."""
+    if label != "nominal":
+        return ""
+    return f"  (goal ≥ {goal:,.0f}{'' if rate >= goal else ', MISSED'})"
 
 
 if __name__ == "__main__":

@@ -192,8 +192,10 @@ def _angle(c: np.ndarray, s: np.ndarray, ref: float) -> np.ndarray:
 
 
 def nominal_limb_joints(robot: Robot, coords: np.ndarray, i: int,
-                        ) -> tuple[np.ndarray, np.ndarray]:
-    """Joints (N,5) of limb i for platform poses (N,6), nominal geometry, and solvability.
+                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Joints (N,5) of limb i for platform poses (N,6), nominal geometry, solvability, and
+    the limb's two wrenches (N,2,6) spanning the left null space of J_p (see
+    :func:`_nominal_wrenches`).
 
     B = p + R·b_i; link 2 runs along the unit projection e2 of the platform normal w onto the
     limb plane; C = B − l2·e2; d = C_z − √(l1² − (C_x − r1)²) (slider below R2). Passive
@@ -222,15 +224,42 @@ def nominal_limb_joints(robot: Robot, coords: np.ndarray, i: int,
     q3 = _angle(np.einsum("ni,ni->n", x4, e2), -x4[:, 1], q_ref[2])
     x5 = _to_limb(R @ np.array([np.cos(phi), np.sin(phi), 0.0]), i)
     q4 = _angle(np.einsum("ni,ni->n", x5, x4), -np.einsum("ni,ni->n", x5, u1), q_ref[3])
-    return np.stack([d, q1, q2, q3, q4], axis=1), solvable
+    S = np.stack([np.full_like(d, r1), np.zeros_like(d), d], axis=1)
+    wrenches = _from_limb(_nominal_wrenches(B, C, S, w, u1, l1).reshape(-1, 3), i)
+    return np.stack([d, q1, q2, q3, q4], axis=1), solvable, wrenches.reshape(-1, 2, 6)
 
 
-def _nominal_ik(robot: Robot, z, alpha, beta) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _nominal_wrenches(B, C, S, w, u1, l1) -> np.ndarray:
+    """(N,2,6) wrenches (m; f) reciprocal to R1, R2, U1, U2 (m·ω + f·v = 0), limb frame.
+
+    Constraint: a force along y_L through B. Actuation: a force along link 1, f = (C − S)/l1,
+    through B, plus a couple κ·(U1 × w) with κ = −((B − S) × f)·y_L / ((U1 × w)·y_L), which
+    makes it reciprocal to R1 (R2 passes through the line of f, U1 and U2 through B).
+    """
+    y = np.zeros_like(B)
+    y[:, 1] = 1.0
+    f = (C - S) / l1
+    couple = np.cross(u1, w)
+    kappa = -np.cross(B - S, f)[:, 1] / couple[:, 1]
+    constraint = np.concatenate([np.cross(B, y), y], axis=1)
+    actuation = np.concatenate([np.cross(B, f) + kappa[:, None] * couple, f], axis=1)
+    return np.stack([constraint, actuation], axis=1)
+
+
+def _from_limb(v: np.ndarray, i: int) -> np.ndarray:
+    """Vectors (N,3) in limb frame {L_i} → {A} (wrench parts rotate like vectors)."""
+    c, s = np.cos(LIMB_AZIMUTHS[i]), np.sin(LIMB_AZIMUTHS[i])
+    return np.stack([c * v[:, 0] - s * v[:, 1], s * v[:, 0] + c * v[:, 1], v[:, 2]], axis=1)
+
+
+def _nominal_ik(robot: Robot, z, alpha, beta,
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Closed-form nominal IK: coords (N,6), joints (N,3,5), solvable (N,), wrenches (N,6,6)."""
     coords = parasitic(robot, alpha, beta, z)
     parts = [nominal_limb_joints(robot, coords, i) for i in range(3)]
     joints = np.stack([p[0] for p in parts], axis=1)
     solvable = np.all([p[1] for p in parts], axis=0)
-    return coords, joints, solvable
+    return coords, joints, solvable, np.concatenate([p[2] for p in parts], axis=1)
 
 
 # ---------------------------------------------------------------- Newton on the closure
@@ -314,10 +343,22 @@ def wrench_matrix(model: Model, coords: np.ndarray, joints: np.ndarray) -> np.nd
 
 
 def condition_number(model: Model, coords: np.ndarray, joints: np.ndarray) -> np.ndarray:
-    """cond of the wrench matrix with ω scaled by the platform radius and unit rows."""
-    Nw = wrench_matrix(model, coords, joints)
-    Nw = Nw / np.array([model.robot.platform_radius] * 3 + [1.0] * 3)
-    Nw /= np.linalg.norm(Nw, axis=2, keepdims=True)
+    """Singularity figure of the poses: :func:`wrench_condition` of :func:`wrench_matrix`."""
+    return wrench_condition(model.robot, wrench_matrix(model, coords, joints))
+
+
+def wrench_condition(robot: Robot, wrenches: np.ndarray) -> np.ndarray:
+    """cond of the 6×6 wrench matrix (N,6,6) in scaled twist coordinates.
+
+    Twists (ω; v) are scaled to (L·ω; v), L the platform radius; each limb's two rows are
+    then made orthonormal, so the figure does not depend on the basis chosen for them.
+    """
+    Nw = wrenches / np.array([robot.platform_radius] * 3 + [1.0] * 3)
+    a, b = Nw[:, 0::2], Nw[:, 1::2]
+    a = a / np.linalg.norm(a, axis=2, keepdims=True)
+    b = b - np.sum(a * b, axis=2, keepdims=True) * a
+    b = b / np.linalg.norm(b, axis=2, keepdims=True)
+    Nw = np.stack([a, b], axis=2).reshape(-1, 6, 6)
     eig = np.linalg.eigvalsh(Nw.transpose(0, 2, 1) @ Nw)
     with np.errstate(divide="ignore", invalid="ignore"):
         return np.sqrt(eig[:, -1] / np.maximum(eig[:, 0], 0.0))
@@ -351,7 +392,7 @@ def inverse(model: Model, z, alpha, beta) -> KinematicsResult:
     z, alpha, beta = (np.atleast_1d(np.asarray(v, float)) for v in (z, alpha, beta))
     finite = np.isfinite(z) & np.isfinite(alpha) & np.isfinite(beta)
     z, alpha, beta = (np.where(finite, v, 0.0) for v in (z, alpha, beta))
-    coords, joints, solvable = _nominal_ik(model.robot, z, alpha, beta)
+    coords, joints, solvable, wrenches = _nominal_ik(model.robot, z, alpha, beta)
     solvable &= finite
     status = np.where(solvable, "ok", "no_solution").astype(object)
     if not model.is_nominal:
@@ -364,7 +405,8 @@ def inverse(model: Model, z, alpha, beta) -> KinematicsResult:
     condition = np.full(z.shape[0], np.inf)
     good = status == "ok"
     if good.any():
-        condition[good] = condition_number(model, coords[good], joints[good])
+        condition[good] = (wrench_condition(model.robot, wrenches[good]) if model.is_nominal
+                           else condition_number(model, coords[good], joints[good]))
     return KinematicsResult(coords, joints, _classify(model, joints, condition, status),
                             condition)
 
@@ -378,7 +420,8 @@ def forward(model: Model, d: np.ndarray, guess: np.ndarray | None = None) -> Kin
     d = np.atleast_2d(np.asarray(d, float))
     if guess is None:
         guess = _initial_guess(model.robot, d)
-    coords, joints, solvable = _nominal_ik(model.robot, guess[:, 2], guess[:, 3], guess[:, 4])
+    coords, joints, solvable, _ = _nominal_ik(model.robot, guess[:, 2], guess[:, 3],
+                                              guess[:, 4])
     joints[:, :, 0] = d
     solvable &= np.all(np.isfinite(d), axis=1)
     idx = np.flatnonzero(solvable)

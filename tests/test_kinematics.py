@@ -443,3 +443,20 @@ def test_forward_ok_means_the_design_assembly_mode(sample_robot):
     assert np.all(np.abs(fk.coords[ok, 3:]) <= np.pi)
     back = kin.inverse(model, fk.coords[ok, 2], fk.coords[ok, 3], fk.coords[ok, 4])
     np.testing.assert_allclose(back.d, d[ok], atol=1e-6)
+
+
+def test_closed_form_wrenches_are_reciprocal_and_give_the_same_condition(sample_robot):
+    """The nominal IK's closed-form wrenches span the left null space of the D-H J_p, and the
+    singularity figure does not depend on which basis of that space is used."""
+    rng = np.random.default_rng(5)
+    model = kin.Model.nominal(sample_robot)
+    z, alpha, beta = workspace_poses(sample_robot, rng, 40)
+    coords, joints, _, wrenches = kin._nominal_ik(sample_robot, z, alpha, beta)
+    for i in range(3):
+        _, _, J_p, _ = kin.limb_jacobians(model, i, joints[:, i], parameters=False)
+        W = wrenches[:, 2 * i:2 * i + 2]
+        scale = np.abs(W).max() * np.abs(J_p).max()
+        assert np.abs(W @ J_p).max() < 1e-12 * scale
+        assert np.all(np.linalg.matrix_rank(W) == 2)
+    np.testing.assert_allclose(kin.wrench_condition(sample_robot, wrenches),
+                               kin.condition_number(model, coords, joints), rtol=1e-9)
