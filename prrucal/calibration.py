@@ -113,9 +113,13 @@ def load_calibration(path: str | Path, robot: Robot) -> Calibration:
     params = data.get("parameters")
     if not isinstance(params, list):
         raise fail(("parameters",), "'parameters' must be a list")
+    seen: set[str] = set()
     for k, row in enumerate(params):
         if not isinstance(row, dict) or row.get("name") not in index:
             raise fail(("parameters", k), f"unknown parameter entry {row!r:.60}")
+        if row["name"] in seen:
+            raise fail(("parameters", k), f"parameter {row['name']} is listed twice")
+        seen.add(row["name"])
         value = row.get("deviation")
         if isinstance(value, bool) or not isinstance(value, (int, float)) \
                 or not math.isfinite(value):
@@ -123,6 +127,10 @@ def load_calibration(path: str | Path, robot: Robot) -> Calibration:
                                                         "a finite number")
         p = model.catalogue[index[row["name"]]]
         dev[index[row["name"]]] = math.radians(value) if p.unit == "rad" else value
+    missing = [name for name in index if name not in seen]
+    if missing:
+        raise fail(("parameters",), f"{len(missing)} parameter(s) missing, e.g. {missing[0]} "
+                                    "(a calibration lists all of them; file cut short?)")
     reg = data.get("registration") or {}
     try:
         R = np.array(reg["R"], float).reshape(3, 3)

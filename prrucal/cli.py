@@ -5,6 +5,7 @@ from __future__ import annotations
 import functools
 import os
 import sys
+import warnings
 from collections.abc import Callable
 from pathlib import Path
 from typing import Annotated, Any, TypeVar
@@ -22,13 +23,13 @@ from . import kinematics as kin
 from . import simulate as sim
 from . import tables, tracker
 from .errors import PrrucalError
-from .io import dump_yaml, write_text
+from .io import check_output, dump_yaml, write_text
 from .measurements import Measurements, from_table
 from .robot import Robot, load_robot, sample_robot_path
 
 app = typer.Typer(add_completion=False, no_args_is_help=True,
                   help="Calibrate a 3-PRRU parallel manipulator measured with a laser tracker.")
-err = Console(stderr=True, highlight=False)
+err = Console(stderr=True, highlight=False, emoji=False)
 F = TypeVar("F", bound=Callable[..., Any])
 
 RobotOpt = Annotated[Path, typer.Option("--robot", "-r", help="robot.yaml (nominal description)")]
@@ -228,13 +229,19 @@ def simulate(
         if bad:
             raise PrrucalError(f"{len(bad)} setpoints are marked reachable=false "
                                f"({', '.join(bad[:5])}); remove them first", setpoints)
+    for path in (output, truth):
+        if path is not None and str(path) != "-":
+            check_output(path)
     rng = np.random.default_rng(seed)
     machine = sim.make_machine(rb, rng, error_scale=error_scale, u_defects=not no_u_defects)
-    rows = sim.simulate_tracker(rb, machine, sp[["d1", "d2", "d3"]].to_numpy(float),
-                                sp["pose_id"].tolist(), rng, noise)
+    try:
+        rows = sim.simulate_tracker(rb, machine, sp[["d1", "d2", "d3"]].to_numpy(float),
+                                    sp["pose_id"].tolist(), rng, noise)
+    except PrrucalError as exc:
+        raise exc.located(setpoints) from None
+    tables.write_table(rows, output, float_format="%.6f")
     if truth is not None:
         write_text(truth, dump_yaml(sim.machine_truth(machine)))
-    tables.write_table(rows, output, float_format="%.6f")
 
 
 @app.command(name="import")
@@ -306,7 +313,10 @@ def identify(
     if model not in ident.MODELS:
         raise PrrucalError(f"--model must be one of {', '.join(ident.MODELS)}, not '{model}'")
     meas = _measurements(measurements, rb, subset)
-    res = ident.identify(rb, meas, model, solver, outliers=not no_outliers)
+    try:
+        res = ident.identify(rb, meas, model, solver, outliers=not no_outliers)
+    except PrrucalError as exc:
+        raise exc.located(measurements) from None
     write_text(output, cal.dumps(res, rb, Path(measurements).name))
     err.print(identify_report(res))
 
@@ -493,6 +503,7 @@ def demo_summary(folder: Path, seconds: float) -> Table:
 
 def main() -> None:
     """Console entry point (BLAS on one thread: the matrices here are small, see README)."""
+    warnings.simplefilter("ignore", RuntimeWarning)  # results carry status flags instead
     with threadpool_limits(limits=1, user_api="blas"):
         app(prog_name="prrucal")
 

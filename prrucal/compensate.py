@@ -108,8 +108,11 @@ def parse_grid(text: str) -> dict[str, np.ndarray]:
     if missing:
         raise PrrucalError(f"grid: missing axis {', '.join(missing)} (every one of "
                            f"{', '.join(AXES)} is required)")
-    counts = {a: math.floor((s["stop"] - s["start"]) / s["step"] + 1e-9) + 1
-              for a, s in spec.items()}
+    spans = {a: (s["stop"] - s["start"]) / s["step"] for a, s in spec.items()}
+    if not all(math.isfinite(v) and v < MAX_NODES for v in spans.values()):
+        raise PrrucalError(f"grid: '{text.strip()}' has more than {MAX_NODES:,} nodes; "
+                           "use larger steps")
+    counts = {a: math.floor(v + 1e-9) + 1 for a, v in spans.items()}
     total = math.prod(counts.values())
     if total > MAX_NODES:
         raise PrrucalError(f"grid: {total:,} nodes ({' × '.join(str(counts[a]) for a in AXES)})"
@@ -187,7 +190,8 @@ def outside_limits(robot: Robot, zab_deg: np.ndarray) -> np.ndarray:
 
 def _reason(nominal: str, corrected: str) -> str:
     bad = [f"{label} IK: {s.replace('_', ' ')}" for label, s in
-           (("nominal", nominal), ("calibrated", corrected)) if s != "ok"]
+           (("nominal", nominal), ("calibrated", corrected))
+           if s not in ("ok", "workspace_limit")]
     return "; ".join(bad)
 
 
@@ -211,7 +215,8 @@ def compensation_table(robot: Robot, calibration: Calibration, zab_deg: np.ndarr
         raise PrrucalError(f"{len(pose_ids)} pose ids for {len(zab)} nodes")
     nominal = _inverse(kin.Model.nominal(robot), zab)
     corrected = _inverse(calibration.model, zab)
-    reachable = nominal.ok & corrected.ok
+    usable = ("ok", "workspace_limit")  # outside limits: computed and counted, still listed
+    reachable = np.isin(nominal.status, usable) & np.isin(corrected.status, usable)
     d_nom, d_cor = nominal.d.tolist(), corrected.d.tolist()
     offset = (corrected.d - nominal.d).tolist()
     xyg = np.column_stack([corrected.coords[:, :2], np.degrees(corrected.coords[:, 5])]).tolist()

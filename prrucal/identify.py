@@ -17,7 +17,7 @@ from . import kinematics as kin
 from .errors import PrrucalError
 from .measurements import Measurements
 from .robot import Robot
-from .tracker import rigid_fit
+from .tracker import check_units, rigid_fit
 
 MODELS = ("complete", "u-ignored")
 SOLVERS = ("tls", "ls")
@@ -342,10 +342,15 @@ def identify(robot: Robot, meas: Measurements, kind: str = "complete", solver: s
     """
     if solver not in SOLVERS:
         raise PrrucalError(f"unknown solver '{solver}' (choose tls or ls)")
+    if len(meas.base) >= 2:
+        check_units(meas.base, robot)
     pb = _Problem(robot, meas, kind, solver, start)
     if pb.first is None:
-        raise PrrucalError("forward kinematics fails at some measured setpoints with the "
-                           "starting model; check the setpoints against robot.yaml")
+        fk = kin.forward(start or kin.Model.nominal(robot), meas.d)
+        bad = [f"{meas.pose_ids[k]} ({fk.status[k].replace('_', ' ')})"
+               for k in np.flatnonzero(~fk.solved)]
+        raise PrrucalError(f"no pose for the setpoints of {len(bad)} pose(s): "
+                           f"{', '.join(bad[:5])}; check them against robot.yaml")
     structural = structural_identifiability(robot, kind, pb.registration)
     sel = structural.identified
     mask = meas.mask.copy()

@@ -78,11 +78,27 @@ def load_yaml(path: str | Path, text: str | None = None) -> tuple[Any, Marks]:
         raise PrrucalError("empty YAML file", path)
     try:
         data = _construct(node, (), marks, str(path))
+    except RecursionError:
+        raise PrrucalError("not valid here: a YAML alias refers to itself (or nests too "
+                           "deeply)", path) from None
     except yaml.constructor.ConstructorError as exc:
         mark = exc.problem_mark
         line, col = (mark.line + 1, mark.column + 1) if mark else (None, None)
         raise PrrucalError(f"not valid YAML: {exc.problem}", path, line, col) from None
     return data, marks
+
+
+def check_output(path: str | Path) -> Path:
+    """The output path, after checking that a file can be written there."""
+    if not str(path).strip():
+        raise PrrucalError("empty output file name")
+    target = Path(path)
+    if target.is_dir():
+        raise PrrucalError("is a folder, not an output file name", target)
+    directory = target.parent
+    if not directory.is_dir():
+        raise PrrucalError("output folder does not exist", directory)
+    return target
 
 
 @contextlib.contextmanager
@@ -95,11 +111,8 @@ def atomic_write(path: str | Path | None, binary: bool = False) -> Iterator[Any]
         yield sys.stdout.buffer if binary else sys.stdout
         sys.stdout.flush()
         return
-    target = Path(path)
-    directory = target.parent if str(target.parent) else Path(".")
-    if not directory.is_dir():
-        raise PrrucalError("output folder does not exist", directory)
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=directory)
+    target = check_output(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
     try:
         with os.fdopen(fd, "wb" if binary else "w", newline=None if binary else "") as fh:
             yield fh

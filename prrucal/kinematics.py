@@ -18,7 +18,7 @@ from .robot import LIMB_AZIMUTHS, Robot
 NEWTON_TOL = 1e-11
 """Closure residual (mm, and rad × platform radius) at which Newton stops."""
 NEWTON_MAX_ITER = 30
-SOLVED = ("ok", "actuator_limit", "singular", "u_joint_limit")
+SOLVED = ("ok", "actuator_limit", "workspace_limit", "singular", "u_joint_limit")
 """Statuses of poses that exist (the others: no_solution, not_converged, other_assembly)."""
 
 
@@ -135,8 +135,9 @@ class KinematicsResult:
     coords: np.ndarray
     joints: np.ndarray
     status: np.ndarray
-    """'ok', 'actuator_limit', 'no_solution', 'singular', 'u_joint_limit', 'not_converged',
-    'other_assembly' (FK closed in another assembly mode than the design one)."""
+    """'ok', 'actuator_limit', 'workspace_limit' (outside limits.z or limits.tilt),
+    'no_solution', 'singular', 'u_joint_limit', 'not_converged', 'other_assembly' (FK closed
+    in another assembly mode than the design one)."""
     condition: np.ndarray
     """Condition number of the scaled 6×6 wrench matrix (inf where not computed)."""
 
@@ -364,15 +365,28 @@ def wrench_condition(robot: Robot, wrenches: np.ndarray) -> np.ndarray:
         return np.sqrt(eig[:, -1] / np.maximum(eig[:, 0], 0.0))
 
 
-def _classify(model: Model, joints: np.ndarray, condition: np.ndarray,
+def outside_workspace(robot: Robot, coords: np.ndarray) -> np.ndarray:
+    """(N,) poses outside robot.yaml's z range or with |α| or |β| above the tilt limit.
+
+    The limits are widened by 1e-6 mm and 1e-8 rad, so that a pose on the boundary stays
+    inside after a round trip through a file.
+    """
+    lo, hi = robot.z_limits
+    z, tilt = coords[:, 2], np.abs(coords[:, 3:5]).max(axis=1)
+    return ~((z >= lo - 1e-6) & (z <= hi + 1e-6) & (tilt <= robot.tilt + 1e-8))
+
+
+def _classify(model: Model, coords: np.ndarray, joints: np.ndarray, condition: np.ndarray,
               status: np.ndarray) -> np.ndarray:
-    """Mark actuator-limit, U-joint-limit and near-singular poses (keeps earlier failures)."""
+    """Mark actuator-limit, workspace-limit, U-joint-limit and near-singular poses
+    (keeps earlier failures)."""
     robot = model.robot
     status = status.copy()
     lo, hi = robot.actuator_limits
     d = joints[:, :, 0]
     ok = status == "ok"
     status[ok & ~np.all((d >= lo) & (d <= hi), axis=1)] = "actuator_limit"
+    status[(status == "ok") & outside_workspace(robot, coords)] = "workspace_limit"
     if robot.u_joint_limit is not None:
         q_ref = lb.reference_passive_angles(robot)[2:]
         dev = np.abs(joints[:, :, 3:] - q_ref).max(axis=(1, 2))
@@ -407,7 +421,7 @@ def inverse(model: Model, z, alpha, beta) -> KinematicsResult:
     if good.any():
         condition[good] = (wrench_condition(model.robot, wrenches[good]) if model.is_nominal
                            else condition_number(model, coords[good], joints[good]))
-    return KinematicsResult(coords, joints, _classify(model, joints, condition, status),
+    return KinematicsResult(coords, joints, _classify(model, coords, joints, condition, status),
                             condition)
 
 
@@ -435,7 +449,7 @@ def forward(model: Model, d: np.ndarray, guess: np.ndarray | None = None) -> Kin
     good = status == "ok"
     if good.any():
         condition[good] = condition_number(model, coords[good], joints[good])
-    return KinematicsResult(coords, joints, _classify(model, joints, condition, status),
+    return KinematicsResult(coords, joints, _classify(model, coords, joints, condition, status),
                             condition)
 
 
