@@ -19,7 +19,7 @@ from threadpoolctl import threadpool_limits
 
 from . import calibration as cal
 from . import identify as ident
-from . import kinematics as kin
+from . import poses as poses_mod
 from . import simulate as sim
 from . import tables, tracker
 from .errors import PrrucalError
@@ -91,32 +91,7 @@ def _measurements(path: str, robot: Robot, subset: str | None) -> Measurements:
     return from_table(df, robot, path)
 
 
-def _deg(a: np.ndarray) -> np.ndarray:
-    return np.degrees(a)
-
-
 # ---------------------------------------------------------------- ik / fk
-
-
-def ik_table(model: kin.Model, poses: pd.DataFrame) -> pd.DataFrame:
-    """``pose_id,d1,d2,d3,x,y,gamma,reachable,status,condition`` + passive angles (deg)."""
-    zab = poses[["z", "alpha", "beta"]].to_numpy(float)
-    res = kin.inverse(model, zab[:, 0], np.radians(zab[:, 1]), np.radians(zab[:, 2]))
-    solved = res.solved
-    out = pd.DataFrame({"pose_id": poses["pose_id"].to_numpy()})
-    for i in range(3):
-        out[f"d{i + 1}"] = np.where(solved, res.d[:, i], np.nan)
-    out["x"], out["y"] = res.coords[:, 0], res.coords[:, 1]
-    out["gamma"] = _deg(res.coords[:, 5])
-    out["reachable"] = np.where(res.ok, "true", "false")
-    out["status"] = res.status
-    out["condition"] = res.condition
-    for i in range(3):
-        for j in range(4):
-            out[f"L{i + 1}.q{j + 1}"] = np.where(solved, _deg(res.joints[:, i, j + 1]), np.nan)
-    if "set" in poses.columns:
-        out["set"] = poses["set"].to_numpy()
-    return out
 
 
 @app.command()
@@ -127,26 +102,12 @@ def ik(poses: Annotated[str, typer.Argument(
     """Setpoints d1..d3 (and parasitic x, y, γ) for poses (z, α, β)."""
     rb = _robot(robot)
     model = cal.model_for(rb, calibration)
-    table = ik_table(model, tables.read_poses(poses))
+    table = poses_mod.ik_table(model, tables.read_poses(poses))
     tables.write_table(table, output)
     bad = table["reachable"] != "true"
     if bad.any():
         err.print(f"{int(bad.sum())} of {len(table)} poses are not reachable "
                   f"(reachable=false, see the status column)", markup=False)
-
-
-def fk_table(model: kin.Model, setpoints: pd.DataFrame) -> pd.DataFrame:
-    """``pose_id,x,y,z,alpha,beta,gamma,status,condition`` (mm, deg)."""
-    d = setpoints[["d1", "d2", "d3"]].to_numpy(float)
-    res = kin.forward(model, d)
-    solved = res.solved
-    out = pd.DataFrame({"pose_id": setpoints["pose_id"].to_numpy()})
-    for k, name in enumerate(["x", "y", "z", "alpha", "beta", "gamma"]):
-        v = res.coords[:, k] if k < 3 else _deg(res.coords[:, k])
-        out[name] = np.where(solved, v, np.nan)
-    out["status"] = res.status
-    out["condition"] = res.condition
-    return out
 
 
 @app.command()
@@ -157,7 +118,7 @@ def fk(setpoints: Annotated[str, typer.Argument(
     """Platform poses for actuator setpoints, by Newton on the closure equations."""
     rb = _robot(robot)
     model = cal.model_for(rb, calibration)
-    table = fk_table(model, tables.read_setpoints(setpoints))
+    table = poses_mod.fk_table(model, tables.read_setpoints(setpoints))
     tables.write_table(table, output)
     bad = table["status"] != "ok"
     if bad.any():

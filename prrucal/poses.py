@@ -1,0 +1,44 @@
+"""Pose and setpoint tables (DESIGN §8): `ik` and `fk` results as rows, mm and degrees."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from . import kinematics as kin
+
+
+def ik_table(model: kin.Model, poses: pd.DataFrame) -> pd.DataFrame:
+    """``pose_id,d1,d2,d3,x,y,gamma,reachable,status,condition`` + passive angles (deg)."""
+    zab = poses[["z", "alpha", "beta"]].to_numpy(float)
+    res = kin.inverse(model, zab[:, 0], np.radians(zab[:, 1]), np.radians(zab[:, 2]))
+    solved = res.solved
+    out = pd.DataFrame({"pose_id": poses["pose_id"].to_numpy()})
+    for i in range(3):
+        out[f"d{i + 1}"] = np.where(solved, res.d[:, i], np.nan)
+    out["x"], out["y"] = res.coords[:, 0], res.coords[:, 1]
+    out["gamma"] = np.degrees(res.coords[:, 5])
+    out["reachable"] = np.where(res.ok, "true", "false")
+    out["status"] = res.status
+    out["condition"] = res.condition
+    q = np.degrees(res.joints[:, :, 1:])
+    for i in range(3):
+        for j in range(4):
+            out[f"L{i + 1}.q{j + 1}"] = np.where(solved, q[:, i, j], np.nan)
+    if "set" in poses.columns:
+        out["set"] = poses["set"].to_numpy()
+    return out
+
+
+def fk_table(model: kin.Model, setpoints: pd.DataFrame) -> pd.DataFrame:
+    """``pose_id,x,y,z,alpha,beta,gamma,status,condition`` (mm, deg)."""
+    d = setpoints[["d1", "d2", "d3"]].to_numpy(float)
+    res = kin.forward(model, d)
+    solved = res.solved
+    out = pd.DataFrame({"pose_id": setpoints["pose_id"].to_numpy()})
+    for k, name in enumerate(["x", "y", "z", "alpha", "beta", "gamma"]):
+        v = res.coords[:, k] if k < 3 else np.degrees(res.coords[:, k])
+        out[name] = np.where(solved, v, np.nan)
+    out["status"] = res.status
+    out["condition"] = res.condition
+    return out
