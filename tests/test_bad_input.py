@@ -5,8 +5,6 @@ Every case checks: non-zero exit (1, never 70 = internal error), exactly one lin
 where they apply), no traceback, and — since ``-o out/result`` is given — an empty output
 folder afterwards (no result, no temporary file). The commands run in a fresh folder
 holding good copies of every input, so messages name files by their short names.
-
-Known bugs are ``xfail(strict=True)`` with the reason stated.
 """
 
 from __future__ import annotations
@@ -465,8 +463,6 @@ def test_bad_robot_yaml_in_other_commands(ws, command):
     bad(*args, file="bad-robot.yaml", line=3, has=("link2",))
 
 
-@pytest.mark.xfail(strict=True, reason="a recursive YAML alias (&a [*a]) in robot.yaml "
-                                       "crashes: exit 70 RecursionError")
 def test_robot_yaml_with_recursive_alias(ws):
     put("bad-robot.yaml", "name: &a [*a]\n")
     bad("ik", "--robot", "bad-robot.yaml", "poses.csv", file="bad-robot.yaml")
@@ -525,9 +521,6 @@ def test_garbage_calibration_yaml(ws, kind):
     bad("ik", *R, "-c", "cal2.yaml", "poses.csv", file="cal2.yaml")
 
 
-@pytest.mark.xfail(strict=True, reason="a calibration YAML cut in half (or with 'parameters: "
-                                       "[]') is accepted: the missing parameters silently "
-                                       "get deviation 0")
 @pytest.mark.parametrize("kind", ["truncated", "no-parameters"])
 def test_incomplete_calibration_yaml(ws, kind):
     text = Path("cal.yaml").read_text()
@@ -620,8 +613,6 @@ def test_output_into_nonexistent_folder(ws, command):
     assert sorted(p.name for p in Path(".").iterdir()) == before
 
 
-@pytest.mark.xfail(strict=True, reason="-o naming an existing directory: exit 70 "
-                                       "IsADirectoryError from os.replace, not a user error")
 def test_output_is_an_existing_directory(ws):
     Path("adir").mkdir()
     message = error_line(run("ik", *R, "poses.csv", "-o", "adir"))
@@ -630,23 +621,17 @@ def test_output_is_an_existing_directory(ws):
     assert not [p for p in Path(".").iterdir() if p.name.endswith(".tmp")]
 
 
-@pytest.mark.xfail(strict=True, reason="-o '' (empty output name): exit 70 OSError "
-                                       "(os.replace of a temporary file onto '.')")
 def test_output_empty_name(ws):
     result = run("ik", *R, "poses.csv", "-o", "")
     assert result.exit_code in (0, 1), result.stderr
     assert not [p for p in Path(".").iterdir() if p.name.endswith(".tmp")]
 
 
-@pytest.mark.xfail(strict=True, reason="simulate writes --truth before the tracker output; "
-                                       "when -o fails the truth file is left behind")
 def test_simulate_leaves_no_truth_file_when_output_fails(ws):
     bad("simulate", *R, "setpoints.csv", "--truth", "out/truth.yaml", "-o",
         "nope/tracker.csv", output=False)
 
 
-@pytest.mark.xfail(strict=True, reason="error messages go through Rich emoji substitution: "
-                                       "a file named 'run:v:2.csv' is reported as 'run✌2.csv'")
 def test_message_shows_the_file_name_verbatim(ws):
     bad("ik", *R, "run:v:2.csv", file="run:v:2.csv", has=("not found",))
 
@@ -707,16 +692,11 @@ def test_identify_with_too_few_poses(ws, model):
     assert more and int(more.group(1)) >= 1, message
 
 
-@pytest.mark.xfail(strict=True, reason="identify's 'too few poses' message does not name the "
-                                       "measurement file")
 def test_identify_with_too_few_poses_names_the_file(ws):
     put("few.csv", _few_poses(3))
     bad("identify", *R, "few.csv", file="few.csv", has=("more pose",))
 
 
-@pytest.mark.xfail(strict=True, reason="identify on a measurement table whose setpoints have no "
-                                       "FK solution: message names neither the file nor the "
-                                       "pose")
 def test_identify_unreachable_setpoints_names_file_and_pose(ws):
     lines = Path("measurements.csv").read_text().splitlines()
     pid = lines[4].split(",")[0]
@@ -730,16 +710,11 @@ def test_identify_unreachable_setpoints_names_file_and_pose(ws):
     bad("identify", *R, "meas2.csv", file="meas2.csv", has=(pid,))
 
 
-@pytest.mark.xfail(strict=True, reason="simulate on setpoints without FK solution: the message "
-                                       "does not name the setpoints file")
 def test_simulate_unreachable_setpoints_names_the_file(ws):
     put("sp2.csv", "pose_id,d1,d2,d3\nS1,115,115,115\nFAR,1e6,0,0\n")
     bad("simulate", *R, "sp2.csv", file="sp2.csv", has=("FAR",))
 
 
-@pytest.mark.xfail(strict=True, reason="a base reference 2 m off in the measurement table: "
-                                       "identify says 'identification diverged: forward "
-                                       "kinematics fails' instead of naming the base reference")
 def test_identify_with_a_displaced_base_reference(ws):
     lines = Path("measurements.csv").read_text().splitlines()
     assert lines[1].startswith("base,A1,")
@@ -765,22 +740,16 @@ def test_grid_malformed(ws, grid):
     bad("compensate", *R, "-c", "cal.yaml", "--grid", grid, has=("grid",))
 
 
-@pytest.mark.xfail(strict=True, reason="a grid spanning ±1e308 crashes: exit 70 OverflowError "
-                                       "(cannot convert float infinity to integer)")
 def test_grid_with_an_overflowing_range(ws):
     bad("compensate", *R, "-c", "cal.yaml", "--grid", "z=-1e308:1e308:1e307,alpha=0,beta=0",
         has=("grid",))
 
 
-@pytest.mark.xfail(strict=True, reason="the grid text in the message is mangled by Rich emoji "
-                                       "codes: 'z=a:b:c' is printed as 'z=a🅱c'")
 def test_grid_message_quotes_the_grid_verbatim(ws):
     bad("compensate", *R, "-c", "cal.yaml", "--grid", "z=a:b:c,alpha=0,beta=0",
         has=("z=a:b:c",))
 
 
-@pytest.mark.xfail(strict=True, reason="absurd but parseable input leaks numpy RuntimeWarnings "
-                                       "(overflow) on stderr instead of one clear line")
 @pytest.mark.parametrize("case", ["compensate", "validate"])
 def test_no_python_warnings_on_stderr(ws, case):
     """Real process (pytest would capture the warnings): stderr has no Python warning."""

@@ -173,9 +173,6 @@ def test_ik_keeps_unreachable_poses(tmp_path):
     assert "2 of 5 poses are not reachable" in result.stderr
 
 
-@pytest.mark.xfail(strict=True, reason="ik ignores limits.tilt / limits.z: alpha = 60° (tilt "
-                                       "limit 15°) and alpha = 720° come out reachable=true, "
-                                       "status ok")
 def test_ik_flags_poses_outside_the_workspace_limits(tmp_path):
     poses = tmp_path / "poses.csv"
     poses.write_text("pose_id,z,alpha,beta\nIN,400,0,0\nA60,400,60,0\nA720,400,720,0\n")
