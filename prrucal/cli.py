@@ -52,7 +52,7 @@ def command(fn: F) -> F:
             os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
             raise typer.Exit(141) from None
         except KeyboardInterrupt:
-            err.print("prrucal: interrupted", markup=False)
+            err.print("prrucal: interrupted", markup=False, soft_wrap=True)
             raise typer.Exit(130) from None
         except (typer.Exit, typer.Abort):
             raise
@@ -65,6 +65,30 @@ def command(fn: F) -> F:
 
 SetOpt = Annotated[str | None, typer.Option(
     "--set", help="use only poses whose 'set' column has this value (e.g. calibration)")]
+
+
+class LazyProgress:
+    """A Rich progress bar on stderr that appears once work is reported (terminals only)."""
+
+    def __init__(self, what: str) -> None:
+        from rich.progress import Progress
+
+        self.what, self.bar, self.task = what, Progress(console=err, transient=True), None
+
+    def __call__(self, done: int, total: int) -> None:
+        if not err.is_terminal:
+            return
+        if self.task is None:
+            self.bar.start()
+            self.task = self.bar.add_task(self.what, total=total)
+        self.bar.update(self.task, completed=done, total=total)
+
+    def __enter__(self) -> LazyProgress:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self.task is not None:
+            self.bar.stop()
 
 
 def _robot(path: Path) -> Robot:
@@ -87,7 +111,7 @@ def _measurements(path: str, robot: Robot, subset: str | None) -> Measurements:
         sets = sorted(set(df.loc[df["pose_id"] != "base", "set"].astype(str)) - {"", "nan"})
         if len(sets) > 1:
             err.print(f"note: using the poses of every set ({', '.join(sets)}); "
-                      f"--set NAME selects one", markup=False)
+                      f"--set NAME selects one", markup=False, soft_wrap=True)
     return from_table(df, robot, path)
 
 
@@ -107,7 +131,7 @@ def ik(poses: Annotated[str, typer.Argument(
     bad = table["reachable"] != "true"
     if bad.any():
         err.print(f"{int(bad.sum())} of {len(table)} poses are not reachable "
-                  f"(reachable=false, see the status column)", markup=False)
+                  f"(reachable=false, see the status column)", markup=False, soft_wrap=True)
 
 
 @app.command()
@@ -123,7 +147,7 @@ def fk(setpoints: Annotated[str, typer.Argument(
     bad = table["status"] != "ok"
     if bad.any():
         err.print(f"{int(bad.sum())} of {len(table)} setpoints gave no valid pose "
-                  f"(see the status column)", markup=False)
+                  f"(see the status column)", markup=False, soft_wrap=True)
 
 
 # ---------------------------------------------------------------- plan
@@ -140,15 +164,11 @@ def plan(
     output: OutOpt = None,
 ) -> None:
     """Measurement poses that maximise observability (D-optimal, O1), plus validation poses."""
-    from rich.progress import Progress
-
     from .plan import plan_poses
 
     rb = _robot(robot)
-    with Progress(console=err, transient=True) as bar:
-        task = bar.add_task("selecting poses", total=None)
-        table, rep = plan_poses(rb, count, validation, model, seed,
-                                progress=lambda d, t: bar.update(task, completed=d, total=t))
+    with LazyProgress("selecting poses") as progress:
+        table, rep = plan_poses(rb, count, validation, model, seed, progress=progress)
     tables.write_table(table, output)
     t = Table(title=f"plan: {rep.count} calibration + {rep.validation} validation poses "
                     f"({rep.kind} model)", show_header=False)
@@ -224,7 +244,7 @@ def import_(
                                            pattern=pattern)
     tables.write_table(table, output)
     for line in report.summary():
-        err.print(line, markup=False)
+        err.print(line, markup=False, soft_wrap=True)
 
 
 # ---------------------------------------------------------------- identify
@@ -345,7 +365,7 @@ def compensate(
     write_text(output, comp.dumps(table))
     counts = table.get("counts", {})
     err.print(f"{counts.get('nodes', '?')} nodes, {counts.get('unreachable', 0)} unreachable "
-              f"(listed under 'unreachable')", markup=False)
+              f"(listed under 'unreachable')", markup=False, soft_wrap=True)
 
 
 # ---------------------------------------------------------------- study
@@ -367,8 +387,6 @@ def study(
     output: OutOpt = None,
 ) -> None:
     """Monte Carlo: complete vs u-ignored model on machines with and without U defects."""
-    from rich.progress import Progress
-
     from . import study as st
 
     if trials < 2 or poses < 1 or noise < 0 or jobs < 1 or u_scale < 0:
@@ -377,9 +395,8 @@ def study(
     rb = _robot(robot or sample_robot_path())
     config = st.StudyConfig(trials=trials, seed=seed, poses=poses, noise=noise,
                             u_scale=u_scale)
-    with Progress(console=err, transient=True) as bar:
-        task = bar.add_task("trials", total=trials)
-        rows = st.run_study(rb, config, jobs, lambda done, _: bar.update(task, completed=done))
+    with LazyProgress("trials") as progress:
+        rows = st.run_study(rb, config, jobs, progress)
     summary = st.summarise(rows)
     tables.write_table(summary, output, float_format="%.6g")
     err.print(study_table(summary, config))

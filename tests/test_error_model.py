@@ -116,7 +116,7 @@ def test_linear_prediction_of_a_small_parameter_change(robot):
     for scale, rel in ((1e-4, 1e-5), (1.0, 0.05)):
         delta = scale * random_deviation(robot, rng)
         fk1 = kin.forward(shifted(model, delta), ik.d, guess=fk0.coords)
-        assert np.all(fk1.ok)
+        assert np.all(fk1.solved)
         actual = platform_twist(fk1, fk0)
         predicted = M @ delta
         err = np.linalg.norm(predicted - actual, axis=1)

@@ -428,7 +428,8 @@ def test_forward_returns_the_pose_or_a_failure(sample_robot):
     lo, hi = sample_robot.actuator_limits
     assert np.all((ref["d"] >= lo) & (ref["d"] <= hi))
     fk = kin.forward(kin.Model.nominal(sample_robot), ref["d"])
-    if fk.status[0] == "ok":
+    assert fk.status[0] in ("workspace_limit", "other_assembly", "not_converged")
+    if fk.solved[0]:  # a pose is reported only if it is the right one
         np.testing.assert_allclose(fk.coords[0, 2:5], [380.0, alpha[0], beta[0]], atol=1e-6)
 
 
@@ -438,7 +439,7 @@ def test_forward_ok_means_the_design_assembly_mode(sample_robot):
     model = kin.Model.nominal(sample_robot)
     d = reference_joints(sample_robot)[0] + rng.uniform(-100, 100, (2000, 3))
     fk = kin.forward(model, d)
-    ok = fk.ok
+    ok = fk.solved
     assert ok.sum() > 1000
     assert np.all(np.abs(fk.coords[ok, 3:]) <= np.pi)
     back = kin.inverse(model, fk.coords[ok, 2], fk.coords[ok, 3], fk.coords[ok, 4])
