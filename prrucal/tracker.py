@@ -52,8 +52,8 @@ def unit_scale(units: str) -> float:
 
 
 def detect_format(text: str) -> str:
-    """``sa`` if the text starts with ``//`` lines or has a ``Collection`` column, else
-    ``generic``."""
+    """``sa`` if the text starts with ``//`` lines or has a ``Collection`` column or both
+    ``Group`` and ``Point`` columns, else ``generic``."""
     lines = text.split("\n")
     start = first_content_line(lines, None)
     if start == len(lines):
@@ -62,7 +62,7 @@ def detect_format(text: str) -> str:
     if head.lstrip().startswith("//"):
         return "sa"
     names = [h.strip().strip('"').casefold() for h in head.split(detect_separator(head))]
-    return "sa" if "collection" in names else "generic"
+    return "sa" if "collection" in names or {"group", "point"} <= set(names) else "generic"
 
 
 def _compile(pattern: str) -> re.Pattern[str]:
