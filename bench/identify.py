@@ -38,7 +38,8 @@ def main() -> int:
     import pandas as pd
 
     from prrucal import kinematics as kin
-    from prrucal.identify import identify, reference_poses
+    from prrucal.identifiability import reference_poses
+    from prrucal.identify import identify
     from prrucal.measurements import from_table
     from prrucal.robot import load_robot, sample_robot_path
     from prrucal.simulate import make_machine, simulate_tracker

@@ -16,8 +16,9 @@ import numpy as np
 
 from . import kinematics as kin
 from .errors import PrrucalError
-from .identify import Registration, Result
+from .identify import Result
 from .io import dump_yaml, load_yaml
+from .registration import Registration
 from .robot import Robot
 
 FORMAT = "prrucal-calibration/1"
@@ -103,7 +104,10 @@ def load_calibration(path: str | Path, robot: Robot) -> Calibration:
 
     if not isinstance(data, dict) or data.get("format") != FORMAT:
         raise fail(("format",), f"not a prrucal calibration (expected format: {FORMAT})")
-    sha = (data.get("robot") or {}).get("sha256") if isinstance(data.get("robot"), dict) else None
+    sha = data["robot"].get("sha256") if isinstance(data.get("robot"), dict) else None
+    if not isinstance(sha, str):
+        raise fail(("robot",), "not a valid calibration: 'robot.sha256' (the robot.yaml it "
+                               "was made for) is missing")
     if sha != robot.sha256:
         raise fail(("robot",), f"made for another robot.yaml (sha256 {str(sha)[:12]}…, "
                                f"but {Path(robot.source).name} has {robot.sha256[:12]}…)")

@@ -23,6 +23,7 @@ from . import poses as poses_mod
 from . import simulate as sim
 from . import tables, tracker
 from .errors import PrrucalError
+from .identifiability import MODELS
 from .io import check_output, dump_yaml, write_text
 from .measurements import Measurements, from_table
 from .robot import Robot, load_robot, sample_robot_path
@@ -291,8 +292,8 @@ def identify(
 ) -> None:
     """Identify the geometric errors; writes the calibration YAML."""
     rb = _robot(robot)
-    if model not in ident.MODELS:
-        raise PrrucalError(f"--model must be one of {', '.join(ident.MODELS)}, not '{model}'")
+    if model not in MODELS:
+        raise PrrucalError(f"--model must be one of {', '.join(MODELS)}, not '{model}'")
     meas = _measurements(measurements, rb, subset)
     try:
         res = ident.identify(rb, meas, model, solver, outliers=not no_outliers)

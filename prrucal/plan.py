@@ -18,7 +18,7 @@ import numpy as np
 import pandas as pd
 
 from . import error_model as em
-from . import identify as idf
+from . import identifiability as idf
 from . import kinematics as kin
 from .errors import PrrucalError
 from .robot import Robot

@@ -22,7 +22,9 @@ from . import error_model as em
 from . import identify as ident
 from . import kinematics as kin
 from . import simulate as sim
+from .identifiability import MODELS, reference_poses
 from .measurements import Measurements
+from .registration import Registration, register_base
 from .robot import Robot
 
 MACHINES = ("with U defects", "perfect U joints")
@@ -52,7 +54,7 @@ def _measure(robot: Robot, machine: sim.VirtualMachine, d: np.ndarray,
                         {r.target: np.array([r.x, r.y, r.z]) for r in base.itertuples()})
 
 
-def held_out_rms(model: kin.Model, reg: ident.Registration, machine: sim.VirtualMachine,
+def held_out_rms(model: kin.Model, reg: Registration, machine: sim.VirtualMachine,
                  d: np.ndarray, targets: np.ndarray) -> float:
     """RMS 3-D error (mm) of ``model`` against the true target positions, tracker frame."""
     T_true, _ = machine.forward(d)
@@ -70,7 +72,7 @@ def run_trial(robot: Robot, config: StudyConfig, trial: int) -> list[dict]:
 
 def _trial(robot: Robot, config: StudyConfig, trial: int) -> list[dict]:
     nominal = kin.Model.nominal(robot)
-    zab = ident.reference_poses(robot, config.poses + HELD_OUT, seed=10_000 + trial)
+    zab = reference_poses(robot, config.poses + HELD_OUT, seed=10_000 + trial)
     d = kin.inverse(nominal, *zab.T).d
     d_cal, d_val = d[:config.poses], d[config.poses:]
     rows = []
@@ -82,8 +84,8 @@ def _trial(robot: Robot, config: StudyConfig, trial: int) -> list[dict]:
         machine = sim.make_machine(robot, rng, u_defects=machine_kind == MACHINES[0],
                                    sizes=sizes)
         meas = _measure(robot, machine, d_cal, rng, config.noise)
-        before_reg = ident.register_base(robot, meas.base)
-        for kind in ident.MODELS:
+        before_reg = register_base(robot, meas.base)
+        for kind in MODELS:
             res = ident.identify(robot, meas, kind, config.solver)
             reg = before_reg or res.registration
             rows.append({

@@ -44,8 +44,8 @@ from . import kinematics as kin
 from .calibration import Calibration
 from .error_model import target_positions
 from .errors import PrrucalError
-from .identify import Registration, register_base
 from .measurements import Measurements, from_table
+from .registration import Registration, register_base
 from .robot import Robot
 from .tables import read_measurements
 

@@ -14,7 +14,7 @@ import pandas as pd
 
 from prrucal import error_model as em
 from prrucal import kinematics as kin
-from prrucal.identify import reference_poses
+from prrucal.identifiability import reference_poses
 from prrucal.measurements import Measurements, from_table
 from prrucal.robot import Robot
 from prrucal.simulate import VirtualMachine, simulate_tracker

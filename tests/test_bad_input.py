@@ -533,6 +533,14 @@ def test_incomplete_calibration_yaml(ws, kind):
     bad("ik", *R, "-c", "cal2.yaml", "poses.csv", file="cal2.yaml", has=("parameter",))
 
 
+def test_calibration_without_robot_sha256(ws):
+    text = re.sub(r"(?m)^robot: .*$", "robot: 5", Path("cal.yaml").read_text(), count=1)
+    assert "robot: 5" in text
+    put("cal2.yaml", text)
+    message = bad("ik", *R, "-c", "cal2.yaml", "poses.csv", file="cal2.yaml", has=("sha256",))
+    assert "None" not in message and "another robot.yaml" not in message, message
+
+
 def test_garbage_calibration_in_validate_and_compensate(ws):
     put("cal2.yaml", "::: not [ a calibration\n")
     bad("validate", *R, "-c", "cal2.yaml", "measurements.csv", file="cal2.yaml")

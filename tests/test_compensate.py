@@ -15,9 +15,11 @@ from prrucal import compensate as co
 from prrucal import kinematics as kin
 from prrucal.calibration import Calibration
 from prrucal.errors import PrrucalError
-from prrucal.identify import Registration, identify, reference_poses
+from prrucal.identifiability import reference_poses
+from prrucal.identify import identify
 from prrucal.io import write_text
 from prrucal.measurements import from_table
+from prrucal.registration import Registration
 from prrucal.robot import load_robot, sample_robot_path
 from prrucal.simulate import make_machine, simulate_tracker
 

@@ -28,7 +28,8 @@ from helpers_sim import (
 from prrucal import calibration
 from prrucal import kinematics as kin
 from prrucal.errors import PrrucalError
-from prrucal.identify import candidate_parameters, identify, structural_identifiability
+from prrucal.identifiability import candidate_parameters, structural_identifiability
+from prrucal.identify import identify
 from prrucal.robot import Robot, load_robot
 from prrucal.simulate import ErrorSizes, make_machine
 

@@ -8,7 +8,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from prrucal import identify as idf
+from prrucal import identifiability as idf
 from prrucal import kinematics as kin
 from prrucal.errors import PrrucalError
 from prrucal.plan import PlanReport, condition, observability, plan_poses

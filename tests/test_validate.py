@@ -13,7 +13,7 @@ from prrucal import kinematics as kin
 from prrucal import validate as va
 from prrucal.calibration import Calibration
 from prrucal.errors import PrrucalError
-from prrucal.identify import Registration
+from prrucal.registration import Registration
 from prrucal.robot import load_robot, sample_robot_path
 from prrucal.simulate import make_machine, simulate_tracker
 from prrucal.tables import write_table

@@ -1,0 +1,135 @@
+"""Identifiability (DESIGN §7, METHOD §5): which parameters a pose set determines.
+
+The unknowns are scaled to typical sizes (1 mm, 1 mrad); pivoted QR of the scaled
+identification matrix gives the numerical rank, the identifiable set and, for the rest, the
+identified parameters that absorb their effect.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.linalg as sla
+
+from . import error_model as em
+from . import kinematics as kin
+from .errors import PrrucalError
+from .registration import Registration
+from .robot import Robot
+
+MODELS = ("complete", "u-ignored")
+ANGLE_SCALE = 1e-3
+"""Typical size of an angle error (rad); lengths use 1 mm."""
+RANK_TOL = 3e-5
+"""A pivot with |R_kk|/√m below this is not identifiable: 1 mm or 1 mrad of that combination
+moves the targets by less than RANK_TOL mm RMS (0.03 µm) beyond what the others absorb."""
+DATA_RANK_TOL = 3e-6
+"""The measured poses must keep every structurally identifiable pivot above this (mm RMS)."""
+
+
+def candidate_parameters(model: kin.Model, kind: str) -> np.ndarray:
+    """Indices of the parameters a model kind may identify (never passive offsets)."""
+    if kind not in MODELS:
+        raise PrrucalError(f"unknown model '{kind}' (choose {' or '.join(MODELS)})")
+    return np.array([k for k, p in enumerate(model.catalogue)
+                     if not p.passive_offset and not (kind == "u-ignored" and p.u_defect)])
+
+
+def column_scale(model: kin.Model, idx: np.ndarray, registration: bool) -> np.ndarray:
+    """Typical sizes of the unknowns: 1 mm for lengths, ANGLE_SCALE rad for angles."""
+    s = [ANGLE_SCALE if model.catalogue[k].is_angle else 1.0 for k in idx]
+    if registration:
+        s += [ANGLE_SCALE] * 3 + [1.0] * 3
+    return np.array(s)
+
+
+@dataclass
+class Identifiability:
+    """Which unknowns the pose set determines (indices into the unknown list)."""
+
+    rank: int
+    condition: float
+    identified: np.ndarray
+    unidentifiable: np.ndarray
+    combinations: dict[int, list[tuple[int, float]]] = field(default_factory=dict)
+    """For each unidentifiable unknown, the identified ones its effect is made of."""
+
+
+def analyse(Phi_s: np.ndarray, tol: float = RANK_TOL) -> Identifiability:
+    """Pivoted QR of the scaled identification matrix Φ_s (m rows, METHOD §5).
+
+    The numerical rank counts pivots with |R_kk|/√m > ``tol`` (mm RMS per 1 mm / 1 mrad).
+    """
+    _, R, piv = sla.qr(Phi_s, mode="economic", pivoting=True)
+    diag = np.abs(np.diag(R)) / np.sqrt(max(Phi_s.shape[0], 1))
+    rank = int(np.sum(diag > tol))
+    ident, rest = np.sort(piv[:rank]), np.sort(piv[rank:])
+    sv = np.linalg.svd(Phi_s[:, ident], compute_uv=False) if rank else np.array([1.0])
+    return Identifiability(rank, float(sv[0] / sv[-1]), ident, rest,
+                           combinations(Phi_s, ident, rest))
+
+
+def combinations(Phi_s: np.ndarray, ident: np.ndarray, rest: np.ndarray,
+                 ) -> dict[int, list[tuple[int, float]]]:
+    """For each column j of ``rest``: the largest coefficients c of Φ_s[:, j] ≈ Φ_s[:, ident]·c."""
+    if rest.size == 0 or ident.size == 0:
+        return {}
+    coef = np.linalg.lstsq(Phi_s[:, ident], Phi_s[:, rest], rcond=None)[0]
+    out = {}
+    for c, j in enumerate(rest):
+        order = np.argsort(-np.abs(coef[:, c]))[:4]
+        out[int(j)] = [(int(ident[k]), float(coef[k, c])) for k in order
+                       if abs(coef[k, c]) > 1e-3]
+    return out
+
+
+def reference_poses(robot: Robot, n: int = 150, seed: int = 12345) -> np.ndarray:
+    """Random (z, α, β) (n,3) spread over the robot's limits, reachable under the nominal model."""
+    rng = np.random.default_rng(seed)
+    model = kin.Model.nominal(robot)
+    out = np.zeros((0, 3))
+    while out.shape[0] < n:
+        zab = np.column_stack([rng.uniform(*robot.z_limits, 4 * n),
+                               rng.uniform(-robot.tilt, robot.tilt, (4 * n, 2))])
+        ok = kin.inverse(model, *zab.T).ok
+        out = np.vstack([out, zab[ok]])
+    return out[:n]
+
+
+def identification_system(pred: em.Prediction, r: np.ndarray, mask: np.ndarray, idx: np.ndarray,
+            scale: np.ndarray, reg: Registration) -> tuple[np.ndarray, np.ndarray]:
+    """Scaled Φ (m, n) (parameters ``idx``, then the registration if identified) and the
+    residual vector (m,) over the points in ``mask``."""
+    Phi = pred.jacobian[mask][:, :, idx]
+    if reg.identified:
+        Phi = np.concatenate([Phi, em.registration_error_matrix(pred.positions[mask])], axis=2)
+    return Phi.reshape(-1, Phi.shape[2]) * scale, r[mask].reshape(-1)
+
+
+_STRUCTURAL: dict[tuple, Identifiability] = {}
+
+
+def _geometry_key(robot: Robot) -> tuple:
+    """What structural identifiability depends on: geometry, limits, targets."""
+    return (robot.base_radius, robot.platform_radius, robot.link1, robot.link2,
+            robot.reference_height, robot.actuator_limits, robot.z_limits, robot.tilt,
+            robot.u_joint_limit, robot.max_condition,
+            tuple((k, tuple(v)) for k, v in robot.targets.items()))
+
+
+def structural_identifiability(robot: Robot, kind: str, registration: bool) -> Identifiability:
+    """Identifiability of a model kind over reference poses spread across the workspace."""
+    key = (_geometry_key(robot), kind, registration)
+    if key not in _STRUCTURAL:
+        model = kin.Model.nominal(robot)
+        zab = reference_poses(robot)
+        d = kin.inverse(model, *zab.T).d
+        pred = em.predict(model, d, robot.target_array)
+        idx = candidate_parameters(model, kind)
+        reg = Registration(np.eye(3), np.zeros(3), registration)
+        mask = np.ones(pred.positions.shape[:2], bool)
+        Phi_s, _ = identification_system(pred, pred.positions * 0, mask, idx,
+                           column_scale(model, idx, registration), reg)
+        _STRUCTURAL[key] = analyse(Phi_s)
+    return _STRUCTURAL[key]
