@@ -43,18 +43,36 @@ MAX_SCALED_STD = 1.0
 """Widening: a data pivot joins when its standard error is below 1 mm / 1 mrad."""
 WIDEN_FLOOR = 1e-9
 """Widening never goes below this relative pivot size (numerical rank)."""
-OUTLIER_THRESHOLD = 5.0
-"""A point whose residual exceeds this many robust σ (3-D) is excluded."""
-CHI3_MEDIAN = 1.5382
-"""Median of the χ distribution with 3 degrees of freedom (3-D residual norm / σ)."""
+GROSS_MADS = 10.0
+"""Screening before the first fit: a residual this many robust σ above the median is gross."""
+OUTLIER_THRESHOLD = 4.0
+"""A point whose 3-D residual exceeds this many times the median 3-D residual is excluded.
+With Gaussian noise σ per coordinate the median is 1.538·σ (χ₃), so the cut is ≈ 6.2·σ:
+a clean point is cut with probability ~1e-8."""
+OUTLIER_FLOOR = 1e-6
+"""Residuals below this (mm) are never outliers."""
 
 
 def _initial_registration(model: kin.Model, meas: Measurements) -> Registration:
-    """Without base references: rigid fit of nominal target predictions to the measurements."""
+    """Without base references: rigid fit of nominal target predictions to the measurements,
+    repeated without the points that :func:`_gross` flags (a gross error would tilt it)."""
     pred = em.predict(model, meas.d, model.robot.target_array, jacobian=False)
     src, dst = pred.positions[meas.mask], meas.points[meas.mask]
-    R, t, _ = rigid_fit(src, dst)
+    R, t, res = rigid_fit(src, dst)
+    keep = ~_gross(res)
+    if keep.sum() >= 3 and not keep.all():
+        R, t, _ = rigid_fit(src[keep], dst[keep])
     return Registration(R, t, True)
+
+
+def _gross(e: np.ndarray) -> np.ndarray:
+    """Residual norms far outside the bulk: above median + GROSS_MADS·1.4826·MAD.
+
+    Used before any fit, where the residuals are the nominal model's errors (a broken beam
+    or a wrong nest is many times larger than those).
+    """
+    med = np.median(e)
+    return e > med + GROSS_MADS * 1.4826 * np.median(np.abs(e - med))
 
 
 def solve_step(Phi_s: np.ndarray, r: np.ndarray, solver: str) -> np.ndarray:
@@ -225,8 +243,9 @@ def identify(robot: Robot, meas: Measurements, kind: str = "complete", solver: s
              outliers: bool = True, start: kin.Model | None = None) -> Result:
     """Iterate FK → linearize → solve → update until the step is negligible (DESIGN §7).
 
-    With ``outliers``, a robust start (least squares truncated to the well-determined
-    directions, so gross errors cannot throw weak combinations far) finds the outliers first.
+    With ``outliers``, gross errors of the nominal residuals are screened out, then a robust
+    start (least squares truncated to the well-determined directions, so remaining errors
+    cannot throw weak combinations far) finds the outliers.
     Then rounds: iterate to convergence; re-test outliers (robust residual test); widen the
     identified set where the data determine more than the structural set (a pivot's scaled
     standard error below MAX_SCALED_STD); repeat until stable.
@@ -253,7 +272,9 @@ def identify(robot: Robot, meas: Measurements, kind: str = "complete", solver: s
         raise PrrucalError(_needed(sel.size, meas, data.rank))
     st, iterations = pb.first, 0
     if outliers:
-        st, iterations = pb.converge(st, mask, sel, robust=True)
+        screened = mask.copy()
+        screened[mask] = ~_gross(np.linalg.norm(st.r[mask], axis=1))
+        st, iterations = pb.converge(st, screened, sel, robust=True)
         mask = _inliers(st.r, meas.mask)
     for _ in range(MAX_ROUNDS):
         st, its = pb.converge(st, mask, sel)
@@ -327,9 +348,10 @@ def _std_errors(Phi_s: np.ndarray, sigma: float) -> np.ndarray:
 
 
 def _inliers(r: np.ndarray, measured: np.ndarray) -> np.ndarray:
-    """Points whose 3-D residual is within OUTLIER_THRESHOLD robust σ (median/χ₃ median)."""
+    """Measured points whose 3-D residual is at most OUTLIER_THRESHOLD × the median one
+    (or OUTLIER_FLOOR: noise-free data have no outliers)."""
     e = np.linalg.norm(np.where(measured[..., None], r, 0.0), axis=2)
-    sigma = np.median(e[measured]) / CHI3_MEDIAN
-    return measured & (e <= OUTLIER_THRESHOLD * max(sigma, 1e-9) * CHI3_MEDIAN)
+    cut = max(OUTLIER_THRESHOLD * float(np.median(e[measured])), OUTLIER_FLOOR)
+    return measured & (e <= cut)
 
 
