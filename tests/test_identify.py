@@ -317,6 +317,12 @@ def test_gross_outliers_excluded(calibrated, robot4, split):
     _check_outliers(calibrated, robot4, split, (1.0, 3.0), 800)
 
 
+def test_wrong_nest_outliers_excluded(calibrated, robot4, split):
+    """Errors of 100–300 mm (a target measured in the wrong nest) are set aside before the
+    first fit, so they cannot throw the iteration off."""
+    _check_outliers(calibrated, robot4, split, (100.0, 300.0), 801)
+
+
 # ---------------------------------------------------------------- 8. TLS vs LS
 
 
