@@ -18,40 +18,13 @@ import tempfile
 from pathlib import Path
 
 import pytest
+from helpers_cli import SAMPLE, error_line, ok, run
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from typer.testing import CliRunner
 
-from prrucal.cli import app
-
-SAMPLE = Path(__file__).resolve().parent.parent / "sample_data" / "robot.yaml"
 ROBOT_TEXT = SAMPLE.read_text()
 POSES = "pose_id,z,alpha,beta\nP1,400,0,0\nP2,410,5,-5\nP3,380,-8,3\n"
 OUT = "out/result"
-runner = CliRunner()
-
-
-def run(*args: object, input: str | None = None):
-    return runner.invoke(app, [str(a) for a in args], input=input)
-
-
-def ok(result):
-    assert result.exception is None or isinstance(result.exception, SystemExit), (
-        f"uncaught {result.exception!r}\n{result.stderr}")
-    assert result.exit_code == 0, f"exit {result.exit_code}\nstderr: {result.stderr}"
-    return result
-
-
-def error_line(result) -> str:
-    """Exit 1 with exactly one ``prrucal: error:`` line and no traceback; returns it."""
-    assert result.exception is None or isinstance(result.exception, SystemExit), (
-        f"uncaught {result.exception!r}")
-    assert result.exit_code == 1, f"exit {result.exit_code}\nstderr: {result.stderr}"
-    assert "Traceback" not in result.stderr + result.stdout
-    lines = [line for line in result.stderr.splitlines() if line.strip()]
-    assert len(lines) == 1, result.stderr
-    assert lines[0].startswith("prrucal: error: "), lines[0]
-    return lines[0]
 
 
 def located(message: str, file: str, line: int | None = None,

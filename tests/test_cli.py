@@ -18,38 +18,7 @@ import numpy as np
 import pandas as pd
 import pytest
 import yaml
-from typer.testing import CliRunner
-
-from prrucal.cli import app
-
-SAMPLE = Path(__file__).resolve().parent.parent / "sample_data" / "robot.yaml"
-runner = CliRunner()
-
-
-def run(*args: object, input: str | None = None):
-    """Invoke ``prrucal ARGS`` in-process; Path arguments are passed as text."""
-    return runner.invoke(app, [str(a) for a in args], input=input)
-
-
-def ok(result):
-    """Assert a successful run (exit 0, no uncaught exception); returns the result."""
-    assert result.exception is None or isinstance(result.exception, SystemExit), (
-        f"uncaught {result.exception!r}\n{result.stderr}")
-    assert result.exit_code == 0, f"exit {result.exit_code}\nstderr: {result.stderr}"
-    assert "Traceback" not in result.stderr
-    return result
-
-
-def user_error(result) -> str:
-    """Assert exit 1 with exactly one ``prrucal: error:`` line on stderr; returns it."""
-    assert result.exception is None or isinstance(result.exception, SystemExit), (
-        f"uncaught {result.exception!r}")
-    assert result.exit_code == 1, f"exit {result.exit_code}\nstderr: {result.stderr}"
-    lines = [line for line in result.stderr.splitlines() if line.strip()]
-    assert len(lines) == 1, result.stderr
-    assert lines[0].startswith("prrucal: error: "), lines[0]
-    assert "Traceback" not in result.stderr
-    return lines[0]
+from helpers_cli import SAMPLE, error_line, ok, run
 
 
 def read_csv(path: Path | str) -> pd.DataFrame:
@@ -363,7 +332,7 @@ def test_compensate_needs_exactly_one_of_poses_and_grid(flow, tmp_path, how):
     args = ["compensate", "--robot", flow.robot, "-c", flow.cal, "-o", out]
     if how == "both":
         args += [flow.poses, "--grid", "z=400,alpha=0,beta=0"]
-    line = user_error(run(*args))
+    line = error_line(run(*args))
     assert "--grid" in line
     assert not out.exists()
 
@@ -389,7 +358,7 @@ def test_calibration_for_another_robot_is_refused(flow, other_robot, tmp_path, c
             "fk": ["fk", flow.setpoints, *common],
             "validate": ["validate", flow.meas, *common],
             "compensate": ["compensate", "--grid", "z=400,alpha=0,beta=0", *common]}[command]
-    line = user_error(run(*args))
+    line = error_line(run(*args))
     assert str(flow.cal) in line
     assert "another robot.yaml" in line
     assert not out.exists()

@@ -1,0 +1,38 @@
+"""Shared helpers of the CLI tests: run prrucal in-process and check the outcome."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from typer.testing import CliRunner
+
+from prrucal.cli import app
+
+SAMPLE = Path(__file__).resolve().parent.parent / "sample_data" / "robot.yaml"
+runner = CliRunner()
+
+
+def run(*args: object, input: str | None = None):
+    """Invoke ``prrucal ARGS`` in-process; Path arguments are passed as text."""
+    return runner.invoke(app, [str(a) for a in args], input=input)
+
+
+def ok(result):
+    """Assert a successful run (exit 0, no uncaught exception); returns the result."""
+    assert result.exception is None or isinstance(result.exception, SystemExit), (
+        f"uncaught {result.exception!r}\n{result.stderr}")
+    assert result.exit_code == 0, f"exit {result.exit_code}\nstderr: {result.stderr}"
+    assert "Traceback" not in result.stderr
+    return result
+
+
+def error_line(result) -> str:
+    """Exit 1 with exactly one ``prrucal: error:`` line and no traceback; returns it."""
+    assert result.exception is None or isinstance(result.exception, SystemExit), (
+        f"uncaught {result.exception!r}")
+    assert result.exit_code == 1, f"exit {result.exit_code}\nstderr: {result.stderr}"
+    assert "Traceback" not in result.stderr + result.stdout
+    lines = [line for line in result.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1, result.stderr
+    assert lines[0].startswith("prrucal: error: "), lines[0]
+    return lines[0]
