@@ -107,7 +107,9 @@ def _measurements(path: str, robot: Robot, subset: str | None) -> Measurements:
             found = sorted(set(df["set"].astype(str)) - {"", "nan"})
             raise PrrucalError(f"--set {subset}: no poses in that set (sets: "
                                f"{', '.join(found) or 'none'})", path)
+        lines = [n for n, k in zip(tables.row_lines(df), keep) if k]
         df = df[keep].reset_index(drop=True)
+        df.attrs["lines"] = tables.LineNumbers(lines)
     elif "set" in df.columns:
         sets = sorted(set(df.loc[df["pose_id"] != "base", "set"].astype(str)) - {"", "nan"})
         if len(sets) > 1:
@@ -294,6 +296,9 @@ def identify(
     rb = _robot(robot)
     if model not in MODELS:
         raise PrrucalError(f"--model must be one of {', '.join(MODELS)}, not '{model}'")
+    if solver not in ident.SOLVERS:
+        raise PrrucalError(f"--solver must be one of {', '.join(ident.SOLVERS)}, not "
+                           f"'{solver}'")
     meas = _measurements(measurements, rb, subset)
     try:
         res = ident.identify(rb, meas, model, solver, outliers=not no_outliers)

@@ -9,6 +9,7 @@ import pandas as pd
 
 from .errors import PrrucalError
 from .robot import Robot
+from .tables import column_number, row_lines
 
 
 @dataclass
@@ -36,20 +37,29 @@ class Measurements:
                             self.mask[idx], dict(self.base))
 
 
+def _located(df: pd.DataFrame, bad: np.ndarray, column: str, message: str,
+             path: str) -> PrrucalError:
+    """The error at the first row of ``df`` flagged in ``bad``, with its file line/column."""
+    line = row_lines(df)[int(np.flatnonzero(bad)[0])]
+    return PrrucalError(message, path, line, column_number(df, column))
+
+
 def from_table(df: pd.DataFrame, robot: Robot, path: str = "measurements") -> Measurements:
     """Arrays from a measurement table with columns pose_id,target,d1,d2,d3,x,y,z."""
     names = robot.target_names
-    base_rows = df[df["pose_id"] == "base"]
-    unknown = sorted(set(base_rows["target"]) - set(robot.base_references))
-    if unknown:
-        raise PrrucalError(f"base reference '{unknown[0]}' is not in robot.yaml "
-                           f"(known: {', '.join(robot.base_references)})", path)
+    is_base = (df["pose_id"] == "base").to_numpy()
+    targets = df["target"].to_numpy(dtype=object)
+    bad = is_base & ~np.isin(targets, list(robot.base_references))
+    if bad.any():
+        raise _located(df, bad, "target", f"base reference '{targets[bad][0]}' is not in "
+                       f"robot.yaml (known: {', '.join(robot.base_references)})", path)
+    bad = ~is_base & ~np.isin(targets, names)
+    if bad.any():
+        raise _located(df, bad, "target", f"target '{targets[bad][0]}' is not in robot.yaml "
+                       f"(known: {', '.join(names)})", path)
+    base_rows = df[is_base]
     base = {r.target: np.array([r.x, r.y, r.z], float) for r in base_rows.itertuples()}
-    rows = df[df["pose_id"] != "base"]
-    unknown = sorted(set(rows["target"]) - set(names))
-    if unknown:
-        raise PrrucalError(f"target '{unknown[0]}' is not in robot.yaml "
-                           f"(known: {', '.join(names)})", path)
+    rows = df[~is_base]
     pose_ids = list(dict.fromkeys(rows["pose_id"]))
     if not pose_ids:
         raise PrrucalError("no measured poses (only base references)", path)
@@ -63,7 +73,9 @@ def from_table(df: pd.DataFrame, robot: Robot, path: str = "measurements") -> Me
     d[pi] = setp
     points[pi, ti] = rows[["x", "y", "z"]].to_numpy(float)
     spread = np.abs(setp - d[pi]).max(axis=1) if len(pi) else np.zeros(0)
-    if np.any(spread > 1e-9):
-        bad = rows["pose_id"].to_numpy()[spread > 1e-9][0]
-        raise PrrucalError(f"pose '{bad}' has rows with different setpoints d1..d3", path)
+    bad = np.zeros(len(df), bool)
+    bad[np.flatnonzero(~is_base)[spread > 1e-9]] = True
+    if bad.any():
+        raise _located(df, bad, "d1", f"pose '{df['pose_id'].to_numpy()[bad][0]}' has rows "
+                       "with different setpoints d1..d3", path)
     return Measurements(pose_ids, d, points, np.isfinite(points).all(axis=2), base)

@@ -16,8 +16,9 @@ def ik_table(model: kin.Model, poses: pd.DataFrame) -> pd.DataFrame:
     out = pd.DataFrame({"pose_id": poses["pose_id"].to_numpy()})
     for i in range(3):
         out[f"d{i + 1}"] = np.where(solved, res.d[:, i], np.nan)
-    out["x"], out["y"] = res.coords[:, 0], res.coords[:, 1]
-    out["gamma"] = np.degrees(res.coords[:, 5])
+    out["x"] = np.where(solved, res.coords[:, 0], np.nan)
+    out["y"] = np.where(solved, res.coords[:, 1], np.nan)
+    out["gamma"] = np.where(solved, np.degrees(res.coords[:, 5]), np.nan)
     out["reachable"] = np.where(res.ok, "true", "false")
     out["status"] = res.status
     out["condition"] = res.condition

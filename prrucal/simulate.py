@@ -457,9 +457,10 @@ def make_machine(robot: Robot, rng: np.random.Generator, error_scale: float = 1.
         Q = Rotation.from_rotvec(rng.normal(0.0, sz.direction * s, 3)).as_matrix()
         u1, u2 = Q @ dirs[i, 3], Q @ dirs[i, 4]
         centre = pts[i, 3] + rng.normal(0.0, sz.point * s, 3)
-        if u_defects:
-            shift[i], twist[i] = _defect_size(rng, sz.u_distance * s), _defect_size(
-                rng, sz.u_angle * s)
+        # drawn either way, so machines with and without U defects share every other error
+        on = 1.0 if u_defects else 0.0
+        shift[i] = on * _defect_size(rng, sz.u_distance * s)
+        twist[i] = on * _defect_size(rng, sz.u_angle * s)
         n = np.cross(u1, u2)
         dirs[i, 3], pts[i, 3] = u1, centre
         dirs[i, 4] = Rotation.from_rotvec(twist[i] * n).apply(u2)

@@ -1,11 +1,12 @@
 """The paper's question by Monte Carlo: how much do U-joint defects matter after calibration?
 
-Each trial draws two virtual machines (independent POE simulator, same seed): one with U-joint
-defects and one with perfect U joints. Each is measured on N calibration poses and identified
-with the complete and with the u-ignored model; both models are then checked on held-out
-poses. The held-out error is the 3-D distance between the model's predicted target positions,
-mapped into the tracker frame by the calibration's registration, and the machine's true
-(noise-free) target positions there — what a perfect tracker would report.
+Each trial draws two virtual machines (independent POE simulator, same seed, so the same
+errors but for the U joints): one with U-joint defects and one with perfect U joints. Each
+is measured on N calibration poses and identified with the complete and with the u-ignored
+model; both models are then checked on held-out poses. The held-out error is the 3-D
+distance between the model's predicted target positions, mapped into the tracker frame by
+the calibration's registration, and the machine's true (noise-free) target positions there:
+what a perfect tracker would report.
 """
 
 from __future__ import annotations

@@ -344,10 +344,18 @@ def read_poses(path: str | Path) -> pd.DataFrame:
 
 
 def read_setpoints(path: str | Path) -> pd.DataFrame:
-    """Setpoints CSV: ``pose_id,d1,d2,d3`` (mm); ``x,y,gamma`` from ``ik`` read as numbers."""
+    """Setpoints CSV: ``pose_id,d1,d2,d3`` (mm); ``x,y,gamma`` from ``ik`` read as numbers.
+
+    Rows that ``ik`` marked ``reachable=false`` may have empty values (they stay NaN).
+    """
     df = read_table(path, ["pose_id", "d1", "d2", "d3"], ["d1", "d2", "d3"],
-                    key=["pose_id"], optional_numeric=["x", "y", "gamma"])
+                    key=["pose_id"], optional_numeric=["x", "y", "gamma"],
+                    allow_empty=_unreachable_empty)
     return _no_base(df, path)
+
+
+def _unreachable_empty(row: dict[str, str], column: str) -> bool:
+    return row.get("reachable", "").strip().casefold() == "false"
 
 
 def _base_actuators_empty(row: dict[str, str], column: str) -> bool:
