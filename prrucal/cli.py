@@ -489,8 +489,19 @@ def main() -> None:
     """Console entry point (BLAS on one thread: the matrices here are small, see README)."""
     warnings.simplefilter("ignore", RuntimeWarning)  # results carry status flags instead
     with threadpool_limits(limits=1, user_api="blas"):
-        app(prog_name="prrucal")
+        try:
+            code = typer.main.get_command(app).main(prog_name="prrucal", standalone_mode=False)
+        except Exception as exc:  # a usage error of the option parser: one line, exit 2
+            if not (hasattr(exc, "format_message") and hasattr(exc, "exit_code")):
+                raise
+            ctx = getattr(exc, "ctx", None)
+            sub = "" if ctx is None or ctx.info_name == "prrucal" else f" {ctx.info_name}"
+            hint = f" (see 'prrucal{sub} --help')"
+            err.print(f"prrucal: error: {exc.format_message()}{hint}", markup=False,
+                      soft_wrap=True)
+            code = exc.exit_code
+    sys.exit(code if isinstance(code, int) else 0)
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    main()

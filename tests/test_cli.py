@@ -394,3 +394,14 @@ def test_demo_workdir(tmp_path):
     assert yaml.safe_load((work / "compensation.yaml").read_text())["counts"]["nodes"] > 0
     assert "summary" in result.stderr
     assert not [p.name for p in work.iterdir() if p.name.endswith(".tmp")]
+
+
+@pytest.mark.parametrize("args", [["ik", "poses.csv"], ["ik", "--bogus"], ["bogus"]])
+def test_usage_errors_are_one_line(args):
+    """Option-parser errors of the installed command: one line, exit 2, no usage box."""
+    res = subprocess.run([*_console_script(), *args], capture_output=True, text=True,
+                         timeout=120)
+    assert res.returncode == 2
+    lines = [line for line in res.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1 and lines[0].startswith("prrucal: error: "), res.stderr
+    assert "--help" in lines[0]
