@@ -181,11 +181,10 @@ def _setpoints(v: list[float]) -> dict[str, float]:
 
 
 def outside_limits(robot: Robot, zab_deg: np.ndarray) -> np.ndarray:
-    """(N,) nodes outside robot.yaml's z limits or |α|, |β| ≤ tilt (still computed)."""
-    lo, hi = robot.z_limits
-    tilt = math.degrees(robot.tilt) + 1e-9
-    return ((zab_deg[:, 0] < lo - 1e-9) | (zab_deg[:, 0] > hi + 1e-9)
-            | (np.abs(zab_deg[:, 1:]) > tilt).any(axis=1))
+    """(N,) nodes outside robot.yaml's z range or with |α| or |β| above the tilt limit."""
+    coords = np.zeros((zab_deg.shape[0], 6))
+    coords[:, 2], coords[:, 3:5] = zab_deg[:, 0], np.radians(zab_deg[:, 1:])
+    return kin.outside_workspace(robot, coords)
 
 
 def _reason(nominal: str, corrected: str) -> str:

@@ -89,7 +89,7 @@ def drive_compensated(workdir: Path, calibration: str = "cal-complete.yaml",
 
 
 def prepare(workdir: Path) -> None:
-    """Copy the sample robot into an empty (or new) work folder."""
+    """Create the work folder if needed and copy the sample robot.yaml into it."""
     workdir.mkdir(parents=True, exist_ok=True)
     shutil.copy(sample_robot_path(), workdir / "robot.yaml")
 

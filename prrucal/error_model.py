@@ -46,18 +46,18 @@ def target_positions(T: np.ndarray, targets: np.ndarray) -> np.ndarray:
     return np.einsum("nij,kj->nki", T[:, :3, :3], targets) + T[:, None, :3, 3]
 
 
+def point_motion_matrix(positions: np.ndarray) -> np.ndarray:
+    """(…,3,6) [−[p]×, I]: a small rigid motion (δω; δv) moves the point p by δv + δω × p.
+
+    It also gives a registration error (δφ, δt) as seen on the points: δφ × p + δt.
+    """
+    return np.concatenate([-skew(positions), np.broadcast_to(np.eye(3), (*positions.shape, 3))],
+                          axis=-1)
+
+
 def target_error_matrix(M: np.ndarray, positions: np.ndarray) -> np.ndarray:
     """(N,K,3,72): δp_k = [−[p_k]×, I]·δX with δX = M·δε."""
-    P = np.concatenate([-skew(positions), np.broadcast_to(np.eye(3), (*positions.shape, 3))],
-                       axis=-1)
-    return np.einsum("nkij,njp->nkip", P, M)
-
-
-def registration_error_matrix(positions: np.ndarray) -> np.ndarray:
-    """(N,K,3,6): a small error (δφ, δt) of the registration moves a point p by δφ × p + δt."""
-    P = np.concatenate([-skew(positions), np.broadcast_to(np.eye(3), (*positions.shape, 3))],
-                       axis=-1)
-    return P
+    return np.einsum("nkij,njp->nkip", point_motion_matrix(positions), M)
 
 
 @dataclass

@@ -7,7 +7,7 @@ identified parameters that absorb their effect.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg as sla
@@ -49,11 +49,8 @@ class Identifiability:
     """Which unknowns the pose set determines (indices into the unknown list)."""
 
     rank: int
-    condition: float
     identified: np.ndarray
     unidentifiable: np.ndarray
-    combinations: dict[int, list[tuple[int, float]]] = field(default_factory=dict)
-    """For each unidentifiable unknown, the identified ones its effect is made of."""
 
 
 def analyse(Phi_s: np.ndarray, tol: float = RANK_TOL) -> Identifiability:
@@ -64,10 +61,7 @@ def analyse(Phi_s: np.ndarray, tol: float = RANK_TOL) -> Identifiability:
     _, R, piv = sla.qr(Phi_s, mode="economic", pivoting=True)
     diag = np.abs(np.diag(R)) / np.sqrt(max(Phi_s.shape[0], 1))
     rank = int(np.sum(diag > tol))
-    ident, rest = np.sort(piv[:rank]), np.sort(piv[rank:])
-    sv = np.linalg.svd(Phi_s[:, ident], compute_uv=False) if rank else np.array([1.0])
-    return Identifiability(rank, float(sv[0] / sv[-1]), ident, rest,
-                           combinations(Phi_s, ident, rest))
+    return Identifiability(rank, np.sort(piv[:rank]), np.sort(piv[rank:]))
 
 
 def combinations(Phi_s: np.ndarray, ident: np.ndarray, rest: np.ndarray,
@@ -103,7 +97,7 @@ def identification_system(pred: em.Prediction, r: np.ndarray, mask: np.ndarray, 
     residual vector (m,) over the points in ``mask``."""
     Phi = pred.jacobian[mask][:, :, idx]
     if reg.identified:
-        Phi = np.concatenate([Phi, em.registration_error_matrix(pred.positions[mask])], axis=2)
+        Phi = np.concatenate([Phi, em.point_motion_matrix(pred.positions[mask])], axis=2)
     return Phi.reshape(-1, Phi.shape[2]) * scale, r[mask].reshape(-1)
 
 

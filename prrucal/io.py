@@ -102,19 +102,19 @@ def check_output(path: str | Path) -> Path:
 
 
 @contextlib.contextmanager
-def atomic_write(path: str | Path | None, binary: bool = False) -> Iterator[Any]:
+def atomic_write(path: str | Path | None) -> Iterator[Any]:
     """Write to a temporary file next to ``path`` and rename it into place on success.
 
     ``None`` or ``-`` writes to standard output. On any exception nothing is left behind.
     """
     if path is None or str(path) == "-":
-        yield sys.stdout.buffer if binary else sys.stdout
+        yield sys.stdout
         sys.stdout.flush()
         return
     target = check_output(path)
     fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
     try:
-        with os.fdopen(fd, "wb" if binary else "w", newline=None if binary else "") as fh:
+        with os.fdopen(fd, "w", newline="", encoding="utf-8") as fh:
             yield fh
         os.replace(tmp, target)
     except BaseException:

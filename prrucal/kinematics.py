@@ -61,10 +61,10 @@ def limb_pose(model: Model, i: int, joints: np.ndarray) -> np.ndarray:
 
 
 def limb_jacobians(model: Model, i: int, joints: np.ndarray, parameters: bool = True,
-                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
     """End pose and J_a (N,6), J_p (N,6,4), J_ε (N,6,24) of limb ``i`` (METHOD §2).
 
-    With ``parameters=False`` J_ε is left zero (faster: joint twists only).
+    With ``parameters=False`` J_ε is None (faster: joint twists only).
     """
     T, J_joint, J_eps = lb.chain(_ELEMENTS[i], model.limb_params(i), joints, parameters)
     return T, J_joint[:, :, 0], J_joint[:, :, 1:], J_eps

@@ -42,8 +42,6 @@ class Parameter:
 
     name: str
     """Stable name, ``L{i}.{joint}.{symbol}``."""
-    limb: int
-    """0-based limb index."""
     unit: str
     """``mm`` or ``rad`` (files show ``deg`` for angles)."""
     nominal: float
@@ -140,7 +138,7 @@ def catalogue(robot: Robot) -> list[Parameter]:
         for joint, sym, unit, meaning in _SPEC:
             key = f"{joint}.{sym}"
             out.append(Parameter(
-                name=f"L{i + 1}.{key}", limb=i, unit=unit,
+                name=f"L{i + 1}.{key}", unit=unit,
                 nominal=float(nominal.get(key, 0.0)), meaning=meaning,
                 passive_offset=sym == "theta" and joint in ("R1", "R2", "U1", "U2"),
                 u_defect=joint == "U"))

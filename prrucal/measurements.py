@@ -30,11 +30,6 @@ class Measurements:
     def n_poses(self) -> int:
         return len(self.pose_ids)
 
-    def subset(self, rows: np.ndarray) -> Measurements:
-        """The poses selected by index array or boolean mask ``rows``."""
-        idx = np.arange(self.n_poses)[rows]
-        return Measurements([self.pose_ids[k] for k in idx], self.d[idx], self.points[idx],
-                            self.mask[idx], dict(self.base))
 
 
 def _located(df: pd.DataFrame, bad: np.ndarray, column: str, message: str,

@@ -100,7 +100,7 @@ def _blocks(robot: Robot, zab: np.ndarray, kind: str, registration: bool,
     positions = em.target_positions(kin.pose_matrix(ik.coords[ok]), robot.target_array)
     J = em.target_error_matrix(M, positions)[..., idx]
     if registration:
-        J = np.concatenate([J, em.registration_error_matrix(positions)], axis=-1)
+        J = np.concatenate([J, em.point_motion_matrix(positions)], axis=-1)
     J = (J * scale)[..., sel]
     return J.reshape(J.shape[0], n_rows, sel.size), ok
 

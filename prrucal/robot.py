@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import hashlib
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -43,7 +43,6 @@ class Robot:
     tracker_noise: float | None = None
     sha256: str = ""
     source: str = ""
-    extra: dict[str, Any] = field(default_factory=dict)
 
     @property
     def d_ref(self) -> float:

@@ -30,7 +30,6 @@ Lengths in mm throughout.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -55,8 +54,6 @@ BASE_RESIDUAL_NOTE = 0.5
 """A base reference further than this (mm) from the rigid fit gets a note."""
 SETPOINT_NOTE = 1e-3
 """Commanded mode: a file setpoint further than this (mm) from the calibrated IK gets a note."""
-REGISTRATION_SOURCES = ("base references", "calibration")
-MODES = ("setpoints", "commanded")
 
 
 @dataclass
@@ -223,11 +220,6 @@ def read_measurement_file(path: str, robot: Robot) -> Measurements:
 
 
 # ---------------------------------------------------------------- statistics
-
-
-def _num(value: float) -> float | None:
-    """JSON-safe float: None for NaN/inf."""
-    return float(value) if math.isfinite(value) else None
 
 
 def error_stats(e: np.ndarray) -> dict[str, Any]:
