@@ -25,9 +25,9 @@ from .identifiability import (
     structural_identifiability,
 )
 from .measurements import Measurements
-from .registration import Registration, register_base
+from .registration import Registration, register_base, rigid_fit
 from .robot import Robot
-from .tracker import check_units, rigid_fit
+from .tracker import check_units
 
 SOLVERS = ("tls", "ls")
 ROBUST_SV = 1e-2

@@ -6,8 +6,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .errors import PrrucalError
 from .robot import Robot
-from .tracker import rigid_fit
 
 
 @dataclass
@@ -43,3 +43,33 @@ def register_base(robot: Robot, base: dict[str, np.ndarray]) -> Registration | N
     return Registration(R, t, False, dict(zip(names, map(float, res))))
 
 
+def off_fit_notes(reg: Registration, tol: float) -> list[str]:
+    """A note for each base reference further than ``tol`` (mm) from the rigid fit."""
+    return [f"base reference {name} is {res:.3f} mm off the rigid fit: check that nest"
+            for name, res in reg.residuals.items() if res > tol]
+
+
+def rigid_fit(src: np.ndarray, dst: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Least-squares proper rigid transform ``dst ≈ R·src + t`` (Kabsch, det R = +1).
+
+    Returns ``(R, t, residuals)`` with the per-point distance residuals (M,).
+    """
+    src, dst = np.asarray(src, dtype=float), np.asarray(dst, dtype=float)
+    if src.ndim != 2 or src.shape[1:] != (3,) or src.shape != dst.shape:
+        raise PrrucalError(f"rigid fit needs two (M, 3) point sets of the same size, got "
+                           f"{src.shape} and {dst.shape}")
+    if len(src) < 3:
+        raise PrrucalError(f"rigid fit needs at least 3 points, got {len(src)}")
+    if not (np.isfinite(src).all() and np.isfinite(dst).all()):
+        raise PrrucalError("rigid fit: points must be finite")
+    cs, cd = src.mean(axis=0), dst.mean(axis=0)
+    a, b = src - cs, dst - cd
+    scale = max(1.0, float(np.abs(a).max()))
+    if np.linalg.matrix_rank(a, tol=1e-9 * scale) < 2:
+        raise PrrucalError("rigid fit: the points are collinear or coincide")
+    u, _, vt = np.linalg.svd(a.T @ b)
+    sign = np.sign(np.linalg.det(vt.T @ u.T)) or 1.0
+    R = vt.T @ np.diag([1.0, 1.0, sign]) @ u.T
+    t = cd - R @ cs
+    residuals = np.linalg.norm(dst - (src @ R.T + t), axis=1)
+    return R, t, residuals

@@ -21,6 +21,7 @@ import pandas as pd
 
 from .errors import PrrucalError
 from .io import read_text
+from .registration import off_fit_notes, register_base
 from .robot import Robot
 from .tables import (
     BASE,
@@ -136,32 +137,6 @@ def read_tracker(path: str | Path, fmt: str = "auto", units: str = "mm",
             df[c] = df[c].to_numpy() * scale
     check_unique(df, ["pose_id", "target"], path)
     return df
-
-
-def rigid_fit(src: np.ndarray, dst: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Least-squares proper rigid transform ``dst ≈ R·src + t`` (Kabsch, det R = +1).
-
-    Returns ``(R, t, residuals)`` with the per-point distance residuals (M,).
-    """
-    src, dst = np.asarray(src, dtype=float), np.asarray(dst, dtype=float)
-    if src.ndim != 2 or src.shape[1:] != (3,) or src.shape != dst.shape:
-        raise PrrucalError(f"rigid fit needs two (M, 3) point sets of the same size, got "
-                           f"{src.shape} and {dst.shape}")
-    if len(src) < 3:
-        raise PrrucalError(f"rigid fit needs at least 3 points, got {len(src)}")
-    if not (np.isfinite(src).all() and np.isfinite(dst).all()):
-        raise PrrucalError("rigid fit: points must be finite")
-    cs, cd = src.mean(axis=0), dst.mean(axis=0)
-    a, b = src - cs, dst - cd
-    scale = max(1.0, float(np.abs(a).max()))
-    if np.linalg.matrix_rank(a, tol=1e-9 * scale) < 2:
-        raise PrrucalError("rigid fit: the points are collinear or coincide")
-    u, _, vt = np.linalg.svd(a.T @ b)
-    sign = np.sign(np.linalg.det(vt.T @ u.T)) or 1.0
-    R = vt.T @ np.diag([1.0, 1.0, sign]) @ u.T
-    t = cd - R @ cs
-    residuals = np.linalg.norm(dst - (src @ R.T + t), axis=1)
-    return R, t, residuals
 
 
 def _unknown(kind: str, name: str, known: Sequence[str]) -> str:
@@ -328,22 +303,14 @@ def _check_targets(poses: pd.DataFrame, lines: np.ndarray, robot: Robot, path: s
 def _registration(base: pd.DataFrame, robot: Robot, tol: float) -> tuple[dict, Any, Any, str]:
     """Rigid fit of the measured base references, or a note why there is none."""
     names = [str(n) for n in base["target"].tolist()]
-    if len(names) < 3:
-        return {}, None, None, (f"{len(names)} base reference(s) measured (fewer than 3): the "
-                                f"tracker-to-base transform will be identified with the "
-                                f"parameters")
-    src = np.array([robot.base_references[n] for n in names], dtype=float)
-    try:
-        R, t, res = rigid_fit(src, base[["x", "y", "z"]].to_numpy(dtype=float))
-    except PrrucalError:
-        return {}, None, None, ("the measured base references are collinear: the "
-                                "tracker-to-base transform will be identified with the "
-                                "parameters")
-    note = ""
-    if res.max() > tol:
-        note = (f"base reference {names[int(np.argmax(res))]} is {res.max():.3f} mm off the "
-                f"rigid fit: check that nest")
-    return dict(zip(names, res.tolist(), strict=True)), R, t, note
+    xyz = base[["x", "y", "z"]].to_numpy(dtype=float)
+    reg = register_base(robot, dict(zip(names, xyz, strict=True)))
+    if reg is None:
+        why = (f"{len(names)} base reference(s) measured (fewer than 3)" if len(names) < 3
+               else "the measured base references are collinear")
+        return {}, None, None, (f"{why}: the tracker-to-base transform will be identified "
+                                "with the parameters")
+    return reg.residuals, reg.R, reg.t, "; ".join(off_fit_notes(reg, tol))
 
 
 def build_measurements(tracker: pd.DataFrame, setpoints: pd.DataFrame, robot: Robot,

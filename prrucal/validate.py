@@ -44,7 +44,7 @@ from .calibration import Calibration
 from .error_model import target_positions
 from .errors import PrrucalError
 from .measurements import Measurements, from_table
-from .registration import Registration, register_base
+from .registration import Registration, off_fit_notes, register_base
 from .robot import Robot
 from .tables import read_measurements
 
@@ -126,8 +126,7 @@ def choose_registration(robot: Robot, meas: Measurements, calibration: Calibrati
     """The file's base-reference fit, else the calibration's registration; plus notes."""
     reg = register_base(robot, meas.base)
     if reg is not None:
-        notes = [f"base reference {name} is {res:.3f} mm off the rigid fit: check that nest"
-                 for name, res in reg.residuals.items() if res > BASE_RESIDUAL_NOTE]
+        notes = off_fit_notes(reg, BASE_RESIDUAL_NOTE)
         return reg, "base references", notes
     usable = len([n for n in robot.base_references if n in meas.base])
     why = (f"{usable} usable base reference(s), fewer than 3" if usable < 3

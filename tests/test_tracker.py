@@ -12,6 +12,7 @@ from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 from prrucal.errors import PrrucalError
+from prrucal.registration import rigid_fit
 from prrucal.robot import Robot, load_robot, sample_robot_path
 from prrucal.tables import read_measurements, read_setpoints, write_table
 from prrucal.tracker import (
@@ -21,7 +22,6 @@ from prrucal.tracker import (
     detect_format,
     import_tracker,
     read_tracker,
-    rigid_fit,
 )
 
 RNG_SEED = 7
