@@ -91,14 +91,23 @@ def reference_poses(robot: Robot, n: int = 150, seed: int = 12345) -> np.ndarray
     return out[:n]
 
 
-def identification_system(pred: em.Prediction, r: np.ndarray, mask: np.ndarray, idx: np.ndarray,
-            scale: np.ndarray, reg: Registration) -> tuple[np.ndarray, np.ndarray]:
+def scaled_columns(jacobian: np.ndarray, positions: np.ndarray, idx: np.ndarray,
+                   scale: np.ndarray, registration: bool) -> np.ndarray:
+    """(…,3,n) scaled unknown columns: target Jacobian (…,3,72) restricted to ``idx``, then
+    the registration's columns [−[p]×, I] when it is identified, times ``scale``."""
+    J = jacobian[..., idx]
+    if registration:
+        J = np.concatenate([J, em.point_motion_matrix(positions)], axis=-1)
+    return J * scale
+
+
+def identification_system(pred: em.Prediction, r: np.ndarray, mask: np.ndarray,
+                          idx: np.ndarray, scale: np.ndarray, reg: Registration,
+                          ) -> tuple[np.ndarray, np.ndarray]:
     """Scaled Φ (m, n) (parameters ``idx``, then the registration if identified) and the
     residual vector (m,) over the points in ``mask``."""
-    Phi = pred.jacobian[mask][:, :, idx]
-    if reg.identified:
-        Phi = np.concatenate([Phi, em.point_motion_matrix(pred.positions[mask])], axis=2)
-    return Phi.reshape(-1, Phi.shape[2]) * scale, r[mask].reshape(-1)
+    Phi = scaled_columns(pred.jacobian[mask], pred.positions[mask], idx, scale, reg.identified)
+    return Phi.reshape(-1, Phi.shape[-1]), r[mask].reshape(-1)
 
 
 _STRUCTURAL: dict[tuple, Identifiability] = {}

@@ -98,10 +98,8 @@ def _blocks(robot: Robot, zab: np.ndarray, kind: str, registration: bool,
         return np.zeros((0, n_rows, sel.size)), ok
     M = em.platform_error_matrix(model, ik.coords[ok], ik.joints[ok])
     positions = em.target_positions(kin.pose_matrix(ik.coords[ok]), robot.target_array)
-    J = em.target_error_matrix(M, positions)[..., idx]
-    if registration:
-        J = np.concatenate([J, em.point_motion_matrix(positions)], axis=-1)
-    J = (J * scale)[..., sel]
+    J = idf.scaled_columns(em.target_error_matrix(M, positions), positions, idx, scale,
+                           registration)[..., sel]
     return J.reshape(J.shape[0], n_rows, sel.size), ok
 
 

@@ -27,6 +27,7 @@ from .identifiability import MODELS, reference_poses
 from .measurements import Measurements
 from .registration import Registration, register_base
 from .robot import Robot
+from .validate import predict_setpoints
 
 MACHINES = ("with U defects", "perfect U joints")
 HELD_OUT = 50
@@ -56,12 +57,13 @@ def _measure(robot: Robot, machine: sim.VirtualMachine, d: np.ndarray,
 
 
 def held_out_rms(model: kin.Model, reg: Registration, machine: sim.VirtualMachine,
-                 d: np.ndarray, targets: np.ndarray) -> float:
-    """RMS 3-D error (mm) of ``model`` against the true target positions, tracker frame."""
+                 d: np.ndarray) -> float:
+    """RMS 3-D error (mm) of ``model`` against the true target positions, tracker frame
+    (NaN if the model has no pose for some setpoint)."""
     T_true, _ = machine.forward(d)
-    true = em.target_positions(T_true, targets) @ machine.tracker[:3, :3].T \
+    true = em.target_positions(T_true, model.robot.target_array) @ machine.tracker[:3, :3].T \
         + machine.tracker[:3, 3]
-    pred = reg.to_tracker(em.target_positions(kin.forward(model, d).T, targets))
+    pred = predict_setpoints(model, d, reg, "model").positions
     return float(np.sqrt(np.mean(np.sum((pred - true) ** 2, axis=-1))))
 
 
@@ -91,9 +93,8 @@ def _trial(robot: Robot, config: StudyConfig, trial: int) -> list[dict]:
             reg = before_reg or res.registration
             rows.append({
                 "trial": trial, "machine": machine_kind, "model": kind,
-                "before": held_out_rms(nominal, reg, machine, d_val, robot.target_array),
-                "after": held_out_rms(res.model, res.registration, machine, d_val,
-                                      robot.target_array),
+                "before": held_out_rms(nominal, reg, machine, d_val),
+                "after": held_out_rms(res.model, res.registration, machine, d_val),
                 "fit_rms": res.after.rms, "identified": len(res.identified),
             })
     return rows
