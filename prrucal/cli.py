@@ -19,6 +19,7 @@ from threadpoolctl import threadpool_limits
 
 from . import calibration as cal
 from . import identify as ident
+from . import kinematics as kin
 from . import poses as poses_mod
 from . import simulate as sim
 from . import tables, tracker
@@ -121,20 +122,27 @@ def _measurements(path: str, robot: Robot, subset: str | None) -> Measurements:
 # ---------------------------------------------------------------- ik / fk
 
 
+def _kinematics_table(robot: Path, calibration: Path | None, output: str | None,
+                      table: Callable[[kin.Model], pd.DataFrame], flagged: str) -> None:
+    """Shared body of ik and fk: model, table, write, and a note on flagged rows."""
+    rb = _robot(robot)
+    out = table(cal.model_for(rb, calibration))
+    tables.write_table(out, output)
+    bad = out["status"] != "ok"
+    if bad.any():
+        err.print(f"{int(bad.sum())} of {len(out)} {flagged} (see the status column)",
+                  markup=False, soft_wrap=True)
+
+
 @app.command()
 @command
 def ik(poses: Annotated[str, typer.Argument(
            help="poses CSV pose_id,z,alpha,beta (mm, deg); - for stdin")],
        robot: RobotOpt, calibration: CalOpt = None, output: OutOpt = None) -> None:
     """Setpoints d1..d3 (and parasitic x, y, γ) for poses (z, α, β)."""
-    rb = _robot(robot)
-    model = cal.model_for(rb, calibration)
-    table = poses_mod.ik_table(model, tables.read_poses(poses))
-    tables.write_table(table, output)
-    bad = table["reachable"] != "true"
-    if bad.any():
-        err.print(f"{int(bad.sum())} of {len(table)} poses are not reachable "
-                  f"(reachable=false, see the status column)", markup=False, soft_wrap=True)
+    _kinematics_table(robot, calibration, output,
+                      lambda m: poses_mod.ik_table(m, tables.read_poses(poses)),
+                      "poses are not reachable (reachable=false)")
 
 
 @app.command()
@@ -143,14 +151,9 @@ def fk(setpoints: Annotated[str, typer.Argument(
            help="setpoints CSV pose_id,d1,d2,d3 (mm); - for stdin")],
        robot: RobotOpt, calibration: CalOpt = None, output: OutOpt = None) -> None:
     """Platform poses for actuator setpoints, by Newton on the closure equations."""
-    rb = _robot(robot)
-    model = cal.model_for(rb, calibration)
-    table = poses_mod.fk_table(model, tables.read_setpoints(setpoints))
-    tables.write_table(table, output)
-    bad = table["status"] != "ok"
-    if bad.any():
-        err.print(f"{int(bad.sum())} of {len(table)} setpoints gave no valid pose "
-                  f"(see the status column)", markup=False, soft_wrap=True)
+    _kinematics_table(robot, calibration, output,
+                      lambda m: poses_mod.fk_table(m, tables.read_setpoints(setpoints)),
+                      "setpoints gave no pose within the limits")
 
 
 # ---------------------------------------------------------------- plan
