@@ -466,7 +466,10 @@ def demo_summary(folder: Path, seconds: float) -> Table:
 
     from . import demo as dm
 
-    t = Table(title=f"prrucal demo summary ({seconds:.0f} s)")
+    t = Table(title=f"prrucal demo summary ({seconds:.0f} s)",
+              caption="held-out figures contain the virtual tracker's noise (σ = 0.01 mm, "
+                      "√3·σ ≈ 0.017 mm in 3-D); virtual machine rows: true errors of 50 poses "
+                      "driven with nominal and with corrected setpoints")
     for c in ("", "nominal", "complete model", "u-ignored model"):
         t.add_column(c)
     v = {k: json.loads((folder / f"validation-{k}.json").read_text())
