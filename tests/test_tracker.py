@@ -300,22 +300,15 @@ def test_few_base_references_note(tmp_path, robot):
     assert "identified with the parameters" in report.note
 
 
-def test_unknown_target(tmp_path, robot):
+@pytest.mark.parametrize(("row", "name", "what"), [(5, "T7", "target"),
+                                                  (1, "A9", "base reference")])
+def test_unknown_target_or_base_reference(tmp_path, robot, row, name, what):
     def edit(tr, sp):
         tr = tr.copy()
-        tr.loc[5, "target"] = "T7"
+        tr.loc[row, "target"] = name
         return tr, sp
-    fails(import_tracker, *files(tmp_path, robot, edit), robot, line=7, column=2,
-          match="unknown target 'T7'")
-
-
-def test_unknown_base_reference(tmp_path, robot):
-    def edit(tr, sp):
-        tr = tr.copy()
-        tr.loc[1, "target"] = "A9"
-        return tr, sp
-    fails(import_tracker, *files(tmp_path, robot, edit), robot, line=3, column=2,
-          match="unknown base reference 'A9'")
+    fails(import_tracker, *files(tmp_path, robot, edit), robot, line=row + 2, column=2,
+          match=f"unknown {what} '{name}'")
 
 
 def test_tracker_pose_without_setpoints(tmp_path, robot):
