@@ -8,29 +8,39 @@ import sys
 import warnings
 from collections.abc import Callable
 from pathlib import Path
-from typing import Annotated, Any, TypeVar
+from typing import TYPE_CHECKING, Annotated, Any, TypeVar
 
-import numpy as np
-import pandas as pd
 import typer
 from rich.console import Console
 from rich.table import Table
-from threadpoolctl import threadpool_limits
 
-from . import calibration as cal
-from . import identify as ident
-from . import kinematics as kin
-from . import poses as poses_mod
-from . import simulate as sim
-from . import tables, tracker
 from .errors import PrrucalError
-from .identifiability import MODELS
-from .io import check_output, dump_yaml, write_text
-from .measurements import Measurements, from_table
-from .robot import Robot, load_robot, sample_robot_path
+
+if TYPE_CHECKING:  # the CLI imports numpy, pandas and scipy only when a command runs
+    import pandas as pd
+
+    from . import identify as ident
+    from . import kinematics as kin
+    from .measurements import Measurements
+    from .robot import Robot
 
 app = typer.Typer(add_completion=False, no_args_is_help=True,
                   help="Calibrate a 3-PRRU parallel manipulator measured with a laser tracker.")
+
+
+def _version(value: bool) -> None:
+    if value:
+        from importlib.metadata import version
+
+        typer.echo(f"prrucal {version('prrucal')}")
+        raise typer.Exit(0)
+
+
+@app.callback()
+def _root(version: Annotated[bool, typer.Option(
+        "--version", callback=_version, is_eager=True,
+        help="print the installed version and exit")] = False) -> None:
+    """Calibrate a 3-PRRU parallel manipulator measured with a laser tracker."""
 err = Console(stderr=True, highlight=False, emoji=False)
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -94,11 +104,16 @@ class LazyProgress:
 
 
 def _robot(path: Path) -> Robot:
+    from .robot import load_robot
+
     return load_robot(path)
 
 
 def _measurements(path: str, robot: Robot, subset: str | None) -> Measurements:
     """The measurement table, restricted to one ``set`` (base references always kept)."""
+    from . import tables
+    from .measurements import from_table
+
     df = tables.read_measurements(path)
     if subset is not None:
         if "set" not in df.columns:
@@ -125,6 +140,9 @@ def _measurements(path: str, robot: Robot, subset: str | None) -> Measurements:
 def _kinematics_table(robot: Path, calibration: Path | None, output: str | None,
                       table: Callable[[kin.Model], pd.DataFrame], flagged: str) -> None:
     """Shared body of ik and fk: model, table, write, and a note on flagged rows."""
+    from . import calibration as cal
+    from . import tables
+
     rb = _robot(robot)
     out = table(cal.model_for(rb, calibration))
     tables.write_table(out, output)
@@ -140,6 +158,9 @@ def ik(poses: Annotated[str, typer.Argument(
            help="poses CSV pose_id,z,alpha,beta (mm, deg); - for stdin")],
        robot: RobotOpt, calibration: CalOpt = None, output: OutOpt = None) -> None:
     """Setpoints d1..d3 (and parasitic x, y, γ) for poses (z, α, β)."""
+    from . import poses as poses_mod
+    from . import tables
+
     _kinematics_table(robot, calibration, output,
                       lambda m: poses_mod.ik_table(m, tables.read_poses(poses)),
                       "poses are not reachable (reachable=false)")
@@ -151,6 +172,9 @@ def fk(setpoints: Annotated[str, typer.Argument(
            help="setpoints CSV pose_id,d1,d2,d3 (mm); - for stdin")],
        robot: RobotOpt, calibration: CalOpt = None, output: OutOpt = None) -> None:
     """Platform poses for actuator setpoints, by Newton on the closure equations."""
+    from . import poses as poses_mod
+    from . import tables
+
     _kinematics_table(robot, calibration, output,
                       lambda m: poses_mod.fk_table(m, tables.read_setpoints(setpoints)),
                       "setpoints gave no pose within the limits")
@@ -170,6 +194,7 @@ def plan(
     output: OutOpt = None,
 ) -> None:
     """Measurement poses that maximise observability (D-optimal, O1), plus validation poses."""
+    from . import tables
     from .plan import plan_poses
 
     rb = _robot(robot)
@@ -207,6 +232,12 @@ def simulate(
     output: OutOpt = None,
 ) -> None:
     """Measure a virtual machine with random geometric errors: writes a generic tracker CSV."""
+    import numpy as np
+
+    from . import simulate as sim
+    from . import tables
+    from .io import check_output, dump_yaml, write_text
+
     if noise < 0 or error_scale < 0:
         raise PrrucalError("--noise and --error-scale must be ≥ 0")
     rb = _robot(robot)
@@ -245,6 +276,8 @@ def import_(
     output: OutOpt = None,
 ) -> None:
     """Join a tracker log with its setpoints into the measurement CSV."""
+    from . import tables, tracker
+
     rb = _robot(robot)
     table, report = tracker.import_tracker(tracker_csv, setpoints, rb, fmt=fmt, units=units,
                                            pattern=pattern)
@@ -296,6 +329,11 @@ def identify(
     output: OutOpt = None,
 ) -> None:
     """Identify the geometric errors; writes the calibration YAML."""
+    from . import calibration as cal
+    from . import identify as ident
+    from .identifiability import MODELS
+    from .io import write_text
+
     rb = _robot(robot)
     if model not in MODELS:
         raise PrrucalError(f"--model must be one of {', '.join(MODELS)}, not '{model}'")
@@ -330,7 +368,10 @@ def validate(
     """Nominal vs calibrated model errors on measurements (DESIGN §8 validation figures)."""
     import json
 
+    from . import calibration as cal
+    from . import tables
     from . import validate as val
+    from .io import write_text
 
     rb = _robot(robot)
     calib = cal.load_calibration(calibration, rb)
@@ -358,7 +399,10 @@ def compensate(
     output: OutOpt = None,
 ) -> None:
     """Compensation table: nominal and corrected setpoints per grid node or pose."""
+    from . import calibration as cal
     from . import compensate as comp
+    from . import tables
+    from .io import write_text
 
     if (poses is None) == (grid is None):
         raise PrrucalError("give either a poses CSV or --grid, not both or neither")
@@ -397,6 +441,8 @@ def study(
 ) -> None:
     """Monte Carlo: complete vs u-ignored model on machines with and without U defects."""
     from . import study as st
+    from . import tables
+    from .robot import sample_robot_path
 
     if trials < 2 or poses < 1 or noise < 0 or jobs < 1 or u_scale < 0:
         raise PrrucalError("need --trials ≥ 2, --poses ≥ 1, --noise ≥ 0, --jobs ≥ 1, "
@@ -494,18 +540,19 @@ def demo_summary(folder: Path, seconds: float) -> Table:
 def main() -> None:
     """Console entry point (BLAS on one thread: the matrices here are small, see README)."""
     warnings.simplefilter("ignore", RuntimeWarning)  # results carry status flags instead
-    with threadpool_limits(limits=1, user_api="blas"):
-        try:
-            code = typer.main.get_command(app).main(prog_name="prrucal", standalone_mode=False)
-        except Exception as exc:  # a usage error of the option parser: one line, exit 2
-            if not (hasattr(exc, "format_message") and hasattr(exc, "exit_code")):
-                raise
-            ctx = getattr(exc, "ctx", None)
-            sub = "" if ctx is None or ctx.info_name == "prrucal" else f" {ctx.info_name}"
-            hint = f" (see 'prrucal{sub} --help')"
-            err.print(f"prrucal: error: {exc.format_message()}{hint}", markup=False,
-                      soft_wrap=True)
-            code = exc.exit_code
+    for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(var, "1")  # before numpy is first imported, by a command
+    try:
+        code = typer.main.get_command(app).main(prog_name="prrucal", standalone_mode=False)
+    except Exception as exc:  # a usage error of the option parser: one line, exit 2
+        if not (hasattr(exc, "format_message") and hasattr(exc, "exit_code")):
+            raise
+        ctx = getattr(exc, "ctx", None)
+        sub = "" if ctx is None or ctx.info_name == "prrucal" else f" {ctx.info_name}"
+        hint = f" (see 'prrucal{sub} --help')"
+        err.print(f"prrucal: error: {exc.format_message()}{hint}", markup=False,
+                  soft_wrap=True)
+        code = exc.exit_code
     sys.exit(code if isinstance(code, int) else 0)
 
 

@@ -356,8 +356,12 @@ def test_calibration_yaml_round_trip(sample_robot, tmp_path):
     np.testing.assert_allclose(cal.registration.t, result.registration.t, rtol=0, atol=1e-12)
     assert cal.registration.identified == result.registration.identified
 
-    other = tmp_path / "robot.yaml"
-    other.write_text(Path(sample_robot.source).read_text() + "\n# another machine\n")
+    commented = tmp_path / "robot.yaml"
+    commented.write_text(Path(sample_robot.source).read_text() + "\n# another comment\n")
+    assert load_robot(commented).sha256 == sample_robot.sha256  # identity is the content
+    other = tmp_path / "other.yaml"
+    other.write_text(Path(sample_robot.source).read_text().replace("link1: 250.0",
+                                                                    "link1: 250.001"))
     other_robot = load_robot(other)
     assert other_robot.sha256 != sample_robot.sha256
     with pytest.raises(PrrucalError, match=r"another robot\.yaml"):

@@ -1,0 +1,81 @@
+"""Laser-tracker measurement noise: the spherical-instrument covariance of a point (DESIGN §10).
+
+A tracker measures a range along its beam and two angles across it. With the beam's unit
+direction b (from the tracker to the point, distance ρ), the 1-sigma noise ``range`` (mm) and
+``angle`` (rad) give the point's covariance
+
+    C = range² · b bᵀ + (angle · ρ)² · (I − b bᵀ)      (mm²)
+
+and a residual r is whitened by W with Wᵀ W = C⁻¹, so that W r has unit covariance.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import PrrucalError
+
+
+@dataclass(frozen=True)
+class TrackerNoise:
+    """1-sigma tracker noise: ``range`` along the beam (mm), ``angle`` of each encoder (rad)."""
+
+    range: float
+    angle: float
+
+    def spec(self) -> str:
+        """The command-line form ``range=MM,angle=URAD``."""
+        return f"range={self.range:g},angle={self.angle * 1e6:g}"
+
+
+def parse_tracker_noise(text: str) -> TrackerNoise:
+    """Parse ``range=MM,angle=URAD`` (both > 0; angle in µrad = µm/m)."""
+    fields: dict[str, float] = {}
+    for part in text.split(","):
+        key, sep, value = part.partition("=")
+        key = key.strip().lower()
+        if not sep or key not in ("range", "angle") or key in fields:
+            raise PrrucalError(f"--tracker-noise '{text}': expected range=MM,angle=URAD "
+                               "(e.g. range=0.005,angle=6)")
+        try:
+            fields[key] = float(value)
+        except ValueError:
+            raise PrrucalError(f"--tracker-noise '{text}': '{value.strip()}' is not a "
+                               "number") from None
+        if not (math.isfinite(fields[key]) and fields[key] > 0):
+            raise PrrucalError(f"--tracker-noise '{text}': {key} must be a positive number")
+    if set(fields) != {"range", "angle"}:
+        raise PrrucalError(f"--tracker-noise '{text}': give both range=MM and angle=URAD")
+    return TrackerNoise(range=fields["range"], angle=fields["angle"] * 1e-6)
+
+
+def point_covariance(points: np.ndarray, origin: np.ndarray, noise: TrackerNoise) -> np.ndarray:
+    """(N, 3, 3) covariance (mm²) of points (N, 3) seen from a tracker at ``origin`` (3,).
+
+    Both in the same frame (usually the tracker's, whose origin is the instrument).
+    """
+    beam = np.asarray(points, float) - np.asarray(origin, float)
+    rho = np.linalg.norm(beam, axis=1)
+    if np.any(rho < 1e-9):
+        raise PrrucalError("a point coincides with the tracker position")
+    b = beam / rho[:, None]
+    bb = b[:, :, None] * b[:, None, :]
+    across = (noise.angle * rho) ** 2
+    return noise.range**2 * bb + across[:, None, None] * (np.eye(3) - bb)
+
+
+def diagonal_covariance(sigmas: np.ndarray) -> np.ndarray:
+    """(N, 3, 3) covariance from per-point 1-sigma columns sx, sy, sz (N, 3), mm."""
+    s = np.asarray(sigmas, float)
+    if np.any(~np.isfinite(s)) or np.any(s <= 0):
+        raise PrrucalError("per-point uncertainties sx, sy, sz must be positive numbers")
+    return np.einsum("ni,ij->nij", s**2, np.eye(3))
+
+
+def whitening(cov: np.ndarray) -> np.ndarray:
+    """(N, 3, 3) W with Wᵀ W = C⁻¹ (W = L⁻¹ for the Cholesky factor C = L Lᵀ)."""
+    L = np.linalg.cholesky(cov)
+    return np.linalg.inv(L)
