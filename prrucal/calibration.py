@@ -33,6 +33,10 @@ class Calibration:
     kind: str
     source: str
     data: dict[str, Any]
+    covariance: np.ndarray | None = None
+    """Covariance (k, k) of the estimated unknowns, internal units (mm, rad), or None."""
+    covariance_names: tuple[str, ...] = ()
+    """The k unknowns: parameter names of the catalogue and ``REG.*`` registration terms."""
 
 
 def _deg(value: float, unit: str) -> float:
