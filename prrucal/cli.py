@@ -156,11 +156,25 @@ def _kinematics_table(robot: Path, calibration: Path | None, output: str | None,
 @command
 def ik(poses: Annotated[str, typer.Argument(
            help="poses CSV pose_id,z,alpha,beta (mm, deg); - for stdin")],
-       robot: RobotOpt, calibration: CalOpt = None, output: OutOpt = None) -> None:
+       robot: RobotOpt, calibration: CalOpt = None,
+       compensation: Annotated[str | None, typer.Option(
+           "--compensation", metavar="COMP.yaml",
+           help="interpolate this grid table as the controller does (nominal IK + trilinear "
+                "offset) instead of solving a model")] = None,
+       output: OutOpt = None) -> None:
     """Setpoints d1..d3 (and parasitic x, y, γ) for poses (z, α, β)."""
     from . import poses as poses_mod
     from . import tables
 
+    if compensation is not None:
+        from . import compensate as comp
+
+        if calibration is not None:
+            raise PrrucalError("give --calibration or --compensation, not both")
+        table = comp.load_compensation(compensation)
+        tables.write_table(comp.interpolated_table(_robot(robot), table,
+                                                   tables.read_poses(poses), poses), output)
+        return
     _kinematics_table(robot, calibration, output,
                       lambda m: poses_mod.ik_table(m, tables.read_poses(poses)),
                       "poses are not reachable (reachable=false)")
@@ -396,6 +410,11 @@ def compensate(
     grid: Annotated[str | None, typer.Option(
         help='grid "z=350:410:30,alpha=-10:10:10,beta=-10:10:10" (start:stop:step, '
              "inclusive; mm, deg)")] = None,
+    max_interpolation_error: Annotated[float | None, typer.Option(
+        "--max-interpolation-error", metavar="MM",
+        help="halve grid steps until the trilinear error of the offsets is at most MM")] = None,
+    fmt: Annotated[str | None, typer.Option(
+        "--format", help="yaml or csv (default: from the -o name, else yaml)")] = None,
     output: OutOpt = None,
 ) -> None:
     """Compensation table: nominal and corrected setpoints per grid node or pose."""
@@ -406,19 +425,21 @@ def compensate(
 
     if (poses is None) == (grid is None):
         raise PrrucalError("give either a poses CSV or --grid, not both or neither")
+    if max_interpolation_error is not None and (grid is None or max_interpolation_error <= 0):
+        raise PrrucalError("--max-interpolation-error needs --grid and a value > 0 (mm)")
+    kind = comp.output_format(fmt, output)
     rb = _robot(robot)
     calib = cal.load_calibration(calibration, rb)
     if grid is not None:
-        g = comp.parse_grid(grid)
-        table = comp.compensation_table(rb, calib, comp.grid_nodes(g), grid=g)
+        with LazyProgress("interpolation check"):
+            table = comp.grid_table(rb, calib, comp.parse_grid(grid), max_interpolation_error)
     else:
         df = tables.read_poses(poses)
         table = comp.compensation_table(rb, calib, df[["z", "alpha", "beta"]].to_numpy(float),
                                         pose_ids=df["pose_id"].tolist(), source=poses)
-    write_text(output, comp.dumps(table))
-    counts = table.get("counts", {})
-    err.print(f"{counts.get('nodes', '?')} nodes, {counts.get('unreachable', 0)} unreachable "
-              f"(listed under 'unreachable')", markup=False, soft_wrap=True)
+    write_text(output, comp.dumps_csv(table) if kind == "csv" else comp.dumps(table))
+    for line in comp.summary_lines(table):
+        err.print(line, markup=False, soft_wrap=True)
 
 
 # ---------------------------------------------------------------- study

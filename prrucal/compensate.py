@@ -13,20 +13,26 @@ Grid order: z slowest, β fastest (``for z: for alpha: for beta``); every node k
 
 from __future__ import annotations
 
+import csv
 import datetime as dt
 import hashlib
+import io
 import json
 import math
 import re
+from dataclasses import dataclass
 from importlib import metadata
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pandas as pd
+import yaml
 
 from . import kinematics as kin
 from .calibration import Calibration
 from .errors import PrrucalError
+from .interpolation import TableGrid
 from .io import dump_yaml
 from .robot import Robot
 
@@ -34,8 +40,14 @@ FORMAT = "prrucal-compensation/1"
 AXES = ("z", "alpha", "beta")
 """Grid axes, slowest first: z (mm), alpha and beta (deg)."""
 MAX_NODES = 100_000
+CHECK_CAP = 3000
+"""At most this many check points of each kind (cell centres, midpoints along each axis)."""
+RANDOM_POINTS = 500
+"""Random check points inside the grid."""
 CHUNK = 10_000
 """Poses per IK batch (bounds the memory of the Newton systems)."""
+USABLE = ("ok", "workspace_limit")
+"""IK statuses of a node the table lists (outside the z/tilt limits: computed and marked)."""
 GRID_DECIMALS = 9
 """Grid values are rounded to this many decimals (removes start + k·step float noise)."""
 _NUMBER = r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?"
@@ -190,21 +202,49 @@ def outside_limits(robot: Robot, zab_deg: np.ndarray) -> np.ndarray:
 def _reason(nominal: str, corrected: str) -> str:
     bad = [f"{label} IK: {s.replace('_', ' ')}" for label, s in
            (("nominal", nominal), ("calibrated", corrected))
-           if s not in ("ok", "workspace_limit")]
+           if s not in USABLE]
     return "; ".join(bad)
+
+
+@dataclass
+class Solutions:
+    """Nominal and calibrated IK at nodes (N,3) = (z mm, α, β deg)."""
+
+    zab: np.ndarray
+    nominal: kin.KinematicsResult
+    corrected: kin.KinematicsResult
+
+    @classmethod
+    def at(cls, robot: Robot, calibration: Calibration, zab: np.ndarray) -> Solutions:
+        return cls(zab, _inverse(kin.Model.nominal(robot), zab),
+                   _inverse(calibration.model, zab))
+
+    @property
+    def reachable(self) -> np.ndarray:
+        """(N,) both models have an IK (nodes outside the z/tilt limits included)."""
+        return np.isin(self.nominal.status, USABLE) & np.isin(self.corrected.status, USABLE)
+
+    @property
+    def offsets(self) -> np.ndarray:
+        """(N,3) corrected − nominal d1..d3 (mm); NaN where not reachable."""
+        return np.where(self.reachable[:, None], self.corrected.d - self.nominal.d, np.nan)
 
 
 def compensation_table(robot: Robot, calibration: Calibration, zab_deg: np.ndarray, *,
                        grid: dict[str, np.ndarray] | None = None,
                        pose_ids: list[str] | None = None,
-                       source: str | None = None) -> dict[str, Any]:
+                       source: str | None = None,
+                       solutions: Solutions | None = None,
+                       interpolation: dict[str, Any] | None = None) -> dict[str, Any]:
     """Plain data for the compensation YAML at nodes ``zab_deg`` (N,3) = (z mm, α, β deg).
 
     Give ``grid`` (from :func:`parse_grid`, nodes from :func:`grid_nodes`) or ``pose_ids``
-    and ``source`` (a poses CSV). Per reachable node: index, [pose_id], z, alpha, beta,
-    ``nominal`` and ``corrected`` d1..d3 (full precision), ``offset`` = corrected − nominal,
-    ``parasitic`` x, y (mm), gamma (deg) of the calibrated model. Nodes outside robot.yaml's
-    limits are computed all the same and counted in ``counts.outside_limits``.
+    and ``source`` (a poses CSV); ``solutions`` at these nodes when already computed, and
+    the grid's ``interpolation`` check (:func:`interpolation_error`). Per reachable node:
+    index, [pose_id], z, alpha, beta, ``outside_limits`` (z or tilt outside robot.yaml's
+    limits: computed all the same), ``nominal`` and ``corrected`` d1..d3 (full precision),
+    ``offset`` = corrected − nominal, ``parasitic`` x, y (mm), gamma (deg) of the calibrated
+    model. Unreachable nodes carry index, [pose_id], z, alpha, beta, outside_limits, reason.
     """
     zab = np.atleast_2d(np.asarray(zab_deg, float))
     if zab.ndim != 2 or zab.shape[1] != 3 or zab.shape[0] == 0:
@@ -212,10 +252,9 @@ def compensation_table(robot: Robot, calibration: Calibration, zab_deg: np.ndarr
                            f"{np.shape(zab_deg)}")
     if pose_ids is not None and len(pose_ids) != len(zab):
         raise PrrucalError(f"{len(pose_ids)} pose ids for {len(zab)} nodes")
-    nominal = _inverse(kin.Model.nominal(robot), zab)
-    corrected = _inverse(calibration.model, zab)
-    usable = ("ok", "workspace_limit")  # outside limits: computed and counted, still listed
-    reachable = np.isin(nominal.status, usable) & np.isin(corrected.status, usable)
+    sol = solutions if solutions is not None else Solutions.at(robot, calibration, zab)
+    nominal, corrected, reachable = sol.nominal, sol.corrected, sol.reachable
+    outside = outside_limits(robot, zab)
     d_nom, d_cor = nominal.d.tolist(), corrected.d.tolist()
     offset = (corrected.d - nominal.d).tolist()
     xyg = np.column_stack([corrected.coords[:, :2], np.degrees(corrected.coords[:, 5])]).tolist()
@@ -224,7 +263,7 @@ def compensation_table(robot: Robot, calibration: Calibration, zab_deg: np.ndarr
         node: dict[str, Any] = {"index": k}
         if pose_ids is not None:
             node["pose_id"] = str(pose_ids[k])
-        node.update(z=z, alpha=alpha, beta=beta)
+        node.update(z=z, alpha=alpha, beta=beta, outside_limits=bool(outside[k]))
         if not reachable[k]:
             node["reason"] = _reason(nominal.status[k], corrected.status[k])
             unreachable.append(node)
@@ -241,13 +280,134 @@ def compensation_table(robot: Robot, calibration: Calibration, zab_deg: np.ndarr
     if grid is not None:
         header["grid"] = grid_header(grid)
         header["order"] = "z slowest, beta fastest (for z: for alpha: for beta)"
+        if interpolation is not None:
+            header["interpolation"] = interpolation
     else:
         header["poses"] = {"source": source, "count": len(zab)}
         header["order"] = "as in the poses file"
     header["counts"] = {"nodes": len(zab), "reachable": len(nodes),
                         "unreachable": len(unreachable),
-                        "outside_limits": int(outside_limits(robot, zab).sum())}
+                        "outside_limits": int(outside.sum())}
     return {**header, "nodes": nodes, "unreachable": unreachable}
+
+
+# ---------------------------------------------------------------- interpolation error
+
+
+def offset_grid(grid: dict[str, np.ndarray], solutions: Solutions) -> TableGrid:
+    """The table a controller interpolates: offsets d1..d3 at the grid nodes (NaN: none)."""
+    shape = tuple(grid[a].size for a in AXES)
+    return TableGrid(tuple(grid[a] for a in AXES), solutions.offsets.reshape(*shape, 3))
+
+
+def _cap(points: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    if len(points) <= CHECK_CAP:
+        return points
+    return points[np.sort(rng.choice(len(points), CHECK_CAP, replace=False))]
+
+
+def _midpoints(v: np.ndarray) -> np.ndarray:
+    return (v[:-1] + v[1:]) / 2 if v.size > 1 else v
+
+
+def check_points(grid: dict[str, np.ndarray], seed: int = 0) -> dict[str, np.ndarray]:
+    """Points (M,3) between the nodes where the trilinear error is checked, by kind.
+
+    ``centres``: the centre of every cell (where a smooth function's trilinear error
+    peaks); ``along z`` / ``along alpha`` / ``along beta``: the midpoints of the grid lines
+    along that axis (the error that halving that axis's step divides by about 4);
+    ``random``: :data:`RANDOM_POINTS` points uniform in the grid's box. At most
+    :data:`CHECK_CAP` of each kind (a random subset, fixed seed).
+    """
+    rng = np.random.default_rng(seed)
+    axes = [grid[a] for a in AXES]
+    out = {"centres": _cap(grid_nodes(dict(zip(AXES, map(_midpoints, axes)))), rng)}
+    for k, a in enumerate(AXES):
+        if axes[k].size > 1:
+            along = {b: _midpoints(axes[j]) if j == k else axes[j] for j, b in enumerate(AXES)}
+            out[f"along {a}"] = _cap(grid_nodes(along), rng)
+    out["random"] = np.column_stack([rng.uniform(v[0], v[-1], RANDOM_POINTS) for v in axes])
+    return out
+
+
+def interpolation_error(robot: Robot, calibration: Calibration, grid: dict[str, np.ndarray],
+                        solutions: Solutions, seed: int = 0) -> dict[str, Any]:
+    """Trilinear error of the offsets at :func:`check_points`, against the exact IK there.
+
+    e = trilinear(offset nodes) − (d_calibrated − d_nominal) at the point, per actuator (mm).
+    ``rms`` = √(mean e²) over points and d1..d3, ``max`` = max |e|, ``points`` checked
+    (points in a cell with an unreachable corner, or without an IK, are left out),
+    ``along``: max |e| at the grid-line midpoints along each axis, ``max_at``: where max is.
+    """
+    table = offset_grid(grid, solutions)
+    kinds = check_points(grid, seed)
+    zab = np.concatenate(list(kinds.values()))
+    exact = Solutions.at(robot, calibration, zab).offsets
+    e = np.abs(table(zab) - exact)
+    valid = np.isfinite(e).all(axis=1)
+    out: dict[str, Any] = {"method": "trilinear", "rms": None, "max": None,
+                           "points": int(valid.sum())}
+    if valid.any():
+        k = int(np.flatnonzero(valid)[np.argmax(e[valid].max(axis=1))])
+        out.update(rms=float(np.sqrt(np.mean(e[valid] ** 2))), max=float(e[valid].max()),
+                   max_at=dict(zip(AXES, zab[k].tolist(), strict=True)))
+    bounds = np.cumsum([0] + [len(v) for v in kinds.values()])
+    out["along"] = {}
+    for (kind, _), lo, hi in zip(kinds.items(), bounds[:-1], bounds[1:]):
+        part = e[lo:hi][valid[lo:hi]]
+        if kind.startswith("along "):
+            out["along"][kind[6:]] = float(part.max()) if part.size else None
+    out["checked_at"] = ("cell centres, grid-line midpoints along each axis and random "
+                         "points inside the grid")
+    out["of"] = ("the setpoint offsets d1..d3 (mm): trilinear value − exact (calibrated − "
+                 "nominal IK) at the point")
+    return out
+
+
+def halve(grid: dict[str, np.ndarray], axis: str) -> dict[str, np.ndarray]:
+    """The grid with the step of ``axis`` halved (same first and last value)."""
+    v = grid[axis]
+    return {**grid, axis: np.round(np.linspace(v[0], v[-1], 2 * v.size - 1), GRID_DECIMALS)}
+
+
+def _steps(grid: dict[str, np.ndarray]) -> str:
+    return ", ".join(f"{a} {grid_header(grid)[a]['step']:g}" for a in AXES)
+
+
+def refine(robot: Robot, calibration: Calibration, grid: dict[str, np.ndarray],
+           max_error: float | None = None,
+           ) -> tuple[dict[str, np.ndarray], Solutions, dict[str, Any]]:
+    """Grid, node IK and interpolation check; with ``max_error`` (mm), the step of the axis
+    with the largest error along it is halved until ``max`` ≤ max_error."""
+    start = grid_header(grid)
+    while True:
+        sol = Solutions.at(robot, calibration, grid_nodes(grid))
+        check = interpolation_error(robot, calibration, grid, sol)
+        if max_error is None:
+            return grid, sol, check
+        if check["max"] is None:
+            raise PrrucalError("--max-interpolation-error: the grid has no cell whose "
+                               "corners are all reachable")
+        if check["max"] <= max_error:
+            check["tolerance"] = max_error
+            check["refined_from"] = {a: start[a]["step"] for a in AXES}
+            return grid, sol, check
+        along = {a: v for a, v in check["along"].items() if v is not None}
+        finer = halve(grid, max(along, key=along.get)) if along else None
+        if finer is None or math.prod(v.size for v in finer.values()) > MAX_NODES:
+            raise PrrucalError(f"--max-interpolation-error {max_error:g} mm is not reached "
+                               f"within {MAX_NODES:,} nodes (steps {_steps(grid)}: max "
+                               f"{check['max']:.3g} mm)")
+        grid = finer
+
+
+def grid_table(robot: Robot, calibration: Calibration, grid: dict[str, np.ndarray],
+               max_error: float | None = None) -> dict[str, Any]:
+    """The compensation table on a grid (refined to ``max_error`` mm when given), with its
+    ``interpolation`` check."""
+    grid, sol, check = refine(robot, calibration, grid, max_error)
+    return compensation_table(robot, calibration, sol.zab, grid=grid, solutions=sol,
+                              interpolation=check)
 
 
 def _scalar(v: Any) -> str:
@@ -287,3 +447,170 @@ def dumps(table: dict[str, Any]) -> str:
     lines = _items("nodes", table.get("nodes", [])) + _items("unreachable",
                                                              table.get("unreachable", []))
     return dump_yaml(header) + "\n".join(lines) + "\n"
+
+
+# ---------------------------------------------------------------- CSV
+
+
+def csv_columns(table: dict[str, Any]) -> list[str]:
+    """Columns of the flat table: the node fields, nested ones flattened (``offset_d1``)."""
+    ids = ["pose_id"] if "poses" in table else []
+    return ["index", *ids, "z", "alpha", "beta", "reachable", "outside_limits",
+            *(f"{g}_d{i}" for g in ("nominal", "corrected", "offset") for i in (1, 2, 3)),
+            "x", "y", "gamma", "reason"]
+
+
+def csv_row(node: dict[str, Any]) -> dict[str, Any]:
+    """One node as a flat row: ``nominal.d1`` → ``nominal_d1``, ``parasitic.x`` → ``x``."""
+    row: dict[str, Any] = {"reachable": "reason" not in node}
+    for key, value in node.items():
+        if isinstance(value, dict):
+            row.update({k if key == "parasitic" else f"{key}_{k}": v for k, v in value.items()})
+        else:
+            row[key] = value
+    return row
+
+
+def dumps_csv(table: dict[str, Any]) -> str:
+    """CSV text: one row per node in index order (unreachable nodes too, with empty
+    setpoints and their reason); floats written to round-trip exactly, booleans true/false."""
+    columns = csv_columns(table)
+    rows = sorted(map(csv_row, table["nodes"] + table["unreachable"]), key=lambda r: r["index"])
+    buf = io.StringIO()
+    writer = csv.writer(buf, lineterminator="\n")
+    writer.writerow(columns)
+    for row in rows:
+        writer.writerow(["" if row.get(c) is None else
+                         (str(row[c]).lower() if isinstance(row[c], bool) else
+                          repr(row[c]) if isinstance(row[c], float) else row[c])
+                         for c in columns])
+    return buf.getvalue()
+
+
+def output_format(fmt: str | None, output: str | None) -> str:
+    """``yaml`` or ``csv``: from --format, else from the -o name (``.csv``), else yaml.
+
+    A name that contradicts --format is an error."""
+    suffix = Path(output).suffix.lower() if output and output != "-" else ""
+    implied = {".csv": "csv", ".yaml": "yaml", ".yml": "yaml"}.get(suffix)
+    if fmt is None:
+        return implied or "yaml"
+    fmt = fmt.lower()
+    if fmt not in ("yaml", "csv"):
+        raise PrrucalError(f"--format must be yaml or csv, not '{fmt}'")
+    if implied is not None and implied != fmt:
+        raise PrrucalError(f"--format {fmt} contradicts the output name '{output}' "
+                           f"(a {implied} name)")
+    return fmt
+
+
+# ---------------------------------------------------------------- the controller's look-up
+
+
+@dataclass
+class Compensation:
+    """A loaded grid compensation table: offsets and parasitic x, y, γ at the nodes."""
+
+    table: TableGrid
+    """Values (n_z, n_α, n_β, 6): offset d1..d3 (mm), x, y (mm), gamma (deg); NaN: none."""
+    grid: dict[str, np.ndarray]
+    robot_sha256: str | None
+    source: str
+
+
+def load_compensation(path: str) -> Compensation:
+    """A compensation YAML written for a grid (``grid`` header, nodes with their index)."""
+    from .io import read_text
+
+    text = read_text(path)
+    try:
+        data = yaml.load(text, Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader))
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        raise PrrucalError(f"not valid YAML ({getattr(exc, 'problem', exc)})", path,
+                           None if mark is None else mark.line + 1,
+                           None if mark is None else mark.column + 1) from None
+    if not isinstance(data, dict) or data.get("format") != FORMAT:
+        raise PrrucalError(f"not a prrucal compensation table (expected format: {FORMAT})",
+                           path)
+    if not isinstance(data.get("grid"), dict):
+        raise PrrucalError("the table was made for a list of poses, not a grid: a "
+                           "controller cannot interpolate it (use compensate --grid)", path)
+    try:
+        grid = {a: axis_values(float(g["start"]), float(g["stop"]), float(g["step"] or 1.0))
+                for a, g in ((a, data["grid"][a]) for a in AXES)}
+        values = np.full((math.prod(v.size for v in grid.values()), 6), np.nan)
+        for node in data.get("nodes") or []:
+            values[int(node["index"])] = [*(node["offset"][f"d{i}"] for i in (1, 2, 3)),
+                                          *(node["parasitic"][k] for k in ("x", "y", "gamma"))]
+    except (KeyError, TypeError, ValueError, IndexError) as exc:
+        raise PrrucalError(f"malformed compensation table ({type(exc).__name__}: {exc})",
+                           path) from None
+    shape = tuple(grid[a].size for a in AXES)
+    robot = data.get("robot") if isinstance(data.get("robot"), dict) else {}
+    return Compensation(TableGrid(tuple(grid[a] for a in AXES), values.reshape(*shape, 6)),
+                        grid, robot.get("sha256"), path)
+
+
+def interpolated_table(robot: Robot, comp: Compensation, poses: pd.DataFrame,
+                       path: str = "poses") -> pd.DataFrame:
+    """What the controller commands for a poses table (pose_id,z,alpha,beta; mm, deg).
+
+    d = nominal IK (closed form) + trilinear offset of the table; x, y, gamma: the table's
+    parasitic motion, interpolated the same way. Columns ``pose_id,d1,d2,d3,x,y,gamma,status``
+    (status of the nominal IK), then the poses' extra columns. A pose outside the grid, or in
+    a cell with an unreachable corner, is an error naming it (file line).
+    """
+    from .tables import row_lines
+
+    if comp.robot_sha256 is not None and comp.robot_sha256 != robot.sha256:
+        raise PrrucalError(f"made for another robot.yaml (sha256 {comp.robot_sha256[:12]}…, "
+                           f"but {Path(robot.source).name} has {robot.sha256[:12]}…)",
+                           comp.source)
+    zab = poses[["z", "alpha", "beta"]].to_numpy(float)
+    looked_up = comp.table(zab)
+    bad = np.flatnonzero(~np.isfinite(looked_up).all(axis=1))
+    if bad.size:
+        k = int(bad[0])
+        where = ("outside the grid" if not comp.table.inside(zab[k:k + 1])[0]
+                 else "in a cell with an unreachable node")
+        raise PrrucalError(f"pose {poses['pose_id'].iloc[k]} (z={zab[k, 0]:g}, alpha="
+                           f"{zab[k, 1]:g}, beta={zab[k, 2]:g}) is {where} of "
+                           f"{Path(comp.source).name} ({grid_extent(comp.grid)}); "
+                           f"{bad.size} pose(s) refused", path, row_lines(poses)[k])
+    nominal = kin.inverse(kin.Model.nominal(robot), zab[:, 0], *np.radians(zab[:, 1:]).T)
+    out = pd.DataFrame({"pose_id": poses["pose_id"].to_numpy()})
+    d = nominal.d + looked_up[:, :3]
+    for i in range(3):
+        out[f"d{i + 1}"] = d[:, i]
+    for i, name in enumerate(("x", "y", "gamma")):
+        out[name] = looked_up[:, 3 + i]
+    out["status"] = nominal.status
+    for c in poses.columns:
+        if c not in out.columns and c not in ("z", "alpha", "beta"):
+            out[c] = poses[c].to_numpy()
+    return out
+
+
+def grid_extent(grid: dict[str, np.ndarray]) -> str:
+    """``z 370..430, alpha -10..10, beta -10..10`` (mm, deg)."""
+    return ", ".join(f"{a} {grid[a][0]:g}..{grid[a][-1]:g}" for a in AXES)
+
+
+def summary_lines(table: dict[str, Any]) -> list[str]:
+    """The stderr summary: node counts, nodes outside the limits, grid steps, interpolation."""
+    c = table.get("counts", {})
+    lines = [f"{c.get('nodes', '?')} nodes: {c.get('reachable', 0)} reachable, "
+             f"{c.get('unreachable', 0)} unreachable (listed under 'unreachable'), "
+             f"{c.get('outside_limits', 0)} outside the robot's limits (marked "
+             f"outside_limits: true)"]
+    if "grid" in table:
+        lines.append("grid steps: " + ", ".join(f"{a} {table['grid'][a]['step']:g}"
+                                                 for a in AXES) + " (mm, deg)")
+    check = table.get("interpolation")
+    if check is not None:
+        lines.append("trilinear interpolation error of the offsets: " + (
+            f"max {check['max']:.2g} mm, RMS {check['rms']:.2g} mm at {check['points']} "
+            "points between the nodes" if check["max"] is not None else
+            "not checked (no cell with every corner reachable)"))
+    return lines
