@@ -2,13 +2,17 @@
 
 from __future__ import annotations
 
+import csv
 import datetime as dt
 import hashlib
+import io
 
 import numpy as np
 import pandas as pd
 import pytest
 import yaml
+from helpers_cli import SAMPLE, error_line, ok, run
+from scipy.interpolate import RegularGridInterpolator
 
 from prrucal import calibration as calmod
 from prrucal import compensate as co
@@ -17,6 +21,7 @@ from prrucal.calibration import Calibration
 from prrucal.errors import PrrucalError
 from prrucal.identifiability import reference_poses
 from prrucal.identify import identify
+from prrucal.interpolation import TableGrid
 from prrucal.io import write_text
 from prrucal.measurements import from_table
 from prrucal.registration import Registration
@@ -203,3 +208,215 @@ def test_corrected_setpoints_drive_the_machine_to_the_commanded_pose(robot, tmp_
     raw = reached("nominal")
     assert np.abs(raw[:, 2] - cmd[:, 0]).max() > 0.1  # uncompensated: visibly off
     assert table["calibration"]["sha256"] == hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+# ---------------------------------------------------------------- trilinear look-up
+
+
+def test_trilinear_matches_scipy_and_reproduces_linear_functions():
+    rng = np.random.default_rng(3)
+    axes = (np.array([360.0, 380.0, 430.0]), np.array([-10.0, 0.0, 5.0, 10.0]),
+            np.array([-8.0, 8.0]))
+    values = rng.normal(size=(3, 4, 2, 2))
+    table = TableGrid(axes, values)
+    pts = np.column_stack([rng.uniform(a[0], a[-1], 300) for a in axes])
+    reference = RegularGridInterpolator(axes, values)(pts)
+    np.testing.assert_allclose(table(pts), reference, rtol=0, atol=1e-12)
+    nodes = co.grid_nodes(dict(zip(co.AXES, axes)))
+    np.testing.assert_array_equal(table(nodes), values.reshape(-1, 2))
+    coef = np.array([0.3, -2.0, 0.7])
+    linear = TableGrid(axes, (nodes @ coef).reshape(3, 4, 2, 1))
+    np.testing.assert_allclose(linear(pts)[:, 0], pts @ coef, atol=1e-10)
+
+
+def test_trilinear_outside_and_holes():
+    axes = (np.array([0.0, 1.0, 2.0]), np.array([0.0, 1.0]), np.array([5.0]))
+    values = np.arange(6, dtype=float).reshape(3, 2, 1, 1)
+    values[2, 1, 0, 0] = np.nan  # a node without a value spoils only the cells it belongs to
+    table = TableGrid(axes, values)
+    got = table(np.array([[0.5, 0.5, 5.0], [1.5, 0.5, 5.0], [1.0, 0.5, 5.0], [2.5, 0.5, 5.0],
+                          [0.5, 0.5, 5.1], [2.0, 0.0, 5.0]]))[:, 0]
+    assert got[0] == pytest.approx((0 + 1 + 2 + 3) / 4)
+    assert np.isnan(got[1])                      # cell with the hole
+    assert got[2] == pytest.approx((2 + 3) / 2)  # on the face, the hole has weight 0
+    assert np.isnan(got[3]) and np.isnan(got[4])  # outside z; beta is a single value
+    assert got[5] == 4.0
+    assert table.inside(np.array([[2.0, 1.0, 5.0], [2.1, 1.0, 5.0]])).tolist() == [True, False]
+
+
+# ---------------------------------------------------------------- interpolation error
+
+
+def exact_offsets(robot, model, zab):
+    args = (zab[:, 0], np.radians(zab[:, 1]), np.radians(zab[:, 2]))
+    return kin.inverse(model, *args).d - kin.inverse(kin.Model.nominal(robot), *args).d
+
+
+def node_offsets(table):
+    """Node offsets (n_z, n_α, n_β, 3) from the written nodes, and the axes from the header."""
+    g = table["grid"]
+    axes = tuple(np.linspace(g[a]["start"], g[a]["stop"], g[a]["count"]) for a in co.AXES)
+    values = np.full((len(table["nodes"]) + len(table["unreachable"]), 3), np.nan)
+    for n in table["nodes"]:
+        values[n["index"]] = [n["offset"][f"d{i}"] for i in (1, 2, 3)]
+    return axes, values.reshape(*(a.size for a in axes), 3)
+
+
+def independent_error(robot, cal, table, n=600, seed=5):
+    """Max |interpolated − exact offset| at random poses in the grid (scipy's interpolator)."""
+    axes, values = node_offsets(table)
+    rng = np.random.default_rng(seed)
+    zab = np.column_stack([rng.uniform(a[0], a[-1], n) for a in axes])
+    e = RegularGridInterpolator(axes, values)(zab) - exact_offsets(robot, cal.model, zab)
+    return float(np.abs(e).max()), float(np.sqrt(np.mean(e**2)))
+
+
+@pytest.mark.parametrize("spec", ["z=370:430:30,alpha=-10:10:10,beta=-10:10:10",
+                                  "z=360:440:20,alpha=-15:15:5,beta=-15:15:7.5"])
+def test_stated_interpolation_error_agrees_with_brute_force(robot, cal, spec):
+    table = yaml.safe_load(co.dumps(co.grid_table(robot, cal, co.parse_grid(spec))))
+    check = table["interpolation"]
+    assert check["method"] == "trilinear" and check["points"] > 500
+    worst, rms = independent_error(robot, cal, table)
+    assert worst > 1e-5  # the grid is coarse enough to matter
+    assert 0.5 <= check["max"] / worst <= 2.0
+    assert 0.5 <= check["rms"] / rms <= 2.0
+
+
+def test_max_interpolation_error_refines_until_it_holds(robot, cal):
+    start = co.parse_grid("z=370:430:30,alpha=-10:10:10,beta=-10:10:10")
+    table = yaml.safe_load(co.dumps(co.grid_table(robot, cal, start, max_error=0.001)))
+    check, g = table["interpolation"], table["grid"]
+    assert check["max"] <= 0.001 and check["tolerance"] == 0.001
+    assert check["refined_from"] == {"z": 30.0, "alpha": 10.0, "beta": 10.0}
+    steps = [g[a]["step"] for a in co.AXES]
+    assert steps != [30.0, 10.0, 10.0] and all(s in (30.0, 15.0, 10.0, 5.0, 2.5) for s in steps)
+    for a in co.AXES:  # the header's steps are the nodes' spacing, ends unchanged
+        values = sorted({n[a] for n in table["nodes"]})
+        assert np.diff(values) == pytest.approx(g[a]["step"])
+        assert (values[0], values[-1]) == (start[a][0], start[a][-1])
+    worst, _ = independent_error(robot, cal, table, n=1500, seed=8)
+    assert worst <= 0.0015
+
+
+def test_refinement_halves_the_axis_that_helps_most(robot, cal):
+    grid = co.parse_grid("z=370:430:30,alpha=-10:10:10,beta=-10:10:10")
+    check = co.refine(robot, cal, grid)[2]
+    gains = {}
+    for a in co.AXES:
+        finer = co.halve(grid, a)
+        gains[a] = independent_error(robot, cal, co.compensation_table(
+            robot, cal, co.grid_nodes(finer), grid=finer), n=400)[0]
+    assert max(check["along"], key=check["along"].get) == min(gains, key=gains.get)
+
+
+def test_unreachable_tolerance_is_an_error(robot, cal, monkeypatch):
+    monkeypatch.setattr(co, "MAX_NODES", 400)
+    with pytest.raises(PrrucalError, match="not reached within 400 nodes"):
+        co.grid_table(robot, cal, co.parse_grid("z=400,alpha=-10:10:10,beta=-10:10:10"),
+                      max_error=1e-9)
+
+
+def test_nodes_outside_the_limits_are_marked(robot, cal):
+    g = co.parse_grid("z=340:440:50,alpha=-20:20:10,beta=0")
+    table = co.grid_table(robot, cal, g)
+    lo, hi = robot.z_limits
+    tilt = np.degrees(robot.tilt)
+    for n in table["nodes"] + table["unreachable"]:
+        expected = not (lo <= n["z"] <= hi and abs(n["alpha"]) <= tilt)
+        assert n["outside_limits"] is expected
+    assert table["counts"]["outside_limits"] == sum(
+        n["outside_limits"] for n in table["nodes"] + table["unreachable"]) == 9
+    assert "9 outside the robot's limits" in co.summary_lines(table)[0]
+
+
+# ---------------------------------------------------------------- CSV and the CLI
+
+
+def test_csv_rows_equal_the_yaml_nodes(robot, cal):
+    zab = np.array([[400.0, 0.0, 0.0], [1000.0, 0.0, 0.0], [380.0, 5.0, -2.5]])
+    table = co.compensation_table(robot, cal, zab, pose_ids=["a,b", "far", "007"], source="p")
+    rows = list(csv.DictReader(io.StringIO(co.dumps_csv(table))))
+    doc = yaml.safe_load(co.dumps(table))
+    assert [r["pose_id"] for r in rows] == ["a,b", "far", "007"]
+    for node in doc["nodes"]:
+        row = rows[node["index"]]
+        assert row["reachable"] == "true" and row["reason"] == ""
+        assert row["outside_limits"] == str(node["outside_limits"]).lower()
+        for key in ("z", "alpha", "beta"):
+            assert float(row[key]) == node[key]
+        for group in ("nominal", "corrected", "offset"):
+            for i in (1, 2, 3):
+                assert float(row[f"{group}_d{i}"]) == node[group][f"d{i}"]
+        for key in ("x", "y", "gamma"):
+            assert float(row[key]) == node["parasitic"][key]
+    (far,) = doc["unreachable"]
+    assert rows[1]["reachable"] == "false" and rows[1]["reason"] == far["reason"]
+    assert rows[1]["offset_d1"] == ""
+
+
+@pytest.mark.parametrize("fmt, output, expected", [
+    (None, None, "yaml"), (None, "t.csv", "csv"), (None, "t.YAML", "yaml"),
+    ("csv", None, "csv"), ("csv", "-", "csv"), ("csv", "t.txt", "csv"), ("yaml", "t.yml", "yaml"),
+    ("csv", "t.yaml", "contradicts"), ("yaml", "t.csv", "contradicts"), ("json", None, "yaml or"),
+])
+def test_output_format(fmt, output, expected):
+    if expected in ("yaml", "csv"):
+        assert co.output_format(fmt, output) == expected
+    else:
+        with pytest.raises(PrrucalError, match=expected):
+            co.output_format(fmt, output)
+
+
+@pytest.fixture
+def files(robot, cal, tmp_path):
+    """A calibration file of the deviated model and a grid compensation in CSV and YAML."""
+    path = tmp_path / "cal.yaml"
+    path.write_text(yaml.safe_dump({
+        "format": calmod.FORMAT, "robot": {"sha256": robot.sha256}, "model": "complete",
+        "registration": {"R": np.eye(3).tolist(), "t": [0.0, 0.0, 0.0]},
+        "parameters": [{"name": p.name, "deviation": float(np.degrees(v) if p.unit == "rad"
+                                                           else v)}
+                       for p, v in zip(cal.model.catalogue, cal.model.deviation)]}))
+    return path
+
+
+def test_cli_compensate_csv_and_ik_compensation(robot, files, tmp_path):
+    R = ("--robot", SAMPLE, "-c", files)
+    grid = "z=360:440:40,alpha=-15:15:7.5,beta=-15:15:7.5"
+    res = ok(run("compensate", *R, "--grid", grid, "-o", tmp_path / "comp.yaml"))
+    assert "outside the robot's limits" in res.stderr and "interpolation error" in res.stderr
+    ok(run("compensate", *R, "--grid", grid, "-o", tmp_path / "comp.csv"))
+    table = yaml.safe_load((tmp_path / "comp.yaml").read_text())
+    flat = pd.read_csv(tmp_path / "comp.csv")
+    assert len(flat) == len(table["nodes"]) == table["counts"]["nodes"]
+    assert flat["offset_d2"].tolist() == [n["offset"]["d2"] for n in table["nodes"]]
+    bad = error_line(run("compensate", *R, "--grid", grid, "--format", "csv",
+                         "-o", tmp_path / "x.yaml"))
+    assert "contradicts" in bad and not (tmp_path / "x.yaml").exists()
+
+    rng = np.random.default_rng(2)
+    zab = np.column_stack([rng.uniform(360, 440, 40), rng.uniform(-15, 15, (40, 2))])
+    poses = pd.DataFrame(zab, columns=["z", "alpha", "beta"]).assign(
+        pose_id=[f"P{i}" for i in range(40)], set="x")
+    poses[["pose_id", "z", "alpha", "beta", "set"]].to_csv(tmp_path / "p.csv", index=False)
+    res = ok(run("ik", "--robot", SAMPLE, "--compensation", tmp_path / "comp.yaml",
+                 tmp_path / "p.csv", "-o", tmp_path / "out.csv"))
+    out = pd.read_csv(tmp_path / "out.csv")
+    axes, offsets = node_offsets(table)
+    nominal = kin.inverse(kin.Model.nominal(robot), zab[:, 0], *np.radians(zab[:, 1:]).T)
+    expected = nominal.d + RegularGridInterpolator(axes, offsets)(zab)
+    np.testing.assert_allclose(out[["d1", "d2", "d3"]].to_numpy(), expected, atol=1e-9)
+    assert out["set"].tolist() == ["x"] * 40
+    exact = kin.inverse(load_calibration_model(robot, files), *nominal.coords[:, 2:5].T).d
+    assert np.abs(out[["d1", "d2", "d3"]].to_numpy() - exact).max() < 0.02  # a coarse table
+
+    poses.loc[7, "z"] = 445.0
+    poses[["pose_id", "z", "alpha", "beta"]].to_csv(tmp_path / "p.csv", index=False)
+    line = error_line(run("ik", "--robot", SAMPLE, "--compensation", tmp_path / "comp.yaml",
+                          tmp_path / "p.csv"))
+    assert "p.csv:9:" in line and "P7" in line and "outside the grid" in line
+
+
+def load_calibration_model(robot, path):
+    return calmod.load_calibration(path, robot).model
