@@ -442,6 +442,31 @@ def compensate(
         err.print(line, markup=False, soft_wrap=True)
 
 
+@app.command()
+@command
+def report(
+    measurements: Annotated[str, typer.Argument(
+        metavar="MEAS.csv", help="measurement CSV (a 'set' column separates held-out poses)")],
+    robot: RobotOpt,
+    calibration: Annotated[Path, typer.Option("--calibration", "-c",
+                                              help="calibration YAML to report on")],
+    compensation: Annotated[str | None, typer.Option(
+        "--compensation", metavar="COMP.yaml",
+        help="also report this compensation table's interpolation error")] = None,
+    output: Annotated[str, typer.Option("--output", "-o", help="HTML file to write")
+                      ] = "report.html",
+) -> None:
+    """One self-contained HTML page: errors before/after, where, parameters (matplotlib)."""
+    from . import calibration as cal
+    from . import report as rp
+    from .io import write_text
+
+    rb = _robot(robot)
+    calib = cal.load_calibration(calibration, rb)
+    write_text(output, rp.build(rb, calib, measurements, compensation))
+    err.print(f"report written to {output}", markup=False, soft_wrap=True)
+
+
 # ---------------------------------------------------------------- study
 
 
@@ -519,8 +544,12 @@ def demo(workdir: Annotated[Path | None, typer.Option(
         folder = workdir or Path(tmp)
         dm.run(folder, invoke, announce)
         err.print(demo_summary(folder, time.perf_counter() - started))
+        report = (f"report: {(folder / dm.REPORT).resolve()}" if dm.has_matplotlib() else
+                  "report: skipped (it needs matplotlib: pip install 'prrucal[report]')")
+        err.print(report, markup=False, soft_wrap=True)
         if workdir is None:
-            err.print("(the files were in a temporary folder; use --workdir DIR to keep them)")
+            err.print("(the files were in a temporary folder, now removed; use --workdir DIR "
+                      "to keep them)")
 
 
 def _quote(arg: str) -> str:

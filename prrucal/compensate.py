@@ -167,7 +167,8 @@ def _sha256(path: str) -> str | None:
         return None
 
 
-def _version() -> str | None:
+def package_version() -> str | None:
+    """The installed prrucal version, or None."""
     try:
         return metadata.version("prrucal")
     except metadata.PackageNotFoundError:
@@ -184,7 +185,7 @@ def provenance(robot: Robot, calibration: Calibration) -> dict[str, Any]:
                         _sha256(calibration.source), "model": calibration.kind,
                         "created": created},
         "created": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"),
-        "prrucal_version": _version(),
+        "prrucal_version": package_version(),
     }
 
 
@@ -518,13 +519,12 @@ class Compensation:
     source: str
 
 
-def load_compensation(path: str) -> Compensation:
-    """A compensation YAML written for a grid (``grid`` header, nodes with their index)."""
+def load_table(path: str) -> dict[str, Any]:
+    """A compensation YAML as plain data (checks the format line)."""
     from .io import read_text
 
-    text = read_text(path)
     try:
-        data = yaml.load(text, Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader))
+        data = yaml.load(read_text(path), Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader))
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         raise PrrucalError(f"not valid YAML ({getattr(exc, 'problem', exc)})", path,
@@ -533,6 +533,12 @@ def load_compensation(path: str) -> Compensation:
     if not isinstance(data, dict) or data.get("format") != FORMAT:
         raise PrrucalError(f"not a prrucal compensation table (expected format: {FORMAT})",
                            path)
+    return data
+
+
+def load_compensation(path: str) -> Compensation:
+    """A compensation YAML written for a grid (``grid`` header, nodes with their index)."""
+    data = load_table(path)
     if not isinstance(data.get("grid"), dict):
         raise PrrucalError("the table was made for a list of poses, not a grid: a "
                            "controller cannot interpolate it (use compensate --grid)", path)

@@ -1,11 +1,12 @@
 """`prrucal demo`: the whole workflow on the sample robot, command by command.
 
-plan → ik → simulate → import → identify (complete, u-ignored) → validate → compensate, then
-the compensated setpoints are driven on the virtual machine to show what the user gains.
+plan → ik → simulate → import → identify (complete, u-ignored) → validate → compensate →
+report (when matplotlib is installed), then the compensated setpoints are driven on the virtual machine to show what the user gains.
 """
 
 from __future__ import annotations
 
+import importlib.util
 import os
 import shutil
 from collections.abc import Callable
@@ -23,6 +24,7 @@ from .robot import load_robot, sample_robot_path
 SEED = 7
 """Seed of the virtual machine (and its tracker noise) used by the demo."""
 GRID = "z=370:430:30,alpha=-10:10:10,beta=-10:10:10"
+REPORT = "report.html"
 
 
 def steps() -> list[tuple[str, list[str]]]:
@@ -52,7 +54,15 @@ def steps() -> list[tuple[str, list[str]]]:
         ("compensation table for the controller",
          ["compensate", *r, "--calibration", "cal-complete.yaml", "--grid", GRID,
           "-o", "compensation.yaml"]),
+        *([("calibration report (HTML)",
+            ["report", *r, "--calibration", "cal-complete.yaml", "measurements.csv",
+             "--compensation", "compensation.yaml", "-o", REPORT])] if has_matplotlib() else []),
     ]
+
+
+def has_matplotlib() -> bool:
+    """The report needs the optional extra ``prrucal[report]``; the demo skips it without."""
+    return importlib.util.find_spec("matplotlib") is not None
 
 
 @dataclass

@@ -1,0 +1,410 @@
+"""The calibration report (DESIGN §10 "report"): one self-contained HTML page.
+
+It shows what :mod:`prrucal.validate` computes — the same functions, so every figure equals
+``validate --json`` on the same poses — for the calibration poses and the held-out poses of a
+measurement file, and what the calibration YAML says about the parameters. Figures are
+inline SVG (:mod:`prrucal.report_plots`); nothing is fetched, nothing runs in the page.
+
+Which poses are which: the calibration's fitted pose ids where the YAML records them, else
+the file's ``set`` column (``calibration`` = fitted, any other value = held out), else one
+group "all poses" (the fit may have seen them).
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import hashlib
+import html
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from . import kinematics as kin
+from . import report_plots as plots
+from . import validate as val
+from .calibration import Calibration
+from .compensate import AXES, package_version
+from .errors import PrrucalError
+from .measurements import from_table
+from .robot import Robot
+from .tables import LineNumbers, read_measurements, row_lines
+
+CALIBRATION_SET = "calibration"
+
+
+@dataclass
+class Group:
+    """One set of poses and validate's figures on it."""
+
+    key: str
+    """``calibration``, ``held-out`` or ``all``."""
+    title: str
+    report: val.ValidationReport
+    figures: dict[str, Any]
+    """:func:`prrucal.validate.to_json` of ``report``."""
+
+
+# ---------------------------------------------------------------- data
+
+
+def fitted_pose_ids(calibration: Calibration) -> set[str] | None:
+    """The pose ids the calibration was fitted on, if its YAML records them."""
+    data = calibration.data if isinstance(calibration.data, dict) else {}
+    fit = data.get("fit") if isinstance(data.get("fit"), dict) else {}
+    for ids in (fit.get("pose_ids"), fit.get("fitted_pose_ids"), data.get("pose_ids"),
+                data.get("fitted_pose_ids")):
+        if isinstance(ids, list):
+            return {str(i) for i in ids}
+    return None
+
+
+def _subset(df: pd.DataFrame, keep: np.ndarray) -> pd.DataFrame:
+    """Rows ``keep`` plus every base-reference row, keeping the file's line numbers."""
+    keep = keep | (df["pose_id"] == "base").to_numpy()
+    lines = [n for n, k in zip(row_lines(df), keep) if k]
+    out = df[keep].reset_index(drop=True)
+    out.attrs["lines"] = LineNumbers(lines)
+    return out
+
+
+def split(df: pd.DataFrame, calibration: Calibration) -> list[tuple[str, str, pd.DataFrame]]:
+    """(key, title, rows) of the calibration poses and the held-out poses (see module doc)."""
+    poses = df["pose_id"].astype(str)
+    measured = (poses != "base").to_numpy()
+    fitted = fitted_pose_ids(calibration)
+    if fitted is not None:
+        in_fit = poses.isin(fitted).to_numpy()
+        how = "the calibration's fitted poses"
+    elif "set" in df.columns:
+        in_fit = (df["set"].astype(str) == CALIBRATION_SET).to_numpy()
+        how = f"set = {CALIBRATION_SET}"
+    else:
+        return [("all", "all poses (the fit may have used them)", df)]
+    out = []
+    for key, title, keep in (("calibration", f"calibration poses ({how})", in_fit),
+                             ("held-out", "held-out poses (not in the fit)", ~in_fit)):
+        if (keep & measured).any():
+            out.append((key, title, _subset(df, keep & measured)))
+    return out
+
+
+def groups(robot: Robot, calibration: Calibration, path: str) -> list[Group]:
+    """validate's report and JSON figures for each pose group of the measurement file."""
+    df = read_measurements(path)
+    out = []
+    for key, title, rows in split(df, calibration):
+        rep = val.validate(robot, calibration, from_table(rows, robot, path))
+        out.append(Group(key, title, rep, val.to_json(rep)))
+    if not out:
+        raise PrrucalError("no measured poses (only base references)", path)
+    return out
+
+
+def _pose_errors(rep: val.ValidationReport, p: val.Prediction | None) -> np.ndarray | None:
+    """(N,) RMS over each pose's used targets of the 3-D error (NaN where none)."""
+    if p is None:
+        return None
+    e2 = np.where(rep.used, np.linalg.norm(rep.residuals(p), axis=2) ** 2, 0.0)
+    n = rep.used.sum(axis=1)
+    with np.errstate(invalid="ignore"):
+        return np.sqrt(e2.sum(axis=1) / n)
+
+
+def _point_errors(rep: val.ValidationReport, p: val.Prediction | None) -> np.ndarray | None:
+    return None if p is None else np.linalg.norm(rep.residuals(p), axis=2)[rep.used]
+
+
+# ---------------------------------------------------------------- parameters
+
+
+def parameter_kind(row: dict[str, Any]) -> str:
+    """``measured`` (identified, with a standard error), ``combination`` or ``held``."""
+    status = str(row.get("status", "")).lower()
+    if status.startswith("combination"):
+        return "combination"
+    if status.startswith("identified") and isinstance(row.get("std_error"), (int, float)):
+        return "measured"
+    return "held"
+
+
+def _parameter_rows(calibration: Calibration) -> list[dict[str, Any]]:
+    """The YAML's parameter rows (minus passive offsets, never identified), plot units."""
+    passive = {p.name for p in calibration.model.catalogue if p.passive_offset}
+    out = []
+    for row in calibration.data.get("parameters") or []:
+        if not isinstance(row, dict) or row.get("name") in passive:
+            continue
+        angle = row.get("unit") == "deg"
+        scale = math.pi / 180 * 1e3 if angle else 1.0
+        sigma = row.get("std_error")
+        out.append({**row, "angle": angle, "kind": parameter_kind(row),
+                    "value": float(row.get("deviation") or 0.0) * scale,
+                    "sigma": None if not isinstance(sigma, (int, float)) else sigma * scale,
+                    "label": str(row["name"]).split(".", 1)[-1]})
+    return out
+
+
+def _by_limb(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    limbs: dict[str, list[dict[str, Any]]] = {}
+    for r in rows:
+        limbs.setdefault(str(r["name"]).split(".", 1)[0], []).append(r)
+    return [{"title": f"limb {name[1:]}" if name[:1] == "L" else name, "rows": rows}
+            for name, rows in limbs.items()]
+
+
+# ---------------------------------------------------------------- HTML helpers
+
+
+def _e(value: Any) -> str:
+    return html.escape(str(value), quote=True)
+
+
+def _mm(value: float | None, digits: int = 4) -> str:
+    """A table cell of a length (mm) with its exact value in ``data-value``."""
+    if value is None:
+        return "<td>—</td>"
+    return f'<td class="num" data-value="{value!r}">{value:.{digits}f}</td>'
+
+
+def _table(head: list[str], rows: list[list[str]], cls: str = "") -> str:
+    """Rows are lists of ready ``<td>``/``<th>`` cells or plain text (escaped); no header
+    row when every ``head`` is empty."""
+    def cell(c: str) -> str:
+        return c if c.startswith(("<td", "<th")) else f"<td>{_e(c)}</td>"
+
+    thead = ("<thead><tr>" + "".join(f"<th>{_e(h)}</th>" for h in head) + "</tr></thead>"
+             if any(head) else "")
+    body = "".join("<tr>" + "".join(map(cell, r)) + "</tr>" for r in rows)
+    return f'<table class="{cls}">{thead}<tbody>{body}</tbody></table>'
+
+
+def _figure(fid: str, svg: str, caption: str) -> str:
+    return (f'<figure id="{fid}" class="plot">{svg}<figcaption>{caption}</figcaption>'
+            "</figure>")
+
+
+def _sha256(path: str) -> str:
+    try:
+        return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+    except OSError:
+        return "—"
+
+
+# ---------------------------------------------------------------- sections
+
+
+def _summary(robot: Robot, calibration: Calibration, path: str, gs: list[Group]) -> str:
+    d = calibration.data
+    fit = d.get("fit") if isinstance(d.get("fit"), dict) else {}
+    rows = [
+        ["machine", f"{robot.name} ({Path(robot.source).name})"],
+        ["robot sha256", robot.sha256],
+        ["data", f"{Path(path).name} (sha256 {_sha256(path)[:16]}…): "
+                 + "; ".join(f"{g.title}: {g.figures['poses']} poses, {g.figures['points']} "
+                             f"points" for g in gs)],
+        ["calibration", f"{Path(calibration.source).name}, fitted on "
+                        f"{d.get('measurements') or '—'}, created {d.get('created', '—')}"],
+        ["model / solver", f"{d.get('model', '—')} / {d.get('solver', '—')}"],
+    ]
+    if fit:
+        rows.append(["fit", f"{fit.get('poses', '—')} poses, rank {fit.get('rank', '—')}, "
+                            f"condition number {_g(fit.get('condition_number'))}, noise "
+                            f"estimate σ {_g(fit.get('sigma'))} mm, {fit.get('iterations', '—')}"
+                            " iterations"])
+        if "converged" in fit:
+            why = fit.get("stop_reason") or fit.get("reason") or ""
+            rows.append(["converged", f"{fit['converged']}" + (f" ({why})" if why else "")])
+    rows += [["registration", "; ".join(f"{g.title}: {g.figures['registration']}" for g in gs)],
+             ["report", f"{dt.datetime.now(dt.timezone.utc).isoformat(timespec='seconds')}, "
+                        f"prrucal {package_version() or '—'}"]]
+    return "<h2>Summary</h2>" + _table(["", ""], rows, "summary")
+
+
+def _g(v: Any) -> str:
+    return f"{v:.4g}" if isinstance(v, (int, float)) else "—"
+
+
+def _validation(gs: list[Group]) -> str:
+    head = ["poses", "model", "points", "RMS (mm)", "mean (mm)", "max (mm)", "improvement"]
+    rows = []
+    for g in gs:
+        j = g.figures
+        for key, name in (("before", "nominal"), ("after", "calibrated")):
+            s = j[key]
+            if s is None:
+                continue
+            imp = j["improvement_percent"] if key == "after" else None
+            rows.append([f'<th id="{g.key}-{key}">{_e(g.title)}</th>', name, str(s["points"]),
+                         _mm(s["rms"]), _mm(s["mean"]), _mm(s["max"]),
+                         "" if imp is None else f"{imp:.1f} %"])
+    targets = []
+    for g in gs:
+        for name, t in g.figures["per_target"].items():
+            targets.append([_e(g.title), name, str(t["points"]),
+                            *(_mm(None if t[k] is None else t[k]["rms"]) for k in ("before",
+                                                                                   "after"))])
+    return ("<h2>Errors before and after</h2><p>3-D distance between each measured target "
+            "and the model's prediction at the pose's setpoints, tracker frame, registration "
+            "by the file's base references (the figures of <code>prrucal validate</code>).</p>"
+            + _table(head, rows, "figures")
+            + _table(["poses", "target", "points", "nominal RMS (mm)", "calibrated RMS (mm)"],
+                     targets, "targets"))
+
+
+def _plots(calibration: Calibration, gs: list[Group]) -> str:
+    per_pose = [{"title": g.title, "pose_ids": g.report.pose_ids,
+                 "before": _pose_errors(g.report, g.report.before),
+                 "after": _pose_errors(g.report, g.report.after),
+                 "rms_before": (g.figures["before"] or {}).get("rms"),
+                 "rms_after": g.figures["after"]["rms"]} for g in gs]
+    points = [{"title": g.title, "before": _point_errors(g.report, g.report.before),
+               "after": _point_errors(g.report, g.report.after)} for g in gs]
+    held = next((g for g in gs if g.key != "calibration"), gs[0])
+    coords = kin.forward(calibration.model, held.report.d).coords
+    tilt = np.degrees(np.arccos(np.clip(np.cos(coords[:, 3]) * np.cos(coords[:, 4]), -1, 1)))
+    rep = held.report
+    ok = np.isfinite(_pose_errors(rep, rep.after)) & np.isfinite(coords).all(axis=1)
+    before = _pose_errors(rep, rep.before)
+    return "".join([
+        "<h2>Residuals per pose</h2>",
+        _figure("plot-residuals", plots.pose_residuals(per_pose),
+                "3-D error of each pose (RMS over its targets, log scale) with the nominal "
+                "and the calibrated model; dashed: the RMS over all points (the table above)."),
+        "<h2>Distribution of the errors</h2>",
+        _figure("plot-histograms", plots.histograms(points),
+                "Histograms of the 3-D error of every measured target point."),
+        "<h2>Where in the workspace</h2>",
+        _figure("plot-workspace", plots.workspace(
+            coords[ok, 2], tilt[ok], None if before is None else before[ok],
+            _pose_errors(rep, rep.after)[ok], held.title.split(" (")[0]),
+            "Error per pose (RMS over its targets) against the platform's height z and its "
+            "tilt (angle of the platform normal from vertical, arccos(cos α·cos β)); the pose "
+            "is the calibrated model's forward kinematics at the setpoints."),
+    ])
+
+
+def _parameters(calibration: Calibration) -> str:
+    rows = _parameter_rows(calibration)
+    if not rows:
+        return "<h2>Parameters</h2><p>The calibration lists no parameters.</p>"
+    counts = {k: sum(r["kind"] == k for r in rows) for k in ("measured", "combination", "held")}
+    table = [[_e(r["name"]), "mrad" if r["angle"] else "mm",
+              f"{r['value']:+.4f}" if r["kind"] != "held" else "0 (held)",
+              "—" if r["sigma"] is None or r["kind"] != "measured" else f"{r['sigma']:.4f}",
+              _e(r.get("status", ""))] for r in rows]
+    return ("<h2>Parameters</h2>"
+            + _figure("plot-parameters", plots.parameters(_by_limb(rows)),
+                      f"Identified deviations from nominal with 2-sigma bars ({counts['measured']}"
+                      f" parameters; lengths mm, angles mrad). Open diamonds: "
+                      f"{counts['combination']} parameters estimated only as part of a "
+                      f"combination (their values alone are not measured, no bar). Red ×: "
+                      f"{counts['held']} parameters the data do not determine, held at "
+                      "nominal (not measured values). The passive joints' zero offsets are "
+                      "never identified and not shown.")
+            + '<details open><summary>All parameters</summary>'
+            + _table(["parameter", "unit", "deviation", "σ", "status"], table, "params")
+            + "</details>")
+
+
+def _unidentifiable(calibration: Calibration) -> str:
+    data = calibration.data
+    combos = data.get("unidentifiable") if isinstance(data.get("unidentifiable"), dict) else {}
+    extra = data.get("combinations") if isinstance(data.get("combinations"), dict) else {}
+    rows = []
+    for name, items in {**combos, **extra}.items():
+        parts = [f"{c.get('coefficient', c.get('weight', 0.0)):+.3f} × {c.get('with', '?')}"
+                 for c in items or [] if isinstance(c, dict)]
+        rows.append([_e(name), _e(", ".join(parts) or "—")])
+    note = data.get("unidentifiable_note", "")
+    if not rows:
+        return "<h2>Unidentifiable parameters</h2><p>None: the data determine every parameter."
+    return ("<h2>Unidentifiable parameters and what absorbs them</h2>"
+            f"<p>{_e(note)}</p>" + _table(["parameter", "absorbed by (coefficient per mm or "
+                                                        "mrad)"], rows, "absorb"))
+
+
+def _iso(gs: list[Group]) -> str:
+    rows = []
+    for g in gs:
+        iso = g.figures["iso9283"]
+        for grp in (iso or {}).get("groups", []):
+            for target, t in grp["targets"].items():
+                rows.append([_e(g.title), _e(", ".join(grp["pose_ids"])), target, str(t["n"]),
+                             _mm(t["ap_before"]), _mm(t["ap_after"]), _mm(t["rp"])])
+    if not rows:
+        return ("<h2>ISO 9283</h2><p>No setpoint repeats in the file, so pose accuracy and "
+                "repeatability (ISO 9283 §7.2) cannot be given; measure poses more than once "
+                "to get them.</p>")
+    return ("<h2>ISO 9283 pose accuracy and repeatability</h2><p>AP<sub>p</sub> = |mean "
+            "attained − commanded position|; RP<sub>l</sub> = l̄ + 3·S<sub>l</sub>.</p>"
+            + _table(["poses", "repeated", "target", "n", "AP nominal (mm)",
+                      "AP calibrated (mm)", "RP (mm)"], rows, "iso"))
+
+
+def _compensation(path: str | None) -> str:
+    if path is None:
+        return ""
+    from .compensate import load_table
+
+    table = load_table(path)
+    check = table.get("interpolation") or {}
+    grid = table.get("grid") or {}
+    counts = table.get("counts") or {}
+    rows = [["file", Path(path).name],
+            ["grid", ", ".join(f"{a} {grid[a]['start']:g}…{grid[a]['stop']:g} step "
+                               f"{grid[a]['step']:g} ({grid[a]['count']})" for a in AXES
+                               if a in grid) or "— (a list of poses)"],
+            ["nodes", ", ".join(f"{k.replace('_', ' ')} {v}" for k, v in counts.items())]]
+    if check:
+        rows += [["interpolation", f"{check.get('method', '—')}, checked at "
+                                   f"{check.get('points', '—')} points between the nodes"],
+                 ["max error (mm)", _mm(check.get("max"), 6)],
+                 ["RMS error (mm)", _mm(check.get("rms"), 6)]]
+        for a, v in (check.get("along") or {}).items():
+            rows.append([f"max error along {a} (mm)", _mm(v, 6)])
+    return ("<h2>Compensation table</h2><p>Error of the setpoint offsets that a controller "
+            "interpolating the table trilinearly makes between the nodes, against the exact "
+            "calibrated model.</p>" + _table(["", ""], rows, "compensation"))
+
+
+CSS = """
+body{font-family:system-ui,Helvetica,Arial,sans-serif;font-size:10pt;max-width:180mm;
+margin:1em auto;padding:0 1em;color:#111}
+h1{font-size:16pt;margin-bottom:.2em}h2{font-size:12pt;border-bottom:1px solid #ccc;
+margin-top:1.4em;break-after:avoid}
+table{border-collapse:collapse;margin:.6em 0;font-size:8.5pt;break-inside:avoid}
+td,th{border:1px solid #ddd;padding:2px 6px;text-align:left;vertical-align:top}
+td.num{text-align:right;font-variant-numeric:tabular-nums}
+table.summary td:first-child{font-weight:600;white-space:nowrap}
+figure{margin:.6em 0;break-inside:avoid}figure svg{width:100%;height:auto}
+figcaption{font-size:8.5pt;color:#444}
+details summary{cursor:pointer;font-weight:600}
+@page{size:A4;margin:15mm}
+@media print{body{max-width:none;margin:0;padding:0}details>summary{display:none}}
+"""
+
+
+def build(robot: Robot, calibration: Calibration, measurements: str,
+          compensation: str | None = None) -> str:
+    """The report's HTML text for a measurement file (and a compensation table)."""
+    gs = groups(robot, calibration, measurements)
+    held = [g for g in gs if g.key == "held-out"]
+    headline = ("held-out RMS " if held else "RMS over all poses ") + (
+        f"{(held or gs)[0].figures['after']['rms']:.4f} mm "
+        f"(nominal {(held or gs)[0].figures['before']['rms']:.4f} mm)")
+    body = [f"<h1>Calibration report: {_e(robot.name)}</h1>",
+            f'<p class="headline">{_e(headline)}</p>',
+            _summary(robot, calibration, measurements, gs), _validation(gs),
+            _plots(calibration, gs), _parameters(calibration), _unidentifiable(calibration),
+            _iso(gs), _compensation(compensation)]
+    notes = [n for g in gs for n in g.figures["notes"]]
+    if notes:
+        body.append("<h2>Notes</h2><ul>" + "".join(f"<li>{_e(n)}</li>" for n in notes)
+                    + "</ul>")
+    return ("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
+            f"<title>prrucal report: {_e(robot.name)}</title><style>{CSS}</style></head>"
+            "<body>" + "".join(body) + "</body></html>\n")
