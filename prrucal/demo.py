@@ -1,7 +1,8 @@
 """`prrucal demo`: the whole workflow on the sample robot, command by command.
 
 plan → ik → simulate → import → identify (complete, u-ignored) → validate → compensate →
-report (when matplotlib is installed), then the compensated setpoints are driven on the virtual machine to show what the user gains.
+report (when matplotlib is installed), then the compensated setpoints are driven on the
+virtual machine to show what the user gains.
 """
 
 from __future__ import annotations

@@ -27,7 +27,7 @@ from . import kinematics as kin
 from . import report_plots as plots
 from . import validate as val
 from .calibration import Calibration
-from .compensate import AXES, package_version
+from .compensate import AXES, load_table, package_version
 from .errors import PrrucalError
 from .measurements import from_table
 from .robot import Robot
@@ -345,12 +345,9 @@ def _iso(gs: list[Group]) -> str:
                       "AP calibrated (mm)", "RP (mm)"], rows, "iso"))
 
 
-def _compensation(path: str | None) -> str:
-    if path is None:
+def _compensation(path: str | None, table: dict[str, Any] | None) -> str:
+    if path is None or table is None:
         return ""
-    from .compensate import load_table
-
-    table = load_table(path)
     check = table.get("interpolation") or {}
     grid = table.get("grid") or {}
     counts = table.get("counts") or {}
@@ -391,6 +388,7 @@ details summary{cursor:pointer;font-weight:600}
 def build(robot: Robot, calibration: Calibration, measurements: str,
           compensation: str | None = None) -> str:
     """The report's HTML text for a measurement file (and a compensation table)."""
+    comp = None if compensation is None else load_table(compensation)  # fail early
     gs = groups(robot, calibration, measurements)
     held = [g for g in gs if g.key == "held-out"]
     headline = ("held-out RMS " if held else "RMS over all poses ") + (
@@ -400,7 +398,7 @@ def build(robot: Robot, calibration: Calibration, measurements: str,
             f'<p class="headline">{_e(headline)}</p>',
             _summary(robot, calibration, measurements, gs), _validation(gs),
             _plots(calibration, gs), _parameters(calibration), _unidentifiable(calibration),
-            _iso(gs), _compensation(compensation)]
+            _iso(gs), _compensation(compensation, comp)]
     notes = [n for g in gs for n in g.figures["notes"]]
     if notes:
         body.append("<h2>Notes</h2><ul>" + "".join(f"<li>{_e(n)}</li>" for n in notes)

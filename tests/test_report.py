@@ -1,0 +1,218 @@
+"""prrucal report: the HTML page built from the demo's data, parsed and rendered."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+from html.parser import HTMLParser
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+from helpers_cli import error_line, ok, run
+
+from prrucal import report as rp
+from prrucal.calibration import load_calibration
+from prrucal.errors import PrrucalError
+from prrucal.robot import load_robot
+
+PLOTS = ("plot-residuals", "plot-histograms", "plot-workspace", "plot-parameters")
+
+
+class Page(HTMLParser):
+    """Figures (id → number of <svg> inside), table cells by row header id, all tags seen."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.figures: dict[str, int] = {}
+        self.rows: dict[str, list[tuple[str | None, str]]] = {}
+        self.tags: list[tuple[str, dict[str, str | None]]] = []
+        self.text: list[str] = []
+        self._figure: str | None = None
+        self._row: str | None = None
+        self._cell: dict[str, str | None] | None = None
+
+    def handle_starttag(self, tag, attrs):
+        a = dict(attrs)
+        self.tags.append((tag, a))
+        if tag == "figure":
+            self._figure = a.get("id")
+            self.figures[self._figure] = 0
+        elif tag == "svg" and self._figure is not None:
+            self.figures[self._figure] += 1
+        elif tag == "th" and a.get("id"):
+            self._row = a["id"]
+            self.rows[self._row] = []
+        elif tag == "td" and self._row is not None:
+            self._cell = a
+            self.rows[self._row].append((a.get("data-value"), ""))
+        elif tag == "tr":
+            self._row = None
+
+    def handle_endtag(self, tag):
+        if tag == "figure":
+            self._figure = None
+        elif tag == "td":
+            self._cell = None
+
+    def handle_data(self, data):
+        self.text.append(data)
+        if self._cell is not None and self._row is not None:
+            value, text = self.rows[self._row][-1]
+            self.rows[self._row][-1] = (value, text + data)
+
+
+@pytest.fixture(scope="module")
+def demo(tmp_path_factory) -> Path:
+    work = tmp_path_factory.mktemp("demo")
+    ok(run("demo", "--workdir", work))
+    return work
+
+
+def parse(path: Path) -> Page:
+    page = Page()
+    page.feed(path.read_text(encoding="utf-8"))
+    return page
+
+
+def validate_json(work: Path, subset: str) -> dict:
+    res = ok(run("validate", "--robot", work / "robot.yaml", "-c", work / "cal-complete.yaml",
+                 work / "measurements.csv", "--set", subset, "--json"))
+    return json.loads(res.stdout)
+
+
+def test_demo_report_has_every_plot_and_is_self_contained(demo):
+    page = parse(demo / "report.html")
+    assert all(page.figures.get(p) == 1 for p in PLOTS), page.figures
+    assert sum(n for n in page.figures.values()) >= 4
+    for tag, attrs in page.tags:  # nothing fetched, nothing run
+        assert tag not in ("script", "link", "iframe", "img", "object")
+        for key in ("src", "href"):
+            value = attrs.get(key) or ""
+            assert not value or value.startswith("#"), (tag, attrs)
+    text = (demo / "report.html").read_text()
+    assert "url(http" not in text and "@import" not in text
+    assert "@page{size:A4" in text
+
+
+@pytest.mark.parametrize("key, subset", [("held-out", "validation"),
+                                         ("calibration", "calibration")])
+def test_report_figures_equal_validate_json(demo, key, subset):
+    expected = validate_json(demo, subset)
+    rows = parse(demo / "report.html").rows
+    for model in ("before", "after"):
+        cells = rows[f"{key}-{model}"]
+        assert cells[1][1] == str(expected[model]["points"])
+        for (value, text), stat in zip(cells[2:5], ("rms", "mean", "max")):
+            assert float(value) == expected[model][stat]
+            assert text == f"{expected[model][stat]:.4f}"
+    improvement = rows[f"{key}-after"][5][1]
+    assert improvement == f"{expected['improvement_percent']:.1f} %"
+
+
+def test_report_names_the_summary_and_parameters(demo):
+    robot = load_robot(demo / "robot.yaml")
+    page = parse(demo / "report.html")
+    text = " ".join(page.text)
+    held_out = validate_json(demo, "validation")["after"]["rms"]
+    assert f"held-out RMS {held_out:.4f} mm" in text
+    assert robot.sha256 in text and "complete / tls" in text
+    cal = yaml.safe_load((demo / "cal-complete.yaml").read_text())
+    unidentifiable = list(cal["unidentifiable"])
+    assert unidentifiable and all(name in text for name in unidentifiable)
+    assert "ISO 9283" in text and "no setpoint repeats" in text.lower()
+    assert "trilinear" in text and "max error (mm)" in text
+
+
+def test_parameter_kinds():
+    kind = rp.parameter_kind
+    assert kind({"status": "identified", "std_error": 0.01}) == "measured"
+    assert kind({"status": "identified", "std_error": None}) == "held"
+    assert kind({"status": "combination", "std_error": 0.3}) == "combination"
+    for status in ("held", "unidentifiable", "held at nominal (u-ignored)",
+                   "passive offset (never identified)"):
+        assert kind({"status": status, "std_error": None}) == "held"
+
+
+def test_held_and_combination_parameters_are_labelled(demo, tmp_path):
+    """A calibration with the newer statuses: no standard error shown for what is not measured."""
+    cal = yaml.safe_load((demo / "cal-complete.yaml").read_text())
+    for row in cal["parameters"]:
+        if row["name"] == "L1.P.offset":
+            row["status"] = "combination"
+        elif row["status"] == "unidentifiable":
+            row["status"] = "held"
+    cal["fit"]["converged"] = True
+    path = tmp_path / "cal.yaml"
+    path.write_text(yaml.safe_dump(cal, sort_keys=False))
+    robot = load_robot(demo / "robot.yaml")
+    text = rp.build(robot, load_calibration(path, robot), str(demo / "measurements.csv"))
+    row = text[text.index("<td>L1.P.offset</td>"):].split("</tr>")[0]
+    assert "combination" in row and "<td>—</td>" in row
+    assert "1 parameters estimated only as part of a combination" in text
+    assert ">P.offset (combination)<" in text  # the label in limb 1's plot
+    assert text.count("0 (held)") == 12
+    assert "<td>converged</td><td>True</td>" in text
+
+
+def test_without_a_set_column_all_poses_are_one_group(demo, tmp_path):
+    lines = (demo / "measurements.csv").read_text().splitlines()
+    stripped = [line.rsplit(",", 1)[0] for line in lines]
+    (tmp_path / "m.csv").write_text("\n".join(stripped) + "\n")
+    res = ok(run("report", "--robot", demo / "robot.yaml", "-c", demo / "cal-complete.yaml",
+                 tmp_path / "m.csv", "-o", tmp_path / "r.html"))
+    assert "r.html" in res.stderr
+    page = parse(tmp_path / "r.html")
+    assert set(page.rows) == {"all-before", "all-after"}
+    assert all(page.figures.get(p) == 1 for p in PLOTS)
+    assert "RMS over all poses" in " ".join(page.text)
+
+
+def test_missing_matplotlib_is_one_line(demo, tmp_path, monkeypatch):
+    monkeypatch.setitem(sys.modules, "matplotlib", None)
+    robot = load_robot(demo / "robot.yaml")
+    with pytest.raises(PrrucalError, match=r"pip install 'prrucal\[report\]'"):
+        rp.build(robot, load_calibration(demo / "cal-complete.yaml", robot),
+                 str(demo / "measurements.csv"))
+    line = error_line(run("report", "--robot", demo / "robot.yaml", "-c",
+                          demo / "cal-complete.yaml", demo / "measurements.csv",
+                          "-o", tmp_path / "r.html"))
+    assert "pip install 'prrucal[report]'" in line and not (tmp_path / "r.html").exists()
+
+
+def test_bad_compensation_file_is_one_line(demo, tmp_path):
+    (tmp_path / "c.yaml").write_text("format: something-else\n")
+    line = error_line(run("report", "--robot", demo / "robot.yaml", "-c",
+                          demo / "cal-complete.yaml", demo / "measurements.csv",
+                          "--compensation", tmp_path / "c.yaml", "-o", tmp_path / "r.html"))
+    assert "c.yaml" in line and "compensation" in line
+
+
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+
+
+def chromium(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu",
+                           "--disable-background-networking", *args],
+                          capture_output=True, text=True, timeout=120, check=True)
+
+
+@pytest.mark.skipif(CHROMIUM is None, reason="chromium is not installed")
+def test_chromium_renders_a_long_page_naming_the_held_out_rms(demo, tmp_path):
+    import matplotlib.image
+
+    url = (demo / "report.html").as_uri()
+    png = tmp_path / "page.png"
+    chromium(f"--screenshot={png}", "--window-size=1200,3000", url)
+    pixels = matplotlib.image.imread(png)[:, :, :3]
+    inked = (pixels < 0.9).any(axis=2)
+    assert inked[:900].mean() > 0.02    # the first screen is not blank
+    assert inked[900:].mean() > 0.02    # and the page goes on beyond it
+    dom = chromium("--dump-dom", url).stdout
+    held_out = validate_json(demo, "validation")["after"]["rms"]
+    assert f"held-out RMS {held_out:.4f} mm" in dom
+    assert dom.count("<svg") >= 4
+    assert np.isfinite(held_out)
