@@ -224,23 +224,44 @@ def simulate(
     setpoints: Annotated[str, typer.Argument(help="setpoints CSV (e.g. from 'prrucal ik')")],
     robot: RobotOpt,
     seed: Annotated[int, typer.Option(help="random seed of the virtual machine and noise")] = 0,
-    noise: Annotated[float, typer.Option(help="tracker noise σ per coordinate (mm)")] = 0.01,
-    error_scale: Annotated[float, typer.Option(help="scale of the geometric errors")] = 1.0,
+    noise: Annotated[float | None, typer.Option(
+        help="isotropic tracker noise, 1-sigma per coordinate (mm); default 0.01, or "
+             "robot.yaml tracker.noise when it has one")] = None,
+    tracker_noise: Annotated[str | None, typer.Option(
+        help="spherical tracker noise range=MM,angle=URAD (1-sigma along the beam, of each "
+             "angle); wins over robot.yaml tracker.noise; not with --noise")] = None,
+    error_scale: Annotated[float | None, typer.Option(
+        help="scale of the geometric errors (default 1)")] = None,
     no_u_defects: Annotated[bool, typer.Option("--no-u-defects",
                                                help="perfect U joints")] = False,
+    machine: Annotated[Path | None, typer.Option(
+        help="measure this saved machine (a --truth YAML) again, fresh noise from --seed")] = None,
     truth: Annotated[Path | None, typer.Option(help="write the true errors to this YAML")] = None,
     output: OutOpt = None,
 ) -> None:
-    """Measure a virtual machine with random geometric errors: writes a generic tracker CSV."""
+    """Measure a virtual machine with random geometric errors: writes a generic tracker CSV.
+
+    Noise: --tracker-noise or --noise (not both); without either, robot.yaml tracker.noise.
+
+    The virtual tracker stands at robot.yaml tracker.position, when given.
+
+    Only the targets it sees are written (nest normal within tracker.acceptance_angle of it).
+    """
     import numpy as np
 
     from . import simulate as sim
     from . import tables
     from .io import check_output, dump_yaml, write_text
+    from .noise import parse_tracker_noise
 
-    if noise < 0 or error_scale < 0:
-        raise PrrucalError("--noise and --error-scale must be ≥ 0")
     rb = _robot(robot)
+    sigma, spherical = sim.noise_model(
+        rb, noise, None if tracker_noise is None else parse_tracker_noise(tracker_noise))
+    if error_scale is not None and error_scale < 0:
+        raise PrrucalError("--error-scale must be ≥ 0")
+    if machine is not None and (error_scale is not None or no_u_defects):
+        raise PrrucalError("--machine measures a saved machine: --error-scale and "
+                           "--no-u-defects do not apply")
     sp = tables.read_setpoints(setpoints)
     if "reachable" in sp.columns:
         bad = sp["pose_id"][sp["reachable"].str.lower() == "false"].tolist()
@@ -251,15 +272,24 @@ def simulate(
         if path is not None and str(path) != "-":
             check_output(path)
     rng = np.random.default_rng(seed)
-    machine = sim.make_machine(rb, rng, error_scale=error_scale, u_defects=not no_u_defects)
+    vm = sim.load_machine(machine, rb) if machine is not None else sim.make_machine(
+        rb, rng, error_scale=1.0 if error_scale is None else error_scale,
+        u_defects=not no_u_defects)
     try:
-        rows = sim.simulate_tracker(rb, machine, sp[["d1", "d2", "d3"]].to_numpy(float),
-                                    sp["pose_id"].tolist(), rng, noise)
+        got = sim.measure(rb, vm, sp[["d1", "d2", "d3"]].to_numpy(float),
+                          sp["pose_id"].tolist(), rng, sigma, spherical)
     except PrrucalError as exc:
         raise exc.located(setpoints) from None
-    tables.write_table(rows, output, float_format="%.6f")
+    tables.write_table(got.rows(), output, float_format="%.6f")
     if truth is not None:
-        write_text(truth, dump_yaml(sim.machine_truth(machine)))
+        write_text(truth, dump_yaml(sim.machine_truth(vm)))
+    if got.missing:
+        err.print(f"{got.missing} of {got.seen.size} target points not visible to the virtual "
+                  "tracker (not written)", markup=False, soft_wrap=True)
+    if got.blind:
+        err.print(f"{len(got.blind)} pose(s) with no visible target: "
+                  f"{', '.join(got.blind[:10])}{' …' if len(got.blind) > 10 else ''}",
+                  markup=False, soft_wrap=True)
 
 
 @app.command(name="import")

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -32,7 +33,10 @@ import pandas as pd
 from scipy.spatial.transform import Rotation
 
 from .errors import PrrucalError
+from .io import load_yaml
+from .noise import TrackerNoise, point_covariance
 from .robot import LIMB_AZIMUTHS, Robot
+from .visibility import normals_array, visible
 
 JOINTS = ("P", "R1", "R2", "U1", "U2")
 """Joint names of a limb, in chain order."""
@@ -186,6 +190,11 @@ class VirtualMachine:
         xi = np.concatenate([w, np.cross(q, w)], axis=-1)
         xi[:, 0] = np.concatenate([np.zeros((3, 3)), w[:, 0]], axis=-1)
         return xi
+
+    @property
+    def tracker_position(self) -> np.ndarray:
+        """Where the virtual tracker stands in {A} (3,), mm: −Rᵀp for ``tracker`` = (R, p)."""
+        return -self.tracker[:3, :3].T @ self.tracker[:3, 3]
 
     @property
     def height(self) -> float:
@@ -412,16 +421,20 @@ def _defect_size(rng: np.random.Generator, size: float) -> float:
     return float(rng.choice([-1.0, 1.0]) * rng.uniform(0.5, 1.5) * size)
 
 
-def _tracker_pose(rng: np.random.Generator, distance: tuple[float, float]) -> np.ndarray:
-    """Pose of {A} in the tracker frame (4, 4).
+def _tracker_pose(rng: np.random.Generator, distance: tuple[float, float],
+                 position: np.ndarray | None = None) -> np.ndarray:
+    """Pose of {A} in the tracker frame (4, 4); the tracker frame's origin is the instrument.
 
-    The tracker stands at a horizontal distance uniform in ``distance`` (mm) from the origin
-    of {A}, at a uniform azimuth and a height uniform in ±500 mm; its frame is turned by a
-    uniform angle about z and tilted by up to 3° about a random horizontal axis (its z is
-    nearly, not exactly, vertical).
+    The tracker stands at ``position`` ({A}, mm) when given, else at a horizontal distance
+    uniform in ``distance`` (mm) from the origin of {A}, at a uniform azimuth and a height
+    uniform in ±500 mm; its frame is turned by a uniform angle about z and tilted by up to 3°
+    about a random horizontal axis (its z is nearly, not exactly, vertical). The same random
+    numbers are drawn either way, so a given position changes nothing else of the machine.
     """
     psi, rho = rng.uniform(0, 2 * np.pi), rng.uniform(*distance)
     centre = np.array([rho * np.cos(psi), rho * np.sin(psi), rng.uniform(-500, 500)])
+    if position is not None:
+        centre = np.asarray(position, dtype=float)
     ax = rng.uniform(0, 2 * np.pi)
     tilt = Rotation.from_rotvec(np.radians(rng.uniform(0, 3)) * np.array([np.cos(ax),
                                                                           np.sin(ax), 0]))
@@ -442,7 +455,8 @@ def make_machine(robot: Robot, rng: np.random.Generator, error_scale: float = 1.
     U cross moved rigidly (rotation vector and centre shift); then, if ``u_defects``, U2 is
     shifted along the U1–U2 common normal and turned about it (else U1 and U2 intersect at
     exactly 90°); actuator offset; platform attachment M_i = (R_δ, (0, 0, h) + δp).
-    The tracker pose is random, see :func:`_tracker_pose`.
+    The tracker pose is random, at ``robot.tracker.position`` when given, see
+    :func:`_tracker_pose`.
     """
     sz = sizes or ErrorSizes()
     s = float(error_scale)
@@ -469,22 +483,77 @@ def make_machine(robot: Robot, rng: np.random.Generator, error_scale: float = 1.
         home[i, :3, 3] += rng.normal(0.0, sz.home_position * s, 3)
     return VirtualMachine(
         d_ref=robot.d_ref, directions=dirs, points=pts, home=home,
-        offsets=rng.normal(0.0, sz.offset * s, 3), tracker=_tracker_pose(rng, tracker_distance),
+        offsets=rng.normal(0.0, sz.offset * s, 3), tracker=_tracker_pose(
+            rng, tracker_distance, None if robot.tracker is None else robot.tracker.position),
         u_shift=shift, u_twist=twist, error_scale=s)
 
 
 # --------------------------------------------------------------------------- measurements
 
 
-def simulate_tracker(robot: Robot, machine: VirtualMachine, d: np.ndarray,
-                     pose_ids: Sequence[Any], rng: np.random.Generator,
-                     noise_mm: float = 0.01) -> pd.DataFrame:
-    """Tracker rows ``pose_id, target, x, y, z`` (tracker frame, mm; DESIGN §8 generic CSV).
+@dataclass
+class Measured:
+    """What the virtual tracker measured (tracker frame, mm).
 
-    First the base references (pose_id "base"), then for each pose (d (N, 3), ``pose_ids``
-    N labels, written as text) every target of ``robot.targets``: tracker·T·p_B. Each
-    coordinate gets Gaussian noise of σ = ``noise_mm``. Raises :class:`PrrucalError` naming
-    the poses where forward kinematics failed.
+    ``points`` (N, T, 3) follows ``targets``, NaN where ``seen`` (N, T) is False; ``base``:
+    the base references by name (always seen).
+    """
+
+    pose_ids: list[str]
+    targets: list[str]
+    points: np.ndarray
+    seen: np.ndarray
+    base: dict[str, np.ndarray]
+
+    @property
+    def missing(self) -> int:
+        """Number of target points the tracker could not see."""
+        return int(np.count_nonzero(~self.seen))
+
+    @property
+    def blind(self) -> list[str]:
+        """Poses at which no target was seen."""
+        return [p for p, s in zip(self.pose_ids, self.seen) if not s.any()]
+
+    def rows(self) -> pd.DataFrame:
+        """Tracker rows ``pose_id, target, x, y, z``: base references first ("base"), then
+        the seen targets pose by pose (DESIGN §8 generic CSV)."""
+        n, k = self.seen.shape
+        pose = np.repeat(np.array(self.pose_ids, dtype=object), k)[self.seen.ravel()]
+        name = np.tile(np.array(self.targets, dtype=object), n)[self.seen.ravel()]
+        frame = pd.DataFrame({"pose_id": ["base"] * len(self.base) + list(pose),
+                              "target": list(self.base) + list(name)})
+        xyz = np.concatenate([np.array(list(self.base.values())).reshape(-1, 3),
+                              self.points[self.seen]])
+        frame[["x", "y", "z"]] = xyz
+        return frame
+
+
+def point_noise(points: np.ndarray, rng: np.random.Generator, noise_mm: float = 0.01,
+                tracker_noise: TrackerNoise | None = None) -> np.ndarray:
+    """Noise (M, 3) for points (M, 3) in the tracker frame (its origin is the instrument).
+
+    With ``tracker_noise``: L·z, z standard normal, L the Cholesky factor of
+    :func:`noise.point_covariance` (range along the beam, angle·distance across it);
+    otherwise isotropic, σ = ``noise_mm`` per coordinate.
+    """
+    points = np.asarray(points, dtype=float)
+    if tracker_noise is None:
+        return rng.normal(0.0, noise_mm, points.shape)
+    L = np.linalg.cholesky(point_covariance(points, np.zeros(3), tracker_noise))
+    return np.einsum("mij,mj->mi", L, rng.standard_normal(points.shape))
+
+
+def measure(robot: Robot, machine: VirtualMachine, d: np.ndarray, pose_ids: Sequence[Any],
+            rng: np.random.Generator, noise_mm: float = 0.01,
+            tracker_noise: TrackerNoise | None = None) -> Measured:
+    """Measure ``robot``'s base references and, at setpoints d (N, 3), its targets.
+
+    A target point is tracker·T·p_B (T from :meth:`VirtualMachine.forward`), plus
+    :func:`point_noise`; it is seen when :func:`visibility.visible` says so for the tracker at
+    :attr:`VirtualMachine.tracker_position` and ``robot.tracker.acceptance_angle`` (noise is
+    drawn for every point, seen or not, so visibility does not change the others' noise).
+    Raises :class:`PrrucalError` naming the poses where forward kinematics failed.
     """
     d = _as_batch(d, 3, "d")
     ids = [str(p) for p in pose_ids]
@@ -496,18 +565,50 @@ def simulate_tracker(robot: Robot, machine: VirtualMachine, d: np.ndarray,
         raise PrrucalError(f"forward kinematics failed (unreachable or singular) at poses: {bad}")
     tgt, refs = robot.target_array, robot.base_reference_array
     Rt, pt = machine.tracker[:3, :3], machine.tracker[:3, 3]
-    base = refs @ Rt.T + pt
     pts = np.einsum("ij,nkj->nki", Rt, np.einsum("nij,kj->nki", T[:, :3, :3], tgt)
                     + T[:, None, :3, 3]) + pt
-    xyz = np.concatenate([base, pts.reshape(-1, 3)])
-    xyz = xyz + rng.normal(0.0, noise_mm, xyz.shape)
-    names = list(robot.targets)
-    frame = pd.DataFrame({
-        "pose_id": ["base"] * len(refs) + [p for p in ids for _ in names],
-        "target": list(robot.base_references) + names * len(ids),
-    })
-    frame[["x", "y", "z"]] = xyz
-    return frame
+    xyz = np.concatenate([refs @ Rt.T + pt, pts.reshape(-1, 3)])
+    xyz = xyz + point_noise(xyz, rng, noise_mm, tracker_noise)
+    acceptance = None if robot.tracker is None else robot.tracker.acceptance_angle
+    seen = visible(T[:, :3, :3], T[:, :3, 3], tgt, normals_array(robot),
+                   machine.tracker_position, acceptance)
+    points = xyz[len(refs):].reshape(pts.shape)
+    points[~seen] = np.nan
+    return Measured(ids, list(robot.targets), points, seen,
+                    dict(zip(robot.base_references, xyz[:len(refs)])))
+
+
+DEFAULT_NOISE = 0.01
+"""Isotropic 1-sigma per coordinate (mm) when no noise model is chosen."""
+
+
+def noise_model(robot: Robot, noise_mm: float | None = None,
+                tracker_noise: TrackerNoise | None = None) -> tuple[float, TrackerNoise | None]:
+    """(σ mm, spherical noise or None) for :func:`measure`: ``tracker_noise`` if given, else the
+    isotropic ``noise_mm`` if given, else robot.yaml ``tracker.noise``, else isotropic
+    :data:`DEFAULT_NOISE`. Both given is refused."""
+    if noise_mm is not None and tracker_noise is not None:
+        raise PrrucalError("give --noise (isotropic) or --tracker-noise (spherical), not both")
+    if noise_mm is not None and noise_mm < 0:
+        raise PrrucalError(f"--noise must be ≥ 0, got {noise_mm}")
+    if tracker_noise is None and noise_mm is None and robot.tracker is not None:
+        tracker_noise = robot.tracker.noise
+    return (DEFAULT_NOISE if noise_mm is None else noise_mm), tracker_noise
+
+
+def simulate_tracker(robot: Robot, machine: VirtualMachine, d: np.ndarray,
+                     pose_ids: Sequence[Any], rng: np.random.Generator,
+                     noise_mm: float = 0.01,
+                     tracker_noise: TrackerNoise | None = None) -> pd.DataFrame:
+    """Tracker rows of :func:`measure` (:meth:`Measured.rows`): only the seen targets."""
+    return measure(robot, machine, d, pose_ids, rng, noise_mm, tracker_noise).rows()
+
+
+TRUTH_FORMAT = "prrucal virtual machine 1"
+"""The ``format`` line of a truth YAML (``simulate --truth``; read back by ``--machine``)."""
+
+RIGID_TOL = 1e-9
+"""Largest |RᵀR − I| entry and |direction| − 1 accepted in a truth file."""
 
 
 def machine_truth(machine: VirtualMachine) -> dict[str, Any]:
@@ -515,7 +616,9 @@ def machine_truth(machine: VirtualMachine) -> dict[str, Any]:
 
     Per limb: each joint's axis direction and point in {A} (reference configuration), the
     actuator offset, M_i, and the realised U defects (signed, see :meth:`VirtualMachine.u_defects`).
-    Also the tracker pose ({A} in the tracker frame) as a matrix and as position + XYZ Euler.
+    Also the tracker pose ({A} in the tracker frame) as a matrix (the part read back), as
+    position + XYZ Euler, and where the tracker stands in {A}. Floats are written exactly,
+    so :func:`machine_from_truth` rebuilds the same machine.
     """
     dist, dev = machine.u_defects()
     limbs = {}
@@ -531,6 +634,7 @@ def machine_truth(machine: VirtualMachine) -> dict[str, Any]:
         }
     tr = machine.tracker
     return {
+        "format": TRUTH_FORMAT,
         "units": {"length": "mm", "angle": "deg"},
         "d_ref": float(machine.d_ref),
         "error_scale": float(machine.error_scale),
@@ -540,9 +644,139 @@ def machine_truth(machine: VirtualMachine) -> dict[str, Any]:
             "position": _floats(tr[:3, 3]),
             "rotation_xyz_deg": _floats(Rotation.from_matrix(tr[:3, :3]).as_euler("XYZ",
                                                                                 degrees=True)),
+            "position_in_A": _floats(machine.tracker_position),
         },
     }
 
 
 def _floats(a: np.ndarray) -> list[float]:
     return [float(v) for v in a]
+
+
+class _Truth:
+    """Typed access to a parsed truth YAML; errors name the file, line, column and key."""
+
+    def __init__(self, data: Any, marks: dict, path: str) -> None:
+        self.data, self.marks, self.path = data, marks, path
+
+    def fail(self, key: tuple, message: str) -> PrrucalError:
+        at = key
+        while at and at not in self.marks:
+            at = at[:-1]
+        line, col = self.marks.get(at, (None, None))
+        return PrrucalError(f"'{'.'.join(map(str, key)) or 'document'}': {message}",
+                            self.path, line, col)
+
+    def get(self, key: tuple) -> Any:
+        node = self.data
+        for i, k in enumerate(key):
+            if not isinstance(node, dict):
+                raise self.fail(key[:i], "must be a mapping")
+            if k not in node:
+                raise self.fail(key, "missing (a truth file from 'prrucal simulate --truth' "
+                                     "has it)")
+            node = node[k]
+        return node
+
+    def array(self, key: tuple, shape: tuple[int, ...]) -> np.ndarray:
+        value = self.get(key)
+        if not _numbers(value) or np.shape(value) != shape:
+            what = "a number" if not shape else \
+                f"{'×'.join(map(str, shape))} numbers" + (" (a list of rows)" if len(shape) > 1
+                                                          else "")
+            raise self.fail(key, f"must be {what}")
+        out = np.array(value, dtype=float)
+        if not np.all(np.isfinite(out)):
+            raise self.fail(key, "must be finite")
+        return out
+
+    def rigid(self, key: tuple) -> np.ndarray:
+        T = self.array(key, (4, 4))
+        R = T[:3, :3]
+        if np.abs(R.T @ R - np.eye(3)).max() > RIGID_TOL or np.linalg.det(R) < 0 \
+                or np.any(T[3] != [0.0, 0.0, 0.0, 1.0]):
+            raise self.fail(key, "is not a rigid transform (rotation, translation; last row "
+                                 "0 0 0 1)")
+        return T
+
+
+def _numbers(value: Any) -> bool:
+    """True for a number or nested lists of numbers (no booleans, no text)."""
+    if isinstance(value, list):
+        return all(_numbers(v) for v in value)
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def machine_from_truth(data: Any, marks: dict, path: str, robot: Robot) -> VirtualMachine:
+    """The machine a truth YAML describes (see :func:`machine_truth`), checked against ``robot``.
+
+    Refused: a wrong ``format``, missing or malformed keys, non-unit directions, non-rigid
+    transforms, a ``d_ref`` other than the robot's, and joint lines or attachments farther
+    from the robot's nominal ones than errors of the file's ``error_scale`` can explain (the
+    machine was made for another robot.yaml).
+    """
+    r = _Truth(data, marks, path)
+    if not isinstance(data, dict):
+        raise r.fail((), "a truth file must be a mapping (from 'prrucal simulate --truth')")
+    if data.get("format", TRUTH_FORMAT) != TRUTH_FORMAT:
+        raise r.fail(("format",), f"expected '{TRUTH_FORMAT}', got {data['format']!r}")
+    d_ref = float(r.array(("d_ref",), ()))
+    if abs(d_ref - robot.d_ref) > 1e-9 * max(1.0, abs(robot.d_ref)):
+        raise r.fail(("d_ref",), f"{d_ref:.6f} mm, but {_robot_label(robot)} gives "
+                                 f"{robot.d_ref:.6f} mm: the machine was made for another "
+                                 "robot geometry")
+    scale = float(r.array(("error_scale",), ()))
+    dirs, pts, home = np.zeros((3, 5, 3)), np.zeros((3, 5, 3)), np.zeros((3, 4, 4))
+    offsets = np.zeros(3)
+    for i in range(3):
+        limb = ("limbs", f"L{i + 1}")
+        for j, name in enumerate(JOINTS):
+            dirs[i, j] = r.array((*limb, "axes", name, "direction"), (3,))
+            if abs(np.linalg.norm(dirs[i, j]) - 1.0) > RIGID_TOL:
+                raise r.fail((*limb, "axes", name, "direction"), "must be a unit vector")
+            pts[i, j] = r.array((*limb, "axes", name, "point"), (3,))
+        offsets[i] = float(r.array((*limb, "actuator_offset"), ()))
+        home[i] = r.rigid((*limb, "home"))
+    machine = VirtualMachine(d_ref=d_ref, directions=dirs, points=pts, home=home,
+                             offsets=offsets, tracker=r.rigid(("tracker", "matrix")),
+                             error_scale=scale)
+    _check_near_nominal(r, machine, robot)
+    machine.u_shift, machine.u_twist = machine.u_defects()
+    return machine
+
+
+def _robot_label(robot: Robot) -> str:
+    return f"robot.yaml '{robot.name}'"
+
+
+def _check_near_nominal(r: _Truth, machine: VirtualMachine, robot: Robot) -> None:
+    """Each joint line within 10σ-sized errors (× max(1, error_scale)) of the nominal one."""
+    k = max(1.0, machine.error_scale)
+    sz = ErrorSizes()
+    tol_angle, tol_point = 10 * k * sz.direction, 10 * k * sz.point + 1e-6
+    dirs, pts = _nominal_lines(robot)
+    for i in range(3):
+        for j, name in enumerate(JOINTS):
+            key = ("limbs", f"L{i + 1}", "axes", name)
+            angle = np.arccos(np.clip(machine.directions[i, j] @ dirs[i, j], -1, 1))
+            off = machine.points[i, j] - pts[i, j]
+            dist = np.linalg.norm(off - (off @ dirs[i, j]) * dirs[i, j])
+            if angle > tol_angle:
+                raise r.fail((*key, "direction"), f"{np.degrees(angle):.3f}° from the nominal "
+                             f"{name} axis of {_robot_label(robot)} (at most "
+                             f"{np.degrees(tol_angle):.3f}°): made for another robot geometry")
+            if dist > tol_point:
+                raise r.fail((*key, "point"), f"{dist:.3f} mm from the nominal {name} line of "
+                             f"{_robot_label(robot)} (at most {tol_point:.3f} mm): made for "
+                             "another robot geometry")
+        shift = np.linalg.norm(machine.home[i, :3, 3] - [0.0, 0.0, robot.reference_height])
+        if shift > tol_point * np.sqrt(3):
+            raise r.fail(("limbs", f"L{i + 1}", "home"), f"{shift:.3f} mm from the nominal "
+                         f"attachment (0, 0, reference_height) of {_robot_label(robot)}: made "
+                         "for another robot geometry")
+
+
+def load_machine(path: str | Path, robot: Robot) -> VirtualMachine:
+    """Read a truth YAML written by ``prrucal simulate --truth`` (:func:`machine_from_truth`)."""
+    data, marks = load_yaml(path)
+    return machine_from_truth(data, marks, str(path), robot)
