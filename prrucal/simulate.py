@@ -673,8 +673,8 @@ class _Truth:
             if not isinstance(node, dict):
                 raise self.fail(key[:i], "must be a mapping")
             if k not in node:
-                raise self.fail(key, "missing (a truth file from 'prrucal simulate --truth' "
-                                     "has it)")
+                raise self.fail(key[:i + 1], "missing (a truth file from 'prrucal simulate "
+                                             "--truth' has it)")
             node = node[k]
         return node
 

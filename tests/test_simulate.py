@@ -1,19 +1,29 @@
-"""The virtual machine (prrucal.simulate): closure, IK/FK, perturbations, tracker rows."""
+"""The virtual machine (prrucal.simulate): closure, IK/FK, perturbations, tracker rows,
+noise, visibility, saved machines and the simulate command."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
+import pandas as pd
 import pytest
 import yaml
+from helpers_cli import error_line, ok, run
 from reference_geometry import reference_ik
 from scipy.spatial.transform import Rotation
 
 from prrucal.errors import PrrucalError
-from prrucal.robot import Robot
+from prrucal.io import dump_yaml
+from prrucal.noise import TrackerNoise
+from prrucal.robot import Robot, Tracker
 from prrucal.simulate import (
     ErrorSizes,
+    load_machine,
     machine_truth,
     make_machine,
+    measure,
+    noise_model,
     nominal_machine,
     simulate_tracker,
 )
@@ -173,3 +183,326 @@ def test_machine_truth_plain(robot):
     text = yaml.safe_dump(truth)
     assert "L3" in text and "tracker" in text
     assert set(truth["limbs"]["L1"]["axes"]) == {"P", "R1", "R2", "U1", "U2"}
+
+
+# --------------------------------------------------------------------------- tracker, noise,
+# visibility, saved machines
+
+TRACKER_AT = np.array([2200.0, 600.0, 700.0])
+NORMALS = {"T1": np.array([0.8, 0.3, 0.5]), "T2": np.array([0.9, 0.1, 0.35]),
+           "T3": np.array([0.7, -0.2, 0.6])}
+
+
+@pytest.fixture(scope="module")
+def seen_robot(robot) -> Robot:
+    """``robot`` with a tracker at TRACKER_AT, 30° acceptance, nest normals on T1..T3."""
+    return dataclasses.replace(
+        robot, target_normals={k: v / np.linalg.norm(v) for k, v in NORMALS.items()},
+        tracker=Tracker(position=TRACKER_AT, acceptance_angle=np.radians(30.0)))
+
+
+def _setpoints(machine, seed: int, n: int) -> np.ndarray:
+    d, _, ok = machine.inverse(*_task(np.random.default_rng(seed), n))
+    assert ok.all()
+    return d
+
+
+def test_tracker_stands_at_robot_tracker_position(robot, seen_robot):
+    free = make_machine(robot, np.random.default_rng(12))
+    placed = make_machine(seen_robot, np.random.default_rng(12))
+    np.testing.assert_allclose(placed.tracker_position, TRACKER_AT, atol=1e-9)
+    # the instrument is the tracker frame's origin: TRACKER_AT maps to (0, 0, 0)
+    np.testing.assert_allclose(placed.tracker @ np.append(TRACKER_AT, 1.0), [0, 0, 0, 1],
+                               atol=1e-9)
+    # the tracker's place changes nothing else of the machine
+    for name in ("directions", "points", "home", "offsets"):
+        np.testing.assert_array_equal(getattr(placed, name), getattr(free, name))
+    np.testing.assert_array_equal(placed.tracker[:3, :3], free.tracker[:3, :3])
+
+
+def _spherical_cov(point: np.ndarray, noise: TrackerNoise) -> np.ndarray:
+    """The spherical-instrument covariance written out here (tracker at the origin)."""
+    rho = np.linalg.norm(point)
+    b = point / rho
+    return noise.range**2 * np.outer(b, b) + (noise.angle * rho)**2 * (np.eye(3) - np.outer(b, b))
+
+
+def test_spherical_noise_covariance_at_one_point(robot):
+    """n draws at one target point: whitened sample covariance ≈ I within the Wishart spread
+    (5 σ: diagonal √(2/n), off-diagonal √(1/n))."""
+    m = make_machine(robot, np.random.default_rng(13))
+    n = 3000
+    d = np.repeat(_setpoints(m, 14, 1), n, axis=0)
+    ids = [f"P{k}" for k in range(n)]
+    noise = TrackerNoise(range=0.005, angle=6e-6)
+    clean = measure(robot, m, d, ids, np.random.default_rng(0), noise_mm=0.0)
+    noisy = measure(robot, m, d, ids, np.random.default_rng(15), tracker_noise=noise)
+    e = noisy.points[:, 0] - clean.points[:, 0]
+    C = _spherical_cov(clean.points[0, 0], noise)
+    assert np.sqrt(C[0, 0]) > 2 * noise.range  # the across-beam part matters here
+    W = np.linalg.inv(np.linalg.cholesky(C))
+    S = W @ (e.T @ e / n) @ W.T
+    assert np.abs(np.diag(S) - 1).max() < 5 * np.sqrt(2 / n), S
+    assert np.abs(S - np.diag(np.diag(S))).max() < 5 * np.sqrt(1 / n), S
+    # an isotropic draw of the same total variance fails the same test
+    iso = measure(robot, m, d, ids, np.random.default_rng(15),
+                  noise_mm=float(np.sqrt(np.trace(C) / 3)))
+    e_iso = iso.points[:, 0] - clean.points[:, 0]
+    S_iso = W @ (e_iso.T @ e_iso / n) @ W.T
+    assert np.abs(np.diag(S_iso) - 1).max() > 10 * np.sqrt(2 / n)
+
+
+def test_spherical_noise_on_base_references(robot):
+    """Base references get the same beam-wise noise: χ² of the along-beam and across-beam
+    components over 400 references, each within 5 σ of its degrees of freedom."""
+    rng = np.random.default_rng(16)
+    refs = {f"B{k}": p for k, p in enumerate(rng.uniform([-800, -800, -200], [800, 800, 200],
+                                                         (400, 3)))}
+    many = dataclasses.replace(robot, base_references=refs)
+    m = make_machine(many, np.random.default_rng(17))
+    d = _setpoints(m, 18, 1)
+    noise = TrackerNoise(range=0.005, angle=6e-6)
+    clean = measure(many, m, d, ["P"], np.random.default_rng(0), noise_mm=0.0)
+    noisy = measure(many, m, d, ["P"], np.random.default_rng(19), tracker_noise=noise)
+    p = np.array(list(clean.base.values()))
+    e = np.array(list(noisy.base.values())) - p
+    rho = np.linalg.norm(p, axis=1)
+    b = p / rho[:, None]
+    along = np.sum(e * b, axis=1) / noise.range
+    across = (e - (e * b).sum(1, keepdims=True) * b) / (noise.angle * rho)[:, None]
+    k = len(refs)
+    assert abs(np.sum(along**2) - k) < 5 * np.sqrt(2 * k)
+    assert abs(np.sum(across**2) - 2 * k) < 5 * np.sqrt(4 * k)
+
+
+def _seen_independent(robot: Robot, machine, d: np.ndarray) -> np.ndarray:
+    """Visibility from the machine's true poses, angle by angle in a loop."""
+    T, _ = machine.forward(d)
+    c = -machine.tracker[:3, :3].T @ machine.tracker[:3, 3]
+    out = np.ones((len(d), len(robot.targets)), bool)
+    for n in range(len(d)):
+        for k, name in enumerate(robot.targets):
+            if name in robot.target_normals:
+                a = T[n, :3, :3] @ robot.targets[name] + T[n, :3, 3]
+                axis = T[n, :3, :3] @ robot.target_normals[name]
+                cos = axis @ (c - a) / np.linalg.norm(c - a)
+                out[n, k] = np.degrees(np.arccos(np.clip(cos, -1, 1))) <= 30.0
+    return out
+
+
+def test_only_visible_targets_are_written(robot, seen_robot):
+    m = make_machine(seen_robot, np.random.default_rng(20))
+    d = _setpoints(m, 21, 150)
+    ids = [f"P{k:03d}" for k in range(len(d))]
+    expect = _seen_independent(seen_robot, m, d)
+    assert 0.1 < expect.mean() < 0.95  # some targets are hidden at some poses
+    got = measure(seen_robot, m, d, ids, np.random.default_rng(22))
+    np.testing.assert_array_equal(got.seen, expect)
+    assert got.missing == int((~expect).sum())
+    rows = simulate_tracker(seen_robot, m, d, ids, np.random.default_rng(22))
+    written = rows[rows.pose_id != "base"]
+    assert len(written) == int(expect.sum())
+    names = list(seen_robot.targets)
+    pairs = {(p, t) for p, t in zip(written.pose_id, written.target)}
+    assert pairs == {(ids[n], names[k]) for n, k in zip(*np.nonzero(expect))}
+    # the seen points carry the same noise as without visibility (same seed)
+    everything = measure(dataclasses.replace(seen_robot, target_normals={}), m, d, ids,
+                         np.random.default_rng(22))
+    np.testing.assert_array_equal(got.points[expect], everything.points[expect])
+    assert np.isnan(got.points[~expect]).all()
+
+
+def test_pose_with_nothing_visible_is_reported(seen_robot):
+    away = dataclasses.replace(seen_robot, targets={"T1": seen_robot.targets["T1"]},
+                               target_normals={"T1": np.array([-1.0, 0.0, 0.0])})
+    m = make_machine(away, np.random.default_rng(23))
+    got = measure(away, m, _setpoints(m, 24, 3), ["A", "B", "C"], np.random.default_rng(0))
+    assert got.blind == ["A", "B", "C"]
+    rows = got.rows()
+    assert rows.pose_id.tolist() == ["base"] * 3
+
+
+def test_noise_model_precedence(robot, seen_robot):
+    spherical = TrackerNoise(range=0.005, angle=6e-6)
+    from_yaml = dataclasses.replace(seen_robot, tracker=Tracker(noise=spherical))
+    assert noise_model(robot) == (0.01, None)
+    assert noise_model(from_yaml) == (0.01, spherical)
+    assert noise_model(from_yaml, noise_mm=0.02) == (0.02, None)
+    other = TrackerNoise(range=0.001, angle=2e-6)
+    assert noise_model(from_yaml, tracker_noise=other) == (0.01, other)
+    with pytest.raises(PrrucalError, match="not both"):
+        noise_model(robot, 0.01, other)
+
+
+def _truth_round_trip(machine, robot: Robot, tmp_path) -> tuple:
+    path = tmp_path / "truth.yaml"
+    path.write_text(dump_yaml(machine_truth(machine)))
+    return load_machine(path, robot), path
+
+
+def test_truth_round_trip_is_exact(seen_robot, tmp_path):
+    m = make_machine(seen_robot, np.random.default_rng(25), error_scale=2.0)
+    back, path = _truth_round_trip(m, seen_robot, tmp_path)
+    for name in ("directions", "points", "home", "offsets", "tracker"):
+        np.testing.assert_array_equal(getattr(back, name), getattr(m, name))
+    assert back.d_ref == m.d_ref and back.error_scale == m.error_scale
+    assert machine_truth(back) == machine_truth(m)
+    assert yaml.safe_load(path.read_text())["tracker"]["position_in_A"] == \
+        pytest.approx(TRACKER_AT.tolist(), abs=1e-9)
+
+
+def test_saved_machine_remeasured_differs_only_by_noise(seen_robot, tmp_path):
+    m = make_machine(seen_robot, np.random.default_rng(26))
+    back, _ = _truth_round_trip(m, seen_robot, tmp_path)
+    d = _setpoints(m, 27, 60)
+    ids = [f"P{k}" for k in range(60)]
+    a = measure(seen_robot, m, d, ids, np.random.default_rng(1), noise_mm=0.0)
+    b = measure(seen_robot, back, d, ids, np.random.default_rng(2), noise_mm=0.0)
+    np.testing.assert_array_equal(a.seen, b.seen)
+    np.testing.assert_allclose(a.points[a.seen], b.points[b.seen], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(np.array(list(a.base.values())),
+                               np.array(list(b.base.values())), rtol=0, atol=1e-9)
+    s1 = measure(seen_robot, back, d, ids, np.random.default_rng(3), noise_mm=0.02)
+    s2 = measure(seen_robot, back, d, ids, np.random.default_rng(4), noise_mm=0.02)
+    diff = s1.points[s1.seen] - s2.points[s2.seen]
+    assert abs(diff.std() / (0.02 * np.sqrt(2)) - 1) < 0.15
+    assert np.abs(diff).max() < 0.02 * np.sqrt(2) * 6
+
+
+@pytest.mark.parametrize(("edit", "key"), [
+    (lambda t: t.update(format="something else"), "format"),
+    (lambda t: t["limbs"]["L2"]["axes"].pop("R1"), "limbs.L2.axes.R1"),
+    (lambda t: t["limbs"]["L1"]["axes"]["U1"].update(direction=[1.0, 0.0]),
+     "limbs.L1.axes.U1.direction"),
+    (lambda t: t["limbs"]["L1"]["axes"]["U1"].update(direction=[1.0, 0.1, 0.0]),
+     "limbs.L1.axes.U1.direction"),
+    (lambda t: t["limbs"]["L3"].update(actuator_offset="0.1"), "limbs.L3.actuator_offset"),
+    (lambda t: t["limbs"]["L3"]["home"][0].__setitem__(0, 2.0), "limbs.L3.home"),
+    (lambda t: t["tracker"].update(matrix=[[1.0, 0.0, 0.0, 0.0]] * 4), "tracker.matrix"),
+    (lambda t: t.update(d_ref=t["d_ref"] + 0.5), "d_ref"),
+])
+def test_bad_truth_files_name_the_key(robot, tmp_path, edit, key):
+    truth = machine_truth(make_machine(robot, np.random.default_rng(28)))
+    edit(truth)
+    path = tmp_path / "bad.yaml"
+    path.write_text(dump_yaml(truth))
+    with pytest.raises(PrrucalError) as exc:
+        load_machine(path, robot)
+    text = str(exc.value)
+    assert text.startswith(f"{path}:") and f"'{key}'" in text and "\n" not in text
+
+
+def test_truth_of_another_geometry_is_refused(robot, tmp_path):
+    """Base and platform radius both +10 mm: same d_ref, but every line has moved."""
+    truth_path = tmp_path / "truth.yaml"
+    truth_path.write_text(dump_yaml(machine_truth(make_machine(robot, np.random.default_rng(29)))))
+    other = dataclasses.replace(robot, base_radius=robot.base_radius + 10,
+                                platform_radius=robot.platform_radius + 10)
+    assert other.d_ref == pytest.approx(robot.d_ref)
+    with pytest.raises(PrrucalError, match=r"limbs\.L1\.axes\.P\.point.*another robot"):
+        load_machine(truth_path, other)
+
+
+# --------------------------------------------------------------------------- the command
+
+ROBOT_YAML = """\
+name: seen
+geometry: {base_radius: 200.0, platform_radius: 150.0, link1: 250.0, link2: 40.0,
+           reference_height: 400.0}
+limits: {actuator: [20.0, 280.0], z: [360.0, 440.0], tilt: 15.0}
+targets:
+  T1: {position: [50.0, 86.6025, 30.0], normal: [0.8, 0.3, 0.5]}
+  T2: {position: [-100.0, 0.0, 30.0], normal: [0.9, 0.1, 0.35]}
+  T3: {position: [50.0, -86.6025, 30.0], normal: [0.7, -0.2, 0.6]}
+  T4: [0.0, 0.0, 60.0]
+base_references: {A1: [300.0, 0.0, 0.0], A2: [-150.0, 259.8076, 0.0],
+                  A3: [-150.0, -259.8076, 0.0]}
+tracker:
+  position: [2200.0, 600.0, 700.0]
+  acceptance_angle: 30.0
+  noise: {range: 0.005, angle: 6.0}
+"""
+
+
+@pytest.fixture(scope="module")
+def cli_files(tmp_path_factory):
+    """robot.yaml with a tracker and normals, poses and setpoints of 20 poses (made once)."""
+    d = tmp_path_factory.mktemp("simulate_cli")
+    (d / "robot.yaml").write_text(ROBOT_YAML)
+    ok(run("plan", "--robot", d / "robot.yaml", "--count", 20, "--seed", 2,
+           "-o", d / "poses.csv"))
+    ok(run("ik", "--robot", d / "robot.yaml", d / "poses.csv", "-o", d / "sp.csv"))
+    return d
+
+
+@pytest.fixture
+def cli_dir(cli_files, tmp_path, monkeypatch):
+    """A fresh folder with copies of ``cli_files``."""
+    for name in ("robot.yaml", "poses.csv", "sp.csv"):
+        (tmp_path / name).write_bytes((cli_files / name).read_bytes())
+    monkeypatch.chdir(tmp_path)
+    return tmp_path
+
+
+def _xyz(path: str) -> pd.DataFrame:
+    return pd.read_csv(path, dtype={"pose_id": str, "target": str}).set_index(
+        ["pose_id", "target"])
+
+
+def test_cli_writes_visible_targets_and_counts_missing(cli_dir):
+    res = ok(run("simulate", "--robot", "robot.yaml", "sp.csv", "--truth", "truth.yaml",
+                 "-o", "tr.csv"))
+    rows = _xyz("tr.csv")
+    points = rows.drop(index="base", level=0)
+    missing = 20 * 4 - len(points)
+    assert missing > 0
+    assert f"{missing} of 80 target points not visible" in res.stderr
+    assert (points.index.get_level_values("target") == "T4").sum() == 20  # no normal: seen
+
+
+def test_cli_machine_remeasures_the_saved_machine(cli_dir):
+    R = ("--robot", "robot.yaml", "sp.csv")
+    ok(run("simulate", *R, "--noise", 0, "--seed", 5, "--truth", "truth.yaml", "-o", "a.csv"))
+    ok(run("simulate", *R, "--noise", 0, "--seed", 6, "--machine", "truth.yaml",
+           "--truth", "again.yaml", "-o", "b.csv"))
+    a, b = _xyz("a.csv"), _xyz("b.csv")
+    assert a.index.equals(b.index)
+    np.testing.assert_allclose(a.to_numpy(), b.to_numpy(), rtol=0, atol=2e-6)  # %.6f
+    assert (cli_dir / "again.yaml").read_text() == (cli_dir / "truth.yaml").read_text()
+    ok(run("simulate", *R, "--noise", 0.02, "--seed", 7, "--machine", "truth.yaml",
+           "-o", "c.csv"))
+    diff = (_xyz("c.csv") - a).to_numpy()
+    assert 0.015 < diff.std() < 0.025
+
+
+@pytest.mark.parametrize(("args", "has"), [
+    (["--machine", "truth.yaml", "--error-scale", "2"], "--machine"),
+    (["--noise", "0.01", "--tracker-noise", "range=0.005,angle=6"], "not both"),
+    (["--tracker-noise", "range=0.005"], "angle"),
+    (["--machine", "nope.yaml"], "nope.yaml"),
+])
+def test_cli_bad_options_one_line(cli_dir, args, has):
+    line = error_line(run("simulate", "--robot", "robot.yaml", "sp.csv", *args))
+    assert has in line
+
+
+def test_cli_bad_truth_file_one_line(cli_dir):
+    ok(run("simulate", "--robot", "robot.yaml", "sp.csv", "--truth", "truth.yaml",
+           "-o", "tr.csv"))
+    text = (cli_dir / "truth.yaml").read_text().replace("actuator_offset", "actuator_ofset")
+    (cli_dir / "bad.yaml").write_text(text)
+    line = error_line(run("simulate", "--robot", "robot.yaml", "sp.csv", "--machine",
+                          "bad.yaml", "-o", "out.csv"))
+    assert "bad.yaml:" in line and "'limbs.L1.actuator_offset': missing" in line
+    assert not (cli_dir / "out.csv").exists()
+
+
+def test_cli_reports_poses_where_nothing_is_seen(cli_dir):
+    away = ROBOT_YAML.replace("[0.8, 0.3, 0.5]", "[-1, 0, 0]").replace(
+        "[0.9, 0.1, 0.35]", "[-1, 0, 0]").replace("[0.7, -0.2, 0.6]", "[-1, 0, 0]").replace(
+        "  T4: [0.0, 0.0, 60.0]\n", "")
+    (cli_dir / "away.yaml").write_text(away)
+    ok(run("ik", "--robot", "away.yaml", "poses.csv", "-o", "sp2.csv"))
+    res = ok(run("simulate", "--robot", "away.yaml", "sp2.csv", "-o", "tr.csv"))
+    assert "20 pose(s) with no visible target: C001" in res.stderr
+    assert set(_xyz("tr.csv").index.get_level_values("pose_id")) == {"base"}
