@@ -318,16 +318,19 @@ def check_points(grid: dict[str, np.ndarray], seed: int = 0) -> dict[str, np.nda
     peaks); ``along z`` / ``along alpha`` / ``along beta``: the midpoints of the grid lines
     along that axis (the error that halving that axis's step divides by about 4);
     ``random``: :data:`RANDOM_POINTS` points uniform in the grid's box. At most
-    :data:`CHECK_CAP` of each kind (a random subset, fixed seed).
+    :data:`CHECK_CAP` of each kind (a random subset, fixed seed); none for a single node.
     """
     rng = np.random.default_rng(seed)
     axes = [grid[a] for a in AXES]
+    if all(v.size == 1 for v in axes):  # a single node: nothing between nodes
+        return {"centres": np.empty((0, 3))}
     out = {"centres": _cap(grid_nodes(dict(zip(AXES, map(_midpoints, axes)))), rng)}
     for k, a in enumerate(AXES):
         if axes[k].size > 1:
             along = {b: _midpoints(axes[j]) if j == k else axes[j] for j, b in enumerate(AXES)}
             out[f"along {a}"] = _cap(grid_nodes(along), rng)
-    out["random"] = np.column_stack([rng.uniform(v[0], v[-1], RANDOM_POINTS) for v in axes])
+    out["random"] = np.column_stack([rng.uniform(v[0], v[-1], RANDOM_POINTS) if v.size > 1
+                                     else np.full(RANDOM_POINTS, v[0]) for v in axes])
     return out
 
 
@@ -618,5 +621,5 @@ def summary_lines(table: dict[str, Any]) -> list[str]:
         lines.append("trilinear interpolation error of the offsets: " + (
             f"max {check['max']:.2g} mm, RMS {check['rms']:.2g} mm at {check['points']} "
             "points between the nodes" if check["max"] is not None else
-            "not checked (no cell with every corner reachable)"))
+            "not checked (no point between reachable nodes)"))
     return lines
