@@ -483,8 +483,7 @@ def report(
     compensation: Annotated[str | None, typer.Option(
         "--compensation", metavar="COMP.yaml",
         help="also report this compensation table's interpolation error")] = None,
-    output: Annotated[str, typer.Option("--output", "-o", help="HTML file to write")
-                      ] = "report.html",
+    output: OutOpt = None,
 ) -> None:
     """One self-contained HTML page: errors before/after, where, parameters (matplotlib)."""
     from . import calibration as cal
@@ -494,7 +493,8 @@ def report(
     rb = _robot(robot)
     calib = cal.load_calibration(calibration, rb)
     write_text(output, rp.build(rb, calib, measurements, compensation))
-    err.print(f"report written to {output}", markup=False, soft_wrap=True)
+    if output not in (None, "-"):
+        err.print(f"report written to {output}", markup=False, soft_wrap=True)
 
 
 # ---------------------------------------------------------------- study

@@ -215,13 +215,48 @@ def _summary(robot: Robot, calibration: Calibration, path: str, gs: list[Group])
                             f"condition number {_g(fit.get('condition_number'))}, noise "
                             f"estimate σ {_g(fit.get('sigma'))} mm, {fit.get('iterations', '—')}"
                             " iterations"])
+        rows.append(["fit residual RMS", f"{_g(fit.get('rms_before'))} mm nominal, "
+                                         f"{_g(fit.get('rms_after'))} mm calibrated; "
+                                         f"{len(fit.get('outliers') or [])} outlier point(s) "
+                                         "excluded"])
         if "converged" in fit:
             why = fit.get("stop_reason") or fit.get("reason") or ""
             rows.append(["converged", f"{fit['converged']}" + (f" ({why})" if why else "")])
+    rows += _other_fields(d)
     rows += [["registration", "; ".join(f"{g.title}: {g.figures['registration']}" for g in gs)],
              ["report", f"{dt.datetime.now(dt.timezone.utc).isoformat(timespec='seconds')}, "
                         f"prrucal {package_version() or '—'}"]]
     return "<h2>Summary</h2>" + _table(["", ""], rows, "summary")
+
+
+KNOWN = {"format", "robot", "created", "measurements", "model", "solver", "units",
+         "registration", "unidentifiable_note", "unidentifiable", "parameters", "combinations"}
+SHOWN_FIT = {"poses", "rank", "condition_number", "sigma", "iterations", "rms_before",
+             "rms_after", "outliers", "converged", "stop_reason", "reason"}
+
+
+def _flat(value: Any) -> str | None:
+    """Short text of a scalar or a mapping of scalars; None for anything bigger."""
+    if isinstance(value, float):
+        return f"{value:.4g}"
+    if isinstance(value, (str, int, bool)) or value is None:
+        text = str(value)
+        return text if len(text) <= 200 else None
+    if isinstance(value, dict) and len(value) <= 12:
+        parts = [(k, _flat(v)) for k, v in value.items()]
+        if all(t is not None and not isinstance(v, dict) for (_, t), v in
+               zip(parts, value.values())):
+            return ", ".join(f"{k} {t}" for k, t in parts)
+    return None
+
+
+def _other_fields(data: dict[str, Any]) -> list[list[str]]:
+    """Rows for calibration fields this report does not otherwise show (newer files)."""
+    fit = data.get("fit") if isinstance(data.get("fit"), dict) else {}
+    items = [(f"fit: {k}", v) for k, v in fit.items() if k not in SHOWN_FIT]
+    items += [(k, v) for k, v in data.items() if k not in KNOWN and k != "fit"
+              and not k.startswith("covariance")]
+    return [[k.replace("_", " "), text] for k, v in items if (text := _flat(v)) is not None]
 
 
 def _g(v: Any) -> str:
@@ -363,6 +398,12 @@ def _compensation(path: str | None, table: dict[str, Any] | None) -> str:
                  ["RMS error (mm)", _mm(check.get("rms"), 6)]]
         for a, v in (check.get("along") or {}).items():
             rows.append([f"max error along {a} (mm)", _mm(v, 6)])
+        if isinstance(check.get("max_at"), dict):
+            rows.append(["largest at", ", ".join(f"{k} {v:g}" for k, v in
+                                                 check["max_at"].items())])
+        if "tolerance" in check:
+            rows.append(["refined", f"to max ≤ {check['tolerance']:g} mm from steps "
+                                    + _flat(check.get("refined_from") or {})])
     return ("<h2>Compensation table</h2><p>Error of the setpoint offsets that a controller "
             "interpolating the table trilinearly makes between the nodes, against the exact "
             "calibrated model.</p>" + _table(["", ""], rows, "compensation"))

@@ -146,6 +146,7 @@ def test_held_and_combination_parameters_are_labelled(demo, tmp_path):
         elif row["status"] == "unidentifiable":
             row["status"] = "held"
     cal["fit"]["converged"] = True
+    cal["fit"]["predicted_accuracy"] = {"rms": 0.0123, "p95": 0.0234}  # a field it does not know
     path = tmp_path / "cal.yaml"
     path.write_text(yaml.safe_dump(cal, sort_keys=False))
     robot = load_robot(demo / "robot.yaml")
@@ -156,6 +157,7 @@ def test_held_and_combination_parameters_are_labelled(demo, tmp_path):
     assert ">P.offset (combination)<" in text  # the label in limb 1's plot
     assert text.count("0 (held)") == 12
     assert "<td>converged</td><td>True</td>" in text
+    assert "<td>fit: predicted accuracy</td><td>rms 0.0123, p95 0.0234</td>" in text
 
 
 def test_without_a_set_column_all_poses_are_one_group(demo, tmp_path):
