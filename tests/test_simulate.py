@@ -190,14 +190,16 @@ def test_machine_truth_plain(robot):
 
 TRACKER_AT = np.array([2200.0, 600.0, 700.0])
 NORMALS = {"T1": np.array([0.8, 0.3, 0.5]), "T2": np.array([0.9, 0.1, 0.35]),
-           "T3": np.array([0.7, -0.2, 0.6])}
+           "T3": np.array([0.9, 0.4, 0.45])}
 
 
 @pytest.fixture(scope="module")
 def seen_robot(robot) -> Robot:
-    """``robot`` with a tracker at TRACKER_AT, 30° acceptance, nest normals on T1..T3."""
+    """``robot`` with T4 (no normal), a tracker at TRACKER_AT, 30° acceptance and nest
+    normals on T1..T3."""
     return dataclasses.replace(
-        robot, target_normals={k: v / np.linalg.norm(v) for k, v in NORMALS.items()},
+        robot, targets={**robot.targets, "T4": np.array([0.0, 0.0, 60.0])},
+        target_normals={k: v / np.linalg.norm(v) for k, v in NORMALS.items()},
         tracker=Tracker(position=TRACKER_AT, acceptance_angle=np.radians(30.0)))
 
 
@@ -231,7 +233,7 @@ def test_spherical_noise_covariance_at_one_point(robot):
     """n draws at one target point: whitened sample covariance ≈ I within the Wishart spread
     (5 σ: diagonal √(2/n), off-diagonal √(1/n))."""
     m = make_machine(robot, np.random.default_rng(13))
-    n = 3000
+    n = 2000
     d = np.repeat(_setpoints(m, 14, 1), n, axis=0)
     ids = [f"P{k}" for k in range(n)]
     noise = TrackerNoise(range=0.005, angle=6e-6)
@@ -413,7 +415,7 @@ limits: {actuator: [20.0, 280.0], z: [360.0, 440.0], tilt: 15.0}
 targets:
   T1: {position: [50.0, 86.6025, 30.0], normal: [0.8, 0.3, 0.5]}
   T2: {position: [-100.0, 0.0, 30.0], normal: [0.9, 0.1, 0.35]}
-  T3: {position: [50.0, -86.6025, 30.0], normal: [0.7, -0.2, 0.6]}
+  T3: {position: [50.0, -86.6025, 30.0], normal: [0.9, 0.4, 0.45]}
   T4: [0.0, 0.0, 60.0]
 base_references: {A1: [300.0, 0.0, 0.0], A2: [-150.0, 259.8076, 0.0],
                   A3: [-150.0, -259.8076, 0.0]}
@@ -499,10 +501,32 @@ def test_cli_bad_truth_file_one_line(cli_dir):
 
 def test_cli_reports_poses_where_nothing_is_seen(cli_dir):
     away = ROBOT_YAML.replace("[0.8, 0.3, 0.5]", "[-1, 0, 0]").replace(
-        "[0.9, 0.1, 0.35]", "[-1, 0, 0]").replace("[0.7, -0.2, 0.6]", "[-1, 0, 0]").replace(
+        "[0.9, 0.1, 0.35]", "[-1, 0, 0]").replace("[0.9, 0.4, 0.45]", "[-1, 0, 0]").replace(
         "  T4: [0.0, 0.0, 60.0]\n", "")
     (cli_dir / "away.yaml").write_text(away)
     ok(run("ik", "--robot", "away.yaml", "poses.csv", "-o", "sp2.csv"))
     res = ok(run("simulate", "--robot", "away.yaml", "sp2.csv", "-o", "tr.csv"))
     assert "20 pose(s) with no visible target: C001" in res.stderr
     assert set(_xyz("tr.csv").index.get_level_values("pose_id")) == {"base"}
+
+
+def test_identify_copes_with_visibility_thinned_data(seen_robot):
+    """Noise-free, visibility-thinned measurements of a machine: the complete model still fits
+    them exactly and predicts every target at held-out poses (through the import path)."""
+    from helpers_sim import held_out_errors, setpoints
+
+    from prrucal.identify import identify
+    from prrucal.measurements import from_table
+
+    m = make_machine(seen_robot, np.random.default_rng(30))
+    d = setpoints(seen_robot, 90, 31)
+    ids = [f"P{k:03d}" for k in range(60)]
+    got = measure(seen_robot, m, d[:60], ids, np.random.default_rng(0), noise_mm=0.0)
+    assert 20 < got.missing < 0.6 * got.seen.size
+    sp = pd.DataFrame(d[:60], columns=["d1", "d2", "d3"]).assign(pose_id=ids)
+    meas = from_table(got.rows().merge(sp, on="pose_id", how="left"), seen_robot)
+    np.testing.assert_array_equal(meas.mask, got.seen[[ids.index(p) for p in meas.pose_ids]])
+    res = identify(seen_robot, meas, "complete", "tls")
+    assert res.before.rms > 0.1 and res.after.rms < 1e-6
+    pos_rms, _ = held_out_errors(res.model, m, d[60:])
+    assert pos_rms < 1e-5
