@@ -25,6 +25,7 @@ from prrucal.simulate import (
     measure,
     noise_model,
     nominal_machine,
+    point_noise,
     simulate_tracker,
 )
 
@@ -230,26 +231,24 @@ def _spherical_cov(point: np.ndarray, noise: TrackerNoise) -> np.ndarray:
 
 
 def test_spherical_noise_covariance_at_one_point(robot):
-    """n draws at one target point: whitened sample covariance ≈ I within the Wishart spread
-    (5 σ: diagonal √(2/n), off-diagonal √(1/n))."""
+    """n draws at one measured target point: whitened sample covariance ≈ I within the
+    Wishart spread (5 σ: diagonal √(2/n), off-diagonal √(1/n))."""
     m = make_machine(robot, np.random.default_rng(13))
-    n = 2000
-    d = np.repeat(_setpoints(m, 14, 1), n, axis=0)
-    ids = [f"P{k}" for k in range(n)]
+    point = measure(robot, m, _setpoints(m, 14, 1), ["P"], np.random.default_rng(0),
+                    noise_mm=0.0).points[0, 0]
+    n = 4000
     noise = TrackerNoise(range=0.005, angle=6e-6)
-    clean = measure(robot, m, d, ids, np.random.default_rng(0), noise_mm=0.0)
-    noisy = measure(robot, m, d, ids, np.random.default_rng(15), tracker_noise=noise)
-    e = noisy.points[:, 0] - clean.points[:, 0]
-    C = _spherical_cov(clean.points[0, 0], noise)
+    e = point_noise(np.repeat(point[None], n, axis=0), np.random.default_rng(15),
+                    tracker_noise=noise)
+    C = _spherical_cov(point, noise)
     assert np.sqrt(C[0, 0]) > 2 * noise.range  # the across-beam part matters here
     W = np.linalg.inv(np.linalg.cholesky(C))
     S = W @ (e.T @ e / n) @ W.T
     assert np.abs(np.diag(S) - 1).max() < 5 * np.sqrt(2 / n), S
     assert np.abs(S - np.diag(np.diag(S))).max() < 5 * np.sqrt(1 / n), S
     # an isotropic draw of the same total variance fails the same test
-    iso = measure(robot, m, d, ids, np.random.default_rng(15),
-                  noise_mm=float(np.sqrt(np.trace(C) / 3)))
-    e_iso = iso.points[:, 0] - clean.points[:, 0]
+    e_iso = point_noise(np.repeat(point[None], n, axis=0), np.random.default_rng(15),
+                        noise_mm=float(np.sqrt(np.trace(C) / 3)))
     S_iso = W @ (e_iso.T @ e_iso / n) @ W.T
     assert np.abs(np.diag(S_iso) - 1).max() > 10 * np.sqrt(2 / n)
 
