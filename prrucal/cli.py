@@ -275,6 +275,11 @@ def simulate(
     vm = sim.load_machine(machine, rb) if machine is not None else sim.make_machine(
         rb, rng, error_scale=1.0 if error_scale is None else error_scale,
         u_defects=not no_u_defects)
+    placed = None if rb.tracker is None else rb.tracker.position
+    if placed is not None and np.abs(vm.tracker_position - placed).max() > 1e-6:
+        err.print(f"note: the saved machine's tracker stands at "
+                  f"{np.round(vm.tracker_position, 3).tolist()} in {{A}}, not at robot.yaml "
+                  f"tracker.position {placed.tolist()}", markup=False, soft_wrap=True)
     try:
         got = sim.measure(rb, vm, sp[["d1", "d2", "d3"]].to_numpy(float),
                           sp["pose_id"].tolist(), rng, sigma, spherical)
@@ -290,6 +295,12 @@ def simulate(
         err.print(f"{len(got.blind)} pose(s) with no visible target: "
                   f"{', '.join(got.blind[:10])}{' …' if len(got.blind) > 10 else ''}",
                   markup=False, soft_wrap=True)
+    if "targets" in sp.columns:
+        unseen, unplanned = got.against_plan(sp["targets"].fillna("").tolist())
+        if unseen or unplanned:
+            err.print(f"against the setpoints' targets column: {unseen} planned target "
+                      f"point(s) not seen, {unplanned} seen but not planned", markup=False,
+                      soft_wrap=True)
 
 
 @app.command(name="import")

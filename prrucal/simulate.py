@@ -515,6 +515,12 @@ class Measured:
         """Poses at which no target was seen."""
         return [p for p, s in zip(self.pose_ids, self.seen) if not s.any()]
 
+    def against_plan(self, planned: Sequence[str]) -> tuple[int, int]:
+        """(planned but not seen, seen but not planned) target points, for ``planned`` the
+        space-separated target names per pose (``plan``'s ``targets`` column)."""
+        want = np.array([[t in str(p).split() for t in self.targets] for p in planned])
+        return int(np.count_nonzero(want & ~self.seen)), int(np.count_nonzero(self.seen & ~want))
+
     def rows(self) -> pd.DataFrame:
         """Tracker rows ``pose_id, target, x, y, z``: base references first ("base"), then
         the seen targets pose by pose (DESIGN §8 generic CSV)."""

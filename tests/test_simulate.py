@@ -529,3 +529,26 @@ def test_identify_copes_with_visibility_thinned_data(seen_robot):
     assert res.before.rms > 0.1 and res.after.rms < 1e-6
     pos_rms, _ = held_out_errors(res.model, m, d[60:])
     assert pos_rms < 1e-5
+
+
+def test_cli_compares_with_the_plans_targets_column(cli_dir):
+    sp = pd.read_csv("sp.csv", dtype=str, keep_default_na=False)
+    sp["targets"] = "T1 T2 T3 T4"
+    sp.loc[0, "targets"] = "T4"
+    sp.to_csv("sp_t.csv", index=False)
+    res = ok(run("simulate", "--robot", "robot.yaml", "sp_t.csv", "-o", "tr.csv"))
+    seen = _xyz("tr.csv").drop(index="base", level=0)
+    first = seen.loc[sp.loc[0, "pose_id"]].index.tolist()
+    assert "T4" in first  # no normal: always seen
+    unseen = 4 * 19 - (len(seen) - len(first))  # the other 19 poses planned all four
+    unplanned = len(first) - 1
+    assert f"{unseen} planned target point(s) not seen, {unplanned} seen but not planned" \
+        in res.stderr
+
+
+def test_cli_notes_a_saved_tracker_elsewhere(cli_dir, robot):
+    (cli_dir / "truth.yaml").write_text(dump_yaml(machine_truth(
+        make_machine(robot, np.random.default_rng(32)))))
+    res = ok(run("simulate", "--robot", "robot.yaml", "sp.csv", "--machine", "truth.yaml",
+                 "-o", "tr.csv"))
+    assert "not at robot.yaml tracker.position [2200.0, 600.0, 700.0]" in res.stderr
