@@ -19,6 +19,9 @@ Conventions (Lynch & Park, *Modern Robotics*, space form):
   reference line moved by (d_i + offset_i − d_ref) along its real P direction.
 - Orientation of the platform R_AB = Rx(α)·Ry(β)·Rz(γ) (scipy ``from_euler("XYZ", ...)``).
 - Shapes are batch-first: d (N, 3), poses (N, 4, 4), passive angles (N, 3, 4).
+- The virtual tracker's frame has the instrument at its origin; it measures the targets it
+  sees (``visibility.py``) with isotropic or spherical-instrument noise (``noise.py``).
+- A machine written by :func:`machine_truth` is read back exactly by :func:`load_machine`.
 """
 
 from __future__ import annotations
