@@ -118,8 +118,9 @@ def _measurements(path: str, robot: Robot, subset: str | None) -> Measurements:
     if subset is not None:
         if "set" not in df.columns:
             raise PrrucalError(f"--set {subset}: the table has no 'set' column", path)
-        keep = (df["pose_id"] == "base") | (df["set"].astype(str) == subset)
-        if not (keep & (df["pose_id"] != "base")).any():
+        base = tables.is_base(df["pose_id"].tolist())
+        keep = base | (df["set"].astype(str) == subset).to_numpy()
+        if not (keep & ~base).any():
             found = sorted(set(df["set"].astype(str)) - {"", "nan"})
             raise PrrucalError(f"--set {subset}: no poses in that set (sets: "
                                f"{', '.join(found) or 'none'})", path)
@@ -127,7 +128,8 @@ def _measurements(path: str, robot: Robot, subset: str | None) -> Measurements:
         df = df[keep].reset_index(drop=True)
         df.attrs["lines"] = tables.LineNumbers(lines)
     elif "set" in df.columns:
-        sets = sorted(set(df.loc[df["pose_id"] != "base", "set"].astype(str)) - {"", "nan"})
+        poses = ~tables.is_base(df["pose_id"].tolist())
+        sets = sorted(set(df.loc[poses, "set"].astype(str)) - {"", "nan"})
         if len(sets) > 1:
             err.print(f"note: using the poses of every set ({', '.join(sets)}); "
                       f"--set NAME selects one", markup=False, soft_wrap=True)
@@ -270,9 +272,16 @@ def import_(
     setpoints: Annotated[str, typer.Option(help="setpoints CSV the poses were driven with")],
     robot: RobotOpt,
     fmt: Annotated[str, typer.Option("--format", help="auto, generic or sa")] = "auto",
-    units: Annotated[str, typer.Option(help="length unit of the tracker file: mm, m or in")] = "mm",
+    units: Annotated[str | None, typer.Option(
+        help="length unit of the tracker file: mm, m or in (default: the unit its axis "
+             "comment names, else mm)")] = None,
     pattern: Annotated[str | None, typer.Option(
-        help="SA names: regex with groups 'pose' and 'target' applied to 'Group.Point'")] = None,
+        help="regex with groups 'pose' and 'target' matched against a single point name "
+             "(default: split at the last _ or .) or against 'Group.Point'")] = None,
+    columns: Annotated[str | None, typer.Option(
+        help="fields of a headerless export, e.g. 'Group,Target,X,Y,Z,Ux,Uy,Uz'")] = None,
+    max_drift: Annotated[float, typer.Option(
+        help="largest displacement (mm) allowed between base-reference sets")] = 0.05,
     output: OutOpt = None,
 ) -> None:
     """Join a tracker log with its setpoints into the measurement CSV."""
@@ -280,7 +289,8 @@ def import_(
 
     rb = _robot(robot)
     table, report = tracker.import_tracker(tracker_csv, setpoints, rb, fmt=fmt, units=units,
-                                           pattern=pattern)
+                                           pattern=pattern, columns=columns,
+                                           max_drift=max_drift)
     tables.write_table(table, output)
     for line in report.summary():
         err.print(line, markup=False, soft_wrap=True)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -30,17 +31,90 @@ class Registration:
 
 
 def register_base(robot: Robot, base: dict[str, np.ndarray]) -> Registration | None:
-    """Rigid fit of the measured base references, or None with fewer than 3 usable ones."""
-    names = [n for n in robot.base_references if n in base]
-    if len(names) < 3:
+    """Rigid fit of the measured base references, or None with fewer than 3 usable ones.
+
+    When ``base`` carries ``sets`` (a :class:`prrucal.measurements.BaseReferences`), every
+    set is fitted jointly; see :func:`register_sets`.
+    """
+    sets = getattr(base, "sets", None) or {"base": base}
+    return register_sets(robot, sets)
+
+
+def register_sets(robot: Robot, sets: Mapping[str, Mapping[str, np.ndarray]]
+                  ) -> Registration | None:
+    """One rigid fit of all points of all base-reference sets (set → name → (3,) mm).
+
+    None with fewer than 3 distinct usable references or collinear ones. Residuals are keyed
+    by name for the first set and ``set/name`` for the others.
+    """
+    labels, src, dst = [], [], []
+    for k, (set_name, points) in enumerate(sets.items()):
+        for n in robot.base_references:
+            if n in points:
+                labels.append(n if k == 0 else f"{set_name}/{n}")
+                src.append(robot.base_references[n])
+                dst.append(points[n])
+    if not src:
         return None
-    src = np.array([robot.base_references[n] for n in names])
-    dst = np.array([base[n] for n in names])
-    centred = src - src.mean(axis=0)
+    unique = np.unique(np.array(src, dtype=float), axis=0)
+    if len(unique) < 3:
+        return None
+    centred = unique - unique.mean(axis=0)
     if np.linalg.matrix_rank(centred, tol=1e-6 * np.abs(centred).max()) < 2:
         return None
-    R, t, res = rigid_fit(src, dst)
-    return Registration(R, t, False, dict(zip(names, map(float, res))))
+    R, t, res = rigid_fit(np.array(src, dtype=float), np.array(dst, dtype=float))
+    return Registration(R, t, False, dict(zip(labels, map(float, res))))
+
+
+@dataclass
+class Drift:
+    """The largest displacement between two base-reference sets after fitting each one."""
+
+    displacement: float
+    """mm: the largest distance between the two fits' images of a base reference."""
+    first: str
+    second: str
+
+
+def base_drift(robot: Robot, sets: Mapping[str, Mapping[str, np.ndarray]]) -> Drift | None:
+    """Compare base-reference sets (set → name → (3,) mm); None with fewer than 2 sets.
+
+    Each set with 3 usable references is fitted to robot.yaml on its own (``y = R·a + t``);
+    two fitted sets differ by ``max_a |(R₁a + t₁) − (R₂a + t₂)|`` over robot.yaml's base
+    references ``a``. A set too small to fit is compared point by point with the first fitted
+    set's image of its references. Without any fitted set the sets are compared point by
+    point where they share a reference.
+    """
+    if len(sets) < 2:
+        return None
+    nominal = np.array(list(robot.base_references.values()), dtype=float)
+    fits = {s: register_sets(robot, {s: p}) for s, p in sets.items()}
+    fitted = [s for s, f in fits.items() if f is not None]
+    images = {s: fits[s].to_tracker(nominal) for s in fitted}
+    pairs = []
+    for i, a in enumerate(fitted):
+        pairs += [(float(np.linalg.norm(images[a] - images[b], axis=1).max()), a, b)
+                  for b in fitted[i + 1:]]
+    names = list(sets)
+    for b in (s for s in names if fits[s] is None):
+        for a in (fitted[:1] or [s for s in names if s != b]):
+            pairs += _point_gaps(robot, sets, a, b, fits.get(a))
+    return Drift(*max(pairs)) if pairs else None
+
+
+def _point_gaps(robot: Robot, sets: Mapping[str, Mapping[str, np.ndarray]], a: str, b: str,
+                fit: Registration | None) -> list[tuple[float, str, str]]:
+    """Largest distance between set ``b``'s points and set ``a`` (its fit, or its points)."""
+    shared = [n for n in sets[b] if n in robot.base_references and (fit or n in sets[a])]
+    if not shared:
+        return []
+    measured = np.array([sets[b][n] for n in shared], dtype=float)
+    if fit is not None:
+        other = fit.to_tracker(np.array([robot.base_references[n] for n in shared]))
+    else:
+        other = np.array([sets[a][n] for n in shared], dtype=float)
+    first, second = sorted((a, b), key=list(sets).index)
+    return [(float(np.linalg.norm(measured - other, axis=1).max()), first, second)]
 
 
 def off_fit_notes(reg: Registration, tol: float) -> list[str]:

@@ -9,7 +9,7 @@ Conventions shared by all tables:
 - header names and cells are stripped of surrounding whitespace; required columns are matched
   case-insensitively and renamed to their canonical spelling; extra columns are kept as text;
 - ``pose_id`` and ``target`` stay text (``007`` stays ``007``); a ``pose_id`` spelled ``base``
-  in any case is the reserved base-reference pose and becomes ``base``;
+  or ``base-<tag>`` in any case is a reserved base-reference set and becomes lower case;
 - rows whose fields are all blank are skipped; trailing blank fields beyond the header and
   columns with neither a name nor data (a trailing separator) are ignored.
 
@@ -36,9 +36,13 @@ from .io import atomic_write, read_text
 
 BASE = "base"
 """The reserved ``pose_id`` of base-reference rows."""
+BASE_PREFIX = "base-"
+"""``base-<tag>`` (any case): the base references measured again (DESIGN §10)."""
+SIGMA_COLUMNS = ("sx", "sy", "sz")
+"""Optional per-point 1-sigma columns (tracker frame, mm)."""
 STRING_COLUMNS = ("pose_id", "target")
 SEPARATORS = (",", ";", "\t")
-_NUMBER = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?", re.ASCII)
+NUMBER = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?", re.ASCII)
 _NONFINITE = re.compile(r"[+-]?(?:nan|inf|infinity)", re.IGNORECASE)
 _DECIMAL_COMMA = re.compile(r"[+-]?\d*,\d+")
 
@@ -63,6 +67,20 @@ class _Raw:
     header_line: int
     rows: list[list[str]]
     lines: list[int]
+
+
+def base_set(pose_id: str) -> str | None:
+    """The canonical base-reference set of ``pose_id`` (``base`` or ``base-<tag>`` in lower
+    case), or None for a pose."""
+    key = pose_id.strip().casefold()
+    if key == BASE or (key.startswith(BASE_PREFIX) and len(key) > len(BASE_PREFIX)):
+        return key
+    return None
+
+
+def is_base(pose_ids: Sequence[object]) -> np.ndarray:
+    """Boolean mask of the rows that belong to a base-reference set."""
+    return np.array([base_set(str(p)) is not None for p in pose_ids], dtype=bool)
 
 
 def _show(text: str, limit: int = 40) -> str:
@@ -190,7 +208,7 @@ def _bad_number(text: str, name: str) -> str:
     """Why ``text`` is not acceptable in numeric column ``name``."""
     if _NONFINITE.fullmatch(text):
         return f"{_show(text)} in numeric column '{name}' is not a finite number"
-    if _NUMBER.fullmatch(text):
+    if NUMBER.fullmatch(text):
         return f"{_show(text)} in numeric column '{name}' is out of range"
     hint = " (decimal comma? use a point)" if _DECIMAL_COMMA.fullmatch(text) else ""
     return f"{_show(text)} in numeric column '{name}' is not a number{hint}"
@@ -209,7 +227,7 @@ def _numbers(values: list[str], name: str, column: int, ctx: _Context) -> np.nda
                 continue
             raise PrrucalError(f"empty value in numeric column '{name}'", ctx.path,
                                ctx.lines[i], column)
-        value = float(text) if _NUMBER.fullmatch(text) else math.nan
+        value = float(text) if NUMBER.fullmatch(text) else math.nan
         if not math.isfinite(value):
             raise PrrucalError(_bad_number(text, name), ctx.path, ctx.lines[i], column)
         out[i] = value
@@ -249,7 +267,7 @@ def _texts(values: list[str], name: str, column: int, ctx: _Context) -> list[str
             if not text:
                 raise PrrucalError(f"empty {name}", ctx.path, ctx.lines[i], column)
     if name == "pose_id":
-        values = [BASE if v.casefold() == BASE else v for v in values]
+        values = [base_set(v) or v for v in values]
     return values
 
 
@@ -328,10 +346,11 @@ def check_unique(df: pd.DataFrame, key: Sequence[str], path: str | Path) -> None
 
 
 def _no_base(df: pd.DataFrame, path: str | Path) -> pd.DataFrame:
-    """Error if a pose table uses the reserved pose_id ``base``."""
-    hits = np.flatnonzero(df["pose_id"].to_numpy() == BASE)
+    """Error if a pose table uses a reserved pose_id ``base`` or ``base-<tag>``."""
+    hits = np.flatnonzero(is_base(df["pose_id"].tolist()))
     if hits.size:
-        raise PrrucalError("pose_id 'base' is reserved for base-reference rows", path,
+        pid = df["pose_id"].iloc[hits[0]]
+        raise PrrucalError(f"pose_id '{pid}' is reserved for base-reference rows", path,
                            row_lines(df)[hits[0]], column_number(df, "pose_id"))
     return df
 
@@ -359,16 +378,20 @@ def _unreachable_empty(row: dict[str, str], column: str) -> bool:
 
 
 def _base_actuators_empty(row: dict[str, str], column: str) -> bool:
-    return column in ("d1", "d2", "d3") and row.get("pose_id", "").casefold() == BASE
+    if column in SIGMA_COLUMNS:
+        return True
+    return column in ("d1", "d2", "d3") and base_set(row.get("pose_id", "")) is not None
 
 
 MEASUREMENT_COLUMNS = ["pose_id", "target", "d1", "d2", "d3", "x", "y", "z"]
 
 
 def read_measurements(path: str | Path) -> pd.DataFrame:
-    """Measurement CSV: ``pose_id,target,d1,d2,d3,x,y,z``; ``base`` rows have empty d1..d3."""
+    """Measurement CSV: ``pose_id,target,d1,d2,d3,x,y,z``; base-reference rows (``base``,
+    ``base-<tag>``) have empty d1..d3; optional ``sx,sy,sz`` (mm, empty where unknown)."""
     return read_table(path, MEASUREMENT_COLUMNS, MEASUREMENT_COLUMNS[2:],
-                      key=["pose_id", "target"], allow_empty=_base_actuators_empty)
+                      key=["pose_id", "target"], optional_numeric=SIGMA_COLUMNS,
+                      allow_empty=_base_actuators_empty)
 
 
 def _cells(series: pd.Series, float_format: str) -> list[str]:

@@ -1,10 +1,22 @@
-"""Laser-tracker logs → the measurement table (DESIGN §6, §8).
+"""Laser-tracker logs → the measurement table (DESIGN §6, §8, §10).
 
-Two input formats are read: the generic ``pose_id,target,x,y,z`` CSV and the SpatialAnalyzer
-point export (``//`` comment lines, then ``Collection,Group,Point,X,Y,Z``, maybe more columns,
-which are ignored). SA mapping: Group = pose_id and Point = target; group ``base`` (any case)
-holds the base references. ``pattern`` overrides the mapping for the other groups: a regex
-with named groups ``pose`` and ``target`` that must match ``Group.Point`` in full.
+Input files, recognised from their content (``fmt`` ``auto``) or forced (``sa``, ``generic``):
+
+- **generic CSV** with a header row: ``pose_id,target,x,y,z``; or one name column (``target``,
+  ``point``, ``name``, …, else the first column) with ``x,y,z``, as other tracker programs
+  export. Extra columns are kept.
+- **SpatialAnalyzer export with a header row**: ``Collection,Group,Point,X,Y,Z`` (``Target``
+  for ``Point``; ``Collection`` optional; other columns dropped).
+- **SpatialAnalyzer export as SA writes it**, without a header row (:mod:`prrucal.sa_export`).
+
+Optional 1-sigma columns ``sx,sy,sz`` (or SA's ``Ux,Uy,Uz``) become ``sx,sy,sz`` in mm.
+
+Names → pose and target: with pose_id/target columns as they are; with Group and Point
+(Target), Group = pose and Point = target; a single name is split by ``pattern``, default
+:data:`DEFAULT_PATTERN` (at the last ``_`` or ``.``: ``P012_T1`` → P012, T1). ``pattern`` is
+a regex with named groups ``pose`` and ``target`` matched in full against the single name,
+or against ``Group.Point``. A pose (group) ``base`` or ``base-<tag>`` (any case) holds base
+references; see :func:`check_drift`.
 """
 
 from __future__ import annotations
@@ -21,16 +33,20 @@ import pandas as pd
 
 from .errors import PrrucalError
 from .io import read_text
-from .registration import off_fit_notes, register_base
+from .registration import Drift, base_drift, off_fit_notes, register_sets
 from .robot import Robot
+from .sa_export import Comments, is_data_line, parse_columns, read_comments, read_rows
 from .tables import (
     BASE,
     MEASUREMENT_COLUMNS,
+    SIGMA_COLUMNS,
     LineNumbers,
+    base_set,
     check_unique,
     column_number,
     detect_separator,
     first_content_line,
+    is_base,
     read_setpoints,
     read_table,
     row_lines,
@@ -39,9 +55,15 @@ from .tables import (
 UNITS = {"mm": 1.0, "m": 1000.0, "in": 25.4}
 """Millimetres per unit of the tracker file."""
 TRACKER_COLUMNS = ["pose_id", "target", "x", "y", "z"]
-SA_COLUMNS = ["Group", "Point", "X", "Y", "Z"]
-"""Required SpatialAnalyzer columns (``Collection`` and any others are ignored)."""
 FORMATS = ("auto", "generic", "sa")
+DEFAULT_PATTERN = r"(?P<pose>.+)[_.](?P<target>[^_.]+)"
+"""Single point names: pose, then ``_`` or ``.``, then the target (split at the last one)."""
+NAME_HEADERS = ("target", "point", "name", "point name", "point_name", "pointname",
+                "point id", "point_id", "id", "label")
+"""Header names of the name column of a single-name table, in order of preference."""
+SIGMA_HEADERS = (("sx", "sy", "sz"), ("ux", "uy", "uz"))
+MAX_DRIFT = 0.05
+"""Default tolerance (mm) of the drift check between base-reference sets."""
 
 
 def unit_scale(units: str) -> float:
@@ -52,18 +74,23 @@ def unit_scale(units: str) -> float:
     return UNITS[key]
 
 
-def detect_format(text: str) -> str:
-    """``sa`` if the text starts with ``//`` lines or has a ``Collection`` column or both
-    ``Group`` and ``Point`` columns, else ``generic``."""
+def _header(text: str) -> list[str] | None:
+    """The header fields (stripped), or None if the file has no header row."""
     lines = text.split("\n")
-    start = first_content_line(lines, None)
-    if start == len(lines):
-        return "generic"
+    start = first_content_line(lines, "//")
+    if start == len(lines) or is_data_line(lines[start]):
+        return None
     head = lines[start]
-    if head.lstrip().startswith("//"):
-        return "sa"
-    names = [h.strip().strip('"').casefold() for h in head.split(detect_separator(head))]
-    return "sa" if "collection" in names or {"group", "point"} <= set(names) else "generic"
+    return [h.strip().strip('"').strip() for h in head.split(detect_separator(head))]
+
+
+def detect_format(text: str) -> str:
+    """``sa`` for a headerless export or a header with ``Collection`` or ``Group``, else
+    ``generic``."""
+    names = _header(text)
+    if names is None:
+        return "sa" if text.strip("\n\r\t /") else "generic"
+    return "sa" if {"collection", "group"} & {n.casefold() for n in names} else "generic"
 
 
 def _compile(pattern: str) -> re.Pattern[str]:
@@ -78,64 +105,178 @@ def _compile(pattern: str) -> re.Pattern[str]:
     return rx
 
 
-def _map_sa(df: pd.DataFrame, path: str, pattern: str | None) -> pd.DataFrame:
-    """SA rows → pose_id, target, x, y, z (still in file units)."""
-    rx = _compile(pattern) if pattern is not None else None
-    lines = row_lines(df)
-    gcol, pcol = column_number(df, "Group"), column_number(df, "Point")
+def _split_name(name: str, rx: re.Pattern[str]) -> tuple[str, str] | None:
+    m = rx.fullmatch(name)
+    if m is None or not (m["pose"] or "").strip() or not (m["target"] or "").strip():
+        return None
+    return m["pose"].strip(), m["target"].strip()
+
+
+def _no_match(name: str, pattern: str | None) -> str:
+    if pattern is None:
+        return (f"point name '{name}' has no pose part: name the points POSE_TARGET (e.g. "
+                f"P012_T1, base_A1) or give --pattern with groups 'pose' and 'target'")
+    return f"'{name}' does not match the pattern {pattern!r}"
+
+
+def map_names(names: Sequence[tuple[str, ...]], lines: Sequence[int], path: str,
+              pattern: str | None, columns: Sequence[int | None]) -> tuple[list[str], list[str]]:
+    """Pose ids and targets from the name fields of each row (see the module docstring);
+    ``columns`` are the file columns of the name fields, for errors."""
+    single = _compile(pattern or DEFAULT_PATTERN)
+    grouped = _compile(pattern) if pattern is not None else None
+    labels = ("Collection", "Group", "Point")[-len(columns):] if len(columns) > 1 else (
+        "point name",)
     poses, targets = [], []
-    pairs = zip(lines, df["Group"].tolist(), df["Point"].tolist(), strict=True)
-    for line, group, point in pairs:
-        if not group:
-            raise PrrucalError("empty Group", path, line, gcol)
-        if not point:
-            raise PrrucalError("empty Point", path, line, pcol)
-        if group.casefold() == BASE:
-            pose, target = BASE, point
-        elif rx is None:
-            pose, target = group, point
+    for fields, line in zip(names, lines, strict=True):
+        if not all(fields):
+            j = fields.index("")
+            raise PrrucalError(f"empty {labels[j]}", path, line, columns[j])
+        if len(fields) == 1:
+            shown = fields[0]
+            pair = _split_name(shown, single)
+        elif base_set(fields[-2]) is not None or grouped is None:
+            shown, pair = "", (fields[-2], fields[-1])
         else:
-            m = rx.fullmatch(f"{group}.{point}")
-            if m is None or not m["pose"] or not m["target"]:
-                raise PrrucalError(f"'{group}.{point}' does not match the pattern "
-                                   f"{pattern!r}", path, line, gcol)
-            pose, target = m["pose"].strip(), m["target"].strip()
-        poses.append(BASE if pose.casefold() == BASE else pose)
-        targets.append(target)
-    out = pd.DataFrame({"pose_id": poses, "target": targets, "x": df["X"].to_numpy(),
-                        "y": df["Y"].to_numpy(), "z": df["Z"].to_numpy()})
-    out.attrs.update(path=path, lines=LineNumbers(lines), header_line=df.attrs.get("header_line"),
-                     columns={"pose_id": gcol, "target": pcol, "x": column_number(df, "X"),
-                              "y": column_number(df, "Y"), "z": column_number(df, "Z")})
+            shown = f"{fields[-2]}.{fields[-1]}"
+            pair = _split_name(shown, grouped)
+        if pair is None:
+            raise PrrucalError(_no_match(shown, pattern), path, line,
+                               columns[-2] if len(columns) > 1 else columns[0])
+        poses.append(base_set(pair[0]) or pair[0])
+        targets.append(pair[1])
+    return poses, targets
+
+
+def _file_unit(notes: Comments, units: str | None, path: str) -> str:
+    """The tracker file's unit: its axis comment's, else ``units``, else mm."""
+    if units is not None:
+        unit_scale(units)
+    if notes.unit is None:
+        return units or "mm"
+    if notes.unit not in UNITS:
+        raise PrrucalError(f"the file's coordinates are in {notes.unit}; prrucal reads mm, m "
+                           "or in: export them in one of those", path, notes.unit_line)
+    if units is not None and UNITS[notes.unit] != unit_scale(units):
+        raise PrrucalError(f"the file says its coordinates are in {notes.unit}, but --units "
+                           f"is {units}: leave --units out or correct it", path,
+                           notes.unit_line)
+    return notes.unit
+
+
+def _sigma_headers(header: Sequence[str]) -> list[str]:
+    """The header's spelling of sx,sy,sz (or Ux,Uy,Uz) if all three are present."""
+    folded = [h.casefold() for h in header]
+    for words in SIGMA_HEADERS:
+        if all(w in folded for w in words):
+            return [header[folded.index(w)] for w in words]
+    return []
+
+
+def _tracker_frame(poses: list[str], targets: list[str], xyz: np.ndarray,
+                   sigmas: np.ndarray | None, lines: Sequence[int], path: str,
+                   columns: dict[str, int | None], header_line: int | None = None,
+                   extra: pd.DataFrame | None = None) -> pd.DataFrame:
+    """The ``pose_id,target,x,y,z[,sx,sy,sz][,extra…]`` frame with its location attrs."""
+    data: dict[str, Any] = {"pose_id": poses, "target": targets, "x": xyz[:, 0],
+                            "y": xyz[:, 1], "z": xyz[:, 2]}
+    if sigmas is not None:
+        data.update(zip(SIGMA_COLUMNS, sigmas.T, strict=True))
+    for c in [] if extra is None else extra.columns:
+        if c not in data:
+            data[str(c)] = extra[c].tolist()
+    out = pd.DataFrame(data)
+    out.attrs.update(path=path, lines=LineNumbers(lines), header_line=header_line,
+                     columns={k: v for k, v in columns.items() if v is not None})
     return out
 
 
-def read_tracker(path: str | Path, fmt: str = "auto", units: str = "mm",
-                 pattern: str | None = None) -> pd.DataFrame:
-    """A tracker log as ``pose_id,target,x,y,z`` in mm, tracker frame.
+def _read_headerless(lines: list[str], path: str, pattern: str | None,
+                     columns: str | None, notes: Comments) -> pd.DataFrame:
+    """A SpatialAnalyzer export without a header row (see :mod:`prrucal.sa_export`)."""
+    listed = (parse_columns(columns, path=path, strict=True) if columns is not None
+              else notes.columns)
+    rows = read_rows(lines, path, listed)
+    k = rows.name_count
+    poses, targets = map_names(rows.names, rows.lines, path, pattern, range(1, k + 1))
+    cols = {"pose_id": max(k - 1, 1), "target": k, "x": k + 1, "y": k + 2, "z": k + 3}
+    return _tracker_frame(poses, targets, rows.xyz, rows.sigmas, rows.lines, path, cols)
 
-    ``fmt`` is ``generic``, ``sa`` or ``auto``; ``units`` the file's length unit (mm, m, in).
-    Generic files keep their extra columns (as text); SA extra columns are dropped.
-    Duplicate (pose_id, target) rows are an error naming both lines.
+
+def _read_headed(path: str, text: str, header: list[str], pattern: str | None) -> pd.DataFrame:
+    """A tracker table with a header row: generic, single-name or SA (Group, Point)."""
+    sig = _sigma_headers(header)
+    empty_sigma = (lambda row, col: col in sig) if sig else None
+    names = {h.casefold() for h in header}
+    if {"pose_id", "target"} <= names:
+        if pattern is not None:
+            raise PrrucalError("a pose/target pattern applies to SpatialAnalyzer exports and "
+                               "single-name tables only; this file has pose_id and target "
+                               "columns", path)
+        df = read_table(path, TRACKER_COLUMNS, TRACKER_COLUMNS[2:], text=text,
+                        skip_prefix="//", optional_numeric=sig, allow_empty=empty_sigma)
+        return df.rename(columns=dict(zip(sig, SIGMA_COLUMNS, strict=True))) if sig else df
+    grouped = bool({"collection", "group"} & names)
+    if grouped:
+        point = "Target" if "target" in names and "point" not in names else "Point"
+        required = ["Group", point, "X", "Y", "Z"]
+    else:
+        name = next((h for h in NAME_HEADERS if h in names), (header or [""])[0].casefold())
+        if name in ("x", "y", "z", ""):
+            name = "target"
+        required = [name, "x", "y", "z"]
+    raw = read_table(path, required, required[-3:], text=text, skip_prefix="//",
+                     optional_numeric=sig, allow_empty=empty_sigma)
+    lines = row_lines(raw)
+    fields = (list(zip(raw["Group"], raw[point], strict=True)) if grouped
+              else [(n,) for n in raw[name]])
+    name_columns = [column_number(raw, c) for c in required[:-3]]
+    poses, targets = map_names(fields, lines, path, pattern, name_columns)
+    xyz = raw[required[-3:]].to_numpy(dtype=float)
+    sigmas = raw[sig].to_numpy(dtype=float) if sig else None
+    cols = {"pose_id": column_number(raw, required[0]),
+            "target": column_number(raw, required[1 if grouped else 0])}
+    cols.update({c.lower(): column_number(raw, c) for c in required[-3:]})
+    extra = None if grouped else raw.drop(columns=required + sig)
+    return _tracker_frame(poses, targets, xyz, sigmas, lines, path, cols,
+                          raw.attrs.get("header_line"), extra)
+
+
+def read_tracker(path: str | Path, fmt: str = "auto", units: str | None = None,
+                 pattern: str | None = None, columns: str | None = None) -> pd.DataFrame:
+    """A tracker log as ``pose_id,target,x,y,z`` (+ ``sx,sy,sz``) in mm, tracker frame.
+
+    ``fmt`` is ``generic`` (needs a header row), ``sa`` or ``auto`` (the layout is recognised
+    from the content either way); ``units`` the file's length unit (mm, m, in; default the
+    unit its axis comment names, else mm; a conflict is an error). ``columns`` names the
+    fields of a headerless export like a column-list comment does. Generic files keep their
+    extra columns (as text). Duplicate (pose_id, target) rows are an error naming both lines.
+    ``attrs['units']`` is the unit used.
     """
-    scale = unit_scale(units)
     if fmt not in FORMATS:
         raise PrrucalError(f"unknown tracker format '{fmt}' (use auto, generic or sa)")
     path = str(path)
     text = read_text(path)
-    kind = detect_format(text) if fmt == "auto" else fmt
-    if kind == "sa":
-        raw = read_table(path, SA_COLUMNS, SA_COLUMNS[2:], text=text, skip_prefix="//")
-        df = _map_sa(raw, path, pattern)
+    lines = text.split("\n")
+    notes = read_comments(lines, path)
+    unit = _file_unit(notes, units, path)
+    header = _header(text)
+    if header is None and text.strip():
+        if fmt == "generic":
+            raise PrrucalError("no header row: this looks like a SpatialAnalyzer export (use "
+                               "--format sa or auto)", path, first_content_line(lines, "//") + 1)
+        df = _read_headerless(lines, path, pattern, columns, notes)
     else:
-        if pattern is not None:
-            raise PrrucalError("a pose/target pattern applies to SpatialAnalyzer exports "
-                               "only; this file is a generic pose_id,target,x,y,z table", path)
-        df = read_table(path, TRACKER_COLUMNS, TRACKER_COLUMNS[2:], text=text)
-    if scale != 1.0:
-        for c in ("x", "y", "z"):
-            df[c] = df[c].to_numpy() * scale
+        if columns is not None:
+            raise PrrucalError("--columns applies to exports without a header row; this file "
+                               "has one", path)
+        df = _read_headed(path, text, header or [], pattern)
+    scale = unit_scale(unit)
+    for c in ("x", "y", "z", *SIGMA_COLUMNS):
+        if c in df.columns and scale != 1.0:
+            df[c] = df[c].to_numpy(dtype=float) * scale
     check_unique(df, ["pose_id", "target"], path)
+    df.attrs["units"] = unit
     return df
 
 
@@ -261,6 +402,11 @@ class ImportReport:
     """R of tracker ≈ R·{A} + t from the base references, if fitted."""
     translation: np.ndarray | None = None
     note: str = ""
+    base_sets: list[str] = field(default_factory=list)
+    """The base-reference sets measured (``base``, ``base-<tag>``…)."""
+    drift: Drift | None = None
+    """The largest displacement between two sets after fitting each (two or more sets)."""
+    max_drift: float = MAX_DRIFT
 
     @property
     def registration_rms(self) -> float | None:
@@ -275,6 +421,11 @@ class ImportReport:
             worst = max(self.registration_residuals.values())
             out.append(f"base registration: rms {self.registration_rms:.4f} mm, "
                        f"max {worst:.4f} mm")
+        if self.drift is not None:
+            d = self.drift
+            out.append(f"base-reference sets {', '.join(self.base_sets)}: largest "
+                       f"displacement {d.displacement:.4f} mm ({d.first} vs {d.second}, "
+                       f"limit {self.max_drift:g} mm)")
         if self.poses_without_measurements:
             out.append(f"{len(self.poses_without_measurements)} setpoint poses not measured: "
                        + _first_few(self.poses_without_measurements))
@@ -300,40 +451,76 @@ def _check_targets(poses: pd.DataFrame, lines: np.ndarray, robot: Robot, path: s
                                line, tcol)
 
 
-def _registration(base: pd.DataFrame, robot: Robot, tol: float) -> tuple[dict, Any, Any, str]:
-    """Rigid fit of the measured base references, or a note why there is none."""
-    names = [str(n) for n in base["target"].tolist()]
-    xyz = base[["x", "y", "z"]].to_numpy(dtype=float)
-    reg = register_base(robot, dict(zip(names, xyz, strict=True)))
+def _sets(base: pd.DataFrame) -> dict[str, dict[str, np.ndarray]]:
+    """Base rows → set → name → (3,), ``base`` first then the others in file order."""
+    sets: dict[str, dict[str, np.ndarray]] = {}
+    for pid, name, xyz in zip(base["pose_id"].tolist(), base["target"].tolist(),
+                              base[["x", "y", "z"]].to_numpy(dtype=float), strict=True):
+        sets.setdefault(str(pid), {})[str(name)] = xyz
+    return dict(sorted(sets.items(), key=lambda kv: kv[0] != BASE))
+
+
+def _registration(sets: dict[str, dict[str, np.ndarray]], robot: Robot, tol: float
+                  ) -> tuple[dict, Any, Any, str]:
+    """Rigid fit of all measured base references, or a note why there is none."""
+    reg = register_sets(robot, sets)
     if reg is None:
-        why = (f"{len(names)} base reference(s) measured (fewer than 3)" if len(names) < 3
+        n = len({name for points in sets.values() for name in points})
+        why = (f"{n} base reference(s) measured (fewer than 3)" if n < 3
                else "the measured base references are collinear")
         return {}, None, None, (f"{why}: the tracker-to-base transform will be identified "
                                 "with the parameters")
     return reg.residuals, reg.R, reg.t, "; ".join(off_fit_notes(reg, tol))
 
 
+def check_drift(base: pd.DataFrame, robot: Robot, path: str,
+                max_drift: float = MAX_DRIFT) -> Drift | None:
+    """Compare the base-reference sets of a tracker table (DESIGN §10).
+
+    Each set (``base``, ``base-<tag>``) is fitted to robot.yaml on its own
+    (:func:`prrucal.registration.base_drift`); beyond ``max_drift`` mm between two of them
+    it is an error naming both and the displacement (the tracker moved or drifted).
+    """
+    drift = base_drift(robot, _sets(base))
+    if drift is not None and drift.displacement > max_drift:
+        first = base["pose_id"].tolist().index(drift.second)
+        raise PrrucalError(f"base-reference sets '{drift.first}' and '{drift.second}' are "
+                           f"{drift.displacement:.3f} mm apart after fitting each to "
+                           f"robot.yaml (more than --max-drift {max_drift:g} mm): the tracker "
+                           "moved or drifted between them", path, row_lines(base)[first],
+                           column_number(base, "pose_id"))
+    return drift
+
+
 def build_measurements(tracker: pd.DataFrame, setpoints: pd.DataFrame, robot: Robot,
                        tracker_path: str | Path, setpoints_path: str | Path, *,
-                       units: str = "mm", tol: float = 0.5
+                       units: str = "mm", tol: float = 0.5, max_drift: float = MAX_DRIFT
                        ) -> tuple[pd.DataFrame, ImportReport]:
     """Join tracker rows with setpoints by pose_id → the measurement table (DESIGN §8).
 
-    Base rows come first (empty d1..d3), then the pose rows, each in file order; generic
-    tracker extra columns are carried through, and so is the setpoints' ``set`` column.
-    Errors: duplicate (pose_id, target), unknown target or base reference, base
-    distances off (see :func:`check_units`), tracker poses without setpoints, no measured
-    pose at all.
+    Base rows (every set) come first (empty d1..d3), then the pose rows, each in file order;
+    generic tracker extra columns and ``sx,sy,sz`` are carried through, and so is the
+    setpoints' ``set`` column. Errors: duplicate (pose_id, target), unknown target or base
+    reference, base distances off (see :func:`check_units`, per set), base-reference sets
+    further apart than ``max_drift`` (see :func:`check_drift`), tracker poses without
+    setpoints, no measured pose at all.
     """
     tracker_path, setpoints_path = str(tracker_path), str(setpoints_path)
+    if not max_drift >= 0:
+        raise PrrucalError(f"--max-drift must be a length ≥ 0 mm, not {max_drift:g}")
     check_unique(tracker, ["pose_id", "target"], tracker_path)
     lines = np.array(row_lines(tracker), dtype=int)
-    is_base = tracker["pose_id"].to_numpy(dtype=object) == BASE
-    base, poses = tracker[is_base], tracker[~is_base]
-    base.attrs = {**tracker.attrs, "lines": LineNumbers(lines[is_base].tolist())}
-    poses.attrs = {**tracker.attrs, "lines": LineNumbers(lines[~is_base].tolist())}
-    check_units(base, robot, tracker_path, tol=tol, units=units)
-    _check_targets(poses, lines[~is_base], robot, tracker_path,
+    base_mask = is_base(tracker["pose_id"].tolist())
+    base, poses = tracker[base_mask], tracker[~base_mask]
+    base.attrs = {**tracker.attrs, "lines": LineNumbers(lines[base_mask].tolist())}
+    poses.attrs = {**tracker.attrs, "lines": LineNumbers(lines[~base_mask].tolist())}
+    for set_name in dict.fromkeys(base["pose_id"].tolist()):
+        one = base[base["pose_id"] == set_name]
+        one.attrs = {**base.attrs, "lines": LineNumbers(
+            np.asarray(row_lines(base))[(base["pose_id"] == set_name).to_numpy()].tolist())}
+        check_units(one, robot, tracker_path, tol=tol, units=units)
+    drift = check_drift(base, robot, tracker_path, max_drift)
+    _check_targets(poses, lines[~base_mask], robot, tracker_path,
                    column_number(tracker, "target"))
     check_target_units(poses, robot, tracker_path, units)
     if poses.empty:
@@ -345,9 +532,12 @@ def build_measurements(tracker: pd.DataFrame, setpoints: pd.DataFrame, robot: Ro
         orphan = list(dict.fromkeys(poses["pose_id"].to_numpy(dtype=object)[index < 0]))
         raise PrrucalError(f"{len(orphan)} pose(s) have no setpoints in {setpoints_path}: "
                            f"{_first_few([str(p) for p in orphan])}", tracker_path,
-                           int(lines[~is_base][index < 0][0]), column_number(tracker, "pose_id"))
+                           int(lines[~base_mask][index < 0][0]),
+                           column_number(tracker, "pose_id"))
     table = _assemble(base, poses, setpoints, index)
-    return table, _report(base, poses, sp_ids, robot, tol)
+    report = _report(base, poses, sp_ids, robot, tol)
+    report.drift, report.max_drift = drift, max_drift
+    return table, report
 
 
 def _assemble(base: pd.DataFrame, poses: pd.DataFrame, setpoints: pd.DataFrame,
@@ -362,7 +552,9 @@ def _assemble(base: pd.DataFrame, poses: pd.DataFrame, setpoints: pd.DataFrame,
            "x": both["x"].to_numpy(dtype=float), "y": both["y"].to_numpy(dtype=float),
            "z": both["z"].to_numpy(dtype=float)}
     for c in both.columns:
-        if c not in MEASUREMENT_COLUMNS:
+        if c in SIGMA_COLUMNS:
+            out[c] = both[c].to_numpy(dtype=float)
+        elif c not in MEASUREMENT_COLUMNS:
             out[str(c)] = both[c].tolist()
     if "set" in setpoints.columns and "set" not in out:
         # the calibration/validation split of 'prrucal plan' follows the poses
@@ -377,18 +569,21 @@ def _report(base: pd.DataFrame, poses: pd.DataFrame, sp_ids: list[str], robot: R
     missing = {str(p): [t for t in robot.target_names if t not in got]
                for p, got in measured.items() if len(got) < len(robot.targets)}
     unmeasured = [p for p in sp_ids if p not in measured.index]
-    residuals, R, t, note = _registration(base, robot, tol)
+    sets = _sets(base)
+    residuals, R, t, note = _registration(sets, robot, tol)
     return ImportReport(n_poses=len(measured), n_points=len(poses),
                         n_base_references=len(base), poses_without_measurements=unmeasured,
                         poses_missing_targets=missing, registration_residuals=residuals,
-                        rotation=R, translation=t, note=note)
+                        rotation=R, translation=t, note=note, base_sets=list(sets))
 
 
 def import_tracker(tracker_path: str | Path, setpoints_path: str | Path, robot: Robot, *,
-                   fmt: str = "auto", units: str = "mm", pattern: str | None = None,
-                   tol: float = 0.5) -> tuple[pd.DataFrame, ImportReport]:
+                   fmt: str = "auto", units: str | None = None, pattern: str | None = None,
+                   columns: str | None = None, tol: float = 0.5,
+                   max_drift: float = MAX_DRIFT) -> tuple[pd.DataFrame, ImportReport]:
     """Read a tracker log and a setpoints file and build the measurement table."""
-    tracker = read_tracker(tracker_path, fmt=fmt, units=units, pattern=pattern)
+    tracker = read_tracker(tracker_path, fmt=fmt, units=units, pattern=pattern,
+                           columns=columns)
     setpoints = read_setpoints(setpoints_path)
     return build_measurements(tracker, setpoints, robot, tracker_path, setpoints_path,
-                              units=units, tol=tol)
+                              units=tracker.attrs["units"], tol=tol, max_drift=max_drift)
