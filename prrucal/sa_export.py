@@ -11,7 +11,8 @@ What SA's export dialog can put in the file, and how it is read:
   X Y Z, then anything (tolerances, uncertainties, time stamps with spaces or slashes,
   offsets, comments), all ignored unless a column list names ``Ux Uy Uz`` (or ``sx sy sz``).
 - separator: comma (spaces around it allowed) or white space, the same on every line; a
-  line is comma-separated when splitting it at commas gives name fields and three numbers.
+  line with a comma is comma-separated unless only white space splits it into names and
+  three numbers (a comment holding a comma).
 - numbers fixed or scientific (``1.5``, ``-1.234567890123E+03``).
 
 The number of name fields is the one (1, 2 or 3) for which the most lines have three
@@ -140,21 +141,23 @@ def _is_number(text: str) -> bool:
     return NUMBER.fullmatch(text) is not None and np.isfinite(float(text))
 
 
-def _xyz_start(fields: list[str]) -> int | None:
-    """The first index (up to ``MAX_NAMES``) where three numbers follow, else None."""
-    for k in range(min(MAX_NAMES, len(fields) - 3) + 1):
+def _xyz_start(fields: list[str], limit: int = MAX_NAMES) -> int | None:
+    """The first index (up to ``limit``) where three numbers follow, else None."""
+    for k in range(min(limit, len(fields) - 3) + 1):
         if all(_is_number(f) for f in fields[k:k + 3]):
             return k
     return None
 
 
 def split_line(line: str) -> tuple[str, list[str]]:
-    """(separator, fields): comma when that gives names then three numbers, else white space."""
-    if "," in line:
-        fields = [f.strip() for f in line.split(",")]
-        if _xyz_start(fields) is not None:
-            return ",", fields
-    return " ", line.split()
+    """(separator, fields): commas if the line has any, unless only white space gives names
+    then three numbers (a comment with a comma in a white-space export)."""
+    if "," not in line:
+        return " ", line.split()
+    fields = [f.strip() for f in line.split(",")]
+    if _xyz_start(fields) is None and _xyz_start(line.split()) is not None:
+        return " ", line.split()
+    return ",", fields
 
 
 def is_data_line(line: str) -> bool:
@@ -199,7 +202,7 @@ def _name_count(split: list[list[str]], columns: Columns | None, path: str) -> i
 def _layout_error(fields: list[str], k: int, sep: str) -> str:
     """Why a line does not have ``k`` name fields then X Y Z."""
     where = "white space" if sep == " " else "commas"
-    start = _xyz_start(fields)
+    start = _xyz_start(fields, len(fields))
     if start is None:
         numbers = sum(_is_number(f) for f in fields[k:k + 3])
         return (f"expected {k} name field(s) then three numbers X Y Z (separated by {where}); "
