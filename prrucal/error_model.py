@@ -18,18 +18,32 @@ REGISTRATION_NAMES = ["REG.rx", "REG.ry", "REG.rz", "REG.x", "REG.y", "REG.z"]
 """Small rotation (rad) and translation (mm) of {A} as the tracker sees it, in {A}."""
 
 
+def projected_equations(model: kin.Model, joints: np.ndarray,
+                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The limbs' projected error equations N·δX = G·δε + H·δd at joints (N,3,5) (METHOD §3–4).
+
+    N (N,6,6) stacks each limb's two rows N_i (left null space of J_p,i), G (N,6,72) is
+    blockdiag(N_i·J_ε,i) and H (N,6,3) has N_i·J_a,i in limb i's rows and column.
+    """
+    n = joints.shape[0]
+    N = np.zeros((n, 6, 6))
+    G = np.zeros((n, 6, 3 * PARAMS_PER_LIMB))
+    H = np.zeros((n, 6, 3))
+    for i in range(3):
+        _, J_a, J_p, J_eps = kin.limb_jacobians(model, i, joints[:, i])
+        N_i = kin.left_null_space(J_p)
+        rows = slice(2 * i, 2 * i + 2)
+        N[:, rows] = N_i
+        G[:, rows, i * PARAMS_PER_LIMB:(i + 1) * PARAMS_PER_LIMB] = N_i @ J_eps
+        H[:, rows, i] = np.einsum("nij,nj->ni", N_i, J_a)
+    return N, G, H
+
+
 def platform_error_matrix(model: kin.Model, coords: np.ndarray, joints: np.ndarray,
                           ) -> np.ndarray:
-    """M (N,6,72) with δX = M·δε at poses ``coords`` (N,6), ``joints`` (N,3,5)."""
-    n = coords.shape[0]
-    N_rows, G = [], np.zeros((n, 6, 3 * PARAMS_PER_LIMB))
-    for i in range(3):
-        _, _, J_p, J_eps = kin.limb_jacobians(model, i, joints[:, i])
-        N_i = kin.left_null_space(J_p)
-        N_rows.append(N_i)
-        cols = slice(i * PARAMS_PER_LIMB, (i + 1) * PARAMS_PER_LIMB)
-        G[:, 2 * i:2 * i + 2, cols] = N_i @ J_eps
-    return np.linalg.solve(np.concatenate(N_rows, axis=1), G)
+    """M (N,6,72) with δX = M·δε = N⁻¹·G·δε at poses ``coords`` (N,6), ``joints`` (N,3,5)."""
+    N, G, _ = projected_equations(model, joints)
+    return np.linalg.solve(N, G)
 
 
 def skew(v: np.ndarray) -> np.ndarray:

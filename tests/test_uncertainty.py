@@ -1,0 +1,153 @@
+"""Uncertainty propagation (prrucal.uncertainty) against finite differences and Monte Carlo."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from prrucal import error_model as em
+from prrucal import kinematics as kin
+from prrucal import limb as lb
+from prrucal import uncertainty as unc
+from prrucal.errors import PrrucalError
+from prrucal.registration import rigid_fit
+from prrucal.robot import Robot
+
+REG = em.REGISTRATION_NAMES
+
+
+@pytest.fixture(params=["sample_robot", "other_robot"])
+def robot(request) -> Robot:
+    return request.getfixturevalue(request.param)
+
+
+def calibrated_like(robot: Robot, seed: int) -> kin.Model:
+    """A model with random deviations (0.3 mm, 1 mrad), like an identified one."""
+    rng = np.random.default_rng(seed)
+    cat = lb.catalogue(robot)
+    dev = rng.normal(size=len(cat)) * np.array([1e-3 if p.is_angle else 0.3 for p in cat])
+    return kin.Model.nominal(robot).with_deviation(dev)
+
+
+def workspace(robot: Robot, seed: int, n: int) -> np.ndarray:
+    """(n,3) random (z, α, β) within the limits (mm, rad)."""
+    rng = np.random.default_rng(seed)
+    return np.column_stack([rng.uniform(*robot.z_limits, n),
+                            rng.uniform(-robot.tilt, robot.tilt, (n, 2))])
+
+
+def central_difference(fn, model: kin.Model, h_mm: float = 1e-5, h_rad: float = 1e-7,
+                       ) -> np.ndarray:
+    """(…,72) ∂fn(model)/∂ε by central differences of fn at model.deviation ± h·e_j."""
+    cols = []
+    for j, p in enumerate(model.catalogue):
+        h = h_rad if p.is_angle else h_mm
+        step = np.zeros(len(model.catalogue))
+        step[j] = h
+        plus = fn(model.with_deviation(model.deviation + step))
+        minus = fn(model.with_deviation(model.deviation - step))
+        cols.append((plus - minus) / (2 * h))
+    return np.stack(cols, axis=-1)
+
+
+def names_of(model: kin.Model) -> list[str]:
+    return [p.name for p in model.catalogue]
+
+
+# ---------------------------------------------------------------- Jacobians
+
+
+def test_pose_and_target_jacobians_match_fk_differences(robot):
+    model = calibrated_like(robot, 1)
+    d = kin.inverse(model, *workspace(robot, 2, 4).T).d
+    fk = kin.forward(model, d)
+    assert fk.ok.all()
+    targets = robot.target_array
+
+    def pose_and_targets(m: kin.Model) -> np.ndarray:
+        res = kin.forward(m, d)
+        return np.concatenate([res.coords, em.target_positions(res.T, targets).reshape(4, -1)],
+                              axis=1)
+
+    fd = central_difference(pose_and_targets, model)
+    J = unc.pose_jacobian(model, fk, names_of(model) + REG)
+    np.testing.assert_allclose(J[..., :72], fd[:, :6], atol=2e-6)
+    np.testing.assert_array_equal(J[..., 72:], 0.0)
+    J_t = unc.target_jacobian(model, fk, names_of(model))
+    np.testing.assert_allclose(J_t.reshape(4, -1, 72), fd[:, 6:], atol=2e-5)
+    assert np.abs(fd).max() > 0.5  # the test sees real sensitivities
+
+
+def test_setpoint_jacobian_matches_ik_differences(robot):
+    model = calibrated_like(robot, 5)
+    zab = workspace(robot, 6, 4)
+    ik = kin.inverse(model, *zab.T)
+    assert ik.ok.all()
+    J = unc.setpoint_jacobian(model, ik, names_of(model))
+    fd = central_difference(lambda m: kin.inverse(m, *zab.T).d, model)
+    np.testing.assert_allclose(J, fd, atol=2e-6)
+    # the actuator offsets move the setpoints one to one
+    k = names_of(model).index("L2.P.offset")
+    np.testing.assert_allclose(J[:, :, k], [[0, -1, 0]] * 4, atol=1e-9)
+
+
+def test_registration_columns_are_the_point_as_the_tracker_sees_it(sample_robot):
+    """REG.* columns of a tracker-frame prediction: Rᵀ(R̂·p + t̂ − t) with R̂ = R·exp(δφ),
+    t̂ = t + R·δt (the convention identify applies), by central differences."""
+    model = kin.Model.nominal(sample_robot)
+    fk = kin.forward(model, kin.inverse(model, *workspace(sample_robot, 7, 3).T).d)
+    p = em.target_positions(fk.T, sample_robot.target_array)
+    J = unc.target_jacobian(model, fk, REG, registration=True)
+    h, fd = 1e-6, []
+    for j in range(6):
+        step = np.zeros(6)
+        step[j] = h
+        moved = [Rotation.from_rotvec(s[:3]).apply(p.reshape(-1, 3)).reshape(p.shape) + s[3:]
+                 for s in (step, -step)]
+        fd.append((moved[0] - moved[1]) / (2 * h))
+    np.testing.assert_allclose(J, np.stack(fd, axis=-1), atol=1e-6)
+    np.testing.assert_array_equal(unc.target_jacobian(model, fk, REG), 0.0)
+
+
+def test_registration_covariance_matches_the_rigid_fit(sample_robot):
+    """K of the linearised fit against central differences of rigid_fit in the points."""
+    rng = np.random.default_rng(8)
+    refs = np.vstack([sample_robot.base_reference_array, [[0.0, 120.0, 15.0]]])
+    R = Rotation.from_rotvec([0.3, -0.2, 1.1]).as_matrix()
+    t = np.array([1500.0, -300.0, 200.0])
+    dst = refs @ R.T + t
+
+    def fit(noise: np.ndarray) -> np.ndarray:
+        Rh, th, _ = rigid_fit(refs, dst + noise @ R.T)  # noise given in {A} axes
+        return np.concatenate([Rotation.from_matrix(R.T @ Rh).as_rotvec(), R.T @ (th - t)])
+
+    h, K = 1e-5, []
+    for m in range(refs.shape[0]):
+        for i in range(3):
+            step = np.zeros(refs.shape)
+            step[m, i] = h
+            K.append((fit(step) - fit(-step)) / (2 * h))
+    K = np.array(K).T
+    A = rng.normal(size=(refs.shape[0], 3, 3))
+    cov = A @ A.transpose(0, 2, 1) * 1e-4
+    C = np.zeros((3 * refs.shape[0],) * 2)
+    for m in range(refs.shape[0]):
+        C[3 * m:3 * m + 3, 3 * m:3 * m + 3] = cov[m]
+    np.testing.assert_allclose(unc.registration_covariance(refs, cov), K @ C @ K.T,
+                               rtol=1e-5, atol=1e-14)
+
+
+def test_unsolved_rows_are_nan(sample_robot):
+    model = calibrated_like(sample_robot, 9)
+    zab = np.array([[400.0, 0.0, 0.0], [np.nan, 0.0, 0.0], [400.0, 0.1, -0.1]])
+    cov = np.eye(3) * 1e-4
+    out = unc.setpoint_covariance(model, cov, ["L1.P.offset", "L2.P.a", "L3.R2.a"], zab)
+    assert out.shape == (3, 3, 3)
+    assert np.isnan(out[1]).all() and np.isfinite(out[[0, 2]]).all()
+
+
+def test_unknown_name_refused(sample_robot):
+    model = kin.Model.nominal(sample_robot)
+    with pytest.raises(PrrucalError, match=r"L9\.P\.a"):
+        unc.column_index(model, ["L1.P.a", "L9.P.a"])
