@@ -246,12 +246,13 @@ def _design_prediction(model: kin.Model, d: np.ndarray | None, poses: np.ndarray
 def design_covariance(robot: Robot, d: np.ndarray | None = None, *,
                       poses: np.ndarray | None = None, visible: np.ndarray | None = None,
                       noise: Noise = 0.01, kind: str = "complete",
-                      base_references: bool | None = None,
+                      base_references: bool | None = None, model: kin.Model | None = None,
                       ) -> tuple[np.ndarray, list[str]]:
     """Covariance (k,k) and names of what ``identify`` would estimate from a pose design.
 
-    The design: setpoints ``d`` (N,3) or poses ``poses`` (z, α, β) (N,3; mm, rad), at the
-    nominal model; ``visible`` (N,T) marks the targets measured at each pose (default all).
+    The design: setpoints ``d`` (N,3) or poses ``poses`` (z, α, β) (N,3; mm, rad), at
+    ``model`` (default nominal: before measuring, the machine is not known; propagate with
+    Jacobians at the same model); ``visible`` (N,T) marks the targets measured at each pose.
     Unknowns: the structural set of ``kind`` (identifiability), with the registration among
     them when there are no base references (``base_references`` defaults to robot.yaml having
     3 or more). Noise: isotropic σ (mm) or :class:`TrackerNoise` with the tracker at
@@ -270,7 +271,7 @@ def design_covariance(robot: Robot, d: np.ndarray | None = None, *,
     covariance gives the predictions mapped by the calibration's registration, where most of
     it cancels (``registration=True`` of :func:`target_jacobian`).
     """
-    model = kin.Model.nominal(robot)
+    model = kin.Model.nominal(robot) if model is None else model
     pred = _design_prediction(model, d, poses)
     mask = np.ones(pred.positions.shape[:2], bool) if visible is None else np.asarray(visible)
     if base_references is None:

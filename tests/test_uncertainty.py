@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from helpers_sim import machine_measurements, setpoints
 from scipy.spatial.transform import Rotation
 
 from prrucal import error_model as em
@@ -11,8 +12,10 @@ from prrucal import kinematics as kin
 from prrucal import limb as lb
 from prrucal import uncertainty as unc
 from prrucal.errors import PrrucalError
+from prrucal.identify import identify
 from prrucal.registration import rigid_fit
 from prrucal.robot import Robot
+from prrucal.simulate import make_machine
 
 REG = em.REGISTRATION_NAMES
 
@@ -151,3 +154,67 @@ def test_unknown_name_refused(sample_robot):
     model = kin.Model.nominal(sample_robot)
     with pytest.raises(PrrucalError, match=r"L9\.P\.a"):
         unc.column_index(model, ["L1.P.a", "L9.P.a"])
+
+
+# ---------------------------------------------------------------- Monte Carlo
+
+
+def monte_carlo(robot: Robot, reps: int, n_cal: int, n_val: int, noise: float = 0.01):
+    """Re-identify one virtual machine (independent simulator) measured ``reps`` times with
+    new noise on targets and base references.
+
+    Returns the held-out errors against the machine's truth, each with its Jacobian
+    linearised at the first repetition's estimate: pose coordinates in {A} (reps, 6·n_val)
+    and target positions as the tracker sees them through the calibration's registration
+    ({A} axes, (reps, 3·T·n_val)); and the design covariance (k, k) there.
+    """
+    machine = make_machine(robot, np.random.default_rng(3))
+    d = setpoints(robot, n_cal + n_val, 11)
+    d_cal, d_val = d[:n_cal], d[n_cal:]
+    T_true = machine.forward(d_val)[0]
+    true = kin.pose_coords(T_true)
+    Rt, tt = machine.tracker[:3, :3], machine.tracker[:3, 3]
+    seen = em.target_positions(T_true, robot.target_array) @ Rt.T + tt
+    rng = np.random.default_rng(5)
+    pose_err, target_err, first = [], [], None
+    for _ in range(reps):
+        meas = machine_measurements(robot, machine, d_cal, rng, noise, exact_base=False)
+        res = identify(robot, meas, outliers=False, start=first)
+        first = first or res.model
+        fk = kin.forward(res.model, d_val)
+        pose_err.append((fk.coords - true).ravel())
+        pred = res.registration.to_tracker(em.target_positions(fk.T, robot.target_array))
+        target_err.append(((pred - seen) @ Rt).ravel())
+    cov, names = unc.design_covariance(robot, d_cal, noise=noise, model=first)
+    fk = kin.forward(first, d_val)
+    J_pose = unc.pose_jacobian(first, fk, names).reshape(-1, len(names))
+    J_seen = unc.target_jacobian(first, fk, names, registration=True).reshape(-1, len(names))
+    return (np.array(pose_err), J_pose), (np.array(target_err), J_seen), cov
+
+
+def whitened(E: np.ndarray, J: np.ndarray, cov: np.ndarray, rank: int) -> np.ndarray:
+    """Errors E (R, n) on the ``rank`` leading eigenvectors of J·C·Jᵀ, each divided by its √λ
+    (after checking a gap of more than 100 between those eigenvalues and the rest)."""
+    lam, U = np.linalg.eigh(J @ cov @ J.T)
+    assert lam[-rank] > 100 * lam[-rank - 1]
+    return E @ (U[:, -rank:] / np.sqrt(lam[-rank:]))
+
+
+def test_propagated_uncertainty_matches_monte_carlo(sample_robot):
+    """The spread of re-identified held-out outputs is what the propagated covariance says.
+
+    C_y = J·C·Jᵀ of the held-out pose coordinates (72 values) has rank q = 48 (the identified
+    combinations). Projected on its eigenvectors u_j and scaled by √λ_j, the errors of each
+    repetition are q independent N(0, 1) values if C is right, so mean z² over R repetitions
+    is χ²(q·R)/(q·R): relative standard deviation √(2/(q·R)) = 5 % for R = 16; a covariance
+    15 % off in every direction fails at 3σ. The same for the targets as the tracker sees them
+    through the calibration's registration (the REG.* terms and their correlation with the
+    parameters: the base-frame error cancels, the rank stays 48). The plain per-coordinate
+    z-scores (what ``fk --uncertainty`` reports) are dominated by a few directions, so their
+    RMS is only checked within the band 0.7–1.4 of issue 10.
+    """
+    (E, J), (E_seen, J_seen), cov = monte_carlo(sample_robot, reps=16, n_cal=15, n_val=12)
+    assert abs(np.mean(whitened(E, J, cov, 48) ** 2) - 1.0) < 0.15
+    assert abs(np.mean(whitened(E_seen, J_seen, cov, 48) ** 2) - 1.0) < 0.15
+    z_coord = E / np.sqrt(np.diag(J @ cov @ J.T))
+    assert 0.7 < np.sqrt(np.mean(z_coord**2)) < 1.4
