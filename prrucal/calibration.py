@@ -1,13 +1,17 @@
 """The calibration YAML (DESIGN §8): identified deviations, registration, fit statistics.
 
 Angles are degrees in the file, radians in memory. Loading checks that the calibration was
-made for the same robot.yaml (sha256 of its text).
+made for the same robot: the sha256 of the robot's canonical content (numbers and names, so
+comments and layout do not count); the content itself is recorded too, so that a refusal can
+name the keys that differ.
 """
 
 from __future__ import annotations
 
 import datetime as dt
+import hashlib
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -17,9 +21,9 @@ import numpy as np
 from . import kinematics as kin
 from .errors import PrrucalError
 from .identify import Result
-from .io import dump_yaml, load_yaml
+from .io import dump_yaml, load_yaml, read_text
 from .registration import Registration
-from .robot import Robot
+from .robot import Robot, canonical, differences
 
 FORMAT = "prrucal-calibration/1"
 
@@ -63,7 +67,8 @@ def to_dict(result: Result, robot: Robot, measurements: str = "") -> dict[str, A
     reg = result.registration
     return {
         "format": FORMAT,
-        "robot": {"name": robot.name, "file": Path(robot.source).name, "sha256": robot.sha256},
+        "robot": {"name": robot.name, "file": Path(robot.source).name, "sha256": robot.sha256,
+                  "content": canonical(robot)},
         "created": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"),
         "measurements": measurements,
         "model": result.kind,
@@ -98,6 +103,45 @@ def dumps(result: Result, robot: Robot, measurements: str = "") -> str:
     return dump_yaml(to_dict(result, robot, measurements))
 
 
+def _shown(value: Any) -> str:
+    if isinstance(value, list):
+        return "[" + ", ".join(_shown(v) for v in value) + "]"
+    if value is None:
+        return "absent"
+    return f"{value:.12g}" if isinstance(value, float) else str(value)
+
+
+def check_robot(block: Any, robot: Robot, fail: Callable[[tuple, str], PrrucalError]) -> None:
+    """Refuse a calibration whose ``robot`` block is not ``robot``; the message names the
+    robot and the keys that differ (a calibration from before content identity: its sha256
+    is of the robot.yaml text, which must then be unchanged)."""
+    sha = block.get("sha256") if isinstance(block, dict) else None
+    if not isinstance(sha, str):
+        raise fail(("robot",), "not a valid calibration: 'robot.sha256' (the robot.yaml it "
+                               "was made for) is missing")
+    if sha == robot.sha256:
+        return
+    name, file = block.get("name", "?"), block.get("file", "robot.yaml")
+    here = Path(robot.source).name
+    content = block.get("content")
+    if not isinstance(content, dict):
+        if robot.source and Path(robot.source).is_file() and \
+                hashlib.sha256(read_text(robot.source).encode()).hexdigest() == sha:
+            return
+        raise fail(("robot",), f"made for another robot.yaml, or by an older prrucal that "
+                               f"identified robot '{name}' by the text of {file}: {here} is "
+                               "not that text (even a comment counts there); run "
+                               "'prrucal identify' again to make a calibration that is bound "
+                               "to the robot's values only")
+    ours = canonical(robot)
+    diff = differences(content, ours)
+    shown = "; ".join(f"{k} ({_shown(ours.get(k))} in {here}, {_shown(content.get(k))} in the "
+                      "calibration)" for k in diff[:4]) + ("; …" if len(diff) > 4 else "")
+    raise fail(("robot",), f"made for another robot.yaml: {here} (robot '{robot.name}') "
+                           f"differs from the robot '{name}' ({file}) it was calibrated for, "
+                           f"in {shown or 'its recorded sha256'}")
+
+
 def load_calibration(path: str | Path, robot: Robot) -> Calibration:
     """Read a calibration YAML made for ``robot``; refuses one made for another robot.yaml."""
     data, marks = load_yaml(path)
@@ -108,13 +152,7 @@ def load_calibration(path: str | Path, robot: Robot) -> Calibration:
 
     if not isinstance(data, dict) or data.get("format") != FORMAT:
         raise fail(("format",), f"not a prrucal calibration (expected format: {FORMAT})")
-    sha = data["robot"].get("sha256") if isinstance(data.get("robot"), dict) else None
-    if not isinstance(sha, str):
-        raise fail(("robot",), "not a valid calibration: 'robot.sha256' (the robot.yaml it "
-                               "was made for) is missing")
-    if sha != robot.sha256:
-        raise fail(("robot",), f"made for another robot.yaml (sha256 {str(sha)[:12]}…, "
-                               f"but {Path(robot.source).name} has {robot.sha256[:12]}…)")
+    check_robot(data.get("robot"), robot, fail)
     model = kin.Model.nominal(robot)
     index = {p.name: k for k, p in enumerate(model.catalogue)}
     dev = np.zeros(len(index))

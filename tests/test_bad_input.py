@@ -507,7 +507,7 @@ def test_incomplete_calibration_yaml(ws, kind):
 
 
 def test_calibration_without_robot_sha256(ws):
-    text = re.sub(r"(?m)^robot: .*$", "robot: 5", Path("cal.yaml").read_text(), count=1)
+    text = re.sub(r"(?m)^robot:(\n  .*)+$", "robot: 5", Path("cal.yaml").read_text(), count=1)
     assert "robot: 5" in text
     put("cal2.yaml", text)
     message = bad("ik", *R, "-c", "cal2.yaml", "poses.csv", file="cal2.yaml", has=("sha256",))
