@@ -134,6 +134,31 @@ def _measurements(path: str, robot: Robot, subset: str | None) -> Measurements:
     return from_table(df, robot, path)
 
 
+# ---------------------------------------------------------------- check
+
+
+@app.command()
+@command
+def check(
+    robot_file: Annotated[Path, typer.Argument(metavar="ROBOT.yaml",
+                                               help="robot.yaml to check")],
+    as_json: Annotated[bool, typer.Option("--json", help="print JSON (mm, deg)")] = False,
+    output: OutOpt = None,
+) -> None:
+    """Validate robot.yaml and say what it means before measuring: reachable workspace,
+    singularity, identifiable parameters, base references."""
+    import json
+
+    from . import check as ck
+    from .io import write_text
+
+    report = ck.check(_robot(robot_file))
+    if as_json or (output is not None and output.endswith(".json")):
+        write_text(output, json.dumps(ck.to_json(report), indent=2) + "\n")
+    else:
+        write_text(output, "\n".join(ck.summary_lines(report)) + "\n")
+
+
 # ---------------------------------------------------------------- ik / fk
 
 

@@ -121,18 +121,25 @@ def _geometry_key(robot: Robot) -> tuple:
             tuple((k, tuple(v)) for k, v in robot.targets.items()))
 
 
+def structural_system(robot: Robot, kind: str, registration: bool) -> tuple[np.ndarray, list[str]]:
+    """Scaled Φ_s over the reference poses and the names of its columns (the model kind's
+    candidate parameters, then ``REG.*`` when the registration is identified)."""
+    model = kin.Model.nominal(robot)
+    zab = reference_poses(robot)
+    d = kin.inverse(model, *zab.T).d
+    pred = em.predict(model, d, robot.target_array)
+    idx = candidate_parameters(model, kind)
+    reg = Registration(np.eye(3), np.zeros(3), registration)
+    mask = np.ones(pred.positions.shape[:2], bool)
+    Phi_s, _ = identification_system(pred, pred.positions * 0, mask, idx,
+                                     column_scale(model, idx, registration), reg)
+    names = [model.catalogue[k].name for k in idx]
+    return Phi_s, names + (em.REGISTRATION_NAMES if registration else [])
+
+
 def structural_identifiability(robot: Robot, kind: str, registration: bool) -> Identifiability:
     """Identifiability of a model kind over reference poses spread across the workspace."""
     key = (_geometry_key(robot), kind, registration)
     if key not in _STRUCTURAL:
-        model = kin.Model.nominal(robot)
-        zab = reference_poses(robot)
-        d = kin.inverse(model, *zab.T).d
-        pred = em.predict(model, d, robot.target_array)
-        idx = candidate_parameters(model, kind)
-        reg = Registration(np.eye(3), np.zeros(3), registration)
-        mask = np.ones(pred.positions.shape[:2], bool)
-        Phi_s, _ = identification_system(pred, pred.positions * 0, mask, idx,
-                           column_scale(model, idx, registration), reg)
-        _STRUCTURAL[key] = analyse(Phi_s)
+        _STRUCTURAL[key] = analyse(structural_system(robot, kind, registration)[0])
     return _STRUCTURAL[key]
