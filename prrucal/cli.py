@@ -24,7 +24,7 @@ if TYPE_CHECKING:  # the CLI imports numpy, pandas and scipy only when a command
     from .measurements import Measurements
     from .robot import Robot
 
-app = typer.Typer(add_completion=False, no_args_is_help=True,
+app = typer.Typer(add_completion=False, no_args_is_help=True, rich_markup_mode=None,
                   help="Calibrate a 3-PRRU parallel manipulator measured with a laser tracker.")
 
 
@@ -145,8 +145,12 @@ def check(
     as_json: Annotated[bool, typer.Option("--json", help="print JSON (mm, deg)")] = False,
     output: OutOpt = None,
 ) -> None:
-    """Validate robot.yaml and say what it means before measuring: reachable workspace,
-    singularity, identifiable parameters, base references."""
+    """Check a robot.yaml before measuring.
+
+    Validates the file, then reports the reachable workspace within the limits, the actuator
+    range used, the worst singularity figure, which parameters the geometry can identify (and
+    what absorbs the others), and how well the base references fix the base frame.
+    """
     import json
 
     from . import check as ck
@@ -196,7 +200,10 @@ def ik(poses: Annotated[str, typer.Argument(
 def fk(setpoints: Annotated[str, typer.Argument(
            help="setpoints CSV pose_id,d1,d2,d3 (mm); - for stdin")],
        robot: RobotOpt, calibration: CalOpt = None, output: OutOpt = None) -> None:
-    """Platform poses for actuator setpoints, by Newton on the closure equations."""
+    """Platform poses for actuator setpoints.
+
+    Solved by Newton on the closure equations; setpoints without a pose keep their row.
+    """
     from . import poses as poses_mod
     from . import tables
 
@@ -218,7 +225,10 @@ def plan(
     seed: Annotated[int, typer.Option(help="random seed of the candidate poses")] = 0,
     output: OutOpt = None,
 ) -> None:
-    """Measurement poses that maximise observability (D-optimal, O1), plus validation poses."""
+    """Measurement poses that maximise observability.
+
+    D-optimal (Sun & Hollerbach's O1) calibration poses, plus spread validation poses.
+    """
     from . import tables
     from .plan import plan_poses
 
@@ -256,7 +266,11 @@ def simulate(
     truth: Annotated[Path | None, typer.Option(help="write the true errors to this YAML")] = None,
     output: OutOpt = None,
 ) -> None:
-    """Measure a virtual machine with random geometric errors: writes a generic tracker CSV."""
+    """Measure a virtual machine: writes a generic tracker CSV.
+
+    The machine has random geometric errors (drawn from --seed) and the virtual tracker
+    adds noise.
+    """
     import numpy as np
 
     from . import simulate as sim
@@ -300,7 +314,10 @@ def import_(
         help="SA names: regex with groups 'pose' and 'target' applied to 'Group.Point'")] = None,
     output: OutOpt = None,
 ) -> None:
-    """Join a tracker log with its setpoints into the measurement CSV."""
+    """Join a tracker log with its setpoints.
+
+    Writes the measurement CSV that identify and validate read.
+    """
     from . import tables, tracker
 
     rb = _robot(robot)
@@ -390,7 +407,11 @@ def validate(
     as_json: Annotated[bool, typer.Option("--json", help="print JSON (mm)")] = False,
     output: OutOpt = None,
 ) -> None:
-    """Nominal vs calibrated model errors on measurements (DESIGN §8 validation figures)."""
+    """Nominal vs calibrated errors on held-out measurements.
+
+    The 3-D distance between each measured target and the model's prediction, in the
+    tracker frame registered by that file's base references.
+    """
     import json
 
     from . import calibration as cal
@@ -423,7 +444,10 @@ def compensate(
              "inclusive; mm, deg)")] = None,
     output: OutOpt = None,
 ) -> None:
-    """Compensation table: nominal and corrected setpoints per grid node or pose."""
+    """Compensation table for the controller.
+
+    Nominal and corrected setpoints per grid node or listed pose.
+    """
     from . import calibration as cal
     from . import compensate as comp
     from . import tables
@@ -464,7 +488,10 @@ def study(
         help="scale of the U-joint defects (1: ~0.08 mm and ~1 mrad)")] = 1.0,
     output: OutOpt = None,
 ) -> None:
-    """Monte Carlo: complete vs u-ignored model on machines with and without U defects."""
+    """Monte Carlo: complete vs u-ignored model.
+
+    Virtual machines with and without U-joint defects, held-out errors of both models.
+    """
     from . import study as st
     from . import tables
     from .robot import sample_robot_path
@@ -503,7 +530,11 @@ def study_table(summary: pd.DataFrame, config: Any) -> Table:
 def demo(workdir: Annotated[Path | None, typer.Option(
         help="folder for the demo's files (default: a temporary folder, removed at the end)")
         ] = None) -> None:
-    """The whole workflow on the sample robot: plan → … → compensate, with a summary."""
+    """The whole workflow on the sample robot, command by command.
+
+    plan → ik → simulate → import → identify → validate → compensate → re-measure, with a
+    summary.
+    """
     import tempfile
     import time
 

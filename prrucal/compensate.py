@@ -76,8 +76,8 @@ def _parse_axis(part: str) -> tuple[str, dict[str, float]]:
         v = _value(fields[0], "value", part.strip())
         return name, {"start": v, "stop": v, "step": 1.0}
     if len(fields) != 3:
-        raise PrrucalError(f"grid: '{part.strip()}' must be {name}=start:stop:step "
-                           f"({len(fields)} fields after '=')")
+        raise PrrucalError(f"grid: '{part.strip()}' has {len(fields)} numbers after '='; "
+                           f"give {name}=start:stop:step (three) or {name}=value (one)")
     start, stop, step = (_value(f, w, part.strip()) for f, w in
                          zip(fields, ("start", "stop", "step"), strict=True))
     if step <= 0:

@@ -437,10 +437,10 @@ def summary_lines(report: ValidationReport | dict[str, Any]) -> list[str]:
         lines += ["", f"ISO 9283 over {iso['repeated_poses']} repeated pose(s): "
                       + ", ".join(f"AP max {names[k]} {_f(iso['ap_max_' + k], 0).strip()} mm"
                                   for k in keys) + f", RP max {_f(iso['rp_max'], 0).strip()} mm"]
-    for item in j["failures"]:
-        lines.append(f"failed: pose {item['pose_id']} ({item['model']}: {item['status']}), "
-                     f"not in the statistics")
-    for item in j["warnings"]:
-        lines.append(f"warning: pose {item['pose_id']} ({item['model']}: {item['status']})")
+    for kind, item in [("failed", i) for i in j["failures"]] + [("warning", i)
+                                                                 for i in j["warnings"]]:
+        words = kin.STATUS_WORDS.get(item["status"], item["status"])
+        lines.append(f"{kind}: pose {item['pose_id']}: {words} ({item['model']} model)"
+                     + (", not in the statistics" if kind == "failed" else ""))
     lines += [f"note: {n}" for n in j["notes"]]
     return lines
