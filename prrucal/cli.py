@@ -561,6 +561,7 @@ def demo(workdir: Annotated[Path | None, typer.Option(
     plan → ik → simulate → import → identify → validate → compensate → re-measure, with a
     summary.
     """
+    import shlex
     import tempfile
     import time
 
@@ -571,21 +572,23 @@ def demo(workdir: Annotated[Path | None, typer.Option(
 
     def invoke(args: list[str]) -> int:
         code = click_cmd.main(args=args, prog_name="prrucal", standalone_mode=False)
+        sys.stdout.flush()  # a step's table (validate) before the next step's messages
         return int(code or 0)
 
     def announce(what: str, args: list[str]) -> None:
-        err.print(f"\n[bold]# {what}[/bold]\n$ prrucal {' '.join(_quote(a) for a in args)}")
+        """The step and its command, never wrapped, so that it can be copied."""
+        err.print(f"\n# {what}", style="bold", markup=False, highlight=False, soft_wrap=True)
+        err.print(f"$ prrucal {shlex.join(args)}", markup=False, highlight=False,
+                  soft_wrap=True)
 
     with tempfile.TemporaryDirectory(prefix="prrucal-demo-") as tmp:
         folder = workdir or Path(tmp)
+        err.print(f"The commands run in {shlex.quote(str(folder.resolve()))}:", markup=False,
+                  highlight=False, soft_wrap=True)
         dm.run(folder, invoke, announce)
         err.print(demo_summary(folder, time.perf_counter() - started))
         if workdir is None:
             err.print("(the files were in a temporary folder; use --workdir DIR to keep them)")
-
-
-def _quote(arg: str) -> str:
-    return f'"{arg}"' if any(c in arg for c in " ,;") else arg
 
 
 def demo_summary(folder: Path, seconds: float) -> Table:

@@ -1,7 +1,9 @@
 """`prrucal demo`: the whole workflow on the sample robot, command by command.
 
-plan → ik → simulate → import → identify (complete, u-ignored) → validate → compensate, then
-the compensated setpoints are driven on the virtual machine to show what the user gains.
+plan → ik → simulate → import → identify (complete, u-ignored) → validate → compensate →
+corrected setpoints measured again on the same virtual machine (``simulate --machine``) and
+compared with the commanded poses (``validate --commanded``); the summary then drives random
+poses with nominal and corrected setpoints on that machine to show what the user gains.
 """
 
 from __future__ import annotations
@@ -22,6 +24,8 @@ from .robot import load_robot, sample_robot_path
 
 SEED = 7
 """Seed of the virtual machine (and its tracker noise) used by the demo."""
+SEED_AFTER = 8
+"""Seed of the tracker noise when the same machine is measured after compensation."""
 GRID = "z=370:430:30,alpha=-10:10:10,beta=-10:10:10"
 
 
@@ -52,6 +56,17 @@ def steps() -> list[tuple[str, list[str]]]:
         ("compensation table for the controller",
          ["compensate", *r, "--calibration", "cal-complete.yaml", "--grid", GRID,
           "-o", "compensation.yaml"]),
+        ("corrected setpoints of the calibrated model",
+         ["ik", *r, "--calibration", "cal-complete.yaml", "poses.csv", "-o", "corrected.csv"]),
+        ("drive them on the same virtual machine, measure again (fresh tracker noise)",
+         ["simulate", *r, "corrected.csv", "--machine", "truth.yaml", "--seed", str(SEED_AFTER),
+          "-o", "tracker-after.csv"]),
+        ("join the new tracker points with the corrected setpoints",
+         ["import", "tracker-after.csv", "--setpoints", "corrected.csv", *r, "-o",
+          "after.csv"]),
+        ("achieved errors: measured after compensation vs the commanded poses",
+         ["validate", *r, "--calibration", "cal-complete.yaml", "after.csv",
+          "--commanded", "poses.csv"]),
     ]
 
 
@@ -65,12 +80,10 @@ class Driven:
 
 def drive_compensated(workdir: Path, calibration: str = "cal-complete.yaml",
                       n: int = 50) -> Driven:
-    """Command n random poses with nominal and with calibrated setpoints on the demo machine.
-
-    The machine is the one ``prrucal simulate --seed SEED`` measured (same random draws).
-    """
+    """Command n random poses with nominal and with calibrated setpoints on the demo machine
+    (the one ``prrucal simulate --truth truth.yaml`` saved)."""
     robot = load_robot(workdir / "robot.yaml")
-    machine = sim.make_machine(robot, np.random.default_rng(SEED))
+    machine = sim.load_machine(workdir / "truth.yaml", robot)
     model = load_calibration(workdir / calibration, robot).model
     rng = np.random.default_rng(99)
     zab = np.column_stack([rng.uniform(*robot.z_limits, n),
