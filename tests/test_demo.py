@@ -48,7 +48,7 @@ def test_step_7_re_measures_the_same_machine_and_prints_the_validate_table(demo_
     for name in ("corrected.csv", "tracker-after.csv", "after.csv", "truth.yaml"):
         assert (work / name).is_file(), name
     steps = [args for _, args in dm.steps()]
-    assert ["--machine", "truth.yaml"] == steps[-3][steps[-3].index("--machine"):][:2]
+    assert steps[-3][steps[-3].index("--machine"):][:2] == ["--machine", "truth.yaml"]
     assert "--commanded" in steps[-1] and "-o" not in steps[-1]
     assert "achieved " in res.stdout and "per target" in res.stdout   # validate's table
     # fresh noise: the two tracker files differ, the base references only by noise
