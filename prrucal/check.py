@@ -1,8 +1,9 @@
 """`prrucal check`: what a robot.yaml means for a measurement campaign, before measuring.
 
 The workspace is the box z × α × β of robot.yaml's limits, sampled on a regular grid and
-solved by the nominal inverse kinematics; identifiability is the structural one that
-``identify`` uses; the base-reference figure is the 1-sigma error of their rigid fit
+solved by the nominal inverse kinematics (visibility of the targets from robot.yaml's tracker
+over its reachable poses); identifiability is the structural one that ``identify`` uses;
+the base-reference figure is the 1-sigma error of their rigid fit
 (linearised: Cov(δφ, δt) = (Σ_j J_jᵀ C_j⁻¹ J_j)⁻¹ with J_j = [−[p_j]×, I]).
 """
 
@@ -16,6 +17,7 @@ import numpy as np
 from . import error_model as em
 from . import identifiability as idf
 from . import kinematics as kin
+from . import visibility as vis
 from .errors import PrrucalError
 from .noise import TrackerNoise, point_covariance
 from .robot import Robot
@@ -77,21 +79,53 @@ class References:
 
 
 @dataclass
+class Visibility:
+    """What the tracker at robot.yaml ``tracker.position`` sees over the reachable grid poses."""
+
+    per_target: dict[str, float]
+    """Fraction of the reachable poses at which each target is visible."""
+    all_visible: float
+    """Fraction of the reachable poses at which every target is visible."""
+    blind: float
+    """Fraction of the reachable poses at which no target is visible."""
+
+
+@dataclass
 class CheckReport:
     robot: Robot
     workspace: Workspace
     models: list[ModelIdentifiability]
     references: References
+    visibility: Visibility | None
+    """None when robot.yaml gives no tracker position, acceptance angle or target normal."""
     notes: list[str] = field(default_factory=list)
 
 
-def workspace(robot: Robot) -> Workspace:
-    """Solve the grid of the z × α × β box of the limits with the nominal model."""
+def solve_grid(robot: Robot) -> tuple[np.ndarray, kin.KinematicsResult]:
+    """The grid (n, 3) of the z × α × β box of the limits and its nominal inverse kinematics."""
     z = np.linspace(*robot.z_limits, GRID[0])
     a = np.linspace(-robot.tilt, robot.tilt, GRID[1])
     b = np.linspace(-robot.tilt, robot.tilt, GRID[2])
     zab = np.stack(np.meshgrid(z, a, b, indexing="ij"), axis=-1).reshape(-1, 3)
-    res = kin.inverse(kin.Model.nominal(robot), *zab.T)
+    return zab, kin.inverse(kin.Model.nominal(robot), *zab.T)
+
+
+def visibility(robot: Robot, res: kin.KinematicsResult) -> Visibility | None:
+    """Visibility of the targets at the reachable poses of ``res`` (full pose, parasitic
+    motion included), or None when robot.yaml cannot tell."""
+    t = robot.tracker
+    if t is None or t.position is None or t.acceptance_angle is None \
+            or not robot.target_normals or not res.ok.any():
+        return None
+    seen = vis.visible_targets(robot, res.T[res.ok])
+    return Visibility(dict(zip(robot.target_names, map(float, seen.mean(axis=0)))),
+                      float(seen.all(axis=1).mean()), float((~seen.any(axis=1)).mean()))
+
+
+def workspace(robot: Robot, solved: tuple[np.ndarray, kin.KinematicsResult] | None = None,
+              ) -> Workspace:
+    """Reachable fraction, actuator range and condition over the grid (see :func:`solve_grid`)."""
+    zab, res = solved or solve_grid(robot)
     ok = res.ok
     names, counts = np.unique(res.status[~ok].astype(str), return_counts=True)
     status = dict(zip(names.tolist(), counts.tolist()))
@@ -158,13 +192,14 @@ def references(robot: Robot) -> References:
 
 def check(robot: Robot) -> CheckReport:
     """Everything `prrucal check` reports; raises when no pose of the limits is reachable."""
-    ws = workspace(robot)
+    solved = solve_grid(robot)
+    ws = workspace(robot, solved)
     if ws.reachable == 0:
         why = ", ".join(f"{n} {c}" for n, c in ws.status.items())
         raise PrrucalError(f"no pose within limits.z and limits.tilt is reachable ({why}); "
                            "check geometry and limits", robot.source)
     report = CheckReport(robot, ws, [identifiability(robot, k) for k in idf.MODELS],
-                         references(robot))
+                         references(robot), visibility(robot, solved[1]))
     report.notes += _notes(robot, report)
     return report
 
@@ -187,6 +222,11 @@ def _notes(robot: Robot, report: CheckReport) -> list[str]:
     elif refs.flatness < FLAT_REFERENCES:
         notes.append(f"the base references are nearly collinear (flatness "
                      f"{refs.flatness:.3f}): the rotation about their line is poorly fixed")
+    seen = report.visibility
+    if seen is not None and seen.blind > 0:
+        notes.append(f"at {100 * seen.blind:.0f} % of the reachable poses the tracker sees no "
+                     "target: move the tracker or turn the nests ('plan' keeps poses with "
+                     "visible targets)")
     if ws.condition_max > robot.max_condition / 2:
         notes.append(f"worst condition {ws.condition_max:.3g} is near limits.condition "
                      f"({robot.max_condition:g})")
@@ -233,8 +273,33 @@ def summary_lines(report: CheckReport) -> list[str]:
         lines.append(f"  frame from their fit, 1-sigma: rotation {1e3 * refs.rotation:.4f} "
                      f"mrad, {refs.at_platform:.4f} mm at the targets (reference pose); "
                      f"noise {refs.noise}")
+    lines += ["", *_visibility_lines(report)]
     lines += [f"note: {n}" for n in report.notes]
     return lines
+
+
+def _visibility_lines(report: CheckReport) -> list[str]:
+    rb, seen = report.robot, report.visibility
+    if seen is None:
+        missing = ("tracker section" if rb.tracker is None else
+                   "tracker.position" if rb.tracker.position is None else
+                   "tracker.acceptance_angle" if rb.tracker.acceptance_angle is None else
+                   "target normal")
+        return [f"visibility: not checked (robot.yaml has no {missing}; every target counts "
+                "as visible)"]
+    t = rb.tracker
+    out = [f"visibility from the tracker at {_xyz(t.position)} mm, acceptance "
+           f"{math.degrees(t.acceptance_angle):g}°, over the reachable poses:"]
+    out += [f"  {name:<16} visible at {100 * f:5.1f} %" + ("" if name in rb.target_normals
+                                                           else " (no normal: always)")
+            for name, f in seen.per_target.items()]
+    out.append(f"  all targets      {100 * seen.all_visible:5.1f} %, none "
+               f"{100 * seen.blind:.1f} %")
+    return out
+
+
+def _xyz(v: np.ndarray) -> str:
+    return "(" + ", ".join(f"{x:g}" for x in v) + ")"
 
 
 def to_json(report: CheckReport) -> dict:
@@ -256,5 +321,8 @@ def to_json(report: CheckReport) -> dict:
                             "flatness": refs.flatness, "noise": refs.noise,
                             "rotation_mrad": None if refs.rotation is None
                             else 1e3 * refs.rotation, "at_targets": refs.at_platform},
+        "visibility": None if report.visibility is None else {
+            "per_target": report.visibility.per_target,
+            "all_visible": report.visibility.all_visible, "blind": report.visibility.blind},
         "notes": report.notes,
     }

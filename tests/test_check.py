@@ -149,3 +149,35 @@ def test_spherical_noise_from_the_tracker_section(unseen, tmp_path):
         assert "tracker.noise" in refs.noise
         figures.append(refs.at_platform)
     assert figures[0] < figures[1]
+
+
+def _with_tracker(normal_t1: str) -> str:
+    """UNSEEN with a tracker on +x and T1 given a nest normal (T2..T4 without: always seen)."""
+    return UNSEEN.replace("T1: [60, 0, 25]", f"T1: {{position: [60, 0, 25], normal: {normal_t1}}}"
+                          ) + "tracker: {position: [3000, 0, 475], acceptance_angle: 30}\n"
+
+
+@pytest.mark.parametrize("normal, expected", [
+    ("[1, 0, 0]", 1.0),     # points at the tracker: tilt ≤ 12° (+ parasitic) stays within 30°
+    ("[-1, 0, 0]", 0.0),    # points away from it
+    ("[0, 0, 1]", 0.0),     # up: 90° from the horizontal beam
+])
+def test_visibility_per_target(tmp_path, normal, expected):
+    (tmp_path / "t.yaml").write_text(_with_tracker(normal))
+    data = json.loads(ok(run("check", tmp_path / "t.yaml", "--json")).stdout)["visibility"]
+    assert data["per_target"]["T1"] == expected
+    assert data["per_target"]["T2"] == data["per_target"]["T4"] == 1.0
+    assert data["all_visible"] == expected and data["blind"] == 0.0
+
+
+def test_visibility_in_between_and_without_a_tracker(tmp_path, unseen):
+    """A nest 40° up from the beam is seen only at the poses that tilt it towards the tracker."""
+    (tmp_path / "t.yaml").write_text(_with_tracker(f"[{math.cos(math.radians(40))}, 0, "
+                                                   f"{math.sin(math.radians(40))}]"))
+    out = ok(run("check", tmp_path / "t.yaml")).stdout
+    data = json.loads(ok(run("check", tmp_path / "t.yaml", "--json")).stdout)["visibility"]
+    assert 0.0 < data["per_target"]["T1"] < 0.5
+    assert "visibility from the tracker at (3000, 0, 475) mm, acceptance 30°" in out
+    assert "(no normal: always)" in out
+    assert "visibility: not checked (robot.yaml has no tracker section" in \
+        ok(run("check", unseen)).stdout
