@@ -170,6 +170,7 @@ def _kinematics_table(robot: Path, calibration: Path | None, output: str | None,
                       table: Callable[[kin.Model], pd.DataFrame], flagged: str) -> None:
     """Shared body of ik and fk: model, table, write, and a note on flagged rows."""
     from . import calibration as cal
+    from . import kinematics as kin
     from . import tables
 
     rb = _robot(robot)
@@ -177,8 +178,10 @@ def _kinematics_table(robot: Path, calibration: Path | None, output: str | None,
     tables.write_table(out, output)
     bad = out["status"] != "ok"
     if bad.any():
-        err.print(f"{int(bad.sum())} of {len(out)} {flagged} (see the status column)",
-                  markup=False, soft_wrap=True)
+        why = out["status"][bad].value_counts()
+        err.print(f"{int(bad.sum())} of {len(out)} {flagged}: " + ", ".join(
+            f"{n} {kin.STATUS_WORDS.get(s, s)}" for s, n in why.items())
+            + " (see the status column)", markup=False, soft_wrap=True)
 
 
 @app.command()

@@ -22,13 +22,13 @@ SOLVED = ("ok", "actuator_limit", "workspace_limit", "singular", "u_joint_limit"
 """Statuses of poses that exist (the others: no_solution, not_converged, other_assembly)."""
 STATUS_WORDS = {
     "ok": "reachable",
-    "actuator_limit": "an actuator beyond limits.actuator",
+    "actuator_limit": "actuator beyond limits.actuator",
     "workspace_limit": "outside the workspace limits",
-    "no_solution": "no pose (link 1 cannot reach, or a value is not a number)",
+    "no_solution": "no solution (link 1 cannot reach, or a value is not a number)",
     "singular": "near a singularity (condition above limits.condition)",
-    "u_joint_limit": "a U joint beyond limits.u_joint",
-    "not_converged": "the kinematics did not converge",
-    "other_assembly": "closes in another assembly mode than the design one",
+    "u_joint_limit": "U joint beyond limits.u_joint",
+    "not_converged": "kinematics not converged",
+    "other_assembly": "in another assembly mode than the design one",
 }
 """Each status in plain words, for messages."""
 

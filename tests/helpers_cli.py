@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+import shutil
 from pathlib import Path
 
 from typer.testing import CliRunner
@@ -36,3 +38,22 @@ def error_line(result) -> str:
     assert len(lines) == 1, result.stderr
     assert lines[0].startswith("prrucal: error: "), lines[0]
     return lines[0]
+
+
+def calibrated_folder(folder: Path) -> Path:
+    """Fill ``folder`` with the sample robot.yaml, poses, setpoints, tracker.csv,
+    measurements.csv and cal.yaml (complete model, 12 simulated poses); returns it."""
+    shutil.copy(SAMPLE, folder / "robot.yaml")
+    r = ("--robot", "robot.yaml")
+    here = Path.cwd()
+    os.chdir(folder)
+    try:
+        ok(run("plan", *r, "--count", 12, "--seed", 5, "-o", "poses.csv"))
+        ok(run("ik", *r, "poses.csv", "-o", "setpoints.csv"))
+        ok(run("simulate", *r, "setpoints.csv", "--seed", 1, "-o", "tracker.csv"))
+        ok(run("import", "tracker.csv", "--setpoints", "setpoints.csv", *r,
+               "-o", "measurements.csv"))
+        ok(run("identify", *r, "measurements.csv", "-o", "cal.yaml"))
+    finally:
+        os.chdir(here)
+    return folder

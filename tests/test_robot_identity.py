@@ -3,39 +3,24 @@
 from __future__ import annotations
 
 import hashlib
-import os
 import shutil
 from pathlib import Path
 
 import pytest
 import yaml
-from helpers_cli import SAMPLE, error_line, ok, run
+from helpers_cli import SAMPLE, calibrated_folder, error_line, ok, run
 
 from prrucal.calibration import load_calibration
 from prrucal.errors import PrrucalError
 from prrucal.robot import canonical, load_robot
 
-R = ("--robot", "robot.yaml")
 POSES = "pose_id,z,alpha,beta\nQ1,400,0,0\nQ2,410,5,-5\n"
 
 
 @pytest.fixture(scope="module")
 def made(tmp_path_factory) -> Path:
     """robot.yaml (the sample) and cal.yaml identified from 12 simulated poses."""
-    d = tmp_path_factory.mktemp("identity")
-    shutil.copy(SAMPLE, d / "robot.yaml")
-    here = Path.cwd()
-    os.chdir(d)
-    try:
-        ok(run("plan", *R, "--count", 12, "--seed", 5, "-o", "poses.csv"))
-        ok(run("ik", *R, "poses.csv", "-o", "setpoints.csv"))
-        ok(run("simulate", *R, "setpoints.csv", "--seed", 1, "-o", "tracker.csv"))
-        ok(run("import", "tracker.csv", "--setpoints", "setpoints.csv", *R,
-               "-o", "measurements.csv"))
-        ok(run("identify", *R, "measurements.csv", "-o", "cal.yaml"))
-    finally:
-        os.chdir(here)
-    return d
+    return calibrated_folder(tmp_path_factory.mktemp("identity"))
 
 
 @pytest.fixture
@@ -59,7 +44,7 @@ def test_comment_and_layout_changes_keep_the_calibration(ws):
     text = SAMPLE.read_text()
     Path("robot.yaml").write_text("# measured on 2026-12-15, nests re-glued\n" + text
                                   .replace("tilt: 15.0}", "tilt: 15}   # deg"))
-    out = ok(run("ik", *R, "-c", "cal.yaml", "poses.csv"))
+    out = ok(run("ik", "--robot", "robot.yaml", "-c", "cal.yaml", "poses.csv"))
     assert out.stdout.count("\n") == 3
 
 
@@ -97,7 +82,7 @@ def _old_style(text_sha: str) -> None:
 def test_old_calibration_loads_while_the_text_is_unchanged(ws):
     _old_style(hashlib.sha256(SAMPLE.read_text().encode()).hexdigest())
     assert "content" not in yaml.safe_load(Path("cal.yaml").read_text())["robot"]
-    ok(run("ik", *R, "-c", "cal.yaml", "poses.csv"))
+    ok(run("ik", "--robot", "robot.yaml", "-c", "cal.yaml", "poses.csv"))
     Path("robot.yaml").write_text("# a comment\n" + SAMPLE.read_text())
-    message = error_line(run("ik", *R, "-c", "cal.yaml", "poses.csv"))
+    message = error_line(run("ik", "--robot", "robot.yaml", "-c", "cal.yaml", "poses.csv"))
     assert "older prrucal" in message and "'prrucal identify' again" in message, message
