@@ -95,6 +95,15 @@ class Robot:
         return np.array([self.base_references[k] for k in self.base_references], dtype=float)
 
 
+def _as_text_hint(value: Any) -> str:
+    """Why YAML read a number as text: an exponent without a decimal point or sign."""
+    try:
+        float(value)
+    except (TypeError, ValueError):
+        return ""
+    return " (YAML reads this as text: write exponents with a point and a sign, e.g. 2.5e+2)"
+
+
 def _where(marks: Marks, key: tuple) -> tuple[int | None, int | None]:
     while key and key not in marks:
         key = key[:-1]
@@ -132,7 +141,7 @@ class _Reader:
         if value is None and not required:
             return None
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise self.fail(key, f"must be a number, got {value!r}")
+            raise self.fail(key, f"must be a number, got {value!r}" + _as_text_hint(value))
         if not math.isfinite(value):
             raise self.fail(key, "must be finite")
         if positive and value <= 0:

@@ -163,3 +163,9 @@ def test_default_condition_limit_equals_an_explicit_one(tmp_path):
     a = load(tmp_path, SAMPLE, "a.yaml")
     b = load(tmp_path, SAMPLE.replace("tilt: 15.0}", "tilt: 15.0, condition: 1000}"), "b.yaml")
     assert a.sha256 == b.sha256
+
+
+def test_exponent_that_yaml_reads_as_text_is_explained(tmp_path):
+    message = str(refused(tmp_path, SAMPLE.replace("link1: 250.0", "link1: 2.5e2")))
+    assert "'geometry.link1': must be a number, got '2.5e2' (YAML reads this as text" in message
+    assert "(YAML" not in str(refused(tmp_path, SAMPLE.replace("link1: 250.0", "link1: long")))
