@@ -561,8 +561,8 @@ def demo(workdir: Annotated[Path | None, typer.Option(
         ] = None) -> None:
     """The whole workflow on the sample robot, command by command.
 
-    plan → ik → simulate → import → identify → validate → compensate → re-measure, with a
-    summary.
+    check → plan → ik → simulate → import → identify → validate → compensate → re-measure,
+    with a summary.
     """
     import shlex
     import tempfile

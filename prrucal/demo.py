@@ -1,7 +1,7 @@
 """`prrucal demo`: the whole workflow on the sample robot, command by command.
 
-plan → ik → simulate → import → identify (complete, u-ignored) → validate → compensate →
-corrected setpoints measured again on the same virtual machine (``simulate --machine``) and
+check → plan → ik → simulate → import → identify (complete, u-ignored) → validate →
+compensate → corrected setpoints measured again on the same virtual machine (``simulate --machine``) and
 compared with the commanded poses (``validate --commanded``); the summary then drives random
 poses with nominal and corrected setpoints on that machine to show what the user gains.
 """
@@ -33,6 +33,7 @@ def steps() -> list[tuple[str, list[str]]]:
     """(what it does, prrucal arguments) of each step, run in the work folder."""
     r = ["--robot", "robot.yaml"]
     return [
+        ("check the robot description before measuring", ["check", "robot.yaml"]),
         ("plan 40 calibration and 20 validation poses",
          ["plan", *r, "--count", "40", "--validation", "20", "--seed", "1", "-o", "poses.csv"]),
         ("setpoints of the nominal model", ["ik", *r, "poses.csv", "-o", "setpoints.csv"]),
