@@ -24,7 +24,7 @@ if TYPE_CHECKING:  # the CLI imports numpy, pandas and scipy only when a command
     from .measurements import Measurements
     from .robot import Robot
 
-app = typer.Typer(add_completion=False, no_args_is_help=True,
+app = typer.Typer(add_completion=False, no_args_is_help=True, rich_markup_mode=None,
                   help="Calibrate a 3-PRRU parallel manipulator measured with a laser tracker.")
 
 
@@ -118,8 +118,9 @@ def _measurements(path: str, robot: Robot, subset: str | None) -> Measurements:
     if subset is not None:
         if "set" not in df.columns:
             raise PrrucalError(f"--set {subset}: the table has no 'set' column", path)
-        keep = (df["pose_id"] == "base") | (df["set"].astype(str) == subset)
-        if not (keep & (df["pose_id"] != "base")).any():
+        base = tables.is_base(df["pose_id"].tolist())
+        keep = base | (df["set"].astype(str) == subset).to_numpy()
+        if not (keep & ~base).any():
             found = sorted(set(df["set"].astype(str)) - {"", "nan"})
             raise PrrucalError(f"--set {subset}: no poses in that set (sets: "
                                f"{', '.join(found) or 'none'})", path)
@@ -127,11 +128,41 @@ def _measurements(path: str, robot: Robot, subset: str | None) -> Measurements:
         df = df[keep].reset_index(drop=True)
         df.attrs["lines"] = tables.LineNumbers(lines)
     elif "set" in df.columns:
-        sets = sorted(set(df.loc[df["pose_id"] != "base", "set"].astype(str)) - {"", "nan"})
+        poses = ~tables.is_base(df["pose_id"].tolist())
+        sets = sorted(set(df.loc[poses, "set"].astype(str)) - {"", "nan"})
         if len(sets) > 1:
             err.print(f"note: using the poses of every set ({', '.join(sets)}); "
                       f"--set NAME selects one", markup=False, soft_wrap=True)
     return from_table(df, robot, path)
+
+
+# ---------------------------------------------------------------- check
+
+
+@app.command()
+@command
+def check(
+    robot_file: Annotated[Path, typer.Argument(metavar="ROBOT.yaml",
+                                               help="robot.yaml to check")],
+    as_json: Annotated[bool, typer.Option("--json", help="print JSON (mm, deg)")] = False,
+    output: OutOpt = None,
+) -> None:
+    """Check a robot.yaml before measuring.
+
+    Validates the file, then reports the reachable workspace within the limits, the actuator
+    range used, the worst singularity figure, which parameters the geometry can identify (and
+    what absorbs the others), and how well the base references fix the base frame.
+    """
+    import json
+
+    from . import check as ck
+    from .io import write_text
+
+    report = ck.check(_robot(robot_file))
+    if as_json or (output is not None and output.endswith(".json")):
+        write_text(output, json.dumps(ck.to_json(report), indent=2) + "\n")
+    else:
+        write_text(output, "\n".join(ck.summary_lines(report)) + "\n")
 
 
 # ---------------------------------------------------------------- ik / fk
@@ -141,6 +172,7 @@ def _kinematics_table(robot: Path, calibration: Path | None, output: str | None,
                       table: Callable[[kin.Model], pd.DataFrame], flagged: str) -> None:
     """Shared body of ik and fk: model, table, write, and a note on flagged rows."""
     from . import calibration as cal
+    from . import kinematics as kin
     from . import tables
 
     rb = _robot(robot)
@@ -148,8 +180,10 @@ def _kinematics_table(robot: Path, calibration: Path | None, output: str | None,
     tables.write_table(out, output)
     bad = out["status"] != "ok"
     if bad.any():
-        err.print(f"{int(bad.sum())} of {len(out)} {flagged} (see the status column)",
-                  markup=False, soft_wrap=True)
+        why = out["status"][bad].value_counts()
+        err.print(f"{int(bad.sum())} of {len(out)} {flagged}: " + ", ".join(
+            f"{n} {kin.STATUS_WORDS.get(s, s)}" for s, n in why.items())
+            + " (see the status column)", markup=False, soft_wrap=True)
 
 
 @app.command()
@@ -185,7 +219,10 @@ def ik(poses: Annotated[str, typer.Argument(
 def fk(setpoints: Annotated[str, typer.Argument(
            help="setpoints CSV pose_id,d1,d2,d3 (mm); - for stdin")],
        robot: RobotOpt, calibration: CalOpt = None, output: OutOpt = None) -> None:
-    """Platform poses for actuator setpoints, by Newton on the closure equations."""
+    """Platform poses for actuator setpoints.
+
+    Solved by Newton on the closure equations; setpoints without a pose keep their row.
+    """
     from . import poses as poses_mod
     from . import tables
 
@@ -207,7 +244,10 @@ def plan(
     seed: Annotated[int, typer.Option(help="random seed of the candidate poses")] = 0,
     output: OutOpt = None,
 ) -> None:
-    """Measurement poses that maximise observability (D-optimal, O1), plus validation poses."""
+    """Measurement poses that maximise observability.
+
+    D-optimal (Sun & Hollerbach's O1) calibration poses, plus spread validation poses.
+    """
     from . import tables
     from .plan import plan_poses
 
@@ -253,13 +293,13 @@ def simulate(
     truth: Annotated[Path | None, typer.Option(help="write the true errors to this YAML")] = None,
     output: OutOpt = None,
 ) -> None:
-    """Measure a virtual machine with random geometric errors: writes a generic tracker CSV.
+    """Measure a virtual machine: writes a generic tracker CSV.
 
-    Noise: --tracker-noise or --noise (not both); without either, robot.yaml tracker.noise.
-
-    The virtual tracker stands at robot.yaml tracker.position, when given.
-
-    Only the targets it sees are written (nest normal within tracker.acceptance_angle of it).
+    The machine has random geometric errors (drawn from --seed; --machine TRUTH.yaml measures
+    a saved one again). Noise: --tracker-noise or --noise (not both); without either,
+    robot.yaml tracker.noise. The virtual tracker stands at robot.yaml tracker.position, when
+    given; only the targets it sees are written (nest normal within tracker.acceptance_angle
+    of it).
     """
     import numpy as np
 
@@ -289,6 +329,11 @@ def simulate(
     vm = sim.load_machine(machine, rb) if machine is not None else sim.make_machine(
         rb, rng, error_scale=1.0 if error_scale is None else error_scale,
         u_defects=not no_u_defects)
+    placed = None if rb.tracker is None else rb.tracker.position
+    if placed is not None and np.abs(vm.tracker_position - placed).max() > 1e-6:
+        err.print(f"note: the saved machine's tracker stands at "
+                  f"{np.round(vm.tracker_position, 3).tolist()} in {{A}}, not at robot.yaml "
+                  f"tracker.position {placed.tolist()}", markup=False, soft_wrap=True)
     try:
         got = sim.measure(rb, vm, sp[["d1", "d2", "d3"]].to_numpy(float),
                           sp["pose_id"].tolist(), rng, sigma, spherical)
@@ -304,6 +349,12 @@ def simulate(
         err.print(f"{len(got.blind)} pose(s) with no visible target: "
                   f"{', '.join(got.blind[:10])}{' …' if len(got.blind) > 10 else ''}",
                   markup=False, soft_wrap=True)
+    if "targets" in sp.columns:
+        unseen, unplanned = got.against_plan(sp["targets"].fillna("").tolist())
+        if unseen or unplanned:
+            err.print(f"against the setpoints' targets column: {unseen} planned target "
+                      f"point(s) not seen, {unplanned} seen but not planned", markup=False,
+                      soft_wrap=True)
 
 
 @app.command(name="import")
@@ -314,17 +365,28 @@ def import_(
     setpoints: Annotated[str, typer.Option(help="setpoints CSV the poses were driven with")],
     robot: RobotOpt,
     fmt: Annotated[str, typer.Option("--format", help="auto, generic or sa")] = "auto",
-    units: Annotated[str, typer.Option(help="length unit of the tracker file: mm, m or in")] = "mm",
+    units: Annotated[str | None, typer.Option(
+        help="length unit of the tracker file: mm, m or in (default: the unit its axis "
+             "comment names, else mm)")] = None,
     pattern: Annotated[str | None, typer.Option(
-        help="SA names: regex with groups 'pose' and 'target' applied to 'Group.Point'")] = None,
+        help="regex with groups 'pose' and 'target' matched against a single point name "
+             "(default: split at the last _ or .) or against 'Group.Point'")] = None,
+    columns: Annotated[str | None, typer.Option(
+        help="fields of a headerless export, e.g. 'Group,Target,X,Y,Z,Ux,Uy,Uz'")] = None,
+    max_drift: Annotated[float, typer.Option(
+        help="largest displacement (mm) allowed between base-reference sets")] = 0.05,
     output: OutOpt = None,
 ) -> None:
-    """Join a tracker log with its setpoints into the measurement CSV."""
+    """Join a tracker log with its setpoints.
+
+    Writes the measurement CSV that identify and validate read.
+    """
     from . import tables, tracker
 
     rb = _robot(robot)
     table, report = tracker.import_tracker(tracker_csv, setpoints, rb, fmt=fmt, units=units,
-                                           pattern=pattern)
+                                           pattern=pattern, columns=columns,
+                                           max_drift=max_drift)
     tables.write_table(table, output)
     for line in report.summary():
         err.print(line, markup=False, soft_wrap=True)
@@ -409,7 +471,11 @@ def validate(
     as_json: Annotated[bool, typer.Option("--json", help="print JSON (mm)")] = False,
     output: OutOpt = None,
 ) -> None:
-    """Nominal vs calibrated model errors on measurements (DESIGN §8 validation figures)."""
+    """Nominal vs calibrated errors on held-out measurements.
+
+    The 3-D distance between each measured target and the model's prediction, in the
+    tracker frame registered by that file's base references.
+    """
     import json
 
     from . import calibration as cal
@@ -447,7 +513,10 @@ def compensate(
         "--format", help="yaml or csv (default: from the -o name, else yaml)")] = None,
     output: OutOpt = None,
 ) -> None:
-    """Compensation table: nominal and corrected setpoints per grid node or pose."""
+    """Compensation table for the controller.
+
+    Nominal and corrected setpoints per grid node or listed pose.
+    """
     from . import calibration as cal
     from . import compensate as comp
     from . import tables
@@ -515,7 +584,10 @@ def study(
         help="scale of the U-joint defects (1: ~0.08 mm and ~1 mrad)")] = 1.0,
     output: OutOpt = None,
 ) -> None:
-    """Monte Carlo: complete vs u-ignored model on machines with and without U defects."""
+    """Monte Carlo: complete vs u-ignored model.
+
+    Virtual machines with and without U-joint defects, held-out errors of both models.
+    """
     from . import study as st
     from . import tables
     from .robot import sample_robot_path
@@ -554,7 +626,12 @@ def study_table(summary: pd.DataFrame, config: Any) -> Table:
 def demo(workdir: Annotated[Path | None, typer.Option(
         help="folder for the demo's files (default: a temporary folder, removed at the end)")
         ] = None) -> None:
-    """The whole workflow on the sample robot: plan → … → compensate, with a summary."""
+    """The whole workflow on the sample robot, command by command.
+
+    check → plan → ik → simulate → import → identify → validate → compensate → re-measure,
+    with a summary.
+    """
+    import shlex
     import tempfile
     import time
 
@@ -565,13 +642,19 @@ def demo(workdir: Annotated[Path | None, typer.Option(
 
     def invoke(args: list[str]) -> int:
         code = click_cmd.main(args=args, prog_name="prrucal", standalone_mode=False)
+        sys.stdout.flush()  # a step's table (validate) before the next step's messages
         return int(code or 0)
 
     def announce(what: str, args: list[str]) -> None:
-        err.print(f"\n[bold]# {what}[/bold]\n$ prrucal {' '.join(_quote(a) for a in args)}")
+        """The step and its command, never wrapped, so that it can be copied."""
+        err.print(f"\n# {what}", style="bold", markup=False, highlight=False, soft_wrap=True)
+        err.print(f"$ prrucal {shlex.join(args)}", markup=False, highlight=False,
+                  soft_wrap=True)
 
     with tempfile.TemporaryDirectory(prefix="prrucal-demo-") as tmp:
         folder = workdir or Path(tmp)
+        err.print(f"The commands run in {shlex.quote(str(folder.resolve()))}:", markup=False,
+                  highlight=False, soft_wrap=True)
         dm.run(folder, invoke, announce)
         err.print(demo_summary(folder, time.perf_counter() - started))
         report = (f"report: {(folder / dm.REPORT).resolve()}" if dm.has_matplotlib() else
@@ -580,10 +663,6 @@ def demo(workdir: Annotated[Path | None, typer.Option(
         if workdir is None:
             err.print("(the files were in a temporary folder, now removed; use --workdir DIR "
                       "to keep them)")
-
-
-def _quote(arg: str) -> str:
-    return f'"{arg}"' if any(c in arg for c in " ,;") else arg
 
 
 def demo_summary(folder: Path, seconds: float) -> Table:

@@ -25,6 +25,7 @@ from prrucal.simulate import (
     measure,
     noise_model,
     nominal_machine,
+    point_noise,
     simulate_tracker,
 )
 
@@ -190,14 +191,16 @@ def test_machine_truth_plain(robot):
 
 TRACKER_AT = np.array([2200.0, 600.0, 700.0])
 NORMALS = {"T1": np.array([0.8, 0.3, 0.5]), "T2": np.array([0.9, 0.1, 0.35]),
-           "T3": np.array([0.7, -0.2, 0.6])}
+           "T3": np.array([0.9, 0.4, 0.45])}
 
 
 @pytest.fixture(scope="module")
 def seen_robot(robot) -> Robot:
-    """``robot`` with a tracker at TRACKER_AT, 30° acceptance, nest normals on T1..T3."""
+    """``robot`` with T4 (no normal), a tracker at TRACKER_AT, 30° acceptance and nest
+    normals on T1..T3."""
     return dataclasses.replace(
-        robot, target_normals={k: v / np.linalg.norm(v) for k, v in NORMALS.items()},
+        robot, targets={**robot.targets, "T4": np.array([0.0, 0.0, 60.0])},
+        target_normals={k: v / np.linalg.norm(v) for k, v in NORMALS.items()},
         tracker=Tracker(position=TRACKER_AT, acceptance_angle=np.radians(30.0)))
 
 
@@ -228,26 +231,24 @@ def _spherical_cov(point: np.ndarray, noise: TrackerNoise) -> np.ndarray:
 
 
 def test_spherical_noise_covariance_at_one_point(robot):
-    """n draws at one target point: whitened sample covariance ≈ I within the Wishart spread
-    (5 σ: diagonal √(2/n), off-diagonal √(1/n))."""
+    """n draws at one measured target point: whitened sample covariance ≈ I within the
+    Wishart spread (5 σ: diagonal √(2/n), off-diagonal √(1/n))."""
     m = make_machine(robot, np.random.default_rng(13))
-    n = 3000
-    d = np.repeat(_setpoints(m, 14, 1), n, axis=0)
-    ids = [f"P{k}" for k in range(n)]
+    point = measure(robot, m, _setpoints(m, 14, 1), ["P"], np.random.default_rng(0),
+                    noise_mm=0.0).points[0, 0]
+    n = 4000
     noise = TrackerNoise(range=0.005, angle=6e-6)
-    clean = measure(robot, m, d, ids, np.random.default_rng(0), noise_mm=0.0)
-    noisy = measure(robot, m, d, ids, np.random.default_rng(15), tracker_noise=noise)
-    e = noisy.points[:, 0] - clean.points[:, 0]
-    C = _spherical_cov(clean.points[0, 0], noise)
+    e = point_noise(np.repeat(point[None], n, axis=0), np.random.default_rng(15),
+                    tracker_noise=noise)
+    C = _spherical_cov(point, noise)
     assert np.sqrt(C[0, 0]) > 2 * noise.range  # the across-beam part matters here
     W = np.linalg.inv(np.linalg.cholesky(C))
     S = W @ (e.T @ e / n) @ W.T
     assert np.abs(np.diag(S) - 1).max() < 5 * np.sqrt(2 / n), S
     assert np.abs(S - np.diag(np.diag(S))).max() < 5 * np.sqrt(1 / n), S
     # an isotropic draw of the same total variance fails the same test
-    iso = measure(robot, m, d, ids, np.random.default_rng(15),
-                  noise_mm=float(np.sqrt(np.trace(C) / 3)))
-    e_iso = iso.points[:, 0] - clean.points[:, 0]
+    e_iso = point_noise(np.repeat(point[None], n, axis=0), np.random.default_rng(15),
+                        noise_mm=float(np.sqrt(np.trace(C) / 3)))
     S_iso = W @ (e_iso.T @ e_iso / n) @ W.T
     assert np.abs(np.diag(S_iso) - 1).max() > 10 * np.sqrt(2 / n)
 
@@ -413,7 +414,7 @@ limits: {actuator: [20.0, 280.0], z: [360.0, 440.0], tilt: 15.0}
 targets:
   T1: {position: [50.0, 86.6025, 30.0], normal: [0.8, 0.3, 0.5]}
   T2: {position: [-100.0, 0.0, 30.0], normal: [0.9, 0.1, 0.35]}
-  T3: {position: [50.0, -86.6025, 30.0], normal: [0.7, -0.2, 0.6]}
+  T3: {position: [50.0, -86.6025, 30.0], normal: [0.9, 0.4, 0.45]}
   T4: [0.0, 0.0, 60.0]
 base_references: {A1: [300.0, 0.0, 0.0], A2: [-150.0, 259.8076, 0.0],
                   A3: [-150.0, -259.8076, 0.0]}
@@ -499,10 +500,55 @@ def test_cli_bad_truth_file_one_line(cli_dir):
 
 def test_cli_reports_poses_where_nothing_is_seen(cli_dir):
     away = ROBOT_YAML.replace("[0.8, 0.3, 0.5]", "[-1, 0, 0]").replace(
-        "[0.9, 0.1, 0.35]", "[-1, 0, 0]").replace("[0.7, -0.2, 0.6]", "[-1, 0, 0]").replace(
+        "[0.9, 0.1, 0.35]", "[-1, 0, 0]").replace("[0.9, 0.4, 0.45]", "[-1, 0, 0]").replace(
         "  T4: [0.0, 0.0, 60.0]\n", "")
     (cli_dir / "away.yaml").write_text(away)
     ok(run("ik", "--robot", "away.yaml", "poses.csv", "-o", "sp2.csv"))
     res = ok(run("simulate", "--robot", "away.yaml", "sp2.csv", "-o", "tr.csv"))
     assert "20 pose(s) with no visible target: C001" in res.stderr
     assert set(_xyz("tr.csv").index.get_level_values("pose_id")) == {"base"}
+
+
+def test_identify_copes_with_visibility_thinned_data(seen_robot):
+    """Noise-free, visibility-thinned measurements of a machine: the complete model still fits
+    them exactly and predicts every target at held-out poses (through the import path)."""
+    from helpers_sim import held_out_errors, setpoints
+
+    from prrucal.identify import identify
+    from prrucal.measurements import from_table
+
+    m = make_machine(seen_robot, np.random.default_rng(30))
+    d = setpoints(seen_robot, 90, 31)
+    ids = [f"P{k:03d}" for k in range(60)]
+    got = measure(seen_robot, m, d[:60], ids, np.random.default_rng(0), noise_mm=0.0)
+    assert 20 < got.missing < 0.6 * got.seen.size
+    sp = pd.DataFrame(d[:60], columns=["d1", "d2", "d3"]).assign(pose_id=ids)
+    meas = from_table(got.rows().merge(sp, on="pose_id", how="left"), seen_robot)
+    np.testing.assert_array_equal(meas.mask, got.seen[[ids.index(p) for p in meas.pose_ids]])
+    res = identify(seen_robot, meas, "complete", "tls")
+    assert res.before.rms > 0.1 and res.after.rms < 1e-6
+    pos_rms, _ = held_out_errors(res.model, m, d[60:])
+    assert pos_rms < 1e-5
+
+
+def test_cli_compares_with_the_plans_targets_column(cli_dir):
+    sp = pd.read_csv("sp.csv", dtype=str, keep_default_na=False)
+    sp["targets"] = "T1 T2 T3 T4"
+    sp.loc[0, "targets"] = "T4"
+    sp.to_csv("sp_t.csv", index=False)
+    res = ok(run("simulate", "--robot", "robot.yaml", "sp_t.csv", "-o", "tr.csv"))
+    seen = _xyz("tr.csv").drop(index="base", level=0)
+    first = seen.loc[sp.loc[0, "pose_id"]].index.tolist()
+    assert "T4" in first  # no normal: always seen
+    unseen = 4 * 19 - (len(seen) - len(first))  # the other 19 poses planned all four
+    unplanned = len(first) - 1
+    assert f"{unseen} planned target point(s) not seen, {unplanned} seen but not planned" \
+        in res.stderr
+
+
+def test_cli_notes_a_saved_tracker_elsewhere(cli_dir, robot):
+    (cli_dir / "truth.yaml").write_text(dump_yaml(machine_truth(
+        make_machine(robot, np.random.default_rng(32)))))
+    res = ok(run("simulate", "--robot", "robot.yaml", "sp.csv", "--machine", "truth.yaml",
+                 "-o", "tr.csv"))
+    assert "not at robot.yaml tracker.position [2200.0, 600.0, 700.0]" in res.stderr
