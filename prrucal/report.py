@@ -211,12 +211,16 @@ def _summary(robot: Robot, calibration: Calibration, path: str, gs: list[Group])
         ["model / solver", f"{d.get('model', '—')} / {d.get('solver', '—')}"],
     ]
     if fit:
-        rows.append(["fit", f"{fit.get('poses', '—')} poses, rank {fit.get('rank', '—')}, "
+        rows.append(["fit", f"{fit.get('poses', '—')} poses, {fit.get('equations', '—')} "
+                            f"equations, {fit.get('identified', '—')} parameters identified, "
+                            f"rank {fit.get('rank', '—')}, "
                             f"condition number {_g(fit.get('condition_number'))}, noise "
                             f"estimate σ {_g(fit.get('sigma'))} mm, {fit.get('iterations', '—')}"
                             " iterations"])
-        rows.append(["fit residual RMS", f"{_g(fit.get('rms_before'))} mm nominal, "
-                                         f"{_g(fit.get('rms_after'))} mm calibrated; "
+        rows.append(["fit residuals", f"RMS {_g(fit.get('rms_before'))} / max "
+                                      f"{_g(fit.get('max_before'))} mm nominal, RMS "
+                                      f"{_g(fit.get('rms_after'))} / max "
+                                      f"{_g(fit.get('max_after'))} mm calibrated; "
                                          f"{len(fit.get('outliers') or [])} outlier point(s) "
                                          "excluded"])
         if "converged" in fit:
@@ -231,8 +235,9 @@ def _summary(robot: Robot, calibration: Calibration, path: str, gs: list[Group])
 
 KNOWN = {"format", "robot", "created", "measurements", "model", "solver", "units",
          "registration", "unidentifiable_note", "unidentifiable", "parameters", "combinations"}
-SHOWN_FIT = {"poses", "rank", "condition_number", "sigma", "iterations", "rms_before",
-             "rms_after", "outliers", "converged", "stop_reason", "reason"}
+SHOWN_FIT = {"poses", "equations", "identified", "rank", "condition_number", "sigma",
+             "iterations", "rms_before", "max_before", "rms_after", "max_after", "outliers",
+             "converged", "stop_reason", "reason"}
 
 
 def _flat(value: Any) -> str | None:
