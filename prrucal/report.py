@@ -437,18 +437,21 @@ def build(robot: Robot, calibration: Calibration, measurements: str,
     comp = None if compensation is None else load_table(compensation)  # fail early
     gs = groups(robot, calibration, measurements)
     held = [g for g in gs if g.key == "held-out"]
+    first = (held or gs)[0].figures
     headline = ("held-out RMS " if held else "RMS over all poses ") + (
-        f"{(held or gs)[0].figures['after']['rms']:.4f} mm "
-        f"(nominal {(held or gs)[0].figures['before']['rms']:.4f} mm)")
+        f"{first['after']['rms']:.4f} mm (nominal {first['before']['rms']:.4f} mm)"
+        if first["after"]["rms"] is not None and first["before"]["rms"] is not None
+        else "— (no point predicted by both models)")
     body = [f"<h1>Calibration report: {_e(robot.name)}</h1>",
             f'<p class="headline">{_e(headline)}</p>',
             _summary(robot, calibration, measurements, gs), _validation(gs),
             _plots(calibration, gs), _parameters(calibration), _unidentifiable(calibration),
             _iso(gs), _compensation(compensation, comp)]
-    notes = [n for g in gs for n in g.figures["notes"]]
+    notes = [f"{g.title}: {line}" for g in gs for line in val.summary_lines(g.figures)
+             if line.startswith(("failed:", "warning:", "note:"))]
     if notes:
-        body.append("<h2>Notes</h2><ul>" + "".join(f"<li>{_e(n)}</li>" for n in notes)
-                    + "</ul>")
+        body.append("<h2>Poses left out or flagged, and notes</h2><ul>"
+                    + "".join(f"<li>{_e(n)}</li>" for n in notes) + "</ul>")
     return ("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
             f"<title>prrucal report: {_e(robot.name)}</title><style>{CSS}</style></head>"
             "<body>" + "".join(body) + "</body></html>\n")

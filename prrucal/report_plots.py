@@ -58,11 +58,14 @@ def pose_residuals(groups: list[dict[str, Any]]) -> str:
                 continue
             label = {"before": "nominal model", "after": "calibrated model"}[key]
             ax.plot(x, g[key], marker, color=colour, ms=3.5, label=label)
-            ax.axhline(g[f"rms_{key}"], color=colour, ls="--", lw=1,
-                       label=f"RMS {g[f'rms_{key}']:.4f} mm")
+            if g[f"rms_{key}"] is not None:
+                ax.axhline(g[f"rms_{key}"], color=colour, ls="--", lw=1,
+                           label=f"RMS {g[f'rms_{key}']:.4f} mm")
         ax.set_yscale("log")
-        top = max(np.nanmax(g[k]) for k in ("before", "after") if g[k] is not None)
-        ax.set_ylim(top=top * 6)  # room for the legend above the points
+        top = np.nanmax([np.nanmax(g[k], initial=np.nan) for k in ("before", "after")
+                         if g[k] is not None])
+        if np.isfinite(top) and top > 0:
+            ax.set_ylim(top=top * 6)  # room for the legend above the points
         ax.set_title(g["title"])
         ax.set_ylabel("3-D error (mm)")
         step = max(1, len(x) // 30)

@@ -218,3 +218,23 @@ def test_chromium_renders_a_long_page_naming_the_held_out_rms(demo, tmp_path):
     assert f"held-out RMS {held_out:.4f} mm" in dom
     assert dom.count("<svg") >= 4
     assert np.isfinite(held_out)
+
+
+def test_a_pose_without_kinematics_is_listed_not_fatal(demo, tmp_path):
+    lines = (demo / "measurements.csv").read_text().splitlines()
+    header = lines[0].split(",")
+    out = [lines[0]]
+    for line in lines[1:]:
+        f = line.split(",")
+        if f[0] == "V003":
+            f[header.index("d1")] = "900"  # no assembly reaches this
+        out.append(",".join(f))
+    (tmp_path / "m.csv").write_text("\n".join(out) + "\n")
+    ok(run("report", "--robot", demo / "robot.yaml", "-c", demo / "cal-complete.yaml",
+           tmp_path / "m.csv", "-o", tmp_path / "r.html"))
+    page = parse(tmp_path / "r.html")
+    assert all(page.figures.get(p) == 1 for p in PLOTS)
+    text = " ".join(page.text)
+    assert "failed: pose V003" in text and "not in the statistics" in text
+    assert page.rows["held-out-after"][1][1] == str(validate_json(demo, "validation")[
+        "after"]["points"] - 3)
