@@ -80,22 +80,29 @@ SetOpt = Annotated[str | None, typer.Option(
 
 
 class LazyProgress:
-    """A Rich progress bar on stderr that appears once work is reported (terminals only)."""
+    """Progress on stderr, on terminals only: a bar that appears once work is reported
+    through the callback ``(done, total)``; with ``busy`` an indeterminate one from the start
+    (for work that reports nothing, or not yet). Transient: nothing is left on the screen."""
 
-    def __init__(self, what: str) -> None:
+    def __init__(self, what: str, busy: bool = False) -> None:
         from rich.progress import Progress
 
-        self.what, self.bar, self.task = what, Progress(console=err, transient=True), None
+        self.what, self.busy, self.task = what, busy, None
+        self.bar = Progress(console=err, transient=True)
 
     def __call__(self, done: int, total: int) -> None:
-        if not err.is_terminal:
-            return
-        if self.task is None:
+        if self._started(total):
+            self.bar.update(self.task, completed=done, total=total)
+
+    def _started(self, total: int | None) -> bool:
+        if self.task is None and err.is_terminal:
             self.bar.start()
             self.task = self.bar.add_task(self.what, total=total)
-        self.bar.update(self.task, completed=done, total=total)
+        return self.task is not None
 
     def __enter__(self) -> LazyProgress:
+        if self.busy:
+            self._started(None)
         return self
 
     def __exit__(self, *exc: object) -> None:
@@ -435,6 +442,9 @@ def study(
     poses: Annotated[int, typer.Option(help="calibration poses per trial")] = 60,
     noise: Annotated[float, typer.Option(help="tracker noise σ per coordinate (mm)")] = 0.01,
     jobs: Annotated[int, typer.Option(help="parallel processes")] = 1,
+    scheduler: Annotated[str | None, typer.Option(
+        help="run the trials on the Dask cluster of this scheduler (e.g. tcp://host:8786; "
+             "needs prrucal[distributed])")] = None,
     u_scale: Annotated[float, typer.Option(
         help="scale of the U-joint defects (1: ~0.08 mm and ~1 mrad)")] = 1.0,
     output: OutOpt = None,
@@ -442,16 +452,21 @@ def study(
     """Monte Carlo: complete vs u-ignored model on machines with and without U defects."""
     from . import study as st
     from . import tables
+    from .io import check_output
     from .robot import sample_robot_path
 
     if trials < 2 or poses < 1 or noise < 0 or jobs < 1 or u_scale < 0:
         raise PrrucalError("need --trials ≥ 2, --poses ≥ 1, --noise ≥ 0, --jobs ≥ 1, "
                            "--u-scale ≥ 0")
+    if scheduler is not None and jobs != 1:
+        raise PrrucalError("give --jobs or --scheduler, not both (the cluster has its workers)")
+    if output is not None and output != "-":
+        check_output(output)  # before the trials, not after
     rb = _robot(robot or sample_robot_path())
     config = st.StudyConfig(trials=trials, seed=seed, poses=poses, noise=noise,
                             u_scale=u_scale)
     with LazyProgress("trials") as progress:
-        rows = st.run_study(rb, config, jobs, progress)
+        rows = st.run_study(rb, config, jobs, progress, scheduler)
     summary = st.summarise(rows)
     tables.write_table(summary, output, float_format="%.6g")
     err.print(study_table(summary, config))

@@ -11,9 +11,11 @@ what a perfect tracker would report.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import signal
+from collections.abc import Callable, Iterable
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -23,14 +25,18 @@ from . import error_model as em
 from . import identify as ident
 from . import kinematics as kin
 from . import simulate as sim
+from .api import measure
+from .errors import PrrucalError
 from .identifiability import MODELS, reference_poses
-from .measurements import Measurements
 from .registration import Registration, register_base
 from .robot import Robot
 from .validate import predict_setpoints
 
 MACHINES = ("with U defects", "perfect U joints")
 HELD_OUT = 50
+CONNECT_TIMEOUT = 5.0
+"""Seconds to wait for a Dask scheduler before giving up."""
+Progress = Callable[[int, int], None]
 
 
 @dataclass(frozen=True)
@@ -42,18 +48,6 @@ class StudyConfig:
     solver: str = "tls"
     u_scale: float = 1.0
     """Scale of the U-joint defects (1: ~0.08 mm and ~1 mrad)."""
-
-
-def _measure(robot: Robot, machine: sim.VirtualMachine, d: np.ndarray,
-             rng: np.random.Generator, noise: float) -> Measurements:
-    """Simulated measurements of ``machine`` at setpoints d (base references included)."""
-    ids = [f"P{k:03d}" for k in range(d.shape[0])]
-    rows = sim.simulate_tracker(robot, machine, d, ids, rng, noise)
-    base = rows[rows["pose_id"] == "base"]
-    pts = rows[rows["pose_id"] != "base"][["x", "y", "z"]].to_numpy(float)
-    k = len(robot.targets)
-    return Measurements(ids, d, pts.reshape(-1, k, 3), np.ones((d.shape[0], k), bool),
-                        {r.target: np.array([r.x, r.y, r.z]) for r in base.itertuples()})
 
 
 def held_out_rms(model: kin.Model, reg: Registration, machine: sim.VirtualMachine,
@@ -86,7 +80,7 @@ def _trial(robot: Robot, config: StudyConfig, trial: int) -> list[dict]:
                                u_angle=base.u_angle * config.u_scale)
         machine = sim.make_machine(robot, rng, u_defects=machine_kind == MACHINES[0],
                                    sizes=sizes)
-        meas = _measure(robot, machine, d_cal, rng, config.noise)
+        meas = measure(robot, machine, d_cal, rng, config.noise)
         before_reg = register_base(robot, meas.base)
         for kind in MODELS:
             res = ident.identify(robot, meas, kind, config.solver)
@@ -100,24 +94,61 @@ def _trial(robot: Robot, config: StudyConfig, trial: int) -> list[dict]:
     return rows
 
 
-def run_study(robot: Robot, config: StudyConfig, jobs: int = 1,
-              progress: Callable[[int, int], None] | None = None) -> pd.DataFrame:
-    """All trials (in ``jobs`` processes); one row per trial, machine and model."""
-    rows: list[dict] = []
+def run_study(robot: Robot, config: StudyConfig, jobs: int = 1, progress: Progress | None = None,
+              scheduler: str | None = None) -> pd.DataFrame:
+    """All trials; one row per trial, machine and model, in trial order.
+
+    The trials run here (``jobs`` 1), in ``jobs`` local processes, or on the Dask cluster
+    whose scheduler is at ``scheduler`` (e.g. ``tcp://host:8786``). Each trial is seeded by
+    its index, so the rows are the same wherever they were computed. ``progress(done,
+    total)`` is called after each trial; on an exception (e.g. KeyboardInterrupt) the trials
+    not yet started are cancelled.
+    """
     trials = range(config.trials)
+    if scheduler is not None:
+        with connect(scheduler) as client:
+            futures = [client.submit(run_trial, robot, config, k, pure=False) for k in trials]
+            return _collect((f.result() for f in futures), config.trials, progress)
     if jobs <= 1:
-        for k in trials:
-            rows += run_trial(robot, config, k)
-            if progress:
-                progress(k + 1, config.trials)
-    else:
-        with ProcessPoolExecutor(max_workers=jobs) as pool:
-            futures = [pool.submit(run_trial, robot, config, k) for k in trials]
-            for done, f in enumerate(futures, 1):
-                rows += f.result()
-                if progress:
-                    progress(done, config.trials)
+        return _collect((run_trial(robot, config, k) for k in trials), config.trials, progress)
+    pool = ProcessPoolExecutor(max_workers=jobs, initializer=_ignore_interrupts)
+    try:
+        futures = [pool.submit(run_trial, robot, config, k) for k in trials]
+        return _collect((f.result() for f in futures), config.trials, progress)
+    finally:
+        pool.shutdown(cancel_futures=True)  # waits for the running trials only
+
+
+def _collect(results: Iterable[list[dict]], total: int,
+             progress: Progress | None) -> pd.DataFrame:
+    rows: list[dict] = []
+    for done, trial_rows in enumerate(results, 1):
+        rows += trial_rows
+        if progress:
+            progress(done, total)
     return pd.DataFrame(rows)
+
+
+def _ignore_interrupts() -> None:
+    """Worker processes leave Ctrl-C (SIGINT to the whole process group) to the parent."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def connect(address: str, timeout: float | None = None) -> Any:
+    """A ``distributed.Client`` of the scheduler at ``address`` (the optional extra
+    ``prrucal[distributed]``); :class:`PrrucalError` if missing or not reachable in
+    ``timeout`` s (default CONNECT_TIMEOUT)."""
+    try:
+        from distributed import Client
+    except ImportError:
+        raise PrrucalError("a Dask scheduler needs the optional package 'distributed': "
+                           "pip install 'prrucal[distributed]'") from None
+    wait = CONNECT_TIMEOUT if timeout is None else timeout
+    try:
+        return Client(address, timeout=wait, set_as_default=False)
+    except Exception as exc:  # OSError (refused, timed out), ValueError (bad address), …
+        raise PrrucalError(f"cannot reach the Dask scheduler at {address} within {wait:g} s "
+                           f"({type(exc).__name__}: {exc})") from None
 
 
 def summarise(trials: pd.DataFrame) -> pd.DataFrame:

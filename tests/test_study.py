@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import sys
+
 import pytest
+from helpers_cli import error_line, ok, run
 
 from prrucal import study
 
@@ -27,3 +30,46 @@ def test_summary_has_mean_and_spread(sample_robot):
     assert (summary["trials"] == 2).all()
     assert (summary["improvement_mean"] > 90).all()
     assert summary[["before_std", "after_std"]].notna().all().all()
+
+
+# ---------------------------------------------------------------- where the trials run
+
+STUDY = ("study", "--trials", "2", "--poses", "12", "--seed", "5")
+
+
+def _table(tmp_path, name: str, *extra: object) -> str:
+    out = tmp_path / name
+    ok(run(*STUDY, *extra, "-o", out))
+    return out.read_text()
+
+
+def test_scheduler_gives_the_table_of_one_process(tmp_path):
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=False,
+                                  dashboard_address=None) as cluster, \
+            distributed.Client(cluster) as client:
+        with distributed.get_task_stream(client) as stream:
+            on_cluster = _table(tmp_path, "cluster.csv", "--scheduler",
+                                cluster.scheduler_address)
+        ran = [t for t in stream.data if "run_trial" in str(t["key"])]
+    assert len(ran) == 2  # the trials did run on the cluster
+    assert on_cluster == _table(tmp_path, "local.csv", "--jobs", "1")
+    assert len(on_cluster.splitlines()) == 5  # header + 2 machines × 2 models
+
+
+def test_scheduler_unreachable_is_one_line(tmp_path, monkeypatch):
+    pytest.importorskip("distributed")
+    monkeypatch.setattr(study, "CONNECT_TIMEOUT", 0.5)
+    line = error_line(run(*STUDY, "--scheduler", "tcp://127.0.0.1:1", "-o", tmp_path / "s.csv"))
+    assert "cannot reach the Dask scheduler at tcp://127.0.0.1:1" in line
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_scheduler_without_distributed_is_one_line(monkeypatch):
+    monkeypatch.setitem(sys.modules, "distributed", None)  # import distributed → ImportError
+    line = error_line(run(*STUDY, "--scheduler", "tcp://127.0.0.1:8786"))
+    assert "pip install 'prrucal[distributed]'" in line
+
+
+def test_jobs_and_scheduler_exclude_each_other():
+    assert "not both" in error_line(run(*STUDY, "--jobs", "2", "--scheduler", "tcp://x:1"))

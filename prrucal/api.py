@@ -1,0 +1,59 @@
+"""What the Python API adds to the library: the compositions the CLI commands make inline.
+
+Reading a measurement file into arrays, a simulated measurement as :class:`Measurements`,
+and a :class:`Calibration` straight from an identification result (no file round trip).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from . import calibration as cal
+from . import simulate as sim
+from . import tables
+from .identify import Result
+from .io import write_text
+from .measurements import Measurements, from_table
+from .robot import Robot
+
+
+def read_measurements(path: str | Path, robot: Robot) -> Measurements:
+    """A measurement CSV (``pose_id,target,d1,d2,d3,x,y,z``, tracker frame, mm) as arrays."""
+    return from_table(tables.read_measurements(path), robot, str(path))
+
+
+def measure(robot: Robot, machine: sim.VirtualMachine, d: np.ndarray,
+            rng: np.random.Generator | int | None = None, noise: float = 0.01,
+            pose_ids: Sequence[Any] | None = None) -> Measurements:
+    """The virtual tracker's measurements of ``machine`` at setpoints d (N,3) mm.
+
+    Every target of every pose and the base references, tracker frame, Gaussian noise of σ =
+    ``noise`` mm per coordinate drawn from ``rng`` (a Generator or a seed). Pose ids are
+    P000, P001, … unless given.
+    """
+    d = np.atleast_2d(np.asarray(d, float))
+    ids = [f"P{k:03d}" for k in range(d.shape[0])] if pose_ids is None else list(pose_ids)
+    rows = sim.simulate_tracker(robot, machine, d, ids, np.random.default_rng(rng), noise)
+    base = rows[rows["pose_id"] == "base"]
+    pts = rows[rows["pose_id"] != "base"][["x", "y", "z"]].to_numpy(float)
+    k = len(robot.targets)
+    return Measurements([str(p) for p in ids], d, pts.reshape(-1, k, 3),
+                        np.ones((d.shape[0], k), bool),
+                        {r.target: np.array([r.x, r.y, r.z]) for r in base.itertuples()})
+
+
+def calibration_of(result: Result, robot: Robot, measurements: str = "") -> cal.Calibration:
+    """The calibration of an identification result, as :func:`load_calibration` would read
+    it back from the YAML that ``save_calibration`` writes (``source`` is ``<memory>``)."""
+    return cal.Calibration(result.model, result.registration, result.kind, "<memory>",
+                           cal.to_dict(result, robot, measurements))
+
+
+def save_calibration(result: Result, robot: Robot, path: str | Path,
+                     measurements: str = "") -> None:
+    """Write the calibration YAML of ``result`` atomically (what ``prrucal identify`` writes)."""
+    write_text(path, cal.dumps(result, robot, measurements))
