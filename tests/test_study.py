@@ -2,12 +2,19 @@
 
 from __future__ import annotations
 
+import io
+import os
+import signal
+import subprocess
 import sys
+import time
+from pathlib import Path
 
 import pytest
-from helpers_cli import error_line, ok, run
+from helpers_cli import SAMPLE, error_line, ok, run
+from rich.console import Console
 
-from prrucal import study
+from prrucal import cli, study
 
 
 def test_one_trial(sample_robot):
@@ -73,3 +80,64 @@ def test_scheduler_without_distributed_is_one_line(monkeypatch):
 
 def test_jobs_and_scheduler_exclude_each_other():
     assert "not both" in error_line(run(*STUDY, "--jobs", "2", "--scheduler", "tcp://x:1"))
+
+
+# ---------------------------------------------------------------- progress and Ctrl-C
+
+
+@pytest.mark.parametrize("args", [
+    ("study", "--trials", "3", "--poses", "12"),
+    ("plan", "--robot", SAMPLE, "--count", "12", "--validation", "3"),
+], ids=["study", "plan"])
+def test_interrupt_from_progress_leaves_no_output(tmp_path, monkeypatch, args):
+    calls = []
+
+    def interrupted(self, done, total):  # Ctrl-C while the work reports its progress
+        calls.append(done)
+        if len(calls) == 2:
+            raise KeyboardInterrupt
+
+    monkeypatch.setattr(cli.LazyProgress, "__call__", interrupted)
+    res = run(*args, "-o", tmp_path / "out.csv")
+    assert calls == [1, 2]
+    assert res.exit_code == 130
+    assert res.stderr == "prrucal: interrupted\n"
+    assert list(tmp_path.iterdir()) == []  # no output, no temporary file
+
+
+def _children(pid: int) -> list[str]:
+    path = Path(f"/proc/{pid}/task/{pid}/children")
+    return path.read_text().split() if path.exists() else []
+
+
+@pytest.mark.skipif(not Path(f"/proc/{os.getpid()}/task/{os.getpid()}/children").exists(),
+                    reason="needs /proc/PID/task/PID/children to see the worker processes")
+def test_ctrl_c_stops_a_parallel_study(tmp_path):
+    out = tmp_path / "study.csv"
+    proc = subprocess.Popen(
+        [sys.executable, "-c", "from prrucal.cli import main; main()", "study", "--trials",
+         "200", "--poses", "12", "--jobs", "2", "-o", str(out)],
+        stderr=subprocess.PIPE, text=True, start_new_session=True)
+    deadline = time.monotonic() + 30
+    while len(_children(proc.pid)) < 2 and time.monotonic() < deadline:
+        time.sleep(0.05)  # until the worker processes run trials
+    assert proc.poll() is None, proc.stderr.read()
+    time.sleep(0.3)
+    os.killpg(proc.pid, signal.SIGINT)  # what Ctrl-C does: the whole process group
+    _, stderr = proc.communicate(timeout=30)
+    assert proc.returncode == 130
+    assert stderr == "prrucal: interrupted\n"  # no traceback from the workers either
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_progress_shows_on_a_terminal_only(monkeypatch):
+    screen = io.StringIO()
+    monkeypatch.setattr(cli, "err", Console(file=screen, force_terminal=True, width=80))
+    with cli.LazyProgress("trials") as progress:
+        progress(1, 4)
+    assert "trials" in screen.getvalue()
+    pipe = io.StringIO()
+    monkeypatch.setattr(cli, "err", Console(file=pipe, width=80))
+    with cli.LazyProgress("trials", busy=True) as progress:
+        progress(1, 4)
+    assert pipe.getvalue() == ""
