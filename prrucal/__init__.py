@@ -36,6 +36,7 @@ _EXPORTS: dict[str, tuple[str, str]] = {
     "save_calibration": ("api", "save_calibration"),
     "load_calibration": ("calibration", "load_calibration"),
     "validate_calibration": ("validate", "validate"),
+    "validation_figures": ("validate", "to_json"),
     "parse_grid": ("compensate", "parse_grid"),
     "grid_nodes": ("compensate", "grid_nodes"),
     "compensation_table": ("compensate", "compensation_table"),
