@@ -8,17 +8,19 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from . import calibration as cal
 from . import simulate as sim
 from . import tables
-from .identify import Result
 from .io import write_text
 from .measurements import Measurements, from_table
 from .robot import Robot
+
+if TYPE_CHECKING:
+    from .identify import Result
 
 
 def read_measurements(path: str | Path, robot: Robot) -> Measurements:

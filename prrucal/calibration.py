@@ -10,16 +10,18 @@ import datetime as dt
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from . import kinematics as kin
 from .errors import PrrucalError
-from .identify import Result
 from .io import dump_yaml, load_yaml
 from .registration import Registration
 from .robot import Robot
+
+if TYPE_CHECKING:
+    from .identify import Result
 
 FORMAT = "prrucal-calibration/1"
 

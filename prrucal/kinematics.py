@@ -10,7 +10,6 @@ import contextlib
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from . import limb as lb
 from .robot import LIMB_AZIMUTHS, Robot
@@ -96,6 +95,8 @@ def pose_matrix(coords: np.ndarray) -> np.ndarray:
 
 def pose_coords(T: np.ndarray) -> np.ndarray:
     """(N,4,4) → (N,6) (x, y, z, α, β, γ)."""
+    from scipy.spatial.transform import Rotation  # here: scipy.spatial costs ik ~0.3 s to import
+
     angles = Rotation.from_matrix(T[:, :3, :3]).as_euler("XYZ")
     return np.hstack([T[:, :3, 3], angles])
 
