@@ -17,6 +17,7 @@ from . import simulate as sim
 from . import tables
 from .io import write_text
 from .measurements import Measurements, from_table
+from .noise import TrackerNoise
 from .robot import Robot
 
 if TYPE_CHECKING:
@@ -30,22 +31,18 @@ def read_measurements(path: str | Path, robot: Robot) -> Measurements:
 
 def measure(robot: Robot, machine: sim.VirtualMachine, d: np.ndarray,
             rng: np.random.Generator | int | None = None, noise: float = 0.01,
-            pose_ids: Sequence[Any] | None = None) -> Measurements:
-    """The virtual tracker's measurements of ``machine`` at setpoints d (N,3) mm.
+            pose_ids: Sequence[Any] | None = None,
+            tracker_noise: TrackerNoise | None = None) -> Measurements:
+    """The virtual tracker's measurements of ``machine`` at setpoints d (N,3) mm, as
+    :func:`simulate.measure` makes them (tracker frame; targets it cannot see are masked).
 
-    Every target of every pose and the base references, tracker frame, Gaussian noise of σ =
-    ``noise`` mm per coordinate drawn from ``rng`` (a Generator or a seed). Pose ids are
-    P000, P001, … unless given.
+    Gaussian noise of σ = ``noise`` mm per coordinate, or the spherical ``tracker_noise``,
+    drawn from ``rng`` (a Generator or a seed). Pose ids are P000, P001, … unless given.
     """
     d = np.atleast_2d(np.asarray(d, float))
     ids = [f"P{k:03d}" for k in range(d.shape[0])] if pose_ids is None else list(pose_ids)
-    rows = sim.simulate_tracker(robot, machine, d, ids, np.random.default_rng(rng), noise)
-    base = rows[rows["pose_id"] == "base"]
-    pts = rows[rows["pose_id"] != "base"][["x", "y", "z"]].to_numpy(float)
-    k = len(robot.targets)
-    return Measurements([str(p) for p in ids], d, pts.reshape(-1, k, 3),
-                        np.ones((d.shape[0], k), bool),
-                        {r.target: np.array([r.x, r.y, r.z]) for r in base.itertuples()})
+    m = sim.measure(robot, machine, d, ids, np.random.default_rng(rng), noise, tracker_noise)
+    return Measurements(m.pose_ids, d, m.points, m.seen, m.base)
 
 
 def calibration_of(result: Result, robot: Robot, measurements: str = "") -> cal.Calibration:
