@@ -379,7 +379,8 @@ def identify(
                            f"'{solver}'")
     meas = _measurements(measurements, rb, subset)
     try:
-        res = ident.identify(rb, meas, model, solver, outliers=not no_outliers)
+        with LazyProgress("identifying", busy=True):  # identify reports no progress (yet)
+            res = ident.identify(rb, meas, model, solver, outliers=not no_outliers)
     except PrrucalError as exc:
         raise exc.located(measurements) from None
     write_text(output, cal.dumps(res, rb, Path(measurements).name))

@@ -136,6 +136,8 @@ def test_progress_shows_on_a_terminal_only(monkeypatch):
     with cli.LazyProgress("trials") as progress:
         progress(1, 4)
     assert "trials" in screen.getvalue()
+    with cli.LazyProgress("identifying", busy=True):  # shown before any report
+        assert "identifying" in screen.getvalue()
     pipe = io.StringIO()
     monkeypatch.setattr(cli, "err", Console(file=pipe, width=80))
     with cli.LazyProgress("trials", busy=True) as progress:
