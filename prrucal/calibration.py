@@ -14,16 +14,18 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from . import kinematics as kin
 from .errors import PrrucalError
-from .identify import Result
 from .io import dump_yaml, load_yaml, read_text
 from .registration import Registration
 from .robot import Robot, canonical, differences
+
+if TYPE_CHECKING:
+    from .identify import Result
 
 FORMAT = "prrucal-calibration/1"
 
