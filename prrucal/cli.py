@@ -187,32 +187,79 @@ def fk(setpoints: Annotated[str, typer.Argument(
 @command
 def plan(
     robot: RobotOpt,
-    count: Annotated[int, typer.Option(help="number of calibration poses")],
+    count: Annotated[int | None, typer.Option(help="number of calibration poses")] = None,
+    accuracy: Annotated[float | None, typer.Option(
+        help="instead of --count: the fewest poses whose predicted held-out target RMS "
+             "over the workspace is at most this (mm)")] = None,
     validation: Annotated[int, typer.Option(help="number of validation poses")] = 0,
+    repeat: Annotated[int, typer.Option(
+        help="visits of each of 5 spread poses (ISO 9283 accuracy and repeatability), "
+             "in the validation set")] = 0,
+    criterion: Annotated[str, typer.Option(
+        help="d: D-optimal (log det); i: I-optimal (predicted workspace RMS)")] = "d",
+    noise: Annotated[float | None, typer.Option(
+        help="tracker noise σ per coordinate (mm) for the prediction")] = None,
+    tracker_noise: Annotated[str | None, typer.Option(
+        "--tracker-noise", help="range=MM,angle=URAD (spherical tracker model; default: "
+                                "robot.yaml tracker.noise, else σ = 0.01 mm)")] = None,
     model: Annotated[str, typer.Option(help="complete or u-ignored")] = "complete",
     seed: Annotated[int, typer.Option(help="random seed of the candidate poses")] = 0,
     output: OutOpt = None,
 ) -> None:
-    """Measurement poses that maximise observability (D-optimal, O1), plus validation poses."""
+    """Measurement poses the tracker can see, optimal for identification, plus validation poses."""
     from . import tables
+    from .noise import parse_tracker_noise
     from .plan import plan_poses
 
+    if noise is not None and tracker_noise is not None:
+        raise PrrucalError("give --noise or --tracker-noise, not both")
     rb = _robot(robot)
+    model_noise = parse_tracker_noise(tracker_noise) if tracker_noise is not None else noise
     with LazyProgress("selecting poses") as progress:
-        table, rep = plan_poses(rb, count, validation, model, seed, progress=progress)
+        table, rep = plan_poses(rb, count, validation, model, seed, progress=progress,
+                                criterion=criterion, noise=model_noise, accuracy=accuracy,
+                                repeat=repeat)
     tables.write_table(table, output)
-    t = Table(title=f"plan: {rep.count} calibration + {rep.validation} validation poses "
-                    f"({rep.kind} model)", show_header=False)
+    if rep.curve:
+        err.print(_accuracy_curve(rep))
+    err.print(_plan_report(rep))
+
+
+def _accuracy_curve(rep: Any) -> Table:
+    """Predicted accuracy against N along the greedy order (about a dozen rows)."""
+    t = Table(title=f"predicted held-out target RMS against N ({rep.noise})")
+    t.add_column("calibration poses N", justify="right")
+    t.add_column("predicted RMS (mm)", justify="right")
+    step = max(1, len(rep.curve) // 12)
+    shown = rep.curve[::step] + ([rep.curve[-1]] if (len(rep.curve) - 1) % step else [])
+    for n, rms in shown:
+        t.add_row(str(n), f"{rms:.4f}")
+    return t
+
+
+def _plan_report(rep: Any) -> Table:
+    name = {"d": "D-optimal", "i": "I-optimal"}[rep.criterion]
+    extra = f" + {rep.repeat} visits of 5 repeated poses" if rep.repeat else ""
+    t = Table(title=f"plan: {rep.count} calibration + {rep.validation} validation poses{extra} "
+                    f"({rep.kind} model, {name})", show_header=False)
     t.add_column("item")
     t.add_column("value")
-    t.add_row("feasible candidates", str(rep.candidates))
+    if rep.accuracy is not None:
+        t.add_row("requested accuracy", f"{rep.accuracy:g} mm → {rep.count} poses")
+    t.add_row("feasible candidates", f"{rep.candidates} (of {rep.reachable} reachable; the "
+                                     "others see no target)")
+    t.add_row("candidates seeing each target",
+              ", ".join(f"{k} {v}" for k, v in rep.visible.items()))
     t.add_row("observability O1 (planned)", f"{rep.index:.4g}")
     t.add_row("O1 of random feasible sets", f"mean {rep.random_index_mean:.4g}, "
                                              f"max {rep.random_index_max:.4g}")
+    t.add_row("predicted held-out RMS (planned)", f"{rep.predicted_rms:.4f} mm")
+    t.add_row("predicted held-out RMS (random, median)", f"{rep.random_rms_median:.4f} mm")
+    t.add_row("noise model of the prediction", rep.noise)
     t.add_row("condition number (planned)", f"{rep.condition:.4g}")
     t.add_row("condition number (random, median)", f"{rep.random_condition_median:.4g}")
     t.add_row("smallest N for full rank", f"{rep.full_rank_count} (rank {rep.rank})")
-    err.print(t)
+    return t
 
 
 # ---------------------------------------------------------------- simulate / import

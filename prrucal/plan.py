@@ -1,18 +1,24 @@
-"""Measurement planning (``prrucal plan``): D-optimal calibration poses and spread validation poses.
+"""Measurement planning (``prrucal plan``): optimal calibration poses the tracker can measure.
 
 Candidates are sampled in the feasible workspace (robot limits, actuator stroke, U-joint
-limits, conditioning: ``inverse(...).ok``). The calibration set maximises the observability
-index O1 = (Π σ_i)^(1/L) / √m of the scaled identification matrix — the same columns, scaling
-and structurally identifiable set that ``identify`` uses; σ_i are its L singular values and m
-the number of poses (Sun & Hollerbach's O1, i.e. D-optimality). Selection is greedy on
-log det(ΦᵀΦ + ridge·I) followed by a Fedorov-style exchange pass. Validation poses are a
-farthest-point (maximin) selection in normalised (z, α, β) among the remaining candidates.
+limits, conditioning: ``inverse(...).ok``). At each candidate the nominal pose (parasitic
+motion included) decides which targets the tracker sees (:mod:`prrucal.visibility`); only
+those rows count, and a candidate that sees none is dropped. The rows are those of the scaled
+identification matrix ``identify`` uses (same columns, scaling and structurally identifiable
+set), whitened by the noise model, so C = (ΦᵀΦ)⁻¹ is the covariance of the unknowns.
+
+Two criteria (:mod:`prrucal.optimal`): D-optimality (log det ΦᵀΦ; Sun & Hollerbach's
+O1 = (Π σ_i)^(1/L)/√m of the scaled matrix) and I-optimality (the predicted workspace RMS
+√trace(M·C), M = mean J_wᵀJ_w of the target rows over workspace poses; D-optimal up to full
+rank, then greedy and exchange on the RMS). Validation poses are a farthest-point (maximin)
+selection in normalised (z, α, β) among the remaining candidates; repeated poses (ISO 9283)
+are a few more spread ones, visited in changing order.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import pandas as pd
@@ -20,27 +26,38 @@ import pandas as pd
 from . import error_model as em
 from . import identifiability as idf
 from . import kinematics as kin
+from . import optimal as opt
 from .errors import PrrucalError
+from .noise import TrackerNoise, point_covariance, whitening
 from .robot import Robot
+from .visibility import visible_targets
 
 Progress = Callable[[int, int], None]
+Noise = float | TrackerNoise
+"""Isotropic 1-sigma per coordinate (mm) or the spherical tracker model."""
 
+CRITERIA = ("d", "i")
+"""D-optimal (log det) or I-optimal (predicted workspace RMS)."""
+DEFAULT_NOISE = 0.01
+"""1-sigma per coordinate (mm) assumed when neither the command line nor robot.yaml gives one."""
 POOL_SIZE = 2000
 """Random feasible candidates (in addition to the box grid)."""
 GRID_LEVELS = 5
 """Levels per axis of the (z, α, β) box grid added to the pool (corners, edges, faces)."""
 RANDOM_SETS = 20
 """Random feasible sets the chosen set is compared with."""
-EXCHANGE_PASSES = 3
-"""At most this many exchange sweeps over the chosen set."""
 RIDGE = 1e-10
 """Ridge of the information matrix, relative to the mean information of one pose."""
-GAIN_TOL = 1e-9
-"""A swap must raise log det by more than this to be accepted."""
-REFRESH = 8
-"""Greedy steps between exact recomputations of the rank-updated scores."""
 SINGULAR = 1e-7
 """A set whose σ_min / σ_max is below this counts as rank deficient (O1 = 0, cond = inf)."""
+WORKSPACE_POSES = 150
+"""Reference poses (identifiability.reference_poses) over which the predicted RMS is taken."""
+MAX_POSES = 200
+"""``--accuracy`` looks for N up to this many calibration poses."""
+CHUNK = 10
+"""``--accuracy`` extends the greedy order by this many poses at a time."""
+REPEAT_POSES = 5
+"""Distinct poses visited repeatedly by ``repeat`` (ISO 9283 uses five)."""
 
 
 @dataclass
@@ -48,12 +65,19 @@ class PlanReport:
     """How good the planned calibration set is, next to random feasible sets of the same size."""
 
     kind: str
+    criterion: str
     count: int
     validation: int
+    repeat: int
+    """Visits of each repeated pose (0: none)."""
     parameters: int
     """L: structurally identifiable unknowns of the model (columns of the index)."""
     candidates: int
-    """Feasible candidate poses the sets were chosen from."""
+    """Feasible candidate poses (at least one target visible) the sets were chosen from."""
+    reachable: int
+    """Reachable candidate poses sampled, before visibility."""
+    visible: dict[str, int]
+    """Per target: of the ``reachable`` candidates, how many see it."""
     index: float
     """O1 of the chosen calibration set."""
     random_index_mean: float
@@ -61,22 +85,41 @@ class PlanReport:
     condition: float
     """Condition number of the chosen set's scaled identification matrix."""
     random_condition_median: float
+    predicted_rms: float
+    """Predicted held-out target RMS over the workspace (mm) of the chosen set."""
+    random_rms_median: float
+    noise: str
+    """The noise model the prediction assumes."""
     full_rank_count: int
     """Smallest N (greedy order) whose poses give the model full rank."""
     rank: int
     swaps: int
     """Poses replaced by the exchange pass."""
     seed: int
+    accuracy: float | None = None
+    """Requested predicted RMS (mm), when the count was chosen for it."""
+    curve: list[tuple[int, float]] = field(default_factory=list)
+    """(N, predicted RMS mm) along the greedy order, with ``accuracy``."""
 
 
 @dataclass
 class _Problem:
-    """Per-candidate blocks of the scaled identification matrix over the identifiable columns."""
+    """Per-candidate blocks of the whitened, scaled identification matrix (visible rows)."""
 
     zab: np.ndarray
     """(n,3) z (mm), α, β (rad)."""
     blocks: np.ndarray
-    """(n, 3K, L) rows of Φ_s for each candidate pose."""
+    """(n, r, L) rows of Φ for each candidate pose, compressed (same Gram matrix)."""
+    visible: np.ndarray
+    """(n, K) targets the tracker sees."""
+    reachable: int
+    visible_counts: np.ndarray
+    """(K,) candidates (reachable, before dropping the blind ones) that see each target."""
+    workspace: np.ndarray
+    """M (L, L): mean J_wᵀ J_w of the scaled target rows over workspace poses (mm² per unit²)."""
+    unit: float
+    """Typical noise σ per coordinate (mm): whitened rows × unit ≈ the scaled rows."""
+    ridge: float
 
 
 def _registration(robot: Robot, registration: bool | None) -> bool:
@@ -84,23 +127,56 @@ def _registration(robot: Robot, registration: bool | None) -> bool:
     return len(robot.base_references) < 3 if registration is None else bool(registration)
 
 
-def _blocks(robot: Robot, zab: np.ndarray, kind: str, registration: bool,
-            ) -> tuple[np.ndarray, np.ndarray]:
-    """Scaled Φ blocks (n, 3K, L) at reachable poses zab and the reachability mask (n,)."""
+def resolve_noise(robot: Robot, noise: Noise | None) -> Noise:
+    """``noise`` if given, else robot.yaml ``tracker.noise``, else DEFAULT_NOISE (mm)."""
+    if noise is not None:
+        if isinstance(noise, float | int) and not (np.isfinite(noise) and noise > 0):
+            raise PrrucalError(f"the noise must be a positive number of mm, got {noise}")
+        return noise
+    if robot.tracker is not None and robot.tracker.noise is not None:
+        return robot.tracker.noise
+    return DEFAULT_NOISE
+
+
+def describe_noise(noise: Noise) -> str:
+    if isinstance(noise, TrackerNoise):
+        return f"tracker {noise.spec()} (mm, µrad)"
+    return f"σ = {noise:g} mm per coordinate"
+
+
+def _rows(robot: Robot, zab: np.ndarray, kind: str, registration: bool,
+          ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """At reachable poses: scaled target rows J (n, K, 3, L), target positions (n, K, 3) and
+    platform poses (n, 4, 4) in {A}; and the reachability mask of zab (N,)."""
     model = kin.Model.nominal(robot)
     idx = idf.candidate_parameters(model, kind)
     scale = idf.column_scale(model, idx, registration)
     sel = idf.structural_identifiability(robot, kind, registration).identified
     ik = kin.inverse(model, *np.asarray(zab, float).T)
     ok = ik.ok
-    n_rows = 3 * len(robot.targets)
+    K = len(robot.targets)
     if not ok.any():
-        return np.zeros((0, n_rows, sel.size)), ok
+        return np.zeros((0, K, 3, sel.size)), np.zeros((0, K, 3)), np.zeros((0, 4, 4)), ok
+    T = kin.pose_matrix(ik.coords[ok])
     M = em.platform_error_matrix(model, ik.coords[ok], ik.joints[ok])
-    positions = em.target_positions(kin.pose_matrix(ik.coords[ok]), robot.target_array)
+    positions = em.target_positions(T, robot.target_array)
     J = idf.scaled_columns(em.target_error_matrix(M, positions), positions, idx, scale,
                            registration)[..., sel]
-    return J.reshape(J.shape[0], n_rows, sel.size), ok
+    return J, positions, T, ok
+
+
+def _whitened(robot: Robot, J: np.ndarray, positions: np.ndarray, noise: Noise,
+              ) -> tuple[np.ndarray, float]:
+    """Rows W·J with WᵀW = C⁻¹, C the point covariance of the noise model (unit variance),
+    and the typical σ per coordinate √(mean trace C / 3) (mm)."""
+    if not isinstance(noise, TrackerNoise):
+        return J / float(noise), float(noise)
+    if robot.tracker is None or robot.tracker.position is None:
+        raise PrrucalError("the tracker noise model (range, angle) needs the tracker's place: "
+                           "give tracker.position in robot.yaml, or use --noise σ")
+    cov = point_covariance(positions.reshape(-1, 3), robot.tracker.position, noise)
+    W = whitening(cov).reshape(*positions.shape, 3)
+    return W @ J, float(np.sqrt(np.mean(np.trace(cov, axis1=1, axis2=2)) / 3))
 
 
 def _compress(blocks: np.ndarray) -> np.ndarray:
@@ -108,6 +184,13 @@ def _compress(blocks: np.ndarray) -> np.ndarray:
     _, s, Vt = np.linalg.svd(blocks, full_matrices=False)
     keep = max(int(np.max(np.sum(s > 1e-12 * s[:, :1], axis=1))), 1)
     return s[:, :keep, None] * Vt[:, :keep]
+
+
+def _workspace(robot: Robot, kind: str, registration: bool) -> np.ndarray:
+    """M = mean over workspace points of J_wᵀ J_w (scaled rows, every target)."""
+    J = _rows(robot, idf.reference_poses(robot, WORKSPACE_POSES), kind, registration)[0]
+    J = J.reshape(-1, 3, J.shape[-1])
+    return np.einsum("pil,pim->lm", J, J) / J.shape[0]
 
 
 def _box(robot: Robot) -> tuple[np.ndarray, np.ndarray]:
@@ -125,132 +208,40 @@ def _grid(robot: Robot) -> np.ndarray:
     return lo + (hi - lo) * grid
 
 
-def _candidates(robot: Robot, kind: str, registration: bool, rng: np.random.Generator,
-                pool: int) -> _Problem:
-    """Feasible candidates: the box grid plus uniform random poses until ``pool`` are reachable."""
+def _sample(robot: Robot, rng: np.random.Generator, pool: int) -> np.ndarray:
+    """The box grid plus uniform random poses, until ``pool`` random ones are reachable."""
     lo, hi = _box(robot)
-    grid_blocks, ok = _blocks(robot, _grid(robot), kind, registration)
-    zab, blocks, found = [_grid(robot)[ok]], [grid_blocks], 0
+    model = kin.Model.nominal(robot)
+    grid = _grid(robot)
+    out, found = [grid[kin.inverse(model, *grid.T).ok]], 0
     for _ in range(20):
         raw = lo + (hi - lo) * rng.uniform(size=(pool, 3))
-        b, ok = _blocks(robot, raw, kind, registration)
-        zab.append(raw[ok][:pool - found])
-        blocks.append(b[:pool - found])
-        found += zab[-1].shape[0]
+        out.append(raw[kin.inverse(model, *raw.T).ok][:pool - found])
+        found += out[-1].shape[0]
         if found >= pool:
             break
-    zab_all = np.vstack(zab)
-    if zab_all.shape[0] == 0:
+    return np.vstack(out)
+
+
+def _candidates(robot: Robot, kind: str, registration: bool, noise: Noise,
+                rng: np.random.Generator, pool: int) -> _Problem:
+    """Feasible candidates that see at least one target, with their visible rows."""
+    zab = _sample(robot, rng, pool)
+    if zab.shape[0] == 0:
         raise PrrucalError("no reachable pose in the workspace limits (z, tilt, actuator "
                            "stroke, U-joint and conditioning limits); check robot.yaml")
-    return _Problem(zab_all, _compress(np.concatenate(blocks)))
-
-
-def _ridge(problem: _Problem) -> float:
-    """Ridge of the information matrix: RIDGE × the mean per-parameter information of a pose."""
-    L = problem.blocks.shape[2]
-    return RIDGE * float(np.mean(np.sum(problem.blocks**2, axis=(1, 2)))) / L
-
-
-def _info(blocks: np.ndarray, chosen: np.ndarray, ridge: float) -> np.ndarray:
-    """ΦᵀΦ + ridge·I of the chosen candidates."""
-    B = blocks[chosen].reshape(-1, blocks.shape[2])
-    return B.T @ B + ridge * np.eye(blocks.shape[2])
-
-
-def _whiten(blocks: np.ndarray, A: np.ndarray) -> np.ndarray:
-    """P_c = B_c·C⁻ᵀ for every candidate, with A = C·Cᵀ: P_c·P_cᵀ = B_c·A⁻¹·B_cᵀ."""
-    C_inv = np.linalg.inv(np.linalg.cholesky(A))
-    n, r, L = blocks.shape
-    return (blocks.reshape(-1, L) @ C_inv.T).reshape(n, r, L)
-
-
-def _gram(P: np.ndarray, Q: np.ndarray) -> np.ndarray:
-    """P_c·Q_cᵀ for every candidate (n, r, r)."""
-    return P @ Q.transpose(0, 2, 1)
-
-
-def _greedy(problem: _Problem, steps: int, ridge: float, start: list[int] | None = None,
-            tick: Callable[[], None] | None = None) -> list[int]:
-    """Add, one at a time, the candidate with the largest log det(I + G_c), G_c = B_c·A⁻¹·B_cᵀ.
-
-    That is the increase of log det(A), A = ΦᵀΦ + ridge·I, when candidate c is added. After
-    adding s, G_c ← G_c − X_c·(I + G_s)⁻¹·X_cᵀ with X_c = B_c·A⁻¹·B_sᵀ (Woodbury); G is
-    recomputed from scratch every REFRESH steps to keep rounding from accumulating.
-    """
-    blocks = problem.blocks
-    chosen = list(start or [])
-    taken = np.zeros(blocks.shape[0], bool)
-    taken[chosen] = True
-    eye = np.eye(blocks.shape[1])
-    A = _info(blocks, np.array(chosen, int), ridge)
-    G = np.zeros(0)
-    for step in range(min(steps, int((~taken).sum()))):
-        if step % REFRESH == 0:
-            P = _whiten(blocks, A)
-            G = _gram(P, P)
-        gain = np.linalg.slogdet(eye + G)[1]
-        gain[taken] = -np.inf
-        best = int(np.argmax(gain))
-        X = _cross(blocks, np.linalg.solve(A, blocks[best].T))
-        G = G - X @ np.linalg.solve(eye + X[best], X.transpose(0, 2, 1))
-        A = A + blocks[best].T @ blocks[best]
-        chosen.append(best)
-        taken[best] = True
-        if tick:
-            tick()
-    return chosen
-
-
-def _cross(blocks: np.ndarray, W: np.ndarray) -> np.ndarray:
-    """B_c·W for every candidate (n, r, W.shape[1])."""
-    n, r, L = blocks.shape
-    return (blocks.reshape(-1, L) @ W).reshape(n, r, W.shape[1])
-
-
-def _swap_gains(P: np.ndarray, G: np.ndarray, i: int) -> np.ndarray:
-    """Change of log det(A) when candidate i leaves the set and each candidate c enters.
-
-    det(A − B_iᵀB_i + B_cᵀB_c)/det(A) = det(I − G_ii)·det(I + G_cc + X_c (I − G_ii)⁻¹ X_cᵀ)
-    with G = B·A⁻¹·Bᵀ blocks and X_c = B_c·A⁻¹·B_iᵀ (determinant lemma, Schur complement).
-    """
-    eye = np.eye(P.shape[1])
-    D = eye - G[i]
-    X = _cross(P, P[i].T)
-    S = eye + G + X @ np.linalg.solve(D, X.transpose(0, 2, 1))
-    return np.linalg.slogdet(D)[1] + np.linalg.slogdet(S)[1]
-
-
-def _exchange(problem: _Problem, chosen: list[int], ridge: float,
-              tick: Callable[[], None] | None = None) -> tuple[list[int], int]:
-    """Fedorov-style exchange: replace each chosen pose by the best unchosen one if it helps."""
-    chosen = list(chosen)
-    blocks = problem.blocks
-    taken = np.zeros(blocks.shape[0], bool)
-    taken[chosen] = True
-    swaps, sweeps = 0, 0
-    P = _whiten(blocks, _info(blocks, np.array(chosen), ridge))
-    G = _gram(P, P)
-    for sweeps in range(1, EXCHANGE_PASSES + 1):  # noqa: B007
-        improved = False
-        for slot in range(len(chosen)):
-            gain = _swap_gains(P, G, chosen[slot])
-            gain[taken] = -np.inf
-            best = int(np.argmax(gain))
-            if gain[best] > GAIN_TOL:
-                taken[chosen[slot]], taken[best] = False, True
-                chosen[slot] = best
-                swaps, improved = swaps + 1, True
-                P = _whiten(blocks, _info(blocks, np.array(chosen), ridge))
-                G = _gram(P, P)
-            if tick:
-                tick()
-        if not improved:
-            break
-    if tick:
-        for _ in range((EXCHANGE_PASSES - sweeps) * len(chosen)):
-            tick()
-    return chosen, swaps
+    J, positions, T, _ = _rows(robot, zab, kind, registration)
+    seen = visible_targets(robot, T)
+    keep = seen.any(axis=1)
+    if not keep.any():
+        raise PrrucalError("the tracker sees no target at any reachable pose; check "
+                           "tracker.position, tracker.acceptance_angle and the targets' normals")
+    W, unit = _whitened(robot, J[keep], positions[keep], noise)
+    W = W * seen[keep][..., None, None]
+    blocks = _compress(W.reshape(W.shape[0], -1, W.shape[-1]))
+    return _Problem(zab[keep], blocks, seen[keep], zab.shape[0], seen.sum(axis=0),
+                    _workspace(robot, kind, registration), unit,
+                    RIDGE * float(np.mean(np.sum(blocks**2, axis=(1, 2)))) / blocks.shape[2])
 
 
 def _singular_values(blocks: np.ndarray) -> np.ndarray:
@@ -266,11 +257,12 @@ def _gram_singular_values(blocks: np.ndarray) -> np.ndarray:
     return np.sqrt(np.clip(np.linalg.eigvalsh(B.T @ B), 0.0, None))[::-1]
 
 
-def _index(s: np.ndarray, poses: int) -> float:
-    """O1 = (Π σ_i)^(1/L) / √m from singular values s, m poses (0 when rank deficient)."""
+def _index(s: np.ndarray, poses: int, unit: float) -> float:
+    """O1 = (Π σ_i)^(1/L) / √m of the scaled matrix from the whitened singular values s
+    (σ_i = unit·s_i, exact for isotropic noise), m poses (0 when rank deficient)."""
     if s[-1] <= SINGULAR * s[0]:
         return 0.0
-    return float(np.exp(np.mean(np.log(s))) / np.sqrt(poses))
+    return float(unit * np.exp(np.mean(np.log(s))) / np.sqrt(poses))
 
 
 def _condition(s: np.ndarray) -> float:
@@ -278,35 +270,104 @@ def _condition(s: np.ndarray) -> float:
     return float(s[0] / s[-1]) if s[-1] > SINGULAR * s[0] else float("inf")
 
 
-def _full_rank(blocks: np.ndarray) -> bool:
-    """Whether identify would accept these poses (every identifiable pivot kept)."""
+def _full_rank(blocks: np.ndarray, unit: float) -> bool:
+    """Whether identify would accept these poses (every identifiable pivot kept); ``unit``
+    undoes the whitening (typical σ, mm), as identify's tolerance is in mm."""
     L = blocks.shape[2]
     if blocks.shape[0] * blocks.shape[1] < L:
         return False
-    return idf.analyse(blocks.reshape(-1, L), idf.DATA_RANK_TOL).rank == L
+    return idf.analyse(unit * blocks.reshape(-1, L), idf.DATA_RANK_TOL).rank == L
 
 
 def _full_rank_count(problem: _Problem, order: list[int], start: int = 0) -> int | None:
     """Smallest prefix of ``order`` (longer than ``start``) that reaches full rank, or None."""
     rows_per_pose, L = problem.blocks.shape[1:]
     for k in range(max(start + 1, -(-L // rows_per_pose)), len(order) + 1):
-        if _full_rank(problem.blocks[np.array(order[:k])]):
+        if _full_rank(problem.blocks[np.array(order[:k])], problem.unit):
             return k
     return None
 
 
-def _needed(problem: _Problem, order: list[int], ridge: float) -> int:
-    """Full-rank count of the greedy order, extending the order as far as needed."""
-    found = _full_rank_count(problem, order)
-    chunk = max(5, len(order))
+def _needed(problem: _Problem) -> tuple[int, list[int]]:
+    """Full-rank count of the D-greedy order, and that order (extended CHUNK at a time, so
+    the result does not depend on how many poses are asked for)."""
+    order: list[int] = []
+    found = None
     while found is None and len(order) < problem.blocks.shape[0]:
         start = len(order)
-        order = _greedy(problem, chunk, ridge, order)
+        order = opt.d_greedy(problem.blocks, CHUNK, problem.ridge, order)
         found = _full_rank_count(problem, order, start)
     if found is None:
         raise PrrucalError("no set of feasible poses makes the model fully identifiable; "
-                           "widen the workspace limits or add targets")
-    return found
+                           "widen the workspace limits, add targets or move the tracker")
+    return found, order[:found]
+
+
+def _greedy(problem: _Problem, criterion: str, steps: int, order: list[int], needed: int,
+            tick: opt.Tick = None) -> list[int]:
+    """Extend ``order`` to ``steps`` poses: D-greedy, or I-greedy past the full-rank prefix."""
+    if criterion == "d" or len(order) < needed:
+        return opt.d_greedy(problem.blocks, steps - len(order), problem.ridge, order, tick)
+    return opt.i_greedy(problem.blocks, steps - len(order), problem.ridge, problem.workspace,
+                        order, tick)
+
+
+def _exchange(problem: _Problem, criterion: str, chosen: list[int], tick: opt.Tick = None,
+              ) -> tuple[list[int], int]:
+    if criterion == "d":
+        return opt.d_exchange(problem.blocks, chosen, problem.ridge, tick)
+    return opt.i_exchange(problem.blocks, chosen, problem.ridge, problem.workspace, tick)
+
+
+def _rms(problem: _Problem, chosen: list[int]) -> float:
+    """Predicted workspace RMS (mm) of a set of candidates."""
+    return opt.predicted_rms(opt.covariance(problem.blocks, np.array(chosen, int),
+                                            problem.ridge), problem.workspace)
+
+
+def _select(problem: _Problem, criterion: str, count: int, tick: opt.Tick,
+            ) -> tuple[list[int], int, int]:
+    """(chosen, swaps, full-rank count) of ``count`` poses."""
+    needed, order = _needed(problem)
+    if count < needed:
+        raise PrrucalError(f"the model needs at least {needed} calibration poses for full "
+                           f"rank with the targets the tracker sees; {count} requested")
+    for _ in range(needed if tick else 0):
+        tick()
+    order = _greedy(problem, criterion, count, order, needed, tick)
+    chosen, swaps = _exchange(problem, criterion, order, tick)
+    if not _full_rank(problem.blocks[np.array(chosen)], problem.unit):
+        return order, 0, needed  # the exchange traded a weak pivot for the criterion
+    return chosen, swaps, needed
+
+
+def _for_accuracy(problem: _Problem, criterion: str, accuracy: float,
+                  ) -> tuple[list[int], int, int, list[tuple[int, float]]]:
+    """Fewest poses whose predicted RMS is at most ``accuracy`` (mm): the greedy order's first
+    prefix that reaches it, improved by the exchange, then shorter sets while they still do.
+
+    Returns (chosen, swaps, full-rank count, curve of (N, predicted RMS) along the order).
+    """
+    bound = min(MAX_POSES, problem.blocks.shape[0])
+    needed, order = _needed(problem)
+    curve = opt.prefix_rms(problem.blocks, order, problem.ridge, problem.workspace, needed)
+    while curve[-1] > accuracy and len(order) < bound:
+        order = _greedy(problem, criterion, min(len(order) + CHUNK, bound), order, needed)
+        curve = opt.prefix_rms(problem.blocks, order, problem.ridge, problem.workspace, needed)
+    pairs = [(needed + k, float(r)) for k, r in enumerate(curve)]
+    if curve[-1] > accuracy:
+        raise PrrucalError(f"no set of up to {bound} calibration poses reaches a predicted "
+                           f"accuracy of {accuracy:g} mm (best {curve[-1]:.4g} mm); ask for "
+                           f"less, or lower the noise (better tracker, closer placement)")
+    count = needed + int(np.argmax(curve <= accuracy))
+    chosen, swaps = order[:count], 0
+    while count >= needed:
+        trial, n_swaps = _exchange(problem, criterion, order[:count])
+        if _rms(problem, trial) > accuracy or \
+                not _full_rank(problem.blocks[np.array(trial)], problem.unit):
+            break
+        chosen, swaps, count = trial, n_swaps, count - 1
+    return chosen, swaps, needed, pairs[:len(chosen) - needed + 1]
 
 
 def _normalised(robot: Robot, zab: np.ndarray) -> np.ndarray:
@@ -331,109 +392,163 @@ def _spread(robot: Robot, zab: np.ndarray, free: np.ndarray, count: int) -> list
     return out
 
 
+def _repeated(robot: Robot, problem: _Problem, free: np.ndarray, visits: int) -> list[int]:
+    """ISO 9283 style: REPEAT_POSES spread poses (seeing the most targets), each visited
+    ``visits`` times. Cycle k visits them with stride 1 + (k mod 4) (5 poses: a
+    permutation), so each pose is approached from a different pose in successive cycles."""
+    if visits <= 0:
+        return []
+    seen = problem.visible.sum(axis=1)
+    best = free & (seen == seen[free].max())
+    count = min(REPEAT_POSES, int(best.sum()))
+    poses = _spread(robot, problem.zab, best, count)
+    order = []
+    for k in range(visits):
+        stride = 1 + k % max(count - 1, 1)
+        order += [poses[(j * stride) % count] for j in range(count)]
+    return order
+
+
 def _random_sets(problem: _Problem, count: int, rng: np.random.Generator,
-                 tick: Callable[[], None] | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """O1 and condition number of RANDOM_SETS random feasible sets of ``count`` poses."""
-    index, cond = np.zeros(RANDOM_SETS), np.zeros(RANDOM_SETS)
+                 tick: opt.Tick = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """O1, condition number and predicted RMS of RANDOM_SETS random feasible sets."""
+    index, cond, rms = np.zeros(RANDOM_SETS), np.zeros(RANDOM_SETS), np.zeros(RANDOM_SETS)
     for j in range(RANDOM_SETS):
         pick = rng.choice(problem.blocks.shape[0], count, replace=False)
         s = _gram_singular_values(problem.blocks[pick])
-        index[j], cond[j] = _index(s, count), _condition(s)
+        index[j], cond[j] = _index(s, count, problem.unit), _condition(s)
+        rms[j] = _rms(problem, list(pick)) if np.isfinite(cond[j]) else np.inf
         if tick:
             tick()
-    return index, cond
+    return index, cond, rms
 
 
-def _table(zab: np.ndarray, chosen: list[int], validation: list[int]) -> pd.DataFrame:
-    """``pose_id,z,alpha,beta,set`` (mm, degrees)."""
+def _table(robot: Robot, problem: _Problem, chosen: list[int], validation: list[int],
+           repeated: list[int]) -> pd.DataFrame:
+    """``pose_id,z,alpha,beta,set,targets`` (mm, degrees; visible targets space-separated)."""
     width = max(3, len(str(max(len(chosen), len(validation)))))
+    visits = len(repeated) // REPEAT_POSES if repeated else 0
+    distinct = list(dict.fromkeys(repeated))
     ids = [f"C{k + 1:0{width}d}" for k in range(len(chosen))] + \
           [f"V{k + 1:0{width}d}" for k in range(len(validation))]
-    rows = zab[np.array(chosen + validation, int)]
+    count = {}
+    for c in repeated:
+        count[c] = count.get(c, 0) + 1
+        ids.append(f"R{distinct.index(c) + 1}-{count[c]:0{len(str(visits))}d}")
+    pick = np.array(chosen + validation + repeated, int)
+    rows = problem.zab[pick]
+    names = np.array(robot.target_names)
     return pd.DataFrame({
         "pose_id": ids, "z": rows[:, 0], "alpha": np.degrees(rows[:, 1]),
         "beta": np.degrees(rows[:, 2]),
-        "set": ["calibration"] * len(chosen) + ["validation"] * len(validation)})
+        "set": ["calibration"] * len(chosen) + ["validation"] * (len(validation)
+                                                                 + len(repeated)),
+        "targets": [" ".join(names[v]) for v in problem.visible[pick]]})
 
 
-def _check_counts(count: int, validation: int, kind: str) -> None:
+def _check(count: int | None, validation: int, kind: str, criterion: str,
+           accuracy: float | None, repeat: int) -> None:
     if kind not in idf.MODELS:
         raise PrrucalError(f"unknown model '{kind}' (choose {' or '.join(idf.MODELS)})")
-    if count < 1:
+    if criterion not in CRITERIA:
+        raise PrrucalError(f"unknown criterion '{criterion}' (choose d or i)")
+    if (count is None) == (accuracy is None):
+        raise PrrucalError("give either the number of calibration poses or the accuracy "
+                           "they must reach, not both")
+    if count is not None and count < 1:
         raise PrrucalError(f"the number of calibration poses must be at least 1, got {count}")
+    if accuracy is not None and not (np.isfinite(accuracy) and accuracy > 0):
+        raise PrrucalError(f"the accuracy must be a positive number of mm, got {accuracy}")
     if validation < 0:
         raise PrrucalError(f"the number of validation poses must be ≥ 0, got {validation}")
+    if repeat < 0 or repeat == 1:
+        raise PrrucalError(f"--repeat needs at least 2 visits per pose (or 0), got {repeat}")
 
 
-def plan_poses(robot: Robot, count: int, validation: int = 0, kind: str = "complete",
+def plan_poses(robot: Robot, count: int | None, validation: int = 0, kind: str = "complete",
                seed: int = 0, progress: Progress | None = None, pool: int = POOL_SIZE,
-               registration: bool | None = None) -> tuple[pd.DataFrame, PlanReport]:
-    """Plan ``count`` D-optimal calibration poses and ``validation`` spread validation poses.
+               registration: bool | None = None, criterion: str = "d",
+               noise: Noise | None = None, accuracy: float | None = None, repeat: int = 0,
+               ) -> tuple[pd.DataFrame, PlanReport]:
+    """Plan calibration poses (``count`` of them, or the fewest whose predicted workspace RMS
+    is at most ``accuracy`` mm), ``validation`` spread validation poses and ``repeat`` visits
+    of REPEAT_POSES spread poses (ISO 9283; in the validation set, pose ids R<j>-<visit>).
 
     ``registration`` (default: robot has fewer than 3 base references) adds the tracker
-    registration to the unknowns, as ``identify`` does. Raises :class:`PrrucalError` when
-    ``count`` is below the number of poses the model needs for full rank.
+    registration to the unknowns, as ``identify`` does. ``noise`` (default: robot.yaml
+    ``tracker.noise``, else DEFAULT_NOISE) weights the rows and sets the predicted RMS.
+    Raises :class:`PrrucalError` when ``count`` is below the number of poses the model needs
+    for full rank, or when no N up to MAX_POSES reaches ``accuracy``.
     """
-    _check_counts(count, validation, kind)
-    reg = _registration(robot, registration)
+    _check(count, validation, kind, criterion, accuracy, repeat)
+    noise = resolve_noise(robot, noise)
     rng = np.random.default_rng(seed)
-    problem = _candidates(robot, kind, reg, rng, pool)
+    problem = _candidates(robot, kind, _registration(robot, registration), noise, rng, pool)
     n = problem.blocks.shape[0]
-    if count + validation > n:
-        raise PrrucalError(f"{count} + {validation} poses requested but only {n} feasible "
+    extra = validation + (REPEAT_POSES if repeat else 0)
+    if (count or 0) + extra > n:
+        raise PrrucalError(f"{count} + {extra} poses requested but only {n} feasible "
                            f"candidates; lower the counts")
-    total = count + EXCHANGE_PASSES * count + RANDOM_SETS + 1
-    done = [0]
+    curve: list[tuple[int, float]] = []
+    if accuracy is not None:
+        chosen, swaps, needed, curve = _for_accuracy(problem, criterion, accuracy)
+        total, done = RANDOM_SETS + 1, [0]
+    else:
+        total, done = count * (1 + opt.EXCHANGE_PASSES) + RANDOM_SETS + 1, [0]
 
     def tick() -> None:
         done[0] += 1
         if progress:
             progress(done[0], total)
 
-    ridge = _ridge(problem)
-    order = _greedy(problem, count, ridge, tick=tick)
-    needed = _needed(problem, order, ridge)
-    if count < needed:
-        raise PrrucalError(f"the {kind} model needs at least {needed} calibration poses for "
-                           f"full rank; {count} requested")
-    chosen, swaps = _exchange(problem, order, ridge, tick)
+    if accuracy is None:
+        chosen, swaps, needed = _select(problem, criterion, int(count), tick)
     free = np.ones(n, bool)
     free[chosen] = False
     spread = _spread(robot, problem.zab, free, validation)
-    rnd_index, rnd_cond = _random_sets(problem, count, rng, tick)
+    free[spread] = False
+    repeated = _repeated(robot, problem, free, repeat)
+    rnd_index, rnd_cond, rnd_rms = _random_sets(problem, len(chosen), rng, tick)
     sel = problem.blocks[np.array(chosen)]
     sv = _singular_values(sel)
     report = PlanReport(
-        kind=kind, count=count, validation=validation, parameters=problem.blocks.shape[2],
-        candidates=n, index=_index(sv, count), random_index_mean=float(rnd_index.mean()),
+        kind=kind, criterion=criterion, count=len(chosen), validation=validation,
+        repeat=repeat, parameters=problem.blocks.shape[2], candidates=n,
+        reachable=problem.reachable,
+        visible=dict(zip(robot.target_names, map(int, problem.visible_counts))),
+        index=_index(sv, len(chosen), problem.unit), random_index_mean=float(rnd_index.mean()),
         random_index_max=float(rnd_index.max()), condition=_condition(sv),
-        random_condition_median=float(np.median(rnd_cond)), full_rank_count=needed,
-        rank=idf.analyse(sel.reshape(-1, sel.shape[2]), idf.DATA_RANK_TOL).rank,
-        swaps=swaps, seed=seed)
+        random_condition_median=float(np.median(rnd_cond)), predicted_rms=_rms(problem, chosen),
+        random_rms_median=float(np.median(rnd_rms)), noise=describe_noise(noise),
+        full_rank_count=needed,
+        rank=idf.analyse(problem.unit * sel.reshape(-1, sel.shape[2]), idf.DATA_RANK_TOL).rank,
+        swaps=swaps, seed=seed, accuracy=accuracy, curve=curve)
     tick()
-    return _table(problem.zab, chosen, spread), report
+    return _table(robot, problem, chosen, spread, repeated), report
 
 
 def _set_spectrum(robot: Robot, zab: np.ndarray, kind: str,
                   registration: bool | None) -> np.ndarray:
-    """Singular values of the scaled identification matrix of poses zab (N,3)."""
+    """Singular values of the scaled identification matrix of poses zab (N,3), over the
+    targets the tracker sees."""
     zab = np.atleast_2d(np.asarray(zab, float))
     if zab.ndim != 2 or zab.shape[1] != 3 or zab.shape[0] == 0:
         raise PrrucalError(f"poses must be an (N, 3) array of z, α, β; got shape {zab.shape}")
     if kind not in idf.MODELS:
         raise PrrucalError(f"unknown model '{kind}' (choose {' or '.join(idf.MODELS)})")
-    blocks, ok = _blocks(robot, zab, kind, _registration(robot, registration))
+    J, _, T, ok = _rows(robot, zab, kind, _registration(robot, registration))
     if not ok.all():
         raise PrrucalError(f"{int((~ok).sum())} of {ok.size} poses are not reachable "
                            f"(first: pose {int(np.flatnonzero(~ok)[0]) + 1})")
-    return _singular_values(blocks)
+    J = J * visible_targets(robot, T)[..., None, None]
+    return _singular_values(J.reshape(J.shape[0], -1, J.shape[-1]))
 
 
 def observability(robot: Robot, zab: np.ndarray, kind: str = "complete",
                   registration: bool | None = None) -> float:
     """O1 of a pose set zab (N,3): z (mm), α, β (rad); 0 when the set is rank deficient."""
     zab = np.atleast_2d(np.asarray(zab, float))
-    return _index(_set_spectrum(robot, zab, kind, registration), zab.shape[0])
+    return _index(_set_spectrum(robot, zab, kind, registration), zab.shape[0], 1.0)
 
 
 def condition(robot: Robot, zab: np.ndarray, kind: str = "complete",

@@ -38,7 +38,7 @@ def _zab(df: pd.DataFrame) -> np.ndarray:
 
 def test_table_layout(planned) -> None:
     df, report = planned
-    assert list(df.columns) == ["pose_id", "z", "alpha", "beta", "set"]
+    assert list(df.columns) == ["pose_id", "z", "alpha", "beta", "set", "targets"]
     cal, val = df[df["set"] == "calibration"], df[df["set"] == "validation"]
     assert len(cal) == 30 and len(val) == 12
     assert cal["pose_id"].iloc[0] == "C001" and val["pose_id"].iloc[-1] == "V012"
