@@ -246,8 +246,9 @@ def _plan_report(rep: Any) -> Table:
     t.add_column("value")
     if rep.accuracy is not None:
         t.add_row("requested accuracy", f"{rep.accuracy:g} mm → {rep.count} poses")
-    t.add_row("feasible candidates", f"{rep.candidates} (of {rep.reachable} reachable; the "
-                                     "others see no target)")
+    t.add_row("feasible candidates", f"{rep.candidates} of {rep.reachable} reachable (the "
+                                     "others see no target, or one within 1° of its cone's "
+                                     "edge)")
     t.add_row("candidates seeing each target",
               ", ".join(f"{k} {v}" for k, v in rep.visible.items()))
     t.add_row("observability O1 (planned)", f"{rep.index:.4g}")

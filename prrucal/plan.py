@@ -30,7 +30,7 @@ from . import optimal as opt
 from .errors import PrrucalError
 from .noise import TrackerNoise, point_covariance, whitening
 from .robot import Robot
-from .visibility import visible_targets
+from .visibility import nest_angles, normals_array, visible_targets
 
 Progress = Callable[[int, int], None]
 Noise = float | TrackerNoise
@@ -50,12 +50,15 @@ RIDGE = 1e-10
 """Ridge of the information matrix, relative to the mean information of one pose."""
 SINGULAR = 1e-7
 """A set whose σ_min / σ_max is below this counts as rank deficient (O1 = 0, cond = inf)."""
-WORKSPACE_POSES = 150
+WORKSPACE_POSES = 1000
 """Reference poses (identifiability.reference_poses) over which the predicted RMS is taken."""
 MAX_POSES = 200
 """``--accuracy`` looks for N up to this many calibration poses."""
 CHUNK = 10
 """``--accuracy`` extends the greedy order by this many poses at a time."""
+EDGE_MARGIN = np.radians(1.0)
+"""Candidates where a nest axis is within this of the acceptance cone's edge are skipped: a
+small geometric error of the real machine (or of the nest) would decide whether it is seen."""
 REPEAT_POSES = 5
 """Distinct poses visited repeatedly by ``repeat`` (ISO 9283 uses five)."""
 
@@ -223,6 +226,17 @@ def _sample(robot: Robot, rng: np.random.Generator, pool: int) -> np.ndarray:
     return np.vstack(out)
 
 
+def _clear_of_edge(robot: Robot, T: np.ndarray) -> np.ndarray:
+    """(n,) no nest axis within EDGE_MARGIN of the acceptance angle at the poses T (n, 4, 4)."""
+    tr = robot.tracker
+    if tr is None or tr.position is None or tr.acceptance_angle is None:
+        return np.ones(T.shape[0], bool)
+    angle = nest_angles(T[:, :3, :3], T[:, :3, 3], robot.target_array, normals_array(robot),
+                        tr.position)
+    near = np.abs(np.nan_to_num(angle, nan=np.inf) - tr.acceptance_angle) < EDGE_MARGIN
+    return ~near.any(axis=1)
+
+
 def _candidates(robot: Robot, kind: str, registration: bool, noise: Noise,
                 rng: np.random.Generator, pool: int) -> _Problem:
     """Feasible candidates that see at least one target, with their visible rows."""
@@ -232,10 +246,11 @@ def _candidates(robot: Robot, kind: str, registration: bool, noise: Noise,
                            "stroke, U-joint and conditioning limits); check robot.yaml")
     J, positions, T, _ = _rows(robot, zab, kind, registration)
     seen = visible_targets(robot, T)
-    keep = seen.any(axis=1)
+    keep = seen.any(axis=1) & _clear_of_edge(robot, T)
     if not keep.any():
-        raise PrrucalError("the tracker sees no target at any reachable pose; check "
-                           "tracker.position, tracker.acceptance_angle and the targets' normals")
+        raise PrrucalError("the tracker sees no target at any reachable pose (clear of the "
+                           "acceptance cone's edge); check tracker.position, "
+                           "tracker.acceptance_angle and the targets' normals")
     W, unit = _whitened(robot, J[keep], positions[keep], noise)
     W = W * seen[keep][..., None, None]
     blocks = _compress(W.reshape(W.shape[0], -1, W.shape[-1]))
