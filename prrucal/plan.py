@@ -27,19 +27,18 @@ from . import error_model as em
 from . import identifiability as idf
 from . import kinematics as kin
 from . import optimal as opt
+from . import uncertainty as unc
 from .errors import PrrucalError
-from .noise import TrackerNoise, point_covariance, whitening
+from .noise import TrackerNoise, whitening
 from .robot import Robot
+from .simulate import noise_model
 from .visibility import nest_angles, normals_array, visible_targets
 
 Progress = Callable[[int, int], None]
-Noise = float | TrackerNoise
-"""Isotropic 1-sigma per coordinate (mm) or the spherical tracker model."""
+Noise = unc.Noise
 
 CRITERIA = ("d", "i")
 """D-optimal (log det) or I-optimal (predicted workspace RMS)."""
-DEFAULT_NOISE = 0.01
-"""1-sigma per coordinate (mm) assumed when neither the command line nor robot.yaml gives one."""
 POOL_SIZE = 2000
 """Random feasible candidates (in addition to the box grid)."""
 GRID_LEVELS = 5
@@ -89,7 +88,12 @@ class PlanReport:
     """Condition number of the chosen set's scaled identification matrix."""
     random_condition_median: float
     predicted_rms: float
-    """Predicted held-out target RMS over the workspace (mm) of the chosen set."""
+    """Predicted held-out target RMS over the workspace (mm) of the chosen set, as the tracker
+    sees the targets through the calibration's registration (the criterion of ``accuracy``)."""
+    predicted_p95: float
+    """95th percentile of the same points' predicted 3-D 1-sigma (mm)."""
+    predicted_frame_rms: float | None
+    """The RMS in {A} with the base references' noise included (None: no base references)."""
     random_rms_median: float
     noise: str
     """The noise model the prediction assumes."""
@@ -131,14 +135,12 @@ def _registration(robot: Robot, registration: bool | None) -> bool:
 
 
 def resolve_noise(robot: Robot, noise: Noise | None) -> Noise:
-    """``noise`` if given, else robot.yaml ``tracker.noise``, else DEFAULT_NOISE (mm)."""
-    if noise is not None:
-        if isinstance(noise, float | int) and not (np.isfinite(noise) and noise > 0):
-            raise PrrucalError(f"the noise must be a positive number of mm, got {noise}")
-        return noise
-    if robot.tracker is not None and robot.tracker.noise is not None:
-        return robot.tracker.noise
-    return DEFAULT_NOISE
+    """``noise`` if given, else robot.yaml ``tracker.noise``, else σ = 0.01 mm (as simulate)."""
+    spherical = noise if isinstance(noise, TrackerNoise) else None
+    sigma, spherical = noise_model(robot, None if spherical else noise, spherical)
+    if spherical is None and not sigma > 0:
+        raise PrrucalError(f"the noise must be a positive number of mm, got {sigma}")
+    return spherical or sigma
 
 
 def describe_noise(noise: Noise) -> str:
@@ -147,14 +149,20 @@ def describe_noise(noise: Noise) -> str:
     return f"σ = {noise:g} mm per coordinate"
 
 
+def _columns(model: kin.Model, kind: str, registration: bool,
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(parameter indices, scales of all unknowns, structurally identifiable unknowns)."""
+    idx = idf.candidate_parameters(model, kind)
+    sel = idf.structural_identifiability(model.robot, kind, registration).identified
+    return idx, idf.column_scale(model, idx, registration), sel
+
+
 def _rows(robot: Robot, zab: np.ndarray, kind: str, registration: bool,
           ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """At reachable poses: scaled target rows J (n, K, 3, L), target positions (n, K, 3) and
     platform poses (n, 4, 4) in {A}; and the reachability mask of zab (N,)."""
     model = kin.Model.nominal(robot)
-    idx = idf.candidate_parameters(model, kind)
-    scale = idf.column_scale(model, idx, registration)
-    sel = idf.structural_identifiability(robot, kind, registration).identified
+    idx, scale, sel = _columns(model, kind, registration)
     ik = kin.inverse(model, *np.asarray(zab, float).T)
     ok = ik.ok
     K = len(robot.targets)
@@ -172,12 +180,8 @@ def _whitened(robot: Robot, J: np.ndarray, positions: np.ndarray, noise: Noise,
               ) -> tuple[np.ndarray, float]:
     """Rows W·J with WᵀW = C⁻¹, C the point covariance of the noise model (unit variance),
     and the typical σ per coordinate √(mean trace C / 3) (mm)."""
-    if not isinstance(noise, TrackerNoise):
-        return J / float(noise), float(noise)
-    if robot.tracker is None or robot.tracker.position is None:
-        raise PrrucalError("the tracker noise model (range, angle) needs the tracker's place: "
-                           "give tracker.position in robot.yaml, or use --noise σ")
-    cov = point_covariance(positions.reshape(-1, 3), robot.tracker.position, noise)
+    origin = None if robot.tracker is None else robot.tracker.position
+    cov = unc.noise_covariance(positions.reshape(-1, 3), noise, origin)
     W = whitening(cov).reshape(*positions.shape, 3)
     return W @ J, float(np.sqrt(np.mean(np.trace(cov, axis1=1, axis2=2)) / 3))
 
@@ -190,9 +194,17 @@ def _compress(blocks: np.ndarray) -> np.ndarray:
 
 
 def _workspace(robot: Robot, kind: str, registration: bool) -> np.ndarray:
-    """M = mean over workspace points of J_wᵀ J_w (scaled rows, every target)."""
-    J = _rows(robot, idf.reference_poses(robot, WORKSPACE_POSES), kind, registration)[0]
-    J = J.reshape(-1, 3, J.shape[-1])
+    """M = mean over workspace points of J_wᵀ J_w, in the scaled units of the rows.
+
+    J_w: every target at WORKSPACE_POSES poses (uncertainty.workspace_jacobian), as the
+    tracker sees it through the registration when that is identified, else in {A}.
+    """
+    model = kin.Model.nominal(robot)
+    idx, scale, sel = _columns(model, kind, registration)
+    names = [model.catalogue[k].name for k in idx] + (
+        em.REGISTRATION_NAMES if registration else [])
+    J = unc.workspace_jacobian(model, [names[k] for k in sel], robot, WORKSPACE_POSES,
+                               registration=registration) * scale[sel]
     return np.einsum("pil,pim->lm", J, J) / J.shape[0]
 
 
@@ -424,6 +436,19 @@ def _repeated(robot: Robot, problem: _Problem, free: np.ndarray, visits: int) ->
     return order
 
 
+def _predicted(robot: Robot, zab: np.ndarray, visible: np.ndarray, kind: str,
+               registration: bool, noise: Noise) -> tuple[float, float, float | None]:
+    """(RMS, p95 through the registration; RMS in {A}) of uncertainty.design_covariance."""
+    cov, names = unc.design_covariance(robot, poses=zab, visible=visible, noise=noise,
+                                       kind=kind, base_references=not registration)
+    model = kin.Model.nominal(robot)
+    rms, p95, _ = unc.workspace_accuracy(model, cov, names, robot, WORKSPACE_POSES,
+                                         registration=True)
+    frame = None if registration else \
+        unc.workspace_accuracy(model, cov, names, robot, WORKSPACE_POSES)[0]
+    return rms, p95, frame
+
+
 def _random_sets(problem: _Problem, count: int, rng: np.random.Generator,
                  tick: opt.Tick = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """O1, condition number and predicted RMS of RANDOM_SETS random feasible sets."""
@@ -491,14 +516,15 @@ def plan_poses(robot: Robot, count: int | None, validation: int = 0, kind: str =
 
     ``registration`` (default: robot has fewer than 3 base references) adds the tracker
     registration to the unknowns, as ``identify`` does. ``noise`` (default: robot.yaml
-    ``tracker.noise``, else DEFAULT_NOISE) weights the rows and sets the predicted RMS.
+    ``tracker.noise``, else σ = 0.01 mm) weights the rows and sets the predicted RMS.
     Raises :class:`PrrucalError` when ``count`` is below the number of poses the model needs
     for full rank, or when no N up to MAX_POSES reaches ``accuracy``.
     """
     _check(count, validation, kind, criterion, accuracy, repeat)
     noise = resolve_noise(robot, noise)
     rng = np.random.default_rng(seed)
-    problem = _candidates(robot, kind, _registration(robot, registration), noise, rng, pool)
+    registration = _registration(robot, registration)
+    problem = _candidates(robot, kind, registration, noise, rng, pool)
     n = problem.blocks.shape[0]
     extra = validation + (REPEAT_POSES if repeat else 0)
     if (count or 0) + extra > n:
@@ -526,6 +552,8 @@ def plan_poses(robot: Robot, count: int | None, validation: int = 0, kind: str =
     rnd_index, rnd_cond, rnd_rms = _random_sets(problem, len(chosen), rng, tick)
     sel = problem.blocks[np.array(chosen)]
     sv = _singular_values(sel)
+    rms, p95, frame = _predicted(robot, problem.zab[chosen], problem.visible[chosen], kind,
+                                 registration, noise)
     report = PlanReport(
         kind=kind, criterion=criterion, count=len(chosen), validation=validation,
         repeat=repeat, parameters=problem.blocks.shape[2], candidates=n,
@@ -533,7 +561,8 @@ def plan_poses(robot: Robot, count: int | None, validation: int = 0, kind: str =
         visible=dict(zip(robot.target_names, map(int, problem.visible_counts))),
         index=_index(sv, len(chosen), problem.unit), random_index_mean=float(rnd_index.mean()),
         random_index_max=float(rnd_index.max()), condition=_condition(sv),
-        random_condition_median=float(np.median(rnd_cond)), predicted_rms=_rms(problem, chosen),
+        random_condition_median=float(np.median(rnd_cond)), predicted_rms=rms,
+        predicted_p95=p95, predicted_frame_rms=frame,
         random_rms_median=float(np.median(rnd_rms)), noise=describe_noise(noise),
         full_rank_count=needed,
         rank=idf.analyse(problem.unit * sel.reshape(-1, sel.shape[2]), idf.DATA_RANK_TOL).rank,
