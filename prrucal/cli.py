@@ -80,22 +80,29 @@ SetOpt = Annotated[str | None, typer.Option(
 
 
 class LazyProgress:
-    """A Rich progress bar on stderr that appears once work is reported (terminals only)."""
+    """Progress on stderr, on terminals only: a bar that appears once work is reported
+    through the callback ``(done, total)``; with ``busy`` an indeterminate one from the start
+    (for work that reports nothing, or not yet). Transient: nothing is left on the screen."""
 
-    def __init__(self, what: str) -> None:
+    def __init__(self, what: str, busy: bool = False) -> None:
         from rich.progress import Progress
 
-        self.what, self.bar, self.task = what, Progress(console=err, transient=True), None
+        self.what, self.busy, self.task = what, busy, None
+        self.bar = Progress(console=err, transient=True)
 
     def __call__(self, done: int, total: int) -> None:
-        if not err.is_terminal:
-            return
-        if self.task is None:
+        if self._started(total):
+            self.bar.update(self.task, completed=done, total=total)
+
+    def _started(self, total: int | None) -> bool:
+        if self.task is None and err.is_terminal:
             self.bar.start()
             self.task = self.bar.add_task(self.what, total=total)
-        self.bar.update(self.task, completed=done, total=total)
+        return self.task is not None
 
     def __enter__(self) -> LazyProgress:
+        if self.busy:
+            self._started(None)
         return self
 
     def __exit__(self, *exc: object) -> None:
@@ -238,35 +245,87 @@ def fk(setpoints: Annotated[str, typer.Argument(
 @command
 def plan(
     robot: RobotOpt,
-    count: Annotated[int, typer.Option(help="number of calibration poses")],
+    count: Annotated[int | None, typer.Option(help="number of calibration poses")] = None,
+    accuracy: Annotated[float | None, typer.Option(
+        help="instead of --count: the fewest poses whose predicted held-out target RMS "
+             "over the workspace is at most this (mm)")] = None,
     validation: Annotated[int, typer.Option(help="number of validation poses")] = 0,
+    repeat: Annotated[int, typer.Option(
+        help="visits of each of 5 spread poses (ISO 9283 accuracy and repeatability), "
+             "in the validation set")] = 0,
+    criterion: Annotated[str, typer.Option(
+        help="d: D-optimal (log det); i: I-optimal (predicted workspace RMS)")] = "d",
+    noise: Annotated[float | None, typer.Option(
+        help="tracker noise σ per coordinate (mm) for the prediction")] = None,
+    tracker_noise: Annotated[str | None, typer.Option(
+        "--tracker-noise", help="range=MM,angle=URAD (spherical tracker model; default: "
+                                "robot.yaml tracker.noise, else σ = 0.01 mm)")] = None,
     model: Annotated[str, typer.Option(help="complete or u-ignored")] = "complete",
     seed: Annotated[int, typer.Option(help="random seed of the candidate poses")] = 0,
     output: OutOpt = None,
 ) -> None:
-    """Measurement poses that maximise observability.
+    """Measurement poses the tracker can see, optimal for identification, plus validation poses.
 
-    D-optimal (Sun & Hollerbach's O1) calibration poses, plus spread validation poses.
+    D-optimal (Sun & Hollerbach's O1) or I-optimal (predicted workspace RMS) calibration poses.
     """
     from . import tables
+    from .noise import parse_tracker_noise
     from .plan import plan_poses
 
+    if noise is not None and tracker_noise is not None:
+        raise PrrucalError("give --noise or --tracker-noise, not both")
     rb = _robot(robot)
+    model_noise = parse_tracker_noise(tracker_noise) if tracker_noise is not None else noise
     with LazyProgress("selecting poses") as progress:
-        table, rep = plan_poses(rb, count, validation, model, seed, progress=progress)
+        table, rep = plan_poses(rb, count, validation, model, seed, progress=progress,
+                                criterion=criterion, noise=model_noise, accuracy=accuracy,
+                                repeat=repeat)
     tables.write_table(table, output)
-    t = Table(title=f"plan: {rep.count} calibration + {rep.validation} validation poses "
-                    f"({rep.kind} model)", show_header=False)
+    if rep.curve:
+        err.print(_accuracy_curve(rep))
+    err.print(_plan_report(rep))
+
+
+def _accuracy_curve(rep: Any) -> Table:
+    """Predicted accuracy against N along the greedy order (about a dozen rows)."""
+    t = Table(title=f"predicted held-out target RMS against N ({rep.noise})")
+    t.add_column("calibration poses N", justify="right")
+    t.add_column("predicted RMS (mm)", justify="right")
+    step = max(1, len(rep.curve) // 12)
+    shown = rep.curve[::step] + ([rep.curve[-1]] if (len(rep.curve) - 1) % step else [])
+    for n, rms in shown:
+        t.add_row(str(n), f"{rms:.4f}")
+    return t
+
+
+def _plan_report(rep: Any) -> Table:
+    name = {"d": "D-optimal", "i": "I-optimal"}[rep.criterion]
+    extra = f" + {rep.repeat} visits of 5 repeated poses" if rep.repeat else ""
+    t = Table(title=f"plan: {rep.count} calibration + {rep.validation} validation poses{extra} "
+                    f"({rep.kind} model, {name})", show_header=False)
     t.add_column("item")
     t.add_column("value")
-    t.add_row("feasible candidates", str(rep.candidates))
+    if rep.accuracy is not None:
+        t.add_row("requested accuracy", f"{rep.accuracy:g} mm → {rep.count} poses")
+    t.add_row("feasible candidates", f"{rep.candidates} of {rep.reachable} reachable (the "
+                                     "others see no target, or one within 1° of its cone's "
+                                     "edge)")
+    t.add_row("candidates seeing each target",
+              ", ".join(f"{k} {v}" for k, v in rep.visible.items()))
     t.add_row("observability O1 (planned)", f"{rep.index:.4g}")
     t.add_row("O1 of random feasible sets", f"mean {rep.random_index_mean:.4g}, "
                                              f"max {rep.random_index_max:.4g}")
+    t.add_row("predicted held-out target RMS (planned)",
+              f"{rep.predicted_rms:.4f} mm (95 % of points below {rep.predicted_p95:.4f})")
+    if rep.predicted_frame_rms is not None:
+        t.add_row("… in {A}, with the base references' noise",
+                  f"{rep.predicted_frame_rms:.4f} mm")
+    t.add_row("predicted held-out RMS (random, median)", f"{rep.random_rms_median:.4f} mm")
+    t.add_row("noise model of the prediction", rep.noise)
     t.add_row("condition number (planned)", f"{rep.condition:.4g}")
     t.add_row("condition number (random, median)", f"{rep.random_condition_median:.4g}")
     t.add_row("smallest N for full rank", f"{rep.full_rank_count} (rank {rep.rank})")
-    err.print(t)
+    return t
 
 
 # ---------------------------------------------------------------- simulate / import
@@ -448,7 +507,8 @@ def identify(
                            f"'{solver}'")
     meas = _measurements(measurements, rb, subset)
     try:
-        res = ident.identify(rb, meas, model, solver, outliers=not no_outliers)
+        with LazyProgress("identifying", busy=True):  # identify reports no progress (yet)
+            res = ident.identify(rb, meas, model, solver, outliers=not no_outliers)
     except PrrucalError as exc:
         raise exc.located(measurements) from None
     write_text(output, cal.dumps(res, rb, Path(measurements).name))
@@ -580,6 +640,9 @@ def study(
     poses: Annotated[int, typer.Option(help="calibration poses per trial")] = 60,
     noise: Annotated[float, typer.Option(help="tracker noise σ per coordinate (mm)")] = 0.01,
     jobs: Annotated[int, typer.Option(help="parallel processes")] = 1,
+    scheduler: Annotated[str | None, typer.Option(
+        help="run the trials on the Dask cluster of this scheduler (e.g. tcp://host:8786; "
+             "needs prrucal[distributed])")] = None,
     u_scale: Annotated[float, typer.Option(
         help="scale of the U-joint defects (1: ~0.08 mm and ~1 mrad)")] = 1.0,
     output: OutOpt = None,
@@ -590,16 +653,21 @@ def study(
     """
     from . import study as st
     from . import tables
+    from .io import check_output
     from .robot import sample_robot_path
 
     if trials < 2 or poses < 1 or noise < 0 or jobs < 1 or u_scale < 0:
         raise PrrucalError("need --trials ≥ 2, --poses ≥ 1, --noise ≥ 0, --jobs ≥ 1, "
                            "--u-scale ≥ 0")
+    if scheduler is not None and jobs != 1:
+        raise PrrucalError("give --jobs or --scheduler, not both (the cluster has its workers)")
+    if output is not None and output != "-":
+        check_output(output)  # before the trials, not after
     rb = _robot(robot or sample_robot_path())
     config = st.StudyConfig(trials=trials, seed=seed, poses=poses, noise=noise,
                             u_scale=u_scale)
     with LazyProgress("trials") as progress:
-        rows = st.run_study(rb, config, jobs, progress)
+        rows = st.run_study(rb, config, jobs, progress, scheduler)
     summary = st.summarise(rows)
     tables.write_table(summary, output, float_format="%.6g")
     err.print(study_table(summary, config))
