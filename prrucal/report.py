@@ -51,15 +51,23 @@ class Group:
 # ---------------------------------------------------------------- data
 
 
+def _section(data: Any, key: str) -> dict[str, Any]:
+    value = data.get(key) if isinstance(data, dict) else None
+    return value if isinstance(value, dict) else {}
+
+
 def fitted_pose_ids(calibration: Calibration) -> set[str] | None:
-    """The pose ids the calibration was fitted on, if its YAML records them."""
-    data = calibration.data if isinstance(calibration.data, dict) else {}
-    fit = data.get("fit") if isinstance(data.get("fit"), dict) else {}
-    for ids in (fit.get("pose_ids"), fit.get("fitted_pose_ids"), data.get("pose_ids"),
-                data.get("fitted_pose_ids")):
-        if isinstance(ids, list):
-            return {str(i) for i in ids}
-    return None
+    """The pose ids the calibration was fitted on (``measurements.pose_ids``), if recorded."""
+    ids = _section(calibration.data, "measurements").get("pose_ids")
+    return {str(i) for i in ids} if isinstance(ids, list) else None
+
+
+def fitted_on(calibration: Calibration) -> str:
+    """The measurement file (and set) the calibration names, as text."""
+    m = calibration.data.get("measurements") if isinstance(calibration.data, dict) else None
+    if not isinstance(m, dict):
+        return str(m or "—")
+    return str(m.get("file") or "—") + (f" (set {m['set']})" if m.get("set") else "")
 
 
 def _subset(df: pd.DataFrame, keep: np.ndarray) -> pd.DataFrame:
@@ -207,7 +215,7 @@ def _summary(robot: Robot, calibration: Calibration, path: str, gs: list[Group])
                  + "; ".join(f"{g.title}: {g.figures['poses']} poses, {g.figures['points']} "
                              f"points" for g in gs)],
         ["calibration", f"{Path(calibration.source).name}, fitted on "
-                        f"{d.get('measurements') or '—'}, created {d.get('created', '—')}"],
+                        f"{fitted_on(calibration)}, created {d.get('created', '—')}"],
         ["model / solver", f"{d.get('model', '—')} / {d.get('solver', '—')}"],
     ]
     if fit:
@@ -234,7 +242,7 @@ def _summary(robot: Robot, calibration: Calibration, path: str, gs: list[Group])
 
 
 KNOWN = {"format", "robot", "created", "measurements", "model", "solver", "units",
-         "registration", "unidentifiable_note", "unidentifiable", "parameters", "combinations"}
+         "registration", "unidentifiable_note", "status_note", "unidentifiable", "parameters"}
 SHOWN_FIT = {"poses", "equations", "identified", "rank", "condition_number", "sigma",
              "iterations", "rms_before", "max_before", "rms_after", "max_after", "outliers",
              "converged", "stop_reason", "reason"}
@@ -335,7 +343,8 @@ def _parameters(calibration: Calibration) -> str:
     table = [[_e(r["name"]), "mrad" if r["angle"] else "mm",
               f"{r['value']:+.4f}" if r["kind"] != "held" else "0 (held)",
               "—" if r["sigma"] is None or r["kind"] != "measured" else f"{r['sigma']:.4f}",
-              _e(r.get("status", ""))] for r in rows]
+              _e(r.get("status", "") + (f": {r['held_because']}" if r.get("held_because")
+                                        else ""))] for r in rows]
     return ("<h2>Parameters</h2>"
             + _figure("plot-parameters", plots.parameters(_by_limb(rows)),
                       f"Identified deviations from nominal with 2-sigma bars ({counts['measured']}"
@@ -350,21 +359,28 @@ def _parameters(calibration: Calibration) -> str:
             + "</details>")
 
 
+def _terms(items: Any) -> str:
+    """``+0.865 × L1.R2.beta, …`` of a list of {with, coefficient}."""
+    return ", ".join(f"{c.get('coefficient', 0.0):+.3f} × {c.get('with', '?')}"
+                     for c in items or [] if isinstance(c, dict)) or "—"
+
+
 def _unidentifiable(calibration: Calibration) -> str:
+    """The held parameters and what absorbs them; the combinations with their terms."""
     data = calibration.data
-    combos = data.get("unidentifiable") if isinstance(data.get("unidentifiable"), dict) else {}
-    extra = data.get("combinations") if isinstance(data.get("combinations"), dict) else {}
-    rows = []
-    for name, items in {**combos, **extra}.items():
-        parts = [f"{c.get('coefficient', c.get('weight', 0.0)):+.3f} × {c.get('with', '?')}"
-                 for c in items or [] if isinstance(c, dict)]
-        rows.append([_e(name), _e(", ".join(parts) or "—")])
-    note = data.get("unidentifiable_note", "")
+    rows = [[_e(name), "held", _e(_terms(items))]
+            for name, items in _section(data, "unidentifiable").items()]
+    rows += [[_e(r["name"]), "combination", _e(_terms(r.get("combination")))]
+             for r in data.get("parameters") or []
+             if isinstance(r, dict) and parameter_kind(r) == "combination"]
+    note = data.get("status_note") or data.get("unidentifiable_note") or ""
     if not rows:
-        return "<h2>Unidentifiable parameters</h2><p>None: the data determine every parameter."
-    return ("<h2>Unidentifiable parameters and what absorbs them</h2>"
-            f"<p>{_e(note)}</p>" + _table(["parameter", "absorbed by (coefficient per mm or "
-                                                        "mrad)"], rows, "absorb"))
+        return ("<h2>Unidentifiable parameters</h2><p>None: the data determine every "
+                "parameter.</p>")
+    return ("<h2>Parameters the data do not determine alone, and what absorbs them</h2>"
+            f"<p>{_e(note)}</p>" + _table(["parameter", "status", "absorbed by / combined "
+                                           "with (coefficient per mm or mrad)"], rows,
+                                          "absorb"))
 
 
 def _iso(gs: list[Group]) -> str:

@@ -143,6 +143,7 @@ def test_held_and_combination_parameters_are_labelled(demo, tmp_path):
     for row in cal["parameters"]:
         if row["name"] == "L1.P.offset":
             row["status"] = "combination"
+            row["combination"] = [{"with": "L1.R2.a", "coefficient": -0.95}]
         elif row["status"] == "unidentifiable":
             row["status"] = "held"
     cal["fit"]["converged"] = True
@@ -156,6 +157,8 @@ def test_held_and_combination_parameters_are_labelled(demo, tmp_path):
     assert "1 parameters estimated only as part of a combination" in text
     assert ">P.offset (combination)<" in text  # the label in limb 1's plot
     assert text.count("0 (held)") == 12
+    absorbers = text[text.index('<table class="absorb">'):].split("</table>")[0]
+    assert "<td>L1.P.offset</td><td>combination</td><td>-0.950 × L1.R2.a</td>" in absorbers
     assert "<td>converged</td><td>True</td>" in text
     assert "<td>fit: predicted accuracy</td><td>rms 0.0123, p95 0.0234</td>" in text
 
