@@ -539,26 +539,51 @@ def load_table(path: str) -> dict[str, Any]:
     return data
 
 
-def load_compensation(path: str) -> Compensation:
-    """A compensation YAML written for a grid (``grid`` header, nodes with their index)."""
+LOOKED_UP = ("offset_d1", "offset_d2", "offset_d3", "x", "y", "gamma")
+"""What the controller interpolates, as flat (CSV) columns."""
+
+
+def _from_yaml(path: str) -> tuple[dict[str, np.ndarray], list[dict[str, Any]], str | None]:
     data = load_table(path)
     if not isinstance(data.get("grid"), dict):
         raise PrrucalError("the table was made for a list of poses, not a grid: a "
                            "controller cannot interpolate it (use compensate --grid)", path)
+    grid = {a: axis_values(float(g["start"]), float(g["stop"]), float(g["step"] or 1.0))
+            for a, g in ((a, data["grid"][a]) for a in AXES)}
+    robot = data.get("robot") if isinstance(data.get("robot"), dict) else {}
+    return grid, [csv_row(n) for n in data.get("nodes") or []], robot.get("sha256")
+
+
+def _from_csv(path: str) -> tuple[dict[str, np.ndarray], list[dict[str, Any]], None]:
+    """The flat table: axes from the distinct z, alpha, beta values (every node has a row)."""
+    from .io import read_text
+
+    rows = list(csv.DictReader(io.StringIO(read_text(path))))
+    if not rows or "pose_id" in rows[0]:
+        raise PrrucalError("not a grid compensation CSV (from compensate --grid --format "
+                           "csv)", path)
+    grid = {a: np.unique([float(r[a]) for r in rows]) for a in AXES}
+    nodes = grid_nodes(grid)
+    if len(rows) != len(nodes) or any(
+            [float(r[a]) for a in AXES] != nodes[int(r["index"])].tolist() for r in rows):
+        raise PrrucalError("the rows do not form a complete grid in index order (z slowest, "
+                           "beta fastest)", path)
+    return grid, [r for r in rows if r["reachable"] == "true"], None
+
+
+def load_compensation(path: str) -> Compensation:
+    """A grid compensation table, YAML or (name ending in ``.csv``) the flat CSV."""
     try:
-        grid = {a: axis_values(float(g["start"]), float(g["stop"]), float(g["step"] or 1.0))
-                for a, g in ((a, data["grid"][a]) for a in AXES)}
-        values = np.full((math.prod(v.size for v in grid.values()), 6), np.nan)
-        for node in data.get("nodes") or []:
-            values[int(node["index"])] = [*(node["offset"][f"d{i}"] for i in (1, 2, 3)),
-                                          *(node["parasitic"][k] for k in ("x", "y", "gamma"))]
+        grid, rows, sha = (_from_csv if path.lower().endswith(".csv") else _from_yaml)(path)
+        values = np.full((math.prod(v.size for v in grid.values()), len(LOOKED_UP)), np.nan)
+        for row in rows:
+            values[int(row["index"])] = [float(row[k]) for k in LOOKED_UP]
     except (KeyError, TypeError, ValueError, IndexError) as exc:
         raise PrrucalError(f"malformed compensation table ({type(exc).__name__}: {exc})",
                            path) from None
     shape = tuple(grid[a].size for a in AXES)
-    robot = data.get("robot") if isinstance(data.get("robot"), dict) else {}
     return Compensation(TableGrid(tuple(grid[a] for a in AXES), values.reshape(*shape, 6)),
-                        grid, robot.get("sha256"), path)
+                        grid, sha, path)
 
 
 def interpolated_table(robot: Robot, comp: Compensation, poses: pd.DataFrame,

@@ -430,6 +430,20 @@ def _compensation(path: str | None, table: dict[str, Any] | None) -> str:
             "calibrated model.</p>" + _table(["", ""], rows, "compensation"))
 
 
+def _flagged(figures: dict[str, Any]) -> list[str]:
+    """validate's failures and warnings, one line per status and model, then its notes."""
+    out = []
+    for kind, items in (("failed", figures["failures"]), ("warning", figures["warnings"])):
+        poses: dict[tuple[str, str], list[str]] = {}
+        for item in items:
+            poses.setdefault((item["status"], item["model"]), []).append(item["pose_id"])
+        for (status, model), ids in poses.items():
+            out.append(f"{kind}: {len(ids)} pose(s) {kin.STATUS_WORDS.get(status, status)} "
+                       f"({model} model)" + (", not in the statistics" if kind == "failed"
+                                             else "") + f": {', '.join(ids)}")
+    return out + [f"note: {n}" for n in figures["notes"]]
+
+
 CSS = """
 body{font-family:system-ui,Helvetica,Arial,sans-serif;font-size:10pt;max-width:180mm;
 margin:1em auto;padding:0 1em;color:#111}
@@ -463,8 +477,7 @@ def build(robot: Robot, calibration: Calibration, measurements: str,
             _summary(robot, calibration, measurements, gs), _validation(gs),
             _plots(calibration, gs), _parameters(calibration), _unidentifiable(calibration),
             _iso(gs), _compensation(compensation, comp)]
-    notes = [f"{g.title}: {line}" for g in gs for line in val.summary_lines(g.figures)
-             if line.startswith(("failed:", "warning:", "note:"))]
+    notes = [f"{g.title}: {line}" for g in gs for line in _flagged(g.figures)]
     if notes:
         body.append("<h2>Poses left out or flagged, and notes</h2><ul>"
                     + "".join(f"<li>{_e(n)}</li>" for n in notes) + "</ul>")

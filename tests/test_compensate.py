@@ -408,6 +408,9 @@ def test_cli_compensate_csv_and_ik_compensation(robot, files, tmp_path):
     expected = nominal.d + RegularGridInterpolator(axes, offsets)(zab)
     np.testing.assert_allclose(out[["d1", "d2", "d3"]].to_numpy(), expected, atol=1e-9)
     assert out["set"].tolist() == ["x"] * 40
+    ok(run("ik", "--robot", SAMPLE, "--compensation", tmp_path / "comp.csv",
+           tmp_path / "p.csv", "-o", tmp_path / "out2.csv"))  # the flat table: the same
+    assert (tmp_path / "out2.csv").read_text() == (tmp_path / "out.csv").read_text()
     exact = kin.inverse(load_calibration_model(robot, files), *nominal.coords[:, 2:5].T).d
     assert np.abs(out[["d1", "d2", "d3"]].to_numpy() - exact).max() < 0.02  # a coarse table
 

@@ -238,7 +238,7 @@ def test_a_pose_without_kinematics_is_listed_not_fatal(demo, tmp_path):
     page = parse(tmp_path / "r.html")
     assert all(page.figures.get(p) == 1 for p in PLOTS)
     text = " ".join(page.text)
-    assert "failed: pose V003" in text and "not in the statistics" in text
+    assert "failed: 1 pose(s) " in text and "not in the statistics: V003" in text
     lost = sum(line.startswith("V003,") for line in lines)  # its measured targets
     assert lost >= 1
     assert page.rows["held-out-after"][1][1] == str(validate_json(demo, "validation")[
