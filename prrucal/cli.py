@@ -208,13 +208,14 @@ def ik(poses: Annotated[str, typer.Argument(
     from . import tables
 
     if compensation is not None:
-        from . import compensate as comp
+        from . import controller
 
         if calibration is not None:
             raise PrrucalError("give --calibration or --compensation, not both")
-        table = comp.load_compensation(compensation)
-        tables.write_table(comp.interpolated_table(_robot(robot), table,
-                                                   tables.read_poses(poses), poses), output)
+        table = controller.load_compensation(compensation)
+        tables.write_table(controller.interpolated_table(_robot(robot), table,
+                                                         tables.read_poses(poses), poses),
+                           output)
         return
     _kinematics_table(robot, calibration, output,
                       lambda m: poses_mod.ik_table(m, tables.read_poses(poses)),
