@@ -615,7 +615,11 @@ def report(
         help="also report this compensation table's interpolation error")] = None,
     output: OutOpt = None,
 ) -> None:
-    """One self-contained HTML page: errors before/after, where, parameters (matplotlib)."""
+    """The calibration report: one self-contained HTML page.
+
+    Errors before and after (validate's figures), where in the workspace, the parameters
+    with their uncertainty; plots by matplotlib (pip install 'prrucal[report]').
+    """
     from . import calibration as cal
     from . import report as rp
     from .io import write_text
