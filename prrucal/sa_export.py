@@ -47,7 +47,7 @@ UNIT_WORDS = {
     "micron": "um", "microns": "um",
 }
 _NOT_CARTESIAN = re.compile(r"\b(cylindric\w*|spheric\w*)\b", re.IGNORECASE)
-_AXIS = re.compile(r"\b(cartesian|units?)\b", re.IGNORECASE)
+_AXIS = re.compile(r"\b(cartesian|units?|x\W+y\W+z)\b", re.IGNORECASE)
 _UNIT_LABEL = re.compile(r"^\s*(?:length\s+)?units?\s*[:=]?\s*", re.IGNORECASE)
 
 

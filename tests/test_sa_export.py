@@ -300,6 +300,7 @@ def test_generic_table_with_sigma_columns_in_metres(tmp_path):
     ("// Cartesian, X Y Z, mm", "mm"), ("// Cartesian, X Y Z, Meters", "m"),
     ("// Cartesian, X Y Z, in, deg", "in"), ("// Units: inches", "in"),
     ("// Cartesian X Y Z (m)", "m"), ("// Coordinates in Cartesian frame", "mm"),
+    ("// X Y Z (Millimeters)", "mm"), ("// Length units = inches", "in"),
 ])
 def test_unit_from_axis_comment(tmp_path, comment, unit):
     df = read_tracker(put(tmp_path, f"{comment}\nP1 T1 1 2 3\n"))

@@ -1,0 +1,190 @@
+"""Base references measured more than once: the drift check, and a registration that uses
+every set (DESIGN §10)."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+from helpers_cli import SAMPLE, error_line, ok, run
+from helpers_sim import setpoints as nominal_setpoints
+from scipy.spatial.transform import Rotation
+from test_tracker import fails
+
+from prrucal.identify import identify
+from prrucal.measurements import from_table
+from prrucal.registration import base_drift, register_base, register_sets, rigid_fit
+from prrucal.robot import Robot, load_robot
+from prrucal.simulate import make_machine, simulate_tracker
+from prrucal.tables import read_measurements, write_table
+from prrucal.tracker import import_tracker
+
+NOISE = 0.005
+
+
+@pytest.fixture(scope="module")
+def robot() -> Robot:
+    return load_robot(SAMPLE)
+
+
+def moved(points: dict[str, np.ndarray], R: np.ndarray, t: np.ndarray
+          ) -> dict[str, np.ndarray]:
+    return {n: R @ p + t for n, p in points.items()}
+
+
+def tracker_points(robot: Robot) -> dict[str, np.ndarray]:
+    R = Rotation.from_euler("xyz", [0.2, -0.4, 1.1]).as_matrix()
+    return moved(dict(robot.base_references), R, np.array([2500.0, -300.0, 150.0]))
+
+
+# --- registration and drift, against independent computations -------------------------------
+
+def test_joint_fit_of_two_full_sets_is_the_fit_of_their_mean(robot):
+    rng = np.random.default_rng(4)
+    first = {n: p + rng.normal(0, 0.01, 3) for n, p in tracker_points(robot).items()}
+    second = {n: p + rng.normal(0, 0.01, 3) for n, p in tracker_points(robot).items()}
+    reg = register_sets(robot, {"base": first, "base-end": second})
+    names = list(robot.base_references)
+    mean = np.array([(first[n] + second[n]) / 2 for n in names])
+    R, t, _ = rigid_fit(robot.base_reference_array, mean)
+    np.testing.assert_allclose(reg.R, R, atol=1e-12)
+    np.testing.assert_allclose(reg.t, t, atol=1e-9)
+    assert set(reg.residuals) == {*names, *(f"base-end/{n}" for n in names)}
+    a1 = np.linalg.norm(second["A1"] - (R @ robot.base_references["A1"] + t))
+    assert reg.residuals["base-end/A1"] == pytest.approx(a1, abs=1e-9)
+
+
+def test_register_base_uses_every_set_of_the_measurements(robot):
+    pts = tracker_points(robot)
+    end = moved(pts, np.eye(3), np.array([0.02, 0.0, 0.0]))
+    rows = [("base", n, *p, np.nan) for n, p in pts.items()]
+    rows += [("base-end", n, *p, np.nan) for n, p in end.items()]
+    rows += [("P1", "T1", 1.0, 2.0, 3.0, 100.0)]
+    df = pd.DataFrame(rows, columns=["pose_id", "target", "x", "y", "z", "d1"])
+    meas = from_table(df.assign(d2=100.0, d3=100.0), robot)
+    assert list(meas.base) == list(robot.base_references)
+    np.testing.assert_allclose(meas.base["A1"], pts["A1"])
+    assert list(meas.base.sets) == ["base", "base-end"]
+    reg = register_base(robot, meas.base)
+    # both sets fitted jointly: the translation is half-way between them
+    single = register_base(robot, dict(meas.base))
+    np.testing.assert_allclose(reg.t - single.t, [0.01, 0.0, 0.0], atol=1e-9)
+
+
+def test_drift_of_a_translated_set(robot):
+    pts = tracker_points(robot)
+    drift = base_drift(robot, {"base": pts, "base-end": moved(pts, np.eye(3), [0, 0.3, 0])})
+    assert (drift.first, drift.second) == ("base", "base-end")
+    assert drift.displacement == pytest.approx(0.3, abs=1e-9)
+
+
+def test_drift_of_a_rotated_set(robot):
+    pts = tracker_points(robot)
+    R = Rotation.from_rotvec([0.0, 0.0, 2e-4]).as_matrix()
+    centre = pts["A1"]
+    turned = {n: R @ (p - centre) + centre for n, p in pts.items()}
+    drift = base_drift(robot, {"base": pts, "base-mid": turned})
+    expected = max(np.linalg.norm(turned[n] - pts[n]) for n in pts)
+    assert drift.displacement == pytest.approx(expected, rel=1e-6)
+
+
+def test_drift_of_a_small_set_is_point_by_point(robot):
+    pts = tracker_points(robot)
+    drift = base_drift(robot, {"base": pts, "base-end": {"A2": pts["A2"] + [0, 0, 0.2]}})
+    assert drift.displacement == pytest.approx(0.2, abs=1e-9)
+    assert base_drift(robot, {"base": pts}) is None
+
+
+# --- import ---------------------------------------------------------------------------------
+
+def session(robot: Robot, tmp_path: Path, shift: float = 0.0, seed: int = 11,
+            n_poses: int = 14) -> tuple[Path, Path, pd.DataFrame]:
+    """Simulated session (independent machine model), base references re-measured at the
+    end as ``Base-End`` with fresh noise, the tracker moved by ``shift`` mm in between."""
+    rng = np.random.default_rng(seed)
+    machine = make_machine(robot, rng)
+    d = nominal_setpoints(robot, n_poses, seed)
+    ids = [f"P{k:03d}" for k in range(n_poses)]
+    rows = simulate_tracker(robot, machine, d, ids, rng, NOISE)
+    base = rows[rows.pose_id == "base"]
+    end = base.assign(pose_id="Base-End")
+    end[["x", "y", "z"]] = (base[["x", "y", "z"]].to_numpy() + rng.normal(0, NOISE, (3, 3))
+                            + [shift, 0.0, 0.0])
+    tracker = pd.concat([rows, end], ignore_index=True)
+    write_table(tracker, tmp_path / "tracker.csv")
+    write_table(pd.DataFrame(d, columns=["d1", "d2", "d3"]).assign(pose_id=ids)
+                [["pose_id", "d1", "d2", "d3"]], tmp_path / "sp.csv")
+    return tmp_path / "tracker.csv", tmp_path / "sp.csv", tracker
+
+
+def test_re_measured_within_noise_is_kept_and_registered(robot, tmp_path):
+    tr, sp, _ = session(robot, tmp_path)
+    table, report = import_tracker(tr, sp, robot)
+    assert table["pose_id"].tolist()[:6] == ["base"] * 3 + ["base-end"] * 3
+    assert np.isnan(table.loc[:5, ["d1", "d2", "d3"]].to_numpy(float)).all()
+    assert report.base_sets == ["base", "base-end"] and report.n_base_references == 6
+    assert report.drift.displacement < 0.05
+    assert "base-end/A3" in report.registration_residuals
+    assert any("largest displacement" in line for line in report.summary())
+    write_table(table, tmp_path / "m.csv")
+    meas = from_table(read_measurements(tmp_path / "m.csv"), robot)
+    assert list(meas.base.sets) == ["base", "base-end"]
+
+
+def test_tracker_moved_is_refused(robot, tmp_path):
+    tr, sp, tracker = session(robot, tmp_path, shift=0.3)
+    first_end = int(np.flatnonzero(tracker.pose_id == "Base-End")[0]) + 2
+    err = fails(import_tracker, tr, sp, robot, line=first_end, column=1,
+                match="base-reference sets 'base' and 'base-end' are 0.3")
+    assert "more than --max-drift 0.05 mm" in err.message
+    table, report = import_tracker(tr, sp, robot, max_drift=0.5)
+    assert 0.28 < report.drift.displacement < 0.32 and len(table)
+
+
+def test_identify_as_before(robot, tmp_path):
+    """Re-measured base references within the noise: the same calibration, to noise level;
+    an exact copy of the first set: the same calibration exactly."""
+    _, sp, tracker = session(robot, tmp_path)
+    single = tracker[tracker.pose_id != "Base-End"]
+    copy = pd.concat([single, single[single.pose_id == "base"].assign(pose_id="base-end")])
+    results = {}
+    for name, frame in {"single": single, "copy": copy, "re-measured": tracker}.items():
+        write_table(frame, tmp_path / f"{name}.csv")
+        table, _ = import_tracker(tmp_path / f"{name}.csv", sp, robot)
+        results[name] = identify(robot, from_table(table, robot))
+    a, b, c = results["single"], results["copy"], results["re-measured"]
+    np.testing.assert_allclose(b.model.deviation, a.model.deviation, rtol=0, atol=1e-9)
+    assert c.identified == a.identified
+    assert c.after.rms == pytest.approx(a.after.rms, rel=0.1)
+    names = a.unknowns
+    for name in a.identified:
+        k = names.index(name)
+        diff = abs(c.model.deviation[k] - a.model.deviation[k])
+        assert diff < 3 * a.std_errors[name] + 1e-6, name
+
+
+def test_cli_refuses_a_moved_tracker_without_output(robot, tmp_path):
+    tr, sp, _ = session(robot, tmp_path, shift=0.3)
+    out = tmp_path / "m.csv"
+    line = error_line(run("import", tr, "--setpoints", sp, "--robot", SAMPLE, "-o", out))
+    found = re.search(r"'base' and 'base-end' are (\d\.\d{3}) mm apart", line)
+    assert found and 0.28 < float(found[1]) < 0.32, line
+    assert not out.exists()
+    result = ok(run("import", tr, "--setpoints", sp, "--robot", SAMPLE, "--max-drift", 0.5,
+                    "-o", out))
+    assert "largest displacement 0.3" in result.stderr and out.exists()
+
+
+def test_cli_set_filter_keeps_every_base_set(robot, tmp_path):
+    from prrucal.cli import _measurements
+
+    tr, sp, _ = session(robot, tmp_path)
+    table, _ = import_tracker(tr, sp, robot)
+    table["set"] = ["" if p.startswith("base") else ("calibration" if i % 2 else "validation")
+                    for i, p in enumerate(table.pose_id)]
+    write_table(table, tmp_path / "m.csv")
+    meas = _measurements(str(tmp_path / "m.csv"), robot, "calibration")
+    assert list(meas.base.sets) == ["base", "base-end"]
