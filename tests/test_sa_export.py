@@ -402,3 +402,29 @@ def test_fuzz_headerless(tmp_path, tokens, fmt, pattern):
     else:
         assert list(df.columns[:5]) == ["pose_id", "target", "x", "y", "z"]
         assert np.isfinite(df[["x", "y", "z"]].to_numpy(float)).all()
+
+
+# --- the command line ------------------------------------------------------------------------
+
+@pytest.mark.parametrize("fmt", ["sa", "auto"])
+@pytest.mark.parametrize("lay", [
+    Layout(names="cgt", sep=", ", unit="m", trailing=("time",)),
+    Layout(names="gt", sep=" ", numbers="sci", trailing=("tolerance", "comment")),
+    Layout(names="t", sep=",", unit="in", axis_comment=False),
+], ids=["cgt-m", "gt-sci", "t-in"])
+def test_cli_import_of_sa_layouts(tmp_path, robot, lay, fmt):
+    from helpers_cli import ok, run
+
+    from prrucal.robot import sample_robot_path
+
+    tracker, setpoints = simulated(robot)
+    write_table(tracker, tmp_path / "gen.csv", float_format="%.6f")
+    write_table(setpoints, tmp_path / "sp.csv")
+    generic = read_tracker(tmp_path / "gen.csv")
+    path = put(tmp_path, sa_export(generic, lay), "sa.txt")
+    common = ["--setpoints", tmp_path / "sp.csv", "--robot", sample_robot_path()]
+    ok(run("import", tmp_path / "gen.csv", *common, "-o", tmp_path / "a.csv"))
+    units = [] if lay.axis_comment else ["--units", lay.unit]
+    ok(run("import", path, *common, "--format", fmt, *units, "-o", tmp_path / "b.csv"))
+    a, b = read_measurements(tmp_path / "a.csv"), read_measurements(tmp_path / "b.csv")
+    pd.testing.assert_frame_equal(a, b, rtol=1e-9)
