@@ -16,15 +16,17 @@ What SA's export dialog can put in the file, and how it is read:
 - numbers fixed or scientific (``1.5``, ``-1.234567890123E+03``).
 
 The number of name fields is the one (1, 2 or 3) for which the most lines have three
-numbers after it (the fewest on a tie); every line must have them there, so a line with two
-numbers, a name holding the separator or a line with a different layout is an error
-naming its line.
+numbers after it; on a tie (names that look like numbers, e.g. SA's auto-numbered targets
+``1``, ``2``, or trailing numbers) the one whose last name field is one of robot.yaml's
+names on most lines, then the fewest. A column list settles it. Every line must have three
+numbers there, so a line with two numbers, a name holding the separator or a line with a
+different layout is an error naming its line.
 """
 
 from __future__ import annotations
 
 import re
-from collections.abc import Sequence
+from collections.abc import Collection, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -46,8 +48,10 @@ UNIT_WORDS = {
     "foot": "ft", "feet": "ft", "yd": "yd", "yard": "yd", "yards": "yd", "um": "um",
     "micron": "um", "microns": "um",
 }
-_NOT_CARTESIAN = re.compile(r"\b(cylindric\w*|spheric\w*)\b", re.IGNORECASE)
+_NOT_CARTESIAN = re.compile(r"\b(cylindric\w*|spheric\w*|theta|phi)\b", re.IGNORECASE)
 _AXIS = re.compile(r"\b(cartesian|units?|x\W+y\W+z)\b", re.IGNORECASE)
+_BRACKETS = re.compile(r"\s*[(\[][^()\[\]]*[)\]]")
+"""A bracketed suffix such as ``(mm)`` in ``X (mm)``."""
 _UNIT_LABEL = re.compile(r"^\s*(?:length\s+)?units?\s*[:=]?\s*", re.IGNORECASE)
 
 
@@ -76,6 +80,7 @@ def _tokens(text: str) -> list[str]:
     if ":" in text.split(",")[0]:
         head, _, rest = text.partition(":")
         text = rest if head.strip().casefold() in ("columns", "fields", "format") else text
+    text = _BRACKETS.sub("", text)
     parts = text.split(",") if "," in text else text.split()
     return [" ".join(p.split()).casefold() for p in parts if p.strip()]
 
@@ -100,8 +105,9 @@ def parse_columns(text: str, line: int | None = None, path: str | None = None,
 
 
 def _unit_in(text: str) -> str | None:
-    """The length unit an axis or units comment names, if any."""
-    fields = re.split(r"[,;]", text)
+    """The length unit an axis or units comment names, if any (a field that is a unit word,
+    maybe after ``Units:``, or bracketed as in ``X (mm)``)."""
+    fields = re.split(r"[,;]", text) + re.findall(r"[(\[]\s*(\w+)\s*[)\]]", text)
     if len(fields) == 1:
         fields = fields + text.split()[-1:]
     for f in fields:
@@ -120,15 +126,15 @@ def read_comments(lines: Sequence[str], path: str) -> Comments:
         if not stripped.startswith(COMMENT):
             continue
         text = stripped[len(COMMENT):]
-        if _NOT_CARTESIAN.search(text):
-            raise PrrucalError(f"the export holds {_NOT_CARTESIAN.search(text)[1].lower()} "
-                               "coordinates: prrucal reads Cartesian X Y Z only; export the "
-                               "points again with the Cartesian coordinate system", path, number)
+        word = _NOT_CARTESIAN.search(text)
+        if word:
+            raise PrrucalError(f"not a Cartesian export ('{word[1]}'): prrucal reads X Y Z "
+                               "only; export the points again with the Cartesian coordinate "
+                               "system", path, number)
         columns = parse_columns(text, number, path)
         if columns is not None and out.columns is None:
             out.columns = columns
-            continue
-        unit = _unit_in(text) if _AXIS.search(text) else None
+        unit = _unit_in(text) if columns is not None or _AXIS.search(text) else None
         if unit is not None and out.unit is not None and unit != out.unit:
             raise PrrucalError(f"the comments name two units, {out.unit} (line "
                                f"{out.unit_line}) and {unit}", path, number)
@@ -184,12 +190,23 @@ def _valid(fields: list[str], k: int) -> bool:
     return len(fields) >= k + 3 and all(_is_number(x) for x in fields[k:k + 3])
 
 
-def _name_count(split: list[list[str]], columns: Columns | None, path: str) -> int:
-    """Number of name fields: the best-supported layout, or the column list's if every line
-    fits it (else an error at the list)."""
+def _last_name(fields: list[str], k: int) -> str:
+    """The target part of ``k`` name fields (a single name split at its last ``_`` or ``.``)."""
+    return fields[k - 1] if k > 1 else re.split(r"[_.]", fields[0])[-1]
+
+
+def _name_count(split: list[list[str]], columns: Columns | None, path: str,
+                known: Collection[str]) -> int:
+    """Number of name fields: the best-supported layout (several: the one whose last name
+    field is a ``known`` name on most lines, then the fewest), or the column list's if every
+    line fits it (else an error at the list)."""
     support = [sum(_valid(f, k) for f in split) for k in range(MAX_NAMES + 1)]
     best = max(support[1:])
     found = 0 if best == 0 and support[0] else 1 + support[1:].index(best)
+    if found and known:
+        tied = [k for k in range(1, MAX_NAMES + 1) if support[k] == best]
+        hits = [sum(_valid(f, k) and _last_name(f, k) in known for f in split) for k in tied]
+        found = tied[hits.index(max(hits))]
     if columns is None or columns.names == found:
         return found
     if support[columns.names] == len(split):
@@ -211,8 +228,10 @@ def _layout_error(fields: list[str], k: int, sep: str) -> str:
             f"name contain the separator ({where})?")
 
 
-def read_rows(lines: Sequence[str], path: str, columns: Columns | None = None) -> Rows:
-    """Parse the data lines (blank and ``//`` lines skipped) of a headerless export."""
+def read_rows(lines: Sequence[str], path: str, columns: Columns | None = None,
+              known: Collection[str] = ()) -> Rows:
+    """Parse the data lines (blank and ``//`` lines skipped) of a headerless export;
+    ``known`` target names settle the number of name fields when names look like numbers."""
     numbers, split, seps = [], [], []
     for number, raw in enumerate(lines, start=1):
         stripped = raw.strip()
@@ -229,7 +248,7 @@ def read_rows(lines: Sequence[str], path: str, columns: Columns | None = None) -
             first = "commas" if seps[0] == "," else "white space"
             raise PrrucalError(f"mixed separators: this line is not split like line "
                                f"{numbers[0]} ({first})", path, number)
-    k = _name_count(split, columns, path)
+    k = _name_count(split, columns, path, known)
     if k == 0:
         raise PrrucalError("the points have no names: export them with names (Collection "
                            "Group Target, Group Target or Target)", path, numbers[0])

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import difflib
 import re
-from collections.abc import Mapping, Sequence
+from collections.abc import Collection, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -191,12 +191,21 @@ def _tracker_frame(poses: list[str], targets: list[str], xyz: np.ndarray,
     return out
 
 
+def _spaced_header(lines: list[str]) -> int | None:
+    """The index of a header row separated by spaces (``Group Target X Y Z …``), if any."""
+    start = first_content_line(lines, "//")
+    if start == len(lines) or any(c in lines[start] for c in ",;\t"):
+        return None
+    return start if parse_columns(lines[start]) is not None else None
+
+
 def _read_headerless(lines: list[str], path: str, pattern: str | None,
-                     columns: str | None, notes: Comments) -> pd.DataFrame:
+                     columns: str | None, notes: Comments,
+                     known: Collection[str]) -> pd.DataFrame:
     """A SpatialAnalyzer export without a header row (see :mod:`prrucal.sa_export`)."""
     listed = (parse_columns(columns, path=path, strict=True) if columns is not None
               else notes.columns)
-    rows = read_rows(lines, path, listed)
+    rows = read_rows(lines, path, listed, known)
     k = rows.name_count
     poses, targets = map_names(rows.names, rows.lines, path, pattern, range(1, k + 1))
     cols = {"pose_id": max(k - 1, 1), "target": k, "x": k + 1, "y": k + 2, "z": k + 3}
@@ -243,15 +252,18 @@ def _read_headed(path: str, text: str, header: list[str], pattern: str | None) -
 
 
 def read_tracker(path: str | Path, fmt: str = "auto", units: str | None = None,
-                 pattern: str | None = None, columns: str | None = None) -> pd.DataFrame:
+                 pattern: str | None = None, columns: str | None = None,
+                 known: Collection[str] = ()) -> pd.DataFrame:
     """A tracker log as ``pose_id,target,x,y,z`` (+ ``sx,sy,sz``) in mm, tracker frame.
 
     ``fmt`` is ``generic`` (needs a header row), ``sa`` or ``auto`` (the layout is recognised
     from the content either way); ``units`` the file's length unit (mm, m, in; default the
     unit its axis comment names, else mm; a conflict is an error). ``columns`` names the
-    fields of a headerless export like a column-list comment does. Generic files keep their
-    extra columns (as text). Duplicate (pose_id, target) rows are an error naming both lines.
-    ``attrs['units']`` is the unit used.
+    fields of a headerless export like a column-list comment does (so does a header row
+    separated by spaces); ``known`` target names help recognise its name fields (see
+    :mod:`prrucal.sa_export`). Generic files keep their extra columns (as text). Duplicate
+    (pose_id, target) rows are an error naming both lines. ``attrs['units']`` is the unit
+    used.
     """
     if fmt not in FORMATS:
         raise PrrucalError(f"unknown tracker format '{fmt}' (use auto, generic or sa)")
@@ -260,12 +272,15 @@ def read_tracker(path: str | Path, fmt: str = "auto", units: str | None = None,
     lines = text.split("\n")
     notes = read_comments(lines, path)
     unit = _file_unit(notes, units, path)
-    header = _header(text)
+    header, spaced = _header(text), _spaced_header(lines)
+    if spaced is not None:  # a "Group Target X Y Z" header row: read as a column list
+        columns = columns or lines[spaced]
+        lines, header = [*lines[:spaced], "", *lines[spaced + 1:]], None
     if header is None and text.strip():
-        if fmt == "generic":
+        if fmt == "generic" and spaced is None:
             raise PrrucalError("no header row: this looks like a SpatialAnalyzer export (use "
                                "--format sa or auto)", path, first_content_line(lines, "//") + 1)
-        df = _read_headerless(lines, path, pattern, columns, notes)
+        df = _read_headerless(lines, path, pattern, columns, notes, known)
     else:
         if columns is not None:
             raise PrrucalError("--columns applies to exports without a header row; this file "
@@ -583,7 +598,8 @@ def import_tracker(tracker_path: str | Path, setpoints_path: str | Path, robot: 
                    max_drift: float = MAX_DRIFT) -> tuple[pd.DataFrame, ImportReport]:
     """Read a tracker log and a setpoints file and build the measurement table."""
     tracker = read_tracker(tracker_path, fmt=fmt, units=units, pattern=pattern,
-                           columns=columns)
+                           columns=columns,
+                           known={*robot.target_names, *robot.base_references})
     setpoints = read_setpoints(setpoints_path)
     return build_measurements(tracker, setpoints, robot, tracker_path, setpoints_path,
                               units=tracker.attrs["units"], tol=tol, max_drift=max_drift)

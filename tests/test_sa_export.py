@@ -322,7 +322,8 @@ def test_unsupported_unit_and_two_units(tmp_path):
 
 
 @pytest.mark.parametrize("comment", ["// Cylindrical, R Theta Z, mm, deg",
-                                     "// Spherical, Theta Phi R, mm"])
+                                     "// Spherical, Theta Phi R, mm",
+                                     "// Collection Group Target R Theta Z"])
 def test_non_cartesian_export_refused(tmp_path, comment):
     fails(read_tracker, put(tmp_path, f"// SA\n{comment}\nP1 T1 1 2 3\n"), line=2,
           match="export the points again with the Cartesian coordinate system")
@@ -371,6 +372,28 @@ def test_numeric_target_names_with_a_column_list(tmp_path):
     text = "// Group, Target, X, Y, Z\nP1 1 10 20 30\nP1 2 11 21 31\n"
     df = read_tracker(put(tmp_path, text))
     assert df["target"].tolist() == ["1", "2"] and df["x"].tolist() == [10.0, 11.0]
+
+
+def test_numeric_target_names_settled_by_the_robot(tmp_path):
+    text = "P1 1 10 20 30 0.01 0.01 0.01\nP1 2 11 21 31 0.01 0.01 0.01\n"
+    df = read_tracker(put(tmp_path, text), known={"1", "2", "3", "A1"})
+    assert df["pose_id"].tolist() == ["P1", "P1"] and df["target"].tolist() == ["1", "2"]
+    assert df["x"].tolist() == [10.0, 11.0]
+    fails(read_tracker, put(tmp_path, text), line=1, column=1, match="'P1' has no pose part")
+
+
+def test_header_row_separated_by_spaces(tmp_path):
+    text = "Group Target X Y Z Ux Uy Uz Time\nP1 T1 1 2 3 0.1 0.2 0.3 10:31:07\n"
+    df = read_tracker(put(tmp_path, text), units="m")
+    assert df.attrs["lines"] == (2,)
+    np.testing.assert_allclose(df.loc[0, ["x", "sx", "sz"]].to_numpy(float), [1000, 100, 300])
+
+
+def test_column_list_with_bracketed_units(tmp_path):
+    text = "// Group, Target, X (m), Y (m), Z (m), Ux (m), Uy (m), Uz (m)\nP1,T1,1,2,3,1,1,2\n"
+    df = read_tracker(put(tmp_path, text))
+    assert df.attrs["units"] == "m"
+    np.testing.assert_allclose(df.loc[0, ["x", "sz"]].to_numpy(float), [1000, 2000])
 
 
 def test_parse_columns():
