@@ -58,6 +58,7 @@ TRACKER_COLUMNS = ["pose_id", "target", "x", "y", "z"]
 FORMATS = ("auto", "generic", "sa")
 DEFAULT_PATTERN = r"(?P<pose>.+)[_.](?P<target>[^_.]+)"
 """Single point names: pose, then ``_`` or ``.``, then the target (split at the last one)."""
+_DEFAULT = re.compile(DEFAULT_PATTERN)
 NAME_HEADERS = ("target", "point", "name", "point name", "point_name", "pointname",
                 "point id", "point_id", "id", "label")
 """Header names of the name column of a single-name table, in order of preference."""
@@ -112,6 +113,12 @@ def _split_name(name: str, rx: re.Pattern[str]) -> tuple[str, str] | None:
     return m["pose"].strip(), m["target"].strip()
 
 
+def _base_name(name: str) -> tuple[str, str] | None:
+    """A base-reference name split by the default rule (``base_A1``) whatever the pattern."""
+    pair = _split_name(name, _DEFAULT)
+    return pair if pair is not None and base_set(pair[0]) is not None else None
+
+
 def _no_match(name: str, pattern: str | None) -> str:
     if pattern is None:
         return (f"point name '{name}' has no pose part: name the points POSE_TARGET (e.g. "
@@ -134,7 +141,7 @@ def map_names(names: Sequence[tuple[str, ...]], lines: Sequence[int], path: str,
             raise PrrucalError(f"empty {labels[j]}", path, line, columns[j])
         if len(fields) == 1:
             shown = fields[0]
-            pair = _split_name(shown, single)
+            pair = _split_name(shown, single) or _base_name(shown)
         elif base_set(fields[-2]) is not None or grouped is None:
             shown, pair = "", (fields[-2], fields[-1])
         else:
@@ -171,6 +178,16 @@ def _sigma_headers(header: Sequence[str]) -> list[str]:
         if all(w in folded for w in words):
             return [header[folded.index(w)] for w in words]
     return []
+
+
+def _checked_sigmas(df: pd.DataFrame, sig: Sequence[str], path: str) -> pd.DataFrame:
+    """``df``, after checking that its uncertainty columns ``sig`` hold no negative value."""
+    for c in sig:
+        bad = np.flatnonzero(df[c].to_numpy(dtype=float) < 0)
+        if bad.size:
+            raise PrrucalError(f"negative uncertainty {df[c].iloc[bad[0]]:g} in column '{c}'",
+                               path, row_lines(df)[bad[0]], column_number(df, c))
+    return df
 
 
 def _tracker_frame(poses: list[str], targets: list[str], xyz: np.ndarray,
@@ -222,8 +239,9 @@ def _read_headed(path: str, text: str, header: list[str], pattern: str | None) -
             raise PrrucalError("a pose/target pattern applies to SpatialAnalyzer exports and "
                                "single-name tables only; this file has pose_id and target "
                                "columns", path)
-        df = read_table(path, TRACKER_COLUMNS, TRACKER_COLUMNS[2:], text=text,
-                        skip_prefix="//", optional_numeric=sig, allow_empty=empty_sigma)
+        df = _checked_sigmas(read_table(path, TRACKER_COLUMNS, TRACKER_COLUMNS[2:], text=text,
+                                        skip_prefix="//", optional_numeric=sig,
+                                        allow_empty=empty_sigma), sig, path)
         return df.rename(columns=dict(zip(sig, SIGMA_COLUMNS, strict=True))) if sig else df
     grouped = bool({"collection", "group"} & names)
     if grouped:
@@ -234,8 +252,9 @@ def _read_headed(path: str, text: str, header: list[str], pattern: str | None) -
         if name in ("x", "y", "z", ""):
             name = "target"
         required = [name, "x", "y", "z"]
-    raw = read_table(path, required, required[-3:], text=text, skip_prefix="//",
-                     optional_numeric=sig, allow_empty=empty_sigma)
+    raw = _checked_sigmas(read_table(path, required, required[-3:], text=text,
+                                     skip_prefix="//", optional_numeric=sig,
+                                     allow_empty=empty_sigma), sig, path)
     lines = row_lines(raw)
     fields = (list(zip(raw["Group"], raw[point], strict=True)) if grouped
               else [(n,) for n in raw[name]])

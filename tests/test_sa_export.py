@@ -286,6 +286,17 @@ def test_generic_single_name_column(tmp_path, robot, header):
                                   rtol=1e-9)
 
 
+def test_base_names_split_by_default_whatever_the_pattern(tmp_path):
+    df = read_tracker(put(tmp_path, "base_A1 1 2 3\nP012-T1 1 2 3\n"),
+                      pattern=r"(?P<pose>P\d+)-(?P<target>T\d)")
+    assert df["pose_id"].tolist() == ["base", "P012"]
+
+
+def test_negative_sigma_in_a_table(tmp_path):
+    fails(read_tracker, put(tmp_path, "Point,X,Y,Z,Ux,Uy,Uz\nP1_T1,1,2,3,0.1,-0.2,0\n"),
+          line=2, column=6, match="negative uncertainty -0.2 in column 'Uy'")
+
+
 def test_generic_table_with_sigma_columns_in_metres(tmp_path):
     df = read_tracker(put(tmp_path, "pose_id,target,x,y,z,sx,sy,sz\nP1,T1,1,2,3,1e-5,2e-5,\n"),
                       units="m")
