@@ -52,7 +52,6 @@ _NOT_CARTESIAN = re.compile(r"\b(cylindric\w*|spheric\w*|theta|phi)\b", re.IGNOR
 _AXIS = re.compile(r"\b(cartesian|units?|x\W+y\W+z)\b", re.IGNORECASE)
 _BRACKETS = re.compile(r"\s*[(\[][^()\[\]]*[)\]]")
 """A bracketed suffix such as ``(mm)`` in ``X (mm)``."""
-_UNIT_LABEL = re.compile(r"^\s*(?:length\s+)?units?\s*[:=]?\s*", re.IGNORECASE)
 
 
 @dataclass
@@ -81,8 +80,16 @@ def _tokens(text: str) -> list[str]:
         head, _, rest = text.partition(":")
         text = rest if head.strip().casefold() in ("columns", "fields", "format") else text
     text = _BRACKETS.sub("", text)
-    parts = text.split(",") if "," in text else text.split()
-    return [" ".join(p.split()).casefold() for p in parts if p.strip()]
+    if "," in text:
+        return [" ".join(p.split()).casefold() for p in text.split(",") if p.strip()]
+    words = text.casefold().split()
+    out: list[str] = []
+    for w in words:  # "Point Name", "Point ID": one column
+        if out and f"{out[-1]} {w}" in NAME_WORDS:
+            out[-1] = f"{out[-1]} {w}"
+        else:
+            out.append(w)
+    return out
 
 
 def parse_columns(text: str, line: int | None = None, path: str | None = None,
@@ -105,15 +112,15 @@ def parse_columns(text: str, line: int | None = None, path: str | None = None,
 
 
 def _unit_in(text: str) -> str | None:
-    """The length unit an axis or units comment names, if any (a field that is a unit word,
-    maybe after ``Units:``, or bracketed as in ``X (mm)``)."""
+    """The length unit an axis or units comment names, if any: a comma-separated field that
+    is a unit word, or ends with one (``Units: mm``, ``X Y Z in inches``), or one in
+    brackets (``X (mm)``)."""
     fields = re.split(r"[,;]", text) + re.findall(r"[(\[]\s*(\w+)\s*[)\]]", text)
-    if len(fields) == 1:
-        fields = fields + text.split()[-1:]
     for f in fields:
-        word = _UNIT_LABEL.sub("", f).strip().strip("()[]").strip().casefold()
-        if word in UNIT_WORDS:
-            return UNIT_WORDS[word]
+        words = re.split(r"[\s:=]+", f.strip().strip("()[]").strip())
+        for word in {f.strip().casefold(), words[-1].casefold()}:
+            if word in UNIT_WORDS:
+                return UNIT_WORDS[word]
     return None
 
 
@@ -155,15 +162,26 @@ def _xyz_start(fields: list[str], limit: int = MAX_NAMES) -> int | None:
     return None
 
 
+def _fields(line: str, sep: str | None) -> list[str]:
+    """Fields split at ``sep`` (None: any white space), stripped of spaces and quotes."""
+    return [f.strip().strip('"').strip() for f in line.split(sep)]
+
+
 def split_line(line: str) -> tuple[str, list[str]]:
     """(separator, fields): commas if the line has any, unless only white space gives names
-    then three numbers (a comment with a comma in a white-space export)."""
-    if "," not in line:
-        return " ", line.split()
-    fields = [f.strip() for f in line.split(",")]
-    if _xyz_start(fields) is None and _xyz_start(line.split()) is not None:
-        return " ", line.split()
-    return ",", fields
+    then three numbers (a comment with a comma in a white-space export); white space
+    otherwise, split at tabs alone when that gives names then three numbers (names with
+    spaces in a tab-separated file). The separator returned is ``,`` or `` ``."""
+    spaced = _fields(line, None)
+    if "," in line:
+        fields = _fields(line, ",")
+        if _xyz_start(fields) is not None or _xyz_start(spaced) is None:
+            return ",", fields
+    if "\t" in line:
+        fields = _fields(line, "\t")
+        if _xyz_start(fields) is not None:
+            return " ", fields
+    return " ", spaced
 
 
 def is_data_line(line: str) -> bool:

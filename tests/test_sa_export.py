@@ -312,6 +312,7 @@ def test_generic_table_with_sigma_columns_in_metres(tmp_path):
     ("// Cartesian, X Y Z, in, deg", "in"), ("// Units: inches", "in"),
     ("// Cartesian X Y Z (m)", "m"), ("// Coordinates in Cartesian frame", "mm"),
     ("// X Y Z (Millimeters)", "mm"), ("// Length units = inches", "in"),
+    ("// Cartesian, Linear units: m", "m"), ("// X Y Z in inches", "in"),
 ])
 def test_unit_from_axis_comment(tmp_path, comment, unit):
     df = read_tracker(put(tmp_path, f"{comment}\nP1 T1 1 2 3\n"))
@@ -407,11 +408,19 @@ def test_column_list_with_bracketed_units(tmp_path):
     np.testing.assert_allclose(df.loc[0, ["x", "sz"]].to_numpy(float), [1000, 2000])
 
 
+def test_quoted_names_and_tab_separated_names_with_spaces(tmp_path):
+    df = read_tracker(put(tmp_path, '"Job 1","P1","T1",1,2,3\n'))
+    assert (df.loc[0, "pose_id"], df.loc[0, "target"]) == ("P1", "T1")
+    df = read_tracker(put(tmp_path, "Job 1\tPose 7\tT1\t1\t2\t3\t2026/12/15 10:31:07\n"))
+    assert (df.loc[0, "pose_id"], df.loc[0, "x"]) == ("Pose 7", 1.0)
+
+
 def test_parse_columns():
     cols = parse_columns(" Columns: Collection, Group, Target, X, Y, Z, Tol, Ux, Uy, Uz, Time")
     assert (cols.names, cols.sigma_offsets) == (3, (4, 5, 6))
     assert parse_columns("Cartesian, X Y Z, mm") is None
     assert parse_columns("Group Target X Y Z").names == 2
+    assert parse_columns("Point Name X Y Z Ux Uy Uz").sigma_offsets == (3, 4, 5)
     with pytest.raises(PrrucalError, match="name columns"):
         parse_columns("R Theta Z", strict=True)
 
