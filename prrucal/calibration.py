@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import datetime as dt
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -15,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from . import kinematics as kin
+from .error_model import REGISTRATION_NAMES
 from .errors import PrrucalError
 from .identify import Result
 from .io import dump_yaml, load_yaml
@@ -43,59 +45,101 @@ def _deg(value: float, unit: str) -> float:
     return math.degrees(value) if unit == "rad" else value
 
 
-def to_dict(result: Result, robot: Robot, measurements: str = "") -> dict[str, Any]:
-    """Plain data for the calibration YAML."""
-    model = result.model
-    rows = []
+def _held_because(p: Any, kind: str) -> str:
+    if p.passive_offset:
+        return "passive offset (never identified)"
+    if p.u_defect and kind == "u-ignored":
+        return "u-ignored model (perfect U cross)"
+    return "not identifiable from these poses (see 'unidentifiable')"
+
+
+def _parameter_rows(result: Result) -> list[dict[str, Any]]:
+    model, rows = result.model, []
     for p, value in zip(model.catalogue, model.deviation):
         unit = "deg" if p.unit == "rad" else p.unit
         se = result.std_errors.get(p.name)
-        status = ("identified" if p.name in result.std_errors else
-                  "passive offset (never identified)" if p.passive_offset else
-                  "held at nominal (u-ignored)" if p.u_defect and result.kind == "u-ignored"
-                  else "unidentifiable")
-        rows.append({
-            "name": p.name, "unit": unit, "nominal": _deg(p.nominal, p.unit),
-            "deviation": _deg(float(value), p.unit),
-            "std_error": None if se is None else _deg(se, p.unit),
-            "status": status, "meaning": p.meaning,
-        })
+        status = result.status.get(p.name, "held")
+        row = {"name": p.name, "unit": unit, "nominal": _deg(p.nominal, p.unit),
+               "deviation": _deg(float(value), p.unit),
+               "std_error": None if se is None else _deg(se, p.unit), "status": status}
+        if result.prior is not None and p.name in result.data_std_errors:
+            row["std_error_data"] = _deg(result.data_std_errors[p.name], p.unit)
+        if status == "held":
+            row["held_because"] = _held_because(p, result.kind)
+        if status == "combination":
+            row["combination"] = [{"with": n, "coefficient": c}
+                                  for n, c in result.combination[p.name]]
+        row["meaning"] = p.meaning
+        rows.append(row)
+    return rows
+
+
+def to_dict(result: Result, robot: Robot, measurements: str = "", sha256: str | None = None,
+            subset: str | None = None,
+            predicted: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Plain data for the calibration YAML."""
     reg = result.registration
+    tol, prior = result.tolerance, result.prior
     return {
         "format": FORMAT,
         "robot": {"name": robot.name, "file": Path(robot.source).name, "sha256": robot.sha256},
         "created": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"),
-        "measurements": measurements,
+        "measurements": {"file": measurements, "sha256": sha256, "set": subset,
+                         "pose_ids": list(result.fitted_poses)},
         "model": result.kind,
         "solver": result.solver,
         "units": {"length": "mm", "angle": "deg"},
         "fit": {
-            "poses": result.poses, "equations": result.equations,
-            "identified": len(result.identified), "rank": result.rank,
-            "condition_number": result.condition, "iterations": result.iterations,
+            "converged": result.converged, "stop_reason": result.stop_reason,
+            "poses": result.poses, "fitted_poses": len(result.fitted_poses),
+            "equations": result.equations,
+            "estimated": len(result.estimated), "identified": len(result.identified),
+            "rank": result.rank, "condition_number": result.condition,
+            "iterations": result.iterations,
+            "noise_model": result.noise, "chi2_per_dof": result.chi2_dof,
             "sigma": result.sigma,
+            "tolerance": {"length": tol.length, "angle": math.degrees(tol.angle)},
+            "prior": None if prior is None else {"length": prior.length,
+                                                 "angle": math.degrees(prior.angle)},
             "rms_before": result.before.rms, "max_before": result.before.max,
             "rms_after": result.after.rms, "max_after": result.after.max,
             "outliers": [{"pose_id": p, "target": t, "residual": e}
                          for p, t, e in result.outliers],
         },
+        "predicted_accuracy": predicted,
         "registration": {
             "convention": "p_tracker = R · p_A + t",
             "identified_with_parameters": reg.identified,
+            "base_references_as_observations": result.registration_nuisance,
             "R": reg.R.tolist(), "t": reg.t.tolist(),
             "base_reference_residuals": reg.residuals,
         },
-        "unidentifiable_note": "held at nominal; the effect of 1 mm or 1 mrad of each equals "
-                               "Σ coefficient × the effect of 1 mm or 1 mrad of the listed "
-                               "identified parameters, which absorb it",
+        "status_note": STATUS_NOTE,
         "unidentifiable": {name: [{"with": n, "coefficient": c} for n, c in combo]
                            for name, combo in result.unidentifiable.items()},
-        "parameters": rows,
+        "parameters": _parameter_rows(result),
+        "covariance": {
+            "note": COVARIANCE_NOTE, "names": list(result.estimated),
+            "matrix": [[float(v) for v in row] for row in result.covariance],
+        },
     }
 
 
-def dumps(result: Result, robot: Robot, measurements: str = "") -> str:
-    return dump_yaml(to_dict(result, robot, measurements))
+STATUS_NOTE = (
+    "identified: own standard error within fit.tolerance; combination: estimated (it improves "
+    "the prediction) but known only together with others: the effect of 1 mm or 1 mrad of it "
+    "is nearly Σ coefficient × the effect of 1 mm or 1 mrad of the listed unknowns, so its "
+    "own value is not to be acted on; held: at nominal. 'unidentifiable' lists, for each held "
+    "unknown, the estimated ones that absorb it (same coefficients)")
+COVARIANCE_NOTE = (
+    "covariance of the estimated unknowns in 'names' (parameters, then REG.rx..REG.z), "
+    "internal units: mm for lengths, rad for angles (REG.rx..rz rad, REG.x..z mm); "
+    "standard error = sqrt of the diagonal (the parameter table shows it in deg)")
+
+
+def dumps(result: Result, robot: Robot, measurements: str = "", sha256: str | None = None,
+          subset: str | None = None, predicted: dict[str, Any] | None = None) -> str:
+    return dump_yaml(to_dict(result, robot, measurements, sha256, subset, predicted))
 
 
 def load_calibration(path: str | Path, robot: Robot) -> Calibration:
@@ -149,8 +193,31 @@ def load_calibration(path: str | Path, robot: Robot) -> Calibration:
         raise fail(("registration", "R"), "registration R is not a rotation matrix")
     registration = Registration(R, t, bool(reg.get("identified_with_parameters", False)),
                                 dict(reg.get("base_reference_residuals") or {}))
+    cov, names = _covariance(data, index, fail)
     return Calibration(model.with_deviation(dev), registration, str(data.get("model")),
-                       str(path), data)
+                       str(path), data, cov, names)
+
+
+def _covariance(data: dict[str, Any], index: dict[str, int], fail: Callable[..., PrrucalError],
+                ) -> tuple[np.ndarray | None, tuple[str, ...]]:
+    """The ``covariance`` section: (k,k) matrix and its names; (None, ()) when absent."""
+    section = data.get("covariance")
+    if section is None:
+        return None, ()
+    try:
+        names = tuple(str(n) for n in section["names"])
+        C = np.array(section["matrix"], float)
+    except (KeyError, TypeError, ValueError):
+        raise fail(("covariance",), "covariance needs 'names' and a square 'matrix'") from None
+    k = len(names)
+    unknown = [n for n in names if n not in index and n not in REGISTRATION_NAMES]
+    if unknown:
+        raise fail(("covariance", "names"), f"covariance of an unknown parameter '{unknown[0]}'")
+    if C.shape != (k, k) or not np.all(np.isfinite(C)) or not np.allclose(C, C.T, rtol=1e-9,
+                                                                          atol=0):
+        raise fail(("covariance", "matrix"), f"covariance matrix must be a finite symmetric "
+                                             f"{k}×{k} matrix")
+    return C, names
 
 
 def model_for(robot: Robot, calibration: str | Path | None) -> kin.Model:

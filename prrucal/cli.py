@@ -76,7 +76,8 @@ def command(fn: F) -> F:
 
 
 SetOpt = Annotated[str | None, typer.Option(
-    "--set", help="use only poses whose 'set' column has this value (e.g. calibration)")]
+    "--set", help="use only poses whose 'set' column has this value (e.g. calibration), "
+                  "or 'all'")]
 
 
 class LazyProgress:
@@ -109,13 +110,27 @@ def _robot(path: Path) -> Robot:
     return load_robot(path)
 
 
-def _measurements(path: str, robot: Robot, subset: str | None) -> Measurements:
-    """The measurement table, restricted to one ``set`` (base references always kept)."""
+def _sets(df: pd.DataFrame) -> list[str]:
+    return sorted(set(df.loc[df["pose_id"] != "base", "set"].astype(str)) - {"", "nan"})
+
+
+def _measurements(path: str, robot: Robot, subset: str | None,
+                  require_set: bool = False) -> Measurements:
+    """The measurement table, restricted to one ``set`` (base references always kept).
+
+    ``--set all`` keeps every pose; with ``require_set`` a table with a ``set`` column
+    must say which (identify never mixes validation poses into a fit by default).
+    """
     from . import tables
     from .measurements import from_table
 
     df = tables.read_measurements(path)
-    if subset is not None:
+    if subset is None and require_set and "set" in df.columns and _sets(df):
+        raise PrrucalError(f"the table has a 'set' column ({', '.join(_sets(df))}): give "
+                           "--set NAME to fit those poses, or --set all", path)
+    if subset == "all":
+        subset = None
+    elif subset is not None:
         if "set" not in df.columns:
             raise PrrucalError(f"--set {subset}: the table has no 'set' column", path)
         keep = (df["pose_id"] == "base") | (df["set"].astype(str) == subset)
@@ -126,8 +141,8 @@ def _measurements(path: str, robot: Robot, subset: str | None) -> Measurements:
         lines = [n for n, k in zip(tables.row_lines(df), keep) if k]
         df = df[keep].reset_index(drop=True)
         df.attrs["lines"] = tables.LineNumbers(lines)
-    elif "set" in df.columns:
-        sets = sorted(set(df.loc[df["pose_id"] != "base", "set"].astype(str)) - {"", "nan"})
+    elif "set" in df.columns and not require_set:
+        sets = _sets(df)
         if len(sets) > 1:
             err.print(f"note: using the poses of every set ({', '.join(sets)}); "
                       f"--set NAME selects one", markup=False, soft_wrap=True)
@@ -295,25 +310,73 @@ def identify_report(res: ident.Result) -> Table:
     t.add_column("item")
     t.add_column("value")
     t.add_row("poses / equations", f"{res.poses} / {res.equations}")
-    t.add_row("identified parameters", str(len(res.identified)))
-    t.add_row("unidentifiable", ", ".join(res.unidentifiable) or "none")
+    n = {s: sum(v == s for v in res.status.values()) for s in ("identified", "combination",
+                                                                "held")}
+    tol = res.tolerance
+    t.add_row("parameters", f"{n['identified']} identified (standard error ≤ {tol.length:g} mm "
+              f"/ {tol.angle * 1e3:g} mrad), {n['combination']} only in combinations, "
+              f"{n['held']} held at nominal")
+    if res.prior is not None:
+        t.add_row("prior (MAP)", f"σ {res.prior.length:g} mm / {res.prior.angle * 1e3:g} mrad "
+                  "about nominal")
     t.add_row("condition number (scaled)", f"{res.condition:.3g}")
     reg = res.registration
     t.add_row("registration", "identified with the parameters (fewer than 3 usable base "
-              "references)" if reg.identified else "least-squares fit of the base references")
+              "references)" if reg.identified else "base references" + (
+                  ", their uncertainty in the covariance" if res.registration_nuisance
+                  else ", exact (held fixed)"))
     if reg.residuals:
         t.add_row("base reference residuals", ", ".join(f"{k} {v:.4f}"
                                                          for k, v in reg.residuals.items())
                   + " mm")
+    t.add_row("noise model", res.noise)
     t.add_row("residual RMS / max before", f"{res.before.rms:.4f} / {res.before.max:.4f} mm")
     t.add_row("residual RMS / max after", f"{res.after.rms:.4f} / {res.after.max:.4f} mm")
-    t.add_row("noise estimate σ", f"{res.sigma:.4f} mm")
-    t.add_row("iterations", str(res.iterations))
+    t.add_row("noise estimate σ", f"{res.sigma:.4f} mm per coordinate")
+    if res.chi2_dof is not None:
+        t.add_row("χ²/dof (whitened)", f"{res.chi2_dof:.3f}")
+    t.add_row("converged", f"{'yes' if res.converged else 'NO'}: {res.stop_reason} "
+              f"({res.iterations} iterations)")
     if res.outliers:
         t.add_row("outliers excluded", ", ".join(f"{p}/{k} ({e:.3f} mm)"
                                                  for p, k, e in res.outliers[:8])
                   + (" …" if len(res.outliers) > 8 else ""))
     return t
+
+
+def standard_error_table(res: ident.Result) -> Table:
+    """Deviation ± standard error of every estimated parameter (mm, mrad), with status."""
+    t = Table(title="estimated parameters (± 1 standard error)")
+    for c in ("parameter", "deviation", "± std error", "unit", "status"):
+        t.add_column(c, justify="right" if c in ("deviation", "± std error") else "left")
+    cat = {p.name: (k, p) for k, p in enumerate(res.model.catalogue)}
+    for name, status in res.status.items():
+        if status == "held":
+            continue
+        k, p = cat[name]
+        f = 1e3 if p.is_angle else 1.0
+        t.add_row(name, f"{res.model.deviation[k] * f:+.4f}", f"{res.std_errors[name] * f:.4f}",
+                  "mrad" if p.is_angle else "mm", status)
+    return t
+
+
+def not_identified_warnings(res: ident.Result) -> list[str]:
+    """Warnings for actuator offsets and link lengths that are not individually identified."""
+    from .identifiability import ACTIONABLE
+
+    out = []
+    for name, status in res.status.items():
+        if not name.endswith(ACTIONABLE) or status == "identified":
+            continue
+        if status == "held":
+            out.append(f"warning: {name} is held at nominal (not identifiable from these "
+                       "poses); its deviation says nothing about the machine")
+        else:
+            with_ = ", ".join(n for n, _ in res.combination.get(name, [])[:3])
+            out.append(f"warning: {name} is not individually identified (standard error "
+                       f"{res.std_errors[name]:.3g} mm; known only with {with_}): do not "
+                       "correct the machine by its value")
+    return out
 
 
 @app.command()
@@ -326,13 +389,26 @@ def identify(
     no_outliers: Annotated[bool, typer.Option("--no-outliers",
                                               help="keep every point (no outlier test)")] = False,
     subset: SetOpt = None,
+    tracker_noise: Annotated[str | None, typer.Option(
+        "--tracker-noise", help="weight the points by the tracker's noise: "
+        "range=MM,angle=URAD (default: robot.yaml tracker.noise)")] = None,
+    tolerance: Annotated[str, typer.Option(
+        help="a parameter is 'identified' when its standard error is within this: "
+             "length=MM,angle=MRAD")] = "length=0.05,angle=0.05",
+    prior: Annotated[str | None, typer.Option(
+        help="Gaussian prior about nominal, length=MM,angle=MRAD (MAP estimate)")] = None,
+    allow_unconverged: Annotated[bool, typer.Option(
+        "--allow-unconverged", help="write the calibration even if the fit did not "
+                                    "converge")] = False,
     output: OutOpt = None,
 ) -> None:
     """Identify the geometric errors; writes the calibration YAML."""
     from . import calibration as cal
     from . import identify as ident
-    from .identifiability import MODELS
+    from .identifiability import MODELS, parse_sizes
     from .io import write_text
+    from .noise import parse_tracker_noise
+    from .weights import measurement_weights
 
     rb = _robot(robot)
     if model not in MODELS:
@@ -340,13 +416,38 @@ def identify(
     if solver not in ident.SOLVERS:
         raise PrrucalError(f"--solver must be one of {', '.join(ident.SOLVERS)}, not "
                            f"'{solver}'")
-    meas = _measurements(measurements, rb, subset)
+    tol = parse_sizes(tolerance, "--tolerance")
+    pri = None if prior is None else parse_sizes(prior, "--prior")
+    noise = (parse_tracker_noise(tracker_noise) if tracker_noise is not None
+             else rb.tracker.noise if rb.tracker is not None else None)
+    meas = _measurements(measurements, rb, subset, require_set=True)
     try:
-        res = ident.identify(rb, meas, model, solver, outliers=not no_outliers)
+        weights = measurement_weights(meas, noise)
+        res = ident.identify(rb, meas, model, solver, outliers=not no_outliers,
+                             weights=weights, tolerance=tol, prior=pri)
     except PrrucalError as exc:
         raise exc.located(measurements) from None
-    write_text(output, cal.dumps(res, rb, Path(measurements).name))
     err.print(identify_report(res))
+    err.print(standard_error_table(res))
+    for line in not_identified_warnings(res):
+        err.print(line, markup=False, soft_wrap=True)
+    # INTEGRATION POINT (issue 10.4): predicted accuracy over the workspace comes from
+    # uncertainty.workspace_accuracy (branch 'unc'); until it is merged, it stays None.
+    predicted = None
+    if not res.converged and not allow_unconverged:
+        raise PrrucalError(f"the fit did not converge ({res.stop_reason}); nothing written "
+                           "(--allow-unconverged writes it anyway)")
+    write_text(output, cal.dumps(res, rb, Path(measurements).name, _sha256(measurements),
+                                 subset, predicted))
+
+
+def _sha256(path: str) -> str | None:
+    """sha256 of a file's bytes (None for standard input)."""
+    import hashlib
+
+    if path == "-":
+        return None
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
 # ---------------------------------------------------------------- validate / compensate

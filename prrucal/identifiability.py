@@ -136,3 +136,64 @@ def structural_identifiability(robot: Robot, kind: str, registration: bool) -> I
                            column_scale(model, idx, registration), reg)
         _STRUCTURAL[key] = analyse(Phi_s)
     return _STRUCTURAL[key]
+
+
+# ---------------------------------------------------------------- what the data determine
+
+ACTIONABLE = ("P.offset", "R2.a", "U1.a")
+"""Parameters a user may want to correct on the machine: actuator offsets, link lengths."""
+
+
+@dataclass(frozen=True)
+class Sizes:
+    """One size for lengths (mm) and one for angles (rad): a tolerance or a prior's σ."""
+
+    length: float
+    angle: float
+
+    def of(self, is_angle: np.ndarray) -> np.ndarray:
+        return np.where(is_angle, self.angle, self.length)
+
+    def spec(self) -> str:
+        """The command-line form ``length=MM,angle=MRAD``."""
+        return f"length={self.length:g},angle={self.angle * 1e3:g}"
+
+
+TOLERANCE = Sizes(0.05, 0.05e-3)
+"""Default: a parameter is *identified* when its standard error is ≤ 0.05 mm / 0.05 mrad."""
+
+
+def parse_sizes(text: str, option: str) -> Sizes:
+    """``length=MM,angle=MRAD`` (both > 0) for ``option`` (e.g. ``--tolerance``)."""
+    fields: dict[str, float] = {}
+    for part in text.split(","):
+        key, sep, value = part.partition("=")
+        key = key.strip().lower()
+        if not sep or key not in ("length", "angle") or key in fields:
+            raise PrrucalError(f"{option} '{text}': expected length=MM,angle=MRAD "
+                               "(e.g. length=0.05,angle=0.05)")
+        try:
+            fields[key] = float(value)
+        except ValueError:
+            raise PrrucalError(f"{option} '{text}': '{value.strip()}' is not a number") from None
+        if not (np.isfinite(fields[key]) and fields[key] > 0):
+            raise PrrucalError(f"{option} '{text}': {key} must be a positive number")
+    if set(fields) != {"length", "angle"}:
+        raise PrrucalError(f"{option} '{text}': give both length=MM and angle=MRAD")
+    return Sizes(fields["length"], fields["angle"] * 1e-3)
+
+
+def normal_inverse(A: np.ndarray) -> np.ndarray:
+    """(AᵀA)⁻¹ of a full-column-rank whitened system A (rows, n), by SVD."""
+    _, s, Vt = np.linalg.svd(A, full_matrices=False)
+    return (Vt.T / s**2) @ Vt
+
+
+def confounded_with(C: np.ndarray, j: int, top: int = 4) -> list[tuple[int, float]]:
+    """Column j as a combination of the others: Φ_j ≈ Σ_k c_k·Φ_k with c_k = −C_kj / C_jj
+    (C = (ΦᵀΦ)⁻¹, the partitioned-inverse form of the regression of Φ_j on the others);
+    the ``top`` largest |c_k|."""
+    c = -C[:, j] / C[j, j]
+    c[j] = 0.0
+    order = np.argsort(-np.abs(c))[:top]
+    return [(int(k), float(c[k])) for k in order if abs(c[k]) > 1e-3]

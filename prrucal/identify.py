@@ -1,15 +1,25 @@
-"""Identification (DESIGN §7, METHOD §5): identifiability, iterative TLS / LS, outliers.
+"""Identification (DESIGN §7, METHOD §5): the Gauss–Newton iteration, outliers, convergence.
 
 Unknowns are parameter deviations δε in their units (mm, rad), scaled for the solvers to
-typical sizes (1 mm, 1 mrad) so that lengths and angles are comparable.
+typical sizes (1 mm, 1 mrad) so that lengths and angles are comparable; then the registration
+terms REG.* (see :func:`_apply`) when they are unknowns.
+
+Every row of the system is whitened, so that it has unit noise:
+
+- target points: by their covariance (:mod:`prrucal.weights`) when a noise model is given,
+  else by 1/σ̂ with σ̂ the current noise estimate per coordinate (an unweighted fit);
+- base references (≥ 3, registration from them): when they have an uncertainty (the noise
+  model, or without one the scatter of their own rigid fit), they are rows of the system and
+  REG.* six nuisance unknowns, so the parameter covariance includes the base-frame
+  uncertainty; exactly measured references fix the registration;
+- ``prior`` (MAP): a row (δε_k − 0)/σ_prior per estimated parameter.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
-import scipy.linalg as sla
 from scipy.spatial.transform import Rotation
 
 from . import error_model as em
@@ -17,17 +27,22 @@ from . import kinematics as kin
 from .errors import PrrucalError
 from .identifiability import (
     DATA_RANK_TOL,
+    TOLERANCE,
+    Sizes,
     analyse,
     candidate_parameters,
     column_scale,
     combinations,
-    identification_system,
+    confounded_with,
+    normal_inverse,
+    scaled_columns,
     structural_identifiability,
 )
 from .measurements import Measurements
 from .registration import Registration, register_base, rigid_fit
 from .robot import Robot
 from .tracker import check_units
+from .weights import Weights
 
 SOLVERS = ("tls", "ls")
 ROBUST_SV = 1e-2
@@ -38,19 +53,17 @@ MAX_ITER = 25
 TLS_MARGIN = 0.1
 """TLS weighting: the data column is scaled to at most this fraction of σ_min(Φ_s)."""
 MAX_ROUNDS = 6
-"""Rounds of (iterate, exclude outliers, widen the identified set)."""
-MAX_SCALED_STD = 1.0
-"""Widening: a data pivot joins when its standard error is below 1 mm / 1 mrad."""
-WIDEN_FLOOR = 1e-9
-"""Widening never goes below this relative pivot size (numerical rank)."""
+"""Rounds of (iterate to convergence, re-test the outliers)."""
 GROSS_MADS = 10.0
 """Screening before the first fit: a residual this many robust σ above the median is gross."""
-OUTLIER_THRESHOLD = 4.0
-"""A point whose 3-D residual exceeds this many times the median 3-D residual is excluded.
-With Gaussian noise σ per coordinate the median is 1.538·σ (χ₃), so the cut is ≈ 6.2·σ:
-a clean point is cut with probability ~1e-8."""
-OUTLIER_FLOOR = 1e-6
-"""Residuals below this (mm) are never outliers."""
+OUTLIER_SIGMAS = 10.0
+"""A point is an outlier when its whitened 3-D residual exceeds this many noise σ. The noise
+σ is the robust one, median/1.538 (the median of χ₃), and never below 1 when a noise model
+whitens the rows. Gaussian noise exceeds it with probability ~1e-21; the model's own
+systematic misfit on noise-free data reaches ~5× its median (measured), below the cut."""
+CHI3_MEDIAN = 1.5382
+BASE_SIGMA_MIN = 1e-9
+"""Base references fitting better than this (mm) are exact: they fix the registration."""
 
 
 def _initial_registration(model: kin.Model, meas: Measurements) -> Registration:
@@ -65,6 +78,13 @@ def _initial_registration(model: kin.Model, meas: Measurements) -> Registration:
     return Registration(R, t, True)
 
 
+def nominal_registration(robot: Robot, meas: Measurements) -> Registration:
+    """The frame of the nominal model ("before"): the base-reference fit, or without base
+    references the rigid fit of the nominal predictions to the measured targets."""
+    return register_base(robot, meas.base) or _initial_registration(kin.Model.nominal(robot),
+                                                                       meas)
+
+
 def _gross(e: np.ndarray) -> np.ndarray:
     """Residual norms far outside the bulk: above median + GROSS_MADS·1.4826·MAD.
 
@@ -76,14 +96,14 @@ def _gross(e: np.ndarray) -> np.ndarray:
 
 
 def solve_step(Phi_s: np.ndarray, r: np.ndarray, solver: str) -> np.ndarray:
-    """Scaled step δ with Φ_s·δ ≈ r: total least squares (METHOD §5) or least squares.
+    """Scaled step δ with Φ_s·δ ≈ r: (generalised) total least squares, or least squares.
 
     TLS: with v the last right singular vector of [Φ_s | w·r], δ = −v[:n] / (w·v[n]).
     w = 1 is the plain TLS of METHOD §5; when ‖r‖ exceeds TLS_MARGIN times the smallest
-    singular value of Φ_s that problem is ill posed or nearly so (v would lean towards a weak
-    parameter direction rather than the data's), so the data column is down-weighted to
-    w = TLS_MARGIN·σ_min / ‖r‖ (generalised TLS). Either way the iteration stops where
-    r ⟂ range(Φ_s), the least-squares point.
+    singular value of Φ_s that problem is ill posed or nearly so, so the data column is
+    down-weighted to w = TLS_MARGIN·σ_min / ‖r‖. Either way the iteration stops where
+    r ⟂ range(Φ_s): the fixed point is the (weighted) least-squares estimate, not an
+    errors-in-variables one.
     """
     if solver == "ls":
         return np.linalg.lstsq(Phi_s, r, rcond=None)[0]
@@ -119,39 +139,67 @@ class Fit:
 
 @dataclass
 class Result:
-    """The outcome of :func:`identify`."""
+    """The outcome of :func:`identify`. Standard errors and covariance in mm and rad."""
 
     model: kin.Model
     kind: str
     solver: str
     registration: Registration
     unknowns: list[str]
-    """Names of all candidate unknowns (parameters, then REG.* when identified)."""
-    identified: list[str]
+    """Names of all candidate unknowns (parameters, then REG.* when they are unknowns)."""
+    estimated: list[str]
+    """The unknowns fitted (the structurally identifiable set, plus REG.*)."""
+    status: dict[str, str]
+    """Per estimated parameter: ``identified`` (own standard error within ``tolerance``) or
+    ``combination``; the candidate parameters not estimated are ``held``."""
+    combination: dict[str, list[tuple[str, float]]]
+    """Per ``combination`` parameter: Φ_j ≈ Σ c·Φ_k over the listed unknowns (scaled)."""
     unidentifiable: dict[str, list[tuple[str, float]]]
+    """Per held unknown: what absorbs it (scaled coefficients)."""
     std_errors: dict[str, float]
+    """Per estimated unknown: √diag of ``covariance`` (with the prior, if any)."""
+    covariance: np.ndarray
+    """(k,k) covariance of the ``estimated`` unknowns (mm, rad)."""
     rank: int
     condition: float
     poses: int
     equations: int
     iterations: int
+    converged: bool
+    stop_reason: str
     before: Fit
     after: Fit
     sigma: float
-    """Estimated noise per coordinate, √(‖r‖² / (m − rank)) (mm)."""
+    """Noise per coordinate from the unweighted residuals, √(‖r‖² / (m − n)) (mm)."""
+    chi2_dof: float | None
+    """Weighted fit: χ²/dof of the whitened residuals (≈ 1 when the noise model fits)."""
+    noise: str
+    """The noise model used (``unweighted`` without one)."""
+    tolerance: Sizes
+    prior: Sizes | None
+    fitted_poses: list[str]
+    """Pose ids with at least one point in the final fit."""
     outliers: list[tuple[str, str, float]]
     """(pose_id, target, residual mm) of excluded points."""
+    registration_nuisance: bool = False
+    """REG.* estimated with the base references as rows (their uncertainty in ``covariance``)."""
+    data_std_errors: dict[str, float] = field(default_factory=dict)
+    """Standard errors from the data alone (without the prior); they decide ``status``."""
+
+    @property
+    def identified(self) -> list[str]:
+        return [n for n, s in self.status.items() if s == "identified"]
 
 
 def _apply(model: kin.Model, reg: Registration, idx: np.ndarray, step: np.ndarray,
            ) -> tuple[kin.Model, Registration]:
     dev = model.deviation.copy()
     dev[idx] += step[:idx.size]
-    if reg.identified:
+    if step.size > idx.size:
         # measured in {A}: Rᵀ(y − t) = exp(δφ)·p + δt, so R ← R·exp(δφ), t ← t + R·δt
         dphi, dt = step[idx.size:idx.size + 3], step[idx.size + 3:]
         reg = Registration(reg.R @ Rotation.from_rotvec(dphi).as_matrix(), reg.t + reg.R @ dt,
-                           True)
+                           reg.identified, reg.residuals)
     return model.with_deviation(dev), reg
 
 
@@ -179,41 +227,118 @@ class _State:
     pred: em.Prediction
     r: np.ndarray
     """(N,K,3) residuals in {A}."""
+    r_base: np.ndarray
+    """(M,3) residuals of the base references in {A} (M = 0 unless they are rows)."""
+
+
+@dataclass
+class _System:
+    """Whitened rows: targets (``m_data`` rows), then base references, then the prior."""
+
+    A: np.ndarray
+    b: np.ndarray
+    m_data: int
+    m_base: int
 
 
 class _Problem:
-    """Fixed data of one identification: unknowns, scaling, measurements."""
+    """Fixed data of one identification: unknowns, scaling, weights, measurements."""
 
     def __init__(self, robot: Robot, meas: Measurements, kind: str, solver: str,
-                 start: kin.Model | None) -> None:
+                 start: kin.Model | None, weights: Weights | None, prior: Sizes | None,
+                 ) -> None:
         self.robot, self.meas, self.solver = robot, meas, solver
+        self.weights, self.prior = weights, prior
         model = start or kin.Model.nominal(robot)
         self.idx = candidate_parameters(model, kind)
-        reg = register_base(robot, meas.base) or _initial_registration(model, meas)
-        self.registration = reg.identified
-        self.scale = column_scale(model, self.idx, reg.identified)
+        self.is_angle = np.array([model.catalogue[k].is_angle for k in self.idx])
+        base = register_base(robot, meas.base)
+        reg = base or _initial_registration(model, meas)
+        self.base_names = list(reg.residuals) if base is not None else []
+        res = np.array(list(reg.residuals.values()))
+        dof = 3 * res.size - 6
+        self.base_sigma = float(np.sqrt(np.sum(res**2) / dof)) if dof > 0 else 0.0
+        self.nuisance = base is not None and (weights is not None
+                                              or self.base_sigma > BASE_SIGMA_MIN)
+        if not self.nuisance:
+            self.base_names = []
+        has_reg = reg.identified or self.nuisance
+        self.scale = column_scale(model, self.idx, has_reg)
         self.names = [model.catalogue[k].name for k in self.idx] + (
-            em.REGISTRATION_NAMES if reg.identified else [])
+            em.REGISTRATION_NAMES if has_reg else [])
         self.first = self.evaluate(model, reg)
+
+    @property
+    def has_registration(self) -> bool:
+        return len(self.names) > self.idx.size
 
     def evaluate(self, model: kin.Model, reg: Registration) -> _State | None:
         """Prediction and residuals, or None when FK fails at some pose."""
         pred = em.predict(model, self.meas.d, self.robot.target_array)
         if not pred.fk.solved.all():
             return None
-        return _State(model, reg, pred, reg.to_base(self.meas.points) - pred.positions)
+        yb = np.array([self.meas.base[n] for n in self.base_names]).reshape(-1, 3)
+        pb = np.array([self.robot.base_references[n] for n in self.base_names]).reshape(-1, 3)
+        return _State(model, reg, pred, reg.to_base(self.meas.points) - pred.positions,
+                      reg.to_base(yb) - pb)
 
-    def system(self, st: _State, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        return identification_system(st.pred, st.r, mask, self.idx, self.scale, st.reg)
+    def sigma(self, st: _State, mask: np.ndarray, n: int) -> float:
+        """Unweighted noise per coordinate √(‖r‖² / (m − n)) over ``mask`` (mm)."""
+        r = st.r[mask]
+        return float(np.sqrt(np.sum(r**2) / max(r.size - n, 1)))
+
+    def _target_whitening(self, st: _State, mask: np.ndarray, n_par: int) -> np.ndarray:
+        """(m,3,3) W_A = W·R of the points in ``mask``, or I/σ̂ (unweighted)."""
+        if self.weights is not None:
+            return self.weights.targets[mask] @ st.reg.R
+        sigma = max(self.sigma(st, mask, n_par), 1e-12)
+        return np.broadcast_to(np.eye(3) / sigma, (int(mask.sum()), 3, 3))
+
+    def _base_whitening(self, st: _State) -> np.ndarray:
+        if self.weights is not None:
+            return np.array([self.weights.base[n] for n in self.base_names]) @ st.reg.R
+        return np.broadcast_to(np.eye(3) / self.base_sigma, (len(self.base_names), 3, 3))
+
+    def columns(self, st: _State, mask: np.ndarray) -> np.ndarray:
+        """(m,3,n) scaled, unwhitened columns of the points in ``mask``."""
+        return scaled_columns(st.pred.jacobian[mask], st.pred.positions[mask], self.idx,
+                              self.scale, self.has_registration)
+
+    def system(self, st: _State, mask: np.ndarray, sel: np.ndarray,
+               prior: bool = True) -> _System:
+        """The whitened system over all unknowns (prior rows only for ``sel``)."""
+        n = len(self.names)
+        n_par = int(np.sum(sel < self.idx.size))
+        Phi = self.columns(st, mask)
+        W = self._target_whitening(st, mask, n_par)
+        rows = [np.einsum("mij,mjn->min", W, Phi).reshape(-1, n)]
+        rhs = [np.einsum("mij,mj->mi", W, st.r[mask]).ravel()]
+        m_base = 0
+        if self.base_names:
+            pb = np.array([self.robot.base_references[k] for k in self.base_names])
+            Phi_b = np.zeros((len(pb), 3, n))
+            Phi_b[..., self.idx.size:] = em.point_motion_matrix(pb) * self.scale[self.idx.size:]
+            Wb = self._base_whitening(st)
+            rows.append(np.einsum("mij,mjn->min", Wb, Phi_b).reshape(-1, n))
+            rhs.append(np.einsum("mij,mj->mi", Wb, st.r_base).ravel())
+            m_base = rhs[-1].size
+        if prior and self.prior is not None:
+            par = sel[sel < self.idx.size]
+            sp = self.prior.of(self.is_angle[par])
+            P = np.zeros((par.size, n))
+            P[np.arange(par.size), par] = self.scale[par] / sp
+            rows.append(P)
+            rhs.append(-st.model.deviation[self.idx[par]] / sp)
+        return _System(np.vstack(rows), np.concatenate(rhs), rhs[0].size, m_base)
 
     def step(self, st: _State, mask: np.ndarray, sel: np.ndarray, robust: bool,
              ) -> tuple[_State, float]:
         """One Gauss–Newton step on ``sel``; halved until FK succeeds at every pose."""
-        Phi_s, rv = self.system(st, mask)
+        sy = self.system(st, mask, sel)
         if robust:
-            scaled = _truncated_lstsq(Phi_s[:, sel], rv, ROBUST_SV)
+            scaled = _truncated_lstsq(sy.A[:, sel], sy.b, ROBUST_SV)
         else:
-            scaled = solve_step(Phi_s[:, sel], rv, self.solver)
+            scaled = solve_step(sy.A[:, sel], sy.b, self.solver)
         for _ in range(8):
             step = np.zeros(len(self.names))
             step[sel] = scaled * self.scale[sel]
@@ -228,91 +353,139 @@ class _Problem:
                            "for every step length; check the setpoints and the robot file")
 
     def converge(self, st: _State, mask: np.ndarray, sel: np.ndarray, robust: bool = False,
-                 ) -> tuple[_State, int]:
-        """Steps until the largest scaled step is below STEP_TOL (or MAX_ITER)."""
-        it = 0
-        while it < MAX_ITER:
-            it += 1
+                 ) -> tuple[_State, int, float]:
+        """Steps until the largest scaled step is below STEP_TOL, at most MAX_ITER.
+
+        Returns the state, the number of steps and the last step's size (≥ STEP_TOL: the
+        limit was reached first)."""
+        size = np.inf
+        for it in range(1, MAX_ITER + 1):
             st, size = self.step(st, mask, sel, robust)
             if size < STEP_TOL:
-                break
-        return st, it
+                return st, it, size
+        return st, MAX_ITER, size
+
+    def inliers(self, st: _State, sel: np.ndarray) -> np.ndarray:
+        """Measured points whose whitened 3-D residual is ≤ OUTLIER_SIGMAS noise σ."""
+        measured = self.meas.mask
+        n_par = int(np.sum(sel < self.idx.size))
+        w = np.zeros(measured.shape)
+        W = self._target_whitening(st, measured, n_par)
+        w[measured] = np.linalg.norm(np.einsum("mij,mj->mi", W, st.r[measured]), axis=1)
+        s = float(np.median(w[measured])) / CHI3_MEDIAN
+        if self.weights is not None:
+            s = max(s, 1.0)
+        return measured & (w <= OUTLIER_SIGMAS * s)
 
 
 def identify(robot: Robot, meas: Measurements, kind: str = "complete", solver: str = "tls",
-             outliers: bool = True, start: kin.Model | None = None) -> Result:
+             outliers: bool = True, start: kin.Model | None = None,
+             weights: Weights | None = None, tolerance: Sizes = TOLERANCE,
+             prior: Sizes | None = None) -> Result:
     """Iterate FK → linearize → solve → update until the step is negligible (DESIGN §7).
 
-    With ``outliers``, gross errors of the nominal residuals are screened out, then a robust
-    start (least squares truncated to the well-determined directions, so remaining errors
-    cannot throw weak combinations far) finds the outliers.
-    Then rounds: iterate to convergence; re-test outliers (robust residual test); widen the
-    identified set where the data determine more than the structural set (a pivot's scaled
-    standard error below MAX_SCALED_STD); repeat until stable.
+    The estimated set is the structurally identifiable one (plus REG.*). With ``outliers``,
+    gross errors of the nominal residuals are screened out, then a robust start (least
+    squares truncated to the well-determined directions) finds the outliers. Then rounds:
+    iterate to convergence, re-test every measured point, until the point set is stable.
+    The result is always the state fitted to its final point set; ``converged`` says whether
+    the steps became negligible and the point set settled.
     """
     if solver not in SOLVERS:
         raise PrrucalError(f"unknown solver '{solver}' (choose tls or ls)")
     if len(meas.base) >= 2:
         check_units(meas.base, robot)
-    pb = _Problem(robot, meas, kind, solver, start)
+    pb = _Problem(robot, meas, kind, solver, start, weights, prior)
     if pb.first is None:
         fk = kin.forward(start or kin.Model.nominal(robot), meas.d)
         bad = [f"{meas.pose_ids[k]} ({fk.status[k].replace('_', ' ')})"
                for k in np.flatnonzero(~fk.solved)]
         raise PrrucalError(f"no pose for the setpoints of {len(bad)} pose(s): "
                            f"{', '.join(bad[:5])}; check them against robot.yaml")
-    structural = structural_identifiability(robot, kind, pb.registration)
-    sel = structural.identified
+    sel = structural_identifiability(robot, kind, pb.first.reg.identified).identified
+    n_struct = sel.size
+    if pb.nuisance:
+        sel = np.concatenate([sel, pb.idx.size + np.arange(6)])
     mask = meas.mask.copy()
-    if _max_rank(meas) < sel.size:
-        raise PrrucalError(_needed(sel.size, meas, _max_rank(meas)))
-    Phi_s, _ = pb.system(pb.first, mask)
-    data = analyse(Phi_s[:, sel], DATA_RANK_TOL)
-    if data.rank < sel.size:
-        raise PrrucalError(_needed(sel.size, meas, data.rank))
+    if _max_rank(meas) < n_struct:
+        raise PrrucalError(_needed(n_struct, meas, _max_rank(meas)))
+    Phi = pb.columns(pb.first, mask).reshape(-1, len(pb.names))
+    data = analyse(Phi[:, sel[:n_struct]], DATA_RANK_TOL)
+    if data.rank < n_struct:
+        raise PrrucalError(_needed(n_struct, meas, data.rank))
     st, iterations = pb.first, 0
     if outliers:
         screened = mask.copy()
         screened[mask] = ~_gross(np.linalg.norm(st.r[mask], axis=1))
-        st, iterations = pb.converge(st, screened, sel, robust=True)
-        mask = _inliers(st.r, meas.mask)
-    for _ in range(MAX_ROUNDS):
-        st, its = pb.converge(st, mask, sel)
+        st, iterations, _ = pb.converge(st, screened, sel, robust=True)
+        mask = pb.inliers(st, sel)
+    for rnd in range(MAX_ROUNDS):
+        st, its, size = pb.converge(st, mask, sel)
         iterations += its
-        new_mask = _inliers(st.r, meas.mask) if outliers else mask
-        Phi_s, rv = pb.system(st, mask)
-        wider = _widen(Phi_s, rv, sel)
-        if np.array_equal(new_mask, mask) and wider.size == sel.size:
+        if size >= STEP_TOL:
+            converged, why = False, (f"iteration limit ({MAX_ITER} steps) reached, last "
+                                     f"scaled step {size:.2g} (tolerance {STEP_TOL:g})")
             break
-        mask, sel = new_mask, wider
-    return _result(pb, st, mask, sel, kind, iterations)
+        new_mask = pb.inliers(st, sel) if outliers else mask
+        if np.array_equal(new_mask, mask):
+            converged, why = True, (f"step below {STEP_TOL:g} (1 nm / 1 nrad)"
+                                    + (" and the outlier set stable" if outliers else ""))
+            break
+        if rnd == MAX_ROUNDS - 1:
+            converged, why = False, (f"the outlier set still changed after {MAX_ROUNDS} "
+                                     "rounds; statistics are of the last fitted set")
+            break
+        mask = new_mask
+    return _result(pb, st, mask, sel, kind, iterations, converged, why, tolerance)
 
 
 def _result(pb: _Problem, st: _State, mask: np.ndarray, sel: np.ndarray, kind: str,
-            iterations: int) -> Result:
-    """Statistics, standard errors and the unidentifiable combinations at the estimate."""
-    meas = pb.meas
-    Phi_s, rv = pb.system(st, mask)
+            iterations: int, converged: bool, why: str, tolerance: Sizes) -> Result:
+    """Statistics, covariance, statuses and the unidentifiable combinations at the estimate."""
+    meas, names = pb.meas, pb.names
+    sy = pb.system(st, mask, sel)
+    data_rows = sy.m_data + sy.m_base
+    dof = data_rows - sel.size
+    chi2 = float(sy.b[:data_rows] @ sy.b[:data_rows]) / dof if dof > 0 else float("nan")
+    inflate = max(1.0, chi2) if pb.weights is not None and np.isfinite(chi2) else 1.0
+    unscale = np.outer(pb.scale[sel], pb.scale[sel])
+    C = normal_inverse(sy.A[:, sel]) * inflate * unscale
+    C_data = normal_inverse(sy.A[:data_rows, sel]) * inflate
+    se_data = np.sqrt(np.diag(C_data)) * pb.scale[sel]
+    status, combination = {}, {}
+    sel_names = [names[k] for k in sel]
+    for j, k in enumerate(sel):
+        if k >= pb.idx.size:
+            continue
+        tol = tolerance.angle if pb.is_angle[k] else tolerance.length
+        status[names[k]] = "identified" if se_data[j] <= tol else "combination"
+        if status[names[k]] == "combination":
+            combination[names[k]] = [(sel_names[i], c) for i, c in confounded_with(C_data, j)]
+    rest = np.setdiff1d(np.arange(len(names)), sel)
+    combos = combinations(pb.columns(st, mask).reshape(-1, len(names)), sel, rest)
+    for j in rest[rest < pb.idx.size]:
+        status[names[j]] = "held"
     e = np.linalg.norm(st.r, axis=2)
     excluded = [(meas.pose_ids[p], pb.robot.target_names[k], float(e[p, k]))
                 for p, k in zip(*np.nonzero(meas.mask & ~mask))]
-    dof = rv.size - sel.size
-    sigma = float(np.sqrt(rv @ rv / dof)) if dof > 0 else float("nan")
-    std = _std_errors(Phi_s[:, sel], sigma) * pb.scale[sel]
-    rest = np.setdiff1d(np.arange(len(pb.names)), sel)
-    combos = combinations(Phi_s, sel, rest)
-    names = pb.names
-    id_names = [names[k] for k in sel]
-    sv = np.linalg.svd(Phi_s[:, sel], compute_uv=False)
+    sv = np.linalg.svd(sy.A[:data_rows, sel], compute_uv=False)
+    n_par = int(np.sum(sel < pb.idx.size))
     return Result(
         model=st.model, kind=kind, solver=pb.solver, registration=st.reg, unknowns=names,
-        identified=id_names,
+        estimated=sel_names, status=status, combination=combination,
         unidentifiable={names[j]: [(names[k], c) for k, c in combos.get(int(j), [])]
                         for j in rest},
-        std_errors=dict(zip(id_names, map(float, std))),
+        std_errors=dict(zip(sel_names, map(float, np.sqrt(np.diag(C))))), covariance=C,
         rank=int(sel.size), condition=float(sv[0] / sv[-1]), poses=meas.n_poses,
-        equations=int(rv.size), iterations=iterations, before=Fit.of(pb.first.r[meas.mask]),
-        after=Fit.of(st.r[mask]), sigma=sigma, outliers=excluded)
+        equations=int(sy.m_data), iterations=iterations, converged=converged, stop_reason=why,
+        before=Fit.of(pb.first.r[meas.mask]), after=Fit.of(st.r[mask]),
+        sigma=pb.sigma(st, mask, n_par),
+        chi2_dof=chi2 if pb.weights is not None else None,
+        noise=pb.weights.description if pb.weights is not None else "unweighted",
+        tolerance=tolerance, prior=pb.prior,
+        fitted_poses=[meas.pose_ids[k] for k in np.flatnonzero(mask.any(axis=1))],
+        outliers=excluded, registration_nuisance=pb.nuisance,
+        data_std_errors=dict(zip(sel_names, map(float, se_data))))
 
 
 def _truncated_lstsq(Phi_s: np.ndarray, r: np.ndarray, rel: float) -> np.ndarray:
@@ -320,38 +493,3 @@ def _truncated_lstsq(Phi_s: np.ndarray, r: np.ndarray, rel: float) -> np.ndarray
     U, s, Vt = np.linalg.svd(Phi_s, full_matrices=False)
     keep = s >= rel * s[0]
     return Vt[keep].T @ ((U[:, keep].T @ r) / s[keep])
-
-
-def _widen(Phi_s: np.ndarray, rv: np.ndarray, sel: np.ndarray) -> np.ndarray:
-    """The identified set, widened to the data's pivots whose scaled std σ/|R_kk| is small.
-
-    Only for data much less noisy than the structural tolerance assumes (e.g. noise-free
-    simulations); never narrower than ``sel``.
-    """
-    dof = rv.size - sel.size
-    if dof <= 0:
-        return sel
-    sigma = float(np.sqrt(rv @ rv / dof))
-    _, R, piv = sla.qr(Phi_s, mode="economic", pivoting=True)
-    diag = np.abs(np.diag(R))
-    floor = max(sigma / MAX_SCALED_STD, WIDEN_FLOOR * diag[0]) if diag.size else np.inf
-    rank = int(np.sum(diag > floor))
-    if rank <= sel.size:
-        return sel
-    return np.sort(piv[:rank])
-
-
-def _std_errors(Phi_s: np.ndarray, sigma: float) -> np.ndarray:
-    """√diag(σ²·(ΦᵀΦ)⁻¹) of the scaled unknowns."""
-    _, s, Vt = np.linalg.svd(Phi_s, full_matrices=False)
-    return sigma * np.sqrt(np.sum((Vt / s[:, None]) ** 2, axis=0))
-
-
-def _inliers(r: np.ndarray, measured: np.ndarray) -> np.ndarray:
-    """Measured points whose 3-D residual is at most OUTLIER_THRESHOLD × the median one
-    (or OUTLIER_FLOOR: noise-free data have no outliers)."""
-    e = np.linalg.norm(np.where(measured[..., None], r, 0.0), axis=2)
-    cut = max(OUTLIER_THRESHOLD * float(np.median(e[measured])), OUTLIER_FLOOR)
-    return measured & (e <= cut)
-
-

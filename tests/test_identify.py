@@ -26,10 +26,12 @@ from helpers_sim import (
 )
 
 from prrucal import calibration
+from prrucal import error_model as em
 from prrucal import kinematics as kin
 from prrucal.errors import PrrucalError
-from prrucal.identifiability import candidate_parameters, structural_identifiability
+from prrucal.identifiability import RANK_TOL, candidate_parameters, structural_identifiability
 from prrucal.identify import identify
+from prrucal.registration import register_base
 from prrucal.robot import Robot, load_robot
 from prrucal.simulate import ErrorSizes, make_machine
 
@@ -91,17 +93,46 @@ def _inject(meas, rng: np.random.Generator, size: tuple[float, float], fraction:
 # ---------------------------------------------------------------- 1. completeness
 
 
+def _gauss_newton_all(robot: Robot, meas, steps: int = 8) -> float:
+    """Independent of identify(): plain Gauss–Newton over every candidate parameter (no rank
+    cut), registration from the exact base references; → residual RMS (mm)."""
+    model = kin.Model.nominal(robot)
+    idx = candidate_parameters(model, "complete")
+    reg = register_base(robot, meas.base)
+    y = reg.to_base(meas.points)
+    for _ in range(steps):
+        pred = em.predict(model, meas.d, robot.target_array)
+        J = pred.jacobian[..., idx].reshape(-1, idx.size)
+        step = np.linalg.lstsq(J, (y - pred.positions).ravel(), rcond=1e-12)[0]
+        dev = model.deviation.copy()
+        dev[idx] += step
+        model = model.with_deviation(dev)
+    r = y - em.predict(model, meas.d, robot.target_array, jacobian=False).positions
+    return float(np.sqrt(np.mean(np.sum(r**2, axis=-1))))
+
+
+def test_complete_model_fits_noise_free_machine(sample_robot):
+    """METHOD §6: the complete model, all its candidate parameters free, fits the noise-free
+    data of a machine with perturbed axis lines (and U defects) to < 1e-6 mm."""
+    machine = make_machine(sample_robot, np.random.default_rng(11))
+    meas = machine_measurements(sample_robot, machine, setpoints(sample_robot, 30, 5),
+                                np.random.default_rng(0), 0.0)
+    assert _gauss_newton_all(sample_robot, meas) < FIT_TOL
+
+
 @pytest.mark.parametrize("solver", ["tls", "ls"])
-def test_noise_free_machine_fits_exactly(sample_robot, solver):
-    """A machine with perturbed axis lines (and U defects): the complete model fits its
-    noise-free data to < 1e-6 mm (METHOD §6), with either solver."""
+def test_structural_set_on_noise_free_machine(sample_robot, solver):
+    """identify() estimates the structural set only; the parameters it holds move the targets
+    by < RANK_TOL = 3e-5 mm RMS per 1 mm / 1 mrad beyond what the others absorb, so on a
+    machine with errors of a few mm / mrad its noise-free residual stays below 10·RANK_TOL.
+    It converges, and the outlier test peels nothing off (no noise, only model misfit)."""
     machine = make_machine(sample_robot, np.random.default_rng(11))
     meas = machine_measurements(sample_robot, machine, setpoints(sample_robot, 30, 5),
                                 np.random.default_rng(0), 0.0)
     result = identify(sample_robot, meas, "complete", solver)
     assert result.before.rms > 0.1  # the machine really is off nominal
-    assert result.after.rms < FIT_TOL
-    assert result.after.max < 10 * FIT_TOL
+    assert result.after.rms < 10 * RANK_TOL
+    assert result.converged
     assert not result.registration.identified
     assert result.outliers == []
 
@@ -135,7 +166,7 @@ def test_standard_errors_cover_the_truth(sample_robot):
         dev[truth_idx] = rng.normal(size=truth_idx.size) * size[truth_idx]
         meas = model_measurements(robot, nominal.with_deviation(dev), d, rng, NOISE, tracker)
         result = identify(robot, meas, "complete", "tls")
-        assert set(result.identified) >= {names[k] for k in truth_idx}
+        assert set(result.estimated) >= {names[k] for k in truth_idx}
         for name, se in result.std_errors.items():
             k = names.index(name)
             z.append((result.model.deviation[k] - dev[k]) / se)
@@ -169,20 +200,23 @@ def test_held_out_accuracy(calibrated, split):
 
 def test_u_ignored_residual_grows_with_u_defects(sample_robot):
     """Noise-free data of one machine with its U defects scaled 0, 1, 3, 9 × (0.08 mm,
-    1 mrad): the u-ignored model fits the defect-free machine exactly and leaves a residual
-    that grows with the defects (at least in proportion, to first order); the complete model
-    fits the largest defects to < 1e-6 mm (test 1 covers the default ones)."""
+    1 mrad): the u-ignored model fits the defect-free machine as well as the structural set
+    can (< 10·RANK_TOL) and leaves a residual that grows with the defects (at least in
+    proportion, to first order); the complete model, all candidates free, fits the largest
+    defects to < 1e-6 mm. The outlier test never removes the u-ignored model's own misfit."""
     d = setpoints(sample_robot, 30, 9)
     residual = {}
     for scale in (0.0, 1.0, 3.0, 9.0):
         sizes = ErrorSizes(u_distance=0.08 * scale, u_angle=1e-3 * scale)
         machine = make_machine(sample_robot, np.random.default_rng(21), sizes=sizes)
         meas = machine_measurements(sample_robot, machine, d, np.random.default_rng(0), 0.0)
-        residual[scale] = identify(sample_robot, meas, "u-ignored", "tls").after.rms
-    assert identify(sample_robot, meas, "complete", "tls").after.rms < FIT_TOL
-    assert residual[0.0] < FIT_TOL
+        result = identify(sample_robot, meas, "u-ignored", "tls")
+        assert result.outliers == [] and result.converged
+        residual[scale] = result.after.rms
+    assert _gauss_newton_all(sample_robot, meas) < FIT_TOL
+    assert residual[0.0] < 10 * RANK_TOL
     r = [residual[s] for s in (1.0, 3.0, 9.0)]
-    assert r[0] > 10 * residual[0.0]
+    assert r[2] > 10 * residual[0.0]
     assert r[0] * 1.5 < r[1] and r[1] * 1.5 < r[2]
 
 
@@ -242,8 +276,8 @@ def test_poorly_spread_poses_refused(sample_robot, machine3, layout):
 
 def test_without_base_references_noise_free(sample_robot):
     """No base references: the registration is identified with the parameters, the fit is
-    exact on noise-free data, and exactly 6 more unknowns (the rigid motion of {A}, which
-    nothing measured defines any more) are reported unidentifiable (DESIGN §6)."""
+    as good on noise-free data as the structural set allows (< 10·RANK_TOL), and exactly
+    6 more unknowns (the rigid motion of {A}, which nothing measured defines any more) are reported unidentifiable (DESIGN §6)."""
     machine = make_machine(sample_robot, np.random.default_rng(41))
     meas = machine_measurements(sample_robot, machine, setpoints(sample_robot, 40, 3),
                                 np.random.default_rng(0), 0.0)
@@ -251,7 +285,7 @@ def test_without_base_references_noise_free(sample_robot):
     result = identify(sample_robot, dataclasses.replace(meas, base={}))
     assert result.registration.identified
     assert {"REG.rx", "REG.ry", "REG.rz", "REG.x", "REG.y", "REG.z"} <= set(result.unknowns)
-    assert result.after.rms < FIT_TOL
+    assert result.after.rms < 10 * RANK_TOL
     assert len(result.unidentifiable) == len(with_refs.unidentifiable) + 6
     assert len(result.unknowns) - result.rank == len(result.unidentifiable)
 
