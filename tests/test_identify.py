@@ -277,7 +277,8 @@ def test_poorly_spread_poses_refused(sample_robot, machine3, layout):
 def test_without_base_references_noise_free(sample_robot):
     """No base references: the registration is identified with the parameters, the fit is
     as good on noise-free data as the structural set allows (< 10·RANK_TOL), and exactly
-    6 more unknowns (the rigid motion of {A}, which nothing measured defines any more) are reported unidentifiable (DESIGN §6)."""
+    6 more unknowns (the rigid motion of {A}, which nothing measured defines any more) are
+    reported unidentifiable (DESIGN §6)."""
     machine = make_machine(sample_robot, np.random.default_rng(41))
     meas = machine_measurements(sample_robot, machine, setpoints(sample_robot, 40, 3),
                                 np.random.default_rng(0), 0.0)
