@@ -213,8 +213,8 @@ def _covariance(data: dict[str, Any], index: dict[str, int], fail: Callable[...,
     unknown = [n for n in names if n not in index and n not in REGISTRATION_NAMES]
     if unknown:
         raise fail(("covariance", "names"), f"covariance of an unknown parameter '{unknown[0]}'")
-    if C.shape != (k, k) or not np.all(np.isfinite(C)) or not np.allclose(C, C.T, rtol=1e-9,
-                                                                          atol=0):
+    if C.shape != (k, k) or not np.all(np.isfinite(C)) or not np.allclose(
+            C, C.T, rtol=1e-9, atol=1e-12 * float(np.abs(np.diag(C)).max(initial=0.0))):
         raise fail(("covariance", "matrix"), f"covariance matrix must be a finite symmetric "
                                              f"{k}×{k} matrix")
     return C, names

@@ -118,14 +118,14 @@ def _measurements(path: str, robot: Robot, subset: str | None,
                   require_set: bool = False) -> Measurements:
     """The measurement table, restricted to one ``set`` (base references always kept).
 
-    ``--set all`` keeps every pose; with ``require_set`` a table with a ``set`` column
+    ``--set all`` keeps every pose; with ``require_set`` a table with more than one set
     must say which (identify never mixes validation poses into a fit by default).
     """
     from . import tables
     from .measurements import from_table
 
     df = tables.read_measurements(path)
-    if subset is None and require_set and "set" in df.columns and _sets(df):
+    if subset is None and require_set and "set" in df.columns and len(_sets(df)) > 1:
         raise PrrucalError(f"the table has a 'set' column ({', '.join(_sets(df))}): give "
                            "--set NAME to fit those poses, or --set all", path)
     if subset == "all":
@@ -464,6 +464,8 @@ def validate(
     commanded: Annotated[str | None, typer.Option(
         help="poses CSV that was commanded (measurements taken after compensation)")] = None,
     as_json: Annotated[bool, typer.Option("--json", help="print JSON (mm)")] = False,
+    in_sample: Annotated[bool, typer.Option(
+        "--in-sample", help="also score poses the calibration was fitted on")] = False,
     output: OutOpt = None,
 ) -> None:
     """Nominal vs calibrated model errors on measurements (DESIGN §8 validation figures)."""
@@ -477,10 +479,12 @@ def validate(
     rb = _robot(robot)
     calib = cal.load_calibration(calibration, rb)
     meas = _measurements(measurements, rb, subset)
+    sha = _sha256(measurements)
     if commanded is None:
-        rep = val.validate(rb, calib, meas)
+        rep = val.validate(rb, calib, meas, sha, in_sample)
     else:
-        rep = val.validate_commanded(rb, calib, meas, tables.read_poses(commanded), commanded)
+        rep = val.validate_commanded(rb, calib, meas, tables.read_poses(commanded), commanded,
+                                     sha, in_sample)
     if as_json or (output is not None and output.endswith(".json")):
         write_text(output, json.dumps(val.to_json(rep), indent=2) + "\n")
     else:

@@ -186,7 +186,8 @@ def parse_sizes(text: str, option: str) -> Sizes:
 def normal_inverse(A: np.ndarray) -> np.ndarray:
     """(AᵀA)⁻¹ of a full-column-rank whitened system A (rows, n), by SVD."""
     _, s, Vt = np.linalg.svd(A, full_matrices=False)
-    return (Vt.T / s**2) @ Vt
+    C = (Vt.T / s**2) @ Vt
+    return (C + C.T) / 2
 
 
 def confounded_with(C: np.ndarray, j: int, top: int = 4) -> list[tuple[int, float]]:

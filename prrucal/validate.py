@@ -8,12 +8,21 @@ target position in {A} predicted for that pose and (R, t) is the registration {A
   (``"base references"``); only when the file has fewer than 3 usable ones, the
   calibration's registration (``"calibration"``, which assumes the tracker has not moved).
   Targets are never used to fit it: that would absorb, and hide, part of the errors.
+- **"Before" (nominal)** is the nominal model in its own best frame, the same as
+  ``identify``'s "before": the base-reference fit when the file has base references, else the
+  rigid fit of the nominal predictions to the measured targets (the calibration's registration
+  belongs to the calibrated parameters, whose offsets it absorbs; the nominal model placed by
+  it would show errors no nominal machine has). Without base references the improvement is
+  therefore a lower bound.
 - **Two modes**. ``setpoints`` (:func:`validate`): p_A from the numerical FK of each model at
   the file's d1..d3; "before" is the nominal model, "after" the calibrated one.
   ``commanded`` (:func:`validate_commanded`, for measurements taken after compensation):
   p_A at the commanded pose — (z, α, β) from a poses table with the calibrated model's
   parasitic (x, y, γ) from its IK; only the achieved errors are reported ("after"; "before"
   is None).
+- **Held out**: poses the calibration was fitted on (its ``measurements.pose_ids``, when the
+  file is the one it was fitted on: same sha256, or either sha256 unknown) are refused unless
+  ``in_sample``; ``poses_in_fit`` counts them.
 - **Statistics** over the points measured and predicted by every model evaluated (so before
   and after are compared on the same points): RMS = √(mean e²), mean e, max e; per target;
   per axis the RMS of each residual component r = y − ŷ in the tracker frame and in {A}
@@ -43,6 +52,7 @@ from . import kinematics as kin
 from .calibration import Calibration
 from .error_model import target_positions
 from .errors import PrrucalError
+from .identify import nominal_registration
 from .measurements import Measurements, from_table
 from .registration import Registration, off_fit_notes, register_base
 from .robot import Robot
@@ -87,6 +97,10 @@ class ValidationReport:
     notes: list[str] = field(default_factory=list)
     setpoint_mismatch: float | None = None
     """Commanded mode: max |d_file − d_calibrated IK| over the poses (mm)."""
+    poses_in_fit: int = 0
+    """Poses of the file that the calibration was fitted on (only with ``in_sample``)."""
+    before_registration: Registration | None = None
+    """The nominal model's frame ("before"), when it is not ``registration``."""
 
     @property
     def predictions(self) -> list[Prediction]:
@@ -158,14 +172,47 @@ def predict_setpoints(model: kin.Model, d: np.ndarray, reg: Registration,
     return _in_tracker(label, kin.forward(model, d), model.robot.target_array, reg)
 
 
-def validate(robot: Robot, calibration: Calibration, meas: Measurements) -> ValidationReport:
-    """Errors of the nominal ("before") and calibrated ("after") models at the file's d1..d3."""
+def poses_in_fit(calibration: Calibration, meas: Measurements, sha256: str | None,
+                 ) -> list[str]:
+    """The file's pose ids the calibration was fitted on (see the module docstring)."""
+    section = calibration.data.get("measurements")
+    if not isinstance(section, dict):
+        return []
+    fitted = {str(p) for p in section.get("pose_ids") or []}
+    known = section.get("sha256")
+    if sha256 is not None and known is not None and sha256 != known:
+        return []
+    return [p for p in meas.pose_ids if p in fitted]
+
+
+def _held_out(calibration: Calibration, meas: Measurements, sha256: str | None,
+              in_sample: bool) -> int:
+    """Number of fitted poses in the file; refuses them unless ``in_sample``."""
+    seen = poses_in_fit(calibration, meas, sha256)
+    if seen and not in_sample:
+        raise PrrucalError(f"{len(seen)} of the {meas.n_poses} poses were used to fit this "
+                           f"calibration (e.g. {seen[0]}): validation needs held-out poses "
+                           "(e.g. --set validation); --in-sample scores them anyway")
+    return len(seen)
+
+
+def validate(robot: Robot, calibration: Calibration, meas: Measurements,
+             sha256: str | None = None, in_sample: bool = False) -> ValidationReport:
+    """Errors of the nominal ("before") and calibrated ("after") models at the file's d1..d3.
+
+    ``sha256`` of the measurement file identifies the calibration's own poses."""
+    in_fit = _held_out(calibration, meas, sha256, in_sample)
     reg, source, notes = choose_registration(robot, meas, calibration)
-    before = predict_setpoints(kin.Model.nominal(robot), meas.d, reg, "nominal")
+    before_reg = None if source == "base references" else nominal_registration(robot, meas)
+    before = predict_setpoints(kin.Model.nominal(robot), meas.d, before_reg or reg, "nominal")
     after = predict_setpoints(calibration.model, meas.d, reg, "calibrated")
+    if before_reg is not None:
+        notes.append("nominal model placed by the rigid fit of its predictions to the "
+                     "measured targets (no base references): its errors are a lower bound")
     return ValidationReport("setpoints", list(meas.pose_ids), robot.target_names,
                             _measured(meas), meas.d.copy(), reg, source, before, after,
-                            calibration.source, notes)
+                            calibration.source, notes, poses_in_fit=in_fit,
+                            before_registration=before_reg)
 
 
 def _measured(meas: Measurements) -> np.ndarray:
@@ -187,7 +234,8 @@ def commanded_poses(meas: Measurements, poses: pd.DataFrame, path: str = "poses"
 
 
 def validate_commanded(robot: Robot, calibration: Calibration, meas: Measurements,
-                       poses: pd.DataFrame, path: str = "poses") -> ValidationReport:
+                       poses: pd.DataFrame, path: str = "poses", sha256: str | None = None,
+                       in_sample: bool = False) -> ValidationReport:
     """Achieved errors of measurements taken after compensation.
 
     The commanded pose of each pose_id is (z, α, β) from ``poses`` (pose_id,z,alpha,beta; mm,
@@ -196,6 +244,7 @@ def validate_commanded(robot: Robot, calibration: Calibration, meas: Measurement
     filled. ``setpoint_mismatch`` = max |d_file − d_IK| shows whether the corrected setpoints
     were the ones commanded.
     """
+    in_fit = _held_out(calibration, meas, sha256, in_sample)
     reg, source, notes = choose_registration(robot, meas, calibration)
     zab = commanded_poses(meas, poses, path)
     ik = kin.inverse(calibration.model, *zab.T)
@@ -210,7 +259,7 @@ def validate_commanded(robot: Robot, calibration: Calibration, meas: Measurement
                      f"commanded?")
     return ValidationReport("commanded", list(meas.pose_ids), robot.target_names,
                             _measured(meas), meas.d.copy(), reg, source, None, after,
-                            calibration.source, notes, mismatch)
+                            calibration.source, notes, mismatch, in_fit)
 
 
 def read_measurement_file(path: str, robot: Robot) -> Measurements:
@@ -271,7 +320,9 @@ def _per_axis(report: ValidationReport) -> dict[str, Any]:
         p = getattr(report, key)
         r = None if p is None else report.residuals(p)[used]
         out["tracker"][key] = None if r is None else _axis_rms(r)
-        out["base"][key] = None if r is None else _axis_rms(r @ report.registration.R)
+        reg = (report.before_registration if key == "before" and report.before_registration
+               is not None else report.registration)
+        out["base"][key] = None if r is None else _axis_rms(r @ reg.R)
     return out
 
 
@@ -380,6 +431,7 @@ def to_json(report: ValidationReport) -> dict[str, Any]:
         "poses": int(used.any(axis=1).sum()),
         "points": int(used.sum()),
         "poses_in_file": len(report.pose_ids),
+        "poses_in_fit": report.poses_in_fit,
         "registration": report.registration_source,
         "registration_residuals": {k: float(v) for k, v in
                                    report.registration.residuals.items()},
@@ -412,6 +464,9 @@ def summary_lines(report: ValidationReport | dict[str, Any]) -> list[str]:
     if j["registration_residuals"]:
         res = np.array(list(j["registration_residuals"].values()))
         lines.append(f"base references: {res.size}, fit residual max {res.max():.4f} mm")
+    if j.get("poses_in_fit"):
+        lines.append(f"in-sample: {j['poses_in_fit']} of these poses were used in the fit "
+                     "(not a held-out check)")
     lines += ["", f"{'3-D error (mm)':<16}{'RMS':>9}{'mean':>9}{'max':>9}"]
     for key in ("before", "after"):
         s = j[key]

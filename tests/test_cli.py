@@ -6,6 +6,7 @@ Most runs are in-process (``typer.testing.CliRunner``); a real shell-like pipe
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import shutil
@@ -56,7 +57,8 @@ def flow(tmp_path_factory):
            "-o", f.tracker))
     f.imported = ok(run("import", f.tracker, "--setpoints", f.setpoints, "--robot", f.robot,
                         "-o", f.meas))
-    f.identified = ok(run("identify", "--robot", f.robot, f.meas, "-o", f.cal))
+    f.identified = ok(run("identify", "--robot", f.robot, f.meas, "--set", "calibration",
+                          "-o", f.cal))
     return f
 
 
@@ -220,15 +222,25 @@ def test_identify_writes_calibration_yaml(flow):
     assert data["model"] == "complete" and data["solver"] == "tls"
     assert len(data["robot"]["sha256"]) == 64
     fit = data["fit"]
-    assert fit["poses"] == 16
+    assert fit["poses"] == 12
     assert fit["rms_after"] < fit["rms_before"]
     for key in ("rank", "condition_number", "max_before", "max_after"):
         assert key in fit
     names = {p["name"] for p in data["parameters"]}
     assert {"L1.P.offset", "L2.R2.a", "L3.U.alpha", "L1.U.a"} <= names
     for p in data["parameters"]:
-        assert {"nominal", "deviation", "unit", "std_error"} <= set(p)
+        assert {"nominal", "deviation", "unit", "std_error", "status"} <= set(p)
+        assert p["status"] in ("identified", "combination", "held")
+        assert (p["std_error"] is None) == (p["status"] == "held")
+        assert ("combination" in p) == (p["status"] == "combination")
     assert {"R", "t"} <= set(data["registration"])
+    cov = data["covariance"]
+    k = len(cov["names"])
+    # the simulated base references are noisy: REG.* are nuisance unknowns with them as rows
+    assert data["registration"]["base_references_as_observations"]
+    assert k == sum(p["status"] != "held" for p in data["parameters"]) + 6
+    assert cov["names"][-6:] == ["REG.rx", "REG.ry", "REG.rz", "REG.x", "REG.y", "REG.z"]
+    assert np.array(cov["matrix"]).shape == (k, k)
     assert "identification" in flow.identified.stderr
 
 
@@ -248,7 +260,8 @@ def test_identify_options_separately(flow, tmp_path):
     for option, check in ((["--model", "u-ignored"], ("model", "u-ignored")),
                           (["--solver", "ls"], ("solver", "ls"))):
         out = tmp_path / f"{option[1]}.yaml"
-        ok(run("identify", "--robot", flow.robot, flow.meas, *option, "-o", out))
+        ok(run("identify", "--robot", flow.robot, flow.meas, *option, "--set", "all",
+               "-o", out))
         assert _calibration(out)[check[0]] == check[1]
     out = tmp_path / "set.yaml"
     ok(run("identify", "--robot", flow.robot, flow.meas, "--set", "calibration", "-o", out))
@@ -280,9 +293,40 @@ def test_validate_json(flow, tmp_path):
         assert {"rms", "mean", "max"} <= set(data[key])
     assert data["after"]["rms"] < data["before"]["rms"]
     assert data["after"]["mean"] <= data["after"]["max"]
+    assert data["poses_in_fit"] == 0
     out = tmp_path / "v.json"  # a .json output name selects JSON as well
-    ok(run("validate", "--robot", flow.robot, "-c", flow.cal, flow.meas, "-o", out))
+    ok(run("validate", "--robot", flow.robot, "-c", flow.cal, flow.meas, "--in-sample",
+           "-o", out))
     assert json.loads(out.read_text())["poses"] == 16
+
+
+def test_identify_refuses_mixed_sets(flow, tmp_path):
+    """A table with calibration and validation sets: identify needs --set (issue 14.3)."""
+    out = tmp_path / "cal.yaml"
+    line = error_line(run("identify", "--robot", flow.robot, flow.meas, "-o", out))
+    assert "--set" in line and "calibration, validation" in line
+    assert not out.exists()
+
+
+def test_calibration_records_its_poses(flow):
+    """The calibration YAML names the fitted poses (the 12 of the calibration set) and the
+    measurement file by its sha256 (computed here independently)."""
+    data = _calibration(flow.cal)
+    table = read_csv(flow.meas)
+    expected = set(table.loc[table["set"] == "calibration", "pose_id"].astype(str))
+    assert set(data["measurements"]["pose_ids"]) == expected
+    assert data["measurements"]["sha256"] == hashlib.sha256(flow.meas.read_bytes()).hexdigest()
+    assert data["fit"]["converged"] is True
+
+
+def test_validate_refuses_fitted_poses(flow):
+    """validate on the calibration's own poses: refused, unless --in-sample, whose JSON counts
+    them in poses_in_fit."""
+    args = ("validate", "--robot", flow.robot, "-c", flow.cal, flow.meas, "--json")
+    line = error_line(run(*args, "--set", "calibration"))
+    assert "--in-sample" in line and "12 of the 12" in line
+    data = json.loads(ok(run(*args, "--set", "calibration", "--in-sample")).stdout)
+    assert data["poses_in_fit"] == data["poses"] == 12
 
 
 def test_validate_text_report(flow):
