@@ -427,18 +427,23 @@ def identify(
                              weights=weights, tolerance=tol, prior=pri)
     except PrrucalError as exc:
         raise exc.located(measurements) from None
-    err.print(identify_report(res))
-    err.print(standard_error_table(res))
-    for line in not_identified_warnings(res):
-        err.print(line, markup=False, soft_wrap=True)
     # INTEGRATION POINT (issue 10.4): predicted accuracy over the workspace comes from
     # uncertainty.workspace_accuracy (branch 'unc'); until it is merged, it stays None.
     predicted = None
     if not res.converged and not allow_unconverged:
+        _print_identify(res)
         raise PrrucalError(f"the fit did not converge ({res.stop_reason}); nothing written "
                            "(--allow-unconverged writes it anyway)")
     write_text(output, cal.dumps(res, rb, Path(measurements).name, _sha256(measurements),
                                  subset, predicted))
+    _print_identify(res)
+
+
+def _print_identify(res: ident.Result) -> None:
+    err.print(identify_report(res))
+    err.print(standard_error_table(res))
+    for line in not_identified_warnings(res):
+        err.print(line, markup=False, soft_wrap=True)
 
 
 def _sha256(path: str) -> str | None:

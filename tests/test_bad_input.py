@@ -473,8 +473,9 @@ def _cal_variant(kind: str) -> str:
         return t.replace("prrucal-calibration/1", "prrucal-compensation/1")
     if kind == "robot-yaml":
         return ROBOT_TEXT
-    if kind == "truncated":
-        return t[: len(t) // 2].rsplit("\n", 3)[0] + "\n"
+    if kind == "truncated":  # cut in the middle of the parameter table
+        a, b = t.index("\nparameters:"), t.find("\ncovariance:")
+        return t[: (a + (b if b > a else len(t))) // 2].rsplit("\n", 3)[0] + "\n"
     if kind == "deviation-text":
         return re.sub(r"deviation: [^,}\n]+", "deviation: lots", t, count=1)
     if kind == "unknown-parameter":
@@ -582,7 +583,7 @@ def test_output_into_nonexistent_folder(ws, command):
     target = "nope/deeper/result.txt"
     args = {"ik": ("ik", *R, "poses.csv"), "fk": ("fk", *R, "setpoints.csv"),
             "import": IMPORT, "identify": ("identify", *R, "measurements.csv"),
-            "validate": ("validate", *R, "-c", "cal.yaml", "measurements.csv"),
+            "validate": ("validate", *R, "-c", "cal.yaml", "measurements.csv", "--in-sample"),
             "compensate": ("compensate", *R, "-c", "cal.yaml", "--grid",
                            "z=400,alpha=0,beta=0"),
             "simulate": ("simulate", *R, "setpoints.csv"),
