@@ -22,17 +22,17 @@ import os
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-import numpy as np  # noqa: E402
+import numpy as np
 
-import prrucal.identify as ident  # noqa: E402
-from prrucal import error_model as em  # noqa: E402
-from prrucal import kinematics as kin  # noqa: E402
-from prrucal.identifiability import reference_poses  # noqa: E402
-from prrucal.measurements import Measurements  # noqa: E402
-from prrucal.noise import TrackerNoise, point_covariance  # noqa: E402
-from prrucal.robot import load_robot  # noqa: E402
-from prrucal.simulate import make_machine  # noqa: E402
-from prrucal.weights import measurement_weights  # noqa: E402
+import prrucal.identify as ident
+from prrucal import error_model as em
+from prrucal import kinematics as kin
+from prrucal.identifiability import reference_poses
+from prrucal.measurements import Measurements
+from prrucal.noise import TrackerNoise, point_covariance
+from prrucal.robot import load_robot
+from prrucal.simulate import make_machine
+from prrucal.weights import measurement_weights
 
 SAMPLE = os.path.join(os.path.dirname(__file__), "..", "sample_data", "robot.yaml")
 
