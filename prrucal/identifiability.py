@@ -190,11 +190,11 @@ def normal_inverse(A: np.ndarray) -> np.ndarray:
     return (C + C.T) / 2
 
 
-def confounded_with(C: np.ndarray, j: int, top: int = 4) -> list[tuple[int, float]]:
+def confounded_with(C: np.ndarray, j: int) -> list[tuple[int, float]]:
     """Column j as a combination of the others: Φ_j ≈ Σ_k c_k·Φ_k with c_k = −C_kj / C_jj
     (C = (ΦᵀΦ)⁻¹, the partitioned-inverse form of the regression of Φ_j on the others);
-    the ``top`` largest |c_k|."""
+    all of them, largest |c_k| first (the combination is only right in full)."""
     c = -C[:, j] / C[j, j]
     c[j] = 0.0
-    order = np.argsort(-np.abs(c))[:top]
-    return [(int(k), float(c[k])) for k in order if abs(c[k]) > 1e-3]
+    order = np.argsort(-np.abs(c))
+    return [(int(k), float(c[k])) for k in order if k != j]

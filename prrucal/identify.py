@@ -9,7 +9,7 @@ Every row of the system is whitened, so that it has unit noise:
 - target points: by their covariance (:mod:`prrucal.weights`) when a noise model is given,
   else by 1/σ̂ with σ̂ the current noise estimate per coordinate (an unweighted fit);
 - base references (≥ 3, registration from them): when they have an uncertainty (the noise
-  model, or without one the scatter of their own rigid fit), they are rows of the system and
+  model or their sx,sy,sz, else the scatter of their own rigid fit), they are rows of the system and
   REG.* six nuisance unknowns, so the parameter covariance includes the base-frame
   uncertainty; exactly measured references fix the registration;
 - ``prior`` (MAP): a row (δε_k − 0)/σ_prior per estimated parameter.
@@ -258,7 +258,9 @@ class _Problem:
         res = np.array(list(reg.residuals.values()))
         dof = 3 * res.size - 6
         self.base_sigma = float(np.sqrt(np.sum(res**2) / dof)) if dof > 0 else 0.0
-        self.nuisance = base is not None and (weights is not None
+        self.base_weighted = weights is not None and all(n in weights.base
+                                                          for n in self.base_names)
+        self.nuisance = base is not None and (self.base_weighted
                                               or self.base_sigma > BASE_SIGMA_MIN)
         if not self.nuisance:
             self.base_names = []
@@ -295,7 +297,8 @@ class _Problem:
         return np.broadcast_to(np.eye(3) / sigma, (int(mask.sum()), 3, 3))
 
     def _base_whitening(self, st: _State) -> np.ndarray:
-        if self.weights is not None:
+        """(M,3,3) of the base references: their noise model, else 1/(their fit scatter)."""
+        if self.base_weighted:
             return np.array([self.weights.base[n] for n in self.base_names]) @ st.reg.R
         return np.broadcast_to(np.eye(3) / self.base_sigma, (len(self.base_names), 3, 3))
 

@@ -30,7 +30,7 @@ class Weights:
     targets: np.ndarray
     """(N,K,3,3), the identity where a target was not measured."""
     base: dict[str, np.ndarray]
-    """Per measured base reference: (3,3)."""
+    """Per measured base reference with a noise model or its own sx,sy,sz: (3,3)."""
 
 
 def _whitening(points: np.ndarray, sigmas: np.ndarray | None, noise: TrackerNoise | None,
@@ -58,7 +58,7 @@ def measurement_weights(meas: Measurements, noise: TrackerNoise | None) -> Weigh
     sig = meas.sigmas[meas.mask] if meas.sigmas is not None else None
     W = np.broadcast_to(np.eye(3), (*meas.mask.shape, 3, 3)).copy()
     W[meas.mask] = _whitening(meas.points[meas.mask], sig, noise)
-    names = list(meas.base)
+    names = [n for n in meas.base if noise is not None or n in meas.base_sigmas]
     sig_b = np.array([meas.base_sigmas.get(n, np.full(3, np.nan)) for n in names])
     Wb = _whitening(np.array([meas.base[n] for n in names]), sig_b, noise) if names else []
     parts = []

@@ -1,0 +1,202 @@
+"""Weighted identification (issue 10.1), parameter statuses, prior and convergence (issue 14).
+
+Machines from the independent POE simulator; anisotropic noise is drawn here from the
+spherical covariance written out by hand (not from the library's covariance function).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pandas as pd
+import pytest
+from helpers_sim import machine_measurements, setpoints
+
+import prrucal.identify as ident
+from prrucal import error_model as em
+from prrucal.identifiability import Sizes
+from prrucal.measurements import Measurements, from_table
+from prrucal.noise import TrackerNoise
+from prrucal.simulate import make_machine
+from prrucal.weights import measurement_weights
+
+NOISE = TrackerNoise(range=0.005, angle=6e-6)
+
+
+def _hand_covariance(p: np.ndarray, noise: TrackerNoise) -> np.ndarray:
+    """Spherical covariance of a point p seen from the origin, via the Jacobian of
+    (ρ, azimuth, elevation) → xyz with σ = (range, angle/cos(el), angle): across the beam
+    the two encoders each move the point by angle·ρ."""
+    x, y, z = p
+    rho, az, el = np.linalg.norm(p), np.arctan2(y, x), np.arcsin(z / np.linalg.norm(p))
+    J = np.array([[np.cos(el) * np.cos(az), -rho * np.cos(el) * np.sin(az),
+                   -rho * np.sin(el) * np.cos(az)],
+                  [np.cos(el) * np.sin(az), rho * np.cos(el) * np.cos(az),
+                   -rho * np.sin(el) * np.sin(az)],
+                  [np.sin(el), 0.0, rho * np.cos(el)]])
+    S = np.diag([noise.range**2, (noise.angle / np.cos(el)) ** 2, noise.angle**2])
+    return J @ S @ J.T
+
+
+def _spherical_measurements(robot, machine, d, rng) -> Measurements:
+    """Exact tracker points plus noise of the hand-computed covariance (targets and base)."""
+    meas = machine_measurements(robot, machine, d, rng, 0.0)
+    pts = meas.points.copy()
+    for idx in np.ndindex(pts.shape[:2]):
+        pts[idx] += np.linalg.cholesky(_hand_covariance(pts[idx], NOISE)) @ rng.normal(size=3)
+    base = {k: v + np.linalg.cholesky(_hand_covariance(v, NOISE)) @ rng.normal(size=3)
+            for k, v in meas.base.items()}
+    return dataclasses.replace(meas, points=pts, base=base)
+
+
+def test_whitening_matches_hand_covariance(sample_robot):
+    """measurement_weights: WᵀW = C⁻¹ of the hand-computed spherical covariance, and per-point
+    sx,sy,sz columns give W = diag(1/s)."""
+    machine = make_machine(sample_robot, np.random.default_rng(5))
+    meas = machine_measurements(sample_robot, machine, setpoints(sample_robot, 4, 1),
+                                np.random.default_rng(0), 0.0)
+    W = measurement_weights(meas, NOISE)
+    for idx in [(0, 0), (3, 2)]:
+        C = _hand_covariance(meas.points[idx], NOISE)
+        np.testing.assert_allclose(W.targets[idx].T @ W.targets[idx], np.linalg.inv(C),
+                                   rtol=1e-9)
+    C = _hand_covariance(meas.base["A1"], NOISE)
+    np.testing.assert_allclose(W.base["A1"].T @ W.base["A1"], np.linalg.inv(C), rtol=1e-9)
+    s = np.broadcast_to([0.01, 0.02, 0.04], meas.points.shape).copy()
+    W = measurement_weights(dataclasses.replace(meas, sigmas=s), None)
+    np.testing.assert_allclose(W.targets[1, 1], np.diag([100.0, 50.0, 25.0]), rtol=1e-12)
+
+
+def test_sigma_columns_are_read(sample_robot):
+    """sx,sy,sz in the measurement table: used per point; empty cells are NaN (NaN-safe)."""
+    rows = pd.DataFrame({"pose_id": ["base", "P1", "P1"], "target": ["A1", "T1", "T2"],
+                         "d1": [np.nan, 100.0, 100.0], "d2": [np.nan, 110.0, 110.0],
+                         "d3": [np.nan, 120.0, 120.0], "x": [1.0, 2.0, 3.0],
+                         "y": [0.0] * 3, "z": [0.0] * 3,
+                         "sx": ["0.01", "0.02", ""], "sy": ["0.01", "0.03", ""],
+                         "sz": ["0.01", "0.04", ""]})
+    meas = from_table(rows, sample_robot)
+    np.testing.assert_allclose(meas.sigmas[0, 0], [0.02, 0.03, 0.04])
+    assert np.isnan(meas.sigmas[0, 1]).all()
+    np.testing.assert_allclose(meas.base_sigmas["A1"], [0.01] * 3)
+
+
+@pytest.fixture(scope="module")
+def machine(sample_robot):
+    return make_machine(sample_robot, np.random.default_rng(61))
+
+
+def test_isotropic_weights_agree_with_unweighted(sample_robot, machine):
+    """σ = 0.01 mm isotropic noise, weighted by sx=sy=sz=0.01: the same estimate as the
+    unweighted fit (to 1 % of a standard error), standard errors within 10 %, χ²/dof ≈ 1."""
+    d = setpoints(sample_robot, 60, 3)
+    meas = machine_measurements(sample_robot, machine, d, np.random.default_rng(1), 0.01)
+    plain = ident.identify(sample_robot, meas, solver="ls")
+    s = np.full(meas.points.shape, 0.01)
+    weighted = ident.identify(sample_robot, meas, solver="ls",
+                              weights=measurement_weights(
+                                  dataclasses.replace(meas, sigmas=s), None))
+    names = [p.name for p in plain.model.catalogue]
+    for name, se in plain.std_errors.items():
+        k = names.index(name)
+        assert abs(plain.model.deviation[k] - weighted.model.deviation[k]) < 0.01 * se
+        assert weighted.std_errors[name] == pytest.approx(se, rel=0.1)
+    assert weighted.chi2_dof == pytest.approx(1.0, abs=0.15)
+    assert plain.chi2_dof is None and weighted.noise.startswith("per-point")
+
+
+def test_weighting_helps_with_spherical_noise(sample_robot):
+    """Range 5 µm / angle 6 µrad on targets and base references: over three machines the
+    weighted fit predicts held-out targets (in the tracker, through its registration) better
+    than the unweighted one; χ²/dof ≈ 1; the covariance includes the base-frame terms."""
+    d = setpoints(sample_robot, 110, 17)
+    unweighted, weighted = [], []
+    for seed in (71, 72, 73):
+        m = make_machine(sample_robot, np.random.default_rng(seed))
+        meas = _spherical_measurements(sample_robot, m, d[:60], np.random.default_rng(seed))
+        for out, w in ((unweighted, None), (weighted, measurement_weights(meas, NOISE))):
+            res = ident.identify(sample_robot, meas, weights=w)
+            T, _ = m.forward(d[60:])
+            tgt = sample_robot.target_array
+            true = em.target_positions(T, tgt) @ m.tracker[:3, :3].T + m.tracker[:3, 3]
+            pred = res.registration.to_tracker(em.target_positions(
+                ident.kin.forward(res.model, d[60:]).T, tgt))
+            out.append(np.sqrt(np.mean(np.sum((pred - true) ** 2, axis=-1))))
+            if w is not None:
+                assert res.chi2_dof == pytest.approx(1.0, abs=0.2)
+                assert res.registration_nuisance and res.estimated[-6:] == em.REGISTRATION_NAMES
+    assert np.mean(weighted) < np.mean(unweighted)
+
+
+def test_statuses_and_combinations(sample_robot, machine):
+    """identified ⇔ own standard error within the tolerance; held parameters stay at nominal.
+    For a combination parameter j, moving it by one unit together with its listed partners
+    (−c each) changes the predictions by only σ̂·unit/SE_j (what the data can see of it,
+    least-squares identity), and for the actuator offset far less than moving it alone."""
+    d = setpoints(sample_robot, 60, 3)
+    meas = machine_measurements(sample_robot, machine, d, np.random.default_rng(2), 0.01)
+    tol = Sizes(0.05, 0.05e-3)
+    res = ident.identify(sample_robot, meas, tolerance=tol)
+    cat = {p.name: (k, p) for k, p in enumerate(res.model.catalogue)}
+    assert res.converged
+    for name, status in res.status.items():
+        k, p = cat[name]
+        if status == "held":
+            assert res.model.deviation[k] == 0.0
+            continue
+        limit = tol.angle if p.is_angle else tol.length
+        assert (res.std_errors[name] <= limit) == (status == "identified"), name
+    combos = [n for n, s in res.status.items() if s == "combination"]
+    assert combos and "L1.P.offset" in combos
+    pred0 = em.predict(res.model, d, sample_robot.target_array)
+    J = pred0.jacobian.reshape(-1, pred0.jacobian.shape[-1])
+
+    def unit(k: int) -> float:
+        return 1e-3 if res.model.catalogue[k].is_angle else 1.0
+
+    for name in combos:
+        k = cat[name][0]
+        alone = np.zeros(J.shape[1])
+        alone[k] = unit(k)
+        together = alone.copy()
+        for other, c in res.combination[name]:
+            if other in cat:
+                together[cat[other][0]] -= c * unit(cat[other][0])
+        seen = np.linalg.norm(J @ together)
+        assert seen == pytest.approx(res.sigma * unit(k) / res.data_std_errors[name],
+                                     rel=1e-3), name
+        if name.endswith("P.offset"):
+            assert seen < 0.1 * np.linalg.norm(J @ alone)
+
+
+def test_prior_shrinks_towards_nominal(sample_robot, machine):
+    """--prior: a tight prior keeps the estimate near nominal with posterior standard errors
+    ≤ the prior σ; a very wide one changes nothing (values, statuses)."""
+    d = setpoints(sample_robot, 60, 3)
+    meas = machine_measurements(sample_robot, machine, d, np.random.default_rng(2), 0.01)
+    free = ident.identify(sample_robot, meas, solver="ls")
+    wide = ident.identify(sample_robot, meas, solver="ls", prior=Sizes(1e4, 10.0))
+    tight = ident.identify(sample_robot, meas, solver="ls", prior=Sizes(1e-3, 1e-6))
+    names = [p.name for p in free.model.catalogue]
+    for name, se in free.std_errors.items():
+        k = names.index(name)
+        assert abs(wide.model.deviation[k] - free.model.deviation[k]) < 0.05 * se
+        limit = 1e-6 if free.model.catalogue[k].is_angle else 1e-3
+        assert tight.std_errors[name] <= limit * 1.0001
+        assert abs(tight.model.deviation[k]) < abs(free.model.deviation[k]) + 3 * limit
+    assert wide.status == free.status
+    assert free.after.rms < tight.after.rms
+
+
+def test_unconverged_fit_is_reported(sample_robot, machine, monkeypatch):
+    """One step allowed: converged is False with the reason, and the statistics are those
+    of the returned model (recomputed here with the model's own FK and registration)."""
+    d = setpoints(sample_robot, 40, 3)
+    meas = machine_measurements(sample_robot, machine, d, np.random.default_rng(2), 0.01)
+    monkeypatch.setattr(ident, "MAX_ITER", 1)
+    res = ident.identify(sample_robot, meas, outliers=False)
+    assert not res.converged and "iteration limit" in res.stop_reason
+    pos = em.target_positions(ident.kin.forward(res.model, d).T, sample_robot.target_array)
+    r = res.registration.to_base(meas.points) - pos
+    assert res.after.rms == pytest.approx(np.sqrt(np.mean(np.sum(r**2, axis=-1))), rel=1e-9)
