@@ -24,7 +24,7 @@ if TYPE_CHECKING:  # the CLI imports numpy, pandas and scipy only when a command
     from .measurements import Measurements
     from .robot import Robot
 
-app = typer.Typer(add_completion=False, no_args_is_help=True,
+app = typer.Typer(add_completion=False, no_args_is_help=True, rich_markup_mode=None,
                   help="Calibrate a 3-PRRU parallel manipulator measured with a laser tracker.")
 
 
@@ -81,22 +81,29 @@ SetOpt = Annotated[str | None, typer.Option(
 
 
 class LazyProgress:
-    """A Rich progress bar on stderr that appears once work is reported (terminals only)."""
+    """Progress on stderr, on terminals only: a bar that appears once work is reported
+    through the callback ``(done, total)``; with ``busy`` an indeterminate one from the start
+    (for work that reports nothing, or not yet). Transient: nothing is left on the screen."""
 
-    def __init__(self, what: str) -> None:
+    def __init__(self, what: str, busy: bool = False) -> None:
         from rich.progress import Progress
 
-        self.what, self.bar, self.task = what, Progress(console=err, transient=True), None
+        self.what, self.busy, self.task = what, busy, None
+        self.bar = Progress(console=err, transient=True)
 
     def __call__(self, done: int, total: int) -> None:
-        if not err.is_terminal:
-            return
-        if self.task is None:
+        if self._started(total):
+            self.bar.update(self.task, completed=done, total=total)
+
+    def _started(self, total: int | None) -> bool:
+        if self.task is None and err.is_terminal:
             self.bar.start()
             self.task = self.bar.add_task(self.what, total=total)
-        self.bar.update(self.task, completed=done, total=total)
+        return self.task is not None
 
     def __enter__(self) -> LazyProgress:
+        if self.busy:
+            self._started(None)
         return self
 
     def __exit__(self, *exc: object) -> None:
@@ -111,7 +118,11 @@ def _robot(path: Path) -> Robot:
 
 
 def _sets(df: pd.DataFrame) -> list[str]:
-    return sorted(set(df.loc[df["pose_id"] != "base", "set"].astype(str)) - {"", "nan"})
+    """The table's non-empty ``set`` values over its pose rows."""
+    from . import tables
+
+    poses = ~tables.is_base(df["pose_id"].tolist())
+    return sorted(set(df.loc[poses, "set"].astype(str)) - {"", "nan"})
 
 
 def _measurements(path: str, robot: Robot, subset: str | None,
@@ -133,8 +144,9 @@ def _measurements(path: str, robot: Robot, subset: str | None,
     elif subset is not None:
         if "set" not in df.columns:
             raise PrrucalError(f"--set {subset}: the table has no 'set' column", path)
-        keep = (df["pose_id"] == "base") | (df["set"].astype(str) == subset)
-        if not (keep & (df["pose_id"] != "base")).any():
+        base = tables.is_base(df["pose_id"].tolist())
+        keep = base | (df["set"].astype(str) == subset).to_numpy()
+        if not (keep & ~base).any():
             found = sorted(set(df["set"].astype(str)) - {"", "nan"})
             raise PrrucalError(f"--set {subset}: no poses in that set (sets: "
                                f"{', '.join(found) or 'none'})", path)
@@ -149,6 +161,35 @@ def _measurements(path: str, robot: Robot, subset: str | None,
     return from_table(df, robot, path)
 
 
+# ---------------------------------------------------------------- check
+
+
+@app.command()
+@command
+def check(
+    robot_file: Annotated[Path, typer.Argument(metavar="ROBOT.yaml",
+                                               help="robot.yaml to check")],
+    as_json: Annotated[bool, typer.Option("--json", help="print JSON (mm, deg)")] = False,
+    output: OutOpt = None,
+) -> None:
+    """Check a robot.yaml before measuring.
+
+    Validates the file, then reports the reachable workspace within the limits, the actuator
+    range used, the worst singularity figure, which parameters the geometry can identify (and
+    what absorbs the others), and how well the base references fix the base frame.
+    """
+    import json
+
+    from . import check as ck
+    from .io import write_text
+
+    report = ck.check(_robot(robot_file))
+    if as_json or (output is not None and output.endswith(".json")):
+        write_text(output, json.dumps(ck.to_json(report), indent=2) + "\n")
+    else:
+        write_text(output, "\n".join(ck.summary_lines(report)) + "\n")
+
+
 # ---------------------------------------------------------------- ik / fk
 
 
@@ -156,6 +197,7 @@ def _kinematics_table(robot: Path, calibration: Path | None, output: str | None,
                       table: Callable[[kin.Model], pd.DataFrame], flagged: str) -> None:
     """Shared body of ik and fk: model, table, write, and a note on flagged rows."""
     from . import calibration as cal
+    from . import kinematics as kin
     from . import tables
 
     rb = _robot(robot)
@@ -163,19 +205,35 @@ def _kinematics_table(robot: Path, calibration: Path | None, output: str | None,
     tables.write_table(out, output)
     bad = out["status"] != "ok"
     if bad.any():
-        err.print(f"{int(bad.sum())} of {len(out)} {flagged} (see the status column)",
-                  markup=False, soft_wrap=True)
+        why = out["status"][bad].value_counts()
+        err.print(f"{int(bad.sum())} of {len(out)} {flagged}: " + ", ".join(
+            f"{n} {kin.STATUS_WORDS.get(s, s)}" for s, n in why.items())
+            + " (see the status column)", markup=False, soft_wrap=True)
 
 
 @app.command()
 @command
 def ik(poses: Annotated[str, typer.Argument(
            help="poses CSV pose_id,z,alpha,beta (mm, deg); - for stdin")],
-       robot: RobotOpt, calibration: CalOpt = None, output: OutOpt = None) -> None:
+       robot: RobotOpt, calibration: CalOpt = None,
+       compensation: Annotated[str | None, typer.Option(
+           "--compensation", metavar="COMP.yaml",
+           help="interpolate this grid table as the controller does (nominal IK + trilinear "
+                "offset) instead of solving a model")] = None,
+       output: OutOpt = None) -> None:
     """Setpoints d1..d3 (and parasitic x, y, γ) for poses (z, α, β)."""
     from . import poses as poses_mod
     from . import tables
 
+    if compensation is not None:
+        from . import compensate as comp
+
+        if calibration is not None:
+            raise PrrucalError("give --calibration or --compensation, not both")
+        table = comp.load_compensation(compensation)
+        tables.write_table(comp.interpolated_table(_robot(robot), table,
+                                                   tables.read_poses(poses), poses), output)
+        return
     _kinematics_table(robot, calibration, output,
                       lambda m: poses_mod.ik_table(m, tables.read_poses(poses)),
                       "poses are not reachable (reachable=false)")
@@ -186,7 +244,10 @@ def ik(poses: Annotated[str, typer.Argument(
 def fk(setpoints: Annotated[str, typer.Argument(
            help="setpoints CSV pose_id,d1,d2,d3 (mm); - for stdin")],
        robot: RobotOpt, calibration: CalOpt = None, output: OutOpt = None) -> None:
-    """Platform poses for actuator setpoints, by Newton on the closure equations."""
+    """Platform poses for actuator setpoints.
+
+    Solved by Newton on the closure equations; setpoints without a pose keep their row.
+    """
     from . import poses as poses_mod
     from . import tables
 
@@ -202,32 +263,87 @@ def fk(setpoints: Annotated[str, typer.Argument(
 @command
 def plan(
     robot: RobotOpt,
-    count: Annotated[int, typer.Option(help="number of calibration poses")],
+    count: Annotated[int | None, typer.Option(help="number of calibration poses")] = None,
+    accuracy: Annotated[float | None, typer.Option(
+        help="instead of --count: the fewest poses whose predicted held-out target RMS "
+             "over the workspace is at most this (mm)")] = None,
     validation: Annotated[int, typer.Option(help="number of validation poses")] = 0,
+    repeat: Annotated[int, typer.Option(
+        help="visits of each of 5 spread poses (ISO 9283 accuracy and repeatability), "
+             "in the validation set")] = 0,
+    criterion: Annotated[str, typer.Option(
+        help="d: D-optimal (log det); i: I-optimal (predicted workspace RMS)")] = "d",
+    noise: Annotated[float | None, typer.Option(
+        help="tracker noise σ per coordinate (mm) for the prediction")] = None,
+    tracker_noise: Annotated[str | None, typer.Option(
+        "--tracker-noise", help="range=MM,angle=URAD (spherical tracker model; default: "
+                                "robot.yaml tracker.noise, else σ = 0.01 mm)")] = None,
     model: Annotated[str, typer.Option(help="complete or u-ignored")] = "complete",
     seed: Annotated[int, typer.Option(help="random seed of the candidate poses")] = 0,
     output: OutOpt = None,
 ) -> None:
-    """Measurement poses that maximise observability (D-optimal, O1), plus validation poses."""
+    """Measurement poses the tracker can see, optimal for identification, plus validation poses.
+
+    D-optimal (Sun & Hollerbach's O1) or I-optimal (predicted workspace RMS) calibration poses.
+    """
     from . import tables
+    from .noise import parse_tracker_noise
     from .plan import plan_poses
 
+    if noise is not None and tracker_noise is not None:
+        raise PrrucalError("give --noise or --tracker-noise, not both")
     rb = _robot(robot)
+    model_noise = parse_tracker_noise(tracker_noise) if tracker_noise is not None else noise
     with LazyProgress("selecting poses") as progress:
-        table, rep = plan_poses(rb, count, validation, model, seed, progress=progress)
+        table, rep = plan_poses(rb, count, validation, model, seed, progress=progress,
+                                criterion=criterion, noise=model_noise, accuracy=accuracy,
+                                repeat=repeat)
     tables.write_table(table, output)
-    t = Table(title=f"plan: {rep.count} calibration + {rep.validation} validation poses "
-                    f"({rep.kind} model)", show_header=False)
+    if rep.curve:
+        err.print(_accuracy_curve(rep))
+    err.print(_plan_report(rep))
+
+
+def _accuracy_curve(rep: Any) -> Table:
+    """Predicted accuracy against N along the greedy order (about a dozen rows)."""
+    t = Table(title=f"predicted held-out target RMS against N ({rep.noise})")
+    t.add_column("calibration poses N", justify="right")
+    t.add_column("predicted RMS (mm)", justify="right")
+    step = max(1, len(rep.curve) // 12)
+    shown = rep.curve[::step] + ([rep.curve[-1]] if (len(rep.curve) - 1) % step else [])
+    for n, rms in shown:
+        t.add_row(str(n), f"{rms:.4f}")
+    return t
+
+
+def _plan_report(rep: Any) -> Table:
+    name = {"d": "D-optimal", "i": "I-optimal"}[rep.criterion]
+    extra = f" + {rep.repeat} visits of 5 repeated poses" if rep.repeat else ""
+    t = Table(title=f"plan: {rep.count} calibration + {rep.validation} validation poses{extra} "
+                    f"({rep.kind} model, {name})", show_header=False)
     t.add_column("item")
     t.add_column("value")
-    t.add_row("feasible candidates", str(rep.candidates))
+    if rep.accuracy is not None:
+        t.add_row("requested accuracy", f"{rep.accuracy:g} mm → {rep.count} poses")
+    t.add_row("feasible candidates", f"{rep.candidates} of {rep.reachable} reachable (the "
+                                     "others see no target, or one within 1° of its cone's "
+                                     "edge)")
+    t.add_row("candidates seeing each target",
+              ", ".join(f"{k} {v}" for k, v in rep.visible.items()))
     t.add_row("observability O1 (planned)", f"{rep.index:.4g}")
     t.add_row("O1 of random feasible sets", f"mean {rep.random_index_mean:.4g}, "
                                              f"max {rep.random_index_max:.4g}")
+    t.add_row("predicted held-out target RMS (planned)",
+              f"{rep.predicted_rms:.4f} mm (95 % of points below {rep.predicted_p95:.4f})")
+    if rep.predicted_frame_rms is not None:
+        t.add_row("… in {A}, with the base references' noise",
+                  f"{rep.predicted_frame_rms:.4f} mm")
+    t.add_row("predicted held-out RMS (random, median)", f"{rep.random_rms_median:.4f} mm")
+    t.add_row("noise model of the prediction", rep.noise)
     t.add_row("condition number (planned)", f"{rep.condition:.4g}")
     t.add_row("condition number (random, median)", f"{rep.random_condition_median:.4g}")
     t.add_row("smallest N for full rank", f"{rep.full_rank_count} (rank {rep.rank})")
-    err.print(t)
+    return t
 
 
 # ---------------------------------------------------------------- simulate / import
@@ -239,23 +355,44 @@ def simulate(
     setpoints: Annotated[str, typer.Argument(help="setpoints CSV (e.g. from 'prrucal ik')")],
     robot: RobotOpt,
     seed: Annotated[int, typer.Option(help="random seed of the virtual machine and noise")] = 0,
-    noise: Annotated[float, typer.Option(help="tracker noise σ per coordinate (mm)")] = 0.01,
-    error_scale: Annotated[float, typer.Option(help="scale of the geometric errors")] = 1.0,
+    noise: Annotated[float | None, typer.Option(
+        help="isotropic tracker noise, 1-sigma per coordinate (mm); default 0.01, or "
+             "robot.yaml tracker.noise when it has one")] = None,
+    tracker_noise: Annotated[str | None, typer.Option(
+        help="spherical tracker noise range=MM,angle=URAD (1-sigma along the beam, of each "
+             "angle); wins over robot.yaml tracker.noise; not with --noise")] = None,
+    error_scale: Annotated[float | None, typer.Option(
+        help="scale of the geometric errors (default 1)")] = None,
     no_u_defects: Annotated[bool, typer.Option("--no-u-defects",
                                                help="perfect U joints")] = False,
+    machine: Annotated[Path | None, typer.Option(
+        help="measure this saved machine (a --truth YAML) again, fresh noise from --seed")] = None,
     truth: Annotated[Path | None, typer.Option(help="write the true errors to this YAML")] = None,
     output: OutOpt = None,
 ) -> None:
-    """Measure a virtual machine with random geometric errors: writes a generic tracker CSV."""
+    """Measure a virtual machine: writes a generic tracker CSV.
+
+    The machine has random geometric errors (drawn from --seed; --machine TRUTH.yaml measures
+    a saved one again). Noise: --tracker-noise or --noise (not both); without either,
+    robot.yaml tracker.noise. The virtual tracker stands at robot.yaml tracker.position, when
+    given; only the targets it sees are written (nest normal within tracker.acceptance_angle
+    of it).
+    """
     import numpy as np
 
     from . import simulate as sim
     from . import tables
     from .io import check_output, dump_yaml, write_text
+    from .noise import parse_tracker_noise
 
-    if noise < 0 or error_scale < 0:
-        raise PrrucalError("--noise and --error-scale must be ≥ 0")
     rb = _robot(robot)
+    sigma, spherical = sim.noise_model(
+        rb, noise, None if tracker_noise is None else parse_tracker_noise(tracker_noise))
+    if error_scale is not None and error_scale < 0:
+        raise PrrucalError("--error-scale must be ≥ 0")
+    if machine is not None and (error_scale is not None or no_u_defects):
+        raise PrrucalError("--machine measures a saved machine: --error-scale and "
+                           "--no-u-defects do not apply")
     sp = tables.read_setpoints(setpoints)
     if "reachable" in sp.columns:
         bad = sp["pose_id"][sp["reachable"].str.lower() == "false"].tolist()
@@ -266,15 +403,35 @@ def simulate(
         if path is not None and str(path) != "-":
             check_output(path)
     rng = np.random.default_rng(seed)
-    machine = sim.make_machine(rb, rng, error_scale=error_scale, u_defects=not no_u_defects)
+    vm = sim.load_machine(machine, rb) if machine is not None else sim.make_machine(
+        rb, rng, error_scale=1.0 if error_scale is None else error_scale,
+        u_defects=not no_u_defects)
+    placed = None if rb.tracker is None else rb.tracker.position
+    if placed is not None and np.abs(vm.tracker_position - placed).max() > 1e-6:
+        err.print(f"note: the saved machine's tracker stands at "
+                  f"{np.round(vm.tracker_position, 3).tolist()} in {{A}}, not at robot.yaml "
+                  f"tracker.position {placed.tolist()}", markup=False, soft_wrap=True)
     try:
-        rows = sim.simulate_tracker(rb, machine, sp[["d1", "d2", "d3"]].to_numpy(float),
-                                    sp["pose_id"].tolist(), rng, noise)
+        got = sim.measure(rb, vm, sp[["d1", "d2", "d3"]].to_numpy(float),
+                          sp["pose_id"].tolist(), rng, sigma, spherical)
     except PrrucalError as exc:
         raise exc.located(setpoints) from None
-    tables.write_table(rows, output, float_format="%.6f")
+    tables.write_table(got.rows(), output, float_format="%.6f")
     if truth is not None:
-        write_text(truth, dump_yaml(sim.machine_truth(machine)))
+        write_text(truth, dump_yaml(sim.machine_truth(vm)))
+    if got.missing:
+        err.print(f"{got.missing} of {got.seen.size} target points not visible to the virtual "
+                  "tracker (not written)", markup=False, soft_wrap=True)
+    if got.blind:
+        err.print(f"{len(got.blind)} pose(s) with no visible target: "
+                  f"{', '.join(got.blind[:10])}{' …' if len(got.blind) > 10 else ''}",
+                  markup=False, soft_wrap=True)
+    if "targets" in sp.columns:
+        unseen, unplanned = got.against_plan(sp["targets"].fillna("").tolist())
+        if unseen or unplanned:
+            err.print(f"against the setpoints' targets column: {unseen} planned target "
+                      f"point(s) not seen, {unplanned} seen but not planned", markup=False,
+                      soft_wrap=True)
 
 
 @app.command(name="import")
@@ -285,17 +442,28 @@ def import_(
     setpoints: Annotated[str, typer.Option(help="setpoints CSV the poses were driven with")],
     robot: RobotOpt,
     fmt: Annotated[str, typer.Option("--format", help="auto, generic or sa")] = "auto",
-    units: Annotated[str, typer.Option(help="length unit of the tracker file: mm, m or in")] = "mm",
+    units: Annotated[str | None, typer.Option(
+        help="length unit of the tracker file: mm, m or in (default: the unit its axis "
+             "comment names, else mm)")] = None,
     pattern: Annotated[str | None, typer.Option(
-        help="SA names: regex with groups 'pose' and 'target' applied to 'Group.Point'")] = None,
+        help="regex with groups 'pose' and 'target' matched against a single point name "
+             "(default: split at the last _ or .) or against 'Group.Point'")] = None,
+    columns: Annotated[str | None, typer.Option(
+        help="fields of a headerless export, e.g. 'Group,Target,X,Y,Z,Ux,Uy,Uz'")] = None,
+    max_drift: Annotated[float, typer.Option(
+        help="largest displacement (mm) allowed between base-reference sets")] = 0.05,
     output: OutOpt = None,
 ) -> None:
-    """Join a tracker log with its setpoints into the measurement CSV."""
+    """Join a tracker log with its setpoints.
+
+    Writes the measurement CSV that identify and validate read.
+    """
     from . import tables, tracker
 
     rb = _robot(robot)
     table, report = tracker.import_tracker(tracker_csv, setpoints, rb, fmt=fmt, units=units,
-                                           pattern=pattern)
+                                           pattern=pattern, columns=columns,
+                                           max_drift=max_drift)
     tables.write_table(table, output)
     for line in report.summary():
         err.print(line, markup=False, soft_wrap=True)
@@ -423,8 +591,9 @@ def identify(
     meas = _measurements(measurements, rb, subset, require_set=True)
     try:
         weights = measurement_weights(meas, noise)
-        res = ident.identify(rb, meas, model, solver, outliers=not no_outliers,
-                             weights=weights, tolerance=tol, prior=pri)
+        with LazyProgress("identifying", busy=True):  # identify reports no progress (yet)
+            res = ident.identify(rb, meas, model, solver, outliers=not no_outliers,
+                                 weights=weights, tolerance=tol, prior=pri)
     except PrrucalError as exc:
         raise exc.located(measurements) from None
     # INTEGRATION POINT (issue 10.4): predicted accuracy over the workspace comes from
@@ -473,7 +642,11 @@ def validate(
         "--in-sample", help="also score poses the calibration was fitted on")] = False,
     output: OutOpt = None,
 ) -> None:
-    """Nominal vs calibrated model errors on measurements (DESIGN §8 validation figures)."""
+    """Nominal vs calibrated errors on held-out measurements.
+
+    The 3-D distance between each measured target and the model's prediction, in the
+    tracker frame registered by that file's base references.
+    """
     import json
 
     from . import calibration as cal
@@ -486,10 +659,10 @@ def validate(
     meas = _measurements(measurements, rb, subset)
     sha = _sha256(measurements)
     if commanded is None:
-        rep = val.validate(rb, calib, meas, sha, in_sample)
+        rep = val.validate(rb, calib, meas, sha, held_out_only=not in_sample)
     else:
         rep = val.validate_commanded(rb, calib, meas, tables.read_poses(commanded), commanded,
-                                     sha, in_sample)
+                                     sha, held_out_only=not in_sample)
     if as_json or (output is not None and output.endswith(".json")):
         write_text(output, json.dumps(val.to_json(rep), indent=2) + "\n")
     else:
@@ -506,9 +679,17 @@ def compensate(
     grid: Annotated[str | None, typer.Option(
         help='grid "z=350:410:30,alpha=-10:10:10,beta=-10:10:10" (start:stop:step, '
              "inclusive; mm, deg)")] = None,
+    max_interpolation_error: Annotated[float | None, typer.Option(
+        "--max-interpolation-error", metavar="MM",
+        help="halve grid steps until the trilinear error of the offsets is at most MM")] = None,
+    fmt: Annotated[str | None, typer.Option(
+        "--format", help="yaml or csv (default: from the -o name, else yaml)")] = None,
     output: OutOpt = None,
 ) -> None:
-    """Compensation table: nominal and corrected setpoints per grid node or pose."""
+    """Compensation table for the controller.
+
+    Nominal and corrected setpoints per grid node or listed pose.
+    """
     from . import calibration as cal
     from . import compensate as comp
     from . import tables
@@ -516,19 +697,46 @@ def compensate(
 
     if (poses is None) == (grid is None):
         raise PrrucalError("give either a poses CSV or --grid, not both or neither")
+    if max_interpolation_error is not None and (grid is None or max_interpolation_error <= 0):
+        raise PrrucalError("--max-interpolation-error needs --grid and a value > 0 (mm)")
+    kind = comp.output_format(fmt, output)
     rb = _robot(robot)
     calib = cal.load_calibration(calibration, rb)
     if grid is not None:
-        g = comp.parse_grid(grid)
-        table = comp.compensation_table(rb, calib, comp.grid_nodes(g), grid=g)
+        with LazyProgress("interpolation check"):
+            table = comp.grid_table(rb, calib, comp.parse_grid(grid), max_interpolation_error)
     else:
         df = tables.read_poses(poses)
         table = comp.compensation_table(rb, calib, df[["z", "alpha", "beta"]].to_numpy(float),
                                         pose_ids=df["pose_id"].tolist(), source=poses)
-    write_text(output, comp.dumps(table))
-    counts = table.get("counts", {})
-    err.print(f"{counts.get('nodes', '?')} nodes, {counts.get('unreachable', 0)} unreachable "
-              f"(listed under 'unreachable')", markup=False, soft_wrap=True)
+    write_text(output, comp.dumps_csv(table) if kind == "csv" else comp.dumps(table))
+    for line in comp.summary_lines(table):
+        err.print(line, markup=False, soft_wrap=True)
+
+
+@app.command()
+@command
+def report(
+    measurements: Annotated[str, typer.Argument(
+        metavar="MEAS.csv", help="measurement CSV (a 'set' column separates held-out poses)")],
+    robot: RobotOpt,
+    calibration: Annotated[Path, typer.Option("--calibration", "-c",
+                                              help="calibration YAML to report on")],
+    compensation: Annotated[str | None, typer.Option(
+        "--compensation", metavar="COMP.yaml",
+        help="also report this compensation table's interpolation error")] = None,
+    output: Annotated[str, typer.Option("--output", "-o", help="HTML file to write")
+                      ] = "report.html",
+) -> None:
+    """One self-contained HTML page: errors before/after, where, parameters (matplotlib)."""
+    from . import calibration as cal
+    from . import report as rp
+    from .io import write_text
+
+    rb = _robot(robot)
+    calib = cal.load_calibration(calibration, rb)
+    write_text(output, rp.build(rb, calib, measurements, compensation))
+    err.print(f"report written to {output}", markup=False, soft_wrap=True)
 
 
 # ---------------------------------------------------------------- study
@@ -545,23 +753,34 @@ def study(
     poses: Annotated[int, typer.Option(help="calibration poses per trial")] = 60,
     noise: Annotated[float, typer.Option(help="tracker noise σ per coordinate (mm)")] = 0.01,
     jobs: Annotated[int, typer.Option(help="parallel processes")] = 1,
+    scheduler: Annotated[str | None, typer.Option(
+        help="run the trials on the Dask cluster of this scheduler (e.g. tcp://host:8786; "
+             "needs prrucal[distributed])")] = None,
     u_scale: Annotated[float, typer.Option(
         help="scale of the U-joint defects (1: ~0.08 mm and ~1 mrad)")] = 1.0,
     output: OutOpt = None,
 ) -> None:
-    """Monte Carlo: complete vs u-ignored model on machines with and without U defects."""
+    """Monte Carlo: complete vs u-ignored model.
+
+    Virtual machines with and without U-joint defects, held-out errors of both models.
+    """
     from . import study as st
     from . import tables
+    from .io import check_output
     from .robot import sample_robot_path
 
     if trials < 2 or poses < 1 or noise < 0 or jobs < 1 or u_scale < 0:
         raise PrrucalError("need --trials ≥ 2, --poses ≥ 1, --noise ≥ 0, --jobs ≥ 1, "
                            "--u-scale ≥ 0")
+    if scheduler is not None and jobs != 1:
+        raise PrrucalError("give --jobs or --scheduler, not both (the cluster has its workers)")
+    if output is not None and output != "-":
+        check_output(output)  # before the trials, not after
     rb = _robot(robot or sample_robot_path())
     config = st.StudyConfig(trials=trials, seed=seed, poses=poses, noise=noise,
                             u_scale=u_scale)
     with LazyProgress("trials") as progress:
-        rows = st.run_study(rb, config, jobs, progress)
+        rows = st.run_study(rb, config, jobs, progress, scheduler)
     summary = st.summarise(rows)
     tables.write_table(summary, output, float_format="%.6g")
     err.print(study_table(summary, config))
@@ -588,7 +807,12 @@ def study_table(summary: pd.DataFrame, config: Any) -> Table:
 def demo(workdir: Annotated[Path | None, typer.Option(
         help="folder for the demo's files (default: a temporary folder, removed at the end)")
         ] = None) -> None:
-    """The whole workflow on the sample robot: plan → … → compensate, with a summary."""
+    """The whole workflow on the sample robot, command by command.
+
+    check → plan → ik → simulate → import → identify → validate → compensate → re-measure,
+    with a summary.
+    """
+    import shlex
     import tempfile
     import time
 
@@ -599,21 +823,27 @@ def demo(workdir: Annotated[Path | None, typer.Option(
 
     def invoke(args: list[str]) -> int:
         code = click_cmd.main(args=args, prog_name="prrucal", standalone_mode=False)
+        sys.stdout.flush()  # a step's table (validate) before the next step's messages
         return int(code or 0)
 
     def announce(what: str, args: list[str]) -> None:
-        err.print(f"\n[bold]# {what}[/bold]\n$ prrucal {' '.join(_quote(a) for a in args)}")
+        """The step and its command, never wrapped, so that it can be copied."""
+        err.print(f"\n# {what}", style="bold", markup=False, highlight=False, soft_wrap=True)
+        err.print(f"$ prrucal {shlex.join(args)}", markup=False, highlight=False,
+                  soft_wrap=True)
 
     with tempfile.TemporaryDirectory(prefix="prrucal-demo-") as tmp:
         folder = workdir or Path(tmp)
+        err.print(f"The commands run in {shlex.quote(str(folder.resolve()))}:", markup=False,
+                  highlight=False, soft_wrap=True)
         dm.run(folder, invoke, announce)
         err.print(demo_summary(folder, time.perf_counter() - started))
+        report = (f"report: {(folder / dm.REPORT).resolve()}" if dm.has_matplotlib() else
+                  "report: skipped (it needs matplotlib: pip install 'prrucal[report]')")
+        err.print(report, markup=False, soft_wrap=True)
         if workdir is None:
-            err.print("(the files were in a temporary folder; use --workdir DIR to keep them)")
-
-
-def _quote(arg: str) -> str:
-    return f'"{arg}"' if any(c in arg for c in " ,;") else arg
+            err.print("(the files were in a temporary folder, now removed; use --workdir DIR "
+                      "to keep them)")
 
 
 def demo_summary(folder: Path, seconds: float) -> Table:

@@ -39,7 +39,7 @@ from .identifiability import (
     structural_identifiability,
 )
 from .measurements import Measurements
-from .registration import Registration, register_base, rigid_fit
+from .registration import Registration, base_points, base_sets, register_base, rigid_fit
 from .robot import Robot
 from .tracker import check_units
 from .weights import Weights
@@ -254,7 +254,9 @@ class _Problem:
         self.is_angle = np.array([model.catalogue[k].is_angle for k in self.idx])
         base = register_base(robot, meas.base)
         reg = base or _initial_registration(model, meas)
-        self.base_names = list(reg.residuals) if base is not None else []
+        self.base_names, src, dst = base_points(robot, base_sets(meas.base))
+        self.base_A = np.array(src, float).reshape(-1, 3)
+        self.base_y = np.array(dst, float).reshape(-1, 3)
         res = np.array(list(reg.residuals.values()))
         dof = 3 * res.size - 6
         self.base_sigma = float(np.sqrt(np.sum(res**2) / dof)) if dof > 0 else 0.0
@@ -263,7 +265,7 @@ class _Problem:
         self.nuisance = base is not None and (self.base_weighted
                                               or self.base_sigma > BASE_SIGMA_MIN)
         if not self.nuisance:
-            self.base_names = []
+            self.base_names, self.base_A, self.base_y = [], np.zeros((0, 3)), np.zeros((0, 3))
         has_reg = reg.identified or self.nuisance
         self.scale = column_scale(model, self.idx, has_reg)
         self.names = [model.catalogue[k].name for k in self.idx] + (
@@ -279,10 +281,8 @@ class _Problem:
         pred = em.predict(model, self.meas.d, self.robot.target_array)
         if not pred.fk.solved.all():
             return None
-        yb = np.array([self.meas.base[n] for n in self.base_names]).reshape(-1, 3)
-        pb = np.array([self.robot.base_references[n] for n in self.base_names]).reshape(-1, 3)
         return _State(model, reg, pred, reg.to_base(self.meas.points) - pred.positions,
-                      reg.to_base(yb) - pb)
+                      reg.to_base(self.base_y) - self.base_A)
 
     def sigma(self, st: _State, mask: np.ndarray, n: int) -> float:
         """Unweighted noise per coordinate √(‖r‖² / (m − n)) over ``mask`` (mm)."""
@@ -318,9 +318,9 @@ class _Problem:
         rhs = [np.einsum("mij,mj->mi", W, st.r[mask]).ravel()]
         m_base = 0
         if self.base_names:
-            pb = np.array([self.robot.base_references[k] for k in self.base_names])
-            Phi_b = np.zeros((len(pb), 3, n))
-            Phi_b[..., self.idx.size:] = em.point_motion_matrix(pb) * self.scale[self.idx.size:]
+            Phi_b = np.zeros((len(self.base_names), 3, n))
+            Phi_b[..., self.idx.size:] = (em.point_motion_matrix(self.base_A)
+                                          * self.scale[self.idx.size:])
             Wb = self._base_whitening(st)
             rows.append(np.einsum("mij,mjn->min", Wb, Phi_b).reshape(-1, n))
             rhs.append(np.einsum("mij,mj->mi", Wb, st.r_base).ravel())

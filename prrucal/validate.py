@@ -21,8 +21,8 @@ target position in {A} predicted for that pose and (R, t) is the registration {A
   parasitic (x, y, γ) from its IK; only the achieved errors are reported ("after"; "before"
   is None).
 - **Held out**: poses the calibration was fitted on (its ``measurements.pose_ids``, when the
-  file is the one it was fitted on: same sha256, or either sha256 unknown) are refused unless
-  ``in_sample``; ``poses_in_fit`` counts them.
+  file is the one it was fitted on: same sha256, or either sha256 unknown) are counted in
+  ``poses_in_fit``, and refused with ``held_out_only`` (the CLI's default).
 - **Statistics** over the points measured and predicted by every model evaluated (so before
   and after are compared on the same points): RMS = √(mean e²), mean e, max e; per target;
   per axis the RMS of each residual component r = y − ŷ in the tracker frame and in {A}
@@ -98,7 +98,7 @@ class ValidationReport:
     setpoint_mismatch: float | None = None
     """Commanded mode: max |d_file − d_calibrated IK| over the poses (mm)."""
     poses_in_fit: int = 0
-    """Poses of the file that the calibration was fitted on (only with ``in_sample``)."""
+    """Poses of the file that the calibration was fitted on."""
     before_registration: Registration | None = None
     """The nominal model's frame ("before"), when it is not ``registration``."""
 
@@ -186,10 +186,10 @@ def poses_in_fit(calibration: Calibration, meas: Measurements, sha256: str | Non
 
 
 def _held_out(calibration: Calibration, meas: Measurements, sha256: str | None,
-              in_sample: bool) -> int:
-    """Number of fitted poses in the file; refuses them unless ``in_sample``."""
+              held_out_only: bool) -> int:
+    """Number of fitted poses in the file; with ``held_out_only`` refuses them."""
     seen = poses_in_fit(calibration, meas, sha256)
-    if seen and not in_sample:
+    if seen and held_out_only:
         raise PrrucalError(f"{len(seen)} of the {meas.n_poses} poses were used to fit this "
                            f"calibration (e.g. {seen[0]}): validation needs held-out poses "
                            "(e.g. --set validation); --in-sample scores them anyway")
@@ -197,11 +197,12 @@ def _held_out(calibration: Calibration, meas: Measurements, sha256: str | None,
 
 
 def validate(robot: Robot, calibration: Calibration, meas: Measurements,
-             sha256: str | None = None, in_sample: bool = False) -> ValidationReport:
+             sha256: str | None = None, held_out_only: bool = False) -> ValidationReport:
     """Errors of the nominal ("before") and calibrated ("after") models at the file's d1..d3.
 
-    ``sha256`` of the measurement file identifies the calibration's own poses."""
-    in_fit = _held_out(calibration, meas, sha256, in_sample)
+    ``sha256`` of the measurement file identifies the calibration's own poses; with
+    ``held_out_only`` (the CLI without ``--in-sample``) they are refused."""
+    in_fit = _held_out(calibration, meas, sha256, held_out_only)
     reg, source, notes = choose_registration(robot, meas, calibration)
     before_reg = None if source == "base references" else nominal_registration(robot, meas)
     before = predict_setpoints(kin.Model.nominal(robot), meas.d, before_reg or reg, "nominal")
@@ -235,7 +236,7 @@ def commanded_poses(meas: Measurements, poses: pd.DataFrame, path: str = "poses"
 
 def validate_commanded(robot: Robot, calibration: Calibration, meas: Measurements,
                        poses: pd.DataFrame, path: str = "poses", sha256: str | None = None,
-                       in_sample: bool = False) -> ValidationReport:
+                       held_out_only: bool = False) -> ValidationReport:
     """Achieved errors of measurements taken after compensation.
 
     The commanded pose of each pose_id is (z, α, β) from ``poses`` (pose_id,z,alpha,beta; mm,
@@ -244,7 +245,7 @@ def validate_commanded(robot: Robot, calibration: Calibration, meas: Measurement
     filled. ``setpoint_mismatch`` = max |d_file − d_IK| shows whether the corrected setpoints
     were the ones commanded.
     """
-    in_fit = _held_out(calibration, meas, sha256, in_sample)
+    in_fit = _held_out(calibration, meas, sha256, held_out_only)
     reg, source, notes = choose_registration(robot, meas, calibration)
     zab = commanded_poses(meas, poses, path)
     ik = kin.inverse(calibration.model, *zab.T)
@@ -492,10 +493,10 @@ def summary_lines(report: ValidationReport | dict[str, Any]) -> list[str]:
         lines += ["", f"ISO 9283 over {iso['repeated_poses']} repeated pose(s): "
                       + ", ".join(f"AP max {names[k]} {_f(iso['ap_max_' + k], 0).strip()} mm"
                                   for k in keys) + f", RP max {_f(iso['rp_max'], 0).strip()} mm"]
-    for item in j["failures"]:
-        lines.append(f"failed: pose {item['pose_id']} ({item['model']}: {item['status']}), "
-                     f"not in the statistics")
-    for item in j["warnings"]:
-        lines.append(f"warning: pose {item['pose_id']} ({item['model']}: {item['status']})")
+    for kind, item in [("failed", i) for i in j["failures"]] + [("warning", i)
+                                                                 for i in j["warnings"]]:
+        words = kin.STATUS_WORDS.get(item["status"], item["status"])
+        lines.append(f"{kind}: pose {item['pose_id']}: {words} ({item['model']} model)"
+                     + (", not in the statistics" if kind == "failed" else ""))
     lines += [f"note: {n}" for n in j["notes"]]
     return lines

@@ -20,6 +20,7 @@ import numpy as np
 from .errors import PrrucalError
 from .measurements import Measurements
 from .noise import TrackerNoise, diagonal_covariance, point_covariance, whitening
+from .registration import base_label, base_sets
 
 
 @dataclass
@@ -30,7 +31,8 @@ class Weights:
     targets: np.ndarray
     """(N,K,3,3), the identity where a target was not measured."""
     base: dict[str, np.ndarray]
-    """Per measured base reference with a noise model or its own sx,sy,sz: (3,3)."""
+    """Per measured base reference with a noise model or its own sx,sy,sz: (3,3), keyed as
+    :func:`prrucal.registration.base_points` labels them."""
 
 
 def _whitening(points: np.ndarray, sigmas: np.ndarray | None, noise: TrackerNoise | None,
@@ -58,13 +60,20 @@ def measurement_weights(meas: Measurements, noise: TrackerNoise | None) -> Weigh
     sig = meas.sigmas[meas.mask] if meas.sigmas is not None else None
     W = np.broadcast_to(np.eye(3), (*meas.mask.shape, 3, 3)).copy()
     W[meas.mask] = _whitening(meas.points[meas.mask], sig, noise)
-    names = [n for n in meas.base if noise is not None or n in meas.base_sigmas]
-    sig_b = np.array([meas.base_sigmas.get(n, np.full(3, np.nan)) for n in names])
-    Wb = _whitening(np.array([meas.base[n] for n in names]), sig_b, noise) if names else []
+    labels, pts, sig_b = [], [], []
+    for k, (set_name, points) in enumerate(base_sets(meas.base).items()):
+        sig = meas.base_sigmas.get(set_name, {})
+        for n, y in points.items():
+            s = np.asarray(sig.get(n, np.full(3, np.nan)), float)
+            if noise is not None or np.isfinite(s).all():
+                labels.append(base_label(k, set_name, n))
+                pts.append(y)
+                sig_b.append(s)
+    Wb = _whitening(np.array(pts), np.array(sig_b), noise) if labels else []
     parts = []
     if given:
         parts.append("per-point sx,sy,sz")
     if noise is not None:
         parts.append(f"tracker noise {noise.spec()} (range mm, angle µrad; spherical, from "
                      "the tracker-frame origin)")
-    return Weights(" + ".join(parts), W, dict(zip(names, Wb)))
+    return Weights(" + ".join(parts), W, dict(zip(labels, Wb)))

@@ -102,13 +102,13 @@ def _gauss_newton_all(robot: Robot, meas, steps: int = 8) -> float:
     y = reg.to_base(meas.points)
     for _ in range(steps):
         pred = em.predict(model, meas.d, robot.target_array)
-        J = pred.jacobian[..., idx].reshape(-1, idx.size)
-        step = np.linalg.lstsq(J, (y - pred.positions).ravel(), rcond=1e-12)[0]
+        J = pred.jacobian[meas.mask][..., idx].reshape(-1, idx.size)
+        step = np.linalg.lstsq(J, (y - pred.positions)[meas.mask].ravel(), rcond=1e-12)[0]
         dev = model.deviation.copy()
         dev[idx] += step
         model = model.with_deviation(dev)
     r = y - em.predict(model, meas.d, robot.target_array, jacobian=False).positions
-    return float(np.sqrt(np.mean(np.sum(r**2, axis=-1))))
+    return float(np.sqrt(np.mean(np.sum(r[meas.mask] ** 2, axis=-1))))
 
 
 def test_complete_model_fits_noise_free_machine(sample_robot):

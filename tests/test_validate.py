@@ -118,7 +118,7 @@ def test_after_rms_matches_independent_computation(robot, tmp_path):
         t1 = (pts.target == "T1").to_numpy()
         assert out["per_target"]["T1"][label]["rms"] == pytest.approx(
             np.sqrt(np.mean(e[label][t1] ** 2)), abs=1e-6)
-    assert out["points"] == len(pts) == 73 and out["poses"] == 25
+    assert out["points"] == len(pts) and out["poses"] == 25  # the simulator drops unseen targets
     assert out["registration"] == "base references"
     expect = 100 * (1 - out["after"]["rms"] / out["before"]["rms"])
     assert out["improvement_percent"] == pytest.approx(expect)

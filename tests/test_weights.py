@@ -9,7 +9,6 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
-import pandas as pd
 import pytest
 from helpers_sim import machine_measurements, setpoints
 
@@ -19,6 +18,7 @@ from prrucal.identifiability import Sizes
 from prrucal.measurements import Measurements, from_table
 from prrucal.noise import TrackerNoise
 from prrucal.simulate import make_machine
+from prrucal.tables import read_measurements
 from prrucal.weights import measurement_weights
 
 NOISE = TrackerNoise(range=0.005, angle=6e-6)
@@ -68,18 +68,23 @@ def test_whitening_matches_hand_covariance(sample_robot):
     np.testing.assert_allclose(W.targets[1, 1], np.diag([100.0, 50.0, 25.0]), rtol=1e-12)
 
 
-def test_sigma_columns_are_read(sample_robot):
-    """sx,sy,sz in the measurement table: used per point; empty cells are NaN (NaN-safe)."""
-    rows = pd.DataFrame({"pose_id": ["base", "P1", "P1"], "target": ["A1", "T1", "T2"],
-                         "d1": [np.nan, 100.0, 100.0], "d2": [np.nan, 110.0, 110.0],
-                         "d3": [np.nan, 120.0, 120.0], "x": [1.0, 2.0, 3.0],
-                         "y": [0.0] * 3, "z": [0.0] * 3,
-                         "sx": ["0.01", "0.02", ""], "sy": ["0.01", "0.03", ""],
-                         "sz": ["0.01", "0.04", ""]})
-    meas = from_table(rows, sample_robot)
+def test_sigma_columns_are_read(sample_robot, tmp_path):
+    """sx,sy,sz in the measurement CSV: used per point; empty cells are NaN (NaN-safe), and
+    those points take the tracker model."""
+    path = tmp_path / "m.csv"
+    path.write_text("pose_id,target,d1,d2,d3,x,y,z,sx,sy,sz\n"
+                    "base,A1,,,,1000,0,0,0.01,0.01,0.01\n"
+                    "P1,T1,100,110,120,2000,0,0,0.02,0.03,0.04\n"
+                    "P1,T2,100,110,120,0,3000,0,,,\n")
+    meas = from_table(read_measurements(path), sample_robot, str(path))
     np.testing.assert_allclose(meas.sigmas[0, 0], [0.02, 0.03, 0.04])
     assert np.isnan(meas.sigmas[0, 1]).all()
-    np.testing.assert_allclose(meas.base_sigmas["A1"], [0.01] * 3)
+    W = measurement_weights(meas, NOISE)
+    np.testing.assert_allclose(W.targets[0, 0], np.diag([50.0, 1 / 0.03, 25.0]), rtol=1e-12)
+    C = _hand_covariance(meas.points[0, 1], NOISE)
+    np.testing.assert_allclose(W.targets[0, 1].T @ W.targets[0, 1], np.linalg.inv(C),
+                               rtol=1e-9, atol=1e-6)
+    np.testing.assert_allclose(W.base["A1"], np.eye(3) * 100.0, rtol=1e-12)
 
 
 @pytest.fixture(scope="module")
@@ -89,7 +94,8 @@ def machine(sample_robot):
 
 def test_isotropic_weights_agree_with_unweighted(sample_robot, machine):
     """σ = 0.01 mm isotropic noise, weighted by sx=sy=sz=0.01: the same estimate as the
-    unweighted fit (to 1 % of a standard error), standard errors within 10 %, χ²/dof ≈ 1."""
+    unweighted fit (to 1 % of a standard error); standard errors those of the unweighted
+    fit with its σ̂ replaced by the stated 0.01 (to 1 %); χ²/dof = (σ̂/0.01)²."""
     d = setpoints(sample_robot, 60, 3)
     meas = machine_measurements(sample_robot, machine, d, np.random.default_rng(1), 0.01)
     plain = ident.identify(sample_robot, meas, solver="ls")
@@ -101,8 +107,10 @@ def test_isotropic_weights_agree_with_unweighted(sample_robot, machine):
     for name, se in plain.std_errors.items():
         k = names.index(name)
         assert abs(plain.model.deviation[k] - weighted.model.deviation[k]) < 0.01 * se
-        assert weighted.std_errors[name] == pytest.approx(se, rel=0.1)
-    assert weighted.chi2_dof == pytest.approx(1.0, abs=0.15)
+        assert weighted.std_errors[name] == pytest.approx(
+            se * 0.01 / plain.sigma * max(1.0, weighted.chi2_dof) ** 0.5, rel=0.01)
+    assert weighted.chi2_dof == pytest.approx((plain.sigma / 0.01) ** 2, rel=0.01)
+    assert 0.7 < weighted.chi2_dof < 1.3
     assert plain.chi2_dof is None and weighted.noise.startswith("per-point")
 
 
@@ -149,8 +157,9 @@ def test_statuses_and_combinations(sample_robot, machine):
         assert (res.std_errors[name] <= limit) == (status == "identified"), name
     combos = [n for n, s in res.status.items() if s == "combination"]
     assert combos and "L1.P.offset" in combos
+    assert res.outliers == []
     pred0 = em.predict(res.model, d, sample_robot.target_array)
-    J = pred0.jacobian.reshape(-1, pred0.jacobian.shape[-1])
+    J = pred0.jacobian[meas.mask].reshape(-1, pred0.jacobian.shape[-1])  # the measured points
 
     def unit(k: int) -> float:
         return 1e-3 if res.model.catalogue[k].is_angle else 1.0
@@ -198,5 +207,5 @@ def test_unconverged_fit_is_reported(sample_robot, machine, monkeypatch):
     res = ident.identify(sample_robot, meas, outliers=False)
     assert not res.converged and "iteration limit" in res.stop_reason
     pos = em.target_positions(ident.kin.forward(res.model, d).T, sample_robot.target_array)
-    r = res.registration.to_base(meas.points) - pos
+    r = (res.registration.to_base(meas.points) - pos)[meas.mask]
     assert res.after.rms == pytest.approx(np.sqrt(np.mean(np.sum(r**2, axis=-1))), rel=1e-9)
