@@ -143,6 +143,33 @@ COVARIANCE_NOTE = (
     "standard error = sqrt of the diagonal (the parameter table shows it in deg)")
 
 
+def predicted_accuracy(result: Result, robot: Robot) -> dict[str, Any]:
+    """The calibrated model's 1-sigma 3-D target uncertainty over the robot's limits (mm):
+    :func:`prrucal.uncertainty.workspace_accuracy` of the fit's covariance, in {A} (all
+    that the covariance holds, base frame included) and, when REG.* were estimated, as the
+    tracker sees it through the calibration's registration."""
+    from .uncertainty import workspace_accuracy
+
+    out: dict[str, Any] = {"note": PREDICTED_NOTE}
+    frames = [("base_frame", False)]
+    if any(n.startswith("REG.") for n in result.estimated):
+        frames.append(("tracker_frame", True))
+    for key, reg in frames:
+        rms, p95, points = workspace_accuracy(result.model, result.covariance,
+                                              result.estimated, robot, registration=reg)
+        out[key] = {"rms": rms, "p95": p95, "points": points}
+    return out
+
+
+PREDICTED_NOTE = (
+    "1-sigma 3-D uncertainty of the targets' positions predicted by the calibrated model, "
+    "from the covariance, over random poses within the robot's limits (mm): RMS and 95th "
+    "percentile. base_frame: in {A}, including the base references' uncertainty; "
+    "tracker_frame: through the calibration's registration (the base-frame error largely "
+    "cancels). Neither contains a later measurement's own noise, nor the error of "
+    "parameters held at nominal")
+
+
 def dumps(result: Result, robot: Robot, measurements: str = "", sha256: str | None = None,
           subset: str | None = None, predicted: dict[str, Any] | None = None) -> str:
     return dump_yaml(to_dict(result, robot, measurements, sha256, subset, predicted))

@@ -596,20 +596,24 @@ def identify(
                                  weights=weights, tolerance=tol, prior=pri)
     except PrrucalError as exc:
         raise exc.located(measurements) from None
-    # INTEGRATION POINT (issue 10.4): predicted accuracy over the workspace comes from
-    # uncertainty.workspace_accuracy (branch 'unc'); until it is merged, it stays None.
-    predicted = None
+    predicted = cal.predicted_accuracy(res, rb)
     if not res.converged and not allow_unconverged:
-        _print_identify(res)
+        _print_identify(res, predicted)
         raise PrrucalError(f"the fit did not converge ({res.stop_reason}); nothing written "
                            "(--allow-unconverged writes it anyway)")
     write_text(output, cal.dumps(res, rb, Path(measurements).name, _sha256(measurements),
                                  subset, predicted))
-    _print_identify(res)
+    _print_identify(res, predicted)
 
 
-def _print_identify(res: ident.Result) -> None:
-    err.print(identify_report(res))
+def _print_identify(res: ident.Result, predicted: dict[str, Any]) -> None:
+    t = identify_report(res)
+    for key, label in (("base_frame", "in {A}"), ("tracker_frame", "as the tracker sees it")):
+        if key in predicted:
+            p = predicted[key]
+            t.add_row(f"predicted accuracy {label}", f"1σ RMS {p['rms']:.4f} mm, 95 % "
+                      f"{p['p95']:.4f} mm over the workspace ({p['points']} points)")
+    err.print(t)
     err.print(standard_error_table(res))
     for line in not_identified_warnings(res):
         err.print(line, markup=False, soft_wrap=True)
