@@ -449,3 +449,52 @@ def test_usage_errors_are_one_line(args):
     lines = [line for line in res.stderr.splitlines() if line.strip()]
     assert len(lines) == 1 and lines[0].startswith("prrucal: error: "), res.stderr
     assert "--help" in lines[0]
+
+
+def test_identify_unconverged_exits_non_zero(flow, tmp_path, monkeypatch):
+    """An unconverged fit: exit 1 after the report, nothing written; --allow-unconverged
+    writes it with converged: false and the reason (issue 14.2)."""
+    import prrucal.identify as ident
+
+    monkeypatch.setattr(ident, "MAX_ITER", 1)
+    out = tmp_path / "cal.yaml"
+    args = ("identify", "--robot", flow.robot, flow.meas, "--set", "calibration", "-o", out)
+    result = run(*args)
+    assert result.exit_code == 1 and "Traceback" not in result.stderr
+    assert result.stderr.strip().splitlines()[-1].startswith(
+        "prrucal: error: the fit did not converge")
+    assert not out.exists()
+    ok(run(*args, "--allow-unconverged"))
+    fit = _calibration(out)["fit"]
+    assert fit["converged"] is False and "iteration limit" in fit["stop_reason"]
+
+
+def test_identify_noise_prior_tolerance_options(flow, tmp_path):
+    """--tracker-noise weights the fit (χ²/dof reported), --prior and --tolerance are
+    recorded; identified ⇔ data standard error within the tolerance; the predicted accuracy
+    over the workspace is written."""
+    out = tmp_path / "cal.yaml"
+    ok(run("identify", "--robot", flow.robot, flow.meas, "--set", "calibration",
+           "--tracker-noise", "range=0.005,angle=6", "--prior", "length=1,angle=1",
+           "--tolerance", "length=0.1,angle=0.2", "-o", out))
+    data = _calibration(out)
+    fit = data["fit"]
+    assert "range=0.005,angle=6" in fit["noise_model"] and fit["chi2_per_dof"] > 0
+    assert fit["prior"] == {"length": 1.0, "angle": pytest.approx(np.degrees(1e-3))}
+    limit = {"mm": 0.1, "deg": np.degrees(0.2e-3)}
+    for p in data["parameters"]:
+        if p["status"] != "held":
+            assert (p["std_error_data"] <= limit[p["unit"]]) == (p["status"] == "identified")
+            assert p["std_error"] <= p["std_error_data"]  # the prior only adds information
+    acc = data["predicted_accuracy"]["base_frame"]
+    assert 0 < acc["rms"] <= acc["p95"] * 1.5 and acc["points"] > 0
+
+
+@pytest.mark.parametrize("option", [("--prior", "length=x,angle=1"),
+                                    ("--tolerance", "length=0.1"),
+                                    ("--tracker-noise", "range=-1,angle=6")])
+def test_identify_bad_sizes_refused(flow, tmp_path, option):
+    out = tmp_path / "cal.yaml"
+    line = error_line(run("identify", "--robot", flow.robot, flow.meas, "--set",
+                          "calibration", *option, "-o", out))
+    assert option[0] in line and not out.exists()

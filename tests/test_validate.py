@@ -2,17 +2,21 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
 import pandas as pd
 import pytest
+from helpers_sim import machine_measurements, setpoints
 from scipy.spatial.transform import Rotation
 
 from prrucal import kinematics as kin
 from prrucal import validate as va
 from prrucal.calibration import Calibration
 from prrucal.errors import PrrucalError
+from prrucal.identify import identify
+from prrucal.measurements import from_table
 from prrucal.registration import Registration
 from prrucal.robot import load_robot, sample_robot_path
 from prrucal.simulate import make_machine, simulate_tracker
@@ -323,3 +327,38 @@ def test_commanded_missing_pose(robot, tmp_path):
     with pytest.raises(PrrucalError, match=r"1 measured pose.*P02"):
         va.validate_commanded(robot, calibration(kin.Model.nominal(robot)), meas, poses,
                               "poses.csv")
+
+
+# ---------------------------------------------------------------- "before" and fitted poses
+
+
+@pytest.mark.parametrize("base", ["with base references", "without"])
+def test_before_means_the_same_in_identify_and_validate(robot, base):
+    """One meaning of "before" (issue 14.4): on the same measurements, validate's nominal
+    RMS equals identify's "before" RMS, with base references (their fit) and without them
+    (the nominal model's rigid fit to the targets, not the calibration's registration)."""
+    machine = make_machine(robot, np.random.default_rng(81))
+    meas = machine_measurements(robot, machine, setpoints(robot, 40, 8),
+                                np.random.default_rng(3), 0.01)
+    if base == "without":
+        meas = dataclasses.replace(meas, base={})
+    res = identify(robot, meas)
+    out = va.to_json(va.validate(robot, calibration(res.model, res.registration), meas))
+    assert out["before"]["rms"] == pytest.approx(res.before.rms, rel=1e-9)
+    assert out["after"]["rms"] == pytest.approx(res.after.rms, rel=1e-6)
+    assert out["after"]["rms"] < out["before"]["rms"]
+
+
+def test_fitted_poses_counted_and_refused(robot):
+    """poses_in_fit: the calibration's pose ids when the file is the one it was fitted on
+    (same sha256, or unknown); another file (other sha256) has none; held_out_only refuses."""
+    d = kin.inverse(kin.Model.nominal(robot), *task(robot, 6).T).d
+    model = deviated(robot, 4)
+    meas = from_table(table(robot, model_points(model, d), d, tracker_frame()), robot)
+    cal = calibration(model)
+    cal.data["measurements"] = {"sha256": "abc", "pose_ids": ["P00", "P01", "P02"]}
+    assert va.validate(robot, cal, meas).poses_in_fit == 3
+    assert va.validate(robot, cal, meas, sha256="abc").poses_in_fit == 3
+    assert va.validate(robot, cal, meas, sha256="other", held_out_only=True).poses_in_fit == 0
+    with pytest.raises(PrrucalError, match="3 of the 6 poses.*--in-sample"):
+        va.validate(robot, cal, meas, sha256="abc", held_out_only=True)
