@@ -360,5 +360,5 @@ def test_fitted_poses_counted_and_refused(robot):
     assert va.validate(robot, cal, meas).poses_in_fit == 3
     assert va.validate(robot, cal, meas, sha256="abc").poses_in_fit == 3
     assert va.validate(robot, cal, meas, sha256="other", held_out_only=True).poses_in_fit == 0
-    with pytest.raises(PrrucalError, match="3 of the 6 poses.*--in-sample"):
+    with pytest.raises(PrrucalError, match=r"3 of the 6 poses.*--in-sample"):
         va.validate(robot, cal, meas, sha256="abc", held_out_only=True)
