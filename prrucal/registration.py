@@ -36,8 +36,7 @@ def register_base(robot: Robot, base: dict[str, np.ndarray]) -> Registration | N
     When ``base`` carries ``sets`` (a :class:`prrucal.measurements.BaseReferences`), every
     set is fitted jointly; see :func:`register_sets`.
     """
-    sets = getattr(base, "sets", None) or {"base": base}
-    return register_sets(robot, sets)
+    return register_sets(robot, base_sets(base))
 
 
 def register_sets(robot: Robot, sets: Mapping[str, Mapping[str, np.ndarray]]
@@ -47,14 +46,8 @@ def register_sets(robot: Robot, sets: Mapping[str, Mapping[str, np.ndarray]]
     None with fewer than 3 distinct usable references or collinear ones. Residuals are keyed
     by name for the first set and ``set/name`` for the others.
     """
-    labels, src, dst = [], [], []
-    for k, (set_name, points) in enumerate(sets.items()):
-        for n in robot.base_references:
-            if n in points:
-                labels.append(n if k == 0 else f"{set_name}/{n}")
-                src.append(robot.base_references[n])
-                dst.append(points[n])
-    if not src:
+    labels, src, dst = base_points(robot, sets)
+    if not labels:
         return None
     unique = np.unique(np.array(src, dtype=float), axis=0)
     if len(unique) < 3:
@@ -64,6 +57,31 @@ def register_sets(robot: Robot, sets: Mapping[str, Mapping[str, np.ndarray]]
         return None
     R, t, res = rigid_fit(np.array(src, dtype=float), np.array(dst, dtype=float))
     return Registration(R, t, False, dict(zip(labels, map(float, res))))
+
+
+def base_sets(base: Mapping[str, np.ndarray]) -> Mapping[str, Mapping[str, np.ndarray]]:
+    """The base-reference sets of measured ``base`` (one set ``base`` without ``sets``)."""
+    return getattr(base, "sets", None) or {"base": base}
+
+
+def base_label(k: int, set_name: str, name: str) -> str:
+    """Label of base reference ``name`` in the k-th set: the name, ``set/name`` after the
+    first set."""
+    return name if k == 0 else f"{set_name}/{name}"
+
+
+def base_points(robot: Robot, sets: Mapping[str, Mapping[str, np.ndarray]],
+                ) -> tuple[list[str], list[np.ndarray], list[np.ndarray]]:
+    """Labels (``name`` in the first set, ``set/name`` in the others), positions in {A}
+    (robot.yaml) and measured tracker positions of every usable base-reference point."""
+    labels, src, dst = [], [], []
+    for k, (set_name, points) in enumerate(sets.items()):
+        for n in robot.base_references:
+            if n in points:
+                labels.append(base_label(k, set_name, n))
+                src.append(robot.base_references[n])
+                dst.append(points[n])
+    return labels, src, dst
 
 
 @dataclass
