@@ -20,7 +20,6 @@ if TYPE_CHECKING:  # the CLI imports numpy, pandas and scipy only when a command
     import pandas as pd
 
     from . import identify as ident
-    from . import kinematics as kin
     from .measurements import Measurements
     from .robot import Robot
 
@@ -137,14 +136,30 @@ def _measurements(path: str, robot: Robot, subset: str | None) -> Measurements:
 # ---------------------------------------------------------------- ik / fk
 
 
-def _kinematics_table(robot: Path, calibration: Path | None, output: str | None,
-                      table: Callable[[kin.Model], pd.DataFrame], flagged: str) -> None:
-    """Shared body of ik and fk: model, table, write, and a note on flagged rows."""
+UncOpt = Annotated[bool, typer.Option(
+    "--uncertainty", help="add 1-sigma columns from the calibration's covariance")]
+
+
+def _kinematics_table(robot: Path, calibration: Path | None, uncertainty: bool,
+                      output: str | None, table: Callable[..., pd.DataFrame],
+                      flagged: str) -> None:
+    """Shared body of ik and fk: model (and covariance), table, write, a note on flagged rows."""
     from . import calibration as cal
     from . import tables
 
     rb = _robot(robot)
-    out = table(cal.model_for(rb, calibration))
+    if not uncertainty:
+        out = table(cal.model_for(rb, calibration), None)
+    elif calibration is None:
+        raise PrrucalError("--uncertainty needs --calibration CAL (the covariance of a "
+                           "calibration)")
+    else:
+        calib = cal.load_calibration(calibration, rb)
+        if calib.covariance is None:
+            raise PrrucalError("has no covariance of the identified parameters (made by an "
+                               "older prrucal?): run 'prrucal identify' again for "
+                               "--uncertainty", str(calibration))
+        out = table(calib.model, (calib.covariance, calib.covariance_names))
     tables.write_table(out, output)
     bad = out["status"] != "ok"
     if bad.any():
@@ -156,13 +171,14 @@ def _kinematics_table(robot: Path, calibration: Path | None, output: str | None,
 @command
 def ik(poses: Annotated[str, typer.Argument(
            help="poses CSV pose_id,z,alpha,beta (mm, deg); - for stdin")],
-       robot: RobotOpt, calibration: CalOpt = None, output: OutOpt = None) -> None:
+       robot: RobotOpt, calibration: CalOpt = None, uncertainty: UncOpt = False,
+       output: OutOpt = None) -> None:
     """Setpoints d1..d3 (and parasitic x, y, γ) for poses (z, α, β)."""
     from . import poses as poses_mod
     from . import tables
 
-    _kinematics_table(robot, calibration, output,
-                      lambda m: poses_mod.ik_table(m, tables.read_poses(poses)),
+    _kinematics_table(robot, calibration, uncertainty, output,
+                      lambda m, c: poses_mod.ik_table(m, tables.read_poses(poses), c),
                       "poses are not reachable (reachable=false)")
 
 
@@ -170,13 +186,14 @@ def ik(poses: Annotated[str, typer.Argument(
 @command
 def fk(setpoints: Annotated[str, typer.Argument(
            help="setpoints CSV pose_id,d1,d2,d3 (mm); - for stdin")],
-       robot: RobotOpt, calibration: CalOpt = None, output: OutOpt = None) -> None:
+       robot: RobotOpt, calibration: CalOpt = None, uncertainty: UncOpt = False,
+       output: OutOpt = None) -> None:
     """Platform poses for actuator setpoints, by Newton on the closure equations."""
     from . import poses as poses_mod
     from . import tables
 
-    _kinematics_table(robot, calibration, output,
-                      lambda m: poses_mod.fk_table(m, tables.read_setpoints(setpoints)),
+    _kinematics_table(robot, calibration, uncertainty, output,
+                      lambda m, c: poses_mod.fk_table(m, tables.read_setpoints(setpoints), c),
                       "setpoints gave no pose within the limits")
 
 

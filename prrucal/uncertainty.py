@@ -299,3 +299,57 @@ def design_covariance(robot: Robot, d: np.ndarray | None = None, *,
         cov = np.block([[cov + K_r @ C_r @ K_r.T, -K_r @ C_r], [-C_r @ K_r.T, C_r]])
         return cov, names + em.REGISTRATION_NAMES
     return cov * np.outer(s, s), names
+
+
+# ---------------------------------------------------------------- held-out measurements
+
+
+def held_out_covariance(model: kin.Model, cov: np.ndarray, names, d: np.ndarray,
+                        measured: np.ndarray, registration: Registration,
+                        base: dict[str, np.ndarray] | None, noise: Noise,
+                        ) -> dict[str, np.ndarray]:
+    """Predicted covariance (N,K,3,3) ({A} axes, mm²) of each validation error y − ŷ, by part.
+
+    ``measured`` (N,K,3) are the file's target points (tracker frame, NaN where missing),
+    ``registration`` the one validation maps the predictions with: the rigid fit of the
+    file's base references ``base`` (name → tracker-frame point), or with ``base`` None the
+    calibration's own. Parts: ``model`` — J·C·Jᵀ of the predicted target (with the REG.*
+    terms of C when the calibration's registration is used); ``noise`` — the tracker noise
+    of the measured point (isotropic, or spherical from the tracker at the tracker frame's
+    origin), Rᵀ·C_y·R; ``registration`` — the file's base-reference fit,
+    [−[p]×, I]·C_r·[−[p]×, I]ᵀ (:func:`registration_covariance`, zero with ``base`` None).
+    """
+    robot = model.robot
+    R = registration.R
+    res = kin.forward(model, d)
+    ok = np.isfinite(measured).all(axis=2)
+    parts = {"model": _where_solved(res, lambda r: propagate(
+        target_jacobian(model, r, names, registration=base is None), cov))}
+    parts["noise"] = np.full((*ok.shape, 3, 3), np.nan)
+    parts["noise"][ok] = R.T @ noise_covariance(measured[ok], noise, np.zeros(3)) @ R
+    parts["registration"] = np.zeros_like(parts["noise"])
+    if base is not None:
+        used = [n for n in robot.base_references if n in base]
+        refs = np.array([robot.base_references[n] for n in used])
+        C_b = noise_covariance(np.array([base[n] for n in used]), noise, np.zeros(3))
+        C_r = registration_covariance(refs, R.T @ C_b @ R)
+        pos = em.target_positions(res.T, robot.target_array)
+        parts["registration"] = propagate(em.point_motion_matrix(pos), C_r)
+    for part in parts.values():
+        part[~ok] = np.nan
+    return parts
+
+
+def predicted_rms(parts: dict[str, np.ndarray], used: np.ndarray) -> dict[str, float | None]:
+    """RMS 3-D error √(mean trace C) over the ``used`` points (N,K): in all and per part."""
+    if not used.any():
+        return {"rms": None, **dict.fromkeys(parts)}
+    traces = {k: np.trace(v[used], axis1=1, axis2=2) for k, v in parts.items()}
+    out: dict[str, float | None] = {"rms": float(np.sqrt(np.mean(sum(traces.values()))))}
+    out.update({k: float(np.sqrt(np.mean(t))) for k, t in traces.items()})
+    return out
+
+
+def calibration_noise(data: dict) -> Noise:
+    """The noise model of a calibration YAML's data: the fit's σ per coordinate (mm)."""
+    return float(data["fit"]["sigma"])

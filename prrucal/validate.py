@@ -21,6 +21,11 @@ target position in {A} predicted for that pose and (R, t) is the registration {A
 - Poses whose FK (or IK) fails are listed in ``failures`` and left out of the statistics;
   poses whose solution exists but is flagged (actuator limit, near-singular, U-joint limit)
   are kept and listed in ``warnings``.
+- **Predicted** (when the calibration has a covariance): the RMS error the covariance
+  predicts for the same points, √(mean trace C) with C = model uncertainty of the predicted
+  target (base-frame uncertainty included) + tracker noise of the measured point + the
+  uncertainty of the file's base-reference fit (:func:`prrucal.uncertainty.held_out_covariance`);
+  ``ratio`` = achieved RMS / predicted RMS (≈ 1 when the covariance is honest).
 - **ISO 9283** where a setpoint d1..d3 repeats (within :data:`REPEAT_TOL`) under different
   pose ids: pose accuracy AP_p and repeatability RP_l per repeated pose and target, see
   :func:`pose_accuracy` and :func:`pose_repeatability`.
@@ -40,6 +45,7 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from . import kinematics as kin
+from . import uncertainty as unc
 from .calibration import Calibration
 from .error_model import target_positions
 from .errors import PrrucalError
@@ -87,6 +93,9 @@ class ValidationReport:
     notes: list[str] = field(default_factory=list)
     setpoint_mismatch: float | None = None
     """Commanded mode: max |d_file − d_calibrated IK| over the poses (mm)."""
+    predicted: dict[str, np.ndarray] | None = None
+    """Predicted error covariances by part (uncertainty.held_out_covariance), or None when
+    the calibration has no covariance."""
 
     @property
     def predictions(self) -> list[Prediction]:
@@ -165,7 +174,19 @@ def validate(robot: Robot, calibration: Calibration, meas: Measurements) -> Vali
     after = predict_setpoints(calibration.model, meas.d, reg, "calibrated")
     return ValidationReport("setpoints", list(meas.pose_ids), robot.target_names,
                             _measured(meas), meas.d.copy(), reg, source, before, after,
-                            calibration.source, notes)
+                            calibration.source, notes,
+                            predicted=_predicted(calibration, meas, reg, source))
+
+
+def _predicted(calibration: Calibration, meas: Measurements, reg: Registration, source: str,
+               ) -> dict[str, np.ndarray] | None:
+    """What the calibration's covariance predicts for these errors (None without one)."""
+    if calibration.covariance is None:
+        return None
+    return unc.held_out_covariance(
+        calibration.model, calibration.covariance, calibration.covariance_names, meas.d,
+        _measured(meas), reg, meas.base if source == "base references" else None,
+        unc.calibration_noise(calibration.data))
 
 
 def _measured(meas: Measurements) -> np.ndarray:
@@ -210,7 +231,8 @@ def validate_commanded(robot: Robot, calibration: Calibration, meas: Measurement
                      f"commanded?")
     return ValidationReport("commanded", list(meas.pose_ids), robot.target_names,
                             _measured(meas), meas.d.copy(), reg, source, None, after,
-                            calibration.source, notes, mismatch)
+                            calibration.source, notes, mismatch,
+                            _predicted(calibration, meas, reg, source))
 
 
 def read_measurement_file(path: str, robot: Robot) -> Measurements:
@@ -373,6 +395,11 @@ def to_json(report: ValidationReport) -> dict[str, Any]:
     improvement = None
     if before is not None and before["rms"] and after["rms"] is not None:
         improvement = 100.0 * (1.0 - after["rms"] / before["rms"])
+    predicted = (None if report.predicted is None
+                 else unc.predicted_rms(report.predicted, used))
+    ratio = None
+    if predicted is not None and predicted["rms"] and after["rms"] is not None:
+        ratio = after["rms"] / predicted["rms"]
     return {
         "mode": report.mode,
         "calibration": report.calibration,
@@ -386,6 +413,8 @@ def to_json(report: ValidationReport) -> dict[str, Any]:
         "before": before,
         "after": after,
         "improvement_percent": improvement,
+        "predicted": predicted,
+        "ratio": ratio,
         "per_target": _per_target(report),
         "per_axis": _per_axis(report),
         "iso9283": iso9283(report),
@@ -421,6 +450,11 @@ def summary_lines(report: ValidationReport | dict[str, Any]) -> list[str]:
                             if "max_at" in s else ""))
     if j["improvement_percent"] is not None:
         lines.append(f"{'improvement':<16}{j['improvement_percent']:8.1f} %")
+    p = j.get("predicted")
+    if p is not None and p["rms"] is not None:
+        lines.append(f"{'predicted':<16}{_f(p['rms'])}   = model {p['model']:.4f} ⊕ tracker "
+                     f"noise {p['noise']:.4f} ⊕ base registration {p['registration']:.4f}")
+        lines.append(f"{names['after'] + '/predicted':<16}{j['ratio']:9.2f}")
     keys = [k for k in ("before", "after") if j[k] is not None]
     lines += ["", f"{'per target':<16}" + "".join(f"{names[k] + ' RMS':>16}{'max':>9}"
                                                   for k in keys)]

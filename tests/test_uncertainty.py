@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pandas as pd
 import pytest
 from helpers_sim import machine_measurements, setpoints
 from scipy.spatial.transform import Rotation
@@ -10,10 +11,12 @@ from scipy.spatial.transform import Rotation
 from prrucal import error_model as em
 from prrucal import kinematics as kin
 from prrucal import limb as lb
+from prrucal import poses as poses_mod
 from prrucal import uncertainty as unc
 from prrucal.errors import PrrucalError
 from prrucal.identify import identify
-from prrucal.registration import rigid_fit
+from prrucal.noise import TrackerNoise, point_covariance
+from prrucal.registration import Registration, rigid_fit
 from prrucal.robot import Robot
 from prrucal.simulate import make_machine
 
@@ -218,3 +221,86 @@ def test_propagated_uncertainty_matches_monte_carlo(sample_robot):
     assert abs(np.mean(whitened(E_seen, J_seen, cov, 48) ** 2) - 1.0) < 0.15
     z_coord = E / np.sqrt(np.diag(J @ cov @ J.T))
     assert 0.7 < np.sqrt(np.mean(z_coord**2)) < 1.4
+
+
+# ---------------------------------------------------------------- validation
+
+
+def test_held_out_covariance_matches_monte_carlo(sample_robot):
+    """Noise and base-registration parts of a validation error, spherical tracker noise.
+
+    The calibrated model is the truth here (its part is zero), so a validation error is the
+    tracker noise of the point plus the error of the file's base-reference fit. Over R = 400
+    simulated files, mean |e|² per point against trace(C_noise + C_registration): the
+    registration part has ~6 degrees of freedom per file, so the ratio's relative standard
+    deviation is below √(2/(6·400))·(share of that part) < 3 %; the tolerance is 10 %.
+    """
+    robot, rng = sample_robot, np.random.default_rng(12)
+    model = calibrated_like(robot, 13)
+    d = kin.inverse(model, *workspace(robot, 14, 8).T).d
+    p_A = em.target_positions(kin.forward(model, d).T, robot.target_array)
+    refs = robot.base_reference_array
+    R = Rotation.from_rotvec([0.1, -0.2, 2.0]).as_matrix()
+    t = np.array([2500.0, 400.0, -300.0])
+    truth, base = p_A @ R.T + t, refs @ R.T + t
+    noise = TrackerNoise(range=0.005, angle=6e-6)
+
+    def measure(points: np.ndarray) -> np.ndarray:
+        L = np.linalg.cholesky(point_covariance(points.reshape(-1, 3), np.zeros(3), noise))
+        n = np.einsum("mij,mj->mi", L, rng.normal(size=(L.shape[0], 3)))
+        return points + n.reshape(points.shape)
+
+    sq = []
+    for _ in range(400):
+        Rh, th, _ = rigid_fit(refs, measure(base))
+        sq.append(np.sum((measure(truth) - (p_A @ Rh.T + th)) ** 2, axis=-1))
+    parts = unc.held_out_covariance(
+        model, np.zeros((1, 1)), ["L1.P.a"], d, measure(truth),
+        Registration(R, t, False), dict(zip(robot.base_references, measure(base))), noise)
+    predicted = sum(np.trace(v, axis1=-2, axis2=-1) for v in parts.values())
+    assert np.all(np.trace(parts["model"], axis1=-2, axis2=-1) == 0.0)
+    np.testing.assert_allclose(np.mean(sq, axis=0).mean() / predicted.mean(), 1.0, atol=0.1)
+    # the registration part is a real share of it (the test sees it)
+    assert np.trace(parts["registration"], axis1=-2, axis2=-1).mean() / predicted.mean() > 0.2
+
+
+# ---------------------------------------------------------------- ik / fk tables
+
+
+def test_ik_and_fk_sigma_columns_match_directional_differences(sample_robot):
+    """sd1..sd3 (mm) and sx..sgamma (mm, deg) for a covariance C = V·Vᵀ of rank 3: the
+    output variance is Σ_j (∂y/∂ε·v_j)², each term a central difference of IK or FK along v_j.
+    V also moves the REG.* terms, which must not change anything in {A}."""
+    robot = sample_robot
+    model = calibrated_like(robot, 15)
+    zab = workspace(robot, 16, 5)
+    names = ["L1.P.offset", "L2.R2.a", "L3.U1.theta", "L1.B.x", "L2.P.beta", *REG]
+    rng = np.random.default_rng(17)
+    V = rng.normal(size=(len(names), 3)) * np.array(
+        [[0.01], [0.01], [1e-4], [0.01], [1e-4], *[[1e-4]] * 3, *[[0.01]] * 3])
+    poses = pd.DataFrame({"pose_id": [f"P{k}" for k in range(5)], "z": zab[:, 0],
+                          "alpha": np.degrees(zab[:, 1]), "beta": np.degrees(zab[:, 2])})
+    ik = poses_mod.ik_table(model, poses, (V @ V.T, tuple(names)))
+    fk = poses_mod.fk_table(model, ik, (V @ V.T, tuple(names)))
+    assert list(ik.columns[:7]) == ["pose_id", "d1", "d2", "d3", "sd1", "sd2", "sd3"]
+    assert list(fk.columns[7:13]) == list(poses_mod.POSE_SIGMAS)
+    assert not set(poses_mod.SETPOINT_SIGMAS) & set(fk.columns)
+    index = unc.column_index(model, names[:5])
+    d_ik = ik[["d1", "d2", "d3"]].to_numpy(float)
+    var_d, var_c = 0.0, 0.0
+    for v in V[:5].T:
+        ends = []
+        for sign in (1.0, -1.0):
+            dev = model.deviation.copy()
+            dev[index] += sign * 1e-3 * v
+            m = model.with_deviation(dev)
+            ends.append((kin.inverse(m, *zab.T).d, kin.forward(m, d_ik).coords))
+        var_d = var_d + ((ends[0][0] - ends[1][0]) / 2e-3) ** 2
+        var_c = var_c + ((ends[0][1] - ends[1][1]) / 2e-3) ** 2
+    assert min(np.sqrt(var_d).min(), np.sqrt(var_c).min()) > 1e-6  # not vacuous
+    np.testing.assert_allclose(ik[["sd1", "sd2", "sd3"]].to_numpy(float), np.sqrt(var_d),
+                               rtol=1e-4)
+    sigma = np.sqrt(var_c)
+    sigma[:, 3:] = np.degrees(sigma[:, 3:])
+    np.testing.assert_allclose(fk[list(poses_mod.POSE_SIGMAS)].to_numpy(float), sigma,
+                               rtol=1e-4)
