@@ -3,23 +3,29 @@
 from __future__ import annotations
 
 import dataclasses
+import shutil
+from types import SimpleNamespace
 
 import numpy as np
 import pandas as pd
 import pytest
+import yaml
+from helpers_cli import SAMPLE, error_line, run
 from helpers_sim import machine_measurements, setpoints
 from scipy.spatial.transform import Rotation
 
+from prrucal import calibration as cal_mod
 from prrucal import error_model as em
 from prrucal import kinematics as kin
 from prrucal import limb as lb
 from prrucal import poses as poses_mod
 from prrucal import uncertainty as unc
 from prrucal.errors import PrrucalError
+from prrucal.identifiability import reference_poses
 from prrucal.identify import identify
 from prrucal.noise import TrackerNoise, point_covariance
 from prrucal.registration import Registration, rigid_fit
-from prrucal.robot import Robot
+from prrucal.robot import Robot, load_robot
 from prrucal.simulate import make_machine
 
 REG = em.REGISTRATION_NAMES
@@ -312,3 +318,49 @@ def test_ik_and_fk_sigma_columns_match_directional_differences(sample_robot):
     sigma[:, 3:] = np.degrees(sigma[:, 3:])
     np.testing.assert_allclose(fk[list(poses_mod.POSE_SIGMAS)].to_numpy(float), sigma,
                                rtol=1e-4)
+
+
+# ---------------------------------------------------------------- command line
+
+
+@pytest.fixture(scope="module")
+def files(sample_robot, tmp_path_factory):
+    """robot.yaml, held-out poses and setpoints, a calibration YAML of a virtual machine."""
+    folder = tmp_path_factory.mktemp("unc")
+    robot_path = folder / "robot.yaml"
+    shutil.copy(SAMPLE, robot_path)
+    robot = load_robot(robot_path)
+    machine = make_machine(robot, np.random.default_rng(21))
+    d = setpoints(robot, 40, 22)
+    meas = machine_measurements(robot, machine, d[:30], np.random.default_rng(23), 0.01)
+    cal = folder / "cal.yaml"
+    cal.write_text(cal_mod.dumps(identify(robot, meas), robot))
+    zab = reference_poses(robot, 10, 24)
+    poses = folder / "poses.csv"
+    pd.DataFrame({"pose_id": [f"V{k}" for k in range(10)], "z": zab[:, 0],
+                  "alpha": np.degrees(zab[:, 1]), "beta": np.degrees(zab[:, 2])}
+                 ).to_csv(poses, index=False)
+    sp = folder / "setpoints.csv"
+    pd.DataFrame(d[30:], columns=["d1", "d2", "d3"]).assign(
+        pose_id=[f"H{k}" for k in range(10)]).to_csv(sp, index=False)
+    return SimpleNamespace(robot=robot_path, cal=cal, poses=poses, setpoints=sp,
+                           machine=machine, d=d[30:], folder=folder)
+
+
+@pytest.mark.parametrize("command", ["ik", "fk"])
+def test_uncertainty_needs_a_calibration(files, command):
+    table = files.poses if command == "ik" else files.setpoints
+    line = error_line(run(command, "--robot", files.robot, table, "--uncertainty"))
+    assert "--uncertainty needs --calibration" in line
+
+
+@pytest.mark.parametrize("command", ["ik", "fk"])
+def test_uncertainty_needs_a_covariance(files, command):
+    data = yaml.safe_load(files.cal.read_text())
+    for key in [k for k in data if "covariance" in k]:
+        del data[key]
+    old = files.folder / "old.yaml"
+    old.write_text(yaml.safe_dump(data))
+    table = files.poses if command == "ik" else files.setpoints
+    line = error_line(run(command, "--robot", files.robot, "-c", old, table, "--uncertainty"))
+    assert f"{old}: has no covariance" in line
