@@ -19,8 +19,8 @@ it, δp = δφ × p + δt, in {A} axes).
 
 Before measuring, :func:`design_covariance` gives the covariance identification would have
 for a pose design: C = (Φᵀ·W·Φ)⁻¹ (W the inverse point covariances of the noise model) over
-the unknowns ``identify`` estimates (the structural set), plus the effect of the noisy base
-references on the registration that identification holds fixed.
+the unknowns ``identify`` estimates (the structural set and the registration), the base
+references among the rows.
 """
 
 from __future__ import annotations
@@ -33,8 +33,8 @@ from .errors import PrrucalError
 from .identifiability import (
     candidate_parameters,
     column_scale,
-    identification_system,
     reference_poses,
+    scaled_columns,
     structural_identifiability,
 )
 from .noise import TrackerNoise, point_covariance, whitening
@@ -253,52 +253,41 @@ def design_covariance(robot: Robot, d: np.ndarray | None = None, *,
     The design: setpoints ``d`` (N,3) or poses ``poses`` (z, α, β) (N,3; mm, rad), at
     ``model`` (default nominal: before measuring, the machine is not known; propagate with
     Jacobians at the same model); ``visible`` (N,T) marks the targets measured at each pose.
-    Unknowns: the structural set of ``kind`` (identifiability), with the registration among
-    them when there are no base references (``base_references`` defaults to robot.yaml having
-    3 or more). Noise: isotropic σ (mm) or :class:`TrackerNoise` with the tracker at
-    ``robot.tracker.position``. With Φ the Jacobian of the measured points in {A} and W the
-    inverse of their noise covariance, the estimate's error is e = K·(n − Φ_r·δr) with
-    K = (Φᵀ·W·Φ)⁻¹·Φᵀ·W, n the points' noise and δr the error of the registration.
+    Unknowns, as ``identify`` has them: the structural set of ``kind`` (identifiability) and
+    the six ``REG.*`` registration terms. With base references (``base_references``, default:
+    robot.yaml has 3 or more) they are measured too: their rows [0, Φ_b] (Φ_b = [−[a]×, I] at
+    their robot.yaml positions a) fix the registration up to their noise, which thus enters
+    the parameters' covariance (the base-frame uncertainty). Without them the registration is
+    identified from the targets alone (its structural set). Noise: isotropic σ (mm) or
+    :class:`TrackerNoise` with the tracker at ``robot.tracker.position``, whitening every row
+    (W, WᵀW = C⁻¹ of each point). Then, with Φ the stacked whitened rows,
 
-    With base references, identification holds their rigid fit fixed; its error δr
-    (covariance C_r, :func:`registration_covariance`) moves the points by Φ_r·δr,
-    Φ_r = [−[p]×, I], and is returned as the ``REG.*`` unknowns:
-
-        C = [[(Φᵀ·W·Φ)⁻¹ + K·Φ_r·C_r·Φ_rᵀ·Kᵀ,  −K·Φ_r·C_r],
-             [−C_r·Φ_rᵀ·Kᵀ,                      C_r       ]].
-
-    So the parameters' block holds the base-frame uncertainty (outputs in {A}), and the joint
-    covariance gives the predictions mapped by the calibration's registration, where most of
-    it cancels (``registration=True`` of :func:`target_jacobian`).
+        C = (Φᵀ·Φ)⁻¹     (unscaled to mm and rad).
     """
     model = kin.Model.nominal(robot) if model is None else model
     pred = _design_prediction(model, d, poses)
     mask = np.ones(pred.positions.shape[:2], bool) if visible is None else np.asarray(visible)
     if base_references is None:
         base_references = len(robot.base_references) >= 3
-    reg = Registration(np.eye(3), np.zeros(3), not base_references)
     idx = candidate_parameters(model, kind)
-    scale = column_scale(model, idx, reg.identified)
-    sel = structural_identifiability(robot, kind, reg.identified).identified
-    Phi_s = identification_system(pred, np.zeros_like(pred.positions), mask, idx, scale,
-                                  reg)[0][:, sel]
+    scale = column_scale(model, idx, True)
+    sel = structural_identifiability(robot, kind, not base_references).identified
+    if base_references:
+        sel = np.concatenate([sel, idx.size + np.arange(6)])
     origin = None if robot.tracker is None else robot.tracker.position
-    W = whitening(noise_covariance(pred.positions[mask], noise, origin))
-    Phi_w = np.einsum("mij,mjk->mik", W, Phi_s.reshape(-1, 3, sel.size))
-    cov = np.linalg.inv(np.einsum("mji,mjk->ik", Phi_w, Phi_w))
-    s = scale[sel]
-    names = [model.catalogue[k].name for k in idx] + (
-        em.REGISTRATION_NAMES if reg.identified else [])
-    names = [names[k] for k in sel]
+    Phi = scaled_columns(pred.jacobian[mask], pred.positions[mask], idx, scale, True)
+    rows = [np.einsum("mij,mjn->min", whitening(
+        noise_covariance(pred.positions[mask], noise, origin)), Phi)]
     if base_references:
         refs = robot.base_reference_array
-        C_r = registration_covariance(refs, noise_covariance(refs, noise, origin))
-        Phi_r = em.point_motion_matrix(pred.positions[mask])
-        K_r = s[:, None] * (cov @ np.einsum("mji,mjk,mkl->il", Phi_w, W, Phi_r))
-        cov = cov * np.outer(s, s)
-        cov = np.block([[cov + K_r @ C_r @ K_r.T, -K_r @ C_r], [-C_r @ K_r.T, C_r]])
-        return cov, names + em.REGISTRATION_NAMES
-    return cov * np.outer(s, s), names
+        Phi_b = np.zeros((refs.shape[0], 3, scale.size))
+        Phi_b[..., idx.size:] = em.point_motion_matrix(refs) * scale[idx.size:]
+        rows.append(np.einsum("mij,mjn->min", whitening(noise_covariance(refs, noise, origin)),
+                              Phi_b))
+    A = np.concatenate(rows).reshape(-1, scale.size)[:, sel]
+    names = [model.catalogue[k].name for k in idx] + em.REGISTRATION_NAMES
+    s = scale[sel]
+    return np.linalg.inv(A.T @ A) * np.outer(s, s), [names[k] for k in sel]
 
 
 # ---------------------------------------------------------------- held-out measurements
