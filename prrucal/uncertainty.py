@@ -37,7 +37,8 @@ from .identifiability import (
     scaled_columns,
     structural_identifiability,
 )
-from .noise import TrackerNoise, point_covariance, whitening
+from .measurements import Measurements
+from .noise import TrackerNoise, diagonal_covariance, point_covariance, whitening
 from .registration import Registration
 from .robot import Robot
 
@@ -293,35 +294,52 @@ def design_covariance(robot: Robot, d: np.ndarray | None = None, *,
 # ---------------------------------------------------------------- held-out measurements
 
 
-def held_out_covariance(model: kin.Model, cov: np.ndarray, names, d: np.ndarray,
-                        measured: np.ndarray, registration: Registration,
-                        base: dict[str, np.ndarray] | None, noise: Noise,
+def measured_covariance(points: np.ndarray, sigmas: np.ndarray | None, noise: Noise,
+                        ) -> np.ndarray:
+    """(M,3,3) tracker-frame covariance of measured points (M,3): their own 1-sigma
+    ``sigmas`` (M,3) where given (finite), else the noise model (spherical: from the
+    tracker-frame origin, where the instrument stands)."""
+    points = np.asarray(points, float).reshape(-1, 3)
+    C = noise_covariance(points, noise, np.zeros(3))
+    if sigmas is not None:
+        own = np.isfinite(sigmas).all(axis=1)
+        C[own] = diagonal_covariance(sigmas[own])
+    return C
+
+
+def held_out_covariance(model: kin.Model, cov: np.ndarray, names, meas: Measurements,
+                        registration: Registration, file_base: bool, noise: Noise,
                         ) -> dict[str, np.ndarray]:
     """Predicted covariance (N,K,3,3) ({A} axes, mm²) of each validation error y − ŷ, by part.
 
-    ``measured`` (N,K,3) are the file's target points (tracker frame, NaN where missing),
-    ``registration`` the one validation maps the predictions with: the rigid fit of the
-    file's base references ``base`` (name → tracker-frame point), or with ``base`` None the
-    calibration's own. Parts: ``model`` — J·C·Jᵀ of the predicted target (with the REG.*
+    ``registration`` is the one validation maps the predictions with: the rigid fit of the
+    file's base references (``file_base``; every set of them), or the calibration's own.
+    Parts: ``model`` — J·C·Jᵀ of the predicted target at the file's setpoints (with the REG.*
     terms of C when the calibration's registration is used); ``noise`` — the tracker noise
-    of the measured point (isotropic, or spherical from the tracker at the tracker frame's
-    origin), Rᵀ·C_y·R; ``registration`` — the file's base-reference fit,
-    [−[p]×, I]·C_r·[−[p]×, I]ᵀ (:func:`registration_covariance`, zero with ``base`` None).
+    of the measured point (:func:`measured_covariance`), Rᵀ·C_y·R; ``registration`` — the
+    file's base-reference fit, [−[p]×, I]·C_r·[−[p]×, I]ᵀ (:func:`registration_covariance`;
+    zero without ``file_base``). NaN where a point is not measured or not predicted.
     """
-    robot = model.robot
-    R = registration.R
-    res = kin.forward(model, d)
-    ok = np.isfinite(measured).all(axis=2)
+    robot, R = model.robot, registration.R
+    res = kin.forward(model, meas.d)
+    ok = meas.mask
     parts = {"model": _where_solved(res, lambda r: propagate(
-        target_jacobian(model, r, names, registration=base is None), cov))}
+        target_jacobian(model, r, names, registration=not file_base), cov))}
     parts["noise"] = np.full((*ok.shape, 3, 3), np.nan)
-    parts["noise"][ok] = R.T @ noise_covariance(measured[ok], noise, np.zeros(3)) @ R
+    sig = None if meas.sigmas is None else meas.sigmas[ok]
+    parts["noise"][ok] = R.T @ measured_covariance(meas.points[ok], sig, noise) @ R
     parts["registration"] = np.zeros_like(parts["noise"])
-    if base is not None:
-        used = [n for n in robot.base_references if n in base]
-        refs = np.array([robot.base_references[n] for n in used])
-        C_b = noise_covariance(np.array([base[n] for n in used]), noise, np.zeros(3))
-        C_r = registration_covariance(refs, R.T @ C_b @ R)
+    if file_base:
+        src, pts, sig = [], [], []
+        for set_name, points in (getattr(meas.base, "sets", None) or {"": meas.base}).items():
+            own = meas.base_sigmas.get(set_name, {})
+            for n in robot.base_references:
+                if n in points:
+                    src.append(robot.base_references[n])
+                    pts.append(points[n])
+                    sig.append(own.get(n, np.full(3, np.nan)))
+        C_b = measured_covariance(np.array(pts), np.array(sig), noise)
+        C_r = registration_covariance(np.array(src), R.T @ C_b @ R)
         pos = em.target_positions(res.T, robot.target_array)
         parts["registration"] = propagate(em.point_motion_matrix(pos), C_r)
     for part in parts.values():

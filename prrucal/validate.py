@@ -184,9 +184,8 @@ def _predicted(calibration: Calibration, meas: Measurements, reg: Registration, 
     if calibration.covariance is None:
         return None
     return unc.held_out_covariance(
-        calibration.model, calibration.covariance, calibration.covariance_names, meas.d,
-        _measured(meas), reg, meas.base if source == "base references" else None,
-        unc.calibration_noise(calibration.data))
+        calibration.model, calibration.covariance, calibration.covariance_names, meas, reg,
+        source == "base references", unc.calibration_noise(calibration.data))
 
 
 def _measured(meas: Measurements) -> np.ndarray:

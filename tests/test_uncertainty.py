@@ -20,9 +20,11 @@ from prrucal import kinematics as kin
 from prrucal import limb as lb
 from prrucal import poses as poses_mod
 from prrucal import uncertainty as unc
+from prrucal import validate as validate_mod
 from prrucal.errors import PrrucalError
 from prrucal.identifiability import reference_poses
 from prrucal.identify import identify
+from prrucal.measurements import Measurements
 from prrucal.noise import TrackerNoise, point_covariance
 from prrucal.registration import Registration, rigid_fit
 from prrucal.robot import Robot, load_robot
@@ -268,14 +270,52 @@ def test_held_out_covariance_matches_monte_carlo(sample_robot):
     for _ in range(400):
         Rh, th, _ = rigid_fit(refs, measure(base))
         sq.append(np.sum((measure(truth) - (p_A @ Rh.T + th)) ** 2, axis=-1))
-    parts = unc.held_out_covariance(
-        model, np.zeros((1, 1)), ["L1.P.a"], d, measure(truth),
-        Registration(R, t, False), dict(zip(robot.base_references, measure(base))), noise)
+    meas = Measurements([f"V{k}" for k in range(8)], d, measure(truth),
+                        np.ones(truth.shape[:2], bool),
+                        dict(zip(robot.base_references, measure(base))))
+    parts = unc.held_out_covariance(model, np.zeros((1, 1)), ["L1.P.a"], meas,
+                                    Registration(R, t, False), True, noise)
     predicted = sum(np.trace(v, axis1=-2, axis2=-1) for v in parts.values())
     assert np.all(np.trace(parts["model"], axis1=-2, axis2=-1) == 0.0)
     np.testing.assert_allclose(np.mean(sq, axis=0).mean() / predicted.mean(), 1.0, atol=0.1)
     # the registration part is a real share of it (the test sees it)
     assert np.trace(parts["registration"], axis1=-2, axis2=-1).mean() / predicted.mean() > 0.2
+
+
+def test_measured_covariance_uses_own_sigmas_first():
+    points = np.array([[2000.0, 0.0, 0.0], [0.0, 1500.0, 300.0]])
+    sigmas = np.array([[0.01, 0.02, 0.03], [np.nan, np.nan, np.nan]])
+    noise = TrackerNoise(range=0.005, angle=6e-6)
+    C = unc.measured_covariance(points, sigmas, noise)
+    np.testing.assert_allclose(C[0], np.diag([1e-4, 4e-4, 9e-4]))
+    b = points[1] / np.linalg.norm(points[1])
+    bb, across = np.outer(b, b), (6e-6 * np.linalg.norm(points[1])) ** 2
+    np.testing.assert_allclose(C[1], 0.005**2 * bb + across * (np.eye(3) - bb))
+
+
+def test_validate_reports_the_predicted_error(files):
+    """validate's JSON and text show the prediction beside the achieved errors."""
+    robot = load_robot(files.robot)
+    calib = cal_mod.load_calibration(files.cal, robot)
+    cov, names = unc.design_covariance(robot, files.d_cal, noise=0.01, model=calib.model,
+                                       visible=files.visible)
+    calib = dataclasses.replace(calib, covariance=cov, covariance_names=tuple(names))
+    held_out = machine_measurements(robot, files.machine, files.d, np.random.default_rng(25),
+                                    0.01, exact_base=False)
+    j = validate_mod.to_json(validate_mod.validate(robot, calib, held_out))
+    p = j["predicted"]
+    assert set(p) == {"rms", "model", "noise", "registration"}
+    np.testing.assert_allclose(p["noise"], np.sqrt(3) * calib.data["fit"]["sigma"])
+    np.testing.assert_allclose(p["rms"] ** 2, p["model"] ** 2 + p["noise"] ** 2
+                               + p["registration"] ** 2)
+    assert p["registration"] > 0.005 and p["model"] > 0.005
+    assert j["ratio"] == pytest.approx(j["after"]["rms"] / p["rms"])
+    assert 0.5 < j["ratio"] < 2.0
+    text = "\n".join(validate_mod.summary_lines(j))
+    assert "predicted" in text and f"calibrated/predicted{j['ratio']:9.2f}" in text
+    j = validate_mod.to_json(validate_mod.validate(robot, dataclasses.replace(
+        calib, covariance=None), held_out))
+    assert j["predicted"] is None and j["ratio"] is None
 
 
 # ---------------------------------------------------------------- ik / fk tables
@@ -332,7 +372,8 @@ def files(sample_robot, tmp_path_factory):
     robot = load_robot(robot_path)
     machine = make_machine(robot, np.random.default_rng(21))
     d = setpoints(robot, 40, 22)
-    meas = machine_measurements(robot, machine, d[:30], np.random.default_rng(23), 0.01)
+    meas = machine_measurements(robot, machine, d[:30], np.random.default_rng(23), 0.01,
+                                exact_base=False)
     cal = folder / "cal.yaml"
     cal.write_text(cal_mod.dumps(identify(robot, meas), robot))
     zab = reference_poses(robot, 10, 24)
@@ -344,7 +385,8 @@ def files(sample_robot, tmp_path_factory):
     pd.DataFrame(d[30:], columns=["d1", "d2", "d3"]).assign(
         pose_id=[f"H{k}" for k in range(10)]).to_csv(sp, index=False)
     return SimpleNamespace(robot=robot_path, cal=cal, poses=poses, setpoints=sp,
-                           machine=machine, d=d[30:], folder=folder)
+                           machine=machine, d_cal=d[:30], visible=meas.mask, d=d[30:],
+                           folder=folder)
 
 
 @pytest.mark.parametrize("command", ["ik", "fk"])
