@@ -25,6 +25,8 @@ references among the rows.
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 
 from . import error_model as em
@@ -38,7 +40,13 @@ from .identifiability import (
     structural_identifiability,
 )
 from .measurements import Measurements
-from .noise import TrackerNoise, diagonal_covariance, point_covariance, whitening
+from .noise import (
+    TrackerNoise,
+    diagonal_covariance,
+    parse_tracker_noise,
+    point_covariance,
+    whitening,
+)
 from .registration import Registration
 from .robot import Robot
 
@@ -358,5 +366,11 @@ def predicted_rms(parts: dict[str, np.ndarray], used: np.ndarray) -> dict[str, f
 
 
 def calibration_noise(data: dict) -> Noise:
-    """The noise model of a calibration YAML's data: the fit's σ per coordinate (mm)."""
-    return float(data["fit"]["sigma"])
+    """The noise model a calibration was identified with, from its YAML data: the spherical
+    tracker model named in ``fit.noise_model`` (``range=MM,angle=URAD``), else the fit's σ
+    per coordinate (mm)."""
+    fit = data.get("fit") or {}
+    spec = re.search(r"range=[^,\s]+,angle=[^\s,;)]+", str(fit.get("noise_model") or ""))
+    if spec:
+        return parse_tracker_noise(spec.group(0))
+    return float(fit["sigma"])

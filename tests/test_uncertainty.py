@@ -406,3 +406,11 @@ def test_uncertainty_needs_a_covariance(files, command):
     table = files.poses if command == "ik" else files.setpoints
     line = error_line(run(command, "--robot", files.robot, "-c", old, table, "--uncertainty"))
     assert f"{old}: has no covariance" in line
+
+
+def test_calibration_noise_model():
+    spherical = {"fit": {"sigma": 0.004, "noise_model": "tracker noise range=0.005,angle=6 "
+                                                        "(range mm, angle µrad; spherical)"}}
+    assert unc.calibration_noise(spherical) == TrackerNoise(range=0.005, angle=6e-6)
+    assert unc.calibration_noise({"fit": {"sigma": 0.004, "noise_model": "unweighted"}}) == 0.004
+    assert unc.calibration_noise({"fit": {"sigma": 0.01}}) == 0.01
