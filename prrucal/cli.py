@@ -196,7 +196,7 @@ def plan(
         help="visits of each of 5 spread poses (ISO 9283 accuracy and repeatability), "
              "in the validation set")] = 0,
     criterion: Annotated[str, typer.Option(
-        help="d: D-optimal (log det); i: I-optimal (predicted workspace RMS)")] = "d",
+        help="i: I-optimal (predicted workspace RMS); d: D-optimal (log det)")] = "i",
     noise: Annotated[float | None, typer.Option(
         help="tracker noise σ per coordinate (mm) for the prediction")] = None,
     tracker_noise: Annotated[str | None, typer.Option(
@@ -206,7 +206,8 @@ def plan(
     seed: Annotated[int, typer.Option(help="random seed of the candidate poses")] = 0,
     output: OutOpt = None,
 ) -> None:
-    """Measurement poses the tracker can see, optimal for identification, plus validation poses."""
+    """Calibration poses the tracker can see, optimal for held-out accuracy (or D-optimal),
+    plus validation and repeated poses."""
     from . import tables
     from .noise import parse_tracker_noise
     from .plan import plan_poses
@@ -594,8 +595,11 @@ def demo_summary(folder: Path, seconds: float) -> Table:
 
     from . import demo as dm
 
+    seen = dm.seen_points(folder)
     t = Table(title=f"prrucal demo summary ({seconds:.0f} s)",
-              caption="held-out figures contain the virtual tracker's noise (σ = 0.01 mm, "
+              caption=f"the tracker saw {seen.measured} of {seen.total} target points (the "
+                      f"plan's targets column: {seen.planned}); "
+                      "held-out figures contain the virtual tracker's noise (σ = 0.01 mm, "
                       "√3·σ ≈ 0.017 mm in 3-D); virtual machine rows: true errors of 50 poses "
                       "driven with nominal and with corrected setpoints")
     for c in ("", "nominal", "complete model", "u-ignored model"):

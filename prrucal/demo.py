@@ -88,6 +88,27 @@ def drive_compensated(workdir: Path, calibration: str = "cal-complete.yaml",
     return Driven(out[0], out[1])
 
 
+@dataclass
+class Seen:
+    """Target points of the measured poses: the plan's ``targets`` column, what the virtual
+    tracker measured, and poses × targets."""
+
+    planned: int
+    measured: int
+    total: int
+
+
+def seen_points(workdir: Path) -> Seen:
+    """Count the visible target points: plan (poses.csv) against measurement (measurements.csv)."""
+    from . import tables
+
+    poses = tables.read_poses(workdir / "poses.csv")
+    meas = tables.read_measurements(workdir / "measurements.csv")
+    planned = int(poses["targets"].astype(str).str.split().str.len().sum())
+    total = len(poses) * len(load_robot(workdir / "robot.yaml").targets)
+    return Seen(planned, int((meas["pose_id"] != "base").sum()), total)
+
+
 def prepare(workdir: Path) -> None:
     """Create the work folder if needed and copy the sample robot.yaml into it."""
     workdir.mkdir(parents=True, exist_ok=True)

@@ -507,7 +507,7 @@ def _check(count: int | None, validation: int, kind: str, criterion: str,
 
 def plan_poses(robot: Robot, count: int | None, validation: int = 0, kind: str = "complete",
                seed: int = 0, progress: Progress | None = None, pool: int = POOL_SIZE,
-               registration: bool | None = None, criterion: str = "d",
+               registration: bool | None = None, criterion: str = "i",
                noise: Noise | None = None, accuracy: float | None = None, repeat: int = 0,
                ) -> tuple[pd.DataFrame, PlanReport]:
     """Plan calibration poses (``count`` of them, or the fewest whose predicted workspace RMS

@@ -1,4 +1,7 @@
-"""Measurement planning (prrucal.plan): feasibility, D-optimality, refusal, determinism, spread."""
+"""Measurement planning (prrucal.plan): feasibility, D-optimality, refusal, determinism, spread.
+
+Tracker visibility, --accuracy, the I-optimal criterion and --repeat: test_plan_tracker.py.
+"""
 
 from __future__ import annotations
 
@@ -29,7 +32,7 @@ def tight(robot: Robot) -> Robot:
 
 @pytest.fixture(scope="module")
 def planned(robot: Robot) -> tuple[pd.DataFrame, PlanReport]:
-    return plan_poses(robot, 30, validation=12, kind="complete", seed=3)
+    return plan_poses(robot, 30, validation=12, kind="complete", seed=3, criterion="d")
 
 
 def _zab(df: pd.DataFrame) -> np.ndarray:

@@ -1,0 +1,279 @@
+"""Planning for a real measurement: tracker visibility, --accuracy, criteria, --repeat.
+
+Visibility is checked against the independent simulator (POE inverse kinematics, scipy
+rotations); accuracy against machines of the simulator measured with only what its virtual
+tracker sees.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+from helpers_cli import error_line, ok, run
+from helpers_sim import held_out_errors
+from scipy.spatial.transform import Rotation
+
+from prrucal import identify as ident
+from prrucal import kinematics as kin
+from prrucal import simulate as sim
+from prrucal import uncertainty as unc
+from prrucal.errors import PrrucalError
+from prrucal.identifiability import reference_poses
+from prrucal.measurements import Measurements
+from prrucal.noise import TrackerNoise
+from prrucal.plan import plan_poses
+from prrucal.robot import Robot, Tracker, load_robot, sample_robot_path
+from prrucal.validate import repeat_groups
+
+NOISE = 0.01
+
+
+@pytest.fixture(scope="module")
+def tracked(other_robot: Robot) -> Robot:
+    """The second geometry with nest normals and a tracker 2.6 m away (30° acceptance)."""
+    normals = {"T1": [0.8, -0.25, 0.55], "T2": [0.85, -0.35, -0.25], "T3": [0.82, -0.55, 0.1]}
+    return dataclasses.replace(
+        other_robot, target_normals={k: np.array(v) / np.linalg.norm(v)
+                                     for k, v in normals.items()},
+        tracker=Tracker(position=np.array([2400.0, -1000.0, 800.0]),
+                        acceptance_angle=math.radians(30.0)), sha256="test-plan-tracked")
+
+
+@pytest.fixture(scope="module")
+def sample() -> Robot:
+    return load_robot(sample_robot_path())
+
+
+def _zab(df: pd.DataFrame) -> np.ndarray:
+    return np.column_stack([df["z"], np.radians(df["alpha"]), np.radians(df["beta"])])
+
+
+def _seen_independently(robot: Robot, zab: np.ndarray) -> list[set[str]]:
+    """Targets within the acceptance angle at the simulator's nominal pose (parasitic motion
+    from its own IK), angle by scipy rotations, per pose."""
+    _, T, good = sim.nominal_machine(robot).inverse(*zab.T)
+    assert good.all()
+    out = []
+    for pose in T:
+        rot, seen = Rotation.from_matrix(pose[:3, :3]), set()
+        for name, t in robot.targets.items():
+            n = robot.target_normals.get(name)
+            if n is None:
+                seen.add(name)
+                continue
+            beam = robot.tracker.position - (rot.apply(t) + pose[:3, 3])
+            cos = rot.apply(n) @ beam / np.linalg.norm(beam)
+            if math.acos(min(1.0, cos)) <= robot.tracker.acceptance_angle:
+                seen.add(name)
+        out.append(seen)
+    return out
+
+
+def _measure(robot: Robot, machine: sim.VirtualMachine, zab: np.ndarray, seed: int,
+             noise: float = NOISE) -> tuple[Measurements, np.ndarray]:
+    """What the machine's virtual tracker sees at poses zab (exact base references);
+    poses where it sees nothing are left out. Also returns the seen mask (N, K)."""
+    d = kin.inverse(kin.Model.nominal(robot), *zab.T).d
+    m = sim.measure(robot, machine, d, [f"P{k:03d}" for k in range(len(d))],
+                    np.random.default_rng(seed), noise)
+    R, t = machine.tracker[:3, :3], machine.tracker[:3, 3]
+    base = dict(zip(robot.base_references, robot.base_reference_array @ R.T + t))
+    keep = m.seen.any(axis=1)
+    return Measurements([p for p, k in zip(m.pose_ids, keep) if k], d[keep], m.points[keep],
+                        m.seen[keep], base), m.seen
+
+
+@pytest.fixture(scope="module")
+def planned(tracked: Robot) -> tuple[pd.DataFrame, object]:
+    return plan_poses(tracked, 30, validation=10, noise=NOISE, seed=4)
+
+
+def test_targets_column_is_what_the_tracker_sees(tracked: Robot, planned) -> None:
+    df, report = planned
+    listed = [set(s.split()) for s in df["targets"]]
+    assert listed == _seen_independently(tracked, _zab(df))
+    assert any(len(s) < 3 for s in listed)  # the case is not trivial: some targets are hidden
+    # the per-target counts: T1 and T2 hidden at a good part of the candidates, T3 never
+    counts = np.array(list(report.visible.values())) / report.reachable
+    assert np.all(counts[:2] > 0.3) and np.all(counts[:2] < 0.9) and counts[2] == 1.0
+
+
+def test_planned_poses_are_measurable(tracked: Robot, planned) -> None:
+    """Every planned pose sees a target, the virtual machine sees exactly the listed ones,
+    and identification from only those points is full rank (noise-free: exact fit)."""
+    df, report = planned
+    assert (df["targets"].str.split().str.len() >= 1).all()
+    cal = df[df["set"] == "calibration"]
+    machine = sim.make_machine(tracked, np.random.default_rng(8))
+    meas, seen = _measure(tracked, machine, _zab(cal), 0, noise=0.0)
+    names = np.array(tracked.target_names)
+    assert [set(names[s]) for s in seen] == [set(s.split()) for s in cal["targets"]]
+    res = ident.identify(tracked, meas)
+    assert res.rank >= report.parameters and res.after.rms < 1e-6  # noise-free: widened
+
+
+def test_planned_beat_random_poses_measured_alike(tracked: Robot, planned) -> None:
+    """30 planned vs 30 random reachable poses, each measured with the targets the tracker
+    sees: the planned calibration predicts held-out targets at least as well."""
+    df, _ = planned
+    cal = _zab(df[df["set"] == "calibration"])
+    rand = reference_poses(tracked, 30, seed=77)
+    held = kin.inverse(kin.Model.nominal(tracked), *reference_poses(tracked, 200, 5).T).d
+    errors = {"planned": [], "random": []}
+    for k in range(2):
+        machine = sim.make_machine(tracked, np.random.default_rng(30 + k))
+        for name, zab in (("planned", cal), ("random", rand)):
+            meas, _ = _measure(tracked, machine, zab, 40 + k)
+            errors[name].append(held_out_errors(ident.identify(tracked, meas).model, machine,
+                                                held)[0])
+    assert np.mean(errors["planned"]) <= np.mean(errors["random"])
+
+
+def test_prediction_is_the_uncertainty_of_the_listed_targets(tracked: Robot, planned) -> None:
+    """The reported figure = uncertainty.design_covariance of the written poses and their
+    targets column, propagated over the workspace (independent of the planner's updates)."""
+    df, report = planned
+    cal = df[df["set"] == "calibration"]
+    visible = np.array([[n in s.split() for n in tracked.target_names] for s in cal["targets"]])
+    cov, names = unc.design_covariance(tracked, poses=_zab(cal), visible=visible, noise=NOISE)
+    rms, p95, _ = unc.workspace_accuracy(kin.Model.nominal(tracked), cov, names, tracked,
+                                         1000, registration=True)
+    assert report.predicted_rms == pytest.approx(rms, rel=1e-6)
+    assert report.predicted_p95 == pytest.approx(p95, rel=1e-6)
+    assert report.predicted_frame_rms > report.predicted_rms  # + the base references' noise
+    assert report.predicted_rms < report.random_rms_median
+
+
+def test_accuracy_achieved_on_machines(tracked: Robot) -> None:
+    """--accuracy 0.008 --noise 0.01: at most 40 poses, and the calibration from them (only
+    the targets seen) reaches ≤ 1.3 × 0.008 mm held-out on virtual machines."""
+    df, report = plan_poses(tracked, None, accuracy=0.008, noise=NOISE, seed=1)
+    assert report.count == len(df) <= 40 and report.predicted_rms <= 0.008
+    held = kin.inverse(kin.Model.nominal(tracked), *reference_poses(tracked, 200, 6).T).d
+    for k in range(2):
+        machine = sim.make_machine(tracked, np.random.default_rng(60 + k))
+        meas, _ = _measure(tracked, machine, _zab(df), 70 + k)
+        assert held_out_errors(ident.identify(tracked, meas).model, machine, held)[0] <= 0.0104
+
+
+def test_accuracy_monotone_and_smallest(sample: Robot) -> None:
+    counts = []
+    for mm in (0.014, 0.0105, 0.008):
+        df, report = plan_poses(sample, None, accuracy=mm, noise=NOISE, pool=300)
+        assert report.predicted_rms <= mm and len(df) == report.count
+        # no shorter prefix of the greedy order reaches the request
+        assert all(r > mm for n, r in report.curve if n < report.count)
+        counts.append(report.count)
+    assert counts == sorted(counts) and counts[-1] > counts[0]
+
+
+def test_accuracy_out_of_reach_refused(sample: Robot) -> None:
+    with pytest.raises(PrrucalError, match=r"no set of up to \d+ calibration poses reaches"):
+        plan_poses(sample, None, accuracy=1e-4, noise=NOISE, pool=300)
+
+
+def test_criteria_each_win_their_own_figure(tracked: Robot) -> None:
+    _, d = plan_poses(tracked, 25, criterion="d", noise=NOISE, pool=800)
+    _, i = plan_poses(tracked, 25, criterion="i", noise=NOISE, pool=800)
+    assert i.predicted_rms < d.predicted_rms and d.index > i.index
+    assert i.random_rms_median > i.predicted_rms
+
+
+def test_spherical_noise_needs_and_uses_the_tracker(tracked: Robot) -> None:
+    spherical = TrackerNoise(range=0.005, angle=6e-6)
+    _, rep = plan_poses(tracked, 20, noise=spherical, pool=500)
+    assert "range=0.005" in rep.noise
+    blind = dataclasses.replace(tracked, tracker=None, target_normals={})
+    with pytest.raises(PrrucalError, match="tracker position"):
+        plan_poses(blind, 20, noise=spherical, pool=300)
+
+
+def test_repeat_visits_spread_poses_from_changing_directions(sample: Robot) -> None:
+    df, report = plan_poses(sample, 12, validation=4, repeat=4, pool=500)
+    rep = df[df["pose_id"].str.startswith("R")]
+    assert len(rep) == 20 and (rep["set"] == "validation").all() and report.repeat == 4
+    d = kin.inverse(kin.Model.nominal(sample), *_zab(rep).T).d
+    groups = repeat_groups(d)
+    assert sorted(len(g) for g in groups) == [4] * 5
+    key = [tuple(np.round(r, 9)) for r in _zab(rep)]
+    for g in groups:  # each visit of a pose comes from another pose than the visit before
+        before = [key[j - 1] for j in g if j > 0]
+        assert len(set(before)) == len(before)
+    assert (rep["targets"].str.split().str.len() == 3).all()  # all targets seen (ISO figures)
+
+
+def test_without_tracker_every_target_listed(sample: Robot) -> None:
+    bare = dataclasses.replace(sample, tracker=None, target_normals={}, sha256="bare")
+    df, report = plan_poses(bare, 12, validation=3, pool=300)
+    assert (df["targets"] == "T1 T2 T3").all()
+    assert report.candidates == report.reachable
+
+
+# ---------------------------------------------------------------- command line
+
+
+def test_cli_accuracy_prints_the_trade_off(tmp_path) -> None:
+    out = tmp_path / "poses.csv"
+    res = ok(run("plan", "--robot", sample_robot_path(), "--accuracy", 0.012, "--noise", NOISE,
+                 "-o", out))
+    df = pd.read_csv(out)
+    assert "targets" in df.columns and (df["set"] == "calibration").all()
+    assert "predicted held-out target RMS against N" in res.stderr
+    assert f"0.012 mm → {len(df)} poses" in res.stderr
+    assert "candidates seeing each target" in res.stderr
+
+
+TRACKER_YAML = """name: bad
+geometry: {{base_radius: 200.0, platform_radius: 150.0, link1: 250.0, link2: 40.0,
+            reference_height: 400.0}}
+limits:   {{actuator: [20.0, 280.0], z: [360.0, 440.0], tilt: 15.0}}
+targets:
+  T1: {{position: [50.0, 86.6025, 30.0], normal: {normal}}}
+  T2: [-100.0, 0.0, 30.0]
+  T3: [50.0, -86.6025, 30.0]
+base_references: {{A1: [300.0, 0.0, 0.0], A2: [-150.0, 259.8076, 0.0],
+                  A3: [-150.0, -259.8076, 0.0]}}
+tracker:
+  position: {position}
+  acceptance_angle: {angle}
+"""
+
+
+@pytest.mark.parametrize("normal,position,angle,where,says", [
+    ("[0, 0, 0]", "[2200, 600, 700]", 30, "5:", "zero vector"),
+    ("[1, 0, 0]", "[2200, 600, 700]", 0, "13:", "(0, 90]"),
+    ("[1, 0, 0]", "[2200, 600, 700]", 95, "13:", "(0, 90]"),
+    ("[1, 0, 0]", "[100, 0, 300]", 30, "12:", "inside"),
+    ("[1, 0]", "[2200, 600, 700]", 30, "5:", "3 numbers"),
+])
+def test_bad_tracker_section_one_line(tmp_path, normal, position, angle, where, says) -> None:
+    path = tmp_path / "robot.yaml"
+    path.write_text(TRACKER_YAML.format(normal=normal, position=position, angle=angle))
+    line = error_line(run("plan", "--robot", path, "--count", 12, "-o", tmp_path / "p.csv"))
+    assert f"{path}:{where}" in line and says in line
+    assert not (tmp_path / "p.csv").exists()
+
+
+@pytest.mark.parametrize("args,says", [
+    (["--count", 12, "--accuracy", 0.01], "not both"),
+    ([], "either the number"),
+    (["--count", 12, "--criterion", "a"], "unknown criterion"),
+    (["--count", 12, "--repeat", 1], "at least 2 visits"),
+    (["--count", 12, "--noise", 0.01, "--tracker-noise", "range=0.005,angle=6"], "not both"),
+    (["--accuracy", -1], "positive"),
+])
+def test_bad_plan_options_one_line(args, says) -> None:
+    assert says in error_line(run("plan", "--robot", sample_robot_path(), *args))
+
+
+def test_spherical_noise_without_tracker_position_one_line(tmp_path) -> None:
+    path = tmp_path / "robot.yaml"
+    text = TRACKER_YAML.format(normal="[1, 0, 0]", position="[2200, 600, 700]", angle=30)
+    path.write_text(text.split("tracker:")[0])
+    line = error_line(run("plan", "--robot", path, "--count", 12,
+                          "--tracker-noise", "range=0.005,angle=6"))
+    assert "tracker position" in line
