@@ -244,11 +244,11 @@ tracker:
 
 
 @pytest.mark.parametrize("normal,position,angle,where,says", [
-    ("[0, 0, 0]", "[2200, 600, 700]", 30, "5:", "zero vector"),
+    ("[0, 0, 0]", "[2200, 600, 700]", 30, "6:", "zero vector"),
     ("[1, 0, 0]", "[2200, 600, 700]", 0, "13:", "(0, 90]"),
     ("[1, 0, 0]", "[2200, 600, 700]", 95, "13:", "(0, 90]"),
     ("[1, 0, 0]", "[100, 0, 300]", 30, "12:", "inside"),
-    ("[1, 0]", "[2200, 600, 700]", 30, "5:", "3 numbers"),
+    ("[1, 0]", "[2200, 600, 700]", 30, "6:", "3 numbers"),
 ])
 def test_bad_tracker_section_one_line(tmp_path, normal, position, angle, where, says) -> None:
     path = tmp_path / "robot.yaml"
