@@ -115,37 +115,46 @@ def _swap_gains(P: np.ndarray, G: np.ndarray, i: int) -> np.ndarray:
 def d_exchange(blocks: np.ndarray, chosen: list[int], ridge: float, tick: Tick = None,
                ) -> tuple[list[int], int]:
     """Replace each chosen pose by the unchosen one that raises log det A most, if any."""
+    state: dict = {}
+
+    def best_swap(current: list[int], slot: int, taken: np.ndarray) -> int | None:
+        if state.get("set") != current:
+            P = _whiten(blocks, info(blocks, np.array(current), ridge))
+            state.update(set=list(current), P=P, G=_gram(P, P))
+        gain = _swap_gains(state["P"], state["G"], current[slot])
+        gain[taken] = -np.inf
+        best = int(np.argmax(gain))
+        return best if gain[best] > GAIN_TOL else None
+
+    return _exchange(blocks.shape[0], chosen, best_swap, tick)
+
+
+def _exchange(n: int, chosen: list[int], best_swap: Callable[[list[int], int, np.ndarray],
+                                                             int | None],
+              tick: Tick) -> tuple[list[int], int]:
+    """Fedorov-style sweeps over the chosen set (at most EXCHANGE_PASSES, until no swap
+    helps): ``best_swap(chosen, slot, taken)`` names the candidate that should replace
+    chosen[slot], or None. Returns the set and the number of swaps."""
     chosen = list(chosen)
-    taken = np.zeros(blocks.shape[0], bool)
+    taken = np.zeros(n, bool)
     taken[chosen] = True
     swaps, sweeps = 0, 0
-    P = _whiten(blocks, info(blocks, np.array(chosen), ridge))
-    G = _gram(P, P)
     for sweeps in range(1, EXCHANGE_PASSES + 1):  # noqa: B007
         improved = False
         for slot in range(len(chosen)):
-            gain = _swap_gains(P, G, chosen[slot])
-            gain[taken] = -np.inf
-            best = int(np.argmax(gain))
-            if gain[best] > GAIN_TOL:
+            best = best_swap(chosen, slot, taken)
+            if best is not None:
                 taken[chosen[slot]], taken[best] = False, True
                 chosen[slot] = best
                 swaps, improved = swaps + 1, True
-                P = _whiten(blocks, info(blocks, np.array(chosen), ridge))
-                G = _gram(P, P)
             if tick:
                 tick()
         if not improved:
             break
-    _finish(tick, sweeps, len(chosen))
-    return chosen, swaps
-
-
-def _finish(tick: Tick, sweeps: int, slots: int) -> None:
-    """Report the sweeps an early-stopping exchange did not need, so progress reaches its end."""
-    if tick:
-        for _ in range((EXCHANGE_PASSES - sweeps) * slots):
+    if tick:  # the sweeps not needed, so that progress reaches its end
+        for _ in range((EXCHANGE_PASSES - sweeps) * len(chosen)):
             tick()
+    return chosen, swaps
 
 
 # ---------------------------------------------------------------- I-optimality
@@ -203,30 +212,19 @@ def i_greedy(blocks: np.ndarray, steps: int, ridge: float, M: np.ndarray,
 def i_exchange(blocks: np.ndarray, chosen: list[int], ridge: float, M: np.ndarray,
                tick: Tick = None) -> tuple[list[int], int]:
     """Replace each chosen pose by the unchosen one that lowers trace(M·C) most, if any."""
-    chosen = list(chosen)
-    taken = np.zeros(blocks.shape[0], bool)
-    taken[chosen] = True
-    swaps, sweeps = 0, 0
-    C = covariance(blocks, np.array(chosen), ridge)
-    for sweeps in range(1, EXCHANGE_PASSES + 1):  # noqa: B007
-        improved = False
-        for slot in range(len(chosen)):
-            now = float(np.sum(M * C))
-            C_out = _remove(C, blocks[chosen[slot]])
-            gain = _i_gains(blocks, C_out, M)
-            gain[taken] = -np.inf
-            best = int(np.argmax(gain))
-            if float(np.sum(M * C_out)) - gain[best] < now * (1 - GAIN_TOL):
-                taken[chosen[slot]], taken[best] = False, True
-                chosen[slot] = best
-                swaps, improved = swaps + 1, True
-                C = covariance(blocks, np.array(chosen), ridge)
-            if tick:
-                tick()
-        if not improved:
-            break
-    _finish(tick, sweeps, len(chosen))
-    return chosen, swaps
+    state: dict = {}
+
+    def best_swap(current: list[int], slot: int, taken: np.ndarray) -> int | None:
+        if state.get("set") != current:
+            state.update(set=list(current), C=covariance(blocks, np.array(current), ridge))
+        C_out = _remove(state["C"], blocks[current[slot]])
+        gain = _i_gains(blocks, C_out, M)
+        gain[taken] = -np.inf
+        best = int(np.argmax(gain))
+        after = float(np.sum(M * C_out)) - gain[best]
+        return best if after < float(np.sum(M * state["C"])) * (1 - GAIN_TOL) else None
+
+    return _exchange(blocks.shape[0], chosen, best_swap, tick)
 
 
 def prefix_rms(blocks: np.ndarray, order: list[int], ridge: float, M: np.ndarray,
