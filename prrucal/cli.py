@@ -241,14 +241,15 @@ def ik(poses: Annotated[str, typer.Argument(
     from . import tables
 
     if compensation is not None:
-        from . import compensate as comp
+        from . import controller
 
         if calibration is not None or uncertainty:
             raise PrrucalError("give --calibration (and --uncertainty) or --compensation, "
                                "not both")
-        table = comp.load_compensation(compensation)
-        tables.write_table(comp.interpolated_table(_robot(robot), table,
-                                                   tables.read_poses(poses), poses), output)
+        table = controller.load_compensation(compensation)
+        tables.write_table(controller.interpolated_table(_robot(robot), table,
+                                                         tables.read_poses(poses), poses),
+                           output)
         return
     _kinematics_table(robot, calibration, uncertainty, output,
                       lambda m, c: poses_mod.ik_table(m, tables.read_poses(poses), c),
@@ -747,8 +748,7 @@ def report(
     compensation: Annotated[str | None, typer.Option(
         "--compensation", metavar="COMP.yaml",
         help="also report this compensation table's interpolation error")] = None,
-    output: Annotated[str, typer.Option("--output", "-o", help="HTML file to write")
-                      ] = "report.html",
+    output: OutOpt = None,
 ) -> None:
     """One self-contained HTML page: errors before/after, where, parameters (matplotlib)."""
     from . import calibration as cal
@@ -758,7 +758,8 @@ def report(
     rb = _robot(robot)
     calib = cal.load_calibration(calibration, rb)
     write_text(output, rp.build(rb, calib, measurements, compensation))
-    err.print(f"report written to {output}", markup=False, soft_wrap=True)
+    if output not in (None, "-"):
+        err.print(f"report written to {output}", markup=False, soft_wrap=True)
 
 
 # ---------------------------------------------------------------- study

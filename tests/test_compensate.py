@@ -74,8 +74,8 @@ def test_parse_grid_inclusive_stop_and_forms():
     ("z=350:410:30,alpha=-10:10:10", "missing axis beta"),
     ("z=1:2:1,z=1:2:1,alpha=0,beta=0", "z is given twice"),
     ("z=1:2:1,gamma=0:1:1,beta=0", "unknown axis 'gamma'"),
-    ("z=1:2,alpha=0,beta=0", "3 fields|2 fields"),
-    ("z=1:2:1:4,alpha=0,beta=0", "4 fields"),
+    ("z=1:2,alpha=0,beta=0", "2 numbers after"),
+    ("z=1:2:1:4,alpha=0,beta=0", "4 numbers after"),
     ("z=a:2:1,alpha=0,beta=0", "start 'a'"),
     ("z=1:2:x,alpha=0,beta=0", "step 'x'"),
     ("z=1:2:1e999,alpha=0,beta=0", "not a number"),
@@ -408,6 +408,9 @@ def test_cli_compensate_csv_and_ik_compensation(robot, files, tmp_path):
     expected = nominal.d + RegularGridInterpolator(axes, offsets)(zab)
     np.testing.assert_allclose(out[["d1", "d2", "d3"]].to_numpy(), expected, atol=1e-9)
     assert out["set"].tolist() == ["x"] * 40
+    ok(run("ik", "--robot", SAMPLE, "--compensation", tmp_path / "comp.csv",
+           tmp_path / "p.csv", "-o", tmp_path / "out2.csv"))  # the flat table: the same
+    assert (tmp_path / "out2.csv").read_text() == (tmp_path / "out.csv").read_text()
     exact = kin.inverse(load_calibration_model(robot, files), *nominal.coords[:, 2:5].T).d
     assert np.abs(out[["d1", "d2", "d3"]].to_numpy() - exact).max() < 0.02  # a coarse table
 
