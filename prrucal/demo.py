@@ -1,9 +1,10 @@
 """`prrucal demo`: the whole workflow on the sample robot, command by command.
 
 check → plan → ik → simulate → import → identify (complete, u-ignored) → validate →
-compensate → corrected setpoints measured again on the same virtual machine (``simulate --machine``) and
-compared with the commanded poses (``validate --commanded``); the summary then drives random
-poses with nominal and corrected setpoints on that machine to show what the user gains.
+compensate → corrected setpoints measured again on the same virtual machine
+(``simulate --machine``) and compared with the commanded poses (``validate --commanded``);
+the summary then drives random poses with nominal and corrected setpoints on that machine to
+show what the user gains.
 """
 
 from __future__ import annotations
