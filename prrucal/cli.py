@@ -264,9 +264,10 @@ def plan(
     seed: Annotated[int, typer.Option(help="random seed of the candidate poses")] = 0,
     output: OutOpt = None,
 ) -> None:
-    """Measurement poses the tracker can see, optimal for identification, plus validation poses.
+    """Measurement poses: optimal for identification, visible.
 
-    D-optimal (Sun & Hollerbach's O1) or I-optimal (predicted workspace RMS) calibration poses.
+    Calibration poses the tracker sees, D-optimal (Sun & Hollerbach's O1) or I-optimal
+    (predicted workspace RMS), plus spread validation poses.
     """
     from . import tables
     from .noise import parse_tracker_noise
@@ -615,7 +616,10 @@ def report(
     output: Annotated[str, typer.Option("--output", "-o", help="HTML file to write")
                       ] = "report.html",
 ) -> None:
-    """One self-contained HTML page: errors before/after, where, parameters (matplotlib)."""
+    """A self-contained HTML report of a calibration.
+
+    One page: errors before/after, where they are, the parameters (needs matplotlib).
+    """
     from . import calibration as cal
     from . import report as rp
     from .io import write_text

@@ -65,20 +65,23 @@ def test_key_table_documents_every_robot_yaml_key_and_no_other():
 
 
 def test_robot_yaml_examples_load(tmp_path):
-    """The README's two robot.yaml blocks: the sample loads; with the optional keys too."""
+    """The README's robot.yaml blocks: the sample is sample_data/robot.yaml (same values), the
+    minimal one loads, and so do the optional keys on top of it."""
     blocks = re.findall(r"```yaml\n(.*?)```", README, re.S)
     sample = next(b for b in blocks if b.startswith("name: demo"))
     (tmp_path / "a.yaml").write_text(sample)
     assert load_robot(tmp_path / "a.yaml").sha256 == load_robot(ROOT / "sample_data" /
                                                                 "robot.yaml").sha256
-    optional = next(b for b in blocks if "acceptance_angle" in b)
-    base = sample.replace(sample[sample.index("limits:"):sample.index("\n", sample.index(
-        "limits:")) + 1], "").replace(sample[sample.index("targets:"):sample.index(
-            "\n", sample.index("targets:")) + 1], "")
+    minimal = next(b for b in blocks if b.startswith("name: minimal"))
+    (tmp_path / "m.yaml").write_text(minimal)
+    assert load_robot(tmp_path / "m.yaml").tracker is None
+    optional = next(b for b in blocks if "u_joint" in b)
+    base = "".join(line + "\n" for line in minimal.splitlines() if not line.startswith("limits"))
     (tmp_path / "b.yaml").write_text(base + optional)
     robot = load_robot(tmp_path / "b.yaml")
     assert robot.tracker.acceptance_angle == pytest.approx(np.radians(30))
-    assert set(robot.target_normals) == {"T1"}
+    assert robot.tracker.noise.angle == pytest.approx(6e-6)
+    assert robot.max_condition == 500 and robot.tracker_noise == 0.01
 
 
 def test_example_grids_lie_inside_the_sample_limits():

@@ -58,9 +58,10 @@ def test_link1_changed_by_a_micrometre_is_refused_naming_robot_and_key(ws):
 
 
 def test_several_differences_are_all_named(ws):
-    text = SAMPLE.read_text().replace("link2: 40.0", "link2: 41.0").replace(
-        "T3: [50.0, -86.6025, 30.0]", "T3: [50.0, -86.6025, 30.0], T4: [0, 0, 40]")
-    Path("robot2.yaml").write_text(text)
+    data = yaml.safe_load(SAMPLE.read_text())
+    data["geometry"]["link2"] = 41.0
+    data["targets"]["T4"] = [0, 0, 40]
+    Path("robot2.yaml").write_text(yaml.safe_dump(data))
     with pytest.raises(PrrucalError) as info:
         load_calibration("cal.yaml", load_robot("robot2.yaml"))
     message = str(info.value)
