@@ -44,10 +44,11 @@ def _root(version: Annotated[bool, typer.Option(
 err = Console(stderr=True, highlight=False, emoji=False)
 F = TypeVar("F", bound=Callable[..., Any])
 
-RobotOpt = Annotated[Path, typer.Option("--robot", "-r", help="robot.yaml (nominal description)")]
-CalOpt = Annotated[Path | None, typer.Option("--calibration", "-c",
+RobotOpt = Annotated[Path, typer.Option("--robot", "-r", metavar="ROBOT.yaml",
+                                         help="robot.yaml (nominal description)")]
+CalOpt = Annotated[Path | None, typer.Option("--calibration", "-c", metavar="CAL.yaml",
                                              help="calibration YAML from 'prrucal identify'")]
-OutOpt = Annotated[str | None, typer.Option("--output", "-o",
+OutOpt = Annotated[str | None, typer.Option("--output", "-o", metavar="FILE",
                                             help="output file (default: standard output)")]
 
 
@@ -76,7 +77,8 @@ def command(fn: F) -> F:
 
 
 SetOpt = Annotated[str | None, typer.Option(
-    "--set", help="use only poses whose 'set' column has this value (e.g. calibration)")]
+    "--set", metavar="NAME",
+    help="use only poses whose 'set' column has this value (e.g. calibration)")]
 
 
 class LazyProgress:
@@ -524,7 +526,7 @@ def identify(
 def validate(
     measurements: Annotated[str, typer.Argument(help="measurement CSV of held-out poses")],
     robot: RobotOpt,
-    calibration: Annotated[Path, typer.Option("--calibration", "-c",
+    calibration: Annotated[Path, typer.Option("--calibration", "-c", metavar="CAL.yaml",
                                               help="calibration YAML to check")],
     subset: SetOpt = None,
     commanded: Annotated[str | None, typer.Option(
@@ -561,11 +563,11 @@ def validate(
 @command
 def compensate(
     robot: RobotOpt,
-    calibration: Annotated[Path, typer.Option("--calibration", "-c",
+    calibration: Annotated[Path, typer.Option("--calibration", "-c", metavar="CAL.yaml",
                                               help="calibration YAML")],
     poses: Annotated[str | None, typer.Argument(help="poses CSV (or use --grid)")] = None,
     grid: Annotated[str | None, typer.Option(
-        help='grid "z=350:410:30,alpha=-10:10:10,beta=-10:10:10" (start:stop:step, '
+        metavar="SPEC", help='grid "z=370:430:30,alpha=-10:10:10,beta=-10:10:10" (start:stop:step, '
              "inclusive; mm, deg)")] = None,
     max_interpolation_error: Annotated[float | None, typer.Option(
         "--max-interpolation-error", metavar="MM",
@@ -608,7 +610,7 @@ def report(
     measurements: Annotated[str, typer.Argument(
         metavar="MEAS.csv", help="measurement CSV (a 'set' column separates held-out poses)")],
     robot: RobotOpt,
-    calibration: Annotated[Path, typer.Option("--calibration", "-c",
+    calibration: Annotated[Path, typer.Option("--calibration", "-c", metavar="CAL.yaml",
                                               help="calibration YAML to report on")],
     compensation: Annotated[str | None, typer.Option(
         "--compensation", metavar="COMP.yaml",

@@ -69,3 +69,18 @@ def test_calibration_refusal_is_one_line(folder, monkeypatch):
     message = error_line(run("ik", "--robot", "r2.yaml", "-c", "cal.yaml", "-",
                              input="pose_id,z,alpha,beta\nA,400,0,0\n"))
     assert "in limits.tilt (14 in r2.yaml, 15 in the calibration)" in message
+
+
+def test_grid_example_in_the_help_lies_inside_the_sample_limits():
+    import re
+
+    import numpy as np
+
+    from prrucal.compensate import grid_nodes
+    from prrucal.robot import load_robot, sample_robot_path
+
+    text = " ".join(ok(run("compensate", "--help")).stdout.split())
+    robot = load_robot(sample_robot_path())
+    nodes = grid_nodes(parse_grid(re.search(r'grid "([^"]+)"', text).group(1)))
+    assert robot.z_limits[0] <= nodes[:, 0].min() <= nodes[:, 0].max() <= robot.z_limits[1]
+    assert np.radians(np.abs(nodes[:, 1:]).max()) <= robot.tilt
