@@ -26,6 +26,8 @@ GRID = (9, 13, 13)
 """Grid points along z, α and β of the workspace box."""
 DEFAULT_SIGMA = 0.01
 """Tracker noise per coordinate (mm) assumed when robot.yaml gives none (simulate's default)."""
+SOFT_CUT = 1.5
+"""Pivots within this factor of the identifiability threshold make the cut a close call."""
 FLAT_REFERENCES = 0.1
 """Base references whose second principal spread is below this fraction of the first are
 nearly collinear: they fix the rotation about their line poorly."""
@@ -59,6 +61,10 @@ class ModelIdentifiability:
     identified: list[str]
     unidentifiable: dict[str, list[tuple[str, float]]]
     """Each unidentifiable parameter → the identified ones that absorb it (coefficients)."""
+    weakest: tuple[str, float]
+    """The last identified pivot: name and |R_kk|/√m (mm RMS per 1 mm / 1 mrad)."""
+    strongest_rest: tuple[str, float] | None
+    """The first pivot below the cut (None when everything is identifiable)."""
 
 
 @dataclass
@@ -148,10 +154,13 @@ def identifiability(robot: Robot, kind: str) -> ModelIdentifiability:
     Phi_s, names = idf.structural_system(robot, kind, registration)
     st = idf.structural_identifiability(robot, kind, registration)
     combos = idf.combinations(Phi_s, st.identified, st.unidentifiable)
+    piv = st.pivots
+    weakest = (names[int(piv[st.rank - 1, 0])], float(piv[st.rank - 1, 1]))
+    rest = (names[int(piv[st.rank, 0])], float(piv[st.rank, 1])) if st.rank < len(piv) else None
     return ModelIdentifiability(
         kind, [names[k] for k in st.identified],
         {names[j]: [(names[k], c) for k, c in combos.get(int(j), [])]
-         for j in st.unidentifiable})
+         for j in st.unidentifiable}, weakest, rest)
 
 
 def _noise(robot: Robot) -> tuple[TrackerNoise | None, float, str]:
@@ -227,10 +236,23 @@ def _notes(robot: Robot, report: CheckReport) -> list[str]:
         notes.append(f"at {100 * seen.blind:.0f} % of the reachable poses the tracker sees no "
                      "target: move the tracker or turn the nests ('plan' keeps poses with "
                      "visible targets)")
+    for m in report.models:
+        if m.weakest[1] < SOFT_CUT * idf.RANK_TOL or (
+                m.strongest_rest is not None and m.strongest_rest[1] > idf.RANK_TOL / SOFT_CUT):
+            notes.append(_soft_cut_note(m))
     if ws.condition_max > robot.max_condition / 2:
         notes.append(f"worst condition {ws.condition_max:.3g} is near limits.condition "
                      f"({robot.max_condition:g})")
     return notes
+
+
+def _soft_cut_note(m: ModelIdentifiability) -> str:
+    rest = "" if m.strongest_rest is None else (
+        f", the strongest held one {m.strongest_rest[0]} {m.strongest_rest[1]:.2g}")
+    return (f"{m.kind} model: the cut between identifiable and not is close (threshold "
+            f"{idf.RANK_TOL:g} mm RMS per 1 mm or 1 mrad; the weakest identified combination ends "
+            f"in {m.weakest[0]} at {m.weakest[1]:.2g}{rest}): a slightly different geometry "
+            "or limits can move a parameter across it")
 
 
 def summary_lines(report: CheckReport) -> list[str]:
@@ -313,6 +335,9 @@ def to_json(report: CheckReport) -> dict:
                       "condition_max": ws.condition_max, "condition_at": list(ws.condition_at),
                       "condition_median": ws.condition_median},
         "identifiability": {m.kind: {"identified": m.identified,
+                                     "weakest_identified": list(m.weakest),
+                                     "strongest_held": None if m.strongest_rest is None
+                                     else list(m.strongest_rest),
                                      "unidentifiable": {k: [{"with": n, "coefficient": c}
                                                             for n, c in v]
                                                         for k, v in m.unidentifiable.items()}}

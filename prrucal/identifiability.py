@@ -51,6 +51,9 @@ class Identifiability:
     rank: int
     identified: np.ndarray
     unidentifiable: np.ndarray
+    pivots: np.ndarray | None = None
+    """(column, |R_kk|/√m) of the pivoted QR in pivot order, (n, 2): how strongly each
+    successive column is determined beyond the ones before it (mm RMS per 1 mm / 1 mrad)."""
 
 
 def analyse(Phi_s: np.ndarray, tol: float = RANK_TOL) -> Identifiability:
@@ -61,7 +64,8 @@ def analyse(Phi_s: np.ndarray, tol: float = RANK_TOL) -> Identifiability:
     _, R, piv = sla.qr(Phi_s, mode="economic", pivoting=True)
     diag = np.abs(np.diag(R)) / np.sqrt(max(Phi_s.shape[0], 1))
     rank = int(np.sum(diag > tol))
-    return Identifiability(rank, np.sort(piv[:rank]), np.sort(piv[rank:]))
+    return Identifiability(rank, np.sort(piv[:rank]), np.sort(piv[rank:]),
+                           np.column_stack([piv, diag]))
 
 
 def combinations(Phi_s: np.ndarray, ident: np.ndarray, rest: np.ndarray,

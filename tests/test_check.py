@@ -181,3 +181,17 @@ def test_visibility_in_between_and_without_a_tracker(tmp_path, unseen):
     assert "(no normal: always)" in out
     assert "visibility: not checked (robot.yaml has no tracker section" in \
         ok(run("check", unseen)).stdout
+
+
+def test_close_identifiability_cut_is_noted(unseen):
+    from prrucal.identifiability import RANK_TOL
+
+    data = json.loads(ok(run("check", unseen, "--json")).stdout)
+    m = data["identifiability"]["complete"]
+    weakest, held = m["weakest_identified"], m["strongest_held"]
+    assert weakest[0] in m["identified"] and held[0] in m["unidentifiable"]
+    assert weakest[1] > RANK_TOL > held[1] > RANK_TOL / ck.SOFT_CUT
+    assert any(n.startswith("complete model: the cut between identifiable and not is close")
+               and held[0] in n for n in data["notes"])
+    sample = json.loads(ok(run("check", SAMPLE, "--json")).stdout)
+    assert not any("the cut" in n for n in sample["notes"])
