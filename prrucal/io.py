@@ -105,13 +105,19 @@ def check_output(path: str | Path) -> Path:
 def atomic_write(path: str | Path | None) -> Iterator[Any]:
     """Write to a temporary file next to ``path`` and rename it into place on success.
 
-    ``None`` or ``-`` writes to standard output. On any exception nothing is left behind.
+    ``None`` or ``-`` writes to standard output, and a path that exists but is not a regular
+    file (``/dev/null``, a named pipe) is written directly. On any exception nothing is left
+    behind.
     """
     if path is None or str(path) == "-":
         yield sys.stdout
         sys.stdout.flush()
         return
     target = check_output(path)
+    if target.exists() and not target.is_file():  # /dev/null, a FIFO: write, never replace
+        with open(target, "w", newline="", encoding="utf-8") as fh:
+            yield fh
+        return
     fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
     try:
         with os.fdopen(fd, "w", newline="", encoding="utf-8") as fh:
