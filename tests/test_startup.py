@@ -53,7 +53,9 @@ def test_the_probe_sees_a_command_that_runs(tmp_path):
     seen = _loaded_after([["ik", "--robot", str(ROOT / "sample_data" / "robot.yaml"),
                            str(ROOT / "sample_data" / "poses.csv"), "-o",
                            str(tmp_path / "setpoints.csv")]])
-    assert "pandas" in next(iter(seen.values()))
+    loaded = next(iter(seen.values()))
+    assert "pandas" in loaded
+    assert "scipy" not in loaded  # ik has no use for it (README, start-up figures)
 
 
 def test_import_prrucal_is_light():
