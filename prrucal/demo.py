@@ -1,11 +1,15 @@
 """`prrucal demo`: the whole workflow on the sample robot, command by command.
 
-plan → ik → simulate → import → identify (complete, u-ignored) → validate → compensate, then
-the compensated setpoints are driven on the virtual machine to show what the user gains.
+check → plan → ik → simulate → import → identify (complete, u-ignored) → validate →
+compensate → report (when matplotlib is installed) → corrected setpoints measured again on the
+same virtual machine (``simulate --machine``) and compared with the commanded poses
+(``validate --commanded``); the summary then drives random poses with nominal and corrected
+setpoints on that machine to show what the user gains.
 """
 
 from __future__ import annotations
 
+import importlib.util
 import os
 import shutil
 from collections.abc import Callable
@@ -22,13 +26,17 @@ from .robot import load_robot, sample_robot_path
 
 SEED = 7
 """Seed of the virtual machine (and its tracker noise) used by the demo."""
+SEED_AFTER = 8
+"""Seed of the tracker noise when the same machine is measured after compensation."""
 GRID = "z=370:430:30,alpha=-10:10:10,beta=-10:10:10"
+REPORT = "report.html"
 
 
 def steps() -> list[tuple[str, list[str]]]:
     """(what it does, prrucal arguments) of each step, run in the work folder."""
     r = ["--robot", "robot.yaml"]
     return [
+        ("check the robot description before measuring", ["check", "robot.yaml"]),
         ("plan 40 calibration and 20 validation poses",
          ["plan", *r, "--count", "40", "--validation", "20", "--seed", "1", "-o", "poses.csv"]),
         ("setpoints of the nominal model", ["ik", *r, "poses.csv", "-o", "setpoints.csv"]),
@@ -52,7 +60,26 @@ def steps() -> list[tuple[str, list[str]]]:
         ("compensation table for the controller",
          ["compensate", *r, "--calibration", "cal-complete.yaml", "--grid", GRID,
           "-o", "compensation.yaml"]),
+        *([("calibration report (HTML)",
+            ["report", *r, "--calibration", "cal-complete.yaml", "measurements.csv",
+             "--compensation", "compensation.yaml", "-o", REPORT])] if has_matplotlib() else []),
+        ("corrected setpoints of the calibrated model",
+         ["ik", *r, "--calibration", "cal-complete.yaml", "poses.csv", "-o", "corrected.csv"]),
+        ("drive them on the same virtual machine, measure again (fresh tracker noise)",
+         ["simulate", *r, "corrected.csv", "--machine", "truth.yaml", "--seed", str(SEED_AFTER),
+          "-o", "tracker-after.csv"]),
+        ("join the new tracker points with the corrected setpoints",
+         ["import", "tracker-after.csv", "--setpoints", "corrected.csv", *r, "-o",
+          "after.csv"]),
+        ("achieved errors: measured after compensation vs the commanded poses",
+         ["validate", *r, "--calibration", "cal-complete.yaml", "after.csv",
+          "--commanded", "poses.csv"]),
     ]
+
+
+def has_matplotlib() -> bool:
+    """The report needs the optional extra ``prrucal[report]``; the demo skips it without."""
+    return importlib.util.find_spec("matplotlib") is not None
 
 
 @dataclass
@@ -65,12 +92,10 @@ class Driven:
 
 def drive_compensated(workdir: Path, calibration: str = "cal-complete.yaml",
                       n: int = 50) -> Driven:
-    """Command n random poses with nominal and with calibrated setpoints on the demo machine.
-
-    The machine is the one ``prrucal simulate --seed SEED`` measured (same random draws).
-    """
+    """Command n random poses with nominal and with calibrated setpoints on the demo machine
+    (the one ``prrucal simulate --truth truth.yaml`` saved)."""
     robot = load_robot(workdir / "robot.yaml")
-    machine = sim.make_machine(robot, np.random.default_rng(SEED))
+    machine = sim.load_machine(workdir / "truth.yaml", robot)
     model = load_calibration(workdir / calibration, robot).model
     rng = np.random.default_rng(99)
     zab = np.column_stack([rng.uniform(*robot.z_limits, n),
