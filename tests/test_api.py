@@ -64,7 +64,8 @@ def test_measure_is_the_tracker_table_read_back(sample_robot, tmp_path):
                                exact_base=False)
     assert ours.pose_ids == ref.pose_ids
     np.testing.assert_array_equal(ours.d, ref.d)
-    np.testing.assert_allclose(ours.points, ref.points, rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(ours.mask, ref.mask)
+    np.testing.assert_allclose(ours.points[ours.mask], ref.points[ref.mask], rtol=0, atol=1e-12)
     assert ours.base.keys() == ref.base.keys()
     # and written as a measurement CSV, read_measurements gives it back
     rows = [{"pose_id": "base", "target": k, "x": v[0], "y": v[1], "z": v[2]}
@@ -72,11 +73,13 @@ def test_measure_is_the_tracker_table_read_back(sample_robot, tmp_path):
     rows += [{"pose_id": p, "target": t, "d1": ours.d[i, 0], "d2": ours.d[i, 1],
               "d3": ours.d[i, 2], "x": ours.points[i, j, 0], "y": ours.points[i, j, 1],
               "z": ours.points[i, j, 2]}
-             for i, p in enumerate(ours.pose_ids) for j, t in enumerate(sample_robot.targets)]
+             for i, p in enumerate(ours.pose_ids) for j, t in enumerate(sample_robot.targets)
+             if ours.mask[i, j]]  # the tracker's file has the targets it saw
     path = tmp_path / "measurements.csv"
     pd.DataFrame(rows).to_csv(path, index=False, float_format="%.17g")
     back = prrucal.read_measurements(path, sample_robot)
-    np.testing.assert_array_equal(back.points, ours.points)
+    np.testing.assert_array_equal(back.mask, ours.mask)
+    np.testing.assert_array_equal(back.points[back.mask], ours.points[ours.mask])
     np.testing.assert_array_equal(back.d, ours.d)
 
 
