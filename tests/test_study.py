@@ -86,7 +86,7 @@ def test_jobs_and_scheduler_exclude_each_other():
 
 
 @pytest.mark.parametrize("args", [
-    ("study", "--trials", "3", "--poses", "12"),
+    ("study", "--trials", "3", "--poses", "12"),  # stopped after the first trial
     ("plan", "--robot", SAMPLE, "--count", "12", "--validation", "3"),
 ], ids=["study", "plan"])
 def test_interrupt_from_progress_leaves_no_output(tmp_path, monkeypatch, args):
@@ -94,12 +94,11 @@ def test_interrupt_from_progress_leaves_no_output(tmp_path, monkeypatch, args):
 
     def interrupted(self, done, total):  # Ctrl-C while the work reports its progress
         calls.append(done)
-        if len(calls) == 2:
-            raise KeyboardInterrupt
+        raise KeyboardInterrupt
 
     monkeypatch.setattr(cli.LazyProgress, "__call__", interrupted)
     res = run(*args, "-o", tmp_path / "out.csv")
-    assert calls == [1, 2]
+    assert calls == [1]
     assert res.exit_code == 130
     assert res.stderr == "prrucal: interrupted\n"
     assert list(tmp_path.iterdir()) == []  # no output, no temporary file
