@@ -38,7 +38,7 @@ _EXPORTS: dict[str, tuple[str, str]] = {
     "validate_calibration": ("validate", "validate"),
     "validation_figures": ("validate", "to_json"),
     "parse_grid": ("compensate", "parse_grid"),
-    "grid_nodes": ("compensate", "grid_nodes"),
+    "grid_table": ("compensate", "grid_table"),
     "compensation_table": ("compensate", "compensation_table"),
     # the Monte Carlo study
     "StudyConfig": ("study", "StudyConfig"),
