@@ -51,6 +51,10 @@ OutOpt = Annotated[str | None, typer.Option("--output", "-o",
                                             help="output file (default: standard output)")]
 
 
+INTERRUPTED = 130
+"""Exit status after Ctrl-C (128 + SIGINT, as shells report it)."""
+
+
 def command(fn: F) -> F:
     """Run a command; a PrrucalError becomes one line on stderr and exit status 1."""
     @functools.wraps(fn)
@@ -65,7 +69,7 @@ def command(fn: F) -> F:
             raise typer.Exit(141) from None
         except KeyboardInterrupt:
             err.print("prrucal: interrupted", markup=False, soft_wrap=True)
-            raise typer.Exit(130) from None
+            raise typer.Exit(INTERRUPTED) from None
         except (typer.Exit, typer.Abort):
             raise
         except Exception as exc:  # a bug: say so in one line, never a traceback
@@ -709,9 +713,11 @@ def demo(workdir: Annotated[Path | None, typer.Option(
     started = time.perf_counter()
 
     def invoke(args: list[str]) -> int:
-        code = click_cmd.main(args=args, prog_name="prrucal", standalone_mode=False)
+        code = int(click_cmd.main(args=args, prog_name="prrucal", standalone_mode=False) or 0)
         sys.stdout.flush()  # a step's table (validate) before the next step's messages
-        return int(code or 0)
+        if code == INTERRUPTED:  # Ctrl-C in a step, which said so: stop the demo the same way
+            raise typer.Exit(INTERRUPTED)
+        return code
 
     def announce(what: str, args: list[str]) -> None:
         """The step and its command, never wrapped, so that it can be copied."""

@@ -142,3 +142,16 @@ def test_progress_shows_on_a_terminal_only(monkeypatch):
     with cli.LazyProgress("trials", busy=True) as progress:
         progress(1, 4)
     assert pipe.getvalue() == ""
+
+
+def test_interrupted_demo_step_stops_the_demo(tmp_path, monkeypatch):
+    def interrupted(self, done, total):  # Ctrl-C in the first step that reports progress
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(cli.LazyProgress, "__call__", interrupted)
+    res = run("demo", "--workdir", tmp_path)
+    assert res.exit_code == 130
+    lines = [line for line in res.stderr.splitlines() if line.strip()]
+    assert lines[-1] == "prrucal: interrupted"
+    assert lines.count("prrucal: interrupted") == 1
+    assert "error" not in res.stderr
