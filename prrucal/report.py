@@ -79,13 +79,18 @@ def _subset(df: pd.DataFrame, keep: np.ndarray) -> pd.DataFrame:
     return out
 
 
-def split(df: pd.DataFrame, calibration: Calibration) -> list[tuple[str, str, pd.DataFrame]]:
-    """(key, title, rows) of the calibration poses and the held-out poses (see module doc)."""
+def split(robot: Robot, calibration: Calibration, df: pd.DataFrame, path: str,
+          sha256: str | None) -> list[tuple[str, str, pd.DataFrame]]:
+    """(key, title, rows) of the calibration poses and the held-out poses (see module doc).
+
+    With the calibration's fitted pose ids, a pose is in the fit as :func:`validate.poses_in_fit`
+    says (never for another file: its sha256 differs).
+    """
     poses = df["pose_id"].astype(str)
     measured = (poses != "base").to_numpy()
-    fitted = fitted_pose_ids(calibration)
-    if fitted is not None:
-        in_fit = poses.isin(fitted).to_numpy()
+    if fitted_pose_ids(calibration) is not None:
+        seen = val.poses_in_fit(calibration, from_table(df, robot, path), sha256)
+        in_fit = poses.isin(seen).to_numpy()
         how = "the calibration's fitted poses"
     elif "set" in df.columns:
         in_fit = (df["set"].astype(str) == CALIBRATION_SET).to_numpy()
@@ -103,9 +108,10 @@ def split(df: pd.DataFrame, calibration: Calibration) -> list[tuple[str, str, pd
 def groups(robot: Robot, calibration: Calibration, path: str) -> list[Group]:
     """validate's report and JSON figures for each pose group of the measurement file."""
     df = read_measurements(path)
+    sha = _sha256(path)
     out = []
-    for key, title, rows in split(df, calibration):
-        rep = val.validate(robot, calibration, from_table(rows, robot, path))
+    for key, title, rows in split(robot, calibration, df, path, sha):
+        rep = val.validate(robot, calibration, from_table(rows, robot, path), sha)
         out.append(Group(key, title, rep, val.to_json(rep)))
     if not out:
         raise PrrucalError("no measured poses (only base references)", path)
@@ -195,11 +201,12 @@ def _figure(fid: str, svg: str, caption: str) -> str:
             "</figure>")
 
 
-def _sha256(path: str) -> str:
+def _sha256(path: str) -> str | None:
+    """sha256 of the file's bytes (None for standard input or an unreadable file)."""
     try:
-        return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+        return None if path == "-" else hashlib.sha256(Path(path).read_bytes()).hexdigest()
     except OSError:
-        return "—"
+        return None
 
 
 # ---------------------------------------------------------------- sections
@@ -211,7 +218,7 @@ def _summary(robot: Robot, calibration: Calibration, path: str, gs: list[Group])
     rows = [
         ["machine", f"{robot.name} ({Path(robot.source).name})"],
         ["robot sha256", robot.sha256],
-        ["data", f"{Path(path).name} (sha256 {_sha256(path)[:16]}…): "
+        ["data", f"{Path(path).name} (sha256 {(_sha256(path) or '—')[:16]}…): "
                  + "; ".join(f"{g.title}: {g.figures['poses']} poses, {g.figures['points']} "
                              f"points" for g in gs)],
         ["calibration", f"{Path(calibration.source).name}, fitted on "
@@ -248,18 +255,22 @@ SHOWN_FIT = {"poses", "equations", "identified", "rank", "condition_number", "si
              "converged", "stop_reason", "reason"}
 
 
-def _flat(value: Any) -> str | None:
-    """Short text of a scalar or a mapping of scalars; None for anything bigger."""
+def _flat(value: Any, depth: int = 0) -> str | None:
+    """Short text of a scalar, or of a mapping of those (two levels; long notes left out);
+    None for anything bigger."""
     if isinstance(value, float):
         return f"{value:.4g}"
     if isinstance(value, (str, int, bool)) or value is None:
         text = str(value)
         return text if len(text) <= 200 else None
-    if isinstance(value, dict) and len(value) <= 12:
-        parts = [(k, _flat(v)) for k, v in value.items()]
-        if all(t is not None and not isinstance(v, dict) for (_, t), v in
-               zip(parts, value.values())):
-            return ", ".join(f"{k} {t}" for k, t in parts)
+    if isinstance(value, dict) and len(value) <= 12 and depth < 2:
+        parts = [(k, _flat(v, depth + 1)) for k, v in value.items()
+                 if not (isinstance(v, str) and len(v) > 200)]
+        if parts and all(t is not None for _, t in parts):
+            sep = "; " if depth == 0 and any(isinstance(value[k], dict) for k, _ in parts) \
+                else ", "
+            return sep.join(f"{k} ({t})" if isinstance(value[k], dict) else f"{k} {t}"
+                            for k, t in parts)
     return None
 
 
@@ -277,7 +288,8 @@ def _g(v: Any) -> str:
 
 
 def _validation(gs: list[Group]) -> str:
-    head = ["poses", "model", "points", "RMS (mm)", "mean (mm)", "max (mm)", "improvement"]
+    head = ["poses", "model", "points", "RMS (mm)", "mean (mm)", "max (mm)", "improvement",
+            "predicted RMS (mm)", "achieved / predicted"]
     rows = []
     for g in gs:
         j = g.figures
@@ -286,9 +298,12 @@ def _validation(gs: list[Group]) -> str:
             if s is None:
                 continue
             imp = j["improvement_percent"] if key == "after" else None
+            predicted = (j.get("predicted") or {}).get("rms") if key == "after" else None
+            ratio = j.get("ratio") if key == "after" else None
             rows.append([f'<th id="{g.key}-{key}">{_e(g.title)}</th>', name, str(s["points"]),
                          _mm(s["rms"]), _mm(s["mean"]), _mm(s["max"]),
-                         "" if imp is None else f"{imp:.1f} %"])
+                         "" if imp is None else f"{imp:.1f} %", _mm(predicted),
+                         "" if ratio is None else f"{ratio:.2f}"])
     targets = []
     for g in gs:
         for name, t in g.figures["per_target"].items():
@@ -297,7 +312,9 @@ def _validation(gs: list[Group]) -> str:
                                                                                    "after"))])
     return ("<h2>Errors before and after</h2><p>3-D distance between each measured target "
             "and the model's prediction at the pose's setpoints, tracker frame, registration "
-            "by the file's base references (the figures of <code>prrucal validate</code>).</p>"
+            "by the file's base references (the figures of <code>prrucal validate</code>). "
+            "Predicted: the RMS error the calibration's covariance and the tracker noise "
+            "predict for the same points, where the calibration carries a covariance.</p>"
             + _table(head, rows, "figures")
             + _table(["poses", "target", "points", "nominal RMS (mm)", "calibrated RMS (mm)"],
                      targets, "targets"))

@@ -80,7 +80,7 @@ def parse(path: Path) -> Page:
 
 def validate_json(work: Path, subset: str) -> dict:
     res = ok(run("validate", "--robot", work / "robot.yaml", "-c", work / "cal-complete.yaml",
-                 work / "measurements.csv", "--set", subset, "--json"))
+                 work / "measurements.csv", "--set", subset, "--json", "--in-sample"))
     return json.loads(res.stdout)
 
 
@@ -111,6 +111,9 @@ def test_report_figures_equal_validate_json(demo, key, subset):
             assert text == f"{expected[model][stat]:.4f}"
     improvement = rows[f"{key}-after"][5][1]
     assert improvement == f"{expected['improvement_percent']:.1f} %"
+    predicted, ratio = rows[f"{key}-after"][6:8]
+    assert float(predicted[0]) == expected["predicted"]["rms"]
+    assert ratio[1] == f"{expected['ratio']:.2f}"
 
 
 def test_report_names_the_summary_and_parameters(demo):
@@ -137,38 +140,61 @@ def test_parameter_kinds():
         assert kind({"status": status, "std_error": None}) == "held"
 
 
-def test_held_and_combination_parameters_are_labelled(demo, tmp_path):
-    """A calibration with the newer statuses: no standard error shown for what is not measured."""
+def test_held_and_combination_parameters_are_labelled(demo):
+    """What the data do not determine alone is never shown as a measured value with a σ."""
     cal = yaml.safe_load((demo / "cal-complete.yaml").read_text())
-    for row in cal["parameters"]:
-        if row["name"] == "L1.P.offset":
-            row["status"] = "combination"
-            row["combination"] = [{"with": "L1.R2.a", "coefficient": -0.95}]
-        elif row["status"] == "unidentifiable":
-            row["status"] = "held"
-    cal["fit"]["converged"] = True
-    cal["fit"]["predicted_accuracy"] = {"rms": 0.0123, "p95": 0.0234}  # a field it does not know
+    text = (demo / "report.html").read_text()
+    rows = {r["name"]: r for r in cal["parameters"] if "passive" not in r.get("held_because", "")}
+    kinds = {k: [n for n, r in rows.items() if r["status"] == k]
+             for k in ("identified", "combination", "held")}
+    assert kinds["combination"] and kinds["held"]  # the demo has both
+    for name in kinds["combination"] + kinds["held"]:
+        cells = text[text.index(f"<td>{name}</td>"):].split("</tr>")[0]
+        assert "<td>—</td>" in cells, name  # no standard error shown
+        label = f">{name.split('.', 1)[1]} ({rows[name]['status']})<"
+        assert label in text, label  # labelled so in its limb's plot
+    assert text.count("0 (held)") == len(kinds["held"])
+    caption = text[text.index('id="plot-parameters"'):].split("</figcaption>")[0]
+    assert f"({len(kinds['identified'])} parameters;" in caption
+    assert f"{len(kinds['combination'])} parameters estimated only as part" in caption
+    absorbers = text[text.index('<table class="absorb">'):].split("</table>")[0]
+    first = kinds["combination"][0]
+    term = rows[first]["combination"][0]
+    assert (f"<td>{first}</td><td>combination</td><td>{term['coefficient']:+.3f} × "
+            f"{term['with']}") in absorbers
+    for name in cal["unidentifiable"]:
+        assert f"<td>{name}</td><td>held</td>" in absorbers
+
+
+def test_summary_shows_convergence_and_fields_it_does_not_know(demo, tmp_path):
+    cal = yaml.safe_load((demo / "cal-complete.yaml").read_text())
+    text = (demo / "report.html").read_text()
+    assert (f"<td>converged</td><td>{cal['fit']['converged']} "
+            f"({cal['fit']['stop_reason']})</td>") in text
+    cal["fit"]["new_figure"] = {"rms": 0.0123, "p95": 0.0234}
     path = tmp_path / "cal.yaml"
     path.write_text(yaml.safe_dump(cal, sort_keys=False))
     robot = load_robot(demo / "robot.yaml")
     text = rp.build(robot, load_calibration(path, robot), str(demo / "measurements.csv"))
-    row = text[text.index("<td>L1.P.offset</td>"):].split("</tr>")[0]
-    assert "combination" in row and "<td>—</td>" in row
-    assert "1 parameters estimated only as part of a combination" in text
-    assert ">P.offset (combination)<" in text  # the label in limb 1's plot
-    assert text.count("0 (held)") == 12
-    absorbers = text[text.index('<table class="absorb">'):].split("</table>")[0]
-    assert "<td>L1.P.offset</td><td>combination</td><td>-0.950 × L1.R2.a</td>" in absorbers
-    assert "<td>converged</td><td>True</td>" in text
-    assert "<td>fit: predicted accuracy</td><td>rms 0.0123, p95 0.0234</td>" in text
+    assert "<td>fit: new figure</td><td>rms 0.0123, p95 0.0234</td>" in text
 
 
-def test_without_a_set_column_all_poses_are_one_group(demo, tmp_path):
+def test_poses_split_as_validate_sees_them(demo, tmp_path):
+    """Another file (its sha256 differs) is all held out; without recorded pose ids and set
+    column, all poses form one group."""
     lines = (demo / "measurements.csv").read_text().splitlines()
-    stripped = [line.rsplit(",", 1)[0] for line in lines]
-    (tmp_path / "m.csv").write_text("\n".join(stripped) + "\n")
-    res = ok(run("report", "--robot", demo / "robot.yaml", "-c", demo / "cal-complete.yaml",
-                 tmp_path / "m.csv", "-o", tmp_path / "r.html"))
+    assert lines[0].endswith(",set")
+    (tmp_path / "m.csv").write_text("\n".join(line.rsplit(",", 1)[0] for line in lines) + "\n")
+    R = ("--robot", demo / "robot.yaml")
+    ok(run("report", *R, "-c", demo / "cal-complete.yaml", tmp_path / "m.csv",
+           "-o", tmp_path / "r.html"))
+    page = parse(tmp_path / "r.html")
+    assert set(page.rows) == {"held-out-before", "held-out-after"}
+    cal = yaml.safe_load((demo / "cal-complete.yaml").read_text())
+    del cal["measurements"]  # as an older calibration
+    (tmp_path / "old.yaml").write_text(yaml.safe_dump(cal, sort_keys=False))
+    res = ok(run("report", *R, "-c", tmp_path / "old.yaml", tmp_path / "m.csv",
+                 "-o", tmp_path / "r.html"))
     assert "r.html" in res.stderr
     page = parse(tmp_path / "r.html")
     assert set(page.rows) == {"all-before", "all-after"}
@@ -239,7 +265,8 @@ def test_a_pose_without_kinematics_is_listed_not_fatal(demo, tmp_path):
     assert all(page.figures.get(p) == 1 for p in PLOTS)
     text = " ".join(page.text)
     assert "failed: 1 pose(s) " in text and "not in the statistics: V003" in text
-    lost = sum(line.startswith("V003,") for line in lines)  # its measured targets
-    assert lost >= 1
-    assert page.rows["held-out-after"][1][1] == str(validate_json(demo, "validation")[
-        "after"]["points"] - lost)
+    res = ok(run("validate", "--robot", demo / "robot.yaml", "-c", demo / "cal-complete.yaml",
+                 tmp_path / "m.csv", "--json"))  # another file: every pose is held out
+    expected = json.loads(res.stdout)["after"]
+    assert page.rows["held-out-after"][1][1] == str(expected["points"])
+    assert float(page.rows["held-out-after"][2][0]) == expected["rms"]
