@@ -280,7 +280,8 @@ def _other_fields(data: dict[str, Any]) -> list[list[str]]:
     items = [(f"fit: {k}", v) for k, v in fit.items() if k not in SHOWN_FIT]
     items += [(k, v) for k, v in data.items() if k not in KNOWN and k != "fit"
               and not k.startswith("covariance")]
-    return [[k.replace("_", " "), text] for k, v in items if (text := _flat(v)) is not None]
+    return [[k.replace("_", " "), text] for k, v in items
+            if v is not None and (text := _flat(v)) is not None]
 
 
 def _g(v: Any) -> str:
@@ -307,7 +308,7 @@ def _validation(gs: list[Group]) -> str:
     targets = []
     for g in gs:
         for name, t in g.figures["per_target"].items():
-            targets.append([_e(g.title), name, str(t["points"]),
+            targets.append([g.title, name, str(t["points"]),
                             *(_mm(None if t[k] is None else t[k]["rms"]) for k in ("before",
                                                                                    "after"))])
     return ("<h2>Errors before and after</h2><p>3-D distance between each measured target "
@@ -357,10 +358,10 @@ def _parameters(calibration: Calibration) -> str:
     if not rows:
         return "<h2>Parameters</h2><p>The calibration lists no parameters.</p>"
     counts = {k: sum(r["kind"] == k for r in rows) for k in ("measured", "combination", "held")}
-    table = [[_e(r["name"]), "mrad" if r["angle"] else "mm",
+    table = [[r["name"], "mrad" if r["angle"] else "mm",
               f"{r['value']:+.4f}" if r["kind"] != "held" else "0 (held)",
               "—" if r["sigma"] is None or r["kind"] != "measured" else f"{r['sigma']:.4f}",
-              _e(r.get("status", "") + (f": {r['held_because']}" if r.get("held_because")
+              (r.get("status", "") + (f": {r['held_because']}" if r.get("held_because")
                                         else ""))] for r in rows]
     return ("<h2>Parameters</h2>"
             + _figure("plot-parameters", plots.parameters(_by_limb(rows)),
@@ -385,9 +386,9 @@ def _terms(items: Any) -> str:
 def _unidentifiable(calibration: Calibration) -> str:
     """The held parameters and what absorbs them; the combinations with their terms."""
     data = calibration.data
-    rows = [[_e(name), "held", _e(_terms(items))]
+    rows = [[name, "held", _terms(items)]
             for name, items in _section(data, "unidentifiable").items()]
-    rows += [[_e(r["name"]), "combination", _e(_terms(r.get("combination")))]
+    rows += [[r["name"], "combination", _terms(r.get("combination"))]
              for r in data.get("parameters") or []
              if isinstance(r, dict) and parameter_kind(r) == "combination"]
     note = data.get("status_note") or data.get("unidentifiable_note") or ""
@@ -406,7 +407,7 @@ def _iso(gs: list[Group]) -> str:
         iso = g.figures["iso9283"]
         for grp in (iso or {}).get("groups", []):
             for target, t in grp["targets"].items():
-                rows.append([_e(g.title), _e(", ".join(grp["pose_ids"])), target, str(t["n"]),
+                rows.append([g.title, ", ".join(grp["pose_ids"]), target, str(t["n"]),
                              _mm(t["ap_before"]), _mm(t["ap_after"]), _mm(t["rp"])])
     if not rows:
         return ("<h2>ISO 9283</h2><p>No setpoint repeats in the file, so pose accuracy and "

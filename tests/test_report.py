@@ -95,6 +95,7 @@ def test_demo_report_has_every_plot_and_is_self_contained(demo):
             assert not value or value.startswith("#"), (tag, attrs)
     text = (demo / "report.html").read_text()
     assert "url(http" not in text and "@import" not in text
+    assert "&amp;" not in text and "&#x27;" not in " ".join(page.text)  # escaped once
     assert "@page{size:A4" in text
 
 
