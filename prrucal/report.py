@@ -43,6 +43,8 @@ class Group:
     key: str
     """``calibration``, ``held-out`` or ``all``."""
     title: str
+    how: str
+    """How its poses were told apart (for the summary)."""
     report: val.ValidationReport
     figures: dict[str, Any]
     """:func:`prrucal.validate.to_json` of ``report``."""
@@ -80,8 +82,8 @@ def _subset(df: pd.DataFrame, keep: np.ndarray) -> pd.DataFrame:
 
 
 def split(robot: Robot, calibration: Calibration, df: pd.DataFrame, path: str,
-          sha256: str | None) -> list[tuple[str, str, pd.DataFrame]]:
-    """(key, title, rows) of the calibration poses and the held-out poses (see module doc).
+          sha256: str | None) -> list[tuple[str, str, str, pd.DataFrame]]:
+    """(key, title, how, rows) of the calibration and the held-out poses (see module doc).
 
     With the calibration's fitted pose ids, a pose is in the fit as :func:`validate.poses_in_fit`
     says (never for another file: its sha256 differs).
@@ -91,17 +93,19 @@ def split(robot: Robot, calibration: Calibration, df: pd.DataFrame, path: str,
     if fitted_pose_ids(calibration) is not None:
         seen = val.poses_in_fit(calibration, from_table(df, robot, path), sha256)
         in_fit = poses.isin(seen).to_numpy()
-        how = "the calibration's fitted poses"
+        how = ("the calibration's fitted poses" if seen else
+               "none of them is a fitted pose of the calibration (another file)")
     elif "set" in df.columns:
         in_fit = (df["set"].astype(str) == CALIBRATION_SET).to_numpy()
-        how = f"set = {CALIBRATION_SET}"
+        how = f"by the set column: {CALIBRATION_SET} / other sets"
     else:
-        return [("all", "all poses (the fit may have used them)", df)]
+        return [("all", "all poses", "no set column and no fitted poses recorded: the fit may "
+                 "have used them", df)]
     out = []
-    for key, title, keep in (("calibration", f"calibration poses ({how})", in_fit),
-                             ("held-out", "held-out poses (not in the fit)", ~in_fit)):
+    for key, title, keep in (("calibration", "calibration poses", in_fit),
+                             ("held-out", "held-out poses", ~in_fit)):
         if (keep & measured).any():
-            out.append((key, title, _subset(df, keep & measured)))
+            out.append((key, title, how, _subset(df, keep & measured)))
     return out
 
 
@@ -110,9 +114,9 @@ def groups(robot: Robot, calibration: Calibration, path: str) -> list[Group]:
     df = read_measurements(path)
     sha = _sha256(path)
     out = []
-    for key, title, rows in split(robot, calibration, df, path, sha):
+    for key, title, how, rows in split(robot, calibration, df, path, sha):
         rep = val.validate(robot, calibration, from_table(rows, robot, path), sha)
-        out.append(Group(key, title, rep, val.to_json(rep)))
+        out.append(Group(key, title, how, rep, val.to_json(rep)))
     if not out:
         raise PrrucalError("no measured poses (only base references)", path)
     return out
@@ -220,7 +224,7 @@ def _summary(robot: Robot, calibration: Calibration, path: str, gs: list[Group])
         ["robot sha256", robot.sha256],
         ["data", f"{Path(path).name} (sha256 {(_sha256(path) or '—')[:16]}…): "
                  + "; ".join(f"{g.title}: {g.figures['poses']} poses, {g.figures['points']} "
-                             f"points" for g in gs)],
+                             f"points" for g in gs) + f" ({gs[0].how})"],
         ["calibration", f"{Path(calibration.source).name}, fitted on "
                         f"{fitted_on(calibration)}, created {d.get('created', '—')}"],
         ["model / solver", f"{d.get('model', '—')} / {d.get('solver', '—')}"],
@@ -346,7 +350,7 @@ def _plots(calibration: Calibration, gs: list[Group]) -> str:
         "<h2>Where in the workspace</h2>",
         _figure("plot-workspace", plots.workspace(
             coords[ok, 2], tilt[ok], None if before is None else before[ok],
-            _pose_errors(rep, rep.after)[ok], held.title.split(" (")[0]),
+            _pose_errors(rep, rep.after)[ok], held.title),
             "Error per pose (RMS over its targets) against the platform's height z and its "
             "tilt (angle of the platform normal from vertical, arccos(cos α·cos β)); the pose "
             "is the calibrated model's forward kinematics at the setpoints."),
