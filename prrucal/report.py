@@ -307,7 +307,8 @@ def _validation(gs: list[Group]) -> str:
             ratio = j.get("ratio") if key == "after" else None
             rows.append([f'<th id="{g.key}-{key}">{_e(g.title)}</th>', name, str(s["points"]),
                          _mm(s["rms"]), _mm(s["mean"]), _mm(s["max"]),
-                         "" if imp is None else f"{imp:.1f} %", _mm(predicted),
+                         "" if imp is None else f"{imp:.1f} %",
+                         _mm(predicted) if key == "after" else "",
                          "" if ratio is None else f"{ratio:.2f}"])
     targets = []
     for g in gs:
