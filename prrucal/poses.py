@@ -12,7 +12,6 @@ import numpy as np
 import pandas as pd
 
 from . import kinematics as kin
-from . import uncertainty as unc
 
 POSE_SIGMAS = ("sx", "sy", "sz", "salpha", "sbeta", "sgamma")
 SETPOINT_SIGMAS = ("sd1", "sd2", "sd3")
@@ -42,6 +41,8 @@ def ik_table(model: kin.Model, poses: pd.DataFrame, covariance: Covariance | Non
     for i in range(3):
         out[f"d{i + 1}"] = np.where(solved, res.d[:, i], np.nan)
     if covariance is not None:
+        from . import uncertainty as unc  # here: it needs scipy, which plain ik does not
+
         s = unc.sigmas(unc.setpoint_covariance(model, *covariance, zab, res))
         for k, name in enumerate(SETPOINT_SIGMAS):
             out[name] = s[:, k]
@@ -70,6 +71,8 @@ def fk_table(model: kin.Model, setpoints: pd.DataFrame, covariance: Covariance |
         v = res.coords[:, k] if k < 3 else np.degrees(res.coords[:, k])
         out[name] = np.where(solved, v, np.nan)
     if covariance is not None:
+        from . import uncertainty as unc  # here: it needs scipy, which plain ik does not
+
         s = unc.sigmas(unc.pose_covariance(model, *covariance, d, res))
         for k, name in enumerate(POSE_SIGMAS):
             out[name] = s[:, k] if k < 3 else np.degrees(s[:, k])
