@@ -245,7 +245,7 @@ def _summary(robot: Robot, calibration: Calibration, path: str, gs: list[Group])
         if "converged" in fit:
             why = fit.get("stop_reason") or fit.get("reason") or ""
             rows.append(["converged", f"{fit['converged']}" + (f" ({why})" if why else "")])
-    rows += _other_fields(d)
+    rows += other_fields(d)
     rows += [["registration", "; ".join(f"{g.title}: {g.figures['registration']}" for g in gs)],
              ["report", f"{dt.datetime.now(dt.timezone.utc).isoformat(timespec='seconds')}, "
                         f"prrucal {package_version() or '—'}"]]
@@ -278,7 +278,7 @@ def _flat(value: Any, depth: int = 0) -> str | None:
     return None
 
 
-def _other_fields(data: dict[str, Any]) -> list[list[str]]:
+def other_fields(data: dict[str, Any]) -> list[list[str]]:
     """Rows for calibration fields this report does not otherwise show (newer files)."""
     fit = data.get("fit") if isinstance(data.get("fit"), dict) else {}
     items = [(f"fit: {k}", v) for k, v in fit.items() if k not in SHOWN_FIT]
@@ -487,7 +487,8 @@ details summary{cursor:pointer;font-weight:600}
 def build(robot: Robot, calibration: Calibration, measurements: str,
           compensation: str | None = None) -> str:
     """The report's HTML text for a measurement file (and a compensation table)."""
-    comp = None if compensation is None else load_table(compensation)  # fail early
+    plots.require()  # fail early
+    comp = None if compensation is None else load_table(compensation)
     gs = groups(robot, calibration, measurements)
     held = [g for g in gs if g.key == "held-out"]
     first = (held or gs)[0].figures

@@ -20,14 +20,20 @@ BEFORE, AFTER, HELD = "#9a9a9a", "#1f5fa8", "#c0392b"
 GROUP_COLOURS = ("#1f5fa8", "#d9822b", "#3a9a5b")
 
 
-def _figure(height: float, rows: int = 1, cols: int = 1, **kw: Any) -> tuple[Any, Any]:
-    """A matplotlib Figure (no pyplot state) and its axes."""
+def require() -> Any:
+    """matplotlib on the Agg backend, or a one-line error saying how to install it."""
     try:
         import matplotlib
     except ImportError:
         raise PrrucalError("the report needs matplotlib: pip install 'prrucal[report]'"
                            ) from None
     matplotlib.use("Agg")
+    return matplotlib
+
+
+def _figure(height: float, rows: int = 1, cols: int = 1, **kw: Any) -> tuple[Any, Any]:
+    """A matplotlib Figure (no pyplot state) and its axes."""
+    matplotlib = require()
     from matplotlib.figure import Figure
 
     matplotlib.rcParams.update({"svg.fonttype": "none", "svg.hashsalt": "prrucal",

@@ -167,17 +167,17 @@ def test_held_and_combination_parameters_are_labelled(demo):
         assert f"<td>{name}</td><td>held</td>" in absorbers
 
 
-def test_summary_shows_convergence_and_fields_it_does_not_know(demo, tmp_path):
+def test_summary_shows_convergence_and_fields_it_does_not_know(demo):
     cal = yaml.safe_load((demo / "cal-complete.yaml").read_text())
     text = (demo / "report.html").read_text()
     assert (f"<td>converged</td><td>{cal['fit']['converged']} "
             f"({cal['fit']['stop_reason']})</td>") in text
     cal["fit"]["new_figure"] = {"rms": 0.0123, "p95": 0.0234}
-    path = tmp_path / "cal.yaml"
-    path.write_text(yaml.safe_dump(cal, sort_keys=False))
-    robot = load_robot(demo / "robot.yaml")
-    text = rp.build(robot, load_calibration(path, robot), str(demo / "measurements.csv"))
-    assert "<td>fit: new figure</td><td>rms 0.0123, p95 0.0234</td>" in text
+    cal["new_section"] = {"a": {"x": 1}, "note": "n" * 300, "b": 2.5}
+    rows = rp.other_fields(cal)
+    assert ["fit: new figure", "rms 0.0123, p95 0.0234"] in rows
+    assert ["new section", "a (x 1); b 2.5"] in rows
+    assert not [r for r in rows if r[0].startswith(("covariance", "parameters"))]
 
 
 def test_poses_split_as_validate_sees_them(demo, tmp_path):
@@ -186,11 +186,13 @@ def test_poses_split_as_validate_sees_them(demo, tmp_path):
     lines = (demo / "measurements.csv").read_text().splitlines()
     assert lines[0].endswith(",set")
     (tmp_path / "m.csv").write_text("\n".join(line.rsplit(",", 1)[0] for line in lines) + "\n")
+    robot = load_robot(demo / "robot.yaml")
+    calibration = load_calibration(demo / "cal-complete.yaml", robot)
+    assert [g.key for g in rp.groups(robot, calibration, str(tmp_path / "m.csv"))] == [
+        "held-out"]
+    assert [g.key for g in rp.groups(robot, calibration, str(demo / "measurements.csv"))] == [
+        "calibration", "held-out"]
     R = ("--robot", demo / "robot.yaml")
-    ok(run("report", *R, "-c", demo / "cal-complete.yaml", tmp_path / "m.csv",
-           "-o", tmp_path / "r.html"))
-    page = parse(tmp_path / "r.html")
-    assert set(page.rows) == {"held-out-before", "held-out-after"}
     cal = yaml.safe_load((demo / "cal-complete.yaml").read_text())
     del cal["measurements"]  # as an older calibration
     (tmp_path / "old.yaml").write_text(yaml.safe_dump(cal, sort_keys=False))
