@@ -68,7 +68,8 @@ class Page(HTMLParser):
 @pytest.fixture(scope="module")
 def demo(tmp_path_factory) -> Path:
     work = tmp_path_factory.mktemp("demo")
-    ok(run("demo", "--workdir", work))
+    res = ok(run("demo", "--workdir", work))
+    assert f"report: {(work / 'report.html').resolve()}" in res.stderr  # says where it is
     return work
 
 
