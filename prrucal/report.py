@@ -5,9 +5,14 @@ It shows what :mod:`prrucal.validate` computes — the same functions, so every 
 measurement file, and what the calibration YAML says about the parameters. Figures are
 inline SVG (:mod:`prrucal.report_plots`); nothing is fetched, nothing runs in the page.
 
-Which poses are which: the calibration's fitted pose ids where the YAML records them, else
-the file's ``set`` column (``calibration`` = fitted, any other value = held out), else one
-group "all poses" (the fit may have seen them).
+Which poses are which: as validate decides (:func:`prrucal.validate.poses_in_fit`), the
+calibration's fitted pose ids where the YAML records them (for the file it was fitted on),
+else the file's ``set`` column (``calibration`` = fitted, any other value = held out), else
+one group "all poses" (the fit may have seen them).
+
+Per-pose figures for the plots are the RMS over the pose's targets of the same 3-D errors
+validate's statistics use (its ``used`` points); parameters are read from the calibration
+YAML as written, field by field, so older and newer files both work.
 """
 
 from __future__ import annotations
@@ -326,6 +331,23 @@ def _validation(gs: list[Group]) -> str:
                      targets, "targets"))
 
 
+def _workspace(calibration: Calibration, gs: list[Group]) -> str:
+    """The held-out poses' errors against z and tilt (poses: calibrated FK at the setpoints)."""
+    held = next((g for g in gs if g.key != "calibration"), gs[0])
+    rep = held.report
+    coords = kin.forward(calibration.model, rep.d).coords
+    tilt = np.degrees(np.arccos(np.clip(np.cos(coords[:, 3]) * np.cos(coords[:, 4]), -1, 1)))
+    after, before = _pose_errors(rep, rep.after), _pose_errors(rep, rep.before)
+    ok = np.isfinite(after) & np.isfinite(coords).all(axis=1)
+    svg = plots.workspace(coords[ok, 2], tilt[ok], None if before is None else before[ok],
+                          after[ok], held.title)
+    return _figure("plot-workspace", svg,
+                   "Error per pose (RMS over its targets) against the platform's height z and "
+                   "its tilt (angle of the platform normal from vertical, arccos(cos α·cos "
+                   "β)); the pose is the calibrated model's forward kinematics at the "
+                   "setpoints.")
+
+
 def _plots(calibration: Calibration, gs: list[Group]) -> str:
     per_pose = [{"title": g.title, "pose_ids": g.report.pose_ids,
                  "before": _pose_errors(g.report, g.report.before),
@@ -334,12 +356,6 @@ def _plots(calibration: Calibration, gs: list[Group]) -> str:
                  "rms_after": g.figures["after"]["rms"]} for g in gs]
     points = [{"title": g.title, "before": _point_errors(g.report, g.report.before),
                "after": _point_errors(g.report, g.report.after)} for g in gs]
-    held = next((g for g in gs if g.key != "calibration"), gs[0])
-    coords = kin.forward(calibration.model, held.report.d).coords
-    tilt = np.degrees(np.arccos(np.clip(np.cos(coords[:, 3]) * np.cos(coords[:, 4]), -1, 1)))
-    rep = held.report
-    ok = np.isfinite(_pose_errors(rep, rep.after)) & np.isfinite(coords).all(axis=1)
-    before = _pose_errors(rep, rep.before)
     return "".join([
         "<h2>Residuals per pose</h2>",
         _figure("plot-residuals", plots.pose_residuals(per_pose),
@@ -348,13 +364,7 @@ def _plots(calibration: Calibration, gs: list[Group]) -> str:
         "<h2>Distribution of the errors</h2>",
         _figure("plot-histograms", plots.histograms(points),
                 "Histograms of the 3-D error of every measured target point."),
-        "<h2>Where in the workspace</h2>",
-        _figure("plot-workspace", plots.workspace(
-            coords[ok, 2], tilt[ok], None if before is None else before[ok],
-            _pose_errors(rep, rep.after)[ok], held.title),
-            "Error per pose (RMS over its targets) against the platform's height z and its "
-            "tilt (angle of the platform normal from vertical, arccos(cos α·cos β)); the pose "
-            "is the calibrated model's forward kinematics at the setpoints."),
+        "<h2>Where in the workspace</h2>", _workspace(calibration, gs),
     ])
 
 
