@@ -184,6 +184,11 @@ def split_line(line: str) -> tuple[str, list[str]]:
     return " ", spaced
 
 
+def has_number(line: str) -> bool:
+    """Does any comma- or white-space-separated field of ``line`` hold a number?"""
+    return any(_is_number(f) for sep in (",", None) for f in _fields(line, sep))
+
+
 def is_data_line(line: str) -> bool:
     """Does ``line`` hold (names and) three numbers, as an SA data line does?"""
     return _xyz_start(split_line(line)[1]) is not None
@@ -221,7 +226,10 @@ def _name_count(split: list[list[str]], columns: Columns | None, path: str,
     support = [sum(_valid(f, k) for f in split) for k in range(MAX_NAMES + 1)]
     best = max(support[1:])
     found = 0 if best == 0 and support[0] else 1 + support[1:].index(best)
-    if found and known:
+    if not any(support):  # no line fits: its leading names, for the error message
+        found = min(max(next((j for j, f in enumerate(split[0]) if _is_number(f)),
+                             len(split[0])), 1), MAX_NAMES)
+    elif found and known:
         tied = [k for k in range(1, MAX_NAMES + 1) if support[k] == best]
         hits = [sum(_valid(f, k) and _last_name(f, k) in known for f in split) for k in tied]
         found = tied[hits.index(max(hits))]

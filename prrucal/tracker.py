@@ -35,7 +35,14 @@ from .errors import PrrucalError
 from .io import read_text
 from .registration import Drift, base_drift, off_fit_notes, register_sets
 from .robot import Robot
-from .sa_export import Comments, is_data_line, parse_columns, read_comments, read_rows
+from .sa_export import (
+    Comments,
+    has_number,
+    is_data_line,
+    parse_columns,
+    read_comments,
+    read_rows,
+)
 from .tables import (
     BASE,
     MEASUREMENT_COLUMNS,
@@ -76,10 +83,11 @@ def unit_scale(units: str) -> float:
 
 
 def _header(text: str) -> list[str] | None:
-    """The header fields (stripped), or None if the file has no header row."""
+    """The header fields (stripped), or None if the file has no header row (its first line
+    is data: it holds a number)."""
     lines = text.split("\n")
     start = first_content_line(lines, "//")
-    if start == len(lines) or is_data_line(lines[start]):
+    if start == len(lines) or is_data_line(lines[start]) or has_number(lines[start]):
         return None
     head = lines[start]
     return [h.strip().strip('"').strip() for h in head.split(detect_separator(head))]

@@ -357,6 +357,7 @@ def test_non_cartesian_export_refused(tmp_path, comment):
     ("// Group, Target, X, Y, Z\nA,P1,T1,1,2,3\n", 1, None, "the column list gives 2"),
     ("A,P1,,1,2,3\n", 1, 3, "empty Point"),
     ("P1_T1 1 2 3\nP1_T1 4 5 6\n", 2, 1, "duplicate (pose_id, target)"),
+    ("Job P1 T1 1 2\n", 1, 4, "found 2 number(s)"),
 ])
 def test_broken_files_fail_with_the_line(tmp_path, text, line, column, match):
     err = fails(read_tracker, put(tmp_path, text), line=line, column=column, match=match)
