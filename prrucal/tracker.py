@@ -6,7 +6,7 @@ Input files, recognised from their content (``fmt`` ``auto``) or forced (``sa``,
   ``point``, ``name``, …, else the first column) with ``x,y,z``, as other tracker programs
   export. Extra columns are kept.
 - **SpatialAnalyzer export with a header row**: ``Collection,Group,Point,X,Y,Z`` (``Target``
-  for ``Point``; ``Collection`` optional; other columns dropped).
+  or ``Name`` for ``Point``; ``Collection`` optional; other columns dropped).
 - **SpatialAnalyzer export as SA writes it**, without a header row (:mod:`prrucal.sa_export`).
 
 Optional 1-sigma columns ``sx,sy,sz`` (or SA's ``Ux,Uy,Uz``) become ``sx,sy,sz`` in mm.
@@ -94,10 +94,10 @@ def _header(text: str) -> list[str] | None:
 
 
 def detect_format(text: str) -> str:
-    """``sa`` for a headerless export or a header with ``Collection`` or ``Group``, else
-    ``generic``."""
+    """``sa`` for a headerless export (or one with a space-separated header) or a header with
+    ``Collection`` or ``Group``, else ``generic``."""
     names = _header(text)
-    if names is None:
+    if names is None or _spaced_header(text.split("\n")) is not None:
         return "sa" if text.strip("\n\r\t /") else "generic"
     return "sa" if {"collection", "group"} & {n.casefold() for n in names} else "generic"
 
@@ -253,7 +253,8 @@ def _read_headed(path: str, text: str, header: list[str], pattern: str | None) -
         return df.rename(columns=dict(zip(sig, SIGMA_COLUMNS, strict=True))) if sig else df
     grouped = bool({"collection", "group"} & names)
     if grouped:
-        point = "Target" if "target" in names and "point" not in names else "Point"
+        point = next((h for h in ("Point", "Target", "Name") if h.casefold() in names),
+                     "Point")
         required = ["Group", point, "X", "Y", "Z"]
     else:
         name = next((h for h in NAME_HEADERS if h in names), (header or [""])[0].casefold())

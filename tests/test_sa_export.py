@@ -297,6 +297,11 @@ def test_negative_sigma_in_a_table(tmp_path):
           line=2, column=6, match="negative uncertainty -0.2 in column 'Uy'")
 
 
+def test_group_and_name_columns(tmp_path):
+    df = read_tracker(put(tmp_path, "Group,Name,X,Y,Z\nBase,A1,1,2,3\nP1,T1,4,5,6\n"))
+    assert df["pose_id"].tolist() == ["base", "P1"] and df["target"].tolist() == ["A1", "T1"]
+
+
 def test_generic_table_with_sigma_columns_in_metres(tmp_path):
     df = read_tracker(put(tmp_path, "pose_id,target,x,y,z,sx,sy,sz\nP1,T1,1,2,3,1e-5,2e-5,\n"),
                       units="m")
@@ -397,6 +402,7 @@ def test_numeric_target_names_settled_by_the_robot(tmp_path):
 
 def test_header_row_separated_by_spaces(tmp_path):
     text = "Group Target X Y Z Ux Uy Uz Time\nP1 T1 1 2 3 0.1 0.2 0.3 10:31:07\n"
+    assert detect_format(text) == "sa"
     df = read_tracker(put(tmp_path, text), units="m")
     assert df.attrs["lines"] == (2,)
     np.testing.assert_allclose(df.loc[0, ["x", "sx", "sz"]].to_numpy(float), [1000, 100, 300])
