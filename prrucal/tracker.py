@@ -541,12 +541,13 @@ def build_measurements(tracker: pd.DataFrame, setpoints: pd.DataFrame, robot: Ro
                        ) -> tuple[pd.DataFrame, ImportReport]:
     """Join tracker rows with setpoints by pose_id → the measurement table (DESIGN §8).
 
-    Base rows (every set) come first (empty d1..d3), then the pose rows, each in file order;
-    generic tracker extra columns and ``sx,sy,sz`` are carried through, and so is the
-    setpoints' ``set`` column. Errors: duplicate (pose_id, target), unknown target or base
-    reference, base distances off (see :func:`check_units`, per set), base-reference sets
-    further apart than ``max_drift`` (see :func:`check_drift`), tracker poses without
-    setpoints, no measured pose at all.
+    Base rows (every set: ``base`` first, references in robot.yaml order) come first (empty
+    d1..d3), then the pose rows in setpoints order, targets in robot.yaml order, whatever
+    the tracker file's order; generic tracker extra columns and ``sx,sy,sz`` are carried
+    through, and so is the setpoints' ``set`` column. Errors: duplicate (pose_id, target),
+    unknown target or base reference, base distances off (see :func:`check_units`, per
+    set), base-reference sets further apart than ``max_drift`` (see :func:`check_drift`),
+    tracker poses without setpoints, no measured pose at all.
     """
     tracker_path, setpoints_path = str(tracker_path), str(setpoints_path)
     if not max_drift >= 0:
@@ -577,14 +578,27 @@ def build_measurements(tracker: pd.DataFrame, setpoints: pd.DataFrame, robot: Ro
                            f"{_first_few([str(p) for p in orphan])}", tracker_path,
                            int(lines[~base_mask][index < 0][0]),
                            column_number(tracker, "pose_id"))
-    table = _assemble(base, poses, setpoints, index)
+    table = _assemble(*_in_order(base, poses, index, robot), setpoints)
     report = _report(base, poses, sp_ids, robot, tol)
     report.drift, report.max_drift = drift, max_drift
     return table, report
 
 
-def _assemble(base: pd.DataFrame, poses: pd.DataFrame, setpoints: pd.DataFrame,
-              index: np.ndarray) -> pd.DataFrame:
+def _in_order(base: pd.DataFrame, poses: pd.DataFrame, index: np.ndarray, robot: Robot
+              ) -> tuple[pd.DataFrame, pd.DataFrame, np.ndarray]:
+    """Base rows by set (``base`` first, then as met) and robot.yaml order; pose rows in
+    setpoints order (``index``), targets in robot.yaml order: the export's order is lost."""
+    set_rank = {s: k for k, s in enumerate(_sets(base))}
+    ref_rank = {n: k for k, n in enumerate(robot.base_references)}
+    b = np.lexsort((base["target"].map(ref_rank).to_numpy(),
+                    base["pose_id"].map(set_rank).to_numpy()))
+    target_rank = {n: k for k, n in enumerate(robot.target_names)}
+    p = np.lexsort((poses["target"].map(target_rank).to_numpy(), index))
+    return base.iloc[b], poses.iloc[p], index[p]
+
+
+def _assemble(base: pd.DataFrame, poses: pd.DataFrame, index: np.ndarray,
+              setpoints: pd.DataFrame) -> pd.DataFrame:
     """Measurement rows: base first (NaN d1..d3), then poses with their setpoints."""
     d = setpoints[["d1", "d2", "d3"]].to_numpy(dtype=float)
     d_all = np.vstack([np.full((len(base), 3), np.nan), d[index]])

@@ -165,6 +165,19 @@ def test_options_read_like_the_generic_file(tmp_path, robot, lay):
     assert ("sx" in back.columns) == lay.column_list
 
 
+def test_export_order_does_not_matter(tmp_path, robot):
+    """SA may sort by group and name: the table follows the setpoints and robot.yaml."""
+    tracker, setpoints = simulated(robot)
+    write_table(tracker, tmp_path / "gen.csv", float_format="%.6f")
+    write_table(setpoints, tmp_path / "sp.csv")
+    generic = read_tracker(tmp_path / "gen.csv")
+    shuffled = generic.sample(frac=1.0, random_state=3).reset_index(drop=True)
+    path = put(tmp_path, sa_export(shuffled, Layout(names="gt", sep=",")), "sa.txt")
+    a, _ = import_tracker(tmp_path / "gen.csv", tmp_path / "sp.csv", robot)
+    b, _ = import_tracker(path, tmp_path / "sp.csv", robot)
+    pd.testing.assert_frame_equal(a, b, rtol=1e-9)
+
+
 def test_uncertainties_carried_in_mm(tmp_path, robot):
     tracker, setpoints = simulated(robot)
     write_table(with_sigmas(tracker), tmp_path / "gen.csv", float_format="%.6f")
