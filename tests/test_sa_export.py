@@ -491,3 +491,17 @@ def test_cli_import_of_sa_layouts(tmp_path, robot, lay, fmt):
     ok(run("import", path, *common, "--format", fmt, *units, "-o", tmp_path / "b.csv"))
     a, b = read_measurements(tmp_path / "a.csv"), read_measurements(tmp_path / "b.csv")
     pd.testing.assert_frame_equal(a, b, rtol=1e-9)
+
+
+def test_cli_reads_a_headerless_export_from_stdin(tmp_path, robot):
+    from helpers_cli import ok, run
+
+    from prrucal.robot import sample_robot_path
+
+    tracker, setpoints = simulated(robot)
+    write_table(setpoints, tmp_path / "sp.csv")
+    text = sa_export(tracker, Layout(names="t", sep=" ", unit="m", trailing=("time",)))
+    result = ok(run("import", "-", "--setpoints", tmp_path / "sp.csv", "--robot",
+                    sample_robot_path(), input=text))
+    assert result.stdout.startswith("pose_id,target,d1,d2,d3,x,y,z\nbase,A1,,,,")
+    assert "12 target points in 4 poses, 3 base references" in result.stderr
