@@ -56,6 +56,15 @@ def measure(robot, machine, d, rng, sigma=0.0, noise=None) -> Measurements:
                         np.ones(pts.shape[:2], bool), dict(zip(robot.base_references, base)))
 
 
+def held_out_base(res, machine, d) -> float:
+    """RMS (mm) of the calibrated targets against the true ones in {A} (base-frame error
+    included)."""
+    T, _ = machine.forward(d)
+    tgt = res.model.robot.target_array
+    p_model = em.target_positions(kin.forward(res.model, d).T, tgt)
+    return float(np.sqrt(np.mean(np.sum((p_model - em.target_positions(T, tgt)) ** 2, -1))))
+
+
 def held_out(res, machine, d) -> float:
     """RMS (mm) of the calibrated prediction, mapped to the tracker by the calibration's
     registration, against the true target positions in the tracker: what a held-out check in
@@ -85,8 +94,8 @@ def main() -> None:
     cal, val = d[:60], d[60:]
     noise = TrackerNoise(0.005, 6e-6)
     print("machine  | σ=0.01: ours  floor  ratio ident  SE-ok conv | spherical: unweighted "
-          "weighted floor_w  gain%  ratio_w  χ²/dof")
-    gains, ratios, ratios_w = [], [], []
+          "weighted floor_w  gain%  ratio_w  χ²/dof  in{A}: unw wtd")
+    gains, ratios, ratios_w, base_u, base_w = [], [], [], [], []
     for seed in args.machines:
         machine = make_machine(robot, np.random.default_rng(seed))
         meas = measure(robot, machine, cal, np.random.default_rng(seed + 1000), 0.01)
@@ -99,9 +108,12 @@ def main() -> None:
         se_ok = all(res.std_errors[n] <= tol[n] for n in res.identified)
         meas_s = measure(robot, machine, cal, np.random.default_rng(seed + 2000), noise=noise)
         W = measurement_weights(meas_s, noise)
-        unw = held_out(ident.identify(robot, meas_s), machine, val)
+        ures = ident.identify(robot, meas_s)
+        unw = held_out(ures, machine, val)
+        base_u.append(held_out_base(ures, machine, val))
         wres = ident.identify(robot, meas_s, weights=W)
         wtd = held_out(wres, machine, val)
+        base_w.append(held_out_base(wres, machine, val))
         flw = held_out(floor_fit(robot, meas_s, noise), machine, val)
         gains.append(1 - wtd / unw)
         ratios.append(ours / floor)
@@ -109,10 +121,13 @@ def main() -> None:
         print(f"{seed:8d} | {ours * 1e3:10.2f} {floor * 1e3:6.2f} {ours / floor:6.2f} "
               f"{len(res.identified):3d}/{len(res.estimated)} {se_ok!s:5} {res.converged!s:5}"
               f"| {unw * 1e3:10.2f} {wtd * 1e3:8.2f} {flw * 1e3:7.2f} {100 * gains[-1]:6.1f} "
-              f"{wtd / flw:7.2f} {wres.chi2_dof:7.3f}")
+              f"{wtd / flw:7.2f} {wres.chi2_dof:7.3f} {base_u[-1] * 1e3:7.2f} "
+              f"{base_w[-1] * 1e3:5.2f}")
     print(f"(µm) mean ratio ours/floor {np.mean(ratios):.2f} (max {np.max(ratios):.2f}); "
           f"weighted vs unweighted: mean gain {100 * np.mean(gains):.1f} %; "
-          f"weighted/floor mean {np.mean(ratios_w):.2f} (max {np.max(ratios_w):.2f})")
+          f"weighted/floor mean {np.mean(ratios_w):.2f} (max {np.max(ratios_w):.2f}); "
+          f"in {{A}} mean unweighted {np.mean(base_u) * 1e3:.1f}, weighted "
+          f"{np.mean(base_w) * 1e3:.1f}")
 
 
 if __name__ == "__main__":
