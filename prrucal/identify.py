@@ -59,8 +59,12 @@ GROSS_MADS = 10.0
 OUTLIER_SIGMAS = 10.0
 """A point is an outlier when its whitened 3-D residual exceeds this many noise σ. The noise
 σ is the robust one, median/1.538 (the median of χ₃), and never below 1 when a noise model
-whitens the rows. Gaussian noise exceeds it with probability ~1e-21; the model's own
-systematic misfit on noise-free data reaches ~5× its median (measured), below the cut."""
+whitens the rows. Gaussian noise exceeds it with probability ~1e-21."""
+MISFIT_FRACTION = 0.01
+"""Residuals below this fraction of the nominal model's 3-D RMS error are never outliers: on
+noise-free data of simulated machines the structural set's own misfit reaches ~0.12 % of it
+(measured, tails up to 15 noise-free σ̂), which no noise-based cut can tell from an
+outlier."""
 CHI3_MEDIAN = 1.5382
 BASE_SIGMA_MIN = 1e-9
 """Base references fitting better than this (mm) are exact: they fix the registration."""
@@ -369,7 +373,8 @@ class _Problem:
         return st, MAX_ITER, size
 
     def inliers(self, st: _State, sel: np.ndarray) -> np.ndarray:
-        """Measured points whose whitened 3-D residual is ≤ OUTLIER_SIGMAS noise σ."""
+        """Measured points whose whitened 3-D residual is ≤ OUTLIER_SIGMAS noise σ, or whose
+        3-D residual is below MISFIT_FRACTION of the nominal model's RMS error."""
         measured = self.meas.mask
         n_par = int(np.sum(sel < self.idx.size))
         w = np.zeros(measured.shape)
@@ -378,7 +383,9 @@ class _Problem:
         s = float(np.median(w[measured])) / CHI3_MEDIAN
         if self.weights is not None:
             s = max(s, 1.0)
-        return measured & (w <= OUTLIER_SIGMAS * s)
+        e = np.linalg.norm(np.where(measured[..., None], st.r, 0.0), axis=2)
+        floor = MISFIT_FRACTION * Fit.of(self.first.r[measured]).rms
+        return measured & ((w <= OUTLIER_SIGMAS * s) | (e <= floor))
 
 
 def identify(robot: Robot, meas: Measurements, kind: str = "complete", solver: str = "tls",

@@ -29,8 +29,14 @@ from prrucal import calibration
 from prrucal import error_model as em
 from prrucal import kinematics as kin
 from prrucal.errors import PrrucalError
-from prrucal.identifiability import RANK_TOL, candidate_parameters, structural_identifiability
+from prrucal.identifiability import (
+    RANK_TOL,
+    candidate_parameters,
+    reference_poses,
+    structural_identifiability,
+)
 from prrucal.identify import identify
+from prrucal.measurements import Measurements
 from prrucal.registration import register_base
 from prrucal.robot import Robot, load_robot
 from prrucal.simulate import ErrorSizes, make_machine
@@ -414,3 +420,24 @@ def test_structural_cache_distinguishes_robots(sample_robot):
     rank_a = structural_identifiability(a, "complete", False).rank
     # one target sees only the position of one platform point: far fewer combinations
     assert structural_identifiability(b, "complete", False).rank < rank_a
+
+
+@pytest.mark.parametrize("seed", [300, 305])
+def test_outlier_test_keeps_the_model_misfit(sample_robot, seed):
+    """Noise-free data, 60 poses over the whole workspace: the structural set's own misfit
+    has a heavy tail (one point at ~15× the residual σ̂ on these machines), yet no point is
+    an outlier (issue 14.2): residuals below 1 % of the nominal error never are."""
+    machine = make_machine(sample_robot, np.random.default_rng(seed))
+    d = kin.inverse(kin.Model.nominal(sample_robot),
+                    *reference_poses(sample_robot, 60, 777).T).d
+    T, ok = machine.forward(d)  # every target, seen or not: exact tracker points
+    R, t = machine.tracker[:3, :3], machine.tracker[:3, 3]
+    pts = em.target_positions(T, sample_robot.target_array) @ R.T + t
+    base = dict(zip(sample_robot.base_references,
+                    sample_robot.base_reference_array @ R.T + t))
+    meas = Measurements([f"P{k:03d}" for k in range(60)], d, pts, np.ones(pts.shape[:2], bool),
+                        base)
+    assert ok.all()
+    result = identify(sample_robot, meas)
+    assert result.outliers == [] and result.converged
+    assert result.after.max < 0.01 * result.before.rms
