@@ -20,7 +20,6 @@ if TYPE_CHECKING:  # the CLI imports numpy, pandas and scipy only when a command
     import pandas as pd
 
     from . import identify as ident
-    from . import kinematics as kin
     from .measurements import Measurements
     from .robot import Robot
 
@@ -44,11 +43,16 @@ def _root(version: Annotated[bool, typer.Option(
 err = Console(stderr=True, highlight=False, emoji=False)
 F = TypeVar("F", bound=Callable[..., Any])
 
-RobotOpt = Annotated[Path, typer.Option("--robot", "-r", help="robot.yaml (nominal description)")]
-CalOpt = Annotated[Path | None, typer.Option("--calibration", "-c",
+RobotOpt = Annotated[Path, typer.Option("--robot", "-r", metavar="ROBOT.yaml",
+                                         help="robot.yaml (nominal description)")]
+CalOpt = Annotated[Path | None, typer.Option("--calibration", "-c", metavar="CAL.yaml",
                                              help="calibration YAML from 'prrucal identify'")]
-OutOpt = Annotated[str | None, typer.Option("--output", "-o",
+OutOpt = Annotated[str | None, typer.Option("--output", "-o", metavar="FILE",
                                             help="output file (default: standard output)")]
+
+
+INTERRUPTED = 130
+"""Exit status after Ctrl-C (128 + SIGINT, as shells report it)."""
 
 
 def command(fn: F) -> F:
@@ -65,7 +69,7 @@ def command(fn: F) -> F:
             raise typer.Exit(141) from None
         except KeyboardInterrupt:
             err.print("prrucal: interrupted", markup=False, soft_wrap=True)
-            raise typer.Exit(130) from None
+            raise typer.Exit(INTERRUPTED) from None
         except (typer.Exit, typer.Abort):
             raise
         except Exception as exc:  # a bug: say so in one line, never a traceback
@@ -76,8 +80,8 @@ def command(fn: F) -> F:
 
 
 SetOpt = Annotated[str | None, typer.Option(
-    "--set", help="use only poses whose 'set' column has this value (e.g. calibration), "
-                  "or 'all'")]
+    "--set", metavar="NAME",
+    help="use only poses whose 'set' column has this value (e.g. calibration), or 'all'")]
 
 
 class LazyProgress:
@@ -193,15 +197,31 @@ def check(
 # ---------------------------------------------------------------- ik / fk
 
 
-def _kinematics_table(robot: Path, calibration: Path | None, output: str | None,
-                      table: Callable[[kin.Model], pd.DataFrame], flagged: str) -> None:
-    """Shared body of ik and fk: model, table, write, and a note on flagged rows."""
+UncOpt = Annotated[bool, typer.Option(
+    "--uncertainty", help="add 1-sigma columns from the calibration's covariance")]
+
+
+def _kinematics_table(robot: Path, calibration: Path | None, uncertainty: bool,
+                      output: str | None, table: Callable[..., pd.DataFrame],
+                      flagged: str) -> None:
+    """Shared body of ik and fk: model (and covariance), table, write, a note on flagged rows."""
     from . import calibration as cal
     from . import kinematics as kin
     from . import tables
 
     rb = _robot(robot)
-    out = table(cal.model_for(rb, calibration))
+    if not uncertainty:
+        out = table(cal.model_for(rb, calibration), None)
+    elif calibration is None:
+        raise PrrucalError("--uncertainty needs --calibration CAL (the covariance of a "
+                           "calibration)")
+    else:
+        calib = cal.load_calibration(calibration, rb)
+        if calib.covariance is None:
+            raise PrrucalError("has no covariance of the identified parameters (made by an "
+                               "older prrucal?): run 'prrucal identify' again for "
+                               "--uncertainty", str(calibration))
+        out = table(calib.model, (calib.covariance, calib.covariance_names))
     tables.write_table(out, output)
     bad = out["status"] != "ok"
     if bad.any():
@@ -215,7 +235,7 @@ def _kinematics_table(robot: Path, calibration: Path | None, output: str | None,
 @command
 def ik(poses: Annotated[str, typer.Argument(
            help="poses CSV pose_id,z,alpha,beta (mm, deg); - for stdin")],
-       robot: RobotOpt, calibration: CalOpt = None,
+       robot: RobotOpt, calibration: CalOpt = None, uncertainty: UncOpt = False,
        compensation: Annotated[str | None, typer.Option(
            "--compensation", metavar="COMP.yaml",
            help="interpolate this grid table as the controller does (nominal IK + trilinear "
@@ -226,16 +246,18 @@ def ik(poses: Annotated[str, typer.Argument(
     from . import tables
 
     if compensation is not None:
-        from . import compensate as comp
+        from . import controller
 
-        if calibration is not None:
-            raise PrrucalError("give --calibration or --compensation, not both")
-        table = comp.load_compensation(compensation)
-        tables.write_table(comp.interpolated_table(_robot(robot), table,
-                                                   tables.read_poses(poses), poses), output)
+        if calibration is not None or uncertainty:
+            raise PrrucalError("give --calibration (and --uncertainty) or --compensation, "
+                               "not both")
+        table = controller.load_compensation(compensation)
+        tables.write_table(controller.interpolated_table(_robot(robot), table,
+                                                         tables.read_poses(poses), poses),
+                           output)
         return
-    _kinematics_table(robot, calibration, output,
-                      lambda m: poses_mod.ik_table(m, tables.read_poses(poses)),
+    _kinematics_table(robot, calibration, uncertainty, output,
+                      lambda m, c: poses_mod.ik_table(m, tables.read_poses(poses), c),
                       "poses are not reachable (reachable=false)")
 
 
@@ -243,7 +265,8 @@ def ik(poses: Annotated[str, typer.Argument(
 @command
 def fk(setpoints: Annotated[str, typer.Argument(
            help="setpoints CSV pose_id,d1,d2,d3 (mm); - for stdin")],
-       robot: RobotOpt, calibration: CalOpt = None, output: OutOpt = None) -> None:
+       robot: RobotOpt, calibration: CalOpt = None, uncertainty: UncOpt = False,
+       output: OutOpt = None) -> None:
     """Platform poses for actuator setpoints.
 
     Solved by Newton on the closure equations; setpoints without a pose keep their row.
@@ -251,8 +274,8 @@ def fk(setpoints: Annotated[str, typer.Argument(
     from . import poses as poses_mod
     from . import tables
 
-    _kinematics_table(robot, calibration, output,
-                      lambda m: poses_mod.fk_table(m, tables.read_setpoints(setpoints)),
+    _kinematics_table(robot, calibration, uncertainty, output,
+                      lambda m, c: poses_mod.fk_table(m, tables.read_setpoints(setpoints), c),
                       "setpoints gave no pose within the limits")
 
 
@@ -272,7 +295,7 @@ def plan(
         help="visits of each of 5 spread poses (ISO 9283 accuracy and repeatability), "
              "in the validation set")] = 0,
     criterion: Annotated[str, typer.Option(
-        help="d: D-optimal (log det); i: I-optimal (predicted workspace RMS)")] = "d",
+        help="i: I-optimal (predicted workspace RMS); d: D-optimal (log det)")] = "i",
     noise: Annotated[float | None, typer.Option(
         help="tracker noise σ per coordinate (mm) for the prediction")] = None,
     tracker_noise: Annotated[str | None, typer.Option(
@@ -282,9 +305,10 @@ def plan(
     seed: Annotated[int, typer.Option(help="random seed of the candidate poses")] = 0,
     output: OutOpt = None,
 ) -> None:
-    """Measurement poses the tracker can see, optimal for identification, plus validation poses.
+    """Measurement poses the tracker can see, optimal for calibration.
 
-    D-optimal (Sun & Hollerbach's O1) or I-optimal (predicted workspace RMS) calibration poses.
+    I-optimal (predicted workspace RMS, the default) or D-optimal (Sun & Hollerbach's O1)
+    calibration poses, plus validation and repeated poses.
     """
     from . import tables
     from .noise import parse_tracker_noise
@@ -636,7 +660,7 @@ def _sha256(path: str) -> str | None:
 def validate(
     measurements: Annotated[str, typer.Argument(help="measurement CSV of held-out poses")],
     robot: RobotOpt,
-    calibration: Annotated[Path, typer.Option("--calibration", "-c",
+    calibration: Annotated[Path, typer.Option("--calibration", "-c", metavar="CAL.yaml",
                                               help="calibration YAML to check")],
     subset: SetOpt = None,
     commanded: Annotated[str | None, typer.Option(
@@ -677,11 +701,11 @@ def validate(
 @command
 def compensate(
     robot: RobotOpt,
-    calibration: Annotated[Path, typer.Option("--calibration", "-c",
+    calibration: Annotated[Path, typer.Option("--calibration", "-c", metavar="CAL.yaml",
                                               help="calibration YAML")],
     poses: Annotated[str | None, typer.Argument(help="poses CSV (or use --grid)")] = None,
     grid: Annotated[str | None, typer.Option(
-        help='grid "z=350:410:30,alpha=-10:10:10,beta=-10:10:10" (start:stop:step, '
+        metavar="SPEC", help='grid "z=370:430:30,alpha=-10:10:10,beta=-10:10:10" (start:stop:step, '
              "inclusive; mm, deg)")] = None,
     max_interpolation_error: Annotated[float | None, typer.Option(
         "--max-interpolation-error", metavar="MM",
@@ -724,15 +748,17 @@ def report(
     measurements: Annotated[str, typer.Argument(
         metavar="MEAS.csv", help="measurement CSV (a 'set' column separates held-out poses)")],
     robot: RobotOpt,
-    calibration: Annotated[Path, typer.Option("--calibration", "-c",
+    calibration: Annotated[Path, typer.Option("--calibration", "-c", metavar="CAL.yaml",
                                               help="calibration YAML to report on")],
     compensation: Annotated[str | None, typer.Option(
         "--compensation", metavar="COMP.yaml",
         help="also report this compensation table's interpolation error")] = None,
-    output: Annotated[str, typer.Option("--output", "-o", help="HTML file to write")
-                      ] = "report.html",
+    output: OutOpt = None,
 ) -> None:
-    """One self-contained HTML page: errors before/after, where, parameters (matplotlib)."""
+    """A self-contained HTML report of a calibration.
+
+    One page: errors before/after, where they are, the parameters (needs matplotlib).
+    """
     from . import calibration as cal
     from . import report as rp
     from .io import write_text
@@ -740,7 +766,8 @@ def report(
     rb = _robot(robot)
     calib = cal.load_calibration(calibration, rb)
     write_text(output, rp.build(rb, calib, measurements, compensation))
-    err.print(f"report written to {output}", markup=False, soft_wrap=True)
+    if output not in (None, "-"):
+        err.print(f"report written to {output}", markup=False, soft_wrap=True)
 
 
 # ---------------------------------------------------------------- study
@@ -826,9 +853,11 @@ def demo(workdir: Annotated[Path | None, typer.Option(
     started = time.perf_counter()
 
     def invoke(args: list[str]) -> int:
-        code = click_cmd.main(args=args, prog_name="prrucal", standalone_mode=False)
+        code = int(click_cmd.main(args=args, prog_name="prrucal", standalone_mode=False) or 0)
         sys.stdout.flush()  # a step's table (validate) before the next step's messages
-        return int(code or 0)
+        if code == INTERRUPTED:  # Ctrl-C in a step, which said so: stop the demo the same way
+            raise typer.Exit(INTERRUPTED)
+        return code
 
     def announce(what: str, args: list[str]) -> None:
         """The step and its command, never wrapped, so that it can be copied."""
@@ -856,8 +885,11 @@ def demo_summary(folder: Path, seconds: float) -> Table:
 
     from . import demo as dm
 
+    seen = dm.seen_points(folder)
     t = Table(title=f"prrucal demo summary ({seconds:.0f} s)",
-              caption="held-out figures contain the virtual tracker's noise (σ = 0.01 mm, "
+              caption=f"the tracker saw {seen.measured} of {seen.total} target points (the "
+                      f"plan's targets column: {seen.planned}); "
+                      "held-out figures contain the virtual tracker's noise (σ = 0.01 mm, "
                       "√3·σ ≈ 0.017 mm in 3-D); virtual machine rows: true errors of 50 poses "
                       "driven with nominal and with corrected setpoints")
     for c in ("", "nominal", "complete model", "u-ignored model"):

@@ -286,6 +286,17 @@ def test_generic_single_name_column(tmp_path, robot, header):
                                   rtol=1e-9)
 
 
+def test_base_names_split_by_default_whatever_the_pattern(tmp_path):
+    df = read_tracker(put(tmp_path, "base_A1 1 2 3\nP012-T1 1 2 3\n"),
+                      pattern=r"(?P<pose>P\d+)-(?P<target>T\d)")
+    assert df["pose_id"].tolist() == ["base", "P012"]
+
+
+def test_negative_sigma_in_a_table(tmp_path):
+    fails(read_tracker, put(tmp_path, "Point,X,Y,Z,Ux,Uy,Uz\nP1_T1,1,2,3,0.1,-0.2,0\n"),
+          line=2, column=6, match="negative uncertainty -0.2 in column 'Uy'")
+
+
 def test_generic_table_with_sigma_columns_in_metres(tmp_path):
     df = read_tracker(put(tmp_path, "pose_id,target,x,y,z,sx,sy,sz\nP1,T1,1,2,3,1e-5,2e-5,\n"),
                       units="m")
@@ -300,6 +311,8 @@ def test_generic_table_with_sigma_columns_in_metres(tmp_path):
     ("// Cartesian, X Y Z, mm", "mm"), ("// Cartesian, X Y Z, Meters", "m"),
     ("// Cartesian, X Y Z, in, deg", "in"), ("// Units: inches", "in"),
     ("// Cartesian X Y Z (m)", "m"), ("// Coordinates in Cartesian frame", "mm"),
+    ("// X Y Z (Millimeters)", "mm"), ("// Length units = inches", "in"),
+    ("// Cartesian, Linear units: m", "m"), ("// X Y Z in inches", "in"),
 ])
 def test_unit_from_axis_comment(tmp_path, comment, unit):
     df = read_tracker(put(tmp_path, f"{comment}\nP1 T1 1 2 3\n"))
@@ -321,7 +334,8 @@ def test_unsupported_unit_and_two_units(tmp_path):
 
 
 @pytest.mark.parametrize("comment", ["// Cylindrical, R Theta Z, mm, deg",
-                                     "// Spherical, Theta Phi R, mm"])
+                                     "// Spherical, Theta Phi R, mm",
+                                     "// Collection Group Target R Theta Z"])
 def test_non_cartesian_export_refused(tmp_path, comment):
     fails(read_tracker, put(tmp_path, f"// SA\n{comment}\nP1 T1 1 2 3\n"), line=2,
           match="export the points again with the Cartesian coordinate system")
@@ -372,11 +386,41 @@ def test_numeric_target_names_with_a_column_list(tmp_path):
     assert df["target"].tolist() == ["1", "2"] and df["x"].tolist() == [10.0, 11.0]
 
 
+def test_numeric_target_names_settled_by_the_robot(tmp_path):
+    text = "P1 1 10 20 30 0.01 0.01 0.01\nP1 2 11 21 31 0.01 0.01 0.01\n"
+    df = read_tracker(put(tmp_path, text), known={"1", "2", "3", "A1"})
+    assert df["pose_id"].tolist() == ["P1", "P1"] and df["target"].tolist() == ["1", "2"]
+    assert df["x"].tolist() == [10.0, 11.0]
+    fails(read_tracker, put(tmp_path, text), line=1, column=1, match="'P1' has no pose part")
+
+
+def test_header_row_separated_by_spaces(tmp_path):
+    text = "Group Target X Y Z Ux Uy Uz Time\nP1 T1 1 2 3 0.1 0.2 0.3 10:31:07\n"
+    df = read_tracker(put(tmp_path, text), units="m")
+    assert df.attrs["lines"] == (2,)
+    np.testing.assert_allclose(df.loc[0, ["x", "sx", "sz"]].to_numpy(float), [1000, 100, 300])
+
+
+def test_column_list_with_bracketed_units(tmp_path):
+    text = "// Group, Target, X (m), Y (m), Z (m), Ux (m), Uy (m), Uz (m)\nP1,T1,1,2,3,1,1,2\n"
+    df = read_tracker(put(tmp_path, text))
+    assert df.attrs["units"] == "m"
+    np.testing.assert_allclose(df.loc[0, ["x", "sz"]].to_numpy(float), [1000, 2000])
+
+
+def test_quoted_names_and_tab_separated_names_with_spaces(tmp_path):
+    df = read_tracker(put(tmp_path, '"Job 1","P1","T1",1,2,3\n'))
+    assert (df.loc[0, "pose_id"], df.loc[0, "target"]) == ("P1", "T1")
+    df = read_tracker(put(tmp_path, "Job 1\tPose 7\tT1\t1\t2\t3\t2026/12/15 10:31:07\n"))
+    assert (df.loc[0, "pose_id"], df.loc[0, "x"]) == ("Pose 7", 1.0)
+
+
 def test_parse_columns():
     cols = parse_columns(" Columns: Collection, Group, Target, X, Y, Z, Tol, Ux, Uy, Uz, Time")
     assert (cols.names, cols.sigma_offsets) == (3, (4, 5, 6))
     assert parse_columns("Cartesian, X Y Z, mm") is None
     assert parse_columns("Group Target X Y Z").names == 2
+    assert parse_columns("Point Name X Y Z Ux Uy Uz").sigma_offsets == (3, 4, 5)
     with pytest.raises(PrrucalError, match="name columns"):
         parse_columns("R Theta Z", strict=True)
 
@@ -401,3 +445,29 @@ def test_fuzz_headerless(tmp_path, tokens, fmt, pattern):
     else:
         assert list(df.columns[:5]) == ["pose_id", "target", "x", "y", "z"]
         assert np.isfinite(df[["x", "y", "z"]].to_numpy(float)).all()
+
+
+# --- the command line ------------------------------------------------------------------------
+
+@pytest.mark.parametrize("fmt", ["sa", "auto"])
+@pytest.mark.parametrize("lay", [
+    Layout(names="cgt", sep=", ", unit="m", trailing=("time",)),
+    Layout(names="gt", sep=" ", numbers="sci", trailing=("tolerance", "comment")),
+    Layout(names="t", sep=",", unit="in", axis_comment=False),
+], ids=["cgt-m", "gt-sci", "t-in"])
+def test_cli_import_of_sa_layouts(tmp_path, robot, lay, fmt):
+    from helpers_cli import ok, run
+
+    from prrucal.robot import sample_robot_path
+
+    tracker, setpoints = simulated(robot)
+    write_table(tracker, tmp_path / "gen.csv", float_format="%.6f")
+    write_table(setpoints, tmp_path / "sp.csv")
+    generic = read_tracker(tmp_path / "gen.csv")
+    path = put(tmp_path, sa_export(generic, lay), "sa.txt")
+    common = ["--setpoints", tmp_path / "sp.csv", "--robot", sample_robot_path()]
+    ok(run("import", tmp_path / "gen.csv", *common, "-o", tmp_path / "a.csv"))
+    units = [] if lay.axis_comment else ["--units", lay.unit]
+    ok(run("import", path, *common, "--format", fmt, *units, "-o", tmp_path / "b.csv"))
+    a, b = read_measurements(tmp_path / "a.csv"), read_measurements(tmp_path / "b.csv")
+    pd.testing.assert_frame_equal(a, b, rtol=1e-9)

@@ -2,19 +2,32 @@
 
 from __future__ import annotations
 
+import dataclasses
+import shutil
+from types import SimpleNamespace
+
 import numpy as np
+import pandas as pd
 import pytest
+import yaml
+from helpers_cli import SAMPLE, error_line, run
 from helpers_sim import machine_measurements, setpoints
 from scipy.spatial.transform import Rotation
 
+from prrucal import calibration as cal_mod
 from prrucal import error_model as em
 from prrucal import kinematics as kin
 from prrucal import limb as lb
+from prrucal import poses as poses_mod
 from prrucal import uncertainty as unc
+from prrucal import validate as validate_mod
 from prrucal.errors import PrrucalError
+from prrucal.identifiability import reference_poses
 from prrucal.identify import identify
-from prrucal.registration import rigid_fit
-from prrucal.robot import Robot
+from prrucal.measurements import Measurements
+from prrucal.noise import TrackerNoise, point_covariance
+from prrucal.registration import Registration, rigid_fit
+from prrucal.robot import Robot, load_robot
 from prrucal.simulate import make_machine
 
 REG = em.REGISTRATION_NAMES
@@ -185,7 +198,8 @@ def monte_carlo(robot: Robot, reps: int, n_cal: int, n_val: int, noise: float = 
         pose_err.append((fk.coords - true).ravel())
         pred = res.registration.to_tracker(em.target_positions(fk.T, robot.target_array))
         target_err.append(((pred - seen) @ Rt).ravel())
-    cov, names = unc.design_covariance(robot, d_cal, noise=noise, model=first)
+    cov, names = unc.design_covariance(robot, d_cal, noise=noise, model=first,
+                                       visible=meas.mask)
     fk = kin.forward(first, d_val)
     J_pose = unc.pose_jacobian(first, fk, names).reshape(-1, len(names))
     J_seen = unc.target_jacobian(first, fk, names, registration=True).reshape(-1, len(names))
@@ -212,9 +226,191 @@ def test_propagated_uncertainty_matches_monte_carlo(sample_robot):
     parameters: the base-frame error cancels, the rank stays 48). The plain per-coordinate
     z-scores (what ``fk --uncertainty`` reports) are dominated by a few directions, so their
     RMS is only checked within the band 0.7–1.4 of issue 10.
+
+    Every target is seen (no tracker section): with 15 poses the weakest combinations stay
+    linear over the noise. Thinned by the sample tracker's visibility, 15 poses are too few
+    for that (mean z² 1.29, the excess in the weakest directions), 25 are enough (1.03).
     """
-    (E, J), (E_seen, J_seen), cov = monte_carlo(sample_robot, reps=16, n_cal=15, n_val=12)
+    robot = dataclasses.replace(sample_robot, tracker=None)
+    (E, J), (E_seen, J_seen), cov = monte_carlo(robot, reps=16, n_cal=15, n_val=12)
     assert abs(np.mean(whitened(E, J, cov, 48) ** 2) - 1.0) < 0.15
     assert abs(np.mean(whitened(E_seen, J_seen, cov, 48) ** 2) - 1.0) < 0.15
     z_coord = E / np.sqrt(np.diag(J @ cov @ J.T))
     assert 0.7 < np.sqrt(np.mean(z_coord**2)) < 1.4
+
+
+# ---------------------------------------------------------------- validation
+
+
+def test_held_out_covariance_matches_monte_carlo(sample_robot):
+    """Noise and base-registration parts of a validation error, spherical tracker noise.
+
+    The calibrated model is the truth here (its part is zero), so a validation error is the
+    tracker noise of the point plus the error of the file's base-reference fit. Over R = 400
+    simulated files, mean |e|² per point against trace(C_noise + C_registration): the
+    registration part has ~6 degrees of freedom per file, so the ratio's relative standard
+    deviation is below √(2/(6·400))·(share of that part) < 3 %; the tolerance is 10 %.
+    """
+    robot, rng = sample_robot, np.random.default_rng(12)
+    model = calibrated_like(robot, 13)
+    d = kin.inverse(model, *workspace(robot, 14, 8).T).d
+    p_A = em.target_positions(kin.forward(model, d).T, robot.target_array)
+    refs = robot.base_reference_array
+    R = Rotation.from_rotvec([0.1, -0.2, 2.0]).as_matrix()
+    t = np.array([2500.0, 400.0, -300.0])
+    truth, base = p_A @ R.T + t, refs @ R.T + t
+    noise = TrackerNoise(range=0.005, angle=6e-6)
+
+    def measure(points: np.ndarray) -> np.ndarray:
+        L = np.linalg.cholesky(point_covariance(points.reshape(-1, 3), np.zeros(3), noise))
+        n = np.einsum("mij,mj->mi", L, rng.normal(size=(L.shape[0], 3)))
+        return points + n.reshape(points.shape)
+
+    sq = []
+    for _ in range(400):
+        Rh, th, _ = rigid_fit(refs, measure(base))
+        sq.append(np.sum((measure(truth) - (p_A @ Rh.T + th)) ** 2, axis=-1))
+    meas = Measurements([f"V{k}" for k in range(8)], d, measure(truth),
+                        np.ones(truth.shape[:2], bool),
+                        dict(zip(robot.base_references, measure(base))))
+    parts = unc.held_out_covariance(model, np.zeros((1, 1)), ["L1.P.a"], meas,
+                                    Registration(R, t, False), True, noise)
+    predicted = sum(np.trace(v, axis1=-2, axis2=-1) for v in parts.values())
+    assert np.all(np.trace(parts["model"], axis1=-2, axis2=-1) == 0.0)
+    np.testing.assert_allclose(np.mean(sq, axis=0).mean() / predicted.mean(), 1.0, atol=0.1)
+    # the registration part is a real share of it (the test sees it)
+    assert np.trace(parts["registration"], axis1=-2, axis2=-1).mean() / predicted.mean() > 0.2
+
+
+def test_measured_covariance_uses_own_sigmas_first():
+    points = np.array([[2000.0, 0.0, 0.0], [0.0, 1500.0, 300.0]])
+    sigmas = np.array([[0.01, 0.02, 0.03], [np.nan, np.nan, np.nan]])
+    noise = TrackerNoise(range=0.005, angle=6e-6)
+    C = unc.measured_covariance(points, sigmas, noise)
+    np.testing.assert_allclose(C[0], np.diag([1e-4, 4e-4, 9e-4]))
+    b = points[1] / np.linalg.norm(points[1])
+    bb, across = np.outer(b, b), (6e-6 * np.linalg.norm(points[1])) ** 2
+    np.testing.assert_allclose(C[1], 0.005**2 * bb + across * (np.eye(3) - bb))
+
+
+def test_validate_reports_the_predicted_error(files):
+    """validate's JSON and text show the prediction beside the achieved errors."""
+    robot = load_robot(files.robot)
+    calib = cal_mod.load_calibration(files.cal, robot)
+    cov, names = unc.design_covariance(robot, files.d_cal, noise=0.01, model=calib.model,
+                                       visible=files.visible)
+    calib = dataclasses.replace(calib, covariance=cov, covariance_names=tuple(names))
+    held_out = machine_measurements(robot, files.machine, files.d, np.random.default_rng(25),
+                                    0.01, exact_base=False)
+    j = validate_mod.to_json(validate_mod.validate(robot, calib, held_out))
+    p = j["predicted"]
+    assert set(p) == {"rms", "model", "noise", "registration"}
+    np.testing.assert_allclose(p["noise"], np.sqrt(3) * calib.data["fit"]["sigma"])
+    np.testing.assert_allclose(p["rms"] ** 2, p["model"] ** 2 + p["noise"] ** 2
+                               + p["registration"] ** 2)
+    assert p["registration"] > 0.005 and p["model"] > 0.005
+    assert j["ratio"] == pytest.approx(j["after"]["rms"] / p["rms"])
+    assert 0.5 < j["ratio"] < 2.0
+    text = "\n".join(validate_mod.summary_lines(j))
+    assert "predicted" in text and f"calibrated/predicted{j['ratio']:9.2f}" in text
+    j = validate_mod.to_json(validate_mod.validate(robot, dataclasses.replace(
+        calib, covariance=None), held_out))
+    assert j["predicted"] is None and j["ratio"] is None
+
+
+# ---------------------------------------------------------------- ik / fk tables
+
+
+def test_ik_and_fk_sigma_columns_match_directional_differences(sample_robot):
+    """sd1..sd3 (mm) and sx..sgamma (mm, deg) for a covariance C = V·Vᵀ of rank 3: the
+    output variance is Σ_j (∂y/∂ε·v_j)², each term a central difference of IK or FK along v_j.
+    V also moves the REG.* terms, which must not change anything in {A}."""
+    robot = sample_robot
+    model = calibrated_like(robot, 15)
+    zab = workspace(robot, 16, 5)
+    names = ["L1.P.offset", "L2.R2.a", "L3.U1.theta", "L1.B.x", "L2.P.beta", *REG]
+    rng = np.random.default_rng(17)
+    V = rng.normal(size=(len(names), 3)) * np.array(
+        [[0.01], [0.01], [1e-4], [0.01], [1e-4], *[[1e-4]] * 3, *[[0.01]] * 3])
+    poses = pd.DataFrame({"pose_id": [f"P{k}" for k in range(5)], "z": zab[:, 0],
+                          "alpha": np.degrees(zab[:, 1]), "beta": np.degrees(zab[:, 2])})
+    ik = poses_mod.ik_table(model, poses, (V @ V.T, tuple(names)))
+    fk = poses_mod.fk_table(model, ik, (V @ V.T, tuple(names)))
+    assert list(ik.columns[:7]) == ["pose_id", "d1", "d2", "d3", "sd1", "sd2", "sd3"]
+    assert list(fk.columns[7:13]) == list(poses_mod.POSE_SIGMAS)
+    assert not set(poses_mod.SETPOINT_SIGMAS) & set(fk.columns)
+    index = unc.column_index(model, names[:5])
+    d_ik = ik[["d1", "d2", "d3"]].to_numpy(float)
+    var_d, var_c = 0.0, 0.0
+    for v in V[:5].T:
+        ends = []
+        for sign in (1.0, -1.0):
+            dev = model.deviation.copy()
+            dev[index] += sign * 1e-3 * v
+            m = model.with_deviation(dev)
+            ends.append((kin.inverse(m, *zab.T).d, kin.forward(m, d_ik).coords))
+        var_d = var_d + ((ends[0][0] - ends[1][0]) / 2e-3) ** 2
+        var_c = var_c + ((ends[0][1] - ends[1][1]) / 2e-3) ** 2
+    assert min(np.sqrt(var_d).min(), np.sqrt(var_c).min()) > 1e-6  # not vacuous
+    np.testing.assert_allclose(ik[["sd1", "sd2", "sd3"]].to_numpy(float), np.sqrt(var_d),
+                               rtol=1e-4)
+    sigma = np.sqrt(var_c)
+    sigma[:, 3:] = np.degrees(sigma[:, 3:])
+    np.testing.assert_allclose(fk[list(poses_mod.POSE_SIGMAS)].to_numpy(float), sigma,
+                               rtol=1e-4)
+
+
+# ---------------------------------------------------------------- command line
+
+
+@pytest.fixture(scope="module")
+def files(sample_robot, tmp_path_factory):
+    """robot.yaml, held-out poses and setpoints, a calibration YAML of a virtual machine."""
+    folder = tmp_path_factory.mktemp("unc")
+    robot_path = folder / "robot.yaml"
+    shutil.copy(SAMPLE, robot_path)
+    robot = load_robot(robot_path)
+    machine = make_machine(robot, np.random.default_rng(21))
+    d = setpoints(robot, 40, 22)
+    meas = machine_measurements(robot, machine, d[:30], np.random.default_rng(23), 0.01,
+                                exact_base=False)
+    cal = folder / "cal.yaml"
+    cal.write_text(cal_mod.dumps(identify(robot, meas), robot))
+    zab = reference_poses(robot, 10, 24)
+    poses = folder / "poses.csv"
+    pd.DataFrame({"pose_id": [f"V{k}" for k in range(10)], "z": zab[:, 0],
+                  "alpha": np.degrees(zab[:, 1]), "beta": np.degrees(zab[:, 2])}
+                 ).to_csv(poses, index=False)
+    sp = folder / "setpoints.csv"
+    pd.DataFrame(d[30:], columns=["d1", "d2", "d3"]).assign(
+        pose_id=[f"H{k}" for k in range(10)]).to_csv(sp, index=False)
+    return SimpleNamespace(robot=robot_path, cal=cal, poses=poses, setpoints=sp,
+                           machine=machine, d_cal=d[:30], visible=meas.mask, d=d[30:],
+                           folder=folder)
+
+
+@pytest.mark.parametrize("command", ["ik", "fk"])
+def test_uncertainty_needs_a_calibration(files, command):
+    table = files.poses if command == "ik" else files.setpoints
+    line = error_line(run(command, "--robot", files.robot, table, "--uncertainty"))
+    assert "--uncertainty needs --calibration" in line
+
+
+@pytest.mark.parametrize("command", ["ik", "fk"])
+def test_uncertainty_needs_a_covariance(files, command):
+    data = yaml.safe_load(files.cal.read_text())
+    for key in [k for k in data if "covariance" in k]:
+        del data[key]
+    old = files.folder / "old.yaml"
+    old.write_text(yaml.safe_dump(data))
+    table = files.poses if command == "ik" else files.setpoints
+    line = error_line(run(command, "--robot", files.robot, "-c", old, table, "--uncertainty"))
+    assert f"{old}: has no covariance" in line
+
+
+def test_calibration_noise_model():
+    spherical = {"fit": {"sigma": 0.004, "noise_model": "tracker noise range=0.005,angle=6 "
+                                                        "(range mm, angle µrad; spherical)"}}
+    assert unc.calibration_noise(spherical) == TrackerNoise(range=0.005, angle=6e-6)
+    assert unc.calibration_noise({"fit": {"sigma": 0.004, "noise_model": "unweighted"}}) == 0.004
+    assert unc.calibration_noise({"fit": {"sigma": 0.01}}) == 0.01
