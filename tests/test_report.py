@@ -79,8 +79,9 @@ def parse(path: Path) -> Page:
 
 
 def validate_json(work: Path, subset: str) -> dict:
+    in_sample = ["--in-sample"] if subset == "calibration" else []  # the fit's own poses
     res = ok(run("validate", "--robot", work / "robot.yaml", "-c", work / "cal-complete.yaml",
-                 work / "measurements.csv", "--set", subset, "--json"))
+                 work / "measurements.csv", "--set", subset, "--json", *in_sample))
     return json.loads(res.stdout)
 
 

@@ -510,8 +510,10 @@ def test_cli_reports_poses_where_nothing_is_seen(cli_dir):
 
 
 def test_identify_copes_with_visibility_thinned_data(seen_robot):
-    """Noise-free, visibility-thinned measurements of a machine: the complete model still fits
-    them exactly and predicts every target at held-out poses (through the import path)."""
+    """Noise-free, visibility-thinned measurements of a machine: the complete model's
+    structural set still fits them as well as on full data (below 10·RANK_TOL, see the
+    README's completeness note) and predicts every target at held-out poses to that level
+    (through the import path)."""
     from helpers_sim import held_out_errors, setpoints
 
     from prrucal.identify import identify
@@ -525,10 +527,12 @@ def test_identify_copes_with_visibility_thinned_data(seen_robot):
     sp = pd.DataFrame(d[:60], columns=["d1", "d2", "d3"]).assign(pose_id=ids)
     meas = from_table(got.rows().merge(sp, on="pose_id", how="left"), seen_robot)
     np.testing.assert_array_equal(meas.mask, got.seen[[ids.index(p) for p in meas.pose_ids]])
+    from prrucal.identifiability import RANK_TOL
+
     res = identify(seen_robot, meas, "complete", "tls")
-    assert res.before.rms > 0.1 and res.after.rms < 1e-6
+    assert res.before.rms > 0.1 and res.after.rms < 10 * RANK_TOL
     pos_rms, _ = held_out_errors(res.model, m, d[60:])
-    assert pos_rms < 1e-5
+    assert pos_rms < 10 * RANK_TOL
 
 
 def test_cli_compares_with_the_plans_targets_column(cli_dir):
