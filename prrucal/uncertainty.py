@@ -219,14 +219,18 @@ def noise_covariance(points: np.ndarray, noise: Noise, origin: np.ndarray | None
     return np.broadcast_to(float(noise) ** 2 * np.eye(3), (points.shape[0], 3, 3)).copy()
 
 
-def registration_covariance(points: np.ndarray, cov: np.ndarray) -> np.ndarray:
+def registration_covariance(points: np.ndarray, cov: np.ndarray, weighted: bool = False,
+                            ) -> np.ndarray:
     """(6,6) covariance of (δφ, δt) of the rigid fit of base references at ``points`` (M,3).
 
-    The fit (Kabsch, unweighted) linearised: δr = (AᵀA)⁻¹·Aᵀ·n with A = [−[p]×, I] stacked
-    and n the points' noise (covariances ``cov`` (M,3,3), {A} axes), so
-    C_r = K·blockdiag(cov)·Kᵀ, K = (AᵀA)⁻¹·Aᵀ.
+    The fit linearised: δr = K·n with A = [−[p]×, I] stacked, n the points' noise
+    (covariances ``cov`` (M,3,3), {A} axes) and C_r = K·blockdiag(cov)·Kᵀ. Unweighted
+    (Kabsch, as validation fits): K = (AᵀA)⁻¹·Aᵀ; ``weighted`` (as identification fits
+    them): K = (Aᵀ·C⁻¹·A)⁻¹·Aᵀ·C⁻¹, so C_r = (Aᵀ·C⁻¹·A)⁻¹.
     """
     A = em.point_motion_matrix(np.asarray(points, float))
+    if weighted:
+        return np.linalg.inv(np.einsum("mia,mij,mjb->ab", A, np.linalg.inv(cov), A))
     K = np.linalg.solve(np.einsum("mia,mib->ab", A, A), A.reshape(-1, 6).T).reshape(6, -1, 3)
     return np.einsum("amj,mjk,bmk->ab", K, cov, K)
 
@@ -315,44 +319,69 @@ def measured_covariance(points: np.ndarray, sigmas: np.ndarray | None, noise: No
     return C
 
 
+BASE_MODES = ("own", "shared", "calibration")
+"""Where validation's registration comes from, for :func:`held_out_covariance`."""
+
+
 def held_out_covariance(model: kin.Model, cov: np.ndarray, names, meas: Measurements,
-                        registration: Registration, file_base: bool, noise: Noise,
+                        registration: Registration, base: str, noise: Noise,
                         ) -> dict[str, np.ndarray]:
     """Predicted covariance (N,K,3,3) ({A} axes, mm²) of each validation error y − ŷ, by part.
 
-    ``registration`` is the one validation maps the predictions with: the rigid fit of the
-    file's base references (``file_base``; every set of them), or the calibration's own.
-    Parts: ``model`` — J·C·Jᵀ of the predicted target at the file's setpoints (with the REG.*
-    terms of C when the calibration's registration is used); ``noise`` — the tracker noise
-    of the measured point (:func:`measured_covariance`), Rᵀ·C_y·R; ``registration`` — the
-    file's base-reference fit, [−[p]×, I]·C_r·[−[p]×, I]ᵀ (:func:`registration_covariance`;
-    zero without ``file_base``). NaN where a point is not measured or not predicted.
+    ``registration`` is the one validation maps the predictions with; ``base`` says what it
+    is: ``own`` — the rigid fit of the file's base references (every set), measured apart
+    from the calibration's; ``shared`` — that fit, of the very base references the
+    calibration was fitted with; ``calibration`` — the calibration's registration. Parts:
+
+    - ``model``: J·C·Jᵀ of the predicted target at the file's setpoints; in {A} for ``own``
+      (C holds the calibration's base-frame uncertainty), through the registration (with
+      the REG.* terms of C, where the base-frame error cancels) otherwise;
+    - ``noise``: the tracker noise of the measured point (:func:`measured_covariance`),
+      Rᵀ·C_y·R;
+    - ``registration``: [−[p]×, I]·C_r·[−[p]×, I]ᵀ; ``own``: C_r of the file's fit;
+      ``shared``: the unweighted fit's C_r minus the weighted one identification used (the
+      two fits of the same points differ by that much, independently of the calibration's
+      error, see :func:`registration_covariance`); zero for ``calibration``.
+
+    NaN where a point is not measured or not predicted.
     """
+    if base not in BASE_MODES:
+        raise PrrucalError(f"unknown base mode '{base}' (one of {', '.join(BASE_MODES)})")
     robot, R = model.robot, registration.R
     res = kin.forward(model, meas.d)
     ok = meas.mask
     parts = {"model": _where_solved(res, lambda r: propagate(
-        target_jacobian(model, r, names, registration=not file_base), cov))}
+        target_jacobian(model, r, names, registration=base != "own"), cov))}
     parts["noise"] = np.full((*ok.shape, 3, 3), np.nan)
     sig = None if meas.sigmas is None else meas.sigmas[ok]
     parts["noise"][ok] = R.T @ measured_covariance(meas.points[ok], sig, noise) @ R
     parts["registration"] = np.zeros_like(parts["noise"])
-    if file_base:
-        src, pts, sig = [], [], []
-        for set_name, points in (getattr(meas.base, "sets", None) or {"": meas.base}).items():
-            own = meas.base_sigmas.get(set_name, {})
-            for n in robot.base_references:
-                if n in points:
-                    src.append(robot.base_references[n])
-                    pts.append(points[n])
-                    sig.append(own.get(n, np.full(3, np.nan)))
-        C_b = measured_covariance(np.array(pts), np.array(sig), noise)
-        C_r = registration_covariance(np.array(src), R.T @ C_b @ R)
+    if base != "calibration":
+        src, C_b = _base_points(meas, robot, noise)
+        C_b = R.T @ C_b @ R
+        C_r = registration_covariance(src, C_b)
+        if base == "shared":
+            C_r = C_r - registration_covariance(src, C_b, weighted=True)
         pos = em.target_positions(res.T, robot.target_array)
         parts["registration"] = propagate(em.point_motion_matrix(pos), C_r)
     for part in parts.values():
         part[~ok] = np.nan
     return parts
+
+
+def _base_points(meas: Measurements, robot: Robot, noise: Noise,
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """robot.yaml positions (M,3) and tracker-frame covariances (M,3,3) of every measured
+    base reference of every set (as ``registration.register_base`` fits them)."""
+    src, pts, sig = [], [], []
+    for set_name, points in (getattr(meas.base, "sets", None) or {"": meas.base}).items():
+        own = meas.base_sigmas.get(set_name, {})
+        for n in robot.base_references:
+            if n in points:
+                src.append(robot.base_references[n])
+                pts.append(points[n])
+                sig.append(own.get(n, np.full(3, np.nan)))
+    return np.array(src), measured_covariance(np.array(pts), np.array(sig), noise)
 
 
 def predicted_rms(parts: dict[str, np.ndarray], used: np.ndarray) -> dict[str, float | None]:

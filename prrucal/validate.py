@@ -23,8 +23,10 @@ target position in {A} predicted for that pose and (R, t) is the registration {A
   are kept and listed in ``warnings``.
 - **Predicted** (when the calibration has a covariance): the RMS error the covariance
   predicts for the same points, √(mean trace C) with C = model uncertainty of the predicted
-  target (base-frame uncertainty included) + tracker noise of the measured point + the
-  uncertainty of the file's base-reference fit (:func:`prrucal.uncertainty.held_out_covariance`);
+  target + tracker noise of the measured point + the uncertainty of the file's base-reference
+  fit, where the file's base references are measured apart from the calibration's; when they
+  are the same ones (same fit residuals: one file for calibration and validation poses) the
+  base-frame error cancels (:func:`prrucal.uncertainty.held_out_covariance`);
   ``ratio`` = achieved RMS / predicted RMS (≈ 1 when the covariance is honest).
 - **ISO 9283** where a setpoint d1..d3 repeats (within :data:`REPEAT_TOL`) under different
   pose ids: pose accuracy AP_p and repeatability RP_l per repeated pose and target, see
@@ -180,12 +182,22 @@ def validate(robot: Robot, calibration: Calibration, meas: Measurements) -> Vali
 
 def _predicted(calibration: Calibration, meas: Measurements, reg: Registration, source: str,
                ) -> dict[str, np.ndarray] | None:
-    """What the calibration's covariance predicts for these errors (None without one)."""
+    """What the calibration's covariance predicts for these errors (None without one).
+
+    The file's base references are the calibration's own when their fit has the same
+    residuals (to 1e-9 mm), as when calibration and validation poses share one file.
+    """
     if calibration.covariance is None:
         return None
+    base = "calibration"
+    if source == "base references":
+        mine, theirs = reg.residuals, calibration.registration.residuals
+        same = mine.keys() == theirs.keys() and all(abs(mine[k] - theirs[k]) <= 1e-9
+                                                    for k in mine)
+        base = "shared" if same else "own"
     return unc.held_out_covariance(
         calibration.model, calibration.covariance, calibration.covariance_names, meas, reg,
-        source == "base references", unc.calibration_noise(calibration.data))
+        base, unc.calibration_noise(calibration.data))
 
 
 def _measured(meas: Measurements) -> np.ndarray:

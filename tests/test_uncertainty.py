@@ -274,7 +274,7 @@ def test_held_out_covariance_matches_monte_carlo(sample_robot):
                         np.ones(truth.shape[:2], bool),
                         dict(zip(robot.base_references, measure(base))))
     parts = unc.held_out_covariance(model, np.zeros((1, 1)), ["L1.P.a"], meas,
-                                    Registration(R, t, False), True, noise)
+                                    Registration(R, t, False), "own", noise)
     predicted = sum(np.trace(v, axis1=-2, axis2=-1) for v in parts.values())
     assert np.all(np.trace(parts["model"], axis1=-2, axis2=-1) == 0.0)
     np.testing.assert_allclose(np.mean(sq, axis=0).mean() / predicted.mean(), 1.0, atol=0.1)
@@ -414,3 +414,46 @@ def test_calibration_noise_model():
     assert unc.calibration_noise(spherical) == TrackerNoise(range=0.005, angle=6e-6)
     assert unc.calibration_noise({"fit": {"sigma": 0.004, "noise_model": "unweighted"}}) == 0.004
     assert unc.calibration_noise({"fit": {"sigma": 0.01}}) == 0.01
+
+
+def test_shared_base_references_part_matches_two_fits(sample_robot):
+    """Validation and calibration fitting the same base references differently: Kabsch
+    (validation) against a fit weighted by the spherical covariances (identification; here
+    an independent Gauss–Newton on the whitened residuals). Over R = 1000 draws, the spread
+    their difference puts on the targets is the ``shared`` registration part (its trace).
+    The difference lies along nearly one direction (ν ≈ 1 degree of freedom per draw), so
+    the ratio's relative standard deviation is √(2/R) = 4.5 %; tolerance 15 %."""
+    robot, rng, n = sample_robot, np.random.default_rng(31), 1000
+    model = calibrated_like(robot, 32)
+    d = kin.inverse(model, *workspace(robot, 33, 5).T).d
+    p_A = em.target_positions(kin.forward(model, d).T, robot.target_array)
+    refs = robot.base_reference_array
+    R = Rotation.from_rotvec([0.0, 0.0, 2.5]).as_matrix()
+    t = np.array([2000.0, 900.0, -500.0])
+    base = refs @ R.T + t
+    noise = TrackerNoise(range=0.005, angle=20e-6)
+    C = point_covariance(base, np.zeros(3), noise)
+    L, W = np.linalg.cholesky(C), np.linalg.inv(np.linalg.cholesky(C))
+    y = base + np.einsum("mij,rmj->rmi", L, rng.normal(size=(n, 3, 3)))
+    fits = [rigid_fit(refs, yk)[:2] for yk in y]
+    Ru, tu = np.array([f[0] for f in fits]), np.array([f[1] for f in fits])
+    Rw, tw = Ru.copy(), tu.copy()
+    for _ in range(4):  # Gauss–Newton: R ← exp(φ)·R, t ← t + δt, residual y − R·a − t
+        q = np.einsum("rij,mj->rmi", Rw, refs)
+        rot = np.cross(np.eye(3), q[..., None, :]).swapaxes(-1, -2)  # columns e_k × q
+        J = np.concatenate([rot, np.broadcast_to(np.eye(3), (*q.shape, 3))], axis=-1)
+        Jw = np.einsum("mij,rmjk->rmik", W, J).reshape(n, 9, 6)
+        rw = np.einsum("mij,rmj->rmi", W, y - q - tw[:, None]).reshape(n, 9)
+        step = np.linalg.solve(np.einsum("rki,rkj->rij", Jw, Jw),
+                               np.einsum("rki,rk->ri", Jw, rw)[..., None])[..., 0]
+        Rw = Rotation.from_rotvec(step[:, :3]).as_matrix() @ Rw
+        tw = tw + step[:, 3:]
+    assert np.abs(step).max() < 1e-10  # converged (mm, rad)
+    gap = np.einsum("rij,pj->rpi", Ru - Rw, p_A.reshape(-1, 3)) + (tu - tw)[:, None]
+    meas = Measurements([f"V{k}" for k in range(5)], d, p_A @ R.T + t,
+                        np.ones(p_A.shape[:2], bool), dict(zip(robot.base_references, base)))
+    parts = unc.held_out_covariance(model, np.zeros((1, 1)), ["L1.P.a"], meas,
+                                    Registration(R, t, False), "shared", noise)
+    predicted = np.trace(parts["registration"], axis1=-2, axis2=-1).mean()
+    assert np.mean(np.sum(gap**2, axis=-1)) / predicted == pytest.approx(1.0, abs=0.15)
+    assert predicted > 1e-4  # a real difference (20 µrad across, 5 µm along the beam)
