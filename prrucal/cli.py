@@ -43,11 +43,16 @@ def _root(version: Annotated[bool, typer.Option(
 err = Console(stderr=True, highlight=False, emoji=False)
 F = TypeVar("F", bound=Callable[..., Any])
 
-RobotOpt = Annotated[Path, typer.Option("--robot", "-r", help="robot.yaml (nominal description)")]
-CalOpt = Annotated[Path | None, typer.Option("--calibration", "-c",
+RobotOpt = Annotated[Path, typer.Option("--robot", "-r", metavar="ROBOT.yaml",
+                                         help="robot.yaml (nominal description)")]
+CalOpt = Annotated[Path | None, typer.Option("--calibration", "-c", metavar="CAL.yaml",
                                              help="calibration YAML from 'prrucal identify'")]
-OutOpt = Annotated[str | None, typer.Option("--output", "-o",
+OutOpt = Annotated[str | None, typer.Option("--output", "-o", metavar="FILE",
                                             help="output file (default: standard output)")]
+
+
+INTERRUPTED = 130
+"""Exit status after Ctrl-C (128 + SIGINT, as shells report it)."""
 
 
 def command(fn: F) -> F:
@@ -64,7 +69,7 @@ def command(fn: F) -> F:
             raise typer.Exit(141) from None
         except KeyboardInterrupt:
             err.print("prrucal: interrupted", markup=False, soft_wrap=True)
-            raise typer.Exit(130) from None
+            raise typer.Exit(INTERRUPTED) from None
         except (typer.Exit, typer.Abort):
             raise
         except Exception as exc:  # a bug: say so in one line, never a traceback
@@ -75,7 +80,8 @@ def command(fn: F) -> F:
 
 
 SetOpt = Annotated[str | None, typer.Option(
-    "--set", help="use only poses whose 'set' column has this value (e.g. calibration)")]
+    "--set", metavar="NAME",
+    help="use only poses whose 'set' column has this value (e.g. calibration), or 'all'")]
 
 
 class LazyProgress:
@@ -115,13 +121,31 @@ def _robot(path: Path) -> Robot:
     return load_robot(path)
 
 
-def _measurements(path: str, robot: Robot, subset: str | None) -> Measurements:
-    """The measurement table, restricted to one ``set`` (base references always kept)."""
+def _sets(df: pd.DataFrame) -> list[str]:
+    """The table's non-empty ``set`` values over its pose rows."""
+    from . import tables
+
+    poses = ~tables.is_base(df["pose_id"].tolist())
+    return sorted(set(df.loc[poses, "set"].astype(str)) - {"", "nan"})
+
+
+def _measurements(path: str, robot: Robot, subset: str | None,
+                  require_set: bool = False) -> Measurements:
+    """The measurement table, restricted to one ``set`` (base references always kept).
+
+    ``--set all`` keeps every pose; with ``require_set`` a table with more than one set
+    must say which (identify never mixes validation poses into a fit by default).
+    """
     from . import tables
     from .measurements import from_table
 
     df = tables.read_measurements(path)
-    if subset is not None:
+    if subset is None and require_set and "set" in df.columns and len(_sets(df)) > 1:
+        raise PrrucalError(f"the table has a 'set' column ({', '.join(_sets(df))}): give "
+                           "--set NAME to fit those poses, or --set all", path)
+    if subset == "all":
+        subset = None
+    elif subset is not None:
         if "set" not in df.columns:
             raise PrrucalError(f"--set {subset}: the table has no 'set' column", path)
         base = tables.is_base(df["pose_id"].tolist())
@@ -133,9 +157,8 @@ def _measurements(path: str, robot: Robot, subset: str | None) -> Measurements:
         lines = [n for n, k in zip(tables.row_lines(df), keep) if k]
         df = df[keep].reset_index(drop=True)
         df.attrs["lines"] = tables.LineNumbers(lines)
-    elif "set" in df.columns:
-        poses = ~tables.is_base(df["pose_id"].tolist())
-        sets = sorted(set(df.loc[poses, "set"].astype(str)) - {"", "nan"})
+    elif "set" in df.columns and not require_set:
+        sets = _sets(df)
         if len(sets) > 1:
             err.print(f"note: using the poses of every set ({', '.join(sets)}); "
                       f"--set NAME selects one", markup=False, soft_wrap=True)
@@ -223,14 +246,15 @@ def ik(poses: Annotated[str, typer.Argument(
     from . import tables
 
     if compensation is not None:
-        from . import compensate as comp
+        from . import controller
 
         if calibration is not None or uncertainty:
             raise PrrucalError("give --calibration (and --uncertainty) or --compensation, "
                                "not both")
-        table = comp.load_compensation(compensation)
-        tables.write_table(comp.interpolated_table(_robot(robot), table,
-                                                   tables.read_poses(poses), poses), output)
+        table = controller.load_compensation(compensation)
+        tables.write_table(controller.interpolated_table(_robot(robot), table,
+                                                         tables.read_poses(poses), poses),
+                           output)
         return
     _kinematics_table(robot, calibration, uncertainty, output,
                       lambda m, c: poses_mod.ik_table(m, tables.read_poses(poses), c),
@@ -271,7 +295,7 @@ def plan(
         help="visits of each of 5 spread poses (ISO 9283 accuracy and repeatability), "
              "in the validation set")] = 0,
     criterion: Annotated[str, typer.Option(
-        help="d: D-optimal (log det); i: I-optimal (predicted workspace RMS)")] = "d",
+        help="i: I-optimal (predicted workspace RMS); d: D-optimal (log det)")] = "i",
     noise: Annotated[float | None, typer.Option(
         help="tracker noise σ per coordinate (mm) for the prediction")] = None,
     tracker_noise: Annotated[str | None, typer.Option(
@@ -281,9 +305,10 @@ def plan(
     seed: Annotated[int, typer.Option(help="random seed of the candidate poses")] = 0,
     output: OutOpt = None,
 ) -> None:
-    """Measurement poses the tracker can see, optimal for identification, plus validation poses.
+    """Measurement poses the tracker can see, optimal for calibration.
 
-    D-optimal (Sun & Hollerbach's O1) or I-optimal (predicted workspace RMS) calibration poses.
+    I-optimal (predicted workspace RMS, the default) or D-optimal (Sun & Hollerbach's O1)
+    calibration poses, plus validation and repeated poses.
     """
     from . import tables
     from .noise import parse_tracker_noise
@@ -477,25 +502,73 @@ def identify_report(res: ident.Result) -> Table:
     t.add_column("item")
     t.add_column("value")
     t.add_row("poses / equations", f"{res.poses} / {res.equations}")
-    t.add_row("identified parameters", str(len(res.identified)))
-    t.add_row("unidentifiable", ", ".join(res.unidentifiable) or "none")
+    n = {s: sum(v == s for v in res.status.values()) for s in ("identified", "combination",
+                                                                "held")}
+    tol = res.tolerance
+    t.add_row("parameters", f"{n['identified']} identified (standard error ≤ {tol.length:g} mm "
+              f"/ {tol.angle * 1e3:g} mrad), {n['combination']} only in combinations, "
+              f"{n['held']} held at nominal")
+    if res.prior is not None:
+        t.add_row("prior (MAP)", f"σ {res.prior.length:g} mm / {res.prior.angle * 1e3:g} mrad "
+                  "about nominal")
     t.add_row("condition number (scaled)", f"{res.condition:.3g}")
     reg = res.registration
     t.add_row("registration", "identified with the parameters (fewer than 3 usable base "
-              "references)" if reg.identified else "least-squares fit of the base references")
+              "references)" if reg.identified else "base references" + (
+                  ", their uncertainty in the covariance" if res.registration_nuisance
+                  else ", exact (held fixed)"))
     if reg.residuals:
         t.add_row("base reference residuals", ", ".join(f"{k} {v:.4f}"
                                                          for k, v in reg.residuals.items())
                   + " mm")
+    t.add_row("noise model", res.noise)
     t.add_row("residual RMS / max before", f"{res.before.rms:.4f} / {res.before.max:.4f} mm")
     t.add_row("residual RMS / max after", f"{res.after.rms:.4f} / {res.after.max:.4f} mm")
-    t.add_row("noise estimate σ", f"{res.sigma:.4f} mm")
-    t.add_row("iterations", str(res.iterations))
+    t.add_row("noise estimate σ", f"{res.sigma:.4f} mm per coordinate")
+    if res.chi2_dof is not None:
+        t.add_row("χ²/dof (whitened)", f"{res.chi2_dof:.3f}")
+    t.add_row("converged", f"{'yes' if res.converged else 'NO'}: {res.stop_reason} "
+              f"({res.iterations} iterations)")
     if res.outliers:
         t.add_row("outliers excluded", ", ".join(f"{p}/{k} ({e:.3f} mm)"
                                                  for p, k, e in res.outliers[:8])
                   + (" …" if len(res.outliers) > 8 else ""))
     return t
+
+
+def standard_error_table(res: ident.Result) -> Table:
+    """Deviation ± standard error of every estimated parameter (mm, mrad), with status."""
+    t = Table(title="estimated parameters (± 1 standard error)")
+    for c in ("parameter", "deviation", "± std error", "unit", "status"):
+        t.add_column(c, justify="right" if c in ("deviation", "± std error") else "left")
+    cat = {p.name: (k, p) for k, p in enumerate(res.model.catalogue)}
+    for name, status in res.status.items():
+        if status == "held":
+            continue
+        k, p = cat[name]
+        f = 1e3 if p.is_angle else 1.0
+        t.add_row(name, f"{res.model.deviation[k] * f:+.4f}", f"{res.std_errors[name] * f:.4f}",
+                  "mrad" if p.is_angle else "mm", status)
+    return t
+
+
+def not_identified_warnings(res: ident.Result) -> list[str]:
+    """Warnings for actuator offsets and link lengths that are not individually identified."""
+    from .identifiability import ACTIONABLE
+
+    out = []
+    for name, status in res.status.items():
+        if not name.endswith(ACTIONABLE) or status == "identified":
+            continue
+        if status == "held":
+            out.append(f"warning: {name} is held at nominal (not identifiable from these "
+                       "poses); its deviation says nothing about the machine")
+        else:
+            with_ = ", ".join(n for n, _ in res.combination.get(name, [])[:3])
+            out.append(f"warning: {name} is not individually identified (standard error "
+                       f"{res.std_errors[name]:.3g} mm; known only with {with_}): do not "
+                       "correct the machine by its value")
+    return out
 
 
 @app.command()
@@ -508,13 +581,26 @@ def identify(
     no_outliers: Annotated[bool, typer.Option("--no-outliers",
                                               help="keep every point (no outlier test)")] = False,
     subset: SetOpt = None,
+    tracker_noise: Annotated[str | None, typer.Option(
+        "--tracker-noise", help="weight the points by the tracker's noise: "
+        "range=MM,angle=URAD (default: robot.yaml tracker.noise)")] = None,
+    tolerance: Annotated[str, typer.Option(
+        help="a parameter is 'identified' when its standard error is within this: "
+             "length=MM,angle=MRAD")] = "length=0.05,angle=0.05",
+    prior: Annotated[str | None, typer.Option(
+        help="Gaussian prior about nominal, length=MM,angle=MRAD (MAP estimate)")] = None,
+    allow_unconverged: Annotated[bool, typer.Option(
+        "--allow-unconverged", help="write the calibration even if the fit did not "
+                                    "converge")] = False,
     output: OutOpt = None,
 ) -> None:
     """Identify the geometric errors; writes the calibration YAML."""
     from . import calibration as cal
     from . import identify as ident
-    from .identifiability import MODELS
+    from .identifiability import MODELS, parse_sizes
     from .io import write_text
+    from .noise import parse_tracker_noise
+    from .weights import measurement_weights
 
     rb = _robot(robot)
     if model not in MODELS:
@@ -522,14 +608,48 @@ def identify(
     if solver not in ident.SOLVERS:
         raise PrrucalError(f"--solver must be one of {', '.join(ident.SOLVERS)}, not "
                            f"'{solver}'")
-    meas = _measurements(measurements, rb, subset)
+    tol = parse_sizes(tolerance, "--tolerance")
+    pri = None if prior is None else parse_sizes(prior, "--prior")
+    noise = (parse_tracker_noise(tracker_noise) if tracker_noise is not None
+             else rb.tracker.noise if rb.tracker is not None else None)
+    meas = _measurements(measurements, rb, subset, require_set=True)
     try:
+        weights = measurement_weights(meas, noise)
         with LazyProgress("identifying", busy=True):  # identify reports no progress (yet)
-            res = ident.identify(rb, meas, model, solver, outliers=not no_outliers)
+            res = ident.identify(rb, meas, model, solver, outliers=not no_outliers,
+                                 weights=weights, tolerance=tol, prior=pri)
     except PrrucalError as exc:
         raise exc.located(measurements) from None
-    write_text(output, cal.dumps(res, rb, Path(measurements).name))
-    err.print(identify_report(res))
+    predicted = cal.predicted_accuracy(res, rb)
+    if not res.converged and not allow_unconverged:
+        _print_identify(res, predicted)
+        raise PrrucalError(f"the fit did not converge ({res.stop_reason}); nothing written "
+                           "(--allow-unconverged writes it anyway)")
+    write_text(output, cal.dumps(res, rb, Path(measurements).name, _sha256(measurements),
+                                 subset, predicted))
+    _print_identify(res, predicted)
+
+
+def _print_identify(res: ident.Result, predicted: dict[str, Any]) -> None:
+    t = identify_report(res)
+    for key, label in (("base_frame", "in {A}"), ("tracker_frame", "as the tracker sees it")):
+        if key in predicted:
+            p = predicted[key]
+            t.add_row(f"predicted accuracy {label}", f"1σ RMS {p['rms']:.4f} mm, 95 % "
+                      f"{p['p95']:.4f} mm over the workspace ({p['points']} points)")
+    err.print(t)
+    err.print(standard_error_table(res))
+    for line in not_identified_warnings(res):
+        err.print(line, markup=False, soft_wrap=True)
+
+
+def _sha256(path: str) -> str | None:
+    """sha256 of a file's bytes (None for standard input)."""
+    import hashlib
+
+    if path == "-":
+        return None
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
 # ---------------------------------------------------------------- validate / compensate
@@ -540,12 +660,14 @@ def identify(
 def validate(
     measurements: Annotated[str, typer.Argument(help="measurement CSV of held-out poses")],
     robot: RobotOpt,
-    calibration: Annotated[Path, typer.Option("--calibration", "-c",
+    calibration: Annotated[Path, typer.Option("--calibration", "-c", metavar="CAL.yaml",
                                               help="calibration YAML to check")],
     subset: SetOpt = None,
     commanded: Annotated[str | None, typer.Option(
         help="poses CSV that was commanded (measurements taken after compensation)")] = None,
     as_json: Annotated[bool, typer.Option("--json", help="print JSON (mm)")] = False,
+    in_sample: Annotated[bool, typer.Option(
+        "--in-sample", help="also score poses the calibration was fitted on")] = False,
     output: OutOpt = None,
 ) -> None:
     """Nominal vs calibrated errors on held-out measurements.
@@ -563,10 +685,12 @@ def validate(
     rb = _robot(robot)
     calib = cal.load_calibration(calibration, rb)
     meas = _measurements(measurements, rb, subset)
+    sha = _sha256(measurements)
     if commanded is None:
-        rep = val.validate(rb, calib, meas)
+        rep = val.validate(rb, calib, meas, sha, held_out_only=not in_sample)
     else:
-        rep = val.validate_commanded(rb, calib, meas, tables.read_poses(commanded), commanded)
+        rep = val.validate_commanded(rb, calib, meas, tables.read_poses(commanded), commanded,
+                                     sha, held_out_only=not in_sample)
     if as_json or (output is not None and output.endswith(".json")):
         write_text(output, json.dumps(val.to_json(rep), indent=2) + "\n")
     else:
@@ -577,11 +701,11 @@ def validate(
 @command
 def compensate(
     robot: RobotOpt,
-    calibration: Annotated[Path, typer.Option("--calibration", "-c",
+    calibration: Annotated[Path, typer.Option("--calibration", "-c", metavar="CAL.yaml",
                                               help="calibration YAML")],
     poses: Annotated[str | None, typer.Argument(help="poses CSV (or use --grid)")] = None,
     grid: Annotated[str | None, typer.Option(
-        help='grid "z=350:410:30,alpha=-10:10:10,beta=-10:10:10" (start:stop:step, '
+        metavar="SPEC", help='grid "z=370:430:30,alpha=-10:10:10,beta=-10:10:10" (start:stop:step, '
              "inclusive; mm, deg)")] = None,
     max_interpolation_error: Annotated[float | None, typer.Option(
         "--max-interpolation-error", metavar="MM",
@@ -624,15 +748,17 @@ def report(
     measurements: Annotated[str, typer.Argument(
         metavar="MEAS.csv", help="measurement CSV (a 'set' column separates held-out poses)")],
     robot: RobotOpt,
-    calibration: Annotated[Path, typer.Option("--calibration", "-c",
+    calibration: Annotated[Path, typer.Option("--calibration", "-c", metavar="CAL.yaml",
                                               help="calibration YAML to report on")],
     compensation: Annotated[str | None, typer.Option(
         "--compensation", metavar="COMP.yaml",
         help="also report this compensation table's interpolation error")] = None,
-    output: Annotated[str, typer.Option("--output", "-o", help="HTML file to write")
-                      ] = "report.html",
+    output: OutOpt = None,
 ) -> None:
-    """One self-contained HTML page: errors before/after, where, parameters (matplotlib)."""
+    """A self-contained HTML report of a calibration.
+
+    One page: errors before/after, where they are, the parameters (needs matplotlib).
+    """
     from . import calibration as cal
     from . import report as rp
     from .io import write_text
@@ -640,7 +766,8 @@ def report(
     rb = _robot(robot)
     calib = cal.load_calibration(calibration, rb)
     write_text(output, rp.build(rb, calib, measurements, compensation))
-    err.print(f"report written to {output}", markup=False, soft_wrap=True)
+    if output not in (None, "-"):
+        err.print(f"report written to {output}", markup=False, soft_wrap=True)
 
 
 # ---------------------------------------------------------------- study
@@ -726,9 +853,11 @@ def demo(workdir: Annotated[Path | None, typer.Option(
     started = time.perf_counter()
 
     def invoke(args: list[str]) -> int:
-        code = click_cmd.main(args=args, prog_name="prrucal", standalone_mode=False)
+        code = int(click_cmd.main(args=args, prog_name="prrucal", standalone_mode=False) or 0)
         sys.stdout.flush()  # a step's table (validate) before the next step's messages
-        return int(code or 0)
+        if code == INTERRUPTED:  # Ctrl-C in a step, which said so: stop the demo the same way
+            raise typer.Exit(INTERRUPTED)
+        return code
 
     def announce(what: str, args: list[str]) -> None:
         """The step and its command, never wrapped, so that it can be copied."""
@@ -756,8 +885,11 @@ def demo_summary(folder: Path, seconds: float) -> Table:
 
     from . import demo as dm
 
+    seen = dm.seen_points(folder)
     t = Table(title=f"prrucal demo summary ({seconds:.0f} s)",
-              caption="held-out figures contain the virtual tracker's noise (σ = 0.01 mm, "
+              caption=f"the tracker saw {seen.measured} of {seen.total} target points (the "
+                      f"plan's targets column: {seen.planned}); "
+                      "held-out figures contain the virtual tracker's noise (σ = 0.01 mm, "
                       "√3·σ ≈ 0.017 mm in 3-D); virtual machine rows: true errors of 50 poses "
                       "driven with nominal and with corrected setpoints")
     for c in ("", "nominal", "complete model", "u-ignored model"):

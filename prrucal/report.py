@@ -51,15 +51,23 @@ class Group:
 # ---------------------------------------------------------------- data
 
 
+def _section(data: Any, key: str) -> dict[str, Any]:
+    value = data.get(key) if isinstance(data, dict) else None
+    return value if isinstance(value, dict) else {}
+
+
 def fitted_pose_ids(calibration: Calibration) -> set[str] | None:
-    """The pose ids the calibration was fitted on, if its YAML records them."""
-    data = calibration.data if isinstance(calibration.data, dict) else {}
-    fit = data.get("fit") if isinstance(data.get("fit"), dict) else {}
-    for ids in (fit.get("pose_ids"), fit.get("fitted_pose_ids"), data.get("pose_ids"),
-                data.get("fitted_pose_ids")):
-        if isinstance(ids, list):
-            return {str(i) for i in ids}
-    return None
+    """The pose ids the calibration was fitted on (``measurements.pose_ids``), if recorded."""
+    ids = _section(calibration.data, "measurements").get("pose_ids")
+    return {str(i) for i in ids} if isinstance(ids, list) else None
+
+
+def fitted_on(calibration: Calibration) -> str:
+    """The measurement file (and set) the calibration names, as text."""
+    m = calibration.data.get("measurements") if isinstance(calibration.data, dict) else None
+    if not isinstance(m, dict):
+        return str(m or "—")
+    return str(m.get("file") or "—") + (f" (set {m['set']})" if m.get("set") else "")
 
 
 def _subset(df: pd.DataFrame, keep: np.ndarray) -> pd.DataFrame:
@@ -207,21 +215,61 @@ def _summary(robot: Robot, calibration: Calibration, path: str, gs: list[Group])
                  + "; ".join(f"{g.title}: {g.figures['poses']} poses, {g.figures['points']} "
                              f"points" for g in gs)],
         ["calibration", f"{Path(calibration.source).name}, fitted on "
-                        f"{d.get('measurements') or '—'}, created {d.get('created', '—')}"],
+                        f"{fitted_on(calibration)}, created {d.get('created', '—')}"],
         ["model / solver", f"{d.get('model', '—')} / {d.get('solver', '—')}"],
     ]
     if fit:
-        rows.append(["fit", f"{fit.get('poses', '—')} poses, rank {fit.get('rank', '—')}, "
+        rows.append(["fit", f"{fit.get('poses', '—')} poses, {fit.get('equations', '—')} "
+                            f"equations, {fit.get('identified', '—')} parameters identified, "
+                            f"rank {fit.get('rank', '—')}, "
                             f"condition number {_g(fit.get('condition_number'))}, noise "
                             f"estimate σ {_g(fit.get('sigma'))} mm, {fit.get('iterations', '—')}"
                             " iterations"])
+        rows.append(["fit residuals", f"RMS {_g(fit.get('rms_before'))} / max "
+                                      f"{_g(fit.get('max_before'))} mm nominal, RMS "
+                                      f"{_g(fit.get('rms_after'))} / max "
+                                      f"{_g(fit.get('max_after'))} mm calibrated; "
+                                         f"{len(fit.get('outliers') or [])} outlier point(s) "
+                                         "excluded"])
         if "converged" in fit:
             why = fit.get("stop_reason") or fit.get("reason") or ""
             rows.append(["converged", f"{fit['converged']}" + (f" ({why})" if why else "")])
+    rows += _other_fields(d)
     rows += [["registration", "; ".join(f"{g.title}: {g.figures['registration']}" for g in gs)],
              ["report", f"{dt.datetime.now(dt.timezone.utc).isoformat(timespec='seconds')}, "
                         f"prrucal {package_version() or '—'}"]]
     return "<h2>Summary</h2>" + _table(["", ""], rows, "summary")
+
+
+KNOWN = {"format", "robot", "created", "measurements", "model", "solver", "units",
+         "registration", "unidentifiable_note", "status_note", "unidentifiable", "parameters"}
+SHOWN_FIT = {"poses", "equations", "identified", "rank", "condition_number", "sigma",
+             "iterations", "rms_before", "max_before", "rms_after", "max_after", "outliers",
+             "converged", "stop_reason", "reason"}
+
+
+def _flat(value: Any) -> str | None:
+    """Short text of a scalar or a mapping of scalars; None for anything bigger."""
+    if isinstance(value, float):
+        return f"{value:.4g}"
+    if isinstance(value, (str, int, bool)) or value is None:
+        text = str(value)
+        return text if len(text) <= 200 else None
+    if isinstance(value, dict) and len(value) <= 12:
+        parts = [(k, _flat(v)) for k, v in value.items()]
+        if all(t is not None and not isinstance(v, dict) for (_, t), v in
+               zip(parts, value.values())):
+            return ", ".join(f"{k} {t}" for k, t in parts)
+    return None
+
+
+def _other_fields(data: dict[str, Any]) -> list[list[str]]:
+    """Rows for calibration fields this report does not otherwise show (newer files)."""
+    fit = data.get("fit") if isinstance(data.get("fit"), dict) else {}
+    items = [(f"fit: {k}", v) for k, v in fit.items() if k not in SHOWN_FIT]
+    items += [(k, v) for k, v in data.items() if k not in KNOWN and k != "fit"
+              and not k.startswith("covariance")]
+    return [[k.replace("_", " "), text] for k, v in items if (text := _flat(v)) is not None]
 
 
 def _g(v: Any) -> str:
@@ -295,7 +343,8 @@ def _parameters(calibration: Calibration) -> str:
     table = [[_e(r["name"]), "mrad" if r["angle"] else "mm",
               f"{r['value']:+.4f}" if r["kind"] != "held" else "0 (held)",
               "—" if r["sigma"] is None or r["kind"] != "measured" else f"{r['sigma']:.4f}",
-              _e(r.get("status", ""))] for r in rows]
+              _e(r.get("status", "") + (f": {r['held_because']}" if r.get("held_because")
+                                        else ""))] for r in rows]
     return ("<h2>Parameters</h2>"
             + _figure("plot-parameters", plots.parameters(_by_limb(rows)),
                       f"Identified deviations from nominal with 2-sigma bars ({counts['measured']}"
@@ -310,21 +359,28 @@ def _parameters(calibration: Calibration) -> str:
             + "</details>")
 
 
+def _terms(items: Any) -> str:
+    """``+0.865 × L1.R2.beta, …`` of a list of {with, coefficient}."""
+    return ", ".join(f"{c.get('coefficient', 0.0):+.3f} × {c.get('with', '?')}"
+                     for c in items or [] if isinstance(c, dict)) or "—"
+
+
 def _unidentifiable(calibration: Calibration) -> str:
+    """The held parameters and what absorbs them; the combinations with their terms."""
     data = calibration.data
-    combos = data.get("unidentifiable") if isinstance(data.get("unidentifiable"), dict) else {}
-    extra = data.get("combinations") if isinstance(data.get("combinations"), dict) else {}
-    rows = []
-    for name, items in {**combos, **extra}.items():
-        parts = [f"{c.get('coefficient', c.get('weight', 0.0)):+.3f} × {c.get('with', '?')}"
-                 for c in items or [] if isinstance(c, dict)]
-        rows.append([_e(name), _e(", ".join(parts) or "—")])
-    note = data.get("unidentifiable_note", "")
+    rows = [[_e(name), "held", _e(_terms(items))]
+            for name, items in _section(data, "unidentifiable").items()]
+    rows += [[_e(r["name"]), "combination", _e(_terms(r.get("combination")))]
+             for r in data.get("parameters") or []
+             if isinstance(r, dict) and parameter_kind(r) == "combination"]
+    note = data.get("status_note") or data.get("unidentifiable_note") or ""
     if not rows:
-        return "<h2>Unidentifiable parameters</h2><p>None: the data determine every parameter."
-    return ("<h2>Unidentifiable parameters and what absorbs them</h2>"
-            f"<p>{_e(note)}</p>" + _table(["parameter", "absorbed by (coefficient per mm or "
-                                                        "mrad)"], rows, "absorb"))
+        return ("<h2>Unidentifiable parameters</h2><p>None: the data determine every "
+                "parameter.</p>")
+    return ("<h2>Parameters the data do not determine alone, and what absorbs them</h2>"
+            f"<p>{_e(note)}</p>" + _table(["parameter", "status", "absorbed by / combined "
+                                           "with (coefficient per mm or mrad)"], rows,
+                                          "absorb"))
 
 
 def _iso(gs: list[Group]) -> str:
@@ -363,9 +419,29 @@ def _compensation(path: str | None, table: dict[str, Any] | None) -> str:
                  ["RMS error (mm)", _mm(check.get("rms"), 6)]]
         for a, v in (check.get("along") or {}).items():
             rows.append([f"max error along {a} (mm)", _mm(v, 6)])
+        if isinstance(check.get("max_at"), dict):
+            rows.append(["largest at", ", ".join(f"{k} {v:g}" for k, v in
+                                                 check["max_at"].items())])
+        if "tolerance" in check:
+            rows.append(["refined", f"to max ≤ {check['tolerance']:g} mm from steps "
+                                    + _flat(check.get("refined_from") or {})])
     return ("<h2>Compensation table</h2><p>Error of the setpoint offsets that a controller "
             "interpolating the table trilinearly makes between the nodes, against the exact "
             "calibrated model.</p>" + _table(["", ""], rows, "compensation"))
+
+
+def _flagged(figures: dict[str, Any]) -> list[str]:
+    """validate's failures and warnings, one line per status and model, then its notes."""
+    out = []
+    for kind, items in (("failed", figures["failures"]), ("warning", figures["warnings"])):
+        poses: dict[tuple[str, str], list[str]] = {}
+        for item in items:
+            poses.setdefault((item["status"], item["model"]), []).append(item["pose_id"])
+        for (status, model), ids in poses.items():
+            out.append(f"{kind}: {len(ids)} pose(s) {kin.STATUS_WORDS.get(status, status)} "
+                       f"({model} model)" + (", not in the statistics" if kind == "failed"
+                                             else "") + f": {', '.join(ids)}")
+    return out + [f"note: {n}" for n in figures["notes"]]
 
 
 CSS = """
@@ -391,18 +467,20 @@ def build(robot: Robot, calibration: Calibration, measurements: str,
     comp = None if compensation is None else load_table(compensation)  # fail early
     gs = groups(robot, calibration, measurements)
     held = [g for g in gs if g.key == "held-out"]
+    first = (held or gs)[0].figures
     headline = ("held-out RMS " if held else "RMS over all poses ") + (
-        f"{(held or gs)[0].figures['after']['rms']:.4f} mm "
-        f"(nominal {(held or gs)[0].figures['before']['rms']:.4f} mm)")
+        f"{first['after']['rms']:.4f} mm (nominal {first['before']['rms']:.4f} mm)"
+        if first["after"]["rms"] is not None and first["before"]["rms"] is not None
+        else "— (no point predicted by both models)")
     body = [f"<h1>Calibration report: {_e(robot.name)}</h1>",
             f'<p class="headline">{_e(headline)}</p>',
             _summary(robot, calibration, measurements, gs), _validation(gs),
             _plots(calibration, gs), _parameters(calibration), _unidentifiable(calibration),
             _iso(gs), _compensation(compensation, comp)]
-    notes = [n for g in gs for n in g.figures["notes"]]
+    notes = [f"{g.title}: {line}" for g in gs for line in _flagged(g.figures)]
     if notes:
-        body.append("<h2>Notes</h2><ul>" + "".join(f"<li>{_e(n)}</li>" for n in notes)
-                    + "</ul>")
+        body.append("<h2>Poses left out or flagged, and notes</h2><ul>"
+                    + "".join(f"<li>{_e(n)}</li>" for n in notes) + "</ul>")
     return ("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
             f"<title>prrucal report: {_e(robot.name)}</title><style>{CSS}</style></head>"
             "<body>" + "".join(body) + "</body></html>\n")

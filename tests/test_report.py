@@ -143,9 +143,11 @@ def test_held_and_combination_parameters_are_labelled(demo, tmp_path):
     for row in cal["parameters"]:
         if row["name"] == "L1.P.offset":
             row["status"] = "combination"
+            row["combination"] = [{"with": "L1.R2.a", "coefficient": -0.95}]
         elif row["status"] == "unidentifiable":
             row["status"] = "held"
     cal["fit"]["converged"] = True
+    cal["fit"]["predicted_accuracy"] = {"rms": 0.0123, "p95": 0.0234}  # a field it does not know
     path = tmp_path / "cal.yaml"
     path.write_text(yaml.safe_dump(cal, sort_keys=False))
     robot = load_robot(demo / "robot.yaml")
@@ -155,7 +157,10 @@ def test_held_and_combination_parameters_are_labelled(demo, tmp_path):
     assert "1 parameters estimated only as part of a combination" in text
     assert ">P.offset (combination)<" in text  # the label in limb 1's plot
     assert text.count("0 (held)") == 12
+    absorbers = text[text.index('<table class="absorb">'):].split("</table>")[0]
+    assert "<td>L1.P.offset</td><td>combination</td><td>-0.950 × L1.R2.a</td>" in absorbers
     assert "<td>converged</td><td>True</td>" in text
+    assert "<td>fit: predicted accuracy</td><td>rms 0.0123, p95 0.0234</td>" in text
 
 
 def test_without_a_set_column_all_poses_are_one_group(demo, tmp_path):
@@ -216,3 +221,25 @@ def test_chromium_renders_a_long_page_naming_the_held_out_rms(demo, tmp_path):
     assert f"held-out RMS {held_out:.4f} mm" in dom
     assert dom.count("<svg") >= 4
     assert np.isfinite(held_out)
+
+
+def test_a_pose_without_kinematics_is_listed_not_fatal(demo, tmp_path):
+    lines = (demo / "measurements.csv").read_text().splitlines()
+    header = lines[0].split(",")
+    out = [lines[0]]
+    for line in lines[1:]:
+        f = line.split(",")
+        if f[0] == "V003":
+            f[header.index("d1")] = "900"  # no assembly reaches this
+        out.append(",".join(f))
+    (tmp_path / "m.csv").write_text("\n".join(out) + "\n")
+    ok(run("report", "--robot", demo / "robot.yaml", "-c", demo / "cal-complete.yaml",
+           tmp_path / "m.csv", "-o", tmp_path / "r.html"))
+    page = parse(tmp_path / "r.html")
+    assert all(page.figures.get(p) == 1 for p in PLOTS)
+    text = " ".join(page.text)
+    assert "failed: 1 pose(s) " in text and "not in the statistics: V003" in text
+    lost = sum(line.startswith("V003,") for line in lines)  # its measured targets
+    assert lost >= 1
+    assert page.rows["held-out-after"][1][1] == str(validate_json(demo, "validation")[
+        "after"]["points"] - lost)
