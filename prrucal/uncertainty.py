@@ -20,7 +20,8 @@ it, δp = δφ × p + δt, in {A} axes).
 Before measuring, :func:`design_covariance` gives the covariance identification would have
 for a pose design: C = (Φᵀ·W·Φ)⁻¹ (W the inverse point covariances of the noise model) over
 the unknowns ``identify`` estimates (the structural set and the registration), the base
-references among the rows.
+references among the rows. For a validation, :func:`held_out_covariance` predicts the
+covariance of each measured-minus-predicted error (model, tracker noise, base registration).
 """
 
 from __future__ import annotations
@@ -111,11 +112,15 @@ def propagate(J: np.ndarray, cov: np.ndarray) -> np.ndarray:
     return np.einsum("...ij,jk,...lk->...il", J, cov, J)
 
 
+def _subset(res: kin.KinematicsResult, keep: np.ndarray) -> kin.KinematicsResult:
+    return kin.KinematicsResult(res.coords[keep], res.joints[keep], res.status[keep],
+                                res.condition[keep])
+
+
 def _where_solved(res: kin.KinematicsResult, fn) -> np.ndarray:
     """fn(the solved poses of res), with NaN rows where the pose has no solution."""
     good = res.solved & np.isfinite(res.coords).all(axis=1)
-    part = fn(kin.KinematicsResult(res.coords[good], res.joints[good], res.status[good],
-                                   res.condition[good]))
+    part = fn(_subset(res, good))
     out = np.full((good.size, *part.shape[1:]), np.nan)
     out[good] = part
     return out
@@ -170,10 +175,7 @@ def workspace_jacobian(model: kin.Model, names, robot: Robot, n_poses: int = WOR
     """
     zab = reference_poses(robot, n_poses, seed)
     res = kin.inverse(model, *zab.T)
-    ok = res.ok
-    sub = kin.KinematicsResult(res.coords[ok], res.joints[ok], res.status[ok],
-                               res.condition[ok])
-    J = target_jacobian(model, sub, names, registration)
+    J = target_jacobian(model, _subset(res, res.ok), names, registration)
     return J.reshape(-1, 3, J.shape[-1])
 
 
