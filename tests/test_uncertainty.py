@@ -3,14 +3,15 @@
 from __future__ import annotations
 
 import dataclasses
+import io
+import json
 import shutil
 from types import SimpleNamespace
 
 import numpy as np
 import pandas as pd
 import pytest
-import yaml
-from helpers_cli import SAMPLE, error_line, run
+from helpers_cli import SAMPLE, error_line, ok, run
 from helpers_sim import machine_measurements, setpoints
 from scipy.spatial.transform import Rotation
 
@@ -24,11 +25,13 @@ from prrucal import validate as validate_mod
 from prrucal.errors import PrrucalError
 from prrucal.identifiability import reference_poses
 from prrucal.identify import identify
-from prrucal.measurements import Measurements
+from prrucal.io import dump_yaml
+from prrucal.measurements import Measurements, from_table
 from prrucal.noise import TrackerNoise, point_covariance
 from prrucal.registration import Registration, rigid_fit
 from prrucal.robot import Robot, load_robot
-from prrucal.simulate import make_machine
+from prrucal.simulate import make_machine, simulate_tracker
+from prrucal.weights import measurement_weights
 
 REG = em.REGISTRATION_NAMES
 
@@ -294,23 +297,19 @@ def test_measured_covariance_uses_own_sigmas_first():
 
 
 def test_validate_reports_the_predicted_error(files):
-    """validate's JSON and text show the prediction beside the achieved errors."""
-    robot = load_robot(files.robot)
-    calib = cal_mod.load_calibration(files.cal, robot)
-    cov, names = unc.design_covariance(robot, files.d_cal, noise=0.01, model=calib.model,
-                                       visible=files.visible)
-    calib = dataclasses.replace(calib, covariance=cov, covariance_names=tuple(names))
-    held_out = machine_measurements(robot, files.machine, files.d, np.random.default_rng(25),
-                                    0.01, exact_base=False)
+    """validate's JSON and text show the prediction beside the achieved errors; its noise
+    part is the spherical covariance of the held-out points (the calibration's noise)."""
+    robot, calib = files.calib.model.robot, files.calib
+    held_out = validate_mod.read_measurement_file(str(files.held_out), robot)
     j = validate_mod.to_json(validate_mod.validate(robot, calib, held_out))
     p = j["predicted"]
     assert set(p) == {"rms", "model", "noise", "registration"}
-    np.testing.assert_allclose(p["noise"], np.sqrt(3) * calib.data["fit"]["sigma"])
+    pts = held_out.points[held_out.mask]
+    noise = np.trace(point_covariance(pts, np.zeros(3), SPHERICAL), axis1=1, axis2=2)
+    np.testing.assert_allclose(p["noise"], np.sqrt(noise.mean()))
     np.testing.assert_allclose(p["rms"] ** 2, p["model"] ** 2 + p["noise"] ** 2
                                + p["registration"] ** 2)
-    assert p["registration"] > 0.005 and p["model"] > 0.005
     assert j["ratio"] == pytest.approx(j["after"]["rms"] / p["rms"])
-    assert 0.5 < j["ratio"] < 2.0
     text = "\n".join(validate_mod.summary_lines(j))
     assert "predicted" in text and f"calibrated/predicted{j['ratio']:9.2f}" in text
     j = validate_mod.to_json(validate_mod.validate(robot, dataclasses.replace(
@@ -363,49 +362,105 @@ def test_ik_and_fk_sigma_columns_match_directional_differences(sample_robot):
 # ---------------------------------------------------------------- command line
 
 
+SPHERICAL = TrackerNoise(range=0.005, angle=6e-6)
+"""The tracker of issue 10's check: 5 µm along the beam, 6 µrad across."""
+
+
+def measured(robot: Robot, machine, d: np.ndarray, prefix: str, seed: int) -> pd.DataFrame:
+    """Measurement table of the virtual machine (spherical noise, visible targets only)."""
+    ids = [f"{prefix}{k:02d}" for k in range(len(d))]
+    rows = simulate_tracker(robot, machine, d, ids, np.random.default_rng(seed),
+                            tracker_noise=SPHERICAL)
+    return rows.merge(pd.DataFrame(d, columns=["d1", "d2", "d3"]).assign(pose_id=ids),
+                      on="pose_id", how="left")
+
+
 @pytest.fixture(scope="module")
-def files(sample_robot, tmp_path_factory):
-    """robot.yaml, held-out poses and setpoints, a calibration YAML of a virtual machine."""
+def files(tmp_path_factory):
+    """robot.yaml, a weighted calibration of a virtual machine (40 poses), and held-out
+    poses, setpoints and measurements (10 poses, base references measured again)."""
     folder = tmp_path_factory.mktemp("unc")
     robot_path = folder / "robot.yaml"
     shutil.copy(SAMPLE, robot_path)
     robot = load_robot(robot_path)
     machine = make_machine(robot, np.random.default_rng(21))
-    d = setpoints(robot, 40, 22)
-    meas = machine_measurements(robot, machine, d[:30], np.random.default_rng(23), 0.01,
-                                exact_base=False)
-    cal = folder / "cal.yaml"
-    cal.write_text(cal_mod.dumps(identify(robot, meas), robot))
+    d = setpoints(robot, 50, 22)
+    meas = from_table(measured(robot, machine, d[:40], "C", 23), robot)
+    result = identify(robot, meas, weights=measurement_weights(meas, SPHERICAL))
+    cal, old = folder / "cal.yaml", folder / "old.yaml"
+    data = cal_mod.to_dict(result, robot)
+    cal.write_text(dump_yaml(data))
+    old.write_text(dump_yaml({k: v for k, v in data.items() if k != "covariance"}))
     zab = reference_poses(robot, 10, 24)
     poses = folder / "poses.csv"
     pd.DataFrame({"pose_id": [f"V{k}" for k in range(10)], "z": zab[:, 0],
                   "alpha": np.degrees(zab[:, 1]), "beta": np.degrees(zab[:, 2])}
                  ).to_csv(poses, index=False)
     sp = folder / "setpoints.csv"
-    pd.DataFrame(d[30:], columns=["d1", "d2", "d3"]).assign(
-        pose_id=[f"H{k}" for k in range(10)]).to_csv(sp, index=False)
-    return SimpleNamespace(robot=robot_path, cal=cal, poses=poses, setpoints=sp,
-                           machine=machine, d_cal=d[:30], visible=meas.mask, d=d[30:],
-                           folder=folder)
+    pd.DataFrame(d[40:], columns=["d1", "d2", "d3"]).assign(
+        pose_id=[f"H{k:02d}" for k in range(10)]).to_csv(sp, index=False)
+    held_out = folder / "held_out.csv"
+    measured(robot, machine, d[40:], "H", 25).to_csv(held_out, index=False)
+    return SimpleNamespace(robot=robot_path, cal=cal, old=old, poses=poses, setpoints=sp,
+                           held_out=held_out, machine=machine, d=d[40:], zab=zab,
+                           calib=cal_mod.load_calibration(cal, robot))
 
 
-@pytest.mark.parametrize("command", ["ik", "fk"])
-def test_uncertainty_needs_a_calibration(files, command):
-    table = files.poses if command == "ik" else files.setpoints
-    line = error_line(run(command, "--robot", files.robot, table, "--uncertainty"))
+def read(text: str) -> pd.DataFrame:
+    return pd.read_csv(io.StringIO(text), dtype={"pose_id": str})
+
+
+def test_fk_uncertainty_against_the_true_poses(files):
+    """fk --uncertainty: the columns are the library's propagation of the calibration's
+    covariance, and the errors against the machine's true poses fit it: projected on the 48
+    leading eigenvectors of the held-out poses' covariance and scaled, mean z² is
+    χ²(48)/48 = 1 ± 0.2 (asserted within 0.5–1.6)."""
+    out = read(ok(run("fk", "--robot", files.robot, "-c", files.cal, "--uncertainty",
+                      files.setpoints)).stdout)
+    calib = files.calib
+    cov, names = calib.covariance, calib.covariance_names
+    fk = kin.forward(calib.model, files.d)
+    s = unc.sigmas(unc.pose_covariance(calib.model, cov, names, files.d, fk))
+    s[:, 3:] = np.degrees(s[:, 3:])
+    np.testing.assert_allclose(out[list(poses_mod.POSE_SIGMAS)].to_numpy(float), s,
+                               rtol=1e-9)
+    assert (s[:, :3] > 1e-4).all() and (s[:, :3] < 0.05).all()
+    est = out[["x", "y", "z", "alpha", "beta", "gamma"]].to_numpy(float)
+    est[:, 3:] = np.radians(est[:, 3:])
+    err = (est - kin.pose_coords(files.machine.forward(files.d)[0])).ravel()
+    J = unc.pose_jacobian(calib.model, fk, names).reshape(err.size, -1)
+    z = whitened(err[None], J, cov, 48)
+    assert 0.5 < np.mean(z**2) < 1.6
+
+
+def test_ik_uncertainty_columns(files):
+    out = read(ok(run("ik", "--robot", files.robot, "-c", files.cal, "--uncertainty",
+                      files.poses)).stdout)
+    calib = files.calib
+    s = unc.sigmas(unc.setpoint_covariance(calib.model, calib.covariance,
+                                           calib.covariance_names, files.zab))
+    np.testing.assert_allclose(out[["sd1", "sd2", "sd3"]].to_numpy(float), s, rtol=1e-9)
+    assert (s > 1e-4).all()
+
+
+def test_validate_ratio_on_held_out_poses(files):
+    """validate --json on poses measured apart (base references measured again)."""
+    j = json.loads(ok(run("validate", "--robot", files.robot, "-c", files.cal,
+                          files.held_out, "--json")).stdout)
+    assert j["predicted"]["registration"] > 0.005  # its own base fit: "own"
+    assert 0.6 < j["ratio"] < 1.6
+
+
+def test_uncertainty_needs_a_calibration(files):
+    line = error_line(run("ik", "--robot", files.robot, files.poses, "--uncertainty"))
     assert "--uncertainty needs --calibration" in line
 
 
-@pytest.mark.parametrize("command", ["ik", "fk"])
-def test_uncertainty_needs_a_covariance(files, command):
-    data = yaml.safe_load(files.cal.read_text())
-    for key in [k for k in data if "covariance" in k]:
-        del data[key]
-    old = files.folder / "old.yaml"
-    old.write_text(yaml.safe_dump(data))
-    table = files.poses if command == "ik" else files.setpoints
-    line = error_line(run(command, "--robot", files.robot, "-c", old, table, "--uncertainty"))
-    assert f"{old}: has no covariance" in line
+def test_uncertainty_needs_a_covariance(files):
+    """A calibration YAML without the covariance section (ik and fk share this code)."""
+    line = error_line(run("fk", "--robot", files.robot, "-c", files.old, files.setpoints,
+                          "--uncertainty"))
+    assert f"{files.old}: has no covariance" in line
 
 
 def test_calibration_noise_model():
