@@ -390,7 +390,8 @@ def predicted_rms(parts: dict[str, np.ndarray], used: np.ndarray) -> dict[str, f
     """RMS 3-D error √(mean trace C) over the ``used`` points (N,K): in all and per part."""
     if not used.any():
         return {"rms": None, **dict.fromkeys(parts)}
-    traces = {k: np.trace(v[used], axis1=1, axis2=2) for k, v in parts.items()}
+    traces = {k: np.maximum(np.trace(v[used], axis1=1, axis2=2), 0.0)  # round-off: ≥ 0
+              for k, v in parts.items()}
     out: dict[str, float | None] = {"rms": float(np.sqrt(np.mean(sum(traces.values()))))}
     out.update({k: float(np.sqrt(np.mean(t))) for k, t in traces.items()})
     return out

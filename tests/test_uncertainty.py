@@ -512,3 +512,8 @@ def test_shared_base_references_part_matches_two_fits(sample_robot):
     predicted = np.trace(parts["registration"], axis1=-2, axis2=-1).mean()
     assert np.mean(np.sum(gap**2, axis=-1)) / predicted == pytest.approx(1.0, abs=0.15)
     assert predicted > 1e-4  # a real difference (20 µrad across, 5 µm along the beam)
+    # isotropic noise: both fits are the same, the part vanishes (and reads 0, not NaN)
+    parts = unc.held_out_covariance(model, np.zeros((1, 1)), ["L1.P.a"], meas,
+                                    Registration(R, t, False), "shared", 0.01)
+    assert np.abs(parts["registration"]).max() < 1e-12
+    assert unc.predicted_rms(parts, meas.mask)["registration"] < 1e-6
