@@ -19,6 +19,9 @@ Conventions (Lynch & Park, *Modern Robotics*, space form):
   reference line moved by (d_i + offset_i − d_ref) along its real P direction.
 - Orientation of the platform R_AB = Rx(α)·Ry(β)·Rz(γ) (scipy ``from_euler("XYZ", ...)``).
 - Shapes are batch-first: d (N, 3), poses (N, 4, 4), passive angles (N, 3, 4).
+- The virtual tracker's frame has the instrument at its origin; it measures the targets it
+  sees (``visibility.py``) with isotropic or spherical-instrument noise (``noise.py``).
+- A machine written by :func:`machine_truth` is read back exactly by :func:`load_machine`.
 """
 
 from __future__ import annotations
@@ -515,6 +518,12 @@ class Measured:
         """Poses at which no target was seen."""
         return [p for p, s in zip(self.pose_ids, self.seen) if not s.any()]
 
+    def against_plan(self, planned: Sequence[str]) -> tuple[int, int]:
+        """(planned but not seen, seen but not planned) target points, for ``planned`` the
+        space-separated target names per pose (``plan``'s ``targets`` column)."""
+        want = np.array([[t in str(p).split() for t in self.targets] for p in planned])
+        return int(np.count_nonzero(want & ~self.seen)), int(np.count_nonzero(self.seen & ~want))
+
     def rows(self) -> pd.DataFrame:
         """Tracker rows ``pose_id, target, x, y, z``: base references first ("base"), then
         the seen targets pose by pose (DESIGN §8 generic CSV)."""
@@ -673,8 +682,8 @@ class _Truth:
             if not isinstance(node, dict):
                 raise self.fail(key[:i], "must be a mapping")
             if k not in node:
-                raise self.fail(key, "missing (a truth file from 'prrucal simulate --truth' "
-                                     "has it)")
+                raise self.fail(key[:i + 1], "missing (a truth file from 'prrucal simulate "
+                                             "--truth' has it)")
             node = node[k]
         return node
 
