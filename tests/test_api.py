@@ -72,7 +72,8 @@ def test_measure_is_the_tracker_table_read_back(sample_robot, tmp_path):
     rows += [{"pose_id": p, "target": t, "d1": ours.d[i, 0], "d2": ours.d[i, 1],
               "d3": ours.d[i, 2], "x": ours.points[i, j, 0], "y": ours.points[i, j, 1],
               "z": ours.points[i, j, 2]}
-             for i, p in enumerate(ours.pose_ids) for j, t in enumerate(sample_robot.targets)]
+             for i, p in enumerate(ours.pose_ids) for j, t in enumerate(sample_robot.targets)
+             if ours.mask[i, j]]  # the sample robot's tracker does not see every target
     path = tmp_path / "measurements.csv"
     pd.DataFrame(rows).to_csv(path, index=False, float_format="%.17g")
     back = prrucal.read_measurements(path, sample_robot)
