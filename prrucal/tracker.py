@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import difflib
 import re
-from collections.abc import Mapping, Sequence
+from collections.abc import Collection, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -58,6 +58,7 @@ TRACKER_COLUMNS = ["pose_id", "target", "x", "y", "z"]
 FORMATS = ("auto", "generic", "sa")
 DEFAULT_PATTERN = r"(?P<pose>.+)[_.](?P<target>[^_.]+)"
 """Single point names: pose, then ``_`` or ``.``, then the target (split at the last one)."""
+_DEFAULT = re.compile(DEFAULT_PATTERN)
 NAME_HEADERS = ("target", "point", "name", "point name", "point_name", "pointname",
                 "point id", "point_id", "id", "label")
 """Header names of the name column of a single-name table, in order of preference."""
@@ -112,6 +113,12 @@ def _split_name(name: str, rx: re.Pattern[str]) -> tuple[str, str] | None:
     return m["pose"].strip(), m["target"].strip()
 
 
+def _base_name(name: str) -> tuple[str, str] | None:
+    """A base-reference name split by the default rule (``base_A1``) whatever the pattern."""
+    pair = _split_name(name, _DEFAULT)
+    return pair if pair is not None and base_set(pair[0]) is not None else None
+
+
 def _no_match(name: str, pattern: str | None) -> str:
     if pattern is None:
         return (f"point name '{name}' has no pose part: name the points POSE_TARGET (e.g. "
@@ -134,7 +141,7 @@ def map_names(names: Sequence[tuple[str, ...]], lines: Sequence[int], path: str,
             raise PrrucalError(f"empty {labels[j]}", path, line, columns[j])
         if len(fields) == 1:
             shown = fields[0]
-            pair = _split_name(shown, single)
+            pair = _split_name(shown, single) or _base_name(shown)
         elif base_set(fields[-2]) is not None or grouped is None:
             shown, pair = "", (fields[-2], fields[-1])
         else:
@@ -173,6 +180,16 @@ def _sigma_headers(header: Sequence[str]) -> list[str]:
     return []
 
 
+def _checked_sigmas(df: pd.DataFrame, sig: Sequence[str], path: str) -> pd.DataFrame:
+    """``df``, after checking that its uncertainty columns ``sig`` hold no negative value."""
+    for c in sig:
+        bad = np.flatnonzero(df[c].to_numpy(dtype=float) < 0)
+        if bad.size:
+            raise PrrucalError(f"negative uncertainty {df[c].iloc[bad[0]]:g} in column '{c}'",
+                               path, row_lines(df)[bad[0]], column_number(df, c))
+    return df
+
+
 def _tracker_frame(poses: list[str], targets: list[str], xyz: np.ndarray,
                    sigmas: np.ndarray | None, lines: Sequence[int], path: str,
                    columns: dict[str, int | None], header_line: int | None = None,
@@ -191,12 +208,21 @@ def _tracker_frame(poses: list[str], targets: list[str], xyz: np.ndarray,
     return out
 
 
+def _spaced_header(lines: list[str]) -> int | None:
+    """The index of a header row separated by spaces (``Group Target X Y Z …``), if any."""
+    start = first_content_line(lines, "//")
+    if start == len(lines) or any(c in lines[start] for c in ",;\t"):
+        return None
+    return start if parse_columns(lines[start]) is not None else None
+
+
 def _read_headerless(lines: list[str], path: str, pattern: str | None,
-                     columns: str | None, notes: Comments) -> pd.DataFrame:
+                     columns: str | None, notes: Comments,
+                     known: Collection[str]) -> pd.DataFrame:
     """A SpatialAnalyzer export without a header row (see :mod:`prrucal.sa_export`)."""
     listed = (parse_columns(columns, path=path, strict=True) if columns is not None
               else notes.columns)
-    rows = read_rows(lines, path, listed)
+    rows = read_rows(lines, path, listed, known)
     k = rows.name_count
     poses, targets = map_names(rows.names, rows.lines, path, pattern, range(1, k + 1))
     cols = {"pose_id": max(k - 1, 1), "target": k, "x": k + 1, "y": k + 2, "z": k + 3}
@@ -213,8 +239,9 @@ def _read_headed(path: str, text: str, header: list[str], pattern: str | None) -
             raise PrrucalError("a pose/target pattern applies to SpatialAnalyzer exports and "
                                "single-name tables only; this file has pose_id and target "
                                "columns", path)
-        df = read_table(path, TRACKER_COLUMNS, TRACKER_COLUMNS[2:], text=text,
-                        skip_prefix="//", optional_numeric=sig, allow_empty=empty_sigma)
+        df = _checked_sigmas(read_table(path, TRACKER_COLUMNS, TRACKER_COLUMNS[2:], text=text,
+                                        skip_prefix="//", optional_numeric=sig,
+                                        allow_empty=empty_sigma), sig, path)
         return df.rename(columns=dict(zip(sig, SIGMA_COLUMNS, strict=True))) if sig else df
     grouped = bool({"collection", "group"} & names)
     if grouped:
@@ -225,8 +252,9 @@ def _read_headed(path: str, text: str, header: list[str], pattern: str | None) -
         if name in ("x", "y", "z", ""):
             name = "target"
         required = [name, "x", "y", "z"]
-    raw = read_table(path, required, required[-3:], text=text, skip_prefix="//",
-                     optional_numeric=sig, allow_empty=empty_sigma)
+    raw = _checked_sigmas(read_table(path, required, required[-3:], text=text,
+                                     skip_prefix="//", optional_numeric=sig,
+                                     allow_empty=empty_sigma), sig, path)
     lines = row_lines(raw)
     fields = (list(zip(raw["Group"], raw[point], strict=True)) if grouped
               else [(n,) for n in raw[name]])
@@ -243,15 +271,18 @@ def _read_headed(path: str, text: str, header: list[str], pattern: str | None) -
 
 
 def read_tracker(path: str | Path, fmt: str = "auto", units: str | None = None,
-                 pattern: str | None = None, columns: str | None = None) -> pd.DataFrame:
+                 pattern: str | None = None, columns: str | None = None,
+                 known: Collection[str] = ()) -> pd.DataFrame:
     """A tracker log as ``pose_id,target,x,y,z`` (+ ``sx,sy,sz``) in mm, tracker frame.
 
     ``fmt`` is ``generic`` (needs a header row), ``sa`` or ``auto`` (the layout is recognised
     from the content either way); ``units`` the file's length unit (mm, m, in; default the
     unit its axis comment names, else mm; a conflict is an error). ``columns`` names the
-    fields of a headerless export like a column-list comment does. Generic files keep their
-    extra columns (as text). Duplicate (pose_id, target) rows are an error naming both lines.
-    ``attrs['units']`` is the unit used.
+    fields of a headerless export like a column-list comment does (so does a header row
+    separated by spaces); ``known`` target names help recognise its name fields (see
+    :mod:`prrucal.sa_export`). Generic files keep their extra columns (as text). Duplicate
+    (pose_id, target) rows are an error naming both lines. ``attrs['units']`` is the unit
+    used.
     """
     if fmt not in FORMATS:
         raise PrrucalError(f"unknown tracker format '{fmt}' (use auto, generic or sa)")
@@ -260,12 +291,15 @@ def read_tracker(path: str | Path, fmt: str = "auto", units: str | None = None,
     lines = text.split("\n")
     notes = read_comments(lines, path)
     unit = _file_unit(notes, units, path)
-    header = _header(text)
+    header, spaced = _header(text), _spaced_header(lines)
+    if spaced is not None:  # a "Group Target X Y Z" header row: read as a column list
+        columns = columns or lines[spaced]
+        lines, header = [*lines[:spaced], "", *lines[spaced + 1:]], None
     if header is None and text.strip():
-        if fmt == "generic":
+        if fmt == "generic" and spaced is None:
             raise PrrucalError("no header row: this looks like a SpatialAnalyzer export (use "
                                "--format sa or auto)", path, first_content_line(lines, "//") + 1)
-        df = _read_headerless(lines, path, pattern, columns, notes)
+        df = _read_headerless(lines, path, pattern, columns, notes, known)
     else:
         if columns is not None:
             raise PrrucalError("--columns applies to exports without a header row; this file "
@@ -583,7 +617,8 @@ def import_tracker(tracker_path: str | Path, setpoints_path: str | Path, robot: 
                    max_drift: float = MAX_DRIFT) -> tuple[pd.DataFrame, ImportReport]:
     """Read a tracker log and a setpoints file and build the measurement table."""
     tracker = read_tracker(tracker_path, fmt=fmt, units=units, pattern=pattern,
-                           columns=columns)
+                           columns=columns,
+                           known={*robot.target_names, *robot.base_references})
     setpoints = read_setpoints(setpoints_path)
     return build_measurements(tracker, setpoints, robot, tracker_path, setpoints_path,
                               units=tracker.attrs["units"], tol=tol, max_drift=max_drift)
