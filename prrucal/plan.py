@@ -463,24 +463,29 @@ def _random_sets(problem: _Problem, count: int, rng: np.random.Generator,
     return index, cond, rms
 
 
+def _ids(chosen: list[int], validation: list[int], repeated: list[int]) -> list[str]:
+    """C001…, V001…, then R<pose>-<visit> for the repeated poses (in visiting order)."""
+    width = max(3, len(str(max(len(chosen), len(validation)))))
+    distinct = list(dict.fromkeys(repeated))
+    digits = len(str(len(repeated) // max(len(distinct), 1)))
+    ids = [f"C{k + 1:0{width}d}" for k in range(len(chosen))] + \
+          [f"V{k + 1:0{width}d}" for k in range(len(validation))]
+    visits: dict[int, int] = {}
+    for c in repeated:
+        visits[c] = visits.get(c, 0) + 1
+        ids.append(f"R{distinct.index(c) + 1}-{visits[c]:0{digits}d}")
+    return ids
+
+
 def _table(robot: Robot, problem: _Problem, chosen: list[int], validation: list[int],
            repeated: list[int]) -> pd.DataFrame:
     """``pose_id,z,alpha,beta,set,targets`` (mm, degrees; visible targets space-separated)."""
-    width = max(3, len(str(max(len(chosen), len(validation)))))
-    visits = len(repeated) // REPEAT_POSES if repeated else 0
-    distinct = list(dict.fromkeys(repeated))
-    ids = [f"C{k + 1:0{width}d}" for k in range(len(chosen))] + \
-          [f"V{k + 1:0{width}d}" for k in range(len(validation))]
-    count = {}
-    for c in repeated:
-        count[c] = count.get(c, 0) + 1
-        ids.append(f"R{distinct.index(c) + 1}-{count[c]:0{len(str(visits))}d}")
     pick = np.array(chosen + validation + repeated, int)
     rows = problem.zab[pick]
     names = np.array(robot.target_names)
     return pd.DataFrame({
-        "pose_id": ids, "z": rows[:, 0], "alpha": np.degrees(rows[:, 1]),
-        "beta": np.degrees(rows[:, 2]),
+        "pose_id": _ids(chosen, validation, repeated), "z": rows[:, 0],
+        "alpha": np.degrees(rows[:, 1]), "beta": np.degrees(rows[:, 2]),
         "set": ["calibration"] * len(chosen) + ["validation"] * (len(validation)
                                                                  + len(repeated)),
         "targets": [" ".join(names[v]) for v in problem.visible[pick]]})
