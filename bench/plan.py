@@ -8,6 +8,9 @@ references (so the figure is the calibration's own, not the base registration's)
 3-D RMS of calibrated against true target positions in {A} at 300 random reachable poses.
 
     python bench/plan.py [--machines 10] [--accuracy 0.008]
+
+The last rows: the sample robot with the spherical tracker model (range 5 µm, angles 6 µrad:
+14 µm across the beam at 2.3 m), measured with it and identified weighted by it.
 """
 
 from __future__ import annotations
@@ -38,10 +41,12 @@ def main() -> int:
     from prrucal import simulate as sim
     from prrucal.identifiability import reference_poses
     from prrucal.measurements import Measurements
+    from prrucal.noise import TrackerNoise
     from prrucal.plan import plan_poses
     from prrucal.robot import Tracker, load_robot, sample_robot_path
+    from prrucal.weights import measurement_weights
 
-    noise = 0.01
+    spherical = TrackerNoise(range=0.005, angle=6e-6)
 
     def robots():
         sample = load_robot(sample_robot_path())
@@ -62,10 +67,11 @@ def main() -> int:
             sha256="bench-second")
         return sample, other
 
-    def measured(robot, machine, zab, seed):
+    def measured(robot, machine, zab, seed, noise):
         d = kin.inverse(kin.Model.nominal(robot), *zab.T).d
         m = sim.measure(robot, machine, d, [f"P{k:03d}" for k in range(len(d))],
-                        np.random.default_rng(seed), noise)
+                        np.random.default_rng(seed), 0.01,
+                        noise if isinstance(noise, TrackerNoise) else None)
         R, t = machine.tracker[:3, :3], machine.tracker[:3, 3]
         keep = m.seen.any(axis=1)
         return Measurements([p for p, k in zip(m.pose_ids, keep) if k], d[keep],
@@ -81,33 +87,44 @@ def main() -> int:
         p = np.einsum("nij,kj->nki", T[:, :3, :3], robot.target_array) + T[:, None, :3, 3]
         return float(np.sqrt(np.mean(np.sum((p - p_true) ** 2, axis=-1))))
 
-    print(f"{args.machines} machines per robot, σ = {noise} mm, only visible targets measured")
-    print(f"{'robot':7s} {'set':14s} {'N':>3s} {'plan s':>6s} {'predicted':>9s} {'achieved':>8s} "
-          f"{'max':>6s} {'ratio':>5s} {'>1.3x':>5s}   (µm; achieved: RMS over the machines; "
-          f">1.3x: machines above 1.3 × predicted)")
-    for robot in robots():
+    def calibrated(robot, machine, zab, seed, noise):
+        meas = measured(robot, machine, zab, seed, noise)
+        spherical_noise = noise if isinstance(noise, TrackerNoise) else None
+        return ident.identify(robot, meas, weights=measurement_weights(meas, spherical_noise))
+
+    print(f"{args.machines} machines per robot, only visible targets measured")
+    print(f"{'robot':7s} {'set':14s} {'noise':9s} {'N':>3s} {'plan s':>6s} {'predicted':>9s} "
+          f"{'achieved':>8s} {'max':>6s} {'ratio':>5s} {'>1.3x':>5s}   (µm; achieved: RMS over "
+          f"the machines; >1.3x: machines above 1.3 × predicted)")
+    sample, other = robots()
+    cases = [(robot, noise, label, crit, count, acc)
+             for robot in (sample, other) for noise in (0.01,)
+             for label, crit, count, acc in (("I-optimal", "i", args.count, None),
+                                             ("D-optimal", "d", args.count, None),
+                                             ("I --accuracy", "i", None, args.accuracy),
+                                             ("D --accuracy", "d", None, args.accuracy),
+                                             ("random", None, args.count, None))]
+    cases += [(sample, spherical, "I-optimal", "i", args.count, None),
+              (sample, spherical, "I --accuracy", "i", None, args.accuracy)]
+    for robot, noise, label, crit, count, acc in cases:
         held = kin.inverse(kin.Model.nominal(robot), *reference_poses(robot, 300, 999).T).d
-        designs = []
-        for label, crit, count, acc in (("I-optimal", "i", args.count, None),
-                                        ("D-optimal", "d", args.count, None),
-                                        ("I --accuracy", "i", None, args.accuracy),
-                                        ("D --accuracy", "d", None, args.accuracy)):
-            t0 = time.perf_counter()
+        t0 = time.perf_counter()
+        if crit is None:
+            zab, predicted = reference_poses(robot, count, 4242), float("nan")
+        else:
             df, rep = plan_poses(robot, count, criterion=crit, noise=noise, accuracy=acc)
             zab = np.column_stack([df.z, np.radians(df.alpha), np.radians(df.beta)])
-            designs.append((label, zab, rep.predicted_rms, time.perf_counter() - t0))
-        designs.append(("random", reference_poses(robot, args.count, 4242), float("nan"), 0.0))
-        for label, zab, predicted, seconds in designs:
-            errs = []
-            for k in range(args.machines):
-                machine = sim.make_machine(robot, np.random.default_rng(1000 + k))
-                model = ident.identify(robot, measured(robot, machine, zab, 2000 + k)).model
-                errs.append(held_out(robot, model, machine, held))
-            e = np.array(errs)
-            rms = float(np.sqrt(np.mean(e**2)))
-            print(f"{robot.name:7s} {label:14s} {len(zab):3d} {seconds:6.1f} "
-                  f"{predicted * 1e3:9.2f} {rms * 1e3:8.2f} {e.max() * 1e3:6.2f} "
-                  f"{rms / predicted:5.2f} {int(np.sum(e > 1.3 * predicted)):5d}", flush=True)
+            predicted = rep.predicted_rms
+        seconds = time.perf_counter() - t0
+        machines = [sim.make_machine(robot, np.random.default_rng(1000 + k))
+                    for k in range(args.machines)]
+        e = np.array([held_out(robot, calibrated(robot, machine, zab, 2000 + k, noise).model,
+                               machine, held) for k, machine in enumerate(machines)])
+        rms = float(np.sqrt(np.mean(e**2)))
+        name = "tracker" if isinstance(noise, TrackerNoise) else f"σ {noise:g}"
+        print(f"{robot.name:7s} {label:14s} {name:9s} {len(zab):3d} {seconds:6.1f} "
+              f"{predicted * 1e3:9.2f} {rms * 1e3:8.2f} {e.max() * 1e3:6.2f} "
+              f"{rms / predicted:5.2f} {int(np.sum(e > 1.3 * predicted)):5d}", flush=True)
     return 0
 
 

@@ -185,8 +185,14 @@ def test_criteria_each_win_their_own_figure(tracked: Robot) -> None:
 
 def test_spherical_noise_needs_and_uses_the_tracker(tracked: Robot) -> None:
     spherical = TrackerNoise(range=0.005, angle=6e-6)
-    _, rep = plan_poses(tracked, 20, noise=spherical, pool=500)
-    assert "range=0.005" in rep.noise
+    _, rep = plan_poses(tracked, 20, noise=spherical, pool=300)
+    _, iso = plan_poses(tracked, 20, noise=0.01, pool=300)
+    assert "range=0.005" in rep.noise and rep.predicted_rms != pytest.approx(iso.predicted_rms)
+    # robot.yaml tracker.noise is the default noise model
+    own = dataclasses.replace(tracked, tracker=dataclasses.replace(tracked.tracker,
+                                                                   noise=spherical))
+    _, default = plan_poses(own, 20, pool=300)
+    assert default.noise == rep.noise and default.predicted_rms == rep.predicted_rms
     blind = dataclasses.replace(tracked, tracker=None, target_normals={})
     with pytest.raises(PrrucalError, match="tracker position"):
         plan_poses(blind, 20, noise=spherical, pool=300)
