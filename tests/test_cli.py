@@ -161,7 +161,11 @@ def test_simulate_writes_tracker_csv_and_truth(flow):
     base = tr[tr["pose_id"] == "base"]
     assert sorted(base["target"]) == ["A1", "A2", "A3"]
     points = tr[tr["pose_id"] != "base"]
-    assert len(points) == 16 * 3 and set(points["target"]) == {"T1", "T2", "T3"}
+    # the sample robot's tracker sees exactly the targets the plan listed at each pose
+    listed = read_csv(flow.poses).set_index("pose_id")["targets"].str.split()
+    seen = points.groupby("pose_id")["target"].apply(sorted)
+    assert seen.to_dict() == {p: sorted(t) for p, t in listed.items()}
+    assert len(points) < 16 * 3 and set(points["target"]) == {"T1", "T2", "T3"}
     truth = yaml.safe_load(flow.truth.read_text())
     assert isinstance(truth, dict) and truth
 
@@ -172,13 +176,13 @@ def test_import_writes_measurement_table(flow):
     base = m[m["pose_id"] == "base"]
     assert len(base) == 3 and (base[["d1", "d2", "d3"]] == "").all().all()
     points = m[m["pose_id"] != "base"]
-    assert len(points) == 48
+    assert len(points) == len(read_csv(flow.tracker)) - 3  # every measured point
     assert set(points["set"]) == {"calibration", "validation"}  # carried from the setpoints
     sp = read_csv(flow.setpoints).set_index("pose_id")
     np.testing.assert_allclose(numeric(points, ["d1", "d2", "d3"]),
                                sp.loc[points["pose_id"], ["d1", "d2", "d3"]].to_numpy(float),
                                rtol=0, atol=1e-9)
-    assert "48 target points in 16 poses" in flow.imported.stderr
+    assert f"{len(points)} target points in 16 poses" in flow.imported.stderr
 
 
 def _sa_export(tracker: Path, path: Path) -> None:
