@@ -388,12 +388,18 @@ def _robot_variant(kind: str) -> str:
                                               "actuator: [280.0, 20.0]"),
         "string-for-number": t.replace("link1: 250.0", "link1: long"),
         "quoted-number": t.replace("tilt: 15.0", "tilt: '15'"),
-        "short-vector": t.replace("T2: [-100.0, 0.0, 30.0]", "T2: [-100.0, 0.0]"),
+        "short-vector": t.replace("position: [-100.0, 0.0, 30.0]", "position: [-100.0, 0.0]"),
         "nan": t.replace("platform_radius: 150.0", "platform_radius: .nan"),
         "collinear-references": t.replace("A2: [-150.0, 259.8076, 0.0]", "A2: [100.0, 0, 0]")
                                  .replace("A3: [-150.0, -259.8076, 0.0]", "A3: [0, 0, 0]"),
         "duplicate-key": t + "name: again\n",
     }[kind]
+
+
+def _line(start: str) -> int:
+    """Line number of the sample robot.yaml's line that starts (after indentation) with this."""
+    return next(k for k, line in enumerate(ROBOT_TEXT.splitlines(), 1)
+                if line.strip().startswith(start))
 
 
 ROBOT_CASES = {  # kind → (line, column, text in the message)
@@ -409,10 +415,10 @@ ROBOT_CASES = {  # kind → (line, column, text in the message)
     "inverted-actuator-limits": (4, None, "limits.actuator"),
     "string-for-number": (3, None, "link1"),
     "quoted-number": (4, None, "tilt"),
-    "short-vector": (5, None, "targets.T2"),
+    "short-vector": (_line("T2:"), None, "targets.T2.position"),
     "nan": (3, None, "platform_radius"),
-    "collinear-references": (6, None, "base_references"),
-    "duplicate-key": (7, 1, "name"),
+    "collinear-references": (_line("base_references:"), None, "base_references"),
+    "duplicate-key": (len(ROBOT_TEXT.splitlines()) + 1, 1, "name"),
 }
 
 
