@@ -385,7 +385,7 @@ def identify(robot: Robot, meas: Measurements, kind: str = "complete", solver: s
              outliers: bool = True, start: kin.Model | None = None,
              weights: Weights | None = None, tolerance: Sizes = TOLERANCE,
              prior: Sizes | None = None) -> Result:
-    """Iterate FK → linearize → solve → update until the step is negligible (DESIGN §7).
+    """Iterate FK → linearize → solve → update until the step is negligible (README: "The model").
 
     The estimated set is the structurally identifiable one (plus REG.*). With ``outliers``,
     gross errors of the nominal residuals are screened out, then a robust start (least

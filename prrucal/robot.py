@@ -21,7 +21,7 @@ from .io import Marks, load_yaml, read_text
 from .noise import TrackerNoise
 
 LIMB_AZIMUTHS = np.radians([0.0, 120.0, 240.0])
-"""φ_i of limbs 1..3 about z of {A} (DESIGN §2)."""
+"""φ_i of limbs 1..3 about z of {A} (README: "The machine and its frames")."""
 
 KEYS: dict[tuple, tuple[str, ...]] = {
     (): ("name", "geometry", "limits", "targets", "base_references", "tracker", "tracker_noise"),
@@ -35,7 +35,7 @@ KEYS: dict[tuple, tuple[str, ...]] = {
 
 @dataclass(frozen=True)
 class Tracker:
-    """Where the laser tracker stands and how it sees (robot.yaml ``tracker``, DESIGN §10)."""
+    """Where the laser tracker stands and how it sees (robot.yaml ``tracker``)."""
 
     position: np.ndarray | None = None
     """Tracker position in {A} (mm), for planning and simulation."""
