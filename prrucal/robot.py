@@ -1,4 +1,4 @@
-"""robot.yaml → a validated nominal description of the 3-PRRU manipulator (DESIGN §1–3, §8).
+"""robot.yaml → a validated nominal description of the 3-PRRU manipulator (README: "robot.yaml").
 
 Lengths in mm; angles in the file in degrees, in a :class:`Robot` in radians.
 """
