@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -42,3 +45,20 @@ def other_robot(sample_robot: Robot) -> Robot:
                          "A2": np.array([285.0 * c, 285.0 * s, 0.0]),
                          "A3": np.array([285.0 * c, -285.0 * s, 0.0])},
         sha256="", source="")
+
+
+DEMO_FOLDER = "a folder with spaces and a rather long name that would wrap/at eighty columns"
+
+
+@pytest.fixture(scope="session")
+def demo_run(tmp_path_factory):
+    """``prrucal demo --workdir`` run once by the installed console script with stdout and
+    stderr redirected (no terminal), in a long folder name with spaces: (folder, result)."""
+    work = tmp_path_factory.mktemp("demo") / DEMO_FOLDER
+    exe = Path(sys.executable).with_name("prrucal")
+    cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "prrucal.cli"]
+    env = {k: v for k, v in os.environ.items() if k not in ("COLUMNS", "LINES")}
+    res = subprocess.run([*cmd, "demo", "--workdir", str(work)], capture_output=True, text=True,
+                         timeout=600, env=env)
+    assert res.returncode == 0, res.stderr
+    return work, res

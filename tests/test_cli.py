@@ -425,21 +425,6 @@ def test_study_small(tmp_path):
     assert "trials" in result.stderr
 
 
-def test_demo_workdir(tmp_path):
-    work = tmp_path / "demo"
-    result = ok(run("demo", "--workdir", work))
-    for name in ("poses.csv", "setpoints.csv", "tracker.csv", "measurements.csv",
-                 "cal-complete.yaml", "cal-u-ignored.yaml", "validation-complete.json",
-                 "validation-u-ignored.json", "compensation.yaml"):
-        assert (work / name).is_file(), name
-    for kind in ("complete", "u-ignored"):
-        v = json.loads((work / f"validation-{kind}.json").read_text())
-        assert v["after"]["rms"] < v["before"]["rms"]
-    assert yaml.safe_load((work / "compensation.yaml").read_text())["counts"]["nodes"] > 0
-    assert "summary" in result.stderr
-    assert not [p.name for p in work.iterdir() if p.name.endswith(".tmp")]
-
-
 @pytest.mark.parametrize("args", [["ik", "poses.csv"], ["ik", "--bogus"], ["bogus"]])
 def test_usage_errors_are_one_line(args):
     """Option-parser errors of the installed command: one line, exit 2, no usage box."""

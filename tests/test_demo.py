@@ -1,31 +1,16 @@
-"""`prrucal demo` as a user runs it with its output redirected: copyable commands, step 7."""
+"""`prrucal demo` as a user runs it with its output redirected: copyable commands, step 7.
+
+The run is the session fixture ``demo_run`` (conftest.py), shared with the report tests.
+"""
 
 from __future__ import annotations
 
-import os
+import json
 import shlex
-import subprocess
-import sys
-from pathlib import Path
 
-import pytest
+import yaml
 
 from prrucal import demo as dm
-
-LONG = "a folder with spaces and a rather long name that would wrap/at eighty columns"
-
-
-@pytest.fixture(scope="module")
-def demo_run(tmp_path_factory):
-    """The installed console script, stdout and stderr redirected to files (no terminal)."""
-    work = tmp_path_factory.mktemp("demo") / LONG
-    exe = Path(sys.executable).with_name("prrucal")
-    cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "prrucal.cli"]
-    env = {k: v for k, v in os.environ.items() if k not in ("COLUMNS", "LINES")}
-    res = subprocess.run([*cmd, "demo", "--workdir", str(work)], capture_output=True, text=True,
-                         timeout=300, env=env)
-    assert res.returncode == 0, res.stderr
-    return work, res
 
 
 def test_printed_commands_are_whole_lines_that_parse_back(demo_run):
@@ -59,3 +44,17 @@ def test_step_7_re_measures_the_same_machine_and_prints_the_validate_table(demo_
     for b, a in base:
         gap = [abs(float(x) - float(y)) for x, y in zip(b.split(",")[2:], a.split(",")[2:])]
         assert max(gap) < 0.1   # same tracker pose, σ = 0.01 mm noise
+
+
+def test_every_step_leaves_its_file_and_the_models_improve(demo_run):
+    work, res = demo_run
+    for name in ("poses.csv", "setpoints.csv", "tracker.csv", "measurements.csv",
+                 "cal-complete.yaml", "cal-u-ignored.yaml", "validation-complete.json",
+                 "validation-u-ignored.json", "compensation.yaml"):
+        assert (work / name).is_file(), name
+    for kind in ("complete", "u-ignored"):
+        v = json.loads((work / f"validation-{kind}.json").read_text())
+        assert v["after"]["rms"] < v["before"]["rms"]
+    assert yaml.safe_load((work / "compensation.yaml").read_text())["counts"]["nodes"] > 0
+    assert "summary" in res.stderr
+    assert not [p.name for p in work.iterdir() if p.name.endswith(".tmp")]

@@ -66,10 +66,9 @@ class Page(HTMLParser):
 
 
 @pytest.fixture(scope="module")
-def demo(tmp_path_factory) -> Path:
-    work = tmp_path_factory.mktemp("demo")
-    ok(run("demo", "--workdir", work))
-    return work
+def demo(demo_run) -> Path:
+    """The demo's folder (one run for the session, see conftest.py)."""
+    return demo_run[0]
 
 
 def parse(path: Path) -> Page:
