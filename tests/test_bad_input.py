@@ -396,6 +396,12 @@ def _robot_variant(kind: str) -> str:
     }[kind]
 
 
+def _line(start: str) -> int:
+    """Line number of the sample robot.yaml's line that starts (after indentation) with this."""
+    return next(k for k, line in enumerate(ROBOT_TEXT.splitlines(), 1)
+                if line.strip().startswith(start))
+
+
 ROBOT_CASES = {  # kind → (line, column, text in the message)
     "not-yaml": (3, 4, "YAML"),
     "not-a-mapping": (None, None, "mapping"),
@@ -409,10 +415,10 @@ ROBOT_CASES = {  # kind → (line, column, text in the message)
     "inverted-actuator-limits": (4, None, "limits.actuator"),
     "string-for-number": (3, None, "link1"),
     "quoted-number": (4, None, "tilt"),
-    "short-vector": (7, None, "targets.T2.position"),
+    "short-vector": (_line("T2:"), None, "targets.T2.position"),
     "nan": (3, None, "platform_radius"),
-    "collinear-references": (9, None, "base_references"),
-    "duplicate-key": (13, 1, "name"),
+    "collinear-references": (_line("base_references:"), None, "base_references"),
+    "duplicate-key": (len(ROBOT_TEXT.splitlines()) + 1, 1, "name"),
 }
 
 
