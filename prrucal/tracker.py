@@ -6,7 +6,7 @@ Input files, recognised from their content (``fmt`` ``auto``) or forced (``sa``,
   ``point``, ``name``, …, else the first column) with ``x,y,z``, as other tracker programs
   export. Extra columns are kept.
 - **SpatialAnalyzer export with a header row**: ``Collection,Group,Point,X,Y,Z`` (``Target``
-  for ``Point``; ``Collection`` optional; other columns dropped).
+  or ``Name`` for ``Point``; ``Collection`` optional; other columns dropped).
 - **SpatialAnalyzer export as SA writes it**, without a header row (:mod:`prrucal.sa_export`).
 
 Optional 1-sigma columns ``sx,sy,sz`` (or SA's ``Ux,Uy,Uz``) become ``sx,sy,sz`` in mm.
@@ -35,7 +35,14 @@ from .errors import PrrucalError
 from .io import read_text
 from .registration import Drift, base_drift, off_fit_notes, register_sets
 from .robot import Robot
-from .sa_export import Comments, is_data_line, parse_columns, read_comments, read_rows
+from .sa_export import (
+    Comments,
+    has_number,
+    is_data_line,
+    parse_columns,
+    read_comments,
+    read_rows,
+)
 from .tables import (
     BASE,
     MEASUREMENT_COLUMNS,
@@ -76,20 +83,21 @@ def unit_scale(units: str) -> float:
 
 
 def _header(text: str) -> list[str] | None:
-    """The header fields (stripped), or None if the file has no header row."""
+    """The header fields (stripped), or None if the file has no header row (its first line
+    is data: it holds a number)."""
     lines = text.split("\n")
     start = first_content_line(lines, "//")
-    if start == len(lines) or is_data_line(lines[start]):
+    if start == len(lines) or is_data_line(lines[start]) or has_number(lines[start]):
         return None
     head = lines[start]
     return [h.strip().strip('"').strip() for h in head.split(detect_separator(head))]
 
 
 def detect_format(text: str) -> str:
-    """``sa`` for a headerless export or a header with ``Collection`` or ``Group``, else
-    ``generic``."""
+    """``sa`` for a headerless export (or one with a space-separated header) or a header with
+    ``Collection`` or ``Group``, else ``generic``."""
     names = _header(text)
-    if names is None:
+    if names is None or _spaced_header(text.split("\n")) is not None:
         return "sa" if text.strip("\n\r\t /") else "generic"
     return "sa" if {"collection", "group"} & {n.casefold() for n in names} else "generic"
 
@@ -245,7 +253,8 @@ def _read_headed(path: str, text: str, header: list[str], pattern: str | None) -
         return df.rename(columns=dict(zip(sig, SIGMA_COLUMNS, strict=True))) if sig else df
     grouped = bool({"collection", "group"} & names)
     if grouped:
-        point = "Target" if "target" in names and "point" not in names else "Point"
+        point = next((h for h in ("Point", "Target", "Name") if h.casefold() in names),
+                     "Point")
         required = ["Group", point, "X", "Y", "Z"]
     else:
         name = next((h for h in NAME_HEADERS if h in names), (header or [""])[0].casefold())
@@ -532,12 +541,13 @@ def build_measurements(tracker: pd.DataFrame, setpoints: pd.DataFrame, robot: Ro
                        ) -> tuple[pd.DataFrame, ImportReport]:
     """Join tracker rows with setpoints by pose_id → the measurement table (DESIGN §8).
 
-    Base rows (every set) come first (empty d1..d3), then the pose rows, each in file order;
-    generic tracker extra columns and ``sx,sy,sz`` are carried through, and so is the
-    setpoints' ``set`` column. Errors: duplicate (pose_id, target), unknown target or base
-    reference, base distances off (see :func:`check_units`, per set), base-reference sets
-    further apart than ``max_drift`` (see :func:`check_drift`), tracker poses without
-    setpoints, no measured pose at all.
+    Base rows (every set: ``base`` first, references in robot.yaml order) come first (empty
+    d1..d3), then the pose rows in setpoints order, targets in robot.yaml order, whatever
+    the tracker file's order; generic tracker extra columns and ``sx,sy,sz`` are carried
+    through, and so is the setpoints' ``set`` column. Errors: duplicate (pose_id, target),
+    unknown target or base reference, base distances off (see :func:`check_units`, per
+    set), base-reference sets further apart than ``max_drift`` (see :func:`check_drift`),
+    tracker poses without setpoints, no measured pose at all.
     """
     tracker_path, setpoints_path = str(tracker_path), str(setpoints_path)
     if not max_drift >= 0:
@@ -568,14 +578,27 @@ def build_measurements(tracker: pd.DataFrame, setpoints: pd.DataFrame, robot: Ro
                            f"{_first_few([str(p) for p in orphan])}", tracker_path,
                            int(lines[~base_mask][index < 0][0]),
                            column_number(tracker, "pose_id"))
-    table = _assemble(base, poses, setpoints, index)
+    table = _assemble(*_in_order(base, poses, index, robot), setpoints)
     report = _report(base, poses, sp_ids, robot, tol)
     report.drift, report.max_drift = drift, max_drift
     return table, report
 
 
-def _assemble(base: pd.DataFrame, poses: pd.DataFrame, setpoints: pd.DataFrame,
-              index: np.ndarray) -> pd.DataFrame:
+def _in_order(base: pd.DataFrame, poses: pd.DataFrame, index: np.ndarray, robot: Robot
+              ) -> tuple[pd.DataFrame, pd.DataFrame, np.ndarray]:
+    """Base rows by set (``base`` first, then as met) and robot.yaml order; pose rows in
+    setpoints order (``index``), targets in robot.yaml order: the export's order is lost."""
+    set_rank = {s: k for k, s in enumerate(_sets(base))}
+    ref_rank = {n: k for k, n in enumerate(robot.base_references)}
+    b = np.lexsort((base["target"].map(ref_rank).to_numpy(),
+                    base["pose_id"].map(set_rank).to_numpy()))
+    target_rank = {n: k for k, n in enumerate(robot.target_names)}
+    p = np.lexsort((poses["target"].map(target_rank).to_numpy(), index))
+    return base.iloc[b], poses.iloc[p], index[p]
+
+
+def _assemble(base: pd.DataFrame, poses: pd.DataFrame, index: np.ndarray,
+              setpoints: pd.DataFrame) -> pd.DataFrame:
     """Measurement rows: base first (NaN d1..d3), then poses with their setpoints."""
     d = setpoints[["d1", "d2", "d3"]].to_numpy(dtype=float)
     d_all = np.vstack([np.full((len(base), 3), np.nan), d[index]])

@@ -66,11 +66,14 @@ class Page(HTMLParser):
 
 
 @pytest.fixture(scope="module")
-def demo(tmp_path_factory) -> Path:
-    work = tmp_path_factory.mktemp("demo")
-    res = ok(run("demo", "--workdir", work))
-    assert f"report: {(work / 'report.html').resolve()}" in res.stderr  # says where it is
-    return work
+def demo(demo_run) -> Path:
+    """The demo's folder (one run for the session, see conftest.py)."""
+    return demo_run[0]
+
+
+def test_the_demo_says_where_the_report_is(demo_run):
+    work, res = demo_run
+    assert f"report: {(work / 'report.html').resolve()}" in res.stderr
 
 
 def parse(path: Path) -> Page:

@@ -165,6 +165,19 @@ def test_options_read_like_the_generic_file(tmp_path, robot, lay):
     assert ("sx" in back.columns) == lay.column_list
 
 
+def test_export_order_does_not_matter(tmp_path, robot):
+    """SA may sort by group and name: the table follows the setpoints and robot.yaml."""
+    tracker, setpoints = simulated(robot)
+    write_table(tracker, tmp_path / "gen.csv", float_format="%.6f")
+    write_table(setpoints, tmp_path / "sp.csv")
+    generic = read_tracker(tmp_path / "gen.csv")
+    shuffled = generic.sample(frac=1.0, random_state=3).reset_index(drop=True)
+    path = put(tmp_path, sa_export(shuffled, Layout(names="gt", sep=",")), "sa.txt")
+    a, _ = import_tracker(tmp_path / "gen.csv", tmp_path / "sp.csv", robot)
+    b, _ = import_tracker(path, tmp_path / "sp.csv", robot)
+    pd.testing.assert_frame_equal(a, b, rtol=1e-9)
+
+
 def test_uncertainties_carried_in_mm(tmp_path, robot):
     tracker, setpoints = simulated(robot)
     write_table(with_sigmas(tracker), tmp_path / "gen.csv", float_format="%.6f")
@@ -297,6 +310,11 @@ def test_negative_sigma_in_a_table(tmp_path):
           line=2, column=6, match="negative uncertainty -0.2 in column 'Uy'")
 
 
+def test_group_and_name_columns(tmp_path):
+    df = read_tracker(put(tmp_path, "Group,Name,X,Y,Z\nBase,A1,1,2,3\nP1,T1,4,5,6\n"))
+    assert df["pose_id"].tolist() == ["base", "P1"] and df["target"].tolist() == ["A1", "T1"]
+
+
 def test_generic_table_with_sigma_columns_in_metres(tmp_path):
     df = read_tracker(put(tmp_path, "pose_id,target,x,y,z,sx,sy,sz\nP1,T1,1,2,3,1e-5,2e-5,\n"),
                       units="m")
@@ -357,6 +375,7 @@ def test_non_cartesian_export_refused(tmp_path, comment):
     ("// Group, Target, X, Y, Z\nA,P1,T1,1,2,3\n", 1, None, "the column list gives 2"),
     ("A,P1,,1,2,3\n", 1, 3, "empty Point"),
     ("P1_T1 1 2 3\nP1_T1 4 5 6\n", 2, 1, "duplicate (pose_id, target)"),
+    ("Job P1 T1 1 2\n", 1, 4, "found 2 number(s)"),
 ])
 def test_broken_files_fail_with_the_line(tmp_path, text, line, column, match):
     err = fails(read_tracker, put(tmp_path, text), line=line, column=column, match=match)
@@ -396,6 +415,7 @@ def test_numeric_target_names_settled_by_the_robot(tmp_path):
 
 def test_header_row_separated_by_spaces(tmp_path):
     text = "Group Target X Y Z Ux Uy Uz Time\nP1 T1 1 2 3 0.1 0.2 0.3 10:31:07\n"
+    assert detect_format(text) == "sa"
     df = read_tracker(put(tmp_path, text), units="m")
     assert df.attrs["lines"] == (2,)
     np.testing.assert_allclose(df.loc[0, ["x", "sx", "sz"]].to_numpy(float), [1000, 100, 300])
@@ -471,3 +491,17 @@ def test_cli_import_of_sa_layouts(tmp_path, robot, lay, fmt):
     ok(run("import", path, *common, "--format", fmt, *units, "-o", tmp_path / "b.csv"))
     a, b = read_measurements(tmp_path / "a.csv"), read_measurements(tmp_path / "b.csv")
     pd.testing.assert_frame_equal(a, b, rtol=1e-9)
+
+
+def test_cli_reads_a_headerless_export_from_stdin(tmp_path, robot):
+    from helpers_cli import ok, run
+
+    from prrucal.robot import sample_robot_path
+
+    tracker, setpoints = simulated(robot)
+    write_table(setpoints, tmp_path / "sp.csv")
+    text = sa_export(tracker, Layout(names="t", sep=" ", unit="m", trailing=("time",)))
+    result = ok(run("import", "-", "--setpoints", tmp_path / "sp.csv", "--robot",
+                    sample_robot_path(), input=text))
+    assert result.stdout.startswith("pose_id,target,d1,d2,d3,x,y,z\nbase,A1,,,,")
+    assert "12 target points in 4 poses, 3 base references" in result.stderr
