@@ -731,8 +731,7 @@ def compensate(
     rb = _robot(robot)
     calib = cal.load_calibration(calibration, rb)
     if grid is not None:
-        with LazyProgress("interpolation check"):
-            table = comp.grid_table(rb, calib, comp.parse_grid(grid), max_interpolation_error)
+        table = comp.grid_table(rb, calib, comp.parse_grid(grid), max_interpolation_error)
     else:
         df = tables.read_poses(poses)
         table = comp.compensation_table(rb, calib, df[["z", "alpha", "beta"]].to_numpy(float),
