@@ -31,16 +31,26 @@ def require() -> Any:
     return matplotlib
 
 
-def _figure(height: float, rows: int = 1, cols: int = 1, **kw: Any) -> tuple[Any, Any]:
-    """A matplotlib Figure (no pyplot state) and its axes."""
+def _figure(height: float, rows: int, cols: int, margins: tuple[float, ...]
+            ) -> tuple[Any, Any]:
+    """A matplotlib Figure (no pyplot state) and its axes (rows, cols).
+
+    ``margins`` (inches): left, right, bottom, top, and the gaps between rows and columns.
+    Fixed margins instead of a layout engine: the figures draw twice as fast.
+    """
     matplotlib = require()
     from matplotlib.figure import Figure
 
     matplotlib.rcParams.update({"svg.fonttype": "none", "svg.hashsalt": "prrucal",
                                 "font.size": 8, "axes.titlesize": 9, "axes.grid": True,
                                 "grid.alpha": 0.3, "font.family": "sans-serif"})
-    fig = Figure(figsize=(WIDTH, height), layout="constrained")
-    return fig, fig.subplots(rows, cols, squeeze=False, **kw)
+    left, right, bottom, top, hgap, wgap = margins
+    fig = Figure(figsize=(WIDTH, height))
+    axes_h = (height - bottom - top - (rows - 1) * hgap) / rows
+    axes_w = (WIDTH - left - right - (cols - 1) * wgap) / cols
+    fig.subplots_adjust(left=left / WIDTH, right=1 - right / WIDTH, bottom=bottom / height,
+                        top=1 - top / height, hspace=hgap / axes_h, wspace=wgap / axes_w)
+    return fig, fig.subplots(rows, cols, squeeze=False)
 
 
 def _svg(fig: Any) -> str:
@@ -56,7 +66,7 @@ def pose_residuals(groups: list[dict[str, Any]]) -> str:
     Each group: ``title``, ``pose_ids`` (n,), ``before`` and ``after`` (n,) or None, and the
     validation ``rms_before`` / ``rms_after`` drawn as dashed lines.
     """
-    fig, axes = _figure(2.3 * len(groups), len(groups), 1)
+    fig, axes = _figure(2.3 * len(groups), len(groups), 1, (0.6, 0.1, 0.5, 0.25, 0.8, 0))
     for ax, g in zip(axes[:, 0], groups):
         x = np.arange(len(g["pose_ids"]))
         for key, colour, marker in (("before", BEFORE, "s"), ("after", AFTER, "o")):
@@ -86,7 +96,7 @@ def histograms(groups: list[dict[str, Any]]) -> str:
 
     Each group: ``title``, ``before`` and ``after`` arrays of point errors (mm) or None.
     """
-    fig, axes = _figure(2.4, 1, 2)
+    fig, axes = _figure(2.4, 1, 2, (0.5, 0.1, 0.45, 0.25, 0, 0.55))
     for ax, key, name in zip(axes[0], ("before", "after"), ("nominal model", "calibrated model")):
         values = [g[key] for g in groups if g[key] is not None and g[key].size]
         if not values:
@@ -108,7 +118,7 @@ def workspace(z: np.ndarray, tilt: np.ndarray, before: np.ndarray | None, after:
     """Per-pose 3-D error over the workspace: z (mm) against tilt (deg), coloured by error."""
     panels = [(e, n) for e, n in ((before, "nominal model"), (after, "calibrated model"))
               if e is not None]
-    fig, axes = _figure(2.6, 1, len(panels))
+    fig, axes = _figure(2.6, 1, len(panels), (0.55, 0.6, 0.45, 0.25, 0, 1.1))
     for ax, (e, name) in zip(axes[0], panels):
         sc = ax.scatter(tilt, z, c=e, cmap="viridis", s=28, edgecolors="k", linewidths=0.3)
         fig.colorbar(sc, ax=ax, label="3-D error (mm)")
@@ -127,7 +137,7 @@ def parameters(limbs: list[dict[str, Any]]) -> str:
     ``held`` (× at 0: not determined, held at nominal). 2-sigma bars wider than the panel are
     cut at its edge and their half-width written there.
     """
-    fig, axes = _figure(3.0 * len(limbs), len(limbs), 2)
+    fig, axes = _figure(3.0 * len(limbs), len(limbs), 2, (1.3, 0.1, 0.35, 0.25, 0.55, 1.4))
     for row_axes, limb in zip(axes, limbs):
         for ax, angle in zip(row_axes, (False, True)):
             rows = [r for r in limb["rows"] if r["angle"] == angle]
