@@ -434,13 +434,19 @@ def _iso(gs: list[Group]) -> str:
                       "AP calibrated (mm)", "RP (mm)"], rows, "iso"))
 
 
-def _compensation(path: str | None, table: dict[str, Any] | None) -> str:
+def _compensation(path: str | None, table: dict[str, Any] | None,
+                  calibration: Calibration) -> str:
     if path is None or table is None:
         return ""
     check = table.get("interpolation") or {}
     grid = table.get("grid") or {}
     counts = table.get("counts") or {}
+    made = _section(table, "calibration")
+    same = made.get("sha256") == _sha256(calibration.source)
     rows = [["file", Path(path).name],
+            ["made from", f"{made.get('file', '—')} ("
+                          + ("this calibration" if same else "NOT this calibration: its "
+                             "sha256 differs") + ")"],
             ["grid", ", ".join(f"{a} {grid[a]['start']:g}…{grid[a]['stop']:g} step "
                                f"{grid[a]['step']:g} ({grid[a]['count']})" for a in AXES
                                if a in grid) or "— (a list of poses)"],
@@ -510,7 +516,7 @@ def build(robot: Robot, calibration: Calibration, measurements: str,
             f'<p class="headline">{_e(headline)}</p>',
             _summary(robot, calibration, measurements, gs), _validation(gs),
             _plots(calibration, gs), _parameters(calibration), _unidentifiable(calibration),
-            _iso(gs), _compensation(compensation, comp)]
+            _iso(gs), _compensation(compensation, comp, calibration)]
     notes = [f"{g.title}: {line}" for g in gs for line in _flagged(g.figures)]
     if notes:
         body.append("<h2>Poses left out or flagged, and notes</h2><ul>"

@@ -133,6 +133,11 @@ def test_report_names_the_summary_and_parameters(demo):
     assert unidentifiable and all(name in text for name in unidentifiable)
     assert "ISO 9283" in text and "no setpoint repeats" in text.lower()
     assert "trilinear" in text and "max error (mm)" in text
+    assert "cal-complete.yaml (this calibration)" in text
+    check = yaml.safe_load((demo / "compensation.yaml").read_text())["interpolation"]
+    html = (demo / "report.html").read_text()
+    for key in ("max", "rms"):  # the table's own figures, unrounded in data-value
+        assert f'data-value="{check[key]!r}">{check[key]:.6f}<' in html
 
 
 def test_parameter_kinds():
