@@ -20,7 +20,7 @@ import numpy as np
 import pandas as pd
 
 from . import kinematics as kin
-from .compensate import AXES, axis_values, csv_row, grid_nodes, load_table
+from .compensate import AXES, GRID_DECIMALS, csv_row, grid_nodes, load_table
 from .errors import PrrucalError
 from .interpolation import TableGrid
 from .robot import Robot
@@ -42,12 +42,13 @@ LOOKED_UP = ("offset_d1", "offset_d2", "offset_d3", "x", "y", "gamma")
 
 
 def _from_yaml(path: str) -> tuple[dict[str, np.ndarray], list[dict[str, Any]], str | None]:
+    """The grid (each axis from its start, stop and count), flat node rows, robot sha256."""
     data = load_table(path)
     if not isinstance(data.get("grid"), dict):
         raise PrrucalError("the table was made for a list of poses, not a grid: a "
                            "controller cannot interpolate it (use compensate --grid)", path)
-    grid = {a: axis_values(float(g["start"]), float(g["stop"]), float(g["step"] or 1.0))
-            for a, g in ((a, data["grid"][a]) for a in AXES)}
+    grid = {a: np.round(np.linspace(float(g["start"]), float(g["stop"]), int(g["count"])),
+                        GRID_DECIMALS) for a, g in ((a, data["grid"][a]) for a in AXES)}
     robot = data.get("robot") if isinstance(data.get("robot"), dict) else {}
     return grid, [csv_row(n) for n in data.get("nodes") or []], robot.get("sha256")
 

@@ -16,6 +16,7 @@ from scipy.interpolate import RegularGridInterpolator
 
 from prrucal import calibration as calmod
 from prrucal import compensate as co
+from prrucal import controller
 from prrucal import kinematics as kin
 from prrucal.calibration import Calibration
 from prrucal.errors import PrrucalError
@@ -427,3 +428,20 @@ def test_cli_compensate_csv_and_ik_compensation(robot, files, tmp_path):
 
 def load_calibration_model(robot, path):
     return calmod.load_calibration(path, robot).model
+
+
+def test_the_controller_reproduces_the_nodes(robot, cal, tmp_path):
+    """At the nodes the look-up returns the table's corrected setpoints (a step of 10/3°)."""
+    g = co.parse_grid("z=370:430:60,alpha=-10:10:3.3333333333333335,beta=-5:5:5")
+    table = co.grid_table(robot, cal, g)
+    path = tmp_path / "c.yaml"
+    path.write_text(co.dumps(table))
+    nodes = table["nodes"]
+    poses = pd.DataFrame({"pose_id": [f"N{n['index']}" for n in nodes],
+                          "z": [n["z"] for n in nodes], "alpha": [n["alpha"] for n in nodes],
+                          "beta": [n["beta"] for n in nodes]})
+    out = controller.interpolated_table(robot, controller.load_compensation(str(path)), poses)
+    corrected = np.array([[n["corrected"][f"d{i}"] for i in (1, 2, 3)] for n in nodes])
+    np.testing.assert_allclose(out[["d1", "d2", "d3"]].to_numpy(), corrected, atol=1e-9)
+    gamma = np.array([n["parasitic"]["gamma"] for n in nodes])
+    np.testing.assert_allclose(out["gamma"].to_numpy(), gamma, atol=1e-9)
