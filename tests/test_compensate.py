@@ -445,3 +445,18 @@ def test_the_controller_reproduces_the_nodes(robot, cal, tmp_path):
     np.testing.assert_allclose(out[["d1", "d2", "d3"]].to_numpy(), corrected, atol=1e-9)
     gamma = np.array([n["parasitic"]["gamma"] for n in nodes])
     np.testing.assert_allclose(out["gamma"].to_numpy(), gamma, atol=1e-9)
+
+
+def test_cli_refusals_are_one_line(files, tmp_path):
+    R = ("--robot", SAMPLE, "-c", files)
+    (tmp_path / "p.csv").write_text("pose_id,z,alpha,beta\nA,400,0,0\nB,410,5,-5\n")
+    ok(run("compensate", *R, tmp_path / "p.csv", "-o", tmp_path / "poses.yaml"))
+    line = error_line(run("ik", "--robot", SAMPLE, "--compensation", tmp_path / "poses.yaml",
+                          tmp_path / "p.csv"))
+    assert "list of poses" in line and "poses.yaml" in line
+    line = error_line(run("compensate", *R, tmp_path / "p.csv",
+                          "--max-interpolation-error", "0.001"))
+    assert "--max-interpolation-error needs --grid" in line
+    line = error_line(run("ik", *R, "--compensation", tmp_path / "poses.yaml",
+                          tmp_path / "p.csv"))
+    assert "not both" in line
