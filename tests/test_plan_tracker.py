@@ -113,7 +113,8 @@ def test_planned_poses_are_measurable(tracked: Robot, planned) -> None:
     names = np.array(tracked.target_names)
     assert [set(names[s]) for s in seen] == [set(s.split()) for s in cal["targets"]]
     res = ident.identify(tracked, meas)
-    assert res.rank >= report.parameters and res.after.rms < 1e-6  # noise-free: widened
+    assert res.rank >= report.parameters
+    assert res.after.rms < 1e-3 * res.before.rms  # noise-free: only the model's own misfit
 
 
 def test_planned_beat_random_poses_measured_alike(tracked: Robot, planned) -> None:
