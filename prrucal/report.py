@@ -43,6 +43,8 @@ class Group:
     key: str
     """``calibration``, ``held-out`` or ``all``."""
     title: str
+    how: str
+    """How its poses were told apart (for the summary)."""
     report: val.ValidationReport
     figures: dict[str, Any]
     """:func:`prrucal.validate.to_json` of ``report``."""
@@ -79,34 +81,42 @@ def _subset(df: pd.DataFrame, keep: np.ndarray) -> pd.DataFrame:
     return out
 
 
-def split(df: pd.DataFrame, calibration: Calibration) -> list[tuple[str, str, pd.DataFrame]]:
-    """(key, title, rows) of the calibration poses and the held-out poses (see module doc)."""
+def split(robot: Robot, calibration: Calibration, df: pd.DataFrame, path: str,
+          sha256: str | None) -> list[tuple[str, str, str, pd.DataFrame]]:
+    """(key, title, how, rows) of the calibration and the held-out poses (see module doc).
+
+    With the calibration's fitted pose ids, a pose is in the fit as :func:`validate.poses_in_fit`
+    says (never for another file: its sha256 differs).
+    """
     poses = df["pose_id"].astype(str)
     measured = (poses != "base").to_numpy()
-    fitted = fitted_pose_ids(calibration)
-    if fitted is not None:
-        in_fit = poses.isin(fitted).to_numpy()
-        how = "the calibration's fitted poses"
+    if fitted_pose_ids(calibration) is not None:
+        seen = val.poses_in_fit(calibration, from_table(df, robot, path), sha256)
+        in_fit = poses.isin(seen).to_numpy()
+        how = ("the calibration's fitted poses" if seen else
+               "none of them is a fitted pose of the calibration (another file)")
     elif "set" in df.columns:
         in_fit = (df["set"].astype(str) == CALIBRATION_SET).to_numpy()
-        how = f"set = {CALIBRATION_SET}"
+        how = f"by the set column: {CALIBRATION_SET} / other sets"
     else:
-        return [("all", "all poses (the fit may have used them)", df)]
+        return [("all", "all poses", "no set column and no fitted poses recorded: the fit may "
+                 "have used them", df)]
     out = []
-    for key, title, keep in (("calibration", f"calibration poses ({how})", in_fit),
-                             ("held-out", "held-out poses (not in the fit)", ~in_fit)):
+    for key, title, keep in (("calibration", "calibration poses", in_fit),
+                             ("held-out", "held-out poses", ~in_fit)):
         if (keep & measured).any():
-            out.append((key, title, _subset(df, keep & measured)))
+            out.append((key, title, how, _subset(df, keep & measured)))
     return out
 
 
 def groups(robot: Robot, calibration: Calibration, path: str) -> list[Group]:
     """validate's report and JSON figures for each pose group of the measurement file."""
     df = read_measurements(path)
+    sha = _sha256(path)
     out = []
-    for key, title, rows in split(df, calibration):
-        rep = val.validate(robot, calibration, from_table(rows, robot, path))
-        out.append(Group(key, title, rep, val.to_json(rep)))
+    for key, title, how, rows in split(robot, calibration, df, path, sha):
+        rep = val.validate(robot, calibration, from_table(rows, robot, path), sha)
+        out.append(Group(key, title, how, rep, val.to_json(rep)))
     if not out:
         raise PrrucalError("no measured poses (only base references)", path)
     return out
@@ -195,11 +205,12 @@ def _figure(fid: str, svg: str, caption: str) -> str:
             "</figure>")
 
 
-def _sha256(path: str) -> str:
+def _sha256(path: str) -> str | None:
+    """sha256 of the file's bytes (None for standard input or an unreadable file)."""
     try:
-        return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+        return None if path == "-" else hashlib.sha256(Path(path).read_bytes()).hexdigest()
     except OSError:
-        return "—"
+        return None
 
 
 # ---------------------------------------------------------------- sections
@@ -211,9 +222,9 @@ def _summary(robot: Robot, calibration: Calibration, path: str, gs: list[Group])
     rows = [
         ["machine", f"{robot.name} ({Path(robot.source).name})"],
         ["robot sha256", robot.sha256],
-        ["data", f"{Path(path).name} (sha256 {_sha256(path)[:16]}…): "
+        ["data", f"{Path(path).name} (sha256 {(_sha256(path) or '—')[:16]}…): "
                  + "; ".join(f"{g.title}: {g.figures['poses']} poses, {g.figures['points']} "
-                             f"points" for g in gs)],
+                             f"points" for g in gs) + f" ({gs[0].how})"],
         ["calibration", f"{Path(calibration.source).name}, fitted on "
                         f"{fitted_on(calibration)}, created {d.get('created', '—')}"],
         ["model / solver", f"{d.get('model', '—')} / {d.get('solver', '—')}"],
@@ -248,18 +259,22 @@ SHOWN_FIT = {"poses", "equations", "identified", "rank", "condition_number", "si
              "converged", "stop_reason", "reason"}
 
 
-def _flat(value: Any) -> str | None:
-    """Short text of a scalar or a mapping of scalars; None for anything bigger."""
+def _flat(value: Any, depth: int = 0) -> str | None:
+    """Short text of a scalar, or of a mapping of those (two levels; long notes left out);
+    None for anything bigger."""
     if isinstance(value, float):
         return f"{value:.4g}"
     if isinstance(value, (str, int, bool)) or value is None:
         text = str(value)
         return text if len(text) <= 200 else None
-    if isinstance(value, dict) and len(value) <= 12:
-        parts = [(k, _flat(v)) for k, v in value.items()]
-        if all(t is not None and not isinstance(v, dict) for (_, t), v in
-               zip(parts, value.values())):
-            return ", ".join(f"{k} {t}" for k, t in parts)
+    if isinstance(value, dict) and len(value) <= 12 and depth < 2:
+        parts = [(k, _flat(v, depth + 1)) for k, v in value.items()
+                 if not (isinstance(v, str) and len(v) > 200)]
+        if parts and all(t is not None for _, t in parts):
+            sep = "; " if depth == 0 and any(isinstance(value[k], dict) for k, _ in parts) \
+                else ", "
+            return sep.join(f"{k} ({t})" if isinstance(value[k], dict) else f"{k} {t}"
+                            for k, t in parts)
     return None
 
 
@@ -269,7 +284,8 @@ def _other_fields(data: dict[str, Any]) -> list[list[str]]:
     items = [(f"fit: {k}", v) for k, v in fit.items() if k not in SHOWN_FIT]
     items += [(k, v) for k, v in data.items() if k not in KNOWN and k != "fit"
               and not k.startswith("covariance")]
-    return [[k.replace("_", " "), text] for k, v in items if (text := _flat(v)) is not None]
+    return [[k.replace("_", " "), text] for k, v in items
+            if v is not None and (text := _flat(v)) is not None]
 
 
 def _g(v: Any) -> str:
@@ -277,7 +293,8 @@ def _g(v: Any) -> str:
 
 
 def _validation(gs: list[Group]) -> str:
-    head = ["poses", "model", "points", "RMS (mm)", "mean (mm)", "max (mm)", "improvement"]
+    head = ["poses", "model", "points", "RMS (mm)", "mean (mm)", "max (mm)", "improvement",
+            "predicted RMS (mm)", "achieved / predicted"]
     rows = []
     for g in gs:
         j = g.figures
@@ -286,18 +303,24 @@ def _validation(gs: list[Group]) -> str:
             if s is None:
                 continue
             imp = j["improvement_percent"] if key == "after" else None
+            predicted = (j.get("predicted") or {}).get("rms") if key == "after" else None
+            ratio = j.get("ratio") if key == "after" else None
             rows.append([f'<th id="{g.key}-{key}">{_e(g.title)}</th>', name, str(s["points"]),
                          _mm(s["rms"]), _mm(s["mean"]), _mm(s["max"]),
-                         "" if imp is None else f"{imp:.1f} %"])
+                         "" if imp is None else f"{imp:.1f} %",
+                         _mm(predicted) if key == "after" else "",
+                         "" if ratio is None else f"{ratio:.2f}"])
     targets = []
     for g in gs:
         for name, t in g.figures["per_target"].items():
-            targets.append([_e(g.title), name, str(t["points"]),
+            targets.append([g.title, name, str(t["points"]),
                             *(_mm(None if t[k] is None else t[k]["rms"]) for k in ("before",
                                                                                    "after"))])
     return ("<h2>Errors before and after</h2><p>3-D distance between each measured target "
             "and the model's prediction at the pose's setpoints, tracker frame, registration "
-            "by the file's base references (the figures of <code>prrucal validate</code>).</p>"
+            "by the file's base references (the figures of <code>prrucal validate</code>). "
+            "Predicted: the RMS error the calibration's covariance and the tracker noise "
+            "predict for the same points, where the calibration carries a covariance.</p>"
             + _table(head, rows, "figures")
             + _table(["poses", "target", "points", "nominal RMS (mm)", "calibrated RMS (mm)"],
                      targets, "targets"))
@@ -328,7 +351,7 @@ def _plots(calibration: Calibration, gs: list[Group]) -> str:
         "<h2>Where in the workspace</h2>",
         _figure("plot-workspace", plots.workspace(
             coords[ok, 2], tilt[ok], None if before is None else before[ok],
-            _pose_errors(rep, rep.after)[ok], held.title.split(" (")[0]),
+            _pose_errors(rep, rep.after)[ok], held.title),
             "Error per pose (RMS over its targets) against the platform's height z and its "
             "tilt (angle of the platform normal from vertical, arccos(cos α·cos β)); the pose "
             "is the calibrated model's forward kinematics at the setpoints."),
@@ -340,10 +363,10 @@ def _parameters(calibration: Calibration) -> str:
     if not rows:
         return "<h2>Parameters</h2><p>The calibration lists no parameters.</p>"
     counts = {k: sum(r["kind"] == k for r in rows) for k in ("measured", "combination", "held")}
-    table = [[_e(r["name"]), "mrad" if r["angle"] else "mm",
+    table = [[r["name"], "mrad" if r["angle"] else "mm",
               f"{r['value']:+.4f}" if r["kind"] != "held" else "0 (held)",
               "—" if r["sigma"] is None or r["kind"] != "measured" else f"{r['sigma']:.4f}",
-              _e(r.get("status", "") + (f": {r['held_because']}" if r.get("held_because")
+              (r.get("status", "") + (f": {r['held_because']}" if r.get("held_because")
                                         else ""))] for r in rows]
     return ("<h2>Parameters</h2>"
             + _figure("plot-parameters", plots.parameters(_by_limb(rows)),
@@ -368,9 +391,9 @@ def _terms(items: Any) -> str:
 def _unidentifiable(calibration: Calibration) -> str:
     """The held parameters and what absorbs them; the combinations with their terms."""
     data = calibration.data
-    rows = [[_e(name), "held", _e(_terms(items))]
+    rows = [[name, "held", _terms(items)]
             for name, items in _section(data, "unidentifiable").items()]
-    rows += [[_e(r["name"]), "combination", _e(_terms(r.get("combination")))]
+    rows += [[r["name"], "combination", _terms(r.get("combination"))]
              for r in data.get("parameters") or []
              if isinstance(r, dict) and parameter_kind(r) == "combination"]
     note = data.get("status_note") or data.get("unidentifiable_note") or ""
@@ -389,7 +412,7 @@ def _iso(gs: list[Group]) -> str:
         iso = g.figures["iso9283"]
         for grp in (iso or {}).get("groups", []):
             for target, t in grp["targets"].items():
-                rows.append([_e(g.title), _e(", ".join(grp["pose_ids"])), target, str(t["n"]),
+                rows.append([g.title, ", ".join(grp["pose_ids"]), target, str(t["n"]),
                              _mm(t["ap_before"]), _mm(t["ap_after"]), _mm(t["rp"])])
     if not rows:
         return ("<h2>ISO 9283</h2><p>No setpoint repeats in the file, so pose accuracy and "
