@@ -34,7 +34,12 @@ def read_text(path: str | Path) -> str:
     return text.replace("\r\n", "\n").replace("\r", "\n")
 
 
-def _construct(node: yaml.Node, key: tuple, marks: Marks, path: str) -> Any:
+_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+"""libyaml's parser where PyYAML has it (a large calibration covariance parses 10× faster)."""
+
+
+def _construct(node: yaml.Node, key: tuple, marks: Marks, path: str,
+               scalars: yaml.SafeLoader) -> Any:
     """Plain Python value of a composed YAML node; records each node's (line, column)."""
     marks[key] = (node.start_mark.line + 1, node.start_mark.column + 1)
     if isinstance(node, yaml.MappingNode):
@@ -43,29 +48,21 @@ def _construct(node: yaml.Node, key: tuple, marks: Marks, path: str) -> Any:
             line, col = knode.start_mark.line + 1, knode.start_mark.column + 1
             if not isinstance(knode, yaml.ScalarNode):
                 raise PrrucalError("a mapping key must be a plain value", path, line, col)
-            k = _scalar(knode)
+            k = scalars.construct_object(knode)
             if k in out:
                 raise PrrucalError(f"duplicate key '{k}'", path, line, col)
-            out[k] = _construct(vnode, (*key, k), marks, path)
+            out[k] = _construct(vnode, (*key, k), marks, path, scalars)
         return out
     if isinstance(node, yaml.SequenceNode):
-        return [_construct(v, (*key, i), marks, path) for i, v in enumerate(node.value)]
-    return _scalar(node)
-
-
-def _scalar(node: yaml.ScalarNode) -> Any:
-    loader = yaml.SafeLoader("")
-    try:
-        return loader.construct_object(node)
-    finally:
-        loader.dispose()
+        return [_construct(v, (*key, i), marks, path, scalars) for i, v in enumerate(node.value)]
+    return scalars.construct_object(node)
 
 
 def load_yaml(path: str | Path, text: str | None = None) -> tuple[Any, Marks]:
     """Parse a YAML file safely; returns the data and a map key-path → (line, column)."""
     text = read_text(path) if text is None else text
     try:
-        node = yaml.compose(text, Loader=yaml.SafeLoader)
+        node = yaml.compose(text, Loader=_LOADER)
     except yaml.MarkedYAMLError as exc:
         mark = exc.problem_mark or exc.context_mark
         line, col = (mark.line + 1, mark.column + 1) if mark else (None, None)
@@ -76,8 +73,9 @@ def load_yaml(path: str | Path, text: str | None = None) -> tuple[Any, Marks]:
     marks: Marks = {}
     if node is None:
         raise PrrucalError("empty YAML file", path)
+    scalars = yaml.SafeLoader("")
     try:
-        data = _construct(node, (), marks, str(path))
+        data = _construct(node, (), marks, str(path), scalars)
     except RecursionError:
         raise PrrucalError("not valid here: a YAML alias refers to itself (or nests too "
                            "deeply)", path) from None
@@ -85,6 +83,8 @@ def load_yaml(path: str | Path, text: str | None = None) -> tuple[Any, Marks]:
         mark = exc.problem_mark
         line, col = (mark.line + 1, mark.column + 1) if mark else (None, None)
         raise PrrucalError(f"not valid YAML: {exc.problem}", path, line, col) from None
+    finally:
+        scalars.dispose()
     return data, marks
 
 
