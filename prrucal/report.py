@@ -227,7 +227,8 @@ def _summary(robot: Robot, calibration: Calibration, path: str, gs: list[Group])
     rows = [
         ["machine", f"{robot.name} ({Path(robot.source).name})"],
         ["robot sha256", robot.sha256],
-        ["data", f"{Path(path).name} (sha256 {(_sha256(path) or '—')[:16]}…): "
+        ["data", ("standard input" if path == "-" else
+                  f"{Path(path).name} (sha256 {(_sha256(path) or '—')[:16]}…)") + ": "
                  + "; ".join(f"{g.title}: {g.figures['poses']} poses, {g.figures['points']} "
                              f"points" for g in gs) + f" ({gs[0].how})"],
         ["calibration", f"{Path(calibration.source).name}, fitted on "
