@@ -237,10 +237,10 @@ def test_bad_compensation_file_is_one_line(demo, tmp_path):
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 
 
-def chromium(*args: str) -> subprocess.CompletedProcess:
+def chromium(profile: Path, *args: str) -> subprocess.CompletedProcess:
     return subprocess.run([CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu",
-                           "--disable-background-networking", *args],
-                          capture_output=True, text=True, timeout=120, check=True)
+                           "--disable-background-networking", f"--user-data-dir={profile}",
+                           *args], capture_output=True, text=True, timeout=120, check=True)
 
 
 @pytest.mark.skipif(CHROMIUM is None, reason="chromium is not installed")
@@ -249,12 +249,12 @@ def test_chromium_renders_a_long_page_naming_the_held_out_rms(demo, tmp_path):
 
     url = (demo / "report.html").as_uri()
     png = tmp_path / "page.png"
-    chromium(f"--screenshot={png}", "--window-size=1200,3000", url)
+    chromium(tmp_path / "profile", f"--screenshot={png}", "--window-size=1200,3000", url)
     pixels = matplotlib.image.imread(png)[:, :, :3]
     inked = (pixels < 0.9).any(axis=2)
     assert inked[:900].mean() > 0.02    # the first screen is not blank
     assert inked[900:].mean() > 0.02    # and the page goes on beyond it
-    dom = chromium("--dump-dom", url).stdout
+    dom = chromium(tmp_path / "profile", "--dump-dom", url).stdout
     held_out = validate_json(demo, "validation")["after"]["rms"]
     assert f"held-out RMS {held_out:.4f} mm" in dom
     assert dom.count("<svg") >= 4
