@@ -393,10 +393,18 @@ def _parameters(calibration: Calibration) -> str:
             + "</details>")
 
 
+TERMS = 6
+"""At most this many terms of a combination are shown (the largest |coefficient|)."""
+
+
 def _terms(items: Any) -> str:
-    """``+0.865 × L1.R2.beta, …`` of a list of {with, coefficient}."""
-    return ", ".join(f"{c.get('coefficient', 0.0):+.3f} × {c.get('with', '?')}"
-                     for c in items or [] if isinstance(c, dict)) or "—"
+    """``+0.865 × L1.R2.beta, …`` of a list of {with, coefficient}: the largest terms."""
+    terms = sorted((c for c in items or [] if isinstance(c, dict)),
+                   key=lambda c: -abs(c.get("coefficient", 0.0)))
+    text = ", ".join(f"{c.get('coefficient', 0.0):+.3f} × {c.get('with', '?')}"
+                     for c in terms[:TERMS])
+    more = f", and {len(terms) - TERMS} smaller" if len(terms) > TERMS else ""
+    return text + more if text else "—"
 
 
 def _unidentifiable(calibration: Calibration) -> str:

@@ -169,7 +169,7 @@ def test_held_and_combination_parameters_are_labelled(demo):
     assert f"{len(kinds['combination'])} parameters estimated only as part" in caption
     absorbers = text[text.index('<table class="absorb">'):].split("</table>")[0]
     first = kinds["combination"][0]
-    term = rows[first]["combination"][0]
+    term = max(rows[first]["combination"], key=lambda t: abs(t["coefficient"]))
     assert (f"<td>{first}</td><td>combination</td><td>{term['coefficient']:+.3f} × "
             f"{term['with']}") in absorbers
     for name in cal["unidentifiable"]:
