@@ -369,16 +369,31 @@ def _plots(calibration: Calibration, gs: list[Group]) -> str:
     ])
 
 
+def _parameter_tables(rows: list[dict[str, Any]]) -> str:
+    """One compact table per limb, side by side, and why the held ones are held."""
+    def cells(r: dict[str, Any]) -> list[str]:
+        return [r["name"], "mrad" if r["angle"] else "mm",
+                f"{r['value']:+.4f}" if r["kind"] != "held" else "0 (held)",
+                "—" if r["sigma"] is None or r["kind"] != "measured" else f"{r['sigma']:.4f}",
+                str(r.get("status", ""))]
+
+    tables = "".join(_table(["parameter", "unit", "deviation", "σ", "status"],
+                            [cells(r) for r in limb["rows"]], "params")
+                     for limb in _by_limb(rows))
+    why: dict[str, list[str]] = {}
+    for r in rows:
+        if r.get("held_because"):
+            why.setdefault(str(r["held_because"]), []).append(r["name"])
+    reasons = "".join(f"<li>held, {_e(k)}: {_e(', '.join(v))}</li>" for k, v in why.items())
+    return (f'<div class="limbs">{tables}</div>'
+            + (f"<ul class=\"why\">{reasons}</ul>" if reasons else ""))
+
+
 def _parameters(calibration: Calibration) -> str:
     rows = _parameter_rows(calibration)
     if not rows:
         return "<h2>Parameters</h2><p>The calibration lists no parameters.</p>"
     counts = {k: sum(r["kind"] == k for r in rows) for k in ("measured", "combination", "held")}
-    table = [[r["name"], "mrad" if r["angle"] else "mm",
-              f"{r['value']:+.4f}" if r["kind"] != "held" else "0 (held)",
-              "—" if r["sigma"] is None or r["kind"] != "measured" else f"{r['sigma']:.4f}",
-              (r.get("status", "") + (f": {r['held_because']}" if r.get("held_because")
-                                        else ""))] for r in rows]
     return ("<h2>Parameters</h2>"
             + _figure("plot-parameters", plots.parameters(_by_limb(rows)),
                       f"Identified deviations from nominal with 2-sigma bars ({counts['measured']}"
@@ -388,9 +403,8 @@ def _parameters(calibration: Calibration) -> str:
                       f"{counts['held']} parameters the data do not determine, held at "
                       "nominal (not measured values). The passive joints' zero offsets are "
                       "never identified and not shown.")
-            + '<details open><summary>All parameters</summary>'
-            + _table(["parameter", "unit", "deviation", "σ", "status"], table, "params")
-            + "</details>")
+            + "<h3>All parameters (lengths mm, angles mrad; σ: standard error of the "
+              "identified ones)</h3>" + _parameter_tables(rows))
 
 
 TERMS = 6
@@ -503,9 +517,12 @@ td.num{text-align:right;font-variant-numeric:tabular-nums}
 table.summary td:first-child{font-weight:600;white-space:nowrap}
 figure{margin:.6em 0;break-inside:avoid}figure svg{width:100%;height:auto}
 figcaption{font-size:8.5pt;color:#444}
-details summary{cursor:pointer;font-weight:600}
+h3{font-size:10pt;margin:.8em 0 .2em;break-after:avoid}
+div.limbs{display:grid;grid-template-columns:repeat(3,1fr);gap:4px}
+table.params{font-size:7pt;margin:0}table.params td,table.params th{padding:1px 3px}
+ul.why{font-size:8pt}
 @page{size:A4;margin:15mm}
-@media print{body{max-width:none;margin:0;padding:0}details>summary{display:none}}
+@media print{body{max-width:none;margin:0;padding:0}}
 """
 
 
