@@ -73,7 +73,8 @@ def _parameter_rows(result: Result) -> list[dict[str, Any]]:
             row["held_because"] = _held_because(p, result.kind)
         if status == "combination":
             row["combination"] = [{"with": n, "coefficient": c}
-                                  for n, c in result.combination[p.name]]
+                                  for n, c in result.combination[p.name][:COMBINATION_TERMS]
+                                  if abs(c) >= COMBINATION_MIN]
         row["meaning"] = p.meaning
         rows.append(row)
     return rows
@@ -126,17 +127,22 @@ def to_dict(result: Result, robot: Robot, measurements: str = "", sha256: str | 
         "parameters": _parameter_rows(result),
         "covariance": {
             "note": COVARIANCE_NOTE, "names": list(result.estimated),
-            "matrix": [[float(v) for v in row] for row in result.covariance],
+            "matrix": [[float(f"{v:.12g}") for v in row] for row in result.covariance],
         },
     }
 
 
+COMBINATION_TERMS = 8
+COMBINATION_MIN = 0.01
+"""The YAML lists a combination's largest terms (at most 8, |coefficient| ≥ 0.01); the
+complete one follows from the covariance."""
 STATUS_NOTE = (
     "identified: own standard error within fit.tolerance; combination: estimated (it improves "
     "the prediction) but known only together with others: the effect of 1 mm or 1 mrad of it "
     "is nearly Σ coefficient × the effect of 1 mm or 1 mrad of the listed unknowns, so its "
-    "own value is not to be acted on; held: at nominal. 'unidentifiable' lists, for each held "
-    "unknown, the estimated ones that absorb it (same coefficients)")
+    "own value is not to be acted on (listed: its largest terms; the complete combination is "
+    "c_k = -C_kj / C_jj over all estimated unknowns, C the covariance); held: at nominal. "
+    "'unidentifiable' lists, for each held unknown, the estimated ones that absorb it")
 COVARIANCE_NOTE = (
     "covariance of the estimated unknowns in 'names' (parameters, then REG.rx..REG.z), "
     "internal units: mm for lengths, rad for angles (REG.rx..rz rad, REG.x..z mm); "

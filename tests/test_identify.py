@@ -396,6 +396,10 @@ def test_calibration_yaml_round_trip(sample_robot, tmp_path):
     np.testing.assert_allclose(cal.registration.R, result.registration.R, rtol=0, atol=1e-12)
     np.testing.assert_allclose(cal.registration.t, result.registration.t, rtol=0, atol=1e-12)
     assert cal.registration.identified == result.registration.identified
+    assert cal.covariance_names == tuple(result.estimated)
+    np.testing.assert_allclose(cal.covariance, result.covariance, rtol=1e-11, atol=0)
+    se = {n: math.sqrt(cal.covariance[k, k]) for k, n in enumerate(cal.covariance_names)}
+    assert se == pytest.approx(result.std_errors, rel=1e-11)
 
     commented = tmp_path / "robot.yaml"
     commented.write_text(Path(sample_robot.source).read_text() + "\n# another comment\n")
