@@ -584,6 +584,9 @@ def identify(
     tracker_noise: Annotated[str | None, typer.Option(
         "--tracker-noise", help="weight the points by the tracker's noise: "
         "range=MM,angle=URAD (default: robot.yaml tracker.noise)")] = None,
+    actuator_noise: Annotated[float | None, typer.Option(
+        "--actuator-noise", help="1-sigma noise of each actuator reading d1..d3 (mm): "
+        "errors-in-variables weighting; needs a tracker noise model")] = None,
     tolerance: Annotated[str, typer.Option(
         help="a parameter is 'identified' when its standard error is within this: "
              "length=MM,angle=MRAD")] = "length=0.05,angle=0.05",
@@ -609,6 +612,9 @@ def identify(
         raise PrrucalError(f"--solver must be one of {', '.join(ident.SOLVERS)}, not "
                            f"'{solver}'")
     tol = parse_sizes(tolerance, "--tolerance")
+    if actuator_noise is not None and not (0 < actuator_noise < float("inf")):
+        raise PrrucalError(f"--actuator-noise must be a positive number (mm), not "
+                           f"{actuator_noise:g}")
     pri = None if prior is None else parse_sizes(prior, "--prior")
     noise = (parse_tracker_noise(tracker_noise) if tracker_noise is not None
              else rb.tracker.noise if rb.tracker is not None else None)
@@ -617,7 +623,8 @@ def identify(
         weights = measurement_weights(meas, noise)
         with LazyProgress("identifying", busy=True):  # identify reports no progress (yet)
             res = ident.identify(rb, meas, model, solver, outliers=not no_outliers,
-                                 weights=weights, tolerance=tol, prior=pri)
+                                 weights=weights, tolerance=tol, prior=pri,
+                                 actuator_noise=actuator_noise)
     except PrrucalError as exc:
         raise exc.located(measurements) from None
     predicted = cal.predicted_accuracy(res, rb)

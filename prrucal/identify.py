@@ -39,10 +39,11 @@ from .identifiability import (
     structural_identifiability,
 )
 from .measurements import Measurements
+from .noise import whitening
 from .registration import Registration, base_points, base_sets, register_base, rigid_fit
 from .robot import Robot
 from .tracker import check_units
-from .weights import Weights
+from .weights import Weights, covariances, pose_whitening, with_actuator_noise
 
 SOLVERS = ("tls", "ls")
 ROBUST_SV = 1e-2
@@ -250,12 +251,20 @@ class _Problem:
 
     def __init__(self, robot: Robot, meas: Measurements, kind: str, solver: str,
                  start: kin.Model | None, weights: Weights | None, prior: Sizes | None,
-                 ) -> None:
+                 actuator_noise: float | None = None) -> None:
         self.robot, self.meas, self.solver = robot, meas, solver
-        self.weights, self.prior = weights, prior
+        self.weights, self.prior, self.actuator_noise = weights, prior, actuator_noise
+        if actuator_noise is not None and weights is None:
+            raise PrrucalError("--actuator-noise needs a tracker noise model (--tracker-noise, "
+                               "robot.yaml tracker.noise, or sx,sy,sz columns): the two "
+                               "noises are weighed against each other")
         model = start or kin.Model.nominal(robot)
         self.idx = candidate_parameters(model, kind)
         self.is_angle = np.array([model.catalogue[k].is_angle for k in self.idx])
+        self.setpoint_columns = [k for k, p in enumerate(model.catalogue)
+                                 if p.name.endswith("P.offset")]
+        """∂target/∂d_i = ∂target/∂(Li.P.offset): the offset adds to the reading."""
+        self.cov = None if weights is None else covariances(weights.targets)
         base = register_base(robot, meas.base)
         reg = base or _initial_registration(model, meas)
         self.base_names, src, dst = base_points(robot, base_sets(meas.base))
@@ -293,8 +302,18 @@ class _Problem:
         r = st.r[mask]
         return float(np.sqrt(np.sum(r**2) / max(r.size - n, 1)))
 
+    def _point_cov_A(self, st: _State) -> np.ndarray:
+        """(N,K,3,3) the points' covariances in {A} axes, Rᵀ·C·R."""
+        R = st.reg.R
+        return R.T @ self.cov @ R
+
     def _target_whitening(self, st: _State, mask: np.ndarray, n_par: int) -> np.ndarray:
-        """(m,3,3) W_A = W·R of the points in ``mask``, or I/σ̂ (unweighted)."""
+        """(m,3,3) W_A = W·R of the points in ``mask``, or I/σ̂ (unweighted); with actuator
+        noise the whitening of each point's marginal covariance."""
+        if self.actuator_noise is not None:
+            J_d = st.pred.jacobian[mask][..., self.setpoint_columns]
+            return whitening(with_actuator_noise(self._point_cov_A(st)[mask], J_d,
+                                                 self.actuator_noise))
         if self.weights is not None:
             return self.weights.targets[mask] @ st.reg.R
         sigma = max(self.sigma(st, mask, n_par), 1e-12)
@@ -311,15 +330,32 @@ class _Problem:
         return scaled_columns(st.pred.jacobian[mask], st.pred.positions[mask], self.idx,
                               self.scale, self.has_registration)
 
+    def _target_rows(self, st: _State, mask: np.ndarray, n_par: int,
+                     ) -> tuple[list[np.ndarray], list[np.ndarray]]:
+        """Whitened rows of the points in ``mask``: per point, or per pose (a pose's points
+        share its setpoints) with actuator noise."""
+        n = len(self.names)
+        Phi = self.columns(st, mask)
+        if self.actuator_noise is None:
+            W = self._target_whitening(st, mask, n_par)
+            return ([np.einsum("mij,mjn->min", W, Phi).reshape(-1, n)],
+                    [np.einsum("mij,mj->mi", W, st.r[mask]).ravel()])
+        N, K = mask.shape
+        full = np.zeros((N, K, 3, n))
+        full[mask] = Phi
+        r = np.where(mask[..., None], st.r, 0.0)
+        W = pose_whitening(self._point_cov_A(st), st.pred.jacobian[..., self.setpoint_columns],
+                           mask, self.actuator_noise)
+        keep = np.repeat(mask, 3, axis=1)
+        return ([np.einsum("nab,nbc->nac", W, full.reshape(N, 3 * K, n))[keep]],
+                [np.einsum("nab,nb->na", W, r.reshape(N, 3 * K))[keep]])
+
     def system(self, st: _State, mask: np.ndarray, sel: np.ndarray,
                prior: bool = True) -> _System:
         """The whitened system over all unknowns (prior rows only for ``sel``)."""
         n = len(self.names)
         n_par = int(np.sum(sel < self.idx.size))
-        Phi = self.columns(st, mask)
-        W = self._target_whitening(st, mask, n_par)
-        rows = [np.einsum("mij,mjn->min", W, Phi).reshape(-1, n)]
-        rhs = [np.einsum("mij,mj->mi", W, st.r[mask]).ravel()]
+        rows, rhs = self._target_rows(st, mask, n_par)
         m_base = 0
         if self.base_names:
             Phi_b = np.zeros((len(self.base_names), 3, n))
@@ -391,7 +427,7 @@ class _Problem:
 def identify(robot: Robot, meas: Measurements, kind: str = "complete", solver: str = "tls",
              outliers: bool = True, start: kin.Model | None = None,
              weights: Weights | None = None, tolerance: Sizes = TOLERANCE,
-             prior: Sizes | None = None) -> Result:
+             prior: Sizes | None = None, actuator_noise: float | None = None) -> Result:
     """Iterate FK → linearize → solve → update until the step is negligible (DESIGN §7).
 
     The estimated set is the structurally identifiable one (plus REG.*). With ``outliers``,
@@ -405,7 +441,7 @@ def identify(robot: Robot, meas: Measurements, kind: str = "complete", solver: s
         raise PrrucalError(f"unknown solver '{solver}' (choose tls or ls)")
     if len(meas.base) >= 2:
         check_units(meas.base, robot)
-    pb = _Problem(robot, meas, kind, solver, start, weights, prior)
+    pb = _Problem(robot, meas, kind, solver, start, weights, prior, actuator_noise)
     if pb.first is None:
         fk = kin.forward(start or kin.Model.nominal(robot), meas.d)
         bad = [f"{meas.pose_ids[k]} ({fk.status[k].replace('_', ' ')})"
@@ -491,7 +527,9 @@ def _result(pb: _Problem, st: _State, mask: np.ndarray, sel: np.ndarray, kind: s
         before=Fit.of(pb.first.r[meas.mask]), after=Fit.of(st.r[mask]),
         sigma=pb.sigma(st, mask, n_par),
         chi2_dof=chi2 if pb.weights is not None else None,
-        noise=pb.weights.description if pb.weights is not None else "unweighted",
+        noise=(pb.weights.description if pb.weights is not None else "unweighted") + (
+            f" + actuator noise {pb.actuator_noise:g} mm (errors in variables)"
+            if pb.actuator_noise is not None else ""),
         tolerance=tolerance, prior=pb.prior,
         fitted_poses=[meas.pose_ids[k] for k in np.flatnonzero(mask.any(axis=1))],
         outliers=excluded, registration_nuisance=pb.nuisance,

@@ -77,3 +77,36 @@ def measurement_weights(meas: Measurements, noise: TrackerNoise | None) -> Weigh
         parts.append(f"tracker noise {noise.spec()} (range mm, angle µrad; spherical, from "
                      "the tracker-frame origin)")
     return Weights(" + ".join(parts), W, dict(zip(labels, Wb)))
+
+
+# ---------------------------------------------------------------- actuator noise
+
+
+def covariances(W: np.ndarray) -> np.ndarray:
+    """(…,3,3) covariances C = W⁻¹W⁻ᵀ of whitening matrices W (…,3,3)."""
+    Wi = np.linalg.inv(W)
+    return Wi @ np.swapaxes(Wi, -1, -2)
+
+
+def with_actuator_noise(C: np.ndarray, J_d: np.ndarray, sigma: float) -> np.ndarray:
+    """(…,3,3) point covariances C plus the effect of actuator noise: + σ²·J_d·J_dᵀ, with J_d
+    (…,3,3) the point's derivative by the three setpoints (a marginal, per point)."""
+    return C + sigma**2 * J_d @ np.swapaxes(J_d, -1, -2)
+
+
+def pose_whitening(C: np.ndarray, J_d: np.ndarray, mask: np.ndarray, sigma: float,
+                   ) -> np.ndarray:
+    """(N,3K,3K) whitening of each pose's stacked residuals under actuator noise.
+
+    A pose's K points share its three setpoints; with setpoint noise σ (mm, each actuator)
+    the stacked residual (3K,) has covariance blockdiag(C_k) + σ²·A·Aᵀ, A (3K,3) = the
+    stacked J_d (the effective-variance, first-order errors-in-variables model). Points not
+    in ``mask`` get an identity block and no coupling, so their (zero) rows stay zero.
+    """
+    N, K = mask.shape
+    blocks = np.where(mask[..., None, None], C, np.eye(3))
+    A = np.where(mask[..., None, None], J_d, 0.0).reshape(N, 3 * K, 3)
+    full = np.zeros((N, K, 3, K, 3))
+    full[:, np.arange(K), :, np.arange(K), :] = np.swapaxes(blocks, 0, 1)
+    full = full.reshape(N, 3 * K, 3 * K) + sigma**2 * A @ np.swapaxes(A, 1, 2)
+    return np.linalg.inv(np.linalg.cholesky(full))

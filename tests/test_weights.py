@@ -50,6 +50,17 @@ def _spherical_measurements(robot, machine, d, rng) -> Measurements:
     return dataclasses.replace(meas, points=pts, base=base)
 
 
+def _held_out_in_tracker(robot, machine, res, d) -> float:
+    """RMS (mm) of the calibrated prediction through its registration against the machine's
+    true target positions in the tracker (what a held-out check in the same set-up sees)."""
+    T, _ = machine.forward(d)
+    tgt = robot.target_array
+    true = em.target_positions(T, tgt) @ machine.tracker[:3, :3].T + machine.tracker[:3, 3]
+    pred = res.registration.to_tracker(em.target_positions(
+        ident.kin.forward(res.model, d).T, tgt))
+    return float(np.sqrt(np.mean(np.sum((pred - true) ** 2, axis=-1))))
+
+
 def test_whitening_matches_hand_covariance(sample_robot):
     """measurement_weights: WᵀW = C⁻¹ of the hand-computed spherical covariance, and per-point
     sx,sy,sz columns give W = diag(1/s)."""
@@ -125,12 +136,7 @@ def test_weighting_helps_with_spherical_noise(sample_robot):
         meas = _spherical_measurements(sample_robot, m, d[:60], np.random.default_rng(seed))
         for out, w in ((unweighted, None), (weighted, measurement_weights(meas, NOISE))):
             res = ident.identify(sample_robot, meas, weights=w)
-            T, _ = m.forward(d[60:])
-            tgt = sample_robot.target_array
-            true = em.target_positions(T, tgt) @ m.tracker[:3, :3].T + m.tracker[:3, 3]
-            pred = res.registration.to_tracker(em.target_positions(
-                ident.kin.forward(res.model, d[60:]).T, tgt))
-            out.append(np.sqrt(np.mean(np.sum((pred - true) ** 2, axis=-1))))
+            out.append(_held_out_in_tracker(sample_robot, m, res, d[60:]))
             if w is not None:
                 assert res.chi2_dof == pytest.approx(1.0, abs=0.2)
                 assert res.registration_nuisance and res.estimated[-6:] == em.REGISTRATION_NAMES
@@ -209,3 +215,40 @@ def test_unconverged_fit_is_reported(sample_robot, machine, monkeypatch):
     pos = em.target_positions(ident.kin.forward(res.model, d).T, sample_robot.target_array)
     r = (res.registration.to_base(meas.points) - pos)[meas.mask]
     assert res.after.rms == pytest.approx(np.sqrt(np.mean(np.sum(r**2, axis=-1))), rel=1e-9)
+
+
+def test_actuator_noise_errors_in_variables(sample_robot):
+    """Setpoints read with 0.02 mm noise per actuator (the machine went to d + δd, the file
+    says d), tracker noise as above. Least squares with only the tracker's noise finds
+    χ²/dof well above 1 (the setpoint noise is not in its model); the errors-in-variables fit
+    (--actuator-noise 0.02: each pose's points whitened jointly, covariance + σ²·A·Aᵀ) finds
+    χ²/dof ≈ 1, and a different estimate (not the least-squares one in disguise); pooled over
+    the two machines its held-out error is within 10 % of least squares' (single
+    realisations scatter by ±30 % either way; bench/accuracy.py measures more machines)."""
+    d = setpoints(sample_robot, 90, 17)
+    err = []
+    for seed in (72, 73):
+        m = make_machine(sample_robot, np.random.default_rng(seed))
+        rng = np.random.default_rng(seed + 9)
+        meas = _spherical_measurements(sample_robot, m, d[:60] + rng.normal(0, 0.02, (60, 3)),
+                                       rng)
+        meas = dataclasses.replace(meas, d=d[:60])
+        w = measurement_weights(meas, NOISE)
+        ls = ident.identify(sample_robot, meas, weights=w)
+        eiv = ident.identify(sample_robot, meas, weights=w, actuator_noise=0.02)
+        assert ls.chi2_dof > 1.3 and 0.8 < eiv.chi2_dof < 1.25
+        assert "errors in variables" in eiv.noise
+        names = [p.name for p in ls.model.catalogue]
+        shift = [abs(eiv.model.deviation[names.index(n)] - ls.model.deviation[names.index(n)])
+                 / se for n, se in ls.std_errors.items() if not n.startswith("REG.")]
+        assert max(shift) > 0.3
+        err.append([_held_out_in_tracker(sample_robot, m, r, d[60:]) for r in (ls, eiv)])
+    ls_rms, eiv_rms = np.sqrt(np.mean(np.square(err), axis=0))
+    assert eiv_rms <= 1.1 * ls_rms
+
+
+def test_actuator_noise_needs_a_noise_model(sample_robot, machine):
+    meas = machine_measurements(sample_robot, machine, setpoints(sample_robot, 30, 3),
+                                np.random.default_rng(2), 0.01)
+    with pytest.raises(ident.PrrucalError, match="tracker noise model"):
+        ident.identify(sample_robot, meas, actuator_noise=0.01)
