@@ -10,7 +10,9 @@ estimator can: the exact registration, the true noise model, and the structural 
   also the share of parameters *identified*, and that each has its standard error within the
   tolerance, and ``converged``;
 - spherical tracker noise range 5 µm / angle 6 µrad on targets and base references: weighted
-  (``--tracker-noise``) vs unweighted identify, and the weighted floor.
+  (``--tracker-noise``) vs unweighted identify, and the weighted floor;
+- the same plus 0.02 mm noise on each actuator reading: weighted least squares vs the
+  errors-in-variables fit (``--actuator-noise 0.02``).
 
     OPENBLAS_NUM_THREADS=1 python bench/accuracy.py [--machines 300 301 302 303]
 """
@@ -18,6 +20,7 @@ estimator can: the exact registration, the true noise model, and the structural 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
@@ -128,6 +131,29 @@ def main() -> None:
           f"weighted/floor mean {np.mean(ratios_w):.2f} (max {np.max(ratios_w):.2f}); "
           f"in {{A}} mean unweighted {np.mean(base_u) * 1e3:.1f}, weighted "
           f"{np.mean(base_w) * 1e3:.1f}")
+    eiv_block(robot, machines=args.machines, cal=cal, val=val, noise=noise)
+
+
+def eiv_block(robot, machines, cal, val, noise, sigma_d: float = 0.02) -> None:
+    """Setpoints read with σ_d per actuator (the machine goes to d + δd, the file says d),
+    spherical tracker noise: weighted least squares vs errors in variables."""
+    print(f"actuator noise {sigma_d} mm | LS: held-out χ²/dof | EIV: held-out χ²/dof")
+    ls_all, eiv_all = [], []
+    for seed in machines:
+        machine = make_machine(robot, np.random.default_rng(seed))
+        rng = np.random.default_rng(seed + 3000)
+        meas = measure(robot, machine, cal + rng.normal(0.0, sigma_d, cal.shape), rng,
+                       noise=noise)
+        meas = dataclasses.replace(meas, d=cal)
+        W = measurement_weights(meas, noise)
+        ls = ident.identify(robot, meas, weights=W)
+        eiv = ident.identify(robot, meas, weights=W, actuator_noise=sigma_d)
+        ls_all.append(held_out(ls, machine, val))
+        eiv_all.append(held_out(eiv, machine, val))
+        print(f"{seed:8d} | {ls_all[-1] * 1e3:8.2f} {ls.chi2_dof:7.3f} | "
+              f"{eiv_all[-1] * 1e3:8.2f} {eiv.chi2_dof:7.3f}")
+    print(f"(µm) mean LS {np.mean(ls_all) * 1e3:.2f}, EIV {np.mean(eiv_all) * 1e3:.2f} "
+          f"({100 * (1 - np.mean(eiv_all) / np.mean(ls_all)):.1f} % lower)")
 
 
 if __name__ == "__main__":
