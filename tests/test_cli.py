@@ -476,10 +476,11 @@ def test_identify_noise_prior_tolerance_options(flow, tmp_path):
     out = tmp_path / "cal.yaml"
     ok(run("identify", "--robot", flow.robot, flow.meas, "--set", "calibration",
            "--tracker-noise", "range=0.005,angle=6", "--prior", "length=1,angle=1",
-           "--tolerance", "length=0.1,angle=0.2", "-o", out))
+           "--tolerance", "length=0.1,angle=0.2", "--actuator-noise", "0.002", "-o", out))
     data = _calibration(out)
     fit = data["fit"]
     assert "range=0.005,angle=6" in fit["noise_model"] and fit["chi2_per_dof"] > 0
+    assert "actuator noise 0.002 mm" in fit["noise_model"]
     assert fit["prior"] == {"length": 1.0, "angle": pytest.approx(np.degrees(1e-3))}
     limit = {"mm": 0.1, "deg": np.degrees(0.2e-3)}
     for p in data["parameters"]:
@@ -492,7 +493,8 @@ def test_identify_noise_prior_tolerance_options(flow, tmp_path):
 
 @pytest.mark.parametrize("option", [("--prior", "length=x,angle=1"),
                                     ("--tolerance", "length=0.1"),
-                                    ("--tracker-noise", "range=-1,angle=6")])
+                                    ("--tracker-noise", "range=-1,angle=6"),
+                                    ("--actuator-noise", "-1")])
 def test_identify_bad_sizes_refused(flow, tmp_path, option):
     out = tmp_path / "cal.yaml"
     line = error_line(run("identify", "--robot", flow.robot, flow.meas, "--set",
