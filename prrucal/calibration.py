@@ -247,8 +247,8 @@ def load_calibration(path: str | Path, robot: Robot) -> Calibration:
         value = row.get("deviation")
         if isinstance(value, bool) or not isinstance(value, (int, float)) \
                 or not math.isfinite(value):
-            raise fail(("parameters", k, "deviation"), f"deviation of {row['name']} must be "
-                                                        "a finite number")
+            raise fail(("parameters", k, "deviation"),
+                       f"deviation of parameter {row['name']} must be a finite number")
         p = model.catalogue[index[row["name"]]]
         dev[index[row["name"]]] = math.radians(value) if p.unit == "rad" else value
     missing = [name for name in index if name not in seen]
