@@ -261,9 +261,9 @@ class _Problem:
         model = start or kin.Model.nominal(robot)
         self.idx = candidate_parameters(model, kind)
         self.is_angle = np.array([model.catalogue[k].is_angle for k in self.idx])
+        # ∂target/∂d_i = ∂target/∂(Li.P.offset): the offset adds to the reading
         self.setpoint_columns = [k for k, p in enumerate(model.catalogue)
                                  if p.name.endswith("P.offset")]
-        """∂target/∂d_i = ∂target/∂(Li.P.offset): the offset adds to the reading."""
         self.cov = None if weights is None else covariances(weights.targets)
         base = register_base(robot, meas.base)
         reg = base or _initial_registration(model, meas)

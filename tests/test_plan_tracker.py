@@ -22,7 +22,7 @@ from prrucal import kinematics as kin
 from prrucal import simulate as sim
 from prrucal import uncertainty as unc
 from prrucal.errors import PrrucalError
-from prrucal.identifiability import reference_poses
+from prrucal.identifiability import RANK_TOL, reference_poses
 from prrucal.measurements import Measurements
 from prrucal.noise import TrackerNoise
 from prrucal.plan import plan_poses
@@ -113,7 +113,8 @@ def test_planned_poses_are_measurable(tracked: Robot, planned) -> None:
     names = np.array(tracked.target_names)
     assert [set(names[s]) for s in seen] == [set(s.split()) for s in cal["targets"]]
     res = ident.identify(tracked, meas)
-    assert res.rank >= report.parameters and res.after.rms < 1e-6  # noise-free: widened
+    assert res.rank >= report.parameters  # noise-free: the structural set, its own misfit only
+    assert res.after.rms < 10 * RANK_TOL
 
 
 def test_planned_beat_random_poses_measured_alike(tracked: Robot, planned) -> None:
