@@ -5,9 +5,14 @@ It shows what :mod:`prrucal.validate` computes — the same functions, so every 
 measurement file, and what the calibration YAML says about the parameters. Figures are
 inline SVG (:mod:`prrucal.report_plots`); nothing is fetched, nothing runs in the page.
 
-Which poses are which: the calibration's fitted pose ids where the YAML records them, else
-the file's ``set`` column (``calibration`` = fitted, any other value = held out), else one
-group "all poses" (the fit may have seen them).
+Which poses are which: as validate decides (:func:`prrucal.validate.poses_in_fit`), the
+calibration's fitted pose ids where the YAML records them (for the file it was fitted on),
+else the file's ``set`` column (``calibration`` = fitted, any other value = held out), else
+one group "all poses" (the fit may have seen them).
+
+Per-pose figures for the plots are the RMS over the pose's targets of the same 3-D errors
+validate's statistics use (its ``used`` points); parameters are read from the calibration
+YAML as written, field by field, so older and newer files both work.
 """
 
 from __future__ import annotations
@@ -222,7 +227,8 @@ def _summary(robot: Robot, calibration: Calibration, path: str, gs: list[Group])
     rows = [
         ["machine", f"{robot.name} ({Path(robot.source).name})"],
         ["robot sha256", robot.sha256],
-        ["data", f"{Path(path).name} (sha256 {(_sha256(path) or '—')[:16]}…): "
+        ["data", ("standard input" if path == "-" else
+                  f"{Path(path).name} (sha256 {(_sha256(path) or '—')[:16]}…)") + ": "
                  + "; ".join(f"{g.title}: {g.figures['poses']} poses, {g.figures['points']} "
                              f"points" for g in gs) + f" ({gs[0].how})"],
         ["calibration", f"{Path(calibration.source).name}, fitted on "
@@ -245,7 +251,7 @@ def _summary(robot: Robot, calibration: Calibration, path: str, gs: list[Group])
         if "converged" in fit:
             why = fit.get("stop_reason") or fit.get("reason") or ""
             rows.append(["converged", f"{fit['converged']}" + (f" ({why})" if why else "")])
-    rows += _other_fields(d)
+    rows += other_fields(d)
     rows += [["registration", "; ".join(f"{g.title}: {g.figures['registration']}" for g in gs)],
              ["report", f"{dt.datetime.now(dt.timezone.utc).isoformat(timespec='seconds')}, "
                         f"prrucal {package_version() or '—'}"]]
@@ -278,7 +284,7 @@ def _flat(value: Any, depth: int = 0) -> str | None:
     return None
 
 
-def _other_fields(data: dict[str, Any]) -> list[list[str]]:
+def other_fields(data: dict[str, Any]) -> list[list[str]]:
     """Rows for calibration fields this report does not otherwise show (newer files)."""
     fit = data.get("fit") if isinstance(data.get("fit"), dict) else {}
     items = [(f"fit: {k}", v) for k, v in fit.items() if k not in SHOWN_FIT]
@@ -326,6 +332,23 @@ def _validation(gs: list[Group]) -> str:
                      targets, "targets"))
 
 
+def _workspace(calibration: Calibration, gs: list[Group]) -> str:
+    """The held-out poses' errors against z and tilt (poses: calibrated FK at the setpoints)."""
+    held = next((g for g in gs if g.key != "calibration"), gs[0])
+    rep = held.report
+    coords = kin.forward(calibration.model, rep.d).coords
+    tilt = np.degrees(np.arccos(np.clip(np.cos(coords[:, 3]) * np.cos(coords[:, 4]), -1, 1)))
+    after, before = _pose_errors(rep, rep.after), _pose_errors(rep, rep.before)
+    ok = np.isfinite(after) & np.isfinite(coords).all(axis=1)
+    svg = plots.workspace(coords[ok, 2], tilt[ok], None if before is None else before[ok],
+                          after[ok], held.title)
+    return _figure("plot-workspace", svg,
+                   "Error per pose (RMS over its targets) against the platform's height z and "
+                   "its tilt (angle of the platform normal from vertical, arccos(cos α·cos "
+                   "β)); the pose is the calibrated model's forward kinematics at the "
+                   "setpoints.")
+
+
 def _plots(calibration: Calibration, gs: list[Group]) -> str:
     per_pose = [{"title": g.title, "pose_ids": g.report.pose_ids,
                  "before": _pose_errors(g.report, g.report.before),
@@ -334,12 +357,6 @@ def _plots(calibration: Calibration, gs: list[Group]) -> str:
                  "rms_after": g.figures["after"]["rms"]} for g in gs]
     points = [{"title": g.title, "before": _point_errors(g.report, g.report.before),
                "after": _point_errors(g.report, g.report.after)} for g in gs]
-    held = next((g for g in gs if g.key != "calibration"), gs[0])
-    coords = kin.forward(calibration.model, held.report.d).coords
-    tilt = np.degrees(np.arccos(np.clip(np.cos(coords[:, 3]) * np.cos(coords[:, 4]), -1, 1)))
-    rep = held.report
-    ok = np.isfinite(_pose_errors(rep, rep.after)) & np.isfinite(coords).all(axis=1)
-    before = _pose_errors(rep, rep.before)
     return "".join([
         "<h2>Residuals per pose</h2>",
         _figure("plot-residuals", plots.pose_residuals(per_pose),
@@ -348,13 +365,7 @@ def _plots(calibration: Calibration, gs: list[Group]) -> str:
         "<h2>Distribution of the errors</h2>",
         _figure("plot-histograms", plots.histograms(points),
                 "Histograms of the 3-D error of every measured target point."),
-        "<h2>Where in the workspace</h2>",
-        _figure("plot-workspace", plots.workspace(
-            coords[ok, 2], tilt[ok], None if before is None else before[ok],
-            _pose_errors(rep, rep.after)[ok], held.title),
-            "Error per pose (RMS over its targets) against the platform's height z and its "
-            "tilt (angle of the platform normal from vertical, arccos(cos α·cos β)); the pose "
-            "is the calibrated model's forward kinematics at the setpoints."),
+        "<h2>Where in the workspace</h2>", _workspace(calibration, gs),
     ])
 
 
@@ -424,13 +435,19 @@ def _iso(gs: list[Group]) -> str:
                       "AP calibrated (mm)", "RP (mm)"], rows, "iso"))
 
 
-def _compensation(path: str | None, table: dict[str, Any] | None) -> str:
+def _compensation(path: str | None, table: dict[str, Any] | None,
+                  calibration: Calibration) -> str:
     if path is None or table is None:
         return ""
     check = table.get("interpolation") or {}
     grid = table.get("grid") or {}
     counts = table.get("counts") or {}
+    made = _section(table, "calibration")
+    same = made.get("sha256") == _sha256(calibration.source)
     rows = [["file", Path(path).name],
+            ["made from", f"{made.get('file', '—')} ("
+                          + ("this calibration" if same else "NOT this calibration: its "
+                             "sha256 differs") + ")"],
             ["grid", ", ".join(f"{a} {grid[a]['start']:g}…{grid[a]['stop']:g} step "
                                f"{grid[a]['step']:g} ({grid[a]['count']})" for a in AXES
                                if a in grid) or "— (a list of poses)"],
@@ -487,7 +504,8 @@ details summary{cursor:pointer;font-weight:600}
 def build(robot: Robot, calibration: Calibration, measurements: str,
           compensation: str | None = None) -> str:
     """The report's HTML text for a measurement file (and a compensation table)."""
-    comp = None if compensation is None else load_table(compensation)  # fail early
+    plots.require()  # fail early
+    comp = None if compensation is None else load_table(compensation)
     gs = groups(robot, calibration, measurements)
     held = [g for g in gs if g.key == "held-out"]
     first = (held or gs)[0].figures
@@ -499,7 +517,7 @@ def build(robot: Robot, calibration: Calibration, measurements: str,
             f'<p class="headline">{_e(headline)}</p>',
             _summary(robot, calibration, measurements, gs), _validation(gs),
             _plots(calibration, gs), _parameters(calibration), _unidentifiable(calibration),
-            _iso(gs), _compensation(compensation, comp)]
+            _iso(gs), _compensation(compensation, comp, calibration)]
     notes = [f"{g.title}: {line}" for g in gs for line in _flagged(g.figures)]
     if notes:
         body.append("<h2>Poses left out or flagged, and notes</h2><ul>"

@@ -71,6 +71,11 @@ def demo(demo_run) -> Path:
     return demo_run[0]
 
 
+def test_the_demo_says_where_the_report_is(demo_run):
+    work, res = demo_run
+    assert f"report: {(work / 'report.html').resolve()}" in res.stderr
+
+
 def parse(path: Path) -> Page:
     page = Page()
     page.feed(path.read_text(encoding="utf-8"))
@@ -128,6 +133,11 @@ def test_report_names_the_summary_and_parameters(demo):
     assert unidentifiable and all(name in text for name in unidentifiable)
     assert "ISO 9283" in text and "no setpoint repeats" in text.lower()
     assert "trilinear" in text and "max error (mm)" in text
+    assert "cal-complete.yaml (this calibration)" in text
+    check = yaml.safe_load((demo / "compensation.yaml").read_text())["interpolation"]
+    html = (demo / "report.html").read_text()
+    for key in ("max", "rms"):  # the table's own figures, unrounded in data-value
+        assert f'data-value="{check[key]!r}">{check[key]:.6f}<' in html
 
 
 def test_parameter_kinds():
@@ -166,17 +176,17 @@ def test_held_and_combination_parameters_are_labelled(demo):
         assert f"<td>{name}</td><td>held</td>" in absorbers
 
 
-def test_summary_shows_convergence_and_fields_it_does_not_know(demo, tmp_path):
+def test_summary_shows_convergence_and_fields_it_does_not_know(demo):
     cal = yaml.safe_load((demo / "cal-complete.yaml").read_text())
     text = (demo / "report.html").read_text()
     assert (f"<td>converged</td><td>{cal['fit']['converged']} "
             f"({cal['fit']['stop_reason']})</td>") in text
     cal["fit"]["new_figure"] = {"rms": 0.0123, "p95": 0.0234}
-    path = tmp_path / "cal.yaml"
-    path.write_text(yaml.safe_dump(cal, sort_keys=False))
-    robot = load_robot(demo / "robot.yaml")
-    text = rp.build(robot, load_calibration(path, robot), str(demo / "measurements.csv"))
-    assert "<td>fit: new figure</td><td>rms 0.0123, p95 0.0234</td>" in text
+    cal["new_section"] = {"a": {"x": 1}, "note": "n" * 300, "b": 2.5}
+    rows = rp.other_fields(cal)
+    assert ["fit: new figure", "rms 0.0123, p95 0.0234"] in rows
+    assert ["new section", "a (x 1); b 2.5"] in rows
+    assert not [r for r in rows if r[0].startswith(("covariance", "parameters"))]
 
 
 def test_poses_split_as_validate_sees_them(demo, tmp_path):
@@ -185,11 +195,13 @@ def test_poses_split_as_validate_sees_them(demo, tmp_path):
     lines = (demo / "measurements.csv").read_text().splitlines()
     assert lines[0].endswith(",set")
     (tmp_path / "m.csv").write_text("\n".join(line.rsplit(",", 1)[0] for line in lines) + "\n")
+    robot = load_robot(demo / "robot.yaml")
+    calibration = load_calibration(demo / "cal-complete.yaml", robot)
+    assert [g.key for g in rp.groups(robot, calibration, str(tmp_path / "m.csv"))] == [
+        "held-out"]
+    assert [g.key for g in rp.groups(robot, calibration, str(demo / "measurements.csv"))] == [
+        "calibration", "held-out"]
     R = ("--robot", demo / "robot.yaml")
-    ok(run("report", *R, "-c", demo / "cal-complete.yaml", tmp_path / "m.csv",
-           "-o", tmp_path / "r.html"))
-    page = parse(tmp_path / "r.html")
-    assert set(page.rows) == {"held-out-before", "held-out-after"}
     cal = yaml.safe_load((demo / "cal-complete.yaml").read_text())
     del cal["measurements"]  # as an older calibration
     (tmp_path / "old.yaml").write_text(yaml.safe_dump(cal, sort_keys=False))
@@ -225,10 +237,10 @@ def test_bad_compensation_file_is_one_line(demo, tmp_path):
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 
 
-def chromium(*args: str) -> subprocess.CompletedProcess:
+def chromium(profile: Path, *args: str) -> subprocess.CompletedProcess:
     return subprocess.run([CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu",
-                           "--disable-background-networking", *args],
-                          capture_output=True, text=True, timeout=120, check=True)
+                           "--disable-background-networking", f"--user-data-dir={profile}",
+                           *args], capture_output=True, text=True, timeout=120, check=True)
 
 
 @pytest.mark.skipif(CHROMIUM is None, reason="chromium is not installed")
@@ -237,12 +249,12 @@ def test_chromium_renders_a_long_page_naming_the_held_out_rms(demo, tmp_path):
 
     url = (demo / "report.html").as_uri()
     png = tmp_path / "page.png"
-    chromium(f"--screenshot={png}", "--window-size=1200,3000", url)
+    chromium(tmp_path / "profile", f"--screenshot={png}", "--window-size=1200,3000", url)
     pixels = matplotlib.image.imread(png)[:, :, :3]
     inked = (pixels < 0.9).any(axis=2)
     assert inked[:900].mean() > 0.02    # the first screen is not blank
     assert inked[900:].mean() > 0.02    # and the page goes on beyond it
-    dom = chromium("--dump-dom", url).stdout
+    dom = chromium(tmp_path / "profile", "--dump-dom", url).stdout
     held_out = validate_json(demo, "validation")["after"]["rms"]
     assert f"held-out RMS {held_out:.4f} mm" in dom
     assert dom.count("<svg") >= 4
