@@ -89,7 +89,7 @@ def _trial(robot: Robot, config: StudyConfig, trial: int) -> list[dict]:
                 "trial": trial, "machine": machine_kind, "model": kind,
                 "before": held_out_rms(nominal, reg, machine, d_val),
                 "after": held_out_rms(res.model, res.registration, machine, d_val),
-                "fit_rms": res.after.rms, "identified": len(res.identified),
+                "fit_rms": res.after.rms, "estimated": len(res.estimated),
             })
     return rows
 
