@@ -15,6 +15,7 @@ import scipy.linalg as sla
 from . import error_model as em
 from . import kinematics as kin
 from .errors import PrrucalError
+from .options import parse_fields
 from .registration import Registration
 from .robot import Robot
 
@@ -176,22 +177,9 @@ TOLERANCE = Sizes(0.05, 0.05e-3)
 
 def parse_sizes(text: str, option: str) -> Sizes:
     """``length=MM,angle=MRAD`` (both > 0) for ``option`` (e.g. ``--tolerance``)."""
-    fields: dict[str, float] = {}
-    for part in text.split(","):
-        key, sep, value = part.partition("=")
-        key = key.strip().lower()
-        if not sep or key not in ("length", "angle") or key in fields:
-            raise PrrucalError(f"{option} '{text}': expected length=MM,angle=MRAD "
-                               "(e.g. length=0.05,angle=0.05)")
-        try:
-            fields[key] = float(value)
-        except ValueError:
-            raise PrrucalError(f"{option} '{text}': '{value.strip()}' is not a number") from None
-        if not (np.isfinite(fields[key]) and fields[key] > 0):
-            raise PrrucalError(f"{option} '{text}': {key} must be a positive number")
-    if set(fields) != {"length", "angle"}:
-        raise PrrucalError(f"{option} '{text}': give both length=MM and angle=MRAD")
-    return Sizes(fields["length"], fields["angle"] * 1e-3)
+    f = parse_fields(text, option, ("length", "angle"), "length=MM,angle=MRAD",
+                     "length=0.05,angle=0.05")
+    return Sizes(f["length"], f["angle"] * 1e-3)
 
 
 def normal_inverse(A: np.ndarray) -> np.ndarray:

@@ -11,12 +11,12 @@ and a residual r is whitened by W with Wᵀ W = C⁻¹, so that W r has unit cov
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from .errors import PrrucalError
+from .options import parse_fields
 
 
 @dataclass(frozen=True)
@@ -33,23 +33,9 @@ class TrackerNoise:
 
 def parse_tracker_noise(text: str) -> TrackerNoise:
     """Parse ``range=MM,angle=URAD`` (both > 0; angle in µrad = µm/m)."""
-    fields: dict[str, float] = {}
-    for part in text.split(","):
-        key, sep, value = part.partition("=")
-        key = key.strip().lower()
-        if not sep or key not in ("range", "angle") or key in fields:
-            raise PrrucalError(f"--tracker-noise '{text}': expected range=MM,angle=URAD "
-                               "(e.g. range=0.005,angle=6)")
-        try:
-            fields[key] = float(value)
-        except ValueError:
-            raise PrrucalError(f"--tracker-noise '{text}': '{value.strip()}' is not a "
-                               "number") from None
-        if not (math.isfinite(fields[key]) and fields[key] > 0):
-            raise PrrucalError(f"--tracker-noise '{text}': {key} must be a positive number")
-    if set(fields) != {"range", "angle"}:
-        raise PrrucalError(f"--tracker-noise '{text}': give both range=MM and angle=URAD")
-    return TrackerNoise(range=fields["range"], angle=fields["angle"] * 1e-6)
+    f = parse_fields(text, "--tracker-noise", ("range", "angle"), "range=MM,angle=URAD",
+                     "range=0.005,angle=6")
+    return TrackerNoise(range=f["range"], angle=f["angle"] * 1e-6)
 
 
 def point_covariance(points: np.ndarray, origin: np.ndarray, noise: TrackerNoise) -> np.ndarray:
