@@ -6,7 +6,8 @@ radians in memory (tables read from or written to files use degrees, as the CLI 
 
 Names that equal a submodule (``identify``, ``validate``, ``plan``, ``simulate``,
 ``compensate``, ``calibration``) stay the submodules; their functions are exported as
-``identify_errors``, ``validate_calibration``, ``plan_poses``, ``compensation_table``.
+``identify_errors``, ``validate_calibration``, ``plan_poses``, ``compensation_table``,
+and ``check`` as ``check_robot``.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ _EXPORTS: dict[str, tuple[str, str]] = {
     "Robot": ("robot", "Robot"),
     "load_robot": ("robot", "load_robot"),
     "sample_robot_path": ("robot", "sample_robot_path"),
+    "check_robot": ("check", "check"),
     # kinematics of a model (nominal: Model.nominal(robot); calibrated: Calibration.model)
     "Model": ("kinematics", "Model"),
     "inverse": ("kinematics", "inverse"),
@@ -28,6 +30,7 @@ _EXPORTS: dict[str, tuple[str, str]] = {
     "make_machine": ("simulate", "make_machine"),
     "simulate_tracker": ("simulate", "simulate_tracker"),
     "measure": ("api", "measure"),
+    "import_tracker": ("tracker", "import_tracker"),
     "Measurements": ("measurements", "Measurements"),
     "read_measurements": ("api", "read_measurements"),
     "identify_errors": ("identify", "identify"),

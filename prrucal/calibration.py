@@ -1,4 +1,4 @@
-"""The calibration YAML (DESIGN §8): identified deviations, registration, fit statistics.
+"""The calibration YAML (README: File formats): identified deviations, registration, fit statistics.
 
 Angles are degrees in the file, radians in memory. Loading checks that the calibration was
 made for the same robot: the sha256 of the robot's canonical content (numbers and names, so

@@ -1,4 +1,4 @@
-"""Compensation table (DESIGN §8 "compensation YAML"): corrected setpoints for a controller.
+"""Compensation table (README: File formats): corrected setpoints for a controller.
 
 For each node (z, α, β) — a grid or the poses of a poses CSV — the table holds the nominal
 setpoints (IK of the nominal model), the corrected setpoints (IK of the calibrated model for

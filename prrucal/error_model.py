@@ -1,4 +1,4 @@
-"""The calibration model (DESIGN §5, METHOD §2–4): parameter errors → platform and target errors.
+"""The calibration model (README: The model): parameter errors → platform and target errors.
 
 Per limb, δX = J_ε·δε + J_a·δd + J_p·δq. The passive motion errors δq are removed with N_i,
 the rows spanning the left null space of J_p (N_i·J_p = 0); stacking the three limbs gives
@@ -20,7 +20,7 @@ REGISTRATION_NAMES = ["REG.rx", "REG.ry", "REG.rz", "REG.x", "REG.y", "REG.z"]
 
 def projected_equations(model: kin.Model, joints: np.ndarray,
                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The limbs' projected error equations N·δX = G·δε + H·δd at joints (N,3,5) (METHOD §3–4).
+    """The limbs' projected error equations N·δX = G·δε + H·δd at joints (N,3,5).
 
     N (N,6,6) stacks each limb's two rows N_i (left null space of J_p,i), G (N,6,72) is
     blockdiag(N_i·J_ε,i) and H (N,6,3) has N_i·J_a,i in limb i's rows and column.

@@ -1,4 +1,4 @@
-"""Identifiability (DESIGN §7, METHOD §5): which parameters a pose set determines.
+"""Identifiability (README: The model): which parameters a pose set determines.
 
 The unknowns are scaled to typical sizes (1 mm, 1 mrad); pivoted QR of the scaled
 identification matrix gives the numerical rank, the identifiable set and, for the rest, the
@@ -58,7 +58,7 @@ class Identifiability:
 
 
 def analyse(Phi_s: np.ndarray, tol: float = RANK_TOL) -> Identifiability:
-    """Pivoted QR of the scaled identification matrix Φ_s (m rows, METHOD §5).
+    """Pivoted QR of the scaled identification matrix Φ_s (m rows, README: The model).
 
     The numerical rank counts pivots with |R_kk|/√m > ``tol`` (mm RMS per 1 mm / 1 mrad).
     """

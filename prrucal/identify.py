@@ -1,4 +1,4 @@
-"""Identification (DESIGN §7, METHOD §5): the Gauss–Newton iteration, outliers, convergence.
+"""Identification (README: The model): the Gauss–Newton iteration, outliers, convergence.
 
 Unknowns are parameter deviations δε in their units (mm, rad), scaled for the solvers to
 typical sizes (1 mm, 1 mrad) so that lengths and angles are comparable; then the registration
@@ -104,7 +104,7 @@ def solve_step(Phi_s: np.ndarray, r: np.ndarray, solver: str) -> np.ndarray:
     """Scaled step δ with Φ_s·δ ≈ r: (generalised) total least squares, or least squares.
 
     TLS: with v the last right singular vector of [Φ_s | w·r], δ = −v[:n] / (w·v[n]).
-    w = 1 is the plain TLS of METHOD §5; when ‖r‖ exceeds TLS_MARGIN times the smallest
+    w = 1 is plain TLS; when ‖r‖ exceeds TLS_MARGIN times the smallest
     singular value of Φ_s that problem is ill posed or nearly so, so the data column is
     down-weighted to w = TLS_MARGIN·σ_min / ‖r‖. Either way the iteration stops where
     r ⟂ range(Φ_s): the fixed point is the (weighted) least-squares estimate, not an

@@ -1,6 +1,6 @@
 """The manipulator: batch inverse and forward kinematics for any parameter vector.
 
-Poses are task coordinates (x, y, z, α, β, γ) with R_AB = Rx(α)·Ry(β)·Rz(γ) (DESIGN §2);
+Poses are task coordinates (x, y, z, α, β, γ) with R_AB = Rx(α)·Ry(β)·Rz(γ) (README: frames);
 arrays are batch-first, angles in radians, lengths in mm.
 """
 
@@ -72,7 +72,7 @@ def limb_pose(model: Model, i: int, joints: np.ndarray) -> np.ndarray:
 
 def limb_jacobians(model: Model, i: int, joints: np.ndarray, parameters: bool = True,
                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
-    """End pose and J_a (N,6), J_p (N,6,4), J_ε (N,6,24) of limb ``i`` (METHOD §2).
+    """End pose and J_a (N,6), J_p (N,6,4), J_ε (N,6,24) of limb ``i`` (README: The model).
 
     With ``parameters=False`` J_ε is None (faster: joint twists only).
     """
@@ -182,7 +182,7 @@ def _to_limb(v: np.ndarray, i: int) -> np.ndarray:
 
 def parasitic(robot: Robot, alpha: np.ndarray, beta: np.ndarray,
               z: np.ndarray) -> np.ndarray:
-    """Nominal (x, y, γ) from the three planar constraints (DESIGN §4), closed form.
+    """Nominal (x, y, γ) from the three planar constraints , closed form.
 
     Σ_i n_iᵀ R u_i = 0 gives tan γ = −sin α sin β / (cos α + cos β); then
     n_i·p = −r2·n_iᵀ R u_i, solved for (x, y) in least squares (AᵀA = 3/2·I).
@@ -347,7 +347,7 @@ def left_null_space(J_p: np.ndarray) -> np.ndarray:
 
 
 def wrench_matrix(model: Model, coords: np.ndarray, joints: np.ndarray) -> np.ndarray:
-    """N (n,6,6): per limb the 2 rows spanning the left null space of J_p (METHOD §3)."""
+    """N (n,6,6): per limb the 2 rows spanning the left null space of J_p (README: The model)."""
     rows = []
     for i in range(3):
         _, _, J_p, _ = limb_jacobians(model, i, joints[:, i], parameters=False)

@@ -1,6 +1,6 @@
 """One P-R-R-R-R limb as a modified Denavit–Hartenberg chain, and the parameter catalogue.
 
-Limb i runs from {A} to {B} (METHOD §1); with φ_i its azimuth and (q1..q4) the passive
+Limb i runs from {A} to {B} (README: The model); with φ_i its azimuth and (q1..q4) the passive
 angles of R1, R2, U1, U2 (q0 = d is the actuator value):
 
     T_i = Rz(φ_i)
@@ -16,7 +16,7 @@ parallel pair R1 ∥ R2 the row is Rx(α) · Ry(β) · Tx(a) · Rz(θ) (Hayati),
 entries are left out: R1's a (same as P.a), R2's d (replaced by β), U2's d (same as B.z).
 That leaves 20 geometric parameters per limb plus 4 passive-joint offsets, which can never be
 identified (the passive joints are not measured) and are kept only so that the chain is written
-in full. Nominal values reproduce DESIGN §3 exactly with these reference passive angles:
+in full. Nominal values reproduce the reference pose exactly with these reference passive angles:
 q1 = atan2(−H, −(r1 − r2)), q2 = −π/2 − q1, q3 = −π/2, q4 = −π/2, H = √(l1² − (r1 − r2)²).
 """
 
@@ -127,7 +127,7 @@ def limb_elements(limb: int) -> list[Element]:
 
 
 def catalogue(robot: Robot) -> list[Parameter]:
-    """All parameters of the three limbs with nominal values from DESIGN §3 (72 entries)."""
+    """All parameters of the three limbs with the reference pose's nominal values (72 entries)."""
     r1, r2 = robot.base_radius, robot.platform_radius
     out = []
     for i in range(3):
@@ -198,7 +198,7 @@ def _unit_twist(F: np.ndarray, kind: str) -> np.ndarray:
 
 def chain(elements: list[Element], params: np.ndarray, joints: np.ndarray,
           parameters: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
-    """Forward chain of one limb and its twists (METHOD §2).
+    """Forward chain of one limb and its twists (README: The model).
 
     ``params`` (PARAMS_PER_LIMB,), ``joints`` (N, 5). Returns the end pose T (N, 4, 4), the
     joint twists (N, 6, 5) and the parameter twists J_ε (N, 6, PARAMS_PER_LIMB) (``None``

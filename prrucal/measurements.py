@@ -1,4 +1,4 @@
-"""The measurement table (DESIGN §8) as arrays: setpoints, target points, base references."""
+"""The measurement table as arrays: setpoints, target points, base references."""
 
 from __future__ import annotations
 

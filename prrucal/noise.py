@@ -1,4 +1,4 @@
-"""Laser-tracker measurement noise: the spherical-instrument covariance of a point (DESIGN §10).
+"""Laser-tracker measurement noise: the spherical-instrument covariance of a point (README).
 
 A tracker measures a range along its beam and two angles across it. With the beam's unit
 direction b (from the tracker to the point, distance ρ), the 1-sigma noise ``range`` (mm) and

@@ -1,4 +1,4 @@
-"""Pose and setpoint tables (DESIGN §8): `ik` and `fk` results as rows, mm and degrees.
+"""Pose and setpoint tables (README: File formats): `ik` and `fk` results as rows, mm and degrees.
 
 With a covariance of the calibration's unknowns (``covariance`` = (C, names), internal
 units), ``ik`` adds the 1-sigma ``sd1,sd2,sd3`` of the corrected setpoints (mm) after d3, and

@@ -1,4 +1,4 @@
-"""Registration (DESIGN §6): the tracker-to-base transform from the measured base references."""
+"""Registration: the tracker-to-base transform from the measured base references."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The calibration report (DESIGN §10 "report"): one self-contained HTML page.
+"""The calibration report (README): one self-contained HTML page.
 
 It shows what :mod:`prrucal.validate` computes — the same functions, so every figure equals
 ``validate --json`` on the same poses — for the calibration poses and the held-out poses of a

@@ -1,4 +1,4 @@
-"""SpatialAnalyzer ASCII point exports as SA writes them (DESIGN §10): no column-header row.
+"""SpatialAnalyzer ASCII point exports as SA writes them (README): no column-header row.
 
 What SA's export dialog can put in the file, and how it is read:
 

@@ -2,7 +2,8 @@
 
 Deliberately independent of the D-H/Hayati error model (``limb.py``, ``kinematics.py``): each
 limb is a product-of-exponentials (POE) chain of joint axes given as lines in {A} at the
-reference configuration (DESIGN §3 table), and a "real" machine is made by moving those lines.
+reference configuration (README: The machine and its frames),
+and a "real" machine is made by moving those lines.
 If the D-H model is complete, it fits such a machine to numerical precision.
 
 Conventions (Lynch & Park, *Modern Robotics*, space form):
@@ -381,7 +382,7 @@ def _solve(A: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def _nominal_lines(robot: Robot) -> tuple[np.ndarray, np.ndarray]:
-    """DESIGN §3 table in {A}: directions, points (3, 5, 3) for joints P, R1, R2, U1, U2."""
+    """Reference-pose joint axes in {A}: directions, points (3, 5, 3) of P, R1, R2, U1, U2."""
     r1, r2, l2, h = robot.base_radius, robot.platform_radius, robot.link2, robot.reference_height
     dirs, pts = np.zeros((3, 5, 3)), np.zeros((3, 5, 3))
     for i, phi in enumerate(LIMB_AZIMUTHS):
@@ -401,7 +402,7 @@ def _nominal_home(robot: Robot) -> np.ndarray:
 
 
 def nominal_machine(robot: Robot) -> VirtualMachine:
-    """The error-free machine of DESIGN §3, with the identity tracker transform."""
+    """The error-free machine at the reference geometry, with the identity tracker transform."""
     dirs, pts = _nominal_lines(robot)
     return VirtualMachine(d_ref=robot.d_ref, directions=dirs, points=pts,
                           home=_nominal_home(robot), offsets=np.zeros(3))
@@ -526,7 +527,7 @@ class Measured:
 
     def rows(self) -> pd.DataFrame:
         """Tracker rows ``pose_id, target, x, y, z``: base references first ("base"), then
-        the seen targets pose by pose (DESIGN §8 generic CSV)."""
+        the seen targets pose by pose (README: File formats, generic tracker CSV)."""
         n, k = self.seen.shape
         pose = np.repeat(np.array(self.pose_ids, dtype=object), k)[self.seen.ravel()]
         name = np.tile(np.array(self.targets, dtype=object), n)[self.seen.ravel()]

@@ -1,4 +1,4 @@
-"""The project's CSV tables (DESIGN §8): strict reading with located errors, and writing.
+"""The project's CSV tables (README: File formats): strict reading with located errors, and writing.
 
 Every reader raises :class:`PrrucalError` with ``file:line:column`` (1-based; the header is
 line 1 unless preceded by blank or ``//`` lines) and never lets a csv/pandas/numpy error out.
@@ -37,7 +37,7 @@ from .io import atomic_write, read_text
 BASE = "base"
 """The reserved ``pose_id`` of base-reference rows."""
 BASE_PREFIX = "base-"
-"""``base-<tag>`` (any case): the base references measured again (DESIGN §10)."""
+"""``base-<tag>`` (any case): the base references measured again (README)."""
 SIGMA_COLUMNS = ("sx", "sy", "sz")
 """Optional per-point 1-sigma columns (tracker frame, mm)."""
 STRING_COLUMNS = ("pose_id", "target")

@@ -1,4 +1,4 @@
-"""Laser-tracker logs → the measurement table (DESIGN §6, §8, §10).
+"""Laser-tracker logs → the measurement table (README: Tracker files).
 
 Input files, recognised from their content (``fmt`` ``auto``) or forced (``sa``, ``generic``):
 
@@ -518,7 +518,7 @@ def _registration(sets: dict[str, dict[str, np.ndarray]], robot: Robot, tol: flo
 
 def check_drift(base: pd.DataFrame, robot: Robot, path: str,
                 max_drift: float = MAX_DRIFT) -> Drift | None:
-    """Compare the base-reference sets of a tracker table (DESIGN §10).
+    """Compare the base-reference sets of a tracker table (README).
 
     Each set (``base``, ``base-<tag>``) is fitted to robot.yaml on its own
     (:func:`prrucal.registration.base_drift`); beyond ``max_drift`` mm between two of them
@@ -539,7 +539,7 @@ def build_measurements(tracker: pd.DataFrame, setpoints: pd.DataFrame, robot: Ro
                        tracker_path: str | Path, setpoints_path: str | Path, *,
                        units: str = "mm", tol: float = 0.5, max_drift: float = MAX_DRIFT
                        ) -> tuple[pd.DataFrame, ImportReport]:
-    """Join tracker rows with setpoints by pose_id → the measurement table (DESIGN §8).
+    """Join tracker rows with setpoints by pose_id → the measurement table (README: File formats).
 
     Base rows (every set: ``base`` first, references in robot.yaml order) come first (empty
     d1..d3), then the pose rows in setpoints order, targets in robot.yaml order, whatever

@@ -1,4 +1,4 @@
-"""Uncertainty propagation (DESIGN §10 "Uncertainty outputs"), first order.
+"""Uncertainty propagation (README), first order.
 
 The estimated unknowns have an error e (covariance C, k×k, internal units mm and rad), named
 by the parameter catalogue (``L1.P.offset``…) and ``REG.*`` (the registration {A} → tracker,

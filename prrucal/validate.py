@@ -1,4 +1,4 @@
-"""Validation of a calibration on held-out measurements (DESIGN §8 "validation figures").
+"""Validation of a calibration on held-out measurements (README: What the reported figures mean).
 
 The error of a model at a measured point is the 3-D distance e = |y − ŷ| between the measured
 target position y (tracker frame) and the model's prediction ŷ = R·p_A + t, where p_A is the
@@ -297,7 +297,7 @@ def validate_commanded(robot: Robot, calibration: Calibration, meas: Measurement
 
 
 def read_measurement_file(path: str, robot: Robot) -> Measurements:
-    """A measurement CSV (DESIGN §8) as :class:`Measurements`."""
+    """A measurement CSV (README: File formats) as :class:`Measurements`."""
     return from_table(read_measurements(path), robot, path)
 
 

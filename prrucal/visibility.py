@@ -1,4 +1,4 @@
-"""Which targets a laser tracker sees at a platform pose (robot.yaml ``tracker``, DESIGN §10).
+"""Which targets a laser tracker sees at a platform pose (robot.yaml ``tracker``, README).
 
 A retro-reflector (SMR) in its nest returns the beam only while the beam arrives within the
 acceptance half-angle of the nest's axis. With the platform pose (R_AB, p) of {B} in {A}, a

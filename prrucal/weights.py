@@ -1,4 +1,4 @@
-"""Weights of the identification (DESIGN §10): the covariance of each measured point.
+"""Weights of the identification (README): the covariance of each measured point.
 
 Two sources, in this order: the point's own ``sx,sy,sz`` columns (tracker frame, mm,
 :func:`prrucal.noise.diagonal_covariance`), else the spherical-instrument model of the
