@@ -895,9 +895,10 @@ def demo_summary(folder: Path, seconds: float) -> Table:
     t = Table(title=f"prrucal demo summary ({seconds:.0f} s)",
               caption=f"the tracker saw {seen.measured} of {seen.total} target points (the "
                       f"plan's targets column: {seen.planned}); "
-                      "held-out figures contain the virtual tracker's noise (σ = 0.01 mm, "
-                      "√3·σ ≈ 0.017 mm in 3-D); virtual machine rows: true errors of 50 poses "
-                      "driven with nominal and with corrected setpoints")
+                      f"held-out figures contain the virtual tracker's noise ({dm.TRACKER_NOISE}"
+                      " in mm and µrad: ≈ 0.020 mm in 3-D at the tracker's 2.3 m); virtual "
+                      "machine rows: true errors of 50 poses driven with nominal and with "
+                      "corrected setpoints")
     for c in ("", "nominal", "complete model", "u-ignored model"):
         t.add_column(c)
     v = {k: json.loads((folder / f"validation-{k}.json").read_text())

@@ -29,6 +29,9 @@ SEED = 7
 SEED_AFTER = 8
 """Seed of the tracker noise when the same machine is measured after compensation."""
 GRID = "z=370:430:30,alpha=-10:10:10,beta=-10:10:10"
+TRACKER_NOISE = "range=0.005,angle=6"
+"""The virtual tracker's 1-sigma noise: 5 µm along the beam, 6 µrad across it (a laser tracker
+with an interferometer or ADM, 2–3 m away: 12–18 µm across the beam)."""
 REPORT = "report.html"
 
 
@@ -38,19 +41,21 @@ def steps() -> list[tuple[str, list[str]]]:
     return [
         ("check the robot description before measuring", ["check", "robot.yaml"]),
         ("plan 40 calibration and 20 validation poses",
-         ["plan", *r, "--count", "40", "--validation", "20", "--seed", "1", "-o", "poses.csv"]),
+         ["plan", *r, "--count", "40", "--validation", "20", "--seed", "1",
+          "--tracker-noise", TRACKER_NOISE, "-o", "poses.csv"]),
         ("setpoints of the nominal model", ["ik", *r, "poses.csv", "-o", "setpoints.csv"]),
         ("measure a virtual machine with a virtual tracker",
-         ["simulate", *r, "setpoints.csv", "--seed", str(SEED), "--truth", "truth.yaml",
-          "-o", "tracker.csv"]),
+         ["simulate", *r, "setpoints.csv", "--seed", str(SEED), "--tracker-noise",
+          TRACKER_NOISE, "--truth", "truth.yaml", "-o", "tracker.csv"]),
         ("join tracker points with setpoints",
          ["import", "tracker.csv", "--setpoints", "setpoints.csv", *r, "-o",
           "measurements.csv"]),
         ("identify, complete model",
-         ["identify", *r, "measurements.csv", "--set", "calibration", "-o", "cal-complete.yaml"]),
+         ["identify", *r, "measurements.csv", "--set", "calibration", "--tracker-noise",
+          TRACKER_NOISE, "-o", "cal-complete.yaml"]),
         ("identify, U joints assumed perfect",
          ["identify", *r, "measurements.csv", "--set", "calibration", "--model", "u-ignored",
-          "-o", "cal-u-ignored.yaml"]),
+          "--tracker-noise", TRACKER_NOISE, "-o", "cal-u-ignored.yaml"]),
         ("validate the complete model on the held-out poses",
          ["validate", *r, "--calibration", "cal-complete.yaml", "measurements.csv",
           "--set", "validation", "-o", "validation-complete.json"]),
@@ -67,7 +72,7 @@ def steps() -> list[tuple[str, list[str]]]:
          ["ik", *r, "--calibration", "cal-complete.yaml", "poses.csv", "-o", "corrected.csv"]),
         ("drive them on the same virtual machine, measure again (fresh tracker noise)",
          ["simulate", *r, "corrected.csv", "--machine", "truth.yaml", "--seed", str(SEED_AFTER),
-          "-o", "tracker-after.csv"]),
+          "--tracker-noise", TRACKER_NOISE, "-o", "tracker-after.csv"]),
         ("join the new tracker points with the corrected setpoints",
          ["import", "tracker-after.csv", "--setpoints", "corrected.csv", *r, "-o",
           "after.csv"]),
