@@ -359,6 +359,31 @@ def test_ik_and_fk_sigma_columns_match_directional_differences(sample_robot):
                                rtol=1e-4)
 
 
+def test_target_covariance_matches_directional_differences(sample_robot):
+    """target_covariance for C = V·Vᵀ of rank 2: Σ_j (∂p/∂ε·v_j)(∂p/∂ε·v_j)ᵀ, each factor a
+    central difference of the targets' FK positions in {A} along v_j."""
+    model = calibrated_like(sample_robot, 21)
+    d = kin.inverse(model, *workspace(sample_robot, 22, 4).T).d
+    names = ["L1.P.offset", "L2.R2.a", "L3.U1.theta", "L1.B.x", "L2.P.beta"]
+    V = np.random.default_rng(23).normal(size=(5, 2)) * np.array(
+        [[0.01], [0.01], [1e-4], [0.01], [1e-4]])
+    index = unc.column_index(model, names)
+    expected = 0.0
+    for v in V.T:
+        ends = []
+        for sign in (1.0, -1.0):
+            dev = model.deviation.copy()
+            dev[index] += sign * 1e-3 * v
+            m = model.with_deviation(dev)
+            ends.append(em.target_positions(kin.forward(m, d).T, sample_robot.target_array))
+        g = (ends[0] - ends[1]) / 2e-3
+        expected = expected + g[..., :, None] * g[..., None, :]
+    got = unc.target_covariance(model, V @ V.T, names, d)
+    assert got.shape == (4, len(sample_robot.targets), 3, 3)
+    assert np.sqrt(np.trace(expected, axis1=-2, axis2=-1)).min() > 1e-6  # not vacuous
+    np.testing.assert_allclose(got, expected, rtol=1e-4, atol=1e-12)
+
+
 # ---------------------------------------------------------------- command line
 
 
