@@ -19,6 +19,7 @@ import numpy as np
 from .errors import PrrucalError
 from .io import Marks, load_yaml, read_text
 from .noise import TrackerNoise
+from .tables import base_set
 
 LIMB_AZIMUTHS = np.radians([0.0, 120.0, 240.0])
 """φ_i of limbs 1..3 about z of {A} (README: "The machine and its frames")."""
@@ -176,7 +177,7 @@ class _Reader:
         for name in value:
             if not isinstance(name, str) or not name.strip() or "," in name:
                 raise self.fail((*key, name), "point names must be non-empty text without commas")
-            if name == "base" or name.lower().startswith("base-"):
+            if base_set(name) is not None:  # any case, as in the tables
                 raise self.fail((*key, name), "'base' and 'base-…' are reserved for "
                                               "base-reference rows")
             if with_normals and isinstance(value[name], dict):

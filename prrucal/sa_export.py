@@ -205,7 +205,6 @@ class Rows:
     """(M, 3) Ux Uy Uz where a column list names them (NaN where empty), else None."""
     lines: list[int]
     name_count: int
-    separator: str
 
 
 def _valid(fields: list[str], k: int) -> bool:
@@ -286,12 +285,12 @@ def read_rows(lines: Sequence[str], path: str, columns: Columns | None = None,
     sigmas = None
     if columns is not None and columns.sigma_offsets is not None:
         sigmas = _sigmas(split, numbers, k, columns.sigma_offsets, path)
-    return Rows([tuple(f[:k]) for f in split], xyz, sigmas, numbers, k, seps[0])
+    return Rows([tuple(f[:k]) for f in split], xyz, sigmas, numbers, k)
 
 
 def _sigmas(split: list[list[str]], numbers: list[int], k: int,
             offsets: tuple[int, int, int], path: str) -> np.ndarray:
-    """Ux Uy Uz at ``k + offset``: numbers ≥ 0, NaN where the field is empty or absent."""
+    """Ux Uy Uz at ``k + offset``: numbers > 0, NaN where the field is empty or absent."""
     out = np.full((len(split), 3), np.nan)
     for i, (fields, number) in enumerate(zip(split, numbers, strict=True)):
         for a, off in enumerate(offsets):
@@ -299,8 +298,8 @@ def _sigmas(split: list[list[str]], numbers: list[int], k: int,
             text = fields[j] if j < len(fields) else ""
             if not text:
                 continue
-            if not _is_number(text) or float(text) < 0:
-                raise PrrucalError(f"{text!r} is not an uncertainty (a number ≥ 0) in the "
+            if not _is_number(text) or float(text) <= 0:
+                raise PrrucalError(f"{text!r} is not an uncertainty (a number > 0) in the "
                                    f"{'xyz'[a]} uncertainty field", path, number, j + 1)
             out[i, a] = float(text)
     return out

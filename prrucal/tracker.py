@@ -189,12 +189,16 @@ def _sigma_headers(header: Sequence[str]) -> list[str]:
 
 
 def _checked_sigmas(df: pd.DataFrame, sig: Sequence[str], path: str) -> pd.DataFrame:
-    """``df``, after checking that its uncertainty columns ``sig`` hold no negative value."""
+    """``df``, after checking that its uncertainty columns ``sig`` are > 0 where given
+    (identify weights by them; a zero one would have infinite weight)."""
     for c in sig:
-        bad = np.flatnonzero(df[c].to_numpy(dtype=float) < 0)
+        bad = np.flatnonzero(df[c].to_numpy(dtype=float) <= 0)
         if bad.size:
-            raise PrrucalError(f"negative uncertainty {df[c].iloc[bad[0]]:g} in column '{c}'",
-                               path, row_lines(df)[bad[0]], column_number(df, c))
+            value = df[c].iloc[bad[0]]
+            raise PrrucalError(f"{'negative' if value < 0 else 'zero'} uncertainty {value:g} "
+                               f"in column '{c}' (a 1-sigma must be > 0; leave the cell empty "
+                               "where unknown)", path, row_lines(df)[bad[0]],
+                               column_number(df, c))
     return df
 
 
@@ -559,9 +563,9 @@ def build_measurements(tracker: pd.DataFrame, setpoints: pd.DataFrame, robot: Ro
     base.attrs = {**tracker.attrs, "lines": LineNumbers(lines[base_mask].tolist())}
     poses.attrs = {**tracker.attrs, "lines": LineNumbers(lines[~base_mask].tolist())}
     for set_name in dict.fromkeys(base["pose_id"].tolist()):
-        one = base[base["pose_id"] == set_name]
-        one.attrs = {**base.attrs, "lines": LineNumbers(
-            np.asarray(row_lines(base))[(base["pose_id"] == set_name).to_numpy()].tolist())}
+        in_set = (base["pose_id"] == set_name).to_numpy()
+        one = base[in_set]
+        one.attrs = {**base.attrs, "lines": LineNumbers(lines[base_mask][in_set].tolist())}
         check_units(one, robot, tracker_path, tol=tol, units=units)
     drift = check_drift(base, robot, tracker_path, max_drift)
     _check_targets(poses, lines[~base_mask], robot, tracker_path,

@@ -169,3 +169,9 @@ def test_exponent_that_yaml_reads_as_text_is_explained(tmp_path):
     message = str(refused(tmp_path, SAMPLE.replace("link1: 250.0", "link1: 2.5e2")))
     assert "'geometry.link1': must be a number, got '2.5e2' (YAML reads this as text" in message
     assert "(YAML" not in str(refused(tmp_path, SAMPLE.replace("link1: 250.0", "link1: long")))
+
+
+@pytest.mark.parametrize("name", ["base", "Base", "base-end", "BASE-2"])
+def test_reserved_point_names(tmp_path, name):
+    message = str(refused(tmp_path, SAMPLE.replace("T2:", f"{name}:")))
+    assert f"'targets.{name}'" in message and "reserved" in message, message

@@ -15,7 +15,7 @@ import pandas as pd
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from test_tracker import fails, put, simulated
+from test_tracker import fails, put, reads_or_refuses, simulated
 
 from prrucal.errors import PrrucalError
 from prrucal.measurements import from_table
@@ -308,6 +308,9 @@ def test_base_names_split_by_default_whatever_the_pattern(tmp_path):
 def test_negative_sigma_in_a_table(tmp_path):
     fails(read_tracker, put(tmp_path, "Point,X,Y,Z,Ux,Uy,Uz\nP1_T1,1,2,3,0.1,-0.2,0\n"),
           line=2, column=6, match="negative uncertainty -0.2 in column 'Uy'")
+    # a zero 1-sigma would have infinite weight in identify: refused here, with its place
+    fails(read_tracker, put(tmp_path, "pose_id,target,x,y,z,sx,sy,sz\nP1,T1,1,2,3,0.1,,0\n"),
+          line=2, column=8, match="zero uncertainty 0 in column 'sz'")
 
 
 def test_group_and_name_columns(tmp_path):
@@ -397,6 +400,8 @@ def test_columns_option_errors(tmp_path):
 def test_bad_uncertainty_field(tmp_path):
     fails(read_tracker, put(tmp_path, "// Group Target X Y Z Ux Uy Uz\nP1 T1 1 2 3 0.1 -1 0\n"),
           line=2, column=7, match="'-1' is not an uncertainty")
+    fails(read_tracker, put(tmp_path, "// Group Target X Y Z Ux Uy Uz\nP1 T1 1 2 3 0.1 0.1 0\n"),
+          line=2, column=8, match="'0' is not an uncertainty (a number > 0)")
 
 
 def test_numeric_target_names_with_a_column_list(tmp_path):
@@ -456,15 +461,7 @@ TOKENS = st.sampled_from(["P1", "T1", "A1", "base", "base-end", "1", "-2.5", "3e
 @given(tokens=st.lists(TOKENS, max_size=50), fmt=st.sampled_from(["auto", "sa"]),
        pattern=st.sampled_from([None, r"(?P<pose>[^.]*)\.(?P<target>.*)"]))
 def test_fuzz_headerless(tmp_path, tokens, fmt, pattern):
-    path = tmp_path / "fuzz.txt"
-    path.write_text("".join(tokens))
-    try:
-        df = read_tracker(path, fmt=fmt, pattern=pattern)
-    except PrrucalError as err:
-        assert str(err)
-    else:
-        assert list(df.columns[:5]) == ["pose_id", "target", "x", "y", "z"]
-        assert np.isfinite(df[["x", "y", "z"]].to_numpy(float)).all()
+    reads_or_refuses(put(tmp_path, "".join(tokens), "fuzz.txt"), fmt, pattern)
 
 
 # --- the command line ------------------------------------------------------------------------

@@ -346,11 +346,16 @@ TEXTS = st.one_of(st.text(max_size=200), st.lists(ALPHABET, max_size=60).map("".
 @given(text=TEXTS, fmt=st.sampled_from(["auto", "sa", "generic"]),
        pattern=st.sampled_from([None, r"(?P<pose>[^.]*)\.(?P<target>.*)", r"(?P<pose>P\d)"]))
 def test_fuzz_read_tracker(tmp_path, text, fmt, pattern):
-    path = tmp_path / "fuzz.txt"
-    path.write_bytes(text.encode("utf-8", "surrogatepass"))
+    reads_or_refuses(put(tmp_path, text.encode("utf-8", "surrogatepass"), "fuzz.txt"), fmt,
+                     pattern)
+
+
+def reads_or_refuses(path: Path, fmt: str, pattern: str | None) -> None:
+    """Any file: a table of finite coordinates, or a PrrucalError with a message."""
     try:
         df = read_tracker(path, fmt=fmt, pattern=pattern)
     except PrrucalError as err:
         assert str(err)
     else:
         assert list(df.columns[:5]) == ["pose_id", "target", "x", "y", "z"]
+        assert np.isfinite(df[["x", "y", "z"]].to_numpy(float)).all()
