@@ -182,7 +182,7 @@ def _to_limb(v: np.ndarray, i: int) -> np.ndarray:
 
 def parasitic(robot: Robot, alpha: np.ndarray, beta: np.ndarray,
               z: np.ndarray) -> np.ndarray:
-    """Nominal (x, y, γ) from the three planar constraints , closed form.
+    """Nominal (x, y, γ) from the three planar constraints, closed form.
 
     Σ_i n_iᵀ R u_i = 0 gives tan γ = −sin α sin β / (cos α + cos β); then
     n_i·p = −r2·n_iᵀ R u_i, solved for (x, y) in least squares (AᵀA = 3/2·I).

@@ -17,6 +17,7 @@ are a few more spread ones, visited in changing order.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -421,17 +422,19 @@ def _spread(robot: Robot, zab: np.ndarray, free: np.ndarray, count: int) -> list
 
 def _repeated(robot: Robot, problem: _Problem, free: np.ndarray, visits: int) -> list[int]:
     """ISO 9283 style: REPEAT_POSES spread poses (seeing the most targets), each visited
-    ``visits`` times. Cycle k visits them with stride 1 + (k mod 4) (5 poses: a
-    permutation), so each pose is approached from a different pose in successive cycles."""
+    ``visits`` times. Cycle k visits them with the k-th (cyclically) of the strides coprime
+    with their number (5 poses: 1, 2, 3, 4), so every cycle is a permutation and each pose
+    is approached from a different pose in successive cycles."""
     if visits <= 0:
         return []
     seen = problem.visible.sum(axis=1)
     best = free & (seen == seen[free].max())
     count = min(REPEAT_POSES, int(best.sum()))
     poses = _spread(robot, problem.zab, best, count)
+    strides = [s for s in range(1, count) if math.gcd(s, count) == 1] or [1]
     order = []
     for k in range(visits):
-        stride = 1 + k % max(count - 1, 1)
+        stride = strides[k % len(strides)]
         order += [poses[(j * stride) % count] for j in range(count)]
     return order
 
@@ -441,12 +444,13 @@ def _predicted(robot: Robot, zab: np.ndarray, visible: np.ndarray, kind: str,
     """(RMS, p95 through the registration; RMS in {A}) of uncertainty.design_covariance."""
     cov, names = unc.design_covariance(robot, poses=zab, visible=visible, noise=noise,
                                        kind=kind, base_references=not registration)
-    model = kin.Model.nominal(robot)
-    rms, p95, _ = unc.workspace_accuracy(model, cov, names, robot, WORKSPACE_POSES,
-                                         registration=True)
-    frame = None if registration else \
-        unc.workspace_accuracy(model, cov, names, robot, WORKSPACE_POSES)[0]
-    return rms, p95, frame
+    J = unc.workspace_jacobian(kin.Model.nominal(robot), names, robot, WORKSPACE_POSES,
+                               registration=True)
+    rms, p95, _ = unc.accuracy(J, cov)
+    if registration:
+        return rms, p95, None
+    in_frame = np.where(np.isin(names, em.REGISTRATION_NAMES), 0.0, J)  # REG.* move nothing in {A}
+    return rms, p95, unc.accuracy(in_frame, cov)[0]
 
 
 def _random_sets(problem: _Problem, count: int, rng: np.random.Generator,

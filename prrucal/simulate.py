@@ -2,8 +2,8 @@
 
 Deliberately independent of the D-H/Hayati error model (``limb.py``, ``kinematics.py``): each
 limb is a product-of-exponentials (POE) chain of joint axes given as lines in {A} at the
-reference configuration (README: The machine and its frames),
-and a "real" machine is made by moving those lines.
+reference configuration (README: The machine and its frames), and a "real" machine is made
+by moving those lines.
 If the D-H model is complete, it fits such a machine to numerical precision.
 
 Conventions (Lynch & Park, *Modern Robotics*, space form):

@@ -109,7 +109,7 @@ def setpoint_jacobian(model: kin.Model, res: kin.KinematicsResult, names) -> np.
 
 def propagate(J: np.ndarray, cov: np.ndarray) -> np.ndarray:
     """J·C·Jᵀ for Jacobians J (…,a,k) and a covariance C (k,k) → (…,a,a)."""
-    return np.einsum("...ij,jk,...lk->...il", J, cov, J)
+    return J @ cov @ np.swapaxes(J, -1, -2)
 
 
 def _subset(res: kin.KinematicsResult, keep: np.ndarray) -> kin.KinematicsResult:
@@ -181,7 +181,7 @@ def workspace_jacobian(model: kin.Model, names, robot: Robot, n_poses: int = WOR
 
 def accuracy(J: np.ndarray, cov: np.ndarray) -> tuple[float, float, int]:
     """(RMS, 95th percentile, points) of the 3-D 1-sigma √trace(J·C·Jᵀ) over points J (P,3,k)."""
-    s3 = np.sqrt(np.maximum(np.einsum("pij,jk,pik->p", J, cov, J), 0.0))
+    s3 = np.sqrt(np.maximum(np.sum((J @ cov) * J, axis=(1, 2)), 0.0))
     if s3.size == 0:
         return float("nan"), float("nan"), 0
     return float(np.sqrt(np.mean(s3**2))), float(np.percentile(s3, 95)), int(s3.size)

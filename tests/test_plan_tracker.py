@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from types import SimpleNamespace
 
 import numpy as np
 import pandas as pd
@@ -25,7 +26,7 @@ from prrucal.errors import PrrucalError
 from prrucal.identifiability import reference_poses
 from prrucal.measurements import Measurements
 from prrucal.noise import TrackerNoise
-from prrucal.plan import plan_poses
+from prrucal.plan import _repeated, plan_poses
 from prrucal.robot import Robot, Tracker, load_robot, sample_robot_path
 from prrucal.validate import repeat_groups
 
@@ -211,6 +212,20 @@ def test_repeat_visits_spread_poses_from_changing_directions(sample: Robot) -> N
         before = [key[j - 1] for j in g if j > 0]
         assert len(set(before)) == len(before)
     assert (rep["targets"].str.split().str.len() == 3).all()  # all targets seen (ISO figures)
+
+
+def test_repeat_cycles_visit_every_pose_when_fewer_than_five_qualify(sample: Robot) -> None:
+    """Only 4 free candidates see the most targets: every cycle still visits each of them
+    once (a stride of 2 over 4 poses would visit two of them twice and two never)."""
+    rng = np.random.default_rng(3)
+    zab = np.column_stack([rng.uniform(*sample.z_limits, 10),
+                           rng.uniform(-sample.tilt, sample.tilt, (10, 2))])
+    visible = np.ones((10, 3), bool)
+    visible[4:, 2] = False  # candidates 4…9 see two targets, 0…3 all three
+    order = _repeated(sample, SimpleNamespace(zab=zab, visible=visible), np.ones(10, bool), 3)
+    assert len(order) == 12
+    for cycle in range(3):
+        assert sorted(order[4 * cycle:4 * cycle + 4]) == [0, 1, 2, 3]
 
 
 def test_without_tracker_every_target_listed(sample: Robot) -> None:
