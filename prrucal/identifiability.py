@@ -52,7 +52,7 @@ class Identifiability:
     rank: int
     identified: np.ndarray
     unidentifiable: np.ndarray
-    pivots: np.ndarray | None = None
+    pivots: np.ndarray
     """(column, |R_kk|/√m) of the pivoted QR in pivot order, (n, 2): how strongly each
     successive column is determined beyond the ones before it (mm RMS per 1 mm / 1 mrad)."""
 
@@ -165,10 +165,6 @@ class Sizes:
 
     def of(self, is_angle: np.ndarray) -> np.ndarray:
         return np.where(is_angle, self.angle, self.length)
-
-    def spec(self) -> str:
-        """The command-line form ``length=MM,angle=MRAD``."""
-        return f"length={self.length:g},angle={self.angle * 1e3:g}"
 
 
 TOLERANCE = Sizes(0.05, 0.05e-3)

@@ -264,7 +264,8 @@ class _Problem:
         # ∂target/∂d_i = ∂target/∂(Li.P.offset): the offset adds to the reading
         self.setpoint_columns = [k for k, p in enumerate(model.catalogue)
                                  if p.name.endswith("P.offset")]
-        self.cov = None if weights is None else covariances(weights.targets)
+        # point covariances (tracker frame): only the actuator-noise whitening needs them
+        self.cov = None if actuator_noise is None else covariances(weights.targets)
         base = register_base(robot, meas.base)
         reg = base or _initial_registration(model, meas)
         self.base_names, src, dst = base_points(robot, base_sets(meas.base))
@@ -296,6 +297,11 @@ class _Problem:
             return None
         return _State(model, reg, pred, reg.to_base(self.meas.points) - pred.positions,
                       reg.to_base(self.base_y) - self.base_A)
+
+    def n_target(self, sel: np.ndarray) -> int:
+        """Unknowns the target rows pay for in σ̂'s degrees of freedom: all of ``sel``, less
+        REG.* when the base references' rows fit them (their scatter has its own 3M − 6)."""
+        return int(np.sum(sel < self.idx.size)) if self.nuisance else int(sel.size)
 
     def sigma(self, st: _State, mask: np.ndarray, n: int) -> float:
         """Unweighted noise per coordinate √(‖r‖² / (m − n)) over ``mask`` (mm)."""
@@ -354,7 +360,7 @@ class _Problem:
                prior: bool = True) -> _System:
         """The whitened system over all unknowns (prior rows only for ``sel``)."""
         n = len(self.names)
-        n_par = int(np.sum(sel < self.idx.size))
+        n_par = self.n_target(sel)
         rows, rhs = self._target_rows(st, mask, n_par)
         m_base = 0
         if self.base_names:
@@ -412,7 +418,7 @@ class _Problem:
         """Measured points whose whitened 3-D residual is ≤ OUTLIER_SIGMAS noise σ, or whose
         3-D residual is below MISFIT_FRACTION of the nominal model's RMS error."""
         measured = self.meas.mask
-        n_par = int(np.sum(sel < self.idx.size))
+        n_par = self.n_target(sel)
         w = np.zeros(measured.shape)
         W = self._target_whitening(st, measured, n_par)
         w[measured] = np.linalg.norm(np.einsum("mij,mj->mi", W, st.r[measured]), axis=1)
@@ -453,8 +459,9 @@ def identify(robot: Robot, meas: Measurements, kind: str = "complete", solver: s
     if pb.nuisance:
         sel = np.concatenate([sel, pb.idx.size + np.arange(6)])
     mask = meas.mask.copy()
-    if _max_rank(meas) < n_struct:
-        raise PrrucalError(_needed(n_struct, meas, _max_rank(meas)))
+    max_rank = _max_rank(meas)
+    if max_rank < n_struct:
+        raise PrrucalError(_needed(n_struct, meas, max_rank))
     Phi = pb.columns(pb.first, mask).reshape(-1, len(pb.names))
     data = analyse(Phi[:, sel[:n_struct]], DATA_RANK_TOL)
     if data.rank < n_struct:
@@ -495,8 +502,11 @@ def _result(pb: _Problem, st: _State, mask: np.ndarray, sel: np.ndarray, kind: s
     chi2 = float(sy.b[:data_rows] @ sy.b[:data_rows]) / dof if dof > 0 else float("nan")
     inflate = max(1.0, chi2) if pb.weights is not None and np.isfinite(chi2) else 1.0
     unscale = np.outer(pb.scale[sel], pb.scale[sel])
-    C = normal_inverse(sy.A[:, sel]) * inflate * unscale
-    C_data = normal_inverse(sy.A[:data_rows, sel]) * inflate
+    A_data = sy.A[:data_rows, sel]
+    C_data = normal_inverse(A_data) * inflate
+    # the prior's rows, when there are any, make the full system differ from the data's
+    C = (C_data if sy.A.shape[0] == data_rows
+         else normal_inverse(sy.A[:, sel]) * inflate) * unscale
     se_data = np.sqrt(np.diag(C_data)) * pb.scale[sel]
     status, combination = {}, {}
     sel_names = [names[k] for k in sel]
@@ -514,8 +524,8 @@ def _result(pb: _Problem, st: _State, mask: np.ndarray, sel: np.ndarray, kind: s
     e = np.linalg.norm(st.r, axis=2)
     excluded = [(meas.pose_ids[p], pb.robot.target_names[k], float(e[p, k]))
                 for p, k in zip(*np.nonzero(meas.mask & ~mask))]
-    sv = np.linalg.svd(sy.A[:data_rows, sel], compute_uv=False)
-    n_par = int(np.sum(sel < pb.idx.size))
+    sv = np.linalg.svd(A_data, compute_uv=False)
+    n_par = pb.n_target(sel)
     return Result(
         model=st.model, kind=kind, solver=pb.solver, registration=st.reg, unknowns=names,
         estimated=sel_names, status=status, combination=combination,

@@ -49,13 +49,14 @@ def register_sets(robot: Robot, sets: Mapping[str, Mapping[str, np.ndarray]]
     labels, src, dst = base_points(robot, sets)
     if not labels:
         return None
-    unique = np.unique(np.array(src, dtype=float), axis=0)
+    src, dst = np.array(src, dtype=float), np.array(dst, dtype=float)
+    unique = np.unique(src, axis=0)
     if len(unique) < 3:
         return None
     centred = unique - unique.mean(axis=0)
     if np.linalg.matrix_rank(centred, tol=1e-6 * np.abs(centred).max()) < 2:
         return None
-    R, t, res = rigid_fit(np.array(src, dtype=float), np.array(dst, dtype=float))
+    R, t, res = rigid_fit(src, dst)
     return Registration(R, t, False, dict(zip(labels, map(float, res))))
 
 

@@ -297,6 +297,26 @@ def test_without_base_references_noise_free(sample_robot):
     assert len(result.unknowns) - result.rank == len(result.unidentifiable)
 
 
+@pytest.mark.parametrize("base", ["with base references", "without"])
+def test_sigma_counts_the_unknowns_the_targets_fit(sample_robot, base):
+    """σ̂ = √(‖r‖² / (m − n)) recomputed from the returned model: n is every estimated
+    unknown, REG.* included when nothing but the targets fit them (no base references)."""
+    machine = make_machine(sample_robot, np.random.default_rng(41))
+    meas = machine_measurements(sample_robot, machine, setpoints(sample_robot, 30, 3),
+                                np.random.default_rng(4), NOISE)
+    if base == "without":
+        meas = dataclasses.replace(meas, base={})
+    res = identify(sample_robot, meas, outliers=False)
+    n = len(res.estimated)
+    if base == "without":
+        assert res.registration.identified and "REG.z" in res.estimated
+    else:
+        assert not any(name.startswith("REG.") for name in res.estimated)
+    pos = em.target_positions(kin.forward(res.model, meas.d).T, sample_robot.target_array)
+    r = (res.registration.to_base(meas.points) - pos)[meas.mask]
+    assert res.sigma == pytest.approx(np.sqrt(np.sum(r**2) / (r.size - n)), rel=1e-9)
+
+
 def test_without_base_references_names_combinations(sample_robot):
     """DESIGN §6 / METHOD §5: every unidentifiable unknown is reported with what it
     combines with, and without base references those combinations involve REG.*."""
