@@ -151,9 +151,8 @@ def _measurements(path: str, robot: Robot, subset: str | None,
         base = tables.is_base(df["pose_id"].tolist())
         keep = base | (df["set"].astype(str) == subset).to_numpy()
         if not (keep & ~base).any():
-            found = sorted(set(df["set"].astype(str)) - {"", "nan"})
             raise PrrucalError(f"--set {subset}: no poses in that set (sets: "
-                               f"{', '.join(found) or 'none'})", path)
+                               f"{', '.join(_sets(df)) or 'none'})", path)
         lines = [n for n, k in zip(tables.row_lines(df), keep) if k]
         df = df[keep].reset_index(drop=True)
         df.attrs["lines"] = tables.LineNumbers(lines)
@@ -182,16 +181,24 @@ def check(
     range used, the worst singularity figure, which parameters the geometry can identify (and
     what absorbs the others), and how well the base references fix the base frame.
     """
+    from . import check as ck
+
+    _write_report(output, as_json, ck.check(_robot(robot_file)), ck.to_json, ck.summary_lines)
+
+
+def _write_report(output: str | None, as_json: bool, rep: Any,
+                  to_json: Callable[[Any], Any], summary_lines: Callable[[Any], list[str]]
+                  ) -> None:
+    """``to_json(rep)`` as JSON (``--json``, or an output name ending in .json), else
+    ``summary_lines(rep)``."""
     import json
 
-    from . import check as ck
     from .io import write_text
 
-    report = ck.check(_robot(robot_file))
     if as_json or (output is not None and output.endswith(".json")):
-        write_text(output, json.dumps(ck.to_json(report), indent=2) + "\n")
+        write_text(output, json.dumps(to_json(rep), indent=2) + "\n")
     else:
-        write_text(output, "\n".join(ck.summary_lines(report)) + "\n")
+        write_text(output, "\n".join(summary_lines(rep)) + "\n")
 
 
 # ---------------------------------------------------------------- ik / fk
@@ -600,6 +607,7 @@ def identify(
     """Identify the geometric errors; writes the calibration YAML."""
     from . import calibration as cal
     from . import identify as ident
+    from .compensate import file_sha256
     from .identifiability import MODELS, parse_sizes
     from .io import write_text
     from .noise import parse_tracker_noise
@@ -632,7 +640,7 @@ def identify(
         _print_identify(res, predicted)
         raise PrrucalError(f"the fit did not converge ({res.stop_reason}); nothing written "
                            "(--allow-unconverged writes it anyway)")
-    write_text(output, cal.dumps(res, rb, Path(measurements).name, _sha256(measurements),
+    write_text(output, cal.dumps(res, rb, Path(measurements).name, file_sha256(measurements),
                                  subset, predicted))
     _print_identify(res, predicted)
 
@@ -648,15 +656,6 @@ def _print_identify(res: ident.Result, predicted: dict[str, Any]) -> None:
     err.print(standard_error_table(res))
     for line in not_identified_warnings(res):
         err.print(line, markup=False, soft_wrap=True)
-
-
-def _sha256(path: str) -> str | None:
-    """sha256 of a file's bytes (None for standard input)."""
-    import hashlib
-
-    if path == "-":
-        return None
-    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
 # ---------------------------------------------------------------- validate / compensate
@@ -682,26 +681,21 @@ def validate(
     The 3-D distance between each measured target and the model's prediction, in the
     tracker frame registered by that file's base references.
     """
-    import json
-
     from . import calibration as cal
     from . import tables
     from . import validate as val
-    from .io import write_text
+    from .compensate import file_sha256
 
     rb = _robot(robot)
     calib = cal.load_calibration(calibration, rb)
     meas = _measurements(measurements, rb, subset)
-    sha = _sha256(measurements)
+    sha = file_sha256(measurements)
     if commanded is None:
         rep = val.validate(rb, calib, meas, sha, held_out_only=not in_sample)
     else:
         rep = val.validate_commanded(rb, calib, meas, tables.read_poses(commanded), commanded,
                                      sha, held_out_only=not in_sample)
-    if as_json or (output is not None and output.endswith(".json")):
-        write_text(output, json.dumps(val.to_json(rep), indent=2) + "\n")
-    else:
-        write_text(output, "\n".join(val.summary_lines(rep)) + "\n")
+    _write_report(output, as_json, rep, val.to_json, val.summary_lines)
 
 
 @app.command()

@@ -166,9 +166,10 @@ def _inverse(model: kin.Model, zab_deg: np.ndarray) -> kin.KinematicsResult:
                                   ("coords", "joints", "status", "condition")))
 
 
-def _sha256(path: str) -> str | None:
+def file_sha256(path: str) -> str | None:
+    """sha256 of a file's bytes (None for standard input or an unreadable file)."""
     try:
-        return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+        return None if path == "-" else hashlib.sha256(Path(path).read_bytes()).hexdigest()
     except OSError:
         return None
 
@@ -188,7 +189,7 @@ def provenance(robot: Robot, calibration: Calibration) -> dict[str, Any]:
         "robot": {"name": robot.name, "file": Path(robot.source).name if robot.source else None,
                   "sha256": robot.sha256 or None},
         "calibration": {"file": Path(calibration.source).name, "sha256":
-                        _sha256(calibration.source), "model": calibration.kind,
+                        file_sha256(calibration.source), "model": calibration.kind,
                         "created": created},
         "created": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"),
         "prrucal_version": package_version(),

@@ -136,7 +136,7 @@ def seen_points(workdir: Path) -> Seen:
     meas = tables.read_measurements(workdir / "measurements.csv")
     planned = int(poses["targets"].astype(str).str.split().str.len().sum())
     total = len(poses) * len(load_robot(workdir / "robot.yaml").targets)
-    return Seen(planned, int((meas["pose_id"] != "base").sum()), total)
+    return Seen(planned, int((~tables.is_base(meas["pose_id"].tolist())).sum()), total)
 
 
 def prepare(workdir: Path) -> None:

@@ -18,7 +18,6 @@ YAML as written, field by field, so older and newer files both work.
 from __future__ import annotations
 
 import datetime as dt
-import hashlib
 import html
 import math
 from dataclasses import dataclass
@@ -32,11 +31,11 @@ from . import kinematics as kin
 from . import report_plots as plots
 from . import validate as val
 from .calibration import Calibration
-from .compensate import AXES, load_table, package_version
+from .compensate import AXES, file_sha256, load_table, package_version
 from .errors import PrrucalError
 from .measurements import from_table
 from .robot import Robot
-from .tables import LineNumbers, read_measurements, row_lines
+from .tables import LineNumbers, is_base, read_measurements, row_lines
 
 CALIBRATION_SET = "calibration"
 
@@ -79,7 +78,7 @@ def fitted_on(calibration: Calibration) -> str:
 
 def _subset(df: pd.DataFrame, keep: np.ndarray) -> pd.DataFrame:
     """Rows ``keep`` plus every base-reference row, keeping the file's line numbers."""
-    keep = keep | (df["pose_id"] == "base").to_numpy()
+    keep = keep | is_base(df["pose_id"].tolist())
     lines = [n for n, k in zip(row_lines(df), keep) if k]
     out = df[keep].reset_index(drop=True)
     out.attrs["lines"] = LineNumbers(lines)
@@ -94,7 +93,7 @@ def split(robot: Robot, calibration: Calibration, df: pd.DataFrame, path: str,
     says (never for another file: its sha256 differs).
     """
     poses = df["pose_id"].astype(str)
-    measured = (poses != "base").to_numpy()
+    measured = ~is_base(poses.tolist())
     if fitted_pose_ids(calibration) is not None:
         seen = val.poses_in_fit(calibration, from_table(df, robot, path), sha256)
         in_fit = poses.isin(seen).to_numpy()
@@ -117,7 +116,7 @@ def split(robot: Robot, calibration: Calibration, df: pd.DataFrame, path: str,
 def groups(robot: Robot, calibration: Calibration, path: str) -> list[Group]:
     """validate's report and JSON figures for each pose group of the measurement file."""
     df = read_measurements(path)
-    sha = _sha256(path)
+    sha = file_sha256(path)
     out = []
     for key, title, how, rows in split(robot, calibration, df, path, sha):
         rep = val.validate(robot, calibration, from_table(rows, robot, path), sha)
@@ -210,14 +209,6 @@ def _figure(fid: str, svg: str, caption: str) -> str:
             "</figure>")
 
 
-def _sha256(path: str) -> str | None:
-    """sha256 of the file's bytes (None for standard input or an unreadable file)."""
-    try:
-        return None if path == "-" else hashlib.sha256(Path(path).read_bytes()).hexdigest()
-    except OSError:
-        return None
-
-
 # ---------------------------------------------------------------- sections
 
 
@@ -228,7 +219,7 @@ def _summary(robot: Robot, calibration: Calibration, path: str, gs: list[Group])
         ["machine", f"{robot.name} ({Path(robot.source).name})"],
         ["robot sha256", robot.sha256],
         ["data", ("standard input" if path == "-" else
-                  f"{Path(path).name} (sha256 {(_sha256(path) or '—')[:16]}…)") + ": "
+                  f"{Path(path).name} (sha256 {(file_sha256(path) or '—')[:16]}…)") + ": "
                  + "; ".join(f"{g.title}: {g.figures['poses']} poses, {g.figures['points']} "
                              f"points" for g in gs) + f" ({gs[0].how})"],
         ["calibration", f"{Path(calibration.source).name}, fitted on "
@@ -465,7 +456,7 @@ def _compensation(path: str | None, table: dict[str, Any] | None,
     grid = table.get("grid") or {}
     counts = table.get("counts") or {}
     made = _section(table, "calibration")
-    same = made.get("sha256") == _sha256(calibration.source)
+    same = made.get("sha256") == file_sha256(calibration.source)
     rows = [["file", Path(path).name],
             ["made from", f"{made.get('file', '—')} ("
                           + ("this calibration" if same else "NOT this calibration: its "

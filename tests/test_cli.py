@@ -312,6 +312,12 @@ def test_identify_refuses_mixed_sets(flow, tmp_path):
     assert not out.exists()
 
 
+def test_unknown_set_names_the_pose_sets(flow, tmp_path):
+    line = error_line(run("identify", "--robot", flow.robot, flow.meas, "--set", "nosuch",
+                          "-o", tmp_path / "cal.yaml"))
+    assert "--set nosuch: no poses in that set (sets: calibration, validation)" in line
+
+
 def test_calibration_records_its_poses(flow):
     """The calibration YAML names the fitted poses (the 12 of the calibration set) and the
     measurement file by its sha256 (computed here independently)."""

@@ -282,3 +282,23 @@ def test_a_pose_without_kinematics_is_listed_not_fatal(demo, tmp_path):
     expected = json.loads(res.stdout)["after"]
     assert page.rows["held-out-after"][1][1] == str(expected["points"])
     assert float(page.rows["held-out-after"][2][0]) == expected["rms"]
+
+
+def test_a_named_base_reference_set_stays_in_every_group(demo, tmp_path):
+    """Base references named ``base-<tag>`` (tables.is_base) are no pose: both groups keep
+    them, and the figures equal those of the same file with the plain ``base`` name."""
+    robot = load_robot(demo / "robot.yaml")
+    cal = yaml.safe_load((demo / "cal-complete.yaml").read_text())
+    del cal["measurements"]  # split by the set column
+    (tmp_path / "old.yaml").write_text(yaml.safe_dump(cal, sort_keys=False))
+    calibration = load_calibration(tmp_path / "old.yaml", robot)
+    lines = (demo / "measurements.csv").read_text().splitlines()
+    assert sum(line.startswith("base,") for line in lines) >= 3
+    (tmp_path / "m.csv").write_text("\n".join(
+        "Base-A," + line[5:] if line.startswith("base,") else line for line in lines) + "\n")
+    plain = rp.groups(robot, calibration, str(demo / "measurements.csv"))
+    named = rp.groups(robot, calibration, str(tmp_path / "m.csv"))
+    assert [g.key for g in named] == [g.key for g in plain] == ["calibration", "held-out"]
+    for a, b in zip(plain, named):
+        assert b.figures["poses"] == a.figures["poses"]
+        assert b.figures["after"]["rms"] == pytest.approx(a.figures["after"]["rms"], abs=1e-12)
