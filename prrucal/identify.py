@@ -83,13 +83,6 @@ def _initial_registration(model: kin.Model, meas: Measurements) -> Registration:
     return Registration(R, t, True)
 
 
-def nominal_registration(robot: Robot, meas: Measurements) -> Registration:
-    """The frame of the nominal model ("before"): the base-reference fit, or without base
-    references the rigid fit of the nominal predictions to the measured targets."""
-    return register_base(robot, meas.base) or _initial_registration(kin.Model.nominal(robot),
-                                                                       meas)
-
-
 def _gross(e: np.ndarray) -> np.ndarray:
     """Residual norms far outside the bulk: above median + GROSS_MADS·1.4826·MAD.
 

@@ -8,12 +8,12 @@ target position in {A} predicted for that pose and (R, t) is the registration {A
   (``"base references"``); only when the file has fewer than 3 usable ones, the
   calibration's registration (``"calibration"``, which assumes the tracker has not moved).
   Targets are never used to fit it: that would absorb, and hide, part of the errors.
-- **"Before" (nominal)** is the nominal model in its own best frame, the same as
-  ``identify``'s "before": the base-reference fit when the file has base references, else the
-  rigid fit of the nominal predictions to the measured targets (the calibration's registration
-  belongs to the calibrated parameters, whose offsets it absorbs; the nominal model placed by
-  it would show errors no nominal machine has). Without base references the improvement is
-  therefore a lower bound.
+- **"Before" (nominal)** is the nominal model under the same registration: with base
+  references it is ``identify``'s "before" (both fit the nominal model in the base-reference
+  frame); without them both models are placed by the calibration's registration, which
+  belongs to the calibrated parameters and absorbs part of their offsets, so the nominal
+  figure is then larger than ``identify``'s (which can only fit the nominal model to the
+  targets).
 - **Two modes**. ``setpoints`` (:func:`validate`): p_A from the numerical FK of each model at
   the file's d1..d3; "before" is the nominal model, "after" the calibrated one.
   ``commanded`` (:func:`validate_commanded`, for measurements taken after compensation):
@@ -60,7 +60,6 @@ from . import uncertainty as unc
 from .calibration import Calibration
 from .error_model import target_positions
 from .errors import PrrucalError
-from .identify import nominal_registration
 from .measurements import Measurements, from_table
 from .registration import Registration, off_fit_notes, register_base
 from .robot import Robot
@@ -107,8 +106,6 @@ class ValidationReport:
     """Commanded mode: max |d_file − d_calibrated IK| over the poses (mm)."""
     poses_in_fit: int = 0
     """Poses of the file that the calibration was fitted on."""
-    before_registration: Registration | None = None
-    """The nominal model's frame ("before"), when it is not ``registration``."""
     predicted: dict[str, np.ndarray] | None = None
     """Predicted error covariances by part (uncertainty.held_out_covariance), or None when
     the calibration has no covariance."""
@@ -215,16 +212,15 @@ def validate(robot: Robot, calibration: Calibration, meas: Measurements,
     ``held_out_only`` (the CLI without ``--in-sample``) they are refused."""
     in_fit = _held_out(calibration, meas, sha256, held_out_only)
     reg, source, notes = choose_registration(robot, meas, calibration)
-    before_reg = None if source == "base references" else nominal_registration(robot, meas)
-    before = predict_setpoints(kin.Model.nominal(robot), meas.d, before_reg or reg, "nominal")
+    before = predict_setpoints(kin.Model.nominal(robot), meas.d, reg, "nominal")
     after = predict_setpoints(calibration.model, meas.d, reg, "calibrated")
-    if before_reg is not None:
-        notes.append("nominal model placed by the rigid fit of its predictions to the "
-                     "measured targets (no base references): its errors are a lower bound")
+    if source != "base references":
+        notes.append("no base references: both models are placed by the calibration's "
+                     "registration (targets never fit the frame); the nominal figure includes "
+                     "what that registration absorbed of the calibrated parameters")
     return ValidationReport("setpoints", list(meas.pose_ids), robot.target_names,
                             _measured(meas), meas.d.copy(), reg, source, before, after,
                             calibration.source, notes, poses_in_fit=in_fit,
-                            before_registration=before_reg,
                             predicted=_predicted(calibration, meas, reg, source))
 
 
@@ -354,9 +350,7 @@ def _per_axis(report: ValidationReport) -> dict[str, Any]:
         p = getattr(report, key)
         r = None if p is None else report.residuals(p)[used]
         out["tracker"][key] = None if r is None else _axis_rms(r)
-        reg = (report.before_registration if key == "before" and report.before_registration
-               is not None else report.registration)
-        out["base"][key] = None if r is None else _axis_rms(r @ reg.R)
+        out["base"][key] = None if r is None else _axis_rms(r @ report.registration.R)
     return out
 
 

@@ -332,21 +332,37 @@ def test_commanded_missing_pose(robot, tmp_path):
 # ---------------------------------------------------------------- "before" and fitted poses
 
 
-@pytest.mark.parametrize("base", ["with base references", "without"])
-def test_before_means_the_same_in_identify_and_validate(robot, base):
-    """One meaning of "before" (issue 14.4): on the same measurements, validate's nominal
-    RMS equals identify's "before" RMS, with base references (their fit) and without them
-    (the nominal model's rigid fit to the targets, not the calibration's registration)."""
+def test_before_means_the_same_in_identify_and_validate(robot):
+    """One meaning of "before" (issue 14.4): with base references, validate's nominal RMS
+    equals identify's "before" RMS (both the nominal model in the base-reference frame)."""
     machine = make_machine(robot, np.random.default_rng(81))
     meas = machine_measurements(robot, machine, setpoints(robot, 40, 8),
                                 np.random.default_rng(3), 0.01)
-    if base == "without":
-        meas = dataclasses.replace(meas, base={})
     res = identify(robot, meas)
     out = va.to_json(va.validate(robot, calibration(res.model, res.registration), meas))
     assert out["before"]["rms"] == pytest.approx(res.before.rms, rel=1e-9)
     assert out["after"]["rms"] == pytest.approx(res.after.rms, rel=1e-6)
     assert out["after"]["rms"] < out["before"]["rms"]
+
+
+def test_without_base_references_targets_never_fit_the_frame(robot):
+    """Without base references both models are placed by the calibration's registration
+    (DESIGN: targets never fit the registration for validation): the nominal errors equal
+    the nominal FK mapped by that registration, computed here directly."""
+    machine = make_machine(robot, np.random.default_rng(81))
+    meas = machine_measurements(robot, machine, setpoints(robot, 40, 8),
+                                np.random.default_rng(3), 0.01)
+    meas = dataclasses.replace(meas, base={})
+    res = identify(robot, meas)
+    rep = va.validate(robot, calibration(res.model, res.registration), meas)
+    T = kin.forward(kin.Model.nominal(robot), meas.d).T
+    p_A = np.einsum("nij,kj->nki", T[:, :3, :3], robot.target_array) + T[:, None, :3, 3]
+    pred = p_A @ res.registration.R.T + res.registration.t
+    e = np.linalg.norm(meas.points - pred, axis=-1)[meas.mask]
+    out = va.to_json(rep)
+    assert out["before"]["rms"] == pytest.approx(np.sqrt(np.mean(e**2)), rel=1e-9)
+    assert out["before"]["rms"] > res.before.rms  # identify's own best frame is lower
+    assert any("no base references" in n for n in rep.notes)
 
 
 def test_fitted_poses_counted_and_refused(robot):
