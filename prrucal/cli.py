@@ -414,10 +414,10 @@ def simulate(
     from . import simulate as sim
     from . import tables
     from .io import check_output, dump_yaml, write_text
-    from .noise import parse_tracker_noise
+    from .noise import noise_model, parse_tracker_noise
 
     rb = _robot(robot)
-    sigma, spherical = sim.noise_model(
+    sigma, spherical = noise_model(
         rb, noise, None if tracker_noise is None else parse_tracker_noise(tracker_noise))
     if error_scale is not None and error_scale < 0:
         raise PrrucalError("--error-scale must be ≥ 0")
@@ -610,7 +610,7 @@ def identify(
     from .compensate import file_sha256
     from .identifiability import MODELS, parse_sizes
     from .io import write_text
-    from .noise import parse_tracker_noise
+    from .noise import noise_model, parse_tracker_noise
     from .weights import measurement_weights
 
     rb = _robot(robot)
@@ -624,8 +624,8 @@ def identify(
         raise PrrucalError(f"--actuator-noise must be a positive number (mm), not "
                            f"{actuator_noise:g}")
     pri = None if prior is None else parse_sizes(prior, "--prior")
-    noise = (parse_tracker_noise(tracker_noise) if tracker_noise is not None
-             else rb.tracker.noise if rb.tracker is not None else None)
+    _, noise = noise_model(rb, None, None if tracker_noise is None
+                           else parse_tracker_noise(tracker_noise))  # None: unweighted
     meas = _measurements(measurements, rb, subset, require_set=True)
     try:
         weights = measurement_weights(meas, noise)

@@ -12,11 +12,15 @@ and a residual r is whitened by W with Wᵀ W = C⁻¹, so that W r has unit cov
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .errors import PrrucalError
 from .options import parse_fields
+
+if TYPE_CHECKING:
+    from .robot import Robot
 
 
 @dataclass(frozen=True)
@@ -65,3 +69,21 @@ def whitening(cov: np.ndarray) -> np.ndarray:
     """(N, 3, 3) W with Wᵀ W = C⁻¹ (W = L⁻¹ for the Cholesky factor C = L Lᵀ)."""
     L = np.linalg.cholesky(cov)
     return np.linalg.inv(L)
+
+
+DEFAULT_NOISE = 0.01
+"""Isotropic 1-sigma per coordinate (mm) when no noise model is chosen."""
+
+
+def noise_model(robot: Robot, noise_mm: float | None = None,
+                tracker_noise: TrackerNoise | None = None) -> tuple[float, TrackerNoise | None]:
+    """(σ mm, spherical noise or None) of a measurement, as simulate, plan and identify take
+    it: ``tracker_noise`` if given, else the isotropic ``noise_mm`` if given, else robot.yaml
+    ``tracker.noise``, else isotropic :data:`DEFAULT_NOISE`. Both given is refused."""
+    if noise_mm is not None and tracker_noise is not None:
+        raise PrrucalError("give --noise (isotropic) or --tracker-noise (spherical), not both")
+    if noise_mm is not None and noise_mm < 0:
+        raise PrrucalError(f"--noise must be ≥ 0, got {noise_mm}")
+    if tracker_noise is None and noise_mm is None and robot.tracker is not None:
+        tracker_noise = robot.tracker.noise
+    return (DEFAULT_NOISE if noise_mm is None else noise_mm), tracker_noise

@@ -30,9 +30,8 @@ from . import kinematics as kin
 from . import optimal as opt
 from . import uncertainty as unc
 from .errors import PrrucalError
-from .noise import TrackerNoise, whitening
+from .noise import TrackerNoise, noise_model, whitening
 from .robot import Robot
-from .simulate import noise_model
 from .visibility import nest_angles, normals_array, visible_targets
 
 Progress = Callable[[int, int], None]

@@ -588,24 +588,6 @@ def measure(robot: Robot, machine: VirtualMachine, d: np.ndarray, pose_ids: Sequ
                     dict(zip(robot.base_references, xyz[:len(refs)])))
 
 
-DEFAULT_NOISE = 0.01
-"""Isotropic 1-sigma per coordinate (mm) when no noise model is chosen."""
-
-
-def noise_model(robot: Robot, noise_mm: float | None = None,
-                tracker_noise: TrackerNoise | None = None) -> tuple[float, TrackerNoise | None]:
-    """(σ mm, spherical noise or None) for :func:`measure`: ``tracker_noise`` if given, else the
-    isotropic ``noise_mm`` if given, else robot.yaml ``tracker.noise``, else isotropic
-    :data:`DEFAULT_NOISE`. Both given is refused."""
-    if noise_mm is not None and tracker_noise is not None:
-        raise PrrucalError("give --noise (isotropic) or --tracker-noise (spherical), not both")
-    if noise_mm is not None and noise_mm < 0:
-        raise PrrucalError(f"--noise must be ≥ 0, got {noise_mm}")
-    if tracker_noise is None and noise_mm is None and robot.tracker is not None:
-        tracker_noise = robot.tracker.noise
-    return (DEFAULT_NOISE if noise_mm is None else noise_mm), tracker_noise
-
-
 def simulate_tracker(robot: Robot, machine: VirtualMachine, d: np.ndarray,
                      pose_ids: Sequence[Any], rng: np.random.Generator,
                      noise_mm: float = 0.01,

@@ -15,7 +15,7 @@ from scipy.spatial.transform import Rotation
 
 from prrucal.errors import PrrucalError
 from prrucal.io import dump_yaml
-from prrucal.noise import TrackerNoise
+from prrucal.noise import TrackerNoise, noise_model
 from prrucal.robot import Robot, Tracker
 from prrucal.simulate import (
     ErrorSizes,
@@ -23,7 +23,6 @@ from prrucal.simulate import (
     machine_truth,
     make_machine,
     measure,
-    noise_model,
     nominal_machine,
     point_noise,
     simulate_tracker,
