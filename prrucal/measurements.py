@@ -83,6 +83,11 @@ def from_table(df: pd.DataFrame, robot: Robot, path: str = "measurements") -> Me
         raise _located(df, bad, "target", f"target '{targets[bad][0]}' is not in robot.yaml "
                        f"(known: {', '.join(names)})", path)
     has_sigmas = all(c in df.columns for c in SIGMA_COLUMNS)
+    if has_sigmas:
+        for c in SIGMA_COLUMNS:  # empty (NaN) is "not given"; a given 1-sigma must be > 0
+            bad = (df[c].to_numpy(float) <= 0) | np.isinf(df[c].to_numpy(float))
+            if bad.any():
+                raise _located(df, bad, c, f"{c} must be a positive 1-sigma (mm) or empty", path)
     base_rows = df[base_rows_mask]
     base = BaseReferences(_base_sets(base_rows, ["x", "y", "z"]))
     base_sigmas = _base_sets(base_rows, list(SIGMA_COLUMNS)) if has_sigmas else {}

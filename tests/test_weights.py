@@ -98,6 +98,16 @@ def test_sigma_columns_are_read(sample_robot, tmp_path):
     np.testing.assert_allclose(W.base["A1"], np.eye(3) * 100.0, rtol=1e-12)
 
 
+def test_zero_sigma_refused_at_its_line(sample_robot, tmp_path):
+    """A given 1-sigma of 0 cannot weight a point: refused where it stands (line 3, sy)."""
+    path = tmp_path / "m.csv"
+    path.write_text("pose_id,target,d1,d2,d3,x,y,z,sx,sy,sz\n"
+                    "P1,T1,100,110,120,2000,0,0,0.02,0.03,0.04\n"
+                    "P1,T2,100,110,120,0,3000,0,0.02,0,0.04\n")
+    with pytest.raises(ident.PrrucalError, match=r"m\.csv:3:10: sy must be a positive"):
+        from_table(read_measurements(path), sample_robot, str(path))
+
+
 @pytest.fixture(scope="module")
 def machine(sample_robot):
     return make_machine(sample_robot, np.random.default_rng(61))
