@@ -7,8 +7,10 @@ element. Figures are sized for an A4 page (17 cm wide).
 
 from __future__ import annotations
 
+import functools
 import io
-from typing import Any
+from collections.abc import Callable
+from typing import Any, TypeVar
 
 import numpy as np
 
@@ -31,6 +33,22 @@ def require() -> Any:
     return matplotlib
 
 
+STYLE = {"svg.fonttype": "none", "svg.hashsalt": "prrucal", "font.size": 8,
+         "axes.titlesize": 9, "axes.grid": True, "grid.alpha": 0.3,
+         "font.family": "sans-serif"}
+"""matplotlib settings of the report's figures, applied only while one is drawn."""
+F = TypeVar("F", bound=Callable[..., str])
+
+
+def _styled(fn: F) -> F:
+    """Draw and save a figure under :data:`STYLE`, leaving the caller's rcParams alone."""
+    @functools.wraps(fn)
+    def wrapper(*args: Any, **kwargs: Any) -> str:
+        with require().rc_context(STYLE):
+            return fn(*args, **kwargs)
+    return wrapper  # type: ignore[return-value]
+
+
 def _figure(height: float, rows: int, cols: int, margins: tuple[float, ...]
             ) -> tuple[Any, Any]:
     """A matplotlib Figure (no pyplot state) and its axes (rows, cols).
@@ -38,12 +56,8 @@ def _figure(height: float, rows: int, cols: int, margins: tuple[float, ...]
     ``margins`` (inches): left, right, bottom, top, and the gaps between rows and columns.
     Fixed margins instead of a layout engine: the figures draw twice as fast.
     """
-    matplotlib = require()
-    from matplotlib.figure import Figure
+    from matplotlib.figure import Figure  # inside a @_styled function: require() has run
 
-    matplotlib.rcParams.update({"svg.fonttype": "none", "svg.hashsalt": "prrucal",
-                                "font.size": 8, "axes.titlesize": 9, "axes.grid": True,
-                                "grid.alpha": 0.3, "font.family": "sans-serif"})
     left, right, bottom, top, hgap, wgap = margins
     fig = Figure(figsize=(WIDTH, height))
     axes_h = (height - bottom - top - (rows - 1) * hgap) / rows
@@ -60,6 +74,7 @@ def _svg(fig: Any) -> str:
     return text[text.index("<svg"):]
 
 
+@_styled
 def pose_residuals(groups: list[dict[str, Any]]) -> str:
     """3-D error per pose (RMS over its targets), before and after, one panel per group.
 
@@ -91,6 +106,7 @@ def pose_residuals(groups: list[dict[str, Any]]) -> str:
     return _svg(fig)
 
 
+@_styled
 def histograms(groups: list[dict[str, Any]]) -> str:
     """Histograms of the 3-D point errors, nominal (left) and calibrated (right).
 
@@ -113,6 +129,7 @@ def histograms(groups: list[dict[str, Any]]) -> str:
     return _svg(fig)
 
 
+@_styled
 def workspace(z: np.ndarray, tilt: np.ndarray, before: np.ndarray | None, after: np.ndarray,
               title: str) -> str:
     """Per-pose 3-D error over the workspace: z (mm) against tilt (deg), coloured by error."""
@@ -128,6 +145,7 @@ def workspace(z: np.ndarray, tilt: np.ndarray, before: np.ndarray | None, after:
     return _svg(fig)
 
 
+@_styled
 def parameters(limbs: list[dict[str, Any]]) -> str:
     """Parameter deviations with 2-sigma bars, one row per limb, lengths (mm) and angles (mrad).
 

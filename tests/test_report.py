@@ -302,3 +302,15 @@ def test_a_named_base_reference_set_stays_in_every_group(demo, tmp_path):
     for a, b in zip(plain, named):
         assert b.figures["poses"] == a.figures["poses"]
         assert b.figures["after"]["rms"] == pytest.approx(a.figures["after"]["rms"], abs=1e-12)
+
+
+def test_figures_leave_the_callers_matplotlib_settings_alone():
+    """The report's style (text kept as text in the SVG, 8 pt) holds only while it draws."""
+    matplotlib = pytest.importorskip("matplotlib")
+    from prrucal import report_plots
+
+    before = matplotlib.rcParams["svg.fonttype"], matplotlib.rcParams["font.size"]
+    svg = report_plots.workspace(np.array([380.0, 420.0]), np.array([2.0, 9.0]), None,
+                                 np.array([0.01, 0.02]), "held-out poses")
+    assert "<text" in svg  # svg.fonttype 'none': labels stay text
+    assert (matplotlib.rcParams["svg.fonttype"], matplotlib.rcParams["font.size"]) == before
