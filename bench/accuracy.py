@@ -27,15 +27,15 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np
 
-import prrucal.identify as ident
-from prrucal import error_model as em
-from prrucal import kinematics as kin
-from prrucal.identifiability import reference_poses
-from prrucal.measurements import Measurements
-from prrucal.noise import TrackerNoise, point_covariance
-from prrucal.robot import load_robot
-from prrucal.simulate import make_machine
-from prrucal.weights import measurement_weights
+import prrucal.fit.identify as ident
+from prrucal.fit.identifiability import reference_poses
+from prrucal.measurement.measurements import Measurements
+from prrucal.measurement.noise import TrackerNoise, point_covariance
+from prrucal.measurement.weights import measurement_weights
+from prrucal.model import error_model as em
+from prrucal.model import kinematics as kin
+from prrucal.model.robot import load_robot
+from prrucal.virtual.simulate import make_machine
 
 SAMPLE = os.path.join(os.path.dirname(__file__), "..", "sample_data", "robot.yaml")
 

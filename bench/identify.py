@@ -1,4 +1,4 @@
-"""Wall time of ``prrucal.identify.identify`` versus the number of poses.
+"""Wall time of ``prrucal.fit.identify.identify`` versus the number of poses.
 
 Sample robot (3 targets), an independent POE virtual machine with the default errors,
 tracker noise σ = 0.01 mm, complete model, TLS. Goal: ≤ 2 s for 200 poses on 2 cores.
@@ -37,12 +37,12 @@ def main() -> int:
     import numpy as np
     import pandas as pd
 
-    from prrucal import kinematics as kin
-    from prrucal.identifiability import reference_poses
-    from prrucal.identify import identify
-    from prrucal.measurements import from_table
-    from prrucal.robot import load_robot, sample_robot_path
-    from prrucal.simulate import make_machine, simulate_tracker
+    from prrucal.fit.identifiability import reference_poses
+    from prrucal.fit.identify import identify
+    from prrucal.measurement.measurements import from_table
+    from prrucal.model import kinematics as kin
+    from prrucal.model.robot import load_robot, sample_robot_path
+    from prrucal.virtual.simulate import make_machine, simulate_tracker
 
     robot = load_robot(sample_robot_path())
     rng = np.random.default_rng(args.seed)

@@ -28,10 +28,10 @@ def _grid(z: float, angle: float) -> str:
 def main() -> None:
     from typer.main import get_command
 
-    from prrucal import compensate as co
-    from prrucal.calibration import load_calibration
     from prrucal.cli import app
-    from prrucal.robot import load_robot
+    from prrucal.deliver import compensate as co
+    from prrucal.fit.calibration import load_calibration
+    from prrucal.model.robot import load_robot
 
     cli = get_command(app)
     with tempfile.TemporaryDirectory() as tmp:

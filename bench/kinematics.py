@@ -18,9 +18,9 @@ from pathlib import Path
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from prrucal import kinematics as kin
-from prrucal import limb as lb
-from prrucal.robot import load_robot
+from prrucal.model import kinematics as kin
+from prrucal.model import limb as lb
+from prrucal.model.robot import load_robot
 
 ROBOT_YAML = Path(__file__).resolve().parent.parent / "sample_data" / "robot.yaml"
 GOAL_IK = 100_000.0

@@ -36,15 +36,15 @@ def main() -> int:
         os.environ[var] = "1"
     import numpy as np
 
-    from prrucal import identify as ident
-    from prrucal import kinematics as kin
-    from prrucal import simulate as sim
-    from prrucal.identifiability import reference_poses
-    from prrucal.measurements import Measurements
-    from prrucal.noise import TrackerNoise
-    from prrucal.plan import plan_poses
-    from prrucal.robot import Tracker, load_robot, sample_robot_path
-    from prrucal.weights import measurement_weights
+    from prrucal.fit import identify as ident
+    from prrucal.fit.identifiability import reference_poses
+    from prrucal.measurement.measurements import Measurements
+    from prrucal.measurement.noise import TrackerNoise
+    from prrucal.measurement.weights import measurement_weights
+    from prrucal.model import kinematics as kin
+    from prrucal.model.robot import Tracker, load_robot, sample_robot_path
+    from prrucal.plan.plan import plan_poses
+    from prrucal.virtual import simulate as sim
 
     spherical = TrackerNoise(range=0.005, angle=6e-6)
 

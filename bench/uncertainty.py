@@ -48,13 +48,13 @@ def main() -> int:
     import pandas as pd
     from typer.testing import CliRunner
 
-    from prrucal import kinematics as kin
-    from prrucal import uncertainty as unc
-    from prrucal.calibration import load_calibration
     from prrucal.cli import app
-    from prrucal.poses import POSE_SIGMAS
-    from prrucal.robot import load_robot, sample_robot_path
-    from prrucal.simulate import load_machine
+    from prrucal.fit import uncertainty as unc
+    from prrucal.fit.calibration import load_calibration
+    from prrucal.model import kinematics as kin
+    from prrucal.model.robot import load_robot, sample_robot_path
+    from prrucal.plan.poses import POSE_SIGMAS
+    from prrucal.virtual.truth import load_machine
 
     runner = CliRunner()
     folder = Path(tempfile.mkdtemp(prefix="prrucal-unc-"))

@@ -4,10 +4,11 @@ The Python API is the names in ``__all__``: the library functions the CLI comman
 loaded on first use (PEP 562) so that ``import prrucal`` stays light. Units are mm and
 radians in memory (tables read from or written to files use degrees, as the CLI does).
 
-Names that equal a submodule (``identify``, ``validate``, ``plan``, ``simulate``,
-``compensate``, ``calibration``) stay the submodules; their functions are exported as
-``identify_errors``, ``validate_calibration``, ``plan_poses``, ``compensation_table``,
-and ``check`` as ``check_robot``.
+No exported name is also a module or stage package (``prrucal.plan`` is the planning
+stage): ``identify`` is exported as ``identify_errors``, ``validate`` as
+``validate_calibration``, ``plan`` as ``plan_poses``, ``check`` as ``check_robot``.
+The stages (model, measurement, fit, plan, deliver, virtual, cli) are described in their
+own ``__init__.py``.
 """
 
 from __future__ import annotations
@@ -17,36 +18,36 @@ from typing import Any
 
 _EXPORTS: dict[str, tuple[str, str]] = {
     # robot.yaml
-    "Robot": ("robot", "Robot"),
-    "load_robot": ("robot", "load_robot"),
-    "sample_robot_path": ("robot", "sample_robot_path"),
-    "check_robot": ("check", "check"),
+    "Robot": ("model.robot", "Robot"),
+    "load_robot": ("model.robot", "load_robot"),
+    "sample_robot_path": ("model.robot", "sample_robot_path"),
+    "check_robot": ("plan.check", "check"),
     # kinematics of a model (nominal: Model.nominal(robot); calibrated: Calibration.model)
-    "Model": ("kinematics", "Model"),
-    "inverse": ("kinematics", "inverse"),
-    "forward": ("kinematics", "forward"),
+    "Model": ("model.kinematics", "Model"),
+    "inverse": ("model.kinematics", "inverse"),
+    "forward": ("model.kinematics", "forward"),
     # the workflow
-    "plan_poses": ("plan", "plan_poses"),
-    "make_machine": ("simulate", "make_machine"),
-    "simulate_tracker": ("simulate", "simulate_tracker"),
+    "plan_poses": ("plan.plan", "plan_poses"),
+    "make_machine": ("virtual.simulate", "make_machine"),
+    "simulate_tracker": ("virtual.simulate", "simulate_tracker"),
     "measure": ("api", "measure"),
-    "import_tracker": ("tracker", "import_tracker"),
-    "Measurements": ("measurements", "Measurements"),
+    "import_tracker": ("measurement.tracker", "import_tracker"),
+    "Measurements": ("measurement.measurements", "Measurements"),
     "read_measurements": ("api", "read_measurements"),
-    "identify_errors": ("identify", "identify"),
-    "Calibration": ("calibration", "Calibration"),
+    "identify_errors": ("fit.identify", "identify"),
+    "Calibration": ("fit.calibration", "Calibration"),
     "calibration_of": ("api", "calibration_of"),
     "save_calibration": ("api", "save_calibration"),
-    "load_calibration": ("calibration", "load_calibration"),
-    "validate_calibration": ("validate", "validate"),
-    "validation_figures": ("validate", "to_json"),
-    "parse_grid": ("compensate", "parse_grid"),
-    "grid_table": ("compensate", "grid_table"),
-    "compensation_table": ("compensate", "compensation_table"),
+    "load_calibration": ("fit.calibration", "load_calibration"),
+    "validate_calibration": ("deliver.validate", "validate"),
+    "validation_figures": ("deliver.validate", "to_json"),
+    "parse_grid": ("deliver.compensate", "parse_grid"),
+    "grid_table": ("deliver.compensate", "grid_table"),
+    "compensation_table": ("deliver.compensate", "compensation_table"),
     # the Monte Carlo study
-    "StudyConfig": ("study", "StudyConfig"),
-    "run_study": ("study", "run_study"),
-    "summarise": ("study", "summarise"),
+    "StudyConfig": ("virtual.study", "StudyConfig"),
+    "run_study": ("virtual.study", "run_study"),
+    "summarise": ("virtual.study", "summarise"),
     "PrrucalError": ("errors", "PrrucalError"),
 }
 

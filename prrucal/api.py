@@ -6,43 +6,25 @@ and a :class:`Calibration` straight from an identification result (no file round
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
-import numpy as np
-
-from . import calibration as cal
-from . import simulate as sim
-from . import tables
+from .fit import calibration as cal
 from .io import write_text
-from .measurements import Measurements, from_table
-from .noise import TrackerNoise
-from .robot import Robot
+from .measurement import tables
+from .measurement.measurements import Measurements, from_table
+from .model.robot import Robot
+from .virtual.simulate import measurements_of as measure
+
+__all__ = ["calibration_of", "measure", "read_measurements", "save_calibration"]
 
 if TYPE_CHECKING:
-    from .identify import Result
+    from .fit.identify import Result
 
 
 def read_measurements(path: str | Path, robot: Robot) -> Measurements:
     """A measurement CSV (``pose_id,target,d1,d2,d3,x,y,z``, tracker frame, mm) as arrays."""
     return from_table(tables.read_measurements(path), robot, str(path))
-
-
-def measure(robot: Robot, machine: sim.VirtualMachine, d: np.ndarray,
-            rng: np.random.Generator | int | None = None, noise: float = 0.01,
-            pose_ids: Sequence[Any] | None = None,
-            tracker_noise: TrackerNoise | None = None) -> Measurements:
-    """The virtual tracker's measurements of ``machine`` at setpoints d (N,3) mm, as
-    :func:`simulate.measure` makes them (tracker frame; targets it cannot see are masked).
-
-    Gaussian noise of σ = ``noise`` mm per coordinate, or the spherical ``tracker_noise``,
-    drawn from ``rng`` (a Generator or a seed). Pose ids are P000, P001, … unless given.
-    """
-    d = np.atleast_2d(np.asarray(d, float))
-    ids = [f"P{k:03d}" for k in range(d.shape[0])] if pose_ids is None else list(pose_ids)
-    m = sim.measure(robot, machine, d, ids, np.random.default_rng(rng), noise, tracker_noise)
-    return Measurements(m.pose_ids, d, m.points, m.seen, m.base)
 
 
 def calibration_of(result: Result, robot: Robot, measurements: str = "") -> cal.Calibration:

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from threadpoolctl import threadpool_limits
 
-from prrucal.robot import Robot, load_robot
+from prrucal.model.robot import Robot, load_robot
 
 SAMPLE_ROBOT_YAML = Path(__file__).resolve().parent.parent / "sample_data" / "robot.yaml"
 

@@ -12,12 +12,12 @@ import hashlib
 import numpy as np
 import pandas as pd
 
-from prrucal import error_model as em
-from prrucal import kinematics as kin
-from prrucal.identifiability import reference_poses
-from prrucal.measurements import Measurements, from_table
-from prrucal.robot import Robot
-from prrucal.simulate import VirtualMachine, simulate_tracker
+from prrucal.fit.identifiability import reference_poses
+from prrucal.measurement.measurements import Measurements, from_table
+from prrucal.model import error_model as em
+from prrucal.model import kinematics as kin
+from prrucal.model.robot import Robot
+from prrucal.virtual.simulate import VirtualMachine, simulate_tracker
 
 T4 = np.array([0.0, 0.0, 60.0])
 """A fourth target in {B}, off the plane of T1..T3."""

@@ -17,7 +17,7 @@ import numpy as np
 from scipy.optimize import fsolve
 from scipy.spatial.transform import Rotation
 
-from prrucal.robot import Robot
+from prrucal.model.robot import Robot
 
 AZIMUTHS = np.radians([0.0, 120.0, 240.0])
 

@@ -14,8 +14,9 @@ import pytest
 from helpers_sim import machine_measurements, setpoints
 
 import prrucal
-from prrucal import calibration, identify, validate
-from prrucal.simulate import make_machine
+from prrucal.deliver import validate
+from prrucal.fit import calibration, identify
+from prrucal.virtual.simulate import make_machine
 
 README = Path(__file__).resolve().parent.parent / "README.md"
 
@@ -46,13 +47,13 @@ def test_every_name_resolves_and_none_is_a_module():
 
 
 def test_names_are_the_library_functions_and_submodules_stay_modules():
-    from prrucal import cli  # noqa: F401  (imports the submodules, as a command would)
+    from prrucal import cli  # noqa: F401  (imports the submodules, as a command would
 
     assert prrucal.identify_errors is identify.identify
     assert prrucal.validate_calibration is validate.validate
     assert prrucal.load_calibration is calibration.load_calibration
-    assert isinstance(prrucal.identify, types.ModuleType)
-    assert isinstance(prrucal.validate, types.ModuleType)
+    assert isinstance(prrucal.fit.identify, types.ModuleType)
+    assert isinstance(prrucal.deliver.validate, types.ModuleType)
 
 
 def test_measure_is_the_tracker_table_read_back(sample_robot, tmp_path):

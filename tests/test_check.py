@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 from helpers_cli import SAMPLE, error_line, ok, run
 
-from prrucal import check as ck
-from prrucal import kinematics as kin
-from prrucal.registration import rigid_fit
-from prrucal.robot import load_robot
+from prrucal.measurement.registration import rigid_fit
+from prrucal.model import kinematics as kin
+from prrucal.model.robot import load_robot
+from prrucal.plan import check as ck
 
 UNSEEN = """\
 # a robot prrucal has never seen: larger base, smaller platform, four targets and references
@@ -184,7 +184,7 @@ def test_visibility_in_between_and_without_a_tracker(tmp_path, unseen):
 
 
 def test_close_identifiability_cut_is_noted(unseen):
-    from prrucal.identifiability import RANK_TOL
+    from prrucal.fit.identifiability import RANK_TOL
 
     data = json.loads(ok(run("check", unseen, "--json")).stdout)
     m = data["identifiability"]["complete"]

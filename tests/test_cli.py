@@ -449,7 +449,7 @@ def test_usage_errors_are_one_line(args):
 def test_identify_unconverged_exits_non_zero(flow, tmp_path, monkeypatch):
     """An unconverged fit: exit 1 after the report, nothing written; --allow-unconverged
     writes it with converged: false and the reason (issue 14.2)."""
-    import prrucal.identify as ident
+    import prrucal.fit.identify as ident
 
     monkeypatch.setattr(ident, "MAX_ITER", 1)
     out = tmp_path / "cal.yaml"

@@ -1,4 +1,4 @@
-"""prrucal.compensate: grid parsing, the compensation table, and driving it on a machine."""
+"""prrucal.deliver.compensate: grid parsing, the compensation table, and driving it on a machine."""
 
 from __future__ import annotations
 
@@ -14,20 +14,20 @@ import yaml
 from helpers_cli import SAMPLE, error_line, ok, run
 from scipy.interpolate import RegularGridInterpolator
 
-from prrucal import calibration as calmod
-from prrucal import compensate as co
-from prrucal import controller
-from prrucal import kinematics as kin
-from prrucal.calibration import Calibration
+from prrucal.deliver import compensate as co
+from prrucal.deliver import controller
+from prrucal.deliver.interpolation import TableGrid
 from prrucal.errors import PrrucalError
-from prrucal.identifiability import reference_poses
-from prrucal.identify import identify
-from prrucal.interpolation import TableGrid
+from prrucal.fit import calibration as calmod
+from prrucal.fit.calibration import Calibration
+from prrucal.fit.identifiability import reference_poses
+from prrucal.fit.identify import identify
 from prrucal.io import write_text
-from prrucal.measurements import from_table
-from prrucal.registration import Registration
-from prrucal.robot import load_robot, sample_robot_path
-from prrucal.simulate import make_machine, simulate_tracker
+from prrucal.measurement.measurements import from_table
+from prrucal.measurement.registration import Registration
+from prrucal.model import kinematics as kin
+from prrucal.model.robot import load_robot, sample_robot_path
+from prrucal.virtual.simulate import make_machine, simulate_tracker
 
 
 @pytest.fixture(scope="module")

@@ -10,7 +10,7 @@ import shlex
 
 import yaml
 
-from prrucal import demo as dm
+from prrucal.virtual import demo as dm
 
 
 def test_printed_commands_are_whole_lines_that_parse_back(demo_run):

@@ -14,13 +14,13 @@ from helpers_sim import setpoints as nominal_setpoints
 from scipy.spatial.transform import Rotation
 from test_tracker import fails
 
-from prrucal.identify import identify
-from prrucal.measurements import from_table
-from prrucal.registration import base_drift, register_base, register_sets, rigid_fit
-from prrucal.robot import Robot, load_robot
-from prrucal.simulate import make_machine, simulate_tracker
-from prrucal.tables import read_measurements, write_table
-from prrucal.tracker import import_tracker
+from prrucal.fit.identify import identify
+from prrucal.measurement.measurements import from_table
+from prrucal.measurement.registration import base_drift, register_base, register_sets, rigid_fit
+from prrucal.measurement.tables import read_measurements, write_table
+from prrucal.measurement.tracker import import_tracker
+from prrucal.model.robot import Robot, load_robot
+from prrucal.virtual.simulate import make_machine, simulate_tracker
 
 NOISE = 0.005
 
@@ -179,12 +179,12 @@ def test_cli_refuses_a_moved_tracker_without_output(robot, tmp_path):
 
 
 def test_cli_set_filter_keeps_every_base_set(robot, tmp_path):
-    from prrucal.cli import _measurements
+    from prrucal.cli.common import read_measurements
 
     tr, sp, _ = session(robot, tmp_path)
     table, _ = import_tracker(tr, sp, robot)
     table["set"] = ["" if p.startswith("base") else ("calibration" if i % 2 else "validation")
                     for i, p in enumerate(table.pose_id)]
     write_table(table, tmp_path / "m.csv")
-    meas = _measurements(str(tmp_path / "m.csv"), robot, "calibration")
+    meas = read_measurements(str(tmp_path / "m.csv"), robot, "calibration")
     assert list(meas.base.sets) == ["base", "base-end"]

@@ -1,4 +1,4 @@
-"""The error model (prrucal.error_model, METHOD §2–4) against finite differences of the FK."""
+"""The error model (prrucal.model.error_model, METHOD §2–4) against finite differences of the FK."""
 
 from __future__ import annotations
 
@@ -7,10 +7,10 @@ import dataclasses
 import numpy as np
 import pytest
 
-from prrucal import error_model as em
-from prrucal import kinematics as kin
-from prrucal import limb as lb
-from prrucal.robot import Robot
+from prrucal.model import error_model as em
+from prrucal.model import kinematics as kin
+from prrucal.model import limb as lb
+from prrucal.model.robot import Robot
 
 NP = lb.PARAMS_PER_LIMB
 

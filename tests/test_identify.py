@@ -1,6 +1,6 @@
-"""Identification (prrucal.identify, DESIGN §5–7, METHOD §5) on simulated measurements.
+"""Identification (prrucal.fit.identify, DESIGN §5–7, METHOD §5) on simulated measurements.
 
-Data come from the independent POE virtual machine (prrucal.simulate), whose perturbed joint
+Data come from the independent POE virtual machine (prrucal.virtual.simulate), whose perturbed joint
 lines know nothing of the D-H/Hayati parameters, except in the standard-error check, which
 needs the truth in the estimator's own parameterisation. Thresholds come from DESIGN /
 METHOD and the issue (1e-6 mm noise-free fit, 10 µm and 0.006° held-out accuracy, 3 standard
@@ -25,21 +25,21 @@ from helpers_sim import (
     with_t4,
 )
 
-from prrucal import calibration
-from prrucal import error_model as em
-from prrucal import kinematics as kin
 from prrucal.errors import PrrucalError
-from prrucal.identifiability import (
+from prrucal.fit import calibration
+from prrucal.fit.identifiability import (
     RANK_TOL,
     candidate_parameters,
     reference_poses,
     structural_identifiability,
 )
-from prrucal.identify import identify
-from prrucal.measurements import Measurements
-from prrucal.registration import register_base
-from prrucal.robot import Robot, load_robot
-from prrucal.simulate import ErrorSizes, make_machine
+from prrucal.fit.identify import identify
+from prrucal.measurement.measurements import Measurements
+from prrucal.measurement.registration import register_base
+from prrucal.model import error_model as em
+from prrucal.model import kinematics as kin
+from prrucal.model.robot import Robot, load_robot
+from prrucal.virtual.simulate import ErrorSizes, make_machine
 
 NOISE = 0.01
 """Tracker noise σ per coordinate (mm)."""

@@ -1,4 +1,4 @@
-"""Limb chain, batch IK/FK (prrucal.kinematics) against DESIGN §1–4 and finite differences.
+"""Limb chain, batch IK/FK (prrucal.model.kinematics) against DESIGN §1–4 and finite differences.
 
 Expected values come from DESIGN (the §3 table, d_ref, the §4 parasitic figures) or from an
 independent construction (tests/reference_geometry.py, plain vector geometry below), never
@@ -14,9 +14,9 @@ import pytest
 from reference_geometry import reference_ik
 from scipy.spatial.transform import Rotation
 
-from prrucal import kinematics as kin
-from prrucal import limb as lb
-from prrucal.robot import Robot
+from prrucal.model import kinematics as kin
+from prrucal.model import limb as lb
+from prrucal.model.robot import Robot
 
 AZIMUTHS = np.radians([0.0, 120.0, 240.0])  # DESIGN §2
 EZ = np.array([0.0, 0.0, 1.0])

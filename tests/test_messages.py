@@ -8,7 +8,7 @@ import pytest
 from helpers_cli import calibrated_folder, error_line, ok, run
 
 from prrucal.cli import app
-from prrucal.compensate import parse_grid
+from prrucal.deliver.compensate import parse_grid
 from prrucal.errors import PrrucalError
 
 COMMANDS = sorted(c.name or c.callback.__name__.rstrip("_") for c in app.registered_commands)
@@ -76,8 +76,8 @@ def test_grid_example_in_the_help_lies_inside_the_sample_limits():
 
     import numpy as np
 
-    from prrucal.compensate import grid_nodes
-    from prrucal.robot import load_robot, sample_robot_path
+    from prrucal.deliver.compensate import grid_nodes
+    from prrucal.model.robot import load_robot, sample_robot_path
 
     text = " ".join(ok(run("compensate", "--help")).stdout.split())
     robot = load_robot(sample_robot_path())

@@ -1,4 +1,5 @@
-"""Measurement planning (prrucal.plan): feasibility, D-optimality, refusal, determinism, spread.
+"""Measurement planning (prrucal.plan.plan): feasibility, D-optimality, refusal, determinism,
+spread.
 
 Tracker visibility, --accuracy, the I-optimal criterion and --repeat: test_plan_tracker.py.
 """
@@ -11,11 +12,12 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from prrucal import identifiability as idf
-from prrucal import kinematics as kin
 from prrucal.errors import PrrucalError
-from prrucal.plan import PlanReport, condition, observability, plan_poses
-from prrucal.robot import Robot, load_robot, sample_robot_path
+from prrucal.fit import identifiability as idf
+from prrucal.model import kinematics as kin
+from prrucal.model.robot import Robot, load_robot, sample_robot_path
+from prrucal.plan.observability import condition, observability
+from prrucal.plan.plan import PlanReport, plan_poses
 
 
 @pytest.fixture(scope="module")

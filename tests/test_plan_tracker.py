@@ -18,17 +18,17 @@ from helpers_cli import error_line, ok, run
 from helpers_sim import held_out_errors
 from scipy.spatial.transform import Rotation
 
-from prrucal import identify as ident
-from prrucal import kinematics as kin
-from prrucal import simulate as sim
-from prrucal import uncertainty as unc
+from prrucal.deliver.validate import repeat_groups
 from prrucal.errors import PrrucalError
-from prrucal.identifiability import reference_poses
-from prrucal.measurements import Measurements
-from prrucal.noise import TrackerNoise
-from prrucal.plan import _repeated, plan_poses
-from prrucal.robot import Robot, Tracker, load_robot, sample_robot_path
-from prrucal.validate import repeat_groups
+from prrucal.fit import identify as ident
+from prrucal.fit import uncertainty as unc
+from prrucal.fit.identifiability import reference_poses
+from prrucal.measurement.measurements import Measurements
+from prrucal.measurement.noise import TrackerNoise
+from prrucal.model import kinematics as kin
+from prrucal.model.robot import Robot, Tracker, load_robot, sample_robot_path
+from prrucal.plan.plan import _repeated, plan_poses
+from prrucal.virtual import simulate as sim
 
 NOISE = 0.01
 

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from prrucal.cli import app
-from prrucal.compensate import grid_nodes, parse_grid
-from prrucal.robot import KEYS, load_robot
+from prrucal.deliver.compensate import grid_nodes, parse_grid
+from prrucal.model.robot import KEYS, load_robot
 
 ROOT = Path(__file__).resolve().parent.parent
 README = (ROOT / "README.md").read_text()

@@ -14,10 +14,10 @@ import pytest
 import yaml
 from helpers_cli import error_line, ok, run
 
-from prrucal import report as rp
-from prrucal.calibration import load_calibration
+from prrucal.deliver import report as rp
 from prrucal.errors import PrrucalError
-from prrucal.robot import load_robot
+from prrucal.fit.calibration import load_calibration
+from prrucal.model.robot import load_robot
 
 PLOTS = ("plot-residuals", "plot-histograms", "plot-workspace", "plot-parameters")
 
@@ -307,7 +307,7 @@ def test_a_named_base_reference_set_stays_in_every_group(demo, tmp_path):
 def test_figures_leave_the_callers_matplotlib_settings_alone():
     """The report's style (text kept as text in the SVG, 8 pt) holds only while it draws."""
     matplotlib = pytest.importorskip("matplotlib")
-    from prrucal import report_plots
+    from prrucal.deliver import report_plots
 
     before = matplotlib.rcParams["svg.fonttype"], matplotlib.rcParams["font.size"]
     svg = report_plots.workspace(np.array([380.0, 420.0]), np.array([2.0, 9.0]), None,

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from prrucal.errors import PrrucalError
-from prrucal.robot import KEYS, canonical, differences, load_robot
+from prrucal.model.robot import KEYS, canonical, differences, load_robot
 
 SAMPLE = """\
 name: demo

@@ -10,9 +10,9 @@ import pytest
 import yaml
 from helpers_cli import SAMPLE, calibrated_folder, error_line, ok, run
 
-from prrucal.calibration import load_calibration
 from prrucal.errors import PrrucalError
-from prrucal.robot import canonical, load_robot
+from prrucal.fit.calibration import load_calibration
+from prrucal.model.robot import canonical, load_robot
 
 POSES = "pose_id,z,alpha,beta\nQ1,400,0,0\nQ2,410,5,-5\n"
 

@@ -18,11 +18,11 @@ from hypothesis import strategies as st
 from test_tracker import fails, put, reads_or_refuses, simulated
 
 from prrucal.errors import PrrucalError
-from prrucal.measurements import from_table
-from prrucal.robot import Robot, load_robot, sample_robot_path
-from prrucal.sa_export import parse_columns
-from prrucal.tables import read_measurements, write_table
-from prrucal.tracker import detect_format, import_tracker, read_tracker
+from prrucal.measurement.measurements import from_table
+from prrucal.measurement.sa_export import parse_columns
+from prrucal.measurement.tables import read_measurements, write_table
+from prrucal.measurement.tracker import detect_format, import_tracker, read_tracker
+from prrucal.model.robot import Robot, load_robot, sample_robot_path
 
 MM = {"mm": 1.0, "m": 1000.0, "in": 25.4}
 UNIT_WORD = {"mm": "mm", "m": "m", "in": "in"}
@@ -475,7 +475,7 @@ def test_fuzz_headerless(tmp_path, tokens, fmt, pattern):
 def test_cli_import_of_sa_layouts(tmp_path, robot, lay, fmt):
     from helpers_cli import ok, run
 
-    from prrucal.robot import sample_robot_path
+    from prrucal.model.robot import sample_robot_path
 
     tracker, setpoints = simulated(robot)
     write_table(tracker, tmp_path / "gen.csv", float_format="%.6f")
@@ -493,7 +493,7 @@ def test_cli_import_of_sa_layouts(tmp_path, robot, lay, fmt):
 def test_cli_reads_a_headerless_export_from_stdin(tmp_path, robot):
     from helpers_cli import ok, run
 
-    from prrucal.robot import sample_robot_path
+    from prrucal.model.robot import sample_robot_path
 
     tracker, setpoints = simulated(robot)
     write_table(setpoints, tmp_path / "sp.csv")

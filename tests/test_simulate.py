@@ -1,4 +1,4 @@
-"""The virtual machine (prrucal.simulate): closure, IK/FK, perturbations, tracker rows,
+"""The virtual machine (prrucal.virtual.simulate): closure, IK/FK, perturbations, tracker rows,
 noise, visibility, saved machines and the simulate command."""
 
 from __future__ import annotations
@@ -15,18 +15,17 @@ from scipy.spatial.transform import Rotation
 
 from prrucal.errors import PrrucalError
 from prrucal.io import dump_yaml
-from prrucal.noise import TrackerNoise, noise_model
-from prrucal.robot import Robot, Tracker
-from prrucal.simulate import (
+from prrucal.measurement.noise import TrackerNoise, noise_model
+from prrucal.model.robot import Robot, Tracker
+from prrucal.virtual.simulate import (
     ErrorSizes,
-    load_machine,
-    machine_truth,
     make_machine,
     measure,
     nominal_machine,
     point_noise,
     simulate_tracker,
 )
+from prrucal.virtual.truth import load_machine, machine_truth
 
 
 @pytest.fixture(scope="module")
@@ -515,8 +514,8 @@ def test_identify_copes_with_visibility_thinned_data(seen_robot):
     (through the import path)."""
     from helpers_sim import held_out_errors, setpoints
 
-    from prrucal.identify import identify
-    from prrucal.measurements import from_table
+    from prrucal.fit.identify import identify
+    from prrucal.measurement.measurements import from_table
 
     m = make_machine(seen_robot, np.random.default_rng(30))
     d = setpoints(seen_robot, 90, 31)
@@ -526,7 +525,7 @@ def test_identify_copes_with_visibility_thinned_data(seen_robot):
     sp = pd.DataFrame(d[:60], columns=["d1", "d2", "d3"]).assign(pose_id=ids)
     meas = from_table(got.rows().merge(sp, on="pose_id", how="left"), seen_robot)
     np.testing.assert_array_equal(meas.mask, got.seen[[ids.index(p) for p in meas.pose_ids]])
-    from prrucal.identifiability import RANK_TOL
+    from prrucal.fit.identifiability import RANK_TOL
 
     res = identify(seen_robot, meas, "complete", "tls")
     assert res.before.rms > 0.1 and res.after.rms < 10 * RANK_TOL

@@ -14,7 +14,8 @@ import pytest
 from helpers_cli import SAMPLE, error_line, ok, run
 from rich.console import Console
 
-from prrucal import cli, study
+from prrucal import cli
+from prrucal.virtual import study
 
 
 def test_one_trial(sample_robot):

@@ -13,7 +13,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from prrucal.errors import PrrucalError
-from prrucal.tables import (
+from prrucal.measurement.tables import (
     read_measurements,
     read_poses,
     read_setpoints,

@@ -12,10 +12,9 @@ from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 from prrucal.errors import PrrucalError
-from prrucal.registration import rigid_fit
-from prrucal.robot import Robot, load_robot, sample_robot_path
-from prrucal.tables import read_measurements, read_setpoints, write_table
-from prrucal.tracker import (
+from prrucal.measurement.registration import rigid_fit
+from prrucal.measurement.tables import read_measurements, read_setpoints, write_table
+from prrucal.measurement.tracker import (
     ImportReport,
     build_measurements,
     check_units,
@@ -23,6 +22,7 @@ from prrucal.tracker import (
     import_tracker,
     read_tracker,
 )
+from prrucal.model.robot import Robot, load_robot, sample_robot_path
 
 RNG_SEED = 7
 

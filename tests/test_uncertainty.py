@@ -1,4 +1,4 @@
-"""Uncertainty propagation (prrucal.uncertainty) against finite differences and Monte Carlo."""
+"""Uncertainty propagation (prrucal.fit.uncertainty) against finite differences and Monte Carlo."""
 
 from __future__ import annotations
 
@@ -15,23 +15,23 @@ from helpers_cli import SAMPLE, error_line, ok, run
 from helpers_sim import machine_measurements, setpoints
 from scipy.spatial.transform import Rotation
 
-from prrucal import calibration as cal_mod
-from prrucal import error_model as em
-from prrucal import kinematics as kin
-from prrucal import limb as lb
-from prrucal import poses as poses_mod
-from prrucal import uncertainty as unc
-from prrucal import validate as validate_mod
+from prrucal.deliver import validate as validate_mod
 from prrucal.errors import PrrucalError
-from prrucal.identifiability import reference_poses
-from prrucal.identify import identify
+from prrucal.fit import calibration as cal_mod
+from prrucal.fit import uncertainty as unc
+from prrucal.fit.identifiability import reference_poses
+from prrucal.fit.identify import identify
 from prrucal.io import dump_yaml
-from prrucal.measurements import Measurements, from_table
-from prrucal.noise import TrackerNoise, point_covariance
-from prrucal.registration import Registration, rigid_fit
-from prrucal.robot import Robot, load_robot
-from prrucal.simulate import make_machine, simulate_tracker
-from prrucal.weights import measurement_weights
+from prrucal.measurement.measurements import Measurements, from_table
+from prrucal.measurement.noise import TrackerNoise, point_covariance
+from prrucal.measurement.registration import Registration, rigid_fit
+from prrucal.measurement.weights import measurement_weights
+from prrucal.model import error_model as em
+from prrucal.model import kinematics as kin
+from prrucal.model import limb as lb
+from prrucal.model.robot import Robot, load_robot
+from prrucal.plan import poses as poses_mod
+from prrucal.virtual.simulate import make_machine, simulate_tracker
 
 REG = em.REGISTRATION_NAMES
 

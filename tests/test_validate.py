@@ -1,4 +1,4 @@
-"""prrucal.validate: validation figures, registration choice, ISO 9283, commanded mode."""
+"""prrucal.deliver.validate: validation figures, registration choice, ISO 9283, commanded mode."""
 
 from __future__ import annotations
 
@@ -11,16 +11,16 @@ import pytest
 from helpers_sim import machine_measurements, setpoints
 from scipy.spatial.transform import Rotation
 
-from prrucal import kinematics as kin
-from prrucal import validate as va
-from prrucal.calibration import Calibration
+from prrucal.deliver import validate as va
 from prrucal.errors import PrrucalError
-from prrucal.identify import identify
-from prrucal.measurements import from_table
-from prrucal.registration import Registration
-from prrucal.robot import load_robot, sample_robot_path
-from prrucal.simulate import make_machine, simulate_tracker
-from prrucal.tables import write_table
+from prrucal.fit.calibration import Calibration
+from prrucal.fit.identify import identify
+from prrucal.measurement.measurements import from_table
+from prrucal.measurement.registration import Registration
+from prrucal.measurement.tables import write_table
+from prrucal.model import kinematics as kin
+from prrucal.model.robot import load_robot, sample_robot_path
+from prrucal.virtual.simulate import make_machine, simulate_tracker
 
 COLUMNS = ["pose_id", "target", "d1", "d2", "d3", "x", "y", "z"]
 

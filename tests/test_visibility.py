@@ -1,4 +1,4 @@
-"""Target visibility (prrucal.visibility) against a plain per-pose geometric check."""
+"""Target visibility (prrucal.measurement.visibility) against a plain per-pose geometric check."""
 
 from __future__ import annotations
 
@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from prrucal.robot import Robot, Tracker
-from prrucal.simulate import nominal_machine
-from prrucal.visibility import nest_angles, normals_array, visible, visible_targets
+from prrucal.measurement.visibility import nest_angles, normals_array, visible, visible_targets
+from prrucal.model.robot import Robot, Tracker
+from prrucal.virtual.simulate import nominal_machine
 
 TRACKER = np.array([2200.0, 600.0, 700.0])
 ACCEPT = math.radians(30.0)

@@ -12,14 +12,14 @@ import numpy as np
 import pytest
 from helpers_sim import machine_measurements, setpoints
 
-import prrucal.identify as ident
-from prrucal import error_model as em
-from prrucal.identifiability import Sizes
-from prrucal.measurements import Measurements, from_table
-from prrucal.noise import TrackerNoise
-from prrucal.simulate import make_machine
-from prrucal.tables import read_measurements
-from prrucal.weights import measurement_weights
+import prrucal.fit.identify as ident
+from prrucal.fit.identifiability import Sizes
+from prrucal.measurement.measurements import Measurements, from_table
+from prrucal.measurement.noise import TrackerNoise
+from prrucal.measurement.tables import read_measurements
+from prrucal.measurement.weights import measurement_weights
+from prrucal.model import error_model as em
+from prrucal.virtual.simulate import make_machine
 
 NOISE = TrackerNoise(range=0.005, angle=6e-6)
 

@@ -1,0 +1,5 @@
+"""``python -m prrucal.cli``: the prrucal command."""
+
+from .app import main
+
+main()

@@ -1,0 +1,163 @@
+"""What every command shares: the error console, the common options, the one-line error
+wrapper, progress on terminals, and reading the robot and the measurement table."""
+
+from __future__ import annotations
+
+import functools
+import os
+import sys
+from collections.abc import Callable
+from pathlib import Path
+from typing import TYPE_CHECKING, Annotated, Any, TypeVar
+
+import typer
+from rich.console import Console
+
+from ..errors import PrrucalError
+
+if TYPE_CHECKING:  # the CLI imports numpy, pandas and scipy only when a command runs
+    import pandas as pd
+
+    from ..measurement.measurements import Measurements
+    from ..model.robot import Robot
+
+err = Console(stderr=True, highlight=False, emoji=False)
+F = TypeVar("F", bound=Callable[..., Any])
+
+RobotOpt = Annotated[Path, typer.Option("--robot", "-r", metavar="ROBOT.yaml",
+                                         help="robot.yaml (nominal description)")]
+CalOpt = Annotated[Path | None, typer.Option("--calibration", "-c", metavar="CAL.yaml",
+                                             help="calibration YAML from 'prrucal identify'")]
+OutOpt = Annotated[str | None, typer.Option("--output", "-o", metavar="FILE",
+                                            help="output file (default: standard output)")]
+
+
+INTERRUPTED = 130
+"""Exit status after Ctrl-C (128 + SIGINT, as shells report it)."""
+
+
+def command(fn: F) -> F:
+    """Run a command; a PrrucalError becomes one line on stderr and exit status 1."""
+    @functools.wraps(fn)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        try:
+            return fn(*args, **kwargs)
+        except PrrucalError as exc:
+            err.print(f"prrucal: error: {exc}", markup=False, soft_wrap=True)
+            raise typer.Exit(1) from None
+        except BrokenPipeError:  # e.g. '| head': the reader went away; stay quiet
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+            raise typer.Exit(141) from None
+        except KeyboardInterrupt:
+            err.print("prrucal: interrupted", markup=False, soft_wrap=True)
+            raise typer.Exit(INTERRUPTED) from None
+        except (typer.Exit, typer.Abort):
+            raise
+        except Exception as exc:  # a bug: say so in one line, never a traceback
+            err.print(f"prrucal: internal error ({type(exc).__name__}: {exc}); please report it",
+                      markup=False, soft_wrap=True)
+            raise typer.Exit(70) from None
+    return wrapper  # type: ignore[return-value]
+
+
+SetOpt = Annotated[str | None, typer.Option(
+    "--set", metavar="NAME",
+    help="use only poses whose 'set' column has this value (e.g. calibration), or 'all'")]
+
+
+class LazyProgress:
+    """Progress on stderr, on terminals only: a bar that appears once work is reported
+    through the callback ``(done, total)``; with ``busy`` an indeterminate one from the start
+    (for work that reports nothing, or not yet). Transient: nothing is left on the screen."""
+
+    def __init__(self, what: str, busy: bool = False) -> None:
+        from rich.progress import Progress
+
+        self.what, self.busy, self.task = what, busy, None
+        self.bar = Progress(console=err, transient=True)
+
+    def __call__(self, done: int, total: int) -> None:
+        if self._started(total):
+            self.bar.update(self.task, completed=done, total=total)
+
+    def _started(self, total: int | None) -> bool:
+        if self.task is None and err.is_terminal:
+            self.bar.start()
+            self.task = self.bar.add_task(self.what, total=total)
+        return self.task is not None
+
+    def __enter__(self) -> LazyProgress:
+        if self.busy:
+            self._started(None)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self.task is not None:
+            self.bar.stop()
+
+
+def read_robot(path: Path) -> Robot:
+    """robot.yaml, checked (:func:`prrucal.model.robot.load_robot`)."""
+    from ..model.robot import load_robot
+
+    return load_robot(path)
+
+
+def table_sets(df: pd.DataFrame) -> list[str]:
+    """The table's non-empty ``set`` values over its pose rows."""
+    from ..measurement import tables
+
+    poses = ~tables.is_base(df["pose_id"].tolist())
+    return sorted(set(df.loc[poses, "set"].astype(str)) - {"", "nan"})
+
+
+def read_measurements(path: str, robot: Robot, subset: str | None,
+                  require_set: bool = False) -> Measurements:
+    """The measurement table, restricted to one ``set`` (base references always kept).
+
+    ``--set all`` keeps every pose; with ``require_set`` a table with more than one set
+    must say which (identify never mixes validation poses into a fit by default).
+    """
+    from ..measurement import tables
+    from ..measurement.measurements import from_table
+
+    df = tables.read_measurements(path)
+    if subset is None and require_set and "set" in df.columns and len(table_sets(df)) > 1:
+        raise PrrucalError(f"the table has a 'set' column ({', '.join(table_sets(df))}): give "
+                           "--set NAME to fit those poses, or --set all", path)
+    if subset == "all":
+        subset = None
+    elif subset is not None:
+        if "set" not in df.columns:
+            raise PrrucalError(f"--set {subset}: the table has no 'set' column", path)
+        base = tables.is_base(df["pose_id"].tolist())
+        keep = base | (df["set"].astype(str) == subset).to_numpy()
+        if not (keep & ~base).any():
+            raise PrrucalError(f"--set {subset}: no poses in that set (sets: "
+                               f"{', '.join(table_sets(df)) or 'none'})", path)
+        lines = [n for n, k in zip(tables.row_lines(df), keep) if k]
+        df = df[keep].reset_index(drop=True)
+        df.attrs["lines"] = tables.LineNumbers(lines)
+    elif "set" in df.columns and not require_set:
+        sets = table_sets(df)
+        if len(sets) > 1:
+            err.print(f"note: using the poses of every set ({', '.join(sets)}); "
+                      f"--set NAME selects one", markup=False, soft_wrap=True)
+    return from_table(df, robot, path)
+
+
+
+
+def write_report(output: str | None, as_json: bool, rep: Any,
+                  to_json: Callable[[Any], Any], summary_lines: Callable[[Any], list[str]]
+                  ) -> None:
+    """``to_json(rep)`` as JSON (``--json``, or an output name ending in .json), else
+    ``summary_lines(rep)``."""
+    import json
+
+    from ..io import write_text
+
+    if as_json or (output is not None and output.endswith(".json")):
+        write_text(output, json.dumps(to_json(rep), indent=2) + "\n")
+    else:
+        write_text(output, "\n".join(summary_lines(rep)) + "\n")

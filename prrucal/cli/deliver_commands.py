@@ -1,0 +1,133 @@
+"""Commands that deliver: validate, compensate, report."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import TYPE_CHECKING, Annotated
+
+import typer
+
+from ..errors import PrrucalError
+from .common import (
+    OutOpt,
+    RobotOpt,
+    SetOpt,
+    command,
+    err,
+    read_measurements,
+    read_robot,
+    write_report,
+)
+
+if TYPE_CHECKING:  # the CLI imports numpy, pandas and scipy only when a command runs
+
+    pass
+
+
+# ---------------------------------------------------------------- validate / compensate
+
+
+@command
+def validate(
+    measurements: Annotated[str, typer.Argument(help="measurement CSV of held-out poses")],
+    robot: RobotOpt,
+    calibration: Annotated[Path, typer.Option("--calibration", "-c", metavar="CAL.yaml",
+                                              help="calibration YAML to check")],
+    subset: SetOpt = None,
+    commanded: Annotated[str | None, typer.Option(
+        help="poses CSV that was commanded (measurements taken after compensation)")] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="print JSON (mm)")] = False,
+    in_sample: Annotated[bool, typer.Option(
+        "--in-sample", help="also score poses the calibration was fitted on")] = False,
+    output: OutOpt = None,
+) -> None:
+    """Nominal vs calibrated errors on held-out measurements.
+
+    The 3-D distance between each measured target and the model's prediction, in the
+    tracker frame registered by that file's base references.
+    """
+    from ..deliver import validate as val
+    from ..deliver.compensate import file_sha256
+    from ..fit import calibration as cal
+    from ..measurement import tables
+
+    rb = read_robot(robot)
+    calib = cal.load_calibration(calibration, rb)
+    meas = read_measurements(measurements, rb, subset)
+    sha = file_sha256(measurements)
+    if commanded is None:
+        rep = val.validate(rb, calib, meas, sha, held_out_only=not in_sample)
+    else:
+        rep = val.validate_commanded(rb, calib, meas, tables.read_poses(commanded), commanded,
+                                     sha, held_out_only=not in_sample)
+    write_report(output, as_json, rep, val.to_json, val.summary_lines)
+
+
+@command
+def compensate(
+    robot: RobotOpt,
+    calibration: Annotated[Path, typer.Option("--calibration", "-c", metavar="CAL.yaml",
+                                              help="calibration YAML")],
+    poses: Annotated[str | None, typer.Argument(help="poses CSV (or use --grid)")] = None,
+    grid: Annotated[str | None, typer.Option(
+        metavar="SPEC", help='grid "z=370:430:30,alpha=-10:10:10,beta=-10:10:10" (start:stop:step, '
+             "inclusive; mm, deg)")] = None,
+    max_interpolation_error: Annotated[float | None, typer.Option(
+        "--max-interpolation-error", metavar="MM",
+        help="halve grid steps until the trilinear error of the offsets is at most MM")] = None,
+    fmt: Annotated[str | None, typer.Option(
+        "--format", help="yaml or csv (default: from the -o name, else yaml)")] = None,
+    output: OutOpt = None,
+) -> None:
+    """Compensation table for the controller.
+
+    Nominal and corrected setpoints per grid node or listed pose.
+    """
+    from ..deliver import compensate as comp
+    from ..fit import calibration as cal
+    from ..io import write_text
+    from ..measurement import tables
+
+    if (poses is None) == (grid is None):
+        raise PrrucalError("give either a poses CSV or --grid, not both or neither")
+    if max_interpolation_error is not None and (grid is None or max_interpolation_error <= 0):
+        raise PrrucalError("--max-interpolation-error needs --grid and a value > 0 (mm)")
+    kind = comp.output_format(fmt, output)
+    rb = read_robot(robot)
+    calib = cal.load_calibration(calibration, rb)
+    if grid is not None:
+        table = comp.grid_table(rb, calib, comp.parse_grid(grid), max_interpolation_error)
+    else:
+        df = tables.read_poses(poses)
+        table = comp.compensation_table(rb, calib, df[["z", "alpha", "beta"]].to_numpy(float),
+                                        pose_ids=df["pose_id"].tolist(), source=poses)
+    write_text(output, comp.dumps_csv(table) if kind == "csv" else comp.dumps(table))
+    for line in comp.summary_lines(table):
+        err.print(line, markup=False, soft_wrap=True)
+
+
+@command
+def report(
+    measurements: Annotated[str, typer.Argument(
+        metavar="MEAS.csv", help="measurement CSV (a 'set' column separates held-out poses)")],
+    robot: RobotOpt,
+    calibration: Annotated[Path, typer.Option("--calibration", "-c", metavar="CAL.yaml",
+                                              help="calibration YAML to report on")],
+    compensation: Annotated[str | None, typer.Option(
+        "--compensation", metavar="COMP.yaml",
+        help="also report this compensation table's interpolation error")] = None,
+    output: OutOpt = None,
+) -> None:
+    """A self-contained HTML report of a calibration.
+
+    One page: errors before/after, where they are, the parameters (needs matplotlib).
+    """
+    from ..deliver import report as rp
+    from ..fit import calibration as cal
+    from ..io import write_text
+
+    rb = read_robot(robot)
+    calib = cal.load_calibration(calibration, rb)
+    write_text(output, rp.build(rb, calib, measurements, compensation))
+    if output not in (None, "-"):
+        err.print(f"report written to {output}", markup=False, soft_wrap=True)

@@ -1,0 +1,182 @@
+"""Commands of the fit: identify."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import TYPE_CHECKING, Annotated, Any
+
+import typer
+from rich.table import Table
+
+from ..errors import PrrucalError
+from .common import (
+    LazyProgress,
+    OutOpt,
+    RobotOpt,
+    SetOpt,
+    command,
+    err,
+    read_measurements,
+    read_robot,
+)
+
+if TYPE_CHECKING:  # the CLI imports numpy, pandas and scipy only when a command runs
+
+    from ..fit import identify as ident
+
+
+# ---------------------------------------------------------------- identify
+
+
+def identify_report(res: ident.Result) -> Table:
+    """A short Rich table of an identification result."""
+    t = Table(title=f"identification: {res.kind} model, {res.solver} solver", show_header=False)
+    t.add_column("item")
+    t.add_column("value")
+    t.add_row("poses / equations", f"{res.poses} / {res.equations}")
+    n = {s: sum(v == s for v in res.status.values()) for s in ("identified", "combination",
+                                                                "held")}
+    tol = res.tolerance
+    t.add_row("parameters", f"{n['identified']} identified (standard error ≤ {tol.length:g} mm "
+              f"/ {tol.angle * 1e3:g} mrad), {n['combination']} only in combinations, "
+              f"{n['held']} held at nominal")
+    if res.prior is not None:
+        t.add_row("prior (MAP)", f"σ {res.prior.length:g} mm / {res.prior.angle * 1e3:g} mrad "
+                  "about nominal")
+    t.add_row("condition number (scaled)", f"{res.condition:.3g}")
+    reg = res.registration
+    t.add_row("registration", "identified with the parameters (fewer than 3 usable base "
+              "references)" if reg.identified else "base references" + (
+                  ", their uncertainty in the covariance" if res.registration_nuisance
+                  else ", exact (held fixed)"))
+    if reg.residuals:
+        t.add_row("base reference residuals", ", ".join(f"{k} {v:.4f}"
+                                                         for k, v in reg.residuals.items())
+                  + " mm")
+    t.add_row("noise model", res.noise)
+    t.add_row("residual RMS / max before", f"{res.before.rms:.4f} / {res.before.max:.4f} mm")
+    t.add_row("residual RMS / max after", f"{res.after.rms:.4f} / {res.after.max:.4f} mm")
+    t.add_row("noise estimate σ", f"{res.sigma:.4f} mm per coordinate")
+    if res.chi2_dof is not None:
+        t.add_row("χ²/dof (whitened)", f"{res.chi2_dof:.3f}")
+    t.add_row("converged", f"{'yes' if res.converged else 'NO'}: {res.stop_reason} "
+              f"({res.iterations} iterations)")
+    if res.outliers:
+        t.add_row("outliers excluded", ", ".join(f"{p}/{k} ({e:.3f} mm)"
+                                                 for p, k, e in res.outliers[:8])
+                  + (" …" if len(res.outliers) > 8 else ""))
+    return t
+
+
+def standard_error_table(res: ident.Result) -> Table:
+    """Deviation ± standard error of every estimated parameter (mm, mrad), with status."""
+    t = Table(title="estimated parameters (± 1 standard error)")
+    for c in ("parameter", "deviation", "± std error", "unit", "status"):
+        t.add_column(c, justify="right" if c in ("deviation", "± std error") else "left")
+    cat = {p.name: (k, p) for k, p in enumerate(res.model.catalogue)}
+    for name, status in res.status.items():
+        if status == "held":
+            continue
+        k, p = cat[name]
+        f = 1e3 if p.is_angle else 1.0
+        t.add_row(name, f"{res.model.deviation[k] * f:+.4f}", f"{res.std_errors[name] * f:.4f}",
+                  "mrad" if p.is_angle else "mm", status)
+    return t
+
+
+def not_identified_warnings(res: ident.Result) -> list[str]:
+    """Warnings for actuator offsets and link lengths that are not individually identified."""
+    from ..fit.identifiability import ACTIONABLE
+
+    out = []
+    for name, status in res.status.items():
+        if not name.endswith(ACTIONABLE) or status == "identified":
+            continue
+        if status == "held":
+            out.append(f"warning: {name} is held at nominal (not identifiable from these "
+                       "poses); its deviation says nothing about the machine")
+        else:
+            with_ = ", ".join(n for n, _ in res.combination.get(name, [])[:3])
+            out.append(f"warning: {name} is not individually identified (standard error "
+                       f"{res.std_errors[name]:.3g} mm; known only with {with_}): do not "
+                       "correct the machine by its value")
+    return out
+
+
+@command
+def identify(
+    measurements: Annotated[str, typer.Argument(help="measurement CSV from 'prrucal import'")],
+    robot: RobotOpt,
+    model: Annotated[str, typer.Option(help="complete or u-ignored")] = "complete",
+    solver: Annotated[str, typer.Option(help="tls or ls")] = "tls",
+    no_outliers: Annotated[bool, typer.Option("--no-outliers",
+                                              help="keep every point (no outlier test)")] = False,
+    subset: SetOpt = None,
+    tracker_noise: Annotated[str | None, typer.Option(
+        "--tracker-noise", help="weight the points by the tracker's noise: "
+        "range=MM,angle=URAD (default: robot.yaml tracker.noise)")] = None,
+    actuator_noise: Annotated[float | None, typer.Option(
+        "--actuator-noise", help="1-sigma noise of each actuator reading d1..d3 (mm): "
+        "errors-in-variables weighting; needs a tracker noise model")] = None,
+    tolerance: Annotated[str, typer.Option(
+        help="a parameter is 'identified' when its standard error is within this: "
+             "length=MM,angle=MRAD")] = "length=0.05,angle=0.05",
+    prior: Annotated[str | None, typer.Option(
+        help="Gaussian prior about nominal, length=MM,angle=MRAD (MAP estimate)")] = None,
+    allow_unconverged: Annotated[bool, typer.Option(
+        "--allow-unconverged", help="write the calibration even if the fit did not "
+                                    "converge")] = False,
+    output: OutOpt = None,
+) -> None:
+    """Identify the geometric errors; writes the calibration YAML."""
+    from ..deliver.compensate import file_sha256
+    from ..fit import calibration as cal
+    from ..fit import identify as ident
+    from ..fit.identifiability import MODELS, parse_sizes
+    from ..io import write_text
+    from ..measurement.noise import noise_model, parse_tracker_noise
+    from ..measurement.weights import measurement_weights
+
+    rb = read_robot(robot)
+    if model not in MODELS:
+        raise PrrucalError(f"--model must be one of {', '.join(MODELS)}, not '{model}'")
+    if solver not in ident.SOLVERS:
+        raise PrrucalError(f"--solver must be one of {', '.join(ident.SOLVERS)}, not "
+                           f"'{solver}'")
+    tol = parse_sizes(tolerance, "--tolerance")
+    if actuator_noise is not None and not (0 < actuator_noise < float("inf")):
+        raise PrrucalError(f"--actuator-noise must be a positive number (mm), not "
+                           f"{actuator_noise:g}")
+    pri = None if prior is None else parse_sizes(prior, "--prior")
+    _, noise = noise_model(rb, None, None if tracker_noise is None
+                           else parse_tracker_noise(tracker_noise))  # None: unweighted
+    meas = read_measurements(measurements, rb, subset, require_set=True)
+    try:
+        weights = measurement_weights(meas, noise)
+        with LazyProgress("identifying", busy=True):  # identify reports no progress (yet)
+            res = ident.identify(rb, meas, model, solver, outliers=not no_outliers,
+                                 weights=weights, tolerance=tol, prior=pri,
+                                 actuator_noise=actuator_noise)
+    except PrrucalError as exc:
+        raise exc.located(measurements) from None
+    predicted = cal.predicted_accuracy(res, rb)
+    if not res.converged and not allow_unconverged:
+        _print_identify(res, predicted)
+        raise PrrucalError(f"the fit did not converge ({res.stop_reason}); nothing written "
+                           "(--allow-unconverged writes it anyway)")
+    write_text(output, cal.dumps(res, rb, Path(measurements).name, file_sha256(measurements),
+                                 subset, predicted))
+    _print_identify(res, predicted)
+
+
+def _print_identify(res: ident.Result, predicted: dict[str, Any]) -> None:
+    t = identify_report(res)
+    for key, label in (("base_frame", "in {A}"), ("tracker_frame", "as the tracker sees it")):
+        if key in predicted:
+            p = predicted[key]
+            t.add_row(f"predicted accuracy {label}", f"1σ RMS {p['rms']:.4f} mm, 95 % "
+                      f"{p['p95']:.4f} mm over the workspace ({p['points']} points)")
+    err.print(t)
+    err.print(standard_error_table(res))
+    for line in not_identified_warnings(res):
+        err.print(line, markup=False, soft_wrap=True)

@@ -1,0 +1,53 @@
+"""Commands of the measurement: import a tracker export."""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Annotated
+
+import typer
+
+from .common import (
+    OutOpt,
+    RobotOpt,
+    command,
+    err,
+    read_robot,
+)
+
+if TYPE_CHECKING:  # the CLI imports numpy, pandas and scipy only when a command runs
+
+    pass
+
+
+@command
+def import_(
+    tracker_csv: Annotated[str, typer.Argument(metavar="TRACKER.csv",
+                                               help="tracker export; - for stdin")],
+    setpoints: Annotated[str, typer.Option(help="setpoints CSV the poses were driven with")],
+    robot: RobotOpt,
+    fmt: Annotated[str, typer.Option("--format", help="auto, generic or sa")] = "auto",
+    units: Annotated[str | None, typer.Option(
+        help="length unit of the tracker file: mm, m or in (default: the unit its axis "
+             "comment names, else mm)")] = None,
+    pattern: Annotated[str | None, typer.Option(
+        help="regex with groups 'pose' and 'target' matched against a single point name "
+             "(default: split at the last _ or .) or against 'Group.Point'")] = None,
+    columns: Annotated[str | None, typer.Option(
+        help="fields of a headerless export, e.g. 'Group,Target,X,Y,Z,Ux,Uy,Uz'")] = None,
+    max_drift: Annotated[float, typer.Option(
+        help="largest displacement (mm) allowed between base-reference sets")] = 0.05,
+    output: OutOpt = None,
+) -> None:
+    """Join a tracker log with its setpoints.
+
+    Writes the measurement CSV that identify and validate read.
+    """
+    from ..measurement import tables, tracker
+
+    rb = read_robot(robot)
+    table, report = tracker.import_tracker(tracker_csv, setpoints, rb, fmt=fmt, units=units,
+                                           pattern=pattern, columns=columns,
+                                           max_drift=max_drift)
+    tables.write_table(table, output)
+    for line in report.summary():
+        err.print(line, markup=False, soft_wrap=True)

@@ -1,0 +1,555 @@
+"""Compensation table (README: File formats): corrected setpoints for a controller.
+
+For each node (z, α, β) — a grid or the poses of a poses CSV — the table holds the nominal
+setpoints (IK of the nominal model), the corrected setpoints (IK of the calibrated model for
+the same (z, α, β), exactly ``inverse(calibration.model, …).d``), the offsets
+``corrected = nominal + offset`` and the calibrated model's parasitic x, y, γ (the pose the
+platform really takes). Nodes where either model has no IK, or an actuator is beyond its
+limits, go to a separate ``unreachable`` list with the reason; nodes outside the z or tilt
+limits are computed all the same and carry ``outside_limits: true``. Lengths mm, angles deg.
+
+Grid order: z slowest, β fastest (``for z: for alpha: for beta``); every node keeps its
+``index`` in that order, so the gaps left by unreachable nodes are visible.
+
+On a grid the table states its **interpolation error** (:func:`interpolation_error`): how far
+the trilinear interpolation of the node offsets (what a controller does,
+:mod:`prrucal.deliver.controller`) is from the exact offsets between the nodes; :func:`refine`
+halves
+grid steps until it is small enough. :func:`dumps` writes the YAML, :func:`dumps_csv` the
+flat table.
+"""
+
+from __future__ import annotations
+
+import csv
+import datetime as dt
+import hashlib
+import io
+import json
+import math
+import re
+from dataclasses import dataclass
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from ..errors import PrrucalError
+from ..fit.calibration import Calibration
+from ..io import dump_yaml
+from ..model import kinematics as kin
+from ..model.robot import Robot
+from .interpolation import TableGrid
+
+FORMAT = "prrucal-compensation/1"
+AXES = ("z", "alpha", "beta")
+"""Grid axes, slowest first: z (mm), alpha and beta (deg)."""
+MAX_NODES = 100_000
+CHECK_CAP = 3000
+"""At most this many check points of each kind (cell centres, midpoints along each axis)."""
+RANDOM_POINTS = 500
+"""Random check points inside the grid."""
+CHUNK = 10_000
+"""Poses per IK batch (bounds the memory of the Newton systems)."""
+USABLE = ("ok", "workspace_limit")
+"""IK statuses of a node the table lists (outside the z/tilt limits: computed and marked)."""
+GRID_DECIMALS = 9
+"""Grid values are rounded to this many decimals (removes start + k·step float noise)."""
+_NUMBER = r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?"
+_AXIS = re.compile(r"\s*(?P<name>[A-Za-z_]\w*)\s*=\s*(?P<spec>.*?)\s*")
+
+
+# ---------------------------------------------------------------- grid
+
+
+def _value(text: str, what: str, part: str) -> float:
+    if not re.fullmatch(_NUMBER, text.strip()) or not math.isfinite(float(text)):
+        raise PrrucalError(f"grid: {what} {text.strip()!r} in '{part}' is not a number")
+    return float(text)
+
+
+def axis_values(start: float, stop: float, step: float) -> np.ndarray:
+    """start, start + k·step, … up to stop; stop included when on the grid (within 1e-9·step).
+
+    Values are rounded to :data:`GRID_DECIMALS` decimals.
+    """
+    n = math.floor((stop - start) / step + 1e-9) + 1
+    values = np.round(start + step * np.arange(n), GRID_DECIMALS)
+    if abs(values[-1] - stop) <= 1e-9 * step:
+        values[-1] = stop
+    return values
+
+
+def _parse_axis(part: str) -> tuple[str, dict[str, float]]:
+    """``name=start:stop:step`` (or ``name=value``) → name and its definition."""
+    m = _AXIS.fullmatch(part)
+    if m is None:
+        raise PrrucalError(f"grid: '{part.strip()}' is not name=start:stop:step")
+    name, fields = m["name"].lower(), m["spec"].split(":")
+    if name not in AXES:
+        raise PrrucalError(f"grid: unknown axis '{m['name']}' in '{part.strip()}' "
+                           f"(use {', '.join(AXES)})")
+    if len(fields) == 1:
+        v = _value(fields[0], "value", part.strip())
+        return name, {"start": v, "stop": v, "step": 1.0}
+    if len(fields) != 3:
+        raise PrrucalError(f"grid: '{part.strip()}' has {len(fields)} numbers after '='; "
+                           f"give {name}=start:stop:step (three) or {name}=value (one)")
+    start, stop, step = (_value(f, w, part.strip()) for f, w in
+                         zip(fields, ("start", "stop", "step"), strict=True))
+    if step <= 0:
+        raise PrrucalError(f"grid: step of {name} must be > 0, got {step:g}")
+    if start > stop:
+        raise PrrucalError(f"grid: start of {name} ({start:g}) is above its stop ({stop:g})")
+    return name, {"start": start, "stop": stop, "step": step}
+
+
+def parse_grid(text: str) -> dict[str, np.ndarray]:
+    """``"z=350:410:30,alpha=-10:10:10,beta=-10:10:10"`` → {"z": …, "alpha": …, "beta": …}.
+
+    Axes z (mm), alpha, beta (deg), each exactly once, separated by commas or semicolons;
+    ``name=value`` is a single value. The stop is included when it falls on the grid
+    (float rounding tolerated). At most :data:`MAX_NODES` nodes.
+    """
+    parts = [p for p in re.split(r"[,;]", text or "") if p.strip()]
+    if not parts:
+        raise PrrucalError("grid: empty (expected e.g. z=350:410:30,alpha=-10:10:10,"
+                           "beta=-10:10:10)")
+    spec: dict[str, dict[str, float]] = {}
+    for part in parts:
+        name, axis = _parse_axis(part)
+        if name in spec:
+            raise PrrucalError(f"grid: axis {name} is given twice")
+        spec[name] = axis
+    missing = [a for a in AXES if a not in spec]
+    if missing:
+        raise PrrucalError(f"grid: missing axis {', '.join(missing)} (every one of "
+                           f"{', '.join(AXES)} is required)")
+    spans = {a: (s["stop"] - s["start"]) / s["step"] for a, s in spec.items()}
+    if not all(math.isfinite(v) and v < MAX_NODES for v in spans.values()):
+        raise PrrucalError(f"grid: '{text.strip()}' has more than {MAX_NODES:,} nodes; "
+                           "use larger steps")
+    counts = {a: math.floor(v + 1e-9) + 1 for a, v in spans.items()}
+    total = math.prod(counts.values())
+    if total > MAX_NODES:
+        raise PrrucalError(f"grid: {total:,} nodes ({' × '.join(str(counts[a]) for a in AXES)})"
+                           f" exceeds the limit of {MAX_NODES:,}; use larger steps")
+    return {a: axis_values(spec[a]["start"], spec[a]["stop"], spec[a]["step"]) for a in AXES}
+
+
+def grid_nodes(grid: dict[str, np.ndarray]) -> np.ndarray:
+    """(N,3) (z, α, β) of every node, z slowest and β fastest (C order)."""
+    mesh = np.meshgrid(*(grid[a] for a in AXES), indexing="ij")
+    return np.stack([m.ravel() for m in mesh], axis=1)
+
+
+def grid_header(grid: dict[str, np.ndarray]) -> dict[str, Any]:
+    """The grid definition for the YAML header: per axis start, stop, step, count."""
+    out = {}
+    for a in AXES:
+        v = grid[a]
+        step = float(v[1] - v[0]) if v.size > 1 else 0.0
+        out[a] = {"start": float(v[0]), "stop": float(v[-1]), "step": round(step, 12),
+                  "count": int(v.size)}
+    return out
+
+
+# ---------------------------------------------------------------- table
+
+
+def _inverse(model: kin.Model, zab_deg: np.ndarray) -> kin.KinematicsResult:
+    """IK in chunks of :data:`CHUNK` nodes; (z mm, α, β deg)."""
+    parts = [kin.inverse(model, c[:, 0], np.radians(c[:, 1]), np.radians(c[:, 2]))
+             for c in np.array_split(zab_deg, max(1, math.ceil(len(zab_deg) / CHUNK)))]
+    return kin.KinematicsResult(*(np.concatenate([getattr(p, f) for p in parts]) for f in
+                                  ("coords", "joints", "status", "condition")))
+
+
+def file_sha256(path: str) -> str | None:
+    """sha256 of a file's bytes (None for standard input or an unreadable file)."""
+    try:
+        return None if path == "-" else hashlib.sha256(Path(path).read_bytes()).hexdigest()
+    except OSError:
+        return None
+
+
+def package_version() -> str | None:
+    """The installed prrucal version, or None."""
+    try:
+        return metadata.version("prrucal")
+    except metadata.PackageNotFoundError:
+        return None
+
+
+def provenance(robot: Robot, calibration: Calibration) -> dict[str, Any]:
+    """Robot name/file/sha256, calibration file/sha256/kind, creation date (UTC), version."""
+    created = calibration.data.get("created") if isinstance(calibration.data, dict) else None
+    return {
+        "robot": {"name": robot.name, "file": Path(robot.source).name if robot.source else None,
+                  "sha256": robot.sha256 or None},
+        "calibration": {"file": Path(calibration.source).name, "sha256":
+                        file_sha256(calibration.source), "model": calibration.kind,
+                        "created": created},
+        "created": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"),
+        "prrucal_version": package_version(),
+    }
+
+
+def _setpoints(v: list[float]) -> dict[str, float]:
+    return dict(zip(("d1", "d2", "d3"), v, strict=True))
+
+
+def outside_limits(robot: Robot, zab_deg: np.ndarray) -> np.ndarray:
+    """(N,) nodes outside robot.yaml's z range or with |α| or |β| above the tilt limit."""
+    coords = np.zeros((zab_deg.shape[0], 6))
+    coords[:, 2], coords[:, 3:5] = zab_deg[:, 0], np.radians(zab_deg[:, 1:])
+    return kin.outside_workspace(robot, coords)
+
+
+def _reason(nominal: str, corrected: str) -> str:
+    bad = [f"{label} IK: {s.replace('_', ' ')}" for label, s in
+           (("nominal", nominal), ("calibrated", corrected))
+           if s not in USABLE]
+    return "; ".join(bad)
+
+
+@dataclass
+class Solutions:
+    """Nominal and calibrated IK at nodes (N,3) = (z mm, α, β deg)."""
+
+    zab: np.ndarray
+    nominal: kin.KinematicsResult
+    corrected: kin.KinematicsResult
+
+    @classmethod
+    def at(cls, robot: Robot, calibration: Calibration, zab: np.ndarray) -> Solutions:
+        return cls(zab, _inverse(kin.Model.nominal(robot), zab),
+                   _inverse(calibration.model, zab))
+
+    @property
+    def reachable(self) -> np.ndarray:
+        """(N,) both models have an IK (nodes outside the z/tilt limits included)."""
+        return np.isin(self.nominal.status, USABLE) & np.isin(self.corrected.status, USABLE)
+
+    @property
+    def offsets(self) -> np.ndarray:
+        """(N,3) corrected − nominal d1..d3 (mm); NaN where not reachable."""
+        return np.where(self.reachable[:, None], self.corrected.d - self.nominal.d, np.nan)
+
+
+def compensation_table(robot: Robot, calibration: Calibration, zab_deg: np.ndarray, *,
+                       grid: dict[str, np.ndarray] | None = None,
+                       pose_ids: list[str] | None = None,
+                       source: str | None = None,
+                       solutions: Solutions | None = None,
+                       interpolation: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Plain data for the compensation YAML at nodes ``zab_deg`` (N,3) = (z mm, α, β deg).
+
+    Give ``grid`` (from :func:`parse_grid`, nodes from :func:`grid_nodes`) or ``pose_ids``
+    and ``source`` (a poses CSV); ``solutions`` at these nodes when already computed, and
+    the grid's ``interpolation`` check (:func:`interpolation_error`). Per reachable node:
+    index, [pose_id], z, alpha, beta, ``outside_limits`` (z or tilt outside robot.yaml's
+    limits: computed all the same), ``nominal`` and ``corrected`` d1..d3 (full precision),
+    ``offset`` = corrected − nominal, ``parasitic`` x, y (mm), gamma (deg) of the calibrated
+    model. Unreachable nodes carry index, [pose_id], z, alpha, beta, outside_limits, reason.
+    """
+    zab = np.atleast_2d(np.asarray(zab_deg, float))
+    if zab.ndim != 2 or zab.shape[1] != 3 or zab.shape[0] == 0:
+        raise PrrucalError(f"compensation needs nodes (N, 3) = z, alpha, beta; got "
+                           f"{np.shape(zab_deg)}")
+    if pose_ids is not None and len(pose_ids) != len(zab):
+        raise PrrucalError(f"{len(pose_ids)} pose ids for {len(zab)} nodes")
+    sol = solutions if solutions is not None else Solutions.at(robot, calibration, zab)
+    nominal, corrected, reachable = sol.nominal, sol.corrected, sol.reachable
+    outside = outside_limits(robot, zab)
+    d_nom, d_cor = nominal.d.tolist(), corrected.d.tolist()
+    offset = (corrected.d - nominal.d).tolist()
+    xyg = np.column_stack([corrected.coords[:, :2], np.degrees(corrected.coords[:, 5])]).tolist()
+    nodes, unreachable = [], []
+    for k, (z, alpha, beta) in enumerate(zab.tolist()):
+        node: dict[str, Any] = {"index": k}
+        if pose_ids is not None:
+            node["pose_id"] = str(pose_ids[k])
+        node.update(z=z, alpha=alpha, beta=beta, outside_limits=bool(outside[k]))
+        if not reachable[k]:
+            node["reason"] = _reason(nominal.status[k], corrected.status[k])
+            unreachable.append(node)
+            continue
+        node.update(nominal=_setpoints(d_nom[k]), corrected=_setpoints(d_cor[k]),
+                    offset=_setpoints(offset[k]),
+                    parasitic=dict(zip(("x", "y", "gamma"), xyg[k], strict=True)))
+        nodes.append(node)
+    header: dict[str, Any] = {"format": FORMAT, **provenance(robot, calibration),
+                              "units": {"length": "mm", "angle": "deg"},
+                              "convention": "corrected = nominal + offset (actuator setpoints "
+                                            "d1..d3); parasitic = calibrated model's x, y, "
+                                            "gamma at the node"}
+    if grid is not None:
+        header["grid"] = grid_header(grid)
+        header["order"] = "z slowest, beta fastest (for z: for alpha: for beta)"
+        if interpolation is not None:
+            header["interpolation"] = interpolation
+    else:
+        header["poses"] = {"source": source, "count": len(zab)}
+        header["order"] = "as in the poses file"
+    header["counts"] = {"nodes": len(zab), "reachable": len(nodes),
+                        "unreachable": len(unreachable),
+                        "outside_limits": int(outside.sum())}
+    return {**header, "nodes": nodes, "unreachable": unreachable}
+
+
+# ---------------------------------------------------------------- interpolation error
+
+
+def offset_grid(grid: dict[str, np.ndarray], solutions: Solutions) -> TableGrid:
+    """The table a controller interpolates: offsets d1..d3 at the grid nodes (NaN: none)."""
+    shape = tuple(grid[a].size for a in AXES)
+    return TableGrid(tuple(grid[a] for a in AXES), solutions.offsets.reshape(*shape, 3))
+
+
+def _cap(points: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    if len(points) <= CHECK_CAP:
+        return points
+    return points[np.sort(rng.choice(len(points), CHECK_CAP, replace=False))]
+
+
+def _midpoints(v: np.ndarray) -> np.ndarray:
+    return (v[:-1] + v[1:]) / 2 if v.size > 1 else v
+
+
+def check_points(grid: dict[str, np.ndarray], seed: int = 0) -> dict[str, np.ndarray]:
+    """Points (M,3) between the nodes where the trilinear error is checked, by kind.
+
+    ``centres``: the centre of every cell (where a smooth function's trilinear error
+    peaks); ``along z`` / ``along alpha`` / ``along beta``: the midpoints of the grid lines
+    along that axis (the error that halving that axis's step divides by about 4);
+    ``random``: :data:`RANDOM_POINTS` points uniform in the grid's box. At most
+    :data:`CHECK_CAP` of each kind (a random subset, fixed seed); none for a single node.
+    """
+    rng = np.random.default_rng(seed)
+    axes = [grid[a] for a in AXES]
+    if all(v.size == 1 for v in axes):  # a single node: nothing between nodes
+        return {"centres": np.empty((0, 3))}
+    out = {"centres": _cap(grid_nodes(dict(zip(AXES, map(_midpoints, axes)))), rng)}
+    for k, a in enumerate(AXES):
+        if axes[k].size > 1:
+            along = {b: _midpoints(axes[j]) if j == k else axes[j] for j, b in enumerate(AXES)}
+            out[f"along {a}"] = _cap(grid_nodes(along), rng)
+    out["random"] = np.column_stack([rng.uniform(v[0], v[-1], RANDOM_POINTS) if v.size > 1
+                                     else np.full(RANDOM_POINTS, v[0]) for v in axes])
+    return out
+
+
+def interpolation_error(robot: Robot, calibration: Calibration, grid: dict[str, np.ndarray],
+                        solutions: Solutions, seed: int = 0) -> dict[str, Any]:
+    """Trilinear error of the offsets at :func:`check_points`, against the exact IK there.
+
+    e = trilinear(offset nodes) − (d_calibrated − d_nominal) at the point, per actuator (mm).
+    ``rms`` = √(mean e²) over points and d1..d3, ``max`` = max |e|, ``points`` checked
+    (points in a cell with an unreachable corner, or without an IK, are left out),
+    ``along``: max |e| at the grid-line midpoints along each axis, ``max_at``: where max is.
+    """
+    table = offset_grid(grid, solutions)
+    kinds = check_points(grid, seed)
+    zab = np.concatenate(list(kinds.values()))
+    exact = Solutions.at(robot, calibration, zab).offsets
+    e = np.abs(table(zab) - exact)
+    valid = np.isfinite(e).all(axis=1)
+    out: dict[str, Any] = {"method": "trilinear", "rms": None, "max": None,
+                           "points": int(valid.sum())}
+    if valid.any():
+        k = int(np.flatnonzero(valid)[np.argmax(e[valid].max(axis=1))])
+        out.update(rms=float(np.sqrt(np.mean(e[valid] ** 2))), max=float(e[valid].max()),
+                   max_at=dict(zip(AXES, zab[k].tolist(), strict=True)))
+    bounds = np.cumsum([0] + [len(v) for v in kinds.values()])
+    out["along"] = {}
+    for (kind, _), lo, hi in zip(kinds.items(), bounds[:-1], bounds[1:]):
+        part = e[lo:hi][valid[lo:hi]]
+        if kind.startswith("along "):
+            out["along"][kind[6:]] = float(part.max()) if part.size else None
+    out["checked_at"] = ("cell centres, grid-line midpoints along each axis and random "
+                         "points inside the grid")
+    out["of"] = ("the setpoint offsets d1..d3 (mm): trilinear value − exact (calibrated − "
+                 "nominal IK) at the point")
+    return out
+
+
+def halve(grid: dict[str, np.ndarray], axis: str) -> dict[str, np.ndarray]:
+    """The grid with the step of ``axis`` halved (same first and last value)."""
+    v = grid[axis]
+    return {**grid, axis: np.round(np.linspace(v[0], v[-1], 2 * v.size - 1), GRID_DECIMALS)}
+
+
+def _steps(grid: dict[str, np.ndarray]) -> str:
+    return ", ".join(f"{a} {grid_header(grid)[a]['step']:g}" for a in AXES)
+
+
+def refine(robot: Robot, calibration: Calibration, grid: dict[str, np.ndarray],
+           max_error: float | None = None,
+           ) -> tuple[dict[str, np.ndarray], Solutions, dict[str, Any]]:
+    """Grid, node IK and interpolation check; with ``max_error`` (mm), the step of the axis
+    with the largest error along it is halved until ``max`` ≤ max_error."""
+    start = grid_header(grid)
+    while True:
+        sol = Solutions.at(robot, calibration, grid_nodes(grid))
+        check = interpolation_error(robot, calibration, grid, sol)
+        if max_error is None:
+            return grid, sol, check
+        if check["max"] is None:
+            raise PrrucalError("--max-interpolation-error: the grid has no cell whose "
+                               "corners are all reachable")
+        if check["max"] <= max_error:
+            check["tolerance"] = max_error
+            check["refined_from"] = {a: start[a]["step"] for a in AXES}
+            return grid, sol, check
+        along = {a: v for a, v in check["along"].items() if v is not None}
+        finer = halve(grid, max(along, key=along.get)) if along else None
+        if finer is None or math.prod(v.size for v in finer.values()) > MAX_NODES:
+            raise PrrucalError(f"--max-interpolation-error {max_error:g} mm is not reached "
+                               f"within {MAX_NODES:,} nodes (steps {_steps(grid)}: max "
+                               f"{check['max']:.3g} mm)")
+        grid = finer
+
+
+def grid_table(robot: Robot, calibration: Calibration, grid: dict[str, np.ndarray],
+               max_error: float | None = None) -> dict[str, Any]:
+    """The compensation table on a grid (refined to ``max_error`` mm when given), with its
+    ``interpolation`` check."""
+    grid, sol, check = refine(robot, calibration, grid, max_error)
+    return compensation_table(robot, calibration, sol.zab, grid=grid, solutions=sol,
+                              interpolation=check)
+
+
+def _scalar(v: Any) -> str:
+    """A YAML plain scalar as PyYAML's safe dumper writes it (floats round-trip exactly)."""
+    if v is None or isinstance(v, bool):
+        return {None: "null", True: "true", False: "false"}[v]
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        if not math.isfinite(v):
+            return ".nan" if math.isnan(v) else (".inf" if v > 0 else "-.inf")
+        text = repr(v).lower()
+        return text.replace("e", ".0e", 1) if "." not in text and "e" in text else text
+    return json.dumps(str(v), ensure_ascii=False)
+
+
+def _items(key: str, rows: list[dict[str, Any]]) -> list[str]:
+    """Block list of mappings whose values are scalars or flat mappings (flow style)."""
+    if not rows:
+        return [f"{key}: []"]
+    out = [f"{key}:"]
+    for row in rows:
+        for i, (k, v) in enumerate(row.items()):
+            text = ("{" + ", ".join(f"{a}: {_scalar(b)}" for a, b in v.items()) + "}"
+                    if isinstance(v, dict) else _scalar(v))
+            out.append(f"{'- ' if i == 0 else '  '}{k}: {text}")
+    return out
+
+
+def dumps(table: dict[str, Any]) -> str:
+    """YAML text of a compensation table.
+
+    The header goes through the YAML dumper; the node lists are written directly (same layout
+    and values, 20× faster for large grids).
+    """
+    header = {k: v for k, v in table.items() if k not in ("nodes", "unreachable")}
+    lines = _items("nodes", table.get("nodes", [])) + _items("unreachable",
+                                                             table.get("unreachable", []))
+    return dump_yaml(header) + "\n".join(lines) + "\n"
+
+
+# ---------------------------------------------------------------- CSV
+
+
+def csv_columns(table: dict[str, Any]) -> list[str]:
+    """Columns of the flat table: the node fields, nested ones flattened (``offset_d1``)."""
+    ids = ["pose_id"] if "poses" in table else []
+    return ["index", *ids, "z", "alpha", "beta", "reachable", "outside_limits",
+            *(f"{g}_d{i}" for g in ("nominal", "corrected", "offset") for i in (1, 2, 3)),
+            "x", "y", "gamma", "reason"]
+
+
+def csv_row(node: dict[str, Any]) -> dict[str, Any]:
+    """One node as a flat row: ``nominal.d1`` → ``nominal_d1``, ``parasitic.x`` → ``x``."""
+    row: dict[str, Any] = {"reachable": "reason" not in node}
+    for key, value in node.items():
+        if isinstance(value, dict):
+            row.update({k if key == "parasitic" else f"{key}_{k}": v for k, v in value.items()})
+        else:
+            row[key] = value
+    return row
+
+
+def dumps_csv(table: dict[str, Any]) -> str:
+    """CSV text: one row per node in index order (unreachable nodes too, with empty
+    setpoints and their reason); floats written to round-trip exactly, booleans true/false."""
+    columns = csv_columns(table)
+    rows = sorted(map(csv_row, table["nodes"] + table["unreachable"]), key=lambda r: r["index"])
+    buf = io.StringIO()
+    writer = csv.writer(buf, lineterminator="\n")
+    writer.writerow(columns)
+    for row in rows:
+        writer.writerow(["" if row.get(c) is None else
+                         (str(row[c]).lower() if isinstance(row[c], bool) else
+                          repr(row[c]) if isinstance(row[c], float) else row[c])
+                         for c in columns])
+    return buf.getvalue()
+
+
+def output_format(fmt: str | None, output: str | None) -> str:
+    """``yaml`` or ``csv``: from --format, else from the -o name (``.csv``), else yaml.
+
+    A name that contradicts --format is an error."""
+    suffix = Path(output).suffix.lower() if output and output != "-" else ""
+    implied = {".csv": "csv", ".yaml": "yaml", ".yml": "yaml"}.get(suffix)
+    if fmt is None:
+        return implied or "yaml"
+    fmt = fmt.lower()
+    if fmt not in ("yaml", "csv"):
+        raise PrrucalError(f"--format must be yaml or csv, not '{fmt}'")
+    if implied is not None and implied != fmt:
+        raise PrrucalError(f"--format {fmt} contradicts the output name '{output}' "
+                           f"(a {implied} name)")
+    return fmt
+
+
+# ---------------------------------------------------------------- reading
+
+
+def load_table(path: str) -> dict[str, Any]:
+    """A compensation YAML as plain data (checks the format line)."""
+    from ..io import read_text
+
+    try:
+        data = yaml.load(read_text(path), Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader))
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        raise PrrucalError(f"not valid YAML ({getattr(exc, 'problem', exc)})", path,
+                           None if mark is None else mark.line + 1,
+                           None if mark is None else mark.column + 1) from None
+    if not isinstance(data, dict) or data.get("format") != FORMAT:
+        raise PrrucalError(f"not a prrucal compensation table (expected format: {FORMAT})",
+                           path)
+    return data
+
+
+def summary_lines(table: dict[str, Any]) -> list[str]:
+    """The stderr summary: node counts, nodes outside the limits, grid steps, interpolation."""
+    c = table.get("counts", {})
+    lines = [f"{c.get('nodes', '?')} nodes: {c.get('reachable', 0)} reachable, "
+             f"{c.get('unreachable', 0)} unreachable (listed under 'unreachable'), "
+             f"{c.get('outside_limits', 0)} outside the robot's limits (marked "
+             f"outside_limits: true)"]
+    if "grid" in table:
+        lines.append("grid steps: " + ", ".join(f"{a} {table['grid'][a]['step']:g}"
+                                                 for a in AXES) + " (mm, deg)")
+    check = table.get("interpolation")
+    if check is not None:
+        lines.append("trilinear interpolation error of the offsets: " + (
+            f"max {check['max']:.2g} mm, RMS {check['rms']:.2g} mm at {check['points']} "
+            "points between the nodes" if check["max"] is not None else
+            "not checked (no point between reachable nodes)"))
+    return lines

@@ -1,0 +1,543 @@
+"""The calibration report (README): one self-contained HTML page.
+
+It shows what :mod:`prrucal.deliver.validate` computes — the same functions, so every figure equals
+``validate --json`` on the same poses — for the calibration poses and the held-out poses of a
+measurement file, and what the calibration YAML says about the parameters. Figures are
+inline SVG (:mod:`prrucal.deliver.report_plots`); nothing is fetched, nothing runs in the page.
+
+Which poses are which: as validate decides (:func:`prrucal.deliver.validate.poses_in_fit`), the
+calibration's fitted pose ids where the YAML records them (for the file it was fitted on),
+else the file's ``set`` column (``calibration`` = fitted, any other value = held out), else
+one group "all poses" (the fit may have seen them).
+
+Per-pose figures for the plots are the RMS over the pose's targets of the same 3-D errors
+validate's statistics use (its ``used`` points); parameters are read from the calibration
+YAML as written, field by field, so older and newer files both work.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import html
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from ..errors import PrrucalError
+from ..fit.calibration import Calibration
+from ..measurement.measurements import from_table
+from ..measurement.tables import LineNumbers, is_base, read_measurements, row_lines
+from ..model import kinematics as kin
+from ..model.robot import Robot
+from . import report_plots as plots
+from . import validate as val
+from .compensate import AXES, file_sha256, load_table, package_version
+
+CALIBRATION_SET = "calibration"
+
+
+@dataclass
+class Group:
+    """One set of poses and validate's figures on it."""
+
+    key: str
+    """``calibration``, ``held-out`` or ``all``."""
+    title: str
+    how: str
+    """How its poses were told apart (for the summary)."""
+    report: val.ValidationReport
+    figures: dict[str, Any]
+    """:func:`prrucal.deliver.validate.to_json` of ``report``."""
+
+
+# ---------------------------------------------------------------- data
+
+
+def _section(data: Any, key: str) -> dict[str, Any]:
+    value = data.get(key) if isinstance(data, dict) else None
+    return value if isinstance(value, dict) else {}
+
+
+def fitted_pose_ids(calibration: Calibration) -> set[str] | None:
+    """The pose ids the calibration was fitted on (``measurements.pose_ids``), if recorded."""
+    ids = _section(calibration.data, "measurements").get("pose_ids")
+    return {str(i) for i in ids} if isinstance(ids, list) else None
+
+
+def fitted_on(calibration: Calibration) -> str:
+    """The measurement file (and set) the calibration names, as text."""
+    m = calibration.data.get("measurements") if isinstance(calibration.data, dict) else None
+    if not isinstance(m, dict):
+        return str(m or "—")
+    return str(m.get("file") or "—") + (f" (set {m['set']})" if m.get("set") else "")
+
+
+def _subset(df: pd.DataFrame, keep: np.ndarray) -> pd.DataFrame:
+    """Rows ``keep`` plus every base-reference row, keeping the file's line numbers."""
+    keep = keep | is_base(df["pose_id"].tolist())
+    lines = [n for n, k in zip(row_lines(df), keep) if k]
+    out = df[keep].reset_index(drop=True)
+    out.attrs["lines"] = LineNumbers(lines)
+    return out
+
+
+def split(robot: Robot, calibration: Calibration, df: pd.DataFrame, path: str,
+          sha256: str | None) -> list[tuple[str, str, str, pd.DataFrame]]:
+    """(key, title, how, rows) of the calibration and the held-out poses (see module doc).
+
+    With the calibration's fitted pose ids, a pose is in the fit as :func:`validate.poses_in_fit`
+    says (never for another file: its sha256 differs).
+    """
+    poses = df["pose_id"].astype(str)
+    measured = ~is_base(poses.tolist())
+    if fitted_pose_ids(calibration) is not None:
+        seen = val.poses_in_fit(calibration, from_table(df, robot, path), sha256)
+        in_fit = poses.isin(seen).to_numpy()
+        how = ("the calibration's fitted poses" if seen else
+               "none of them is a fitted pose of the calibration (another file)")
+    elif "set" in df.columns:
+        in_fit = (df["set"].astype(str) == CALIBRATION_SET).to_numpy()
+        how = f"by the set column: {CALIBRATION_SET} / other sets"
+    else:
+        return [("all", "all poses", "no set column and no fitted poses recorded: the fit may "
+                 "have used them", df)]
+    out = []
+    for key, title, keep in (("calibration", "calibration poses", in_fit),
+                             ("held-out", "held-out poses", ~in_fit)):
+        if (keep & measured).any():
+            out.append((key, title, how, _subset(df, keep & measured)))
+    return out
+
+
+def groups(robot: Robot, calibration: Calibration, path: str) -> list[Group]:
+    """validate's report and JSON figures for each pose group of the measurement file."""
+    df = read_measurements(path)
+    sha = file_sha256(path)
+    out = []
+    for key, title, how, rows in split(robot, calibration, df, path, sha):
+        rep = val.validate(robot, calibration, from_table(rows, robot, path), sha)
+        out.append(Group(key, title, how, rep, val.to_json(rep)))
+    if not out:
+        raise PrrucalError("no measured poses (only base references)", path)
+    return out
+
+
+def _pose_errors(rep: val.ValidationReport, p: val.Prediction | None) -> np.ndarray | None:
+    """(N,) RMS over each pose's used targets of the 3-D error (NaN where none)."""
+    if p is None:
+        return None
+    e2 = np.where(rep.used, np.linalg.norm(rep.residuals(p), axis=2) ** 2, 0.0)
+    n = rep.used.sum(axis=1)
+    with np.errstate(invalid="ignore"):
+        return np.sqrt(e2.sum(axis=1) / n)
+
+
+def _point_errors(rep: val.ValidationReport, p: val.Prediction | None) -> np.ndarray | None:
+    return None if p is None else np.linalg.norm(rep.residuals(p), axis=2)[rep.used]
+
+
+# ---------------------------------------------------------------- parameters
+
+
+def parameter_kind(row: dict[str, Any]) -> str:
+    """``measured`` (identified, with a standard error), ``combination`` or ``held``."""
+    status = str(row.get("status", "")).lower()
+    if status.startswith("combination"):
+        return "combination"
+    if status.startswith("identified") and isinstance(row.get("std_error"), (int, float)):
+        return "measured"
+    return "held"
+
+
+def _parameter_rows(calibration: Calibration) -> list[dict[str, Any]]:
+    """The YAML's parameter rows (minus passive offsets, never identified), plot units."""
+    passive = {p.name for p in calibration.model.catalogue if p.passive_offset}
+    out = []
+    for row in calibration.data.get("parameters") or []:
+        if not isinstance(row, dict) or row.get("name") in passive:
+            continue
+        angle = row.get("unit") == "deg"
+        scale = math.pi / 180 * 1e3 if angle else 1.0
+        sigma = row.get("std_error")
+        out.append({**row, "angle": angle, "kind": parameter_kind(row),
+                    "value": float(row.get("deviation") or 0.0) * scale,
+                    "sigma": None if not isinstance(sigma, (int, float)) else sigma * scale,
+                    "label": str(row["name"]).split(".", 1)[-1]})
+    return out
+
+
+def _by_limb(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    limbs: dict[str, list[dict[str, Any]]] = {}
+    for r in rows:
+        limbs.setdefault(str(r["name"]).split(".", 1)[0], []).append(r)
+    return [{"title": f"limb {name[1:]}" if name[:1] == "L" else name, "rows": rows}
+            for name, rows in limbs.items()]
+
+
+# ---------------------------------------------------------------- HTML helpers
+
+
+def _e(value: Any) -> str:
+    return html.escape(str(value), quote=True)
+
+
+def _mm(value: float | None, digits: int = 4) -> str:
+    """A table cell of a length (mm) with its exact value in ``data-value``."""
+    if value is None:
+        return "<td>—</td>"
+    return f'<td class="num" data-value="{value!r}">{value:.{digits}f}</td>'
+
+
+def _table(head: list[str], rows: list[list[str]], cls: str = "") -> str:
+    """Rows are lists of ready ``<td>``/``<th>`` cells or plain text (escaped); no header
+    row when every ``head`` is empty."""
+    def cell(c: str) -> str:
+        return c if c.startswith(("<td", "<th")) else f"<td>{_e(c)}</td>"
+
+    thead = ("<thead><tr>" + "".join(f"<th>{_e(h)}</th>" for h in head) + "</tr></thead>"
+             if any(head) else "")
+    body = "".join("<tr>" + "".join(map(cell, r)) + "</tr>" for r in rows)
+    return f'<table class="{cls}">{thead}<tbody>{body}</tbody></table>'
+
+
+def _figure(fid: str, svg: str, caption: str) -> str:
+    return (f'<figure id="{fid}" class="plot">{svg}<figcaption>{caption}</figcaption>'
+            "</figure>")
+
+
+# ---------------------------------------------------------------- sections
+
+
+def _summary(robot: Robot, calibration: Calibration, path: str, gs: list[Group]) -> str:
+    d = calibration.data
+    fit = d.get("fit") if isinstance(d.get("fit"), dict) else {}
+    rows = [
+        ["machine", f"{robot.name} ({Path(robot.source).name})"],
+        ["robot sha256", robot.sha256],
+        ["data", ("standard input" if path == "-" else
+                  f"{Path(path).name} (sha256 {(file_sha256(path) or '—')[:16]}…)") + ": "
+                 + "; ".join(f"{g.title}: {g.figures['poses']} poses, {g.figures['points']} "
+                             f"points" for g in gs) + f" ({gs[0].how})"],
+        ["calibration", f"{Path(calibration.source).name}, fitted on "
+                        f"{fitted_on(calibration)}, created {d.get('created', '—')}"],
+        ["model / solver", f"{d.get('model', '—')} / {d.get('solver', '—')}"],
+    ]
+    if fit:
+        rows.append(["fit", f"{fit.get('poses', '—')} poses, {fit.get('equations', '—')} "
+                            f"equations, {fit.get('identified', '—')} parameters identified, "
+                            f"rank {fit.get('rank', '—')}, "
+                            f"condition number {_g(fit.get('condition_number'))}, noise "
+                            f"estimate σ {_g(fit.get('sigma'))} mm, {fit.get('iterations', '—')}"
+                            " iterations"])
+        rows.append(["fit residuals", f"RMS {_g(fit.get('rms_before'))} / max "
+                                      f"{_g(fit.get('max_before'))} mm nominal, RMS "
+                                      f"{_g(fit.get('rms_after'))} / max "
+                                      f"{_g(fit.get('max_after'))} mm calibrated; "
+                                         f"{len(fit.get('outliers') or [])} outlier point(s) "
+                                         "excluded"])
+        if "converged" in fit:
+            why = fit.get("stop_reason") or fit.get("reason") or ""
+            rows.append(["converged", f"{fit['converged']}" + (f" ({why})" if why else "")])
+    rows += other_fields(d)
+    rows += [["registration", "; ".join(f"{g.title}: {g.figures['registration']}" for g in gs)],
+             ["report", f"{dt.datetime.now(dt.timezone.utc).isoformat(timespec='seconds')}, "
+                        f"prrucal {package_version() or '—'}"]]
+    return "<h2>Summary</h2>" + _table(["", ""], rows, "summary")
+
+
+KNOWN = {"format", "robot", "created", "measurements", "model", "solver", "units",
+         "registration", "unidentifiable_note", "status_note", "unidentifiable", "parameters"}
+SHOWN_FIT = {"poses", "equations", "identified", "rank", "condition_number", "sigma",
+             "iterations", "rms_before", "max_before", "rms_after", "max_after", "outliers",
+             "converged", "stop_reason", "reason"}
+
+
+def _flat(value: Any, depth: int = 0) -> str | None:
+    """Short text of a scalar, or of a mapping of those (two levels; long notes left out);
+    None for anything bigger."""
+    if isinstance(value, float):
+        return f"{value:.4g}"
+    if isinstance(value, (str, int, bool)) or value is None:
+        text = str(value)
+        return text if len(text) <= 200 else None
+    if isinstance(value, dict) and len(value) <= 12 and depth < 2:
+        parts = [(k, _flat(v, depth + 1)) for k, v in value.items()
+                 if not (isinstance(v, str) and len(v) > 200)]
+        if parts and all(t is not None for _, t in parts):
+            sep = "; " if depth == 0 and any(isinstance(value[k], dict) for k, _ in parts) \
+                else ", "
+            return sep.join(f"{k} ({t})" if isinstance(value[k], dict) else f"{k} {t}"
+                            for k, t in parts)
+    return None
+
+
+def other_fields(data: dict[str, Any]) -> list[list[str]]:
+    """Rows for calibration fields this report does not otherwise show (newer files)."""
+    fit = data.get("fit") if isinstance(data.get("fit"), dict) else {}
+    items = [(f"fit: {k}", v) for k, v in fit.items() if k not in SHOWN_FIT]
+    items += [(k, v) for k, v in data.items() if k not in KNOWN and k != "fit"
+              and not k.startswith("covariance")]
+    return [[k.replace("_", " "), text] for k, v in items
+            if v is not None and (text := _flat(v)) is not None]
+
+
+def _g(v: Any) -> str:
+    return f"{v:.4g}" if isinstance(v, (int, float)) else "—"
+
+
+def _validation(gs: list[Group]) -> str:
+    head = ["poses", "model", "points", "RMS (mm)", "mean (mm)", "max (mm)", "improvement",
+            "predicted RMS (mm)", "achieved / predicted"]
+    rows = []
+    for g in gs:
+        j = g.figures
+        for key, name in (("before", "nominal"), ("after", "calibrated")):
+            s = j[key]
+            if s is None:
+                continue
+            imp = j["improvement_percent"] if key == "after" else None
+            predicted = (j.get("predicted") or {}).get("rms") if key == "after" else None
+            ratio = j.get("ratio") if key == "after" else None
+            rows.append([f'<th id="{g.key}-{key}">{_e(g.title)}</th>', name, str(s["points"]),
+                         _mm(s["rms"]), _mm(s["mean"]), _mm(s["max"]),
+                         "" if imp is None else f"{imp:.1f} %",
+                         _mm(predicted) if key == "after" else "",
+                         "" if ratio is None else f"{ratio:.2f}"])
+    targets = []
+    for g in gs:
+        for name, t in g.figures["per_target"].items():
+            targets.append([g.title, name, str(t["points"]),
+                            *(_mm(None if t[k] is None else t[k]["rms"]) for k in ("before",
+                                                                                   "after"))])
+    return ("<h2>Errors before and after</h2><p>3-D distance between each measured target "
+            "and the model's prediction at the pose's setpoints, tracker frame, registration "
+            "by the file's base references (the figures of <code>prrucal validate</code>). "
+            "Predicted: the RMS error the calibration's covariance and the tracker noise "
+            "predict for the same points, where the calibration carries a covariance.</p>"
+            + _table(head, rows, "figures")
+            + _table(["poses", "target", "points", "nominal RMS (mm)", "calibrated RMS (mm)"],
+                     targets, "targets"))
+
+
+def _workspace(calibration: Calibration, gs: list[Group]) -> str:
+    """The held-out poses' errors against z and tilt (poses: calibrated FK at the setpoints)."""
+    held = next((g for g in gs if g.key != "calibration"), gs[0])
+    rep = held.report
+    coords = kin.forward(calibration.model, rep.d).coords
+    tilt = np.degrees(np.arccos(np.clip(np.cos(coords[:, 3]) * np.cos(coords[:, 4]), -1, 1)))
+    after, before = _pose_errors(rep, rep.after), _pose_errors(rep, rep.before)
+    ok = np.isfinite(after) & np.isfinite(coords).all(axis=1)
+    svg = plots.workspace(coords[ok, 2], tilt[ok], None if before is None else before[ok],
+                          after[ok], held.title)
+    return _figure("plot-workspace", svg,
+                   "Error per pose (RMS over its targets) against the platform's height z and "
+                   "its tilt (angle of the platform normal from vertical, arccos(cos α·cos "
+                   "β)); the pose is the calibrated model's forward kinematics at the "
+                   "setpoints.")
+
+
+def _plots(calibration: Calibration, gs: list[Group]) -> str:
+    per_pose = [{"title": g.title, "pose_ids": g.report.pose_ids,
+                 "before": _pose_errors(g.report, g.report.before),
+                 "after": _pose_errors(g.report, g.report.after),
+                 "rms_before": (g.figures["before"] or {}).get("rms"),
+                 "rms_after": g.figures["after"]["rms"]} for g in gs]
+    points = [{"title": g.title, "before": _point_errors(g.report, g.report.before),
+               "after": _point_errors(g.report, g.report.after)} for g in gs]
+    return "".join([
+        "<h2>Residuals per pose</h2>",
+        _figure("plot-residuals", plots.pose_residuals(per_pose),
+                "3-D error of each pose (RMS over its targets, log scale) with the nominal "
+                "and the calibrated model; dashed: the RMS over all points (the table above)."),
+        "<h2>Distribution of the errors</h2>",
+        _figure("plot-histograms", plots.histograms(points),
+                "Histograms of the 3-D error of every measured target point."),
+        "<h2>Where in the workspace</h2>", _workspace(calibration, gs),
+    ])
+
+
+def _parameter_tables(rows: list[dict[str, Any]]) -> str:
+    """One compact table per limb, side by side, and why the held ones are held."""
+    def cells(r: dict[str, Any]) -> list[str]:
+        return [r["name"], "mrad" if r["angle"] else "mm",
+                f"{r['value']:+.4f}" if r["kind"] != "held" else "0 (held)",
+                "—" if r["sigma"] is None or r["kind"] != "measured" else f"{r['sigma']:.4f}",
+                str(r.get("status", ""))]
+
+    tables = "".join(_table(["parameter", "unit", "deviation", "σ", "status"],
+                            [cells(r) for r in limb["rows"]], "params")
+                     for limb in _by_limb(rows))
+    why: dict[str, list[str]] = {}
+    for r in rows:
+        if r.get("held_because"):
+            why.setdefault(str(r["held_because"]), []).append(r["name"])
+    reasons = "".join(f"<li>held, {_e(k)}: {_e(', '.join(v))}</li>" for k, v in why.items())
+    return (f'<div class="limbs">{tables}</div>'
+            + (f"<ul class=\"why\">{reasons}</ul>" if reasons else ""))
+
+
+def _parameters(calibration: Calibration) -> str:
+    rows = _parameter_rows(calibration)
+    if not rows:
+        return "<h2>Parameters</h2><p>The calibration lists no parameters.</p>"
+    counts = {k: sum(r["kind"] == k for r in rows) for k in ("measured", "combination", "held")}
+    return ("<h2>Parameters</h2>"
+            + _figure("plot-parameters", plots.parameters(_by_limb(rows)),
+                      f"Identified deviations from nominal with 2-sigma bars ({counts['measured']}"
+                      f" parameters; lengths mm, angles mrad). Open diamonds: "
+                      f"{counts['combination']} parameters estimated only as part of a "
+                      f"combination (their values alone are not measured, no bar). Red ×: "
+                      f"{counts['held']} parameters the data do not determine, held at "
+                      "nominal (not measured values). The passive joints' zero offsets are "
+                      "never identified and not shown.")
+            + "<h3>All parameters (lengths mm, angles mrad; σ: standard error of the "
+              "identified ones)</h3>" + _parameter_tables(rows))
+
+
+TERMS = 6
+"""At most this many terms of a combination are shown (the largest |coefficient|)."""
+
+
+def _terms(items: Any) -> str:
+    """``+0.865 × L1.R2.beta, …`` of a list of {with, coefficient}: the largest terms."""
+    terms = sorted((c for c in items or [] if isinstance(c, dict)),
+                   key=lambda c: -abs(c.get("coefficient", 0.0)))
+    text = ", ".join(f"{c.get('coefficient', 0.0):+.3f} × {c.get('with', '?')}"
+                     for c in terms[:TERMS])
+    more = f", and {len(terms) - TERMS} smaller" if len(terms) > TERMS else ""
+    return text + more if text else "—"
+
+
+def _unidentifiable(calibration: Calibration) -> str:
+    """The held parameters and what absorbs them; the combinations with their terms."""
+    data = calibration.data
+    rows = [[name, "held", _terms(items)]
+            for name, items in _section(data, "unidentifiable").items()]
+    rows += [[r["name"], "combination", _terms(r.get("combination"))]
+             for r in data.get("parameters") or []
+             if isinstance(r, dict) and parameter_kind(r) == "combination"]
+    note = data.get("status_note") or data.get("unidentifiable_note") or ""
+    if not rows:
+        return ("<h2>Unidentifiable parameters</h2><p>None: the data determine every "
+                "parameter.</p>")
+    return ("<h2>Parameters the data do not determine alone, and what absorbs them</h2>"
+            f"<p>{_e(note)}</p>" + _table(["parameter", "status", "absorbed by / combined "
+                                           "with (coefficient per mm or mrad)"], rows,
+                                          "absorb"))
+
+
+def _iso(gs: list[Group]) -> str:
+    rows = []
+    for g in gs:
+        iso = g.figures["iso9283"]
+        for grp in (iso or {}).get("groups", []):
+            for target, t in grp["targets"].items():
+                rows.append([g.title, ", ".join(grp["pose_ids"]), target, str(t["n"]),
+                             _mm(t["ap_before"]), _mm(t["ap_after"]), _mm(t["rp"])])
+    if not rows:
+        return ("<h2>ISO 9283</h2><p>No setpoint repeats in the file, so pose accuracy and "
+                "repeatability (ISO 9283 §7.2) cannot be given; measure poses more than once "
+                "to get them.</p>")
+    return ("<h2>ISO 9283 pose accuracy and repeatability</h2><p>AP<sub>p</sub> = |mean "
+            "attained − commanded position|; RP<sub>l</sub> = l̄ + 3·S<sub>l</sub>.</p>"
+            + _table(["poses", "repeated", "target", "n", "AP nominal (mm)",
+                      "AP calibrated (mm)", "RP (mm)"], rows, "iso"))
+
+
+def _compensation(path: str | None, table: dict[str, Any] | None,
+                  calibration: Calibration) -> str:
+    if path is None or table is None:
+        return ""
+    check = table.get("interpolation") or {}
+    grid = table.get("grid") or {}
+    counts = table.get("counts") or {}
+    made = _section(table, "calibration")
+    same = made.get("sha256") == file_sha256(calibration.source)
+    rows = [["file", Path(path).name],
+            ["made from", f"{made.get('file', '—')} ("
+                          + ("this calibration" if same else "NOT this calibration: its "
+                             "sha256 differs") + ")"],
+            ["grid", ", ".join(f"{a} {grid[a]['start']:g}…{grid[a]['stop']:g} step "
+                               f"{grid[a]['step']:g} ({grid[a]['count']})" for a in AXES
+                               if a in grid) or "— (a list of poses)"],
+            ["nodes", ", ".join(f"{k.replace('_', ' ')} {v}" for k, v in counts.items())]]
+    if check:
+        rows += [["interpolation", f"{check.get('method', '—')}, checked at "
+                                   f"{check.get('points', '—')} points between the nodes"],
+                 ["max error (mm)", _mm(check.get("max"), 6)],
+                 ["RMS error (mm)", _mm(check.get("rms"), 6)]]
+        for a, v in (check.get("along") or {}).items():
+            rows.append([f"max error along {a} (mm)", _mm(v, 6)])
+        if isinstance(check.get("max_at"), dict):
+            rows.append(["largest at", ", ".join(f"{k} {v:g}" for k, v in
+                                                 check["max_at"].items())])
+        if "tolerance" in check:
+            rows.append(["refined", f"to max ≤ {check['tolerance']:g} mm from steps "
+                                    + _flat(check.get("refined_from") or {})])
+    return ("<h2>Compensation table</h2><p>Error of the setpoint offsets that a controller "
+            "interpolating the table trilinearly makes between the nodes, against the exact "
+            "calibrated model.</p>" + _table(["", ""], rows, "compensation"))
+
+
+def _flagged(figures: dict[str, Any]) -> list[str]:
+    """validate's failures and warnings, one line per status and model, then its notes."""
+    out = []
+    for kind, items in (("failed", figures["failures"]), ("warning", figures["warnings"])):
+        poses: dict[tuple[str, str], list[str]] = {}
+        for item in items:
+            poses.setdefault((item["status"], item["model"]), []).append(item["pose_id"])
+        for (status, model), ids in poses.items():
+            out.append(f"{kind}: {len(ids)} pose(s) {kin.STATUS_WORDS.get(status, status)} "
+                       f"({model} model)" + (", not in the statistics" if kind == "failed"
+                                             else "") + f": {', '.join(ids)}")
+    return out + [f"note: {n}" for n in figures["notes"]]
+
+
+CSS = """
+body{font-family:system-ui,Helvetica,Arial,sans-serif;font-size:10pt;max-width:180mm;
+margin:1em auto;padding:0 1em;color:#111}
+h1{font-size:16pt;margin-bottom:.2em}h2{font-size:12pt;border-bottom:1px solid #ccc;
+margin-top:1.4em;break-after:avoid}
+table{border-collapse:collapse;margin:.6em 0;font-size:8.5pt;break-inside:avoid}
+td,th{border:1px solid #ddd;padding:2px 6px;text-align:left;vertical-align:top}
+td.num{text-align:right;font-variant-numeric:tabular-nums}
+table.summary td:first-child{font-weight:600;white-space:nowrap}
+figure{margin:.6em 0;break-inside:avoid}figure svg{width:100%;height:auto}
+figcaption{font-size:8.5pt;color:#444}
+h3{font-size:10pt;margin:.8em 0 .2em;break-after:avoid}
+div.limbs{display:grid;grid-template-columns:repeat(3,1fr);gap:4px}
+table.params{font-size:7pt;margin:0}table.params td,table.params th{padding:1px 3px}
+ul.why{font-size:8pt}
+@page{size:A4;margin:15mm}
+@media print{body{max-width:none;margin:0;padding:0}}
+"""
+
+
+def build(robot: Robot, calibration: Calibration, measurements: str,
+          compensation: str | None = None) -> str:
+    """The report's HTML text for a measurement file (and a compensation table)."""
+    plots.require()  # fail early
+    comp = None if compensation is None else load_table(compensation)
+    gs = groups(robot, calibration, measurements)
+    held = [g for g in gs if g.key == "held-out"]
+    first = (held or gs)[0].figures
+    headline = ("held-out RMS " if held else "RMS over all poses ") + (
+        f"{first['after']['rms']:.4f} mm (nominal {first['before']['rms']:.4f} mm)"
+        if first["after"]["rms"] is not None and first["before"]["rms"] is not None
+        else "— (no point predicted by both models)")
+    body = [f"<h1>Calibration report: {_e(robot.name)}</h1>",
+            f'<p class="headline">{_e(headline)}</p>',
+            _summary(robot, calibration, measurements, gs), _validation(gs),
+            _plots(calibration, gs), _parameters(calibration), _unidentifiable(calibration),
+            _iso(gs), _compensation(compensation, comp, calibration)]
+    notes = [f"{g.title}: {line}" for g in gs for line in _flagged(g.figures)]
+    if notes:
+        body.append("<h2>Poses left out or flagged, and notes</h2><ul>"
+                    + "".join(f"<li>{_e(n)}</li>" for n in notes) + "</ul>")
+    return ("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
+            f"<title>prrucal report: {_e(robot.name)}</title><style>{CSS}</style></head>"
+            "<body>" + "".join(body) + "</body></html>\n")

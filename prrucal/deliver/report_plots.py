@@ -1,0 +1,189 @@
+"""The figures of the calibration report, drawn with matplotlib (Agg) as inline SVG text.
+
+matplotlib is the optional extra ``prrucal[report]``; it is imported only here, inside the
+functions. Every function takes plain arrays (mm; angles as stated) and returns an ``<svg>``
+element. Figures are sized for an A4 page (17 cm wide).
+"""
+
+from __future__ import annotations
+
+import functools
+import io
+from collections.abc import Callable
+from typing import Any, TypeVar
+
+import numpy as np
+
+from ..errors import PrrucalError
+
+WIDTH = 6.7
+"""Figure width (inches): 17 cm, the text width of an A4 page."""
+BEFORE, AFTER, HELD = "#9a9a9a", "#1f5fa8", "#c0392b"
+GROUP_COLOURS = ("#1f5fa8", "#d9822b", "#3a9a5b")
+
+
+def require() -> Any:
+    """matplotlib on the Agg backend, or a one-line error saying how to install it."""
+    try:
+        import matplotlib
+    except ImportError:
+        raise PrrucalError("the report needs matplotlib: pip install 'prrucal[report]'"
+                           ) from None
+    matplotlib.use("Agg")
+    return matplotlib
+
+
+STYLE = {"svg.fonttype": "none", "svg.hashsalt": "prrucal", "font.size": 8,
+         "axes.titlesize": 9, "axes.grid": True, "grid.alpha": 0.3,
+         "font.family": "sans-serif"}
+"""matplotlib settings of the report's figures, applied only while one is drawn."""
+F = TypeVar("F", bound=Callable[..., str])
+
+
+def _styled(fn: F) -> F:
+    """Draw and save a figure under :data:`STYLE`, leaving the caller's rcParams alone."""
+    @functools.wraps(fn)
+    def wrapper(*args: Any, **kwargs: Any) -> str:
+        with require().rc_context(STYLE):
+            return fn(*args, **kwargs)
+    return wrapper  # type: ignore[return-value]
+
+
+def _figure(height: float, rows: int, cols: int, margins: tuple[float, ...]
+            ) -> tuple[Any, Any]:
+    """A matplotlib Figure (no pyplot state) and its axes (rows, cols).
+
+    ``margins`` (inches): left, right, bottom, top, and the gaps between rows and columns.
+    Fixed margins instead of a layout engine: the figures draw twice as fast.
+    """
+    from matplotlib.figure import Figure  # inside a @_styled function: require() has run
+
+    left, right, bottom, top, hgap, wgap = margins
+    fig = Figure(figsize=(WIDTH, height))
+    axes_h = (height - bottom - top - (rows - 1) * hgap) / rows
+    axes_w = (WIDTH - left - right - (cols - 1) * wgap) / cols
+    fig.subplots_adjust(left=left / WIDTH, right=1 - right / WIDTH, bottom=bottom / height,
+                        top=1 - top / height, hspace=hgap / axes_h, wspace=wgap / axes_w)
+    return fig, fig.subplots(rows, cols, squeeze=False)
+
+
+def _svg(fig: Any) -> str:
+    buf = io.StringIO()
+    fig.savefig(buf, format="svg", metadata={"Date": None})
+    text = buf.getvalue()
+    return text[text.index("<svg"):]
+
+
+@_styled
+def pose_residuals(groups: list[dict[str, Any]]) -> str:
+    """3-D error per pose (RMS over its targets), before and after, one panel per group.
+
+    Each group: ``title``, ``pose_ids`` (n,), ``before`` and ``after`` (n,) or None, and the
+    validation ``rms_before`` / ``rms_after`` drawn as dashed lines.
+    """
+    fig, axes = _figure(2.3 * len(groups), len(groups), 1, (0.6, 0.1, 0.5, 0.25, 0.8, 0))
+    for ax, g in zip(axes[:, 0], groups):
+        x = np.arange(len(g["pose_ids"]))
+        for key, colour, marker in (("before", BEFORE, "s"), ("after", AFTER, "o")):
+            if g[key] is None:
+                continue
+            label = {"before": "nominal model", "after": "calibrated model"}[key]
+            ax.plot(x, g[key], marker, color=colour, ms=3.5, label=label)
+            if g[f"rms_{key}"] is not None:
+                ax.axhline(g[f"rms_{key}"], color=colour, ls="--", lw=1,
+                           label=f"RMS {g[f'rms_{key}']:.4f} mm")
+        ax.set_yscale("log")
+        top = np.nanmax([np.nanmax(g[k], initial=np.nan) for k in ("before", "after")
+                         if g[k] is not None])
+        if np.isfinite(top) and top > 0:
+            ax.set_ylim(top=top * 6)  # room for the legend above the points
+        ax.set_title(g["title"])
+        ax.set_ylabel("3-D error (mm)")
+        step = max(1, len(x) // 30)
+        ax.set_xticks(x[::step], [str(p) for p in g["pose_ids"][::step]], rotation=90,
+                      fontsize=6)
+        ax.legend(fontsize=7, ncol=4, loc="upper right", framealpha=0.8)
+    return _svg(fig)
+
+
+@_styled
+def histograms(groups: list[dict[str, Any]]) -> str:
+    """Histograms of the 3-D point errors, nominal (left) and calibrated (right).
+
+    Each group: ``title``, ``before`` and ``after`` arrays of point errors (mm) or None.
+    """
+    fig, axes = _figure(2.4, 1, 2, (0.5, 0.1, 0.45, 0.25, 0, 0.55))
+    for ax, key, name in zip(axes[0], ("before", "after"), ("nominal model", "calibrated model")):
+        values = [g[key] for g in groups if g[key] is not None and g[key].size]
+        if not values:
+            ax.set_visible(False)
+            continue
+        bins = np.linspace(0.0, max(v.max() for v in values) * 1.02, 25)
+        for g, colour in zip(groups, GROUP_COLOURS):
+            if g[key] is not None and g[key].size:
+                ax.hist(g[key], bins=bins, color=colour, alpha=0.55, label=g["title"])
+        ax.set_title(f"{name}")
+        ax.set_xlabel("3-D error of a target point (mm)")
+        ax.set_ylabel("points")
+        ax.legend(fontsize=7)
+    return _svg(fig)
+
+
+@_styled
+def workspace(z: np.ndarray, tilt: np.ndarray, before: np.ndarray | None, after: np.ndarray,
+              title: str) -> str:
+    """Per-pose 3-D error over the workspace: z (mm) against tilt (deg), coloured by error."""
+    panels = [(e, n) for e, n in ((before, "nominal model"), (after, "calibrated model"))
+              if e is not None]
+    fig, axes = _figure(2.6, 1, len(panels), (0.55, 0.6, 0.45, 0.25, 0, 1.1))
+    for ax, (e, name) in zip(axes[0], panels):
+        sc = ax.scatter(tilt, z, c=e, cmap="viridis", s=28, edgecolors="k", linewidths=0.3)
+        fig.colorbar(sc, ax=ax, label="3-D error (mm)")
+        ax.set_title(f"{title}: {name}")
+        ax.set_xlabel("tilt of the platform (deg)")
+        ax.set_ylabel("z (mm)")
+    return _svg(fig)
+
+
+@_styled
+def parameters(limbs: list[dict[str, Any]]) -> str:
+    """Parameter deviations with 2-sigma bars, one row per limb, lengths (mm) and angles (mrad).
+
+    Each limb: ``title`` and ``rows`` of dicts ``label``, ``angle`` (bool), ``value``
+    (deviation in mm or mrad), ``sigma`` (1-sigma or None) and ``kind``: ``measured`` (drawn
+    with its bar), ``combination`` (open marker, no bar: only a combination is determined) or
+    ``held`` (× at 0: not determined, held at nominal). 2-sigma bars wider than the panel are
+    cut at its edge and their half-width written there.
+    """
+    fig, axes = _figure(3.0 * len(limbs), len(limbs), 2, (1.3, 0.1, 0.35, 0.25, 0.55, 1.4))
+    for row_axes, limb in zip(axes, limbs):
+        for ax, angle in zip(row_axes, (False, True)):
+            rows = [r for r in limb["rows"] if r["angle"] == angle]
+            _parameter_panel(ax, rows)
+            unit = "mrad" if angle else "mm"
+            ax.set_title(f"{limb['title']}: {'angles' if angle else 'lengths'} ({unit})")
+    return _svg(fig)
+
+
+def _parameter_panel(ax: Any, rows: list[dict[str, Any]]) -> None:
+    y = np.arange(len(rows))[::-1]
+    measured = [r["kind"] == "measured" for r in rows]
+    values = np.array([r["value"] for r in rows], float)
+    span = max(np.abs(values).max(initial=0.0) * 1.4, 0.02)
+    for yi, r in zip(y, rows):
+        if r["kind"] == "measured":
+            half = 2 * (r["sigma"] or 0.0)
+            ax.errorbar(r["value"], yi, xerr=min(half, 3 * span), fmt="o", color=AFTER, ms=3.5,
+                        capsize=2, lw=1)
+            if r["value"] + half > span:
+                ax.text(span, yi, f"2σ {half:.3g} ▸", ha="right", va="bottom", fontsize=6,
+                        color=AFTER)
+        elif r["kind"] == "combination":
+            ax.plot(r["value"], yi, "D", mfc="none", color="#7b3fa0", ms=4)
+        else:
+            ax.plot(0.0, yi, "x", color=HELD, ms=4)
+    ax.axvline(0.0, color="k", lw=0.6)
+    ax.set_xlim(-span, span)
+    labels = [r["label"] + ("" if m else f" ({r['kind']})") for r, m in zip(rows, measured)]
+    ax.set_yticks(y, labels, fontsize=6.5)
+    ax.set_ylim(-0.7, len(rows) - 0.3)

@@ -1,0 +1,9 @@
+"""Stage 3, the fit: identify the geometric errors from the measurements, and how well.
+
+- ``identifiability``: which parameters a pose set determines, and what absorbs the others
+- ``identify``: the iterative identification (TLS or LS), outliers, convergence
+- ``uncertainty``: first-order propagation of the covariance to poses and setpoints
+- ``calibration``: the calibration YAML, written and read back against robot.yaml
+
+Builds on the model and the measurement.
+"""

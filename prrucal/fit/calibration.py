@@ -1,0 +1,299 @@
+"""The calibration YAML (README: File formats): identified deviations, registration, fit statistics.
+
+Angles are degrees in the file, radians in memory. Loading checks that the calibration was
+made for the same robot: the sha256 of the robot's canonical content (numbers and names, so
+comments and layout do not count); the content itself is recorded too, so that a refusal can
+name the keys that differ.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import hashlib
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from ..errors import PrrucalError
+from ..io import dump_yaml, load_yaml, read_text
+from ..measurement.registration import Registration
+from ..model import kinematics as kin
+from ..model.error_model import REGISTRATION_NAMES
+from ..model.robot import Robot, canonical, differences
+
+if TYPE_CHECKING:
+    from .identify import Result
+
+FORMAT = "prrucal-calibration/1"
+
+
+@dataclass
+class Calibration:
+    """A loaded calibration: the calibrated model and the tracker registration it used."""
+
+    model: kin.Model
+    registration: Registration
+    kind: str
+    source: str
+    data: dict[str, Any]
+    covariance: np.ndarray | None = None
+    """Covariance (k, k) of the estimated unknowns, internal units (mm, rad), or None."""
+    covariance_names: tuple[str, ...] = ()
+    """The k unknowns: parameter names of the catalogue and ``REG.*`` registration terms."""
+
+
+def _deg(value: float, unit: str) -> float:
+    return math.degrees(value) if unit == "rad" else value
+
+
+def _held_because(p: Any, kind: str) -> str:
+    if p.passive_offset:
+        return "passive offset (never identified)"
+    if p.u_defect and kind == "u-ignored":
+        return "u-ignored model (perfect U cross)"
+    return "not identifiable from these poses (see 'unidentifiable')"
+
+
+def _parameter_rows(result: Result) -> list[dict[str, Any]]:
+    model, rows = result.model, []
+    for p, value in zip(model.catalogue, model.deviation):
+        unit = "deg" if p.unit == "rad" else p.unit
+        se = result.std_errors.get(p.name)
+        status = result.status.get(p.name, "held")
+        row = {"name": p.name, "unit": unit, "nominal": _deg(p.nominal, p.unit),
+               "deviation": _deg(float(value), p.unit),
+               "std_error": None if se is None else _deg(se, p.unit), "status": status}
+        if result.prior is not None and p.name in result.data_std_errors:
+            row["std_error_data"] = _deg(result.data_std_errors[p.name], p.unit)
+        if status == "held":
+            row["held_because"] = _held_because(p, result.kind)
+        if status == "combination":
+            row["combination"] = [{"with": n, "coefficient": c}
+                                  for n, c in result.combination[p.name][:COMBINATION_TERMS]
+                                  if abs(c) >= COMBINATION_MIN]
+        row["meaning"] = p.meaning
+        rows.append(row)
+    return rows
+
+
+def to_dict(result: Result, robot: Robot, measurements: str = "", sha256: str | None = None,
+            subset: str | None = None,
+            predicted: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Plain data for the calibration YAML."""
+    reg = result.registration
+    tol, prior = result.tolerance, result.prior
+    return {
+        "format": FORMAT,
+        "robot": {"name": robot.name, "file": Path(robot.source).name, "sha256": robot.sha256,
+                  "content": canonical(robot)},
+        "created": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"),
+        "measurements": {"file": measurements, "sha256": sha256, "set": subset,
+                         "pose_ids": list(result.fitted_poses)},
+        "model": result.kind,
+        "solver": result.solver,
+        "units": {"length": "mm", "angle": "deg"},
+        "fit": {
+            "converged": result.converged, "stop_reason": result.stop_reason,
+            "poses": result.poses, "fitted_poses": len(result.fitted_poses),
+            "equations": result.equations,
+            "estimated": len(result.estimated), "identified": len(result.identified),
+            "rank": result.rank, "condition_number": result.condition,
+            "iterations": result.iterations,
+            "noise_model": result.noise, "chi2_per_dof": result.chi2_dof,
+            "sigma": result.sigma,
+            "tolerance": {"length": tol.length, "angle": math.degrees(tol.angle)},
+            "prior": None if prior is None else {"length": prior.length,
+                                                 "angle": math.degrees(prior.angle)},
+            "rms_before": result.before.rms, "max_before": result.before.max,
+            "rms_after": result.after.rms, "max_after": result.after.max,
+            "outliers": [{"pose_id": p, "target": t, "residual": e}
+                         for p, t, e in result.outliers],
+        },
+        "predicted_accuracy": predicted,
+        "registration": {
+            "convention": "p_tracker = R · p_A + t",
+            "identified_with_parameters": reg.identified,
+            "base_references_as_observations": result.registration_nuisance,
+            "R": reg.R.tolist(), "t": reg.t.tolist(),
+            "base_reference_residuals": reg.residuals,
+        },
+        "status_note": STATUS_NOTE,
+        "unidentifiable": {name: [{"with": n, "coefficient": c} for n, c in combo]
+                           for name, combo in result.unidentifiable.items()},
+        "parameters": _parameter_rows(result),
+        "covariance": {
+            "note": COVARIANCE_NOTE, "names": list(result.estimated),
+            "matrix": [[float(f"{v:.12g}") for v in row] for row in result.covariance],
+        },
+    }
+
+
+COMBINATION_TERMS = 8
+COMBINATION_MIN = 0.01
+"""The YAML lists a combination's largest terms (at most 8, |coefficient| ≥ 0.01); the
+complete one follows from the covariance."""
+STATUS_NOTE = (
+    "identified: own standard error within fit.tolerance; combination: estimated (it improves "
+    "the prediction) but known only together with others: the effect of 1 mm or 1 mrad of it "
+    "is nearly Σ coefficient × the effect of 1 mm or 1 mrad of the listed unknowns, so its "
+    "own value is not to be acted on (listed: its largest terms; the complete combination is "
+    "c_k = -C_kj / C_jj over all estimated unknowns, C the covariance); held: at nominal. "
+    "'unidentifiable' lists, for each held unknown, the estimated ones that absorb it")
+COVARIANCE_NOTE = (
+    "covariance of the estimated unknowns in 'names' (parameters, then REG.rx..REG.z), "
+    "internal units: mm for lengths, rad for angles (REG.rx..rz rad, REG.x..z mm); "
+    "standard error = sqrt of the diagonal (the parameter table shows it in deg)")
+
+
+def predicted_accuracy(result: Result, robot: Robot) -> dict[str, Any]:
+    """The calibrated model's 1-sigma 3-D target uncertainty over the robot's limits (mm):
+    :func:`prrucal.fit.uncertainty.workspace_accuracy` of the fit's covariance, in {A} (all
+    that the covariance holds, base frame included) and, when REG.* were estimated, as the
+    tracker sees it through the calibration's registration."""
+    from .uncertainty import workspace_accuracy
+
+    out: dict[str, Any] = {"note": PREDICTED_NOTE}
+    frames = [("base_frame", False)]
+    if any(n.startswith("REG.") for n in result.estimated):
+        frames.append(("tracker_frame", True))
+    for key, reg in frames:
+        rms, p95, points = workspace_accuracy(result.model, result.covariance,
+                                              result.estimated, robot, registration=reg)
+        out[key] = {"rms": rms, "p95": p95, "points": points}
+    return out
+
+
+PREDICTED_NOTE = (
+    "1-sigma 3-D uncertainty of the targets' positions predicted by the calibrated model, "
+    "from the covariance, over random poses within the robot's limits (mm): RMS and 95th "
+    "percentile. base_frame: in {A}, including the base references' uncertainty; "
+    "tracker_frame: through the calibration's registration (the base-frame error largely "
+    "cancels). Neither contains a later measurement's own noise, nor the error of "
+    "parameters held at nominal")
+
+
+def dumps(result: Result, robot: Robot, measurements: str = "", sha256: str | None = None,
+          subset: str | None = None, predicted: dict[str, Any] | None = None) -> str:
+    return dump_yaml(to_dict(result, robot, measurements, sha256, subset, predicted))
+
+
+def _shown(value: Any) -> str:
+    if isinstance(value, list):
+        return "[" + ", ".join(_shown(v) for v in value) + "]"
+    if value is None:
+        return "absent"
+    return f"{value:.12g}" if isinstance(value, float) else str(value)
+
+
+def check_robot(block: Any, robot: Robot, fail: Callable[[tuple, str], PrrucalError]) -> None:
+    """Refuse a calibration whose ``robot`` block is not ``robot``; the message names the
+    robot and the keys that differ (a calibration from before content identity: its sha256
+    is of the robot.yaml text, which must then be unchanged)."""
+    sha = block.get("sha256") if isinstance(block, dict) else None
+    if not isinstance(sha, str):
+        raise fail(("robot",), "not a valid calibration: 'robot.sha256' (the robot.yaml it "
+                               "was made for) is missing")
+    if sha == robot.sha256:
+        return
+    name, file = block.get("name", "?"), block.get("file", "robot.yaml")
+    here = Path(robot.source).name
+    content = block.get("content")
+    if not isinstance(content, dict):
+        if robot.source and Path(robot.source).is_file() and \
+                hashlib.sha256(read_text(robot.source).encode()).hexdigest() == sha:
+            return
+        raise fail(("robot",), f"made for another robot.yaml, or by an older prrucal that "
+                               f"identified robot '{name}' by the text of {file}: {here} is "
+                               "not that text (even a comment counts there); run "
+                               "'prrucal identify' again to make a calibration that is bound "
+                               "to the robot's values only")
+    ours = canonical(robot)
+    diff = differences(content, ours)
+    shown = "; ".join(f"{k} ({_shown(ours.get(k))} in {here}, {_shown(content.get(k))} in the "
+                      "calibration)" for k in diff[:4]) + ("; …" if len(diff) > 4 else "")
+    raise fail(("robot",), f"made for another robot.yaml: {here} (robot '{robot.name}') "
+                           f"differs from the robot '{name}' ({file}) it was calibrated for, "
+                           f"in {shown or 'its recorded sha256'}")
+
+
+def load_calibration(path: str | Path, robot: Robot) -> Calibration:
+    """Read a calibration YAML made for ``robot``; refuses one made for another robot.yaml."""
+    data, marks = load_yaml(path)
+
+    def fail(key: tuple, message: str) -> PrrucalError:
+        line, col = marks.get(key, marks.get(key[:1], (None, None)))
+        return PrrucalError(message, path, line, col)
+
+    if not isinstance(data, dict) or data.get("format") != FORMAT:
+        raise fail(("format",), f"not a prrucal calibration (expected format: {FORMAT})")
+    check_robot(data.get("robot"), robot, fail)
+    model = kin.Model.nominal(robot)
+    index = {p.name: k for k, p in enumerate(model.catalogue)}
+    dev = np.zeros(len(index))
+    params = data.get("parameters")
+    if not isinstance(params, list):
+        raise fail(("parameters",), "'parameters' must be a list")
+    seen: set[str] = set()
+    for k, row in enumerate(params):
+        if not isinstance(row, dict) or row.get("name") not in index:
+            raise fail(("parameters", k), f"unknown parameter entry {row!r:.60}")
+        if row["name"] in seen:
+            raise fail(("parameters", k), f"parameter {row['name']} is listed twice")
+        seen.add(row["name"])
+        value = row.get("deviation")
+        if isinstance(value, bool) or not isinstance(value, (int, float)) \
+                or not math.isfinite(value):
+            raise fail(("parameters", k, "deviation"),
+                       f"deviation of parameter {row['name']} must be a finite number")
+        p = model.catalogue[index[row["name"]]]
+        dev[index[row["name"]]] = math.radians(value) if p.unit == "rad" else value
+    missing = [name for name in index if name not in seen]
+    if missing:
+        raise fail(("parameters",), f"{len(missing)} parameter(s) missing, e.g. {missing[0]} "
+                                    "(a calibration lists all of them; file cut short?)")
+    reg = data.get("registration") or {}
+    try:
+        R = np.array(reg["R"], float).reshape(3, 3)
+        t = np.array(reg["t"], float).reshape(3)
+    except (KeyError, TypeError, ValueError):
+        raise fail(("registration",), "registration needs R (3×3) and t (3)") from None
+    if not np.all(np.isfinite(R)) or abs(np.linalg.det(R) - 1) > 1e-6:
+        raise fail(("registration", "R"), "registration R is not a rotation matrix")
+    registration = Registration(R, t, bool(reg.get("identified_with_parameters", False)),
+                                dict(reg.get("base_reference_residuals") or {}))
+    cov, names = _covariance(data, index, fail)
+    return Calibration(model.with_deviation(dev), registration, str(data.get("model")),
+                       str(path), data, cov, names)
+
+
+def _covariance(data: dict[str, Any], index: dict[str, int], fail: Callable[..., PrrucalError],
+                ) -> tuple[np.ndarray | None, tuple[str, ...]]:
+    """The ``covariance`` section: (k,k) matrix and its names; (None, ()) when absent."""
+    section = data.get("covariance")
+    if section is None:
+        return None, ()
+    try:
+        names = tuple(str(n) for n in section["names"])
+        C = np.array(section["matrix"], float)
+    except (KeyError, TypeError, ValueError):
+        raise fail(("covariance",), "covariance needs 'names' and a square 'matrix'") from None
+    k = len(names)
+    unknown = [n for n in names if n not in index and n not in REGISTRATION_NAMES]
+    if unknown:
+        raise fail(("covariance", "names"), f"covariance of an unknown parameter '{unknown[0]}'")
+    if C.shape != (k, k) or not np.all(np.isfinite(C)) or not np.allclose(
+            C, C.T, rtol=1e-9, atol=1e-12 * float(np.abs(np.diag(C)).max(initial=0.0))):
+        raise fail(("covariance", "matrix"), f"covariance matrix must be a finite symmetric "
+                                             f"{k}×{k} matrix")
+    return C, names
+
+
+def model_for(robot: Robot, calibration: str | Path | None) -> kin.Model:
+    """The nominal model, or the calibrated one when a calibration file is given."""
+    if calibration is None:
+        return kin.Model.nominal(robot)
+    return load_calibration(calibration, robot).model

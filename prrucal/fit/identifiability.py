@@ -1,0 +1,195 @@
+"""Identifiability (README: The model): which parameters a pose set determines.
+
+The unknowns are scaled to typical sizes (1 mm, 1 mrad); pivoted QR of the scaled
+identification matrix gives the numerical rank, the identifiable set and, for the rest, the
+identified parameters that absorb their effect.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg as sla
+
+from ..errors import PrrucalError
+from ..measurement.registration import Registration
+from ..model import error_model as em
+from ..model import kinematics as kin
+from ..model.robot import Robot
+from ..options import parse_fields
+
+MODELS = ("complete", "u-ignored")
+ANGLE_SCALE = 1e-3
+"""Typical size of an angle error (rad); lengths use 1 mm."""
+RANK_TOL = 3e-5
+"""A pivot with |R_kk|/√m below this is not identifiable: 1 mm or 1 mrad of that combination
+moves the targets by less than RANK_TOL mm RMS (0.03 µm) beyond what the others absorb."""
+DATA_RANK_TOL = 3e-6
+"""The measured poses must keep every structurally identifiable pivot above this (mm RMS)."""
+
+
+def candidate_parameters(model: kin.Model, kind: str) -> np.ndarray:
+    """Indices of the parameters a model kind may identify (never passive offsets)."""
+    if kind not in MODELS:
+        raise PrrucalError(f"unknown model '{kind}' (choose {' or '.join(MODELS)})")
+    return np.array([k for k, p in enumerate(model.catalogue)
+                     if not p.passive_offset and not (kind == "u-ignored" and p.u_defect)])
+
+
+def column_scale(model: kin.Model, idx: np.ndarray, registration: bool) -> np.ndarray:
+    """Typical sizes of the unknowns: 1 mm for lengths, ANGLE_SCALE rad for angles."""
+    s = [ANGLE_SCALE if model.catalogue[k].is_angle else 1.0 for k in idx]
+    if registration:
+        s += [ANGLE_SCALE] * 3 + [1.0] * 3
+    return np.array(s)
+
+
+@dataclass
+class Identifiability:
+    """Which unknowns the pose set determines (indices into the unknown list)."""
+
+    rank: int
+    identified: np.ndarray
+    unidentifiable: np.ndarray
+    pivots: np.ndarray
+    """(column, |R_kk|/√m) of the pivoted QR in pivot order, (n, 2): how strongly each
+    successive column is determined beyond the ones before it (mm RMS per 1 mm / 1 mrad)."""
+
+
+def analyse(Phi_s: np.ndarray, tol: float = RANK_TOL) -> Identifiability:
+    """Pivoted QR of the scaled identification matrix Φ_s (m rows, README: The model).
+
+    The numerical rank counts pivots with |R_kk|/√m > ``tol`` (mm RMS per 1 mm / 1 mrad).
+    """
+    _, R, piv = sla.qr(Phi_s, mode="economic", pivoting=True)
+    diag = np.abs(np.diag(R)) / np.sqrt(max(Phi_s.shape[0], 1))
+    rank = int(np.sum(diag > tol))
+    return Identifiability(rank, np.sort(piv[:rank]), np.sort(piv[rank:]),
+                           np.column_stack([piv, diag]))
+
+
+def combinations(Phi_s: np.ndarray, ident: np.ndarray, rest: np.ndarray,
+                 ) -> dict[int, list[tuple[int, float]]]:
+    """For each column j of ``rest``: the largest coefficients c of Φ_s[:, j] ≈ Φ_s[:, ident]·c."""
+    if rest.size == 0 or ident.size == 0:
+        return {}
+    coef = np.linalg.lstsq(Phi_s[:, ident], Phi_s[:, rest], rcond=None)[0]
+    out = {}
+    for c, j in enumerate(rest):
+        order = np.argsort(-np.abs(coef[:, c]))[:4]
+        out[int(j)] = [(int(ident[k]), float(coef[k, c])) for k in order
+                       if abs(coef[k, c]) > 1e-3]
+    return out
+
+
+def reference_poses(robot: Robot, n: int = 150, seed: int = 12345) -> np.ndarray:
+    """Random (z, α, β) (n,3) spread over the robot's limits, reachable under the nominal model."""
+    rng = np.random.default_rng(seed)
+    model = kin.Model.nominal(robot)
+    out = np.zeros((0, 3))
+    while out.shape[0] < n:
+        zab = np.column_stack([rng.uniform(*robot.z_limits, 4 * n),
+                               rng.uniform(-robot.tilt, robot.tilt, (4 * n, 2))])
+        ok = kin.inverse(model, *zab.T).ok
+        out = np.vstack([out, zab[ok]])
+    return out[:n]
+
+
+def scaled_columns(jacobian: np.ndarray, positions: np.ndarray, idx: np.ndarray,
+                   scale: np.ndarray, registration: bool) -> np.ndarray:
+    """(…,3,n) scaled unknown columns: target Jacobian (…,3,72) restricted to ``idx``, then
+    the registration's columns [−[p]×, I] when it is identified, times ``scale``."""
+    J = jacobian[..., idx]
+    if registration:
+        J = np.concatenate([J, em.point_motion_matrix(positions)], axis=-1)
+    return J * scale
+
+
+def identification_system(pred: em.Prediction, r: np.ndarray, mask: np.ndarray,
+                          idx: np.ndarray, scale: np.ndarray, reg: Registration,
+                          ) -> tuple[np.ndarray, np.ndarray]:
+    """Scaled Φ (m, n) (parameters ``idx``, then the registration if identified) and the
+    residual vector (m,) over the points in ``mask``."""
+    Phi = scaled_columns(pred.jacobian[mask], pred.positions[mask], idx, scale, reg.identified)
+    return Phi.reshape(-1, Phi.shape[-1]), r[mask].reshape(-1)
+
+
+_STRUCTURAL: dict[tuple, Identifiability] = {}
+
+
+def _geometry_key(robot: Robot) -> tuple:
+    """What structural identifiability depends on: geometry, limits, targets."""
+    return (robot.base_radius, robot.platform_radius, robot.link1, robot.link2,
+            robot.reference_height, robot.actuator_limits, robot.z_limits, robot.tilt,
+            robot.u_joint_limit, robot.max_condition,
+            tuple((k, tuple(v)) for k, v in robot.targets.items()))
+
+
+def structural_system(robot: Robot, kind: str, registration: bool) -> tuple[np.ndarray, list[str]]:
+    """Scaled Φ_s over the reference poses and the names of its columns (the model kind's
+    candidate parameters, then ``REG.*`` when the registration is identified)."""
+    model = kin.Model.nominal(robot)
+    zab = reference_poses(robot)
+    d = kin.inverse(model, *zab.T).d
+    pred = em.predict(model, d, robot.target_array)
+    idx = candidate_parameters(model, kind)
+    reg = Registration(np.eye(3), np.zeros(3), registration)
+    mask = np.ones(pred.positions.shape[:2], bool)
+    Phi_s, _ = identification_system(pred, pred.positions * 0, mask, idx,
+                                     column_scale(model, idx, registration), reg)
+    names = [model.catalogue[k].name for k in idx]
+    return Phi_s, names + (em.REGISTRATION_NAMES if registration else [])
+
+
+def structural_identifiability(robot: Robot, kind: str, registration: bool) -> Identifiability:
+    """Identifiability of a model kind over reference poses spread across the workspace."""
+    key = (_geometry_key(robot), kind, registration)
+    if key not in _STRUCTURAL:
+        _STRUCTURAL[key] = analyse(structural_system(robot, kind, registration)[0])
+    return _STRUCTURAL[key]
+
+
+# ---------------------------------------------------------------- what the data determine
+
+ACTIONABLE = ("P.offset", "R2.a", "U1.a")
+"""Parameters a user may want to correct on the machine: actuator offsets, link lengths."""
+
+
+@dataclass(frozen=True)
+class Sizes:
+    """One size for lengths (mm) and one for angles (rad): a tolerance or a prior's σ."""
+
+    length: float
+    angle: float
+
+    def of(self, is_angle: np.ndarray) -> np.ndarray:
+        return np.where(is_angle, self.angle, self.length)
+
+
+TOLERANCE = Sizes(0.05, 0.05e-3)
+"""Default: a parameter is *identified* when its standard error is ≤ 0.05 mm / 0.05 mrad."""
+
+
+def parse_sizes(text: str, option: str) -> Sizes:
+    """``length=MM,angle=MRAD`` (both > 0) for ``option`` (e.g. ``--tolerance``)."""
+    f = parse_fields(text, option, ("length", "angle"), "length=MM,angle=MRAD",
+                     "length=0.05,angle=0.05")
+    return Sizes(f["length"], f["angle"] * 1e-3)
+
+
+def normal_inverse(A: np.ndarray) -> np.ndarray:
+    """(AᵀA)⁻¹ of a full-column-rank whitened system A (rows, n), by SVD."""
+    _, s, Vt = np.linalg.svd(A, full_matrices=False)
+    C = (Vt.T / s**2) @ Vt
+    return (C + C.T) / 2
+
+
+def confounded_with(C: np.ndarray, j: int) -> list[tuple[int, float]]:
+    """Column j as a combination of the others: Φ_j ≈ Σ_k c_k·Φ_k with c_k = −C_kj / C_jj
+    (C = (ΦᵀΦ)⁻¹, the partitioned-inverse form of the regression of Φ_j on the others);
+    all of them, largest |c_k| first (the combination is only right in full)."""
+    c = -C[:, j] / C[j, j]
+    c[j] = 0.0
+    order = np.argsort(-np.abs(c))
+    return [(int(k), float(c[k])) for k in order if k != j]

@@ -1,0 +1,553 @@
+"""Identification (README: The model): the Gauss–Newton iteration, outliers, convergence.
+
+Unknowns are parameter deviations δε in their units (mm, rad), scaled for the solvers to
+typical sizes (1 mm, 1 mrad) so that lengths and angles are comparable; then the registration
+terms REG.* (see :func:`_apply`) when they are unknowns.
+
+Every row of the system is whitened, so that it has unit noise:
+
+- target points: by their covariance (:mod:`prrucal.measurement.weights`) when a noise model is
+given,
+  else by 1/σ̂ with σ̂ the current noise estimate per coordinate (an unweighted fit);
+- base references (≥ 3, registration from them): when they have an uncertainty (the noise
+  model or their sx,sy,sz, else the scatter of their own rigid fit), they are rows of the system and
+  REG.* six nuisance unknowns, so the parameter covariance includes the base-frame
+  uncertainty; exactly measured references fix the registration;
+- ``prior`` (MAP): a row (δε_k − 0)/σ_prior per estimated parameter.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from ..errors import PrrucalError
+from ..measurement.measurements import Measurements
+from ..measurement.noise import whitening
+from ..measurement.registration import (
+    Registration,
+    base_points,
+    base_sets,
+    register_base,
+    rigid_fit,
+)
+from ..measurement.tracker import check_units
+from ..measurement.weights import Weights, covariances, pose_whitening, with_actuator_noise
+from ..model import error_model as em
+from ..model import kinematics as kin
+from ..model.robot import Robot
+from .identifiability import (
+    DATA_RANK_TOL,
+    TOLERANCE,
+    Sizes,
+    analyse,
+    candidate_parameters,
+    column_scale,
+    combinations,
+    confounded_with,
+    normal_inverse,
+    scaled_columns,
+    structural_identifiability,
+)
+
+SOLVERS = ("tls", "ls")
+ROBUST_SV = 1e-2
+"""Robust start: singular values below this fraction of the largest are truncated."""
+STEP_TOL = 1e-6
+"""Iteration stops when the largest scaled step is below this (1 nm / 1 nrad)."""
+MAX_ITER = 25
+TLS_MARGIN = 0.1
+"""TLS weighting: the data column is scaled to at most this fraction of σ_min(Φ_s)."""
+MAX_ROUNDS = 6
+"""Rounds of (iterate to convergence, re-test the outliers)."""
+GROSS_MADS = 10.0
+"""Screening before the first fit: a residual this many robust σ above the median is gross."""
+OUTLIER_SIGMAS = 10.0
+"""A point is an outlier when its whitened 3-D residual exceeds this many noise σ. The noise
+σ is the robust one, median/1.538 (the median of χ₃), and never below 1 when a noise model
+whitens the rows. Gaussian noise exceeds it with probability ~1e-21."""
+MISFIT_FRACTION = 0.01
+"""Residuals below this fraction of the nominal model's 3-D RMS error are never outliers: on
+noise-free data of simulated machines the structural set's own misfit reaches ~0.12 % of it
+(measured, tails up to 15 noise-free σ̂), which no noise-based cut can tell from an
+outlier."""
+CHI3_MEDIAN = 1.5382
+BASE_SIGMA_MIN = 1e-9
+"""Base references fitting better than this (mm) are exact: they fix the registration."""
+
+
+def _initial_registration(model: kin.Model, meas: Measurements) -> Registration:
+    """Without base references: rigid fit of nominal target predictions to the measurements,
+    repeated without the points that :func:`_gross` flags (a gross error would tilt it)."""
+    pred = em.predict(model, meas.d, model.robot.target_array, jacobian=False)
+    src, dst = pred.positions[meas.mask], meas.points[meas.mask]
+    R, t, res = rigid_fit(src, dst)
+    keep = ~_gross(res)
+    if keep.sum() >= 3 and not keep.all():
+        R, t, _ = rigid_fit(src[keep], dst[keep])
+    return Registration(R, t, True)
+
+
+def _gross(e: np.ndarray) -> np.ndarray:
+    """Residual norms far outside the bulk: above median + GROSS_MADS·1.4826·MAD.
+
+    Used before any fit, where the residuals are the nominal model's errors (a broken beam
+    or a wrong nest is many times larger than those).
+    """
+    med = np.median(e)
+    return e > med + GROSS_MADS * 1.4826 * np.median(np.abs(e - med))
+
+
+def solve_step(Phi_s: np.ndarray, r: np.ndarray, solver: str) -> np.ndarray:
+    """Scaled step δ with Φ_s·δ ≈ r: (generalised) total least squares, or least squares.
+
+    TLS: with v the last right singular vector of [Φ_s | w·r], δ = −v[:n] / (w·v[n]).
+    w = 1 is plain TLS; when ‖r‖ exceeds TLS_MARGIN times the smallest
+    singular value of Φ_s that problem is ill posed or nearly so, so the data column is
+    down-weighted to w = TLS_MARGIN·σ_min / ‖r‖. Either way the iteration stops where
+    r ⟂ range(Φ_s): the fixed point is the (weighted) least-squares estimate, not an
+    errors-in-variables one.
+    """
+    if solver == "ls":
+        return np.linalg.lstsq(Phi_s, r, rcond=None)[0]
+    if solver != "tls":
+        raise PrrucalError(f"unknown solver '{solver}' (choose tls or ls)")
+    norm = float(np.linalg.norm(r))
+    if norm == 0.0:
+        return np.zeros(Phi_s.shape[1])
+    s_min = np.linalg.svd(Phi_s, compute_uv=False)[-1]
+    w = min(1.0, TLS_MARGIN * s_min / norm)
+    v = np.linalg.svd(np.column_stack([Phi_s, w * r]), full_matrices=False)[2][-1]
+    if abs(v[-1]) < 1e-12:
+        raise PrrucalError("total least squares has no solution for these data (the residual "
+                           "is orthogonal to the data column); use --solver ls")
+    return -v[:-1] / (w * v[-1])
+
+
+@dataclass
+class Fit:
+    """Residual statistics of one model on the measured points (3-D distances, mm)."""
+
+    rms: float
+    max: float
+    mean: float
+
+    @classmethod
+    def of(cls, residuals: np.ndarray) -> Fit:
+        e = np.linalg.norm(residuals, axis=-1)
+        if e.size == 0:
+            return cls(float("nan"), float("nan"), float("nan"))
+        return cls(float(np.sqrt(np.mean(e**2))), float(e.max()), float(e.mean()))
+
+
+@dataclass
+class Result:
+    """The outcome of :func:`identify`. Standard errors and covariance in mm and rad."""
+
+    model: kin.Model
+    kind: str
+    solver: str
+    registration: Registration
+    unknowns: list[str]
+    """Names of all candidate unknowns (parameters, then REG.* when they are unknowns)."""
+    estimated: list[str]
+    """The unknowns fitted (the structurally identifiable set, plus REG.*)."""
+    status: dict[str, str]
+    """Per estimated parameter: ``identified`` (own standard error within ``tolerance``) or
+    ``combination``; the candidate parameters not estimated are ``held``."""
+    combination: dict[str, list[tuple[str, float]]]
+    """Per ``combination`` parameter: Φ_j ≈ Σ c·Φ_k over the listed unknowns (scaled)."""
+    unidentifiable: dict[str, list[tuple[str, float]]]
+    """Per held unknown: what absorbs it (scaled coefficients)."""
+    std_errors: dict[str, float]
+    """Per estimated unknown: √diag of ``covariance`` (with the prior, if any)."""
+    covariance: np.ndarray
+    """(k,k) covariance of the ``estimated`` unknowns (mm, rad)."""
+    rank: int
+    condition: float
+    poses: int
+    equations: int
+    iterations: int
+    converged: bool
+    stop_reason: str
+    before: Fit
+    after: Fit
+    sigma: float
+    """Noise per coordinate from the unweighted residuals, √(‖r‖² / (m − n)) (mm)."""
+    chi2_dof: float | None
+    """Weighted fit: χ²/dof of the whitened residuals (≈ 1 when the noise model fits)."""
+    noise: str
+    """The noise model used (``unweighted`` without one)."""
+    tolerance: Sizes
+    prior: Sizes | None
+    fitted_poses: list[str]
+    """Pose ids with at least one point in the final fit."""
+    outliers: list[tuple[str, str, float]]
+    """(pose_id, target, residual mm) of excluded points."""
+    registration_nuisance: bool = False
+    """REG.* estimated with the base references as rows (their uncertainty in ``covariance``)."""
+    data_std_errors: dict[str, float] = field(default_factory=dict)
+    """Standard errors from the data alone (without the prior); they decide ``status``."""
+
+    @property
+    def identified(self) -> list[str]:
+        return [n for n, s in self.status.items() if s == "identified"]
+
+
+def _apply(model: kin.Model, reg: Registration, idx: np.ndarray, step: np.ndarray,
+           ) -> tuple[kin.Model, Registration]:
+    dev = model.deviation.copy()
+    dev[idx] += step[:idx.size]
+    if step.size > idx.size:
+        # measured in {A}: Rᵀ(y − t) = exp(δφ)·p + δt, so R ← R·exp(δφ), t ← t + R·δt
+        dphi, dt = step[idx.size:idx.size + 3], step[idx.size + 3:]
+        reg = Registration(reg.R @ Rotation.from_rotvec(dphi).as_matrix(), reg.t + reg.R @ dt,
+                           reg.identified, reg.residuals)
+    return model.with_deviation(dev), reg
+
+
+def _max_rank(meas: Measurements) -> int:
+    """Most independent equations the poses can give: ≤ 6 per pose, ≤ 3 per point."""
+    return int(np.minimum(6, 3 * meas.mask.sum(axis=1)).sum())
+
+
+def _needed(n_unknowns: int, meas: Measurements, rank: int) -> str:
+    per_pose = min(6, 3 * int(meas.mask.sum(axis=1).max()))
+    have = meas.n_poses
+    need = max(int(np.ceil(n_unknowns / per_pose)) - have, int(np.ceil((n_unknowns - rank)
+                                                                      / per_pose)), 1)
+    return (f"the {have} poses determine only {rank} of {n_unknowns} identifiable parameter "
+            f"combinations; add at least {need} more poses spread over the workspace "
+            f"(z, α and β all varied; see 'prrucal plan')")
+
+
+@dataclass
+class _State:
+    """The iteration's current estimate and its linearisation."""
+
+    model: kin.Model
+    reg: Registration
+    pred: em.Prediction
+    r: np.ndarray
+    """(N,K,3) residuals in {A}."""
+    r_base: np.ndarray
+    """(M,3) residuals of the base references in {A} (M = 0 unless they are rows)."""
+
+
+@dataclass
+class _System:
+    """Whitened rows: targets (``m_data`` rows), then base references, then the prior."""
+
+    A: np.ndarray
+    b: np.ndarray
+    m_data: int
+    m_base: int
+
+
+class _Problem:
+    """Fixed data of one identification: unknowns, scaling, weights, measurements."""
+
+    def __init__(self, robot: Robot, meas: Measurements, kind: str, solver: str,
+                 start: kin.Model | None, weights: Weights | None, prior: Sizes | None,
+                 actuator_noise: float | None = None) -> None:
+        self.robot, self.meas, self.solver = robot, meas, solver
+        self.weights, self.prior, self.actuator_noise = weights, prior, actuator_noise
+        if actuator_noise is not None and weights is None:
+            raise PrrucalError("--actuator-noise needs a tracker noise model (--tracker-noise, "
+                               "robot.yaml tracker.noise, or sx,sy,sz columns): the two "
+                               "noises are weighed against each other")
+        model = start or kin.Model.nominal(robot)
+        self.idx = candidate_parameters(model, kind)
+        self.is_angle = np.array([model.catalogue[k].is_angle for k in self.idx])
+        # ∂target/∂d_i = ∂target/∂(Li.P.offset): the offset adds to the reading
+        self.setpoint_columns = [k for k, p in enumerate(model.catalogue)
+                                 if p.name.endswith("P.offset")]
+        # point covariances (tracker frame): only the actuator-noise whitening needs them
+        self.cov = None if actuator_noise is None else covariances(weights.targets)
+        base = register_base(robot, meas.base)
+        reg = base or _initial_registration(model, meas)
+        self.base_names, src, dst = base_points(robot, base_sets(meas.base))
+        self.base_A = np.array(src, float).reshape(-1, 3)
+        self.base_y = np.array(dst, float).reshape(-1, 3)
+        res = np.array(list(reg.residuals.values()))
+        dof = 3 * res.size - 6
+        self.base_sigma = float(np.sqrt(np.sum(res**2) / dof)) if dof > 0 else 0.0
+        self.base_weighted = weights is not None and all(n in weights.base
+                                                          for n in self.base_names)
+        self.nuisance = base is not None and (self.base_weighted
+                                              or self.base_sigma > BASE_SIGMA_MIN)
+        if not self.nuisance:
+            self.base_names, self.base_A, self.base_y = [], np.zeros((0, 3)), np.zeros((0, 3))
+        has_reg = reg.identified or self.nuisance
+        self.scale = column_scale(model, self.idx, has_reg)
+        self.names = [model.catalogue[k].name for k in self.idx] + (
+            em.REGISTRATION_NAMES if has_reg else [])
+        self.first = self.evaluate(model, reg)
+
+    @property
+    def has_registration(self) -> bool:
+        return len(self.names) > self.idx.size
+
+    def evaluate(self, model: kin.Model, reg: Registration) -> _State | None:
+        """Prediction and residuals, or None when FK fails at some pose."""
+        pred = em.predict(model, self.meas.d, self.robot.target_array)
+        if not pred.fk.solved.all():
+            return None
+        return _State(model, reg, pred, reg.to_base(self.meas.points) - pred.positions,
+                      reg.to_base(self.base_y) - self.base_A)
+
+    def n_target(self, sel: np.ndarray) -> int:
+        """Unknowns the target rows pay for in σ̂'s degrees of freedom: all of ``sel``, less
+        REG.* when the base references' rows fit them (their scatter has its own 3M − 6)."""
+        return int(np.sum(sel < self.idx.size)) if self.nuisance else int(sel.size)
+
+    def sigma(self, st: _State, mask: np.ndarray, n: int) -> float:
+        """Unweighted noise per coordinate √(‖r‖² / (m − n)) over ``mask`` (mm)."""
+        r = st.r[mask]
+        return float(np.sqrt(np.sum(r**2) / max(r.size - n, 1)))
+
+    def _point_cov_A(self, st: _State) -> np.ndarray:
+        """(N,K,3,3) the points' covariances in {A} axes, Rᵀ·C·R."""
+        R = st.reg.R
+        return R.T @ self.cov @ R
+
+    def _target_whitening(self, st: _State, mask: np.ndarray, n_par: int) -> np.ndarray:
+        """(m,3,3) W_A = W·R of the points in ``mask``, or I/σ̂ (unweighted); with actuator
+        noise the whitening of each point's marginal covariance."""
+        if self.actuator_noise is not None:
+            J_d = st.pred.jacobian[mask][..., self.setpoint_columns]
+            return whitening(with_actuator_noise(self._point_cov_A(st)[mask], J_d,
+                                                 self.actuator_noise))
+        if self.weights is not None:
+            return self.weights.targets[mask] @ st.reg.R
+        sigma = max(self.sigma(st, mask, n_par), 1e-12)
+        return np.broadcast_to(np.eye(3) / sigma, (int(mask.sum()), 3, 3))
+
+    def _base_whitening(self, st: _State) -> np.ndarray:
+        """(M,3,3) of the base references: their noise model, else 1/(their fit scatter)."""
+        if self.base_weighted:
+            return np.array([self.weights.base[n] for n in self.base_names]) @ st.reg.R
+        return np.broadcast_to(np.eye(3) / self.base_sigma, (len(self.base_names), 3, 3))
+
+    def columns(self, st: _State, mask: np.ndarray) -> np.ndarray:
+        """(m,3,n) scaled, unwhitened columns of the points in ``mask``."""
+        return scaled_columns(st.pred.jacobian[mask], st.pred.positions[mask], self.idx,
+                              self.scale, self.has_registration)
+
+    def _target_rows(self, st: _State, mask: np.ndarray, n_par: int,
+                     ) -> tuple[list[np.ndarray], list[np.ndarray]]:
+        """Whitened rows of the points in ``mask``: per point, or per pose (a pose's points
+        share its setpoints) with actuator noise."""
+        n = len(self.names)
+        Phi = self.columns(st, mask)
+        if self.actuator_noise is None:
+            W = self._target_whitening(st, mask, n_par)
+            return ([np.einsum("mij,mjn->min", W, Phi).reshape(-1, n)],
+                    [np.einsum("mij,mj->mi", W, st.r[mask]).ravel()])
+        N, K = mask.shape
+        full = np.zeros((N, K, 3, n))
+        full[mask] = Phi
+        r = np.where(mask[..., None], st.r, 0.0)
+        W = pose_whitening(self._point_cov_A(st), st.pred.jacobian[..., self.setpoint_columns],
+                           mask, self.actuator_noise)
+        keep = np.repeat(mask, 3, axis=1)
+        return ([np.einsum("nab,nbc->nac", W, full.reshape(N, 3 * K, n))[keep]],
+                [np.einsum("nab,nb->na", W, r.reshape(N, 3 * K))[keep]])
+
+    def system(self, st: _State, mask: np.ndarray, sel: np.ndarray,
+               prior: bool = True) -> _System:
+        """The whitened system over all unknowns (prior rows only for ``sel``)."""
+        n = len(self.names)
+        n_par = self.n_target(sel)
+        rows, rhs = self._target_rows(st, mask, n_par)
+        m_base = 0
+        if self.base_names:
+            Phi_b = np.zeros((len(self.base_names), 3, n))
+            Phi_b[..., self.idx.size:] = (em.point_motion_matrix(self.base_A)
+                                          * self.scale[self.idx.size:])
+            Wb = self._base_whitening(st)
+            rows.append(np.einsum("mij,mjn->min", Wb, Phi_b).reshape(-1, n))
+            rhs.append(np.einsum("mij,mj->mi", Wb, st.r_base).ravel())
+            m_base = rhs[-1].size
+        if prior and self.prior is not None:
+            par = sel[sel < self.idx.size]
+            sp = self.prior.of(self.is_angle[par])
+            P = np.zeros((par.size, n))
+            P[np.arange(par.size), par] = self.scale[par] / sp
+            rows.append(P)
+            rhs.append(-st.model.deviation[self.idx[par]] / sp)
+        return _System(np.vstack(rows), np.concatenate(rhs), rhs[0].size, m_base)
+
+    def step(self, st: _State, mask: np.ndarray, sel: np.ndarray, robust: bool,
+             ) -> tuple[_State, float]:
+        """One Gauss–Newton step on ``sel``; halved until FK succeeds at every pose."""
+        sy = self.system(st, mask, sel)
+        if robust:
+            scaled = _truncated_lstsq(sy.A[:, sel], sy.b, ROBUST_SV)
+        else:
+            scaled = solve_step(sy.A[:, sel], sy.b, self.solver)
+        for _ in range(8):
+            step = np.zeros(len(self.names))
+            step[sel] = scaled * self.scale[sel]
+            new = self.evaluate(*_apply(st.model, st.reg, self.idx, step))
+            if new is not None:
+                return new, float(np.max(np.abs(scaled)))
+            scaled = scaled / 2
+        bad = ~em.predict(_apply(st.model, st.reg, self.idx, step)[0], self.meas.d,
+                          self.robot.target_array, jacobian=False).fk.solved
+        ids = ", ".join(self.meas.pose_ids[k] for k in np.flatnonzero(bad)[:5])
+        raise PrrucalError(f"identification diverged: forward kinematics fails at pose(s) {ids} "
+                           "for every step length; check the setpoints and the robot file")
+
+    def converge(self, st: _State, mask: np.ndarray, sel: np.ndarray, robust: bool = False,
+                 ) -> tuple[_State, int, float]:
+        """Steps until the largest scaled step is below STEP_TOL, at most MAX_ITER.
+
+        Returns the state, the number of steps and the last step's size (≥ STEP_TOL: the
+        limit was reached first)."""
+        size = np.inf
+        for it in range(1, MAX_ITER + 1):
+            st, size = self.step(st, mask, sel, robust)
+            if size < STEP_TOL:
+                return st, it, size
+        return st, MAX_ITER, size
+
+    def inliers(self, st: _State, sel: np.ndarray) -> np.ndarray:
+        """Measured points whose whitened 3-D residual is ≤ OUTLIER_SIGMAS noise σ, or whose
+        3-D residual is below MISFIT_FRACTION of the nominal model's RMS error."""
+        measured = self.meas.mask
+        n_par = self.n_target(sel)
+        w = np.zeros(measured.shape)
+        W = self._target_whitening(st, measured, n_par)
+        w[measured] = np.linalg.norm(np.einsum("mij,mj->mi", W, st.r[measured]), axis=1)
+        s = float(np.median(w[measured])) / CHI3_MEDIAN
+        if self.weights is not None:
+            s = max(s, 1.0)
+        e = np.linalg.norm(np.where(measured[..., None], st.r, 0.0), axis=2)
+        floor = MISFIT_FRACTION * Fit.of(self.first.r[measured]).rms
+        return measured & ((w <= OUTLIER_SIGMAS * s) | (e <= floor))
+
+
+def identify(robot: Robot, meas: Measurements, kind: str = "complete", solver: str = "tls",
+             outliers: bool = True, start: kin.Model | None = None,
+             weights: Weights | None = None, tolerance: Sizes = TOLERANCE,
+             prior: Sizes | None = None, actuator_noise: float | None = None) -> Result:
+    """Iterate FK → linearize → solve → update until the step is negligible (README: "The model").
+
+    The estimated set is the structurally identifiable one (plus REG.*). With ``outliers``,
+    gross errors of the nominal residuals are screened out, then a robust start (least
+    squares truncated to the well-determined directions) finds the outliers. Then rounds:
+    iterate to convergence, re-test every measured point, until the point set is stable.
+    The result is always the state fitted to its final point set; ``converged`` says whether
+    the steps became negligible and the point set settled.
+    """
+    if solver not in SOLVERS:
+        raise PrrucalError(f"unknown solver '{solver}' (choose tls or ls)")
+    if len(meas.base) >= 2:
+        check_units(meas.base, robot)
+    pb = _Problem(robot, meas, kind, solver, start, weights, prior, actuator_noise)
+    if pb.first is None:
+        fk = kin.forward(start or kin.Model.nominal(robot), meas.d)
+        bad = [f"{meas.pose_ids[k]} ({fk.status[k].replace('_', ' ')})"
+               for k in np.flatnonzero(~fk.solved)]
+        raise PrrucalError(f"no pose for the setpoints of {len(bad)} pose(s): "
+                           f"{', '.join(bad[:5])}; check them against robot.yaml")
+    sel = structural_identifiability(robot, kind, pb.first.reg.identified).identified
+    n_struct = sel.size
+    if pb.nuisance:
+        sel = np.concatenate([sel, pb.idx.size + np.arange(6)])
+    mask = meas.mask.copy()
+    max_rank = _max_rank(meas)
+    if max_rank < n_struct:
+        raise PrrucalError(_needed(n_struct, meas, max_rank))
+    Phi = pb.columns(pb.first, mask).reshape(-1, len(pb.names))
+    data = analyse(Phi[:, sel[:n_struct]], DATA_RANK_TOL)
+    if data.rank < n_struct:
+        raise PrrucalError(_needed(n_struct, meas, data.rank))
+    st, iterations = pb.first, 0
+    if outliers:
+        screened = mask.copy()
+        screened[mask] = ~_gross(np.linalg.norm(st.r[mask], axis=1))
+        st, iterations, _ = pb.converge(st, screened, sel, robust=True)
+        mask = pb.inliers(st, sel)
+    for rnd in range(MAX_ROUNDS):
+        st, its, size = pb.converge(st, mask, sel)
+        iterations += its
+        if size >= STEP_TOL:
+            converged, why = False, (f"iteration limit ({MAX_ITER} steps) reached, last "
+                                     f"scaled step {size:.2g} (tolerance {STEP_TOL:g})")
+            break
+        new_mask = pb.inliers(st, sel) if outliers else mask
+        if np.array_equal(new_mask, mask):
+            converged, why = True, (f"step below {STEP_TOL:g} (1 nm / 1 nrad)"
+                                    + (" and the outlier set stable" if outliers else ""))
+            break
+        if rnd == MAX_ROUNDS - 1:
+            converged, why = False, (f"the outlier set still changed after {MAX_ROUNDS} "
+                                     "rounds; statistics are of the last fitted set")
+            break
+        mask = new_mask
+    return _result(pb, st, mask, sel, kind, iterations, converged, why, tolerance)
+
+
+def _result(pb: _Problem, st: _State, mask: np.ndarray, sel: np.ndarray, kind: str,
+            iterations: int, converged: bool, why: str, tolerance: Sizes) -> Result:
+    """Statistics, covariance, statuses and the unidentifiable combinations at the estimate."""
+    meas, names = pb.meas, pb.names
+    sy = pb.system(st, mask, sel)
+    data_rows = sy.m_data + sy.m_base
+    dof = data_rows - sel.size
+    chi2 = float(sy.b[:data_rows] @ sy.b[:data_rows]) / dof if dof > 0 else float("nan")
+    inflate = max(1.0, chi2) if pb.weights is not None and np.isfinite(chi2) else 1.0
+    unscale = np.outer(pb.scale[sel], pb.scale[sel])
+    A_data = sy.A[:data_rows, sel]
+    C_data = normal_inverse(A_data) * inflate
+    # the prior's rows, when there are any, make the full system differ from the data's
+    C = (C_data if sy.A.shape[0] == data_rows
+         else normal_inverse(sy.A[:, sel]) * inflate) * unscale
+    se_data = np.sqrt(np.diag(C_data)) * pb.scale[sel]
+    status, combination = {}, {}
+    sel_names = [names[k] for k in sel]
+    for j, k in enumerate(sel):
+        if k >= pb.idx.size:
+            continue
+        tol = tolerance.angle if pb.is_angle[k] else tolerance.length
+        status[names[k]] = "identified" if se_data[j] <= tol else "combination"
+        if status[names[k]] == "combination":
+            combination[names[k]] = [(sel_names[i], c) for i, c in confounded_with(C_data, j)]
+    rest = np.setdiff1d(np.arange(len(names)), sel)
+    combos = combinations(pb.columns(st, mask).reshape(-1, len(names)), sel, rest)
+    for j in rest[rest < pb.idx.size]:
+        status[names[j]] = "held"
+    e = np.linalg.norm(st.r, axis=2)
+    excluded = [(meas.pose_ids[p], pb.robot.target_names[k], float(e[p, k]))
+                for p, k in zip(*np.nonzero(meas.mask & ~mask))]
+    sv = np.linalg.svd(A_data, compute_uv=False)
+    n_par = pb.n_target(sel)
+    return Result(
+        model=st.model, kind=kind, solver=pb.solver, registration=st.reg, unknowns=names,
+        estimated=sel_names, status=status, combination=combination,
+        unidentifiable={names[j]: [(names[k], c) for k, c in combos.get(int(j), [])]
+                        for j in rest},
+        std_errors=dict(zip(sel_names, map(float, np.sqrt(np.diag(C))))), covariance=C,
+        rank=int(sel.size), condition=float(sv[0] / sv[-1]), poses=meas.n_poses,
+        equations=int(sy.m_data), iterations=iterations, converged=converged, stop_reason=why,
+        before=Fit.of(pb.first.r[meas.mask]), after=Fit.of(st.r[mask]),
+        sigma=pb.sigma(st, mask, n_par),
+        chi2_dof=chi2 if pb.weights is not None else None,
+        noise=(pb.weights.description if pb.weights is not None else "unweighted") + (
+            f" + actuator noise {pb.actuator_noise:g} mm (errors in variables)"
+            if pb.actuator_noise is not None else ""),
+        tolerance=tolerance, prior=pb.prior,
+        fitted_poses=[meas.pose_ids[k] for k in np.flatnonzero(mask.any(axis=1))],
+        outliers=excluded, registration_nuisance=pb.nuisance,
+        data_std_errors=dict(zip(sel_names, map(float, se_data))))
+
+
+def _truncated_lstsq(Phi_s: np.ndarray, r: np.ndarray, rel: float) -> np.ndarray:
+    """Least squares on the singular directions with σ_i ≥ rel·σ_max (the rest left at 0)."""
+    U, s, Vt = np.linalg.svd(Phi_s, full_matrices=False)
+    keep = s >= rel * s[0]
+    return Vt[keep].T @ ((U[:, keep].T @ r) / s[keep])

@@ -1,0 +1,10 @@
+"""Stage 1, the model: the machine as robot.yaml describes it, and how it moves.
+
+- ``robot``: robot.yaml → a checked :class:`~prrucal.model.robot.Robot` (geometry, limits,
+  targets, base references, the tracker and its noise description)
+- ``limb``: one P-R-R-R-R limb as a modified Denavit–Hartenberg chain; the parameter catalogue
+- ``kinematics``: batch inverse and forward kinematics of any parameter vector
+- ``error_model``: parameter errors → platform and target errors (passive-joint elimination)
+
+Imports nothing above it: measurement, fit, plan, deliver, virtual and cli build on it.
+"""

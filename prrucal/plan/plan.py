@@ -1,0 +1,580 @@
+"""Measurement planning (``prrucal plan``): optimal calibration poses the tracker can measure.
+
+Candidates are sampled in the feasible workspace (robot limits, actuator stroke, U-joint
+limits, conditioning: ``inverse(...).ok``). At each candidate the nominal pose (parasitic
+motion included) decides which targets the tracker sees (:mod:`prrucal.measurement.visibility`);
+only
+those rows count, and a candidate that sees none is dropped. The rows are those of the scaled
+identification matrix ``identify`` uses (same columns, scaling and structurally identifiable
+set), whitened by the noise model, so C = (ΦᵀΦ)⁻¹ is the covariance of the unknowns.
+
+Two criteria (:mod:`prrucal.plan.optimal`): D-optimality (log det ΦᵀΦ; Sun & Hollerbach's
+O1 = (Π σ_i)^(1/L)/√m of the scaled matrix) and I-optimality (the predicted workspace RMS
+√trace(M·C), M = mean J_wᵀJ_w of the target rows over workspace poses; D-optimal up to full
+rank, then greedy and exchange on the RMS). Validation poses are a farthest-point (maximin)
+selection in normalised (z, α, β) among the remaining candidates; repeated poses (ISO 9283)
+are a few more spread ones, visited in changing order.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+import pandas as pd
+
+from ..errors import PrrucalError
+from ..fit import identifiability as idf
+from ..fit import uncertainty as unc
+from ..measurement.noise import TrackerNoise, noise_model, whitening
+from ..measurement.visibility import nest_angles, normals_array, visible_targets
+from ..model import error_model as em
+from ..model import kinematics as kin
+from ..model.robot import Robot
+from . import optimal as opt
+
+Progress = Callable[[int, int], None]
+Noise = unc.Noise
+
+CRITERIA = ("d", "i")
+"""D-optimal (log det) or I-optimal (predicted workspace RMS)."""
+POOL_SIZE = 2000
+"""Random feasible candidates (in addition to the box grid)."""
+GRID_LEVELS = 5
+"""Levels per axis of the (z, α, β) box grid added to the pool (corners, edges, faces)."""
+RANDOM_SETS = 20
+"""Random feasible sets the chosen set is compared with."""
+RIDGE = 1e-10
+"""Ridge of the information matrix, relative to the mean information of one pose."""
+SINGULAR = 1e-7
+"""A set whose σ_min / σ_max is below this counts as rank deficient (O1 = 0, cond = inf)."""
+WORKSPACE_POSES = 1000
+"""Reference poses (identifiability.reference_poses) over which the predicted RMS is taken."""
+MAX_POSES = 200
+"""``--accuracy`` looks for N up to this many calibration poses."""
+CHUNK = 10
+"""``--accuracy`` extends the greedy order by this many poses at a time."""
+EDGE_MARGIN = np.radians(1.0)
+"""Candidates where a nest axis is within this of the acceptance cone's edge are skipped: a
+small geometric error of the real machine (or of the nest) would decide whether it is seen."""
+REPEAT_POSES = 5
+"""Distinct poses visited repeatedly by ``repeat`` (ISO 9283 uses five)."""
+
+
+@dataclass
+class PlanReport:
+    """How good the planned calibration set is, next to random feasible sets of the same size."""
+
+    kind: str
+    criterion: str
+    count: int
+    validation: int
+    repeat: int
+    """Visits of each repeated pose (0: none)."""
+    parameters: int
+    """L: structurally identifiable unknowns of the model (columns of the index)."""
+    candidates: int
+    """Feasible candidate poses (at least one target visible) the sets were chosen from."""
+    reachable: int
+    """Reachable candidate poses sampled, before visibility."""
+    visible: dict[str, int]
+    """Per target: of the ``reachable`` candidates, how many see it."""
+    index: float
+    """O1 of the chosen calibration set."""
+    random_index_mean: float
+    random_index_max: float
+    condition: float
+    """Condition number of the chosen set's scaled identification matrix."""
+    random_condition_median: float
+    predicted_rms: float
+    """Predicted held-out target RMS over the workspace (mm) of the chosen set, as the tracker
+    sees the targets through the calibration's registration (the criterion of ``accuracy``)."""
+    predicted_p95: float
+    """95th percentile of the same points' predicted 3-D 1-sigma (mm)."""
+    predicted_frame_rms: float | None
+    """The RMS in {A} with the base references' noise included (None: no base references)."""
+    random_rms_median: float
+    noise: str
+    """The noise model the prediction assumes."""
+    full_rank_count: int
+    """Smallest N (greedy order) whose poses give the model full rank."""
+    rank: int
+    swaps: int
+    """Poses replaced by the exchange pass."""
+    seed: int
+    accuracy: float | None = None
+    """Requested predicted RMS (mm), when the count was chosen for it."""
+    curve: list[tuple[int, float]] = field(default_factory=list)
+    """(N, predicted RMS mm) along the greedy order, with ``accuracy``."""
+
+
+@dataclass
+class _Problem:
+    """Per-candidate blocks of the whitened, scaled identification matrix (visible rows)."""
+
+    zab: np.ndarray
+    """(n,3) z (mm), α, β (rad)."""
+    blocks: np.ndarray
+    """(n, r, L) rows of Φ for each candidate pose, compressed (same Gram matrix)."""
+    visible: np.ndarray
+    """(n, K) targets the tracker sees."""
+    reachable: int
+    visible_counts: np.ndarray
+    """(K,) candidates (reachable, before dropping the blind ones) that see each target."""
+    workspace: np.ndarray
+    """M (L, L): mean J_wᵀ J_w of the scaled target rows over workspace poses (mm² per unit²)."""
+    unit: float
+    """Typical noise σ per coordinate (mm): whitened rows × unit ≈ the scaled rows."""
+    ridge: float
+
+
+def _registration(robot: Robot, registration: bool | None) -> bool:
+    """Whether the tracker registration is identified (fewer than 3 base references)."""
+    return len(robot.base_references) < 3 if registration is None else bool(registration)
+
+
+def resolve_noise(robot: Robot, noise: Noise | None) -> Noise:
+    """``noise`` if given, else robot.yaml ``tracker.noise``, else σ = 0.01 mm (as simulate)."""
+    spherical = noise if isinstance(noise, TrackerNoise) else None
+    sigma, spherical = noise_model(robot, None if spherical else noise, spherical)
+    if spherical is None and not sigma > 0:
+        raise PrrucalError(f"the noise must be a positive number of mm, got {sigma}")
+    return spherical or sigma
+
+
+def describe_noise(noise: Noise) -> str:
+    if isinstance(noise, TrackerNoise):
+        return f"tracker {noise.spec()} (mm, µrad)"
+    return f"σ = {noise:g} mm per coordinate"
+
+
+def _columns(model: kin.Model, kind: str, registration: bool,
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(parameter indices, scales of all unknowns, structurally identifiable unknowns)."""
+    idx = idf.candidate_parameters(model, kind)
+    sel = idf.structural_identifiability(model.robot, kind, registration).identified
+    return idx, idf.column_scale(model, idx, registration), sel
+
+
+def _rows(robot: Robot, zab: np.ndarray, kind: str, registration: bool,
+          ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """At reachable poses: scaled target rows J (n, K, 3, L), target positions (n, K, 3) and
+    platform poses (n, 4, 4) in {A}; and the reachability mask of zab (N,)."""
+    model = kin.Model.nominal(robot)
+    idx, scale, sel = _columns(model, kind, registration)
+    ik = kin.inverse(model, *np.asarray(zab, float).T)
+    ok = ik.ok
+    K = len(robot.targets)
+    if not ok.any():
+        return np.zeros((0, K, 3, sel.size)), np.zeros((0, K, 3)), np.zeros((0, 4, 4)), ok
+    T = kin.pose_matrix(ik.coords[ok])
+    M = em.platform_error_matrix(model, ik.coords[ok], ik.joints[ok])
+    positions = em.target_positions(T, robot.target_array)
+    J = idf.scaled_columns(em.target_error_matrix(M, positions), positions, idx, scale,
+                           registration)[..., sel]
+    return J, positions, T, ok
+
+
+def _whitened(robot: Robot, J: np.ndarray, positions: np.ndarray, noise: Noise,
+              ) -> tuple[np.ndarray, float]:
+    """Rows W·J with WᵀW = C⁻¹, C the point covariance of the noise model (unit variance),
+    and the typical σ per coordinate √(mean trace C / 3) (mm)."""
+    origin = None if robot.tracker is None else robot.tracker.position
+    cov = unc.noise_covariance(positions.reshape(-1, 3), noise, origin)
+    W = whitening(cov).reshape(*positions.shape, 3)
+    return W @ J, float(np.sqrt(np.mean(np.trace(cov, axis1=1, axis2=2)) / 3))
+
+
+def _compress(blocks: np.ndarray) -> np.ndarray:
+    """Equivalent blocks with fewer rows: S·Vᵀ of each block's SVD, null rows dropped."""
+    _, s, Vt = np.linalg.svd(blocks, full_matrices=False)
+    keep = max(int(np.max(np.sum(s > 1e-12 * s[:, :1], axis=1))), 1)
+    return s[:, :keep, None] * Vt[:, :keep]
+
+
+def _workspace(robot: Robot, kind: str, registration: bool) -> np.ndarray:
+    """M = mean over workspace points of J_wᵀ J_w, in the scaled units of the rows.
+
+    J_w: every target at WORKSPACE_POSES poses (uncertainty.workspace_jacobian), as the
+    tracker sees it through the registration when that is identified, else in {A}.
+    """
+    model = kin.Model.nominal(robot)
+    idx, scale, sel = _columns(model, kind, registration)
+    names = [model.catalogue[k].name for k in idx] + (
+        em.REGISTRATION_NAMES if registration else [])
+    J = unc.workspace_jacobian(model, [names[k] for k in sel], robot, WORKSPACE_POSES,
+                               registration=registration) * scale[sel]
+    return np.einsum("pil,pim->lm", J, J) / J.shape[0]
+
+
+def _box(robot: Robot) -> tuple[np.ndarray, np.ndarray]:
+    """Lower and upper corner of the (z, α, β) box."""
+    lo = np.array([robot.z_limits[0], -robot.tilt, -robot.tilt])
+    hi = np.array([robot.z_limits[1], robot.tilt, robot.tilt])
+    return lo, hi
+
+
+def _grid(robot: Robot) -> np.ndarray:
+    """The (z, α, β) box grid: corners, edges, faces and interior at GRID_LEVELS per axis."""
+    lo, hi = _box(robot)
+    levels = np.linspace(0.0, 1.0, GRID_LEVELS)
+    grid = np.stack(np.meshgrid(levels, levels, levels, indexing="ij"), -1).reshape(-1, 3)
+    return lo + (hi - lo) * grid
+
+
+def _sample(robot: Robot, rng: np.random.Generator, pool: int) -> np.ndarray:
+    """The box grid plus uniform random poses, until ``pool`` random ones are reachable."""
+    lo, hi = _box(robot)
+    model = kin.Model.nominal(robot)
+    grid = _grid(robot)
+    out, found = [grid[kin.inverse(model, *grid.T).ok]], 0
+    for _ in range(20):
+        raw = lo + (hi - lo) * rng.uniform(size=(pool, 3))
+        out.append(raw[kin.inverse(model, *raw.T).ok][:pool - found])
+        found += out[-1].shape[0]
+        if found >= pool:
+            break
+    return np.vstack(out)
+
+
+def _clear_of_edge(robot: Robot, T: np.ndarray) -> np.ndarray:
+    """(n,) no nest axis within EDGE_MARGIN of the acceptance angle at the poses T (n, 4, 4)."""
+    tr = robot.tracker
+    if tr is None or tr.position is None or tr.acceptance_angle is None:
+        return np.ones(T.shape[0], bool)
+    angle = nest_angles(T[:, :3, :3], T[:, :3, 3], robot.target_array, normals_array(robot),
+                        tr.position)
+    near = np.abs(np.nan_to_num(angle, nan=np.inf) - tr.acceptance_angle) < EDGE_MARGIN
+    return ~near.any(axis=1)
+
+
+def _candidates(robot: Robot, kind: str, registration: bool, noise: Noise,
+                rng: np.random.Generator, pool: int) -> _Problem:
+    """Feasible candidates that see at least one target, with their visible rows."""
+    zab = _sample(robot, rng, pool)
+    if zab.shape[0] == 0:
+        raise PrrucalError("no reachable pose in the workspace limits (z, tilt, actuator "
+                           "stroke, U-joint and conditioning limits); check robot.yaml")
+    J, positions, T, _ = _rows(robot, zab, kind, registration)
+    seen = visible_targets(robot, T)
+    keep = seen.any(axis=1) & _clear_of_edge(robot, T)
+    if not keep.any():
+        raise PrrucalError("the tracker sees no target at any reachable pose (clear of the "
+                           "acceptance cone's edge); check tracker.position, "
+                           "tracker.acceptance_angle and the targets' normals")
+    W, unit = _whitened(robot, J[keep], positions[keep], noise)
+    W = W * seen[keep][..., None, None]
+    blocks = _compress(W.reshape(W.shape[0], -1, W.shape[-1]))
+    return _Problem(zab[keep], blocks, seen[keep], zab.shape[0], seen.sum(axis=0),
+                    _workspace(robot, kind, registration), unit,
+                    RIDGE * float(np.mean(np.sum(blocks**2, axis=(1, 2)))) / blocks.shape[2])
+
+
+def _singular_values(blocks: np.ndarray) -> np.ndarray:
+    """Singular values of the stacked blocks (L,), zeros where the set has fewer rows."""
+    L = blocks.shape[2]
+    s = np.linalg.svd(blocks.reshape(-1, L), compute_uv=False)
+    return np.concatenate([s, np.zeros(L - s.size)])
+
+
+def _gram_singular_values(blocks: np.ndarray) -> np.ndarray:
+    """Singular values from the L×L Gram matrix (fast; fine for condition numbers ≲ 1e7)."""
+    B = blocks.reshape(-1, blocks.shape[2])
+    return np.sqrt(np.clip(np.linalg.eigvalsh(B.T @ B), 0.0, None))[::-1]
+
+
+def _index(s: np.ndarray, poses: int, unit: float) -> float:
+    """O1 = (Π σ_i)^(1/L) / √m of the scaled matrix from the whitened singular values s
+    (σ_i = unit·s_i, exact for isotropic noise), m poses (0 when rank deficient)."""
+    if s[-1] <= SINGULAR * s[0]:
+        return 0.0
+    return float(unit * np.exp(np.mean(np.log(s))) / np.sqrt(poses))
+
+
+def _condition(s: np.ndarray) -> float:
+    """σ_max / σ_min (inf when rank deficient)."""
+    return float(s[0] / s[-1]) if s[-1] > SINGULAR * s[0] else float("inf")
+
+
+def _full_rank(blocks: np.ndarray, unit: float) -> bool:
+    """Whether identify would accept these poses (every identifiable pivot kept); ``unit``
+    undoes the whitening (typical σ, mm), as identify's tolerance is in mm."""
+    L = blocks.shape[2]
+    if blocks.shape[0] * blocks.shape[1] < L:
+        return False
+    return idf.analyse(unit * blocks.reshape(-1, L), idf.DATA_RANK_TOL).rank == L
+
+
+def _full_rank_count(problem: _Problem, order: list[int], start: int = 0) -> int | None:
+    """Smallest prefix of ``order`` (longer than ``start``) that reaches full rank, or None."""
+    rows_per_pose, L = problem.blocks.shape[1:]
+    for k in range(max(start + 1, -(-L // rows_per_pose)), len(order) + 1):
+        if _full_rank(problem.blocks[np.array(order[:k])], problem.unit):
+            return k
+    return None
+
+
+def _needed(problem: _Problem) -> tuple[int, list[int]]:
+    """Full-rank count of the D-greedy order, and that order (extended CHUNK at a time, so
+    the result does not depend on how many poses are asked for)."""
+    order: list[int] = []
+    found = None
+    while found is None and len(order) < problem.blocks.shape[0]:
+        start = len(order)
+        order = opt.d_greedy(problem.blocks, CHUNK, problem.ridge, order)
+        found = _full_rank_count(problem, order, start)
+    if found is None:
+        raise PrrucalError("no set of feasible poses makes the model fully identifiable; "
+                           "widen the workspace limits, add targets or move the tracker")
+    return found, order[:found]
+
+
+def _greedy(problem: _Problem, criterion: str, steps: int, order: list[int], needed: int,
+            tick: opt.Tick = None) -> list[int]:
+    """Extend ``order`` to ``steps`` poses: D-greedy, or I-greedy past the full-rank prefix."""
+    if criterion == "d" or len(order) < needed:
+        return opt.d_greedy(problem.blocks, steps - len(order), problem.ridge, order, tick)
+    return opt.i_greedy(problem.blocks, steps - len(order), problem.ridge, problem.workspace,
+                        order, tick)
+
+
+def _exchange(problem: _Problem, criterion: str, chosen: list[int], tick: opt.Tick = None,
+              ) -> tuple[list[int], int]:
+    if criterion == "d":
+        return opt.d_exchange(problem.blocks, chosen, problem.ridge, tick)
+    return opt.i_exchange(problem.blocks, chosen, problem.ridge, problem.workspace, tick)
+
+
+def _rms(problem: _Problem, chosen: list[int]) -> float:
+    """Predicted workspace RMS (mm) of a set of candidates."""
+    return opt.predicted_rms(opt.covariance(problem.blocks, np.array(chosen, int),
+                                            problem.ridge), problem.workspace)
+
+
+def _select(problem: _Problem, criterion: str, count: int, tick: opt.Tick,
+            ) -> tuple[list[int], int, int]:
+    """(chosen, swaps, full-rank count) of ``count`` poses."""
+    needed, order = _needed(problem)
+    if count < needed:
+        raise PrrucalError(f"the model needs at least {needed} calibration poses for full "
+                           f"rank with the targets the tracker sees; {count} requested")
+    for _ in range(needed if tick else 0):
+        tick()
+    order = _greedy(problem, criterion, count, order, needed, tick)
+    chosen, swaps = _exchange(problem, criterion, order, tick)
+    if not _full_rank(problem.blocks[np.array(chosen)], problem.unit):
+        return order, 0, needed  # the exchange traded a weak pivot for the criterion
+    return chosen, swaps, needed
+
+
+def _for_accuracy(problem: _Problem, criterion: str, accuracy: float,
+                  ) -> tuple[list[int], int, int, list[tuple[int, float]]]:
+    """Fewest poses whose predicted RMS is at most ``accuracy`` (mm): the greedy order's first
+    prefix that reaches it, improved by the exchange, then shorter sets while they still do.
+
+    Returns (chosen, swaps, full-rank count, curve of (N, predicted RMS) along the order).
+    """
+    bound = min(MAX_POSES, problem.blocks.shape[0])
+    needed, order = _needed(problem)
+    curve = opt.prefix_rms(problem.blocks, order, problem.ridge, problem.workspace, needed)
+    while curve[-1] > accuracy and len(order) < bound:
+        order = _greedy(problem, criterion, min(len(order) + CHUNK, bound), order, needed)
+        curve = opt.prefix_rms(problem.blocks, order, problem.ridge, problem.workspace, needed)
+    pairs = [(needed + k, float(r)) for k, r in enumerate(curve)]
+    if curve[-1] > accuracy:
+        raise PrrucalError(f"no set of up to {bound} calibration poses reaches a predicted "
+                           f"accuracy of {accuracy:g} mm (best {curve[-1]:.4g} mm); ask for "
+                           f"less, or lower the noise (better tracker, closer placement)")
+    count = needed + int(np.argmax(curve <= accuracy))
+    chosen, swaps = order[:count], 0
+    while count >= needed:
+        trial, n_swaps = _exchange(problem, criterion, order[:count])
+        if _rms(problem, trial) > accuracy or \
+                not _full_rank(problem.blocks[np.array(trial)], problem.unit):
+            break
+        chosen, swaps, count = trial, n_swaps, count - 1
+    return chosen, swaps, needed, pairs[:len(chosen) - needed + 1]
+
+
+def _normalised(robot: Robot, zab: np.ndarray) -> np.ndarray:
+    """(z, α, β) mapped to [−1, 1]³ by the box limits."""
+    lo, hi = _box(robot)
+    return 2.0 * (zab - lo) / (hi - lo) - 1.0
+
+
+def _spread(robot: Robot, zab: np.ndarray, free: np.ndarray, count: int) -> list[int]:
+    """Farthest-point selection of ``count`` of the ``free`` candidates, from the centre out."""
+    u = _normalised(robot, zab)
+    avail = np.flatnonzero(free)
+    if count <= 0:
+        return []
+    first = avail[int(np.argmin(np.sum(u[avail] ** 2, axis=1)))]
+    out = [int(first)]
+    dist = np.linalg.norm(u[avail] - u[first], axis=1)
+    for _ in range(count - 1):
+        k = int(np.argmax(dist))
+        out.append(int(avail[k]))
+        dist = np.minimum(dist, np.linalg.norm(u[avail] - u[avail[k]], axis=1))
+    return out
+
+
+def _repeated(robot: Robot, problem: _Problem, free: np.ndarray, visits: int) -> list[int]:
+    """ISO 9283 style: REPEAT_POSES spread poses (seeing the most targets), each visited
+    ``visits`` times. Cycle k visits them with the k-th (cyclically) of the strides coprime
+    with their number (5 poses: 1, 2, 3, 4), so every cycle is a permutation and each pose
+    is approached from a different pose in successive cycles."""
+    if visits <= 0:
+        return []
+    seen = problem.visible.sum(axis=1)
+    best = free & (seen == seen[free].max())
+    count = min(REPEAT_POSES, int(best.sum()))
+    poses = _spread(robot, problem.zab, best, count)
+    strides = [s for s in range(1, count) if math.gcd(s, count) == 1] or [1]
+    order = []
+    for k in range(visits):
+        stride = strides[k % len(strides)]
+        order += [poses[(j * stride) % count] for j in range(count)]
+    return order
+
+
+def _predicted(robot: Robot, zab: np.ndarray, visible: np.ndarray, kind: str,
+               registration: bool, noise: Noise) -> tuple[float, float, float | None]:
+    """(RMS, p95 through the registration; RMS in {A}) of uncertainty.design_covariance."""
+    cov, names = unc.design_covariance(robot, poses=zab, visible=visible, noise=noise,
+                                       kind=kind, base_references=not registration)
+    J = unc.workspace_jacobian(kin.Model.nominal(robot), names, robot, WORKSPACE_POSES,
+                               registration=True)
+    rms, p95, _ = unc.accuracy(J, cov)
+    if registration:
+        return rms, p95, None
+    in_frame = np.where(np.isin(names, em.REGISTRATION_NAMES), 0.0, J)  # REG.* move nothing in {A}
+    return rms, p95, unc.accuracy(in_frame, cov)[0]
+
+
+def _random_sets(problem: _Problem, count: int, rng: np.random.Generator,
+                 tick: opt.Tick = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """O1, condition number and predicted RMS of RANDOM_SETS random feasible sets."""
+    index, cond, rms = np.zeros(RANDOM_SETS), np.zeros(RANDOM_SETS), np.zeros(RANDOM_SETS)
+    for j in range(RANDOM_SETS):
+        pick = rng.choice(problem.blocks.shape[0], count, replace=False)
+        s = _gram_singular_values(problem.blocks[pick])
+        index[j], cond[j] = _index(s, count, problem.unit), _condition(s)
+        rms[j] = _rms(problem, list(pick)) if np.isfinite(cond[j]) else np.inf
+        if tick:
+            tick()
+    return index, cond, rms
+
+
+def _ids(chosen: list[int], validation: list[int], repeated: list[int]) -> list[str]:
+    """C001…, V001…, then R<pose>-<visit> for the repeated poses (in visiting order)."""
+    width = max(3, len(str(max(len(chosen), len(validation)))))
+    distinct = list(dict.fromkeys(repeated))
+    digits = len(str(len(repeated) // max(len(distinct), 1)))
+    ids = [f"C{k + 1:0{width}d}" for k in range(len(chosen))] + \
+          [f"V{k + 1:0{width}d}" for k in range(len(validation))]
+    visits: dict[int, int] = {}
+    for c in repeated:
+        visits[c] = visits.get(c, 0) + 1
+        ids.append(f"R{distinct.index(c) + 1}-{visits[c]:0{digits}d}")
+    return ids
+
+
+def _table(robot: Robot, problem: _Problem, chosen: list[int], validation: list[int],
+           repeated: list[int]) -> pd.DataFrame:
+    """``pose_id,z,alpha,beta,set,targets`` (mm, degrees; visible targets space-separated)."""
+    pick = np.array(chosen + validation + repeated, int)
+    rows = problem.zab[pick]
+    names = np.array(robot.target_names)
+    return pd.DataFrame({
+        "pose_id": _ids(chosen, validation, repeated), "z": rows[:, 0],
+        "alpha": np.degrees(rows[:, 1]), "beta": np.degrees(rows[:, 2]),
+        "set": ["calibration"] * len(chosen) + ["validation"] * (len(validation)
+                                                                 + len(repeated)),
+        "targets": [" ".join(names[v]) for v in problem.visible[pick]]})
+
+
+def _check(count: int | None, validation: int, kind: str, criterion: str,
+           accuracy: float | None, repeat: int) -> None:
+    if kind not in idf.MODELS:
+        raise PrrucalError(f"unknown model '{kind}' (choose {' or '.join(idf.MODELS)})")
+    if criterion not in CRITERIA:
+        raise PrrucalError(f"unknown criterion '{criterion}' (choose d or i)")
+    if (count is None) == (accuracy is None):
+        raise PrrucalError("give either the number of calibration poses or the accuracy "
+                           "they must reach, not both")
+    if count is not None and count < 1:
+        raise PrrucalError(f"the number of calibration poses must be at least 1, got {count}")
+    if accuracy is not None and not (np.isfinite(accuracy) and accuracy > 0):
+        raise PrrucalError(f"the accuracy must be a positive number of mm, got {accuracy}")
+    if validation < 0:
+        raise PrrucalError(f"the number of validation poses must be ≥ 0, got {validation}")
+    if repeat < 0 or repeat == 1:
+        raise PrrucalError(f"--repeat needs at least 2 visits per pose (or 0), got {repeat}")
+
+
+def plan_poses(robot: Robot, count: int | None, validation: int = 0, kind: str = "complete",
+               seed: int = 0, progress: Progress | None = None, pool: int = POOL_SIZE,
+               registration: bool | None = None, criterion: str = "i",
+               noise: Noise | None = None, accuracy: float | None = None, repeat: int = 0,
+               ) -> tuple[pd.DataFrame, PlanReport]:
+    """Plan calibration poses (``count`` of them, or the fewest whose predicted workspace RMS
+    is at most ``accuracy`` mm), ``validation`` spread validation poses and ``repeat`` visits
+    of REPEAT_POSES spread poses (ISO 9283; in the validation set, pose ids R<j>-<visit>).
+
+    ``registration`` (default: robot has fewer than 3 base references) adds the tracker
+    registration to the unknowns, as ``identify`` does. ``noise`` (default: robot.yaml
+    ``tracker.noise``, else σ = 0.01 mm) weights the rows and sets the predicted RMS.
+    Raises :class:`PrrucalError` when ``count`` is below the number of poses the model needs
+    for full rank, or when no N up to MAX_POSES reaches ``accuracy``.
+    """
+    _check(count, validation, kind, criterion, accuracy, repeat)
+    noise = resolve_noise(robot, noise)
+    rng = np.random.default_rng(seed)
+    registration = _registration(robot, registration)
+    problem = _candidates(robot, kind, registration, noise, rng, pool)
+    n = problem.blocks.shape[0]
+    extra = validation + (REPEAT_POSES if repeat else 0)
+    if (count or 0) + extra > n:
+        raise PrrucalError(f"{count} + {extra} poses requested but only {n} feasible "
+                           f"candidates; lower the counts")
+    curve: list[tuple[int, float]] = []
+    if accuracy is not None:
+        chosen, swaps, needed, curve = _for_accuracy(problem, criterion, accuracy)
+        total, done = RANDOM_SETS + 1, [0]
+    else:
+        total, done = count * (1 + opt.EXCHANGE_PASSES) + RANDOM_SETS + 1, [0]
+
+    def tick() -> None:
+        done[0] += 1
+        if progress:
+            progress(done[0], total)
+
+    if accuracy is None:
+        chosen, swaps, needed = _select(problem, criterion, int(count), tick)
+    free = np.ones(n, bool)
+    free[chosen] = False
+    spread = _spread(robot, problem.zab, free, validation)
+    free[spread] = False
+    repeated = _repeated(robot, problem, free, repeat)
+    rnd_index, rnd_cond, rnd_rms = _random_sets(problem, len(chosen), rng, tick)
+    sel = problem.blocks[np.array(chosen)]
+    sv = _singular_values(sel)
+    rms, p95, frame = _predicted(robot, problem.zab[chosen], problem.visible[chosen], kind,
+                                 registration, noise)
+    report = PlanReport(
+        kind=kind, criterion=criterion, count=len(chosen), validation=validation,
+        repeat=repeat, parameters=problem.blocks.shape[2], candidates=n,
+        reachable=problem.reachable,
+        visible=dict(zip(robot.target_names, map(int, problem.visible_counts))),
+        index=_index(sv, len(chosen), problem.unit), random_index_mean=float(rnd_index.mean()),
+        random_index_max=float(rnd_index.max()), condition=_condition(sv),
+        random_condition_median=float(np.median(rnd_cond)), predicted_rms=rms,
+        predicted_p95=p95, predicted_frame_rms=frame,
+        random_rms_median=float(np.median(rnd_rms)), noise=describe_noise(noise),
+        full_rank_count=needed,
+        rank=idf.analyse(problem.unit * sel.reshape(-1, sel.shape[2]), idf.DATA_RANK_TOL).rank,
+        swaps=swaps, seed=seed, accuracy=accuracy, curve=curve)
+    tick()
+    return _table(robot, problem, chosen, spread, repeated), report

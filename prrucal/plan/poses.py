@@ -1,0 +1,81 @@
+"""Pose and setpoint tables (README: File formats): `ik` and `fk` results as rows, mm and degrees.
+
+With a covariance of the calibration's unknowns (``covariance`` = (C, names), internal
+units), ``ik`` adds the 1-sigma ``sd1,sd2,sd3`` of the corrected setpoints (mm) after d3, and
+``fk`` the 1-sigma ``sx,sy,sz,salpha,sbeta,sgamma`` of the pose (mm, deg) after gamma
+(:mod:`prrucal.fit.uncertainty`); empty where the pose has no solution.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from ..model import kinematics as kin
+
+POSE_SIGMAS = ("sx", "sy", "sz", "salpha", "sbeta", "sgamma")
+SETPOINT_SIGMAS = ("sd1", "sd2", "sd3")
+IK_COLUMNS = ("x", "y", "gamma", "reachable", "status", "condition", *SETPOINT_SIGMAS,
+              *(f"L{i}.q{j}" for i in (1, 2, 3) for j in (1, 2, 3, 4)))
+"""What ``ik`` computes besides d1..d3 (not carried into ``fk``'s output)."""
+Covariance = tuple[np.ndarray, tuple[str, ...]]
+
+
+def _carry(source: pd.DataFrame, out: pd.DataFrame, skip: set[str]) -> pd.DataFrame:
+    """``out`` with the input's extra columns (e.g. ``set``) appended, where not computed."""
+    for c in source.columns:
+        if c not in skip and c not in out.columns:
+            out[c] = source[c].to_numpy()
+    return out
+
+
+def ik_table(model: kin.Model, poses: pd.DataFrame, covariance: Covariance | None = None,
+             ) -> pd.DataFrame:
+    """``pose_id,d1,d2,d3,[sd1,sd2,sd3,]x,y,gamma,reachable,status,condition`` + passive
+    angles (deg), then the poses' extra columns."""
+    zab = poses[["z", "alpha", "beta"]].to_numpy(float, copy=True)
+    zab[:, 1:] = np.radians(zab[:, 1:])
+    res = kin.inverse(model, *zab.T)
+    solved = res.solved
+    out = pd.DataFrame({"pose_id": poses["pose_id"].to_numpy()})
+    for i in range(3):
+        out[f"d{i + 1}"] = np.where(solved, res.d[:, i], np.nan)
+    if covariance is not None:
+        from ..fit import uncertainty as unc  # here: it needs scipy, which plain ik does not
+
+        s = unc.sigmas(unc.setpoint_covariance(model, *covariance, zab, res))
+        for k, name in enumerate(SETPOINT_SIGMAS):
+            out[name] = s[:, k]
+    out["x"] = np.where(solved, res.coords[:, 0], np.nan)
+    out["y"] = np.where(solved, res.coords[:, 1], np.nan)
+    out["gamma"] = np.where(solved, np.degrees(res.coords[:, 5]), np.nan)
+    out["reachable"] = np.where(res.ok, "true", "false")
+    out["status"] = res.status
+    out["condition"] = res.condition
+    q = np.degrees(res.joints[:, :, 1:])
+    for i in range(3):
+        for j in range(4):
+            out[f"L{i + 1}.q{j + 1}"] = np.where(solved, q[:, i, j], np.nan)
+    return _carry(poses, out, {"pose_id", "z", "alpha", "beta"})
+
+
+def fk_table(model: kin.Model, setpoints: pd.DataFrame, covariance: Covariance | None = None,
+             ) -> pd.DataFrame:
+    """``pose_id,x,y,z,alpha,beta,gamma,[sx,sy,sz,salpha,sbeta,sgamma,]status,condition``
+    (mm, deg), then the setpoints' extra columns (except what ``ik`` computed)."""
+    d = setpoints[["d1", "d2", "d3"]].to_numpy(float)
+    res = kin.forward(model, d)
+    solved = res.solved
+    out = pd.DataFrame({"pose_id": setpoints["pose_id"].to_numpy()})
+    for k, name in enumerate(["x", "y", "z", "alpha", "beta", "gamma"]):
+        v = res.coords[:, k] if k < 3 else np.degrees(res.coords[:, k])
+        out[name] = np.where(solved, v, np.nan)
+    if covariance is not None:
+        from ..fit import uncertainty as unc  # here: it needs scipy, which plain ik does not
+
+        s = unc.sigmas(unc.pose_covariance(model, *covariance, d, res))
+        for k, name in enumerate(POSE_SIGMAS):
+            out[name] = s[:, k] if k < 3 else np.degrees(s[:, k])
+    out["status"] = res.status
+    out["condition"] = res.condition
+    return _carry(setpoints, out, {"pose_id", "d1", "d2", "d3", *IK_COLUMNS})

@@ -1,0 +1,160 @@
+"""`prrucal demo`: the whole workflow on the sample robot, command by command.
+
+check → plan → ik → simulate → import → identify (complete, u-ignored) → validate →
+compensate → report (when matplotlib is installed) → corrected setpoints measured again on the
+same virtual machine (``simulate --machine``) and compared with the commanded poses
+(``validate --commanded``); the summary then drives random poses with nominal and corrected
+setpoints on that machine to show what the user gains.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import os
+import shutil
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import PrrucalError
+from ..fit.calibration import load_calibration
+from ..model import kinematics as kin
+from ..model.robot import load_robot, sample_robot_path
+from .truth import load_machine
+
+SEED = 7
+"""Seed of the virtual machine (and its tracker noise) used by the demo."""
+SEED_AFTER = 8
+"""Seed of the tracker noise when the same machine is measured after compensation."""
+GRID = "z=370:430:30,alpha=-10:10:10,beta=-10:10:10"
+TRACKER_NOISE = "range=0.005,angle=6"
+"""The virtual tracker's 1-sigma noise: 5 µm along the beam, 6 µrad across it (a laser tracker
+with an interferometer or ADM, 2–3 m away: 12–18 µm across the beam)."""
+REPORT = "report.html"
+
+
+def steps() -> list[tuple[str, list[str]]]:
+    """(what it does, prrucal arguments) of each step, run in the work folder."""
+    r = ["--robot", "robot.yaml"]
+    return [
+        ("check the robot description before measuring", ["check", "robot.yaml"]),
+        ("plan 40 calibration and 20 validation poses",
+         ["plan", *r, "--count", "40", "--validation", "20", "--seed", "1",
+          "--tracker-noise", TRACKER_NOISE, "-o", "poses.csv"]),
+        ("setpoints of the nominal model", ["ik", *r, "poses.csv", "-o", "setpoints.csv"]),
+        ("measure a virtual machine with a virtual tracker",
+         ["simulate", *r, "setpoints.csv", "--seed", str(SEED), "--tracker-noise",
+          TRACKER_NOISE, "--truth", "truth.yaml", "-o", "tracker.csv"]),
+        ("join tracker points with setpoints",
+         ["import", "tracker.csv", "--setpoints", "setpoints.csv", *r, "-o",
+          "measurements.csv"]),
+        ("identify, complete model",
+         ["identify", *r, "measurements.csv", "--set", "calibration", "--tracker-noise",
+          TRACKER_NOISE, "-o", "cal-complete.yaml"]),
+        ("identify, U joints assumed perfect",
+         ["identify", *r, "measurements.csv", "--set", "calibration", "--model", "u-ignored",
+          "--tracker-noise", TRACKER_NOISE, "-o", "cal-u-ignored.yaml"]),
+        ("validate the complete model on the held-out poses",
+         ["validate", *r, "--calibration", "cal-complete.yaml", "measurements.csv",
+          "--set", "validation", "-o", "validation-complete.json"]),
+        ("validate the u-ignored model on the held-out poses",
+         ["validate", *r, "--calibration", "cal-u-ignored.yaml", "measurements.csv",
+          "--set", "validation", "-o", "validation-u-ignored.json"]),
+        ("compensation table for the controller",
+         ["compensate", *r, "--calibration", "cal-complete.yaml", "--grid", GRID,
+          "-o", "compensation.yaml"]),
+        *([("calibration report (HTML)",
+            ["report", *r, "--calibration", "cal-complete.yaml", "measurements.csv",
+             "--compensation", "compensation.yaml", "-o", REPORT])] if has_matplotlib() else []),
+        ("corrected setpoints of the calibrated model",
+         ["ik", *r, "--calibration", "cal-complete.yaml", "poses.csv", "-o", "corrected.csv"]),
+        ("drive them on the same virtual machine, measure again (fresh tracker noise)",
+         ["simulate", *r, "corrected.csv", "--machine", "truth.yaml", "--seed", str(SEED_AFTER),
+          "--tracker-noise", TRACKER_NOISE, "-o", "tracker-after.csv"]),
+        ("join the new tracker points with the corrected setpoints",
+         ["import", "tracker-after.csv", "--setpoints", "corrected.csv", *r, "-o",
+          "after.csv"]),
+        ("achieved errors: measured after compensation vs the commanded poses",
+         ["validate", *r, "--calibration", "cal-complete.yaml", "after.csv",
+          "--commanded", "poses.csv"]),
+    ]
+
+
+def has_matplotlib() -> bool:
+    """The report needs the optional extra ``prrucal[report]``; the demo skips it without."""
+    return importlib.util.find_spec("matplotlib") is not None
+
+
+@dataclass
+class Driven:
+    """Task-coordinate errors (z mm, α and β deg) achieved on the virtual machine."""
+
+    nominal_rms: np.ndarray
+    corrected_rms: np.ndarray
+
+
+def drive_compensated(workdir: Path, calibration: str = "cal-complete.yaml",
+                      n: int = 50) -> Driven:
+    """Command n random poses with nominal and with calibrated setpoints on the demo machine
+    (the one ``prrucal simulate --truth truth.yaml`` saved)."""
+    robot = load_robot(workdir / "robot.yaml")
+    machine = load_machine(workdir / "truth.yaml", robot)
+    model = load_calibration(workdir / calibration, robot).model
+    rng = np.random.default_rng(99)
+    zab = np.column_stack([rng.uniform(*robot.z_limits, n),
+                           rng.uniform(-robot.tilt, robot.tilt, (n, 2)) * 0.8])
+    nominal = kin.inverse(kin.Model.nominal(robot), *zab.T)
+    corrected = kin.inverse(model, *zab.T)
+    ok = nominal.ok & corrected.ok
+    out = []
+    for res in (nominal, corrected):
+        T, reached = machine.forward(res.d[ok])
+        got = kin.pose_coords(T[reached])[:, 2:5]
+        err = got - zab[ok][reached]
+        err[:, 1:] = np.degrees(err[:, 1:])
+        out.append(np.sqrt(np.mean(err**2, axis=0)))
+    return Driven(out[0], out[1])
+
+
+@dataclass
+class Seen:
+    """Target points of the measured poses: the plan's ``targets`` column, what the virtual
+    tracker measured, and poses × targets."""
+
+    planned: int
+    measured: int
+    total: int
+
+
+def seen_points(workdir: Path) -> Seen:
+    """Count the visible target points: plan (poses.csv) against measurement (measurements.csv)."""
+    from ..measurement import tables
+
+    poses = tables.read_poses(workdir / "poses.csv")
+    meas = tables.read_measurements(workdir / "measurements.csv")
+    planned = int(poses["targets"].astype(str).str.split().str.len().sum())
+    total = len(poses) * len(load_robot(workdir / "robot.yaml").targets)
+    return Seen(planned, int((~tables.is_base(meas["pose_id"].tolist())).sum()), total)
+
+
+def prepare(workdir: Path) -> None:
+    """Create the work folder if needed and copy the sample robot.yaml into it."""
+    workdir.mkdir(parents=True, exist_ok=True)
+    shutil.copy(sample_robot_path(), workdir / "robot.yaml")
+
+
+def run(workdir: Path, invoke: Callable[[list[str]], int],
+        announce: Callable[[str, list[str]], None]) -> None:
+    """Run every step through ``invoke`` (the CLI), announcing each command first."""
+    prepare(workdir)
+    here = Path.cwd()
+    os.chdir(workdir)
+    try:
+        for what, args in steps():
+            announce(what, args)
+            if invoke(args) != 0:
+                raise PrrucalError(f"demo step failed: prrucal {' '.join(args)} (in {workdir})")
+    finally:
+        os.chdir(here)
