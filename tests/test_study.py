@@ -14,7 +14,7 @@ import pytest
 from helpers_cli import SAMPLE, error_line, ok, run
 from rich.console import Console
 
-from prrucal import cli
+from prrucal.cli import common as cli
 from prrucal.virtual import study
 
 
