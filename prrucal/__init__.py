@@ -3,6 +3,9 @@
 The Python API is the names in ``__all__``: the library functions the CLI commands call,
 loaded on first use (PEP 562) so that ``import prrucal`` stays light. Units are mm and
 radians in memory (tables read from or written to files use degrees, as the CLI does).
+Each exported function runs under :func:`prrucal.api.entry_point`: BLAS on one thread (as the
+CLI; ``prrucal.api.BLAS_THREADS`` changes it) and a sentence (:class:`PrrucalError`) for an
+argument of the wrong kind; ``__wrapped__`` is the library function itself.
 
 No exported name is also a module or stage package (``prrucal.plan`` is the planning
 stage): ``identify`` is exported as ``identify_errors``, ``validate`` as
@@ -14,6 +17,7 @@ own ``__init__.py``.
 from __future__ import annotations
 
 import importlib
+import inspect
 from typing import Any
 
 _EXPORTS: dict[str, tuple[str, str]] = {
@@ -31,6 +35,10 @@ _EXPORTS: dict[str, tuple[str, str]] = {
     "make_machine": ("virtual.simulate", "make_machine"),
     "simulate_tracker": ("virtual.simulate", "simulate_tracker"),
     "measure": ("api", "measure"),
+    "TrackerNoise": ("model.robot", "TrackerNoise"),
+    "parse_tracker_noise": ("measurement.noise", "parse_tracker_noise"),
+    "noise_model": ("measurement.noise", "noise_model"),
+    "measurement_weights": ("measurement.weights", "measurement_weights"),
     "import_tracker": ("measurement.tracker", "import_tracker"),
     "Measurements": ("measurement.measurements", "Measurements"),
     "read_measurements": ("api", "read_measurements"),
@@ -62,6 +70,10 @@ def __getattr__(name: str) -> Any:
     elif name in _EXPORTS:
         module, attr = _EXPORTS[name]
         value = getattr(importlib.import_module(f"{__name__}.{module}"), attr)
+        if inspect.isfunction(value):
+            from .api import entry_point
+
+            value = entry_point(value, name)
     else:
         raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
     globals()[name] = value

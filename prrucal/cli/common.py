@@ -16,7 +16,6 @@ from rich.console import Console
 from ..errors import PrrucalError
 
 if TYPE_CHECKING:  # the CLI imports numpy, pandas and scipy only when a command runs
-    import pandas as pd
 
     from ..measurement.measurements import Measurements
     from ..model.robot import Robot
@@ -103,49 +102,19 @@ def read_robot(path: Path) -> Robot:
     return load_robot(path)
 
 
-def table_sets(df: pd.DataFrame) -> list[str]:
-    """The table's non-empty ``set`` values over its pose rows."""
-    from ..measurement import tables
-
-    poses = ~tables.is_base(df["pose_id"].tolist())
-    return sorted(set(df.loc[poses, "set"].astype(str)) - {"", "nan"})
-
-
 def read_measurements(path: str, robot: Robot, subset: str | None,
-                  require_set: bool = False) -> Measurements:
-    """The measurement table, restricted to one ``set`` (base references always kept).
-
-    ``--set all`` keeps every pose; with ``require_set`` a table with more than one set
-    must say which (identify never mixes validation poses into a fit by default).
-    """
+                      require_set: bool = False) -> Measurements:
+    """The measurement table, restricted to one ``set`` (base references always kept): see
+    :func:`prrucal.measurement.measurements.select_set`; a note when several sets are used."""
     from ..measurement import tables
-    from ..measurement.measurements import from_table
+    from ..measurement.measurements import from_table, select_set, table_sets
 
-    df = tables.read_measurements(path)
-    if subset is None and require_set and "set" in df.columns and len(table_sets(df)) > 1:
-        raise PrrucalError(f"the table has a 'set' column ({', '.join(table_sets(df))}): give "
-                           "--set NAME to fit those poses, or --set all", path)
-    if subset == "all":
-        subset = None
-    elif subset is not None:
-        if "set" not in df.columns:
-            raise PrrucalError(f"--set {subset}: the table has no 'set' column", path)
-        base = tables.is_base(df["pose_id"].tolist())
-        keep = base | (df["set"].astype(str) == subset).to_numpy()
-        if not (keep & ~base).any():
-            raise PrrucalError(f"--set {subset}: no poses in that set (sets: "
-                               f"{', '.join(table_sets(df)) or 'none'})", path)
-        lines = [n for n, k in zip(tables.row_lines(df), keep) if k]
-        df = df[keep].reset_index(drop=True)
-        df.attrs["lines"] = tables.LineNumbers(lines)
-    elif "set" in df.columns and not require_set:
-        sets = table_sets(df)
-        if len(sets) > 1:
-            err.print(f"note: using the poses of every set ({', '.join(sets)}); "
-                      f"--set NAME selects one", markup=False, soft_wrap=True)
+    df = select_set(tables.read_measurements(path), subset, path, require_set)
+    sets = table_sets(df)
+    if subset is None and len(sets) > 1:
+        err.print(f"note: using the poses of every set ({', '.join(sets)}); "
+                  f"--set NAME selects one", markup=False, soft_wrap=True)
     return from_table(df, robot, path)
-
-
 
 
 def write_report(output: str | None, as_json: bool, rep: Any,

@@ -9,7 +9,7 @@ import pandas as pd
 
 from ..errors import PrrucalError
 from ..model.robot import BASE, Robot, base_set
-from .tables import SIGMA_COLUMNS, column_number, is_base, row_lines
+from .tables import SIGMA_COLUMNS, LineNumbers, column_number, is_base, row_lines
 
 
 class BaseReferences(dict):
@@ -116,3 +116,36 @@ def from_table(df: pd.DataFrame, robot: Robot, path: str = "measurements") -> Me
                        "with different setpoints d1..d3", path)
     return Measurements(pose_ids, d, points, np.isfinite(points).all(axis=2), base, sigmas,
                         base_sigmas)
+
+
+def table_sets(df: pd.DataFrame) -> list[str]:
+    """The table's non-empty ``set`` values over its pose rows (base references have none)."""
+    if "set" not in df.columns:
+        return []
+    poses = ~is_base(df["pose_id"].tolist())
+    return sorted(set(df.loc[poses, "set"].astype(str)) - {"", "nan"})
+
+
+def select_set(df: pd.DataFrame, subset: str | None, path: str = "measurements",
+               require_set: bool = False) -> pd.DataFrame:
+    """The rows of one ``set`` (``--set NAME``) and every base reference; ``all`` or None
+    keeps every row. With ``require_set``, a table of more than one set must name one
+    (identify never mixes validation poses into a fit by default). Kept rows keep their
+    file line numbers, so later errors still point into the file."""
+    sets = table_sets(df)
+    if subset is None and require_set and len(sets) > 1:
+        raise PrrucalError(f"the table has a 'set' column ({', '.join(sets)}): give "
+                           "--set NAME to fit those poses, or --set all", path)
+    if subset is None or subset == "all":
+        return df
+    if "set" not in df.columns:
+        raise PrrucalError(f"--set {subset}: the table has no 'set' column", path)
+    base = is_base(df["pose_id"].tolist())
+    keep = base | (df["set"].astype(str) == subset).to_numpy()
+    if not (keep & ~base).any():
+        raise PrrucalError(f"--set {subset}: no poses in that set (sets: "
+                           f"{', '.join(sets) or 'none'})", path)
+    lines = [n for n, k in zip(row_lines(df), keep) if k]
+    out = df[keep].reset_index(drop=True)
+    out.attrs["lines"] = LineNumbers(lines)
+    return out
