@@ -1,8 +1,9 @@
 """The ``prrucal`` command: the Typer app that assembles every stage's commands, and main().
 
-Commands in workflow order (README): check, ik, fk, plan (plan_commands), simulate
-(virtual_commands), import (measurement_commands), identify (fit_commands), validate,
-compensate, report (deliver_commands), study, demo (virtual_commands).
+Commands in workflow order, each with its one line of ``prrucal --help`` (:data:`OVERVIEW`):
+check, ik, fk, plan (plan_commands), simulate (virtual_commands), import, noise
+(measurement_commands), identify (fit_commands), validate, compensate, report
+(deliver_commands), study, demo (virtual_commands).
 """
 
 from __future__ import annotations
@@ -10,15 +11,49 @@ from __future__ import annotations
 import os
 import sys
 import warnings
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
+import typer.core
 
 from . import deliver_commands, fit_commands, measurement_commands, plan_commands, virtual_commands
 from .common import err
 
-app = typer.Typer(add_completion=False, no_args_is_help=True, rich_markup_mode=None,
-                  help="Calibrate a 3-PRRU parallel manipulator measured with a laser tracker.")
+OVERVIEW = {
+    "check": "check robot.yaml before measuring",
+    "plan": "measurement poses the tracker can see, optimal for accuracy",
+    "ik": "setpoints d1..d3 for poses (nominal or calibrated)",
+    "fk": "platform poses for setpoints",
+    "simulate": "measure a virtual machine with a virtual tracker",
+    "import": "join a tracker export with the setpoints; drift check",
+    "noise": "estimate the tracker's noise from a static run",
+    "identify": "identify the geometric errors: calibration YAML",
+    "validate": "nominal against calibrated error on held-out poses",
+    "compensate": "compensation table for the controller",
+    "report": "one HTML page of a calibration on a measurement file",
+    "study": "Monte Carlo: is modelling the U joints worth it?",
+    "demo": "the whole workflow on the sample robot",
+}
+"""The one line each command shows in ``prrucal --help`` (its own --help keeps its docstring)."""
+
+
+
+class _WorkflowOrder(typer.core.TyperGroup):
+    """Lists the commands in the order of :data:`OVERVIEW` (workflow order)."""
+
+    def list_commands(self, ctx: Any) -> list[str]:
+        rank = {name: k for k, name in enumerate(OVERVIEW)}
+        return sorted(super().list_commands(ctx), key=lambda n: rank.get(n, len(rank)))
+
+
+app = typer.Typer(
+    cls=_WorkflowOrder, add_completion=False, no_args_is_help=True, rich_markup_mode=None,
+    help="Calibrate a 3-PRRU parallel manipulator measured with a laser tracker.\n\n"
+         "The commands, in workflow order: check, plan, ik, measure (or simulate), import, "
+         "identify, validate, compensate, report.",
+    epilog="Every option: prrucal COMMAND --help. The guide and the references: the "
+           "project's docs/ folder, a MkDocs site (pip install 'prrucal[docs]' && mkdocs "
+           "serve), starting with docs/guide.md.")
 
 
 def _version(value: bool) -> None:
@@ -42,7 +77,7 @@ for _cmd, _name in ((plan_commands.check, None), (plan_commands.ik, None),
                     (fit_commands.identify, None), (deliver_commands.validate, None),
                     (deliver_commands.compensate, None), (deliver_commands.report, None),
                     (virtual_commands.study, None), (virtual_commands.demo, None)):
-    app.command(name=_name)(_cmd)
+    app.command(name=_name, short_help=OVERVIEW.get(_name or _cmd.__name__))(_cmd)
 
 
 def main() -> None:
