@@ -1,7 +1,9 @@
-"""The Python API: the README's example runs as written; the top-level names are the library's."""
+"""The Python API: the docs' example runs as written; the top-level names are the library's,
+run with BLAS on one thread, refuse misuse with a sentence, and work together."""
 
 from __future__ import annotations
 
+import os
 import re
 import subprocess
 import sys
@@ -18,24 +20,28 @@ from prrucal.deliver import validate
 from prrucal.fit import calibration, identify
 from prrucal.virtual.simulate import make_machine
 
-README = Path(__file__).resolve().parent.parent / "README.md"
+ROOT = Path(__file__).resolve().parent.parent
+API_PAGE = ROOT / "docs" / "api.md"
 
 
 def _first_python_block() -> str:
-    text = README.read_text(encoding="utf-8")
-    section = text[text.index("\n## Python API"):]
-    return re.search(r"```python\n(.*?)```", section, re.DOTALL).group(1)
+    return re.search(r"```python\n(.*?)```", API_PAGE.read_text(encoding="utf-8"),
+                     re.DOTALL).group(1)
 
 
-def test_readme_example_runs_in_an_empty_folder(tmp_path):
+def test_docs_example_runs_in_an_empty_folder(tmp_path):
     proc = subprocess.run([sys.executable, "-c", _first_python_block()], cwd=tmp_path,
-                          capture_output=True, text=True, timeout=120)
+                          capture_output=True, text=True, timeout=300,
+                          env={**os.environ, "PYTHONPATH": str(ROOT)})
     assert proc.returncode == 0, proc.stderr
     figures = [float(x) for x in re.findall(r"\d+\.\d+", proc.stdout)]
-    assert len(figures) == 2, proc.stdout
-    nominal, calibrated = figures
+    assert len(figures) == 3, proc.stdout
+    nominal, calibrated, predicted = figures
     assert 0.05 < nominal < 5  # a machine with ~0.2 mm / 1 mrad errors, in mm
     assert calibrated < 0.1 * nominal
+    assert 0.5 < calibrated / predicted < 2  # the in-memory covariance predicts it
+    assert f"{nominal:.3f} mm nominal, {calibrated:.4f} mm calibrated" in \
+        API_PAGE.read_text(encoding="utf-8")  # the page prints what it prints
 
 
 def test_every_name_resolves_and_none_is_a_module():
@@ -49,9 +55,10 @@ def test_every_name_resolves_and_none_is_a_module():
 def test_names_are_the_library_functions_and_submodules_stay_modules():
     from prrucal import cli  # noqa: F401  (imports the submodules, as a command would
 
-    assert prrucal.identify_errors is identify.identify
-    assert prrucal.validate_calibration is validate.validate
-    assert prrucal.load_calibration is calibration.load_calibration
+    assert prrucal.identify_errors.__wrapped__ is identify.identify
+    assert prrucal.validate_calibration.__wrapped__ is validate.validate
+    assert prrucal.load_calibration.__wrapped__ is calibration.load_calibration
+    assert prrucal.Calibration is calibration.Calibration  # classes as they are
     assert isinstance(prrucal.fit.identify, types.ModuleType)
     assert isinstance(prrucal.deliver.validate, types.ModuleType)
 
@@ -96,3 +103,84 @@ def test_calibration_of_equals_the_saved_file(sample_robot, tmp_path):
     np.testing.assert_allclose(memory.registration.R, loaded.registration.R, atol=1e-15)
     np.testing.assert_allclose(memory.registration.t, loaded.registration.t, atol=1e-12)
     assert memory.kind == loaded.kind == "complete"
+
+
+def test_exported_functions_run_blas_on_one_thread(monkeypatch):
+    """Inside an exported function BLAS has one thread; outside, the process's setting."""
+    from threadpoolctl import threadpool_info
+
+    from prrucal.model import kinematics
+
+    seen = []
+    real = kinematics.inverse
+
+    def spy(*args, **kwargs):
+        seen.append({i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"})
+        return real(*args, **kwargs)
+
+    wrapped = prrucal.api.entry_point(spy, "inverse")
+    robot = prrucal.load_robot(prrucal.sample_robot_path())
+    before = {i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"}
+    wrapped(prrucal.Model.nominal(robot), np.array([400.0]), np.zeros(1), np.zeros(1))
+    assert seen == [{1}]
+    assert {i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"} == before
+    monkeypatch.setattr(prrucal.api, "BLAS_THREADS", None)
+    wrapped(prrucal.Model.nominal(robot), np.array([400.0]), np.zeros(1), np.zeros(1))
+    assert seen[1] == before
+
+
+def test_misuse_is_a_sentence_not_an_attribute_error(sample_robot):
+    machine = make_machine(sample_robot, np.random.default_rng(1))
+    d = setpoints(sample_robot, 3, seed=2)
+    pair = prrucal.noise_model(sample_robot, tracker_noise=prrucal.parse_tracker_noise(
+        "range=0.005,angle=6"))
+    with pytest.raises(prrucal.PrrucalError, match=r"measure\(\): 'tracker_noise' must be a "
+                       r"TrackerNoise or None, got a tuple \(noise_model\(\) returns"):
+        prrucal.measure(sample_robot, machine, d, rng=1, tracker_noise=pair)
+    prrucal.measure(sample_robot, machine, d, rng=1, tracker_noise=pair[1])  # as it says
+    with pytest.raises(prrucal.PrrucalError, match=r"identify_errors\(\): 'robot' must be a "
+                       r"Robot, got a str \(a file name: read it first"):
+        prrucal.identify_errors("robot.yaml", None)
+    with pytest.raises(prrucal.PrrucalError, match=r"validate_calibration\(\): missing a "
+                       r"required argument: 'meas'"):
+        prrucal.validate_calibration(sample_robot, None)
+    meas = prrucal.measure(sample_robot, machine, d, rng=1)
+    with pytest.raises(prrucal.PrrucalError, match=r"'calibration' must be a Calibration"):
+        prrucal.validate_calibration(sample_robot, meas, meas)
+
+
+def test_in_memory_calibration_predicts_like_the_saved_one(sample_robot, tmp_path):
+    machine = make_machine(sample_robot, np.random.default_rng(4))
+    meas = prrucal.measure(sample_robot, machine, setpoints(sample_robot, 30, seed=5), rng=6)
+    held = prrucal.measure(sample_robot, machine, setpoints(sample_robot, 10, seed=8), rng=9)
+    result = prrucal.identify_errors(sample_robot, meas)
+    prrucal.save_calibration(result, sample_robot, tmp_path / "cal.yaml")
+    loaded = prrucal.load_calibration(tmp_path / "cal.yaml", sample_robot)
+    memory = prrucal.calibration_of(result, sample_robot)
+    assert memory.covariance_names == loaded.covariance_names
+    np.testing.assert_allclose(memory.covariance, loaded.covariance, rtol=1e-10, atol=0)
+    a, b = (prrucal.validation_figures(prrucal.validate_calibration(sample_robot, c, held))
+            for c in (memory, loaded))
+    assert a["predicted"] is not None and a["ratio"] is not None
+    assert a["predicted"]["rms"] == pytest.approx(b["predicted"]["rms"], rel=1e-8)
+
+
+def test_read_measurements_selects_a_set_as_the_cli_does(sample_robot, tmp_path):
+    machine = make_machine(sample_robot, np.random.default_rng(1))
+    meas = prrucal.measure(sample_robot, machine, setpoints(sample_robot, 6, seed=2), rng=7)
+    rows = [{"pose_id": "base", "target": k, "x": v[0], "y": v[1], "z": v[2], "set": ""}
+            for k, v in meas.base.items()]
+    rows += [{"pose_id": p, "target": t, "d1": meas.d[i, 0], "d2": meas.d[i, 1],
+              "d3": meas.d[i, 2], "x": meas.points[i, j, 0], "y": meas.points[i, j, 1],
+              "z": meas.points[i, j, 2], "set": "calibration" if i < 4 else "validation"}
+             for i, p in enumerate(meas.pose_ids) for j, t in enumerate(sample_robot.targets)
+             if meas.mask[i, j]]
+    path = tmp_path / "m.csv"
+    pd.DataFrame(rows).to_csv(path, index=False, float_format="%.17g")
+    held = prrucal.read_measurements(path, sample_robot, set_name="validation")
+    assert held.pose_ids == meas.pose_ids[4:] and held.base.keys() == meas.base.keys()
+    assert prrucal.read_measurements(path, sample_robot, set_name="all").pose_ids == \
+        meas.pose_ids
+    with pytest.raises(prrucal.PrrucalError, match=r"m\.csv: --set nosuch: no poses in that "
+                       r"set \(sets: calibration, validation\)"):
+        prrucal.read_measurements(path, sample_robot, set_name="nosuch")

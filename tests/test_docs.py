@@ -69,9 +69,9 @@ def campaign(tmp_path_factory):
 
 def test_every_guide_block_runs(campaign):
     work, runs = campaign
-    assert len(runs) == len(blocks("guide.md", "bash", "python")) >= 10
     for lang, code, proc in runs:
         assert proc.returncode == 0, f"{lang} block failed:\n{code}\n{proc.stderr[-2000:]}"
+    assert len(runs) == len(blocks("guide.md", "bash", "python")) >= 10
     for name in ("cal.yaml", "cal-u.yaml", "compensation.yaml", "after.csv", "report.html"):
         assert (work / name).exists(), name
 
@@ -206,8 +206,10 @@ def test_built_site_has_the_generated_reference_and_the_api(site):
             for opt in param.opts:
                 assert opt in commands, (title, opt)
     api = (site / "api" / "index.html").read_text()
-    for name in ("identify", "calibration_of", "read_measurements", "validate"):
-        assert f'id="prrucal.' in api and name in api, name
+    documented = re.findall(r"^::: ([\w.]+)$", (DOCS / "api.md").read_text(), re.M)
+    assert len(documented) >= 25
+    for name in documented:
+        assert f'id="{name}"' in api, name
 
 
 @pytest.mark.skipif(CHROMIUM is None, reason="chromium is not installed")
