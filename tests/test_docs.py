@@ -107,8 +107,9 @@ def test_command_reference_lists_every_option_of_every_command():
     assert len(commands) >= 13 and {"prrucal import", "prrucal identify"} <= set(sections)
     for title, cmd, ctx in commands:
         for param in cmd.get_params(ctx):
-            if param.param_type_name == "argument":
-                assert param.name in sections[title], (title, param.name)
+            if param.param_type_name == "argument":  # by the name --help shows for it
+                assert f"`{param.get_help_record(ctx)[0]}`" in sections[title], title
+                continue
             for opt in (*param.opts, *param.secondary_opts):
                 assert re.search(rf"`[^`]*{re.escape(opt)}\b", sections[title]), (title, opt)
     assert "<!-- prrucal-commands -->" in (DOCS / "commands.md").read_text()
@@ -203,8 +204,9 @@ def test_built_site_has_the_generated_reference_and_the_api(site):
     commands = (site / "commands" / "index.html").read_text()
     for title, cmd, ctx in hook().commands():
         for param in cmd.get_params(ctx):
-            for opt in param.opts:
-                assert opt in commands, (title, opt)
+            if param.param_type_name == "option":
+                for opt in (*param.opts, *param.secondary_opts):
+                    assert f"{opt}" in commands, (title, opt)
     api = (site / "api" / "index.html").read_text()
     documented = re.findall(r"^::: ([\w.]+)$", (DOCS / "api.md").read_text(), re.M)
     assert len(documented) >= 25

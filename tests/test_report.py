@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import html
 import json
+import re
 import shutil
 import subprocess
 import sys
@@ -243,22 +245,53 @@ def chromium(profile: Path, *args: str) -> subprocess.CompletedProcess:
                            *args], capture_output=True, text=True, timeout=120, check=True)
 
 
+PROBE = """<script>addEventListener('load', () => {
+  const column = document.body.getBoundingClientRect();
+  const shown = e => { const r = e.getBoundingClientRect(); return r.width > 50 && r.height > 50; };
+  const figures = [...document.querySelectorAll('figure')]
+    .filter(f => [...f.querySelectorAll('svg')].some(shown)).map(f => f.id);
+  const wide = [...document.body.querySelectorAll('*')].filter(e => {
+    const r = e.getBoundingClientRect();
+    return r.width > 0 && (r.right > column.right + 1 || r.left < column.left - 1);
+  }).map(e => e.tagName + (e.id ? '#' + e.id : ''));
+  const out = document.createElement('pre');
+  out.id = 'probe';
+  out.textContent = JSON.stringify({figures, wide: wide.slice(0, 5), nwide: wide.length,
+                                    text: document.body.innerText});
+  document.body.appendChild(out);
+});</script>"""
+
+
+def rendered(report: Path, tmp_path: Path) -> dict:
+    """What Chromium shows of a report (1200 px wide window): the ids of the figures drawn
+    at a visible size, the elements reaching beyond the text column, and the page's text as
+    a reader sees it (innerText), measured in the page after it has loaded."""
+    page = tmp_path / "probed.html"
+    page.write_text(report.read_text().replace("</body>", PROBE + "</body>"))
+    dom = chromium(tmp_path / "profile", "--window-size=1200,3000", "--virtual-time-budget=5000",
+                   "--dump-dom", page.as_uri()).stdout
+    probe = re.search(r'<pre id="probe">(.*?)</pre>', dom, re.S).group(1)
+    return json.loads(html.unescape(probe))
+
+
 @pytest.mark.skipif(CHROMIUM is None, reason="chromium is not installed")
-def test_chromium_renders_a_long_page_naming_the_held_out_rms(demo, tmp_path):
+def test_chromium_shows_the_held_out_rms_every_plot_and_nothing_beyond_the_column(demo, tmp_path):
     import matplotlib.image
 
-    url = (demo / "report.html").as_uri()
     png = tmp_path / "page.png"
-    chromium(tmp_path / "profile", f"--screenshot={png}", "--window-size=1200,3000", url)
+    chromium(tmp_path / "profile", f"--screenshot={png}", "--window-size=1200,3000",
+             (demo / "report.html").as_uri())
     pixels = matplotlib.image.imread(png)[:, :, :3]
     inked = (pixels < 0.9).any(axis=2)
     assert inked[:900].mean() > 0.02    # the first screen is not blank
     assert inked[900:].mean() > 0.02    # and the page goes on beyond it
-    dom = chromium(tmp_path / "profile", "--dump-dom", url).stdout
+    seen = rendered(demo / "report.html", tmp_path)
     held_out = validate_json(demo, "validation")["after"]["rms"]
-    assert f"held-out RMS {held_out:.4f} mm" in dom
-    assert dom.count("<svg") >= 4
-    assert np.isfinite(held_out)
+    assert np.isfinite(held_out) and f"held-out RMS {held_out:.4f} mm" in seen["text"]
+    figures = [f for f in seen["figures"] if f]
+    assert len(figures) == len(set(figures)) >= len(PLOTS)  # every plot drawn, once
+    assert set(PLOTS) <= set(figures)
+    assert seen["nwide"] == 0, seen["wide"]
 
 
 def test_a_pose_without_kinematics_is_listed_not_fatal(demo, tmp_path):

@@ -509,7 +509,7 @@ table.summary td:first-child{font-weight:600;white-space:nowrap}
 figure{margin:.6em 0;break-inside:avoid}figure svg{width:100%;height:auto}
 figcaption{font-size:8.5pt;color:#444}
 h3{font-size:10pt;margin:.8em 0 .2em;break-after:avoid}
-div.limbs{display:grid;grid-template-columns:repeat(3,1fr);gap:4px}
+div.limbs{display:flex;flex-wrap:wrap;gap:4px 12px}
 table.params{font-size:7pt;margin:0}table.params td,table.params th{padding:1px 3px}
 ul.why{font-size:8pt}
 @page{size:A4;margin:15mm}
