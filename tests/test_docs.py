@@ -3,6 +3,7 @@ command, robot.yaml's reference has every key, and the built site renders in a b
 
 from __future__ import annotations
 
+import importlib
 import importlib.util
 import os
 import re
@@ -235,3 +236,25 @@ def test_guide_renders_in_chromium_within_the_text_column(site, tmp_path):
                                                              dom).group(1)))
     assert probe_values == {"wide": "0", "images": "1"}
     assert "The drift check" in dom and "Identify the geometric errors" in dom
+
+
+def test_help_is_one_screen_in_workflow_order_pointing_to_the_docs():
+    app_module = importlib.import_module("prrucal.cli.app")  # the module, not the Typer app
+    res = subprocess.run([sys.executable, "-c", MAIN, "--help"], capture_output=True,
+                         text=True, env={**os.environ, "PYTHONPATH": str(ROOT), "COLUMNS": "80"},
+                         check=True)
+    lines = res.stdout.splitlines()
+    assert len(lines) <= 40 and max(map(len, lines)) <= 80
+    start = lines.index("Commands:") + 1
+    end = lines.index("", start)  # the epilog follows the list
+    listed = [line.split()[0] for line in lines[start:end]]
+    registered = {c.name or c.callback.__name__.rstrip("_")
+                  for c in app_module.app.registered_commands}
+    assert set(listed) == registered and registered <= set(app_module.OVERVIEW)
+    order = list(app_module.OVERVIEW)
+    assert listed == sorted(listed, key=order.index)
+    assert listed[:3] == ["check", "plan", "ik"]
+    for name in listed:  # one line each, the overview's
+        line = next(li for li in lines[start:end] if li.split()[:1] == [name])
+        assert line.split(None, 1)[1] == app_module.OVERVIEW[name]
+    assert "docs/guide.md" in res.stdout
