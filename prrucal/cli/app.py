@@ -81,7 +81,7 @@ for _cmd, _name in ((plan_commands.check, None), (plan_commands.ik, None),
 
 
 def main() -> None:
-    """Console entry point (BLAS on one thread: the matrices here are small, see README)."""
+    """Console entry point (BLAS on one thread: the matrices here are small, docs/api.md)."""
     warnings.simplefilter("ignore", RuntimeWarning)  # results carry status flags instead
     for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ.setdefault(var, "1")  # before numpy is first imported, by a command
