@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 import yaml
 
+import prrucal
 from prrucal.model.robot import KEYS, load_robot
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -258,3 +259,22 @@ def test_help_is_one_screen_in_workflow_order_pointing_to_the_docs():
         line = next(li for li in lines[start:end] if li.split()[:1] == [name])
         assert line.split(None, 1)[1] == app_module.OVERVIEW[name]
     assert "docs/guide.md" in res.stdout
+
+
+def test_api_page_file_example_runs_in_the_guides_folder(campaign):
+    """The API page's second example reads the Guide's measurement file, one set, weighted."""
+    work, _ = campaign
+    code = blocks("api.md", "python")[1][1]
+    assert 'set_name="calibration"' in code
+    proc = subprocess.run([sys.executable, "-c", code], cwd=work, capture_output=True,
+                          text=True, timeout=300, env={**os.environ, "PYTHONPATH": str(ROOT)})
+    assert proc.returncode == 0, proc.stderr
+    assert re.fullmatch(r"\d+ unknowns estimated, converged: True\n", proc.stdout)
+    robot = load_robot(work / "robot.yaml")
+    from prrucal.deliver.validate import to_json, validate
+    from prrucal.fit.calibration import load_calibration
+
+    held_out = prrucal.read_measurements(work / "measurements.csv", robot, set_name="validation")
+    ours, cli = (to_json(validate(robot, load_calibration(work / name, robot), held_out))
+                 for name in ("cal-python.yaml", "cal.yaml"))  # cal.yaml: the Guide's identify
+    assert ours["after"]["rms"] == pytest.approx(cli["after"]["rms"], rel=0.05)
