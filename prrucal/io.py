@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import contextlib
+import errno
 import os
+import re
 import sys
 import tempfile
 from collections.abc import Iterator
@@ -38,24 +40,64 @@ _LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
 """libyaml's parser where PyYAML has it (a large calibration covariance parses 10× faster)."""
 
 
-def _construct(node: yaml.Node, key: tuple, marks: Marks, path: str,
-               scalars: yaml.SafeLoader) -> Any:
-    """Plain Python value of a composed YAML node; records each node's (line, column)."""
-    marks[key] = (node.start_mark.line + 1, node.start_mark.column + 1)
-    if isinstance(node, yaml.MappingNode):
-        out: dict[Any, Any] = {}
-        for knode, vnode in node.value:
-            line, col = knode.start_mark.line + 1, knode.start_mark.column + 1
-            if not isinstance(knode, yaml.ScalarNode):
-                raise PrrucalError("a mapping key must be a plain value", path, line, col)
-            k = scalars.construct_object(knode)
-            if k in out:
-                raise PrrucalError(f"duplicate key '{k}'", path, line, col)
-            out[k] = _construct(vnode, (*key, k), marks, path, scalars)
-        return out
-    if isinstance(node, yaml.SequenceNode):
-        return [_construct(v, (*key, i), marks, path, scalars) for i, v in enumerate(node.value)]
-    return scalars.construct_object(node)
+ALIAS_FACTOR = 4
+"""A YAML document may expand (through aliases) to at most this many nodes per character of
+its text, plus :data:`ALIAS_SLACK`: an alias bomb is refused before it is expanded."""
+ALIAS_SLACK = 1000
+MAX_INT = 2**53
+"""Largest |integer| in a YAML file (beyond, no length, angle or count means anything)."""
+_INT_TAG, _FLOAT_TAG = "tag:yaml.org,2002:int", "tag:yaml.org,2002:float"
+_DECIMAL_INT = re.compile(r"[-+]?(?:0|[1-9][0-9]*)")
+_DECIMAL_FLOAT = re.compile(r"[-+]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][-+]?[0-9]+)?"
+                            r"|[-+]?\.(?:inf|Inf|INF)|\.(?:nan|NaN|NAN)")
+
+
+class _Builder:
+    """Plain Python values of a composed YAML document, with a budget of nodes (aliases
+    expanded) and strict numbers: decimal only (YAML 1.1 would read ``0x1F``, ``012``,
+    ``1_000`` or ``1:30`` as numbers: refused), integers within ±:data:`MAX_INT`."""
+
+    def __init__(self, path: str, budget: int) -> None:
+        self.path, self.budget, self.marks = path, budget, {}
+        self.scalars = yaml.SafeLoader("")
+
+    def fail(self, message: str, node: yaml.Node) -> PrrucalError:
+        return PrrucalError(message, self.path, node.start_mark.line + 1,
+                            node.start_mark.column + 1)
+
+    def scalar(self, node: yaml.ScalarNode) -> Any:
+        if node.tag in (_INT_TAG, _FLOAT_TAG):
+            text = node.value.strip()
+            pattern = _DECIMAL_INT if node.tag == _INT_TAG else _DECIMAL_FLOAT
+            if not pattern.fullmatch(text):
+                raise self.fail(f"'{text:.40}' is not a decimal number (no hex, octal, "
+                                "underscores or sexagesimal; quote it if it is text)", node)
+            if node.tag == _INT_TAG and abs(int(text)) > MAX_INT:
+                raise self.fail(f"integer {text[:20]}… is out of range (at most "
+                                f"{MAX_INT:.3g} in size)", node)
+        return self.scalars.construct_object(node)
+
+    def build(self, node: yaml.Node, key: tuple) -> Any:
+        self.budget -= 1
+        if self.budget < 0:
+            raise self.fail("the YAML aliases expand to far more than the file holds "
+                            "(an alias bomb?): refused", node)
+        self.marks[key] = (node.start_mark.line + 1, node.start_mark.column + 1)
+        if isinstance(node, yaml.MappingNode):
+            out: dict[Any, Any] = {}
+            for knode, vnode in node.value:
+                if not isinstance(knode, yaml.ScalarNode):
+                    raise self.fail("a mapping key must be a plain value", knode)
+                if knode.tag == "tag:yaml.org,2002:merge":
+                    raise self.fail("YAML merge keys (<<) are not accepted", knode)
+                k = self.scalar(knode)
+                if k in out:
+                    raise self.fail(f"duplicate key '{k}'", knode)
+                out[k] = self.build(vnode, (*key, k))
+            return out
+        if isinstance(node, yaml.SequenceNode):
+            return [self.build(v, (*key, i)) for i, v in enumerate(node.value)]
+        return self.scalar(node)
 
 
 def load_yaml(path: str | Path, text: str | None = None) -> tuple[Any, Marks]:
@@ -63,6 +105,8 @@ def load_yaml(path: str | Path, text: str | None = None) -> tuple[Any, Marks]:
     text = read_text(path) if text is None else text
     try:
         node = yaml.compose(text, Loader=_LOADER)
+    except RecursionError:
+        raise PrrucalError("not valid here: the YAML nests too deeply", path) from None
     except yaml.MarkedYAMLError as exc:
         mark = exc.problem_mark or exc.context_mark
         line, col = (mark.line + 1, mark.column + 1) if mark else (None, None)
@@ -70,12 +114,11 @@ def load_yaml(path: str | Path, text: str | None = None) -> tuple[Any, Marks]:
         raise PrrucalError(f"not valid YAML: {problem}", path, line, col) from None
     except yaml.YAMLError as exc:
         raise PrrucalError(f"not valid YAML: {exc}", path) from None
-    marks: Marks = {}
     if node is None:
         raise PrrucalError("empty YAML file", path)
-    scalars = yaml.SafeLoader("")
+    builder = _Builder(str(path), ALIAS_FACTOR * len(text) + ALIAS_SLACK)
     try:
-        data = _construct(node, (), marks, str(path), scalars)
+        data = builder.build(node, ())
     except RecursionError:
         raise PrrucalError("not valid here: a YAML alias refers to itself (or nests too "
                            "deeply)", path) from None
@@ -83,9 +126,11 @@ def load_yaml(path: str | Path, text: str | None = None) -> tuple[Any, Marks]:
         mark = exc.problem_mark
         line, col = (mark.line + 1, mark.column + 1) if mark else (None, None)
         raise PrrucalError(f"not valid YAML: {exc.problem}", path, line, col) from None
+    except (ValueError, OverflowError) as exc:  # e.g. a date out of range
+        raise PrrucalError(f"not valid YAML: {exc}", path) from None
     finally:
-        scalars.dispose()
-    return data, marks
+        builder.scalars.dispose()
+    return data, builder.marks
 
 
 def check_output(path: str | Path) -> Path:
@@ -101,25 +146,49 @@ def check_output(path: str | Path) -> Path:
     return target
 
 
+def umask_mode() -> int:
+    """The mode a new file gets from the process umask (0o644 under the usual 022)."""
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return 0o666 & ~mask
+
+
+def _write_error(exc: OSError, path: str | Path | None) -> PrrucalError:
+    what = "standard output" if path is None or str(path) == "-" else str(path)
+    why = "disk full" if exc.errno == errno.ENOSPC else (exc.strerror or str(exc))
+    return PrrucalError(f"cannot write the output ({why}); nothing written", what)
+
+
 @contextlib.contextmanager
 def atomic_write(path: str | Path | None) -> Iterator[Any]:
     """Write to a temporary file next to ``path`` and rename it into place on success.
 
     ``None`` or ``-`` writes to standard output, and a path that exists but is not a regular
-    file (``/dev/null``, a named pipe) is written directly. On any exception nothing is left
-    behind.
+    file (``/dev/null``, a named pipe) is written directly. The file gets the umask's mode
+    (:func:`umask_mode`). On any exception nothing is left behind; a write error (disk full)
+    is a :class:`PrrucalError` naming the output.
     """
-    if path is None or str(path) == "-":
-        yield sys.stdout
-        sys.stdout.flush()
-        return
-    target = check_output(path)
-    if target.exists() and not target.is_file():  # /dev/null, a FIFO: write, never replace
-        with open(target, "w", newline="", encoding="utf-8") as fh:
-            yield fh
-        return
+    try:
+        if path is None or str(path) == "-":
+            yield sys.stdout
+            sys.stdout.flush()
+            return
+        target = check_output(path)
+        if target.exists() and not target.is_file():  # /dev/null, a FIFO: write, never replace
+            with open(target, "w", newline="", encoding="utf-8") as fh:
+                yield fh
+            return
+        yield from _replace(target)
+    except BrokenPipeError:
+        raise
+    except OSError as exc:
+        raise _write_error(exc, path) from None
+
+
+def _replace(target: Path) -> Iterator[Any]:
     fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
     try:
+        os.fchmod(fd, umask_mode())
         with os.fdopen(fd, "w", newline="", encoding="utf-8") as fh:
             yield fh
         os.replace(tmp, target)

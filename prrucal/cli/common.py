@@ -96,6 +96,23 @@ class LazyProgress:
             self.bar.stop()
 
 
+def outputs_not_inputs(outputs: Any, *inputs: Any) -> None:
+    """Refuse an output that is one of the inputs, by file identity (``os.path.samefile``:
+    a symlink, a hard link or another spelling of an input is that input), before anything
+    is read. ``outputs``: one name or a sequence; None and ``-`` are skipped."""
+    names = [outputs] if outputs is None or isinstance(outputs, (str, Path)) else outputs
+    for out in names:
+        if out is None or str(out) in ("", "-") or not os.path.exists(out):
+            continue
+        for src in inputs:
+            if src is None or str(src) == "-" or not os.path.exists(src):
+                continue
+            if os.path.samefile(out, src):
+                raise PrrucalError(f"the output '{out}' is the input file '{src}': refused "
+                                   "(nothing read, nothing written); choose another output "
+                                   "name")
+
+
 def read_robot(path: Path) -> Robot:
     """robot.yaml, checked (:func:`prrucal.model.robot.load_robot`)."""
     from ..model.robot import load_robot

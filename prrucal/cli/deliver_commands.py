@@ -14,6 +14,7 @@ from .common import (
     SetOpt,
     command,
     err,
+    outputs_not_inputs,
     read_measurements,
     read_robot,
     write_report,
@@ -51,6 +52,7 @@ def validate(
     from ..fit import calibration as cal
     from ..measurement import tables
 
+    outputs_not_inputs(output, measurements, robot, calibration, commanded)
     rb = read_robot(robot)
     calib = cal.load_calibration(calibration, rb)
     meas = read_measurements(measurements, rb, subset)
@@ -88,6 +90,7 @@ def compensate(
     from ..io import write_text
     from ..measurement import tables
 
+    outputs_not_inputs(output, robot, calibration, poses)
     if (poses is None) == (grid is None):
         raise PrrucalError("give either a poses CSV or --grid, not both or neither")
     if max_interpolation_error is not None and (grid is None or max_interpolation_error <= 0):
@@ -126,6 +129,7 @@ def report(
     from ..fit import calibration as cal
     from ..io import write_text
 
+    outputs_not_inputs(output, measurements, robot, calibration, compensation)
     rb = read_robot(robot)
     calib = cal.load_calibration(calibration, rb)
     write_text(output, rp.build(rb, calib, measurements, compensation))

@@ -16,6 +16,7 @@ from .common import (
     SetOpt,
     command,
     err,
+    outputs_not_inputs,
     read_measurements,
     read_robot,
 )
@@ -137,6 +138,7 @@ def identify(
     from ..measurement.noise import noise_model, parse_tracker_noise
     from ..measurement.weights import measurement_weights
 
+    outputs_not_inputs(output, measurements, robot)
     rb = read_robot(robot)
     if model not in MODELS:
         raise PrrucalError(f"--model must be one of {', '.join(MODELS)}, not '{model}'")

@@ -11,6 +11,7 @@ from .common import (
     RobotOpt,
     command,
     err,
+    outputs_not_inputs,
     read_robot,
 )
 
@@ -44,6 +45,7 @@ def import_(
     """
     from ..measurement import tables, tracker
 
+    outputs_not_inputs(output, tracker_csv, setpoints, robot)
     rb = read_robot(robot)
     table, report = tracker.import_tracker(tracker_csv, setpoints, rb, fmt=fmt, units=units,
                                            pattern=pattern, columns=columns,

@@ -17,6 +17,7 @@ from .common import (
     RobotOpt,
     command,
     err,
+    outputs_not_inputs,
     read_robot,
     write_report,
 )
@@ -44,6 +45,7 @@ def check(
     """
     from ..plan import check as ck
 
+    outputs_not_inputs(output, robot_file)
     write_report(output, as_json, ck.check(read_robot(robot_file)), ck.to_json, ck.summary_lines)
 
 
@@ -97,6 +99,7 @@ def ik(poses: Annotated[str, typer.Argument(
     from ..measurement import tables
     from ..plan import poses as poses_mod
 
+    outputs_not_inputs(output, poses, robot, calibration, compensation)
     if compensation is not None:
         from ..deliver import controller
 
@@ -125,6 +128,7 @@ def fk(setpoints: Annotated[str, typer.Argument(
     from ..measurement import tables
     from ..plan import poses as poses_mod
 
+    outputs_not_inputs(output, setpoints, robot, calibration)
     _kinematics_table(robot, calibration, uncertainty, output,
                       lambda m, c: poses_mod.fk_table(m, tables.read_setpoints(setpoints), c),
                       "setpoints gave no pose within the limits")
@@ -164,6 +168,7 @@ def plan(
     from ..measurement.noise import parse_tracker_noise
     from ..plan.plan import plan_poses
 
+    outputs_not_inputs(output, robot)
     if noise is not None and tracker_noise is not None:
         raise PrrucalError("give --noise or --tracker-noise, not both")
     rb = read_robot(robot)

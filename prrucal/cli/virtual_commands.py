@@ -18,6 +18,7 @@ from .common import (
     RobotOpt,
     command,
     err,
+    outputs_not_inputs,
     read_robot,
 )
 
@@ -65,6 +66,8 @@ def simulate(
     from ..virtual import simulate as sim
     from ..virtual.truth import load_machine, machine_truth
 
+    outputs_not_inputs((output, truth), setpoints, robot, machine)
+    outputs_not_inputs(truth, output)
     rb = read_robot(robot)
     sigma, spherical = noise_model(
         rb, noise, None if tracker_noise is None else parse_tracker_noise(tracker_noise))
@@ -149,6 +152,7 @@ def study(
                            "--u-scale ≥ 0")
     if scheduler is not None and jobs != 1:
         raise PrrucalError("give --jobs or --scheduler, not both (the cluster has its workers)")
+    outputs_not_inputs(output, robot)
     if output is not None and output != "-":
         check_output(output)  # before the trials, not after
     rb = read_robot(robot or sample_robot_path())
