@@ -440,7 +440,8 @@ def test_the_controller_reproduces_the_nodes(robot, cal, tmp_path):
     poses = pd.DataFrame({"pose_id": [f"N{n['index']}" for n in nodes],
                           "z": [n["z"] for n in nodes], "alpha": [n["alpha"] for n in nodes],
                           "beta": [n["beta"] for n in nodes]})
-    out = controller.interpolated_table(robot, controller.load_compensation(str(path)), poses)
+    out = controller.interpolated_table(robot, controller.load_compensation(str(path), robot),
+                                      poses)
     corrected = np.array([[n["corrected"][f"d{i}"] for i in (1, 2, 3)] for n in nodes])
     np.testing.assert_allclose(out[["d1", "d2", "d3"]].to_numpy(), corrected, atol=1e-9)
     gamma = np.array([n["parasitic"]["gamma"] for n in nodes])

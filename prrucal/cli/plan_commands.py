@@ -106,10 +106,10 @@ def ik(poses: Annotated[str, typer.Argument(
         if calibration is not None or uncertainty:
             raise PrrucalError("give --calibration (and --uncertainty) or --compensation, "
                                "not both")
-        table = controller.load_compensation(compensation)
-        tables.write_table(controller.interpolated_table(read_robot(robot), table,
-                                                         tables.read_poses(poses), poses),
-                           output)
+        rb = read_robot(robot)
+        table = controller.load_compensation(compensation, rb)
+        tables.write_table(controller.interpolated_table(rb, table, tables.read_poses(poses),
+                                                         poses), output)
         return
     _kinematics_table(robot, calibration, uncertainty, output,
                       lambda m, c: poses_mod.ik_table(m, tables.read_poses(poses), c),

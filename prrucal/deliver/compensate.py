@@ -34,11 +34,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
 from ..errors import PrrucalError
 from ..fit.calibration import Calibration
-from ..io import dump_yaml
+from ..io import dump_yaml, load_yaml
 from ..model import kinematics as kin
 from ..model.robot import Robot
 from .interpolation import TableGrid
@@ -57,7 +56,7 @@ USABLE = ("ok", "workspace_limit")
 """IK statuses of a node the table lists (outside the z/tilt limits: computed and marked)."""
 GRID_DECIMALS = 9
 """Grid values are rounded to this many decimals (removes start + k·step float noise)."""
-_NUMBER = r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?"
+_NUMBER = r"[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?"
 _AXIS = re.compile(r"\s*(?P<name>[A-Za-z_]\w*)\s*=\s*(?P<spec>.*?)\s*")
 
 
@@ -520,16 +519,10 @@ def output_format(fmt: str | None, output: str | None) -> str:
 
 
 def load_table(path: str) -> dict[str, Any]:
-    """A compensation YAML as plain data (checks the format line)."""
-    from ..io import read_text
-
-    try:
-        data = yaml.load(read_text(path), Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader))
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        raise PrrucalError(f"not valid YAML ({getattr(exc, 'problem', exc)})", path,
-                           None if mark is None else mark.line + 1,
-                           None if mark is None else mark.column + 1) from None
+    """A compensation YAML as plain data (safe YAML of :func:`prrucal.io.load_yaml`: no
+    duplicate keys, aliases bounded, decimal numbers; checks the format line). The strict
+    reader of what a controller runs is :func:`prrucal.deliver.controller.load_compensation`."""
+    data, _ = load_yaml(path)
     if not isinstance(data, dict) or data.get("format") != FORMAT:
         raise PrrucalError(f"not a prrucal compensation table (expected format: {FORMAT})",
                            path)
