@@ -79,6 +79,9 @@ def compensate(
         help="halve grid steps until the trilinear error of the offsets is at most MM")] = None,
     fmt: Annotated[str | None, typer.Option(
         "--format", help="yaml or csv (default: from the -o name, else yaml)")] = None,
+    allow_unreachable: Annotated[bool, typer.Option(
+        "--allow-unreachable", help="write the table even if some nodes are unreachable "
+                                    "(listed under 'unreachable')")] = False,
     output: OutOpt = None,
 ) -> None:
     """Compensation table for the controller.
@@ -104,6 +107,7 @@ def compensate(
         df = tables.read_poses(poses)
         table = comp.compensation_table(rb, calib, df[["z", "alpha", "beta"]].to_numpy(float),
                                         pose_ids=df["pose_id"].tolist(), source=poses)
+    comp.check_reachable(table, rb, allow_unreachable)
     write_text(output, comp.dumps_csv(table) if kind == "csv" else comp.dumps(table))
     for line in comp.summary_lines(table):
         err.print(line, markup=False, soft_wrap=True)

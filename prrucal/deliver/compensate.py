@@ -21,11 +21,8 @@ flat table.
 
 from __future__ import annotations
 
-import csv
 import datetime as dt
 import hashlib
-import io
-import json
 import math
 import re
 from dataclasses import dataclass
@@ -37,10 +34,17 @@ import numpy as np
 
 from ..errors import PrrucalError
 from ..fit.calibration import Calibration
-from ..io import dump_yaml, load_yaml
+from ..io import load_yaml
 from ..model import kinematics as kin
 from ..model.robot import Robot
 from .interpolation import TableGrid
+from .table_text import (  # noqa: F401  (the table as text: re-exported)
+    csv_columns,
+    csv_row,
+    dumps,
+    dumps_csv,
+    output_format,
+)
 
 FORMAT = "prrucal-compensation/1"
 AXES = ("z", "alpha", "beta")
@@ -237,6 +241,14 @@ class Solutions:
         """(N,3) corrected − nominal d1..d3 (mm); NaN where not reachable."""
         return np.where(self.reachable[:, None], self.corrected.d - self.nominal.d, np.nan)
 
+    @property
+    def parasitic(self) -> np.ndarray:
+        """(N,3) calibrated − nominal parasitic x, y (mm), gamma (deg); NaN where not
+        reachable (the controller interpolates this and adds the nominal closed form)."""
+        c, n = self.corrected.coords, self.nominal.coords
+        dev = np.column_stack([c[:, :2] - n[:, :2], np.degrees(c[:, 5] - n[:, 5])])
+        return np.where(self.reachable[:, None], dev, np.nan)
+
 
 def compensation_table(robot: Robot, calibration: Calibration, zab_deg: np.ndarray, *,
                        grid: dict[str, np.ndarray] | None = None,
@@ -353,8 +365,8 @@ def interpolation_error(robot: Robot, calibration: Calibration, grid: dict[str, 
     table = offset_grid(grid, solutions)
     kinds = check_points(grid, seed)
     zab = np.concatenate(list(kinds.values()))
-    exact = Solutions.at(robot, calibration, zab).offsets
-    e = np.abs(table(zab) - exact)
+    at_points = Solutions.at(robot, calibration, zab)
+    e = np.abs(table(zab) - at_points.offsets)
     valid = np.isfinite(e).all(axis=1)
     out: dict[str, Any] = {"method": "trilinear", "rms": None, "max": None,
                            "points": int(valid.sum())}
@@ -368,11 +380,32 @@ def interpolation_error(robot: Robot, calibration: Calibration, grid: dict[str, 
         part = e[lo:hi][valid[lo:hi]]
         if kind.startswith("along "):
             out["along"][kind[6:]] = float(part.max()) if part.size else None
+    out["parasitic"] = parasitic_error(grid, solutions, zab, at_points)
     out["checked_at"] = ("cell centres, grid-line midpoints along each axis and random "
                          "points inside the grid")
     out["of"] = ("the setpoint offsets d1..d3 (mm): trilinear value − exact (calibrated − "
                  "nominal IK) at the point")
     return out
+
+
+def parasitic_error(grid: dict[str, np.ndarray], solutions: Solutions, zab: np.ndarray,
+                    at_points: Solutions) -> dict[str, Any]:
+    """Error of the controller's parasitic x, y, γ at the check points ``zab``: nominal
+    closed form + trilinear(calibrated − nominal at the nodes) − calibrated model.
+
+    ``rms``, ``max`` over x, y (mm) and gamma (deg) together, each in its unit, like the
+    offsets'; ``components``: max |e| of each."""
+    shape = tuple(grid[a].size for a in AXES)
+    table = TableGrid(tuple(grid[a] for a in AXES), solutions.parasitic.reshape(*shape, 3))
+    e = np.abs(table(zab) - at_points.parasitic)
+    valid = np.isfinite(e).all(axis=1)
+    if not valid.any():
+        return {"rms": None, "max": None, "components": None}
+    return {"rms": float(np.sqrt(np.mean(e[valid] ** 2))), "max": float(e[valid].max()),
+            "components": dict(zip(("x", "y", "gamma"), e[valid].max(axis=0).tolist(),
+                                   strict=True)),
+            "of": "parasitic x, y (mm), gamma (deg): nominal closed form + trilinear "
+                  "deviation − calibrated model at the point"}
 
 
 def halve(grid: dict[str, np.ndarray], axis: str) -> dict[str, np.ndarray]:
@@ -421,100 +454,6 @@ def grid_table(robot: Robot, calibration: Calibration, grid: dict[str, np.ndarra
                               interpolation=check)
 
 
-def _scalar(v: Any) -> str:
-    """A YAML plain scalar as PyYAML's safe dumper writes it (floats round-trip exactly)."""
-    if v is None or isinstance(v, bool):
-        return {None: "null", True: "true", False: "false"}[v]
-    if isinstance(v, int):
-        return str(v)
-    if isinstance(v, float):
-        if not math.isfinite(v):
-            return ".nan" if math.isnan(v) else (".inf" if v > 0 else "-.inf")
-        text = repr(v).lower()
-        return text.replace("e", ".0e", 1) if "." not in text and "e" in text else text
-    return json.dumps(str(v), ensure_ascii=False)
-
-
-def _items(key: str, rows: list[dict[str, Any]]) -> list[str]:
-    """Block list of mappings whose values are scalars or flat mappings (flow style)."""
-    if not rows:
-        return [f"{key}: []"]
-    out = [f"{key}:"]
-    for row in rows:
-        for i, (k, v) in enumerate(row.items()):
-            text = ("{" + ", ".join(f"{a}: {_scalar(b)}" for a, b in v.items()) + "}"
-                    if isinstance(v, dict) else _scalar(v))
-            out.append(f"{'- ' if i == 0 else '  '}{k}: {text}")
-    return out
-
-
-def dumps(table: dict[str, Any]) -> str:
-    """YAML text of a compensation table.
-
-    The header goes through the YAML dumper; the node lists are written directly (same layout
-    and values, 20× faster for large grids).
-    """
-    header = {k: v for k, v in table.items() if k not in ("nodes", "unreachable")}
-    lines = _items("nodes", table.get("nodes", [])) + _items("unreachable",
-                                                             table.get("unreachable", []))
-    return dump_yaml(header) + "\n".join(lines) + "\n"
-
-
-# ---------------------------------------------------------------- CSV
-
-
-def csv_columns(table: dict[str, Any]) -> list[str]:
-    """Columns of the flat table: the node fields, nested ones flattened (``offset_d1``)."""
-    ids = ["pose_id"] if "poses" in table else []
-    return ["index", *ids, "z", "alpha", "beta", "reachable", "outside_limits",
-            *(f"{g}_d{i}" for g in ("nominal", "corrected", "offset") for i in (1, 2, 3)),
-            "x", "y", "gamma", "reason"]
-
-
-def csv_row(node: dict[str, Any]) -> dict[str, Any]:
-    """One node as a flat row: ``nominal.d1`` → ``nominal_d1``, ``parasitic.x`` → ``x``."""
-    row: dict[str, Any] = {"reachable": "reason" not in node}
-    for key, value in node.items():
-        if isinstance(value, dict):
-            row.update({k if key == "parasitic" else f"{key}_{k}": v for k, v in value.items()})
-        else:
-            row[key] = value
-    return row
-
-
-def dumps_csv(table: dict[str, Any]) -> str:
-    """CSV text: one row per node in index order (unreachable nodes too, with empty
-    setpoints and their reason); floats written to round-trip exactly, booleans true/false."""
-    columns = csv_columns(table)
-    rows = sorted(map(csv_row, table["nodes"] + table["unreachable"]), key=lambda r: r["index"])
-    buf = io.StringIO()
-    writer = csv.writer(buf, lineterminator="\n")
-    writer.writerow(columns)
-    for row in rows:
-        writer.writerow(["" if row.get(c) is None else
-                         (str(row[c]).lower() if isinstance(row[c], bool) else
-                          repr(row[c]) if isinstance(row[c], float) else row[c])
-                         for c in columns])
-    return buf.getvalue()
-
-
-def output_format(fmt: str | None, output: str | None) -> str:
-    """``yaml`` or ``csv``: from --format, else from the -o name (``.csv``), else yaml.
-
-    A name that contradicts --format is an error."""
-    suffix = Path(output).suffix.lower() if output and output != "-" else ""
-    implied = {".csv": "csv", ".yaml": "yaml", ".yml": "yaml"}.get(suffix)
-    if fmt is None:
-        return implied or "yaml"
-    fmt = fmt.lower()
-    if fmt not in ("yaml", "csv"):
-        raise PrrucalError(f"--format must be yaml or csv, not '{fmt}'")
-    if implied is not None and implied != fmt:
-        raise PrrucalError(f"--format {fmt} contradicts the output name '{output}' "
-                           f"(a {implied} name)")
-    return fmt
-
-
 # ---------------------------------------------------------------- reading
 
 
@@ -527,6 +466,30 @@ def load_table(path: str) -> dict[str, Any]:
         raise PrrucalError(f"not a prrucal compensation table (expected format: {FORMAT})",
                            path)
     return data
+
+
+def _region(nodes: list[dict[str, Any]]) -> str:
+    """``z 360..370, alpha -15..15, beta -15..-5`` of a list of nodes."""
+    return ", ".join(f"{a} {min(n[a] for n in nodes):g}..{max(n[a] for n in nodes):g}"
+                     for a in AXES)
+
+
+def check_reachable(table: dict[str, Any], robot: Robot, allow_unreachable: bool) -> None:
+    """Refuse a table with no reachable node, and (unless ``allow_unreachable``) one with
+    any: how many, where (the region of the unreachable nodes) and why (the first reason)."""
+    bad, n = table["unreachable"], len(table["nodes"]) + len(table["unreachable"])
+    if not bad:
+        return
+    lo = robot.z_limits[0]
+    metres = (" — its z values look like metres: z is in mm" if
+              max(abs(b["z"]) for b in bad) * 100 < lo else "")
+    what = f"{len(bad)} of {n} node(s) unreachable ({_region(bad)}; e.g. {bad[0]['reason']})"
+    if not table["nodes"]:
+        raise PrrucalError(f"no node is reachable: {what}{metres}; nothing written")
+    if not allow_unreachable:
+        raise PrrucalError(f"{what}{metres}; nothing written: choose nodes inside the "
+                           "workspace, or --allow-unreachable to write the table with them "
+                           "listed under 'unreachable'")
 
 
 def summary_lines(table: dict[str, Any]) -> list[str]:
@@ -545,4 +508,8 @@ def summary_lines(table: dict[str, Any]) -> list[str]:
             f"max {check['max']:.2g} mm, RMS {check['rms']:.2g} mm at {check['points']} "
             "points between the nodes" if check["max"] is not None else
             "not checked (no point between reachable nodes)"))
+        par = check.get("parasitic") or {}
+        if par.get("max") is not None:
+            lines.append(f"interpolation error of the parasitic x, y (mm), gamma (deg): max "
+                         f"{par['max']:.2g}, RMS {par['rms']:.2g}")
     return lines
