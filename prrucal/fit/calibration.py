@@ -23,7 +23,7 @@ from ..io import dump_yaml, load_yaml, read_text
 from ..measurement.registration import Registration
 from ..model import kinematics as kin
 from ..model.error_model import REGISTRATION_NAMES
-from ..model.robot import Robot, canonical, differences
+from ..model.robot import Robot, canonical, content_sha256, differences
 
 if TYPE_CHECKING:
     from .identify import Result
@@ -197,6 +197,10 @@ def check_robot(block: Any, robot: Robot, fail: Callable[[tuple, str], PrrucalEr
     if not isinstance(sha, str):
         raise fail(("robot",), "not a valid calibration: 'robot.sha256' (the robot.yaml it "
                                "was made for) is missing")
+    content = block.get("content")
+    if content is not None and (not isinstance(content, dict) or content_sha256(content) != sha):
+        raise fail(("robot", "content"), "robot.content does not match robot.sha256 (the "
+                                         "calibration was edited?)")
     if sha == robot.sha256:
         return
     name, file = block.get("name", "?"), block.get("file", "robot.yaml")
@@ -230,31 +234,11 @@ def load_calibration(path: str | Path, robot: Robot) -> Calibration:
 
     if not isinstance(data, dict) or data.get("format") != FORMAT:
         raise fail(("format",), f"not a prrucal calibration (expected format: {FORMAT})")
+    if "units" in data and data["units"] != {"length": "mm", "angle": "deg"}:
+        raise fail(("units",), "units must be {length: mm, angle: deg}")
     check_robot(data.get("robot"), robot, fail)
     model = kin.Model.nominal(robot)
-    index = {p.name: k for k, p in enumerate(model.catalogue)}
-    dev = np.zeros(len(index))
-    params = data.get("parameters")
-    if not isinstance(params, list):
-        raise fail(("parameters",), "'parameters' must be a list")
-    seen: set[str] = set()
-    for k, row in enumerate(params):
-        if not isinstance(row, dict) or row.get("name") not in index:
-            raise fail(("parameters", k), f"unknown parameter entry {row!r:.60}")
-        if row["name"] in seen:
-            raise fail(("parameters", k), f"parameter {row['name']} is listed twice")
-        seen.add(row["name"])
-        value = row.get("deviation")
-        if isinstance(value, bool) or not isinstance(value, (int, float)) \
-                or not math.isfinite(value):
-            raise fail(("parameters", k, "deviation"),
-                       f"deviation of parameter {row['name']} must be a finite number")
-        p = model.catalogue[index[row["name"]]]
-        dev[index[row["name"]]] = math.radians(value) if p.unit == "rad" else value
-    missing = [name for name in index if name not in seen]
-    if missing:
-        raise fail(("parameters",), f"{len(missing)} parameter(s) missing, e.g. {missing[0]} "
-                                    "(a calibration lists all of them; file cut short?)")
+    dev, status = _deviations(data.get("parameters"), model, fail)
     reg = data.get("registration") or {}
     try:
         R = np.array(reg["R"], float).reshape(3, 3)
@@ -265,12 +249,71 @@ def load_calibration(path: str | Path, robot: Robot) -> Calibration:
         raise fail(("registration", "R"), "registration R is not a rotation matrix")
     registration = Registration(R, t, bool(reg.get("identified_with_parameters", False)),
                                 dict(reg.get("base_reference_residuals") or {}))
-    cov, names = _covariance(data, index, fail)
+    cov, names = _covariance(data, {p.name: k for k, p in enumerate(model.catalogue)}, status,
+                             fail)
     return Calibration(model.with_deviation(dev), registration, str(data.get("model")),
                        str(path), data, cov, names)
 
 
-def _covariance(data: dict[str, Any], index: dict[str, int], fail: Callable[..., PrrucalError],
+MAX_DEVIATION = {"mm": 50.0, "deg": 30.0}
+"""Largest |deviation| accepted (a geometric error beyond this is not a calibration)."""
+
+
+def _finite(value: Any) -> bool:
+    return not isinstance(value, bool) and isinstance(value, (int, float)) and \
+        math.isfinite(value)
+
+
+def _deviations(params: Any, model: kin.Model, fail: Callable[[tuple, str], PrrucalError]
+                ) -> tuple[np.ndarray, dict[str, Any]]:
+    """The deviation vector (internal units) and each parameter's status, each row checked
+    against the robot's catalogue: known name once, unit and nominal (when given) the
+    robot's, deviation a finite number within :data:`MAX_DEVIATION`, zero when held."""
+    index = {p.name: k for k, p in enumerate(model.catalogue)}
+    if not isinstance(params, list):
+        raise fail(("parameters",), "'parameters' must be a list")
+    dev, seen, status = np.zeros(len(index)), set(), {}
+    for k, row in enumerate(params):
+        if not isinstance(row, dict) or row.get("name") not in index:
+            raise fail(("parameters", k), f"unknown parameter entry {row!r:.60}")
+        name = row["name"]
+        if name in seen:
+            raise fail(("parameters", k), f"parameter {name} is listed twice")
+        seen.add(name)
+        p = model.catalogue[index[name]]
+        unit = "deg" if p.unit == "rad" else p.unit
+        if "unit" in row and row["unit"] != unit:
+            raise fail(("parameters", k, "unit"), f"unit of {name} must be {unit}, not "
+                                                  f"{row['unit']!r:.20}")
+        nominal = math.degrees(p.nominal) if p.unit == "rad" else p.nominal
+        if "nominal" in row and not (_finite(row["nominal"]) and abs(row["nominal"] - nominal)
+                                     <= 1e-9 * max(1.0, abs(nominal))):
+            raise fail(("parameters", k, "nominal"), f"nominal of {name} is {nominal:.12g} "
+                                                     f"{unit} in robot.yaml, not "
+                                                     f"{row['nominal']!r:.20}")
+        value = row.get("deviation")
+        if not _finite(value) or abs(value) > MAX_DEVIATION[unit]:
+            raise fail(("parameters", k, "deviation"), f"deviation of parameter {name} must be "
+                                                       f"a finite number within ±"
+                                                       f"{MAX_DEVIATION[unit]:g} {unit}")
+        status[name] = row.get("status")
+        if status[name] == "held" and value != 0:
+            raise fail(("parameters", k, "deviation"), f"{name} is held at nominal: its "
+                                                       f"deviation must be 0, not {value:g}")
+        dev[index[name]] = math.radians(value) if p.unit == "rad" else value
+    missing = [name for name in index if name not in seen]
+    if missing:
+        raise fail(("parameters",), f"{len(missing)} parameter(s) missing, e.g. {missing[0]} "
+                                    "(a calibration lists all of them; file cut short?)")
+    return dev, status
+
+
+PSD_TOL = 1e-8
+"""Smallest eigenvalue accepted of the covariance's correlation matrix: −PSD_TOL (rounding)."""
+
+
+def _covariance(data: dict[str, Any], index: dict[str, int], status: dict[str, Any],
+                fail: Callable[..., PrrucalError],
                 ) -> tuple[np.ndarray | None, tuple[str, ...]]:
     """The ``covariance`` section: (k,k) matrix and its names; (None, ()) when absent."""
     section = data.get("covariance")
@@ -285,10 +328,32 @@ def _covariance(data: dict[str, Any], index: dict[str, int], fail: Callable[...,
     unknown = [n for n in names if n not in index and n not in REGISTRATION_NAMES]
     if unknown:
         raise fail(("covariance", "names"), f"covariance of an unknown parameter '{unknown[0]}'")
+    twice = sorted({n for n in names if names.count(n) > 1})
+    if twice:
+        raise fail(("covariance", "names"), f"covariance names {twice[0]} twice")
+    held = [n for n in names if status.get(n) == "held"]
+    if held:
+        raise fail(("covariance", "names"), f"covariance of {held[0]}, which is held at "
+                                            "nominal")
+    absent = [n for n, s in status.items() if s in ("identified", "combination")
+              and n not in names]
+    if absent:
+        raise fail(("covariance", "names"), f"the covariance lacks {absent[0]}, which was "
+                                            f"estimated (status {status[absent[0]]})")
     if C.shape != (k, k) or not np.all(np.isfinite(C)) or not np.allclose(
             C, C.T, rtol=1e-9, atol=1e-12 * float(np.abs(np.diag(C)).max(initial=0.0))):
         raise fail(("covariance", "matrix"), f"covariance matrix must be a finite symmetric "
                                              f"{k}×{k} matrix")
+    if k and not (np.diag(C) > 0).all():
+        j = int(np.argmin(np.diag(C)))
+        raise fail(("covariance", "matrix"), f"covariance: the variance of {names[j]} must be "
+                                             f"> 0, not {C[j, j]:g}")
+    scale = 1 / np.sqrt(np.diag(C))
+    lowest = float(np.linalg.eigvalsh(C * scale[:, None] * scale[None, :]).min(initial=1.0))
+    if lowest < -PSD_TOL:
+        raise fail(("covariance", "matrix"), f"covariance matrix is not positive "
+                                             f"semi-definite (its correlation matrix has the "
+                                             f"eigenvalue {lowest:.3g})")
     return C, names
 
 
