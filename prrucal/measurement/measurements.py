@@ -48,6 +48,10 @@ class Measurements:
     def n_poses(self) -> int:
         return len(self.pose_ids)
 
+MIN_SIGMA, MAX_SIGMA = 1e-6, 1e3
+"""Accepted per-point 1-sigma sx, sy, sz (mm): below 1 nm the weights overflow the solver,
+above 1 m a point means nothing."""
+
 
 def _located(df: pd.DataFrame, bad: np.ndarray, column: str, message: str,
              path: str) -> PrrucalError:
@@ -85,9 +89,11 @@ def from_table(df: pd.DataFrame, robot: Robot, path: str = "measurements") -> Me
     has_sigmas = all(c in df.columns for c in SIGMA_COLUMNS)
     if has_sigmas:
         for c in SIGMA_COLUMNS:  # empty (NaN) is "not given"; a given 1-sigma must be > 0
-            bad = (df[c].to_numpy(float) <= 0) | np.isinf(df[c].to_numpy(float))
+            v = df[c].to_numpy(float)
+            bad = (v < MIN_SIGMA) | (v > MAX_SIGMA)  # NaN compares False: empty passes
             if bad.any():
-                raise _located(df, bad, c, f"{c} must be a positive 1-sigma (mm) or empty", path)
+                raise _located(df, bad, c, f"{c} must be a positive 1-sigma (mm) within "
+                               f"{MIN_SIGMA:g}..{MAX_SIGMA:g}, or empty", path)
     base_rows = df[base_rows_mask]
     base = BaseReferences(_base_sets(base_rows, ["x", "y", "z"]))
     base_sigmas = _base_sets(base_rows, list(SIGMA_COLUMNS)) if has_sigmas else {}

@@ -143,6 +143,13 @@ def _where(marks: Marks, key: tuple) -> tuple[int | None, int | None]:
     return marks.get(key, (None, None))
 
 
+MAX_NUMBER = 1e6
+"""Largest |number| of robot.yaml: mm (1 km) or deg; beyond, it means nothing here."""
+MAX_CONDITION = 1e12
+MAX_POINTS = 1000
+"""Most targets (and most base references) a robot.yaml may list."""
+
+
 class _Reader:
     """Typed access to the parsed YAML with errors that name the key and its position."""
 
@@ -177,6 +184,9 @@ class _Reader:
             raise self.fail(key, f"must be a number, got {value!r}" + _as_text_hint(value))
         if not math.isfinite(value):
             raise self.fail(key, "must be finite")
+        bound = MAX_CONDITION if key == ("limits", "condition") else MAX_NUMBER
+        if abs(value) > bound:
+            raise self.fail(key, f"must be within ±{bound:g} (mm, deg), got {value:g}")
         if positive and value <= 0:
             raise self.fail(key, f"must be > 0, got {value}")
         return float(value)
@@ -205,6 +215,8 @@ class _Reader:
         value = self.get(key)
         if not isinstance(value, dict) or not value:
             raise self.fail(key, "must be a non-empty mapping name: [x, y, z]")
+        if len(value) > MAX_POINTS:
+            raise self.fail(key, f"{len(value):,} points: at most {MAX_POINTS:,} are accepted")
         out, normals = {}, {}
         for name in value:
             if not isinstance(name, str) or not name.strip() or "," in name:

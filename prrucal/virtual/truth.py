@@ -18,6 +18,9 @@ from .simulate import JOINTS, ErrorSizes, VirtualMachine, _nominal_lines
 TRUTH_FORMAT = "prrucal virtual machine 1"
 """The ``format`` line of a truth YAML (``simulate --truth``; read back by ``--machine``)."""
 
+UNITS = {"length": "mm", "angle": "deg"}
+MAX_ERROR_SCALE = 100.0
+"""Largest ``error_scale`` of a truth file (the tolerances against robot.yaml grow with it)."""
 RIGID_TOL = 1e-9
 """Largest |RᵀR − I| entry and |direction| − 1 accepted in a truth file."""
 
@@ -136,7 +139,14 @@ def machine_from_truth(data: Any, marks: dict, path: str, robot: Robot) -> Virtu
         raise r.fail(("d_ref",), f"{d_ref:.6f} mm, but {_robot_label(robot)} gives "
                                  f"{robot.d_ref:.6f} mm: the machine was made for another "
                                  "robot geometry")
+    if data.get("units", UNITS) != UNITS:
+        raise r.fail(("units",), "must be {length: mm, angle: deg}")
     scale = float(r.array(("error_scale",), ()))
+    if not 0 <= scale <= MAX_ERROR_SCALE:
+        raise r.fail(("error_scale",), f"must be in 0..{MAX_ERROR_SCALE:g}, not {scale:g}")
+    limbs = r.get(("limbs",))
+    if not isinstance(limbs, dict) or set(limbs) != {"L1", "L2", "L3"}:
+        raise r.fail(("limbs",), "must have exactly the limbs L1, L2, L3")
     dirs, pts, home = np.zeros((3, 5, 3)), np.zeros((3, 5, 3)), np.zeros((3, 4, 4))
     offsets = np.zeros(3)
     for i in range(3):
@@ -147,6 +157,8 @@ def machine_from_truth(data: Any, marks: dict, path: str, robot: Robot) -> Virtu
                 raise r.fail((*limb, "axes", name, "direction"), "must be a unit vector")
             pts[i, j] = r.array((*limb, "axes", name, "point"), (3,))
         offsets[i] = float(r.array((*limb, "actuator_offset"), ()))
+        if abs(offsets[i]) > np.ptp(robot.actuator_limits):
+            raise r.fail((*limb, "actuator_offset"), "is larger than the actuator range")
         home[i] = r.rigid((*limb, "home"))
     machine = VirtualMachine(d_ref=d_ref, directions=dirs, points=pts, home=home,
                              offsets=offsets, tracker=r.rigid(("tracker", "matrix")),
