@@ -81,14 +81,77 @@ def test_drift_of_a_translated_set(robot):
     assert drift.displacement == pytest.approx(0.3, abs=1e-9)
 
 
-def test_drift_of_a_rotated_set(robot):
+def workspace_points(robot: Robot) -> np.ndarray:
+    """Base references and the targets at the reference pose and the 8 corners of the limits,
+    in {A}: platform pose from scipy's intrinsic XYZ rotation and the three planar limb
+    constraints n_i·(p + R·r2·u_i) = 0 solved by least squares (not the library's code)."""
+    h, (z0, z1), tilt = robot.reference_height, robot.z_limits, robot.tilt
+    out = [robot.base_reference_array]
+    for z, a, b in [(h, 0, 0)] + [(z, a, b) for z in (z0, z1) for a in (-tilt, tilt)
+                                  for b in (-tilt, tilt)]:
+        g = np.arctan2(-np.sin(a) * np.sin(b), np.cos(a) + np.cos(b))
+        Rb = Rotation.from_euler("XYZ", [a, b, g]).as_matrix()
+        phis = np.radians([0.0, 120.0, 240.0])
+        n = np.stack([-np.sin(phis), np.cos(phis)], axis=1)
+        u = np.stack([np.cos(phis), np.sin(phis), 0 * phis], axis=1)
+        rhs = [-robot.platform_radius * np.r_[ni, 0.0] @ Rb @ ui for ni, ui in zip(n, u)]
+        xy = np.linalg.lstsq(n, np.array(rhs), rcond=None)[0]
+        out.append(robot.target_array @ Rb.T + [xy[0], xy[1], z])
+    return np.concatenate(out)
+
+
+def test_drift_of_a_rotated_set_is_judged_at_the_targets_too(robot):
+    R0 = Rotation.from_euler("xyz", [0.2, -0.4, 1.1]).as_matrix()
+    t0 = np.array([2500.0, -300.0, 150.0])
     pts = tracker_points(robot)
     R = Rotation.from_rotvec([0.0, 0.0, 2e-4]).as_matrix()
     centre = pts["A1"]
     turned = {n: R @ (p - centre) + centre for n, p in pts.items()}
     drift = base_drift(robot, {"base": pts, "base-mid": turned})
-    expected = max(np.linalg.norm(turned[n] - pts[n]) for n in pts)
+    q = workspace_points(robot) @ R0.T + t0
+    expected = np.linalg.norm((q - centre) @ R.T + centre - q, axis=1).max()
+    at_base = max(np.linalg.norm(turned[n] - pts[n]) for n in pts)
+    assert expected > 1.05 * at_base  # the targets move more than the base references
     assert drift.displacement == pytest.approx(expected, rel=1e-6)
+
+
+def test_a_rotation_within_the_limit_at_the_base_but_not_at_the_targets_is_refused(
+        robot, tmp_path):
+    """Issue 21 item 5: tilting the tracker about the base references' x axis moves them by
+    at most θ·|y| (< 0.05 mm) but the targets, 400 mm up, by about θ·√(y² + z²)."""
+    tr, sp, tracker = session(robot, tmp_path, seed=3)
+    base = tracker[tracker.pose_id == "base"]
+    reg = register_sets(robot, {"base": dict(zip(base.target, base[["x", "y", "z"]]
+                                                 .to_numpy(float)))})
+    theta = 1.5e-4
+    tilt = reg.R @ Rotation.from_rotvec([theta, 0.0, 0.0]).as_matrix() @ reg.R.T
+    end = tracker.pose_id == "Base-End"
+    xyz = base[["x", "y", "z"]].to_numpy(float)
+    origin = reg.t  # {A}'s origin in the tracker frame: the axis passes through it
+    tracker.loc[end, ["x", "y", "z"]] = (xyz - origin) @ tilt.T + origin
+    at_base = np.linalg.norm(tracker.loc[end, ["x", "y", "z"]].to_numpy(float) - xyz,
+                             axis=1).max()
+    assert at_base < 0.05
+    write_table(tracker, tr)
+    first_end = int(np.flatnonzero(end)[0]) + 2
+    err = fails(import_tracker, tr, sp, robot, line=first_end, column=1,
+                match="base-reference sets 'base' and 'base-end' are ")
+    shown = float(re.search(r"are ([0-9.]+) mm apart", err.message)[1])
+    assert 0.05 < shown < 0.1 and "at target" in err.message
+
+
+def test_33000_sets_in_under_a_second(robot):
+    import time
+
+    pts = tracker_points(robot)
+    rng = np.random.default_rng(2)
+    sets = {"base": pts} | {f"base-{k}": {n: p + rng.normal(0, 0.002, 3) for n, p in
+                                          pts.items()} for k in range(33_000)}
+    sets["base-17"] = moved(pts, np.eye(3), [0.0, 0.0, 0.4])
+    started = time.process_time()  # CPU time: the machine may be shared
+    drift = base_drift(robot, sets)
+    assert time.process_time() - started < 1.0
+    assert "base-17" in (drift.first, drift.second) and drift.displacement > 0.39
 
 
 def test_drift_of_a_small_set_is_point_by_point(robot):

@@ -88,53 +88,168 @@ def base_points(robot: Robot, sets: Mapping[str, Mapping[str, np.ndarray]],
 
 @dataclass
 class Drift:
-    """The largest displacement between two base-reference sets after fitting each one."""
+    """The largest displacement found between two base-reference sets, each fitted alone."""
 
     displacement: float
-    """mm: the largest distance between the two fits' images of a base reference."""
+    """mm: the largest distance between the two fits' images of a drift point."""
     first: str
     second: str
+    where: str = ""
+    """The drift point where it is largest (a base reference, or a target at a pose)."""
+
+
+EXACT_PAIRS = 64
+"""Up to this many fitted sets every pair is compared; beyond, a double sweep (linear)."""
+
+
+def drift_points(robot: Robot) -> tuple[np.ndarray, list[str]]:
+    """Points of {A} (M,3) where base-reference sets are compared, and their labels: the base
+    references, and every target at the reference pose and at the 8 corners of the limits
+    (z at its limits, α and β at ±tilt; nominal pose with its parasitic x, y, γ)."""
+    from ..model import kinematics as kin
+
+    h, (z0, z1), tilt = robot.reference_height, robot.z_limits, robot.tilt
+    poses = np.array([(h, 0.0, 0.0)] + [(z, a, b) for z in (z0, z1) for a in (-tilt, tilt)
+                                         for b in (-tilt, tilt)])
+    T = kin.pose_matrix(kin.parasitic(robot, poses[:, 1], poses[:, 2], poses[:, 0]))
+    targets = np.einsum("pij,tj->pti", T[:, :3, :3], robot.target_array) + T[:, None, :3, 3]
+    labels = list(robot.base_references) + [
+        f"target {t} at z={z:g}, alpha={np.degrees(a):g}, beta={np.degrees(b):g}"
+        for z, a, b in poses for t in robot.target_names]
+    return np.concatenate([robot.base_reference_array, targets.reshape(-1, 3)]), labels
+
+
+def set_arrays(robot: Robot, sets: Mapping[str, Mapping[str, np.ndarray]]) -> np.ndarray:
+    """(N, K, 3) measured position of each robot.yaml base reference in each set; NaN where
+    a set lacks it (names robot.yaml does not know are left out)."""
+    slot = {n: k for k, n in enumerate(robot.base_references)}
+    out = np.full((len(sets), len(slot), 3), np.nan)
+    where = [(i, slot[n], p) for i, points in enumerate(sets.values())
+             for n, p in points.items() if n in slot]
+    if where:
+        i, k, p = zip(*where, strict=True)
+        out[list(i), list(k)] = np.asarray(p, dtype=float)
+    return out
+
+
+def _cofactor(X: np.ndarray) -> np.ndarray:
+    """(N,3,3) cofactor matrices, cof(X) = det(X)·X⁻ᵀ (columns: crosses of X's columns)."""
+    c1, c2, c3 = X[..., 0], X[..., 1], X[..., 2]
+    return np.stack([np.cross(c2, c3), np.cross(c3, c1), np.cross(c1, c2)], axis=-1)
+
+
+def _polar(X: np.ndarray, iterations: int = 8) -> np.ndarray:
+    """Orthogonal polar factor of nonsingular (N,3,3) matrices by the scaled Newton iteration
+    X ← (ζX + X⁻ᵀ/ζ)/2, ζ = |det X|^(-1/3), X⁻ᵀ = cof(X)/det X written out (batched LAPACK
+    costs some 20 µs a matrix)."""
+    for _ in range(iterations):
+        cof = _cofactor(X)
+        det = (X * cof).sum(axis=(1, 2)) / 3
+        zeta = np.abs(det) ** (-1 / 3)
+        X = 0.5 * (zeta[:, None, None] * X + cof / (det * zeta)[:, None, None])
+    return X
+
+
+def _kabsch(H: np.ndarray) -> np.ndarray:
+    """Kabsch rotations V·diag(1, 1, d)·Uᵀ of H = U S Vᵀ (N,3,3), d = det(V Uᵀ), without an
+    SVD: H + cof(H)/‖H‖ has the singular vectors of H and, where H has rank 2 (coplanar
+    references), the third singular value σ₁σ₂·d/‖H‖, so the orthogonal polar factor of its
+    transpose is Kabsch's rotation. A full-rank H with det H < 0 (a reflection fits better)
+    is not handled here: the caller leaves it to :func:`rigid_fit`."""
+    norm = np.sqrt((H * H).sum(axis=(1, 2)))[:, None, None]
+    return _polar(np.swapaxes(H + _cofactor(H) / norm, 1, 2))
+
+
+def batch_rigid_fit(src: np.ndarray, dst: np.ndarray) -> tuple[np.ndarray, np.ndarray,
+                                                                 np.ndarray]:
+    """Kabsch fit ``dst ≈ R·src + t`` of each set: src (K,3), dst (N,K,3) with NaN rows
+    missing. Returns R (N,3,3), t (N,3) and (N,) whether the set could be fitted (3 or more
+    references present, not collinear). R is the polar factor of Hᵀ, H = Σ (a − ā)(b − b̄)ᵀ
+    (:func:`rigid_fit`'s rotation); where that is not a proper rotation (a reflection, or
+    not converged), :func:`rigid_fit` itself."""
+    present = np.isfinite(dst).all(axis=2)
+    w = present.astype(float)
+    safe = np.maximum(w.sum(axis=1), 1.0)[:, None]
+    cs = w @ src / safe
+    cd = (w[:, None] @ np.nan_to_num(dst))[:, 0] / safe
+    a = (src[None] - cs[:, None]) * w[..., None]
+    b = (np.nan_to_num(dst) - cd[:, None]) * w[..., None]
+    patterns, which = np.unique(present, axis=0, return_inverse=True)
+    fittable = np.array([_fittable(src[p]) for p in patterns], dtype=bool)
+    fitted = fittable[which.ravel()]
+    H = np.swapaxes(a, 1, 2) @ b
+    R = np.tile(np.eye(3), (len(dst), 1, 1))
+    R[fitted] = _kabsch(H[fitted])
+    scale = (H * H).sum(axis=(1, 2)) ** 1.5
+    off = np.abs(np.swapaxes(R, 1, 2) @ R - np.eye(3)).max(axis=(1, 2))
+    bad = fitted & ((np.linalg.det(H) < -1e-9 * scale) | ~(off < 1e-9))
+    for n in np.flatnonzero(bad):
+        R[n] = rigid_fit(src[present[n]], dst[n, present[n]])[0]
+    t = cd - (R @ cs[..., None])[..., 0]
+    return R, t, fitted
+
+
+def _fittable(points: np.ndarray) -> bool:
+    """At least 3 points, not collinear (as :func:`register_sets` decides)."""
+    if len(points) < 3:
+        return False
+    centred = points - points.mean(axis=0)
+    return bool(np.linalg.matrix_rank(centred, tol=1e-6 * np.abs(centred).max()) >= 2)
+
+
+def _gap(images: np.ndarray, i: int) -> tuple[np.ndarray, np.ndarray]:
+    """Per set: the largest distance to set i over the drift points, and at which point."""
+    d = np.linalg.norm(images - images[i], axis=2)
+    return d.max(axis=1), d.argmax(axis=1)
+
+
+def _widest(images: np.ndarray) -> tuple[float, int, int, int]:
+    """(distance, i, j, point) of the two most distant sets (every pair up to
+    :data:`EXACT_PAIRS` sets; beyond, the farthest set from the first, then the farthest
+    from that one: at least half the largest distance, in linear time)."""
+    if len(images) <= EXACT_PAIRS:
+        d = np.linalg.norm(images[:, None] - images[None], axis=3)
+        i, j, q = np.unravel_index(int(np.argmax(d)), d.shape)
+        return float(d[i, j, q]), int(i), int(j), int(q)
+    far = int(np.argmax(_gap(images, 0)[0]))
+    dist, at = _gap(images, far)
+    j = int(np.argmax(dist))
+    return float(dist[j]), far, j, int(at[j])
 
 
 def base_drift(robot: Robot, sets: Mapping[str, Mapping[str, np.ndarray]]) -> Drift | None:
     """Compare base-reference sets (set → name → (3,) mm); None with fewer than 2 sets.
 
-    Each set with 3 usable references is fitted to robot.yaml on its own (``y = R·a + t``);
-    two fitted sets differ by ``max_a |(R₁a + t₁) − (R₂a + t₂)|`` over robot.yaml's base
-    references ``a``. A set too small to fit is compared point by point with the first fitted
-    set's image of its references. Without any fitted set the sets are compared point by
-    point where they share a reference.
+    Each set with 3 non-collinear references is fitted to robot.yaml on its own
+    (``y = R·a + t``, batched); two fitted sets differ by ``max_q |(R₁q + t₁) − (R₂q + t₂)|``
+    over the :func:`drift_points` q (base references and targets over the workspace). A set
+    too small to fit is compared point by point with the first fitted set's image of its
+    references; without any fitted set, point by point with the first set where they share
+    references. Linear in the number of sets beyond :data:`EXACT_PAIRS`.
     """
     if len(sets) < 2:
         return None
-    nominal = np.array(list(robot.base_references.values()), dtype=float)
-    fits = {s: register_sets(robot, {s: p}) for s, p in sets.items()}
-    fitted = [s for s, f in fits.items() if f is not None]
-    images = {s: fits[s].to_tracker(nominal) for s in fitted}
-    pairs = []
-    for i, a in enumerate(fitted):
-        pairs += [(float(np.linalg.norm(images[a] - images[b], axis=1).max()), a, b)
-                  for b in fitted[i + 1:]]
-    names = list(sets)
-    for b in (s for s in names if fits[s] is None):
-        for a in (fitted[:1] or [s for s in names if s != b]):
-            pairs += _point_gaps(robot, sets, a, b, fits.get(a))
-    return Drift(*max(pairs)) if pairs else None
-
-
-def _point_gaps(robot: Robot, sets: Mapping[str, Mapping[str, np.ndarray]], a: str, b: str,
-                fit: Registration | None) -> list[tuple[float, str, str]]:
-    """Largest distance between set ``b``'s points and set ``a`` (its fit, or its points)."""
-    shared = [n for n in sets[b] if n in robot.base_references and (fit or n in sets[a])]
-    if not shared:
-        return []
-    measured = np.array([sets[b][n] for n in shared], dtype=float)
-    if fit is not None:
-        other = fit.to_tracker(np.array([robot.base_references[n] for n in shared]))
-    else:
-        other = np.array([sets[a][n] for n in shared], dtype=float)
-    first, second = sorted((a, b), key=list(sets).index)
-    return [(float(np.linalg.norm(measured - other, axis=1).max()), first, second)]
+    names, P = list(sets), set_arrays(robot, sets)
+    A = robot.base_reference_array
+    R, t, fitted = batch_rigid_fit(A, P)
+    q, labels = drift_points(robot)
+    found: list[tuple[float, str, str, str]] = []
+    idx = np.flatnonzero(fitted)
+    if idx.size >= 2:
+        images = np.swapaxes(R[idx] @ q.T, 1, 2) + t[idx, None]
+        dist, i, j, at = _widest(images)
+        found.append((dist, names[min(idx[i], idx[j])], names[max(idx[i], idx[j])], labels[at]))
+    small = np.flatnonzero(~fitted)
+    if small.size:
+        ref = int(idx[0]) if idx.size else 0
+        other = (A @ R[ref].T + t[ref])[None] if idx.size else P[ref][None]
+        d = np.linalg.norm(P[small] - other, axis=2)  # NaN where not shared
+        d[small == ref] = np.nan
+        if np.isfinite(d).any():
+            k, n = np.unravel_index(int(np.nanargmax(d)), d.shape)
+            a, b = sorted((ref, int(small[k])))
+            found.append((float(d[k, n]), names[a], names[b], list(robot.base_references)[n]))
+    return Drift(*max(found)) if found else None
 
 
 def off_fit_notes(reg: Registration, tol: float) -> list[str]:

@@ -34,7 +34,7 @@ import pandas as pd
 from ..errors import PrrucalError
 from ..io import read_text
 from ..model.robot import BASE, Robot, base_set, unknown_name
-from .registration import Drift, base_drift, off_fit_notes, register_sets
+from .registration import Drift, base_drift, off_fit_notes, register_sets, set_arrays
 from .sa_export import (
     Comments,
     has_number,
@@ -357,8 +357,9 @@ class ImportReport:
                        f"max {worst:.4f} mm")
         if self.drift is not None:
             d = self.drift
-            out.append(f"base-reference sets {', '.join(self.base_sets)}: largest "
-                       f"displacement {d.displacement:.4f} mm ({d.first} vs {d.second}, "
+            out.append(f"{len(self.base_sets)} base-reference sets "
+                       f"({_first_few(self.base_sets)}): largest displacement "
+                       f"{d.displacement:.4f} mm ({d.first} vs {d.second}, at {d.where}; "
                        f"limit {self.max_drift:g} mm)")
         if self.poses_without_measurements:
             out.append(f"{len(self.poses_without_measurements)} setpoint poses not measured: "
@@ -407,6 +408,20 @@ def _registration(sets: dict[str, dict[str, np.ndarray]], robot: Robot, tol: flo
     return reg.residuals, reg.R, reg.t, "; ".join(off_fit_notes(reg, tol))
 
 
+def _suspect_sets(base: pd.DataFrame, robot: Robot, tol: float) -> list[str]:
+    """The base-reference sets (file order) that :func:`check_units` may refuse: an unknown
+    name, or two references whose distance is off robot.yaml's by more than ``tol`` mm
+    (all sets at once: one call per set would be quadratic in their number)."""
+    grouped = _sets(base)
+    sets = {s: grouped[s] for s in dict.fromkeys(map(str, base["pose_id"]))}
+    unknown = {s for s, points in sets.items() if set(points) - set(robot.base_references)}
+    P, A = set_arrays(robot, sets), robot.base_reference_array
+    i, j = np.triu_indices(len(A), k=1)
+    dev = np.abs(np.linalg.norm(P[:, i] - P[:, j], axis=2) - np.linalg.norm(A[i] - A[j], axis=1))
+    off = np.nan_to_num(dev, nan=0.0).max(axis=1, initial=0.0) > tol
+    return [s for k, s in enumerate(sets) if s in unknown or off[k]]
+
+
 def check_drift(base: pd.DataFrame, robot: Robot, path: str,
                 max_drift: float = MAX_DRIFT) -> Drift | None:
     """Compare the base-reference sets of a tracker table (README).
@@ -421,7 +436,9 @@ def check_drift(base: pd.DataFrame, robot: Robot, path: str,
         first = base["pose_id"].tolist().index(drift.second)
         raise PrrucalError(f"base-reference sets '{drift.first}' and '{drift.second}' are "
                            f"{drift.displacement:.3f} mm apart after fitting each to "
-                           f"robot.yaml (more than --max-drift {max_drift:g} mm): the tracker "
+                           f"robot.yaml, at {drift.where} (more than --max-drift "
+                           f"{max_drift:g} mm, judged at the base references and the "
+                           "targets over the workspace): the tracker "
                            "moved or drifted between them", path, row_lines(base)[first],
                            column_number(base, "pose_id"))
     return drift
@@ -450,7 +467,7 @@ def build_measurements(tracker: pd.DataFrame, setpoints: pd.DataFrame, robot: Ro
     base, poses = tracker[base_mask], tracker[~base_mask]
     base.attrs = {**tracker.attrs, "lines": LineNumbers(lines[base_mask].tolist())}
     poses.attrs = {**tracker.attrs, "lines": LineNumbers(lines[~base_mask].tolist())}
-    for set_name in dict.fromkeys(base["pose_id"].tolist()):
+    for set_name in _suspect_sets(base, robot, tol):  # only these can fail check_units
         in_set = (base["pose_id"] == set_name).to_numpy()
         one = base[in_set]
         one.attrs = {**base.attrs, "lines": LineNumbers(lines[base_mask][in_set].tolist())}
