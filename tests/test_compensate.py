@@ -159,7 +159,10 @@ def test_dumps_round_trip(robot, cal):
     table = co.compensation_table(robot, cal, zab, pose_ids=["0:07 'x'", "far", "007"],
                                   source="poses.csv")
     text = co.dumps(table)
-    assert yaml.safe_load(text) == table
+    loaded = yaml.safe_load(text)
+    body = text[text.index("\nnodes:") + 1:]
+    assert loaded.pop("nodes_sha256") == hashlib.sha256(body.encode()).hexdigest()
+    assert loaded == table
     assert yaml.safe_load(co.dumps({**table, "nodes": []}))["nodes"] == []
 
 

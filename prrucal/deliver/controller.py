@@ -21,6 +21,7 @@ reachable node.
 from __future__ import annotations
 
 import csv
+import hashlib
 import io
 import math
 import re
@@ -46,6 +47,7 @@ from .compensate import (
     outside_limits,
 )
 from .interpolation import TableGrid
+from .table_text import nodes_text
 
 
 @dataclass
@@ -111,7 +113,8 @@ def _yaml_axis(g: Any, fail: Callable[[tuple, str], PrrucalError], a: str) -> np
 
 def _yaml_rows(path: str) -> tuple[dict[str, np.ndarray], list[dict[str, Any]], str, Fail]:
     """Grid, flat typed rows (reachable nodes and unreachable ones), robot sha256, fail."""
-    data, marks = load_yaml(path)
+    text = read_text(path)
+    data, marks = load_yaml(path, text)
 
     def at(key: tuple, message: str) -> PrrucalError:
         while key and key not in marks:
@@ -124,6 +127,11 @@ def _yaml_rows(path: str) -> tuple[dict[str, np.ndarray], list[dict[str, Any]], 
     if not isinstance(data.get("grid"), dict):
         raise at(("grid",), "the table was made for a list of poses, not a grid: a controller "
                             "cannot interpolate it (use compensate --grid)")
+    if "nodes_sha256" in data:
+        body = nodes_text(text)
+        if body is None or hashlib.sha256(body.encode()).hexdigest() != data["nodes_sha256"]:
+            raise at(("nodes_sha256",), "the nodes are not those the table was written with "
+                                        "(nodes_sha256 differs): edited or damaged")
     if data.get("units") != {"length": "mm", "angle": "deg"}:
         raise at(("units",), "units must be {length: mm, angle: deg}")
     robot = data.get("robot")

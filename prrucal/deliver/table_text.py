@@ -4,6 +4,7 @@ directly) and the flat CSV, one row per node (:mod:`prrucal.deliver.compensate` 
 from __future__ import annotations
 
 import csv
+import hashlib
 import io
 import json
 import math
@@ -45,12 +46,22 @@ def dumps(table: dict[str, Any]) -> str:
     """YAML text of a compensation table.
 
     The header goes through the YAML dumper; the node lists are written directly (same layout
-    and values, 20× faster for large grids).
+    and values, 20× faster for large grids), and ``nodes_sha256`` in the header is the sha256
+    of their text (:func:`nodes_text`): a controller's loader can tell an edited node.
     """
     header = {k: v for k, v in table.items() if k not in ("nodes", "unreachable")}
     lines = _items("nodes", table.get("nodes", [])) + _items("unreachable",
                                                              table.get("unreachable", []))
-    return dump_yaml(header) + "\n".join(lines) + "\n"
+    body = "\n".join(lines) + "\n"
+    header["nodes_sha256"] = hashlib.sha256(body.encode()).hexdigest()
+    return dump_yaml(header) + body
+
+
+def nodes_text(text: str) -> str | None:
+    """The node lists of a compensation YAML's text (from the line ``nodes:`` on) as
+    :func:`dumps` wrote them, the text ``nodes_sha256`` is of; None without that line."""
+    at = text.find("\nnodes:")
+    return None if at < 0 else text[at + 1:]
 
 
 # ---------------------------------------------------------------- CSV
