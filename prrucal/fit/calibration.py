@@ -245,8 +245,12 @@ def load_calibration(path: str | Path, robot: Robot) -> Calibration:
         t = np.array(reg["t"], float).reshape(3)
     except (KeyError, TypeError, ValueError):
         raise fail(("registration",), "registration needs R (3×3) and t (3)") from None
-    if not np.all(np.isfinite(R)) or abs(np.linalg.det(R) - 1) > 1e-6:
+    if not np.all(np.isfinite(R)) or np.abs(R.T @ R - np.eye(3)).max() > 1e-6 \
+            or np.linalg.det(R) < 0:
         raise fail(("registration", "R"), "registration R is not a rotation matrix")
+    if not (np.all(np.isfinite(t)) and np.abs(t).max() <= MAX_TRANSLATION):
+        raise fail(("registration", "t"), f"registration t must be finite, within "
+                                          f"±{MAX_TRANSLATION:g} mm")
     registration = Registration(R, t, bool(reg.get("identified_with_parameters", False)),
                                 dict(reg.get("base_reference_residuals") or {}))
     cov, names = _covariance(data, {p.name: k for k, p in enumerate(model.catalogue)}, status,
@@ -308,6 +312,10 @@ def _deviations(params: Any, model: kin.Model, fail: Callable[[tuple, str], Prru
     return dev, status
 
 
+MAX_TRANSLATION = 1e7
+"""mm: the largest registration translation accepted (10 km)."""
+MAX_VARIANCE = 1e6
+"""Largest variance in the covariance (mm² or rad²): a standard error of 1 m or 1000 rad."""
 PSD_TOL = 1e-8
 """Smallest eigenvalue accepted of the covariance's correlation matrix: −PSD_TOL (rounding)."""
 
@@ -344,13 +352,13 @@ def _covariance(data: dict[str, Any], index: dict[str, int], status: dict[str, A
             C, C.T, rtol=1e-9, atol=1e-12 * float(np.abs(np.diag(C)).max(initial=0.0))):
         raise fail(("covariance", "matrix"), f"covariance matrix must be a finite symmetric "
                                              f"{k}×{k} matrix")
-    if k and not (np.diag(C) > 0).all():
-        j = int(np.argmin(np.diag(C)))
+    if k and not ((np.diag(C) > 0) & (np.diag(C) <= MAX_VARIANCE)).all():
+        j = int(np.argmax((np.diag(C) <= 0) | ~(np.diag(C) <= MAX_VARIANCE)))
         raise fail(("covariance", "matrix"), f"covariance: the variance of {names[j]} must be "
-                                             f"> 0, not {C[j, j]:g}")
+                                             f"in (0, {MAX_VARIANCE:g}], not {C[j, j]:g}")
     scale = 1 / np.sqrt(np.diag(C))
     lowest = float(np.linalg.eigvalsh(C * scale[:, None] * scale[None, :]).min(initial=1.0))
-    if lowest < -PSD_TOL:
+    if not lowest >= -PSD_TOL:
         raise fail(("covariance", "matrix"), f"covariance matrix is not positive "
                                              f"semi-definite (its correlation matrix has the "
                                              f"eigenvalue {lowest:.3g})")
