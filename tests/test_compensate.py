@@ -464,3 +464,22 @@ def test_cli_refusals_are_one_line(files, tmp_path):
     line = error_line(run("ik", *R, "--compensation", tmp_path / "poses.yaml",
                           tmp_path / "p.csv"))
     assert "not both" in line
+
+
+def test_a_grid_in_metres_or_with_unreachable_nodes_is_refused(robot, files, tmp_path):
+    """Nothing reachable: refused even with --allow-unreachable, the unit named; some nodes
+    unreachable: refused with where, unless --allow-unreachable."""
+    R = ("--robot", SAMPLE, "-c", files)
+    out = tmp_path / "comp.yaml"
+    for extra in ((), ("--allow-unreachable",)):
+        line = error_line(run("compensate", *R, "--grid", "z=0.45:0.56:0.05,alpha=-10:10:10,"
+                              "beta=-10:10:10", *extra, "-o", out))
+        assert "no node is reachable: 27 of 27" in line and "look like metres" in line
+        assert not out.exists()
+    grid = "z=400:1000:600,alpha=0,beta=0"  # z = 1000 mm is far out of reach
+    line = error_line(run("compensate", *R, "--grid", grid, "-o", out))
+    assert "1 of 2 node(s) unreachable (z 1000..1000" in line and "--allow-unreachable" in line
+    assert not out.exists()
+    ok(run("compensate", *R, "--grid", grid, "--allow-unreachable", "-o", out))
+    table = yaml.safe_load(out.read_text())
+    assert [n["z"] for n in table["unreachable"]] == [1000.0]

@@ -124,18 +124,22 @@ def set_arrays(robot: Robot, sets: Mapping[str, Mapping[str, np.ndarray]]) -> np
     a set lacks it (names robot.yaml does not know are left out)."""
     slot = {n: k for k, n in enumerate(robot.base_references)}
     out = np.full((len(sets), len(slot), 3), np.nan)
-    where = [(i, slot[n], p) for i, points in enumerate(sets.values())
-             for n, p in points.items() if n in slot]
-    if where:
-        i, k, p = zip(*where, strict=True)
-        out[list(i), list(k)] = np.asarray(p, dtype=float)
+    rows, cols, values = [], [], []
+    for i, points in enumerate(sets.values()):
+        for n, p in points.items():
+            if n in slot:
+                rows.append(i)
+                cols.append(slot[n])
+                values.append(p)
+    if values:
+        out[rows, cols] = np.vstack(values)
     return out
 
 
 def _cofactor(X: np.ndarray) -> np.ndarray:
-    """(N,3,3) cofactor matrices, cof(X) = det(X)·X⁻ᵀ (columns: crosses of X's columns)."""
-    c1, c2, c3 = X[..., 0], X[..., 1], X[..., 2]
-    return np.stack([np.cross(c2, c3), np.cross(c3, c1), np.cross(c1, c2)], axis=-1)
+    """(N,3,3) cofactor matrices, cof(X) = det(X)·X⁻ᵀ (rows: crosses of X's other rows)."""
+    a, b, c = X[:, 0], X[:, 1], X[:, 2]  # rows: cof rows are crosses of the other two
+    return np.stack([np.cross(b, c), np.cross(c, a), np.cross(a, b)], axis=1)
 
 
 def _polar(X: np.ndarray, iterations: int = 8) -> np.ndarray:
@@ -174,9 +178,12 @@ def batch_rigid_fit(src: np.ndarray, dst: np.ndarray) -> tuple[np.ndarray, np.nd
     cd = (w[:, None] @ np.nan_to_num(dst))[:, 0] / safe
     a = (src[None] - cs[:, None]) * w[..., None]
     b = (np.nan_to_num(dst) - cd[:, None]) * w[..., None]
-    patterns, which = np.unique(present, axis=0, return_inverse=True)
-    fittable = np.array([_fittable(src[p]) for p in patterns], dtype=bool)
-    fitted = fittable[which.ravel()]
+    codes = present.astype(np.int64) @ (1 << np.arange(present.shape[1], dtype=np.int64)) \
+        if present.shape[1] < 63 else np.unique(present, axis=0, return_inverse=True)[1].ravel()
+    fitted = np.zeros(len(dst), dtype=bool)
+    for code in np.unique(codes):
+        same = codes == code
+        fitted[same] = _fittable(src[present[np.argmax(same)]])
     H = np.swapaxes(a, 1, 2) @ b
     R = np.tile(np.eye(3), (len(dst), 1, 1))
     R[fitted] = _kabsch(H[fitted])
