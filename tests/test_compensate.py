@@ -159,7 +159,10 @@ def test_dumps_round_trip(robot, cal):
     table = co.compensation_table(robot, cal, zab, pose_ids=["0:07 'x'", "far", "007"],
                                   source="poses.csv")
     text = co.dumps(table)
-    assert yaml.safe_load(text) == table
+    loaded = yaml.safe_load(text)
+    body = text[text.index("\nnodes:") + 1:]
+    assert loaded.pop("nodes_sha256") == hashlib.sha256(body.encode()).hexdigest()
+    assert loaded == table
     assert yaml.safe_load(co.dumps({**table, "nodes": []}))["nodes"] == []
 
 
@@ -440,7 +443,8 @@ def test_the_controller_reproduces_the_nodes(robot, cal, tmp_path):
     poses = pd.DataFrame({"pose_id": [f"N{n['index']}" for n in nodes],
                           "z": [n["z"] for n in nodes], "alpha": [n["alpha"] for n in nodes],
                           "beta": [n["beta"] for n in nodes]})
-    out = controller.interpolated_table(robot, controller.load_compensation(str(path)), poses)
+    out = controller.interpolated_table(robot, controller.load_compensation(str(path), robot),
+                                      poses)
     corrected = np.array([[n["corrected"][f"d{i}"] for i in (1, 2, 3)] for n in nodes])
     np.testing.assert_allclose(out[["d1", "d2", "d3"]].to_numpy(), corrected, atol=1e-9)
     gamma = np.array([n["parasitic"]["gamma"] for n in nodes])
@@ -460,3 +464,22 @@ def test_cli_refusals_are_one_line(files, tmp_path):
     line = error_line(run("ik", *R, "--compensation", tmp_path / "poses.yaml",
                           tmp_path / "p.csv"))
     assert "not both" in line
+
+
+def test_a_grid_in_metres_or_with_unreachable_nodes_is_refused(robot, files, tmp_path):
+    """Nothing reachable: refused even with --allow-unreachable, the unit named; some nodes
+    unreachable: refused with where, unless --allow-unreachable."""
+    R = ("--robot", SAMPLE, "-c", files)
+    out = tmp_path / "comp.yaml"
+    for extra in ((), ("--allow-unreachable",)):
+        line = error_line(run("compensate", *R, "--grid", "z=0.45:0.56:0.05,alpha=-10:10:10,"
+                              "beta=-10:10:10", *extra, "-o", out))
+        assert "no node is reachable: 27 of 27" in line and "look like metres" in line
+        assert not out.exists()
+    grid = "z=400:1000:600,alpha=0,beta=0"  # z = 1000 mm is far out of reach
+    line = error_line(run("compensate", *R, "--grid", grid, "-o", out))
+    assert "1 of 2 node(s) unreachable (z 1000..1000" in line and "--allow-unreachable" in line
+    assert not out.exists()
+    ok(run("compensate", *R, "--grid", grid, "--allow-unreachable", "-o", out))
+    table = yaml.safe_load(out.read_text())
+    assert [n["z"] for n in table["unreachable"]] == [1000.0]

@@ -14,6 +14,7 @@ from .common import (
     SetOpt,
     command,
     err,
+    outputs_not_inputs,
     read_measurements,
     read_robot,
     write_report,
@@ -51,6 +52,7 @@ def validate(
     from ..fit import calibration as cal
     from ..measurement import tables
 
+    outputs_not_inputs(output, measurements, robot, calibration, commanded)
     rb = read_robot(robot)
     calib = cal.load_calibration(calibration, rb)
     meas = read_measurements(measurements, rb, subset)
@@ -77,6 +79,9 @@ def compensate(
         help="halve grid steps until the trilinear error of the offsets is at most MM")] = None,
     fmt: Annotated[str | None, typer.Option(
         "--format", help="yaml or csv (default: from the -o name, else yaml)")] = None,
+    allow_unreachable: Annotated[bool, typer.Option(
+        "--allow-unreachable", help="write the table even if some nodes are unreachable "
+                                    "(listed under 'unreachable')")] = False,
     output: OutOpt = None,
 ) -> None:
     """Compensation table for the controller.
@@ -88,6 +93,7 @@ def compensate(
     from ..io import write_text
     from ..measurement import tables
 
+    outputs_not_inputs(output, robot, calibration, poses)
     if (poses is None) == (grid is None):
         raise PrrucalError("give either a poses CSV or --grid, not both or neither")
     if max_interpolation_error is not None and (grid is None or max_interpolation_error <= 0):
@@ -101,6 +107,7 @@ def compensate(
         df = tables.read_poses(poses)
         table = comp.compensation_table(rb, calib, df[["z", "alpha", "beta"]].to_numpy(float),
                                         pose_ids=df["pose_id"].tolist(), source=poses)
+    comp.check_reachable(table, rb, allow_unreachable)
     write_text(output, comp.dumps_csv(table) if kind == "csv" else comp.dumps(table))
     for line in comp.summary_lines(table):
         err.print(line, markup=False, soft_wrap=True)
@@ -126,6 +133,7 @@ def report(
     from ..fit import calibration as cal
     from ..io import write_text
 
+    outputs_not_inputs(output, measurements, robot, calibration, compensation)
     rb = read_robot(robot)
     calib = cal.load_calibration(calibration, rb)
     write_text(output, rp.build(rb, calib, measurements, compensation))
