@@ -1,0 +1,205 @@
+"""Assignment by position (``import --assign position``; README: Tracker files).
+
+Every point is matched, in measurement order, to a base reference or a (pose, target) by
+where the nominal model puts it: base references at robot.yaml's positions in {A}, targets
+at the nominal forward kinematics of the pose's setpoints, both mapped into the export frame
+by a rigid frame found from the data. The frame is fitted to the points named as robot.yaml's
+base references when there are at least three; otherwise each hypothesis is tried that the
+first (or the last) points are the base references, or that the first points are the first
+pose's targets, in every order, and the hypotheses that place every point are kept.
+
+The matching rule, with ``tol`` mm (default :data:`POSITION_TOL`, about ten times the
+nominal model's error on a machine within its tolerances and far below the targets'
+spacing): a point may be a base reference, a target of the current pose (again: a repeated
+shot) or an unmeasured target of a later pose; the earliest pose with a candidate within
+``tol`` takes it and becomes the current pose. A point with no candidate, or with two
+within ``tol`` (two targets, or a base reference and a target), is refused with its line.
+A base reference shot again after the first set goes into set ``base-2`` (then ``base-3``…).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from itertools import permutations
+
+import numpy as np
+import pandas as pd
+
+from ..errors import PrrucalError
+from ..model import kinematics as kin
+from ..model.robot import Robot
+from .registration import rigid_fit
+from .tables import LineNumbers
+
+POSITION_TOL = 10.0
+"""Default matching tolerance (mm)."""
+
+
+@dataclass
+class Points:
+    """Points of an export in measurement order, mm, export frame."""
+
+    xyz: np.ndarray
+    lines: list[int]
+    names: list[str]
+    """The name as exported (empty if none)."""
+    extra: pd.DataFrame
+    """Carried columns (``time``, ``temperature``, ``sx``…), one row per point."""
+
+
+@dataclass
+class Slots:
+    """What a point can be: base references then (pose, target) slots, positions in {A}."""
+
+    labels: list[tuple[str, str]]
+    """(pose_id or ``base``, target or reference name) per slot."""
+    positions: np.ndarray
+    """(S,3), NaN where the nominal forward kinematics failed."""
+    pose: np.ndarray
+    """(S,) pose index of a slot, -1 for base references."""
+
+
+def nominal_slots(robot: Robot, setpoints: pd.DataFrame) -> Slots:
+    """Base references and every pose's targets where the nominal model puts them ({A})."""
+    d = setpoints[["d1", "d2", "d3"]].to_numpy(dtype=float)
+    ids = setpoints["pose_id"].astype(str).tolist()
+    res = kin.forward(kin.Model.nominal(robot), d)
+    T = res.T
+    targets = np.einsum("nij,kj->nki", T[:, :3, :3], robot.target_array) + T[:, None, :3, 3]
+    targets[~res.solved] = np.nan
+    names, k = robot.target_names, len(robot.target_names)
+    labels = [("base", n) for n in robot.base_references]
+    labels += [(p, t) for p in ids for t in names]
+    pose = np.concatenate([np.full(len(robot.base_references), -1),
+                           np.repeat(np.arange(len(ids)), k)])
+    return Slots(labels, np.vstack([robot.base_reference_array, targets.reshape(-1, 3)]), pose)
+
+
+@dataclass
+class Failure:
+    """Why a frame hypothesis could not place every point."""
+
+    index: int
+    """The point (measurement order) that could not be placed."""
+    message: str
+
+
+def _candidate(row: np.ndarray, slots: Slots, current: int, filled: np.ndarray,
+               tol: float) -> tuple[int | None, str]:
+    """The slot a point takes (distances ``row`` (S,)) or None and why (module docstring)."""
+    near = row <= tol
+    base = np.flatnonzero(near & (slots.pose < 0))
+    later = near & (slots.pose >= 0) & (((slots.pose > current) & ~filled)
+                                        | (slots.pose == current))
+    poses = np.flatnonzero(later)
+    if poses.size:
+        first = slots.pose[poses].min()
+        poses = poses[slots.pose[poses] == first]
+    hits = np.concatenate([base, poses])
+    if hits.size == 1:
+        return int(hits[0]), ""
+    if hits.size > 1:
+        a, b = (slots.labels[h] for h in hits[:2])
+        return None, (f"two candidates within {tol:g} mm: {a[0]} {a[1]} and {b[0]} {b[1]}; "
+                      "cannot tell which this point is")
+    finite = np.where(np.isfinite(row), row, np.inf)
+    k = int(np.argmin(finite))
+    nearest = (f" (nearest: {slots.labels[k][0]} {slots.labels[k][1]}, {finite[k]:.1f} mm)"
+               if np.isfinite(finite[k]) else "")
+    return None, (f"matches no base reference or target within {tol:g} mm of where the "
+                  f"nominal model puts it{nearest}")
+
+
+def place(xyz: np.ndarray, slots: Slots, R: np.ndarray, t: np.ndarray, tol: float
+          ) -> list[int] | Failure:
+    """Slot of every point for the frame ``tracker = R·a + t``, or the first failure."""
+    predicted = slots.positions @ R.T + t
+    dist = np.linalg.norm(xyz[:, None, :] - predicted[None], axis=2)
+    filled = np.zeros(len(slots.labels), bool)
+    out, current = [], -1
+    for m in range(len(xyz)):
+        slot, why = _candidate(dist[m], slots, current, filled, tol)
+        if slot is None:
+            return Failure(m, why)
+        filled[slot] = True
+        current = max(current, int(slots.pose[slot]))
+        out.append(slot)
+    return out
+
+
+def _hypotheses(points: Points, robot: Robot, slots: Slots, tol: float
+                ) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Candidate frames (R, t) fitted to named base references, else to the first/last
+    points taken as base references or the first pose's targets in every order."""
+    refs = robot.base_reference_array
+    named = [i for i, n in enumerate(points.names) if n in robot.base_references]
+    if len({points.names[i] for i in named}) >= 3:
+        src = np.array([robot.base_references[points.names[i]] for i in named])
+        R, t, _ = rigid_fit(src, points.xyz[named])
+        return [(R, t)]
+    trials = []
+    nb, m = len(refs), len(points.xyz)
+    if nb >= 3 and m >= nb:
+        trials += [(refs[list(p)], points.xyz[:nb]) for p in permutations(range(nb))]
+        trials += [(refs[list(p)], points.xyz[m - nb:]) for p in permutations(range(nb))]
+    first = slots.positions[slots.pose == 0]
+    k = len(first)
+    if k >= 3 and m >= k and np.isfinite(first).all():
+        trials += [(first[list(p)], points.xyz[:k]) for p in permutations(range(k))]
+    out = []
+    for src, dst in trials:
+        try:
+            R, t, res = rigid_fit(src, dst)
+        except PrrucalError:
+            continue
+        if res.max() <= tol:
+            out.append((R, t))
+    return out
+
+
+def assign_by_position(points: Points, setpoints: pd.DataFrame, robot: Robot, path: str,
+                       tol: float = POSITION_TOL) -> pd.DataFrame:
+    """Tracker rows ``pose_id,target,x,y,z,source_name`` (+ carried columns) placed by
+    position (module docstring); errors name the line of the point that fits nothing."""
+    if not tol > 0:
+        raise PrrucalError(f"--assign-tolerance must be > 0 mm, not {tol:g}")
+    if not len(points.xyz):
+        raise PrrucalError("no points to assign", path)
+    slots = nominal_slots(robot, setpoints)
+    frames = _hypotheses(points, robot, slots, tol)
+    if not frames:
+        raise PrrucalError("cannot find the export frame from the points: name at least "
+                           "three base references as in robot.yaml, or shoot the base "
+                           "references (or the first pose's targets) first", path,
+                           points.lines[0])
+    results = [place(points.xyz, slots, R, t, tol) for R, t in frames]
+    placed = {tuple(r) for r in results if not isinstance(r, Failure)}
+    if not placed:
+        worst = max((r for r in results if isinstance(r, Failure)), key=lambda f: f.index)
+        raise PrrucalError(f"by position: this point {worst.message}", path,
+                           points.lines[worst.index])
+    if len(placed) > 1:
+        raise PrrucalError(f"by position: {len(placed)} different assignments fit every "
+                           "point (a symmetric layout): name at least three base "
+                           "references as in robot.yaml", path, points.lines[0])
+    return _rows(points, slots, list(placed.pop()), path)
+
+
+def _rows(points: Points, slots: Slots, chosen: list[int], path: str) -> pd.DataFrame:
+    """The tracker frame of an assignment; repeated base references go to base-2, …"""
+    seen: dict[str, int] = {}
+    poses, targets = [], []
+    for s in chosen:
+        pose, target = slots.labels[s]
+        if pose == "base":
+            seen[target] = seen.get(target, 0) + 1
+            pose = "base" if seen[target] == 1 else f"base-{seen[target]}"
+        poses.append(pose)
+        targets.append(target)
+    out = pd.DataFrame({"pose_id": poses, "target": targets, "x": points.xyz[:, 0],
+                        "y": points.xyz[:, 1], "z": points.xyz[:, 2],
+                        "source_name": points.names})
+    for c in points.extra.columns:
+        out[c] = points.extra[c].to_numpy()
+    out.attrs.update(path=path, lines=LineNumbers(points.lines), columns={})
+    return out
