@@ -190,7 +190,8 @@ def test_uncertainties_carried_in_mm(tmp_path, robot):
     assert_same(read_tracker(path), generic, sigmas=True)
     a, _ = import_tracker(tmp_path / "gen.csv", tmp_path / "sp.csv", robot)
     b, _ = import_tracker(path, tmp_path / "sp.csv", robot)
-    pd.testing.assert_frame_equal(a, b, rtol=1e-9)
+    assert b["time"].str.fullmatch(r"\d{4}-\d\d-\d\dT\d\d:\d\d:\d\d").all()  # ISO 8601
+    pd.testing.assert_frame_equal(a, b.drop(columns="time"), rtol=1e-9)
     assert list(a.columns[8:11]) == ["sx", "sy", "sz"]
     write_table(b, tmp_path / "m.csv")
     meas = from_table(read_measurements(tmp_path / "m.csv"), robot)
@@ -487,7 +488,8 @@ def test_cli_import_of_sa_layouts(tmp_path, robot, lay, fmt):
     units = [] if lay.axis_comment else ["--units", lay.unit]
     ok(run("import", path, *common, "--format", fmt, *units, "-o", tmp_path / "b.csv"))
     a, b = read_measurements(tmp_path / "a.csv"), read_measurements(tmp_path / "b.csv")
-    pd.testing.assert_frame_equal(a, b, rtol=1e-9)
+    assert ("time" in b.columns) == ("time" in lay.trailing)  # time stamps carried
+    pd.testing.assert_frame_equal(a, b.drop(columns=["time"], errors="ignore"), rtol=1e-9)
 
 
 def test_cli_reads_a_headerless_export_from_stdin(tmp_path, robot):
@@ -500,5 +502,5 @@ def test_cli_reads_a_headerless_export_from_stdin(tmp_path, robot):
     text = sa_export(tracker, Layout(names="t", sep=" ", unit="m", trailing=("time",)))
     result = ok(run("import", "-", "--setpoints", tmp_path / "sp.csv", "--robot",
                     sample_robot_path(), input=text))
-    assert result.stdout.startswith("pose_id,target,d1,d2,d3,x,y,z\nbase,A1,,,,")
+    assert result.stdout.startswith("pose_id,target,d1,d2,d3,x,y,z,time\nbase,A1,,,,")
     assert "12 target points in 4 poses, 3 base references" in result.stderr

@@ -118,14 +118,15 @@ def test_sa_matches_generic(tmp_path, robot, fmt):
     write_table(tracker, tmp_path / "gen.csv", float_format="%.17g")
     generic = read_tracker(tmp_path / "gen.csv")
     sa = read_tracker(put(tmp_path, to_sa(tracker), "sa.txt"), fmt=fmt, units="m")
-    assert list(sa.columns) == ["pose_id", "target", "x", "y", "z"]
+    assert list(sa.columns) == ["pose_id", "target", "x", "y", "z", "time"]
+    assert sa["time"].tolist() == [f"12:00:{k:02d}" for k in range(len(tracker))]
     assert sa["pose_id"].tolist() == generic["pose_id"].tolist()
     assert sa["target"].tolist() == generic["target"].tolist()
     np.testing.assert_allclose(sa[["x", "y", "z"]], generic[["x", "y", "z"]], rtol=1e-9)
     write_table(setpoints, tmp_path / "sp.csv")
     a, _ = import_tracker(tmp_path / "gen.csv", tmp_path / "sp.csv", robot)
     b, _ = import_tracker(tmp_path / "sa.txt", tmp_path / "sp.csv", robot, fmt=fmt, units="m")
-    pd.testing.assert_frame_equal(a, b, rtol=1e-9)
+    pd.testing.assert_frame_equal(a, b.drop(columns="time"), rtol=1e-9)
 
 
 def test_detect_format():

@@ -152,7 +152,7 @@ def identify(
                            else parse_tracker_noise(tracker_noise))  # None: unweighted
     meas = read_measurements(measurements, rb, subset, require_set=True)
     try:
-        weights = measurement_weights(meas, noise)
+        weights = measurement_weights(meas, noise, rb)
         with LazyProgress("identifying", busy=True):  # identify reports no progress (yet)
             res = ident.identify(rb, meas, model, solver, outliers=not no_outliers,
                                  weights=weights, tolerance=tol, prior=pri,

@@ -1,10 +1,16 @@
 """Laser-tracker measurement noise: the spherical-instrument covariance of a point (README).
 
-A tracker measures a range along its beam and two angles across it. With the beam's unit
-direction b (from the tracker to the point, distance ρ), the 1-sigma noise ``range`` (mm) and
-``angle`` (rad) give the point's covariance
+A tracker measures a range along its beam and two encoder angles across it: azimuth about
+the vertical and elevation above the horizontal. The vertical is the z axis of the frame
+the points are given in (the tracker's own frame, or an export frame levelled like it).
+With the beam's unit direction b (from the tracker to the point, distance ρ, elevation e),
+h = z × b / |z × b| (horizontal, across the beam) and v = b × h, the 1-sigma noise
+``range`` (mm), ``azimuth`` and ``elevation`` (rad) give the point's covariance
 
-    C = range² · b bᵀ + (angle · ρ)² · (I − b bᵀ)      (mm²)
+    C = range² · b bᵀ + (ρ · cos e · azimuth)² · h hᵀ + (ρ · elevation)² · v vᵀ   (mm²)
+
+(``angle`` is the shorthand for azimuth = elevation). Straight above or below the tracker
+(cos e < 1e-6) h is taken along x and the azimuth term is floored at cos e = 1e-6.
 
 and a residual r is whitened by W with Wᵀ W = C⁻¹, so that W r has unit covariance.
 """
@@ -19,7 +25,14 @@ from ..options import parse_fields
 
 
 def parse_tracker_noise(text: str) -> TrackerNoise:
-    """Parse ``range=MM,angle=URAD`` (both > 0; angle in µrad = µm/m)."""
+    """Parse ``range=MM,angle=URAD`` or ``range=MM,azimuth=URAD,elevation=URAD`` (all > 0;
+    µrad = µm/m)."""
+    if "azimuth" in text or "elevation" in text:
+        f = parse_fields(text, "--tracker-noise", ("range", "azimuth", "elevation"),
+                         "range=MM,azimuth=URAD,elevation=URAD",
+                         "range=0.005,azimuth=6,elevation=4")
+        return TrackerNoise(range=f["range"], azimuth=f["azimuth"] * 1e-6,
+                            elevation=f["elevation"] * 1e-6)
     f = parse_fields(text, "--tracker-noise", ("range", "angle"), "range=MM,angle=URAD",
                      "range=0.005,angle=6")
     return TrackerNoise(range=f["range"], angle=f["angle"] * 1e-6)
@@ -28,16 +41,39 @@ def parse_tracker_noise(text: str) -> TrackerNoise:
 def point_covariance(points: np.ndarray, origin: np.ndarray, noise: TrackerNoise) -> np.ndarray:
     """(N, 3, 3) covariance (mm²) of points (N, 3) seen from a tracker at ``origin`` (3,).
 
-    Both in the same frame (usually the tracker's, whose origin is the instrument).
+    Both in the same frame, whose z is the tracker's vertical (module docstring).
     """
     beam = np.asarray(points, float) - np.asarray(origin, float)
     rho = np.linalg.norm(beam, axis=1)
     if np.any(rho < 1e-9):
         raise PrrucalError("a point coincides with the tracker position")
     b = beam / rho[:, None]
-    bb = b[:, :, None] * b[:, None, :]
-    across = (noise.angle * rho) ** 2
-    return noise.range**2 * bb + across[:, None, None] * (np.eye(3) - bb)
+    h = np.stack([-b[:, 1], b[:, 0], np.zeros(len(b))], axis=1)
+    cos_e = np.linalg.norm(h, axis=1)
+    zenith = cos_e < 1e-6
+    h[zenith] = [1.0, 0.0, 0.0]
+    h /= np.linalg.norm(h, axis=1)[:, None]
+    v = np.cross(b, h)
+    sa = rho * np.maximum(cos_e, 1e-6) * noise.azimuth
+    se = rho * noise.elevation
+    outer = lambda u: u[:, :, None] * u[:, None, :]  # noqa: E731
+    return (noise.range**2 * outer(b) + (sa**2)[:, None, None] * outer(h)
+            + (se**2)[:, None, None] * outer(v))
+
+
+def beam_origin(robot: Robot, R: np.ndarray | None, t: np.ndarray | None
+                ) -> tuple[np.ndarray, str]:
+    """Where the beam starts in the export frame, and a note saying which: robot.yaml
+    ``tracker.position`` mapped by the registration (tracker = R·a + t), else the origin of
+    the export frame (DESIGN §11)."""
+    pos = None if robot.tracker is None else robot.tracker.position
+    if pos is not None and R is not None and t is not None:
+        return R @ pos + t, ("robot.yaml tracker.position mapped through the base "
+                             "registration")
+    why = ("robot.yaml has no tracker.position" if pos is None
+           else "no base registration to map tracker.position")
+    return np.zeros(3), (f"the export frame's origin ({why}): right when the points are "
+                         "exported in the instrument's frame")
 
 
 def diagonal_covariance(sigmas: np.ndarray) -> np.ndarray:

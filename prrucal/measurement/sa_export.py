@@ -10,9 +10,10 @@ What SA's export dialog can put in the file, and how it is read:
 - each data line: 1 to 3 name fields (Collection Group Target, Group Target, Target), then
   X Y Z, then anything (tolerances, uncertainties, time stamps with spaces or slashes,
   offsets, comments), all ignored unless a column list names ``Ux Uy Uz`` (or ``sx sy sz``).
-- separator: comma (spaces around it allowed) or white space, the same on every line; a
-  line with a comma is comma-separated unless only white space splits it into names and
-  three numbers (a comment holding a comma).
+- separator: semicolon, comma (spaces around either allowed) or white space, the same on
+  every line; a line with a semicolon that splits it into names and three numbers is
+  semicolon-separated; a line with a comma is comma-separated unless only white space
+  splits it into names and three numbers (a comment holding a comma).
 - numbers fixed or scientific (``1.5``, ``-1.234567890123E+03``).
 
 The number of name fields is the one (1, 2 or 3) for which the most lines have three
@@ -20,7 +21,9 @@ numbers after it; on a tie (names that look like numbers, e.g. SA's auto-numbere
 ``1``, ``2``, or trailing numbers) the one whose last name field is one of robot.yaml's
 names on most lines, then the fewest. A column list settles it. Every line must have three
 numbers there, so a line with two numbers, a name holding the separator or a line with a
-different layout is an error naming its line.
+different layout is an error naming its line. :func:`name_counts` lists every count that
+fits all lines (0 to 3: no names at all is a layout too), for ``import`` to try each against
+the geometry.
 """
 
 from __future__ import annotations
@@ -171,7 +174,12 @@ def split_line(line: str) -> tuple[str, list[str]]:
     """(separator, fields): commas if the line has any, unless only white space gives names
     then three numbers (a comment with a comma in a white-space export); white space
     otherwise, split at tabs alone when that gives names then three numbers (names with
-    spaces in a tab-separated file). The separator returned is ``,`` or `` ``."""
+    spaces in a tab-separated file); semicolons first when they give names then three
+    numbers. The separator returned is ``;``, ``,`` or `` ``."""
+    if ";" in line:
+        fields = _fields(line, ";")
+        if _xyz_start(fields) is not None:
+            return ";", fields
     spaced = _fields(line, None)
     if "," in line:
         fields = _fields(line, ",")
@@ -186,7 +194,7 @@ def split_line(line: str) -> tuple[str, list[str]]:
 
 def has_number(line: str) -> bool:
     """Does any comma- or white-space-separated field of ``line`` hold a number?"""
-    return any(_is_number(f) for sep in (",", None) for f in _fields(line, sep))
+    return any(_is_number(f) for sep in (",", ";", None) for f in _fields(line, sep))
 
 
 def is_data_line(line: str) -> bool:
@@ -205,6 +213,8 @@ class Rows:
     """(M, 3) Ux Uy Uz where a column list names them (NaN where empty), else None."""
     lines: list[int]
     name_count: int
+    tails: list[list[str]]
+    """Per line: the fields after X Y Z (time stamps, tolerances…)."""
 
 
 def _valid(fields: list[str], k: int) -> bool:
@@ -241,9 +251,12 @@ def _name_count(split: list[list[str]], columns: Columns | None, path: str,
                        f"lines have {found}", path, columns.line)
 
 
+SEPARATOR_WORDS = {" ": "white space", ",": "commas", ";": "semicolons"}
+
+
 def _layout_error(fields: list[str], k: int, sep: str) -> str:
     """Why a line does not have ``k`` name fields then X Y Z."""
-    where = "white space" if sep == " " else "commas"
+    where = SEPARATOR_WORDS[sep]
     start = _xyz_start(fields, len(fields))
     if start is None:
         numbers = sum(_is_number(f) for f in fields[k:k + 3])
@@ -253,10 +266,8 @@ def _layout_error(fields: list[str], k: int, sep: str) -> str:
             f"name contain the separator ({where})?")
 
 
-def read_rows(lines: Sequence[str], path: str, columns: Columns | None = None,
-              known: Collection[str] = ()) -> Rows:
-    """Parse the data lines (blank and ``//`` lines skipped) of a headerless export;
-    ``known`` target names settle the number of name fields when names look like numbers."""
+def _data_lines(lines: Sequence[str], path: str) -> tuple[list[int], list[list[str]], str]:
+    """Line numbers, fields and the separator of the data lines (one separator for all)."""
     numbers, split, seps = [], [], []
     for number, raw in enumerate(lines, start=1):
         stripped = raw.strip()
@@ -270,22 +281,41 @@ def read_rows(lines: Sequence[str], path: str, columns: Columns | None = None,
         raise PrrucalError("no data lines (only comments)", path)
     for number, sep in zip(numbers, seps, strict=True):
         if sep != seps[0]:
-            first = "commas" if seps[0] == "," else "white space"
             raise PrrucalError(f"mixed separators: this line is not split like line "
-                               f"{numbers[0]} ({first})", path, number)
-    k = _name_count(split, columns, path, known)
-    if k == 0:
-        raise PrrucalError("the points have no names: export them with names (Collection "
-                           "Group Target, Group Target or Target)", path, numbers[0])
+                               f"{numbers[0]} ({SEPARATOR_WORDS[seps[0]]})", path, number)
+    return numbers, split, seps[0]
+
+
+def name_counts(lines: Sequence[str], path: str, columns: Columns | None = None,
+                known: Collection[str] = ()) -> list[int]:
+    """The numbers of name fields to try: the best-supported first (module docstring), then
+    every other count (0 to 3) after which all lines have three numbers; a column list
+    allows its own only."""
+    _, split, _ = _data_lines(lines, path)
+    best = _name_count(split, columns, path, known)
+    if columns is not None:
+        return [best]
+    return [best] + [k for k in range(MAX_NAMES + 1)
+                     if k != best and all(_valid(f, k) for f in split)]
+
+
+def read_rows(lines: Sequence[str], path: str, columns: Columns | None = None,
+              known: Collection[str] = (), count: int | None = None) -> Rows:
+    """Parse the data lines (blank and ``//`` lines skipped) of a headerless export;
+    ``known`` target names settle the number of name fields when names look like numbers;
+    ``count`` forces it (0: no names)."""
+    numbers, split, sep = _data_lines(lines, path)
+    k = _name_count(split, columns, path, known) if count is None else count
     for number, fields in zip(numbers, split, strict=True):
         if not _valid(fields, k):
-            raise PrrucalError(_layout_error(fields, k, seps[0]), path, number,
+            raise PrrucalError(_layout_error(fields, k, sep), path, number,
                                min(k, len(fields)) + 1)
     xyz = np.array([[float(f) for f in fields[k:k + 3]] for fields in split])
     sigmas = None
     if columns is not None and columns.sigma_offsets is not None:
         sigmas = _sigmas(split, numbers, k, columns.sigma_offsets, path)
-    return Rows([tuple(f[:k]) for f in split], xyz, sigmas, numbers, k)
+    return Rows([tuple(f[:k]) for f in split], xyz, sigmas, numbers, k,
+                [f[k + 3:] for f in split])
 
 
 def _sigmas(split: list[list[str]], numbers: list[int], k: int,

@@ -1,28 +1,19 @@
 """Laser-tracker logs → the measurement table (README: Tracker files).
 
-Input files, recognised from their content (``fmt`` ``auto``) or forced (``sa``, ``generic``):
-
-- **generic CSV** with a header row: ``pose_id,target,x,y,z``; or one name column (``target``,
-  ``point``, ``name``, …, else the first column) with ``x,y,z``, as other tracker programs
-  export. Extra columns are kept.
-- **SpatialAnalyzer export with a header row**: ``Collection,Group,Point,X,Y,Z`` (``Target``
-  or ``Name`` for ``Point``; ``Collection`` optional; other columns dropped).
-- **SpatialAnalyzer export as SA writes it**, without a header row
-(:mod:`prrucal.measurement.sa_export`).
-
-Optional 1-sigma columns ``sx,sy,sz`` (or SA's ``Ux,Uy,Uz``) become ``sx,sy,sz`` in mm.
-
-Names → pose and target: with pose_id/target columns as they are; with Group and Point
-(Target), Group = pose and Point = target; a single name is split by ``pattern``, default
-:data:`DEFAULT_PATTERN` (at the last ``_`` or ``.``: ``P012_T1`` → P012, T1). ``pattern`` is
-a regex with named groups ``pose`` and ``target`` matched in full against the single name,
-or against ``Group.Point``. A pose (group) ``base`` or ``base-<tag>`` (any case) holds base
-references; see :func:`check_drift`.
+How a file is read is :mod:`prrucal.measurement.layout`'s (generic, SpatialAnalyzer, Leica;
+every possible reading of its lines); its encoding :mod:`prrucal.measurement.encoding`'s.
+``import`` tries each reading against what is known, in this order, and keeps the one that
+passes: the pose ids of the setpoints and robot.yaml's target and base-reference names
+(:func:`build_measurements`), the base references' distances (:func:`check_units`), every
+pose's rigid target layout (:func:`prrucal.measurement.shape.check_shapes`). Names that
+give no poses or targets, or ``assign='position'``, place the points by position
+(:mod:`prrucal.measurement.assign`). One reading passing is imported; none or several is an
+error naming the readings and the options that pick one: no reading that fails the geometry
+is ever written.
 """
 
 from __future__ import annotations
 
-import re
 from collections.abc import Collection, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -32,288 +23,58 @@ import numpy as np
 import pandas as pd
 
 from ..errors import PrrucalError
-from ..io import read_text
-from ..model.robot import BASE, Robot, base_set, unknown_name
-from .registration import Drift, base_drift, off_fit_notes, register_sets
-from .sa_export import (
-    Comments,
-    has_number,
-    is_data_line,
-    parse_columns,
-    read_comments,
-    read_rows,
+from ..model.robot import BASE, Robot, unknown_name
+from .assign import POSITION_TOL, assign_by_position
+from .duplicates import DUPLICATES, combine_duplicates
+from .encoding import read_any_text
+from .layout import (  # noqa: F401  (re-exported: the reading side's public names)
+    DEFAULT_PATTERN,
+    FORMATS,
+    TRACKER_COLUMNS,
+    Reading,
+    detect_format,
+    map_names,
+    readings,
 )
+from .noise import beam_origin
+from .registration import Drift, base_drift, off_fit_notes, register_sets
+from .shape import check_shapes
 from .tables import (
     MEASUREMENT_COLUMNS,
     SIGMA_COLUMNS,
     LineNumbers,
     check_unique,
     column_number,
-    detect_separator,
-    first_content_line,
     is_base,
     read_setpoints,
-    read_table,
     row_lines,
 )
-from .units import UNITS, check_target_units, check_units, unit_scale
+from .units import check_target_units, check_units
 
-TRACKER_COLUMNS = ["pose_id", "target", "x", "y", "z"]
-FORMATS = ("auto", "generic", "sa")
-DEFAULT_PATTERN = r"(?P<pose>.+)[_.](?P<target>[^_.]+)"
-"""Single point names: pose, then ``_`` or ``.``, then the target (split at the last one)."""
-_DEFAULT = re.compile(DEFAULT_PATTERN)
-NAME_HEADERS = ("target", "point", "name", "point name", "point_name", "pointname",
-                "point id", "point_id", "id", "label")
-"""Header names of the name column of a single-name table, in order of preference."""
-SIGMA_HEADERS = (("sx", "sy", "sz"), ("ux", "uy", "uz"))
 MAX_DRIFT = 0.05
 """Default tolerance (mm) of the drift check between base-reference sets."""
-
-
-def _header(text: str) -> list[str] | None:
-    """The header fields (stripped), or None if the file has no header row (its first line
-    is data: it holds a number)."""
-    lines = text.split("\n")
-    start = first_content_line(lines, "//")
-    if start == len(lines) or is_data_line(lines[start]) or has_number(lines[start]):
-        return None
-    head = lines[start]
-    return [h.strip().strip('"').strip() for h in head.split(detect_separator(head))]
-
-
-def detect_format(text: str) -> str:
-    """``sa`` for a headerless export (or one with a space-separated header) or a header with
-    ``Collection`` or ``Group``, else ``generic``."""
-    names = _header(text)
-    if names is None or _spaced_header(text.split("\n")) is not None:
-        return "sa" if text.strip("\n\r\t /") else "generic"
-    return "sa" if {"collection", "group"} & {n.casefold() for n in names} else "generic"
-
-
-def _compile(pattern: str) -> re.Pattern[str]:
-    """The ``pattern`` regex, checked for the named groups ``pose`` and ``target``."""
-    try:
-        rx = re.compile(pattern)
-    except (re.error, TypeError) as exc:
-        raise PrrucalError(f"invalid pattern {pattern!r}: {exc}") from None
-    if not {"pose", "target"} <= set(rx.groupindex):
-        raise PrrucalError(f"pattern {pattern!r} needs named groups (?P<pose>...) and "
-                           f"(?P<target>...)")
-    return rx
-
-
-def _split_name(name: str, rx: re.Pattern[str]) -> tuple[str, str] | None:
-    m = rx.fullmatch(name)
-    if m is None or not (m["pose"] or "").strip() or not (m["target"] or "").strip():
-        return None
-    return m["pose"].strip(), m["target"].strip()
-
-
-def _base_name(name: str) -> tuple[str, str] | None:
-    """A base-reference name split by the default rule (``base_A1``) whatever the pattern."""
-    pair = _split_name(name, _DEFAULT)
-    return pair if pair is not None and base_set(pair[0]) is not None else None
-
-
-def _no_match(name: str, pattern: str | None) -> str:
-    if pattern is None:
-        return (f"point name '{name}' has no pose part: name the points POSE_TARGET (e.g. "
-                f"P012_T1, base_A1) or give --pattern with groups 'pose' and 'target'")
-    return f"'{name}' does not match the pattern {pattern!r}"
-
-
-def map_names(names: Sequence[tuple[str, ...]], lines: Sequence[int], path: str,
-              pattern: str | None, columns: Sequence[int | None]) -> tuple[list[str], list[str]]:
-    """Pose ids and targets from the name fields of each row (see the module docstring);
-    ``columns`` are the file columns of the name fields, for errors."""
-    single = _compile(pattern or DEFAULT_PATTERN)
-    grouped = _compile(pattern) if pattern is not None else None
-    labels = ("Collection", "Group", "Point")[-len(columns):] if len(columns) > 1 else (
-        "point name",)
-    poses, targets = [], []
-    for fields, line in zip(names, lines, strict=True):
-        if not all(fields):
-            j = fields.index("")
-            raise PrrucalError(f"empty {labels[j]}", path, line, columns[j])
-        if len(fields) == 1:
-            shown = fields[0]
-            pair = _split_name(shown, single) or _base_name(shown)
-        elif base_set(fields[-2]) is not None or grouped is None:
-            shown, pair = "", (fields[-2], fields[-1])
-        else:
-            shown = f"{fields[-2]}.{fields[-1]}"
-            pair = _split_name(shown, grouped)
-        if pair is None:
-            raise PrrucalError(_no_match(shown, pattern), path, line,
-                               columns[-2] if len(columns) > 1 else columns[0])
-        poses.append(base_set(pair[0]) or pair[0])
-        targets.append(pair[1])
-    return poses, targets
-
-
-def _file_unit(notes: Comments, units: str | None, path: str) -> str:
-    """The tracker file's unit: its axis comment's, else ``units``, else mm."""
-    if units is not None:
-        unit_scale(units)
-    if notes.unit is None:
-        return units or "mm"
-    if notes.unit not in UNITS:
-        raise PrrucalError(f"the file's coordinates are in {notes.unit}; prrucal reads mm, m "
-                           "or in: export them in one of those", path, notes.unit_line)
-    if units is not None and UNITS[notes.unit] != unit_scale(units):
-        raise PrrucalError(f"the file says its coordinates are in {notes.unit}, but --units "
-                           f"is {units}: leave --units out or correct it", path,
-                           notes.unit_line)
-    return notes.unit
-
-
-def _sigma_headers(header: Sequence[str]) -> list[str]:
-    """The header's spelling of sx,sy,sz (or Ux,Uy,Uz) if all three are present."""
-    folded = [h.casefold() for h in header]
-    for words in SIGMA_HEADERS:
-        if all(w in folded for w in words):
-            return [header[folded.index(w)] for w in words]
-    return []
-
-
-def _checked_sigmas(df: pd.DataFrame, sig: Sequence[str], path: str) -> pd.DataFrame:
-    """``df``, after checking that its uncertainty columns ``sig`` are > 0 where given
-    (identify weights by them; a zero one would have infinite weight)."""
-    for c in sig:
-        bad = np.flatnonzero(df[c].to_numpy(dtype=float) <= 0)
-        if bad.size:
-            value = df[c].iloc[bad[0]]
-            raise PrrucalError(f"{'negative' if value < 0 else 'zero'} uncertainty {value:g} "
-                               f"in column '{c}' (a 1-sigma must be > 0; leave the cell empty "
-                               "where unknown)", path, row_lines(df)[bad[0]],
-                               column_number(df, c))
-    return df
-
-
-def _tracker_frame(poses: list[str], targets: list[str], xyz: np.ndarray,
-                   sigmas: np.ndarray | None, lines: Sequence[int], path: str,
-                   columns: dict[str, int | None], header_line: int | None = None,
-                   extra: pd.DataFrame | None = None) -> pd.DataFrame:
-    """The ``pose_id,target,x,y,z[,sx,sy,sz][,extra…]`` frame with its location attrs."""
-    data: dict[str, Any] = {"pose_id": poses, "target": targets, "x": xyz[:, 0],
-                            "y": xyz[:, 1], "z": xyz[:, 2]}
-    if sigmas is not None:
-        data.update(zip(SIGMA_COLUMNS, sigmas.T, strict=True))
-    for c in [] if extra is None else extra.columns:
-        if c not in data:
-            data[str(c)] = extra[c].tolist()
-    out = pd.DataFrame(data)
-    out.attrs.update(path=path, lines=LineNumbers(lines), header_line=header_line,
-                     columns={k: v for k, v in columns.items() if v is not None})
-    return out
-
-
-def _spaced_header(lines: list[str]) -> int | None:
-    """The index of a header row separated by spaces (``Group Target X Y Z …``), if any."""
-    start = first_content_line(lines, "//")
-    if start == len(lines) or any(c in lines[start] for c in ",;\t"):
-        return None
-    return start if parse_columns(lines[start]) is not None else None
-
-
-def _read_headerless(lines: list[str], path: str, pattern: str | None,
-                     columns: str | None, notes: Comments,
-                     known: Collection[str]) -> pd.DataFrame:
-    """A SpatialAnalyzer export without a header row (see :mod:`prrucal.measurement.sa_export`)."""
-    listed = (parse_columns(columns, path=path, strict=True) if columns is not None
-              else notes.columns)
-    rows = read_rows(lines, path, listed, known)
-    k = rows.name_count
-    poses, targets = map_names(rows.names, rows.lines, path, pattern, range(1, k + 1))
-    cols = {"pose_id": max(k - 1, 1), "target": k, "x": k + 1, "y": k + 2, "z": k + 3}
-    return _tracker_frame(poses, targets, rows.xyz, rows.sigmas, rows.lines, path, cols)
-
-
-def _read_headed(path: str, text: str, header: list[str], pattern: str | None) -> pd.DataFrame:
-    """A tracker table with a header row: generic, single-name or SA (Group, Point)."""
-    sig = _sigma_headers(header)
-    empty_sigma = (lambda row, col: col in sig) if sig else None
-    names = {h.casefold() for h in header}
-    if {"pose_id", "target"} <= names:
-        if pattern is not None:
-            raise PrrucalError("a pose/target pattern applies to SpatialAnalyzer exports and "
-                               "single-name tables only; this file has pose_id and target "
-                               "columns", path)
-        df = _checked_sigmas(read_table(path, TRACKER_COLUMNS, TRACKER_COLUMNS[2:], text=text,
-                                        skip_prefix="//", optional_numeric=sig,
-                                        allow_empty=empty_sigma), sig, path)
-        return df.rename(columns=dict(zip(sig, SIGMA_COLUMNS, strict=True))) if sig else df
-    grouped = bool({"collection", "group"} & names)
-    if grouped:
-        point = next((h for h in ("Point", "Target", "Name") if h.casefold() in names),
-                     "Point")
-        required = ["Group", point, "X", "Y", "Z"]
-    else:
-        name = next((h for h in NAME_HEADERS if h in names), (header or [""])[0].casefold())
-        if name in ("x", "y", "z", ""):
-            name = "target"
-        required = [name, "x", "y", "z"]
-    raw = _checked_sigmas(read_table(path, required, required[-3:], text=text,
-                                     skip_prefix="//", optional_numeric=sig,
-                                     allow_empty=empty_sigma), sig, path)
-    lines = row_lines(raw)
-    fields = (list(zip(raw["Group"], raw[point], strict=True)) if grouped
-              else [(n,) for n in raw[name]])
-    name_columns = [column_number(raw, c) for c in required[:-3]]
-    poses, targets = map_names(fields, lines, path, pattern, name_columns)
-    xyz = raw[required[-3:]].to_numpy(dtype=float)
-    sigmas = raw[sig].to_numpy(dtype=float) if sig else None
-    cols = {"pose_id": column_number(raw, required[0]),
-            "target": column_number(raw, required[1 if grouped else 0])}
-    cols.update({c.lower(): column_number(raw, c) for c in required[-3:]})
-    extra = None if grouped else raw.drop(columns=required + sig)
-    return _tracker_frame(poses, targets, xyz, sigmas, lines, path, cols,
-                          raw.attrs.get("header_line"), extra)
+ASSIGN = ("names", "position")
 
 
 def read_tracker(path: str | Path, fmt: str = "auto", units: str | None = None,
                  pattern: str | None = None, columns: str | None = None,
-                 known: Collection[str] = ()) -> pd.DataFrame:
-    """A tracker log as ``pose_id,target,x,y,z`` (+ ``sx,sy,sz``) in mm, tracker frame.
+                 known: Collection[str] = (), names: str | None = None) -> pd.DataFrame:
+    """A tracker log as ``pose_id,target,x,y,z`` (+ ``sx,sy,sz``, carried columns) in mm,
+    tracker frame, by its usual reading (:func:`prrucal.measurement.layout.readings`).
 
-    ``fmt`` is ``generic`` (needs a header row), ``sa`` or ``auto`` (the layout is recognised
-    from the content either way); ``units`` the file's length unit (mm, m, in; default the
-    unit its axis comment names, else mm; a conflict is an error). ``columns`` names the
-    fields of a headerless export like a column-list comment does (so does a header row
-    separated by spaces); ``known`` target names help recognise its name fields
-    (see :mod:`prrucal.measurement.sa_export`). Generic files keep their extra columns (as
-    text). Duplicate
-    (pose_id, target) rows are an error naming both lines. ``attrs['units']`` is the unit
-    used.
+    ``fmt`` is ``generic`` (needs a header row), ``sa`` or ``auto``; ``units`` the file's
+    length unit (mm, m, in; default the unit its axis comment or bracketed header names,
+    else mm; a conflict is an error). ``columns`` names the fields of a headerless export
+    like a column-list comment does; ``known`` target names help recognise its name fields;
+    ``names`` picks the pose and target fields (``collection,group``). Duplicate (pose_id,
+    target) rows are an error naming both lines. ``attrs``: ``units``, ``encoding``.
     """
-    if fmt not in FORMATS:
-        raise PrrucalError(f"unknown tracker format '{fmt}' (use auto, generic or sa)")
     path = str(path)
-    text = read_text(path)
-    lines = text.split("\n")
-    notes = read_comments(lines, path)
-    unit = _file_unit(notes, units, path)
-    header, spaced = _header(text), _spaced_header(lines)
-    if spaced is not None:  # a "Group Target X Y Z" header row: read as a column list
-        columns = columns or lines[spaced]
-        lines, header = [*lines[:spaced], "", *lines[spaced + 1:]], None
-    if header is None and text.strip():
-        if fmt == "generic" and spaced is None:
-            raise PrrucalError("no header row: this looks like a SpatialAnalyzer export (use "
-                               "--format sa or auto)", path, first_content_line(lines, "//") + 1)
-        df = _read_headerless(lines, path, pattern, columns, notes, known)
-    else:
-        if columns is not None:
-            raise PrrucalError("--columns applies to exports without a header row; this file "
-                               "has one", path)
-        df = _read_headed(path, text, header or [], pattern)
-    scale = unit_scale(unit)
-    for c in ("x", "y", "z", *SIGMA_COLUMNS):
-        if c in df.columns and scale != 1.0:
-            df[c] = df[c].to_numpy(dtype=float) * scale
+    text, encoding = read_any_text(path)
+    found, unit = readings(path, text, fmt, units, pattern, columns, known, names)
+    df = found[0].frame()
     check_unique(df, ["pose_id", "target"], path)
-    df.attrs["units"] = unit
+    df.attrs.update(units=unit, encoding=encoding)
     return df
 
 
@@ -341,6 +102,8 @@ class ImportReport:
     drift: Drift | None = None
     """The largest displacement between two sets after fitting each (two or more sets)."""
     max_drift: float = MAX_DRIFT
+    notes: list[str] = field(default_factory=list)
+    """How the file was read: encoding, reading, assignment, duplicates, beam origin."""
 
     @property
     def registration_rms(self) -> float | None:
@@ -368,7 +131,7 @@ class ImportReport:
                        + _first_few(list(self.poses_missing_targets)))
         if self.note:
             out.append(self.note)
-        return out
+        return out + self.notes
 
 
 def _first_few(items: Sequence[str], n: int = 5) -> str:
@@ -472,6 +235,7 @@ def build_measurements(tracker: pd.DataFrame, setpoints: pd.DataFrame, robot: Ro
                            column_number(tracker, "pose_id"))
     table = _assemble(*_in_order(base, poses, index, robot), setpoints)
     report = _report(base, poses, sp_ids, robot, tol)
+    check_shapes(poses, robot, tracker_path, report.rotation, tol)
     report.drift, report.max_drift = drift, max_drift
     return table, report
 
@@ -529,11 +293,86 @@ def _report(base: pd.DataFrame, poses: pd.DataFrame, sp_ids: list[str], robot: R
 def import_tracker(tracker_path: str | Path, setpoints_path: str | Path, robot: Robot, *,
                    fmt: str = "auto", units: str | None = None, pattern: str | None = None,
                    columns: str | None = None, tol: float = 0.5,
-                   max_drift: float = MAX_DRIFT) -> tuple[pd.DataFrame, ImportReport]:
-    """Read a tracker log and a setpoints file and build the measurement table."""
-    tracker = read_tracker(tracker_path, fmt=fmt, units=units, pattern=pattern,
-                           columns=columns,
-                           known={*robot.target_names, *robot.base_references})
+                   max_drift: float = MAX_DRIFT, assign: str = "names",
+                   duplicates: str = "refuse", names: str | None = None,
+                   assign_tolerance: float = POSITION_TOL) -> tuple[pd.DataFrame, ImportReport]:
+    """Read a tracker log and a setpoints file and build the measurement table, keeping the
+    one reading of the log that fits (module docstring)."""
+    if assign not in ASSIGN:
+        raise PrrucalError(f"--assign must be names or position, not '{assign}'")
+    if duplicates not in DUPLICATES:
+        raise PrrucalError(f"--duplicates must be {', '.join(DUPLICATES)}, not '{duplicates}'")
+    path = str(tracker_path)
+    text, encoding = read_any_text(path)
+    found, unit = readings(path, text, fmt, units, pattern, columns,
+                           {*robot.target_names, *robot.base_references}, names)
     setpoints = read_setpoints(setpoints_path)
-    return build_measurements(tracker, setpoints, robot, tracker_path, setpoints_path,
-                              units=tracker.attrs["units"], tol=tol, max_drift=max_drift)
+    by_position = assign == "position" or all(r.poses is None for r in found)
+    good, failed = [], []
+    for r in found:
+        try:
+            good.append((r, *_attempt(r, by_position, setpoints, robot, path, setpoints_path,
+                                      unit, tol, max_drift, duplicates, assign_tolerance)))
+        except PrrucalError as exc:
+            failed.append((r, exc))
+    table, report = _choose(good, failed, path)
+    reading = next(r for r, *_ in good)
+    report.notes += _notes(encoding, reading, len(found), by_position, robot, report)
+    return table, report
+
+
+def _attempt(r: Reading, by_position: bool, setpoints: pd.DataFrame, robot: Robot,
+             path: str, setpoints_path: str | Path, unit: str, tol: float,
+             max_drift: float, duplicates: str, assign_tolerance: float
+             ) -> tuple[pd.DataFrame, ImportReport]:
+    """The measurement table of one reading, or the error that rules it out."""
+    if by_position:
+        tracker = assign_by_position(r.points, setpoints, robot, path, assign_tolerance)
+    else:
+        tracker = r.frame()
+    tracker, combined = combine_duplicates(tracker, duplicates, robot, path)
+    table, report = build_measurements(tracker, setpoints, robot, path, setpoints_path,
+                                       units=unit, tol=tol, max_drift=max_drift)
+    if combined:
+        report.notes.append(f"{combined} repeated shots combined (--duplicates "
+                            f"{duplicates})")
+    return table, report
+
+
+def _same(a: pd.DataFrame, b: pd.DataFrame) -> bool:
+    cols = ["pose_id", "target", "x", "y", "z"]
+    return a[cols].equals(b[cols])
+
+
+def _choose(good: list, failed: list, path: str) -> tuple[pd.DataFrame, ImportReport]:
+    """The one reading that fits, or an error naming the readings and their options."""
+    if good and all(_same(good[0][1], g[1]) for g in good[1:]):
+        return good[0][1], good[0][2]
+    if good:
+        shown = "; ".join(f"{r.label} [{r.option}]" for r, *_ in good)
+        raise PrrucalError(f"the file reads in {len(good)} ways that all fit robot.yaml and "
+                           f"the setpoints: {shown}: pick one with its options", path)
+    first = failed[0][1]
+    if len(failed) == 1:
+        raise first
+    others = "; ".join(f"{r.label} [{r.option}]: {e.message}" for r, e in failed[1:])
+    raise PrrucalError(f"{first.message} (read as {failed[0][0].label}; other readings "
+                       f"tried, none fits: {others})", first.path or path, first.line,
+                       first.column)
+
+
+def _notes(encoding: str, reading: Reading, n: int, by_position: bool, robot: Robot,
+           report: ImportReport) -> list[str]:
+    """What the import report says about how the file was read."""
+    out = []
+    if encoding not in ("UTF-8", "UTF-8 (with BOM)"):
+        out.append(f"read as {encoding} text")
+    if n > 1:
+        out.append(f"read as {reading.label} (the only reading of {n} that fits)")
+    if by_position:
+        out.append("points assigned to poses and targets by position (names kept in "
+                   "source_name)")
+    out += reading.notes
+    _, where = beam_origin(robot, report.rotation, report.translation)
+    out.append(f"beam origin for the noise model: {where}")
+    return out

@@ -2,10 +2,11 @@
 
 Two sources, in this order: the point's own ``sx,sy,sz`` columns (tracker frame, mm,
 :func:`prrucal.measurement.noise.diagonal_covariance`), else the spherical-instrument model of the
-tracker (:func:`prrucal.measurement.noise.point_covariance`) with the beam from the tracker-frame
-origin
-(where the instrument stands) to the point. Without either, there are no weights: every
-coordinate counts alike with one noise level estimated from the residuals.
+tracker (:func:`prrucal.measurement.noise.point_covariance`) with the beam from
+:func:`prrucal.measurement.noise.beam_origin` to the point: robot.yaml ``tracker.position``
+mapped through the base registration, else the export frame's origin. Without either,
+there are no weights: every coordinate counts alike with one noise level estimated from
+the residuals.
 
 The identification whitens a residual r (in {A}) of a point with covariance C (tracker
 frame) by W_A = W·R, where WᵀW = C⁻¹ and R is the registration's rotation {A} → tracker,
@@ -19,9 +20,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import PrrucalError
+from ..model.robot import Robot
 from .measurements import Measurements
-from .noise import TrackerNoise, diagonal_covariance, point_covariance, whitening
-from .registration import base_label, base_sets
+from .noise import TrackerNoise, beam_origin, diagonal_covariance, point_covariance, whitening
+from .registration import base_label, base_sets, register_base
 
 
 @dataclass
@@ -37,7 +39,7 @@ class Weights:
 
 
 def _whitening(points: np.ndarray, sigmas: np.ndarray | None, noise: TrackerNoise | None,
-               ) -> np.ndarray:
+               origin: np.ndarray) -> np.ndarray:
     """(M,3,3) whitening of points (M,3): their sx,sy,sz where finite, else ``noise``."""
     has = np.zeros(len(points), bool) if sigmas is None else np.isfinite(sigmas).all(axis=1)
     W = np.zeros((len(points), 3, 3))
@@ -48,19 +50,26 @@ def _whitening(points: np.ndarray, sigmas: np.ndarray | None, noise: TrackerNois
             raise PrrucalError(f"{int((~has).sum())} point(s) have no sx,sy,sz: give all of "
                                "them, or a tracker noise model (--tracker-noise or robot.yaml "
                                "tracker.noise)")
-        W[~has] = whitening(point_covariance(points[~has], np.zeros(3), noise))
+        W[~has] = whitening(point_covariance(points[~has], origin, noise))
     return W
 
 
-def measurement_weights(meas: Measurements, noise: TrackerNoise | None) -> Weights | None:
+def measurement_weights(meas: Measurements, noise: TrackerNoise | None,
+                        robot: Robot | None = None) -> Weights | None:
     """The points' whitening from their sx,sy,sz columns and/or ``noise``; None when neither
-    is given (then the fit is unweighted)."""
+    is given (then the fit is unweighted). With ``robot``, the beam starts at its
+    ``tracker.position`` mapped through the base registration, if both exist."""
+    origin, where = np.zeros(3), "the tracker-frame origin"
+    if robot is not None:
+        reg = register_base(robot, meas.base)
+        origin, where = beam_origin(robot, None if reg is None else reg.R,
+                                    None if reg is None else reg.t)
     given = meas.sigmas is not None and bool(np.isfinite(meas.sigmas[meas.mask]).any())
     if not given and noise is None:
         return None
     sig = meas.sigmas[meas.mask] if meas.sigmas is not None else None
     W = np.broadcast_to(np.eye(3), (*meas.mask.shape, 3, 3)).copy()
-    W[meas.mask] = _whitening(meas.points[meas.mask], sig, noise)
+    W[meas.mask] = _whitening(meas.points[meas.mask], sig, noise, origin)
     labels, pts, sig_b = [], [], []
     for k, (set_name, points) in enumerate(base_sets(meas.base).items()):
         sig = meas.base_sigmas.get(set_name, {})
@@ -70,13 +79,13 @@ def measurement_weights(meas: Measurements, noise: TrackerNoise | None) -> Weigh
                 labels.append(base_label(k, set_name, n))
                 pts.append(y)
                 sig_b.append(s)
-    Wb = _whitening(np.array(pts), np.array(sig_b), noise) if labels else []
+    Wb = _whitening(np.array(pts), np.array(sig_b), noise, origin) if labels else []
     parts = []
     if given:
         parts.append("per-point sx,sy,sz")
     if noise is not None:
-        parts.append(f"tracker noise {noise.spec()} (range mm, angle µrad; spherical, from "
-                     "the tracker-frame origin)")
+        parts.append(f"tracker noise {noise.spec()} (range mm, angles µrad; spherical, beam "
+                     f"from {where})")
     return Weights(" + ".join(parts), W, dict(zip(labels, Wb)))
 
 

@@ -33,21 +33,38 @@ KEYS: dict[tuple, tuple[str, ...]] = {
     ("geometry",): ("base_radius", "platform_radius", "link1", "link2", "reference_height"),
     ("limits",): ("actuator", "z", "tilt", "u_joint", "condition"),
     ("tracker",): ("position", "acceptance_angle", "noise"),
-    ("tracker", "noise"): ("range", "angle"),
+    ("tracker", "noise"): ("range", "angle", "azimuth", "elevation"),
 }
 """The keys robot.yaml may have, per mapping; anything else is refused (with a close match)."""
 
 
 @dataclass(frozen=True)
 class TrackerNoise:
-    """1-sigma tracker noise: ``range`` along the beam (mm), ``angle`` of each encoder (rad)."""
+    """1-sigma tracker noise: ``range`` along the beam (mm), ``azimuth`` and ``elevation``
+    encoder angles (rad); ``angle`` alone is the shorthand for both (and, given both, their
+    RMS)."""
 
     range: float
-    angle: float
+    angle: float | None = None
+    azimuth: float | None = None
+    elevation: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.azimuth is None or self.elevation is None:
+            if self.angle is None:
+                raise ValueError("TrackerNoise needs angle, or azimuth and elevation")
+            object.__setattr__(self, "azimuth", self.angle)
+            object.__setattr__(self, "elevation", self.angle)
+        elif self.angle is None:
+            object.__setattr__(self, "angle",
+                               math.sqrt((self.azimuth**2 + self.elevation**2) / 2))
 
     def spec(self) -> str:
-        """The command-line form ``range=MM,angle=URAD``."""
-        return f"range={self.range:g},angle={self.angle * 1e6:g}"
+        """The command-line form ``range=MM,angle=URAD`` (or ``azimuth=…,elevation=…``)."""
+        if self.azimuth == self.elevation:
+            return f"range={self.range:g},angle={self.angle * 1e6:g}"
+        return (f"range={self.range:g},azimuth={self.azimuth * 1e6:g},"
+                f"elevation={self.elevation * 1e6:g}")
 
 
 def base_set(pose_id: str) -> str | None:
@@ -248,11 +265,23 @@ def _tracker(r: _Reader) -> Tracker | None:
     if r.get(("tracker", "noise"), required=False) is not None:
         if not isinstance(r.get(("tracker", "noise")), dict):
             raise r.fail(("tracker", "noise"), "must be a mapping {range: MM, angle: URAD}")
-        rng = r.number(("tracker", "noise", "range"), positive=True)
-        ang = r.number(("tracker", "noise", "angle"), positive=True)
-        noise = TrackerNoise(range=rng, angle=ang * 1e-6)
+        noise = _noise(r)
     return Tracker(position=pos, acceptance_angle=None if acc is None else math.radians(acc),
                    noise=noise)
+
+
+def _noise(r: _Reader) -> TrackerNoise:
+    """``tracker.noise``: range (mm) and angle, or azimuth and elevation (µrad)."""
+    key = ("tracker", "noise")
+    given = r.get(key)
+    rng = r.number((*key, "range"), positive=True)
+    if "azimuth" in given or "elevation" in given:
+        if "angle" in given:
+            raise r.fail((*key, "angle"), "give angle, or azimuth and elevation, not both")
+        az = r.number((*key, "azimuth"), positive=True)
+        el = r.number((*key, "elevation"), positive=True)
+        return TrackerNoise(range=rng, azimuth=az * 1e-6, elevation=el * 1e-6)
+    return TrackerNoise(range=rng, angle=r.number((*key, "angle"), positive=True) * 1e-6)
 
 
 def _check_tracker_outside(r: _Reader, robot: Robot) -> None:
@@ -293,7 +322,11 @@ def canonical(robot: Robot) -> dict[str, Any]:
             out["tracker.acceptance_angle"] = math.degrees(t.acceptance_angle)
         if t.noise is not None:
             out["tracker.noise.range"] = t.noise.range
-            out["tracker.noise.angle"] = t.noise.angle * 1e6
+            if t.noise.azimuth == t.noise.elevation:
+                out["tracker.noise.angle"] = t.noise.angle * 1e6
+            else:
+                out["tracker.noise.azimuth"] = t.noise.azimuth * 1e6
+                out["tracker.noise.elevation"] = t.noise.elevation * 1e6
     if robot.tracker_noise is not None:
         out["tracker_noise"] = robot.tracker_noise
     return {k: _rounded(v) for k, v in out.items()}
