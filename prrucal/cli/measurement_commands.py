@@ -36,6 +36,18 @@ def import_(
         help="fields of a headerless export, e.g. 'Group,Target,X,Y,Z,Ux,Uy,Uz'")] = None,
     max_drift: Annotated[float, typer.Option(
         help="largest displacement (mm) allowed between base-reference sets")] = 0.05,
+    names: Annotated[str | None, typer.Option(
+        help="which name fields are the pose and the target, e.g. 'collection,group' "
+             "(SA: Collection = pose, Group = target) or 'group,point'")] = None,
+    assign: Annotated[str, typer.Option(
+        help="names, or position: match every point to a (pose, target) or base reference "
+             "by where the nominal model puts it (automatic when the names give no "
+             "poses)")] = "names",
+    assign_tolerance: Annotated[float, typer.Option(
+        help="largest distance (mm) between a point and its nominal position when "
+             "assigning by position")] = 10.0,
+    duplicates: Annotated[str, typer.Option(
+        help="repeated shots of one (pose, target): refuse, mean or last")] = "refuse",
     output: OutOpt = None,
 ) -> None:
     """Join a tracker log with its setpoints.
@@ -47,7 +59,9 @@ def import_(
     rb = read_robot(robot)
     table, report = tracker.import_tracker(tracker_csv, setpoints, rb, fmt=fmt, units=units,
                                            pattern=pattern, columns=columns,
-                                           max_drift=max_drift)
+                                           max_drift=max_drift, assign=assign,
+                                           duplicates=duplicates, names=names,
+                                           assign_tolerance=assign_tolerance)
     tables.write_table(table, output)
     for line in report.summary():
         err.print(line, markup=False, soft_wrap=True)

@@ -10,10 +10,12 @@ pose's targets, in every order, and the hypotheses that place every point are ke
 
 The matching rule, with ``tol`` mm (default :data:`POSITION_TOL`, about ten times the
 nominal model's error on a machine within its tolerances and far below the targets'
-spacing): a point may be a base reference, a target of the current pose (again: a repeated
-shot) or an unmeasured target of a later pose; the earliest pose with a candidate within
-``tol`` takes it and becomes the current pose. A point with no candidate, or with two
-within ``tol`` (two targets, or a base reference and a target), is refused with its line.
+spacing): a point is a base reference or an unmeasured target of the current or a later
+pose (its pose becoming the current pose), else a repeated shot of a target of the current
+pose: the nearest candidate within ``tol`` of the first of these two that has one. A point with no candidate, or whose nearest candidate has a
+second one within ``tol`` less than ``tol/4`` farther (two poses too close together to tell
+apart), is refused with its line. A pose that got a point of another pose fails the
+rigid-shape check that follows (:mod:`prrucal.measurement.shape`).
 A base reference shot again after the first set goes into set ``base-2`` (then ``base-3``…).
 """
 
@@ -84,24 +86,35 @@ class Failure:
     message: str
 
 
+def _nearest(dist: np.ndarray, mask: np.ndarray, slots: Slots, tol: float
+             ) -> tuple[int | None, str]:
+    """The nearest slot of ``mask`` within ``tol``; ambiguous (None, why) when a second one
+    is within ``tol`` and less than ``tol/4`` farther; (None, "") when none is within."""
+    d = np.where(mask & np.isfinite(dist), dist, np.inf)
+    order = np.argsort(d, kind="stable")[:2]
+    best = int(order[0])
+    if not d[best] <= tol:
+        return None, ""
+    if len(order) > 1 and d[order[1]] <= min(tol, d[best] + tol / 4):
+        a, b = (slots.labels[h] for h in order)
+        return None, (f"two candidates within {tol:g} mm, {d[order[0]]:.1f} and "
+                      f"{d[order[1]]:.1f} mm away: {a[0]} {a[1]} and {b[0]} {b[1]}; "
+                      "cannot tell which this point is")
+    return best, ""
+
+
 def _candidate(row: np.ndarray, slots: Slots, current: int, filled: np.ndarray,
                tol: float) -> tuple[int | None, str]:
-    """The slot a point takes (distances ``row`` (S,)) or None and why (module docstring)."""
-    near = row <= tol
-    base = np.flatnonzero(near & (slots.pose < 0))
-    later = near & (slots.pose >= 0) & (((slots.pose > current) & ~filled)
-                                        | (slots.pose == current))
-    poses = np.flatnonzero(later)
-    if poses.size:
-        first = slots.pose[poses].min()
-        poses = poses[slots.pose[poses] == first]
-    hits = np.concatenate([base, poses])
-    if hits.size == 1:
-        return int(hits[0]), ""
-    if hits.size > 1:
-        a, b = (slots.labels[h] for h in hits[:2])
-        return None, (f"two candidates within {tol:g} mm: {a[0]} {a[1]} and {b[0]} {b[1]}; "
-                      "cannot tell which this point is")
+    """The slot a point takes (distances ``row`` (S,)) or None and why: a base reference or
+    an unmeasured target of the current or a later pose, else a measured target of the
+    current pose (a repeated shot); the nearest in the first of these that has one within
+    ``tol``."""
+    tiers = ((slots.pose < 0) | ((slots.pose >= current) & ~filled),
+             (slots.pose == current) & filled)
+    for mask in tiers:
+        slot, why = _nearest(row, mask, slots, tol)
+        if slot is not None or why:
+            return slot, why
     finite = np.where(np.isfinite(row), row, np.inf)
     k = int(np.argmin(finite))
     nearest = (f" (nearest: {slots.labels[k][0]} {slots.labels[k][1]}, {finite[k]:.1f} mm)"
