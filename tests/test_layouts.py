@@ -23,9 +23,9 @@ from hypothesis import strategies as st
 from prrucal.errors import PrrucalError
 from prrucal.measurement.tables import write_table
 from prrucal.measurement.tracker import import_tracker
+from prrucal.model import kinematics as kin
 from prrucal.model.robot import Robot, TrackerNoise, load_robot, sample_robot_path
 from prrucal.virtual.simulate import make_machine, simulate_tracker
-from prrucal.model import kinematics as kin
 
 CORE = ["pose_id", "target", "d1", "d2", "d3", "x", "y", "z"]
 NOISE = TrackerNoise(range=0.005, angle=6e-6)
@@ -226,7 +226,7 @@ def test_targets_in_another_unit_are_named(world, robot, tmp_path):
     poses = bad.pose_id != "base"
     bad.loc[poses, ["x", "y", "z"]] = bad.loc[poses, ["x", "y", "z"]] / 25.4
     write_table(bad, tmp_path / "inch.csv", float_format="%.9f")
-    with pytest.raises(PrrucalError, match="targets of the same pose.*in in"):
+    with pytest.raises(PrrucalError, match=r"targets of the same pose.*in in"):
         import_tracker(tmp_path / "inch.csv", folder / "sp.csv", robot)
 
 
@@ -243,7 +243,7 @@ def test_a_point_that_fits_nothing_is_refused_with_its_line(world, robot, tmp_pa
 
 def test_poses_too_close_to_tell_apart_are_refused_by_position(world, robot, tmp_path):
     """Two setpoints rows at one pose: its first shot fits both; refused at its line."""
-    folder, rows, sp = world
+    _, rows, sp = world
     twin = pd.concat([sp.iloc[:1], sp.iloc[:1].assign(pose_id="P999"), sp.iloc[1:]])
     write_table(twin, tmp_path / "sp.csv", float_format="%.17g")
     path = _write(tmp_path, "nums", numbers_only(rows))
@@ -287,10 +287,10 @@ def test_duplicates_mean_last_refuse(world, robot, tmp_path):
                                           ("utf-16-be", codecs.BOM_UTF16_BE),
                                           ("cp1252", b"")])
 def test_encodings_round_trip(world, robot, tmp_path, encoding, bom):
-    folder, rows, _ = world
+    folder, _, _ = world
     generic, _ = import_tracker(folder / "generic.csv", folder / "sp.csv", robot)
-    text = (folder / "generic.csv").read_text().replace("pose_id,", "pose_id,", 1)
-    text = text.replace("\n", ",°\n").replace("pose_id,target,x,y,z,°", "pose_id,target,x,y,z,note")
+    text = (folder / "generic.csv").read_text().replace("\n", ",°\n")
+    text = text.replace("pose_id,target,x,y,z,°", "pose_id,target,x,y,z,note")
     path = tmp_path / "enc.csv"
     path.write_bytes(bom + text.encode(encoding))
     table, report = import_tracker(path, folder / "sp.csv", robot)

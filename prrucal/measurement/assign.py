@@ -10,13 +10,14 @@ pose's targets, in every order, and the hypotheses that place every point are ke
 
 The matching rule, with ``tol`` mm (default :data:`POSITION_TOL`, about ten times the
 nominal model's error on a machine within its tolerances and far below the targets'
-spacing): a point is a base reference or an unmeasured target of the current or a later
-pose (its pose becoming the current pose), else a repeated shot of a target of the current
-pose: the nearest candidate within ``tol`` of the first of these two that has one. A point with no candidate, or whose nearest candidate has a
-second one within ``tol`` less than ``tol/4`` farther (two poses too close together to tell
-apart), is refused with its line. A pose that got a point of another pose fails the
-rigid-shape check that follows (:mod:`prrucal.measurement.shape`).
-A base reference shot again after the first set goes into set ``base-2`` (then ``base-3``…).
+spacing): a point is a base reference or an unmeasured target of the current or a later pose
+(its pose becoming the current pose), else a repeated shot of a target of the current pose:
+the nearest candidate within ``tol`` of the first of these two that has one. A point with no
+candidate, or whose nearest candidate has a second one within ``tol`` less than ``tol/4``
+farther (two poses too close together to tell apart), is refused with its line. A pose that
+got a point of another pose fails the rigid-shape check that follows
+(:mod:`prrucal.measurement.shape`). A base reference shot again after the first set goes
+into set ``base-2`` (then ``base-3``…).
 """
 
 from __future__ import annotations
