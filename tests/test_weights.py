@@ -26,8 +26,8 @@ NOISE = TrackerNoise(range=0.005, angle=6e-6)
 
 def _hand_covariance(p: np.ndarray, noise: TrackerNoise) -> np.ndarray:
     """Spherical covariance of a point p seen from the origin, via the Jacobian of
-    (ρ, azimuth, elevation) → xyz with σ = (range, angle/cos(el), angle): across the beam
-    the two encoders each move the point by angle·ρ."""
+    (ρ, azimuth, elevation) → xyz with σ = (range, azimuth, elevation) (DESIGN §11: the
+    azimuth encoder moves the point by ρ·cos(el)·azimuth, the elevation one by ρ·elevation)."""
     x, y, z = p
     rho, az, el = np.linalg.norm(p), np.arctan2(y, x), np.arcsin(z / np.linalg.norm(p))
     J = np.array([[np.cos(el) * np.cos(az), -rho * np.cos(el) * np.sin(az),
@@ -35,7 +35,7 @@ def _hand_covariance(p: np.ndarray, noise: TrackerNoise) -> np.ndarray:
                   [np.cos(el) * np.sin(az), rho * np.cos(el) * np.cos(az),
                    -rho * np.sin(el) * np.sin(az)],
                   [np.sin(el), 0.0, rho * np.cos(el)]])
-    S = np.diag([noise.range**2, (noise.angle / np.cos(el)) ** 2, noise.angle**2])
+    S = np.diag([noise.range**2, noise.azimuth**2, noise.elevation**2])
     return J @ S @ J.T
 
 
@@ -262,3 +262,16 @@ def test_actuator_noise_needs_a_noise_model(sample_robot, machine):
                                 np.random.default_rng(2), 0.01)
     with pytest.raises(ident.PrrucalError, match="tracker noise model"):
         ident.identify(sample_robot, meas, actuator_noise=0.01)
+
+
+def test_azimuth_and_elevation_terms_match_the_encoder_jacobian():
+    """Distinct azimuth and elevation σ: the covariance is the (ρ, az, el) Jacobian's."""
+    from prrucal.measurement.noise import point_covariance
+
+    noise = TrackerNoise(range=0.004, azimuth=9e-6, elevation=3e-6)
+    pts = np.array([[2500.0, 300.0, 200.0], [-800.0, 1900.0, -1200.0], [10.0, 20.0, 3000.0]])
+    C = point_covariance(pts, np.zeros(3), noise)
+    for p, c in zip(pts, C, strict=True):
+        np.testing.assert_allclose(c, _hand_covariance(p, noise), rtol=1e-9, atol=1e-15)
+    assert noise.spec() == "range=0.004,azimuth=9,elevation=3"
+    assert TrackerNoise(range=0.004, angle=5e-6).azimuth == 5e-6

@@ -1,7 +1,7 @@
 """The ``prrucal`` command: the Typer app that assembles every stage's commands, and main().
 
 Commands in workflow order (README): check, ik, fk, plan (plan_commands), simulate
-(virtual_commands), import (measurement_commands), identify (fit_commands), validate,
+(virtual_commands), import, noise (measurement_commands), identify (fit_commands), validate,
 compensate, report (deliver_commands), study, demo (virtual_commands).
 """
 
@@ -39,7 +39,8 @@ def _root(version: Annotated[bool, typer.Option(
 for _cmd, _name in ((plan_commands.check, None), (plan_commands.ik, None),
                     (plan_commands.fk, None), (plan_commands.plan, None),
                     (virtual_commands.simulate, None), (measurement_commands.import_, "import"),
-                    (fit_commands.identify, None), (deliver_commands.validate, None),
+                    (measurement_commands.noise, None), (fit_commands.identify, None),
+                    (deliver_commands.validate, None),
                     (deliver_commands.compensate, None), (deliver_commands.report, None),
                     (virtual_commands.study, None), (virtual_commands.demo, None)):
     app.command(name=_name)(_cmd)

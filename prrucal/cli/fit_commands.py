@@ -151,6 +151,7 @@ def identify(
     _, noise = noise_model(rb, None, None if tracker_noise is None
                            else parse_tracker_noise(tracker_noise))  # None: unweighted
     meas = read_measurements(measurements, rb, subset, require_set=True)
+    env = cal.environment(measurements)  # temperature, pressure, humidity: mean and range
     try:
         weights = measurement_weights(meas, noise, rb)
         with LazyProgress("identifying", busy=True):  # identify reports no progress (yet)
@@ -165,7 +166,7 @@ def identify(
         raise PrrucalError(f"the fit did not converge ({res.stop_reason}); nothing written "
                            "(--allow-unconverged writes it anyway)")
     write_text(output, cal.dumps(res, rb, Path(measurements).name, file_sha256(measurements),
-                                 subset, predicted))
+                                 subset, predicted, env))
     _print_identify(res, predicted)
 
 

@@ -1,4 +1,5 @@
-"""Commands of the measurement: import a tracker export."""
+"""Commands of the measurement: import a tracker export, the tracker's noise from a static
+run."""
 
 from __future__ import annotations
 
@@ -12,6 +13,7 @@ from .common import (
     command,
     err,
     read_robot,
+    write_report,
 )
 
 if TYPE_CHECKING:  # the CLI imports numpy, pandas and scipy only when a command runs
@@ -65,3 +67,27 @@ def import_(
     tables.write_table(table, output)
     for line in report.summary():
         err.print(line, markup=False, soft_wrap=True)
+
+
+@command
+def noise(
+    static: Annotated[str, typer.Argument(metavar="STATIC",
+                                          help="static run: fixed SMRs shot repeatedly; - "
+                                               "for stdin")],
+    tracker_position: Annotated[str | None, typer.Option(
+        help="X,Y,Z of the tracker in the file's frame, mm (default: the frame's origin, "
+             "right for exports in the instrument frame)")] = None,
+    units: Annotated[str | None, typer.Option(
+        help="length unit of the file: mm, m or in (default: as import)")] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="write JSON")] = False,
+    output: OutOpt = None,
+) -> None:
+    """Estimate the tracker's noise from a static run.
+
+    Prints the --tracker-noise value to use for identify.
+    """
+    from ..measurement.static import parse_position, read_static
+
+    origin = [0.0, 0.0, 0.0] if tracker_position is None else parse_position(tracker_position)
+    rep = read_static(static, origin, units)
+    write_report(output, as_json, rep, lambda r: r.to_json(), lambda r: r.summary())

@@ -80,13 +80,32 @@ def _parameter_rows(result: Result) -> list[dict[str, Any]]:
     return rows
 
 
+def environment(path: str) -> dict[str, dict[str, float]] | None:
+    """Mean and range of the measurement table's ``temperature`` (°C), ``pressure`` (hPa)
+    and ``humidity`` (%) columns over all its rows, where it has them (None: none, or
+    standard input, which cannot be read twice)."""
+    from ..measurement.tables import read_table
+
+    if path == "-":
+        return None
+    keys = ("temperature", "pressure", "humidity")
+    df = read_table(path, [], optional_numeric=keys, allow_empty=lambda row, col: True)
+    out = {}
+    for k in (k for k in keys if k in df.columns):
+        v = df[k].to_numpy(dtype=float)
+        v = v[np.isfinite(v)]
+        if v.size:
+            out[k] = {"mean": float(v.mean()), "min": float(v.min()), "max": float(v.max())}
+    return out or None
+
+
 def to_dict(result: Result, robot: Robot, measurements: str = "", sha256: str | None = None,
-            subset: str | None = None,
-            predicted: dict[str, Any] | None = None) -> dict[str, Any]:
+            subset: str | None = None, predicted: dict[str, Any] | None = None,
+            env: dict[str, Any] | None = None) -> dict[str, Any]:
     """Plain data for the calibration YAML."""
     reg = result.registration
     tol, prior = result.tolerance, result.prior
-    return {
+    out = {
         "format": FORMAT,
         "robot": {"name": robot.name, "file": Path(robot.source).name, "sha256": robot.sha256,
                   "content": canonical(robot)},
@@ -130,6 +149,9 @@ def to_dict(result: Result, robot: Robot, measurements: str = "", sha256: str | 
             "matrix": [[float(f"{v:.12g}") for v in row] for row in result.covariance],
         },
     }
+    if env:
+        out["measurements"]["environment"] = env
+    return out
 
 
 COMBINATION_TERMS = 8
@@ -177,8 +199,9 @@ PREDICTED_NOTE = (
 
 
 def dumps(result: Result, robot: Robot, measurements: str = "", sha256: str | None = None,
-          subset: str | None = None, predicted: dict[str, Any] | None = None) -> str:
-    return dump_yaml(to_dict(result, robot, measurements, sha256, subset, predicted))
+          subset: str | None = None, predicted: dict[str, Any] | None = None,
+          env: dict[str, Any] | None = None) -> str:
+    return dump_yaml(to_dict(result, robot, measurements, sha256, subset, predicted, env))
 
 
 def _shown(value: Any) -> str:
