@@ -345,3 +345,33 @@ def test_shuffled_renumbered_stripped_give_the_same_table(world, robot, tmp_path
 def sa_headless_names(rows: pd.DataFrame) -> str:
     return "\n".join(f"{r.pose_id}_{r.target} {_xyz(r, sep=' ')}"
                      for r in rows.itertuples()) + "\n"
+
+
+def test_format_sa_forces_the_headerless_reading(world, robot, tmp_path):
+    """A semicolon file whose first line has no number reads as data with --format sa."""
+    folder, rows, _ = world
+    text = "".join(f"{'base' if r.pose_id == 'base' else r.pose_id};{r.target};"
+                   f"{_xyz(r, '{:.6f}', ';')}\r\n" for r in rows.itertuples())
+    path = _write(tmp_path, "semi", text)
+    generic, _ = import_tracker(folder / "generic.csv", folder / "sp.csv", robot)
+    table, _ = import_tracker(path, folder / "sp.csv", robot, fmt="sa")
+    _same_table(table, generic)
+
+
+def test_calibration_records_the_environment(world, robot, tmp_path):
+    from helpers_cli import ok, run
+
+    from prrucal.io import load_yaml
+
+    folder, rows, _ = world
+    path = _write(tmp_path, "leica", leica(rows))
+    common = ["--robot", sample_robot_path()]
+    ok(run("import", path, "--setpoints", folder / "sp.csv", *common, "-o",
+           tmp_path / "m.csv"))
+    ok(run("identify", tmp_path / "m.csv", *common, "-o", tmp_path / "cal.yaml",
+           "--model", "u-ignored", "--allow-unconverged"))  # 12 poses: the YAML is the point
+    env = load_yaml(tmp_path / "cal.yaml")[0]["measurements"]["environment"]
+    temps = 20 + np.arange(len(rows)) / 100
+    assert env["temperature"]["min"] == pytest.approx(temps.min())
+    assert env["temperature"]["max"] == pytest.approx(temps.max())
+    assert env["pressure"] == {"mean": pytest.approx(1013.2), "min": 1013.2, "max": 1013.2}
