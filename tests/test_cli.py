@@ -205,7 +205,7 @@ def test_import_spatialanalyzer_export_matches_generic(flow, tmp_path, fmt):
     ok(run("import", sa, "--setpoints", flow.setpoints, "--robot", flow.robot, "--units", "m",
            *extra, "-o", out))
     a, b = read_csv(out), read_csv(flow.meas)
-    assert list(a.columns) == list(b.columns)
+    assert list(a.columns) == [*b.columns[:8], "time", *b.columns[8:]]  # SA's time stamps
     for c in ("pose_id", "target", "set"):
         assert a[c].tolist() == b[c].tolist()
     cols = ["d1", "d2", "d3", "x", "y", "z"]

@@ -1,7 +1,15 @@
 """Stage 2, the measurement: what the tracker gives, read strictly, registered and weighted.
 
-- ``tracker``: a tracker export (generic CSV, SpatialAnalyzer, …) joined with its setpoints
+- ``tracker``: a tracker export (generic CSV, SpatialAnalyzer, …) joined with its setpoints,
+  the reading that fits the geometry kept
+- ``layout``: every reading of an export (name fields, header or not)
+- ``vendor``: vendors' header spellings (bracketed units, U(95), time, environment)
+- ``encoding``: UTF-8, UTF-16 and cp1252 exports
 - ``sa_export``: SpatialAnalyzer's header-less point exports
+- ``assign``: points matched to poses and targets by position
+- ``shape``: the rigid-shape check of every measured pose
+- ``duplicates``: repeated shots refused, averaged or the last kept
+- ``static``: the tracker's noise from a static run
 - ``tables``: the project's CSV tables, read with located errors and written atomically
 - ``units``: distances between measured points against robot.yaml's (the likely unit)
 - ``measurements``: the measurement table as arrays
