@@ -202,7 +202,8 @@ def build_measurements(tracker: pd.DataFrame, setpoints: pd.DataFrame, robot: Ro
     through, and so is the setpoints' ``set`` column. Errors: duplicate (pose_id, target),
     unknown target or base reference, base distances off (see :func:`check_units`, per
     set), base-reference sets further apart than ``max_drift`` (see :func:`check_drift`),
-    tracker poses without setpoints, no measured pose at all.
+    tracker poses without setpoints, no measured pose at all, a pose whose targets are not
+    robot.yaml's rigid layout (:func:`prrucal.measurement.shape.check_shapes`, ``tol`` mm).
     """
     tracker_path, setpoints_path = str(tracker_path), str(setpoints_path)
     if not max_drift >= 0:
