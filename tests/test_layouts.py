@@ -233,12 +233,13 @@ def test_targets_in_another_unit_are_named(world, robot, tmp_path):
 def test_a_point_that_fits_nothing_is_refused_with_its_line(world, robot, tmp_path):
     folder, rows, _ = world
     bad = rows.copy()
-    bad.loc[5, "x"] += 50.0
+    bad.loc[[5, 9], "x"] += 50.0
     path = _write(tmp_path, "stray", numbers_only(bad))
     with pytest.raises(PrrucalError) as info:
         import_tracker(path, folder / "sp.csv", robot)
     assert info.value.line == 6
     assert "matches no base reference or target" in info.value.message
+    assert "(also line 10: matches no base reference" in info.value.message  # up to ten
 
 
 def test_poses_too_close_to_tell_apart_are_refused_by_position(world, robot, tmp_path):

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -18,7 +19,7 @@ SAMPLE = sample_robot_path()
 
 
 def _robot_with(tmp_path, noise: str):
-    text = open(SAMPLE).read().rstrip("\n") + f"\n  noise: {noise}\n"  # under tracker:
+    text = Path(SAMPLE).read_text().rstrip("\n") + f"\n  noise: {noise}\n"  # under tracker:
     path = tmp_path / "robot.yaml"
     path.write_text(text)
     return load_robot(path)

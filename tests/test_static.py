@@ -63,7 +63,7 @@ def _write(tmp_path, xyz, seconds):
 
 
 def test_noise_matches_the_independent_run(tmp_path):
-    xyz, seconds, drift = static_run()
+    xyz, seconds, _ = static_run()
     path = _write(tmp_path, xyz, seconds)
     out = ok(run("noise", path, "--tracker-position", ",".join(map(str, TRACKER)), "--json"))
     got = json.loads(out.stdout)

@@ -80,11 +80,26 @@ def nominal_slots(robot: Robot, setpoints: pd.DataFrame) -> Slots:
 
 @dataclass
 class Failure:
-    """Why a frame hypothesis could not place every point."""
+    """Why a frame hypothesis could not place every point: the first :data:`MAX_ERRORS`
+    points it could not place (measurement order) and why."""
 
-    index: int
-    """The point (measurement order) that could not be placed."""
-    message: str
+    indices: list[int]
+    messages: list[str]
+    placed: int
+    """Points placed before the first failure."""
+
+    def error(self, points: Points, path: str) -> PrrucalError:
+        """One line: the first failure at its line, then the others with theirs."""
+        first = f"by position: this point {self.messages[0]}"
+        more = "; ".join(f"line {points.lines[i]}: {m}" for i, m in
+                         zip(self.indices[1:], self.messages[1:], strict=True))
+        if more:
+            first += f" (also {more})"
+        return PrrucalError(first, path, points.lines[self.indices[0]])
+
+
+MAX_ERRORS = 10
+"""Points reported (and tried past) before a frame hypothesis is given up."""
 
 
 def _nearest(dist: np.ndarray, mask: np.ndarray, slots: Slots, tol: float
@@ -126,19 +141,26 @@ def _candidate(row: np.ndarray, slots: Slots, current: int, filled: np.ndarray,
 
 def place(xyz: np.ndarray, slots: Slots, R: np.ndarray, t: np.ndarray, tol: float
           ) -> list[int] | Failure:
-    """Slot of every point for the frame ``tracker = R·a + t``, or the first failure."""
+    """Slot of every point for the frame ``tracker = R·a + t``, or the failures (a point
+    that cannot be placed is skipped, up to :data:`MAX_ERRORS` of them)."""
     predicted = slots.positions @ R.T + t
     dist = np.linalg.norm(xyz[:, None, :] - predicted[None], axis=2)
     filled = np.zeros(len(slots.labels), bool)
     out, current = [], -1
+    failed = Failure([], [], 0)
     for m in range(len(xyz)):
         slot, why = _candidate(dist[m], slots, current, filled, tol)
         if slot is None:
-            return Failure(m, why)
+            failed.indices.append(m)
+            failed.messages.append(why)
+            if len(failed.indices) == MAX_ERRORS:
+                break
+            continue
         filled[slot] = True
         current = max(current, int(slots.pose[slot]))
         out.append(slot)
-    return out
+        failed.placed += not failed.indices
+    return failed if failed.indices else out
 
 
 def _hypotheses(points: Points, robot: Robot, slots: Slots, tol: float
@@ -188,10 +210,10 @@ def assign_by_position(points: Points, setpoints: pd.DataFrame, robot: Robot, pa
                            points.lines[0])
     results = [place(points.xyz, slots, R, t, tol) for R, t in frames]
     placed = {tuple(r) for r in results if not isinstance(r, Failure)}
-    if not placed:
-        worst = max((r for r in results if isinstance(r, Failure)), key=lambda f: f.index)
-        raise PrrucalError(f"by position: this point {worst.message}", path,
-                           points.lines[worst.index])
+    if not placed:  # the frame that got furthest, then failed least
+        best = max((r for r in results if isinstance(r, Failure)),
+                   key=lambda f: (f.placed, -len(f.indices)))
+        raise best.error(points, path)
     if len(placed) > 1:
         raise PrrucalError(f"by position: {len(placed)} different assignments fit every "
                            "point (a symmetric layout): name at least three base "
