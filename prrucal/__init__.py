@@ -32,6 +32,7 @@ _EXPORTS: dict[str, tuple[str, str]] = {
     "simulate_tracker": ("virtual.simulate", "simulate_tracker"),
     "measure": ("api", "measure"),
     "import_tracker": ("measurement.tracker", "import_tracker"),
+    "tracker_noise_of": ("measurement.static", "read_static"),
     "Measurements": ("measurement.measurements", "Measurements"),
     "read_measurements": ("api", "read_measurements"),
     "identify_errors": ("fit.identify", "identify"),
