@@ -32,14 +32,17 @@ def test_every_file_path_it_names_exists():
 
 
 def _key_table() -> dict[str, str]:
-    """Rows of the robot.yaml key table: key → required column."""
-    start = README.index("| key | required | unit | meaning |")
+    """Rows of the robot.yaml key tables (README and docs pages): key → required column."""
+    header = "| key | required | unit | meaning |"
+    texts = [README, *(p.read_text() for p in sorted((ROOT / "docs").glob("*.md")))]
     rows = {}
-    for line in README[start:].splitlines()[2:]:
-        if not line.startswith("| `"):
-            break
-        cells = [c.strip() for c in line.strip("|").split("|")]
-        rows[cells[0].strip("`")] = cells[1]
+    for text in texts:
+        for start in (m.start() for m in re.finditer(re.escape(header), text)):
+            for line in text[start:].splitlines()[2:]:
+                if not line.startswith("| `"):
+                    break
+                cells = [c.strip() for c in line.strip("|").split("|")]
+                rows[cells[0].strip("`")] = cells[1]
     return rows
 
 
@@ -96,7 +99,8 @@ def test_example_grids_lie_inside_the_sample_limits():
 
 def test_commands_table_lists_every_command():
     names = {c.name or c.callback.__name__.rstrip("_") for c in app.registered_commands}
-    listed = set(re.findall(r"^\| `([a-z]+)` \|", README, re.M))
+    docs = "".join(p.read_text() for p in sorted((ROOT / "docs").glob("*.md")))
+    listed = set(re.findall(r"^\| `([a-z]+)` \|", README + docs, re.M))
     assert names <= listed
 
 
