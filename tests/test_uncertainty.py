@@ -291,9 +291,13 @@ def test_measured_covariance_uses_own_sigmas_first():
     noise = TrackerNoise(range=0.005, angle=6e-6)
     C = unc.measured_covariance(points, sigmas, noise)
     np.testing.assert_allclose(C[0], np.diag([1e-4, 4e-4, 9e-4]))
-    b = points[1] / np.linalg.norm(points[1])
-    bb, across = np.outer(b, b), (6e-6 * np.linalg.norm(points[1])) ** 2
-    np.testing.assert_allclose(C[1], 0.005**2 * bb + across * (np.eye(3) - bb))
+    rho = np.linalg.norm(points[1])
+    b = points[1] / rho
+    h, cos_e = np.array([1.0, 0.0, 0.0]), 1500.0 / rho  # horizontal across the beam
+    v = np.cross(b, h)  # vertical across it; azimuth scaled by cos(elevation) (DESIGN §11)
+    expected = (0.005**2 * np.outer(b, b) + (6e-6 * rho * cos_e) ** 2 * np.outer(h, h)
+                + (6e-6 * rho) ** 2 * np.outer(v, v))
+    np.testing.assert_allclose(C[1], expected)
 
 
 def test_validate_reports_the_predicted_error(files):
