@@ -376,3 +376,17 @@ def test_calibration_records_the_environment(world, robot, tmp_path):
     assert env["temperature"]["min"] == pytest.approx(temps.min())
     assert env["temperature"]["max"] == pytest.approx(temps.max())
     assert env["pressure"] == {"mean": pytest.approx(1013.2), "min": 1013.2, "max": 1013.2}
+
+
+def test_cli_import_says_how_it_read_the_file(world, tmp_path):
+    from helpers_cli import ok, run
+
+    folder, rows, _ = world
+    path = _write(tmp_path, "nums", numbers_only(rows))
+    out = ok(run("import", path, "--setpoints", folder / "sp.csv", "--robot",
+                 sample_robot_path(), "-o", tmp_path / "m.csv"))
+    assert "assigned to poses and targets by position" in out.stderr
+    assert "beam origin for the noise model: robot.yaml tracker.position" in out.stderr
+    bad = run("import", path, "--setpoints", folder / "sp.csv", "--robot",
+              sample_robot_path(), "--duplicates", "often")
+    assert bad.exit_code == 1 and "--duplicates must be" in bad.stderr
