@@ -242,16 +242,30 @@ def test_a_point_that_fits_nothing_is_refused_with_its_line(world, robot, tmp_pa
     assert "(also line 10: matches no base reference" in info.value.message  # up to ten
 
 
-def test_poses_too_close_to_tell_apart_are_refused_by_position(world, robot, tmp_path):
-    """Two setpoints rows at one pose: its first shot fits both; refused at its line."""
+def test_twin_poses_follow_measurement_order(world, robot, tmp_path):
+    """Two setpoints rows at one pose: the shots go to the first, the twin is unmeasured."""
     _, rows, sp = world
     twin = pd.concat([sp.iloc[:1], sp.iloc[:1].assign(pose_id="P999"), sp.iloc[1:]])
     write_table(twin, tmp_path / "sp.csv", float_format="%.17g")
     path = _write(tmp_path, "nums", numbers_only(rows))
+    table, report = import_tracker(path, tmp_path / "sp.csv", robot)
+    assert "P999" not in set(table.pose_id)
+    assert report.poses_without_measurements == ["P999"]
+
+
+def test_poses_too_close_to_tell_apart_are_refused_by_position(world, robot, tmp_path):
+    """A pose skipped, the next one with a twin further on: its first shot fits both."""
+    _, rows, sp = world
+    skipped, nxt = sp.pose_id.iloc[1], sp.pose_id.iloc[2]
+    twin = pd.concat([sp.iloc[:3], sp.iloc[2:3].assign(pose_id="P999"), sp.iloc[3:]])
+    write_table(twin, tmp_path / "sp.csv", float_format="%.17g")
+    shot = rows[rows.pose_id != skipped].reset_index(drop=True)
+    path = _write(tmp_path, "nums", numbers_only(shot))
     with pytest.raises(PrrucalError) as info:
         import_tracker(path, tmp_path / "sp.csv", robot)
-    assert info.value.line == 4  # after the three base references
-    assert f"{sp.pose_id.iloc[0]} T" in info.value.message and "P999 T" in info.value.message
+    first = int(np.flatnonzero(shot.pose_id == nxt)[0]) + 1
+    assert info.value.line == first
+    assert f"{nxt} T" in info.value.message and "P999 T" in info.value.message
 
 
 # --- duplicates ---------------------------------------------------------------------------

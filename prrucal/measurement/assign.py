@@ -14,10 +14,12 @@ spacing): a point is a base reference or an unmeasured target of the current or 
 (its pose becoming the current pose), else a repeated shot of a target of the current pose:
 the nearest candidate within ``tol`` of the first of these two that has one. A point with no
 candidate, or whose nearest candidate has a second one within ``tol`` less than ``tol/4``
-farther (two poses too close together to tell apart), is refused with its line. A pose that
-got a point of another pose fails the rigid-shape check that follows
-(:mod:`prrucal.measurement.shape`). A base reference shot again after the first set goes
-into set ``base-2`` (then ``base-3``…).
+farther (two poses too close together to tell apart), is refused with its line, unless
+exactly one of those close candidates is of the current pose, or else of the next pose
+(measurement order: poses are shot in the setpoints' order, a later pose returning to the
+same place does not compete). A pose that got a point of another pose fails the rigid-shape
+check that follows (:mod:`prrucal.measurement.shape`). A base reference shot again after the
+first set goes into set ``base-2`` (then ``base-3``…).
 """
 
 from __future__ import annotations
@@ -85,8 +87,10 @@ class Failure:
 
     indices: list[int]
     messages: list[str]
-    placed: int
-    """Points placed before the first failure."""
+    total: int = 0
+    """Points placed in all (the likeliest frame places the most, then fits them best)."""
+    rms: float = np.inf
+    """RMS distance (mm) of the placed points from their slots."""
 
     def error(self, points: Points, path: str) -> PrrucalError:
         """One line: the first failure at its line, then the others with theirs."""
@@ -129,6 +133,12 @@ def _candidate(row: np.ndarray, slots: Slots, current: int, filled: np.ndarray,
              (slots.pose == current) & filled)
     for mask in tiers:
         slot, why = _nearest(row, mask, slots, tol)
+        if why:  # two poses too close: the current or next one, in measurement order
+            near = mask & (row <= np.nanmin(np.where(mask, row, np.inf)) + tol / 4)
+            for pose in (current, current + 1):
+                step = near & (slots.pose == pose)
+                if step.sum() == 1 and not (near & (slots.pose < 0)).any():
+                    return int(np.flatnonzero(step)[0]), ""
         if slot is not None or why:
             return slot, why
     finite = np.where(np.isfinite(row), row, np.inf)
@@ -146,8 +156,8 @@ def place(xyz: np.ndarray, slots: Slots, R: np.ndarray, t: np.ndarray, tol: floa
     predicted = slots.positions @ R.T + t
     dist = np.linalg.norm(xyz[:, None, :] - predicted[None], axis=2)
     filled = np.zeros(len(slots.labels), bool)
-    out, current = [], -1
-    failed = Failure([], [], 0)
+    out, at, current = [], [], -1
+    failed = Failure([], [])
     for m in range(len(xyz)):
         slot, why = _candidate(dist[m], slots, current, filled, tol)
         if slot is None:
@@ -159,7 +169,9 @@ def place(xyz: np.ndarray, slots: Slots, R: np.ndarray, t: np.ndarray, tol: floa
         filled[slot] = True
         current = max(current, int(slots.pose[slot]))
         out.append(slot)
-        failed.placed += not failed.indices
+        at.append(m)
+    if out:
+        failed.total, failed.rms = len(out), float(np.sqrt(np.mean(dist[at, out] ** 2)))
     return failed if failed.indices else out
 
 
@@ -210,9 +222,9 @@ def assign_by_position(points: Points, setpoints: pd.DataFrame, robot: Robot, pa
                            points.lines[0])
     results = [place(points.xyz, slots, R, t, tol) for R, t in frames]
     placed = {tuple(r) for r in results if not isinstance(r, Failure)}
-    if not placed:  # the frame that got furthest, then failed least
-        best = max((r for r in results if isinstance(r, Failure)),
-                   key=lambda f: (f.placed, -len(f.indices)))
+    if not placed:  # the frame that places the most points, then fits them best
+        best = min((r for r in results if isinstance(r, Failure)),
+                   key=lambda f: (-f.total, f.rms))
         raise best.error(points, path)
     if len(placed) > 1:
         raise PrrucalError(f"by position: {len(placed)} different assignments fit every "
