@@ -40,6 +40,7 @@ _EXPORTS: dict[str, tuple[str, str]] = {
     "noise_model": ("measurement.noise", "noise_model"),
     "measurement_weights": ("measurement.weights", "measurement_weights"),
     "import_tracker": ("measurement.tracker", "import_tracker"),
+    "tracker_noise_of": ("measurement.static", "read_static"),
     "Measurements": ("measurement.measurements", "Measurements"),
     "read_measurements": ("api", "read_measurements"),
     "identify_errors": ("fit.identify", "identify"),

@@ -74,7 +74,8 @@ def _root(version: Annotated[bool, typer.Option(
 for _cmd, _name in ((plan_commands.check, None), (plan_commands.ik, None),
                     (plan_commands.fk, None), (plan_commands.plan, None),
                     (virtual_commands.simulate, None), (measurement_commands.import_, "import"),
-                    (fit_commands.identify, None), (deliver_commands.validate, None),
+                    (measurement_commands.noise, None), (fit_commands.identify, None),
+                    (deliver_commands.validate, None),
                     (deliver_commands.compensate, None), (deliver_commands.report, None),
                     (virtual_commands.study, None), (virtual_commands.demo, None)):
     app.command(name=_name, short_help=OVERVIEW.get(_name or _cmd.__name__))(_cmd)

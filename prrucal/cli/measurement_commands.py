@@ -1,4 +1,5 @@
-"""Commands of the measurement: import a tracker export."""
+"""Commands of the measurement: import a tracker export, the tracker's noise from a static
+run."""
 
 from __future__ import annotations
 
@@ -13,6 +14,7 @@ from .common import (
     err,
     outputs_not_inputs,
     read_robot,
+    write_report,
 )
 
 if TYPE_CHECKING:  # the CLI imports numpy, pandas and scipy only when a command runs
@@ -37,6 +39,18 @@ def import_(
         help="fields of a headerless export, e.g. 'Group,Target,X,Y,Z,Ux,Uy,Uz'")] = None,
     max_drift: Annotated[float, typer.Option(
         help="largest displacement (mm) allowed between base-reference sets")] = 0.05,
+    names: Annotated[str | None, typer.Option(
+        help="which name fields are the pose and the target, e.g. 'collection,group' "
+             "(SA: Collection = pose, Group = target) or 'group,point'")] = None,
+    assign: Annotated[str, typer.Option(
+        help="names, or position: match every point to a (pose, target) or base reference "
+             "by where the nominal model puts it (automatic when the names give no "
+             "poses)")] = "names",
+    assign_tolerance: Annotated[float, typer.Option(
+        help="largest distance (mm) between a point and its nominal position when "
+             "assigning by position")] = 10.0,
+    duplicates: Annotated[str, typer.Option(
+        help="repeated shots of one (pose, target): refuse, mean or last")] = "refuse",
     output: OutOpt = None,
 ) -> None:
     """Join a tracker log with its setpoints.
@@ -49,7 +63,33 @@ def import_(
     rb = read_robot(robot)
     table, report = tracker.import_tracker(tracker_csv, setpoints, rb, fmt=fmt, units=units,
                                            pattern=pattern, columns=columns,
-                                           max_drift=max_drift)
+                                           max_drift=max_drift, assign=assign,
+                                           duplicates=duplicates, names=names,
+                                           assign_tolerance=assign_tolerance)
     tables.write_table(table, output)
     for line in report.summary():
         err.print(line, markup=False, soft_wrap=True)
+
+
+@command
+def noise(
+    static: Annotated[str, typer.Argument(metavar="STATIC",
+                                          help="static run: fixed SMRs shot repeatedly; - "
+                                               "for stdin")],
+    tracker_position: Annotated[str | None, typer.Option(
+        help="X,Y,Z of the tracker in the file's frame, mm (default: the frame's origin, "
+             "right for exports in the instrument frame)")] = None,
+    units: Annotated[str | None, typer.Option(
+        help="length unit of the file: mm, m or in (default: as import)")] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="write JSON")] = False,
+    output: OutOpt = None,
+) -> None:
+    """Estimate the tracker's noise from a static run.
+
+    Prints the --tracker-noise value to use for identify.
+    """
+    from ..measurement.static import parse_position, read_static
+
+    origin = [0.0, 0.0, 0.0] if tracker_position is None else parse_position(tracker_position)
+    rep = read_static(static, origin, units)
+    write_report(output, as_json, rep, lambda r: r.to_json(), lambda r: r.summary())
