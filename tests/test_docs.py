@@ -81,7 +81,8 @@ def test_every_guide_block_runs(campaign):
 def test_guide_drift_check_compares_the_two_sets(campaign):
     _, runs = campaign
     drift = next(p for lang, code, p in runs if "base-end" in code)
-    assert re.search(r"base-reference sets base, base-end: largest displacement", drift.stderr)
+    assert re.search(r"2 base-reference sets \(base, base-end\): largest displacement",
+                     drift.stderr)
 
 
 def test_guide_python_block_prints_the_validated_figure(campaign):
