@@ -2,6 +2,8 @@
 
 - ``identifiability``: which parameters a pose set determines, and what absorbs the others
 - ``identify``: the iterative identification (TLS or LS), outliers, convergence
+- ``result``: what an identification returns (estimate, statuses, statistics)
+- ``diagnostics``: bias bounds, correlations, the prior check, a divergence's cause
 - ``uncertainty``: first-order propagation of the covariance to poses and setpoints
 - ``calibration``: the calibration YAML, written and read back against robot.yaml
 

@@ -14,11 +14,16 @@ given,
   REG.* six nuisance unknowns, so the parameter covariance includes the base-frame
   uncertainty; exactly measured references fix the registration;
 - ``prior`` (MAP): a row (δε_k − 0)/σ_prior per estimated parameter.
+
+Unweighted fits pool the noise estimate of targets and base references: one σ̂ over both
+(the references alone have 3M − 6 degrees of freedom, 3 for three of them).
+Statuses, bias bounds, correlations and the prior check: :mod:`prrucal.fit.diagnostics`.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -38,6 +43,7 @@ from ..measurement.weights import Weights, covariances, pose_whitening, with_act
 from ..model import error_model as em
 from ..model import kinematics as kin
 from ..model.robot import Robot
+from . import diagnostics as dg
 from .identifiability import (
     DATA_RANK_TOL,
     TOLERANCE,
@@ -51,12 +57,15 @@ from .identifiability import (
     scaled_columns,
     structural_identifiability,
 )
+from .result import MANUFACTURING, Fit, Result
 
 SOLVERS = ("tls", "ls")
 ROBUST_SV = 1e-2
 """Robust start: singular values below this fraction of the largest are truncated."""
 STEP_TOL = 1e-6
-"""Iteration stops when the largest scaled step is below this (1 nm / 1 nrad)."""
+"""Iteration stops when the largest scaled step is below this (1 nm / 1 nrad), ..."""
+STEP_FRACTION = 0.01
+"""... or when every step is below this fraction of its own standard error."""
 MAX_ITER = 25
 TLS_MARGIN = 0.1
 """TLS weighting: the data column is scaled to at most this fraction of σ_min(Φ_s)."""
@@ -126,76 +135,6 @@ def solve_step(Phi_s: np.ndarray, r: np.ndarray, solver: str) -> np.ndarray:
     return -v[:-1] / (w * v[-1])
 
 
-@dataclass
-class Fit:
-    """Residual statistics of one model on the measured points (3-D distances, mm)."""
-
-    rms: float
-    max: float
-    mean: float
-
-    @classmethod
-    def of(cls, residuals: np.ndarray) -> Fit:
-        e = np.linalg.norm(residuals, axis=-1)
-        if e.size == 0:
-            return cls(float("nan"), float("nan"), float("nan"))
-        return cls(float(np.sqrt(np.mean(e**2))), float(e.max()), float(e.mean()))
-
-
-@dataclass
-class Result:
-    """The outcome of :func:`identify`. Standard errors and covariance in mm and rad."""
-
-    model: kin.Model
-    kind: str
-    solver: str
-    registration: Registration
-    unknowns: list[str]
-    """Names of all candidate unknowns (parameters, then REG.* when they are unknowns)."""
-    estimated: list[str]
-    """The unknowns fitted (the structurally identifiable set, plus REG.*)."""
-    status: dict[str, str]
-    """Per estimated parameter: ``identified`` (own standard error within ``tolerance``) or
-    ``combination``; the candidate parameters not estimated are ``held``."""
-    combination: dict[str, list[tuple[str, float]]]
-    """Per ``combination`` parameter: Φ_j ≈ Σ c·Φ_k over the listed unknowns (scaled)."""
-    unidentifiable: dict[str, list[tuple[str, float]]]
-    """Per held unknown: what absorbs it (scaled coefficients)."""
-    std_errors: dict[str, float]
-    """Per estimated unknown: √diag of ``covariance`` (with the prior, if any)."""
-    covariance: np.ndarray
-    """(k,k) covariance of the ``estimated`` unknowns (mm, rad)."""
-    rank: int
-    condition: float
-    poses: int
-    equations: int
-    iterations: int
-    converged: bool
-    stop_reason: str
-    before: Fit
-    after: Fit
-    sigma: float
-    """Noise per coordinate from the unweighted residuals, √(‖r‖² / (m − n)) (mm)."""
-    chi2_dof: float | None
-    """Weighted fit: χ²/dof of the whitened residuals (≈ 1 when the noise model fits)."""
-    noise: str
-    """The noise model used (``unweighted`` without one)."""
-    tolerance: Sizes
-    prior: Sizes | None
-    fitted_poses: list[str]
-    """Pose ids with at least one point in the final fit."""
-    outliers: list[tuple[str, str, float]]
-    """(pose_id, target, residual mm) of excluded points."""
-    registration_nuisance: bool = False
-    """REG.* estimated with the base references as rows (their uncertainty in ``covariance``)."""
-    data_std_errors: dict[str, float] = field(default_factory=dict)
-    """Standard errors from the data alone (without the prior); they decide ``status``."""
-
-    @property
-    def identified(self) -> list[str]:
-        return [n for n, s in self.status.items() if s == "identified"]
-
-
 def _apply(model: kin.Model, reg: Registration, idx: np.ndarray, step: np.ndarray,
            ) -> tuple[kin.Model, Registration]:
     dev = model.deviation.copy()
@@ -251,9 +190,11 @@ class _Problem:
 
     def __init__(self, robot: Robot, meas: Measurements, kind: str, solver: str,
                  start: kin.Model | None, weights: Weights | None, prior: Sizes | None,
-                 actuator_noise: float | None = None) -> None:
+                 actuator_noise: float | None = None,
+                 held_tolerance: Sizes = MANUFACTURING) -> None:
         self.robot, self.meas, self.solver = robot, meas, solver
         self.weights, self.prior, self.actuator_noise = weights, prior, actuator_noise
+        self.held_tolerance = held_tolerance
         if actuator_noise is not None and weights is None:
             raise PrrucalError("--actuator-noise needs a tracker noise model (--tracker-noise, "
                                "robot.yaml tracker.noise, or sx,sy,sz columns): the two "
@@ -303,10 +244,19 @@ class _Problem:
         REG.* when the base references' rows fit them (their scatter has its own 3M − 6)."""
         return int(np.sum(sel < self.idx.size)) if self.nuisance else int(sel.size)
 
+    @property
+    def pooled(self) -> bool:
+        """Unweighted with base references as rows: one σ̂ for targets and references."""
+        return self.weights is None and self.nuisance
+
     def sigma(self, st: _State, mask: np.ndarray, n: int) -> float:
-        """Unweighted noise per coordinate √(‖r‖² / (m − n)) over ``mask`` (mm)."""
+        """Unweighted noise per coordinate √(‖r‖² / (m − n)) over ``mask`` (mm); pooled with
+        the base references' residuals (and their 3M − 6 degrees of freedom)."""
         r = st.r[mask]
-        return float(np.sqrt(np.sum(r**2) / max(r.size - n, 1)))
+        ss, dof = float(np.sum(r**2)), r.size - n
+        if self.pooled:
+            ss, dof = ss + float(np.sum(st.r_base**2)), dof + st.r_base.size - 6
+        return float(np.sqrt(ss / max(dof, 1)))
 
     def _point_cov_A(self, st: _State) -> np.ndarray:
         """(N,K,3,3) the points' covariances in {A} axes, Rᵀ·C·R."""
@@ -325,11 +275,12 @@ class _Problem:
         sigma = max(self.sigma(st, mask, n_par), 1e-12)
         return np.broadcast_to(np.eye(3) / sigma, (int(mask.sum()), 3, 3))
 
-    def _base_whitening(self, st: _State) -> np.ndarray:
-        """(M,3,3) of the base references: their noise model, else 1/(their fit scatter)."""
+    def _base_whitening(self, st: _State, sigma: float) -> np.ndarray:
+        """(M,3,3) of the base references: their noise model, else 1/σ̂ (pooled σ̂)."""
         if self.base_weighted:
             return np.array([self.weights.base[n] for n in self.base_names]) @ st.reg.R
-        return np.broadcast_to(np.eye(3) / self.base_sigma, (len(self.base_names), 3, 3))
+        sigma = sigma if self.pooled else self.base_sigma
+        return np.broadcast_to(np.eye(3) / sigma, (len(self.base_names), 3, 3))
 
     def columns(self, st: _State, mask: np.ndarray) -> np.ndarray:
         """(m,3,n) scaled, unwhitened columns of the points in ``mask``."""
@@ -367,7 +318,7 @@ class _Problem:
             Phi_b = np.zeros((len(self.base_names), 3, n))
             Phi_b[..., self.idx.size:] = (em.point_motion_matrix(self.base_A)
                                           * self.scale[self.idx.size:])
-            Wb = self._base_whitening(st)
+            Wb = self._base_whitening(st, max(self.sigma(st, mask, n_par), 1e-12))
             rows.append(np.einsum("mij,mjn->min", Wb, Phi_b).reshape(-1, n))
             rhs.append(np.einsum("mij,mj->mi", Wb, st.r_base).ravel())
             m_base = rhs[-1].size
@@ -381,38 +332,63 @@ class _Problem:
         return _System(np.vstack(rows), np.concatenate(rhs), rhs[0].size, m_base)
 
     def step(self, st: _State, mask: np.ndarray, sel: np.ndarray, robust: bool,
-             ) -> tuple[_State, float]:
-        """One Gauss–Newton step on ``sel``; halved until FK succeeds at every pose."""
+             ) -> tuple[_State, float, float]:
+        """One Gauss–Newton step on ``sel``; halved until FK succeeds at every pose.
+
+        Returns the new state, the largest scaled step and the largest step in units of its
+        own standard error (of the system the step solved)."""
         sy = self.system(st, mask, sel)
         if robust:
             scaled = _truncated_lstsq(sy.A[:, sel], sy.b, ROBUST_SV)
         else:
             scaled = solve_step(sy.A[:, sel], sy.b, self.solver)
+        se = np.sqrt(np.diag(normal_inverse(sy.A[:, sel])))
         for _ in range(8):
             step = np.zeros(len(self.names))
             step[sel] = scaled * self.scale[sel]
             new = self.evaluate(*_apply(st.model, st.reg, self.idx, step))
             if new is not None:
-                return new, float(np.max(np.abs(scaled)))
+                return new, float(np.max(np.abs(scaled))), float(np.max(np.abs(scaled) / se))
             scaled = scaled / 2
+        raise PrrucalError(self._diverged(st, mask, step))
+
+    def _diverged(self, st: _State, mask: np.ndarray, step: np.ndarray) -> str:
+        """The refusal of a diverging fit: where FK fails, and its likely cause."""
         bad = ~em.predict(_apply(st.model, st.reg, self.idx, step)[0], self.meas.d,
                           self.robot.target_array, jacobian=False).fk.solved
         ids = ", ".join(self.meas.pose_ids[k] for k in np.flatnonzero(bad)[:5])
-        raise PrrucalError(f"identification diverged: forward kinematics fails at pose(s) {ids} "
-                           "for every step length; check the setpoints and the robot file")
+        e = np.linalg.norm(self.first.r, axis=2)[self.meas.mask]
+        labels = [f"{self.meas.pose_ids[p]}/{self.robot.target_names[k]}"
+                  for p, k in zip(*np.nonzero(self.meas.mask))]
+        res = self.first.reg.residuals
+        base_max = max(res.values()) if res and not self.first.reg.identified else None
+        cause = dg.divergence_cause(e, labels, base_max, Fit.of(self.first.r[self.meas.mask]).rms,
+                                    self._expected_rms())
+        return (f"identification diverged: forward kinematics fails at pose(s) {ids} for "
+                f"every step length; {cause}")
+
+    def _expected_rms(self) -> float:
+        """RMS target error that parameter errors of the held tolerance give (nominal
+        Jacobian over the measured points, every candidate at its tolerance, RSS)."""
+        J = self.first.pred.jacobian[self.meas.mask][..., self.idx]
+        t = self.held_tolerance.of(self.is_angle)
+        return float(np.sqrt(np.mean(np.sum((J * t) ** 2, axis=(1, 2)))))
 
     def converge(self, st: _State, mask: np.ndarray, sel: np.ndarray, robust: bool = False,
-                 ) -> tuple[_State, int, float]:
-        """Steps until the largest scaled step is below STEP_TOL, at most MAX_ITER.
+                 ) -> tuple[_State, int, bool, str]:
+        """Steps until every step is below STEP_FRACTION of its standard error or the
+        largest scaled one below STEP_TOL, at most MAX_ITER.
 
-        Returns the state, the number of steps and the last step's size (≥ STEP_TOL: the
-        limit was reached first)."""
-        size = np.inf
+        Returns the state, the number of steps, whether it converged and how it stopped."""
+        size = rel = np.inf
         for it in range(1, MAX_ITER + 1):
-            st, size = self.step(st, mask, sel, robust)
-            if size < STEP_TOL:
-                return st, it, size
-        return st, MAX_ITER, size
+            st, size, rel = self.step(st, mask, sel, robust)
+            if size < STEP_TOL or rel < STEP_FRACTION:
+                return st, it, True, (f"every step below {STEP_FRACTION:.0%} of its standard "
+                                      f"error (last: {rel:.2g} of it, scaled {size:.2g})")
+        return st, MAX_ITER, False, (f"iteration limit ({MAX_ITER} steps) reached, last step "
+                                     f"{rel:.2g} standard errors (tolerance "
+                                     f"{STEP_FRACTION:g}), scaled {size:.2g}")
 
     def inliers(self, st: _State, sel: np.ndarray) -> np.ndarray:
         """Measured points whose whitened 3-D residual is ≤ OUTLIER_SIGMAS noise σ, or whose
@@ -433,28 +409,37 @@ class _Problem:
 def identify(robot: Robot, meas: Measurements, kind: str = "complete", solver: str = "tls",
              outliers: bool = True, start: kin.Model | None = None,
              weights: Weights | None = None, tolerance: Sizes = TOLERANCE,
-             prior: Sizes | None = None, actuator_noise: float | None = None) -> Result:
+             prior: Sizes | None = None, actuator_noise: float | None = None,
+             fix: Sequence[str] = (), held_tolerance: Sizes | None = None) -> Result:
     """Iterate FK → linearize → solve → update until the step is negligible (README: "The model").
 
-    The estimated set is the structurally identifiable one (plus REG.*). With ``outliers``,
+    The estimated set is the structurally identifiable one (plus REG.*), less the parameters
+    ``fix`` names (glob patterns), held at nominal. With ``outliers``,
     gross errors of the nominal residuals are screened out, then a robust start (least
     squares truncated to the well-determined directions) finds the outliers. Then rounds:
     iterate to convergence, re-test every measured point, until the point set is stable.
     The result is always the state fitted to its final point set; ``converged`` says whether
-    the steps became negligible and the point set settled.
+    the steps became negligible and the point set settled. ``held_tolerance``: the held
+    parameters' tolerance for the bias bounds (default: the prior, robot.yaml
+    ``tolerances``, else MANUFACTURING).
     """
     if solver not in SOLVERS:
         raise PrrucalError(f"unknown solver '{solver}' (choose tls or ls)")
     if len(meas.base) >= 2:
         check_units(meas.base, robot)
-    pb = _Problem(robot, meas, kind, solver, start, weights, prior, actuator_noise)
+    held_tol = held_tolerance or prior or (
+        Sizes(robot.tolerances.length, robot.tolerances.angle) if robot.tolerances else
+        MANUFACTURING)
+    pb = _Problem(robot, meas, kind, solver, start, weights, prior, actuator_noise, held_tol)
     if pb.first is None:
         fk = kin.forward(start or kin.Model.nominal(robot), meas.d)
         bad = [f"{meas.pose_ids[k]} ({fk.status[k].replace('_', ' ')})"
                for k in np.flatnonzero(~fk.solved)]
         raise PrrucalError(f"no pose for the setpoints of {len(bad)} pose(s): "
                            f"{', '.join(bad[:5])}; check them against robot.yaml")
+    fixed = dg.matched(fix, [p.name for p in pb.first.model.catalogue]) if fix else []
     sel = structural_identifiability(robot, kind, pb.first.reg.identified).identified
+    sel = sel[[pb.names[k] not in fixed for k in sel]] if fixed else sel
     n_struct = sel.size
     if pb.nuisance:
         sel = np.concatenate([sel, pb.idx.size + np.arange(6)])
@@ -470,26 +455,25 @@ def identify(robot: Robot, meas: Measurements, kind: str = "complete", solver: s
     if outliers:
         screened = mask.copy()
         screened[mask] = ~_gross(np.linalg.norm(st.r[mask], axis=1))
-        st, iterations, _ = pb.converge(st, screened, sel, robust=True)
+        st, iterations, _, _ = pb.converge(st, screened, sel, robust=True)
         mask = pb.inliers(st, sel)
     for rnd in range(MAX_ROUNDS):
-        st, its, size = pb.converge(st, mask, sel)
+        st, its, converged, why = pb.converge(st, mask, sel)
         iterations += its
-        if size >= STEP_TOL:
-            converged, why = False, (f"iteration limit ({MAX_ITER} steps) reached, last "
-                                     f"scaled step {size:.2g} (tolerance {STEP_TOL:g})")
+        if not converged:
             break
         new_mask = pb.inliers(st, sel) if outliers else mask
         if np.array_equal(new_mask, mask):
-            converged, why = True, (f"step below {STEP_TOL:g} (1 nm / 1 nrad)"
-                                    + (" and the outlier set stable" if outliers else ""))
+            why += " and the outlier set stable" if outliers else ""
             break
         if rnd == MAX_ROUNDS - 1:
             converged, why = False, (f"the outlier set still changed after {MAX_ROUNDS} "
                                      "rounds; statistics are of the last fitted set")
             break
         mask = new_mask
-    return _result(pb, st, mask, sel, kind, iterations, converged, why, tolerance)
+    res = _result(pb, st, mask, sel, kind, iterations, converged, why, tolerance)
+    res.fixed = fixed
+    return res
 
 
 def _result(pb: _Problem, st: _State, mask: np.ndarray, sel: np.ndarray, kind: str,
@@ -504,28 +488,34 @@ def _result(pb: _Problem, st: _State, mask: np.ndarray, sel: np.ndarray, kind: s
     unscale = np.outer(pb.scale[sel], pb.scale[sel])
     A_data = sy.A[:data_rows, sel]
     C_data = normal_inverse(A_data) * inflate
-    # the prior's rows, when there are any, make the full system differ from the data's
-    C = (C_data if sy.A.shape[0] == data_rows
-         else normal_inverse(sy.A[:, sel]) * inflate) * unscale
+    C_s = normal_inverse(sy.A[:, sel]) * inflate
+    C = C_s * unscale
     se_data = np.sqrt(np.diag(C_data)) * pb.scale[sel]
-    status, combination = {}, {}
+    rest = np.setdiff1d(np.arange(len(names)), sel)
+    held = rest[rest < pb.idx.size]
+    alias = dg.alias_matrix(A_data, sy.A[:data_rows, held], C_s / inflate)
+    bound = dg.bias_bounds(alias, pb.scale[sel], pb.scale[held],
+                           pb.held_tolerance.of(pb.is_angle[held]))
+    status, combination, bias = {}, {}, {}
     sel_names = [names[k] for k in sel]
     for j, k in enumerate(sel):
         if k >= pb.idx.size:
             continue
         tol = tolerance.angle if pb.is_angle[k] else tolerance.length
-        status[names[k]] = "identified" if se_data[j] <= tol else "combination"
+        bias[names[k]] = float(bound[j])
+        ok = se_data[j] <= tol and bound[j] <= tol
+        status[names[k]] = "identified" if ok else "combination"
         if status[names[k]] == "combination":
             combination[names[k]] = [(sel_names[i], c) for i, c in confounded_with(C_data, j)]
-    rest = np.setdiff1d(np.arange(len(names)), sel)
     combos = combinations(pb.columns(st, mask).reshape(-1, len(names)), sel, rest)
-    for j in rest[rest < pb.idx.size]:
+    for j in held:
         status[names[j]] = "held"
     e = np.linalg.norm(st.r, axis=2)
     excluded = [(meas.pose_ids[p], pb.robot.target_names[k], float(e[p, k]))
                 for p, k in zip(*np.nonzero(meas.mask & ~mask))]
     sv = np.linalg.svd(A_data, compute_uv=False)
     n_par = pb.n_target(sel)
+    par = sel < pb.idx.size
     return Result(
         model=st.model, kind=kind, solver=pb.solver, registration=st.reg, unknowns=names,
         estimated=sel_names, status=status, combination=combination,
@@ -543,7 +533,30 @@ def _result(pb: _Problem, st: _State, mask: np.ndarray, sel: np.ndarray, kind: s
         tolerance=tolerance, prior=pb.prior,
         fitted_poses=[meas.pose_ids[k] for k in np.flatnonzero(mask.any(axis=1))],
         outliers=excluded, registration_nuisance=pb.nuisance,
-        data_std_errors=dict(zip(sel_names, map(float, se_data))))
+        data_std_errors=dict(zip(sel_names, map(float, se_data))),
+        bias_bound=bias, held_tolerance=pb.held_tolerance,
+        correlations=dg.correlations(C[np.ix_(par, par)],
+                                     [n for n, p in zip(sel_names, par) if p]),
+        **_prior_terms(pb, st, sel, C_data / inflate, C))
+
+
+def _prior_terms(pb: _Problem, st: _State, sel: np.ndarray, C_data_s: np.ndarray,
+                 C: np.ndarray) -> dict:
+    """``prior_check`` and ``prior_bias`` of a MAP fit (both None without a prior)."""
+    if pb.prior is None:
+        return {"prior_check": None, "prior_bias": None}
+    par = sel < pb.idx.size
+    k = sel[par]
+    sigma = pb.prior.of(pb.is_angle[k])
+    x = st.model.deviation[pb.idx[k]]
+    se = np.sqrt(np.diag(C))[par]
+    check = dg.prior_check(x / sigma, se / sigma, [pb.names[j] for j in k])
+    weight = np.zeros(sel.size)
+    weight[par] = (pb.scale[k] / sigma) ** 2
+    x_s = np.zeros(sel.size)
+    x_s[par] = x / pb.scale[k]
+    return {"prior_check": check,
+            "prior_bias": dg.prior_bias(C_data_s, weight, x_s) * pb.scale[sel]}
 
 
 def _truncated_lstsq(Phi_s: np.ndarray, r: np.ndarray, rel: float) -> np.ndarray:

@@ -29,11 +29,13 @@ LIMB_AZIMUTHS = np.radians([0.0, 120.0, 240.0])
 """φ_i of limbs 1..3 about z of {A} (README: "The machine and its frames")."""
 
 KEYS: dict[tuple, tuple[str, ...]] = {
-    (): ("name", "geometry", "limits", "targets", "base_references", "tracker", "tracker_noise"),
+    (): ("name", "geometry", "limits", "targets", "base_references", "tracker", "tracker_noise",
+         "tolerances"),
     ("geometry",): ("base_radius", "platform_radius", "link1", "link2", "reference_height"),
     ("limits",): ("actuator", "z", "tilt", "u_joint", "condition"),
     ("tracker",): ("position", "acceptance_angle", "noise"),
     ("tracker", "noise"): ("range", "angle"),
+    ("tolerances",): ("length", "angle"),
 }
 """The keys robot.yaml may have, per mapping; anything else is refused (with a close match)."""
 
@@ -64,6 +66,15 @@ def unknown_name(kind: str, name: str, known: Sequence[str]) -> str:
     close = difflib.get_close_matches(name, list(known), n=1, cutoff=0.6)
     hint = f" — did you mean '{close[0]}'?" if close else ""
     return f"unknown {kind} '{name}' (robot.yaml has {', '.join(known)}){hint}"
+
+
+@dataclass(frozen=True)
+class Tolerances:
+    """1-sigma manufacturing tolerance of every geometric parameter (robot.yaml
+    ``tolerances``): ``length`` (mm) and ``angle`` (rad; mrad in the file)."""
+
+    length: float
+    angle: float
 
 
 @dataclass(frozen=True)
@@ -103,6 +114,8 @@ class Robot:
     target_normals: dict[str, np.ndarray] = field(default_factory=dict)
     """Unit nest axes in {B} of the targets that give a ``normal`` (others: always visible)."""
     tracker: Tracker | None = None
+    tolerances: Tolerances | None = None
+    """The prior ``identify`` uses by default; not part of the robot's identity (sha256)."""
     sha256: str = ""
     """sha256 of :func:`canonical` content (numbers and names; comments and layout do not count)."""
     source: str = ""
@@ -255,6 +268,17 @@ def _tracker(r: _Reader) -> Tracker | None:
                    noise=noise)
 
 
+def _tolerances(r: _Reader) -> Tolerances | None:
+    """The optional ``tolerances: {length: MM, angle: MRAD}`` section (both > 0)."""
+    if r.get(("tolerances",), required=False) is None:
+        return None
+    if not isinstance(r.get(("tolerances",)), dict):
+        raise r.fail(("tolerances",), "must be a mapping {length: MM, angle: MRAD}")
+    length = r.number(("tolerances", "length"), positive=True)
+    angle = r.number(("tolerances", "angle"), positive=True)
+    return Tolerances(length, angle * 1e-3)
+
+
 def _check_tracker_outside(r: _Reader, robot: Robot) -> None:
     """A tracker inside the machine's working volume cannot be right."""
     t = robot.tracker
@@ -360,6 +384,7 @@ def parse_robot(data: Any, marks: Marks, path: str) -> Robot:
         tracker_noise=noise,
         target_normals=normals,
         tracker=_tracker(r),
+        tolerances=_tolerances(r),
         source=str(path),
     )
     if not robot.z_limits[0] < robot.reference_height < robot.z_limits[1]:

@@ -10,3 +10,4 @@ base_references:  {A1: [300.0, 0.0, 0.0], A2: [-150.0, 259.8076, 0.0], A3: [-150
 tracker:
   position: [2200.0, 600.0, 700.0]   # in {A}, mm: 2.3 m from the platform, 0.3 m above it
   acceptance_angle: 30.0             # SMR half-angle, deg
+tolerances: {length: 0.5, angle: 2.0}   # 1-sigma manufacturing tolerance of every geometric parameter: mm, mrad (identify's prior)

@@ -1,0 +1,136 @@
+"""What an identification's parameters are worth (README: docs/parameters.md).
+
+All on the whitened, scaled system of the fit (unknowns in 1 mm / 1 mrad, rows of unit
+noise), A = [A_d; A_p]: data rows (targets, base references) and prior rows.
+
+- **bias bound** of an estimated parameter j: the held parameters h, each at its
+  tolerance t_h, move the estimate by a_jh·t_h, with the alias matrix
+  a = (AᵀA)⁻¹·A_dᵀ·A_d,h (the estimate's response to a held column; exact for the
+  structurally redundant ones); bound_j = Σ_h |a_jh|·t_h (worst case, each held parameter
+  at one tolerance).
+- **prior check**: at the MAP estimate x̂ the prior rows cost χ²_p = Σ (x̂_k/σ_k)²; for a
+  right prior its expectation is Σ (1 − SE_k²/σ_k²) (SE the posterior standard error).
+- **prior bias**: x̂ − x_d = −C_d·P·x̂ (C_d = (A_dᵀA_d)⁻¹, P = A_pᵀA_p), how far the prior
+  holds the estimate from the data-only one: the bias a too-tight prior leaves.
+"""
+
+from __future__ import annotations
+
+import fnmatch
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import PrrucalError
+
+CORRELATION_MIN = 0.9
+"""Correlations listed: |ρ| above this."""
+BEYOND = 3.0
+"""A deviation beyond this many prior σ (tolerances) is named by the prior check."""
+CHI2_SIGMAS = 3.0
+"""The prior χ² is "far above" its expectation beyond expected + this·√(2·expected)."""
+
+
+def alias_matrix(A_sel: np.ndarray, A_held: np.ndarray, C_s: np.ndarray) -> np.ndarray:
+    """(k, h) scaled response of the estimate to the held columns: C_s·A_selᵀ·A_held
+    (A_sel, A_held: the data rows only; C_s the scaled covariance of the full system)."""
+    return C_s @ (A_sel.T @ A_held)
+
+
+def bias_bounds(alias: np.ndarray, scale_sel: np.ndarray, scale_held: np.ndarray,
+                tol_held: np.ndarray) -> np.ndarray:
+    """(k,) Σ_h |a_jh|·t_h in the estimated parameters' units (mm, rad)."""
+    if alias.size == 0:
+        return np.zeros(alias.shape[0])
+    return scale_sel * (np.abs(alias) @ (tol_held / scale_held))
+
+
+def correlations(C: np.ndarray, names: Sequence[str], limit: float = CORRELATION_MIN,
+                 ) -> list[tuple[str, str, float]]:
+    """(a, b, ρ) of the pairs with |ρ| > ``limit``, strongest first (C: covariance)."""
+    s = np.sqrt(np.diag(C))
+    rho = C / np.outer(s, s)
+    i, j = np.triu_indices(len(names), 1)
+    keep = np.abs(rho[i, j]) > limit
+    order = np.argsort(-np.abs(rho[i, j][keep]))
+    return [(names[a], names[b], float(rho[a, b]))
+            for a, b in zip(i[keep][order], j[keep][order])]
+
+
+@dataclass
+class PriorCheck:
+    """The prior against the data: χ² of the prior rows, its expectation, and the
+    parameters the data pull beyond BEYOND tolerances (with their pull, in tolerances)."""
+
+    chi2: float
+    expected: float
+    beyond_3: list[tuple[str, float]]
+
+    @property
+    def too_tight(self) -> bool:
+        return bool(self.beyond_3) or self.chi2 > self.expected + CHI2_SIGMAS * np.sqrt(
+            2 * max(self.expected, 1.0))
+
+    def warning(self) -> str | None:
+        """The one-line warning, or None when the prior fits the data."""
+        if not self.too_tight:
+            return None
+        if self.beyond_3:
+            named = ", ".join(f"{n} to {z:.1f}" for n, z in self.beyond_3[:4])
+            more = f" (and {len(self.beyond_3) - 4} more)" if len(self.beyond_3) > 4 else ""
+            return (f"the data pull {named} tolerances{more}: widen the tolerance or check "
+                    "the machine")
+        return (f"the prior's χ² is {self.chi2:.1f} against {self.expected:.1f} expected: the "
+                "tolerances are too tight for these data; widen them or check the machine")
+
+
+def prior_check(z: np.ndarray, se_over_sigma: np.ndarray, names: Sequence[str]) -> PriorCheck:
+    """From the pulls z_k = x̂_k/σ_k and SE_k/σ_k of the parameters with a prior."""
+    big = np.flatnonzero(np.abs(z) > BEYOND)
+    big = big[np.argsort(-np.abs(z[big]))]
+    return PriorCheck(float(z @ z), float(np.sum(1.0 - se_over_sigma**2)),
+                      [(names[k], float(abs(z[k]))) for k in big])
+
+
+def prior_bias(C_data_s: np.ndarray, prior_weight_s: np.ndarray, x_s: np.ndarray,
+               ) -> np.ndarray:
+    """(k,) scaled x̂ − x_d = −C_d·P·x̂ (P diagonal: ``prior_weight_s``, 0 where no prior)."""
+    return -C_data_s @ (prior_weight_s * x_s)
+
+
+def matched(patterns: Sequence[str], names: Sequence[str], option: str = "--fix",
+            ) -> list[str]:
+    """The names matching any glob pattern (fnmatch, case-sensitive); a pattern that
+    matches nothing is an error naming it."""
+    out: list[str] = []
+    for pat in patterns:
+        hit = [n for n in names if fnmatch.fnmatchcase(n, pat)]
+        if not hit:
+            raise PrrucalError(f"{option} '{pat}' matches no parameter (names such as "
+                               f"{names[0]}, L2.U.alpha; glob patterns like 'L*.U.*')")
+        out += [n for n in hit if n not in out]
+    return out
+
+
+def divergence_cause(residuals: np.ndarray, labels: Sequence[str], base_max: float | None,
+                     nominal_rms: float, expected_rms: float) -> str:
+    """What to check when the iteration leaves the workspace: the points with the largest
+    residuals (labels of each residual norm), the base registration when its residuals are
+    large, the units or the robot file when the nominal model misses by far more than
+    geometric errors can (``expected_rms``: what errors of the tolerance size give)."""
+    order = np.argsort(-residuals)[:5]
+    worst = ", ".join(f"{labels[k]} {residuals[k]:.3g} mm" for k in order)
+    med = float(np.median(residuals))
+    parts = [f"largest residuals {worst} (median {med:.3g} mm)"]
+    if base_max is not None and base_max > max(10 * med, 0.5):
+        parts.append(f"the base references fit robot.yaml only to {base_max:.3g} mm: check "
+                     "their names and positions (the base registration looks wrong)")
+    if nominal_rms > 20 * expected_rms:
+        parts.append(f"the nominal model misses the points by {nominal_rms:.3g} mm RMS, "
+                     f"far more than errors of the tolerances explain (~{expected_rms:.2g} mm): "
+                     "check the units (--units) and the robot file")
+    elif residuals[order[0]] > 20 * med:
+        parts.append("a few points are far off the rest: check those poses (a wrong nest or "
+                     "a broken beam) or remove them")
+    return "; ".join(parts)
