@@ -37,12 +37,16 @@ def identify_report(res: ident.Result) -> Table:
     n = {s: sum(v == s for v in res.status.values()) for s in ("identified", "combination",
                                                                 "held")}
     tol = res.tolerance
-    t.add_row("parameters", f"{n['identified']} identified (standard error ≤ {tol.length:g} mm "
-              f"/ {tol.angle * 1e3:g} mrad), {n['combination']} only in combinations, "
-              f"{n['held']} held at nominal")
+    t.add_row("parameters", f"{n['identified']} identified (standard error and bias bound ≤ "
+              f"{tol.length:g} mm / {tol.angle * 1e3:g} mrad), {n['combination']} only in "
+              f"combinations, {n['held']} held at nominal"
+              + (f" ({len(res.fixed)} fixed by --fix)" if res.fixed else ""))
     if res.prior is not None:
+        pc = res.prior_check
         t.add_row("prior (MAP)", f"σ {res.prior.length:g} mm / {res.prior.angle * 1e3:g} mrad "
-                  "about nominal")
+                  f"about nominal; prior χ² {pc.chi2:.1f} (expected {pc.expected:.1f})")
+    else:
+        t.add_row("prior", "none (unregularised: combinations may take any value)")
     t.add_row("condition number (scaled)", f"{res.condition:.3g}")
     reg = res.registration
     t.add_row("registration", "identified with the parameters (fewer than 3 usable base "
@@ -70,9 +74,11 @@ def identify_report(res: ident.Result) -> Table:
 
 def standard_error_table(res: ident.Result) -> Table:
     """Deviation ± standard error of every estimated parameter (mm, mrad), with status."""
-    t = Table(title="estimated parameters (± 1 standard error)")
-    for c in ("parameter", "deviation", "± std error", "unit", "status"):
-        t.add_column(c, justify="right" if c in ("deviation", "± std error") else "left")
+    t = Table(title="estimated parameters (± 1 standard error; bias bound: what the held "
+                    "parameters at their tolerance can push into it)")
+    for c in ("parameter", "deviation", "± std error", "bias bound", "unit", "status"):
+        t.add_column(c, justify="right" if c in ("deviation", "± std error", "bias bound")
+                     else "left")
     cat = {p.name: (k, p) for k, p in enumerate(res.model.catalogue)}
     for name, status in res.status.items():
         if status == "held":
@@ -80,7 +86,8 @@ def standard_error_table(res: ident.Result) -> Table:
         k, p = cat[name]
         f = 1e3 if p.is_angle else 1.0
         t.add_row(name, f"{res.model.deviation[k] * f:+.4f}", f"{res.std_errors[name] * f:.4f}",
-                  "mrad" if p.is_angle else "mm", status)
+                  f"{res.bias_bound.get(name, 0.0) * f:.4f}", "mrad" if p.is_angle else "mm",
+                  status)
     return t
 
 
@@ -89,16 +96,20 @@ def not_identified_warnings(res: ident.Result) -> list[str]:
     from ..fit.identifiability import ACTIONABLE
 
     out = []
+    if res.prior_check is not None and res.prior_check.warning():
+        out.append(f"warning: {res.prior_check.warning()}")
     for name, status in res.status.items():
         if not name.endswith(ACTIONABLE) or status == "identified":
             continue
         if status == "held":
-            out.append(f"warning: {name} is held at nominal (not identifiable from these "
-                       "poses); its deviation says nothing about the machine")
+            why = "--fix" if name in res.fixed else "not identifiable from these poses"
+            out.append(f"warning: {name} is held at nominal ({why}); its deviation says "
+                       "nothing about the machine")
         else:
             with_ = ", ".join(n for n, _ in res.combination.get(name, [])[:3])
             out.append(f"warning: {name} is not individually identified (standard error "
-                       f"{res.std_errors[name]:.3g} mm; known only with {with_}): do not "
+                       f"{res.data_std_errors[name]:.3g} mm, bias bound "
+                       f"{res.bias_bound[name]:.3g} mm; known only with {with_}): do not "
                        "correct the machine by its value")
     return out
 
@@ -122,7 +133,11 @@ def identify(
         help="a parameter is 'identified' when its standard error is within this: "
              "length=MM,angle=MRAD")] = "length=0.05,angle=0.05",
     prior: Annotated[str | None, typer.Option(
-        help="Gaussian prior about nominal, length=MM,angle=MRAD (MAP estimate)")] = None,
+        help="Gaussian prior about nominal, length=MM,angle=MRAD (MAP estimate), or 'none' "
+             "(default: robot.yaml tolerances)")] = None,
+    fix: Annotated[str | None, typer.Option(
+        help="hold these parameters at nominal: NAME[,NAME…], glob patterns such as "
+             "'L*.U.*'")] = None,
     allow_unconverged: Annotated[bool, typer.Option(
         "--allow-unconverged", help="write the calibration even if the fit did not "
                                     "converge")] = False,
@@ -147,7 +162,10 @@ def identify(
     if actuator_noise is not None and not (0 < actuator_noise < float("inf")):
         raise PrrucalError(f"--actuator-noise must be a positive number (mm), not "
                            f"{actuator_noise:g}")
-    pri = None if prior is None else parse_sizes(prior, "--prior")
+    pri = _prior(prior, rb)
+    fixed = [] if fix is None else [p.strip() for p in fix.split(",") if p.strip()]
+    if fix is not None and not fixed:
+        raise PrrucalError("--fix needs at least one parameter name or pattern")
     _, noise = noise_model(rb, None, None if tracker_noise is None
                            else parse_tracker_noise(tracker_noise))  # None: unweighted
     meas = read_measurements(measurements, rb, subset, require_set=True)
@@ -156,7 +174,7 @@ def identify(
         with LazyProgress("identifying", busy=True):  # identify reports no progress (yet)
             res = ident.identify(rb, meas, model, solver, outliers=not no_outliers,
                                  weights=weights, tolerance=tol, prior=pri,
-                                 actuator_noise=actuator_noise)
+                                 actuator_noise=actuator_noise, fix=fixed)
     except PrrucalError as exc:
         raise exc.located(measurements) from None
     predicted = cal.predicted_accuracy(res, rb)
@@ -167,6 +185,18 @@ def identify(
     write_text(output, cal.dumps(res, rb, Path(measurements).name, file_sha256(measurements),
                                  subset, predicted))
     _print_identify(res, predicted)
+
+
+def _prior(text: str | None, rb: Any) -> Any:
+    """--prior: 'none', length=MM,angle=MRAD, or (absent) robot.yaml ``tolerances``."""
+    from ..fit.identifiability import Sizes, parse_sizes
+
+    if text is not None and text.strip().lower() == "none":
+        return None
+    if text is not None:
+        return parse_sizes(text, "--prior")
+    t = rb.tolerances
+    return None if t is None else Sizes(t.length, t.angle)
 
 
 def _print_identify(res: ident.Result, predicted: dict[str, Any]) -> None:

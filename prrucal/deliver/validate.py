@@ -239,9 +239,11 @@ def _predicted(calibration: Calibration, meas: Measurements, reg: Registration, 
         same = mine.keys() == theirs.keys() and all(abs(mine[k] - theirs[k]) <= 1e-9
                                                     for k in mine)
         base = "shared" if same else "own"
+    bias = (calibration.data.get("covariance") or {}).get("prior_bias")
     return unc.held_out_covariance(
         calibration.model, calibration.covariance, calibration.covariance_names, meas, reg,
-        base, unc.calibration_noise(calibration.data))
+        base, unc.calibration_noise(calibration.data),
+        None if bias is None else np.asarray(bias, float))
 
 
 def _measured(meas: Measurements) -> np.ndarray:
@@ -514,7 +516,9 @@ def summary_lines(report: ValidationReport | dict[str, Any]) -> list[str]:
     p = j.get("predicted")
     if p is not None and p["rms"] is not None:
         lines.append(f"{'predicted':<16}{_f(p['rms'])}   = model {p['model']:.4f} ⊕ tracker "
-                     f"noise {p['noise']:.4f} ⊕ base registration {p['registration']:.4f}")
+                     f"noise {p['noise']:.4f} ⊕ base registration {p['registration']:.4f}"
+                     + (f" ⊕ prior bias {p['prior_bias']:.4f}" if p.get("prior_bias") is not None
+                        else ""))
         lines.append(f"{names['after'] + '/predicted':<16}{j['ratio']:9.2f}")
     keys = [k for k in ("before", "after") if j[k] is not None]
     lines += ["", f"{'per target':<16}" + "".join(f"{names[k] + ' RMS':>16}{'max':>9}"

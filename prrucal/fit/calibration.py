@@ -50,7 +50,9 @@ def _deg(value: float, unit: str) -> float:
     return math.degrees(value) if unit == "rad" else value
 
 
-def _held_because(p: Any, kind: str) -> str:
+def _held_because(p: Any, kind: str, fixed: list[str]) -> str:
+    if p.name in fixed:
+        return "fixed"
     if p.passive_offset:
         return "passive offset (never identified)"
     if p.u_defect and kind == "u-ignored":
@@ -69,8 +71,10 @@ def _parameter_rows(result: Result) -> list[dict[str, Any]]:
                "std_error": None if se is None else _deg(se, p.unit), "status": status}
         if result.prior is not None and p.name in result.data_std_errors:
             row["std_error_data"] = _deg(result.data_std_errors[p.name], p.unit)
+        if p.name in result.bias_bound:
+            row["bias_bound"] = _deg(result.bias_bound[p.name], p.unit)
         if status == "held":
-            row["held_because"] = _held_because(p, result.kind)
+            row["held_because"] = _held_because(p, result.kind, result.fixed)
         if status == "combination":
             row["combination"] = [{"with": n, "coefficient": c}
                                   for n, c in result.combination[p.name][:COMBINATION_TERMS]
@@ -108,6 +112,9 @@ def to_dict(result: Result, robot: Robot, measurements: str = "", sha256: str | 
             "tolerance": {"length": tol.length, "angle": math.degrees(tol.angle)},
             "prior": None if prior is None else {"length": prior.length,
                                                  "angle": math.degrees(prior.angle)},
+            "held_tolerance": {"length": result.held_tolerance.length,
+                               "angle": math.degrees(result.held_tolerance.angle)},
+            "fixed": list(result.fixed),
             "rms_before": result.before.rms, "max_before": result.before.max,
             "rms_after": result.after.rms, "max_after": result.after.max,
             "outliers": [{"pose_id": p, "target": t, "residual": e}
@@ -125,11 +132,25 @@ def to_dict(result: Result, robot: Robot, measurements: str = "", sha256: str | 
         "unidentifiable": {name: [{"with": n, "coefficient": c} for n, c in combo]
                            for name, combo in result.unidentifiable.items()},
         "parameters": _parameter_rows(result),
+        "correlations": [{"a": a, "b": b, "rho": round(rho, 6)}
+                         for a, b, rho in result.correlations],
+        "prior_check": _prior_check(result),
         "covariance": {
             "note": COVARIANCE_NOTE, "names": list(result.estimated),
             "matrix": [[float(f"{v:.12g}") for v in row] for row in result.covariance],
+            **({} if result.prior_bias is None else {
+                "prior_bias": [float(f"{v:.12g}") for v in result.prior_bias]}),
         },
     }
+
+
+def _prior_check(result: Result) -> dict[str, Any] | None:
+    """``prior_check: {chi2, expected, beyond_3, warning}`` of a MAP fit, else None."""
+    pc = result.prior_check
+    if pc is None:
+        return None
+    return {"chi2": pc.chi2, "expected": pc.expected, "beyond_3": [n for n, _ in pc.beyond_3],
+            "pulls": {n: round(z, 3) for n, z in pc.beyond_3}, "warning": pc.warning()}
 
 
 COMBINATION_TERMS = 8
@@ -137,7 +158,9 @@ COMBINATION_MIN = 0.01
 """The YAML lists a combination's largest terms (at most 8, |coefficient| ≥ 0.01); the
 complete one follows from the covariance."""
 STATUS_NOTE = (
-    "identified: own standard error within fit.tolerance; combination: estimated (it improves "
+    "identified: own standard error (std_error_data with a prior) and bias_bound (what the "
+    "held parameters, each at fit.held_tolerance, can push into it) within fit.tolerance; "
+    "combination: estimated (it improves "
     "the prediction) but known only together with others: the effect of 1 mm or 1 mrad of it "
     "is nearly Σ coefficient × the effect of 1 mm or 1 mrad of the listed unknowns, so its "
     "own value is not to be acted on (listed: its largest terms; the complete combination is "
@@ -146,7 +169,9 @@ STATUS_NOTE = (
 COVARIANCE_NOTE = (
     "covariance of the estimated unknowns in 'names' (parameters, then REG.rx..REG.z), "
     "internal units: mm for lengths, rad for angles (REG.rx..rz rad, REG.x..z mm); "
-    "standard error = sqrt of the diagonal (the parameter table shows it in deg)")
+    "standard error = sqrt of the diagonal (the parameter table shows it in deg); prior_bias "
+    "(with a prior): estimate minus the data-only estimate, same names and units, the bias a "
+    "too-tight prior leaves")
 
 
 def predicted_accuracy(result: Result, robot: Robot) -> dict[str, Any]:

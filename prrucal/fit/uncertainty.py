@@ -327,7 +327,7 @@ BASE_MODES = ("own", "shared", "calibration")
 
 def held_out_covariance(model: kin.Model, cov: np.ndarray, names, meas: Measurements,
                         registration: Registration, base: str, noise: Noise,
-                        ) -> dict[str, np.ndarray]:
+                        bias: np.ndarray | None = None) -> dict[str, np.ndarray]:
     """Predicted covariance (N,K,3,3) ({A} axes, mm²) of each validation error y − ŷ, by part.
 
     ``registration`` is the one validation maps the predictions with; ``base`` says what it
@@ -343,7 +343,9 @@ def held_out_covariance(model: kin.Model, cov: np.ndarray, names, meas: Measurem
     - ``registration``: [−[p]×, I]·C_r·[−[p]×, I]ᵀ; ``own``: C_r of the file's fit;
       ``shared``: the unweighted fit's C_r minus the weighted one identification used (the
       two fits of the same points differ by that much, independently of the calibration's
-      error, see :func:`registration_covariance`); zero for ``calibration``.
+      error, see :func:`registration_covariance`); zero for ``calibration``;
+    - ``prior_bias`` (when ``bias`` (k,) is given, a MAP fit's x̂ − x_d over ``names``):
+      (J·b)(J·b)ᵀ, the error a too-tight prior leaves in the prediction.
 
     NaN where a point is not measured or not predicted.
     """
@@ -354,6 +356,10 @@ def held_out_covariance(model: kin.Model, cov: np.ndarray, names, meas: Measurem
     ok = meas.mask
     parts = {"model": _where_solved(res, lambda r: propagate(
         target_jacobian(model, r, names, registration=base != "own"), cov))}
+    if bias is not None:
+        parts["prior_bias"] = _where_solved(res, lambda r: propagate(
+            target_jacobian(model, r, names, registration=base != "own"),
+            np.outer(bias, bias)))
     parts["noise"] = np.full((*ok.shape, 3, 3), np.nan)
     sig = None if meas.sigmas is None else meas.sigmas[ok]
     parts["noise"][ok] = R.T @ measured_covariance(meas.points[ok], sig, noise) @ R
