@@ -104,7 +104,8 @@ def main() -> int:
     zab = np.column_stack([df.z, np.radians(df.alpha), np.radians(df.beta)])
     planned = achieved(zab)
     print(f"planned ({args.criterion}): predicted {rep.predicted_rms * 1e3:.2f} µm "
-          f"(in {{A}} {(rep.predicted_frame_rms or float('nan')) * 1e3:.2f}) "
+          f"(through the calibration's registration "
+          f"{(rep.predicted_tracker_rms or float('nan')) * 1e3:.2f}) "
           f"(random sets' median {rep.random_rms_median * 1e3:.2f}); held-out per machine "
           + ", ".join(f"{e * 1e3:.2f}" for e in planned) + f" µm, mean {planned.mean() * 1e3:.2f}")
     means = []

@@ -207,11 +207,11 @@ def _plan_report(rep: Any) -> Table:
     t.add_row("observability O1 (planned)", f"{rep.index:.4g}")
     t.add_row("O1 of random feasible sets", f"mean {rep.random_index_mean:.4g}, "
                                              f"max {rep.random_index_max:.4g}")
-    t.add_row("predicted held-out target RMS (planned)",
+    t.add_row("predicted held-out target RMS (planned, as validate measures it)",
               f"{rep.predicted_rms:.4f} mm (95 % of points below {rep.predicted_p95:.4f})")
-    if rep.predicted_frame_rms is not None:
-        t.add_row("… in {A}, with the base references' noise",
-                  f"{rep.predicted_frame_rms:.4f} mm")
+    if rep.predicted_tracker_rms is not None:
+        t.add_row("… through the calibration's registration (base-frame error cancelled)",
+                  f"{rep.predicted_tracker_rms:.4f} mm")
     t.add_row("predicted held-out RMS (random, median)", f"{rep.random_rms_median:.4f} mm")
     t.add_row("noise model of the prediction", rep.noise)
     t.add_row("condition number (planned)", f"{rep.condition:.4g}")

@@ -177,7 +177,20 @@ def _in_tracker(label: str, res: kin.KinematicsResult, targets: np.ndarray,
 def predict_setpoints(model: kin.Model, d: np.ndarray, reg: Registration,
                       label: str) -> Prediction:
     """Targets at setpoints d (N,3) by the numerical FK of ``model``, tracker frame."""
-    return _in_tracker(label, kin.forward(model, d), model.robot.target_array, reg)
+    res = kin.forward(model, d)
+    res.status[:] = within_margin(model.robot, res.coords, res.status)
+    return _in_tracker(label, res, model.robot.target_array, reg)
+
+
+def within_margin(robot: Robot, coords: np.ndarray, status: np.ndarray) -> np.ndarray:
+    """``status`` with ``workspace_limit`` cleared for poses within the workspace margin
+    (uncertainty.workspace_margin) of the limits: a planned pose there is inside on the
+    nominal model, and the calibrated model moves it by about that much."""
+    dz, dt = unc.workspace_margin(robot)
+    lo, hi = robot.z_limits
+    tilt = np.abs(coords[:, 3:5]).max(axis=1)
+    near = (coords[:, 2] >= lo - dz) & (coords[:, 2] <= hi + dz) & (tilt <= robot.tilt + dt)
+    return np.where((status == "workspace_limit") & near, "ok", status)
 
 
 def poses_in_fit(calibration: Calibration, meas: Measurements, sha256: str | None,

@@ -44,6 +44,7 @@ from ..model import error_model as em
 from ..model import kinematics as kin
 from ..model.robot import Robot
 from .identifiability import (
+    Sizes,
     candidate_parameters,
     column_scale,
     reference_poses,
@@ -262,7 +263,7 @@ def design_covariance(robot: Robot, d: np.ndarray | None = None, *,
                       poses: np.ndarray | None = None, visible: np.ndarray | None = None,
                       noise: Noise = 0.01, kind: str = "complete",
                       base_references: bool | None = None, model: kin.Model | None = None,
-                      ) -> tuple[np.ndarray, list[str]]:
+                      prior: Sizes | None = None) -> tuple[np.ndarray, list[str]]:
     """Covariance (k,k) and names of what ``identify`` would estimate from a pose design.
 
     The design: setpoints ``d`` (N,3) or poses ``poses`` (z, α, β) (N,3; mm, rad), at
@@ -275,7 +276,8 @@ def design_covariance(robot: Robot, d: np.ndarray | None = None, *,
     the parameters' covariance (the base-frame uncertainty). Without them the registration is
     identified from the targets alone (its structural set). Noise: isotropic σ (mm) or
     :class:`TrackerNoise` with the tracker at ``robot.tracker.position``, whitening every row
-    (W, WᵀW = C⁻¹ of each point). Then, with Φ the stacked whitened rows,
+    (W, WᵀW = C⁻¹ of each point). ``prior`` (identifiability.Sizes, as ``identify``'s): one
+    row 1/σ per parameter. Then, with Φ the stacked whitened rows,
 
         C = (Φᵀ·Φ)⁻¹     (unscaled to mm and rad).
     """
@@ -300,9 +302,14 @@ def design_covariance(robot: Robot, d: np.ndarray | None = None, *,
         rows.append(np.einsum("mij,mjn->min", whitening(noise_covariance(refs, noise, origin)),
                               Phi_b))
     A = np.concatenate(rows).reshape(-1, scale.size)[:, sel]
+    info = A.T @ A
+    if prior is not None:
+        par = np.flatnonzero(sel < idx.size)
+        is_angle = np.array([model.catalogue[k].is_angle for k in idx[sel[par]]])
+        info[par, par] += (scale[sel[par]] / prior.of(is_angle)) ** 2
     names = [model.catalogue[k].name for k in idx] + em.REGISTRATION_NAMES
     s = scale[sel]
-    return np.linalg.inv(A.T @ A) * np.outer(s, s), [names[k] for k in sel]
+    return np.linalg.inv(info) * np.outer(s, s), [names[k] for k in sel]
 
 
 # ---------------------------------------------------------------- held-out measurements
@@ -412,3 +419,31 @@ def calibration_noise(data: dict) -> Noise:
     if spec:
         return parse_tracker_noise(spec.group(0))
     return float(fit["sigma"])
+
+
+# ---------------------------------------------------------------- workspace margin
+
+MARGIN_POSES = 60
+"""Poses over the limits at which :func:`workspace_margin` takes the largest spread."""
+_MARGINS: dict[tuple, tuple[float, float]] = {}
+
+
+def workspace_margin(robot: Robot) -> tuple[float, float]:
+    """(z mm, tilt rad): how far the real pose at nominal setpoints may lie from the nominal
+    pose, the largest 1-sigma of z and of α, β over poses within the limits when every
+    candidate parameter errs by its tolerance (robot.yaml ``tolerances``, else 0.5 mm and
+    1 mrad), J·diag(t²)·Jᵀ. ``plan`` keeps its poses this far inside the limits and
+    ``validate`` flags a pose as outside only beyond the limits plus this, so that no
+    planned pose is flagged (two margins: about 2 sigma between them)."""
+    tol = robot.tolerances
+    length, angle = (0.5, 1e-3) if tol is None else (tol.length, tol.angle)
+    key = (robot.sha256, length, angle)
+    if key not in _MARGINS:
+        model = kin.Model.nominal(robot)
+        idx = candidate_parameters(model, "complete")
+        t = np.array([angle if model.catalogue[k].is_angle else length for k in idx])
+        res = kin.inverse(model, *reference_poses(robot, MARGIN_POSES, WORKSPACE_SEED).T)
+        names = [model.catalogue[k].name for k in idx]
+        s = sigmas(pose_covariance(model, np.diag(t**2), names, res.d))
+        _MARGINS[key] = (float(np.nanmax(s[:, 2])), float(np.nanmax(s[:, 3:5])))
+    return _MARGINS[key]

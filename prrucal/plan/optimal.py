@@ -1,12 +1,15 @@
 """Optimal experimental design on per-pose blocks of a (whitened, scaled) identification matrix.
 
 Each candidate pose c contributes a block B_c (r × L) of rows; a set S has the information
-A = Σ_{c∈S} B_cᵀ B_c + ridge·I and, with unit-variance (whitened) rows, the covariance
+A = Σ_{c∈S} B_cᵀ B_c + R and, with unit-variance (whitened) rows, the covariance
 C = A⁻¹ of the L unknowns. Two criteria:
 
 - **D-optimality**: maximise log det A (Sun & Hollerbach's O1 is its L-th root per pose).
 - **I-optimality**: minimise trace(M·C), the mean squared prediction error over a workspace
   whose points have the rows J_w (M = mean J_wᵀ J_w); √trace(M·C) is the predicted RMS.
+
+R is the information every set has: ridge·I for a number, else the (L, L) matrix given (a
+prior, rows measured whatever the poses, such as base references).
 
 Both are greedy (add the best candidate) followed by a Fedorov-style exchange (replace a
 chosen pose by the best unchosen one while that helps). Rank-r updates use Woodbury's
@@ -31,10 +34,11 @@ REFRESH = 8
 """Greedy steps between exact recomputations of the rank-updated scores."""
 
 
-def info(blocks: np.ndarray, chosen: np.ndarray, ridge: float) -> np.ndarray:
-    """ΦᵀΦ + ridge·I of the chosen candidates."""
+def info(blocks: np.ndarray, chosen: np.ndarray, ridge: float | np.ndarray) -> np.ndarray:
+    """ΦᵀΦ + R of the chosen candidates (R = ridge·I, or ``ridge`` itself when a matrix)."""
     B = blocks[np.asarray(chosen, int)].reshape(-1, blocks.shape[2])
-    return B.T @ B + ridge * np.eye(blocks.shape[2])
+    R = ridge if np.ndim(ridge) == 2 else ridge * np.eye(blocks.shape[2])
+    return B.T @ B + R
 
 
 def covariance(blocks: np.ndarray, chosen: np.ndarray, ridge: float) -> np.ndarray:

@@ -6,7 +6,13 @@ motion included) decides which targets the tracker sees (:mod:`prrucal.measureme
 only
 those rows count, and a candidate that sees none is dropped. The rows are those of the scaled
 identification matrix ``identify`` uses (same columns, scaling and structurally identifiable
-set), whitened by the noise model, so C = (ΦᵀΦ)⁻¹ is the covariance of the unknowns.
+set), whitened by the noise model, so C = (ΦᵀΦ)⁻¹ is the covariance of the unknowns. As in
+``identify``, the system also has the rows every pose set shares: with base references the
+six registration terms REG.* are nuisance unknowns fixed by the base references' rows (their
+noise is the base-frame uncertainty), and with a prior (robot.yaml ``tolerances``, as the
+``identify`` command uses them) one row per parameter. The predicted figure, and the
+I-criterion, is what ``validate`` measures: the targets' error in {A} as the base references
+define it (through the calibration's registration when there are none).
 
 Two criteria (:mod:`prrucal.plan.optimal`): D-optimality (log det ΦᵀΦ; Sun & Hollerbach's
 O1 = (Π σ_i)^(1/L)/√m of the scaled matrix) and I-optimality (the predicted workspace RMS
@@ -89,12 +95,14 @@ class PlanReport:
     """Condition number of the chosen set's scaled identification matrix."""
     random_condition_median: float
     predicted_rms: float
-    """Predicted held-out target RMS over the workspace (mm) of the chosen set, as the tracker
-    sees the targets through the calibration's registration (the criterion of ``accuracy``)."""
+    """Predicted held-out target RMS over the workspace (mm) of the chosen set, what validate
+    measures (the criterion of ``accuracy``): in {A} as the base references define it, their
+    noise included; without base references through the calibration's registration."""
     predicted_p95: float
     """95th percentile of the same points' predicted 3-D 1-sigma (mm)."""
-    predicted_frame_rms: float | None
-    """The RMS in {A} with the base references' noise included (None: no base references)."""
+    predicted_tracker_rms: float | None
+    """The RMS through the calibration's registration (the base-frame error cancels: only
+    in a check without moving the tracker or re-measuring the base); None: no base references."""
     random_rms_median: float
     noise: str
     """The noise model the prediction assumes."""
@@ -127,7 +135,11 @@ class _Problem:
     """M (L, L): mean J_wᵀ J_w of the scaled target rows over workspace poses (mm² per unit²)."""
     unit: float
     """Typical noise σ per coordinate (mm): whitened rows × unit ≈ the scaled rows."""
-    ridge: float
+    ridge: np.ndarray
+    """(L, L) information every set has: base-reference rows, prior, a tiny ridge."""
+    base_rows: np.ndarray
+    """(r0, L) whitened rows of the base references (none without them): with ``blocks``
+    they decide the rank."""
 
 
 def _registration(robot: Robot, registration: bool | None) -> bool:
@@ -152,10 +164,14 @@ def describe_noise(noise: Noise) -> str:
 
 def _columns(model: kin.Model, kind: str, registration: bool,
              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(parameter indices, scales of all unknowns, structurally identifiable unknowns)."""
+    """(parameter indices, scales of all unknowns (REG.* last), the unknowns estimated: the
+    structural set, with the six REG.* as nuisance unknowns when the base references fix
+    the registration)."""
     idx = idf.candidate_parameters(model, kind)
     sel = idf.structural_identifiability(model.robot, kind, registration).identified
-    return idx, idf.column_scale(model, idx, registration), sel
+    if not registration:
+        sel = np.concatenate([sel, idx.size + np.arange(6)])
+    return idx, idf.column_scale(model, idx, True), sel
 
 
 def _rows(robot: Robot, zab: np.ndarray, kind: str, registration: bool,
@@ -173,7 +189,7 @@ def _rows(robot: Robot, zab: np.ndarray, kind: str, registration: bool,
     M = em.platform_error_matrix(model, ik.coords[ok], ik.joints[ok])
     positions = em.target_positions(T, robot.target_array)
     J = idf.scaled_columns(em.target_error_matrix(M, positions), positions, idx, scale,
-                           registration)[..., sel]
+                           True)[..., sel]
     return J, positions, T, ok
 
 
@@ -198,21 +214,25 @@ def _workspace(robot: Robot, kind: str, registration: bool) -> np.ndarray:
     """M = mean over workspace points of J_wᵀ J_w, in the scaled units of the rows.
 
     J_w: every target at WORKSPACE_POSES poses (uncertainty.workspace_jacobian), as the
-    tracker sees it through the registration when that is identified, else in {A}.
+    tracker sees it through the registration when that is identified, else in {A} (REG.*
+    columns zero: what validate measures through a file's own base references).
     """
     model = kin.Model.nominal(robot)
     idx, scale, sel = _columns(model, kind, registration)
-    names = [model.catalogue[k].name for k in idx] + (
-        em.REGISTRATION_NAMES if registration else [])
+    names = [model.catalogue[k].name for k in idx] + em.REGISTRATION_NAMES
     J = unc.workspace_jacobian(model, [names[k] for k in sel], robot, WORKSPACE_POSES,
                                registration=registration) * scale[sel]
     return np.einsum("pil,pim->lm", J, J) / J.shape[0]
 
 
 def _box(robot: Robot) -> tuple[np.ndarray, np.ndarray]:
-    """Lower and upper corner of the (z, α, β) box."""
-    lo = np.array([robot.z_limits[0], -robot.tilt, -robot.tilt])
-    hi = np.array([robot.z_limits[1], robot.tilt, robot.tilt])
+    """Lower and upper corner of the (z, α, β) box: the limits less the workspace margin
+    (uncertainty.workspace_margin), so the real machine stays inside them."""
+    dz, dt = unc.workspace_margin(robot)
+    dz = min(dz, 0.25 * (robot.z_limits[1] - robot.z_limits[0]))
+    tilt = max(robot.tilt - dt, 0.5 * robot.tilt)
+    lo = np.array([robot.z_limits[0] + dz, -tilt, -tilt])
+    hi = np.array([robot.z_limits[1] - dz, tilt, tilt])
     return lo, hi
 
 
@@ -250,8 +270,29 @@ def _clear_of_edge(robot: Robot, T: np.ndarray) -> np.ndarray:
     return ~near.any(axis=1)
 
 
+def _shared(robot: Robot, kind: str, registration: bool, noise: Noise,
+            prior: idf.Sizes | None) -> tuple[np.ndarray, np.ndarray]:
+    """(whitened base-reference rows (r0, L), prior information (L,)) of every pose set."""
+    model = kin.Model.nominal(robot)
+    idx, scale, sel = _columns(model, kind, registration)
+    rows = np.zeros((0, sel.size))
+    if not registration:
+        refs = robot.base_reference_array
+        origin = None if robot.tracker is None else robot.tracker.position
+        Phi = idf.scaled_columns(np.zeros((refs.shape[0], 3, len(model.catalogue))), refs,
+                                 idx, scale, True)[..., sel]
+        W = whitening(unc.noise_covariance(refs, noise, origin))
+        rows = (W @ Phi).reshape(-1, sel.size)
+    weight = np.zeros(sel.size)
+    if prior is not None:
+        par = sel < idx.size
+        is_angle = np.array([model.catalogue[k].is_angle for k in idx[sel[par]]])
+        weight[par] = (scale[sel[par]] / prior.of(is_angle)) ** 2
+    return rows, weight
+
+
 def _candidates(robot: Robot, kind: str, registration: bool, noise: Noise,
-                rng: np.random.Generator, pool: int) -> _Problem:
+                rng: np.random.Generator, pool: int, prior: idf.Sizes | None) -> _Problem:
     """Feasible candidates that see at least one target, with their visible rows."""
     zab = _sample(robot, rng, pool)
     if zab.shape[0] == 0:
@@ -267,21 +308,29 @@ def _candidates(robot: Robot, kind: str, registration: bool, noise: Noise,
     W, unit = _whitened(robot, J[keep], positions[keep], noise)
     W = W * seen[keep][..., None, None]
     blocks = _compress(W.reshape(W.shape[0], -1, W.shape[-1]))
+    base_rows, weight = _shared(robot, kind, registration, noise, prior)
+    L = blocks.shape[2]
+    ridge = RIDGE * float(np.mean(np.sum(blocks**2, axis=(1, 2)))) / L
     return _Problem(zab[keep], blocks, seen[keep], zab.shape[0], seen.sum(axis=0),
                     _workspace(robot, kind, registration), unit,
-                    RIDGE * float(np.mean(np.sum(blocks**2, axis=(1, 2)))) / blocks.shape[2])
+                    base_rows.T @ base_rows + np.diag(weight) + ridge * np.eye(L), base_rows)
 
 
-def _singular_values(blocks: np.ndarray) -> np.ndarray:
-    """Singular values of the stacked blocks (L,), zeros where the set has fewer rows."""
+def _stacked(blocks: np.ndarray, base_rows: np.ndarray) -> np.ndarray:
+    """The data rows of a set: its blocks, then the base references' rows."""
+    return np.vstack([blocks.reshape(-1, blocks.shape[2]), base_rows])
+
+
+def _singular_values(blocks: np.ndarray, base_rows: np.ndarray) -> np.ndarray:
+    """Singular values of the set's data rows (L,), zeros where it has fewer rows."""
     L = blocks.shape[2]
-    s = np.linalg.svd(blocks.reshape(-1, L), compute_uv=False)
+    s = np.linalg.svd(_stacked(blocks, base_rows), compute_uv=False)
     return np.concatenate([s, np.zeros(L - s.size)])
 
 
-def _gram_singular_values(blocks: np.ndarray) -> np.ndarray:
+def _gram_singular_values(blocks: np.ndarray, base_rows: np.ndarray) -> np.ndarray:
     """Singular values from the L×L Gram matrix (fast; fine for condition numbers ≲ 1e7)."""
-    B = blocks.reshape(-1, blocks.shape[2])
+    B = _stacked(blocks, base_rows)
     return np.sqrt(np.clip(np.linalg.eigvalsh(B.T @ B), 0.0, None))[::-1]
 
 
@@ -298,20 +347,20 @@ def _condition(s: np.ndarray) -> float:
     return float(s[0] / s[-1]) if s[-1] > SINGULAR * s[0] else float("inf")
 
 
-def _full_rank(blocks: np.ndarray, unit: float) -> bool:
+def _full_rank(blocks: np.ndarray, unit: float, base_rows: np.ndarray) -> bool:
     """Whether identify would accept these poses (every identifiable pivot kept); ``unit``
     undoes the whitening (typical σ, mm), as identify's tolerance is in mm."""
     L = blocks.shape[2]
-    if blocks.shape[0] * blocks.shape[1] < L:
+    if blocks.shape[0] * blocks.shape[1] + base_rows.shape[0] < L:
         return False
-    return idf.analyse(unit * blocks.reshape(-1, L), idf.DATA_RANK_TOL).rank == L
+    return idf.analyse(unit * _stacked(blocks, base_rows), idf.DATA_RANK_TOL).rank == L
 
 
 def _full_rank_count(problem: _Problem, order: list[int], start: int = 0) -> int | None:
     """Smallest prefix of ``order`` (longer than ``start``) that reaches full rank, or None."""
     rows_per_pose, L = problem.blocks.shape[1:]
     for k in range(max(start + 1, -(-L // rows_per_pose)), len(order) + 1):
-        if _full_rank(problem.blocks[np.array(order[:k])], problem.unit):
+        if _full_rank(problem.blocks[np.array(order[:k])], problem.unit, problem.base_rows):
             return k
     return None
 
@@ -364,7 +413,7 @@ def _select(problem: _Problem, criterion: str, count: int, tick: opt.Tick,
         tick()
     order = _greedy(problem, criterion, count, order, needed, tick)
     chosen, swaps = _exchange(problem, criterion, order, tick)
-    if not _full_rank(problem.blocks[np.array(chosen)], problem.unit):
+    if not _full_rank(problem.blocks[np.array(chosen)], problem.unit, problem.base_rows):
         return order, 0, needed  # the exchange traded a weak pivot for the criterion
     return chosen, swaps, needed
 
@@ -392,7 +441,8 @@ def _for_accuracy(problem: _Problem, criterion: str, accuracy: float,
     while count >= needed:
         trial, n_swaps = _exchange(problem, criterion, order[:count])
         if _rms(problem, trial) > accuracy or \
-                not _full_rank(problem.blocks[np.array(trial)], problem.unit):
+                not _full_rank(problem.blocks[np.array(trial)], problem.unit,
+                               problem.base_rows):
             break
         chosen, swaps, count = trial, n_swaps, count - 1
     return chosen, swaps, needed, pairs[:len(chosen) - needed + 1]
@@ -440,17 +490,21 @@ def _repeated(robot: Robot, problem: _Problem, free: np.ndarray, visits: int) ->
 
 
 def _predicted(robot: Robot, zab: np.ndarray, visible: np.ndarray, kind: str,
-               registration: bool, noise: Noise) -> tuple[float, float, float | None]:
-    """(RMS, p95 through the registration; RMS in {A}) of uncertainty.design_covariance."""
+               registration: bool, noise: Noise, prior: idf.Sizes | None,
+               ) -> tuple[float, float, float | None]:
+    """(RMS, p95 of what validate measures; RMS through the calibration's registration, None
+    without base references) of uncertainty.design_covariance."""
     cov, names = unc.design_covariance(robot, poses=zab, visible=visible, noise=noise,
-                                       kind=kind, base_references=not registration)
+                                       kind=kind, base_references=not registration,
+                                       prior=prior)
     J = unc.workspace_jacobian(kin.Model.nominal(robot), names, robot, WORKSPACE_POSES,
                                registration=True)
-    rms, p95, _ = unc.accuracy(J, cov)
     if registration:
+        rms, p95, _ = unc.accuracy(J, cov)
         return rms, p95, None
     in_frame = np.where(np.isin(names, em.REGISTRATION_NAMES), 0.0, J)  # REG.* move nothing in {A}
-    return rms, p95, unc.accuracy(in_frame, cov)[0]
+    rms, p95, _ = unc.accuracy(in_frame, cov)
+    return rms, p95, unc.accuracy(J, cov)[0]
 
 
 def _random_sets(problem: _Problem, count: int, rng: np.random.Generator,
@@ -459,7 +513,7 @@ def _random_sets(problem: _Problem, count: int, rng: np.random.Generator,
     index, cond, rms = np.zeros(RANDOM_SETS), np.zeros(RANDOM_SETS), np.zeros(RANDOM_SETS)
     for j in range(RANDOM_SETS):
         pick = rng.choice(problem.blocks.shape[0], count, replace=False)
-        s = _gram_singular_values(problem.blocks[pick])
+        s = _gram_singular_values(problem.blocks[pick], problem.base_rows)
         index[j], cond[j] = _index(s, count, problem.unit), _condition(s)
         rms[j] = _rms(problem, list(pick)) if np.isfinite(cond[j]) else np.inf
         if tick:
@@ -518,6 +572,7 @@ def plan_poses(robot: Robot, count: int | None, validation: int = 0, kind: str =
                seed: int = 0, progress: Progress | None = None, pool: int = POOL_SIZE,
                registration: bool | None = None, criterion: str = "i",
                noise: Noise | None = None, accuracy: float | None = None, repeat: int = 0,
+               prior: idf.Sizes | str | None = "robot",
                ) -> tuple[pd.DataFrame, PlanReport]:
     """Plan calibration poses (``count`` of them, or the fewest whose predicted workspace RMS
     is at most ``accuracy`` mm), ``validation`` spread validation poses and ``repeat`` visits
@@ -526,6 +581,8 @@ def plan_poses(robot: Robot, count: int | None, validation: int = 0, kind: str =
     ``registration`` (default: robot has fewer than 3 base references) adds the tracker
     registration to the unknowns, as ``identify`` does. ``noise`` (default: robot.yaml
     ``tracker.noise``, else σ = 0.01 mm) weights the rows and sets the predicted RMS.
+    ``prior``: the Gaussian prior the identification will use (default ``"robot"``: robot.yaml
+    ``tolerances``, as the identify command; None: none).
     Raises :class:`PrrucalError` when ``count`` is below the number of poses the model needs
     for full rank, or when no N up to MAX_POSES reaches ``accuracy``.
     """
@@ -533,7 +590,10 @@ def plan_poses(robot: Robot, count: int | None, validation: int = 0, kind: str =
     noise = resolve_noise(robot, noise)
     rng = np.random.default_rng(seed)
     registration = _registration(robot, registration)
-    problem = _candidates(robot, kind, registration, noise, rng, pool)
+    if isinstance(prior, str):
+        t = robot.tolerances
+        prior = None if t is None else idf.Sizes(t.length, t.angle)
+    problem = _candidates(robot, kind, registration, noise, rng, pool, prior)
     n = problem.blocks.shape[0]
     extra = validation + (REPEAT_POSES if repeat else 0)
     if (count or 0) + extra > n:
@@ -560,9 +620,9 @@ def plan_poses(robot: Robot, count: int | None, validation: int = 0, kind: str =
     repeated = _repeated(robot, problem, free, repeat)
     rnd_index, rnd_cond, rnd_rms = _random_sets(problem, len(chosen), rng, tick)
     sel = problem.blocks[np.array(chosen)]
-    sv = _singular_values(sel)
-    rms, p95, frame = _predicted(robot, problem.zab[chosen], problem.visible[chosen], kind,
-                                 registration, noise)
+    sv = _singular_values(sel, problem.base_rows)
+    rms, p95, tracker = _predicted(robot, problem.zab[chosen], problem.visible[chosen], kind,
+                                   registration, noise, prior)
     report = PlanReport(
         kind=kind, criterion=criterion, count=len(chosen), validation=validation,
         repeat=repeat, parameters=problem.blocks.shape[2], candidates=n,
@@ -571,10 +631,11 @@ def plan_poses(robot: Robot, count: int | None, validation: int = 0, kind: str =
         index=_index(sv, len(chosen), problem.unit), random_index_mean=float(rnd_index.mean()),
         random_index_max=float(rnd_index.max()), condition=_condition(sv),
         random_condition_median=float(np.median(rnd_cond)), predicted_rms=rms,
-        predicted_p95=p95, predicted_frame_rms=frame,
+        predicted_p95=p95, predicted_tracker_rms=tracker,
         random_rms_median=float(np.median(rnd_rms)), noise=describe_noise(noise),
         full_rank_count=needed,
-        rank=idf.analyse(problem.unit * sel.reshape(-1, sel.shape[2]), idf.DATA_RANK_TOL).rank,
+        rank=idf.analyse(problem.unit * _stacked(sel, problem.base_rows),
+                         idf.DATA_RANK_TOL).rank,
         swaps=swaps, seed=seed, accuracy=accuracy, curve=curve)
     tick()
     return _table(robot, problem, chosen, spread, repeated), report
