@@ -163,7 +163,7 @@ def _parameter_rows(calibration: Calibration) -> list[dict[str, Any]]:
         angle = row.get("unit") == "deg"
         scale = math.pi / 180 * 1e3 if angle else 1.0
         sigma = row.get("std_error")
-        out.append({**row, "angle": angle, "kind": parameter_kind(row),
+        out.append({**row, "angle": angle, "kind": parameter_kind(row), "scale": scale,
                     "value": float(row.get("deviation") or 0.0) * scale,
                     "sigma": None if not isinstance(sigma, (int, float)) else sigma * scale,
                     "label": str(row["name"]).split(".", 1)[-1]})
@@ -250,7 +250,8 @@ def _summary(robot: Robot, calibration: Calibration, path: str, gs: list[Group])
 
 
 KNOWN = {"format", "robot", "created", "measurements", "model", "solver", "units",
-         "registration", "unidentifiable_note", "status_note", "unidentifiable", "parameters"}
+         "registration", "unidentifiable_note", "status_note", "unidentifiable", "parameters",
+         "correlations", "prior_check"}
 SHOWN_FIT = {"poses", "equations", "identified", "rank", "condition_number", "sigma",
              "iterations", "rms_before", "max_before", "rms_after", "max_after", "outliers",
              "converged", "stop_reason", "reason"}
@@ -363,12 +364,14 @@ def _plots(calibration: Calibration, gs: list[Group]) -> str:
 def _parameter_tables(rows: list[dict[str, Any]]) -> str:
     """One compact table per limb, side by side, and why the held ones are held."""
     def cells(r: dict[str, Any]) -> list[str]:
+        bound = r.get("bias_bound")
         return [r["name"], "mrad" if r["angle"] else "mm",
                 f"{r['value']:+.4f}" if r["kind"] != "held" else "0 (held)",
                 "—" if r["sigma"] is None or r["kind"] != "measured" else f"{r['sigma']:.4f}",
+                "—" if not isinstance(bound, (int, float)) else f"{bound * r['scale']:.4f}",
                 str(r.get("status", ""))]
 
-    tables = "".join(_table(["parameter", "unit", "deviation", "σ", "status"],
+    tables = "".join(_table(["parameter", "unit", "deviation", "σ", "bias bound", "status"],
                             [cells(r) for r in limb["rows"]], "params")
                      for limb in _by_limb(rows))
     why: dict[str, list[str]] = {}
@@ -385,17 +388,70 @@ def _parameters(calibration: Calibration) -> str:
     if not rows:
         return "<h2>Parameters</h2><p>The calibration lists no parameters.</p>"
     counts = {k: sum(r["kind"] == k for r in rows) for k in ("measured", "combination", "held")}
-    return ("<h2>Parameters</h2>"
-            + _figure("plot-parameters", plots.parameters(_by_limb(rows)),
-                      f"Identified deviations from nominal with 2-sigma bars ({counts['measured']}"
-                      f" parameters; lengths mm, angles mrad). Open diamonds: "
-                      f"{counts['combination']} parameters estimated only as part of a "
-                      f"combination (their values alone are not measured, no bar). Red ×: "
-                      f"{counts['held']} parameters the data do not determine, held at "
-                      "nominal (not measured values). The passive joints' zero offsets are "
-                      "never identified and not shown.")
+    measured = [r for r in rows if r["kind"] == "measured"]
+    figure = (_figure("plot-parameters", plots.parameters(measured),
+                      f"The {counts['measured']} identified deviations from nominal with "
+                      "2-sigma bars, lengths in mm and angles in mrad, each on its own scale. "
+                      f"Not drawn: {counts['combination']} parameters known only in "
+                      f"combinations (the table below says what is known of them) and "
+                      f"{counts['held']} held at nominal.") if measured else
+              "<p>No parameter is identified on its own (standard error and bias bound "
+              "within the tolerance); the table below says what is known.</p>")
+    return ("<h2>Parameters</h2>" + figure + _prior_check(calibration.data)
             + "<h3>All parameters (lengths mm, angles mrad; σ: standard error of the "
-              "identified ones)</h3>" + _parameter_tables(rows))
+              "identified ones; bias bound: what the held parameters at their tolerance can "
+              "push into the estimate)</h3>" + _parameter_tables(rows)
+            + _known(calibration, rows) + _correlations(calibration.data))
+
+
+def _prior_check(data: dict[str, Any]) -> str:
+    """The prior and its check against the data, when the fit had one."""
+    fit, pc = data.get("fit") or {}, data.get("prior_check")
+    prior = fit.get("prior") if isinstance(fit, dict) else None
+    if not isinstance(prior, dict) or not isinstance(pc, dict):
+        return "<p>No prior: the estimate is the data's alone.</p>"
+    text = (f"Prior (robot tolerances, 1σ): {_g(prior.get('length'))} mm, "
+            f"{_g(prior.get('angle'))}°; prior χ² {_g(pc.get('chi2'))} against "
+            f"{_g(pc.get('expected'))} expected.")
+    warn = f" <strong>Warning: {_e(pc['warning'])}</strong>" if pc.get("warning") else ""
+    return f"<p>{_e(text)}{warn}</p>"
+
+
+def _known(calibration: Calibration, rows: list[dict[str, Any]]) -> str:
+    """Per combination parameter: the combination the data know best, its value and 1σ
+    (diagnostics.combination_table of the YAML's covariance, the prior taken out)."""
+    from ..fit.diagnostics import combination_table
+
+    names, by_name = list(calibration.covariance_names), {r["name"]: r for r in rows}
+    par = [k for k, n in enumerate(names) if n in by_name]
+    combos = [r["name"] for r in rows if r["kind"] == "combination" and r["name"] in names]
+    if not combos or calibration.covariance is None:
+        return ""
+    pn = [names[k] for k in par]
+    angle = np.array([by_name[n]["angle"] for n in pn])
+    prior = (calibration.data.get("fit") or {}).get("prior")
+    table = combination_table(
+        calibration.covariance[np.ix_(par, par)], pn, angle,
+        np.array([by_name[n]["value"] for n in pn]) * np.where(angle, 1e-3, 1.0),
+        (prior["length"], math.radians(prior["angle"])) if isinstance(prior, dict) else None,
+        combos, TERMS)
+    out = [[n, n + " " + " ".join(f"{c:+.3f}·{m}" for c, m in terms), f"{v:+.4f}",
+            f"{s:.4f}", "mrad" if by_name[n]["angle"] else "mm"] for n, terms, v, s in table]
+    return ("<h3>What is known of the combinations</h3><p>For each parameter known only in "
+            "combination: the combination of it and the others (coefficients per mm or mrad) "
+            "the data determine best, its value and 1-sigma from the data alone.</p>"
+            + _table(["parameter", "known combination", "value", "± 1σ", "unit"], out,
+                     "known"))
+
+
+def _correlations(data: dict[str, Any]) -> str:
+    items = [c for c in data.get("correlations") or [] if isinstance(c, dict)]
+    if not items:
+        return ""
+    rows = [[str(c.get("a")), str(c.get("b")), f"{c.get('rho', 0.0):+.3f}"] for c in items[:20]]
+    more = f" (the 20 strongest of {len(items)})" if len(items) > 20 else ""
+    return (f"<h3>Strongest correlations (|ρ| > 0.9){more}</h3>"
+            + _table(["parameter", "parameter", "ρ"], rows, "correlations"))
 
 
 TERMS = 6
@@ -417,9 +473,10 @@ def _unidentifiable(calibration: Calibration) -> str:
     data = calibration.data
     rows = [[name, "held", _terms(items)]
             for name, items in _section(data, "unidentifiable").items()]
-    rows += [[r["name"], "combination", _terms(r.get("combination"))]
-             for r in data.get("parameters") or []
-             if isinstance(r, dict) and parameter_kind(r) == "combination"]
+    if calibration.covariance is None:  # else "What is known of the combinations" has them
+        rows += [[r["name"], "combination", _terms(r.get("combination"))]
+                 for r in data.get("parameters") or []
+                 if isinstance(r, dict) and parameter_kind(r) == "combination"]
     note = data.get("status_note") or data.get("unidentifiable_note") or ""
     if not rows:
         return ("<h2>Unidentifiable parameters</h2><p>None: the data determine every "

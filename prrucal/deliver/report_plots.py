@@ -22,6 +22,7 @@ BEFORE, AFTER, HELD = "#9a9a9a", "#1f5fa8", "#c0392b"
 GROUP_COLOURS = ("#1f5fa8", "#d9822b", "#3a9a5b")
 
 
+
 def require() -> Any:
     """matplotlib on the Agg backend, or a one-line error saying how to install it."""
     try:
@@ -99,6 +100,7 @@ def pose_residuals(groups: list[dict[str, Any]]) -> str:
             ax.set_ylim(top=top * 6)  # room for the legend above the points
         ax.set_title(g["title"])
         ax.set_ylabel("3-D error (mm)")
+        ax.set_xlabel("pose")
         step = max(1, len(x) // 30)
         ax.set_xticks(x[::step], [str(p) for p in g["pose_ids"][::step]], rotation=90,
                       fontsize=6)
@@ -124,7 +126,7 @@ def histograms(groups: list[dict[str, Any]]) -> str:
                 ax.hist(g[key], bins=bins, color=colour, alpha=0.55, label=g["title"])
         ax.set_title(f"{name}")
         ax.set_xlabel("3-D error of a target point (mm)")
-        ax.set_ylabel("points")
+        ax.set_ylabel("points (count)")
         ax.legend(fontsize=7)
     return _svg(fig)
 
@@ -146,44 +148,35 @@ def workspace(z: np.ndarray, tilt: np.ndarray, before: np.ndarray | None, after:
 
 
 @_styled
-def parameters(limbs: list[dict[str, Any]]) -> str:
-    """Parameter deviations with 2-sigma bars, one row per limb, lengths (mm) and angles (mrad).
+def parameters(rows: list[dict[str, Any]]) -> str:
+    """The identified parameters' deviations with 2-sigma bars: lengths (mm) and angles
+    (mrad), each panel on its own scale (only what is identified, so it stays readable).
 
-    Each limb: ``title`` and ``rows`` of dicts ``label``, ``angle`` (bool), ``value``
-    (deviation in mm or mrad), ``sigma`` (1-sigma or None) and ``kind``: ``measured`` (drawn
-    with its bar), ``combination`` (open marker, no bar: only a combination is determined) or
-    ``held`` (× at 0: not determined, held at nominal). 2-sigma bars wider than the panel are
-    cut at its edge and their half-width written there.
+    Each row: ``label``, ``angle`` (bool), ``value`` (deviation in mm or mrad) and ``sigma``
+    (1-sigma).
     """
-    fig, axes = _figure(3.0 * len(limbs), len(limbs), 2, (1.3, 0.1, 0.35, 0.25, 0.55, 1.4))
-    for row_axes, limb in zip(axes, limbs):
-        for ax, angle in zip(row_axes, (False, True)):
-            rows = [r for r in limb["rows"] if r["angle"] == angle]
-            _parameter_panel(ax, rows)
-            unit = "mrad" if angle else "mm"
-            ax.set_title(f"{limb['title']}: {'angles' if angle else 'lengths'} ({unit})")
+    groups = [(a, [r for r in rows if r["angle"] == a]) for a in (False, True)]
+    groups = [(a, g) for a, g in groups if g]
+    height = max(1.6, 0.9 + 0.16 * max((len(g) for _, g in groups), default=1))
+    fig, axes = _figure(height, 1, max(len(groups), 1), (1.3, 0.1, 0.45, 0.25, 0, 1.4))
+    for ax, (angle, group) in zip(axes[0], groups):
+        _parameter_panel(ax, group)
+        unit = "mrad" if angle else "mm"
+        ax.set_title(f"identified {'angles' if angle else 'lengths'} ({unit})")
+        ax.set_xlabel(f"deviation from nominal ({unit}), bars ±2σ")
+    if not groups:
+        axes[0, 0].set_visible(False)
     return _svg(fig)
 
 
 def _parameter_panel(ax: Any, rows: list[dict[str, Any]]) -> None:
     y = np.arange(len(rows))[::-1]
-    measured = [r["kind"] == "measured" for r in rows]
-    values = np.array([r["value"] for r in rows], float)
-    span = max(np.abs(values).max(initial=0.0) * 1.4, 0.02)
+    reach = [abs(r["value"]) + 2 * (r["sigma"] or 0.0) for r in rows]
+    span = max(max(reach, default=0.0) * 1.15, 1e-3)
     for yi, r in zip(y, rows):
-        if r["kind"] == "measured":
-            half = 2 * (r["sigma"] or 0.0)
-            ax.errorbar(r["value"], yi, xerr=min(half, 3 * span), fmt="o", color=AFTER, ms=3.5,
-                        capsize=2, lw=1)
-            if r["value"] + half > span:
-                ax.text(span, yi, f"2σ {half:.3g} ▸", ha="right", va="bottom", fontsize=6,
-                        color=AFTER)
-        elif r["kind"] == "combination":
-            ax.plot(r["value"], yi, "D", mfc="none", color="#7b3fa0", ms=4)
-        else:
-            ax.plot(0.0, yi, "x", color=HELD, ms=4)
+        ax.errorbar(r["value"], yi, xerr=2 * (r["sigma"] or 0.0), fmt="o", color=AFTER,
+                    ms=3.5, capsize=2, lw=1)
     ax.axvline(0.0, color="k", lw=0.6)
     ax.set_xlim(-span, span)
-    labels = [r["label"] + ("" if m else f" ({r['kind']})") for r, m in zip(rows, measured)]
-    ax.set_yticks(y, labels, fontsize=6.5)
+    ax.set_yticks(y, [r["label"] for r in rows], fontsize=6.5)
     ax.set_ylim(-0.7, len(rows) - 0.3)

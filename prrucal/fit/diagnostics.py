@@ -134,3 +134,36 @@ def divergence_cause(residuals: np.ndarray, labels: Sequence[str], base_max: flo
         parts.append("a few points are far off the rest: check those poses (a wrong nest or "
                      "a broken beam) or remove them")
     return "; ".join(parts)
+
+
+def known_combinations(C: np.ndarray, prior_weight: np.ndarray,
+                       ) -> tuple[np.ndarray, np.ndarray]:
+    """What the data know best of each parameter: row j of (a, σ) is the combination
+    w_j = Σ_k a_jk·x_k with a_jj = 1, a_jk = F_jk/F_jj, known to σ_j = 1/√F_jj, where
+    F = C⁻¹ − diag(prior_weight) is the data's information (C: the parameters' covariance,
+    other unknowns marginalised out; prior_weight: 1/σ_prior², 0 without a prior).
+    Var(aᵀx) = aᵀ·F⁻¹·a = 1/F_jj, the smallest of any combination with a_jj = 1."""
+    F = np.linalg.inv(C) - np.diag(prior_weight)
+    d = np.diag(F)
+    return F / d[:, None], 1.0 / np.sqrt(np.maximum(d, 1e-300))
+
+
+def combination_table(C: np.ndarray, names: Sequence[str], is_angle: np.ndarray,
+                      deviation: np.ndarray, prior: tuple[float, float] | None,
+                      wanted: Sequence[str], terms: int = 6,
+                      ) -> list[tuple[str, list[tuple[float, str]], float, float]]:
+    """Per ``wanted`` parameter: (name, its largest other terms (coefficient, name), value,
+    1σ) of :func:`known_combinations`, in mm and mrad (coefficients per mm or mrad); C, the
+    deviations and ``prior`` (length mm, angle rad) in internal units (mm, rad)."""
+    u = np.where(is_angle, 1e-3, 1.0)
+    w = np.zeros(len(names)) if prior is None else 1.0 / np.where(is_angle, prior[1],
+                                                                   prior[0]) ** 2
+    a, sigma = known_combinations(C, w)
+    out = []
+    for name in wanted:
+        j = list(names).index(name)
+        c = a[j] * u / u[j]
+        order = [k for k in np.argsort(-np.abs(c)) if k != j and abs(c[k]) >= 0.01][:terms]
+        out.append((name, [(float(c[k]), names[k]) for k in order],
+                    float(a[j] @ deviation / u[j]), float(sigma[j] / u[j])))
+    return out
