@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import math
+import re
 import shutil
 import subprocess
 import sys
@@ -151,7 +153,9 @@ def test_parameter_kinds():
 
 
 def test_held_and_combination_parameters_are_labelled(demo):
-    """What the data do not determine alone is never shown as a measured value with a σ."""
+    """What the data do not determine alone is never shown as a measured value with a σ, nor
+    drawn: the figure has the identified parameters only; each combination is in the table
+    of what is known, whose combination is better determined than the parameter alone."""
     cal = yaml.safe_load((demo / "cal-complete.yaml").read_text())
     text = (demo / "report.html").read_text()
     rows = {r["name"]: r for r in cal["parameters"] if "passive" not in r.get("held_because", "")}
@@ -161,17 +165,21 @@ def test_held_and_combination_parameters_are_labelled(demo):
     for name in kinds["combination"] + kinds["held"]:
         cells = text[text.index(f"<td>{name}</td>"):].split("</tr>")[0]
         assert "<td>—</td>" in cells, name  # no standard error shown
-        label = f">{name.split('.', 1)[1]} ({rows[name]['status']})<"
-        assert label in text, label  # labelled so in its limb's plot
     assert text.count("0 (held)") == len(kinds["held"])
-    caption = text[text.index('id="plot-parameters"'):].split("</figcaption>")[0]
-    assert f"({len(kinds['identified'])} parameters;" in caption
-    assert f"{len(kinds['combination'])} parameters estimated only as part" in caption
+    if kinds["identified"]:
+        figure = text[text.index('id="plot-parameters"'):].split("</figure>")[0]
+        assert f"The {len(kinds['identified'])} identified deviations" in figure
+        assert f"{len(kinds['combination'])} parameters known only in combinations" in figure
+        for name in kinds["combination"]:  # not drawn
+            assert f">{name}<" not in figure, name
+    known = text[text.index('<table class="known">'):].split("</table>")[0]
+    for name in kinds["combination"]:
+        cells = known[known.index(f"<td>{name}</td>"):].split("</tr>")[0]
+        sigma = float(re.findall(r"<td>([0-9.]+)</td>", cells)[-1])
+        own = rows[name]["std_error_data"] * (math.pi / 180 * 1e3 if rows[name]["unit"] == "deg"
+                                              else 1.0)
+        assert sigma <= own * 1.0001 + 1e-4, name
     absorbers = text[text.index('<table class="absorb">'):].split("</table>")[0]
-    first = kinds["combination"][0]
-    term = max(rows[first]["combination"], key=lambda t: abs(t["coefficient"]))
-    assert (f"<td>{first}</td><td>combination</td><td>{term['coefficient']:+.3f} × "
-            f"{term['with']}") in absorbers
     for name in cal["unidentifiable"]:
         assert f"<td>{name}</td><td>held</td>" in absorbers
 

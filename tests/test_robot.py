@@ -81,14 +81,16 @@ def test_every_known_key_is_accepted(tmp_path):
     text = SAMPLE.replace("tilt: 15.0}", "tilt: 15.0, u_joint: 40, condition: 500}") + (
         "tracker_noise: 0.01\n"
         "tracker: {position: [2200.0, 600.0, 700.0], acceptance_angle: 30.0,"
-        " noise: {range: 0.005, angle: 6.0}}\n")
+        " noise: {range: 0.005, angle: 6.0}}\n"
+        "tolerances: {length: 0.5, angle: 2.0}\n")
     robot = load(tmp_path, text)
     covered = {("name",), ("geometry",), ("limits",), ("targets",), ("base_references",),
-               ("tracker",), ("tracker_noise",)}
+               ("tracker",), ("tracker_noise",), ("tolerances",)}
     assert set(KEYS[()]) == {k[0] for k in covered}
     assert robot.max_condition == 500
     assert robot.u_joint_limit == pytest.approx(math.radians(40))
     assert robot.tracker_noise == 0.01
+    assert (robot.tolerances.length, robot.tolerances.angle) == pytest.approx((0.5, 2e-3))
 
 
 def test_tracker_section_units(tmp_path):

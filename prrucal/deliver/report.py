@@ -166,7 +166,7 @@ def _parameter_rows(calibration: Calibration) -> list[dict[str, Any]]:
         out.append({**row, "angle": angle, "kind": parameter_kind(row), "scale": scale,
                     "value": float(row.get("deviation") or 0.0) * scale,
                     "sigma": None if not isinstance(sigma, (int, float)) else sigma * scale,
-                    "label": str(row["name"]).split(".", 1)[-1]})
+                    "label": str(row["name"])})
     return out
 
 

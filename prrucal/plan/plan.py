@@ -34,11 +34,12 @@ import pandas as pd
 from ..errors import PrrucalError
 from ..fit import identifiability as idf
 from ..fit import uncertainty as unc
-from ..measurement.noise import TrackerNoise, noise_model, whitening
+from ..measurement.noise import TrackerNoise, noise_model
 from ..measurement.visibility import nest_angles, normals_array, visible_targets
 from ..model import error_model as em
 from ..model import kinematics as kin
 from ..model.robot import Robot
+from . import design as ds
 from . import optimal as opt
 
 Progress = Callable[[int, int], None]
@@ -56,8 +57,7 @@ RIDGE = 1e-10
 """Ridge of the information matrix, relative to the mean information of one pose."""
 SINGULAR = 1e-7
 """A set whose σ_min / σ_max is below this counts as rank deficient (O1 = 0, cond = inf)."""
-WORKSPACE_POSES = 1000
-"""Reference poses (identifiability.reference_poses) over which the predicted RMS is taken."""
+WORKSPACE_POSES = ds.WORKSPACE_POSES
 MAX_POSES = 200
 """``--accuracy`` looks for N up to this many calibration poses."""
 CHUNK = 10
@@ -162,67 +162,9 @@ def describe_noise(noise: Noise) -> str:
     return f"σ = {noise:g} mm per coordinate"
 
 
-def _columns(model: kin.Model, kind: str, registration: bool,
-             ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(parameter indices, scales of all unknowns (REG.* last), the unknowns estimated: the
-    structural set, with the six REG.* as nuisance unknowns when the base references fix
-    the registration)."""
-    idx = idf.candidate_parameters(model, kind)
-    sel = idf.structural_identifiability(model.robot, kind, registration).identified
-    if not registration:
-        sel = np.concatenate([sel, idx.size + np.arange(6)])
-    return idx, idf.column_scale(model, idx, True), sel
 
 
-def _rows(robot: Robot, zab: np.ndarray, kind: str, registration: bool,
-          ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """At reachable poses: scaled target rows J (n, K, 3, L), target positions (n, K, 3) and
-    platform poses (n, 4, 4) in {A}; and the reachability mask of zab (N,)."""
-    model = kin.Model.nominal(robot)
-    idx, scale, sel = _columns(model, kind, registration)
-    ik = kin.inverse(model, *np.asarray(zab, float).T)
-    ok = ik.ok
-    K = len(robot.targets)
-    if not ok.any():
-        return np.zeros((0, K, 3, sel.size)), np.zeros((0, K, 3)), np.zeros((0, 4, 4)), ok
-    T = kin.pose_matrix(ik.coords[ok])
-    M = em.platform_error_matrix(model, ik.coords[ok], ik.joints[ok])
-    positions = em.target_positions(T, robot.target_array)
-    J = idf.scaled_columns(em.target_error_matrix(M, positions), positions, idx, scale,
-                           True)[..., sel]
-    return J, positions, T, ok
 
-
-def _whitened(robot: Robot, J: np.ndarray, positions: np.ndarray, noise: Noise,
-              ) -> tuple[np.ndarray, float]:
-    """Rows W·J with WᵀW = C⁻¹, C the point covariance of the noise model (unit variance),
-    and the typical σ per coordinate √(mean trace C / 3) (mm)."""
-    origin = None if robot.tracker is None else robot.tracker.position
-    cov = unc.noise_covariance(positions.reshape(-1, 3), noise, origin)
-    W = whitening(cov).reshape(*positions.shape, 3)
-    return W @ J, float(np.sqrt(np.mean(np.trace(cov, axis1=1, axis2=2)) / 3))
-
-
-def _compress(blocks: np.ndarray) -> np.ndarray:
-    """Equivalent blocks with fewer rows: S·Vᵀ of each block's SVD, null rows dropped."""
-    _, s, Vt = np.linalg.svd(blocks, full_matrices=False)
-    keep = max(int(np.max(np.sum(s > 1e-12 * s[:, :1], axis=1))), 1)
-    return s[:, :keep, None] * Vt[:, :keep]
-
-
-def _workspace(robot: Robot, kind: str, registration: bool) -> np.ndarray:
-    """M = mean over workspace points of J_wᵀ J_w, in the scaled units of the rows.
-
-    J_w: every target at WORKSPACE_POSES poses (uncertainty.workspace_jacobian), as the
-    tracker sees it through the registration when that is identified, else in {A} (REG.*
-    columns zero: what validate measures through a file's own base references).
-    """
-    model = kin.Model.nominal(robot)
-    idx, scale, sel = _columns(model, kind, registration)
-    names = [model.catalogue[k].name for k in idx] + em.REGISTRATION_NAMES
-    J = unc.workspace_jacobian(model, [names[k] for k in sel], robot, WORKSPACE_POSES,
-                               registration=registration) * scale[sel]
-    return np.einsum("pil,pim->lm", J, J) / J.shape[0]
 
 
 def _box(robot: Robot) -> tuple[np.ndarray, np.ndarray]:
@@ -270,26 +212,6 @@ def _clear_of_edge(robot: Robot, T: np.ndarray) -> np.ndarray:
     return ~near.any(axis=1)
 
 
-def _shared(robot: Robot, kind: str, registration: bool, noise: Noise,
-            prior: idf.Sizes | None) -> tuple[np.ndarray, np.ndarray]:
-    """(whitened base-reference rows (r0, L), prior information (L,)) of every pose set."""
-    model = kin.Model.nominal(robot)
-    idx, scale, sel = _columns(model, kind, registration)
-    rows = np.zeros((0, sel.size))
-    if not registration:
-        refs = robot.base_reference_array
-        origin = None if robot.tracker is None else robot.tracker.position
-        Phi = idf.scaled_columns(np.zeros((refs.shape[0], 3, len(model.catalogue))), refs,
-                                 idx, scale, True)[..., sel]
-        W = whitening(unc.noise_covariance(refs, noise, origin))
-        rows = (W @ Phi).reshape(-1, sel.size)
-    weight = np.zeros(sel.size)
-    if prior is not None:
-        par = sel < idx.size
-        is_angle = np.array([model.catalogue[k].is_angle for k in idx[sel[par]]])
-        weight[par] = (scale[sel[par]] / prior.of(is_angle)) ** 2
-    return rows, weight
-
 
 def _candidates(robot: Robot, kind: str, registration: bool, noise: Noise,
                 rng: np.random.Generator, pool: int, prior: idf.Sizes | None) -> _Problem:
@@ -298,40 +220,25 @@ def _candidates(robot: Robot, kind: str, registration: bool, noise: Noise,
     if zab.shape[0] == 0:
         raise PrrucalError("no reachable pose in the workspace limits (z, tilt, actuator "
                            "stroke, U-joint and conditioning limits); check robot.yaml")
-    J, positions, T, _ = _rows(robot, zab, kind, registration)
+    J, positions, T, _ = ds.rows(robot, zab, kind, registration)
     seen = visible_targets(robot, T)
     keep = seen.any(axis=1) & _clear_of_edge(robot, T)
     if not keep.any():
         raise PrrucalError("the tracker sees no target at any reachable pose (clear of the "
                            "acceptance cone's edge); check tracker.position, "
                            "tracker.acceptance_angle and the targets' normals")
-    W, unit = _whitened(robot, J[keep], positions[keep], noise)
+    W, unit = ds.whitened(robot, J[keep], positions[keep], noise)
     W = W * seen[keep][..., None, None]
-    blocks = _compress(W.reshape(W.shape[0], -1, W.shape[-1]))
-    base_rows, weight = _shared(robot, kind, registration, noise, prior)
+    blocks = ds.compress(W.reshape(W.shape[0], -1, W.shape[-1]))
+    base_rows, weight = ds.shared(robot, kind, registration, noise, prior)
     L = blocks.shape[2]
     ridge = RIDGE * float(np.mean(np.sum(blocks**2, axis=(1, 2)))) / L
     return _Problem(zab[keep], blocks, seen[keep], zab.shape[0], seen.sum(axis=0),
-                    _workspace(robot, kind, registration), unit,
+                    ds.workspace(robot, kind, registration), unit,
                     base_rows.T @ base_rows + np.diag(weight) + ridge * np.eye(L), base_rows)
 
 
-def _stacked(blocks: np.ndarray, base_rows: np.ndarray) -> np.ndarray:
-    """The data rows of a set: its blocks, then the base references' rows."""
-    return np.vstack([blocks.reshape(-1, blocks.shape[2]), base_rows])
 
-
-def _singular_values(blocks: np.ndarray, base_rows: np.ndarray) -> np.ndarray:
-    """Singular values of the set's data rows (L,), zeros where it has fewer rows."""
-    L = blocks.shape[2]
-    s = np.linalg.svd(_stacked(blocks, base_rows), compute_uv=False)
-    return np.concatenate([s, np.zeros(L - s.size)])
-
-
-def _gram_singular_values(blocks: np.ndarray, base_rows: np.ndarray) -> np.ndarray:
-    """Singular values from the L×L Gram matrix (fast; fine for condition numbers ≲ 1e7)."""
-    B = _stacked(blocks, base_rows)
-    return np.sqrt(np.clip(np.linalg.eigvalsh(B.T @ B), 0.0, None))[::-1]
 
 
 def _index(s: np.ndarray, poses: int, unit: float) -> float:
@@ -347,20 +254,12 @@ def _condition(s: np.ndarray) -> float:
     return float(s[0] / s[-1]) if s[-1] > SINGULAR * s[0] else float("inf")
 
 
-def _full_rank(blocks: np.ndarray, unit: float, base_rows: np.ndarray) -> bool:
-    """Whether identify would accept these poses (every identifiable pivot kept); ``unit``
-    undoes the whitening (typical σ, mm), as identify's tolerance is in mm."""
-    L = blocks.shape[2]
-    if blocks.shape[0] * blocks.shape[1] + base_rows.shape[0] < L:
-        return False
-    return idf.analyse(unit * _stacked(blocks, base_rows), idf.DATA_RANK_TOL).rank == L
-
 
 def _full_rank_count(problem: _Problem, order: list[int], start: int = 0) -> int | None:
     """Smallest prefix of ``order`` (longer than ``start``) that reaches full rank, or None."""
     rows_per_pose, L = problem.blocks.shape[1:]
     for k in range(max(start + 1, -(-L // rows_per_pose)), len(order) + 1):
-        if _full_rank(problem.blocks[np.array(order[:k])], problem.unit, problem.base_rows):
+        if ds.full_rank(problem.blocks[np.array(order[:k])], problem.unit, problem.base_rows):
             return k
     return None
 
@@ -413,7 +312,7 @@ def _select(problem: _Problem, criterion: str, count: int, tick: opt.Tick,
         tick()
     order = _greedy(problem, criterion, count, order, needed, tick)
     chosen, swaps = _exchange(problem, criterion, order, tick)
-    if not _full_rank(problem.blocks[np.array(chosen)], problem.unit, problem.base_rows):
+    if not ds.full_rank(problem.blocks[np.array(chosen)], problem.unit, problem.base_rows):
         return order, 0, needed  # the exchange traded a weak pivot for the criterion
     return chosen, swaps, needed
 
@@ -441,7 +340,7 @@ def _for_accuracy(problem: _Problem, criterion: str, accuracy: float,
     while count >= needed:
         trial, n_swaps = _exchange(problem, criterion, order[:count])
         if _rms(problem, trial) > accuracy or \
-                not _full_rank(problem.blocks[np.array(trial)], problem.unit,
+                not ds.full_rank(problem.blocks[np.array(trial)], problem.unit,
                                problem.base_rows):
             break
         chosen, swaps, count = trial, n_swaps, count - 1
@@ -513,7 +412,7 @@ def _random_sets(problem: _Problem, count: int, rng: np.random.Generator,
     index, cond, rms = np.zeros(RANDOM_SETS), np.zeros(RANDOM_SETS), np.zeros(RANDOM_SETS)
     for j in range(RANDOM_SETS):
         pick = rng.choice(problem.blocks.shape[0], count, replace=False)
-        s = _gram_singular_values(problem.blocks[pick], problem.base_rows)
+        s = ds.gram_singular_values(problem.blocks[pick], problem.base_rows)
         index[j], cond[j] = _index(s, count, problem.unit), _condition(s)
         rms[j] = _rms(problem, list(pick)) if np.isfinite(cond[j]) else np.inf
         if tick:
@@ -620,7 +519,7 @@ def plan_poses(robot: Robot, count: int | None, validation: int = 0, kind: str =
     repeated = _repeated(robot, problem, free, repeat)
     rnd_index, rnd_cond, rnd_rms = _random_sets(problem, len(chosen), rng, tick)
     sel = problem.blocks[np.array(chosen)]
-    sv = _singular_values(sel, problem.base_rows)
+    sv = ds.singular_values(sel, problem.base_rows)
     rms, p95, tracker = _predicted(robot, problem.zab[chosen], problem.visible[chosen], kind,
                                    registration, noise, prior)
     report = PlanReport(
@@ -634,7 +533,7 @@ def plan_poses(robot: Robot, count: int | None, validation: int = 0, kind: str =
         predicted_p95=p95, predicted_tracker_rms=tracker,
         random_rms_median=float(np.median(rnd_rms)), noise=describe_noise(noise),
         full_rank_count=needed,
-        rank=idf.analyse(problem.unit * _stacked(sel, problem.base_rows),
+        rank=idf.analyse(problem.unit * ds.stacked(sel, problem.base_rows),
                          idf.DATA_RANK_TOL).rank,
         swaps=swaps, seed=seed, accuracy=accuracy, curve=curve)
     tick()

@@ -1,0 +1,136 @@
+"""The planner's linear system (:mod:`prrucal.plan.plan`): per-pose rows of the whitened,
+scaled identification matrix, and the rows every pose set shares.
+
+Columns as ``identify`` has them: the structurally identifiable parameters, then the six
+REG.* terms, which are nuisance unknowns fixed by the base references' rows when robot.yaml
+has three or more, else identified from the targets. Rows whitened by the noise model (unit
+variance), so C = (ΦᵀΦ + P)⁻¹ is the covariance of the unknowns, P the shared information
+(base references' rows, prior).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..fit import identifiability as idf
+from ..fit import uncertainty as unc
+from ..measurement.noise import whitening
+from ..model import error_model as em
+from ..model import kinematics as kin
+from ..model.robot import Robot
+
+Noise = unc.Noise
+
+WORKSPACE_POSES = 1000
+"""Reference poses (identifiability.reference_poses) over which the predicted RMS is taken."""
+
+
+def columns(model: kin.Model, kind: str, registration: bool,
+            ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(parameter indices, scales of all unknowns (REG.* last), the unknowns estimated: the
+    structural set, with the six REG.* as nuisance unknowns when the base references fix
+    the registration)."""
+    idx = idf.candidate_parameters(model, kind)
+    sel = idf.structural_identifiability(model.robot, kind, registration).identified
+    if not registration:
+        sel = np.concatenate([sel, idx.size + np.arange(6)])
+    return idx, idf.column_scale(model, idx, True), sel
+
+
+def rows(robot: Robot, zab: np.ndarray, kind: str, registration: bool,
+         ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """At reachable poses: scaled target rows J (n, K, 3, L), target positions (n, K, 3) and
+    platform poses (n, 4, 4) in {A}; and the reachability mask of zab (N,)."""
+    model = kin.Model.nominal(robot)
+    idx, scale, sel = columns(model, kind, registration)
+    ik = kin.inverse(model, *np.asarray(zab, float).T)
+    ok = ik.ok
+    K = len(robot.targets)
+    if not ok.any():
+        return np.zeros((0, K, 3, sel.size)), np.zeros((0, K, 3)), np.zeros((0, 4, 4)), ok
+    T = kin.pose_matrix(ik.coords[ok])
+    M = em.platform_error_matrix(model, ik.coords[ok], ik.joints[ok])
+    positions = em.target_positions(T, robot.target_array)
+    J = idf.scaled_columns(em.target_error_matrix(M, positions), positions, idx, scale,
+                           True)[..., sel]
+    return J, positions, T, ok
+
+
+def whitened(robot: Robot, J: np.ndarray, positions: np.ndarray, noise: Noise,
+             ) -> tuple[np.ndarray, float]:
+    """Rows W·J with WᵀW = C⁻¹, C the point covariance of the noise model (unit variance),
+    and the typical σ per coordinate √(mean trace C / 3) (mm)."""
+    origin = None if robot.tracker is None else robot.tracker.position
+    cov = unc.noise_covariance(positions.reshape(-1, 3), noise, origin)
+    W = whitening(cov).reshape(*positions.shape, 3)
+    return W @ J, float(np.sqrt(np.mean(np.trace(cov, axis1=1, axis2=2)) / 3))
+
+
+def compress(blocks: np.ndarray) -> np.ndarray:
+    """Equivalent blocks with fewer rows: S·Vᵀ of each block's SVD, null rows dropped."""
+    _, s, Vt = np.linalg.svd(blocks, full_matrices=False)
+    keep = max(int(np.max(np.sum(s > 1e-12 * s[:, :1], axis=1))), 1)
+    return s[:, :keep, None] * Vt[:, :keep]
+
+
+def workspace(robot: Robot, kind: str, registration: bool) -> np.ndarray:
+    """M = mean over workspace points of J_wᵀ J_w, in the scaled units of the rows.
+
+    J_w: every target at WORKSPACE_POSES poses (uncertainty.workspace_jacobian), as the
+    tracker sees it through the registration when that is identified, else in {A} (REG.*
+    columns zero: what validate measures through a file's own base references).
+    """
+    model = kin.Model.nominal(robot)
+    idx, scale, sel = columns(model, kind, registration)
+    names = [model.catalogue[k].name for k in idx] + em.REGISTRATION_NAMES
+    J = unc.workspace_jacobian(model, [names[k] for k in sel], robot, WORKSPACE_POSES,
+                               registration=registration) * scale[sel]
+    return np.einsum("pil,pim->lm", J, J) / J.shape[0]
+
+
+def shared(robot: Robot, kind: str, registration: bool, noise: Noise,
+           prior: idf.Sizes | None) -> tuple[np.ndarray, np.ndarray]:
+    """(whitened base-reference rows (r0, L), prior information (L,)) of every pose set."""
+    model = kin.Model.nominal(robot)
+    idx, scale, sel = columns(model, kind, registration)
+    rows = np.zeros((0, sel.size))
+    if not registration:
+        refs = robot.base_reference_array
+        origin = None if robot.tracker is None else robot.tracker.position
+        Phi = idf.scaled_columns(np.zeros((refs.shape[0], 3, len(model.catalogue))), refs,
+                                 idx, scale, True)[..., sel]
+        W = whitening(unc.noise_covariance(refs, noise, origin))
+        rows = (W @ Phi).reshape(-1, sel.size)
+    weight = np.zeros(sel.size)
+    if prior is not None:
+        par = sel < idx.size
+        is_angle = np.array([model.catalogue[k].is_angle for k in idx[sel[par]]])
+        weight[par] = (scale[sel[par]] / prior.of(is_angle)) ** 2
+    return rows, weight
+
+
+def stacked(blocks: np.ndarray, base_rows: np.ndarray) -> np.ndarray:
+    """The data rows of a set: its blocks, then the base references' rows."""
+    return np.vstack([blocks.reshape(-1, blocks.shape[2]), base_rows])
+
+
+def singular_values(blocks: np.ndarray, base_rows: np.ndarray) -> np.ndarray:
+    """Singular values of the set's data rows (L,), zeros where it has fewer rows."""
+    L = blocks.shape[2]
+    s = np.linalg.svd(stacked(blocks, base_rows), compute_uv=False)
+    return np.concatenate([s, np.zeros(L - s.size)])
+
+
+def gram_singular_values(blocks: np.ndarray, base_rows: np.ndarray) -> np.ndarray:
+    """Singular values from the L×L Gram matrix (fast; fine for condition numbers ≲ 1e7)."""
+    B = stacked(blocks, base_rows)
+    return np.sqrt(np.clip(np.linalg.eigvalsh(B.T @ B), 0.0, None))[::-1]
+
+
+def full_rank(blocks: np.ndarray, unit: float, base_rows: np.ndarray) -> bool:
+    """Whether identify would accept these poses (every identifiable pivot kept); ``unit``
+    undoes the whitening (typical σ, mm), as identify's tolerance is in mm."""
+    L = blocks.shape[2]
+    if blocks.shape[0] * blocks.shape[1] + base_rows.shape[0] < L:
+        return False
+    return idf.analyse(unit * stacked(blocks, base_rows), idf.DATA_RANK_TOL).rank == L
