@@ -137,7 +137,7 @@ def test_validation_spread(planned, robot: Robot) -> None:
 
 def test_progress_reaches_total(robot: Robot) -> None:
     calls: list[tuple[int, int]] = []
-    plan_poses(robot, 10, validation=2, pool=300, progress=lambda d, t: calls.append((d, t)))
+    plan_poses(robot, 12, validation=2, pool=300, progress=lambda d, t: calls.append((d, t)))
     done = [d for d, _ in calls]
     assert done == sorted(done) and calls[-1][0] == calls[-1][1]
 

@@ -75,14 +75,16 @@ def _seen_independently(robot: Robot, zab: np.ndarray) -> list[set[str]]:
 
 
 def _measure(robot: Robot, machine: sim.VirtualMachine, zab: np.ndarray, seed: int,
-             noise: float = NOISE) -> tuple[Measurements, np.ndarray]:
-    """What the machine's virtual tracker sees at poses zab (exact base references);
-    poses where it sees nothing are left out. Also returns the seen mask (N, K)."""
+             noise: float = NOISE, exact_base: bool = True) -> tuple[Measurements, np.ndarray]:
+    """What the machine's virtual tracker sees at poses zab (exact base references unless
+    ``exact_base`` is False); poses where it sees nothing are left out. Also returns the
+    seen mask (N, K)."""
     d = kin.inverse(kin.Model.nominal(robot), *zab.T).d
     m = sim.measure(robot, machine, d, [f"P{k:03d}" for k in range(len(d))],
                     np.random.default_rng(seed), noise)
     R, t = machine.tracker[:3, :3], machine.tracker[:3, 3]
-    base = dict(zip(robot.base_references, robot.base_reference_array @ R.T + t))
+    base = (dict(zip(robot.base_references, robot.base_reference_array @ R.T + t))
+            if exact_base else m.base)
     keep = m.seen.any(axis=1)
     return Measurements([p for p, k in zip(m.pose_ids, keep) if k], d[keep], m.points[keep],
                         m.seen[keep], base), m.seen
@@ -114,7 +116,7 @@ def test_planned_poses_are_measurable(tracked: Robot, planned) -> None:
     names = np.array(tracked.target_names)
     assert [set(names[s]) for s in seen] == [set(s.split()) for s in cal["targets"]]
     res = ident.identify(tracked, meas)
-    assert res.rank >= report.parameters
+    assert res.rank >= report.parameters + 6  # and the six REG.* nuisance terms
     assert res.after.rms < 1e-3 * res.before.rms  # noise-free: only the model's own misfit
 
 
@@ -137,34 +139,39 @@ def test_planned_beat_random_poses_measured_alike(tracked: Robot, planned) -> No
 
 def test_prediction_is_the_uncertainty_of_the_listed_targets(tracked: Robot, planned) -> None:
     """The reported figure = uncertainty.design_covariance of the written poses and their
-    targets column, propagated over the workspace (independent of the planner's updates)."""
+    targets column, propagated over the workspace (independent of the planner's updates):
+    in {A} (what validate measures through a file's base references: REG.* move nothing
+    there), and through the calibration's registration, where the base-frame error cancels."""
     df, report = planned
     cal = df[df["set"] == "calibration"]
     visible = np.array([[n in s.split() for n in tracked.target_names] for s in cal["targets"]])
     cov, names = unc.design_covariance(tracked, poses=_zab(cal), visible=visible, noise=NOISE)
-    rms, p95, _ = unc.workspace_accuracy(kin.Model.nominal(tracked), cov, names, tracked,
-                                         1000, registration=True)
+    model = kin.Model.nominal(tracked)
+    rms, p95, _ = unc.workspace_accuracy(model, cov, names, tracked, 1000)
+    through, _, _ = unc.workspace_accuracy(model, cov, names, tracked, 1000, registration=True)
     assert report.predicted_rms == pytest.approx(rms, rel=1e-6)
     assert report.predicted_p95 == pytest.approx(p95, rel=1e-6)
-    assert report.predicted_frame_rms > report.predicted_rms  # + the base references' noise
+    assert report.predicted_tracker_rms == pytest.approx(through, rel=1e-6)
+    assert report.predicted_rms > report.predicted_tracker_rms  # + the base references' noise
     assert report.predicted_rms < report.random_rms_median
 
 
 def test_accuracy_achieved_on_machines(tracked: Robot) -> None:
-    """--accuracy 0.008 --noise 0.01: at most 40 poses, and the calibration from them (only
-    the targets seen) reaches ≤ 1.3 × 0.008 mm held-out on virtual machines."""
-    df, report = plan_poses(tracked, None, accuracy=0.008, noise=NOISE, seed=1)
-    assert report.count == len(df) <= 40 and report.predicted_rms <= 0.008
+    """--accuracy 0.024 --noise 0.01: at most 40 poses, and the calibration from them (only
+    the targets seen, base references measured with the same noise) reaches ≤ 1.3 × 0.024 mm
+    in {A} held-out on virtual machines."""
+    df, report = plan_poses(tracked, None, accuracy=0.024, noise=NOISE, seed=1)
+    assert report.count == len(df) <= 40 and report.predicted_rms <= 0.024
     held = kin.inverse(kin.Model.nominal(tracked), *reference_poses(tracked, 200, 6).T).d
     for k in range(2):
         machine = sim.make_machine(tracked, np.random.default_rng(60 + k))
-        meas, _ = _measure(tracked, machine, _zab(df), 70 + k)
-        assert held_out_errors(ident.identify(tracked, meas).model, machine, held)[0] <= 0.0104
+        meas, _ = _measure(tracked, machine, _zab(df), 70 + k, exact_base=False)
+        assert held_out_errors(ident.identify(tracked, meas).model, machine, held)[0] <= 0.031
 
 
 def test_accuracy_monotone_and_smallest(sample: Robot) -> None:
     counts = []
-    for mm in (0.014, 0.0105, 0.008):
+    for mm in (0.023, 0.0212, 0.0209):
         df, report = plan_poses(sample, None, accuracy=mm, noise=NOISE, pool=300)
         assert report.predicted_rms <= mm and len(df) == report.count
         # no shorter prefix of the greedy order reaches the request
@@ -174,15 +181,25 @@ def test_accuracy_monotone_and_smallest(sample: Robot) -> None:
 
 
 def test_accuracy_out_of_reach_refused(sample: Robot) -> None:
-    with pytest.raises(PrrucalError, match=r"no set of up to \d+ calibration poses reaches"):
-        plan_poses(sample, None, accuracy=1e-4, noise=NOISE, pool=300)
+    with pytest.raises(PrrucalError, match=r"no set of up to \d+ calibration poses reaches"
+                                           r".* the base references' noise alone leaves"):
+        plan_poses(sample, None, accuracy=0.015, noise=NOISE, pool=300)
 
 
 def test_criteria_each_win_their_own_figure(tracked: Robot) -> None:
-    _, d = plan_poses(tracked, 25, criterion="d", noise=NOISE, pool=800)
-    _, i = plan_poses(tracked, 25, criterion="i", noise=NOISE, pool=800)
-    assert i.predicted_rms < d.predicted_rms and d.index > i.index
+    """I-optimal: the lower predicted RMS; D-optimal: the larger information determinant,
+    log det of design_covariance's inverse (independent of the planner's rank updates)."""
+    sets = {c: plan_poses(tracked, 25, criterion=c, noise=NOISE, pool=800) for c in "di"}
+    (df_d, d), (df_i, i) = sets["d"], sets["i"]
+    assert i.predicted_rms < d.predicted_rms
     assert i.random_rms_median > i.predicted_rms
+
+    def logdet(df: pd.DataFrame) -> float:
+        cal = df[df["set"] == "calibration"]
+        seen = np.array([[n in s.split() for n in tracked.target_names] for s in cal["targets"]])
+        cov, _ = unc.design_covariance(tracked, poses=_zab(cal), visible=seen, noise=NOISE)
+        return -np.linalg.slogdet(cov)[1]
+    assert logdet(df_d) > logdet(df_i)
 
 
 def test_spherical_noise_needs_and_uses_the_tracker(tracked: Robot) -> None:
@@ -240,12 +257,12 @@ def test_without_tracker_every_target_listed(sample: Robot) -> None:
 
 def test_cli_accuracy_prints_the_trade_off(tmp_path) -> None:
     out = tmp_path / "poses.csv"
-    res = ok(run("plan", "--robot", sample_robot_path(), "--accuracy", 0.012, "--noise", NOISE,
+    res = ok(run("plan", "--robot", sample_robot_path(), "--accuracy", 0.022, "--noise", NOISE,
                  "-o", out))
     df = pd.read_csv(out)
     assert "targets" in df.columns and (df["set"] == "calibration").all()
     assert "predicted held-out target RMS against N" in res.stderr
-    assert f"0.012 mm → {len(df)} poses" in res.stderr
+    assert f"0.022 mm → {len(df)} poses" in res.stderr
     assert "candidates seeing each target" in res.stderr
 
 

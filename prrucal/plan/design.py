@@ -134,3 +134,19 @@ def full_rank(blocks: np.ndarray, unit: float, base_rows: np.ndarray) -> bool:
     if blocks.shape[0] * blocks.shape[1] + base_rows.shape[0] < L:
         return False
     return idf.analyse(unit * stacked(blocks, base_rows), idf.DATA_RANK_TOL).rank == L
+
+
+def base_floor(robot: Robot, noise: Noise) -> float:
+    """RMS target error in {A} (mm) that the base references' noise alone leaves, whatever
+    the poses: the registration's covariance C_r (weighted rigid fit of the references,
+    uncertainty.registration_covariance) at the workspace targets, √mean trace(P·C_r·Pᵀ)
+    with P = [−[p]×, I]. 0 without base references (the registration is then identified)."""
+    refs = robot.base_reference_array
+    if refs.shape[0] < 3:
+        return 0.0
+    origin = None if robot.tracker is None else robot.tracker.position
+    C_r = unc.registration_covariance(refs, unc.noise_covariance(refs, noise, origin),
+                                      weighted=True)
+    J = unc.workspace_jacobian(kin.Model.nominal(robot), em.REGISTRATION_NAMES, robot,
+                               WORKSPACE_POSES, registration=True)
+    return unc.accuracy(J, C_r)[0]

@@ -10,7 +10,8 @@ from ..errors import PrrucalError
 from ..fit import identifiability as idf
 from ..measurement.visibility import visible_targets
 from ..model.robot import Robot
-from .plan import _condition, _index, _registration, _rows, _singular_values
+from . import design as ds
+from .plan import _condition, _index, _registration
 
 
 def _set_spectrum(robot: Robot, zab: np.ndarray, kind: str,
@@ -22,12 +23,16 @@ def _set_spectrum(robot: Robot, zab: np.ndarray, kind: str,
         raise PrrucalError(f"poses must be an (N, 3) array of z, α, β; got shape {zab.shape}")
     if kind not in idf.MODELS:
         raise PrrucalError(f"unknown model '{kind}' (choose {' or '.join(idf.MODELS)})")
-    J, _, T, ok = _rows(robot, zab, kind, _registration(robot, registration))
+    identified = _registration(robot, registration)
+    J, _, T, ok = ds.rows(robot, zab, kind, identified)
+    if not identified:  # the parameters' matrix: REG.* are the base references' business
+        J = J[..., :-6]
     if not ok.all():
         raise PrrucalError(f"{int((~ok).sum())} of {ok.size} poses are not reachable "
                            f"(first: pose {int(np.flatnonzero(~ok)[0]) + 1})")
     J = J * visible_targets(robot, T)[..., None, None]
-    return _singular_values(J.reshape(J.shape[0], -1, J.shape[-1]))
+    return ds.singular_values(J.reshape(J.shape[0], -1, J.shape[-1]),
+                              np.zeros((0, J.shape[-1])))
 
 
 def observability(robot: Robot, zab: np.ndarray, kind: str = "complete",

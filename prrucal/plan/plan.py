@@ -138,6 +138,8 @@ class _Problem:
     ridge: np.ndarray
     """(L, L) information every set has: base-reference rows, prior, a tiny ridge."""
     base_rows: np.ndarray
+    n_par: int
+    """Leading columns that are parameters (the rest: REG.* nuisance unknowns)."""
     """(r0, L) whitened rows of the base references (none without them): with ``blocks``
     they decide the rank."""
 
@@ -235,10 +237,17 @@ def _candidates(robot: Robot, kind: str, registration: bool, noise: Noise,
     ridge = RIDGE * float(np.mean(np.sum(blocks**2, axis=(1, 2)))) / L
     return _Problem(zab[keep], blocks, seen[keep], zab.shape[0], seen.sum(axis=0),
                     ds.workspace(robot, kind, registration), unit,
-                    base_rows.T @ base_rows + np.diag(weight) + ridge * np.eye(L), base_rows)
+                    base_rows.T @ base_rows + np.diag(weight) + ridge * np.eye(L), base_rows,
+                    L - 6 if base_rows.size else L)
 
 
 
+
+
+def _parameter_rows(problem: _Problem, pick: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Blocks of the picked candidates over the parameter columns only, and no shared rows:
+    the matrix whose O1 and condition number the report gives (as observability does)."""
+    return problem.blocks[pick][..., :problem.n_par], np.zeros((0, problem.n_par))
 
 
 def _index(s: np.ndarray, poses: int, unit: float) -> float:
@@ -318,6 +327,7 @@ def _select(problem: _Problem, criterion: str, count: int, tick: opt.Tick,
 
 
 def _for_accuracy(problem: _Problem, criterion: str, accuracy: float,
+                  floor: Callable[[], float],
                   ) -> tuple[list[int], int, int, list[tuple[int, float]]]:
     """Fewest poses whose predicted RMS is at most ``accuracy`` (mm): the greedy order's first
     prefix that reaches it, improved by the exchange, then shorter sets while they still do.
@@ -332,9 +342,13 @@ def _for_accuracy(problem: _Problem, criterion: str, accuracy: float,
         curve = opt.prefix_rms(problem.blocks, order, problem.ridge, problem.workspace, needed)
     pairs = [(needed + k, float(r)) for k, r in enumerate(curve)]
     if curve[-1] > accuracy:
+        base = floor()
+        why = (f"; the base references' noise alone leaves {base:.4g} mm in {{A}}, which no "
+               "pose set removes: measure them more precisely (repeated shots) or add "
+               "references" if base > 0.5 * accuracy else "")
         raise PrrucalError(f"no set of up to {bound} calibration poses reaches a predicted "
-                           f"accuracy of {accuracy:g} mm (best {curve[-1]:.4g} mm); ask for "
-                           f"less, or lower the noise (better tracker, closer placement)")
+                           f"accuracy of {accuracy:g} mm (best {curve[-1]:.4g} mm{why}); ask "
+                           f"for less, or lower the noise (better tracker, closer placement)")
     count = needed + int(np.argmax(curve <= accuracy))
     chosen, swaps = order[:count], 0
     while count >= needed:
@@ -412,7 +426,7 @@ def _random_sets(problem: _Problem, count: int, rng: np.random.Generator,
     index, cond, rms = np.zeros(RANDOM_SETS), np.zeros(RANDOM_SETS), np.zeros(RANDOM_SETS)
     for j in range(RANDOM_SETS):
         pick = rng.choice(problem.blocks.shape[0], count, replace=False)
-        s = ds.gram_singular_values(problem.blocks[pick], problem.base_rows)
+        s = ds.gram_singular_values(*_parameter_rows(problem, pick))
         index[j], cond[j] = _index(s, count, problem.unit), _condition(s)
         rms[j] = _rms(problem, list(pick)) if np.isfinite(cond[j]) else np.inf
         if tick:
@@ -500,7 +514,9 @@ def plan_poses(robot: Robot, count: int | None, validation: int = 0, kind: str =
                            f"candidates; lower the counts")
     curve: list[tuple[int, float]] = []
     if accuracy is not None:
-        chosen, swaps, needed, curve = _for_accuracy(problem, criterion, accuracy)
+        chosen, swaps, needed, curve = _for_accuracy(
+            problem, criterion, accuracy,
+            lambda: 0.0 if registration else ds.base_floor(robot, noise))
         total, done = RANDOM_SETS + 1, [0]
     else:
         total, done = count * (1 + opt.EXCHANGE_PASSES) + RANDOM_SETS + 1, [0]
@@ -519,12 +535,12 @@ def plan_poses(robot: Robot, count: int | None, validation: int = 0, kind: str =
     repeated = _repeated(robot, problem, free, repeat)
     rnd_index, rnd_cond, rnd_rms = _random_sets(problem, len(chosen), rng, tick)
     sel = problem.blocks[np.array(chosen)]
-    sv = ds.singular_values(sel, problem.base_rows)
+    sv = ds.singular_values(*_parameter_rows(problem, np.array(chosen)))
     rms, p95, tracker = _predicted(robot, problem.zab[chosen], problem.visible[chosen], kind,
                                    registration, noise, prior)
     report = PlanReport(
         kind=kind, criterion=criterion, count=len(chosen), validation=validation,
-        repeat=repeat, parameters=problem.blocks.shape[2], candidates=n,
+        repeat=repeat, parameters=problem.n_par, candidates=n,
         reachable=problem.reachable,
         visible=dict(zip(robot.target_names, map(int, problem.visible_counts))),
         index=_index(sv, len(chosen), problem.unit), random_index_mean=float(rnd_index.mean()),
