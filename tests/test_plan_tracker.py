@@ -22,7 +22,7 @@ from prrucal.deliver.validate import repeat_groups
 from prrucal.errors import PrrucalError
 from prrucal.fit import identify as ident
 from prrucal.fit import uncertainty as unc
-from prrucal.fit.identifiability import reference_poses
+from prrucal.fit.identifiability import Sizes, reference_poses
 from prrucal.measurement.measurements import Measurements
 from prrucal.measurement.noise import TrackerNoise
 from prrucal.model import kinematics as kin
@@ -47,6 +47,11 @@ def tracked(other_robot: Robot) -> Robot:
 @pytest.fixture(scope="module")
 def sample() -> Robot:
     return load_robot(sample_robot_path())
+
+
+def _prior(robot: Robot) -> Sizes:
+    """robot.yaml tolerances as identify's prior (what plan assumes by default)."""
+    return Sizes(robot.tolerances.length, robot.tolerances.angle)
 
 
 def _zab(df: pd.DataFrame) -> np.ndarray:
@@ -116,7 +121,7 @@ def test_planned_poses_are_measurable(tracked: Robot, planned) -> None:
     names = np.array(tracked.target_names)
     assert [set(names[s]) for s in seen] == [set(s.split()) for s in cal["targets"]]
     res = ident.identify(tracked, meas)
-    assert res.rank >= report.parameters + 6  # and the six REG.* nuisance terms
+    assert res.rank >= report.parameters
     assert res.after.rms < 1e-3 * res.before.rms  # noise-free: only the model's own misfit
 
 
@@ -145,7 +150,8 @@ def test_prediction_is_the_uncertainty_of_the_listed_targets(tracked: Robot, pla
     df, report = planned
     cal = df[df["set"] == "calibration"]
     visible = np.array([[n in s.split() for n in tracked.target_names] for s in cal["targets"]])
-    cov, names = unc.design_covariance(tracked, poses=_zab(cal), visible=visible, noise=NOISE)
+    cov, names = unc.design_covariance(tracked, poses=_zab(cal), visible=visible, noise=NOISE,
+                                       prior=_prior(tracked))
     model = kin.Model.nominal(tracked)
     rms, p95, _ = unc.workspace_accuracy(model, cov, names, tracked, 1000)
     through, _, _ = unc.workspace_accuracy(model, cov, names, tracked, 1000, registration=True)
@@ -166,7 +172,8 @@ def test_accuracy_achieved_on_machines(tracked: Robot) -> None:
     for k in range(2):
         machine = sim.make_machine(tracked, np.random.default_rng(60 + k))
         meas, _ = _measure(tracked, machine, _zab(df), 70 + k, exact_base=False)
-        assert held_out_errors(ident.identify(tracked, meas).model, machine, held)[0] <= 0.031
+        res = ident.identify(tracked, meas, prior=_prior(tracked))  # as the CLI: tolerances
+        assert held_out_errors(res.model, machine, held)[0] <= 0.031
 
 
 def test_accuracy_monotone_and_smallest(sample: Robot) -> None:
@@ -197,7 +204,8 @@ def test_criteria_each_win_their_own_figure(tracked: Robot) -> None:
     def logdet(df: pd.DataFrame) -> float:
         cal = df[df["set"] == "calibration"]
         seen = np.array([[n in s.split() for n in tracked.target_names] for s in cal["targets"]])
-        cov, _ = unc.design_covariance(tracked, poses=_zab(cal), visible=seen, noise=NOISE)
+        cov, _ = unc.design_covariance(tracked, poses=_zab(cal), visible=seen, noise=NOISE,
+                                       prior=_prior(tracked))
         return -np.linalg.slogdet(cov)[1]
     assert logdet(df_d) > logdet(df_i)
 

@@ -45,6 +45,7 @@ from ..model import kinematics as kin
 from ..model.robot import Robot
 from .identifiability import (
     Sizes,
+    _geometry_key,
     candidate_parameters,
     column_scale,
     reference_poses,
@@ -437,7 +438,7 @@ def workspace_margin(robot: Robot) -> tuple[float, float]:
     planned pose is flagged (two margins: about 2 sigma between them)."""
     tol = robot.tolerances
     length, angle = (0.5, 1e-3) if tol is None else (tol.length, tol.angle)
-    key = (robot.sha256, length, angle)
+    key = (_geometry_key(robot), length, angle)
     if key not in _MARGINS:
         model = kin.Model.nominal(robot)
         idx = candidate_parameters(model, "complete")

@@ -534,7 +534,6 @@ def plan_poses(robot: Robot, count: int | None, validation: int = 0, kind: str =
     free[spread] = False
     repeated = _repeated(robot, problem, free, repeat)
     rnd_index, rnd_cond, rnd_rms = _random_sets(problem, len(chosen), rng, tick)
-    sel = problem.blocks[np.array(chosen)]
     sv = ds.singular_values(*_parameter_rows(problem, np.array(chosen)))
     rms, p95, tracker = _predicted(robot, problem.zab[chosen], problem.visible[chosen], kind,
                                    registration, noise, prior)
@@ -549,7 +548,7 @@ def plan_poses(robot: Robot, count: int | None, validation: int = 0, kind: str =
         predicted_p95=p95, predicted_tracker_rms=tracker,
         random_rms_median=float(np.median(rnd_rms)), noise=describe_noise(noise),
         full_rank_count=needed,
-        rank=idf.analyse(problem.unit * ds.stacked(sel, problem.base_rows),
+        rank=idf.analyse(problem.unit * ds.stacked(*_parameter_rows(problem, np.array(chosen))),
                          idf.DATA_RANK_TOL).rank,
         swaps=swaps, seed=seed, accuracy=accuracy, curve=curve)
     tick()
