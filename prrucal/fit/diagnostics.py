@@ -131,8 +131,9 @@ def divergence_cause(residuals: np.ndarray, labels: Sequence[str], base_max: flo
                      f"far more than errors of the tolerances explain (~{expected_rms:.2g} mm): "
                      "check the units (--units) and the robot file")
     elif residuals[order[0]] > 20 * med:
-        parts.append("a few points are far off the rest: check those poses (a wrong nest or "
-                     "a broken beam) or remove them")
+        far = int(np.sum(residuals > 20 * med))
+        parts.append(f"{far} point(s) lie more than 20 times the median off: check those "
+                     "poses (a wrong nest, a broken beam) or remove them")
     return "; ".join(parts)
 
 
