@@ -324,3 +324,38 @@ def test_spherical_noise_without_tracker_position_one_line(tmp_path) -> None:
     line = error_line(run("plan", "--robot", path, "--count", 12,
                           "--tracker-noise", "range=0.005,angle=6"))
     assert "tracker position" in line
+
+
+def test_planned_beat_random_with_a_tracker(sample: Robot) -> None:
+    """Issue 21 item 7: with the sample robot's tracker (line of sight, acceptance cone) and
+    the spherical noise model, 30 planned poses beat 30 random reachable visible ones on
+    average over three hidden machines (true target errors in {A}). Exact base references,
+    as in the issue's measurement: their noise adds a floor (≈ 20 µm here) that no pose
+    choice changes and that would drown the comparison on three machines; bench/plan_tracker.py
+    measures both cases."""
+    from prrucal.measurement.visibility import visible_targets
+    from prrucal.measurement.weights import measurement_weights
+
+    spherical = TrackerNoise(range=0.005, angle=6e-6)
+    df, _ = plan_poses(sample, 30, noise=spherical, pool=800)
+    nominal = kin.Model.nominal(sample)
+    pool = reference_poses(sample, 200, 4242)
+    ik = kin.inverse(nominal, *pool.T)
+    rand = pool[visible_targets(sample, kin.pose_matrix(ik.coords)).any(axis=1)][:30]
+    held = kin.inverse(nominal, *reference_poses(sample, 150, 999).T).d
+    errors: dict[str, list[float]] = {"planned": [], "random": []}
+    for k in range(3):
+        machine = sim.make_machine(sample, np.random.default_rng(1000 + k))
+        for name, zab in (("planned", _zab(df)), ("random", rand)):
+            d = kin.inverse(nominal, *zab.T).d
+            m = sim.measure(sample, machine, d, [f"P{j:03d}" for j in range(len(d))],
+                            np.random.default_rng(2000 + k), NOISE, spherical)
+            keep = m.seen.any(axis=1)
+            R, t = machine.tracker[:3, :3], machine.tracker[:3, 3]
+            base = dict(zip(sample.base_references, sample.base_reference_array @ R.T + t))
+            meas = Measurements([p for p, s in zip(m.pose_ids, keep) if s], d[keep],
+                                m.points[keep], m.seen[keep], base)
+            res = ident.identify(sample, meas, weights=measurement_weights(meas, spherical),
+                                 prior=_prior(sample))
+            errors[name].append(held_out_errors(res.model, machine, held)[0])
+    assert np.mean(errors["planned"]) < np.mean(errors["random"])
