@@ -65,6 +65,9 @@ def identify_report(res: ident.Result) -> Table:
         t.add_row("χ²/dof (whitened)", f"{res.chi2_dof:.3f}")
     t.add_row("converged", f"{'yes' if res.converged else 'NO'}: {res.stop_reason} "
               f"({res.iterations} iterations)")
+    if res.correlations:
+        t.add_row("correlations |ρ| > 0.9", f"{len(res.correlations)}, strongest " + ", ".join(
+            f"{a}~{b} {rho:+.3f}" for a, b, rho in res.correlations[:3]))
     if res.outliers:
         t.add_row("outliers excluded", ", ".join(f"{p}/{k} ({e:.3f} mm)"
                                                  for p, k, e in res.outliers[:8])

@@ -185,9 +185,11 @@ def predicted_accuracy(result: Result, robot: Robot) -> dict[str, Any]:
     frames = [("base_frame", False)]
     if any(n.startswith("REG.") for n in result.estimated):
         frames.append(("tracker_frame", True))
+    cov = result.covariance if result.prior_bias is None else (
+        result.covariance + np.outer(result.prior_bias, result.prior_bias))
     for key, reg in frames:
-        rms, p95, points = workspace_accuracy(result.model, result.covariance,
-                                              result.estimated, robot, registration=reg)
+        rms, p95, points = workspace_accuracy(result.model, cov, result.estimated, robot,
+                                              registration=reg)
         out[key] = {"rms": rms, "p95": p95, "points": points}
     return out
 
@@ -197,8 +199,8 @@ PREDICTED_NOTE = (
     "from the covariance, over random poses within the robot's limits (mm): RMS and 95th "
     "percentile. base_frame: in {A}, including the base references' uncertainty; "
     "tracker_frame: through the calibration's registration (the base-frame error largely "
-    "cancels). Neither contains a later measurement's own noise, nor the error of "
-    "parameters held at nominal")
+    "cancels). Both include the bias a prior leaves (covariance.prior_bias); neither contains "
+    "a later measurement's own noise, nor the error of parameters held at nominal")
 
 
 def dumps(result: Result, robot: Robot, measurements: str = "", sha256: str | None = None,
