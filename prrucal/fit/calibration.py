@@ -176,7 +176,8 @@ COVARIANCE_NOTE = (
 
 def predicted_accuracy(result: Result, robot: Robot) -> dict[str, Any]:
     """The calibrated model's 1-sigma 3-D target uncertainty over the robot's limits (mm):
-    :func:`prrucal.fit.uncertainty.workspace_accuracy` of the fit's covariance, in {A} (all
+    :func:`prrucal.fit.uncertainty.workspace_accuracy` of the fit's covariance (plus b·bᵀ,
+    b the prior's bias, with a prior), in {A} (all
     that the covariance holds, base frame included) and, when REG.* were estimated, as the
     tracker sees it through the calibration's registration."""
     from .uncertainty import workspace_accuracy
