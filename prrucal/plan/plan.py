@@ -140,6 +140,8 @@ class _Problem:
     base_rows: np.ndarray
     n_par: int
     """Leading columns that are parameters (the rest: REG.* nuisance unknowns)."""
+    data_ridge: np.ndarray
+    """``ridge`` without the prior: the information of the shared data rows only."""
     """(r0, L) whitened rows of the base references (none without them): with ``blocks``
     they decide the rank."""
 
@@ -238,7 +240,7 @@ def _candidates(robot: Robot, kind: str, registration: bool, noise: Noise,
     return _Problem(zab[keep], blocks, seen[keep], zab.shape[0], seen.sum(axis=0),
                     ds.workspace(robot, kind, registration), unit,
                     base_rows.T @ base_rows + np.diag(weight) + ridge * np.eye(L), base_rows,
-                    L - 6 if base_rows.size else L)
+                    L - 6 if base_rows.size else L, base_rows.T @ base_rows + ridge * np.eye(L))
 
 
 
@@ -275,12 +277,14 @@ def _full_rank_count(problem: _Problem, order: list[int], start: int = 0) -> int
 
 def _needed(problem: _Problem) -> tuple[int, list[int]]:
     """Full-rank count of the D-greedy order, and that order (extended CHUNK at a time, so
-    the result does not depend on how many poses are asked for)."""
+    the result does not depend on how many poses are asked for). The order maximises the
+    data's information (no prior, which would let it leave weak directions to the prior):
+    identify needs the data alone to determine every unknown."""
     order: list[int] = []
     found = None
     while found is None and len(order) < problem.blocks.shape[0]:
         start = len(order)
-        order = opt.d_greedy(problem.blocks, CHUNK, problem.ridge, order)
+        order = opt.d_greedy(problem.blocks, CHUNK, problem.data_ridge, order)
         found = _full_rank_count(problem, order, start)
     if found is None:
         raise PrrucalError("no set of feasible poses makes the model fully identifiable; "
