@@ -376,16 +376,25 @@ class _Problem:
 
     def converge(self, st: _State, mask: np.ndarray, sel: np.ndarray, robust: bool = False,
                  ) -> tuple[_State, int, bool, str]:
-        """Steps until every step is below STEP_FRACTION of its standard error or the
-        largest scaled one below STEP_TOL, at most MAX_ITER.
+        """Steps until the largest scaled step is below STEP_TOL, at most MAX_ITER; once
+        every step is below STEP_FRACTION of its standard error, steps go on only while they
+        still halve (so a fit that has converged to its own precision stops there, and one
+        that keeps contracting ends where it would without the relative test).
 
         Returns the state, the number of steps, whether it converged and how it stopped."""
-        size = rel = np.inf
+        size = rel = prev = np.inf
         for it in range(1, MAX_ITER + 1):
             st, size, rel = self.step(st, mask, sel, robust)
-            if size < STEP_TOL or rel < STEP_FRACTION:
+            if size < STEP_TOL:
+                return st, it, True, f"step below {STEP_TOL:g} (1 nm / 1 nrad)"
+            if rel < STEP_FRACTION and size > 0.5 * prev:
                 return st, it, True, (f"every step below {STEP_FRACTION:.0%} of its standard "
-                                      f"error (last: {rel:.2g} of it, scaled {size:.2g})")
+                                      f"error and no longer shrinking (last: {rel:.2g} of "
+                                      f"it, scaled {size:.2g})")
+            prev = size if rel < STEP_FRACTION else np.inf
+        if rel < STEP_FRACTION:
+            return st, MAX_ITER, True, (f"every step below {STEP_FRACTION:.0%} of its "
+                                        f"standard error (last: {rel:.2g} of it)")
         return st, MAX_ITER, False, (f"iteration limit ({MAX_ITER} steps) reached, last step "
                                      f"{rel:.2g} standard errors (tolerance "
                                      f"{STEP_FRACTION:g}), scaled {size:.2g}")
@@ -420,16 +429,16 @@ def identify(robot: Robot, meas: Measurements, kind: str = "complete", solver: s
     iterate to convergence, re-test every measured point, until the point set is stable.
     The result is always the state fitted to its final point set; ``converged`` says whether
     the steps became negligible and the point set settled. ``held_tolerance``: the held
-    parameters' tolerance for the bias bounds (default: the prior, robot.yaml
-    ``tolerances``, else MANUFACTURING).
+    parameters' tolerance for the bias bounds (default: robot.yaml ``tolerances``, else the
+    prior, else MANUFACTURING).
     """
     if solver not in SOLVERS:
         raise PrrucalError(f"unknown solver '{solver}' (choose tls or ls)")
     if len(meas.base) >= 2:
         check_units(meas.base, robot)
-    held_tol = held_tolerance or prior or (
+    held_tol = held_tolerance or (
         Sizes(robot.tolerances.length, robot.tolerances.angle) if robot.tolerances else
-        MANUFACTURING)
+        prior or MANUFACTURING)
     pb = _Problem(robot, meas, kind, solver, start, weights, prior, actuator_noise, held_tol)
     if pb.first is None:
         fk = kin.forward(start or kin.Model.nominal(robot), meas.d)
