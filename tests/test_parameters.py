@@ -237,3 +237,23 @@ def test_cli_prior_none_and_fix(tmp_path):
     assert bad.exit_code == 1 and "matches no parameter" in error_line(bad)
     assert not (tmp_path / "x.yaml").exists()
     assert math.isfinite(data["fit"]["sigma"])
+
+
+def test_diverging_fit_names_the_points(robot, split):
+    """Issue 20 item 10: half the points grossly wrong (1–50 mm) make the iteration leave the
+    workspace; the refusal names the points with the largest residuals (the ones moved)."""
+    machine = sim.make_machine(robot, np.random.default_rng(0))
+    meas = machine_measurements(robot, machine, split[0][:40], np.random.default_rng(1), NOISE)
+    rng = np.random.default_rng(5)
+    pts = meas.points.copy()
+    flat = np.flatnonzero(meas.mask.ravel())
+    bad = rng.choice(flat, flat.size // 2, replace=False)
+    v = rng.normal(size=(bad.size, 3))
+    v *= rng.uniform(1, 50, (bad.size, 1)) / np.linalg.norm(v, axis=1, keepdims=True)
+    pts.reshape(-1, 3)[bad] += v
+    worst = bad[np.argmax(np.linalg.norm(v, axis=1))]
+    k = meas.mask.shape[1]
+    label = f"{meas.pose_ids[worst // k]}/{robot.target_names[worst % k]}"
+    with pytest.raises(PrrucalError, match="identification diverged") as exc:
+        identify(robot, dataclasses.replace(meas, points=pts))
+    assert "largest residuals" in str(exc.value) and label in str(exc.value)
