@@ -22,7 +22,7 @@ from prrucal.deliver.validate import repeat_groups
 from prrucal.errors import PrrucalError
 from prrucal.fit import identify as ident
 from prrucal.fit import uncertainty as unc
-from prrucal.fit.identifiability import reference_poses
+from prrucal.fit.identifiability import Sizes, reference_poses
 from prrucal.measurement.measurements import Measurements
 from prrucal.measurement.noise import TrackerNoise
 from prrucal.model import kinematics as kin
@@ -47,6 +47,11 @@ def tracked(other_robot: Robot) -> Robot:
 @pytest.fixture(scope="module")
 def sample() -> Robot:
     return load_robot(sample_robot_path())
+
+
+def _prior(robot: Robot) -> Sizes:
+    """robot.yaml tolerances as identify's prior (what plan assumes by default)."""
+    return Sizes(robot.tolerances.length, robot.tolerances.angle)
 
 
 def _zab(df: pd.DataFrame) -> np.ndarray:
@@ -75,14 +80,16 @@ def _seen_independently(robot: Robot, zab: np.ndarray) -> list[set[str]]:
 
 
 def _measure(robot: Robot, machine: sim.VirtualMachine, zab: np.ndarray, seed: int,
-             noise: float = NOISE) -> tuple[Measurements, np.ndarray]:
-    """What the machine's virtual tracker sees at poses zab (exact base references);
-    poses where it sees nothing are left out. Also returns the seen mask (N, K)."""
+             noise: float = NOISE, exact_base: bool = True) -> tuple[Measurements, np.ndarray]:
+    """What the machine's virtual tracker sees at poses zab (exact base references unless
+    ``exact_base`` is False); poses where it sees nothing are left out. Also returns the
+    seen mask (N, K)."""
     d = kin.inverse(kin.Model.nominal(robot), *zab.T).d
     m = sim.measure(robot, machine, d, [f"P{k:03d}" for k in range(len(d))],
                     np.random.default_rng(seed), noise)
     R, t = machine.tracker[:3, :3], machine.tracker[:3, 3]
-    base = dict(zip(robot.base_references, robot.base_reference_array @ R.T + t))
+    base = (dict(zip(robot.base_references, robot.base_reference_array @ R.T + t))
+            if exact_base else m.base)
     keep = m.seen.any(axis=1)
     return Measurements([p for p, k in zip(m.pose_ids, keep) if k], d[keep], m.points[keep],
                         m.seen[keep], base), m.seen
@@ -137,34 +144,41 @@ def test_planned_beat_random_poses_measured_alike(tracked: Robot, planned) -> No
 
 def test_prediction_is_the_uncertainty_of_the_listed_targets(tracked: Robot, planned) -> None:
     """The reported figure = uncertainty.design_covariance of the written poses and their
-    targets column, propagated over the workspace (independent of the planner's updates)."""
+    targets column, propagated over the workspace (independent of the planner's updates):
+    in {A} (what validate measures through a file's base references: REG.* move nothing
+    there), and through the calibration's registration, where the base-frame error cancels."""
     df, report = planned
     cal = df[df["set"] == "calibration"]
     visible = np.array([[n in s.split() for n in tracked.target_names] for s in cal["targets"]])
-    cov, names = unc.design_covariance(tracked, poses=_zab(cal), visible=visible, noise=NOISE)
-    rms, p95, _ = unc.workspace_accuracy(kin.Model.nominal(tracked), cov, names, tracked,
-                                         1000, registration=True)
+    cov, names = unc.design_covariance(tracked, poses=_zab(cal), visible=visible, noise=NOISE,
+                                       prior=_prior(tracked))
+    model = kin.Model.nominal(tracked)
+    rms, p95, _ = unc.workspace_accuracy(model, cov, names, tracked, 1000)
+    through, _, _ = unc.workspace_accuracy(model, cov, names, tracked, 1000, registration=True)
     assert report.predicted_rms == pytest.approx(rms, rel=1e-6)
     assert report.predicted_p95 == pytest.approx(p95, rel=1e-6)
-    assert report.predicted_frame_rms > report.predicted_rms  # + the base references' noise
+    assert report.predicted_tracker_rms == pytest.approx(through, rel=1e-6)
+    assert report.predicted_rms > report.predicted_tracker_rms  # + the base references' noise
     assert report.predicted_rms < report.random_rms_median
 
 
 def test_accuracy_achieved_on_machines(tracked: Robot) -> None:
-    """--accuracy 0.008 --noise 0.01: at most 40 poses, and the calibration from them (only
-    the targets seen) reaches ≤ 1.3 × 0.008 mm held-out on virtual machines."""
-    df, report = plan_poses(tracked, None, accuracy=0.008, noise=NOISE, seed=1)
-    assert report.count == len(df) <= 40 and report.predicted_rms <= 0.008
+    """--accuracy 0.024 --noise 0.01: at most 40 poses, and the calibration from them (only
+    the targets seen, base references measured with the same noise) reaches ≤ 1.3 × 0.024 mm
+    in {A} held-out on virtual machines."""
+    df, report = plan_poses(tracked, None, accuracy=0.024, noise=NOISE, seed=1)
+    assert report.count == len(df) <= 40 and report.predicted_rms <= 0.024
     held = kin.inverse(kin.Model.nominal(tracked), *reference_poses(tracked, 200, 6).T).d
     for k in range(2):
         machine = sim.make_machine(tracked, np.random.default_rng(60 + k))
-        meas, _ = _measure(tracked, machine, _zab(df), 70 + k)
-        assert held_out_errors(ident.identify(tracked, meas).model, machine, held)[0] <= 0.0104
+        meas, _ = _measure(tracked, machine, _zab(df), 70 + k, exact_base=False)
+        res = ident.identify(tracked, meas, prior=_prior(tracked))  # as the CLI: tolerances
+        assert held_out_errors(res.model, machine, held)[0] <= 0.031
 
 
 def test_accuracy_monotone_and_smallest(sample: Robot) -> None:
     counts = []
-    for mm in (0.014, 0.0105, 0.008):
+    for mm in (0.023, 0.0212, 0.0209):
         df, report = plan_poses(sample, None, accuracy=mm, noise=NOISE, pool=300)
         assert report.predicted_rms <= mm and len(df) == report.count
         # no shorter prefix of the greedy order reaches the request
@@ -174,15 +188,26 @@ def test_accuracy_monotone_and_smallest(sample: Robot) -> None:
 
 
 def test_accuracy_out_of_reach_refused(sample: Robot) -> None:
-    with pytest.raises(PrrucalError, match=r"no set of up to \d+ calibration poses reaches"):
-        plan_poses(sample, None, accuracy=1e-4, noise=NOISE, pool=300)
+    with pytest.raises(PrrucalError, match=r"no set of up to \d+ calibration poses reaches"
+                                           r".* the base references' noise alone leaves"):
+        plan_poses(sample, None, accuracy=0.015, noise=NOISE, pool=300)
 
 
 def test_criteria_each_win_their_own_figure(tracked: Robot) -> None:
-    _, d = plan_poses(tracked, 25, criterion="d", noise=NOISE, pool=800)
-    _, i = plan_poses(tracked, 25, criterion="i", noise=NOISE, pool=800)
-    assert i.predicted_rms < d.predicted_rms and d.index > i.index
+    """I-optimal: the lower predicted RMS; D-optimal: the larger information determinant,
+    log det of design_covariance's inverse (independent of the planner's rank updates)."""
+    sets = {c: plan_poses(tracked, 25, criterion=c, noise=NOISE, pool=800) for c in "di"}
+    (df_d, d), (df_i, i) = sets["d"], sets["i"]
+    assert i.predicted_rms < d.predicted_rms
     assert i.random_rms_median > i.predicted_rms
+
+    def logdet(df: pd.DataFrame) -> float:
+        cal = df[df["set"] == "calibration"]
+        seen = np.array([[n in s.split() for n in tracked.target_names] for s in cal["targets"]])
+        cov, _ = unc.design_covariance(tracked, poses=_zab(cal), visible=seen, noise=NOISE,
+                                       prior=_prior(tracked))
+        return -np.linalg.slogdet(cov)[1]
+    assert logdet(df_d) > logdet(df_i)
 
 
 def test_spherical_noise_needs_and_uses_the_tracker(tracked: Robot) -> None:
@@ -240,12 +265,12 @@ def test_without_tracker_every_target_listed(sample: Robot) -> None:
 
 def test_cli_accuracy_prints_the_trade_off(tmp_path) -> None:
     out = tmp_path / "poses.csv"
-    res = ok(run("plan", "--robot", sample_robot_path(), "--accuracy", 0.012, "--noise", NOISE,
+    res = ok(run("plan", "--robot", sample_robot_path(), "--accuracy", 0.022, "--noise", NOISE,
                  "-o", out))
     df = pd.read_csv(out)
     assert "targets" in df.columns and (df["set"] == "calibration").all()
     assert "predicted held-out target RMS against N" in res.stderr
-    assert f"0.012 mm → {len(df)} poses" in res.stderr
+    assert f"0.022 mm → {len(df)} poses" in res.stderr
     assert "candidates seeing each target" in res.stderr
 
 
@@ -299,3 +324,38 @@ def test_spherical_noise_without_tracker_position_one_line(tmp_path) -> None:
     line = error_line(run("plan", "--robot", path, "--count", 12,
                           "--tracker-noise", "range=0.005,angle=6"))
     assert "tracker position" in line
+
+
+def test_planned_beat_random_with_a_tracker(sample: Robot) -> None:
+    """Issue 21 item 7: with the sample robot's tracker (line of sight, acceptance cone) and
+    the spherical noise model, 30 planned poses beat 30 random reachable visible ones on
+    average over three hidden machines (true target errors in {A}). Exact base references,
+    as in the issue's measurement: their noise adds a floor (≈ 20 µm here) that no pose
+    choice changes and that would drown the comparison on three machines; bench/plan_tracker.py
+    measures both cases."""
+    from prrucal.measurement.visibility import visible_targets
+    from prrucal.measurement.weights import measurement_weights
+
+    spherical = TrackerNoise(range=0.005, angle=6e-6)
+    df, _ = plan_poses(sample, 30, noise=spherical, pool=800)
+    nominal = kin.Model.nominal(sample)
+    pool = reference_poses(sample, 200, 4242)
+    ik = kin.inverse(nominal, *pool.T)
+    rand = pool[visible_targets(sample, kin.pose_matrix(ik.coords)).any(axis=1)][:30]
+    held = kin.inverse(nominal, *reference_poses(sample, 150, 999).T).d
+    errors: dict[str, list[float]] = {"planned": [], "random": []}
+    for k in range(3):
+        machine = sim.make_machine(sample, np.random.default_rng(1000 + k))
+        for name, zab in (("planned", _zab(df)), ("random", rand)):
+            d = kin.inverse(nominal, *zab.T).d
+            m = sim.measure(sample, machine, d, [f"P{j:03d}" for j in range(len(d))],
+                            np.random.default_rng(2000 + k), NOISE, spherical)
+            keep = m.seen.any(axis=1)
+            R, t = machine.tracker[:3, :3], machine.tracker[:3, 3]
+            base = dict(zip(sample.base_references, sample.base_reference_array @ R.T + t))
+            meas = Measurements([p for p, s in zip(m.pose_ids, keep) if s], d[keep],
+                                m.points[keep], m.seen[keep], base)
+            res = ident.identify(sample, meas, weights=measurement_weights(meas, spherical),
+                                 prior=_prior(sample))
+            errors[name].append(held_out_errors(res.model, machine, held)[0])
+    assert np.mean(errors["planned"]) < np.mean(errors["random"])

@@ -177,7 +177,20 @@ def _in_tracker(label: str, res: kin.KinematicsResult, targets: np.ndarray,
 def predict_setpoints(model: kin.Model, d: np.ndarray, reg: Registration,
                       label: str) -> Prediction:
     """Targets at setpoints d (N,3) by the numerical FK of ``model``, tracker frame."""
-    return _in_tracker(label, kin.forward(model, d), model.robot.target_array, reg)
+    res = kin.forward(model, d)
+    res.status[:] = within_margin(model.robot, res.coords, res.status)
+    return _in_tracker(label, res, model.robot.target_array, reg)
+
+
+def within_margin(robot: Robot, coords: np.ndarray, status: np.ndarray) -> np.ndarray:
+    """``status`` with ``workspace_limit`` cleared for poses within the workspace margin
+    (uncertainty.workspace_margin) of the limits: a planned pose there is inside on the
+    nominal model, and the calibrated model moves it by about that much."""
+    dz, dt = unc.workspace_margin(robot)
+    lo, hi = robot.z_limits
+    tilt = np.abs(coords[:, 3:5]).max(axis=1)
+    near = (coords[:, 2] >= lo - dz) & (coords[:, 2] <= hi + dz) & (tilt <= robot.tilt + dt)
+    return np.where((status == "workspace_limit") & near, "ok", status)
 
 
 def poses_in_fit(calibration: Calibration, meas: Measurements, sha256: str | None,
@@ -239,9 +252,11 @@ def _predicted(calibration: Calibration, meas: Measurements, reg: Registration, 
         same = mine.keys() == theirs.keys() and all(abs(mine[k] - theirs[k]) <= 1e-9
                                                     for k in mine)
         base = "shared" if same else "own"
+    bias = (calibration.data.get("covariance") or {}).get("prior_bias")
     return unc.held_out_covariance(
         calibration.model, calibration.covariance, calibration.covariance_names, meas, reg,
-        base, unc.calibration_noise(calibration.data))
+        base, unc.calibration_noise(calibration.data),
+        None if bias is None else np.asarray(bias, float))
 
 
 def _measured(meas: Measurements) -> np.ndarray:
@@ -514,7 +529,9 @@ def summary_lines(report: ValidationReport | dict[str, Any]) -> list[str]:
     p = j.get("predicted")
     if p is not None and p["rms"] is not None:
         lines.append(f"{'predicted':<16}{_f(p['rms'])}   = model {p['model']:.4f} ⊕ tracker "
-                     f"noise {p['noise']:.4f} ⊕ base registration {p['registration']:.4f}")
+                     f"noise {p['noise']:.4f} ⊕ base registration {p['registration']:.4f}"
+                     + (f" ⊕ prior bias {p['prior_bias']:.4f}" if p.get("prior_bias") is not None
+                        else ""))
         lines.append(f"{names['after'] + '/predicted':<16}{j['ratio']:9.2f}")
     keys = [k for k in ("before", "after") if j[k] is not None]
     lines += ["", f"{'per target':<16}" + "".join(f"{names[k] + ' RMS':>16}{'max':>9}"
