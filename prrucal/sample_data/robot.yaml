@@ -1,4 +1,4 @@
-# Sample 3-PRRU manipulator (every key is described in the README). Lengths mm, angles deg.
+# Sample 3-PRRU manipulator (every key is described in docs/robot-yaml.md). Lengths mm, angles deg.
 name: demo
 geometry: {base_radius: 200.0, platform_radius: 150.0, link1: 250.0, link2: 40.0, reference_height: 400.0}
 limits:   {actuator: [20.0, 280.0], z: [360.0, 440.0], tilt: 15.0}
