@@ -136,6 +136,9 @@ def write_text(path: str | Path | None, text: str) -> None:
 
 
 def dump_yaml(data: Any) -> str:
-    """YAML text of plain data, keys in the given order."""
-    return yaml.safe_dump(data, sort_keys=False, default_flow_style=None, width=100,
-                          allow_unicode=True)
+    """YAML text of plain data, keys in the given order: libyaml's C emitter when PyYAML has
+    it (5× faster; the same text, except that a long quoted string with escapes may wrap at
+    another place), else the pure-Python one."""
+    dumper = getattr(yaml, "CSafeDumper", yaml.SafeDumper)
+    return yaml.dump(data, Dumper=dumper, sort_keys=False, default_flow_style=None, width=100,
+                     allow_unicode=True)

@@ -21,7 +21,6 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from ..errors import PrrucalError
 from ..measurement.measurements import Measurements
@@ -203,7 +202,7 @@ def _apply(model: kin.Model, reg: Registration, idx: np.ndarray, step: np.ndarra
     if step.size > idx.size:
         # measured in {A}: Rᵀ(y − t) = exp(δφ)·p + δt, so R ← R·exp(δφ), t ← t + R·δt
         dphi, dt = step[idx.size:idx.size + 3], step[idx.size + 3:]
-        reg = Registration(reg.R @ Rotation.from_rotvec(dphi).as_matrix(), reg.t + reg.R @ dt,
+        reg = Registration(reg.R @ kin.rotvec_matrix(dphi), reg.t + reg.R @ dt,
                            reg.identified, reg.residuals)
     return model.with_deviation(dev), reg
 

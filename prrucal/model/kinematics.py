@@ -104,12 +104,34 @@ def pose_matrix(coords: np.ndarray) -> np.ndarray:
     return T
 
 
+def euler_angles(R: np.ndarray) -> np.ndarray:
+    """(N,3,3) Rx(α)·Ry(β)·Rz(γ) → (N,3) (α, β, γ), |β| < π/2 (the inverse of euler_matrix):
+    α = atan2(−R₁₂, R₂₂), β = atan2(R₀₂, √(R₀₀² + R₀₁²)), γ = atan2(−R₀₁, R₀₀)."""
+    return np.stack([np.arctan2(-R[:, 1, 2], R[:, 2, 2]),
+                     np.arctan2(R[:, 0, 2], np.hypot(R[:, 0, 0], R[:, 0, 1])),
+                     np.arctan2(-R[:, 0, 1], R[:, 0, 0])], axis=-1)
+
+
+def rotvec_matrix(w: np.ndarray) -> np.ndarray:
+    """(…,3) rotation vector w = θ·u → (…,3,3) exp([w]×) (Rodrigues:
+    I + sin θ·[u]× + (1 − cos θ)·[u]×²; sin θ/θ and (1 − cos θ)/θ² by series near 0)."""
+    w = np.asarray(w, float)
+    th2 = np.sum(w * w, axis=-1)[..., None, None]
+    th = np.sqrt(th2)
+    small = th2 < 1e-12
+    safe = np.where(small, 1.0, th)
+    a = np.where(small, 1.0 - th2 / 6.0, np.sin(safe) / safe)
+    b = np.where(small, 0.5 - th2 / 24.0, (1.0 - np.cos(safe)) / safe**2)
+    x, y, z = np.moveaxis(w, -1, 0)
+    zero = np.zeros_like(x)
+    K = np.stack([np.stack([zero, -z, y], -1), np.stack([z, zero, -x], -1),
+                  np.stack([-y, x, zero], -1)], -2)
+    return np.eye(3) + a * K + b * (K @ K)
+
+
 def pose_coords(T: np.ndarray) -> np.ndarray:
     """(N,4,4) → (N,6) (x, y, z, α, β, γ)."""
-    from scipy.spatial.transform import Rotation  # here: scipy.spatial costs ik ~0.3 s to import
-
-    angles = Rotation.from_matrix(T[:, :3, :3]).as_euler("XYZ")
-    return np.hstack([T[:, :3, 3], angles])
+    return np.hstack([T[:, :3, 3], euler_angles(T[:, :3, :3])])
 
 
 def coordinate_twist_map(coords: np.ndarray) -> np.ndarray:
