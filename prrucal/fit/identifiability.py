@@ -62,7 +62,7 @@ def analyse(Phi_s: np.ndarray, tol: float = RANK_TOL) -> Identifiability:
 
     The numerical rank counts pivots with |R_kk|/√m > ``tol`` (mm RMS per 1 mm / 1 mrad).
     """
-    _, R, piv = sla.qr(Phi_s, mode="economic", pivoting=True)
+    _, R, piv = sla.qr(Phi_s, mode="raw", pivoting=True)  # raw: Q is never formed
     diag = np.abs(np.diag(R)) / np.sqrt(max(Phi_s.shape[0], 1))
     rank = int(np.sum(diag > tol))
     return Identifiability(rank, np.sort(piv[:rank]), np.sort(piv[rank:]),
@@ -180,7 +180,7 @@ def parse_sizes(text: str, option: str) -> Sizes:
 
 def normal_inverse(A: np.ndarray) -> np.ndarray:
     """(AᵀA)⁻¹ of a full-column-rank whitened system A (rows, n), by SVD."""
-    _, s, Vt = np.linalg.svd(A, full_matrices=False)
+    _, s, Vt = np.linalg.svd(np.linalg.qr(A, mode="r"), full_matrices=False)  # A = Q·R
     C = (Vt.T / s**2) @ Vt
     return (C + C.T) / 2
 

@@ -116,13 +116,21 @@ def solve_step(Phi_s: np.ndarray, r: np.ndarray, solver: str) -> np.ndarray:
     norm = float(np.linalg.norm(r))
     if norm == 0.0:
         return np.zeros(Phi_s.shape[1])
-    s_min = np.linalg.svd(Phi_s, compute_uv=False)[-1]
+    R = reduced(np.column_stack([Phi_s, r]))  # [Φ_s | w·r] = Q·R·diag(1, …, 1, w)
+    n = Phi_s.shape[1]
+    s_min = np.linalg.svd(R[:, :n], compute_uv=False)[-1]
     w = min(1.0, TLS_MARGIN * s_min / norm)
-    v = np.linalg.svd(np.column_stack([Phi_s, w * r]), full_matrices=False)[2][-1]
+    v = np.linalg.svd(R * np.append(np.ones(n), w), full_matrices=False)[2][-1]
     if abs(v[-1]) < 1e-12:
         raise PrrucalError("total least squares has no solution for these data (the residual "
                            "is orthogonal to the data column); use --solver ls")
     return -v[:-1] / (w * v[-1])
+
+
+def reduced(A: np.ndarray) -> np.ndarray:
+    """R of A = Q·R (min(m, n) × n): the same singular values and right singular vectors
+    as A, without the m-row factors (memory and time linear in the rows m)."""
+    return np.linalg.qr(A, mode="r")
 
 
 @dataclass
@@ -547,6 +555,8 @@ def _result(pb: _Problem, st: _State, mask: np.ndarray, sel: np.ndarray, kind: s
 
 def _truncated_lstsq(Phi_s: np.ndarray, r: np.ndarray, rel: float) -> np.ndarray:
     """Least squares on the singular directions with σ_i ≥ rel·σ_max (the rest left at 0)."""
-    U, s, Vt = np.linalg.svd(Phi_s, full_matrices=False)
+    n = Phi_s.shape[1]
+    R = reduced(np.column_stack([Phi_s, r]))  # R[:, :n] of Φ_s, R[:, n] = Qᵀr
+    U, s, Vt = np.linalg.svd(R[:, :n], full_matrices=False)
     keep = s >= rel * s[0]
-    return Vt[keep].T @ ((U[:, keep].T @ r) / s[keep])
+    return Vt[keep].T @ ((U[:, keep].T @ R[:, n]) / s[keep])

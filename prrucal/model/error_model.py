@@ -43,7 +43,12 @@ def platform_error_matrix(model: kin.Model, coords: np.ndarray, joints: np.ndarr
                           ) -> np.ndarray:
     """M (N,6,72) with δX = M·δε = N⁻¹·G·δε at poses ``coords`` (N,6), ``joints`` (N,3,5)."""
     N, G, _ = projected_equations(model, joints)
-    return np.linalg.solve(N, G)
+    N_inv = np.linalg.inv(N)
+    M = np.empty_like(G)
+    for i in range(3):  # G is block-diagonal: limb i's 2 rows act on its own columns only
+        cols = slice(i * PARAMS_PER_LIMB, (i + 1) * PARAMS_PER_LIMB)
+        M[:, :, cols] = N_inv[:, :, 2 * i:2 * i + 2] @ G[:, 2 * i:2 * i + 2, cols]
+    return M
 
 
 def skew(v: np.ndarray) -> np.ndarray:

@@ -196,6 +196,22 @@ def _unit_twist(F: np.ndarray, kind: str) -> np.ndarray:
     return out
 
 
+def post_multiply(F: np.ndarray, kind: str, value: np.ndarray | float) -> np.ndarray:
+    """F ← F·E(value) in place for frames F (N,4,4) and one elementary motion, by columns: a
+    translation along axis a adds value·F[:, :, a] to the origin column; a rotation about a
+    mixes the two other axis columns i, j: (F·R)_i = c·F_i + s·F_j, (F·R)_j = c·F_j − s·F_i."""
+    axis, rotation = AXES[kind]
+    if not rotation:
+        F[:, :, 3] += F[:, :, axis] * np.reshape(value, (-1, 1))
+        return F
+    c, s = np.reshape(np.cos(value), (-1, 1)), np.reshape(np.sin(value), (-1, 1))
+    i, j = _rotation_entries(axis)
+    Fi = F[:, :, i].copy()
+    F[:, :, i] = Fi * c + F[:, :, j] * s
+    F[:, :, j] = F[:, :, j] * c - Fi * s
+    return F
+
+
 def chain(elements: list[Element], params: np.ndarray, joints: np.ndarray,
           parameters: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     """Forward chain of one limb and its twists (README: The model).
@@ -215,14 +231,15 @@ def chain(elements: list[Element], params: np.ndarray, joints: np.ndarray,
         if el.joint is None and not parameters:
             pending = pending @ elementary(el.kind, np.array([value]))[0]
             continue
-        value = np.full(n, value)
         if el.joint is not None:
             value = value + joints[:, el.joint]
-        F = F @ (pending @ elementary(el.kind, value))
+        if not np.array_equal(pending, np.eye(4)):
+            F = (F.reshape(-1, 4) @ pending).reshape(n, 4, 4)
+        F = post_multiply(F, el.kind, value)
         pending = np.eye(4)
         twist = _unit_twist(F, el.kind)
         if el.joint is not None:
             J_joint[:, :, el.joint] = twist
         if J_eps is not None and el.param is not None:
             J_eps[:, :, el.param] += el.sign * twist
-    return F @ pending, J_joint, J_eps
+    return (F.reshape(-1, 4) @ pending).reshape(n, 4, 4), J_joint, J_eps
