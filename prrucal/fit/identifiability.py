@@ -100,10 +100,13 @@ def scaled_columns(jacobian: np.ndarray, positions: np.ndarray, idx: np.ndarray,
                    scale: np.ndarray, registration: bool) -> np.ndarray:
     """(…,3,n) scaled unknown columns: target Jacobian (…,3,72) restricted to ``idx``, then
     the registration's columns [−[p]×, I] when it is identified, times ``scale``."""
-    J = jacobian[..., idx]
+    k = idx.size
+    out = np.empty((*jacobian.shape[:-1], k + (6 if registration else 0)))
+    np.take(jacobian, idx, axis=-1, out=out[..., :k])  # one array, filled in place
     if registration:
-        J = np.concatenate([J, em.point_motion_matrix(positions)], axis=-1)
-    return J * scale
+        out[..., k:] = em.point_motion_matrix(positions)
+    out *= scale
+    return out
 
 
 def identification_system(pred: em.Prediction, r: np.ndarray, mask: np.ndarray,
@@ -178,9 +181,30 @@ def parse_sizes(text: str, option: str) -> Sizes:
     return Sizes(f["length"], f["angle"] * 1e-3)
 
 
-def normal_inverse(A: np.ndarray) -> np.ndarray:
-    """(AᵀA)⁻¹ of a full-column-rank whitened system A (rows, n), by SVD."""
-    _, s, Vt = np.linalg.svd(np.linalg.qr(A, mode="r"), full_matrices=False)  # A = Q·R
+CHUNK_ROWS = 20000
+"""Rows per block of :func:`reduced` (its memory: about this many rows of the system)."""
+
+
+def reduced(A: np.ndarray, cols: np.ndarray | None = None, b: np.ndarray | None = None,
+            ) -> np.ndarray:
+    """R (≤ n × n) of [A[:, cols] | b] = Q·R, by blocks of CHUNK_ROWS rows (R of the stacked
+    block R's and the next rows; Q never formed). R has the singular values and right
+    singular vectors of the system, and R[:, -1] = Qᵀb: memory linear in n, not in the rows."""
+    n = (A.shape[1] if cols is None else len(cols)) + (b is not None)
+    R = np.zeros((0, n))
+    for start in range(0, max(A.shape[0], 1), CHUNK_ROWS):
+        part = A[start:start + CHUNK_ROWS]
+        part = part if cols is None else part[:, cols]
+        if b is not None:
+            part = np.column_stack([part, b[start:start + CHUNK_ROWS]])
+        R = np.linalg.qr(np.vstack([R, part]), mode="r")
+    return R
+
+
+def normal_inverse(A: np.ndarray, cols: np.ndarray | None = None) -> np.ndarray:
+    """(AᵀA)⁻¹ of a full-column-rank whitened system A[:, cols] (rows, n), by the SVD of
+    its R (:func:`reduced`)."""
+    _, s, Vt = np.linalg.svd(reduced(A, cols), full_matrices=False)
     C = (Vt.T / s**2) @ Vt
     return (C + C.T) / 2
 

@@ -47,6 +47,7 @@ from .identifiability import (
     combinations,
     confounded_with,
     normal_inverse,
+    reduced,
     scaled_columns,
     structural_identifiability,
 )
@@ -99,25 +100,27 @@ def _gross(e: np.ndarray) -> np.ndarray:
     return e > med + GROSS_MADS * 1.4826 * np.median(np.abs(e - med))
 
 
-def solve_step(Phi_s: np.ndarray, r: np.ndarray, solver: str) -> np.ndarray:
-    """Scaled step δ with Φ_s·δ ≈ r: (generalised) total least squares, or least squares.
+def solve_step(Phi_s: np.ndarray, r: np.ndarray, solver: str,
+               cols: np.ndarray | None = None) -> np.ndarray:
+    """Scaled step δ with Φ_s·δ ≈ r (Φ_s restricted to ``cols``): (generalised) total least
+    squares, or least squares, both from the R of [Φ_s | r] (:func:`reduced`).
 
     TLS: with v the last right singular vector of [Φ_s | w·r], δ = −v[:n] / (w·v[n]).
     w = 1 is plain TLS; when ‖r‖ exceeds TLS_MARGIN times the smallest
     singular value of Φ_s that problem is ill posed or nearly so, so the data column is
     down-weighted to w = TLS_MARGIN·σ_min / ‖r‖. Either way the iteration stops where
     r ⟂ range(Φ_s): the fixed point is the (weighted) least-squares estimate, not an
-    errors-in-variables one.
+    errors-in-variables one. LS: min ‖R[:n, :n]·δ − (Qᵀr)[:n]‖, the same as min ‖Φ_s·δ − r‖.
     """
-    if solver == "ls":
-        return np.linalg.lstsq(Phi_s, r, rcond=None)[0]
-    if solver != "tls":
+    if solver not in SOLVERS:
         raise PrrucalError(f"unknown solver '{solver}' (choose tls or ls)")
+    R = reduced(Phi_s, cols, r)  # [Φ_s | w·r] = Q·R·diag(1, …, 1, w)
+    n = R.shape[1] - 1
+    if solver == "ls":
+        return np.linalg.lstsq(R[:n, :n], R[:n, n], rcond=None)[0]
     norm = float(np.linalg.norm(r))
     if norm == 0.0:
-        return np.zeros(Phi_s.shape[1])
-    R = reduced(np.column_stack([Phi_s, r]))  # [Φ_s | w·r] = Q·R·diag(1, …, 1, w)
-    n = Phi_s.shape[1]
+        return np.zeros(n)
     s_min = np.linalg.svd(R[:, :n], compute_uv=False)[-1]
     w = min(1.0, TLS_MARGIN * s_min / norm)
     v = np.linalg.svd(R * np.append(np.ones(n), w), full_matrices=False)[2][-1]
@@ -125,12 +128,6 @@ def solve_step(Phi_s: np.ndarray, r: np.ndarray, solver: str) -> np.ndarray:
         raise PrrucalError("total least squares has no solution for these data (the residual "
                            "is orthogonal to the data column); use --solver ls")
     return -v[:-1] / (w * v[-1])
-
-
-def reduced(A: np.ndarray) -> np.ndarray:
-    """R of A = Q·R (min(m, n) × n): the same singular values and right singular vectors
-    as A, without the m-row factors (memory and time linear in the rows m)."""
-    return np.linalg.qr(A, mode="r")
 
 
 @dataclass
@@ -392,9 +389,9 @@ class _Problem:
         """One Gauss–Newton step on ``sel``; halved until FK succeeds at every pose."""
         sy = self.system(st, mask, sel)
         if robust:
-            scaled = _truncated_lstsq(sy.A[:, sel], sy.b, ROBUST_SV)
+            scaled = _truncated_lstsq(sy.A, sy.b, ROBUST_SV, sel)
         else:
-            scaled = solve_step(sy.A[:, sel], sy.b, self.solver)
+            scaled = solve_step(sy.A, sy.b, self.solver, sel)
         for _ in range(8):
             step = np.zeros(len(self.names))
             step[sel] = scaled * self.scale[sel]
@@ -509,11 +506,10 @@ def _result(pb: _Problem, st: _State, mask: np.ndarray, sel: np.ndarray, kind: s
     chi2 = float(sy.b[:data_rows] @ sy.b[:data_rows]) / dof if dof > 0 else float("nan")
     inflate = max(1.0, chi2) if pb.weights is not None and np.isfinite(chi2) else 1.0
     unscale = np.outer(pb.scale[sel], pb.scale[sel])
-    A_data = sy.A[:data_rows, sel]
-    C_data = normal_inverse(A_data) * inflate
+    C_data = normal_inverse(sy.A[:data_rows], sel) * inflate
     # the prior's rows, when there are any, make the full system differ from the data's
     C = (C_data if sy.A.shape[0] == data_rows
-         else normal_inverse(sy.A[:, sel]) * inflate) * unscale
+         else normal_inverse(sy.A, sel) * inflate) * unscale
     se_data = np.sqrt(np.diag(C_data)) * pb.scale[sel]
     status, combination = {}, {}
     sel_names = [names[k] for k in sel]
@@ -531,7 +527,7 @@ def _result(pb: _Problem, st: _State, mask: np.ndarray, sel: np.ndarray, kind: s
     e = np.linalg.norm(st.r, axis=2)
     excluded = [(meas.pose_ids[p], pb.robot.target_names[k], float(e[p, k]))
                 for p, k in zip(*np.nonzero(meas.mask & ~mask))]
-    sv = np.linalg.svd(A_data, compute_uv=False)
+    sv = np.linalg.svd(reduced(sy.A[:data_rows], sel), compute_uv=False)
     n_par = pb.n_target(sel)
     return Result(
         model=st.model, kind=kind, solver=pb.solver, registration=st.reg, unknowns=names,
@@ -553,10 +549,12 @@ def _result(pb: _Problem, st: _State, mask: np.ndarray, sel: np.ndarray, kind: s
         data_std_errors=dict(zip(sel_names, map(float, se_data))))
 
 
-def _truncated_lstsq(Phi_s: np.ndarray, r: np.ndarray, rel: float) -> np.ndarray:
-    """Least squares on the singular directions with σ_i ≥ rel·σ_max (the rest left at 0)."""
-    n = Phi_s.shape[1]
-    R = reduced(np.column_stack([Phi_s, r]))  # R[:, :n] of Φ_s, R[:, n] = Qᵀr
-    U, s, Vt = np.linalg.svd(R[:, :n], full_matrices=False)
+def _truncated_lstsq(Phi_s: np.ndarray, r: np.ndarray, rel: float,
+                     cols: np.ndarray | None = None) -> np.ndarray:
+    """Least squares on the singular directions with σ_i ≥ rel·σ_max (the rest left at 0),
+    from the R of [Φ_s[:, cols] | r] (R[:, :n] has Φ_s's SVD directions, R[:, n] = Qᵀr)."""
+    R = reduced(Phi_s, cols, r)
+    n = R.shape[1] - 1
+    U, s, Vt = np.linalg.svd(R[:n, :n], full_matrices=False)
     keep = s >= rel * s[0]
-    return Vt[keep].T @ ((U[:, keep].T @ R[:, n]) / s[keep])
+    return Vt[keep].T @ ((U[:, keep].T @ R[:n, n]) / s[keep])
