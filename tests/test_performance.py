@@ -104,3 +104,14 @@ def test_dump_yaml_round_trips_and_keeps_the_pure_python_text() -> None:
     assert yaml.safe_load(text) == data
     assert text == yaml.safe_dump(data, sort_keys=False, default_flow_style=None, width=100,
                                   allow_unicode=True)
+
+
+def test_close_pair_sweep_agrees_with_all_pairs() -> None:
+    from prrucal.deliver.validate import _has_close_pair
+
+    rng = np.random.default_rng(9)
+    for trial in range(200):
+        d = np.round(rng.uniform(0, 3, (rng.integers(2, 30), 3)), 1)
+        tol = [0.0, 0.05, 0.1, 0.3][trial % 4]
+        gaps = np.abs(d[:, None] - d[None]).max(axis=2) + np.eye(len(d)) * 1e9
+        assert _has_close_pair(d, tol) == bool((gaps <= tol).any())

@@ -51,9 +51,6 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
-from scipy.spatial import cKDTree
 
 from ..errors import PrrucalError
 from ..fit import uncertainty as unc
@@ -357,11 +354,28 @@ def _per_axis(report: ValidationReport) -> dict[str, Any]:
 # ---------------------------------------------------------------- ISO 9283
 
 
+def _has_close_pair(d: np.ndarray, tol: float) -> bool:
+    """Whether two rows of d (n,3) are within ``tol`` in max norm: a sweep over the rows
+    sorted by d[:, 0], offset k = 1, 2, … until no pair at that offset is within tol in d₀."""
+    s = d[np.argsort(d[:, 0], kind="stable")]
+    for k in range(1, len(s)):
+        near = s[k:, 0] - s[:-k, 0] <= tol
+        if not near.any():
+            return False
+        if (np.abs(s[k:][near] - s[:-k][near]).max(axis=1) <= tol).any():
+            return True
+    return False
+
+
 def repeat_groups(d: np.ndarray, tol: float = REPEAT_TOL) -> list[np.ndarray]:
     """Index arrays of poses with the same setpoints (chains of max |Δd_i| ≤ tol), size ≥ 2."""
     finite = np.flatnonzero(np.isfinite(d).all(axis=1))
-    if finite.size < 2:
+    if finite.size < 2 or not _has_close_pair(d[finite], tol):
         return []
+    from scipy.sparse import coo_matrix  # here: only repeated poses need scipy
+    from scipy.sparse.csgraph import connected_components
+    from scipy.spatial import cKDTree
+
     pairs = cKDTree(d[finite]).query_pairs(tol, p=np.inf, output_type="ndarray")
     if pairs.size == 0:
         return []

@@ -10,7 +10,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg as sla
 
 from ..errors import PrrucalError
 from ..measurement.registration import Registration
@@ -62,6 +61,8 @@ def analyse(Phi_s: np.ndarray, tol: float = RANK_TOL) -> Identifiability:
 
     The numerical rank counts pivots with |R_kk|/√m > ``tol`` (mm RMS per 1 mm / 1 mrad).
     """
+    import scipy.linalg as sla  # here: numpy has no pivoted QR; validate needs no scipy
+
     _, R, piv = sla.qr(Phi_s, mode="raw", pivoting=True)  # raw: Q is never formed
     diag = np.abs(np.diag(R)) / np.sqrt(max(Phi_s.shape[0], 1))
     rank = int(np.sum(diag > tol))

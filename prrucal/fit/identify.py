@@ -392,6 +392,7 @@ class _Problem:
             scaled = _truncated_lstsq(sy.A, sy.b, ROBUST_SV, sel)
         else:
             scaled = solve_step(sy.A, sy.b, self.solver, sel)
+        del sy  # before the next prediction: memory of one system, not two
         for _ in range(8):
             step = np.zeros(len(self.names))
             step[sel] = scaled * self.scale[sel]
@@ -468,9 +469,13 @@ def identify(robot: Robot, meas: Measurements, kind: str = "complete", solver: s
         raise PrrucalError(_needed(n_struct, meas, max_rank))
     Phi = pb.columns(pb.first, mask).reshape(-1, len(pb.names))
     data = analyse(Phi[:, sel[:n_struct]], DATA_RANK_TOL)
+    del Phi
     if data.rank < n_struct:
         raise PrrucalError(_needed(n_struct, meas, data.rank))
     st, iterations = pb.first, 0
+    # the start keeps only residuals (its Jacobian goes with the first step's state)
+    pb.first = _State(st.model, st.reg, em.Prediction(st.pred.fk, st.pred.positions, None),
+                      st.r, st.r_base)
     if outliers:
         screened = mask.copy()
         screened[mask] = ~_gross(np.linalg.norm(st.r[mask], axis=1))
@@ -511,6 +516,9 @@ def _result(pb: _Problem, st: _State, mask: np.ndarray, sel: np.ndarray, kind: s
     C = (C_data if sy.A.shape[0] == data_rows
          else normal_inverse(sy.A, sel) * inflate) * unscale
     se_data = np.sqrt(np.diag(C_data)) * pb.scale[sel]
+    sv = np.linalg.svd(reduced(sy.A[:data_rows], sel), compute_uv=False)
+    m_data = sy.m_data
+    del sy  # before the columns of the combinations below
     status, combination = {}, {}
     sel_names = [names[k] for k in sel]
     for j, k in enumerate(sel):
@@ -527,7 +535,6 @@ def _result(pb: _Problem, st: _State, mask: np.ndarray, sel: np.ndarray, kind: s
     e = np.linalg.norm(st.r, axis=2)
     excluded = [(meas.pose_ids[p], pb.robot.target_names[k], float(e[p, k]))
                 for p, k in zip(*np.nonzero(meas.mask & ~mask))]
-    sv = np.linalg.svd(reduced(sy.A[:data_rows], sel), compute_uv=False)
     n_par = pb.n_target(sel)
     return Result(
         model=st.model, kind=kind, solver=pb.solver, registration=st.reg, unknowns=names,
@@ -536,7 +543,7 @@ def _result(pb: _Problem, st: _State, mask: np.ndarray, sel: np.ndarray, kind: s
                         for j in rest},
         std_errors=dict(zip(sel_names, map(float, np.sqrt(np.diag(C))))), covariance=C,
         rank=int(sel.size), condition=float(sv[0] / sv[-1]), poses=meas.n_poses,
-        equations=int(sy.m_data), iterations=iterations, converged=converged, stop_reason=why,
+        equations=int(m_data), iterations=iterations, converged=converged, stop_reason=why,
         before=Fit.of(pb.first.r[meas.mask]), after=Fit.of(st.r[mask]),
         sigma=pb.sigma(st, mask, n_par),
         chi2_dof=chi2 if pb.weights is not None else None,

@@ -76,7 +76,13 @@ def point_motion_matrix(positions: np.ndarray) -> np.ndarray:
 
 def target_error_matrix(M: np.ndarray, positions: np.ndarray) -> np.ndarray:
     """(N,K,3,72): δp_k = [−[p_k]×, I]·δX with δX = M·δε."""
-    return np.einsum("nkij,njp->nkip", point_motion_matrix(positions), M)
+    w, v = M[:, None, :3, :], M[:, None, 3:, :]  # δω and δv rows (N,1,3,72)
+    p = positions[..., None]  # (N,K,3,1)
+    J = np.empty((*positions.shape, M.shape[-1]))
+    for i in range(3):  # (δv + δω × p)_i, by components: no (N,K,3,6) factor, no temporaries
+        j, k = (i + 1) % 3, (i + 2) % 3
+        J[..., i, :] = v[..., i, :] + w[..., j, :] * p[..., k, :] - w[..., k, :] * p[..., j, :]
+    return J
 
 
 @dataclass
@@ -97,9 +103,13 @@ def predict(model: kin.Model, d: np.ndarray, targets: np.ndarray, jacobian: bool
     positions = target_positions(fk.T, targets)
     J = None
     if jacobian:
-        J = np.full((d.shape[0], targets.shape[0], 3, 3 * PARAMS_PER_LIMB), np.nan)
         good = fk.solved
-        if good.any():
-            M = platform_error_matrix(model, fk.coords[good], fk.joints[good])
-            J[good] = target_error_matrix(M, positions[good])
+        if good.all():  # the usual case: no copy of the (N,K,3,72) array
+            J = target_error_matrix(platform_error_matrix(model, fk.coords, fk.joints),
+                                    positions)
+        else:
+            J = np.full((d.shape[0], targets.shape[0], 3, 3 * PARAMS_PER_LIMB), np.nan)
+            if good.any():
+                M = platform_error_matrix(model, fk.coords[good], fk.joints[good])
+                J[good] = target_error_matrix(M, positions[good])
     return Prediction(fk, positions, J)
