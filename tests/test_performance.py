@@ -11,6 +11,7 @@ from scipy.spatial.transform import Rotation
 from prrucal.fit import identifiability as idf
 from prrucal.fit import identify as ident
 from prrucal.io import dump_yaml
+from prrucal.model import error_model as em
 from prrucal.model import kinematics as kin
 from prrucal.model import limb as lb
 
@@ -115,3 +116,29 @@ def test_close_pair_sweep_agrees_with_all_pairs() -> None:
         tol = [0.0, 0.05, 0.1, 0.3][trial % 4]
         gaps = np.abs(d[:, None] - d[None]).max(axis=2) + np.eye(len(d)) * 1e9
         assert _has_close_pair(d, tol) == bool((gaps <= tol).any())
+
+
+def test_scaled_columns_of_masked_points_by_blocks(monkeypatch) -> None:
+    rng = np.random.default_rng(10)
+    jac, pos = rng.normal(size=(7, 3, 3, 72)), rng.normal(size=(7, 3, 3))
+    mask = rng.uniform(size=(7, 3)) < 0.6
+    idx, scale = np.array([0, 5, 9, 70]), rng.uniform(1, 2, 10)
+    monkeypatch.setattr(idf, "CHUNK_ROWS", 4)
+    got = idf.scaled_columns(jac, pos, idx, scale, True, mask)
+    expected = np.concatenate([jac[mask][..., idx], em.point_motion_matrix(pos[mask])],
+                              axis=-1) * scale
+    np.testing.assert_array_equal(got, expected)
+    np.testing.assert_array_equal(idf.scaled_columns(jac, pos, idx, scale[:4], False),
+                                  jac[..., idx] * scale[:4])
+
+
+def test_platform_error_matrix_is_the_solve_of_the_projected_equations() -> None:
+    from prrucal.model.robot import load_robot, sample_robot_path
+
+    robot = load_robot(sample_robot_path())
+    model = kin.Model.nominal(robot)
+    zab = idf.reference_poses(robot, 30, 3)
+    ik = kin.inverse(model, *zab.T)
+    N, G, _ = em.projected_equations(model, ik.joints)
+    np.testing.assert_allclose(em.platform_error_matrix(model, ik.coords, ik.joints),
+                               np.linalg.solve(N, G), rtol=1e-9, atol=1e-12)

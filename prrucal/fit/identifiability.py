@@ -97,13 +97,30 @@ def reference_poses(robot: Robot, n: int = 150, seed: int = 12345) -> np.ndarray
     return out[:n]
 
 
+CHUNK_ROWS = 20000
+"""Rows (or points) per block of :func:`reduced` and :func:`scaled_columns`: their extra
+memory is about this many rows, not all of them."""
+
+
 def scaled_columns(jacobian: np.ndarray, positions: np.ndarray, idx: np.ndarray,
-                   scale: np.ndarray, registration: bool) -> np.ndarray:
-    """(…,3,n) scaled unknown columns: target Jacobian (…,3,72) restricted to ``idx``, then
-    the registration's columns [−[p]×, I] when it is identified, times ``scale``."""
+                   scale: np.ndarray, registration: bool, mask: np.ndarray | None = None,
+                   ) -> np.ndarray:
+    """(…,3,n) scaled unknown columns: target Jacobian (…,3,72) restricted to ``idx`` (and
+    to the points in ``mask``, then (m,3,n)), then the registration's columns [−[p]×, I] when
+    it is identified, times ``scale``. One array, filled in place."""
     k = idx.size
-    out = np.empty((*jacobian.shape[:-1], k + (6 if registration else 0)))
-    np.take(jacobian, idx, axis=-1, out=out[..., :k])  # one array, filled in place
+    if mask is not None:
+        rows = np.flatnonzero(mask.ravel())
+        jacobian = jacobian.reshape(-1, *jacobian.shape[-2:])
+        positions = positions.reshape(-1, 3)[rows]
+    out = np.empty((*(jacobian.shape[:-1] if mask is None else (rows.size, 3)),
+                    k + (6 if registration else 0)))
+    if mask is None:
+        np.take(jacobian, idx, axis=-1, out=out[..., :k])
+    else:  # rows and columns taken together, CHUNK_ROWS points at a time: no (m,3,72) copy
+        for start in range(0, rows.size, CHUNK_ROWS):
+            part = rows[start:start + CHUNK_ROWS, None, None]
+            out[start:start + CHUNK_ROWS, :, :k] = jacobian[part, np.arange(3)[:, None], idx]
     if registration:
         out[..., k:] = em.point_motion_matrix(positions)
     out *= scale
@@ -180,10 +197,6 @@ def parse_sizes(text: str, option: str) -> Sizes:
     f = parse_fields(text, option, ("length", "angle"), "length=MM,angle=MRAD",
                      "length=0.05,angle=0.05")
     return Sizes(f["length"], f["angle"] * 1e-3)
-
-
-CHUNK_ROWS = 20000
-"""Rows per block of :func:`reduced` (its memory: about this many rows of the system)."""
 
 
 def reduced(A: np.ndarray, cols: np.ndarray | None = None, b: np.ndarray | None = None,

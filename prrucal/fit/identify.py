@@ -337,8 +337,8 @@ class _Problem:
 
     def columns(self, st: _State, mask: np.ndarray) -> np.ndarray:
         """(m,3,n) scaled, unwhitened columns of the points in ``mask``."""
-        return scaled_columns(st.pred.jacobian[mask], st.pred.positions[mask], self.idx,
-                              self.scale, self.has_registration)
+        return scaled_columns(st.pred.jacobian, st.pred.positions, self.idx, self.scale,
+                              self.has_registration, mask)
 
     def _target_rows(self, st: _State, mask: np.ndarray, n_par: int,
                      ) -> tuple[list[np.ndarray], list[np.ndarray]]:

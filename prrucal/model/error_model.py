@@ -18,6 +18,19 @@ REGISTRATION_NAMES = ["REG.rx", "REG.ry", "REG.rz", "REG.x", "REG.y", "REG.z"]
 """Small rotation (rad) and translation (mm) of {A} as the tracker sees it, in {A}."""
 
 
+def _limb_rows(model: kin.Model, joints: np.ndarray, parameters: bool = True,
+               ) -> list[tuple[np.ndarray, np.ndarray | None, np.ndarray]]:
+    """Per limb i: N_i (N,2,6), the left null space of J_p,i; N_i·J_ε,i (N,2,24) (None
+    without ``parameters``) and N_i·J_a,i (N,2)."""
+    out = []
+    for i in range(3):
+        _, J_a, J_p, J_eps = kin.limb_jacobians(model, i, joints[:, i], parameters)
+        N_i = kin.left_null_space(J_p)
+        out.append((N_i, None if J_eps is None else N_i @ J_eps,
+                    np.einsum("nij,nj->ni", N_i, J_a)))
+    return out
+
+
 def projected_equations(model: kin.Model, joints: np.ndarray,
                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The limbs' projected error equations N·δX = G·δε + H·δd at joints (N,3,5).
@@ -29,25 +42,24 @@ def projected_equations(model: kin.Model, joints: np.ndarray,
     N = np.zeros((n, 6, 6))
     G = np.zeros((n, 6, 3 * PARAMS_PER_LIMB))
     H = np.zeros((n, 6, 3))
-    for i in range(3):
-        _, J_a, J_p, J_eps = kin.limb_jacobians(model, i, joints[:, i])
-        N_i = kin.left_null_space(J_p)
+    for i, (N_i, G_i, H_i) in enumerate(_limb_rows(model, joints)):
         rows = slice(2 * i, 2 * i + 2)
         N[:, rows] = N_i
-        G[:, rows, i * PARAMS_PER_LIMB:(i + 1) * PARAMS_PER_LIMB] = N_i @ J_eps
-        H[:, rows, i] = np.einsum("nij,nj->ni", N_i, J_a)
+        G[:, rows, i * PARAMS_PER_LIMB:(i + 1) * PARAMS_PER_LIMB] = G_i
+        H[:, rows, i] = H_i
     return N, G, H
 
 
 def platform_error_matrix(model: kin.Model, coords: np.ndarray, joints: np.ndarray,
                           ) -> np.ndarray:
-    """M (N,6,72) with δX = M·δε = N⁻¹·G·δε at poses ``coords`` (N,6), ``joints`` (N,3,5)."""
-    N, G, _ = projected_equations(model, joints)
-    N_inv = np.linalg.inv(N)
-    M = np.empty_like(G)
-    for i in range(3):  # G is block-diagonal: limb i's 2 rows act on its own columns only
-        cols = slice(i * PARAMS_PER_LIMB, (i + 1) * PARAMS_PER_LIMB)
-        M[:, :, cols] = N_inv[:, :, 2 * i:2 * i + 2] @ G[:, 2 * i:2 * i + 2, cols]
+    """M (N,6,72) with δX = M·δε = N⁻¹·G·δε at poses ``coords`` (N,6), ``joints`` (N,3,5);
+    G = blockdiag(N_i·J_ε,i), so M's columns of limb i are N⁻¹'s columns 2i, 2i+1 times
+    N_i·J_ε,i (G itself, mostly zeros, is never formed)."""
+    limbs = _limb_rows(model, joints)
+    N_inv = np.linalg.inv(np.concatenate([N_i for N_i, _, _ in limbs], axis=1))
+    M = np.empty((joints.shape[0], 6, 3 * PARAMS_PER_LIMB))
+    for i, (_, G_i, _) in enumerate(limbs):
+        M[:, :, i * PARAMS_PER_LIMB:(i + 1) * PARAMS_PER_LIMB] = N_inv[:, :, 2 * i:2 * i + 2] @ G_i
     return M
 
 
