@@ -75,7 +75,9 @@ def combinations(Phi_s: np.ndarray, ident: np.ndarray, rest: np.ndarray,
     """For each column j of ``rest``: the largest coefficients c of Φ_s[:, j] ≈ Φ_s[:, ident]·c."""
     if rest.size == 0 or ident.size == 0:
         return {}
-    coef = np.linalg.lstsq(Phi_s[:, ident], Phi_s[:, rest], rcond=None)[0]
+    R = reduced(Phi_s, np.concatenate([ident, rest]))  # [R₁₁ R₁₂; 0 R₂₂], Φ_s never copied
+    k = ident.size
+    coef = np.linalg.lstsq(R[:k, :k], R[:k, k:], rcond=None)[0]  # = lstsq(Φ_i, Φ_r)
     out = {}
     for c, j in enumerate(rest):
         order = np.argsort(-np.abs(coef[:, c]))[:4]
