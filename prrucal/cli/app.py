@@ -7,7 +7,6 @@ compensate, report (deliver_commands), study, demo (virtual_commands).
 
 from __future__ import annotations
 
-import contextlib
 import os
 import sys
 import warnings
@@ -46,21 +45,9 @@ for _cmd, _name in ((plan_commands.check, None), (plan_commands.ik, None),
     app.command(name=_name)(_cmd)
 
 
-def _return_freed_memory() -> None:
-    """glibc: a fixed mmap threshold (its 128 KiB default, which it otherwise raises to the
-    size of each large block freed), so that large arrays freed between iterations go back
-    to the system instead of staying in the heap (identify's peak memory on 100 000 points)."""
-    if sys.platform.startswith("linux"):
-        import ctypes
-
-        with contextlib.suppress(OSError, AttributeError):
-            ctypes.CDLL("libc.so.6").mallopt(-3, 128 * 1024)  # M_MMAP_THRESHOLD
-
-
 def main() -> None:
     """Console entry point (BLAS on one thread: the matrices here are small, see README)."""
     warnings.simplefilter("ignore", RuntimeWarning)  # results carry status flags instead
-    _return_freed_memory()
     for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ.setdefault(var, "1")  # before numpy is first imported, by a command
     try:
