@@ -3,7 +3,8 @@
 Random reachable poses (``--poses``, default 39 000: about 100 000 visible target points with
 the sample robot's tracker) go through ``ik`` and ``simulate`` into a tracker CSV; then
 ``prrucal import`` and ``prrucal identify --tracker-noise`` run as their own processes and
-each one's wall time and peak resident memory (``os.wait4``'s usage of the child) are printed,
+each one's wall time, CPU time (user + system: less inflated by other work on the
+machine than wall time) and peak resident memory (``os.wait4``'s usage of the child) are printed,
 beside ``python -c "import numpy"`` (N) of the same run. Goal (issue 22): 100 000 points
 identified in ≤ 30 s and ≤ 700 MB.
 
@@ -28,8 +29,8 @@ MAIN = "import sys; from prrucal.cli import main; sys.argv[0] = 'prrucal'; main(
 NOISE = "range=0.005,angle=6"
 
 
-def run(args: list[str], env: dict[str, str], cwd: Path) -> tuple[float, float]:
-    """(seconds, peak MB) of ``python ARGS`` (a failure stops the bench)."""
+def run(args: list[str], env: dict[str, str], cwd: Path) -> tuple[float, float, float]:
+    """(wall seconds, CPU seconds, peak MB) of ``python ARGS`` (a failure stops the bench)."""
     start = time.perf_counter()
     pid = subprocess.Popen([sys.executable, *args], env=env, cwd=cwd,
                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
@@ -37,7 +38,7 @@ def run(args: list[str], env: dict[str, str], cwd: Path) -> tuple[float, float]:
     seconds = time.perf_counter() - start
     if status != 0:
         raise SystemExit(f"failed: python {' '.join(args)}\n{pid.stderr.read()}")
-    return seconds, usage.ru_maxrss / 1024
+    return seconds, usage.ru_utime + usage.ru_stime, usage.ru_maxrss / 1024
 
 
 def write_poses(path: Path, n: int) -> None:
@@ -72,7 +73,7 @@ def main() -> None:
         run(["-c", MAIN, "simulate", *r, "setpoints.csv", "--seed", "7", "--tracker-noise",
              NOISE, "-o", "tracker.csv"], env, work)
         points = (work / "tracker.csv").read_text().count("\n") - 1
-        unit, _ = run(["-c", "import numpy"], env, work)
+        unit = run(["-c", "import numpy"], env, work)[0]
         steps = {
             "import": ["import", "tracker.csv", "--setpoints", "setpoints.csv", *r, "-o",
                        "measurements.csv"],
@@ -83,8 +84,9 @@ def main() -> None:
               f"average {' '.join(f'{x:.1f}' for x in os.getloadavg())}; "
               f"python -c 'import numpy' (N) {unit:.2f} s")
         for name, args in steps.items():
-            seconds, mb = run(["-c", MAIN, *args], env, work)
-            print(f"  {name:9s} {seconds:7.1f} s ({seconds / unit:5.0f} N)  peak {mb:6.0f} MB")
+            seconds, cpu, mb = run(["-c", MAIN, *args], env, work)
+            print(f"  {name:9s} {seconds:7.1f} s wall ({seconds / unit:5.0f} N), {cpu:7.1f} s CPU, "
+                  f"peak {mb:6.0f} MB")
 
 
 if __name__ == "__main__":

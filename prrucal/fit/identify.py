@@ -388,6 +388,7 @@ class _Problem:
              ) -> tuple[_State, float]:
         """One Gauss–Newton step on ``sel``; halved until FK succeeds at every pose."""
         sy = self.system(st, mask, sel)
+        st.pred.jacobian = None  # a state stepped from is never linearised again: release it
         if robust:
             scaled = _truncated_lstsq(sy.A, sy.b, ROBUST_SV, sel)
         else:
