@@ -38,6 +38,7 @@ from ..model import error_model as em
 from ..model import kinematics as kin
 from ..model.robot import Robot
 from .identifiability import (
+    CHUNK_ROWS,
     DATA_RANK_TOL,
     TOLERANCE,
     Sizes,
@@ -348,8 +349,9 @@ class _Problem:
         Phi = self.columns(st, mask)
         if self.actuator_noise is None:
             W = self._target_whitening(st, mask, n_par)
-            return ([np.einsum("mij,mjn->min", W, Phi).reshape(-1, n)],
-                    [np.einsum("mij,mj->mi", W, st.r[mask]).ravel()])
+            for s in range(0, len(Phi), CHUNK_ROWS):  # whitened in place: one (m,3,n) array
+                Phi[s:s + CHUNK_ROWS] = W[s:s + CHUNK_ROWS] @ Phi[s:s + CHUNK_ROWS]
+            return ([Phi.reshape(-1, n)], [np.einsum("mij,mj->mi", W, st.r[mask]).ravel()])
         N, K = mask.shape
         full = np.zeros((N, K, 3, n))
         full[mask] = Phi
