@@ -10,7 +10,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg as sla
 
 from ..errors import PrrucalError
 from ..measurement.registration import Registration
@@ -62,7 +61,9 @@ def analyse(Phi_s: np.ndarray, tol: float = RANK_TOL) -> Identifiability:
 
     The numerical rank counts pivots with |R_kk|/√m > ``tol`` (mm RMS per 1 mm / 1 mrad).
     """
-    _, R, piv = sla.qr(Phi_s, mode="economic", pivoting=True)
+    import scipy.linalg as sla  # here: numpy has no pivoted QR; validate needs no scipy
+
+    _, R, piv = sla.qr(Phi_s, mode="raw", pivoting=True)  # raw: Q is never formed
     diag = np.abs(np.diag(R)) / np.sqrt(max(Phi_s.shape[0], 1))
     rank = int(np.sum(diag > tol))
     return Identifiability(rank, np.sort(piv[:rank]), np.sort(piv[rank:]),
@@ -74,7 +75,9 @@ def combinations(Phi_s: np.ndarray, ident: np.ndarray, rest: np.ndarray,
     """For each column j of ``rest``: the largest coefficients c of Φ_s[:, j] ≈ Φ_s[:, ident]·c."""
     if rest.size == 0 or ident.size == 0:
         return {}
-    coef = np.linalg.lstsq(Phi_s[:, ident], Phi_s[:, rest], rcond=None)[0]
+    R = reduced(Phi_s, np.concatenate([ident, rest]))  # [R₁₁ R₁₂; 0 R₂₂], Φ_s never copied
+    k = ident.size
+    coef = np.linalg.lstsq(R[:k, :k], R[:k, k:], rcond=None)[0]  # = lstsq(Φ_i, Φ_r)
     out = {}
     for c, j in enumerate(rest):
         order = np.argsort(-np.abs(coef[:, c]))[:4]
@@ -96,14 +99,34 @@ def reference_poses(robot: Robot, n: int = 150, seed: int = 12345) -> np.ndarray
     return out[:n]
 
 
+CHUNK_ROWS = 20000
+"""Rows (or points) per block of :func:`reduced` and :func:`scaled_columns`: their extra
+memory is about this many rows, not all of them."""
+
+
 def scaled_columns(jacobian: np.ndarray, positions: np.ndarray, idx: np.ndarray,
-                   scale: np.ndarray, registration: bool) -> np.ndarray:
-    """(…,3,n) scaled unknown columns: target Jacobian (…,3,72) restricted to ``idx``, then
-    the registration's columns [−[p]×, I] when it is identified, times ``scale``."""
-    J = jacobian[..., idx]
+                   scale: np.ndarray, registration: bool, mask: np.ndarray | None = None,
+                   ) -> np.ndarray:
+    """(…,3,n) scaled unknown columns: target Jacobian (…,3,72) restricted to ``idx`` (and
+    to the points in ``mask``, then (m,3,n)), then the registration's columns [−[p]×, I] when
+    it is identified, times ``scale``. One array, filled in place."""
+    k = idx.size
+    if mask is not None:
+        rows = np.flatnonzero(mask.ravel())
+        jacobian = jacobian.reshape(-1, *jacobian.shape[-2:])
+        positions = positions.reshape(-1, 3)[rows]
+    out = np.empty((*(jacobian.shape[:-1] if mask is None else (rows.size, 3)),
+                    k + (6 if registration else 0)))
+    if mask is None:
+        np.take(jacobian, idx, axis=-1, out=out[..., :k])
+    else:  # rows and columns taken together, CHUNK_ROWS points at a time: no (m,3,72) copy
+        for start in range(0, rows.size, CHUNK_ROWS):
+            part = rows[start:start + CHUNK_ROWS, None, None]
+            out[start:start + CHUNK_ROWS, :, :k] = jacobian[part, np.arange(3)[:, None], idx]
     if registration:
-        J = np.concatenate([J, em.point_motion_matrix(positions)], axis=-1)
-    return J * scale
+        out[..., k:] = em.point_motion_matrix(positions)
+    out *= scale
+    return out
 
 
 def identification_system(pred: em.Prediction, r: np.ndarray, mask: np.ndarray,
@@ -178,9 +201,26 @@ def parse_sizes(text: str, option: str) -> Sizes:
     return Sizes(f["length"], f["angle"] * 1e-3)
 
 
-def normal_inverse(A: np.ndarray) -> np.ndarray:
-    """(AᵀA)⁻¹ of a full-column-rank whitened system A (rows, n), by SVD."""
-    _, s, Vt = np.linalg.svd(A, full_matrices=False)
+def reduced(A: np.ndarray, cols: np.ndarray | None = None, b: np.ndarray | None = None,
+            ) -> np.ndarray:
+    """R (≤ n × n) of [A[:, cols] | b] = Q·R, by blocks of CHUNK_ROWS rows (R of the stacked
+    block R's and the next rows; Q never formed). R has the singular values and right
+    singular vectors of the system, and R[:, -1] = Qᵀb: memory linear in n, not in the rows."""
+    n = (A.shape[1] if cols is None else len(cols)) + (b is not None)
+    R = np.zeros((0, n))
+    for start in range(0, max(A.shape[0], 1), CHUNK_ROWS):
+        part = A[start:start + CHUNK_ROWS]
+        part = part if cols is None else part[:, cols]
+        if b is not None:
+            part = np.column_stack([part, b[start:start + CHUNK_ROWS]])
+        R = np.linalg.qr(np.vstack([R, part]), mode="r")
+    return R
+
+
+def normal_inverse(A: np.ndarray, cols: np.ndarray | None = None) -> np.ndarray:
+    """(AᵀA)⁻¹ of a full-column-rank whitened system A[:, cols] (rows, n), by the SVD of
+    its R (:func:`reduced`)."""
+    _, s, Vt = np.linalg.svd(reduced(A, cols), full_matrices=False)
     C = (Vt.T / s**2) @ Vt
     return (C + C.T) / 2
 

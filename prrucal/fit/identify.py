@@ -26,7 +26,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from ..errors import PrrucalError
 from ..measurement.measurements import Measurements
@@ -45,6 +44,7 @@ from ..model import kinematics as kin
 from ..model.robot import Robot
 from . import diagnostics as dg
 from .identifiability import (
+    CHUNK_ROWS,
     DATA_RANK_TOL,
     TOLERANCE,
     Sizes,
@@ -54,6 +54,7 @@ from .identifiability import (
     combinations,
     confounded_with,
     normal_inverse,
+    reduced,
     scaled_columns,
     structural_identifiability,
 )
@@ -109,26 +110,30 @@ def _gross(e: np.ndarray) -> np.ndarray:
     return e > med + GROSS_MADS * 1.4826 * np.median(np.abs(e - med))
 
 
-def solve_step(Phi_s: np.ndarray, r: np.ndarray, solver: str) -> np.ndarray:
-    """Scaled step δ with Φ_s·δ ≈ r: (generalised) total least squares, or least squares.
+def solve_step(Phi_s: np.ndarray, r: np.ndarray, solver: str,
+               cols: np.ndarray | None = None) -> np.ndarray:
+    """Scaled step δ with Φ_s·δ ≈ r (Φ_s restricted to ``cols``): (generalised) total least
+    squares, or least squares, both from the R of [Φ_s | r] (:func:`reduced`).
 
     TLS: with v the last right singular vector of [Φ_s | w·r], δ = −v[:n] / (w·v[n]).
     w = 1 is plain TLS; when ‖r‖ exceeds TLS_MARGIN times the smallest
     singular value of Φ_s that problem is ill posed or nearly so, so the data column is
     down-weighted to w = TLS_MARGIN·σ_min / ‖r‖. Either way the iteration stops where
     r ⟂ range(Φ_s): the fixed point is the (weighted) least-squares estimate, not an
-    errors-in-variables one.
+    errors-in-variables one. LS: min ‖R[:n, :n]·δ − (Qᵀr)[:n]‖, the same as min ‖Φ_s·δ − r‖.
     """
-    if solver == "ls":
-        return np.linalg.lstsq(Phi_s, r, rcond=None)[0]
-    if solver != "tls":
+    if solver not in SOLVERS:
         raise PrrucalError(f"unknown solver '{solver}' (choose tls or ls)")
+    R = reduced(Phi_s, cols, r)  # [Φ_s | w·r] = Q·R·diag(1, …, 1, w)
+    n = R.shape[1] - 1
+    if solver == "ls":
+        return np.linalg.lstsq(R[:n, :n], R[:n, n], rcond=None)[0]
     norm = float(np.linalg.norm(r))
     if norm == 0.0:
-        return np.zeros(Phi_s.shape[1])
-    s_min = np.linalg.svd(Phi_s, compute_uv=False)[-1]
+        return np.zeros(n)
+    s_min = np.linalg.svd(R[:, :n], compute_uv=False)[-1]
     w = min(1.0, TLS_MARGIN * s_min / norm)
-    v = np.linalg.svd(np.column_stack([Phi_s, w * r]), full_matrices=False)[2][-1]
+    v = np.linalg.svd(R * np.append(np.ones(n), w), full_matrices=False)[2][-1]
     if abs(v[-1]) < 1e-12:
         raise PrrucalError("total least squares has no solution for these data (the residual "
                            "is orthogonal to the data column); use --solver ls")
@@ -142,7 +147,7 @@ def _apply(model: kin.Model, reg: Registration, idx: np.ndarray, step: np.ndarra
     if step.size > idx.size:
         # measured in {A}: Rᵀ(y − t) = exp(δφ)·p + δt, so R ← R·exp(δφ), t ← t + R·δt
         dphi, dt = step[idx.size:idx.size + 3], step[idx.size + 3:]
-        reg = Registration(reg.R @ Rotation.from_rotvec(dphi).as_matrix(), reg.t + reg.R @ dt,
+        reg = Registration(reg.R @ kin.rotvec_matrix(dphi), reg.t + reg.R @ dt,
                            reg.identified, reg.residuals)
     return model.with_deviation(dev), reg
 
@@ -284,8 +289,8 @@ class _Problem:
 
     def columns(self, st: _State, mask: np.ndarray) -> np.ndarray:
         """(m,3,n) scaled, unwhitened columns of the points in ``mask``."""
-        return scaled_columns(st.pred.jacobian[mask], st.pred.positions[mask], self.idx,
-                              self.scale, self.has_registration)
+        return scaled_columns(st.pred.jacobian, st.pred.positions, self.idx, self.scale,
+                              self.has_registration, mask)
 
     def _target_rows(self, st: _State, mask: np.ndarray, n_par: int,
                      ) -> tuple[list[np.ndarray], list[np.ndarray]]:
@@ -295,8 +300,9 @@ class _Problem:
         Phi = self.columns(st, mask)
         if self.actuator_noise is None:
             W = self._target_whitening(st, mask, n_par)
-            return ([np.einsum("mij,mjn->min", W, Phi).reshape(-1, n)],
-                    [np.einsum("mij,mj->mi", W, st.r[mask]).ravel()])
+            for s in range(0, len(Phi), CHUNK_ROWS):  # whitened in place: one (m,3,n) array
+                Phi[s:s + CHUNK_ROWS] = W[s:s + CHUNK_ROWS] @ Phi[s:s + CHUNK_ROWS]
+            return ([Phi.reshape(-1, n)], [np.einsum("mij,mj->mi", W, st.r[mask]).ravel()])
         N, K = mask.shape
         full = np.zeros((N, K, 3, n))
         full[mask] = Phi
@@ -338,11 +344,13 @@ class _Problem:
         Returns the new state, the largest scaled step and the largest step in units of its
         own standard error (of the system the step solved)."""
         sy = self.system(st, mask, sel)
+        st.pred.jacobian = None  # a state stepped from is never linearised again: release it
         if robust:
-            scaled = _truncated_lstsq(sy.A[:, sel], sy.b, ROBUST_SV)
+            scaled = _truncated_lstsq(sy.A, sy.b, ROBUST_SV, sel)
         else:
-            scaled = solve_step(sy.A[:, sel], sy.b, self.solver)
-        se = np.sqrt(np.diag(normal_inverse(sy.A[:, sel])))
+            scaled = solve_step(sy.A, sy.b, self.solver, sel)
+        se = np.sqrt(np.diag(normal_inverse(sy.A, sel)))
+        del sy  # before the next prediction: memory of one system, not two
         for _ in range(8):
             step = np.zeros(len(self.names))
             step[sel] = scaled * self.scale[sel]
@@ -458,9 +466,13 @@ def identify(robot: Robot, meas: Measurements, kind: str = "complete", solver: s
         raise PrrucalError(_needed(n_struct, meas, max_rank))
     Phi = pb.columns(pb.first, mask).reshape(-1, len(pb.names))
     data = analyse(Phi[:, sel[:n_struct]], DATA_RANK_TOL)
+    del Phi
     if data.rank < n_struct:
         raise PrrucalError(_needed(n_struct, meas, data.rank))
     st, iterations = pb.first, 0
+    # the start keeps only residuals (its Jacobian goes with the first step's state)
+    pb.first = _State(st.model, st.reg, em.Prediction(st.pred.fk, st.pred.positions, None),
+                      st.r, st.r_base)
     if outliers:
         screened = mask.copy()
         screened[mask] = ~_gross(np.linalg.norm(st.r[mask], axis=1))
@@ -495,16 +507,18 @@ def _result(pb: _Problem, st: _State, mask: np.ndarray, sel: np.ndarray, kind: s
     chi2 = float(sy.b[:data_rows] @ sy.b[:data_rows]) / dof if dof > 0 else float("nan")
     inflate = max(1.0, chi2) if pb.weights is not None and np.isfinite(chi2) else 1.0
     unscale = np.outer(pb.scale[sel], pb.scale[sel])
-    A_data = sy.A[:data_rows, sel]
-    C_data = normal_inverse(A_data) * inflate
-    C_s = normal_inverse(sy.A[:, sel]) * inflate
+    C_data = normal_inverse(sy.A[:data_rows], sel) * inflate
+    C_s = normal_inverse(sy.A, sel) * inflate
     C = C_s * unscale
     se_data = np.sqrt(np.diag(C_data)) * pb.scale[sel]
     rest = np.setdiff1d(np.arange(len(names)), sel)
     held = rest[rest < pb.idx.size]
-    alias = dg.alias_matrix(A_data, sy.A[:data_rows, held], C_s / inflate)
+    alias = dg.alias_matrix(sy.A[:data_rows, sel], sy.A[:data_rows, held], C_s / inflate)
     bound = dg.bias_bounds(alias, pb.scale[sel], pb.scale[held],
                            pb.held_tolerance.of(pb.is_angle[held]))
+    sv = np.linalg.svd(reduced(sy.A[:data_rows], sel), compute_uv=False)
+    m_data = sy.m_data
+    del sy  # before the columns of the combinations below
     status, combination, bias = {}, {}, {}
     sel_names = [names[k] for k in sel]
     for j, k in enumerate(sel):
@@ -522,7 +536,6 @@ def _result(pb: _Problem, st: _State, mask: np.ndarray, sel: np.ndarray, kind: s
     e = np.linalg.norm(st.r, axis=2)
     excluded = [(meas.pose_ids[p], pb.robot.target_names[k], float(e[p, k]))
                 for p, k in zip(*np.nonzero(meas.mask & ~mask))]
-    sv = np.linalg.svd(A_data, compute_uv=False)
     n_par = pb.n_target(sel)
     par = sel < pb.idx.size
     return Result(
@@ -532,7 +545,7 @@ def _result(pb: _Problem, st: _State, mask: np.ndarray, sel: np.ndarray, kind: s
                         for j in rest},
         std_errors=dict(zip(sel_names, map(float, np.sqrt(np.diag(C))))), covariance=C,
         rank=int(sel.size), condition=float(sv[0] / sv[-1]), poses=meas.n_poses,
-        equations=int(sy.m_data), iterations=iterations, converged=converged, stop_reason=why,
+        equations=int(m_data), iterations=iterations, converged=converged, stop_reason=why,
         before=Fit.of(pb.first.r[meas.mask]), after=Fit.of(st.r[mask]),
         sigma=pb.sigma(st, mask, n_par),
         chi2_dof=chi2 if pb.weights is not None else None,
@@ -568,8 +581,12 @@ def _prior_terms(pb: _Problem, st: _State, sel: np.ndarray, C_data_s: np.ndarray
             "prior_bias": dg.prior_bias(C_data_s, weight, x_s) * pb.scale[sel]}
 
 
-def _truncated_lstsq(Phi_s: np.ndarray, r: np.ndarray, rel: float) -> np.ndarray:
-    """Least squares on the singular directions with σ_i ≥ rel·σ_max (the rest left at 0)."""
-    U, s, Vt = np.linalg.svd(Phi_s, full_matrices=False)
+def _truncated_lstsq(Phi_s: np.ndarray, r: np.ndarray, rel: float,
+                     cols: np.ndarray | None = None) -> np.ndarray:
+    """Least squares on the singular directions with σ_i ≥ rel·σ_max (the rest left at 0),
+    from the R of [Φ_s[:, cols] | r] (R[:, :n] has Φ_s's SVD directions, R[:, n] = Qᵀr)."""
+    R = reduced(Phi_s, cols, r)
+    n = R.shape[1] - 1
+    U, s, Vt = np.linalg.svd(R[:n, :n], full_matrices=False)
     keep = s >= rel * s[0]
-    return Vt[keep].T @ ((U[:, keep].T @ r) / s[keep])
+    return Vt[keep].T @ ((U[:, keep].T @ R[:n, n]) / s[keep])
