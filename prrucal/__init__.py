@@ -46,6 +46,7 @@ _EXPORTS: dict[str, tuple[str, str]] = {
     "identify_errors": ("fit.identify", "identify"),
     "Calibration": ("fit.calibration", "Calibration"),
     "calibration_of": ("api", "calibration_of"),
+    "default_prior": ("api", "default_prior"),
     "save_calibration": ("api", "save_calibration"),
     "load_calibration": ("fit.calibration", "load_calibration"),
     "validate_calibration": ("deliver.validate", "validate"),

@@ -22,13 +22,15 @@ from typing import TYPE_CHECKING, Any
 
 from .errors import PrrucalError
 from .fit import calibration as cal
+from .fit.identifiability import default_prior
 from .io import write_text
 from .measurement import tables
 from .measurement.measurements import Measurements, from_table, select_set
 from .model.robot import Robot
 from .virtual.simulate import measurements_of as measure
 
-__all__ = ["calibration_of", "entry_point", "measure", "read_measurements", "save_calibration"]
+__all__ = ["calibration_of", "default_prior", "entry_point", "measure", "read_measurements",
+           "save_calibration"]
 
 if TYPE_CHECKING:
     from .fit.identify import Result

@@ -93,7 +93,7 @@ def test_real_pipe_plan_into_ik(flow):
     """The installed console script in a real pipe: plan | ik --robot R -."""
     cmd = _console_script()
     env = {**os.environ, "COLUMNS": "100"}
-    plan = subprocess.Popen([*cmd, "plan", "--robot", str(flow.robot), "--count", "9",
+    plan = subprocess.Popen([*cmd, "plan", "--robot", str(flow.robot), "--count", "12",
                              "--seed", "4"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             env=env)
     ik = subprocess.run([*cmd, "ik", "--robot", str(flow.robot), "-"], stdin=plan.stdout,
@@ -105,7 +105,7 @@ def test_real_pipe_plan_into_ik(flow):
     assert ik.returncode == 0, ik.stderr
     assert "Traceback" not in ik.stderr + plan_err
     sp = read_csv_text(ik.stdout)
-    assert len(sp) == 9 and (sp["reachable"] == "true").all()
+    assert len(sp) == 12 and (sp["reachable"] == "true").all()
 
 
 # ---------------------------------------------------------------- ik / fk

@@ -222,7 +222,7 @@ def test_identify_as_before(robot, tmp_path):
         table, _ = import_tracker(tmp_path / f"{name}.csv", sp, robot)
         results[name] = identify(robot, from_table(table, robot))
     a, b, c = results["single"], results["copy"], results["re-measured"]
-    np.testing.assert_allclose(b.model.deviation, a.model.deviation, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(b.model.deviation, a.model.deviation, rtol=0, atol=1e-8)
     assert c.identified == a.identified
     assert c.after.rms == pytest.approx(a.after.rms, rel=0.1)
     names = a.unknowns

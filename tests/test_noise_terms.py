@@ -19,7 +19,10 @@ SAMPLE = sample_robot_path()
 
 
 def _robot_with(tmp_path, noise: str):
-    text = Path(SAMPLE).read_text().rstrip("\n") + f"\n  noise: {noise}\n"  # under tracker:
+    anchor = "  acceptance_angle: 30.0"  # the sample's last tracker key: noise goes under it
+    text = Path(SAMPLE).read_text()
+    assert anchor in text
+    text = text.replace(anchor, f"{anchor}\n  noise: {noise}", 1)
     path = tmp_path / "robot.yaml"
     path.write_text(text)
     return load_robot(path)

@@ -195,14 +195,13 @@ def identify(
 
 def _prior(text: str | None, rb: Any) -> Any:
     """--prior: 'none', length=MM,angle=MRAD, or (absent) robot.yaml ``tolerances``."""
-    from ..fit.identifiability import Sizes, parse_sizes
+    from ..fit.identifiability import default_prior, parse_sizes
 
     if text is not None and text.strip().lower() == "none":
         return None
     if text is not None:
         return parse_sizes(text, "--prior")
-    t = rb.tolerances
-    return None if t is None else Sizes(t.length, t.angle)
+    return default_prior(rb)
 
 
 def _print_identify(res: ident.Result, predicted: dict[str, Any]) -> None:

@@ -201,6 +201,14 @@ def parse_sizes(text: str, option: str) -> Sizes:
     return Sizes(f["length"], f["angle"] * 1e-3)
 
 
+def default_prior(robot: Robot) -> Sizes | None:
+    """The prior ``prrucal identify`` uses when ``--prior`` is not given: robot.yaml
+    ``tolerances`` as 1-sigma about nominal (None without them). Pass it as
+    ``identify_errors(..., prior=default_prior(robot))`` to fit as the command does."""
+    t = robot.tolerances
+    return None if t is None else Sizes(t.length, t.angle)
+
+
 def reduced(A: np.ndarray, cols: np.ndarray | None = None, b: np.ndarray | None = None,
             ) -> np.ndarray:
     """R (≤ n × n) of [A[:, cols] | b] = Q·R, by blocks of CHUNK_ROWS rows (R of the stacked

@@ -377,8 +377,10 @@ class _Problem:
 
     def _expected_rms(self) -> float:
         """RMS target error that parameter errors of the held tolerance give (nominal
-        Jacobian over the measured points, every candidate at its tolerance, RSS)."""
-        J = self.first.pred.jacobian[self.meas.mask][..., self.idx]
+        Jacobian over the measured points, every candidate at its tolerance, RSS). The start
+        state keeps no Jacobian (memory), so it is evaluated again: only a refusal needs it."""
+        start = self.evaluate(self.first.model, self.first.reg)
+        J = start.pred.jacobian[self.meas.mask][..., self.idx]
         t = self.held_tolerance.of(self.is_angle)
         return float(np.sqrt(np.mean(np.sum((J * t) ** 2, axis=(1, 2)))))
 
