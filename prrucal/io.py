@@ -19,16 +19,21 @@ from .errors import PrrucalError
 Marks = dict[tuple, tuple[int, int]]
 
 
-def read_text(path: str | Path) -> str:
-    """The text of ``path`` (``-`` is standard input), BOM stripped, newlines normalised."""
+def read_bytes(path: str | Path) -> bytes:
+    """The bytes of ``path`` (``-``: standard input), with located errors."""
     try:
-        raw = sys.stdin.buffer.read() if str(path) == "-" else Path(path).read_bytes()
+        return sys.stdin.buffer.read() if str(path) == "-" else Path(path).read_bytes()
     except FileNotFoundError:
         raise PrrucalError("file not found", path) from None
     except IsADirectoryError:
         raise PrrucalError("is a directory, not a file", path) from None
     except OSError as exc:
         raise PrrucalError(f"cannot read file ({exc.strerror})", path) from None
+
+
+def read_text(path: str | Path) -> str:
+    """The text of ``path`` (``-`` is standard input), BOM stripped, newlines normalised."""
+    raw = read_bytes(path)
     try:
         text = raw.decode("utf-8-sig")
     except UnicodeDecodeError as exc:

@@ -9,24 +9,12 @@ is refused with its line and column. Newlines are normalised to ``\\n``.
 from __future__ import annotations
 
 import codecs
-import sys
 from pathlib import Path
 
 from ..errors import PrrucalError
+from ..io import read_bytes
 
 FALLBACK = "cp1252"
-
-
-def read_bytes(path: str | Path) -> bytes:
-    """The bytes of ``path`` (``-``: standard input), with located errors."""
-    try:
-        return sys.stdin.buffer.read() if str(path) == "-" else Path(path).read_bytes()
-    except FileNotFoundError:
-        raise PrrucalError("file not found", path) from None
-    except IsADirectoryError:
-        raise PrrucalError("is a directory, not a file", path) from None
-    except OSError as exc:
-        raise PrrucalError(f"cannot read file ({exc.strerror})", path) from None
 
 
 def _where(raw: bytes, offset: int) -> tuple[int, int]:
