@@ -7,13 +7,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers_sim import machine_measurements, setpoints
 
 from prrucal.errors import PrrucalError
 from prrucal.measurement.noise import beam_origin, parse_tracker_noise, point_covariance
 from prrucal.measurement.weights import measurement_weights
 from prrucal.model.robot import TrackerNoise, canonical, load_robot, sample_robot_path
 from prrucal.virtual.simulate import make_machine
-from tests.helpers_sim import machine_measurements, setpoints
 
 SAMPLE = sample_robot_path()
 
