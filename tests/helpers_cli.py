@@ -40,9 +40,10 @@ def error_line(result) -> str:
     return lines[0]
 
 
-def calibrated_folder(folder: Path) -> Path:
+def calibrated_folder(folder: Path, delivered: bool = False) -> Path:
     """Fill ``folder`` with the sample robot.yaml, poses, setpoints, tracker.csv,
-    measurements.csv and cal.yaml (complete model, 12 simulated poses); returns it."""
+    measurements.csv and cal.yaml (complete model, 12 simulated poses); with ``delivered``
+    also comp.yaml (a 3×3×3 grid) and a virtual machine's truth.yaml (with t2.csv); returns it."""
     shutil.copy(SAMPLE, folder / "robot.yaml")
     r = ("--robot", "robot.yaml")
     here = Path.cwd()
@@ -54,6 +55,10 @@ def calibrated_folder(folder: Path) -> Path:
         ok(run("import", "tracker.csv", "--setpoints", "setpoints.csv", *r,
                "-o", "measurements.csv"))
         ok(run("identify", *r, "measurements.csv", "-o", "cal.yaml"))
+        if delivered:
+            ok(run("compensate", *r, "-c", "cal.yaml", "--grid",
+                   "z=380:420:20,alpha=-5:5:5,beta=-5:5:5", "-o", "comp.yaml"))
+            ok(run("simulate", "setpoints.csv", *r, "--truth", "truth.yaml", "-o", "t2.csv"))
     finally:
         os.chdir(here)
     return folder

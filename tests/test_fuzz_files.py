@@ -49,16 +49,12 @@ def mutate(text: str, rng: random.Random) -> str:
 
 @pytest.fixture(scope="module")
 def folder(tmp_path_factory) -> Path:
-    f = calibrated_folder(tmp_path_factory.mktemp("fuzz"))
+    f = calibrated_folder(tmp_path_factory.mktemp("fuzz"), delivered=True)
     here = Path.cwd()
     os.chdir(f)
     try:
         ok(run("compensate", "-r", "robot.yaml", "-c", "cal.yaml", "--grid",
-               "z=380:420:20,alpha=-5:5:5,beta=-5:5:5", "-o", "comp.yaml"))
-        ok(run("compensate", "-r", "robot.yaml", "-c", "cal.yaml", "--grid",
                "z=380:420:20,alpha=-5:5:5,beta=-5:5:5", "-o", "comp.csv"))
-        ok(run("simulate", "setpoints.csv", "-r", "robot.yaml", "--truth", "truth.yaml",
-               "-o", "t2.csv"))
         Path("few.csv").write_text("pose_id,z,alpha,beta\nA,400,0,0\nB,410,2.5,-2.5\n"
                                    "C,385,-4,1\n")
     finally:

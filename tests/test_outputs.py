@@ -18,17 +18,7 @@ from prrucal.io import load_yaml, write_text
 
 @pytest.fixture(scope="module")
 def folder(tmp_path_factory) -> Path:
-    f = calibrated_folder(tmp_path_factory.mktemp("outputs"))
-    here = Path.cwd()
-    os.chdir(f)
-    try:
-        ok(run("compensate", "-r", "robot.yaml", "-c", "cal.yaml", "--grid",
-               "z=380:420:20,alpha=-5:5:5,beta=-5:5:5", "-o", "comp.yaml"))
-        ok(run("simulate", "setpoints.csv", "-r", "robot.yaml", "--truth", "truth.yaml",
-               "-o", "t2.csv"))
-    finally:
-        os.chdir(here)
-    return f
+    return calibrated_folder(tmp_path_factory.mktemp("outputs"), delivered=True)
 
 
 R = ("-r", "robot.yaml")
