@@ -138,15 +138,13 @@ def _same_table(a: pd.DataFrame, b: pd.DataFrame) -> None:
 
 
 @pytest.mark.parametrize("name", LAYOUTS)
-def test_every_layout_imports_to_the_generic_table_or_is_refused(world, robot, name):
+def test_every_layout_imports_to_the_generic_table(world, robot, name):
+    """Refusing a layout would be allowed (never misreading it is what matters), but each of
+    these has one reading that fits, so each must import, by its names, to the same table."""
     folder, rows, _ = world
     generic, _ = import_tracker(folder / "generic.csv", folder / "sp.csv", robot)
     path = _write(folder, name, LAYOUTS[name](rows))
-    try:
-        table, _ = import_tracker(path, folder / "sp.csv", robot)
-    except PrrucalError as exc:  # refused: one located line naming what to do
-        assert "\n" not in str(exc)
-        return
+    table, _ = import_tracker(path, folder / "sp.csv", robot)
     _same_table(table, generic)
 
 

@@ -53,6 +53,7 @@ from .identifiability import (
     column_scale,
     combinations,
     confounded_with,
+    default_prior,
     normal_inverse,
     reduced,
     scaled_columns,
@@ -446,9 +447,7 @@ def identify(robot: Robot, meas: Measurements, kind: str = "complete", solver: s
         raise PrrucalError(f"unknown solver '{solver}' (choose tls or ls)")
     if len(meas.base) >= 2:
         check_units(meas.base, robot)
-    held_tol = held_tolerance or (
-        Sizes(robot.tolerances.length, robot.tolerances.angle) if robot.tolerances else
-        prior or MANUFACTURING)
+    held_tol = held_tolerance or default_prior(robot) or prior or MANUFACTURING
     pb = _Problem(robot, meas, kind, solver, start, weights, prior, actuator_noise, held_tol)
     if pb.first is None:
         fk = kin.forward(start or kin.Model.nominal(robot), meas.d)

@@ -25,7 +25,6 @@ from typing import Any
 import numpy as np
 
 from ..errors import PrrucalError
-from ..model.robot import TrackerNoise
 from .encoding import read_any_text
 from .layout import readings
 from .vendor import hours
@@ -52,10 +51,6 @@ class StaticNoise:
     @property
     def angle(self) -> float:
         return float(np.sqrt((self.azimuth**2 + self.elevation**2) / 2))
-
-    @property
-    def tracker_noise(self) -> TrackerNoise:
-        return TrackerNoise(range=self.range, azimuth=self.azimuth, elevation=self.elevation)
 
     def spec(self) -> str:
         """The ``--tracker-noise`` value (range mm, angles µrad, 2 significant digits)."""

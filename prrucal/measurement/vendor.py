@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import re
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from datetime import datetime
 
 import numpy as np
@@ -48,7 +48,6 @@ class Header:
 
     names: list[str]
     unit: str | None = None
-    notes: list[str] = field(default_factory=list)
 
 
 def _canonical(name: str) -> tuple[str, str]:

@@ -508,8 +508,7 @@ def plan_poses(robot: Robot, count: int | None, validation: int = 0, kind: str =
     rng = np.random.default_rng(seed)
     registration = _registration(robot, registration)
     if isinstance(prior, str):
-        t = robot.tolerances
-        prior = None if t is None else idf.Sizes(t.length, t.angle)
+        prior = idf.default_prior(robot)
     problem = _candidates(robot, kind, registration, noise, rng, pool, prior)
     n = problem.blocks.shape[0]
     extra = validation + (REPEAT_POSES if repeat else 0)
