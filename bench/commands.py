@@ -5,7 +5,8 @@ Each step of ``prrucal demo`` (and ``fk`` on the nominal setpoints) runs as its 
 once. Every round runs, in turn, ``python -c "import numpy"`` (N, the unit of the issue's
 goals), ``python -c "import prrucal.cli"`` (the CLI's import alone), every step, and the whole
 ``prrucal demo``; the table gives the median of ``--runs`` rounds in seconds and in N, so that
-machine load hits the unit and the commands alike.
+machine load hits the unit and the commands alike. Byte code is compiled first (an installed
+package has it), whatever ``PYTHONDONTWRITEBYTECODE`` says.
 
     python bench/commands.py [--runs 5] [--no-demo] [--only ik,check]
 """
@@ -13,6 +14,7 @@ machine load hits the unit and the commands alike.
 from __future__ import annotations
 
 import argparse
+import compileall
 import os
 import statistics
 import subprocess
@@ -69,7 +71,9 @@ def main() -> None:
     ap.add_argument("--no-demo", action="store_true", help="leave out the whole demo")
     ap.add_argument("--only", default="", help="comma-separated commands (e.g. ik,check)")
     opts = ap.parse_args()
-    env = {**os.environ, "PYTHONPATH": str(ROOT), "OPENBLAS_NUM_THREADS": "1"}
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+    env.update(PYTHONPATH=str(ROOT), OPENBLAS_NUM_THREADS="1")
+    compileall.compile_dir(ROOT / "prrucal", quiet=1)  # as an installed package has them
     only = set(filter(None, opts.only.split(",")))
     rows = [(label, args) for label, args in cases()
             if not only or label.split(" #")[0] in only or not label[0].isalpha()
