@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import errno
+import functools
 import os
 import re
 import sys
@@ -52,9 +53,16 @@ ALIAS_SLACK = 1000
 MAX_INT = 2**53
 """Largest |integer| in a YAML file (beyond, no length, angle or count means anything)."""
 _INT_TAG, _FLOAT_TAG = "tag:yaml.org,2002:int", "tag:yaml.org,2002:float"
+_STR_TAG = "tag:yaml.org,2002:str"
 _DECIMAL_INT = re.compile(r"[-+]?(?:0|[1-9][0-9]*)")
 _DECIMAL_FLOAT = re.compile(r"[-+]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][-+]?[0-9]+)?"
                             r"|[-+]?\.(?:inf|Inf|INF)|\.(?:nan|NaN|NAN)")
+
+
+def _yaml_float(text: str) -> float:
+    """A decimal YAML float (``1.5``, ``-2e-3``, ``.inf``, ``.nan``) as Python reads it."""
+    return float(text.replace(".inf", "inf").replace(".Inf", "inf").replace(".INF", "inf")
+                 .replace(".nan", "nan").replace(".NaN", "nan").replace(".NAN", "nan"))
 
 
 class _Builder:
@@ -77,9 +85,14 @@ class _Builder:
             if not pattern.fullmatch(text):
                 raise self.fail(f"'{text:.40}' is not a decimal number (no hex, octal, "
                                 "underscores or sexagesimal; quote it if it is text)", node)
-            if node.tag == _INT_TAG and abs(int(text)) > MAX_INT:
+            if node.tag == _FLOAT_TAG:
+                return _yaml_float(text)
+            if abs(int(text)) > MAX_INT:
                 raise self.fail(f"integer {text[:20]}… is out of range (at most "
                                 f"{MAX_INT:.3g} in size)", node)
+            return int(text)
+        if node.tag == _STR_TAG:
+            return node.value
         return self.scalars.construct_object(node)
 
     def build(self, node: yaml.Node, key: tuple) -> Any:
@@ -105,11 +118,19 @@ class _Builder:
         return self.scalar(node)
 
 
+@functools.lru_cache(maxsize=8)
+def _compose(text: str) -> yaml.Node | None:
+    """libyaml's node tree of ``text``; the last few are kept, since a workflow run in one
+    process (the demo, a notebook) reads the same calibration several times and composing
+    is most of the reading. The builder never changes a node."""
+    return yaml.compose(text, Loader=_LOADER)
+
+
 def load_yaml(path: str | Path, text: str | None = None) -> tuple[Any, Marks]:
     """Parse a YAML file safely; returns the data and a map key-path → (line, column)."""
     text = read_text(path) if text is None else text
     try:
-        node = yaml.compose(text, Loader=_LOADER)
+        node = _compose(text)
     except RecursionError:
         raise PrrucalError("not valid here: the YAML nests too deeply", path) from None
     except yaml.MarkedYAMLError as exc:

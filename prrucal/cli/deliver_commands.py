@@ -91,7 +91,6 @@ def compensate(
     from ..deliver import compensate as comp
     from ..fit import calibration as cal
     from ..io import write_text
-    from ..measurement import tables
 
     outputs_not_inputs(output, robot, calibration, poses)
     if (poses is None) == (grid is None):
@@ -104,6 +103,8 @@ def compensate(
     if grid is not None:
         table = comp.grid_table(rb, calib, comp.parse_grid(grid), max_interpolation_error)
     else:
+        from ..measurement import tables  # here: pandas, which a grid does not need
+
         df = tables.read_poses(poses)
         table = comp.compensation_table(rb, calib, df[["z", "alpha", "beta"]].to_numpy(float),
                                         pose_ids=df["pose_id"].tolist(), source=poses)
