@@ -48,14 +48,18 @@ def test_help_and_version_import_no_heavy_module():
     assert seen == {k: [] for k in seen}
 
 
-def test_the_probe_sees_a_command_that_runs(tmp_path):
-    # the same probe on a command that does work: it must see pandas (else it proves nothing)
-    seen = _loaded_after([["ik", "--robot", str(ROOT / "sample_data" / "robot.yaml"),
-                           str(ROOT / "sample_data" / "poses.csv"), "-o",
-                           str(tmp_path / "setpoints.csv")]])
-    loaded = next(iter(seen.values()))
-    assert "pandas" in loaded
-    assert "scipy" not in loaded  # ik has no use for it (README, start-up figures)
+def test_ik_and_fk_load_neither_pandas_nor_scipy(tmp_path):
+    # the same probe on commands that do work: they must load numpy (else the probe proves
+    # nothing), and their small tables need neither pandas nor scipy (docs: performance)
+    robot = str(ROOT / "sample_data" / "robot.yaml")
+    setpoints = str(tmp_path / "setpoints.csv")
+    seen = _loaded_after([["ik", "--robot", robot, str(ROOT / "sample_data" / "poses.csv"),
+                           "-o", setpoints],
+                          ["fk", "--robot", robot, setpoints, "-o", str(tmp_path / "fk.csv")]])
+    assert len(seen) == 2
+    assert (tmp_path / "fk.csv").read_text().startswith("pose_id,x,y,z")
+    for loaded in seen.values():
+        assert loaded == ["numpy"]
 
 
 def test_import_prrucal_is_light():

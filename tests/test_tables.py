@@ -14,6 +14,8 @@ from hypothesis import strategies as st
 
 from prrucal.errors import PrrucalError
 from prrucal.measurement.tables import (
+    Columns,
+    pose_columns,
     read_measurements,
     read_poses,
     read_setpoints,
@@ -225,6 +227,25 @@ def test_write_read_round_trip(tmp_path):
     assert back["pose_id"].tolist() == ["base", "007"] and back["note"].tolist() == ["a,b", "c"]
     np.testing.assert_allclose(back[["x", "y", "z"]], df[["x", "y", "z"]], rtol=1e-9)
     assert back.loc[1, "d3"] == pytest.approx(1 / 3, rel=1e-9)
+
+
+def test_columns_are_the_frame_without_pandas(tmp_path):
+    """pose_columns (numpy only) holds what read_poses' DataFrame holds, with the same line
+    numbers, and writes the same bytes."""
+    path = put(tmp_path, "pose_id,z,alpha,beta,set\n\nP1,400,0,0,a\n007,410.5,5,-5,\n")
+    table, df = pose_columns(path), read_poses(path)
+    assert isinstance(table, Columns) and table.columns == list(df.columns) == [
+        "pose_id", "z", "alpha", "beta", "set"]
+    assert table["pose_id"].tolist() == df["pose_id"].tolist() == ["P1", "007"]
+    np.testing.assert_array_equal(table.numeric(["z", "alpha", "beta"]),
+                                  df[["z", "alpha", "beta"]].to_numpy(float))
+    assert list(table.lines) == list(df.attrs["lines"]) == [3, 4]
+    assert table.numbers == df.attrs["columns"] and table.numbers["set"] == 5
+    write_table(table, tmp_path / "a.csv")
+    write_table(df, tmp_path / "b.csv")
+    assert (tmp_path / "a.csv").read_bytes() == (tmp_path / "b.csv").read_bytes()
+    fails(pose_columns, put(tmp_path, POSES + "P1,420,0,0\n"), line=4, column=1,
+          match="duplicate pose_id 'P1': also on line 2")
 
 
 def test_write_stdout(capsys):

@@ -343,7 +343,7 @@ def test_ik_and_fk_sigma_columns_match_directional_differences(sample_robot):
     assert list(fk.columns[7:13]) == list(poses_mod.POSE_SIGMAS)
     assert not set(poses_mod.SETPOINT_SIGMAS) & set(fk.columns)
     index = unc.column_index(model, names[:5])
-    d_ik = ik[["d1", "d2", "d3"]].to_numpy(float)
+    d_ik = ik.numeric(["d1", "d2", "d3"])
     var_d, var_c = 0.0, 0.0
     for v in V[:5].T:
         ends = []
@@ -355,11 +355,11 @@ def test_ik_and_fk_sigma_columns_match_directional_differences(sample_robot):
         var_d = var_d + ((ends[0][0] - ends[1][0]) / 2e-3) ** 2
         var_c = var_c + ((ends[0][1] - ends[1][1]) / 2e-3) ** 2
     assert min(np.sqrt(var_d).min(), np.sqrt(var_c).min()) > 1e-6  # not vacuous
-    np.testing.assert_allclose(ik[["sd1", "sd2", "sd3"]].to_numpy(float), np.sqrt(var_d),
+    np.testing.assert_allclose(ik.numeric(["sd1", "sd2", "sd3"]), np.sqrt(var_d),
                                rtol=1e-4)
     sigma = np.sqrt(var_c)
     sigma[:, 3:] = np.degrees(sigma[:, 3:])
-    np.testing.assert_allclose(fk[list(poses_mod.POSE_SIGMAS)].to_numpy(float), sigma,
+    np.testing.assert_allclose(fk.numeric(poses_mod.POSE_SIGMAS), sigma,
                                rtol=1e-4)
 
 

@@ -103,11 +103,11 @@ def compensate(
     if grid is not None:
         table = comp.grid_table(rb, calib, comp.parse_grid(grid), max_interpolation_error)
     else:
-        from ..measurement import tables  # here: pandas, which a grid does not need
+        from ..measurement import tables
 
-        df = tables.read_poses(poses)
-        table = comp.compensation_table(rb, calib, df[["z", "alpha", "beta"]].to_numpy(float),
-                                        pose_ids=df["pose_id"].tolist(), source=poses)
+        listed = tables.pose_columns(poses)
+        table = comp.compensation_table(rb, calib, listed.numeric(["z", "alpha", "beta"]),
+                                        pose_ids=listed["pose_id"].tolist(), source=poses)
     comp.check_reachable(table, rb, allow_unreachable)
     write_text(output, comp.dumps_csv(table) if kind == "csv" else comp.dumps(table))
     for line in comp.summary_lines(table):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections import Counter
 from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any
@@ -23,7 +24,7 @@ from .common import (
 )
 
 if TYPE_CHECKING:  # the CLI imports numpy, pandas and scipy only when a command runs
-    import pandas as pd
+    from ..measurement.tables import Columns
 
 
 
@@ -57,7 +58,7 @@ UncOpt = Annotated[bool, typer.Option(
 
 
 def _kinematics_table(robot: Path, calibration: Path | None, uncertainty: bool,
-                      output: str | None, table: Callable[..., pd.DataFrame],
+                      output: str | None, table: Callable[..., Columns],
                       flagged: str) -> None:
     """Shared body of ik and fk: model (and covariance), table, write, a note on flagged rows."""
     from ..fit import calibration as cal
@@ -78,11 +79,10 @@ def _kinematics_table(robot: Path, calibration: Path | None, uncertainty: bool,
                                "--uncertainty", str(calibration))
         out = table(calib.model, (calib.covariance, calib.covariance_names))
     tables.write_table(out, output)
-    bad = out["status"] != "ok"
-    if bad.any():
-        why = out["status"][bad].value_counts()
-        err.print(f"{int(bad.sum())} of {len(out)} {flagged}: " + ", ".join(
-            f"{n} {kin.STATUS_WORDS.get(s, s)}" for s, n in why.items())
+    why = Counter(s for s in out["status"].tolist() if s != "ok")
+    if why:
+        err.print(f"{sum(why.values())} of {len(out)} {flagged}: " + ", ".join(
+            f"{n} {kin.STATUS_WORDS.get(s, s)}" for s, n in why.most_common())
             + " (see the status column)", markup=False, soft_wrap=True)
 
 
@@ -112,7 +112,7 @@ def ik(poses: Annotated[str, typer.Argument(
                                                          poses), output)
         return
     _kinematics_table(robot, calibration, uncertainty, output,
-                      lambda m, c: poses_mod.ik_table(m, tables.read_poses(poses), c),
+                      lambda m, c: poses_mod.ik_table(m, tables.pose_columns(poses), c),
                       "poses are not reachable (reachable=false)")
 
 
@@ -130,7 +130,7 @@ def fk(setpoints: Annotated[str, typer.Argument(
 
     outputs_not_inputs(output, setpoints, robot, calibration)
     _kinematics_table(robot, calibration, uncertainty, output,
-                      lambda m, c: poses_mod.fk_table(m, tables.read_setpoints(setpoints), c),
+                      lambda m, c: poses_mod.fk_table(m, tables.setpoint_columns(setpoints), c),
                       "setpoints gave no pose within the limits")
 
 

@@ -13,8 +13,10 @@ Conventions shared by all tables:
 - rows whose fields are all blank are skipped; trailing blank fields beyond the header and
   columns with neither a name nor data (a trailing separator) are ignored.
 
-The returned DataFrame carries ``attrs``: ``path``, ``lines`` (:class:`LineNumbers`, the file
-line of each row), ``columns`` (name → 1-based column number) and ``header_line``.
+:func:`read_columns` returns :class:`Columns` (numpy only: the small tables of ``ik``, ``fk``
+and ``compensate`` do not pay for pandas' import); :func:`read_table` its DataFrame, which
+carries ``attrs``: ``path``, ``lines`` (:class:`LineNumbers`, the file line of each row),
+``columns`` (name → 1-based column number) and ``header_line``.
 """
 
 from __future__ import annotations
@@ -25,15 +27,18 @@ import io as _io
 import math
 import re
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import pandas as pd
 
 from ..errors import PrrucalError
 from ..io import atomic_write, read_text
 from ..model.robot import base_set
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 SIGMA_COLUMNS = ("sx", "sy", "sz")
 """Optional per-point 1-sigma columns (tracker frame, mm)."""
@@ -54,6 +59,48 @@ class LineNumbers(tuple):
 
     def __deepcopy__(self, memo: dict) -> LineNumbers:
         return self
+
+
+@dataclass(frozen=True)
+class Columns:
+    """A CSV table as columns in file order: name → float array (numeric columns) or object
+    array of str, and where each row and column came from."""
+
+    data: dict[str, np.ndarray]
+    path: str = "-"
+    lines: LineNumbers | None = None
+    """The file line of each row (None: not from a file)."""
+    header_line: int = 1
+    numbers: dict[str, int] = field(default_factory=dict)
+    """Name → 1-based file column."""
+
+    @property
+    def columns(self) -> list[str]:
+        return list(self.data)
+
+    def __len__(self) -> int:
+        return len(next(iter(self.data.values()))) if self.data else 0
+
+    def __contains__(self, name: object) -> bool:
+        return name in self.data
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self.data[name]
+
+    def numeric(self, names: Sequence[str]) -> np.ndarray:
+        """(n, len(names)) floats of the named columns."""
+        return np.column_stack([np.asarray(self.data[c], dtype=float) for c in names])
+
+    def frame(self) -> pd.DataFrame:
+        """The DataFrame, with ``attrs`` as :func:`read_table` gives them."""
+        import pandas as pd
+
+        df = pd.DataFrame(self.data)
+        df.attrs.update(path=self.path, header_line=self.header_line,
+                        columns=dict(self.numbers))
+        if self.lines is not None:
+            df.attrs["lines"] = self.lines
+        return df
 
 
 @dataclass
@@ -147,9 +194,9 @@ def _fit_row(row: list[str], raw: _Raw, named: set[int], line: int, path: str) -
         column = n + 1 if len(row) > n else None
         raise PrrucalError(f"line has {len(row)} fields, the header has {n}", path, line,
                            column)
-    for j, field in enumerate(row):
-        if j not in named and field.strip():
-            raise PrrucalError(f"value {_show(field.strip())} in a column without a name",
+    for j, cell in enumerate(row):
+        if j not in named and cell.strip():
+            raise PrrucalError(f"value {_show(cell.strip())} in a column without a name",
                                path, line, j + 1)
     return [f.strip() for f in row]
 
@@ -259,7 +306,7 @@ def _texts(values: list[str], name: str, column: int, ctx: _Context) -> list[str
     return values
 
 
-def read_table(
+def read_columns(
     path: str | Path,
     required: Sequence[str],
     numeric: Sequence[str] = (),
@@ -269,7 +316,7 @@ def read_table(
     *,
     text: str | None = None,
     skip_prefix: str | None = None,
-) -> pd.DataFrame:
+) -> Columns:
     """Read a CSV table strictly (see the module docstring for the rules).
 
     ``required`` columns must be present; ``numeric`` (a subset) and any present
@@ -290,75 +337,92 @@ def read_table(
             for r, n in zip(raw.rows, raw.lines, strict=True)]
     ctx = _Context(path, names, rows, raw.lines, allow_empty)
     to_float = set(numeric) | (set(optional_numeric) & set(names))
-    data: dict[str, object] = {}
+    data: dict[str, np.ndarray] = {}
     for j in named:
         name, values = names[j], [r[j] for r in rows]
-        convert = _numbers if name in to_float else _texts
-        data[name] = convert(values, name, j + 1, ctx)
-    df = pd.DataFrame(data)
-    df.attrs.update(path=path, lines=LineNumbers(raw.lines), header_line=raw.header_line,
-                    columns={names[j]: j + 1 for j in named})
+        if name in to_float:
+            data[name] = _numbers(values, name, j + 1, ctx)
+        else:
+            data[name] = np.array(_texts(values, name, j + 1, ctx), dtype=object)
+    table = Columns(data, path, LineNumbers(raw.lines), raw.header_line,
+                    {names[j]: j + 1 for j in named})
     if key:
-        check_unique(df, key, path)
-    return df
+        check_unique(table, key, path)
+    return table
 
 
-def row_lines(df: pd.DataFrame) -> list[int]:
-    """The file line of each row (``attrs['lines']``), or row number + 1 if unknown."""
-    lines = df.attrs.get("lines")
-    if lines is None or len(lines) != len(df):
-        return list(range(2, len(df) + 2))
+def read_table(path: str | Path, required: Sequence[str], numeric: Sequence[str] = (),
+               key: Sequence[str] | None = None, optional_numeric: Sequence[str] = (),
+               allow_empty: AllowEmpty | None = None, *, text: str | None = None,
+               skip_prefix: str | None = None) -> pd.DataFrame:
+    """:func:`read_columns` as a DataFrame (with ``attrs``)."""
+    return read_columns(path, required, numeric, key, optional_numeric, allow_empty,
+                        text=text, skip_prefix=skip_prefix).frame()
+
+
+def row_lines(table: pd.DataFrame | Columns) -> list[int]:
+    """The file line of each row, or row number + 1 if unknown."""
+    lines = table.lines if isinstance(table, Columns) else table.attrs.get("lines")
+    if lines is None or len(lines) != len(table):
+        return list(range(2, len(table) + 2))
     return list(lines)
 
 
-def column_number(df: pd.DataFrame, name: str) -> int | None:
+def column_number(table: pd.DataFrame | Columns, name: str) -> int | None:
     """The 1-based file column of ``name``, if known."""
-    return df.attrs.get("columns", {}).get(name)
+    numbers = table.numbers if isinstance(table, Columns) else table.attrs.get("columns", {})
+    return numbers.get(name)
 
 
-def check_unique(df: pd.DataFrame, key: Sequence[str], path: str | Path) -> None:
+def check_unique(table: pd.DataFrame | Columns, key: Sequence[str], path: str | Path) -> None:
     """Error naming both lines if two rows share the same ``key`` values."""
-    dup = np.flatnonzero(df.duplicated(subset=list(key), keep=False).to_numpy())
-    if not dup.size:
-        return
-    lines = np.asarray(row_lines(df))[dup].tolist()
     seen: dict[tuple, int] = {}
-    values = zip(*(df[k].to_numpy()[dup].tolist() for k in key), strict=True)
-    for line, value in zip(lines, values, strict=True):
+    values = zip(*(np.asarray(table[k]).tolist() for k in key), strict=True)
+    for line, value in zip(row_lines(table), values, strict=True):
         if value in seen:
             label = key[0] if len(key) == 1 else "(" + ", ".join(key) + ")"
             shown = repr(value[0]) if len(key) == 1 else repr(value)
             raise PrrucalError(f"duplicate {label} {shown}: also on line {seen[value]}",
-                               path, line, column_number(df, key[0]))
+                               path, line, column_number(table, key[0]))
         seen[value] = line
 
 
-def _no_base(df: pd.DataFrame, path: str | Path) -> pd.DataFrame:
+def _no_base(table: Columns, path: str | Path) -> Columns:
     """Error if a pose table uses a reserved pose_id ``base`` or ``base-<tag>``."""
-    hits = np.flatnonzero(is_base(df["pose_id"].tolist()))
+    hits = np.flatnonzero(is_base(table["pose_id"].tolist()))
     if hits.size:
-        pid = df["pose_id"].iloc[hits[0]]
-        raise PrrucalError(f"pose_id '{pid}' is reserved for base-reference rows", path,
-                           row_lines(df)[hits[0]], column_number(df, "pose_id"))
-    return df
+        raise PrrucalError(f"pose_id '{table['pose_id'][hits[0]]}' is reserved for "
+                           "base-reference rows", path, row_lines(table)[hits[0]],
+                           column_number(table, "pose_id"))
+    return table
 
 
-def read_poses(path: str | Path) -> pd.DataFrame:
+def pose_columns(path: str | Path) -> Columns:
     """Poses CSV: ``pose_id,z,alpha,beta`` (mm, deg); extra columns (e.g. ``set``) kept."""
-    df = read_table(path, ["pose_id", "z", "alpha", "beta"], ["z", "alpha", "beta"],
-                    key=["pose_id"])
-    return _no_base(df, path)
+    table = read_columns(path, ["pose_id", "z", "alpha", "beta"], ["z", "alpha", "beta"],
+                         key=["pose_id"])
+    return _no_base(table, path)
 
 
-def read_setpoints(path: str | Path) -> pd.DataFrame:
+def setpoint_columns(path: str | Path) -> Columns:
     """Setpoints CSV: ``pose_id,d1,d2,d3`` (mm); ``x,y,gamma`` from ``ik`` read as numbers.
 
     Rows that ``ik`` marked ``reachable=false`` may have empty values (they stay NaN).
     """
-    df = read_table(path, ["pose_id", "d1", "d2", "d3"], ["d1", "d2", "d3"],
-                    key=["pose_id"], optional_numeric=["x", "y", "gamma"],
-                    allow_empty=_unreachable_empty)
-    return _no_base(df, path)
+    table = read_columns(path, ["pose_id", "d1", "d2", "d3"], ["d1", "d2", "d3"],
+                         key=["pose_id"], optional_numeric=["x", "y", "gamma"],
+                         allow_empty=_unreachable_empty)
+    return _no_base(table, path)
+
+
+def read_poses(path: str | Path) -> pd.DataFrame:
+    """:func:`pose_columns` as a DataFrame."""
+    return pose_columns(path).frame()
+
+
+def read_setpoints(path: str | Path) -> pd.DataFrame:
+    """:func:`setpoint_columns` as a DataFrame."""
+    return setpoint_columns(path).frame()
 
 
 def _unreachable_empty(row: dict[str, str], column: str) -> bool:
@@ -382,18 +446,20 @@ def read_measurements(path: str | Path) -> pd.DataFrame:
                       allow_empty=_base_actuators_empty)
 
 
-def _cells(series: pd.Series, float_format: str) -> list[str]:
+def _cells(values: Any, float_format: str) -> list[str]:
     """Text of a column's cells: floats formatted, NaN/None empty."""
-    if pd.api.types.is_float_dtype(series.dtype):
-        return ["" if math.isnan(v) else float_format % v for v in series.tolist()]
+    array = np.asarray(values)
+    if array.dtype.kind == "f":
+        return ["" if math.isnan(v) else float_format % v for v in array.tolist()]
     return ["" if v is None or (isinstance(v, float) and math.isnan(v)) else str(v)
-            for v in series.tolist()]
+            for v in array.tolist()]
 
 
-def write_table(df: pd.DataFrame, path: str | Path | None, float_format: str = "%.12g") -> None:
-    """Write ``df`` as CSV (header, commas, ``\\n``) atomically; ``None``/``-``: stdout."""
-    columns = [_cells(df[c], float_format) for c in df.columns]
+def write_table(table: pd.DataFrame | Columns, path: str | Path | None,
+                float_format: str = "%.12g") -> None:
+    """Write a table as CSV (header, commas, ``\\n``) atomically; ``None``/``-``: stdout."""
+    columns = [_cells(table[c], float_format) for c in table.columns]
     with atomic_write(path) as fh:
         writer = csv.writer(fh, lineterminator="\n")
-        writer.writerow([str(c) for c in df.columns])
+        writer.writerow([str(c) for c in table.columns])
         writer.writerows(zip(*columns, strict=True))

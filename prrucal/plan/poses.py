@@ -8,9 +8,12 @@ units), ``ik`` adds the 1-sigma ``sd1,sd2,sd3`` of the corrected setpoints (mm) 
 
 from __future__ import annotations
 
-import numpy as np
-import pandas as pd
+from collections.abc import Mapping
+from typing import Any
 
+import numpy as np
+
+from ..measurement.tables import Columns
 from ..model import kinematics as kin
 
 POSE_SIGMAS = ("sx", "sy", "sz", "salpha", "sbeta", "sgamma")
@@ -21,23 +24,30 @@ IK_COLUMNS = ("x", "y", "gamma", "reachable", "status", "condition", *SETPOINT_S
 Covariance = tuple[np.ndarray, tuple[str, ...]]
 
 
-def _carry(source: pd.DataFrame, out: pd.DataFrame, skip: set[str]) -> pd.DataFrame:
+Table = Mapping[str, Any] | Columns
+"""A table of named columns: :class:`~prrucal.measurement.tables.Columns` or a DataFrame."""
+
+
+def _names(table: Table) -> list[str]:
+    return list(table.columns)
+
+
+def _carry(source: Table, out: dict[str, np.ndarray], skip: set[str]) -> Columns:
     """``out`` with the input's extra columns (e.g. ``set``) appended, where not computed."""
-    for c in source.columns:
-        if c not in skip and c not in out.columns:
-            out[c] = source[c].to_numpy()
-    return out
+    for c in _names(source):
+        if c not in skip and c not in out:
+            out[c] = np.asarray(source[c])
+    return Columns(out)
 
 
-def ik_table(model: kin.Model, poses: pd.DataFrame, covariance: Covariance | None = None,
-             ) -> pd.DataFrame:
+def ik_table(model: kin.Model, poses: Table, covariance: Covariance | None = None) -> Columns:
     """``pose_id,d1,d2,d3,[sd1,sd2,sd3,]x,y,gamma,reachable,status,condition`` + passive
     angles (deg), then the poses' extra columns."""
-    zab = poses[["z", "alpha", "beta"]].to_numpy(float, copy=True)
+    zab = np.column_stack([np.asarray(poses[c], dtype=float) for c in ("z", "alpha", "beta")])
     zab[:, 1:] = np.radians(zab[:, 1:])
     res = kin.inverse(model, *zab.T)
     solved = res.solved
-    out = pd.DataFrame({"pose_id": poses["pose_id"].to_numpy()})
+    out: dict[str, np.ndarray] = {"pose_id": np.asarray(poses["pose_id"])}
     for i in range(3):
         out[f"d{i + 1}"] = np.where(solved, res.d[:, i], np.nan)
     if covariance is not None:
@@ -50,8 +60,8 @@ def ik_table(model: kin.Model, poses: pd.DataFrame, covariance: Covariance | Non
     out["y"] = np.where(solved, res.coords[:, 1], np.nan)
     out["gamma"] = np.where(solved, np.degrees(res.coords[:, 5]), np.nan)
     out["reachable"] = np.where(res.ok, "true", "false")
-    out["status"] = res.status
-    out["condition"] = res.condition
+    out["status"] = np.asarray(res.status)
+    out["condition"] = np.asarray(res.condition)
     q = np.degrees(res.joints[:, :, 1:])
     for i in range(3):
         for j in range(4):
@@ -59,14 +69,14 @@ def ik_table(model: kin.Model, poses: pd.DataFrame, covariance: Covariance | Non
     return _carry(poses, out, {"pose_id", "z", "alpha", "beta"})
 
 
-def fk_table(model: kin.Model, setpoints: pd.DataFrame, covariance: Covariance | None = None,
-             ) -> pd.DataFrame:
+def fk_table(model: kin.Model, setpoints: Table, covariance: Covariance | None = None,
+             ) -> Columns:
     """``pose_id,x,y,z,alpha,beta,gamma,[sx,sy,sz,salpha,sbeta,sgamma,]status,condition``
     (mm, deg), then the setpoints' extra columns (except what ``ik`` computed)."""
-    d = setpoints[["d1", "d2", "d3"]].to_numpy(float)
+    d = np.column_stack([np.asarray(setpoints[c], dtype=float) for c in ("d1", "d2", "d3")])
     res = kin.forward(model, d)
     solved = res.solved
-    out = pd.DataFrame({"pose_id": setpoints["pose_id"].to_numpy()})
+    out: dict[str, np.ndarray] = {"pose_id": np.asarray(setpoints["pose_id"])}
     for k, name in enumerate(["x", "y", "z", "alpha", "beta", "gamma"]):
         v = res.coords[:, k] if k < 3 else np.degrees(res.coords[:, k])
         out[name] = np.where(solved, v, np.nan)
@@ -76,6 +86,6 @@ def fk_table(model: kin.Model, setpoints: pd.DataFrame, covariance: Covariance |
         s = unc.sigmas(unc.pose_covariance(model, *covariance, d, res))
         for k, name in enumerate(POSE_SIGMAS):
             out[name] = s[:, k] if k < 3 else np.degrees(s[:, k])
-    out["status"] = res.status
-    out["condition"] = res.condition
+    out["status"] = np.asarray(res.status)
+    out["condition"] = np.asarray(res.condition)
     return _carry(setpoints, out, {"pose_id", "d1", "d2", "d3", *IK_COLUMNS})
