@@ -133,7 +133,7 @@ def read_measurements(path: str | Path, robot: Robot, set_name: str | None = Non
 
     ``set_name`` keeps the poses of that ``set`` (and every base reference), as
     ``--set NAME`` does; None or ``"all"`` keeps every pose."""
-    df = select_set(tables.read_measurements(path), set_name, str(path))
+    df = select_set(tables.measurement_columns(path), set_name, str(path))
     return from_table(df, robot, str(path))
 
 

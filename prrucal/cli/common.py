@@ -126,7 +126,7 @@ def read_measurements(path: str, robot: Robot, subset: str | None,
     from ..measurement import tables
     from ..measurement.measurements import from_table, select_set, table_sets
 
-    df = select_set(tables.read_measurements(path), subset, path, require_set)
+    df = select_set(tables.measurement_columns(path), subset, path, require_set)
     sets = table_sets(df)
     if subset is None and len(sets) > 1:
         err.print(f"note: using the poses of every set ({', '.join(sets)}); "

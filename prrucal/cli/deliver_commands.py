@@ -60,7 +60,7 @@ def validate(
     if commanded is None:
         rep = val.validate(rb, calib, meas, sha, held_out_only=not in_sample)
     else:
-        rep = val.validate_commanded(rb, calib, meas, tables.read_poses(commanded), commanded,
+        rep = val.validate_commanded(rb, calib, meas, tables.pose_columns(commanded), commanded,
                                      sha, held_out_only=not in_sample)
     write_report(output, as_json, rep, val.to_json, val.summary_lines)
 

@@ -47,20 +47,22 @@ Lengths in mm throughout.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import pandas as pd
 
 from ..errors import PrrucalError
 from ..fit import uncertainty as unc
 from ..fit.calibration import Calibration
 from ..measurement.measurements import Measurements, from_table
 from ..measurement.registration import Registration, off_fit_notes, register_base
-from ..measurement.tables import read_measurements
+from ..measurement.tables import Columns, measurement_columns
 from ..model import kinematics as kin
 from ..model.error_model import target_positions
 from ..model.robot import Robot
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 REPEAT_TOL = 1e-6
 """Two poses repeat when every |d_i − d_i'| ≤ REPEAT_TOL (mm)."""
@@ -260,22 +262,24 @@ def _measured(meas: Measurements) -> np.ndarray:
     return np.where(meas.mask[..., None], meas.points, np.nan)
 
 
-def commanded_poses(meas: Measurements, poses: pd.DataFrame, path: str = "poses",
+def commanded_poses(meas: Measurements, poses: pd.DataFrame | Columns, path: str = "poses",
                     ) -> np.ndarray:
     """(N,3) (z mm, α rad, β rad) of the file's poses, looked up by pose_id in ``poses`` (deg)."""
-    ids = poses["pose_id"].astype(str).tolist()
-    index = pd.Index(ids).get_indexer(meas.pose_ids)
+    row = {str(p): k for k, p in enumerate(np.asarray(poses["pose_id"]).tolist())}
+    index = np.array([row.get(p, -1) for p in meas.pose_ids], dtype=int)
     if (index < 0).any():
         missing = [meas.pose_ids[k] for k in np.flatnonzero(index < 0)]
         more = f" (and {len(missing) - 5} more)" if len(missing) > 5 else ""
         raise PrrucalError(f"{len(missing)} measured pose(s) are not in the poses table: "
                            f"{', '.join(missing[:5])}{more}", path)
-    zab = poses[["z", "alpha", "beta"]].to_numpy(float)[index]
+    zab = np.column_stack([np.asarray(poses[c], dtype=float) for c in ("z", "alpha", "beta")]
+                          )[index]
     return np.column_stack([zab[:, 0], np.radians(zab[:, 1:])])
 
 
 def validate_commanded(robot: Robot, calibration: Calibration, meas: Measurements,
-                       poses: pd.DataFrame, path: str = "poses", sha256: str | None = None,
+                       poses: pd.DataFrame | Columns, path: str = "poses",
+                       sha256: str | None = None,
                        held_out_only: bool = False) -> ValidationReport:
     """Achieved errors of measurements taken after compensation.
 
@@ -306,7 +310,7 @@ def validate_commanded(robot: Robot, calibration: Calibration, meas: Measurement
 
 def read_measurement_file(path: str, robot: Robot) -> Measurements:
     """A measurement CSV (README: File formats) as :class:`Measurements`."""
-    return from_table(read_measurements(path), robot, path)
+    return from_table(measurement_columns(path), robot, path)
 
 
 # ---------------------------------------------------------------- statistics

@@ -88,15 +88,15 @@ def environment(path: str) -> dict[str, dict[str, float]] | None:
     """Mean and range of the measurement table's ``temperature`` (°C), ``pressure`` (hPa)
     and ``humidity`` (%) columns over all its rows, where it has them (None: none, or
     standard input, which cannot be read twice)."""
-    from ..measurement.tables import read_table
+    from ..measurement.tables import read_columns
 
     if path == "-":
         return None
     keys = ("temperature", "pressure", "humidity")
-    df = read_table(path, [], optional_numeric=keys, allow_empty=lambda row, col: True)
+    table = read_columns(path, [], optional_numeric=keys, allow_empty=lambda row, col: True)
     out = {}
-    for k in (k for k in keys if k in df.columns):
-        v = df[k].to_numpy(dtype=float)
+    for k in (k for k in keys if k in table):
+        v = np.asarray(table[k], dtype=float)
         v = v[np.isfinite(v)]
         if v.size:
             out[k] = {"mean": float(v.mean()), "min": float(v.min()), "max": float(v.max())}

@@ -37,7 +37,7 @@ from ..measurement.registration import (
     register_base,
     rigid_fit,
 )
-from ..measurement.tracker import check_units
+from ..measurement.units import check_units
 from ..measurement.weights import Weights, covariances, pose_whitening, with_actuator_noise
 from ..model import error_model as em
 from ..model import kinematics as kin

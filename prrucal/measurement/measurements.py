@@ -3,13 +3,16 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
-import pandas as pd
 
 from ..errors import PrrucalError
 from ..model.robot import BASE, Robot, base_set
-from .tables import SIGMA_COLUMNS, LineNumbers, column_number, is_base, row_lines
+from .tables import SIGMA_COLUMNS, Columns, column_number, is_base, row_lines
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 
 class BaseReferences(dict):
@@ -53,105 +56,125 @@ MIN_SIGMA, MAX_SIGMA = 1e-6, 1e3
 above 1 m a point means nothing."""
 
 
-def _located(df: pd.DataFrame, bad: np.ndarray, column: str, message: str,
+def _located(table: pd.DataFrame | Columns, bad: np.ndarray, column: str, message: str,
              path: str) -> PrrucalError:
-    """The error at the first row of ``df`` flagged in ``bad``, with its file line/column."""
-    line = row_lines(df)[int(np.flatnonzero(bad)[0])]
-    return PrrucalError(message, path, line, column_number(df, column))
+    """The error at the first row of ``table`` flagged in ``bad``, with its file line/column."""
+    line = row_lines(table)[int(np.flatnonzero(bad)[0])]
+    return PrrucalError(message, path, line, column_number(table, column))
 
 
-def _base_sets(rows: pd.DataFrame, columns: list[str]) -> dict[str, dict[str, np.ndarray]]:
-    """Set → name → values of ``columns`` for the base-reference rows, ``base`` first."""
-    names = [base_set(str(p)) for p in rows["pose_id"].tolist()]
+def _numbers(table: pd.DataFrame | Columns, columns: list[str] | tuple[str, ...]) -> np.ndarray:
+    """(n, len(columns)) floats of the named columns."""
+    return np.column_stack([np.asarray(table[c], dtype=float) for c in columns])
+
+
+def _base_sets(pose_ids: list[str], targets: list[str], values: np.ndarray,
+               ) -> dict[str, dict[str, np.ndarray]]:
+    """Set → name → row of ``values`` for base-reference rows, ``base`` first."""
+    names = [base_set(p) for p in pose_ids]
     order = sorted(dict.fromkeys(names), key=lambda s: s != BASE)
-    values = rows[columns].to_numpy(float)
-    targets = rows["target"].tolist()
     out: dict[str, dict[str, np.ndarray]] = {s: {} for s in order}
     for s, t, v in zip(names, targets, values, strict=True):
         out[s][t] = v
     return out
 
 
-def from_table(df: pd.DataFrame, robot: Robot, path: str = "measurements") -> Measurements:
-    """Arrays from a measurement table with columns pose_id,target,d1,d2,d3,x,y,z
-    (optionally sx,sy,sz); base-reference rows have pose_id ``base`` or ``base-<tag>``."""
+def _check_sigmas(table: pd.DataFrame | Columns, path: str) -> None:
+    """A given 1-sigma must lie in MIN_SIGMA..MAX_SIGMA; empty (NaN) is "not given"."""
+    for c in SIGMA_COLUMNS:
+        v = np.asarray(table[c], dtype=float)
+        bad = (v < MIN_SIGMA) | (v > MAX_SIGMA)  # NaN compares False: empty passes
+        if bad.any():
+            raise _located(table, bad, c, f"{c} must be a positive 1-sigma (mm) within "
+                           f"{MIN_SIGMA:g}..{MAX_SIGMA:g}, or empty", path)
+
+
+def from_table(table: pd.DataFrame | Columns, robot: Robot, path: str = "measurements",
+               ) -> Measurements:
+    """Arrays from a measurement table (:class:`Columns` or DataFrame) with columns
+    pose_id,target,d1,d2,d3,x,y,z (optionally sx,sy,sz); base-reference rows have pose_id
+    ``base`` or ``base-<tag>``."""
     names = robot.target_names
-    base_rows_mask = is_base(df["pose_id"].tolist())
-    targets = df["target"].to_numpy(dtype=object)
+    ids = [str(p) for p in np.asarray(table["pose_id"]).tolist()]
+    base_rows_mask = is_base(ids)
+    targets = np.asarray(table["target"], dtype=object)
     bad = base_rows_mask & ~np.isin(targets, list(robot.base_references))
     if bad.any():
-        raise _located(df, bad, "target", f"base reference '{targets[bad][0]}' is not in "
+        raise _located(table, bad, "target", f"base reference '{targets[bad][0]}' is not in "
                        f"robot.yaml (known: {', '.join(robot.base_references)})", path)
     bad = ~base_rows_mask & ~np.isin(targets, names)
     if bad.any():
-        raise _located(df, bad, "target", f"target '{targets[bad][0]}' is not in robot.yaml "
-                       f"(known: {', '.join(names)})", path)
-    has_sigmas = all(c in df.columns for c in SIGMA_COLUMNS)
+        raise _located(table, bad, "target", f"target '{targets[bad][0]}' is not in "
+                       f"robot.yaml (known: {', '.join(names)})", path)
+    has_sigmas = all(c in table.columns for c in SIGMA_COLUMNS)
     if has_sigmas:
-        for c in SIGMA_COLUMNS:  # empty (NaN) is "not given"; a given 1-sigma must be > 0
-            v = df[c].to_numpy(float)
-            bad = (v < MIN_SIGMA) | (v > MAX_SIGMA)  # NaN compares False: empty passes
-            if bad.any():
-                raise _located(df, bad, c, f"{c} must be a positive 1-sigma (mm) within "
-                               f"{MIN_SIGMA:g}..{MAX_SIGMA:g}, or empty", path)
-    base_rows = df[base_rows_mask]
-    base = BaseReferences(_base_sets(base_rows, ["x", "y", "z"]))
-    base_sigmas = _base_sets(base_rows, list(SIGMA_COLUMNS)) if has_sigmas else {}
-    rows = df[~base_rows_mask]
-    pose_ids = list(dict.fromkeys(rows["pose_id"]))
+        _check_sigmas(table, path)
+    xyz = _numbers(table, ["x", "y", "z"])
+    sig = _numbers(table, SIGMA_COLUMNS) if has_sigmas else None
+    base_ids = [p for p, b in zip(ids, base_rows_mask, strict=True) if b]
+    base_targets = targets[base_rows_mask].tolist()
+    base = BaseReferences(_base_sets(base_ids, base_targets, xyz[base_rows_mask]))
+    base_sigmas = (_base_sets(base_ids, base_targets, sig[base_rows_mask])
+                   if sig is not None else {})
+    rows = ~base_rows_mask
+    row_ids = [p for p, r in zip(ids, rows, strict=True) if r]
+    pose_ids = list(dict.fromkeys(row_ids))
     if not pose_ids:
         raise PrrucalError("no measured poses (only base references)", path)
     index = {p: k for k, p in enumerate(pose_ids)}
+    col = {t: k for k, t in enumerate(names)}
     d = np.full((len(pose_ids), 3), np.nan)
     points = np.full((len(pose_ids), len(names), 3), np.nan)
-    col = {t: k for k, t in enumerate(names)}
-    pi = rows["pose_id"].map(index).to_numpy()
-    ti = rows["target"].map(col).to_numpy()
-    setp = rows[["d1", "d2", "d3"]].to_numpy(float)
+    pi = np.array([index[p] for p in row_ids], dtype=int)
+    ti = np.array([col[t] for t in targets[rows].tolist()], dtype=int)
+    setp = _numbers(table, ["d1", "d2", "d3"])[rows]
     d[pi] = setp
-    points[pi, ti] = rows[["x", "y", "z"]].to_numpy(float)
+    points[pi, ti] = xyz[rows]
     sigmas = None
-    if has_sigmas:
+    if sig is not None:
         sigmas = np.full_like(points, np.nan)
-        sigmas[pi, ti] = rows[list(SIGMA_COLUMNS)].to_numpy(float)
+        sigmas[pi, ti] = sig[rows]
     spread = np.abs(setp - d[pi]).max(axis=1) if len(pi) else np.zeros(0)
-    bad = np.zeros(len(df), bool)
-    bad[np.flatnonzero(~base_rows_mask)[spread > 1e-9]] = True
+    bad = np.zeros(len(ids), bool)
+    bad[np.flatnonzero(rows)[spread > 1e-9]] = True
     if bad.any():
-        raise _located(df, bad, "d1", f"pose '{df['pose_id'].to_numpy()[bad][0]}' has rows "
+        raise _located(table, bad, "d1", f"pose '{np.asarray(ids)[bad][0]}' has rows "
                        "with different setpoints d1..d3", path)
     return Measurements(pose_ids, d, points, np.isfinite(points).all(axis=2), base, sigmas,
                         base_sigmas)
 
 
-def table_sets(df: pd.DataFrame) -> list[str]:
+def _set_names(table: Columns) -> np.ndarray:
+    """The ``set`` cell of every row as text (empty where blank)."""
+    return np.array(["" if v is None or v != v else str(v) for v in table["set"].tolist()],
+                    dtype=object)
+
+
+def table_sets(table: Columns) -> list[str]:
     """The table's non-empty ``set`` values over its pose rows (base references have none)."""
-    if "set" not in df.columns:
+    if "set" not in table:
         return []
-    poses = ~is_base(df["pose_id"].tolist())
-    return sorted(set(df.loc[poses, "set"].astype(str)) - {"", "nan"})
+    poses = ~is_base(table["pose_id"].tolist())
+    return sorted(set(_set_names(table)[poses].tolist()) - {"", "nan"})
 
 
-def select_set(df: pd.DataFrame, subset: str | None, path: str = "measurements",
-               require_set: bool = False) -> pd.DataFrame:
+def select_set(table: Columns, subset: str | None, path: str = "measurements",
+               require_set: bool = False) -> Columns:
     """The rows of one ``set`` (``--set NAME``) and every base reference; ``all`` or None
     keeps every row. With ``require_set``, a table of more than one set must name one
     (identify never mixes validation poses into a fit by default). Kept rows keep their
     file line numbers, so later errors still point into the file."""
-    sets = table_sets(df)
+    sets = table_sets(table)
     if subset is None and require_set and len(sets) > 1:
         raise PrrucalError(f"the table has a 'set' column ({', '.join(sets)}): give "
                            "--set NAME to fit those poses, or --set all", path)
     if subset is None or subset == "all":
-        return df
-    if "set" not in df.columns:
+        return table
+    if "set" not in table:
         raise PrrucalError(f"--set {subset}: the table has no 'set' column", path)
-    base = is_base(df["pose_id"].tolist())
-    keep = base | (df["set"].astype(str) == subset).to_numpy()
+    base = is_base(table["pose_id"].tolist())
+    keep = base | (_set_names(table) == subset)
     if not (keep & ~base).any():
         raise PrrucalError(f"--set {subset}: no poses in that set (sets: "
                            f"{', '.join(sets) or 'none'})", path)
-    lines = [n for n, k in zip(row_lines(df), keep) if k]
-    out = df[keep].reset_index(drop=True)
-    out.attrs["lines"] = LineNumbers(lines)
-    return out
+    return table.rows(keep)

@@ -91,6 +91,12 @@ class Columns:
         """(n, len(names)) floats of the named columns."""
         return np.column_stack([np.asarray(self.data[c], dtype=float) for c in names])
 
+    def rows(self, keep: np.ndarray) -> Columns:
+        """The rows where ``keep`` is True, with their file lines."""
+        lines = None if self.lines is None else LineNumbers(np.asarray(self.lines)[keep].tolist())
+        return Columns({k: v[keep] for k, v in self.data.items()}, self.path, lines,
+                       self.header_line, self.numbers)
+
     def frame(self) -> pd.DataFrame:
         """The DataFrame, with ``attrs`` as :func:`read_table` gives them."""
         import pandas as pd
@@ -438,12 +444,17 @@ def _base_actuators_empty(row: dict[str, str], column: str) -> bool:
 MEASUREMENT_COLUMNS = ["pose_id", "target", "d1", "d2", "d3", "x", "y", "z"]
 
 
-def read_measurements(path: str | Path) -> pd.DataFrame:
+def measurement_columns(path: str | Path) -> Columns:
     """Measurement CSV: ``pose_id,target,d1,d2,d3,x,y,z``; base-reference rows (``base``,
     ``base-<tag>``) have empty d1..d3; optional ``sx,sy,sz`` (mm, empty where unknown)."""
-    return read_table(path, MEASUREMENT_COLUMNS, MEASUREMENT_COLUMNS[2:],
-                      key=["pose_id", "target"], optional_numeric=SIGMA_COLUMNS,
-                      allow_empty=_base_actuators_empty)
+    return read_columns(path, MEASUREMENT_COLUMNS, MEASUREMENT_COLUMNS[2:],
+                        key=["pose_id", "target"], optional_numeric=SIGMA_COLUMNS,
+                        allow_empty=_base_actuators_empty)
+
+
+def read_measurements(path: str | Path) -> pd.DataFrame:
+    """:func:`measurement_columns` as a DataFrame."""
+    return measurement_columns(path).frame()
 
 
 def _cells(values: Any, float_format: str) -> list[str]:

@@ -6,13 +6,16 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-import pandas as pd
 
 from ..errors import PrrucalError
 from ..model.robot import Robot, unknown_name
 from .tables import column_number, row_lines
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 UNITS = {"mm": 1.0, "m": 1000.0, "in": 25.4}
 """Millimetres per unit of the tracker file."""
@@ -29,7 +32,7 @@ def unit_scale(units: str) -> float:
 def _points(points: pd.DataFrame | Mapping[str, np.ndarray]
             ) -> tuple[list[str], np.ndarray, list[int | None], int | None]:
     """Names, (M, 3) coordinates, lines and the target column of base-reference points."""
-    if isinstance(points, pd.DataFrame):
+    if not isinstance(points, Mapping):  # a table of rows
         names = [str(n) for n in points["target"].tolist()]
         xyz = points[["x", "y", "z"]].to_numpy(dtype=float).reshape(-1, 3)
         return names, xyz, list(row_lines(points)), column_number(points, "target")
@@ -104,6 +107,8 @@ def check_target_units(poses: pd.DataFrame, robot: Robot, path: str | Path | Non
     names = robot.target_names
     if len(names) < 2 or poses.empty:
         return
+    import pandas as pd  # here: only import's tracker tables come here
+
     codes, _ = pd.factorize(poses["pose_id"])
     slot = np.array([names.index(t) for t in poses["target"].tolist()])
     grid = np.full((codes.max() + 1, len(names), 3), np.nan)
