@@ -249,7 +249,9 @@ def demo_summary(folder: Path, seconds: float) -> Table:
               f"{v['complete']['after']['max']:.4f}", f"{v['u-ignored']['after']['max']:.4f}")
     t.add_row("improvement", "", f"{v['complete']['improvement_percent']:.1f} %",
               f"{v['u-ignored']['improvement_percent']:.1f} %")
-    driven = {k: dm.drive_compensated(folder, f"cal-{k}.yaml") for k in ("complete", "u-ignored")}
+    models = ("complete", "u-ignored")
+    driven = dict(zip(models, dm.drive_compensated(folder, [f"cal-{k}.yaml" for k in models]),
+                      strict=True))
     t.add_row("virtual machine: z RMS (mm)", f"{driven['complete'].nominal_rms[0]:.4f}",
               f"{driven['complete'].corrected_rms[0]:.4f}",
               f"{driven['u-ignored'].corrected_rms[0]:.4f}")

@@ -12,7 +12,7 @@ from __future__ import annotations
 import importlib.util
 import os
 import shutil
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -95,27 +95,29 @@ class Driven:
     corrected_rms: np.ndarray
 
 
-def drive_compensated(workdir: Path, calibration: str = "cal-complete.yaml",
-                      n: int = 50) -> Driven:
-    """Command n random poses with nominal and with calibrated setpoints on the demo machine
-    (the one ``prrucal simulate --truth truth.yaml`` saved)."""
+def drive_compensated(workdir: Path, calibrations: Sequence[str] = ("cal-complete.yaml",),
+                      n: int = 50) -> list[Driven]:
+    """Command n random poses with nominal and with each calibration's setpoints on the demo
+    machine (the one ``prrucal simulate --truth truth.yaml`` saved)."""
     robot = load_robot(workdir / "robot.yaml")
     machine = load_machine(workdir / "truth.yaml", robot)
-    model = load_calibration(workdir / calibration, robot).model
     rng = np.random.default_rng(99)
     zab = np.column_stack([rng.uniform(*robot.z_limits, n),
                            rng.uniform(-robot.tilt, robot.tilt, (n, 2)) * 0.8])
     nominal = kin.inverse(kin.Model.nominal(robot), *zab.T)
-    corrected = kin.inverse(model, *zab.T)
-    ok = nominal.ok & corrected.ok
-    out = []
-    for res in (nominal, corrected):
+
+    def rms(res: kin.KinematicsResult, ok: np.ndarray) -> np.ndarray:
         T, reached = machine.forward(res.d[ok])
-        got = kin.pose_coords(T[reached])[:, 2:5]
-        err = got - zab[ok][reached]
+        err = kin.pose_coords(T[reached])[:, 2:5] - zab[ok][reached]
         err[:, 1:] = np.degrees(err[:, 1:])
-        out.append(np.sqrt(np.mean(err**2, axis=0)))
-    return Driven(out[0], out[1])
+        return np.sqrt(np.mean(err**2, axis=0))
+
+    out = []
+    for name in calibrations:
+        corrected = kin.inverse(load_calibration(workdir / name, robot).model, *zab.T)
+        ok = nominal.ok & corrected.ok
+        out.append(Driven(rms(nominal, ok), rms(corrected, ok)))
+    return out
 
 
 @dataclass
@@ -132,9 +134,9 @@ def seen_points(workdir: Path) -> Seen:
     """Count the visible target points: plan (poses.csv) against measurement (measurements.csv)."""
     from ..measurement import tables
 
-    poses = tables.read_poses(workdir / "poses.csv")
-    meas = tables.read_measurements(workdir / "measurements.csv")
-    planned = int(poses["targets"].astype(str).str.split().str.len().sum())
+    poses = tables.pose_columns(workdir / "poses.csv")
+    meas = tables.measurement_columns(workdir / "measurements.csv")
+    planned = sum(len(str(t).split()) for t in poses["targets"].tolist())
     total = len(poses) * len(load_robot(workdir / "robot.yaml").targets)
     return Seen(planned, int((~tables.is_base(meas["pose_id"].tolist())).sum()), total)
 
