@@ -1,6 +1,7 @@
 """Stage 3, the fit: identify the geometric errors from the measurements, and how well.
 
 - ``identifiability``: which parameters a pose set determines, and what absorbs the others
+- ``pivoted_qr``: column-pivoted QR in numpy (the order in which columns are determined)
 - ``identify``: the iterative identification (TLS or LS), outliers, convergence
 - ``result``: what an identification returns (estimate, statuses, statistics)
 - ``diagnostics``: bias bounds, correlations, the prior check, a divergence's cause
