@@ -36,7 +36,7 @@ def require() -> Any:
 
 STYLE = {"svg.fonttype": "none", "svg.hashsalt": "prrucal", "font.size": 8,
          "axes.titlesize": 9, "axes.grid": True, "grid.alpha": 0.3,
-         "font.family": "sans-serif"}
+         "font.family": "sans-serif", "axes.titley": 1.0}
 """matplotlib settings of the report's figures, applied only while one is drawn."""
 F = TypeVar("F", bound=Callable[..., str])
 
@@ -93,19 +93,63 @@ def pose_residuals(groups: list[dict[str, Any]]) -> str:
             if g[f"rms_{key}"] is not None:
                 ax.axhline(g[f"rms_{key}"], color=colour, ls="--", lw=1,
                            label=f"RMS {g[f'rms_{key}']:.4f} mm")
-        ax.set_yscale("log")
-        top = np.nanmax([np.nanmax(g[k], initial=np.nan) for k in ("before", "after")
-                         if g[k] is not None])
-        if np.isfinite(top) and top > 0:
-            ax.set_ylim(top=top * 6)  # room for the legend above the points
+        _log_scale(ax, [g[k] for k in ("before", "after") if g[k] is not None])
         ax.set_title(g["title"])
         ax.set_ylabel("3-D error (mm)")
-        ax.set_xlabel("pose")
         step = max(1, len(x) // 30)
-        ax.set_xticks(x[::step], [str(p) for p in g["pose_ids"][::step]], rotation=90,
-                      fontsize=6)
+        _pose_axis(ax, x[::step], [str(p) for p in g["pose_ids"][::step]])
         ax.legend(fontsize=7, ncol=4, loc="upper right", framealpha=0.8)
     return _svg(fig)
+
+
+def _pose_axis(ax: Any, x: np.ndarray, labels: list[str]) -> None:
+    """The x axis of poses as texts, grid lines and tick marks, each kind one artist but the
+    texts (as ticks they take four times as long to draw); the axis label under the longest."""
+    from matplotlib import rcParams as rc
+    from matplotlib.markers import TICKDOWN
+    from matplotlib.transforms import offset_copy
+
+    ax.set_xticks([])
+    below = ax.get_xaxis_transform()
+    ax.vlines(x, 0, 1, transform=below, colors=rc["grid.color"], alpha=rc["grid.alpha"],
+              linewidths=rc["grid.linewidth"])
+    ax.plot(x, np.zeros(len(x)), ls="", marker=TICKDOWN, ms=rc["xtick.major.size"],
+            mew=rc["xtick.major.width"], color=rc["xtick.color"], transform=below,
+            clip_on=False)
+    at = offset_copy(below, ax.figure, y=-7, units="points")
+    texts = [ax.text(xi, 0, t, transform=at, rotation=90, ha="center", va="top", fontsize=6)
+             for xi, t in zip(x, labels)]
+    longest = max(texts, key=lambda t: len(t.get_text()))
+    ax.annotate("pose", (0.5, 0), xycoords=("axes fraction", longest), xytext=(0, -4),
+                textcoords="offset points", ha="center", va="top")
+
+
+SUPERSCRIPT = str.maketrans("-0123456789", "⁻⁰¹²³⁴⁵⁶⁷⁸⁹")
+
+
+def _log_scale(ax: Any, values: list[np.ndarray]) -> None:
+    """A log y axis from at least two decades below to 6× the largest value (room for the
+    legend): decades labelled 10⁻² as plain text (mathtext's parser takes 0.3 s to build),
+    the minor ticks one artist (as ticks, 30 per axis take longer than the points)."""
+    from matplotlib import rcParams as rc
+    from matplotlib.markers import TICKLEFT
+    from matplotlib.ticker import FuncFormatter, NullLocator
+
+    ax.set_yscale("log")
+    ax.yaxis.set_major_formatter(FuncFormatter(
+        lambda y, _: "10" + str(round(np.log10(y))).translate(SUPERSCRIPT)))
+    ax.yaxis.set_minor_locator(NullLocator())
+    top = np.nanmax([np.nanmax(v, initial=np.nan) for v in values] or [np.nan])
+    if not (np.isfinite(top) and top > 0):
+        return
+    lo, hi = min(ax.get_ylim()[0], top * 6e-2), top * 6
+    ax.set_ylim(lo, hi)
+    decades = 10.0 ** np.arange(np.floor(np.log10(lo)), np.ceil(np.log10(hi)))
+    minor = (np.arange(2, 10) * decades[:, None]).ravel()
+    minor = minor[(minor >= lo) & (minor <= hi)]
+    ax.plot(np.zeros(len(minor)), minor, ls="", marker=TICKLEFT, ms=rc["ytick.minor.size"],
+            mew=rc["ytick.minor.width"], color=rc["ytick.color"],
+            transform=ax.get_yaxis_transform(), clip_on=False)
 
 
 @_styled
@@ -123,11 +167,12 @@ def histograms(groups: list[dict[str, Any]]) -> str:
         bins = np.linspace(0.0, max(v.max() for v in values) * 1.02, 25)
         for g, colour in zip(groups, GROUP_COLOURS):
             if g[key] is not None and g[key].size:
-                ax.hist(g[key], bins=bins, color=colour, alpha=0.55, label=g["title"])
+                ax.hist(g[key], bins=bins, histtype="stepfilled", color=colour, alpha=0.55,
+                        label=g["title"])
         ax.set_title(f"{name}")
         ax.set_xlabel("3-D error of a target point (mm)")
         ax.set_ylabel("points (count)")
-        ax.legend(fontsize=7)
+        ax.legend(fontsize=7, loc="upper right")
     return _svg(fig)
 
 
@@ -137,10 +182,12 @@ def workspace(z: np.ndarray, tilt: np.ndarray, before: np.ndarray | None, after:
     """Per-pose 3-D error over the workspace: z (mm) against tilt (deg), coloured by error."""
     panels = [(e, n) for e, n in ((before, "nominal model"), (after, "calibrated model"))
               if e is not None]
-    fig, axes = _figure(2.6, 1, len(panels), (0.55, 0.6, 0.45, 0.25, 0, 1.1))
+    fig, axes = _figure(2.6, 1, len(panels), (0.55, 1.05, 0.45, 0.25, 0, 1.55))
     for ax, (e, name) in zip(axes[0], panels):
         sc = ax.scatter(tilt, z, c=e, cmap="viridis", s=28, edgecolors="k", linewidths=0.3)
-        fig.colorbar(sc, ax=ax, label="3-D error (mm)")
+        cax = ax.inset_axes((1.06, 0.0, 0.055, 1.0))  # by hand: colorbar(ax=) takes 2× as long
+        cax.grid(False)
+        fig.colorbar(sc, cax=cax, label="3-D error (mm)")
         ax.set_title(f"{title}: {name}")
         ax.set_xlabel("tilt of the platform (deg)")
         ax.set_ylabel("z (mm)")
@@ -158,7 +205,7 @@ def parameters(rows: list[dict[str, Any]]) -> str:
     groups = [(a, [r for r in rows if r["angle"] == a]) for a in (False, True)]
     groups = [(a, g) for a, g in groups if g]
     height = max(1.6, 0.9 + 0.16 * max((len(g) for _, g in groups), default=1))
-    fig, axes = _figure(height, 1, max(len(groups), 1), (1.3, 0.1, 0.45, 0.25, 0, 1.4))
+    fig, axes = _figure(height, 1, max(len(groups), 1), (1.3, 0.3, 0.45, 0.25, 0, 1.4))
     for ax, (angle, group) in zip(axes[0], groups):
         _parameter_panel(ax, group)
         unit = "mrad" if angle else "mm"
@@ -173,9 +220,8 @@ def _parameter_panel(ax: Any, rows: list[dict[str, Any]]) -> None:
     y = np.arange(len(rows))[::-1]
     reach = [abs(r["value"]) + 2 * (r["sigma"] or 0.0) for r in rows]
     span = max(max(reach, default=0.0) * 1.15, 1e-3)
-    for yi, r in zip(y, rows):
-        ax.errorbar(r["value"], yi, xerr=2 * (r["sigma"] or 0.0), fmt="o", color=AFTER,
-                    ms=3.5, capsize=2, lw=1)
+    ax.errorbar([r["value"] for r in rows], y, xerr=[2 * (r["sigma"] or 0.0) for r in rows],
+                fmt="o", color=AFTER, ms=3.5, capsize=2, lw=1)
     ax.axvline(0.0, color="k", lw=0.6)
     ax.set_xlim(-span, span)
     ax.set_yticks(y, [r["label"] for r in rows], fontsize=6.5)
