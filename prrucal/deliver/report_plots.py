@@ -82,7 +82,10 @@ def pose_residuals(groups: list[dict[str, Any]]) -> str:
     Each group: ``title``, ``pose_ids`` (n,), ``before`` and ``after`` (n,) or None, and the
     validation ``rms_before`` / ``rms_after`` drawn as dashed lines.
     """
-    fig, axes = _figure(2.3 * len(groups), len(groups), 1, (0.6, 0.1, 0.5, 0.25, 0.8, 0))
+    longest = max((len(str(p)) for g in groups for p in g["pose_ids"]), default=0)
+    ids = 0.05 * max(0, longest - 4)  # inches more under each panel for ids longer than C001
+    fig, axes = _figure((2.3 + ids) * len(groups), len(groups), 1,
+                        (0.6, 0.1, 0.5 + ids, 0.25, 0.8 + ids, 0))
     for ax, g in zip(axes[:, 0], groups):
         x = np.arange(len(g["pose_ids"]))
         for key, colour, marker in (("before", BEFORE, "s"), ("after", AFTER, "o")):
@@ -103,25 +106,41 @@ def pose_residuals(groups: list[dict[str, Any]]) -> str:
 
 
 def _pose_axis(ax: Any, x: np.ndarray, labels: list[str]) -> None:
-    """The x axis of poses as texts, grid lines and tick marks, each kind one artist but the
-    texts (as ticks they take four times as long to draw); the axis label under the longest."""
-    from matplotlib import rcParams as rc
-    from matplotlib.markers import TICKDOWN
+    """The poses' x axis drawn as ticks look: grid lines and tick marks one artist each, the
+    ids texts (as ticks, 40 of them take longer than the rest of the figure), the axis
+    label under the longest id."""
+    import matplotlib as mpl
     from matplotlib.transforms import offset_copy
 
+    rc = mpl.rcParams
     ax.set_xticks([])
     below = ax.get_xaxis_transform()
     ax.vlines(x, 0, 1, transform=below, colors=rc["grid.color"], alpha=rc["grid.alpha"],
               linewidths=rc["grid.linewidth"])
-    ax.plot(x, np.zeros(len(x)), ls="", marker=TICKDOWN, ms=rc["xtick.major.size"],
-            mew=rc["xtick.major.width"], color=rc["xtick.color"], transform=below,
-            clip_on=False)
-    at = offset_copy(below, ax.figure, y=-7, units="points")
+    _tick_marks(ax, x, "x", "major")
+    at = offset_copy(below, ax.figure, y=-rc["xtick.major.size"] - rc["xtick.major.pad"],
+                     units="points")
     texts = [ax.text(xi, 0, t, transform=at, rotation=90, ha="center", va="top", fontsize=6)
              for xi, t in zip(x, labels)]
-    longest = max(texts, key=lambda t: len(t.get_text()))
-    ax.annotate("pose", (0.5, 0), xycoords=("axes fraction", longest), xytext=(0, -4),
-                textcoords="offset points", ha="center", va="top")
+    longest = max(texts, key=lambda t: len(t.get_text()), default=ax)
+    ax.annotate("pose", (0.5, 0), xycoords=("axes fraction", longest),
+                xytext=(0, -rc["axes.labelpad"]), textcoords="offset points", ha="center",
+                va="top")
+
+
+def _tick_marks(ax: Any, at: np.ndarray, axis: str, size: str) -> None:
+    """Tick marks (no labels, no grid) at data positions ``at`` on the x or y axis, as one
+    artist."""
+    import matplotlib as mpl
+    from matplotlib.markers import TICKDOWN, TICKLEFT
+
+    rc = mpl.rcParams
+    zero = np.zeros(len(at))
+    xy, marker, transform = (((at, zero), TICKDOWN, ax.get_xaxis_transform()) if axis == "x"
+                             else ((zero, at), TICKLEFT, ax.get_yaxis_transform()))
+    ax.plot(*xy, ls="", marker=marker, ms=rc[f"{axis}tick.{size}.size"],
+            mew=rc[f"{axis}tick.{size}.width"], color=rc[f"{axis}tick.color"],
+            transform=transform, clip_on=False)
 
 
 SUPERSCRIPT = str.maketrans("-0123456789", "⁻⁰¹²³⁴⁵⁶⁷⁸⁹")
@@ -130,9 +149,7 @@ SUPERSCRIPT = str.maketrans("-0123456789", "⁻⁰¹²³⁴⁵⁶⁷⁸⁹")
 def _log_scale(ax: Any, values: list[np.ndarray]) -> None:
     """A log y axis from at least two decades below to 6× the largest value (room for the
     legend): decades labelled 10⁻² as plain text (mathtext's parser takes 0.3 s to build),
-    the minor ticks one artist (as ticks, 30 per axis take longer than the points)."""
-    from matplotlib import rcParams as rc
-    from matplotlib.markers import TICKLEFT
+    minor tick marks one artist (as ticks, 30 take longer than the points)."""
     from matplotlib.ticker import FuncFormatter, NullLocator
 
     ax.set_yscale("log")
@@ -146,10 +163,7 @@ def _log_scale(ax: Any, values: list[np.ndarray]) -> None:
     ax.set_ylim(lo, hi)
     decades = 10.0 ** np.arange(np.floor(np.log10(lo)), np.ceil(np.log10(hi)))
     minor = (np.arange(2, 10) * decades[:, None]).ravel()
-    minor = minor[(minor >= lo) & (minor <= hi)]
-    ax.plot(np.zeros(len(minor)), minor, ls="", marker=TICKLEFT, ms=rc["ytick.minor.size"],
-            mew=rc["ytick.minor.width"], color=rc["ytick.color"],
-            transform=ax.get_yaxis_transform(), clip_on=False)
+    _tick_marks(ax, minor[(minor >= lo) & (minor <= hi)], "y", "minor")
 
 
 @_styled
