@@ -18,9 +18,8 @@ from ..errors import PrrucalError
 
 WIDTH = 6.7
 """Figure width (inches): 17 cm, the text width of an A4 page."""
-BEFORE, AFTER, HELD = "#9a9a9a", "#1f5fa8", "#c0392b"
+BEFORE, AFTER = "#9a9a9a", "#1f5fa8"
 GROUP_COLOURS = ("#1f5fa8", "#d9822b", "#3a9a5b")
-
 
 
 def require() -> Any:
