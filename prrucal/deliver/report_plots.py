@@ -185,7 +185,7 @@ def histograms(groups: list[dict[str, Any]]) -> str:
         ax.set_title(f"{name}")
         ax.set_xlabel("3-D error of a target point (mm)")
         ax.set_ylabel("points (count)")
-        ax.legend(fontsize=7, loc="upper right")
+        ax.legend(fontsize=7)
     return _svg(fig)
 
 
