@@ -130,12 +130,12 @@ def test_workspace_colours_every_pose_with_a_scale_beside_each_panel():
                        np.array([0.01, 0.02, 0.015, 0.03]), "held-out poses")
     axes = panels(svg)
     assert len(axes) == 4  # two panels, each with its colour bar
-    for ax, name in zip(axes[::2], ("nominal model", "calibrated model")):
-        assert {f"held-out poses: {name}", "z (mm)", "tilt of the platform (deg)"} <= set(
-            texts(ax))
+    words = [texts(ax) for ax in axes]
+    for name in ("nominal model", "calibrated model"):
+        ax = next(a for a, w in zip(axes, words) if f"held-out poses: {name}" in w)
+        assert {"z (mm)", "tilt of the platform (deg)"} <= set(texts(ax))
         assert len([u for u in own(ax, "use") if "fill: #" in u.get("style", "")]) == len(z)
-    for cbar in axes[1::2]:
-        assert "3-D error (mm)" in texts(cbar)
+    assert sum("3-D error (mm)" in w for w in words) == 2
 
 
 def test_parameters_draw_each_identified_row_with_its_bar():

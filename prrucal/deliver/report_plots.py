@@ -195,12 +195,10 @@ def workspace(z: np.ndarray, tilt: np.ndarray, before: np.ndarray | None, after:
     """Per-pose 3-D error over the workspace: z (mm) against tilt (deg), coloured by error."""
     panels = [(e, n) for e, n in ((before, "nominal model"), (after, "calibrated model"))
               if e is not None]
-    fig, axes = _figure(2.6, 1, len(panels), (0.55, 1.05, 0.45, 0.25, 0, 1.55))
+    fig, axes = _figure(2.6, 1, len(panels), (0.55, 0.6, 0.45, 0.25, 0, 1.1))
     for ax, (e, name) in zip(axes[0], panels):
         sc = ax.scatter(tilt, z, c=e, cmap="viridis", s=28, edgecolors="k", linewidths=0.3)
-        cax = ax.inset_axes((1.06, 0.0, 0.055, 1.0))  # by hand: colorbar(ax=) takes 2× as long
-        cax.grid(False)
-        fig.colorbar(sc, cax=cax, label="3-D error (mm)")
+        fig.colorbar(sc, ax=ax, label="3-D error (mm)")
         ax.set_title(f"{title}: {name}")
         ax.set_xlabel("tilt of the platform (deg)")
         ax.set_ylabel("z (mm)")
