@@ -105,9 +105,9 @@ def pose_residuals(groups: list[dict[str, Any]]) -> str:
 
 
 def _pose_axis(ax: Any, x: np.ndarray, labels: list[str]) -> None:
-    """The poses' x axis drawn as ticks look: grid lines and tick marks one artist each, the
-    ids texts (as ticks, 40 of them take longer than the rest of the figure), the axis
-    label under the longest id."""
+    """The poses' x axis, looking as ticks do: grid lines and tick marks one artist each,
+    the ids texts (as 40 ticks they nearly doubled the figure's time), the axis label under
+    the longest id."""
     import matplotlib as mpl
     from matplotlib.transforms import offset_copy
 
@@ -147,8 +147,9 @@ SUPERSCRIPT = str.maketrans("-0123456789", "⁻⁰¹²³⁴⁵⁶⁷⁸⁹")
 
 def _log_scale(ax: Any, values: list[np.ndarray]) -> None:
     """A log y axis from at least two decades below to 6× the largest value (room for the
-    legend): decades labelled 10⁻² as plain text (mathtext's parser takes 0.3 s to build),
-    minor tick marks one artist (as ticks, 30 take longer than the points)."""
+    legend): decades labelled 10⁻² as plain text (mathtext's parser takes 0.1 s to build),
+    minor tick marks one artist (as 30 ticks a panel they took a third of the figure's
+    time)."""
     from matplotlib.ticker import FuncFormatter, NullLocator
 
     ax.set_yscale("log")
