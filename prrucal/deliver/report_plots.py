@@ -18,9 +18,8 @@ from ..errors import PrrucalError
 
 WIDTH = 6.7
 """Figure width (inches): 17 cm, the text width of an A4 page."""
-BEFORE, AFTER, HELD = "#9a9a9a", "#1f5fa8", "#c0392b"
+BEFORE, AFTER = "#9a9a9a", "#1f5fa8"
 GROUP_COLOURS = ("#1f5fa8", "#d9822b", "#3a9a5b")
-
 
 
 def require() -> Any:
@@ -36,7 +35,7 @@ def require() -> Any:
 
 STYLE = {"svg.fonttype": "none", "svg.hashsalt": "prrucal", "font.size": 8,
          "axes.titlesize": 9, "axes.grid": True, "grid.alpha": 0.3,
-         "font.family": "sans-serif"}
+         "font.family": "sans-serif", "axes.titley": 1.0}
 """matplotlib settings of the report's figures, applied only while one is drawn."""
 F = TypeVar("F", bound=Callable[..., str])
 
@@ -82,7 +81,10 @@ def pose_residuals(groups: list[dict[str, Any]]) -> str:
     Each group: ``title``, ``pose_ids`` (n,), ``before`` and ``after`` (n,) or None, and the
     validation ``rms_before`` / ``rms_after`` drawn as dashed lines.
     """
-    fig, axes = _figure(2.3 * len(groups), len(groups), 1, (0.6, 0.1, 0.5, 0.25, 0.8, 0))
+    longest = max((len(str(p)) for g in groups for p in g["pose_ids"]), default=0)
+    ids = 0.05 * max(0, longest - 4)  # inches more under each panel for ids longer than C001
+    fig, axes = _figure((2.3 + ids) * len(groups), len(groups), 1,
+                        (0.6, 0.1, 0.5 + ids, 0.25, 0.8 + ids, 0))
     for ax, g in zip(axes[:, 0], groups):
         x = np.arange(len(g["pose_ids"]))
         for key, colour, marker in (("before", BEFORE, "s"), ("after", AFTER, "o")):
@@ -93,19 +95,75 @@ def pose_residuals(groups: list[dict[str, Any]]) -> str:
             if g[f"rms_{key}"] is not None:
                 ax.axhline(g[f"rms_{key}"], color=colour, ls="--", lw=1,
                            label=f"RMS {g[f'rms_{key}']:.4f} mm")
-        ax.set_yscale("log")
-        top = np.nanmax([np.nanmax(g[k], initial=np.nan) for k in ("before", "after")
-                         if g[k] is not None])
-        if np.isfinite(top) and top > 0:
-            ax.set_ylim(top=top * 6)  # room for the legend above the points
+        _log_scale(ax, [g[k] for k in ("before", "after") if g[k] is not None])
         ax.set_title(g["title"])
         ax.set_ylabel("3-D error (mm)")
-        ax.set_xlabel("pose")
         step = max(1, len(x) // 30)
-        ax.set_xticks(x[::step], [str(p) for p in g["pose_ids"][::step]], rotation=90,
-                      fontsize=6)
+        _pose_axis(ax, x[::step], [str(p) for p in g["pose_ids"][::step]])
         ax.legend(fontsize=7, ncol=4, loc="upper right", framealpha=0.8)
     return _svg(fig)
+
+
+def _pose_axis(ax: Any, x: np.ndarray, labels: list[str]) -> None:
+    """The poses' x axis, looking as ticks do: grid lines and tick marks one artist each,
+    the ids texts (as 40 ticks they nearly doubled the figure's time), the axis label under
+    the longest id."""
+    import matplotlib as mpl
+    from matplotlib.transforms import offset_copy
+
+    rc = mpl.rcParams
+    ax.set_xticks([])
+    below = ax.get_xaxis_transform()
+    ax.vlines(x, 0, 1, transform=below, colors=rc["grid.color"], alpha=rc["grid.alpha"],
+              linewidths=rc["grid.linewidth"])
+    _tick_marks(ax, x, "x", "major")
+    at = offset_copy(below, ax.figure, y=-rc["xtick.major.size"] - rc["xtick.major.pad"],
+                     units="points")
+    texts = [ax.text(xi, 0, t, transform=at, rotation=90, ha="center", va="top", fontsize=6)
+             for xi, t in zip(x, labels)]
+    longest = max(texts, key=lambda t: len(t.get_text()), default=ax)
+    ax.annotate("pose", (0.5, 0), xycoords=("axes fraction", longest),
+                xytext=(0, -rc["axes.labelpad"]), textcoords="offset points", ha="center",
+                va="top")
+
+
+def _tick_marks(ax: Any, at: np.ndarray, axis: str, size: str) -> None:
+    """Tick marks (no labels, no grid) at data positions ``at`` on the x or y axis, as one
+    artist."""
+    import matplotlib as mpl
+    from matplotlib.markers import TICKDOWN, TICKLEFT
+
+    rc = mpl.rcParams
+    zero = np.zeros(len(at))
+    xy, marker, transform = (((at, zero), TICKDOWN, ax.get_xaxis_transform()) if axis == "x"
+                             else ((zero, at), TICKLEFT, ax.get_yaxis_transform()))
+    ax.plot(*xy, ls="", marker=marker, ms=rc[f"{axis}tick.{size}.size"],
+            mew=rc[f"{axis}tick.{size}.width"], color=rc[f"{axis}tick.color"],
+            transform=transform, clip_on=False)
+
+
+SUPERSCRIPT = str.maketrans("-0123456789", "⁻⁰¹²³⁴⁵⁶⁷⁸⁹")
+
+
+def _log_scale(ax: Any, values: list[np.ndarray]) -> None:
+    """A log y axis from at least two decades below to 6× the largest value (room for the
+    legend): decades labelled 10⁻² as plain text (mathtext's parser takes 0.1 s to build),
+    minor tick marks one artist (as 30 ticks a panel they took a third of the figure's
+    time)."""
+    from matplotlib.ticker import FuncFormatter, NullLocator
+
+    ax.set_yscale("log")
+    ax.yaxis.set_major_formatter(FuncFormatter(
+        lambda y, _: "10" + str(round(np.log10(y))).translate(SUPERSCRIPT)))
+    ax.yaxis.set_minor_locator(NullLocator())
+    top = np.nanmax([np.nanmax(v, initial=np.nan) for v in values] or [np.nan])
+    if not (np.isfinite(top) and top > 0):
+        return
+    lo, hi = min(ax.get_ylim()[0], top * 6e-2), top * 6
+    ax.set_ylim(lo, hi)
+    decades = 10.0 ** np.arange(np.floor(np.log10(lo)), np.ceil(np.log10(hi)))
+    minor = (np.arange(2, 10) * decades[:, None]).ravel()
+    _tick_marks(ax, minor[(minor >= lo) & (minor <= hi)], "y", "minor")
 
 
 @_styled
@@ -123,7 +181,8 @@ def histograms(groups: list[dict[str, Any]]) -> str:
         bins = np.linspace(0.0, max(v.max() for v in values) * 1.02, 25)
         for g, colour in zip(groups, GROUP_COLOURS):
             if g[key] is not None and g[key].size:
-                ax.hist(g[key], bins=bins, color=colour, alpha=0.55, label=g["title"])
+                ax.hist(g[key], bins=bins, histtype="stepfilled", color=colour, alpha=0.55,
+                        label=g["title"])
         ax.set_title(f"{name}")
         ax.set_xlabel("3-D error of a target point (mm)")
         ax.set_ylabel("points (count)")
@@ -158,7 +217,7 @@ def parameters(rows: list[dict[str, Any]]) -> str:
     groups = [(a, [r for r in rows if r["angle"] == a]) for a in (False, True)]
     groups = [(a, g) for a, g in groups if g]
     height = max(1.6, 0.9 + 0.16 * max((len(g) for _, g in groups), default=1))
-    fig, axes = _figure(height, 1, max(len(groups), 1), (1.3, 0.1, 0.45, 0.25, 0, 1.4))
+    fig, axes = _figure(height, 1, max(len(groups), 1), (1.3, 0.3, 0.45, 0.25, 0, 1.4))
     for ax, (angle, group) in zip(axes[0], groups):
         _parameter_panel(ax, group)
         unit = "mrad" if angle else "mm"
@@ -173,9 +232,8 @@ def _parameter_panel(ax: Any, rows: list[dict[str, Any]]) -> None:
     y = np.arange(len(rows))[::-1]
     reach = [abs(r["value"]) + 2 * (r["sigma"] or 0.0) for r in rows]
     span = max(max(reach, default=0.0) * 1.15, 1e-3)
-    for yi, r in zip(y, rows):
-        ax.errorbar(r["value"], yi, xerr=2 * (r["sigma"] or 0.0), fmt="o", color=AFTER,
-                    ms=3.5, capsize=2, lw=1)
+    ax.errorbar([r["value"] for r in rows], y, xerr=[2 * (r["sigma"] or 0.0) for r in rows],
+                fmt="o", color=AFTER, ms=3.5, capsize=2, lw=1)
     ax.axvline(0.0, color="k", lw=0.6)
     ax.set_xlim(-span, span)
     ax.set_yticks(y, [r["label"] for r in rows], fontsize=6.5)
