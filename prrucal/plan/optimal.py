@@ -32,6 +32,8 @@ GAIN_TOL = 1e-9
 than this fraction."""
 REFRESH = 8
 """Greedy steps between exact recomputations of the rank-updated scores."""
+BOUND_TOL = 1e-9
+"""Relative slack of an upper bound against an exact gain (rounding): _best_bounded."""
 
 
 def info(blocks: np.ndarray, chosen: np.ndarray, ridge: float | np.ndarray) -> np.ndarray:
@@ -162,19 +164,78 @@ def _exchange(n: int, chosen: list[int], best_swap: Callable[[list[int], int, np
 
 
 # ---------------------------------------------------------------- I-optimality
+#
+# For a set with covariance C, every candidate c keeps G_c = B_c·C·B_cᵀ and
+# H_c = B_c·C·M·C·B_cᵀ (n, r, r); adding c lowers trace(M·C) by trace((I + G_c)⁻¹·H_c).
+# A change C' = C − V·K·Vᵀ (V = C·B_sᵀ: K = (I + G_s)⁻¹ adds s, K = −(I − G_s)⁻¹ removes it)
+# updates them with one thin product B·[V, V·K, C·M·V − ½·V·K·Z] (Z = Vᵀ·M·V) instead of
+# B·C and B·C·M (L columns each).
 
 
-def _i_gains(blocks: np.ndarray, C: np.ndarray, M: np.ndarray) -> np.ndarray:
-    """Decrease of trace(M·C) when each candidate c is added (n,).
+def _inv_spd(S: np.ndarray) -> np.ndarray:
+    """S⁻¹ of a stack (n, r, r) of symmetric positive definite matrices.
 
-    C' = C − Q_cᵀ (I + Q_c B_cᵀ)⁻¹ Q_c with Q_c = B_c·C, so the decrease is
-    trace((I + Q_c B_cᵀ)⁻¹ · Q_c M Q_cᵀ).
+    Gauss–Jordan sweeps on the pivots in turn (stable without pivoting for SPD): sweeping
+    pivot k maps a_kk → −1/a_kk, a_ik → a_ik/a_kk, a_ij → a_ij − a_ik·a_kj/a_kk; after all
+    of them the matrix is −S⁻¹. Vectorised over the stack ((r, r, n) layout).
     """
-    Q = _cross(blocks, C)
-    G = _gram(Q, blocks)
-    H = _gram(_cross(Q, M), Q)
-    eye = np.eye(blocks.shape[1])
-    return np.trace(np.linalg.solve(eye + G, H), axis1=1, axis2=2)
+    A = np.ascontiguousarray(S.transpose(1, 2, 0))
+    outer = np.empty_like(A)
+    for k in range(A.shape[0]):
+        d = 1.0 / A[k, k]
+        col = A[:, k] * d
+        A -= np.multiply(col[:, None], A[None, k], out=outer)
+        A[:, k], A[k, :], A[k, k] = col, col, -d
+    return -A.transpose(2, 0, 1)
+
+
+def _i_state(blocks: np.ndarray, A: np.ndarray, M: np.ndarray,
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    """(G, H, C = A⁻¹, trace(M·C)) of a set with information A, from scratch.
+
+    W with Wᵀ·A·W = I and Wᵀ·M·W = diag(λ) (A = L·Lᵀ, L⁻¹·M·L⁻ᵀ = U·diag(λ)·Uᵀ,
+    W = L⁻ᵀ·U): C = W·Wᵀ, C·M·C = W·diag(λ)·Wᵀ, so with P_c = B_c·W, G_c = P_c·P_cᵀ,
+    H_c = P_c·diag(λ)·P_cᵀ and trace(M·C) = Σλ.
+    """
+    L_inv = np.linalg.inv(np.linalg.cholesky(A))
+    lam, U = np.linalg.eigh(L_inv @ M @ L_inv.T)
+    W = L_inv.T @ U
+    P = _cross(blocks, W)
+    Pt = P.transpose(0, 2, 1)
+    return P @ Pt, (P * lam) @ Pt, W @ W.T, float(lam.sum())
+
+
+def _i_change(blocks: np.ndarray, C: np.ndarray, M: np.ndarray, s: int, sign: float,
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(V, K, X = B·V, E = B·V·K, T = B·(C·M·V − ½·V·K·Z)) of adding (sign 1) or removing
+    (sign −1) candidate s: C' = C − V·K·Vᵀ, V = C·B_sᵀ, K = sign·(I + sign·G_s)⁻¹."""
+    V = C @ blocks[s].T
+    MV = M @ V
+    K = sign * np.linalg.inv(np.eye(V.shape[1]) + sign * (blocks[s] @ V))
+    VK = V @ K
+    r = V.shape[1]
+    XET = _cross(blocks, np.hstack([V, VK, C @ MV - 0.5 * VK @ (V.T @ MV)]))
+    return V, K, XET[..., :r], XET[..., r:2 * r], XET[..., 2 * r:]
+
+
+def _i_update(G: np.ndarray, H: np.ndarray, X: np.ndarray, E: np.ndarray, T: np.ndarray,
+              ) -> tuple[np.ndarray, np.ndarray]:
+    """G' = G − E·Xᵀ and H' = H − E·Tᵀ − T·Eᵀ after C' = C − V·K·Vᵀ (X, E, T of _i_change).
+
+    B_c·C' = B_c·C − X_c·K·Vᵀ, so G'_c = G_c − X_c·K·X_cᵀ and, with Y_c = B_c·C·M·V,
+    H'_c = H_c − E_c·Y_cᵀ − Y_c·E_cᵀ + E_c·Z·E_cᵀ, which is the form given (T = Y − ½·E·Z).
+    """
+    F = E @ T.transpose(0, 2, 1)
+    return G - E @ X.transpose(0, 2, 1), H - F - F.transpose(0, 2, 1)
+
+
+def _i_gains(G: np.ndarray, H: np.ndarray) -> np.ndarray:
+    """Decrease of trace(M·C) when each candidate c is added (n,): trace((I + G_c)⁻¹·H_c).
+
+    C' = C − Q_cᵀ·(I + G_c)⁻¹·Q_c with Q_c = B_c·C, so trace(M·C') = trace(M·C) −
+    trace((I + G_c)⁻¹·Q_c·M·Q_cᵀ) and Q_c·M·Q_cᵀ = H_c.
+    """
+    return np.einsum("nij,nij->n", _inv_spd(G + np.eye(G.shape[1])), H)
 
 
 def _add(C: np.ndarray, B: np.ndarray) -> np.ndarray:
@@ -183,29 +244,25 @@ def _add(C: np.ndarray, B: np.ndarray) -> np.ndarray:
     return C - Q.T @ np.linalg.solve(np.eye(B.shape[0]) + Q @ B.T, Q)
 
 
-def _remove(C: np.ndarray, B: np.ndarray) -> np.ndarray:
-    """(A − BᵀB)⁻¹ from C = A⁻¹ (Woodbury)."""
-    Q = B @ C
-    return C + Q.T @ np.linalg.solve(np.eye(B.shape[0]) - Q @ B.T, Q)
-
-
 def i_greedy(blocks: np.ndarray, steps: int, ridge: float, M: np.ndarray,
              start: list[int], tick: Tick = None) -> list[int]:
     """Add, one at a time, the candidate that lowers trace(M·C) most.
 
-    ``start`` must already be of full rank (C is then well defined).
+    ``start`` must already be of full rank (C is then well defined). G, H and C are
+    rank-updated (_i_update) and recomputed from scratch every REFRESH steps.
     """
     chosen = list(start)
     taken = np.zeros(blocks.shape[0], bool)
     taken[chosen] = True
-    C = covariance(blocks, np.array(chosen, int), ridge)
     for step in range(min(steps, int((~taken).sum()))):
-        if step and step % REFRESH == 0:
-            C = covariance(blocks, np.array(chosen, int), ridge)
-        gain = _i_gains(blocks, C, M)
+        if step % REFRESH == 0:
+            G, H, C, _ = _i_state(blocks, info(blocks, np.array(chosen, int), ridge), M)
+        gain = _i_gains(G, H)
         gain[taken] = -np.inf
         best = int(np.argmax(gain))
-        C = _add(C, blocks[best])
+        V, K, X, E, T = _i_change(blocks, C, M, best, 1.0)
+        G, H = _i_update(G, H, X, E, T)
+        C = C - V @ K @ V.T
         chosen.append(best)
         taken[best] = True
         if tick:
@@ -213,20 +270,47 @@ def i_greedy(blocks: np.ndarray, steps: int, ridge: float, M: np.ndarray,
     return chosen
 
 
+def _best_bounded(bound: np.ndarray, exact: Callable[[np.ndarray], np.ndarray],
+                  ) -> tuple[int, float]:
+    """(index, value) of the largest exact gain, given upper bounds ``bound`` (n,) of them.
+
+    Only the candidates whose bound reaches the exact gain g of the best-bounded one (less
+    BOUND_TOL of it, for rounding) can beat it: ``exact(indices)`` is evaluated on those.
+    """
+    top = int(np.argmax(bound))
+    reach = exact(np.array([top]))[0]
+    pick = np.flatnonzero(bound >= reach - BOUND_TOL * abs(reach))
+    gain = exact(pick)
+    k = int(np.argmax(gain))
+    return int(pick[k]), float(gain[k])
+
+
 def i_exchange(blocks: np.ndarray, chosen: list[int], ridge: float, M: np.ndarray,
                tick: Tick = None) -> tuple[list[int], int]:
-    """Replace each chosen pose by the unchosen one that lowers trace(M·C) most, if any."""
+    """Replace each chosen pose by the unchosen one that lowers trace(M·C) most, if any.
+
+    Removing i raises trace(M·C) by trace((I − G_i)⁻¹·H_i) and turns G, H into G°, H°
+    (_i_update). As G° ⪰ G, trace((I + G°_c)⁻¹·H°_c) ≤ trace((I + G_c)⁻¹·H°_c), a bound
+    for every candidate from the current set's (I + G_c)⁻¹; exact gains only where it can
+    win (_best_bounded). The set's G, H are recomputed after each accepted swap.
+    """
     state: dict = {}
 
     def best_swap(current: list[int], slot: int, taken: np.ndarray) -> int | None:
         if state.get("set") != current:
-            state.update(set=list(current), C=covariance(blocks, np.array(current), ridge))
-        C_out = _remove(state["C"], blocks[current[slot]])
-        gain = _i_gains(blocks, C_out, M)
-        gain[taken] = -np.inf
-        best = int(np.argmax(gain))
-        after = float(np.sum(M * C_out)) - gain[best]
-        return best if after < float(np.sum(M * state["C"])) * (1 - GAIN_TOL) else None
+            G, H, C, trace = _i_state(blocks, info(blocks, np.array(current), ridge), M)
+            S_inv = _inv_spd(G + np.eye(G.shape[1]))
+            state.update(set=list(current), G=G, H=H, C=C, trace=trace, S_inv=S_inv,
+                         gain=np.einsum("nij,nij->n", S_inv, H))
+        G, H, S_inv, i = state["G"], state["H"], state["S_inv"], current[slot]
+        _, K, X, E, T = _i_change(blocks, state["C"], M, i, -1.0)
+        # trace(S⁻¹·H°) = trace(S⁻¹·H) − 2·⟨S⁻¹·E, T⟩ (H° = H − E·Tᵀ − T·Eᵀ)
+        bound = state["gain"] - 2.0 * np.einsum("nij,nij->n", S_inv @ E, T)
+        bound[taken] = -np.inf
+        best, gain = _best_bounded(bound, lambda c: _i_gains(*_i_update(
+            G[c], H[c], X[c], E[c], T[c])))
+        loss = -float(np.sum(K * H[i]))  # trace((I − G_i)⁻¹·H_i), K = −(I − G_i)⁻¹
+        return best if loss - gain < -state["trace"] * GAIN_TOL else None
 
     return _exchange(blocks.shape[0], chosen, best_swap, tick)
 
