@@ -41,19 +41,25 @@ def rows(robot: Robot, zab: np.ndarray, kind: str, registration: bool,
          ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """At reachable poses: scaled target rows J (n, K, 3, L), target positions (n, K, 3) and
     platform poses (n, 4, 4) in {A}; and the reachability mask of zab (N,)."""
+    ik = kin.inverse(kin.Model.nominal(robot), *np.asarray(zab, float).T)
+    ok = ik.ok
+    return (*pose_rows(robot, ik.coords[ok], ik.joints[ok], kind, registration), ok)
+
+
+def pose_rows(robot: Robot, coords: np.ndarray, joints: np.ndarray, kind: str,
+              registration: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`rows` at solved nominal poses: coordinates (n, 6) and joints (n, 3, 5) of IK."""
     model = kin.Model.nominal(robot)
     idx, scale, sel = columns(model, kind, registration)
-    ik = kin.inverse(model, *np.asarray(zab, float).T)
-    ok = ik.ok
-    K = len(robot.targets)
-    if not ok.any():
-        return np.zeros((0, K, 3, sel.size)), np.zeros((0, K, 3)), np.zeros((0, 4, 4)), ok
-    T = kin.pose_matrix(ik.coords[ok])
-    M = em.platform_error_matrix(model, ik.coords[ok], ik.joints[ok])
+    if coords.shape[0] == 0:
+        K = len(robot.targets)
+        return np.zeros((0, K, 3, sel.size)), np.zeros((0, K, 3)), np.zeros((0, 4, 4))
+    T = kin.pose_matrix(coords)
+    M = em.platform_error_matrix(model, coords, joints)
     positions = em.target_positions(T, robot.target_array)
     J = idf.scaled_columns(em.target_error_matrix(M, positions), positions, idx, scale,
                            True)[..., sel]
-    return J, positions, T, ok
+    return J, positions, T
 
 
 def whitened(robot: Robot, J: np.ndarray, positions: np.ndarray, noise: Noise,
@@ -73,18 +79,34 @@ def compress(blocks: np.ndarray) -> np.ndarray:
     return s[:, :keep, None] * Vt[:, :keep]
 
 
-def workspace(robot: Robot, kind: str, registration: bool) -> np.ndarray:
+def workspace_rows(robot: Robot, kind: str, registration: bool,
+                   ) -> tuple[np.ndarray, list[str]]:
+    """(J_w (P, 3, L), names of the L unknowns): every target at WORKSPACE_POSES poses
+    (uncertainty.workspace_jacobian), unscaled, as the tracker sees it through the
+    registration (REG.* columns δφ × p + δt)."""
+    model = kin.Model.nominal(robot)
+    idx, _, sel = columns(model, kind, registration)
+    names = [model.catalogue[k].name for k in idx] + em.REGISTRATION_NAMES
+    names = [names[k] for k in sel]
+    return unc.workspace_jacobian(model, names, robot, WORKSPACE_POSES,
+                                  registration=True), names
+
+
+def in_frame(J: np.ndarray, names: list[str]) -> np.ndarray:
+    """J with the REG.* columns zero: the points in {A}, which the registration moves not."""
+    return np.where(np.isin(names, em.REGISTRATION_NAMES), 0.0, J)
+
+
+def workspace(robot: Robot, kind: str, registration: bool, J: np.ndarray,
+              names: list[str]) -> np.ndarray:
     """M = mean over workspace points of J_wᵀ J_w, in the scaled units of the rows.
 
-    J_w: every target at WORKSPACE_POSES poses (uncertainty.workspace_jacobian), as the
-    tracker sees it through the registration when that is identified, else in {A} (REG.*
-    columns zero: what validate measures through a file's own base references).
+    J_w: :func:`workspace_rows` (``J``, ``names``), as the tracker sees the targets through
+    the registration when that is identified, else in {A} (REG.* columns zero: what validate
+    measures through a file's own base references).
     """
-    model = kin.Model.nominal(robot)
-    idx, scale, sel = columns(model, kind, registration)
-    names = [model.catalogue[k].name for k in idx] + em.REGISTRATION_NAMES
-    J = unc.workspace_jacobian(model, [names[k] for k in sel], robot, WORKSPACE_POSES,
-                               registration=registration) * scale[sel]
+    _, scale, sel = columns(kin.Model.nominal(robot), kind, registration)
+    J = (J if registration else in_frame(J, names)) * scale[sel]
     return np.einsum("pil,pim->lm", J, J) / J.shape[0]
 
 

@@ -36,7 +36,6 @@ from ..fit import identifiability as idf
 from ..fit import uncertainty as unc
 from ..measurement.noise import TrackerNoise, noise_model
 from ..measurement.visibility import nest_angles, normals_array, visible_targets
-from ..model import error_model as em
 from ..model import kinematics as kin
 from ..model.robot import Robot
 from . import design as ds
@@ -57,7 +56,6 @@ RIDGE = 1e-10
 """Ridge of the information matrix, relative to the mean information of one pose."""
 SINGULAR = 1e-7
 """A set whose σ_min / σ_max is below this counts as rank deficient (O1 = 0, cond = inf)."""
-WORKSPACE_POSES = ds.WORKSPACE_POSES
 MAX_POSES = 200
 """``--accuracy`` looks for N up to this many calibration poses."""
 CHUNK = 10
@@ -133,6 +131,11 @@ class _Problem:
     """(K,) candidates (reachable, before dropping the blind ones) that see each target."""
     workspace: np.ndarray
     """M (L, L): mean J_wᵀ J_w of the scaled target rows over workspace poses (mm² per unit²)."""
+    workspace_rows: np.ndarray
+    """J_w (P, 3, L): the unscaled target rows over the workspace poses, through the
+    registration (design.workspace_rows)."""
+    names: list[str]
+    """The L unknowns."""
     unit: float
     """Typical noise σ per coordinate (mm): whitened rows × unit ≈ the scaled rows."""
     ridge: np.ndarray
@@ -190,19 +193,29 @@ def _grid(robot: Robot) -> np.ndarray:
     return lo + (hi - lo) * grid
 
 
-def _sample(robot: Robot, rng: np.random.Generator, pool: int) -> np.ndarray:
-    """The box grid plus uniform random poses, until ``pool`` random ones are reachable."""
+def _solved(model: kin.Model, zab: np.ndarray, limit: int | None = None,
+            ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The first ``limit`` (all: None) reachable poses of zab (n, 3), with their IK
+    coordinates (n, 6) and joints (n, 3, 5)."""
+    ik = kin.inverse(model, *zab.T)
+    ok = np.flatnonzero(ik.ok)[:limit]
+    return zab[ok], ik.coords[ok], ik.joints[ok]
+
+
+def _sample(robot: Robot, rng: np.random.Generator, pool: int,
+            ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The box grid plus uniform random poses, until ``pool`` random ones are reachable
+    (as :func:`_solved`)."""
     lo, hi = _box(robot)
     model = kin.Model.nominal(robot)
-    grid = _grid(robot)
-    out, found = [grid[kin.inverse(model, *grid.T).ok]], 0
+    out, found = [_solved(model, _grid(robot))], 0
     for _ in range(20):
-        raw = lo + (hi - lo) * rng.uniform(size=(pool, 3))
-        out.append(raw[kin.inverse(model, *raw.T).ok][:pool - found])
-        found += out[-1].shape[0]
+        out.append(_solved(model, lo + (hi - lo) * rng.uniform(size=(pool, 3)), pool - found))
+        found += out[-1][0].shape[0]
         if found >= pool:
             break
-    return np.vstack(out)
+    zab, coords, joints = (np.concatenate(part) for part in zip(*out))
+    return zab, coords, joints
 
 
 def _clear_of_edge(robot: Robot, T: np.ndarray) -> np.ndarray:
@@ -220,11 +233,11 @@ def _clear_of_edge(robot: Robot, T: np.ndarray) -> np.ndarray:
 def _candidates(robot: Robot, kind: str, registration: bool, noise: Noise,
                 rng: np.random.Generator, pool: int, prior: idf.Sizes | None) -> _Problem:
     """Feasible candidates that see at least one target, with their visible rows."""
-    zab = _sample(robot, rng, pool)
+    zab, coords, joints = _sample(robot, rng, pool)
     if zab.shape[0] == 0:
         raise PrrucalError("no reachable pose in the workspace limits (z, tilt, actuator "
                            "stroke, U-joint and conditioning limits); check robot.yaml")
-    J, positions, T, _ = ds.rows(robot, zab, kind, registration)
+    J, positions, T = ds.pose_rows(robot, coords, joints, kind, registration)
     seen = visible_targets(robot, T)
     keep = seen.any(axis=1) & _clear_of_edge(robot, T)
     if not keep.any():
@@ -237,8 +250,9 @@ def _candidates(robot: Robot, kind: str, registration: bool, noise: Noise,
     base_rows, weight = ds.shared(robot, kind, registration, noise, prior)
     L = blocks.shape[2]
     ridge = RIDGE * float(np.mean(np.sum(blocks**2, axis=(1, 2)))) / L
+    J_w, names = ds.workspace_rows(robot, kind, registration)
     return _Problem(zab[keep], blocks, seen[keep], zab.shape[0], seen.sum(axis=0),
-                    ds.workspace(robot, kind, registration), unit,
+                    ds.workspace(robot, kind, registration, J_w, names), J_w, names, unit,
                     base_rows.T @ base_rows + np.diag(weight) + ridge * np.eye(L), base_rows,
                     L - 6 if base_rows.size else L, base_rows.T @ base_rows + ridge * np.eye(L))
 
@@ -406,21 +420,21 @@ def _repeated(robot: Robot, problem: _Problem, free: np.ndarray, visits: int) ->
     return order
 
 
-def _predicted(robot: Robot, zab: np.ndarray, visible: np.ndarray, kind: str,
+def _predicted(robot: Robot, problem: _Problem, chosen: list[int], kind: str,
                registration: bool, noise: Noise, prior: idf.Sizes | None,
                ) -> tuple[float, float, float | None]:
     """(RMS, p95 of what validate measures; RMS through the calibration's registration, None
-    without base references) of uncertainty.design_covariance."""
-    cov, names = unc.design_covariance(robot, poses=zab, visible=visible, noise=noise,
+    without base references) of uncertainty.design_covariance of the chosen poses, over the
+    workspace points (problem.workspace_rows: uncertainty.workspace_jacobian)."""
+    cov, names = unc.design_covariance(robot, poses=problem.zab[chosen],
+                                       visible=problem.visible[chosen], noise=noise,
                                        kind=kind, base_references=not registration,
                                        prior=prior)
-    J = unc.workspace_jacobian(kin.Model.nominal(robot), names, robot, WORKSPACE_POSES,
-                               registration=True)
+    J = problem.workspace_rows[..., [problem.names.index(n) for n in names]]
     if registration:
         rms, p95, _ = unc.accuracy(J, cov)
         return rms, p95, None
-    in_frame = np.where(np.isin(names, em.REGISTRATION_NAMES), 0.0, J)  # REG.* move nothing in {A}
-    rms, p95, _ = unc.accuracy(in_frame, cov)
+    rms, p95, _ = unc.accuracy(ds.in_frame(J, names), cov)
     return rms, p95, unc.accuracy(J, cov)[0]
 
 
@@ -538,8 +552,7 @@ def plan_poses(robot: Robot, count: int | None, validation: int = 0, kind: str =
     repeated = _repeated(robot, problem, free, repeat)
     rnd_index, rnd_cond, rnd_rms = _random_sets(problem, len(chosen), rng, tick)
     sv = ds.singular_values(*_parameter_rows(problem, np.array(chosen)))
-    rms, p95, tracker = _predicted(robot, problem.zab[chosen], problem.visible[chosen], kind,
-                                   registration, noise, prior)
+    rms, p95, tracker = _predicted(robot, problem, chosen, kind, registration, noise, prior)
     report = PlanReport(
         kind=kind, criterion=criterion, count=len(chosen), validation=validation,
         repeat=repeat, parameters=problem.n_par, candidates=n,
