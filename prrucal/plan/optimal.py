@@ -72,6 +72,38 @@ def _cross(blocks: np.ndarray, W: np.ndarray) -> np.ndarray:
     return (blocks.reshape(-1, L) @ W).reshape(n, r, W.shape[1])
 
 
+def _inv_spd(S: np.ndarray) -> np.ndarray:
+    """S⁻¹ of a stack (n, r, r) of symmetric positive definite matrices.
+
+    Gauss–Jordan sweeps on the pivots in turn (stable without pivoting for SPD): sweeping
+    pivot k maps a_kk → −1/a_kk, a_ik → a_ik/a_kk, a_ij → a_ij − a_ik·a_kj/a_kk; after all
+    of them the matrix is −S⁻¹. Vectorised over the stack ((r, r, n) layout).
+    """
+    A = np.ascontiguousarray(S.transpose(1, 2, 0))
+    outer = np.empty_like(A)
+    for k in range(A.shape[0]):
+        d = 1.0 / A[k, k]
+        col = A[:, k] * d
+        A -= np.multiply(col[:, None], A[None, k], out=outer)
+        A[:, k], A[k, :], A[k, k] = col, col, -d
+    return -A.transpose(2, 0, 1)
+
+
+def _best_bounded(bound: np.ndarray, exact: Callable[[np.ndarray], np.ndarray],
+                  ) -> tuple[int, float]:
+    """(index, value) of the largest exact gain, given upper bounds ``bound`` (n,) of them.
+
+    Only the candidates whose bound reaches the exact gain g of the best-bounded one (less
+    BOUND_TOL of it, for rounding) can beat it: ``exact(indices)`` is evaluated on those.
+    """
+    top = int(np.argmax(bound))
+    reach = exact(np.array([top]))[0]
+    pick = np.flatnonzero(bound >= reach - BOUND_TOL * abs(reach))
+    gain = exact(pick)
+    k = int(np.argmax(gain))
+    return int(pick[k]), float(gain[k])
+
+
 # ---------------------------------------------------------------- D-optimality
 
 
@@ -96,7 +128,7 @@ def d_greedy(blocks: np.ndarray, steps: int, ridge: float, start: list[int] | No
         gain[taken] = -np.inf
         best = int(np.argmax(gain))
         X = _cross(blocks, np.linalg.solve(A, blocks[best].T))
-        G = G - X @ np.linalg.solve(eye + X[best], X.transpose(0, 2, 1))
+        G = G - (X @ np.linalg.inv(eye + X[best])) @ X.transpose(0, 2, 1)
         A = A + blocks[best].T @ blocks[best]
         chosen.append(best)
         taken[best] = True
@@ -105,32 +137,34 @@ def d_greedy(blocks: np.ndarray, steps: int, ridge: float, start: list[int] | No
     return chosen
 
 
-def _swap_gains(P: np.ndarray, G: np.ndarray, i: int) -> np.ndarray:
-    """Change of log det(A) when candidate i leaves the set and each candidate c enters.
-
-    det(A − B_iᵀB_i + B_cᵀB_c)/det(A) = det(I − G_ii)·det(I + G_cc + X_c (I − G_ii)⁻¹ X_cᵀ)
-    with G = B·A⁻¹·Bᵀ blocks and X_c = B_c·A⁻¹·B_iᵀ (determinant lemma, Schur complement).
-    """
-    eye = np.eye(P.shape[1])
-    D = eye - G[i]
-    X = _cross(P, P[i].T)
-    S = eye + G + X @ np.linalg.solve(D, X.transpose(0, 2, 1))
-    return np.linalg.slogdet(D)[1] + np.linalg.slogdet(S)[1]
-
-
 def d_exchange(blocks: np.ndarray, chosen: list[int], ridge: float, tick: Tick = None,
                ) -> tuple[list[int], int]:
-    """Replace each chosen pose by the unchosen one that raises log det A most, if any."""
+    """Replace each chosen pose by the unchosen one that raises log det A most, if any.
+
+    Swapping i out and c in changes log det A by log det(I − G_i) + log det(S_c + X_c·K·X_cᵀ)
+    with S_c = I + G_c, X_c = B_c·A⁻¹·B_iᵀ, K = (I − G_i)⁻¹ (determinant lemma, Schur
+    complement). log det(S + Y) ≤ log det S + trace(S⁻¹·Y) (log(1 + μ) ≤ μ) bounds the
+    second term from the set's S_c⁻¹; exact values only where the bound can win
+    (_best_bounded). The set's G is recomputed after each accepted swap.
+    """
     state: dict = {}
+    eye = np.eye(blocks.shape[1])
 
     def best_swap(current: list[int], slot: int, taken: np.ndarray) -> int | None:
         if state.get("set") != current:
             P = _whiten(blocks, info(blocks, np.array(current), ridge))
-            state.update(set=list(current), P=P, G=_gram(P, P))
-        gain = _swap_gains(state["P"], state["G"], current[slot])
-        gain[taken] = -np.inf
-        best = int(np.argmax(gain))
-        return best if gain[best] > GAIN_TOL else None
+            S = eye + _gram(P, P)
+            state.update(set=list(current), P=P, S=S, S_inv=_inv_spd(S),
+                         base=np.linalg.slogdet(S)[1])
+        P, S, i = state["P"], state["S"], current[slot]
+        D = 2.0 * eye - S[i]  # I − G_i
+        X = _cross(P, P[i].T)
+        XK = X @ np.linalg.inv(D)
+        bound = state["base"] + np.einsum("nij,nij->n", state["S_inv"] @ XK, X)
+        bound[taken] = -np.inf
+        best, gain = _best_bounded(bound, lambda c: np.linalg.slogdet(
+            S[c] + XK[c] @ X[c].transpose(0, 2, 1))[1])
+        return best if np.linalg.slogdet(D)[1] + gain > GAIN_TOL else None
 
     return _exchange(blocks.shape[0], chosen, best_swap, tick)
 
@@ -170,23 +204,6 @@ def _exchange(n: int, chosen: list[int], best_swap: Callable[[list[int], int, np
 # A change C' = C − V·K·Vᵀ (V = C·B_sᵀ: K = (I + G_s)⁻¹ adds s, K = −(I − G_s)⁻¹ removes it)
 # updates them with one thin product B·[V, V·K, C·M·V − ½·V·K·Z] (Z = Vᵀ·M·V) instead of
 # B·C and B·C·M (L columns each).
-
-
-def _inv_spd(S: np.ndarray) -> np.ndarray:
-    """S⁻¹ of a stack (n, r, r) of symmetric positive definite matrices.
-
-    Gauss–Jordan sweeps on the pivots in turn (stable without pivoting for SPD): sweeping
-    pivot k maps a_kk → −1/a_kk, a_ik → a_ik/a_kk, a_ij → a_ij − a_ik·a_kj/a_kk; after all
-    of them the matrix is −S⁻¹. Vectorised over the stack ((r, r, n) layout).
-    """
-    A = np.ascontiguousarray(S.transpose(1, 2, 0))
-    outer = np.empty_like(A)
-    for k in range(A.shape[0]):
-        d = 1.0 / A[k, k]
-        col = A[:, k] * d
-        A -= np.multiply(col[:, None], A[None, k], out=outer)
-        A[:, k], A[k, :], A[k, k] = col, col, -d
-    return -A.transpose(2, 0, 1)
 
 
 def _i_state(blocks: np.ndarray, A: np.ndarray, M: np.ndarray,
@@ -268,21 +285,6 @@ def i_greedy(blocks: np.ndarray, steps: int, ridge: float, M: np.ndarray,
         if tick:
             tick()
     return chosen
-
-
-def _best_bounded(bound: np.ndarray, exact: Callable[[np.ndarray], np.ndarray],
-                  ) -> tuple[int, float]:
-    """(index, value) of the largest exact gain, given upper bounds ``bound`` (n,) of them.
-
-    Only the candidates whose bound reaches the exact gain g of the best-bounded one (less
-    BOUND_TOL of it, for rounding) can beat it: ``exact(indices)`` is evaluated on those.
-    """
-    top = int(np.argmax(bound))
-    reach = exact(np.array([top]))[0]
-    pick = np.flatnonzero(bound >= reach - BOUND_TOL * abs(reach))
-    gain = exact(pick)
-    k = int(np.argmax(gain))
-    return int(pick[k]), float(gain[k])
 
 
 def i_exchange(blocks: np.ndarray, chosen: list[int], ridge: float, M: np.ndarray,
