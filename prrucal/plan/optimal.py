@@ -14,7 +14,9 @@ prior, rows measured whatever the poses, such as base references).
 Both are greedy (add the best candidate) followed by a Fedorov-style exchange (replace a
 chosen pose by the best unchosen one while that helps). Rank-r updates use Woodbury's
 identity and the matrix determinant lemma; C or the scores are recomputed from scratch every
-REFRESH steps and after each accepted swap, so rounding does not accumulate.
+REFRESH updates (D: after each accepted swap), so rounding does not accumulate. The exchange
+bounds every candidate's gain from the current set's scores and evaluates it exactly only
+where the bound can beat the best one (_best_bounded): the same choice as evaluating all.
 """
 
 from __future__ import annotations
@@ -31,7 +33,8 @@ GAIN_TOL = 1e-9
 """A D swap must raise log det by more than this; an I swap must lower trace(M·C) by more
 than this fraction."""
 REFRESH = 8
-"""Greedy steps between exact recomputations of the rank-updated scores."""
+"""Rank updates (greedy steps; two per accepted I swap) between exact recomputations of the
+rank-updated scores."""
 BOUND_TOL = 1e-9
 """Relative slack of an upper bound against an exact gain (rounding): _best_bounded."""
 
@@ -202,8 +205,8 @@ def _exchange(n: int, chosen: list[int], best_swap: Callable[[list[int], int, np
 # For a set with covariance C, every candidate c keeps G_c = B_c·C·B_cᵀ and
 # H_c = B_c·C·M·C·B_cᵀ (n, r, r); adding c lowers trace(M·C) by trace((I + G_c)⁻¹·H_c).
 # A change C' = C − V·K·Vᵀ (V = C·B_sᵀ: K = (I + G_s)⁻¹ adds s, K = −(I − G_s)⁻¹ removes it)
-# updates them with one thin product B·[V, V·K, C·M·V − ½·V·K·Z] (Z = Vᵀ·M·V) instead of
-# B·C and B·C·M (L columns each).
+# updates them with one thin product B·[V, C·M·V − ½·V·K·Z] (Z = Vᵀ·M·V, 2r columns) instead
+# of B·C and B·C·M (L columns each).
 
 
 def _i_state(blocks: np.ndarray, A: np.ndarray, M: np.ndarray,
@@ -223,16 +226,16 @@ def _i_state(blocks: np.ndarray, A: np.ndarray, M: np.ndarray,
 
 
 def _i_change(blocks: np.ndarray, C: np.ndarray, M: np.ndarray, s: int, sign: float,
-              ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """(V, K, X = B·V, E = B·V·K, T = B·(C·M·V − ½·V·K·Z)) of adding (sign 1) or removing
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(V, K, X = B·V, E = X·K, T = B·(C·M·V − ½·V·K·Z)) of adding (sign 1) or removing
     (sign −1) candidate s: C' = C − V·K·Vᵀ, V = C·B_sᵀ, K = sign·(I + sign·G_s)⁻¹."""
     V = C @ blocks[s].T
     MV = M @ V
     K = sign * np.linalg.inv(np.eye(V.shape[1]) + sign * (blocks[s] @ V))
-    VK = V @ K
     r = V.shape[1]
-    XET = _cross(blocks, np.hstack([V, VK, C @ MV - 0.5 * VK @ (V.T @ MV)]))
-    return V, K, XET[..., :r], XET[..., r:2 * r], XET[..., 2 * r:]
+    XT = _cross(blocks, np.hstack([V, C @ MV - 0.5 * V @ K @ (V.T @ MV)]))
+    X = XT[..., :r]
+    return V, K, X, X @ K, XT[..., r:]
 
 
 def _i_update(G: np.ndarray, H: np.ndarray, X: np.ndarray, E: np.ndarray, T: np.ndarray,
@@ -294,25 +297,39 @@ def i_exchange(blocks: np.ndarray, chosen: list[int], ridge: float, M: np.ndarra
     Removing i raises trace(M·C) by trace((I − G_i)⁻¹·H_i) and turns G, H into G°, H°
     (_i_update). As G° ⪰ G, trace((I + G°_c)⁻¹·H°_c) ≤ trace((I + G_c)⁻¹·H°_c), a bound
     for every candidate from the current set's (I + G_c)⁻¹; exact gains only where it can
-    win (_best_bounded). The set's G, H are recomputed after each accepted swap.
+    win (_best_bounded). An accepted swap rank-updates the set's G, H and C (removal, then
+    addition); they are recomputed from scratch after REFRESH such updates.
     """
-    state: dict = {}
+    state: dict = {"set": None}
+
+    def settle(current: list[int], G: np.ndarray, H: np.ndarray, C: np.ndarray,
+               trace: float, updates: int) -> None:
+        S_inv = np.ascontiguousarray(_inv_spd(G + np.eye(G.shape[1])))
+        state.update(set=list(current), G=G, H=H, C=C, trace=trace, updates=updates,
+                     S_inv=S_inv, gain=np.einsum("nij,nij->n", S_inv, H))
 
     def best_swap(current: list[int], slot: int, taken: np.ndarray) -> int | None:
-        if state.get("set") != current:
-            G, H, C, trace = _i_state(blocks, info(blocks, np.array(current), ridge), M)
-            S_inv = _inv_spd(G + np.eye(G.shape[1]))
-            state.update(set=list(current), G=G, H=H, C=C, trace=trace, S_inv=S_inv,
-                         gain=np.einsum("nij,nij->n", S_inv, H))
+        if state["set"] != current:
+            settle(current, *_i_state(blocks, info(blocks, np.array(current), ridge), M), 0)
         G, H, S_inv, i = state["G"], state["H"], state["S_inv"], current[slot]
-        _, K, X, E, T = _i_change(blocks, state["C"], M, i, -1.0)
+        V, K, X, E, T = _i_change(blocks, state["C"], M, i, -1.0)
         # trace(S⁻¹·H°) = trace(S⁻¹·H) − 2·⟨S⁻¹·E, T⟩ (H° = H − E·Tᵀ − T·Eᵀ)
         bound = state["gain"] - 2.0 * np.einsum("nij,nij->n", S_inv @ E, T)
         bound[taken] = -np.inf
         best, gain = _best_bounded(bound, lambda c: _i_gains(*_i_update(
             G[c], H[c], X[c], E[c], T[c])))
         loss = -float(np.sum(K * H[i]))  # trace((I − G_i)⁻¹·H_i), K = −(I − G_i)⁻¹
-        return best if loss - gain < -state["trace"] * GAIN_TOL else None
+        if loss - gain >= -state["trace"] * GAIN_TOL:
+            return None
+        if state["updates"] + 2 > REFRESH:
+            state["set"] = None  # recomputed at the next call
+            return best
+        G, H = _i_update(G, H, X, E, T)
+        C = state["C"] - V @ K @ V.T
+        V, K, X, E, T = _i_change(blocks, C, M, best, 1.0)
+        settle([best if k == slot else c for k, c in enumerate(current)], *_i_update(
+            G, H, X, E, T), C - V @ K @ V.T, state["trace"] + loss - gain, state["updates"] + 2)
+        return best
 
     return _exchange(blocks.shape[0], chosen, best_swap, tick)
 
