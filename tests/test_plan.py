@@ -149,3 +149,34 @@ def test_bad_arguments(robot: Robot) -> None:
         plan_poses(robot, 0)
     with pytest.raises(PrrucalError, match="feasible candidates"):
         plan_poses(robot, 200, validation=200, pool=100)
+
+
+def test_candidates_rows_as_from_their_poses(robot: Robot) -> None:
+    """The candidates' IK, kept from sampling, is that of their (z, α, β), and their rows are
+    those design.rows computes from the poses alone."""
+    from prrucal.plan import design as ds
+    from prrucal.plan.plan import _sample
+
+    zab, coords, joints = _sample(robot, np.random.default_rng(2), 150)
+    ik = kin.inverse(kin.Model.nominal(robot), *zab.T)
+    assert ik.ok.all() and np.array_equal(ik.coords, coords) and np.array_equal(ik.joints, joints)
+    J, positions, T, _ = ds.rows(robot, zab, "complete", False)
+    for got, want in zip(ds.pose_rows(robot, coords, joints, "complete", False),
+                         (J, positions, T)):
+        assert np.allclose(got, want, rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize("registration", [False, True])
+def test_workspace_matrix_from_the_workspace_jacobian(robot: Robot, registration: bool) -> None:
+    """M from the shared workspace rows = mean JᵀJ of uncertainty.workspace_jacobian (in {A}
+    without the registration: REG.* columns zero), scaled as the rows."""
+    from prrucal.fit import uncertainty as unc
+    from prrucal.plan import design as ds
+
+    model = kin.Model.nominal(robot)
+    J_w, names = ds.workspace_rows(robot, "complete", registration)
+    _, scale, sel = ds.columns(model, "complete", registration)
+    J = unc.workspace_jacobian(model, names, robot, ds.WORKSPACE_POSES,
+                               registration=registration) * scale[sel]
+    M = ds.workspace(robot, "complete", registration, J_w, names)
+    assert np.allclose(M, np.einsum("pil,pim->lm", J, J) / J.shape[0], rtol=1e-12, atol=0)

@@ -210,19 +210,19 @@ def _exchange(n: int, chosen: list[int], best_swap: Callable[[list[int], int, np
 
 
 def _i_state(blocks: np.ndarray, A: np.ndarray, M: np.ndarray,
-             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
-    """(G, H, C = A⁻¹, trace(M·C)) of a set with information A, from scratch.
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(G, H, C = A⁻¹) of a set with information A, from scratch.
 
     W with Wᵀ·A·W = I and Wᵀ·M·W = diag(λ) (A = L·Lᵀ, L⁻¹·M·L⁻ᵀ = U·diag(λ)·Uᵀ,
-    W = L⁻ᵀ·U): C = W·Wᵀ, C·M·C = W·diag(λ)·Wᵀ, so with P_c = B_c·W, G_c = P_c·P_cᵀ,
-    H_c = P_c·diag(λ)·P_cᵀ and trace(M·C) = Σλ.
+    W = L⁻ᵀ·U): C = W·Wᵀ and C·M·C = W·diag(λ)·Wᵀ, so with P_c = B_c·W, G_c = P_c·P_cᵀ
+    and H_c = P_c·diag(λ)·P_cᵀ (one product B·W for all candidates).
     """
     L_inv = np.linalg.inv(np.linalg.cholesky(A))
     lam, U = np.linalg.eigh(L_inv @ M @ L_inv.T)
     W = L_inv.T @ U
     P = _cross(blocks, W)
     Pt = P.transpose(0, 2, 1)
-    return P @ Pt, (P * lam) @ Pt, W @ W.T, float(lam.sum())
+    return P @ Pt, (P * lam) @ Pt, W @ W.T
 
 
 def _i_change(blocks: np.ndarray, C: np.ndarray, M: np.ndarray, s: int, sign: float,
@@ -276,7 +276,7 @@ def i_greedy(blocks: np.ndarray, steps: int, ridge: float, M: np.ndarray,
     taken[chosen] = True
     for step in range(min(steps, int((~taken).sum()))):
         if step % REFRESH == 0:
-            G, H, C, _ = _i_state(blocks, info(blocks, np.array(chosen, int), ridge), M)
+            G, H, C = _i_state(blocks, info(blocks, np.array(chosen, int), ridge), M)
         gain = _i_gains(G, H)
         gain[taken] = -np.inf
         best = int(np.argmax(gain))
@@ -303,10 +303,10 @@ def i_exchange(blocks: np.ndarray, chosen: list[int], ridge: float, M: np.ndarra
     state: dict = {"set": None}
 
     def settle(current: list[int], G: np.ndarray, H: np.ndarray, C: np.ndarray,
-               trace: float, updates: int) -> None:
+               updates: int) -> None:
         S_inv = np.ascontiguousarray(_inv_spd(G + np.eye(G.shape[1])))
-        state.update(set=list(current), G=G, H=H, C=C, trace=trace, updates=updates,
-                     S_inv=S_inv, gain=np.einsum("nij,nij->n", S_inv, H))
+        state.update(set=list(current), G=G, H=H, C=C, trace=float(np.sum(M * C)),
+                     updates=updates, S_inv=S_inv, gain=np.einsum("nij,nij->n", S_inv, H))
 
     def best_swap(current: list[int], slot: int, taken: np.ndarray) -> int | None:
         if state["set"] != current:
@@ -328,7 +328,7 @@ def i_exchange(blocks: np.ndarray, chosen: list[int], ridge: float, M: np.ndarra
         C = state["C"] - V @ K @ V.T
         V, K, X, E, T = _i_change(blocks, C, M, best, 1.0)
         settle([best if k == slot else c for k, c in enumerate(current)], *_i_update(
-            G, H, X, E, T), C - V @ K @ V.T, state["trace"] + loss - gain, state["updates"] + 2)
+            G, H, X, E, T), C - V @ K @ V.T, state["updates"] + 2)
         return best
 
     return _exchange(blocks.shape[0], chosen, best_swap, tick)
