@@ -93,7 +93,7 @@ def workspace_rows(robot: Robot, kind: str, registration: bool,
 
 
 def in_frame(J: np.ndarray, names: list[str]) -> np.ndarray:
-    """J with the REG.* columns zero: the points in {A}, which the registration moves not."""
+    """J with the REG.* columns zero: the points in {A}, which the registration does not move."""
     return np.where(np.isin(names, em.REGISTRATION_NAMES), 0.0, J)
 
 

@@ -141,12 +141,12 @@ class _Problem:
     ridge: np.ndarray
     """(L, L) information every set has: base-reference rows, prior, a tiny ridge."""
     base_rows: np.ndarray
+    """(r0, L) whitened rows of the base references (none without them): with ``blocks``
+    they decide the rank."""
     n_par: int
     """Leading columns that are parameters (the rest: REG.* nuisance unknowns)."""
     data_ridge: np.ndarray
     """``ridge`` without the prior: the information of the shared data rows only."""
-    """(r0, L) whitened rows of the base references (none without them): with ``blocks``
-    they decide the rank."""
 
 
 def _registration(robot: Robot, registration: bool | None) -> bool:
