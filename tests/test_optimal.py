@@ -179,3 +179,10 @@ def test_prefix_rms_as_direct(problem) -> None:
     order = [0, 5, 2, 8, 11]
     rms = opt.prefix_rms(blocks, order, ridge, M, 2)
     assert np.allclose(rms, [np.sqrt(_trace(problem, order[:k])) for k in range(2, 6)])
+
+
+def test_exchange_with_every_candidate_chosen_keeps_the_set(problem) -> None:
+    blocks, ridge, M = problem
+    every = list(range(N))
+    assert opt.i_exchange(blocks, every, ridge, M) == (every, 0)
+    assert opt.d_exchange(blocks, every, ridge) == (every, 0)

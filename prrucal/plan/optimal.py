@@ -100,6 +100,8 @@ def _best_bounded(bound: np.ndarray, exact: Callable[[np.ndarray], np.ndarray],
     BOUND_TOL of it, for rounding) can beat it: ``exact(indices)`` is evaluated on those.
     """
     top = int(np.argmax(bound))
+    if bound[top] == -np.inf:  # no candidate left
+        return top, -np.inf
     reach = exact(np.array([top]))[0]
     pick = np.flatnonzero(bound >= reach - BOUND_TOL * abs(reach))
     gain = exact(pick)
