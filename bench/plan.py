@@ -36,6 +36,7 @@ def main() -> int:
         os.environ[var] = "1"
     import numpy as np
 
+    from prrucal.errors import PrrucalError
     from prrucal.fit import identify as ident
     from prrucal.fit.identifiability import reference_poses
     from prrucal.measurement.measurements import Measurements
@@ -109,10 +110,15 @@ def main() -> int:
     for robot, noise, label, crit, count, acc in cases:
         held = kin.inverse(kin.Model.nominal(robot), *reference_poses(robot, 300, 999).T).d
         t0 = time.perf_counter()
+        name = "tracker" if isinstance(noise, TrackerNoise) else f"σ {noise:g}"
         if crit is None:
             zab, predicted = reference_poses(robot, count, 4242), float("nan")
         else:
-            df, rep = plan_poses(robot, count, criterion=crit, noise=noise, accuracy=acc)
+            try:
+                df, rep = plan_poses(robot, count, criterion=crit, noise=noise, accuracy=acc)
+            except PrrucalError as e:  # e.g. an accuracy below the base references' floor
+                print(f"{robot.name:7s} {label:14s} {name:9s} refused: {e}", flush=True)
+                continue
             zab = np.column_stack([df.z, np.radians(df.alpha), np.radians(df.beta)])
             predicted = rep.predicted_rms
         seconds = time.perf_counter() - t0
@@ -121,7 +127,6 @@ def main() -> int:
         e = np.array([held_out(robot, calibrated(robot, machine, zab, 2000 + k, noise).model,
                                machine, held) for k, machine in enumerate(machines)])
         rms = float(np.sqrt(np.mean(e**2)))
-        name = "tracker" if isinstance(noise, TrackerNoise) else f"σ {noise:g}"
         print(f"{robot.name:7s} {label:14s} {name:9s} {len(zab):3d} {seconds:6.1f} "
               f"{predicted * 1e3:9.2f} {rms * 1e3:8.2f} {e.max() * 1e3:6.2f} "
               f"{rms / predicted:5.2f} {int(np.sum(e > 1.3 * predicted)):5d}", flush=True)
