@@ -554,3 +554,24 @@ def test_cli_notes_a_saved_tracker_elsewhere(cli_dir, robot):
     res = ok(run("simulate", "--robot", "robot.yaml", "sp.csv", "--machine", "truth.yaml",
                  "-o", "tr.csv"))
     assert "not at robot.yaml tracker.position [2200.0, 600.0, 700.0]" in res.stderr
+
+
+def test_simulator_rotations_match_scipy():
+    """The simulator's own rotations (screws.py) against scipy's Rotation: exp and log of
+    rotation vectors at every angle up to π (and 0), intrinsic X-Y-Z angles both ways."""
+    from scipy.spatial.transform import Rotation
+
+    from prrucal.virtual.screws import exp_rotation, rotation_vector, xyz_angles, xyz_matrix
+
+    rng = np.random.default_rng(4)
+    w = rng.normal(size=(500, 3))
+    w *= (rng.uniform(0, np.pi, 500) / np.linalg.norm(w, axis=1))[:, None]
+    w = np.vstack([w, [[0, 0, 0], [1e-13, 0, 0], [0, np.pi - 1e-9, 0], [0, 0, 3.0]]])
+    R = Rotation.from_rotvec(w).as_matrix()
+    np.testing.assert_allclose(exp_rotation(w), R, atol=1e-14)
+    np.testing.assert_allclose(rotation_vector(R), Rotation.from_matrix(R).as_rotvec(),
+                               atol=1e-12)
+    e = rng.uniform(-1.5, 1.5, (200, 3))
+    np.testing.assert_allclose(xyz_matrix(e), Rotation.from_euler("XYZ", e).as_matrix(),
+                               atol=1e-14)
+    np.testing.assert_allclose(xyz_angles(xyz_matrix(e)), e, atol=1e-12)

@@ -17,6 +17,7 @@ from ..model import error_model as em
 from ..model import kinematics as kin
 from ..model.robot import Robot
 from ..options import parse_fields
+from .pivoted_qr import pivoted_qr
 
 MODELS = ("complete", "u-ignored")
 ANGLE_SCALE = 1e-3
@@ -61,9 +62,7 @@ def analyse(Phi_s: np.ndarray, tol: float = RANK_TOL) -> Identifiability:
 
     The numerical rank counts pivots with |R_kk|/√m > ``tol`` (mm RMS per 1 mm / 1 mrad).
     """
-    import scipy.linalg as sla  # here: numpy has no pivoted QR; validate needs no scipy
-
-    _, R, piv = sla.qr(Phi_s, mode="raw", pivoting=True)  # raw: Q is never formed
+    R, piv = pivoted_qr(Phi_s)
     diag = np.abs(np.diag(R)) / np.sqrt(max(Phi_s.shape[0], 1))
     rank = int(np.sum(diag > tol))
     return Identifiability(rank, np.sort(piv[:rank]), np.sort(piv[rank:]),

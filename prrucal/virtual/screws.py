@@ -1,11 +1,16 @@
 """Screw and rigid-motion helpers of the simulator (Lynch & Park, *Modern Robotics*, ch. 3): hat,
-matrix exponential of a twist, adjoint, the pose error twist, a pose from task coordinates.
+matrix exponential of a twist and of a rotation vector, the rotation vector of a matrix (through
+its quaternion), adjoint, the pose error twist, a pose from task coordinates.
+
+None of it is shared with the estimator's kinematics (:mod:`prrucal.model`), so that the
+simulator stays an independent check; ``tests/test_simulate.py`` checks the rotations against
+scipy's ``Rotation`` (not imported here: ``scipy.spatial`` alone takes longer to import
+than numpy).
 """
 
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 
 def hat(w: np.ndarray) -> np.ndarray:
@@ -44,6 +49,56 @@ def exp_twist(xi: np.ndarray) -> np.ndarray:
     return T
 
 
+def exp_rotation(w: np.ndarray) -> np.ndarray:
+    """exp([ω]) for rotation vectors ω (..., 3) → (..., 3, 3) (Rodrigues, :func:`exp_twist`)."""
+    w = np.asarray(w, dtype=float)
+    return exp_twist(np.concatenate([w, np.zeros_like(w)], axis=-1))[..., :3, :3]
+
+
+def rotation_vector(R: np.ndarray) -> np.ndarray:
+    """log of rotations R (..., 3, 3) → ω (..., 3), |ω| ≤ π, through the unit quaternion
+    (Shepperd's choice of the largest of w, x, y, z; robust at every angle)."""
+    R = np.asarray(R, dtype=float)
+    tr = np.trace(R, axis1=-2, axis2=-1)
+    diag = np.diagonal(R, axis1=-2, axis2=-1)
+    cand = np.stack([1 + tr, 1 + 2 * diag[..., 0] - tr, 1 + 2 * diag[..., 1] - tr,
+                     1 + 2 * diag[..., 2] - tr], -1)  # 4·(w², x², y², z²)
+    k = np.argmax(cand, axis=-1)
+    r = lambda i, j: R[..., i, j]  # noqa: E731
+    q = np.stack([  # 4·q_k·(w, x, y, z) for each choice k of the largest component
+        np.stack([cand[..., 0], r(2, 1) - r(1, 2), r(0, 2) - r(2, 0), r(1, 0) - r(0, 1)], -1),
+        np.stack([r(2, 1) - r(1, 2), cand[..., 1], r(0, 1) + r(1, 0), r(0, 2) + r(2, 0)], -1),
+        np.stack([r(0, 2) - r(2, 0), r(0, 1) + r(1, 0), cand[..., 2], r(1, 2) + r(2, 1)], -1),
+        np.stack([r(1, 0) - r(0, 1), r(0, 2) + r(2, 0), r(1, 2) + r(2, 1), cand[..., 3]], -1),
+    ], -2)
+    q = np.take_along_axis(q, k[..., None, None], axis=-2)[..., 0, :]
+    q /= np.linalg.norm(q, axis=-1, keepdims=True)
+    q *= np.where(q[..., :1] < 0, -1.0, 1.0)  # w ≥ 0: the angle is at most π
+    s = np.linalg.norm(q[..., 1:], axis=-1)
+    angle = 2 * np.arctan2(s, q[..., 0])
+    scale = np.where(s > 1e-12, angle / np.where(s > 1e-12, s, 1.0), 2.0 / q[..., 0])
+    return q[..., 1:] * scale[..., None]
+
+
+def xyz_matrix(angles: np.ndarray) -> np.ndarray:
+    """R = Rx(a)·Ry(b)·Rz(c) (intrinsic X-Y-Z) for angles (..., 3) rad → (..., 3, 3)."""
+    a, b, c = np.moveaxis(np.asarray(angles, dtype=float), -1, 0)
+    ca, sa, cb, sb, cc, sc = np.cos(a), np.sin(a), np.cos(b), np.sin(b), np.cos(c), np.sin(c)
+    return np.stack([
+        np.stack([cb * cc, -cb * sc, sb], -1),
+        np.stack([ca * sc + sa * sb * cc, ca * cc - sa * sb * sc, -sa * cb], -1),
+        np.stack([sa * sc - ca * sb * cc, sa * cc + ca * sb * sc, ca * cb], -1),
+    ], -2)
+
+
+def xyz_angles(R: np.ndarray) -> np.ndarray:
+    """(a, b, c) rad with R = Rx(a)·Ry(b)·Rz(c), |b| ≤ π/2 (away from b = ±π/2)."""
+    R = np.asarray(R, dtype=float)
+    return np.stack([np.arctan2(-R[..., 1, 2], R[..., 2, 2]),
+                     np.arcsin(np.clip(R[..., 0, 2], -1.0, 1.0)),
+                     np.arctan2(-R[..., 0, 1], R[..., 0, 0])], -1)
+
+
 def adjoint(T: np.ndarray, xi: np.ndarray) -> np.ndarray:
     """Ad_T·ξ = (R ω; p × R ω + R v) for T (..., 4, 4), ξ (..., 6) → (..., 6)."""
     R, p = T[..., :3, :3], T[..., :3, 3]
@@ -61,7 +116,7 @@ def pose_error(E: np.ndarray, T: np.ndarray) -> np.ndarray:
     """
     Rd = E[..., :3, :3] @ np.swapaxes(T[..., :3, :3], -1, -2)
     shape = Rd.shape[:-2]
-    w = Rotation.from_matrix(Rd.reshape(-1, 3, 3)).as_rotvec().reshape(*shape, 3)
+    w = rotation_vector(Rd.reshape(-1, 3, 3)).reshape(*shape, 3)
     v = E[..., :3, 3] - np.einsum("...ij,...j->...i", Rd, T[..., :3, 3])
     return np.concatenate([w, v], axis=-1)
 
@@ -71,8 +126,7 @@ def pose_from_task(x, y, z, alpha, beta, gamma) -> np.ndarray:
     x, y, z, alpha, beta, gamma = np.broadcast_arrays(
         *(np.atleast_1d(np.asarray(a, dtype=float)) for a in (x, y, z, alpha, beta, gamma)))
     T = np.zeros((x.size, 4, 4))
-    T[:, :3, :3] = Rotation.from_euler(
-        "XYZ", np.stack([alpha.ravel(), beta.ravel(), gamma.ravel()], -1)).as_matrix()
+    T[:, :3, :3] = xyz_matrix(np.stack([alpha.ravel(), beta.ravel(), gamma.ravel()], -1))
     T[:, :3, 3] = np.stack([x.ravel(), y.ravel(), z.ravel()], -1)
     T[:, 3, 3] = 1.0
     return T

@@ -33,14 +33,13 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
-from scipy.spatial.transform import Rotation
 
 from ..errors import PrrucalError
 from ..measurement.measurements import Measurements
 from ..measurement.noise import TrackerNoise, point_covariance
 from ..measurement.visibility import normals_array, visible
 from ..model.robot import LIMB_AZIMUTHS, Robot
-from .screws import adjoint, exp_twist, pose_error, pose_from_task
+from .screws import adjoint, exp_rotation, exp_twist, pose_error, pose_from_task
 
 JOINTS = ("P", "R1", "R2", "U1", "U2")
 """Joint names of a limb, in chain order."""
@@ -316,7 +315,7 @@ def _nominal_lines(robot: Robot) -> tuple[np.ndarray, np.ndarray]:
     r1, r2, l2, h = robot.base_radius, robot.platform_radius, robot.link2, robot.reference_height
     dirs, pts = np.zeros((3, 5, 3)), np.zeros((3, 5, 3))
     for i, phi in enumerate(LIMB_AZIMUTHS):
-        Rz = Rotation.from_rotvec([0.0, 0.0, phi]).as_matrix()
+        Rz = exp_rotation(np.array([0.0, 0.0, phi]))
         x, y, z = Rz.T
         S, C, B = (Rz @ np.array(p) for p in ((r1, 0, robot.d_ref), (r2, 0, h - l2), (r2, 0, h)))
         dirs[i] = [z, y, y, x, z]
@@ -370,9 +369,8 @@ def _tracker_pose(rng: np.random.Generator, distance: tuple[float, float],
     if position is not None:
         centre = np.asarray(position, dtype=float)
     ax = rng.uniform(0, 2 * np.pi)
-    tilt = Rotation.from_rotvec(np.radians(rng.uniform(0, 3)) * np.array([np.cos(ax),
-                                                                          np.sin(ax), 0]))
-    R_AT = (Rotation.from_rotvec([0, 0, rng.uniform(0, 2 * np.pi)]) * tilt).as_matrix()
+    tilt = exp_rotation(np.radians(rng.uniform(0, 3)) * np.array([np.cos(ax), np.sin(ax), 0]))
+    R_AT = exp_rotation(np.array([0, 0, rng.uniform(0, 2 * np.pi)])) @ tilt
     T = np.eye(4)
     T[:3, :3] = R_AT.T
     T[:3, 3] = -R_AT.T @ centre
@@ -402,7 +400,7 @@ def make_machine(robot: Robot, rng: np.random.Generator, error_scale: float = 1.
             dirs[i, j] = _tilted(dirs[i, j], rng, sz.direction * s)
             pts[i, j] = pts[i, j] + _perpendicular(dirs[i, j], rng, sz.point * s)
         dirs[i, 0], pts[i, 0] = _tilted(dirs[i, 0], rng, sz.direction * s), pts[i, 1]
-        Q = Rotation.from_rotvec(rng.normal(0.0, sz.direction * s, 3)).as_matrix()
+        Q = exp_rotation(rng.normal(0.0, sz.direction * s, 3))
         u1, u2 = Q @ dirs[i, 3], Q @ dirs[i, 4]
         centre = pts[i, 3] + rng.normal(0.0, sz.point * s, 3)
         # drawn either way, so machines with and without U defects share every other error
@@ -411,9 +409,9 @@ def make_machine(robot: Robot, rng: np.random.Generator, error_scale: float = 1.
         twist[i] = on * _defect_size(rng, sz.u_angle * s)
         n = np.cross(u1, u2)
         dirs[i, 3], pts[i, 3] = u1, centre
-        dirs[i, 4] = Rotation.from_rotvec(twist[i] * n).apply(u2)
+        dirs[i, 4] = exp_rotation(twist[i] * n) @ u2
         pts[i, 4] = centre + shift[i] * n
-        home[i, :3, :3] = Rotation.from_rotvec(rng.normal(0.0, sz.home_rotation * s, 3)).as_matrix()
+        home[i, :3, :3] = exp_rotation(rng.normal(0.0, sz.home_rotation * s, 3))
         home[i, :3, 3] += rng.normal(0.0, sz.home_position * s, 3)
     return VirtualMachine(
         d_ref=robot.d_ref, directions=dirs, points=pts, home=home,

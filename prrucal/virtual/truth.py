@@ -8,11 +8,11 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from ..errors import PrrucalError
 from ..io import load_yaml
 from ..model.robot import Robot
+from .screws import xyz_angles
 from .simulate import JOINTS, ErrorSizes, VirtualMachine, _nominal_lines
 
 TRUTH_FORMAT = "prrucal virtual machine 1"
@@ -56,8 +56,7 @@ def machine_truth(machine: VirtualMachine) -> dict[str, Any]:
         "tracker": {
             "matrix": [_floats(row) for row in tr],
             "position": _floats(tr[:3, 3]),
-            "rotation_xyz_deg": _floats(Rotation.from_matrix(tr[:3, :3]).as_euler("XYZ",
-                                                                                degrees=True)),
+            "rotation_xyz_deg": _floats(np.degrees(xyz_angles(tr[:3, :3]))),
             "position_in_A": _floats(machine.tracker_position),
         },
     }
