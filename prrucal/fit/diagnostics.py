@@ -32,10 +32,11 @@ CHI2_SIGMAS = 3.0
 """The prior χ² is "far above" its expectation beyond expected + this·√(2·expected)."""
 
 
-def alias_matrix(A_sel: np.ndarray, A_held: np.ndarray, C_s: np.ndarray) -> np.ndarray:
-    """(k, h) scaled response of the estimate to the held columns: C_s·A_selᵀ·A_held
-    (A_sel, A_held: the data rows only; C_s the scaled covariance of the full system)."""
-    return C_s @ (A_sel.T @ A_held)
+def alias_matrix(cross: np.ndarray, C_s: np.ndarray) -> np.ndarray:
+    """(k, h) scaled response of the estimate to the held columns: C_s·A_selᵀ·A_held, from
+    ``cross`` = A_selᵀ·A_held (k, h) over the data rows only (R₁₁ᵀ·R₁₂ of their R) and C_s
+    the scaled covariance of the full system."""
+    return C_s @ cross
 
 
 def bias_bounds(alias: np.ndarray, scale_sel: np.ndarray, scale_held: np.ndarray,

@@ -7,6 +7,7 @@ identified parameters that absorb their effect.
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 import numpy as np
@@ -56,15 +57,17 @@ class Identifiability:
     successive column is determined beyond the ones before it (mm RMS per 1 mm / 1 mrad)."""
 
 
-def analyse(Phi_s: np.ndarray, tol: float = RANK_TOL) -> Identifiability:
-    """Pivoted QR of the scaled identification matrix Φ_s (m rows, README: The model).
+def analyse(Phi_s: np.ndarray, tol: float = RANK_TOL, rows: int | None = None,
+            ) -> Identifiability:
+    """Pivoted QR of the scaled identification matrix Φ_s (m rows, README: The model), or of
+    its R (:func:`triangular`) with ``rows`` = m: the same pivots, Q being orthogonal.
 
     The numerical rank counts pivots with |R_kk|/√m > ``tol`` (mm RMS per 1 mm / 1 mrad).
     """
     import scipy.linalg as sla  # here: numpy has no pivoted QR; validate needs no scipy
 
     _, R, piv = sla.qr(Phi_s, mode="raw", pivoting=True)  # raw: Q is never formed
-    diag = np.abs(np.diag(R)) / np.sqrt(max(Phi_s.shape[0], 1))
+    diag = np.abs(np.diag(R)) / np.sqrt(max(Phi_s.shape[0] if rows is None else rows, 1))
     rank = int(np.sum(diag > tol))
     return Identifiability(rank, np.sort(piv[:rank]), np.sort(piv[rank:]),
                            np.column_stack([piv, diag]))
@@ -75,9 +78,17 @@ def combinations(Phi_s: np.ndarray, ident: np.ndarray, rest: np.ndarray,
     """For each column j of ``rest``: the largest coefficients c of Φ_s[:, j] ≈ Φ_s[:, ident]·c."""
     if rest.size == 0 or ident.size == 0:
         return {}
-    R = reduced(Phi_s, np.concatenate([ident, rest]))  # [R₁₁ R₁₂; 0 R₂₂], Φ_s never copied
+    return combinations_r(reduced(Phi_s, np.concatenate([ident, rest])), ident, rest)
+
+
+def combinations_r(R: np.ndarray, ident: np.ndarray, rest: np.ndarray,
+                   ) -> dict[int, list[tuple[int, float]]]:
+    """:func:`combinations` from R = [R₁₁ R₁₂; 0 R₂₂] of [Φ_s[:, ident] | Φ_s[:, rest]]:
+    c = R₁₁⁻¹·R₁₂ = lstsq(Φ_i, Φ_r)."""
+    if rest.size == 0 or ident.size == 0:
+        return {}
     k = ident.size
-    coef = np.linalg.lstsq(R[:k, :k], R[:k, k:], rcond=None)[0]  # = lstsq(Φ_i, Φ_r)
+    coef = np.linalg.lstsq(R[:k, :k], R[:k, k:], rcond=None)[0]
     out = {}
     for c, j in enumerate(rest):
         order = np.argsort(-np.abs(coef[:, c]))[:4]
@@ -126,6 +137,23 @@ def scaled_columns(jacobian: np.ndarray, positions: np.ndarray, idx: np.ndarray,
     if registration:
         out[..., k:] = em.point_motion_matrix(positions)
     out *= scale
+    return out
+
+
+def platform_rows(T: np.ndarray, platform: np.ndarray, idx: np.ndarray, scale: np.ndarray,
+                  cols: np.ndarray) -> np.ndarray:
+    """(B,R,c) scaled columns ``cols`` of the unknowns (parameters ``idx``, then the six
+    registration terms) for rows that see the platform twist δX through T (B,R,6) per pose:
+    T·M[:, idx[j]] for a parameter j, M (B,6,72) the platform error matrix
+    (:mod:`prrucal.model.error_model`), T[:, :, j − idx.size] for a registration term, times
+    scale[j]. With T = W·P(p), P(p) = [−[p]×, I] (δp = δv + δω × p) of each point of a pose,
+    these are the pose's whitened rows of the target Jacobian, which is never formed."""
+    k = idx.size
+    par = cols < k
+    out = np.concatenate([T @ platform[:, :, idx[cols[par]]], T[..., cols[~par] - k]], axis=-1)
+    if not par[:par.sum()].all():  # back to the order of cols
+        out = out[..., np.where(par, np.cumsum(par) - 1, par.sum() + np.cumsum(~par) - 1)]
+    out *= scale[cols]
     return out
 
 
@@ -209,26 +237,73 @@ def default_prior(robot: Robot) -> Sizes | None:
     return None if t is None else Sizes(t.length, t.angle)
 
 
-def reduced(A: np.ndarray, cols: np.ndarray | None = None, b: np.ndarray | None = None,
-            ) -> np.ndarray:
-    """R (≤ n × n) of [A[:, cols] | b] = Q·R, by blocks of CHUNK_ROWS rows (R of the stacked
-    block R's and the next rows; Q never formed). R has the singular values and right
-    singular vectors of the system, and R[:, -1] = Qᵀb: memory linear in n, not in the rows."""
-    n = (A.shape[1] if cols is None else len(cols)) + (b is not None)
-    R = np.zeros((0, n))
-    for start in range(0, max(A.shape[0], 1), CHUNK_ROWS):
-        part = A[start:start + CHUNK_ROWS]
-        part = part if cols is None else part[:, cols]
-        if b is not None:
-            part = np.column_stack([part, b[start:start + CHUNK_ROWS]])
-        R = np.linalg.qr(np.vstack([R, part]), mode="r")
+CHOLESKY_RCOND = 1e-6
+"""A block whose Cholesky factor (columns scaled to unit norm) has σ_min/σ_max below this is
+factored by Householder instead: Cholesky QR twice is as accurate up to κ ≈ 1e7."""
+
+
+def triangular(blocks: Iterable[np.ndarray]) -> np.ndarray:
+    """R (≤ n × n, upper) of A = Q·R for A the stack of the row ``blocks`` (each (rows, n)),
+    neither Q nor A ever held: R of the R so far stacked on the next block (:func:`block_r`;
+    a first block that fixes every column keeps each stack full rank for its Cholesky QR).
+    R has A's singular values and right singular vectors, RᵀR = AᵀA, and for A = [X | b]
+    its last column is Qᵀb (‖R[:, -1]‖ = ‖b‖). Memory linear in n, not in the rows."""
+    R = None
+    for A in blocks:
+        R = block_r(A if R is None else np.vstack([R, A]))
     return R
 
 
-def normal_inverse(A: np.ndarray, cols: np.ndarray | None = None) -> np.ndarray:
-    """(AᵀA)⁻¹ of a full-column-rank whitened system A[:, cols] (rows, n), by the SVD of
-    its R (:func:`reduced`)."""
-    _, s, Vt = np.linalg.svd(reduced(A, cols), full_matrices=False)
+def block_r(A: np.ndarray) -> np.ndarray:
+    """R of one block A (rows, n), by Cholesky QR twice of A with unit columns: A·D⁻¹ = Q₁·R₁
+    with R₁ = chol(D⁻¹·AᵀA·D⁻¹), then Q₁ = A·D⁻¹·R₁⁻¹ = Q·R₂ with R₂ = chol(Q₁ᵀQ₁), so
+    R = R₂·R₁·D; three matrix products, as accurate as Householder while κ(R₁) is below
+    1/CHOLESKY_RCOND. Householder (:func:`householder_r`) when it is not, for fewer rows
+    than columns, or with a zero column."""
+    G = A.T @ A
+    d = np.sqrt(np.diag(G))
+    if A.shape[0] < A.shape[1] or not np.all(d > 0):
+        return householder_r(A)
+    try:
+        R1 = np.linalg.cholesky(G / np.outer(d, d)).T
+        s = np.linalg.svd(R1, compute_uv=False)
+    except np.linalg.LinAlgError:
+        return householder_r(A)
+    if not s[-1] > CHOLESKY_RCOND * s[0]:
+        return householder_r(A)
+    Q1 = A @ (np.linalg.inv(R1) / d[:, None])
+    return (np.linalg.cholesky(Q1.T @ Q1).T @ R1) * d
+
+
+HOUSEHOLDER_ROWS = 1000
+"""Rows per step of :func:`householder_r`: its panels then stay in the processor's cache."""
+
+
+def householder_r(A: np.ndarray) -> np.ndarray:
+    """R of A by Householder QR (numpy's), HOUSEHOLDER_ROWS rows at a time: R of the R so
+    far stacked on the next rows."""
+    R = np.linalg.qr(A[:HOUSEHOLDER_ROWS], mode="r")
+    for start in range(HOUSEHOLDER_ROWS, A.shape[0], HOUSEHOLDER_ROWS):
+        R = np.linalg.qr(np.vstack([R, A[start:start + HOUSEHOLDER_ROWS]]), mode="r")
+    return R
+
+
+def reduced(A: np.ndarray, cols: np.ndarray | None = None, b: np.ndarray | None = None,
+            ) -> np.ndarray:
+    """R (≤ n × n) of [A[:, cols] | b] (:func:`triangular`, by blocks of CHUNK_ROWS rows)."""
+    def blocks():
+        for start in range(0, max(A.shape[0], 1), CHUNK_ROWS):
+            part = A[start:start + CHUNK_ROWS]
+            part = part if cols is None else part[:, cols]
+            yield part if b is None else np.column_stack([part, b[start:start + CHUNK_ROWS]])
+
+    return triangular(blocks())
+
+
+def normal_inverse(R: np.ndarray) -> np.ndarray:
+    """(AᵀA)⁻¹ = (RᵀR)⁻¹ of a full-column-rank system A from its R (n × n, :func:`triangular`),
+    by the SVD of R."""
+    _, s, Vt = np.linalg.svd(R, full_matrices=False)
     C = (Vt.T / s**2) @ Vt
     return (C + C.T) / 2
 

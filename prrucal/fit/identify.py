@@ -22,7 +22,7 @@ Statuses, bias bounds, correlations and the prior check: :mod:`prrucal.fit.diagn
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -34,8 +34,9 @@ from ..measurement.registration import (
     Registration,
     base_points,
     base_sets,
+    gross,
+    initial_registration,
     register_base,
-    rigid_fit,
 )
 from ..measurement.tracker import check_units
 from ..measurement.weights import Weights, covariances, pose_whitening, with_actuator_noise
@@ -51,13 +52,13 @@ from .identifiability import (
     analyse,
     candidate_parameters,
     column_scale,
-    combinations,
+    combinations_r,
     confounded_with,
     default_prior,
     normal_inverse,
-    reduced,
-    scaled_columns,
+    platform_rows,
     structural_identifiability,
+    triangular,
 )
 from .result import MANUFACTURING, Fit, Result
 
@@ -73,8 +74,6 @@ TLS_MARGIN = 0.1
 """TLS weighting: the data column is scaled to at most this fraction of σ_min(Φ_s)."""
 MAX_ROUNDS = 6
 """Rounds of (iterate to convergence, re-test the outliers)."""
-GROSS_MADS = 10.0
-"""Screening before the first fit: a residual this many robust σ above the median is gross."""
 OUTLIER_SIGMAS = 10.0
 """A point is an outlier when its whitened 3-D residual exceeds this many noise σ. The noise
 σ is the robust one, median/1.538 (the median of χ₃), and never below 1 when a noise model
@@ -89,32 +88,9 @@ BASE_SIGMA_MIN = 1e-9
 """Base references fitting better than this (mm) are exact: they fix the registration."""
 
 
-def _initial_registration(model: kin.Model, meas: Measurements) -> Registration:
-    """Without base references: rigid fit of nominal target predictions to the measurements,
-    repeated without the points that :func:`_gross` flags (a gross error would tilt it)."""
-    pred = em.predict(model, meas.d, model.robot.target_array, jacobian=False)
-    src, dst = pred.positions[meas.mask], meas.points[meas.mask]
-    R, t, res = rigid_fit(src, dst)
-    keep = ~_gross(res)
-    if keep.sum() >= 3 and not keep.all():
-        R, t, _ = rigid_fit(src[keep], dst[keep])
-    return Registration(R, t, True)
-
-
-def _gross(e: np.ndarray) -> np.ndarray:
-    """Residual norms far outside the bulk: above median + GROSS_MADS·1.4826·MAD.
-
-    Used before any fit, where the residuals are the nominal model's errors (a broken beam
-    or a wrong nest is many times larger than those).
-    """
-    med = np.median(e)
-    return e > med + GROSS_MADS * 1.4826 * np.median(np.abs(e - med))
-
-
-def solve_step(Phi_s: np.ndarray, r: np.ndarray, solver: str,
-               cols: np.ndarray | None = None) -> np.ndarray:
-    """Scaled step δ with Φ_s·δ ≈ r (Φ_s restricted to ``cols``): (generalised) total least
-    squares, or least squares, both from the R of [Φ_s | r] (:func:`reduced`).
+def solve_step(R: np.ndarray, solver: str) -> np.ndarray:
+    """Scaled step δ with Φ_s·δ ≈ r: (generalised) total least squares, or least squares, both
+    from the R of [Φ_s | r] (n + 1 columns, :func:`~prrucal.fit.identifiability.triangular`).
 
     TLS: with v the last right singular vector of [Φ_s | w·r], δ = −v[:n] / (w·v[n]).
     w = 1 is plain TLS; when ‖r‖ exceeds TLS_MARGIN times the smallest
@@ -122,14 +98,14 @@ def solve_step(Phi_s: np.ndarray, r: np.ndarray, solver: str,
     down-weighted to w = TLS_MARGIN·σ_min / ‖r‖. Either way the iteration stops where
     r ⟂ range(Φ_s): the fixed point is the (weighted) least-squares estimate, not an
     errors-in-variables one. LS: min ‖R[:n, :n]·δ − (Qᵀr)[:n]‖, the same as min ‖Φ_s·δ − r‖.
+    [Φ_s | w·r] = Q·R·diag(1, …, 1, w) and ‖r‖ = ‖R[:, n]‖.
     """
     if solver not in SOLVERS:
         raise PrrucalError(f"unknown solver '{solver}' (choose tls or ls)")
-    R = reduced(Phi_s, cols, r)  # [Φ_s | w·r] = Q·R·diag(1, …, 1, w)
     n = R.shape[1] - 1
     if solver == "ls":
         return np.linalg.lstsq(R[:n, :n], R[:n, n], rcond=None)[0]
-    norm = float(np.linalg.norm(r))
+    norm = float(np.linalg.norm(R[:, n]))
     if norm == 0.0:
         return np.zeros(n)
     s_min = np.linalg.svd(R[:, :n], compute_uv=False)[-1]
@@ -181,16 +157,6 @@ class _State:
     """(M,3) residuals of the base references in {A} (M = 0 unless they are rows)."""
 
 
-@dataclass
-class _System:
-    """Whitened rows: targets (``m_data`` rows), then base references, then the prior."""
-
-    A: np.ndarray
-    b: np.ndarray
-    m_data: int
-    m_base: int
-
-
 class _Problem:
     """Fixed data of one identification: unknowns, scaling, weights, measurements."""
 
@@ -214,7 +180,7 @@ class _Problem:
         # point covariances (tracker frame): only the actuator-noise whitening needs them
         self.cov = None if actuator_noise is None else covariances(weights.targets)
         base = register_base(robot, meas.base)
-        reg = base or _initial_registration(model, meas)
+        reg = base or initial_registration(model, meas)
         self.base_names, src, dst = base_points(robot, base_sets(meas.base))
         self.base_A = np.array(src, float).reshape(-1, 3)
         self.base_y = np.array(dst, float).reshape(-1, 3)
@@ -237,9 +203,11 @@ class _Problem:
     def has_registration(self) -> bool:
         return len(self.names) > self.idx.size
 
-    def evaluate(self, model: kin.Model, reg: Registration) -> _State | None:
-        """Prediction and residuals, or None when FK fails at some pose."""
-        pred = em.predict(model, self.meas.d, self.robot.target_array)
+    def evaluate(self, model: kin.Model, reg: Registration,
+                 start: kin.KinematicsResult | None = None) -> _State | None:
+        """Prediction and residuals, or None when FK fails at some pose; FK from ``start``
+        (the poses of a nearby model) when given."""
+        pred = em.predict(model, self.meas.d, self.robot.target_array, start=start)
         if not pred.fk.solved.all():
             return None
         return _State(model, reg, pred, reg.to_base(self.meas.points) - pred.positions,
@@ -269,12 +237,17 @@ class _Problem:
         R = st.reg.R
         return R.T @ self.cov @ R
 
+    def _setpoint_jacobian(self, st: _State) -> np.ndarray:
+        """∂target/∂d (N,K,3,3) = P(p)·M[:, Li.P.offset]: the offset adds to the reading."""
+        M_d = st.pred.platform[:, None][..., self.setpoint_columns]
+        return em.point_motion_matrix(st.pred.positions) @ M_d
+
     def _target_whitening(self, st: _State, mask: np.ndarray, n_par: int) -> np.ndarray:
         """(m,3,3) W_A = W·R of the points in ``mask``, or I/σ̂ (unweighted); with actuator
         noise the whitening of each point's marginal covariance."""
         if self.actuator_noise is not None:
-            J_d = st.pred.jacobian[mask][..., self.setpoint_columns]
-            return whitening(with_actuator_noise(self._point_cov_A(st)[mask], J_d,
+            return whitening(with_actuator_noise(self._point_cov_A(st)[mask],
+                                                 self._setpoint_jacobian(st)[mask],
                                                  self.actuator_noise))
         if self.weights is not None:
             return self.weights.targets[mask] @ st.reg.R
@@ -288,74 +261,91 @@ class _Problem:
         sigma = sigma if self.pooled else self.base_sigma
         return np.broadcast_to(np.eye(3) / sigma, (len(self.base_names), 3, 3))
 
-    def columns(self, st: _State, mask: np.ndarray) -> np.ndarray:
-        """(m,3,n) scaled, unwhitened columns of the points in ``mask``."""
-        return scaled_columns(st.pred.jacobian, st.pred.positions, self.idx, self.scale,
-                              self.has_registration, mask)
-
-    def _target_rows(self, st: _State, mask: np.ndarray, n_par: int,
-                     ) -> tuple[list[np.ndarray], list[np.ndarray]]:
-        """Whitened rows of the points in ``mask``: per point, or per pose (a pose's points
-        share its setpoints) with actuator noise."""
-        n = len(self.names)
-        Phi = self.columns(st, mask)
-        if self.actuator_noise is None:
-            W = self._target_whitening(st, mask, n_par)
-            for s in range(0, len(Phi), CHUNK_ROWS):  # whitened in place: one (m,3,n) array
-                Phi[s:s + CHUNK_ROWS] = W[s:s + CHUNK_ROWS] @ Phi[s:s + CHUNK_ROWS]
-            return ([Phi.reshape(-1, n)], [np.einsum("mij,mj->mi", W, st.r[mask]).ravel()])
+    def _maps(self, st: _State, mask: np.ndarray, n_par: int | None,
+              ) -> tuple[np.ndarray, np.ndarray | None]:
+        """T (N,3K,6), each pose's rows as maps of its platform twist, zero for the points
+        not in ``mask``, and the rows' residuals b (N,3K): P(p) per point unwhitened
+        (``n_par`` None, no b), W·P(p) per point, or W_pose·P with actuator noise (a pose's
+        points share its setpoints, W_pose couples them)."""
         N, K = mask.shape
-        full = np.zeros((N, K, 3, n))
-        full[mask] = Phi
+        P = np.where(mask[..., None, None], em.point_motion_matrix(st.pred.positions), 0.0)
         r = np.where(mask[..., None], st.r, 0.0)
-        W = pose_whitening(self._point_cov_A(st), st.pred.jacobian[..., self.setpoint_columns],
-                           mask, self.actuator_noise)
-        keep = np.repeat(mask, 3, axis=1)
-        return ([np.einsum("nab,nbc->nac", W, full.reshape(N, 3 * K, n))[keep]],
-                [np.einsum("nab,nb->na", W, r.reshape(N, 3 * K))[keep]])
+        if n_par is None:
+            return P.reshape(N, 3 * K, 6), None
+        if self.actuator_noise is None:
+            W = np.zeros((N, K, 3, 3))
+            W[mask] = self._target_whitening(st, mask, n_par)
+            return (W @ P).reshape(N, 3 * K, 6), np.einsum("nkij,nkj->nki", W, r).reshape(N, -1)
+        W = pose_whitening(self._point_cov_A(st), self._setpoint_jacobian(st), mask,
+                           self.actuator_noise)
+        return W @ P.reshape(N, 3 * K, 6), np.einsum("nab,nb->na", W, r.reshape(N, 3 * K))
 
-    def system(self, st: _State, mask: np.ndarray, sel: np.ndarray,
-               prior: bool = True) -> _System:
-        """The whitened system over all unknowns (prior rows only for ``sel``)."""
-        n = len(self.names)
+    def blocks(self, st: _State, mask: np.ndarray, cols: np.ndarray,
+                n_par: int | None = None) -> Iterator[np.ndarray]:
+        """The rows of the points in ``mask`` over the unknowns ``cols`` (:meth:`_maps`:
+        unwhitened without ``n_par``, else whitened and with b as the last column), by blocks
+        of about CHUNK_ROWS rows: the poses of a block in order, so M is never gathered."""
+        T, b = self._maps(st, mask, n_par)
+        N, K = mask.shape
+        per = max(CHUNK_ROWS // (3 * K), 1)
+        for s in range(0, N, per):
+            part = slice(s, s + per)
+            keep = np.repeat(mask[part], 3, axis=1).ravel()
+            if not keep.any():
+                continue
+            A = platform_rows(T[part], st.pred.platform[part], self.idx, self.scale, cols)
+            A = A.reshape(-1, cols.size)[keep]
+            yield A if b is None else np.column_stack([A, b[part].ravel()[keep]])
+
+    def rows(self, st: _State, mask: np.ndarray, sel: np.ndarray, cols: np.ndarray,
+             prior: bool = True) -> Iterator[np.ndarray]:
+        """The whitened system [A[:, cols] | b] by blocks (for
+        :func:`~prrucal.fit.identifiability.triangular`): the base references and
+        (``prior``) the prior rows of the estimated parameters ``sel``, then the targets of
+        ``mask`` (:meth:`blocks`). The whole system is never held: memory of CHUNK_ROWS
+        rows."""
         n_par = self.n_target(sel)
-        rows, rhs = self._target_rows(st, mask, n_par)
-        m_base = 0
+        first = []
         if self.base_names:
-            Phi_b = np.zeros((len(self.base_names), 3, n))
+            Phi_b = np.zeros((len(self.base_names), 3, len(self.names)))
             Phi_b[..., self.idx.size:] = (em.point_motion_matrix(self.base_A)
                                           * self.scale[self.idx.size:])
             Wb = self._base_whitening(st, max(self.sigma(st, mask, n_par), 1e-12))
-            rows.append(np.einsum("mij,mjn->min", Wb, Phi_b).reshape(-1, n))
-            rhs.append(np.einsum("mij,mj->mi", Wb, st.r_base).ravel())
-            m_base = rhs[-1].size
+            A = np.einsum("mij,mjn->min", Wb, Phi_b).reshape(-1, len(self.names))
+            first.append(np.column_stack([A[:, cols], np.einsum("mij,mj->mi", Wb,
+                                                                  st.r_base).ravel()]))
         if prior and self.prior is not None:
-            par = sel[sel < self.idx.size]
-            sp = self.prior.of(self.is_angle[par])
-            P = np.zeros((par.size, n))
-            P[np.arange(par.size), par] = self.scale[par] / sp
-            rows.append(P)
-            rhs.append(-st.model.deviation[self.idx[par]] / sp)
-        return _System(np.vstack(rows), np.concatenate(rhs), rhs[0].size, m_base)
+            first.append(self.prior_rows(st, sel, cols))
+        if first:  # first: with them each stack of target rows has full rank (registration)
+            yield np.vstack(first)
+        yield from self.blocks(st, mask, cols, n_par)
+
+    def prior_rows(self, st: _State, sel: np.ndarray, cols: np.ndarray) -> np.ndarray:
+        """[P[:, cols] | b]: one row (δε_k − 0)/σ_prior per estimated parameter of ``sel``."""
+        par = sel[sel < self.idx.size]
+        sp = self.prior.of(self.is_angle[par])
+        P = np.zeros((par.size, len(self.names)))
+        P[np.arange(par.size), par] = self.scale[par] / sp
+        return np.column_stack([P[:, cols], -st.model.deviation[self.idx[par]] / sp])
+
+    def m_rows(self, mask: np.ndarray) -> tuple[int, int]:
+        """Rows of the targets in ``mask`` and of the base references."""
+        return 3 * int(mask.sum()), 3 * len(self.base_names)
 
     def step(self, st: _State, mask: np.ndarray, sel: np.ndarray, robust: bool,
              ) -> tuple[_State, float, float]:
         """One Gauss–Newton step on ``sel``; halved until FK succeeds at every pose.
 
         Returns the new state, the largest scaled step and the largest step in units of its
-        own standard error (of the system the step solved)."""
-        sy = self.system(st, mask, sel)
-        st.pred.jacobian = None  # a state stepped from is never linearised again: release it
-        if robust:
-            scaled = _truncated_lstsq(sy.A, sy.b, ROBUST_SV, sel)
-        else:
-            scaled = solve_step(sy.A, sy.b, self.solver, sel)
-        se = np.sqrt(np.diag(normal_inverse(sy.A, sel)))
-        del sy  # before the next prediction: memory of one system, not two
+        own standard error (of the system the step solved: both from one R)."""
+        R = triangular(self.rows(st, mask, sel, sel))  # of [A[:, sel] | b]
+        st.pred.platform = None  # a state stepped from is never linearised again: release it
+        scaled = _truncated_lstsq(R, ROBUST_SV) if robust else solve_step(R, self.solver)
+        se = np.sqrt(np.diag(normal_inverse(R[:sel.size, :sel.size])))
         for _ in range(8):
             step = np.zeros(len(self.names))
             step[sel] = scaled * self.scale[sel]
-            new = self.evaluate(*_apply(st.model, st.reg, self.idx, step))
+            new = self.evaluate(*_apply(st.model, st.reg, self.idx, step), start=st.pred.fk)
             if new is not None:
                 return new, float(np.max(np.abs(scaled))), float(np.max(np.abs(scaled) / se))
             scaled = scaled / 2
@@ -381,9 +371,10 @@ class _Problem:
         Jacobian over the measured points, every candidate at its tolerance, RSS). The start
         state keeps no Jacobian (memory), so it is evaluated again: only a refusal needs it."""
         start = self.evaluate(self.first.model, self.first.reg)
-        J = start.pred.jacobian[self.meas.mask][..., self.idx]
-        t = self.held_tolerance.of(self.is_angle)
-        return float(np.sqrt(np.mean(np.sum((J * t) ** 2, axis=(1, 2)))))
+        t = self.held_tolerance.of(self.is_angle) / self.scale[:self.idx.size]
+        ss = sum(float(np.sum((A * t) ** 2)) for A in self.blocks(
+            start, self.meas.mask, np.arange(self.idx.size)))
+        return float(np.sqrt(ss / self.meas.mask.sum()))
 
     def converge(self, st: _State, mask: np.ndarray, sel: np.ndarray, robust: bool = False,
                  ) -> tuple[_State, int, bool, str]:
@@ -465,9 +456,8 @@ def identify(robot: Robot, meas: Measurements, kind: str = "complete", solver: s
     max_rank = _max_rank(meas)
     if max_rank < n_struct:
         raise PrrucalError(_needed(n_struct, meas, max_rank))
-    Phi = pb.columns(pb.first, mask).reshape(-1, len(pb.names))
-    data = analyse(Phi[:, sel[:n_struct]], DATA_RANK_TOL)
-    del Phi
+    data = analyse(triangular(pb.blocks(pb.first, mask, sel[:n_struct])),
+                   DATA_RANK_TOL, rows=pb.m_rows(mask)[0])
     if data.rank < n_struct:
         raise PrrucalError(_needed(n_struct, meas, data.rank))
     st, iterations = pb.first, 0
@@ -476,7 +466,7 @@ def identify(robot: Robot, meas: Measurements, kind: str = "complete", solver: s
                       st.r, st.r_base)
     if outliers:
         screened = mask.copy()
-        screened[mask] = ~_gross(np.linalg.norm(st.r[mask], axis=1))
+        screened[mask] = ~gross(np.linalg.norm(st.r[mask], axis=1))
         st, iterations, _, _ = pb.converge(st, screened, sel, robust=True)
         mask = pb.inliers(st, sel)
     for rnd in range(MAX_ROUNDS):
@@ -500,26 +490,38 @@ def identify(robot: Robot, meas: Measurements, kind: str = "complete", solver: s
 
 def _result(pb: _Problem, st: _State, mask: np.ndarray, sel: np.ndarray, kind: str,
             iterations: int, converged: bool, why: str, tolerance: Sizes) -> Result:
-    """Statistics, covariance, statuses and the unidentifiable combinations at the estimate."""
+    """Statistics, covariance, statuses and the unidentifiable combinations at the estimate.
+
+    From R of the data rows [A_d[:, sel] | b_d] = Q·[R₁₁ ·; 0 ·]: χ² = ‖b_d‖²,
+    C_data = (R₁₁ᵀR₁₁)⁻¹; the full system's C_s from the R of R₁₁ stacked on the prior rows;
+    A_selᵀA_held (alias matrix) summed over the same blocks."""
     meas, names = pb.meas, pb.names
-    sy = pb.system(st, mask, sel)
-    data_rows = sy.m_data + sy.m_base
-    dof = data_rows - sel.size
-    chi2 = float(sy.b[:data_rows] @ sy.b[:data_rows]) / dof if dof > 0 else float("nan")
-    inflate = max(1.0, chi2) if pb.weights is not None and np.isfinite(chi2) else 1.0
-    unscale = np.outer(pb.scale[sel], pb.scale[sel])
-    C_data = normal_inverse(sy.A[:data_rows], sel) * inflate
-    C_s = normal_inverse(sy.A, sel) * inflate
-    C = C_s * unscale
-    se_data = np.sqrt(np.diag(C_data)) * pb.scale[sel]
     rest = np.setdiff1d(np.arange(len(names)), sel)
     held = rest[rest < pb.idx.size]
-    alias = dg.alias_matrix(sy.A[:data_rows, sel], sy.A[:data_rows, held], C_s / inflate)
+    k = sel.size
+    cross = np.zeros((k, held.size))
+
+    def data_rows() -> Iterator[np.ndarray]:  # [A_sel | b] of [A_sel | A_held | b], and Σ cross
+        nonlocal cross
+        for B in pb.rows(st, mask, sel, np.concatenate([sel, held]), prior=False):
+            cross += B[:, :k].T @ B[:, k:k + held.size]
+            yield np.delete(B, np.s_[k:k + held.size], axis=1)
+
+    R = triangular(data_rows())
+    m_data, m_base = pb.m_rows(mask)
+    dof = m_data + m_base - k
+    chi2 = float(R[:, -1] @ R[:, -1]) / dof if dof > 0 else float("nan")
+    inflate = max(1.0, chi2) if pb.weights is not None and np.isfinite(chi2) else 1.0
+    R11 = R[:k, :k]
+    R_s = R11 if pb.prior is None else triangular([R11, pb.prior_rows(st, sel, sel)[:, :k]])
+    C_data = normal_inverse(R11) * inflate
+    C_s = normal_inverse(R_s) * inflate
+    C = C_s * np.outer(pb.scale[sel], pb.scale[sel])
+    se_data = np.sqrt(np.diag(C_data)) * pb.scale[sel]
+    alias = dg.alias_matrix(cross, C_s / inflate)
     bound = dg.bias_bounds(alias, pb.scale[sel], pb.scale[held],
                            pb.held_tolerance.of(pb.is_angle[held]))
-    sv = np.linalg.svd(reduced(sy.A[:data_rows], sel), compute_uv=False)
-    m_data = sy.m_data
-    del sy  # before the columns of the combinations below
+    sv = np.linalg.svd(R11, compute_uv=False)
     status, combination, bias = {}, {}, {}
     sel_names = [names[k] for k in sel]
     for j, k in enumerate(sel):
@@ -531,7 +533,8 @@ def _result(pb: _Problem, st: _State, mask: np.ndarray, sel: np.ndarray, kind: s
         status[names[k]] = "identified" if ok else "combination"
         if status[names[k]] == "combination":
             combination[names[k]] = [(sel_names[i], c) for i, c in confounded_with(C_data, j)]
-    combos = combinations(pb.columns(st, mask).reshape(-1, len(names)), sel, rest)
+    combos = combinations_r(triangular(pb.blocks(st, mask, np.concatenate([sel, rest]))),
+                            sel, rest)
     for j in held:
         status[names[j]] = "held"
     e = np.linalg.norm(st.r, axis=2)
@@ -582,11 +585,9 @@ def _prior_terms(pb: _Problem, st: _State, sel: np.ndarray, C_data_s: np.ndarray
             "prior_bias": dg.prior_bias(C_data_s, weight, x_s) * pb.scale[sel]}
 
 
-def _truncated_lstsq(Phi_s: np.ndarray, r: np.ndarray, rel: float,
-                     cols: np.ndarray | None = None) -> np.ndarray:
+def _truncated_lstsq(R: np.ndarray, rel: float) -> np.ndarray:
     """Least squares on the singular directions with σ_i ≥ rel·σ_max (the rest left at 0),
-    from the R of [Φ_s[:, cols] | r] (R[:, :n] has Φ_s's SVD directions, R[:, n] = Qᵀr)."""
-    R = reduced(Phi_s, cols, r)
+    from the R of [Φ_s | r] (R[:, :n] has Φ_s's SVD directions, R[:, n] = Qᵀr)."""
     n = R.shape[1] - 1
     U, s, Vt = np.linalg.svd(R[:n, :n], full_matrices=False)
     keep = s >= rel * s[0]

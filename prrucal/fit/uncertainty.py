@@ -257,7 +257,7 @@ def _design_prediction(model: kin.Model, d: np.ndarray | None, poses: np.ndarray
                            f"(first: row {int(np.flatnonzero(bad)[0]) + 1})")
     pos = em.target_positions(res.T, model.robot.target_array)
     M = em.platform_error_matrix(model, res.coords, res.joints)
-    return em.Prediction(res, pos, em.target_error_matrix(M, pos))
+    return em.Prediction(res, pos, M)
 
 
 def design_covariance(robot: Robot, d: np.ndarray | None = None, *,

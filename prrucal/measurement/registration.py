@@ -4,11 +4,20 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..errors import PrrucalError
+from ..model import error_model as em
 from ..model.robot import Robot
+
+if TYPE_CHECKING:  # annotations only: the measurement table (pandas) loads when needed
+    from ..model.kinematics import Model
+    from .measurements import Measurements
+
+GROSS_MADS = 10.0
+"""Screening before the first fit: a residual this many robust σ above the median is gross."""
 
 
 @dataclass
@@ -289,3 +298,25 @@ def rigid_fit(src: np.ndarray, dst: np.ndarray) -> tuple[np.ndarray, np.ndarray,
     t = cd - R @ cs
     residuals = np.linalg.norm(dst - (src @ R.T + t), axis=1)
     return R, t, residuals
+
+
+def initial_registration(model: Model, meas: Measurements) -> Registration:
+    """Without base references: rigid fit of nominal target predictions to the measurements,
+    repeated without the points that :func:`gross` flags (a gross error would tilt it)."""
+    pred = em.predict(model, meas.d, model.robot.target_array, jacobian=False)
+    src, dst = pred.positions[meas.mask], meas.points[meas.mask]
+    R, t, res = rigid_fit(src, dst)
+    keep = ~gross(res)
+    if keep.sum() >= 3 and not keep.all():
+        R, t, _ = rigid_fit(src[keep], dst[keep])
+    return Registration(R, t, True)
+
+
+def gross(e: np.ndarray) -> np.ndarray:
+    """Residual norms far outside the bulk: above median + GROSS_MADS·1.4826·MAD.
+
+    Used before any fit, where the residuals are the nominal model's errors (a broken beam
+    or a wrong nest is many times larger than those).
+    """
+    med = np.median(e)
+    return e > med + GROSS_MADS * 1.4826 * np.median(np.abs(e - med))

@@ -58,12 +58,15 @@ class LineNumbers(tuple):
 
 @dataclass
 class _Raw:
-    """Split text: header fields and data rows with their (first) physical line numbers."""
+    """Split text: header fields, the data rows' (first) physical line numbers and their
+    fields, by row (csv module) or, where every line has one field per header field, by
+    column (stripped)."""
 
     header: list[str]
     header_line: int
-    rows: list[list[str]]
     lines: list[int]
+    rows: list[list[str]] | None = None
+    columns: list[list[str]] | None = None
 
 
 def is_base(pose_ids: Sequence[object]) -> np.ndarray:
@@ -101,6 +104,45 @@ def _split(text: str, path: str, skip_prefix: str | None) -> _Raw:
         what = "no header line (only comments)" if text.strip() else "empty file"
         raise PrrucalError(what, path)
     sep = detect_separator(lines[start])
+    raw = _plain_split(text, lines, start, sep)
+    if raw is not None:
+        return raw
+    records = _csv_records(lines, start, sep, path)
+    if not records:
+        raise PrrucalError("empty file (no header line)", path)
+    header_line, header = records[0]
+    return _Raw([h.strip() for h in header], header_line, [n for n, _ in records[1:]],
+                rows=[r for _, r in records[1:]])
+
+
+_BLANKS = " \t\x0b\x0c\x1c\x1d\x1e\x1f"
+"""The ASCII characters str.strip() removes, besides the line breaks."""
+
+
+def _plain_split(text: str, lines: list[str], start: int, sep: str) -> _Raw | None:
+    """The fast path of :func:`_split`, by column, when the csv module would read each
+    line as one record of plain fields (no quotes, no NUL, no field over its size limit) and
+    every non-blank line has as many fields as the header; else None."""
+    if '"' in text or "\0" in text or max(map(len, lines)) > csv.field_size_limit():
+        return None
+    body = [i for i in range(start, len(lines)) if lines[i].replace(sep, "").strip()]
+    if not body:
+        return None
+    header = lines[body[0]].split(sep)
+    data = [lines[i] for i in body[1:]]
+    if any(line.count(sep) != len(header) - 1 for line in data):
+        return None
+    flat = sep.join(data).split(sep) if data else []
+    columns = [flat[j::len(header)] for j in range(len(header))]
+    if not (text.isascii() and not any(c in text for c in _BLANKS if c != sep)):
+        columns = [[f.strip() for f in col] for col in columns]
+    return _Raw([h.strip() for h in header], body[0] + 1, [i + 1 for i in body[1:]],
+                columns=columns)
+
+
+def _csv_records(lines: list[str], start: int, sep: str, path: str,
+                 ) -> list[tuple[int, list[str]]]:
+    """(line, fields) of the non-blank records from ``start``, by the csv module."""
     reader = csv.reader(_io.StringIO("\n".join(lines[start:])), delimiter=sep,
                         skipinitialspace=True)
     records: list[tuple[int, list[str]]] = []
@@ -113,12 +155,7 @@ def _split(text: str, path: str, skip_prefix: str | None) -> _Raw:
     except csv.Error as exc:
         raise PrrucalError(f"cannot split line into fields: {exc}", path,
                            start + last + 1) from None
-    if not records:
-        raise PrrucalError("empty file (no header line)", path)
-    header_line, header = records[0]
-    data = records[1:]
-    return _Raw([h.strip() for h in header], header_line, [r for _, r in data],
-                [n for n, _ in data])
+    return records
 
 
 def _check_header(raw: _Raw, path: str) -> list[int]:
@@ -204,9 +241,20 @@ def _bad_number(text: str, name: str) -> str:
 
 def _numbers(values: list[str], name: str, column: int, ctx: _Context) -> np.ndarray:
     """Floats of one column's cells; located errors for empty/non-numeric/non-finite cells."""
-    fast = _fast_numbers(values)
-    if fast is not None:
-        return fast
+    empty = [i for i, text in enumerate(values) if not text] if "" in values else []
+    fast = _fast_numbers([v for v in values if v] if empty else values)
+    if fast is not None:  # only the empty cells can be wrong: the first of them
+        for i in empty:
+            if ctx.allow_empty is None or not ctx.allow_empty(ctx.row(i), name):
+                raise PrrucalError(f"empty value in numeric column '{name}'", ctx.path,
+                                   ctx.lines[i], column)
+        if not empty:
+            return fast
+        out = np.full(len(values), np.nan)
+        given = np.ones(len(values), bool)
+        given[empty] = False
+        out[given] = fast
+        return out
     out = np.empty(len(values))
     for i, text in enumerate(values):
         if not text:
@@ -240,12 +288,12 @@ class _Context:
 
     path: str
     names: list[str]
-    rows: list[list[str]]
+    columns: list[list[str]]
     lines: list[int]
     allow_empty: AllowEmpty | None
 
     def row(self, i: int) -> dict[str, str]:
-        return dict(zip(self.names, self.rows[i], strict=True))
+        return {name: column[i] for name, column in zip(self.names, self.columns, strict=True)}
 
 
 def _texts(values: list[str], name: str, column: int, ctx: _Context) -> list[str]:
@@ -283,18 +331,20 @@ def read_table(
     named = _check_header(raw, path)
     canonical = _match_required(raw, named, required, path)
     names = [canonical.get(j, raw.header[j]) for j in range(len(raw.header))]
-    if not raw.rows:
+    if not raw.lines:
         raise PrrucalError("no data rows (the file has only a header)", path, raw.header_line)
     named_set = set(named)
-    rows = [_fit_row(r, raw, named_set, n, path)
-            for r, n in zip(raw.rows, raw.lines, strict=True)]
-    ctx = _Context(path, names, rows, raw.lines, allow_empty)
+    columns = raw.columns
+    if columns is None or len(named) < len(raw.header):  # by row: counts, unnamed columns
+        rows = raw.rows if raw.rows is not None else [list(r) for r in zip(*columns)]
+        columns = list(map(list, zip(*[_fit_row(r, raw, named_set, line, path)
+                                        for r, line in zip(rows, raw.lines, strict=True)])))
+    ctx = _Context(path, names, columns, raw.lines, allow_empty)
     to_float = set(numeric) | (set(optional_numeric) & set(names))
     data: dict[str, object] = {}
     for j in named:
-        name, values = names[j], [r[j] for r in rows]
-        convert = _numbers if name in to_float else _texts
-        data[name] = convert(values, name, j + 1, ctx)
+        convert = _numbers if names[j] in to_float else _texts
+        data[names[j]] = convert(columns[j], names[j], j + 1, ctx)
     df = pd.DataFrame(data)
     df.attrs.update(path=path, lines=LineNumbers(raw.lines), header_line=raw.header_line,
                     columns={names[j]: j + 1 for j in named})

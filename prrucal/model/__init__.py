@@ -4,6 +4,7 @@
   targets, base references, the tracker and its noise description)
 - ``limb``: one P-R-R-R-R limb as a modified Denavit–Hartenberg chain; the parameter catalogue
 - ``kinematics``: batch inverse and forward kinematics of any parameter vector
+- ``closure``: the loop closure's small-matrix algebra with the batch on the last axis (fast)
 - ``error_model``: parameter errors → platform and target errors (passive-joint elimination)
 
 Imports nothing above it: measurement, fit, plan, deliver, virtual and cli build on it.

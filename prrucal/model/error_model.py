@@ -18,16 +18,16 @@ REGISTRATION_NAMES = ["REG.rx", "REG.ry", "REG.rz", "REG.x", "REG.y", "REG.z"]
 """Small rotation (rad) and translation (mm) of {A} as the tracker sees it, in {A}."""
 
 
-def _limb_rows(model: kin.Model, joints: np.ndarray, parameters: bool = True,
-               ) -> list[tuple[np.ndarray, np.ndarray | None, np.ndarray]]:
-    """Per limb i: N_i (N,2,6), the left null space of J_p,i; N_i·J_ε,i (N,2,24) (None
-    without ``parameters``) and N_i·J_a,i (N,2)."""
+def _limb_rows(model: kin.Model, joints: np.ndarray,
+               ) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """Per limb i, batch last: N_i (2,6,N), the left null space of J_p,i; N_i·J_ε,i (2,24,N)
+    and N_i·J_a,i (2,N), at joints (N,3,5)."""
     out = []
     for i in range(3):
-        _, J_a, J_p, J_eps = kin.limb_jacobians(model, i, joints[:, i], parameters)
-        N_i = kin.left_null_space(J_p)
-        out.append((N_i, None if J_eps is None else N_i @ J_eps,
-                    np.einsum("nij,nj->ni", N_i, J_a)))
+        _, J_joint, J_eps = kin.limb_twists_t(model, i, np.ascontiguousarray(joints[:, i].T))
+        N_i = kin.left_null_space_t(J_joint[:, 1:])
+        out.append((N_i, np.einsum("rkn,kcn->rcn", N_i, J_eps),
+                    np.einsum("rkn,kn->rn", N_i, J_joint[:, 0])))
     return out
 
 
@@ -44,9 +44,9 @@ def projected_equations(model: kin.Model, joints: np.ndarray,
     H = np.zeros((n, 6, 3))
     for i, (N_i, G_i, H_i) in enumerate(_limb_rows(model, joints)):
         rows = slice(2 * i, 2 * i + 2)
-        N[:, rows] = N_i
-        G[:, rows, i * PARAMS_PER_LIMB:(i + 1) * PARAMS_PER_LIMB] = G_i
-        H[:, rows, i] = H_i
+        N[:, rows] = np.moveaxis(N_i, -1, 0)
+        G[:, rows, i * PARAMS_PER_LIMB:(i + 1) * PARAMS_PER_LIMB] = np.moveaxis(G_i, -1, 0)
+        H[:, rows, i] = H_i.T
     return N, G, H
 
 
@@ -54,12 +54,15 @@ def platform_error_matrix(model: kin.Model, coords: np.ndarray, joints: np.ndarr
                           ) -> np.ndarray:
     """M (N,6,72) with δX = M·δε = N⁻¹·G·δε at poses ``coords`` (N,6), ``joints`` (N,3,5);
     G = blockdiag(N_i·J_ε,i), so M's columns of limb i are N⁻¹'s columns 2i, 2i+1 times
-    N_i·J_ε,i (G itself, mostly zeros, is never formed)."""
-    limbs = _limb_rows(model, joints)
-    N_inv = np.linalg.inv(np.concatenate([N_i for N_i, _, _ in limbs], axis=1))
+    N_i·J_ε,i (G itself, mostly zeros, is never formed). By blocks of poses (in cache)."""
     M = np.empty((joints.shape[0], 6, 3 * PARAMS_PER_LIMB))
-    for i, (_, G_i, _) in enumerate(limbs):
-        M[:, :, i * PARAMS_PER_LIMB:(i + 1) * PARAMS_PER_LIMB] = N_inv[:, :, 2 * i:2 * i + 2] @ G_i
+    for s in range(0, joints.shape[0], kin.CHUNK_POSES):
+        part = slice(s, s + kin.CHUNK_POSES)
+        limbs = _limb_rows(model, joints[part])
+        N_inv = np.linalg.inv(np.moveaxis(np.concatenate([N_i for N_i, _, _ in limbs]), -1, 0))
+        for i, (_, G_i, _) in enumerate(limbs):
+            M[part, :, i * PARAMS_PER_LIMB:(i + 1) * PARAMS_PER_LIMB] = (
+                N_inv[:, :, 2 * i:2 * i + 2] @ np.moveaxis(G_i, -1, 0))
     return M
 
 
@@ -104,24 +107,37 @@ class Prediction:
     fk: kin.KinematicsResult
     positions: np.ndarray
     """(N,K,3) targets in {A}."""
-    jacobian: np.ndarray | None
-    """(N,K,3,72) ∂positions/∂ε, or None."""
+    platform: np.ndarray | None
+    """(N,6,72) the platform error matrix M (:func:`platform_error_matrix`, NaN where FK
+    failed), or None."""
+
+    @property
+    def jacobian(self) -> np.ndarray | None:
+        """(N,K,3,72) ∂positions/∂ε (:func:`target_error_matrix`, formed on each call), or
+        None."""
+        return None if self.platform is None else target_error_matrix(self.platform,
+                                                                      self.positions)
 
 
 def predict(model: kin.Model, d: np.ndarray, targets: np.ndarray, jacobian: bool = True,
-            guess: np.ndarray | None = None) -> Prediction:
-    """Numerical FK at setpoints d (N,3), target positions and (optionally) their Jacobian."""
-    fk = kin.forward(model, d, guess)
+            guess: np.ndarray | None = None, start: kin.KinematicsResult | None = None,
+            ) -> Prediction:
+    """Numerical FK at setpoints d (N,3), target positions and (optionally) their Jacobian.
+
+    FK from ``guess`` coordinates (:func:`~prrucal.model.kinematics.forward`), or refined
+    from ``start``, the FK of a nearby model at the same setpoints
+    (:func:`~prrucal.model.kinematics.forward_from`, without the condition number).
+    """
+    fk = (kin.forward(model, d, guess) if start is None
+          else kin.forward_from(model, d, start, condition=False))
     positions = target_positions(fk.T, targets)
-    J = None
+    M = None
     if jacobian:
         good = fk.solved
-        if good.all():  # the usual case: no copy of the (N,K,3,72) array
-            J = target_error_matrix(platform_error_matrix(model, fk.coords, fk.joints),
-                                    positions)
+        if good.all():  # the usual case: no copy of the (N,6,72) array
+            M = platform_error_matrix(model, fk.coords, fk.joints)
         else:
-            J = np.full((d.shape[0], targets.shape[0], 3, 3 * PARAMS_PER_LIMB), np.nan)
+            M = np.full((d.shape[0], 6, 3 * PARAMS_PER_LIMB), np.nan)
             if good.any():
-                M = platform_error_matrix(model, fk.coords[good], fk.joints[good])
-                J[good] = target_error_matrix(M, positions[good])
-    return Prediction(fk, positions, J)
+                M[good] = platform_error_matrix(model, fk.coords[good], fk.joints[good])
+    return Prediction(fk, positions, M)

@@ -6,11 +6,11 @@ arrays are batch-first, angles in radians, lengths in mm.
 
 from __future__ import annotations
 
-import contextlib
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from . import closure as cl
 from . import limb as lb
 from .robot import LIMB_AZIMUTHS, Robot
 
@@ -80,18 +80,20 @@ def limb_jacobians(model: Model, i: int, joints: np.ndarray, parameters: bool = 
     return T, J_joint[:, :, 0], J_joint[:, :, 1:], J_eps
 
 
+def limb_twists_t(model: Model, i: int, joints: np.ndarray, parameters: bool = True,
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """:func:`limb_jacobians` with the batch last (:func:`prrucal.model.limb.chain_t`):
+    joints (5, N) → end frames (3,4,N), joint twists (6,5,N) = [J_a, J_p], J_ε (6,24,N)."""
+    return lb.chain_t(_ELEMENTS[i], model.limb_params(i), joints, parameters)
+
+
 # ---------------------------------------------------------------- poses
 
 
 def euler_matrix(angles: np.ndarray) -> np.ndarray:
     """(N,3) (α, β, γ) → (N,3,3) Rx(α)·Ry(β)·Rz(γ) (scipy "XYZ", written out for speed)."""
-    ca, cb, cg = np.cos(angles).T
-    sa, sb, sg = np.sin(angles).T
-    return np.stack([
-        np.stack([cb * cg, -cb * sg, sb], axis=-1),
-        np.stack([sa * sb * cg + ca * sg, -sa * sb * sg + ca * cg, -sa * cb], axis=-1),
-        np.stack([-ca * sb * cg + sa * sg, ca * sb * sg + sa * cg, ca * cb], axis=-1),
-    ], axis=-2)
+    return lb.batch_first(cl.euler_t(np.asarray(angles, float).T))
+
 
 
 def pose_matrix(coords: np.ndarray) -> np.ndarray:
@@ -136,27 +138,14 @@ def pose_coords(T: np.ndarray) -> np.ndarray:
 
 def coordinate_twist_map(coords: np.ndarray) -> np.ndarray:
     """E (N,6,6) with δX = E·δcoords, δX the spatial twist (δω; δv), δv = δp + p × δω."""
-    n = coords.shape[0]
-    alpha, beta = coords[:, 3], coords[:, 4]
-    W = np.zeros((n, 3, 3))
-    W[:, 0, 0] = 1.0
-    W[:, :, 1] = np.stack([np.zeros(n), np.cos(alpha), np.sin(alpha)], axis=1)
-    W[:, :, 2] = np.stack([np.sin(beta), -np.sin(alpha) * np.cos(beta),
-                           np.cos(alpha) * np.cos(beta)], axis=1)
-    E = np.zeros((n, 6, 6))
-    E[:, :3, 3:] = W
-    E[:, 3:, :3] = np.eye(3)
-    E[:, 3:, 3:] = np.cross(coords[:, None, :3], W.transpose(0, 2, 1)).transpose(0, 2, 1)
-    return E
+    return lb.batch_first(cl.twist_map_t(np.asarray(coords, float).T))
+
 
 
 def closure_residual(T_limb: np.ndarray, T: np.ndarray) -> np.ndarray:
     """Spatial error twist (N,6) taking T to T_limb, to first order: (vee(skew ΔR); Δp)."""
-    dR = T_limb[:, :3, :3] @ T[:, :3, :3].transpose(0, 2, 1)
-    omega = 0.5 * np.stack([dR[:, 2, 1] - dR[:, 1, 2], dR[:, 0, 2] - dR[:, 2, 0],
-                            dR[:, 1, 0] - dR[:, 0, 1]], axis=1)
-    dp = T_limb[:, :3, 3] - np.einsum("nij,nj->ni", dR, T[:, :3, 3])
-    return np.hstack([omega, dp])
+    return cl.residual_t(np.moveaxis(T_limb[:, :3], 0, -1), np.moveaxis(T[:, :3, :3], 0, -1),
+                       T[:, :3, 3].T).T
 
 
 # ---------------------------------------------------------------- results
@@ -300,72 +289,97 @@ def _nominal_ik(robot: Robot, z, alpha, beta,
 # ---------------------------------------------------------------- Newton on the closure
 
 
+CHUNK_POSES = 4096
+"""Poses per block of the Newton iteration: its arrays stay in the processor's cache."""
+
+
 def _solve_closure(model: Model, coords: np.ndarray, joints: np.ndarray,
-                   free_pose: np.ndarray, free_joints: np.ndarray,
-                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Newton on T_i(joints_i) = T(coords) for the three limbs, all poses at once.
+                   free_pose: np.ndarray, free_joints: np.ndarray, null: bool = False,
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
+    """Newton on T_i(joints_i) = T(coords) for the three limbs, all poses at once (by blocks
+    of CHUNK_POSES).
 
     ``free_pose`` (6,) and ``free_joints`` (5,) are boolean masks of the unknowns; three
-    limbs × 6 equations = 18 = 3·Σfree_joints + Σfree_pose. Returns coords, joints, converged.
+    limbs × 6 equations = 18 = 3·Σfree_joints + Σfree_pose. Returns coords, joints,
+    converged and (``null``) per pose the rows (3·(6 − Σfree_joints), 6) spanning each limb's
+    left null space of its free joints' Jacobian at the final iterate
+    (:func:`~prrucal.model.closure.closure_step`).
     """
     coords, joints = coords.copy(), joints.copy()
+    converged = np.zeros(coords.shape[0], bool)
+    rows = np.full((coords.shape[0], 3 * (6 - int(free_joints.sum())), 6), np.nan)
+    for s in range(0, coords.shape[0], CHUNK_POSES):
+        part = slice(s, s + CHUNK_POSES)
+        coords[part], joints[part], converged[part], rows[part] = _newton(
+            model, coords[part], joints[part], free_pose, free_joints, null)
+    return coords, joints, converged, rows if null else None
+
+
+def _newton(model: Model, coords: np.ndarray, joints: np.ndarray, free_pose: np.ndarray,
+            free_joints: np.ndarray, null: bool,
+            ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`_solve_closure` of one block, batch last inside (see
+    :func:`prrucal.model.limb.chain_t`); the null rows NaN unless ``null``."""
     n = coords.shape[0]
-    nj, npose = int(free_joints.sum()), int(free_pose.sum())
-    scale = np.array([model.robot.platform_radius] * 3 + [1.0] * 3)
+    c_t, j_t = coords.T.copy(), joints.transpose(1, 2, 0).copy()
+    nj = int(free_joints.sum())
+    scale = np.array([model.robot.platform_radius] * 3 + [1.0] * 3)[:, None]
     converged = np.zeros(n, bool)
+    rows_out = np.full((n, 3 * (6 - nj), 6), np.nan)
     active = np.arange(n)
     for _ in range(NEWTON_MAX_ITER):
-        c, j = coords[active], joints[active]
-        T = pose_matrix(c)
-        A = np.zeros((active.size, 18, 18))
-        rhs = np.zeros((active.size, 18))
-        E = coordinate_twist_map(c)[:, :, free_pose]
+        c, j = np.take(c_t, active, axis=-1), np.take(j_t, active, axis=-1)
+        R = cl.euler_t(c[3:])
+        res, J = np.empty((3, 6, active.size)), np.empty((3, 6, nj, active.size))
         for i in range(3):
-            T_i, J_a, J_p, _ = limb_jacobians(model, i, j[:, i], parameters=False)
-            J = np.concatenate([J_a[:, :, None], J_p], axis=2)[:, :, free_joints]
-            rows = slice(6 * i, 6 * i + 6)
-            A[:, rows, nj * i:nj * (i + 1)] = J
-            A[:, rows, 3 * nj:] = -E
-            rhs[:, rows] = -closure_residual(T_i, T)
-        err = np.abs(rhs.reshape(-1, 3, 6) * scale).max(axis=(1, 2))
+            F, J_joint, _ = lb.chain_t(_ELEMENTS[i], model.limb_params(i), j[i], False)
+            res[i] = cl.residual_t(F, R, c[:3])
+            J[i] = J_joint[:, free_joints]
+        err = np.abs(res * scale).max(axis=(0, 1))
         done = err < NEWTON_TOL
         converged[active[done]] = True
         keep = ~done & np.isfinite(err)
-        active, A, rhs = active[keep], A[keep], rhs[keep]
-        if active.size == 0:
+        if null and done.any():
+            rows_out[active[done]] = np.moveaxis(_null_rows(np.compress(done, J, -1)), -1, 0)
+        if not keep.any():
             break
-        step = _batch_solve(A, rhs)
-        finite = np.all(np.isfinite(step), axis=1)
-        active, step = active[finite], step[finite]
-        dj = step[:, :3 * nj].reshape(-1, 3, nj)
-        jj = joints[active]
-        jj[:, :, free_joints] += dj
-        joints[active] = jj
-        cc = coords[active]
-        cc[:, free_pose] += step[:, 3 * nj:3 * nj + npose]
-        coords[active] = cc
-    return coords, joints, converged
+        if not keep.all():  # compress, not a mask: the arrays stay batch last and contiguous
+            c, res, J = (np.compress(keep, x, axis=-1) for x in (c, res, J))
+            active = active[keep]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            bases = [cl.orthonormal_t(J_i) for J_i in J]
+        step = cl.closure_step(cl.twist_map_t(c)[:, free_pose], res, bases)
+        finite = np.all(np.isfinite(step), axis=0)
+        if not finite.all():
+            active, step = active[finite], np.compress(finite, step, axis=-1)
+        jj = np.take(j_t, active, axis=-1)
+        jj[:, free_joints] += step[:3 * nj].reshape(3, nj, -1)
+        j_t[:, :, active] = jj
+        cc = np.take(c_t, active, axis=-1)
+        cc[free_pose] += step[3 * nj:]
+        c_t[:, active] = cc
+    return c_t.T, j_t.transpose(2, 0, 1), converged, rows_out
 
 
-def _batch_solve(A: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Solve A x = b for a batch; singular systems give NaN instead of failing the batch."""
-    try:
-        return np.linalg.solve(A, b[..., None])[..., 0]
-    except np.linalg.LinAlgError:
-        out = np.full_like(b, np.nan)
-        for k in range(A.shape[0]):  # rare: only when some system of the batch is singular
-            with contextlib.suppress(np.linalg.LinAlgError):
-                out[k] = np.linalg.solve(A[k], b[k])
-        return out
+def _null_rows(J: np.ndarray) -> np.ndarray:
+    """(3·(6 − k), 6, N): the three limbs' left null spaces of J (3, 6, k, N), stacked."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.concatenate([cl.orthonormal_t(J_i)[2] for J_i in J])
 
 
 # ---------------------------------------------------------------- conditioning
 
 
 def left_null_space(J_p: np.ndarray) -> np.ndarray:
-    """(N,2,6) orthonormal rows n with n·J_p = 0, from a complete QR of J_p (N,6,4)."""
-    Q = np.linalg.qr(J_p, mode="complete")[0]
-    return Q[:, :, 4:].transpose(0, 2, 1)
+    """(N,2,6) orthonormal rows n with n·J_p = 0 for J_p (N,6,4)
+    (:func:`~prrucal.model.closure.orthonormal_t`)."""
+    return lb.batch_first(left_null_space_t(np.moveaxis(J_p, 0, -1)))
+
+
+def left_null_space_t(J_p: np.ndarray) -> np.ndarray:
+    """:func:`left_null_space` with the batch last: J_p (6,4,N) → (2,6,N)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return cl.orthonormal_t(J_p)[2]
 
 
 def wrench_matrix(model: Model, coords: np.ndarray, joints: np.ndarray) -> np.ndarray:
@@ -410,10 +424,10 @@ def outside_workspace(robot: Robot, coords: np.ndarray) -> np.ndarray:
     return ~((z >= lo - 1e-6) & (z <= hi + 1e-6) & (tilt <= robot.tilt + 1e-8))
 
 
-def _classify(model: Model, coords: np.ndarray, joints: np.ndarray, condition: np.ndarray,
-              status: np.ndarray) -> np.ndarray:
+def _classify(model: Model, coords: np.ndarray, joints: np.ndarray,
+              condition: np.ndarray | None, status: np.ndarray) -> np.ndarray:
     """Mark actuator-limit, workspace-limit, U-joint-limit and near-singular poses
-    (keeps earlier failures)."""
+    (keeps earlier failures; none near-singular without a ``condition``)."""
     robot = model.robot
     status = status.copy()
     lo, hi = robot.actuator_limits
@@ -425,7 +439,8 @@ def _classify(model: Model, coords: np.ndarray, joints: np.ndarray, condition: n
         q_ref = lb.reference_passive_angles(robot)[2:]
         dev = np.abs(joints[:, :, 3:] - q_ref).max(axis=(1, 2))
         status[(status == "ok") & (dev > robot.u_joint_limit)] = "u_joint_limit"
-    status[(status == "ok") & ~(condition < robot.max_condition)] = "singular"
+    if condition is not None:
+        status[(status == "ok") & ~(condition < robot.max_condition)] = "singular"
     return status
 
 
@@ -446,8 +461,8 @@ def inverse(model: Model, z, alpha, beta) -> KinematicsResult:
     if not model.is_nominal:
         idx = np.flatnonzero(solvable)
         free_pose = np.array([True, True, False, False, False, True])
-        c, j, conv = _solve_closure(model, coords[idx], joints[idx], free_pose,
-                                    np.ones(5, bool))
+        c, j, conv, _ = _solve_closure(model, coords[idx], joints[idx], free_pose,
+                                       np.ones(5, bool))
         coords[idx], joints[idx] = c, j
         status[idx[~conv]] = "not_converged"
     condition = np.full(z.shape[0], np.inf)
@@ -471,20 +486,47 @@ def forward(model: Model, d: np.ndarray, guess: np.ndarray | None = None) -> Kin
     coords, joints, solvable, _ = _nominal_ik(model.robot, guess[:, 2], guess[:, 3],
                                               guess[:, 4])
     joints[:, :, 0] = d
-    solvable &= np.all(np.isfinite(d), axis=1)
+    return _forward(model, d, coords, joints, solvable)
+
+
+def forward_from(model: Model, d: np.ndarray, start: KinematicsResult,
+                 condition: bool = True) -> KinematicsResult:
+    """:func:`forward` by Newton from the poses and joints of ``start``, a solution close to
+    this one (the same setpoints d (N,3) and a slightly different model, say): a step or two
+    instead of the way from the default start. Poses ``start`` did not solve start from
+    :func:`forward`'s default guess. Without ``condition`` the condition number is not
+    computed (inf) and no pose is marked singular: for callers that need the pose only."""
+    d = np.atleast_2d(np.asarray(d, float))
+    coords, joints, solvable = start.coords.copy(), start.joints.copy(), start.solved.copy()
+    cold = ~solvable
+    if cold.any():
+        guess = _initial_guess(model.robot, d[cold])
+        coords[cold], joints[cold], solvable[cold], _ = _nominal_ik(
+            model.robot, guess[:, 2], guess[:, 3], guess[:, 4])
+    joints[:, :, 0] = d
+    return _forward(model, d, coords, joints, solvable, condition)
+
+
+def _forward(model: Model, d: np.ndarray, coords: np.ndarray, joints: np.ndarray,
+             solvable: np.ndarray, condition: bool = True) -> KinematicsResult:
+    """FK by Newton from ``coords``, ``joints`` (d in joints[:, :, 0]) where ``solvable``;
+    the condition (if asked) from the final iterate's left null spaces (the wrench matrix)."""
+    solvable = solvable & np.all(np.isfinite(d), axis=1)
     idx = np.flatnonzero(solvable)
     status = np.full(d.shape[0], "no_solution", dtype=object)
     free_joints = np.array([False, True, True, True, True])
-    c, j, conv = _solve_closure(model, coords[idx], joints[idx], np.ones(6, bool), free_joints)
+    c, j, conv, wrenches = _solve_closure(model, coords[idx], joints[idx], np.ones(6, bool),
+                                          free_joints, null=condition)
     j, design = _design_mode(model.robot, j)
     coords[idx], joints[idx] = c, j
     status[idx] = np.where(conv, np.where(design, "ok", "other_assembly"), "not_converged")
-    condition = np.full(d.shape[0], np.inf)
-    good = status == "ok"
-    if good.any():
-        condition[good] = condition_number(model, coords[good], joints[good])
-    return KinematicsResult(coords, joints, _classify(model, coords, joints, condition, status),
-                            condition)
+    cond = np.full(d.shape[0], np.inf)
+    good = status[idx] == "ok"
+    if condition and good.any():
+        cond[idx[good]] = wrench_condition(model.robot, wrenches[good])
+    return KinematicsResult(coords, joints, _classify(model, coords, joints,
+                                                      cond if condition else None, status),
+                            cond)
 
 
 def _design_mode(robot: Robot, joints: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

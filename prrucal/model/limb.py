@@ -177,39 +177,87 @@ def elementary(kind: str, value: np.ndarray) -> np.ndarray:
     return T
 
 
-def _unit_twist(F: np.ndarray, kind: str) -> np.ndarray:
-    """Spatial twist (N,6) of a unit elementary motion acting in frame F (N,4,4).
-
-    Rotation about unit axis w through point p: (w; p × w); translation along t: (0; t).
-    """
+def _unit_twist_t(F: np.ndarray, kind: str) -> np.ndarray:
+    """(6, N) spatial twists of a unit elementary motion acting in the frames F (3,4,N)
+    (batch last: rows 0..2 of each homogeneous frame): (w; p × w) or (0; t) as above."""
     axis, rotation = AXES[kind]
-    out = np.zeros((F.shape[0], 6))
-    w = F[:, :3, axis]
+    w = F[:, axis]
     if not rotation:
-        out[:, 3:] = w
-        return out
-    p = F[:, :3, 3]
-    out[:, :3] = w
-    out[:, 3] = p[:, 1] * w[:, 2] - p[:, 2] * w[:, 1]
-    out[:, 4] = p[:, 2] * w[:, 0] - p[:, 0] * w[:, 2]
-    out[:, 5] = p[:, 0] * w[:, 1] - p[:, 1] * w[:, 0]
-    return out
+        return np.concatenate([np.zeros_like(w), w])
+    p = F[:, 3]
+    return np.concatenate([w, [p[1] * w[2] - p[2] * w[1], p[2] * w[0] - p[0] * w[2],
+                               p[0] * w[1] - p[1] * w[0]]])
 
 
-def post_multiply(F: np.ndarray, kind: str, value: np.ndarray | float) -> np.ndarray:
-    """F ← F·E(value) in place for frames F (N,4,4) and one elementary motion, by columns: a
-    translation along axis a adds value·F[:, :, a] to the origin column; a rotation about a
-    mixes the two other axis columns i, j: (F·R)_i = c·F_i + s·F_j, (F·R)_j = c·F_j − s·F_i."""
+def post_multiply_t(F: np.ndarray, kind: str, value: np.ndarray | float) -> np.ndarray:
+    """F ← F·E(value) in place for frames F (3,4,N) (batch last) and one elementary motion,
+    by columns: a translation along axis a adds value·F[:, a] to the origin column; a
+    rotation about a mixes the two other axis columns i, j: (F·R)_i = c·F_i + s·F_j,
+    (F·R)_j = c·F_j − s·F_i."""
     axis, rotation = AXES[kind]
     if not rotation:
-        F[:, :, 3] += F[:, :, axis] * np.reshape(value, (-1, 1))
+        F[:, 3] += F[:, axis] * value
         return F
-    c, s = np.reshape(np.cos(value), (-1, 1)), np.reshape(np.sin(value), (-1, 1))
+    c, s = np.cos(value), np.sin(value)
     i, j = _rotation_entries(axis)
-    Fi = F[:, :, i].copy()
-    F[:, :, i] = Fi * c + F[:, :, j] * s
-    F[:, :, j] = F[:, :, j] * c - Fi * s
+    Fi = F[:, i].copy()
+    F[:, i] = Fi * c + F[:, j] * s
+    F[:, j] = F[:, j] * c - Fi * s
     return F
+
+
+def _times(F: np.ndarray, P: np.ndarray) -> np.ndarray:
+    """F·P for frames F (3,4,N) (batch last) and a constant homogeneous P (4,4)."""
+    return P.T @ F  # row r of F·P is F[r]ᵀ·P: (Pᵀ·F[r]) for each of the 3 rows
+
+
+def chain_t(elements: list[Element], params: np.ndarray, joints: np.ndarray,
+            parameters: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """:func:`chain` with the batch last: ``joints`` (5, N) → end frames F (3,4,N) (rows 0..2
+    of T), joint twists (6, 5, N), J_ε (6, PARAMS_PER_LIMB, N) or None.
+
+    Each element acts on the frames by columns (:func:`post_multiply_t`) and gives its twist
+    from the frame just after it; without ``parameters`` the runs of constant elements are
+    multiplied first (one 4 × 4 product per run). Batch last keeps every element-wise
+    operation on contiguous rows of N values (numpy is slow on short inner axes); the
+    arithmetic is the batch-first chain's, so the results are the same to the last bit.
+    """
+    n = joints.shape[1]
+    F = np.zeros((3, 4, n))
+    F[0, 0] = F[1, 1] = F[2, 2] = 1.0
+    pending = np.eye(4)
+    J_joint = np.zeros((6, N_JOINTS, n))
+    J_eps = np.zeros((6, PARAMS_PER_LIMB, n)) if parameters else None
+    for el in elements:
+        value = el.fixed if el.param is None else el.sign * params[el.param]
+        if el.joint is None and not parameters:
+            pending = pending @ elementary(el.kind, np.array([value]))[0]
+            continue
+        if el.joint is not None:
+            value = value + joints[el.joint]
+        if not np.array_equal(pending, np.eye(4)):
+            F = _times(F, pending)
+            pending = np.eye(4)
+        F = post_multiply_t(F, el.kind, value)
+        twist = _unit_twist_t(F, el.kind)
+        if el.joint is not None:
+            J_joint[:, el.joint] = twist
+        if J_eps is not None and el.param is not None:
+            J_eps[:, el.param] += el.sign * twist
+    return _times(F, pending), J_joint, J_eps
+
+
+def batch_first(a: np.ndarray) -> np.ndarray:
+    """(…, N) → (N, …), contiguous."""
+    return np.ascontiguousarray(np.moveaxis(a, -1, 0))
+
+
+def homogeneous(F: np.ndarray) -> np.ndarray:
+    """Frames F (3,4,N) (batch last) → (N,4,4) homogeneous transforms."""
+    T = np.zeros((F.shape[-1], 4, 4))
+    T[:, :3] = np.moveaxis(F, -1, 0)
+    T[:, 3, 3] = 1.0
+    return T
 
 
 def chain(elements: list[Element], params: np.ndarray, joints: np.ndarray,
@@ -218,28 +266,8 @@ def chain(elements: list[Element], params: np.ndarray, joints: np.ndarray,
 
     ``params`` (PARAMS_PER_LIMB,), ``joints`` (N, 5). Returns the end pose T (N, 4, 4), the
     joint twists (N, 6, 5) and the parameter twists J_ε (N, 6, PARAMS_PER_LIMB) (``None``
-    when ``parameters`` is False: then runs of constant elements are multiplied only once).
-    Twists are spatial, in {A}, so that δT·T⁻¹ = J_joint·δjoints + J_ε·δε.
+    when ``parameters`` is False). Twists are spatial, in {A}, so that
+    δT·T⁻¹ = J_joint·δjoints + J_ε·δε. Computed by :func:`chain_t`.
     """
-    n = joints.shape[0]
-    F = np.broadcast_to(np.eye(4), (n, 4, 4)).copy()
-    pending = np.eye(4)
-    J_joint = np.zeros((n, 6, N_JOINTS))
-    J_eps = np.zeros((n, 6, PARAMS_PER_LIMB)) if parameters else None
-    for el in elements:
-        value = el.fixed if el.param is None else el.sign * params[el.param]
-        if el.joint is None and not parameters:
-            pending = pending @ elementary(el.kind, np.array([value]))[0]
-            continue
-        if el.joint is not None:
-            value = value + joints[:, el.joint]
-        if not np.array_equal(pending, np.eye(4)):
-            F = (F.reshape(-1, 4) @ pending).reshape(n, 4, 4)
-        F = post_multiply(F, el.kind, value)
-        pending = np.eye(4)
-        twist = _unit_twist(F, el.kind)
-        if el.joint is not None:
-            J_joint[:, :, el.joint] = twist
-        if J_eps is not None and el.param is not None:
-            J_eps[:, :, el.param] += el.sign * twist
-    return (F.reshape(-1, 4) @ pending).reshape(n, 4, 4), J_joint, J_eps
+    F, J_joint, J_eps = chain_t(elements, params, np.ascontiguousarray(joints.T), parameters)
+    return homogeneous(F), batch_first(J_joint), None if J_eps is None else batch_first(J_eps)
