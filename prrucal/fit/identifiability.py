@@ -141,18 +141,25 @@ def scaled_columns(jacobian: np.ndarray, positions: np.ndarray, idx: np.ndarray,
 
 
 def platform_rows(T: np.ndarray, platform: np.ndarray, idx: np.ndarray, scale: np.ndarray,
-                  cols: np.ndarray) -> np.ndarray:
+                  cols: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
     """(B,R,c) scaled columns ``cols`` of the unknowns (parameters ``idx``, then the six
     registration terms) for rows that see the platform twist δX through T (B,R,6) per pose:
     T·M[:, idx[j]] for a parameter j, M (B,6,72) the platform error matrix
     (:mod:`prrucal.model.error_model`), T[:, :, j − idx.size] for a registration term, times
-    scale[j]. With T = W·P(p), P(p) = [−[p]×, I] (δp = δv + δω × p) of each point of a pose,
-    these are the pose's whitened rows of the target Jacobian, which is never formed."""
+    scale[j]; into ``out`` if given. With T = W·P(p), P(p) = [−[p]×, I] (δp = δv + δω × p)
+    of each point of a pose, these are the pose's whitened rows of the target Jacobian,
+    which is never formed."""
     k = idx.size
     par = cols < k
-    out = np.concatenate([T @ platform[:, :, idx[cols[par]]], T[..., cols[~par] - k]], axis=-1)
-    if not par[:par.sum()].all():  # back to the order of cols
-        out = out[..., np.where(par, np.cumsum(par) - 1, par.sum() + np.cumsum(~par) - 1)]
+    n_par = int(par.sum())
+    out = np.empty((*T.shape[:2], cols.size)) if out is None else out
+    if par[:n_par].all():  # the parameters first, as the estimated set is ordered
+        np.matmul(T, platform[:, :, idx[cols[:n_par]]], out=out[..., :n_par])
+        out[..., n_par:] = T[..., cols[n_par:] - k]
+    else:  # both, then in the order of cols
+        both = np.concatenate([T @ platform[:, :, idx[cols[par]]], T[..., cols[~par] - k]],
+                              axis=-1)
+        out[...] = both[..., np.where(par, np.cumsum(par) - 1, n_par + np.cumsum(~par) - 1)]
     out *= scale[cols]
     return out
 
@@ -250,8 +257,33 @@ def triangular(blocks: Iterable[np.ndarray]) -> np.ndarray:
     its last column is Qᵀb (‖R[:, -1]‖ = ‖b‖). Memory linear in n, not in the rows."""
     R = None
     for A in blocks:
-        R = block_r(A if R is None else np.vstack([R, A]))
+        R = block_r(A) if R is None else stacked_r(R, A)
     return R
+
+
+PRECONDITIONED_COND = 4.0
+"""The largest κ of [I; X] (X = A·R⁻¹) that :func:`stacked_r` factors in one pass."""
+
+
+def stacked_r(R: np.ndarray, A: np.ndarray) -> np.ndarray:
+    """R of [R; A], the R so far stacked on a block: Cholesky QR of [R; A]·R⁻¹ = [I; X],
+    X = A·R⁻¹, so [R; A] = Q·L·R with L = chol(I + XᵀX) — one pass of the block, R already
+    doing what the first pass of :func:`block_r` does, and as accurate while κ(L) is below
+    PRECONDITIONED_COND (blocks alike, as the target rows are). Else :func:`block_r` of the
+    stack (R singular or not square, or a block unlike the rows so far)."""
+    n = R.shape[1]
+    if R.shape[0] == n and np.all(np.abs(np.diag(R)) > 0):
+        X = A @ np.linalg.inv(R)
+        G = X.T @ X
+        G[np.diag_indices(n)] += 1.0
+        try:
+            L = np.linalg.cholesky(G)
+            s = np.linalg.svd(L, compute_uv=False)
+            if s[0] < PRECONDITIONED_COND * s[-1]:
+                return L.T @ R
+        except np.linalg.LinAlgError:
+            pass
+    return block_r(np.vstack([R, A]))
 
 
 def block_r(A: np.ndarray) -> np.ndarray:

@@ -293,9 +293,12 @@ class _Problem:
             keep = np.repeat(mask[part], 3, axis=1).ravel()
             if not keep.any():
                 continue
-            A = platform_rows(T[part], st.pred.platform[part], self.idx, self.scale, cols)
-            A = A.reshape(-1, cols.size)[keep]
-            yield A if b is None else np.column_stack([A, b[part].ravel()[keep]])
+            out = np.empty((*T[part].shape[:2], cols.size + (b is not None)))
+            platform_rows(T[part], st.pred.platform[part], self.idx, self.scale, cols,
+                          out[..., :cols.size])
+            if b is not None:
+                out[..., -1] = b[part]
+            yield out.reshape(-1, out.shape[-1])[keep]
 
     def rows(self, st: _State, mask: np.ndarray, sel: np.ndarray, cols: np.ndarray,
              prior: bool = True) -> Iterator[np.ndarray]:

@@ -86,36 +86,38 @@ def back_substitute(R: np.ndarray, y: np.ndarray) -> np.ndarray:
     return x
 
 
-def orthonormal_t(J: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def orthonormal_t(J: np.ndarray, passes: int = 2) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Q (6, k, N), R (k, k, N) upper with J = Q·R, and the rows N (6 − k, 6, N) of an
     orthonormal basis of the left null space (N·J = 0), for J (6, k, N) of rank k, batch last.
 
-    Gram–Schmidt with one re-orthogonalisation (orthogonal to the rounding); the null space
-    continues it with the unit vectors e_c, each time the one with the largest part
-    1 − Σ_b b_c² outside the basis b so far (at least (6 − k − j)/6 for the j-th).
+    Gram–Schmidt, by default with one re-orthogonalisation (orthogonal to the rounding;
+    ``passes=1``: to about ε·κ(J), enough for a Newton step); the null space continues it
+    with the unit vectors e_c, each time the one with the largest part 1 − Σ_b b_c² outside
+    the basis b so far (at least (6 − k − j)/6 for the j-th).
     """
     m, k, n = J.shape
     basis = np.empty((m, m, n))  # basis[b]: the b-th orthonormal vector (6, N)
     R = np.zeros((k, k, n))
     for c in range(k):
-        v, R[:c, c] = orthogonalise(J[:, c], basis[:c])
+        v, R[:c, c] = orthogonalise(J[:, c], basis[:c], passes)
         R[c, c] = np.sqrt(np.einsum("kn,kn->n", v, v))
         basis[c] = v / R[c, c]
     for b in range(k, m):
         outside = 1.0 - np.einsum("bkn,bkn->kn", basis[:b], basis[:b])
         e = np.zeros((m, n))
         e[np.argmax(outside, axis=0), np.arange(n)] = 1.0
-        v, _ = orthogonalise(e, basis[:b])
+        v, _ = orthogonalise(e, basis[:b], passes)
         basis[b] = v / np.sqrt(np.einsum("kn,kn->n", v, v))
     return np.ascontiguousarray(basis[:k].transpose(1, 0, 2)), R, basis[k:]
 
 
-def orthogonalise(v: np.ndarray, basis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """v (6, N) less its parts along the orthonormal ``basis`` (b, 6, N) (twice), and those
-    parts (b, N)."""
+def orthogonalise(v: np.ndarray, basis: np.ndarray, passes: int = 2,
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """v (6, N) less its parts along the orthonormal ``basis`` (b, 6, N) (``passes`` times),
+    and those parts (b, N)."""
     coef = np.zeros((basis.shape[0], v.shape[1]))
     v = v.copy()
-    for _ in range(2 if basis.shape[0] else 0):
+    for _ in range(passes if basis.shape[0] else 0):
         h = np.einsum("bkn,kn->bn", basis, v)
         v -= np.einsum("bkn,bn->kn", basis, h)
         coef += h

@@ -61,8 +61,8 @@ def platform_error_matrix(model: kin.Model, coords: np.ndarray, joints: np.ndarr
         limbs = _limb_rows(model, joints[part])
         N_inv = np.linalg.inv(np.moveaxis(np.concatenate([N_i for N_i, _, _ in limbs]), -1, 0))
         for i, (_, G_i, _) in enumerate(limbs):
-            M[part, :, i * PARAMS_PER_LIMB:(i + 1) * PARAMS_PER_LIMB] = (
-                N_inv[:, :, 2 * i:2 * i + 2] @ np.moveaxis(G_i, -1, 0))
+            np.matmul(N_inv[:, :, 2 * i:2 * i + 2], np.moveaxis(G_i, -1, 0),
+                      out=M[part, :, i * PARAMS_PER_LIMB:(i + 1) * PARAMS_PER_LIMB])
     return M
 
 

@@ -347,7 +347,7 @@ def _newton(model: Model, coords: np.ndarray, joints: np.ndarray, free_pose: np.
             c, res, J = (np.compress(keep, x, axis=-1) for x in (c, res, J))
             active = active[keep]
         with np.errstate(divide="ignore", invalid="ignore"):
-            bases = [cl.orthonormal_t(J_i) for J_i in J]
+            bases = [cl.orthonormal_t(J_i, passes=1) for J_i in J]
         step = cl.closure_step(cl.twist_map_t(c)[:, free_pose], res, bases)
         finite = np.all(np.isfinite(step), axis=0)
         if not finite.all():
