@@ -35,7 +35,7 @@ def combine_duplicates(df: pd.DataFrame, how: str, robot: Robot, path: str
         return out, int((~keep).sum())
     codes = df.groupby(KEY, sort=False).ngroup().to_numpy()
     n = np.bincount(codes).astype(float)
-    first = np.array([np.flatnonzero(codes == g)[0] for g in range(len(n))])
+    first = np.unique(codes, return_index=True)[1]  # each group's first shot
     xyz = df[["x", "y", "z"]].to_numpy(dtype=float)
     mean = np.stack([np.bincount(codes, xyz[:, a]) for a in range(3)], axis=1) / n[:, None]
     out = df.iloc[first].reset_index(drop=True)
@@ -51,7 +51,7 @@ def _sigmas(df: pd.DataFrame, codes: np.ndarray, n: np.ndarray, xyz: np.ndarray,
     given = (df[list(SIGMA_COLUMNS)].to_numpy(dtype=float) if set(SIGMA_COLUMNS) <= set(df)
              else np.full(xyz.shape, np.nan))
     out = np.full(mean.shape, np.nan)
-    has = np.array([np.isfinite(given[codes == g]).all() for g in range(len(n))])
+    has = np.bincount(codes, ~np.isfinite(given).all(axis=1), len(n)) == 0
     if has.any():
         rms = np.sqrt(np.stack([np.bincount(codes, np.nan_to_num(given[:, a]) ** 2)
                                 for a in range(3)], axis=1) / n[:, None])

@@ -296,10 +296,14 @@ def _assemble(base: pd.DataFrame, poses: pd.DataFrame, index: np.ndarray,
 def _report(base: pd.DataFrame, poses: pd.DataFrame, sp_ids: list[str], robot: Robot,
             tol: float) -> ImportReport:
     """Counts, gaps and the base registration of an import."""
-    measured = poses.groupby("pose_id", sort=False)["target"].agg(set)
-    missing = {str(p): [t for t in robot.target_names if t not in got]
-               for p, got in measured.items() if len(got) < len(robot.targets)}
-    unmeasured = [p for p in sp_ids if p not in measured.index]
+    pose, measured = pd.factorize(poses["pose_id"].to_numpy(dtype=object), sort=False)
+    target = pd.Index(robot.target_names).get_indexer(poses["target"].to_numpy(dtype=object))
+    seen = np.zeros((len(measured), len(robot.targets)), bool)  # (pose, target) are unique
+    seen[pose, target] = True
+    missing = {str(measured[k]): [t for t, got in zip(robot.target_names, seen[k]) if not got]
+               for k in np.flatnonzero(~seen.all(axis=1))}
+    done = set(measured)
+    unmeasured = [p for p in sp_ids if p not in done]
     sets = _sets(base)
     residuals, R, t, note = _registration(sets, robot, tol)
     return ImportReport(n_poses=len(measured), n_points=len(poses),
