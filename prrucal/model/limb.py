@@ -177,16 +177,22 @@ def elementary(kind: str, value: np.ndarray) -> np.ndarray:
     return T
 
 
-def _unit_twist_t(F: np.ndarray, kind: str) -> np.ndarray:
-    """(6, N) spatial twists of a unit elementary motion acting in the frames F (3,4,N)
-    (batch last: rows 0..2 of each homogeneous frame): (w; p × w) or (0; t) as above."""
+def _unit_twist_t(F: np.ndarray, kind: str, out: np.ndarray) -> np.ndarray:
+    """``out`` (6, N) ← the spatial twists of a unit elementary motion acting in the frames
+    F (3,4,N) (batch last: rows 0..2 of each homogeneous frame): (w; p × w) or (0; t)."""
     axis, rotation = AXES[kind]
     w = F[:, axis]
     if not rotation:
-        return np.concatenate([np.zeros_like(w), w])
+        out[:3] = 0.0
+        out[3:] = w
+        return out
     p = F[:, 3]
-    return np.concatenate([w, [p[1] * w[2] - p[2] * w[1], p[2] * w[0] - p[0] * w[2],
-                               p[0] * w[1] - p[1] * w[0]]])
+    out[:3] = w
+    for a in range(3):  # (p × w)_a, a → b, c cyclic
+        b, c = (a + 1) % 3, (a + 2) % 3
+        np.multiply(p[b], w[c], out=out[3 + a])
+        out[3 + a] -= p[c] * w[b]
+    return out
 
 
 def post_multiply_t(F: np.ndarray, kind: str, value: np.ndarray | float) -> np.ndarray:
@@ -201,8 +207,10 @@ def post_multiply_t(F: np.ndarray, kind: str, value: np.ndarray | float) -> np.n
     c, s = np.cos(value), np.sin(value)
     i, j = _rotation_entries(axis)
     Fi = F[:, i].copy()
-    F[:, i] = Fi * c + F[:, j] * s
-    F[:, j] = F[:, j] * c - Fi * s
+    F[:, i] *= c
+    F[:, i] += F[:, j] * s
+    F[:, j] *= c
+    F[:, j] -= Fi * s
     return F
 
 
@@ -239,11 +247,14 @@ def chain_t(elements: list[Element], params: np.ndarray, joints: np.ndarray,
             F = _times(F, pending)
             pending = np.eye(4)
         F = post_multiply_t(F, el.kind, value)
-        twist = _unit_twist_t(F, el.kind)
         if el.joint is not None:
-            J_joint[:, el.joint] = twist
-        if J_eps is not None and el.param is not None:
-            J_eps[:, el.param] += el.sign * twist
+            twist = _unit_twist_t(F, el.kind, J_joint[:, el.joint])
+            if J_eps is not None and el.param is not None:
+                np.multiply(twist, el.sign, out=J_eps[:, el.param])
+        elif J_eps is not None and el.param is not None:  # each parameter in one element
+            _unit_twist_t(F, el.kind, J_eps[:, el.param])
+            if el.sign != 1.0:
+                J_eps[:, el.param] *= el.sign
     return _times(F, pending), J_joint, J_eps
 
 

@@ -72,6 +72,8 @@ class TrackerNoise:
 def base_set(pose_id: str) -> str | None:
     """The canonical base-reference set of ``pose_id`` (``base`` or ``base-<tag>`` in lower
     case), or None for a pose."""
+    if "b" not in pose_id and "B" not in pose_id:  # the only characters folding to a 'b'
+        return None
     key = pose_id.strip().casefold()
     if key == BASE or (key.startswith(BASE_PREFIX) and len(key) > len(BASE_PREFIX)):
         return key
