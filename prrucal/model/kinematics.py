@@ -92,8 +92,8 @@ def limb_twists_t(model: Model, i: int, joints: np.ndarray, parameters: bool = T
 
 def euler_matrix(angles: np.ndarray) -> np.ndarray:
     """(N,3) (α, β, γ) → (N,3,3) Rx(α)·Ry(β)·Rz(γ) (scipy "XYZ", written out for speed)."""
-    return lb.batch_first(cl.euler_t(np.asarray(angles, float).T))
-
+    R = cl.euler_t(np.moveaxis(np.asarray(angles, float), -1, 0))
+    return np.ascontiguousarray(np.moveaxis(R, (0, 1), (-2, -1)))
 
 
 def pose_matrix(coords: np.ndarray) -> np.ndarray:
@@ -139,7 +139,6 @@ def pose_coords(T: np.ndarray) -> np.ndarray:
 def coordinate_twist_map(coords: np.ndarray) -> np.ndarray:
     """E (N,6,6) with δX = E·δcoords, δX the spatial twist (δω; δv), δv = δp + p × δω."""
     return lb.batch_first(cl.twist_map_t(np.asarray(coords, float).T))
-
 
 
 def closure_residual(T_limb: np.ndarray, T: np.ndarray) -> np.ndarray:
