@@ -327,3 +327,76 @@ def test_forward_from_a_nearby_solution_is_forward() -> None:
     quick = kin.forward_from(shifted, d, near, condition=False)
     assert np.all(np.isinf(quick.condition)) and "singular" not in set(quick.status)
     np.testing.assert_array_equal(quick.solved, cold.solved)
+
+
+def test_within_finds_every_slot_in_the_ball(monkeypatch) -> None:
+    from prrucal.measurement import assign as asg
+
+    monkeypatch.setattr(asg, "GRID_PAIRS", 50)  # many blocks
+    rng = np.random.default_rng(17)
+    slots = rng.uniform(-30, 30, (400, 3))
+    slots[::37] = np.nan  # no nominal pose there
+    points = np.vstack([rng.uniform(-35, 35, (120, 3)), [[1e3, 0, 0]]])
+    found = list(asg.within(points, slots, 4.0))
+    assert len(found) == len(points)
+    for p, (near, dist) in zip(points, found, strict=True):
+        d = np.linalg.norm(slots - p, axis=1)
+        expected = np.flatnonzero(d <= 4.0)
+        np.testing.assert_array_equal(near, expected)
+        np.testing.assert_array_equal(dist, d[expected])
+
+
+def _place_all_pairs(xyz, slots, R, t, tol):
+    """assign.place as it was: every point against every slot (M × S distances)."""
+    from prrucal.measurement import assign as asg
+
+    predicted = slots.positions @ R.T + t
+    dist = np.linalg.norm(xyz[:, None, :] - predicted[None], axis=2)
+    filled = np.zeros(len(slots.labels), bool)
+    out, failed, current = [], [], -1
+    every = np.arange(len(slots.labels))
+    for m in range(len(xyz)):
+        slot, why = asg._candidate(xyz[m], predicted, every, dist[m], slots, current, filled,
+                                   tol)
+        if slot is None:
+            failed.append((m, why))
+            if len(failed) == asg.MAX_ERRORS:
+                break
+            continue
+        filled[slot] = True
+        current = max(current, int(slots.pose[slot]))
+        out.append(slot)
+    return out, failed
+
+
+@pytest.mark.parametrize("noise, tol, extra", [(0.05, 10.0, False), (0.05, 10.0, True),
+                                              (1.0, 10.0, True), (3.0, 2.0, False)])
+def test_place_by_neighbours_is_place_against_every_slot(monkeypatch, noise, tol,
+                                                         extra) -> None:
+    """The grid's candidates (slots within 1.25·tol) decide as all the slots do: the same
+    slots, the same refusals (two candidates too close, nothing near)."""
+    import pandas as pd
+
+    from prrucal.measurement import assign as asg
+    from prrucal.model.robot import load_robot, sample_robot_path
+
+    monkeypatch.setattr(asg, "GRID_PAIRS", 500)
+    robot = load_robot(sample_robot_path())
+    rng = np.random.default_rng(18)
+    d = kin.inverse(kin.Model.nominal(robot), *idf.reference_poses(robot, 80, 7).T).d
+    sp = pd.DataFrame({"pose_id": [f"P{k}" for k in range(80)], "d1": d[:, 0],
+                       "d2": d[:, 1], "d3": d[:, 2]})
+    slots = asg.nominal_slots(robot, sp)
+    shot = np.sort(rng.permutation(len(slots.labels))[:200])
+    xyz = slots.positions[shot] + rng.normal(0, noise, (200, 3))
+    if extra:
+        xyz = np.vstack([xyz, xyz[:4] + 0.2, [[5e3, 0.0, 0.0]]])  # repeated shots, a stray
+    got = asg.place(xyz, slots, np.eye(3), np.zeros(3), tol)
+    out, failed = _place_all_pairs(xyz, slots, np.eye(3), np.zeros(3), tol)
+    assert bool(failed) == extra or noise > 1.0
+    if failed:
+        assert isinstance(got, asg.Failure)
+        assert list(zip(got.indices, got.messages, strict=True)) == failed
+        assert got.total == len(out)
+    else:
+        assert got == out

@@ -24,6 +24,7 @@ first set goes into set ``base-2`` (then ``base-3``…).
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass
 from itertools import permutations
 
@@ -106,42 +107,47 @@ MAX_ERRORS = 10
 """Points reported (and tried past) before a frame hypothesis is given up."""
 
 
-def _nearest(dist: np.ndarray, mask: np.ndarray, slots: Slots, tol: float
+def _nearest(dist: np.ndarray, mask: np.ndarray, slots: Slots, near: np.ndarray, tol: float
              ) -> tuple[int | None, str]:
     """The nearest slot of ``mask`` within ``tol``; ambiguous (None, why) when a second one
-    is within ``tol`` and less than ``tol/4`` farther; (None, "") when none is within."""
+    is within ``tol`` and less than ``tol/4`` farther; (None, "") when none is within.
+    ``dist`` are the distances to the slots ``near`` (ascending indices), ``mask`` theirs."""
     d = np.where(mask & np.isfinite(dist), dist, np.inf)
     order = np.argsort(d, kind="stable")[:2]
-    best = int(order[0])
-    if not d[best] <= tol:
+    if not order.size or not d[order[0]] <= tol:
         return None, ""
+    best = int(order[0])
     if len(order) > 1 and d[order[1]] <= min(tol, d[best] + tol / 4):
-        a, b = (slots.labels[h] for h in order)
+        a, b = (slots.labels[near[h]] for h in order)
         return None, (f"two candidates within {tol:g} mm, {d[order[0]]:.1f} and "
                       f"{d[order[1]]:.1f} mm away: {a[0]} {a[1]} and {b[0]} {b[1]}; "
                       "cannot tell which this point is")
-    return best, ""
+    return int(near[best]), ""
 
 
-def _candidate(row: np.ndarray, slots: Slots, current: int, filled: np.ndarray,
-               tol: float) -> tuple[int | None, str]:
-    """The slot a point takes (distances ``row`` (S,)) or None and why: a base reference or
-    an unmeasured target of the current or a later pose, else a measured target of the
-    current pose (a repeated shot); the nearest in the first of these that has one within
-    ``tol``."""
-    tiers = ((slots.pose < 0) | ((slots.pose >= current) & ~filled),
-             (slots.pose == current) & filled)
+def _candidate(point: np.ndarray, predicted: np.ndarray, near: np.ndarray, row: np.ndarray,
+               slots: Slots, current: int, filled: np.ndarray, tol: float,
+               ) -> tuple[int | None, str]:
+    """The slot a point takes or None and why: a base reference or an unmeasured target of
+    the current or a later pose, else a measured target of the current pose (a repeated
+    shot); the nearest in the first of these that has one within ``tol``. ``row`` are the
+    point's distances to the slots ``near``: every slot within 1.25·tol, all that the rule
+    looks at (the nearest within tol, the others up to tol/4 farther)."""
+    pose = slots.pose[near]
+    tiers = ((pose < 0) | ((pose >= current) & ~filled[near]),
+             (pose == current) & filled[near])
     for mask in tiers:
-        slot, why = _nearest(row, mask, slots, tol)
+        slot, why = _nearest(row, mask, slots, near, tol)
         if why:  # two poses too close: the current or next one, in measurement order
-            near = mask & (row <= np.nanmin(np.where(mask, row, np.inf)) + tol / 4)
-            for pose in (current, current + 1):
-                step = near & (slots.pose == pose)
-                if step.sum() == 1 and not (near & (slots.pose < 0)).any():
-                    return int(np.flatnonzero(step)[0]), ""
+            close = mask & (row <= np.nanmin(np.where(mask, row, np.inf)) + tol / 4)
+            for p in (current, current + 1):
+                step = close & (pose == p)
+                if step.sum() == 1 and not (close & (pose < 0)).any():
+                    return int(near[np.flatnonzero(step)[0]]), ""
         if slot is not None or why:
             return slot, why
-    finite = np.where(np.isfinite(row), row, np.inf)
+    finite = np.linalg.norm(point - predicted, axis=1)  # a refusal: the nearest of all
+    finite[~np.isfinite(finite)] = np.inf
     k = int(np.argmin(finite))
     nearest = (f" (nearest: {slots.labels[k][0]} {slots.labels[k][1]}, {finite[k]:.1f} mm)"
                if np.isfinite(finite[k]) else "")
@@ -149,17 +155,63 @@ def _candidate(row: np.ndarray, slots: Slots, current: int, filled: np.ndarray,
                   f"nominal model puts it{nearest}")
 
 
+GRID_PAIRS = 500_000
+"""(point, slot) pairs per block of :func:`within`: its memory, however dense the slots."""
+
+
+def within(xyz: np.ndarray, positions: np.ndarray, radius: float,
+           ) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+    """For each point of ``xyz`` (M,3) in order: the slots (ascending indices) of
+    ``positions`` (S,3) within ``radius`` and their distances. A grid of cells of side
+    ``radius`` finds them among the 27 cells around the point, by blocks of about GRID_PAIRS
+    candidates: time and memory go with the points and their neighbours, never M × S."""
+    ok = np.flatnonzero(np.isfinite(positions).all(axis=1))
+    if not ok.size:
+        for _ in range(len(xyz)):
+            yield ok, np.zeros(0)
+        return
+    side = max(radius, np.ptp(positions[ok], axis=0).max() / 1e5)  # at most 1e5 cells a side
+    cell = np.floor(positions[ok] / side).astype(np.int64)
+    lo = cell.min(axis=0) - 1
+    shape = cell.max(axis=0) - lo + 2
+    key = np.ravel_multi_index((cell - lo).T, shape)
+    order = np.argsort(key, kind="stable")
+    key, ok = key[order], ok[order]
+    home = np.floor(xyz / side).astype(np.int64) - lo
+    first, count = [], []  # per neighbouring cell (27) and point: its slots in key order
+    for off in np.stack(np.meshgrid(*[[-1, 0, 1]] * 3, indexing="ij"), -1).reshape(-1, 3):
+        c = home + off
+        inside = np.all((c >= 0) & (c < shape), axis=1)
+        k = np.where(inside, np.ravel_multi_index(np.clip(c, 0, shape - 1).T, shape), -1)
+        first.append(np.searchsorted(key, k, "left"))
+        count.append(np.where(inside, np.searchsorted(key, k, "right") - first[-1], 0))
+    first, count = np.array(first), np.array(count)
+    block = np.cumsum(count.sum(axis=0)) // GRID_PAIRS
+    for b in np.unique(block):
+        rows = np.flatnonzero(block == b)
+        n = count[:, rows].ravel()
+        pts = np.repeat(np.tile(rows, len(first)), n)
+        cand = ok[np.repeat(first[:, rows].ravel() - np.cumsum(n) + n, n) + np.arange(n.sum())]
+        dist = np.linalg.norm(xyz[pts] - positions[cand], axis=1)
+        keep = dist <= radius
+        pts, cand, dist = pts[keep], cand[keep], dist[keep]
+        by = np.lexsort((cand, pts))
+        pts, cand, dist = pts[by], cand[by], dist[by]
+        bounds = np.searchsorted(pts, np.append(rows, rows[-1] + 1))
+        for m in range(len(rows)):
+            yield cand[bounds[m]:bounds[m + 1]], dist[bounds[m]:bounds[m + 1]]
+
+
 def place(xyz: np.ndarray, slots: Slots, R: np.ndarray, t: np.ndarray, tol: float
           ) -> list[int] | Failure:
     """Slot of every point for the frame ``tracker = R·a + t``, or the failures (a point
     that cannot be placed is skipped, up to :data:`MAX_ERRORS` of them)."""
     predicted = slots.positions @ R.T + t
-    dist = np.linalg.norm(xyz[:, None, :] - predicted[None], axis=2)
     filled = np.zeros(len(slots.labels), bool)
-    out, at, current = [], [], -1
+    out, at, gaps, current = [], [], [], -1
     failed = Failure([], [])
-    for m in range(len(xyz)):
-        slot, why = _candidate(dist[m], slots, current, filled, tol)
+    for m, (near, row) in enumerate(within(xyz, predicted, 1.25 * tol)):
+        slot, why = _candidate(xyz[m], predicted, near, row, slots, current, filled, tol)
         if slot is None:
             failed.indices.append(m)
             failed.messages.append(why)
@@ -170,8 +222,9 @@ def place(xyz: np.ndarray, slots: Slots, R: np.ndarray, t: np.ndarray, tol: floa
         current = max(current, int(slots.pose[slot]))
         out.append(slot)
         at.append(m)
+        gaps.append(row[np.searchsorted(near, slot)])
     if out:
-        failed.total, failed.rms = len(out), float(np.sqrt(np.mean(dist[at, out] ** 2)))
+        failed.total, failed.rms = len(out), float(np.sqrt(np.mean(np.square(gaps))))
     return failed if failed.indices else out
 
 

@@ -331,10 +331,12 @@ def import_tracker(tracker_path: str | Path, setpoints_path: str | Path, robot: 
     setpoints = read_setpoints(setpoints_path)
     by_position = assign == "position" or all(r.poses is None for r in found)
     good, failed = [], []
+    placed: dict[int, pd.DataFrame | PrrucalError] = {}  # readings share their points
     for r in found:
         try:
             good.append((r, *_attempt(r, by_position, setpoints, robot, path, setpoints_path,
-                                      unit, tol, max_drift, duplicates, assign_tolerance)))
+                                      unit, tol, max_drift, duplicates, assign_tolerance,
+                                      placed)))
         except PrrucalError as exc:
             failed.append((r, exc))
     table, report = _choose(good, failed, path)
@@ -345,11 +347,24 @@ def import_tracker(tracker_path: str | Path, setpoints_path: str | Path, robot: 
 
 def _attempt(r: Reading, by_position: bool, setpoints: pd.DataFrame, robot: Robot,
              path: str, setpoints_path: str | Path, unit: str, tol: float,
-             max_drift: float, duplicates: str, assign_tolerance: float
+             max_drift: float, duplicates: str, assign_tolerance: float,
+             placed: dict[int, pd.DataFrame | PrrucalError],
              ) -> tuple[pd.DataFrame, ImportReport]:
-    """The measurement table of one reading, or the error that rules it out."""
+    """The measurement table of one reading, or the error that rules it out; ``placed``
+    keeps the assignment by position of each set of points (readings differing only in
+    their names share one)."""
     if by_position:
-        tracker = assign_by_position(r.points, setpoints, robot, path, assign_tolerance)
+        key = id(r.points)
+        if key not in placed:
+            try:
+                placed[key] = assign_by_position(r.points, setpoints, robot, path,
+                                                 assign_tolerance)
+            except PrrucalError as exc:
+                placed[key] = exc
+        if isinstance(placed[key], PrrucalError):
+            raise placed[key]
+        tracker = placed[key].copy()
+        tracker.attrs = dict(placed[key].attrs)
     else:
         tracker = r.frame()
     tracker, combined = combine_duplicates(tracker, duplicates, robot, path)
