@@ -4,7 +4,8 @@ Random reachable poses (``--poses``, default 39 000: about 100 000 visible targe
 the sample robot's tracker) go through ``ik`` and ``simulate`` into a tracker CSV; then
 ``prrucal import`` and ``prrucal identify --tracker-noise`` run as their own processes and
 each one's wall time, CPU time (user + system: less inflated by other work on the
-machine than wall time) and peak resident memory (``os.wait4``'s usage of the child) are printed,
+machine than wall time) and peak resident memory (``os.wait4``'s usage of the child; this
+process stays small, as a child's peak counts from its parent's size) are printed,
 beside ``python -c "import numpy"`` (N) of the same run. Goal (issue 22): 100 000 points
 identified in ≤ 30 s and ≤ 700 MB.
 
@@ -59,7 +60,11 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--poses", type=int, default=39000)
     ap.add_argument("--keep", type=Path, help="keep the files in this folder")
+    ap.add_argument("--write-poses", type=Path, help=argparse.SUPPRESS)
     opts = ap.parse_args()
+    if opts.write_poses:  # in a process of its own (see below)
+        write_poses(opts.write_poses, opts.poses)
+        return
     env = {**os.environ, "PYTHONPATH": str(ROOT), "OPENBLAS_NUM_THREADS": "1"}
     r = ["--robot", "robot.yaml"]
     with tempfile.TemporaryDirectory(prefix="prrucal-large-") as tmp:
@@ -68,7 +73,9 @@ def main() -> None:
         from prrucal.model.robot import sample_robot_path
 
         shutil.copy(sample_robot_path(), work / "robot.yaml")
-        write_poses(work / "poses.csv", opts.poses)
+        # not in this process: a child's peak memory (ru_maxrss) starts at its parent's size
+        run([__file__, "--poses", str(opts.poses), "--write-poses", str(work / "poses.csv")],
+            env, work)
         run(["-c", MAIN, "ik", *r, "poses.csv", "-o", "setpoints.csv"], env, work)
         run(["-c", MAIN, "simulate", *r, "setpoints.csv", "--seed", "7", "--tracker-noise",
              NOISE, "-o", "tracker.csv"], env, work)
