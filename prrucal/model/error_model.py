@@ -22,10 +22,13 @@ def _limb_rows(model: kin.Model, joints: np.ndarray,
                ) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
     """Per limb i, batch last: N_i (2,6,N), the left null space of J_p,i; N_i·J_ε,i (2,24,N)
     and N_i·J_a,i (2,N), at joints (N,3,5)."""
+    n = joints.shape[0]
+    twists = [kin.limb_twists_t(model, i, np.ascontiguousarray(joints[:, i].T))[1:]
+              for i in range(3)]
+    null = kin.left_null_space_t(np.concatenate([J[:, 1:] for J, _ in twists], axis=-1))
     out = []
-    for i in range(3):
-        _, J_joint, J_eps = kin.limb_twists_t(model, i, np.ascontiguousarray(joints[:, i].T))
-        N_i = kin.left_null_space_t(J_joint[:, 1:])
+    for i, (J_joint, J_eps) in enumerate(twists):  # the three limbs' null spaces in one batch
+        N_i = null[..., i * n:(i + 1) * n]
         out.append((N_i, np.einsum("rkn,kcn->rcn", N_i, J_eps),
                     np.einsum("rkn,kn->rn", N_i, J_joint[:, 0])))
     return out

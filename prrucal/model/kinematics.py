@@ -345,9 +345,7 @@ def _newton(model: Model, coords: np.ndarray, joints: np.ndarray, free_pose: np.
         if not keep.all():  # compress, not a mask: the arrays stay batch last and contiguous
             c, res, J = (np.compress(keep, x, axis=-1) for x in (c, res, J))
             active = active[keep]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            bases = [cl.orthonormal_t(J_i, passes=1) for J_i in J]
-        step = cl.closure_step(cl.twist_map_t(c)[:, free_pose], res, bases)
+        step = cl.closure_step(cl.twist_map_t(c)[:, free_pose], res, _bases(J, passes=1))
         finite = np.all(np.isfinite(step), axis=0)
         if not finite.all():
             active, step = active[finite], np.compress(finite, step, axis=-1)
@@ -360,10 +358,19 @@ def _newton(model: Model, coords: np.ndarray, joints: np.ndarray, free_pose: np.
     return c_t.T, j_t.transpose(2, 0, 1), converged, rows_out
 
 
+def _bases(J: np.ndarray, passes: int = 2) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """Per limb, (Q, R, rows of the left null space) of J (3, 6, k, N)
+    (:func:`~prrucal.model.closure.orthonormal_t`, the three limbs in one batch)."""
+    limbs, m, k, n = J.shape
+    with np.errstate(divide="ignore", invalid="ignore"):
+        Q, R, null = cl.orthonormal_t(np.moveaxis(J, 0, -2).reshape(m, k, limbs * n), passes)
+    return [(Q.reshape(m, k, limbs, n)[:, :, i], R.reshape(k, k, limbs, n)[:, :, i],
+             null.reshape(m - k, m, limbs, n)[:, :, i]) for i in range(limbs)]
+
+
 def _null_rows(J: np.ndarray) -> np.ndarray:
     """(3·(6 − k), 6, N): the three limbs' left null spaces of J (3, 6, k, N), stacked."""
-    with np.errstate(divide="ignore", invalid="ignore"):
-        return np.concatenate([cl.orthonormal_t(J_i)[2] for J_i in J])
+    return np.concatenate([b[2] for b in _bases(J)])
 
 
 # ---------------------------------------------------------------- conditioning

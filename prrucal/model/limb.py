@@ -233,19 +233,17 @@ def chain_t(elements: list[Element], params: np.ndarray, joints: np.ndarray,
     n = joints.shape[1]
     F = np.zeros((3, 4, n))
     F[0, 0] = F[1, 1] = F[2, 2] = 1.0
-    pending = np.eye(4)
     J_joint = np.zeros((6, N_JOINTS, n))
     J_eps = np.zeros((6, PARAMS_PER_LIMB, n)) if parameters else None
-    for el in elements:
-        value = el.fixed if el.param is None else el.sign * params[el.param]
-        if el.joint is None and not parameters:
-            pending = pending @ elementary(el.kind, np.array([value]))[0]
+    runs = None if parameters else _constant_runs(elements, params)
+    for k, el in enumerate(elements):
+        if runs is not None and el.joint is None:
             continue
+        value = el.fixed if el.param is None else el.sign * params[el.param]
         if el.joint is not None:
             value = value + joints[el.joint]
-        if not np.array_equal(pending, np.eye(4)):
-            F = _times(F, pending)
-            pending = np.eye(4)
+        if runs is not None and runs[k] is not None:
+            F = _times(F, runs[k])
         F = post_multiply_t(F, el.kind, value)
         if el.joint is not None:
             twist = _unit_twist_t(F, el.kind, J_joint[:, el.joint])
@@ -255,7 +253,34 @@ def chain_t(elements: list[Element], params: np.ndarray, joints: np.ndarray,
             _unit_twist_t(F, el.kind, J_eps[:, el.param])
             if el.sign != 1.0:
                 J_eps[:, el.param] *= el.sign
-    return _times(F, pending), J_joint, J_eps
+    return F if runs is None or runs[-1] is None else _times(F, runs[-1]), J_joint, J_eps
+
+
+_RUNS: dict[tuple[tuple[Element, ...], bytes], list[np.ndarray | None]] = {}
+
+
+def _constant_runs(elements: list[Element], params: np.ndarray) -> list[np.ndarray | None]:
+    """Per element, the product (4 × 4) of the constant elements just before it if it is a
+    joint's (None if there are none, or for a constant element), and last that of the
+    constant elements after the last joint: kept per chain and parameter vector (Newton
+    evaluates the chain of one model several times)."""
+    key = (tuple(elements), np.asarray(params, float).tobytes())
+    if key not in _RUNS:
+        if len(_RUNS) > 64:
+            _RUNS.clear()
+        runs: list[np.ndarray | None] = []
+        pending = None
+        for el in elements:
+            if el.joint is None:
+                value = el.fixed if el.param is None else el.sign * params[el.param]
+                E = elementary(el.kind, np.array([value]))[0]
+                pending = E if pending is None else pending @ E
+                runs.append(None)
+            else:
+                runs.append(pending)
+                pending = None
+        _RUNS[key] = [*runs, pending]
+    return _RUNS[key]
 
 
 def batch_first(a: np.ndarray) -> np.ndarray:
