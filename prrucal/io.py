@@ -60,7 +60,7 @@ _DECIMAL_FLOAT = re.compile(r"[-+]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][-+]?[0-9]
 
 
 def _yaml_float(text: str) -> float:
-    """A decimal YAML float (``1.5``, ``-2e-3``, ``.inf``, ``.nan``) as Python reads it."""
+    """A decimal YAML float (``1.5``, ``-2.0e-3``, ``.inf``, ``.nan``) as Python reads it."""
     return float(text.replace(".inf", "inf").replace(".Inf", "inf").replace(".INF", "inf")
                  .replace(".nan", "nan").replace(".NaN", "nan").replace(".NAN", "nan"))
 

@@ -56,7 +56,7 @@ from ..fit import uncertainty as unc
 from ..fit.calibration import Calibration
 from ..measurement.measurements import Measurements, from_table
 from ..measurement.registration import Registration, off_fit_notes, register_base
-from ..measurement.tables import Columns, measurement_columns
+from ..measurement.tables import Columns, measurement_columns, numeric_columns
 from ..model import kinematics as kin
 from ..model.error_model import target_positions
 from ..model.robot import Robot
@@ -272,8 +272,7 @@ def commanded_poses(meas: Measurements, poses: pd.DataFrame | Columns, path: str
         more = f" (and {len(missing) - 5} more)" if len(missing) > 5 else ""
         raise PrrucalError(f"{len(missing)} measured pose(s) are not in the poses table: "
                            f"{', '.join(missing[:5])}{more}", path)
-    zab = np.column_stack([np.asarray(poses[c], dtype=float) for c in ("z", "alpha", "beta")]
-                          )[index]
+    zab = numeric_columns(poses, ("z", "alpha", "beta"))[index]
     return np.column_stack([zab[:, 0], np.radians(zab[:, 1:])])
 
 

@@ -9,7 +9,7 @@ import numpy as np
 
 from ..errors import PrrucalError
 from ..model.robot import BASE, Robot, base_set
-from .tables import SIGMA_COLUMNS, Columns, column_number, is_base, row_lines
+from .tables import SIGMA_COLUMNS, Columns, column_number, is_base, numeric_columns, row_lines
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -63,11 +63,6 @@ def _located(table: pd.DataFrame | Columns, bad: np.ndarray, column: str, messag
     return PrrucalError(message, path, line, column_number(table, column))
 
 
-def _numbers(table: pd.DataFrame | Columns, columns: list[str] | tuple[str, ...]) -> np.ndarray:
-    """(n, len(columns)) floats of the named columns."""
-    return np.column_stack([np.asarray(table[c], dtype=float) for c in columns])
-
-
 def _base_sets(pose_ids: list[str], targets: list[str], values: np.ndarray,
                ) -> dict[str, dict[str, np.ndarray]]:
     """Set → name → row of ``values`` for base-reference rows, ``base`` first."""
@@ -109,8 +104,8 @@ def from_table(table: pd.DataFrame | Columns, robot: Robot, path: str = "measure
     has_sigmas = all(c in table.columns for c in SIGMA_COLUMNS)
     if has_sigmas:
         _check_sigmas(table, path)
-    xyz = _numbers(table, ["x", "y", "z"])
-    sig = _numbers(table, SIGMA_COLUMNS) if has_sigmas else None
+    xyz = numeric_columns(table, ["x", "y", "z"])
+    sig = numeric_columns(table, SIGMA_COLUMNS) if has_sigmas else None
     base_ids = [p for p, b in zip(ids, base_rows_mask, strict=True) if b]
     base_targets = targets[base_rows_mask].tolist()
     base = BaseReferences(_base_sets(base_ids, base_targets, xyz[base_rows_mask]))
@@ -127,7 +122,7 @@ def from_table(table: pd.DataFrame | Columns, robot: Robot, path: str = "measure
     points = np.full((len(pose_ids), len(names), 3), np.nan)
     pi = np.array([index[p] for p in row_ids], dtype=int)
     ti = np.array([col[t] for t in targets[rows].tolist()], dtype=int)
-    setp = _numbers(table, ["d1", "d2", "d3"])[rows]
+    setp = numeric_columns(table, ["d1", "d2", "d3"])[rows]
     d[pi] = setp
     points[pi, ti] = xyz[rows]
     sigmas = None

@@ -89,7 +89,7 @@ class Columns:
 
     def numeric(self, names: Sequence[str]) -> np.ndarray:
         """(n, len(names)) floats of the named columns."""
-        return np.column_stack([np.asarray(self.data[c], dtype=float) for c in names])
+        return numeric_columns(self, names)
 
     def rows(self, keep: np.ndarray) -> Columns:
         """The rows where ``keep`` is True, with their file lines."""
@@ -120,6 +120,11 @@ class _Raw:
     lines: list[int]
     rows: list[list[str]] | None = None
     columns: list[list[str]] | None = None
+
+
+def numeric_columns(table: Any, names: Sequence[str]) -> np.ndarray:
+    """(n, len(names)) floats of the named columns of a :class:`Columns` or a DataFrame."""
+    return np.column_stack([np.asarray(table[c], dtype=float) for c in names])
 
 
 def is_base(pose_ids: Sequence[object]) -> np.ndarray:

@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from ..measurement.tables import Columns
+from ..measurement.tables import Columns, numeric_columns
 from ..model import kinematics as kin
 
 POSE_SIGMAS = ("sx", "sy", "sz", "salpha", "sbeta", "sgamma")
@@ -43,7 +43,7 @@ def _carry(source: Table, out: dict[str, np.ndarray], skip: set[str]) -> Columns
 def ik_table(model: kin.Model, poses: Table, covariance: Covariance | None = None) -> Columns:
     """``pose_id,d1,d2,d3,[sd1,sd2,sd3,]x,y,gamma,reachable,status,condition`` + passive
     angles (deg), then the poses' extra columns."""
-    zab = np.column_stack([np.asarray(poses[c], dtype=float) for c in ("z", "alpha", "beta")])
+    zab = numeric_columns(poses, ("z", "alpha", "beta"))
     zab[:, 1:] = np.radians(zab[:, 1:])
     res = kin.inverse(model, *zab.T)
     solved = res.solved
@@ -73,7 +73,7 @@ def fk_table(model: kin.Model, setpoints: Table, covariance: Covariance | None =
              ) -> Columns:
     """``pose_id,x,y,z,alpha,beta,gamma,[sx,sy,sz,salpha,sbeta,sgamma,]status,condition``
     (mm, deg), then the setpoints' extra columns (except what ``ik`` computed)."""
-    d = np.column_stack([np.asarray(setpoints[c], dtype=float) for c in ("d1", "d2", "d3")])
+    d = numeric_columns(setpoints, ("d1", "d2", "d3"))
     res = kin.forward(model, d)
     solved = res.solved
     out: dict[str, np.ndarray] = {"pose_id": np.asarray(setpoints["pose_id"])}
