@@ -42,3 +42,19 @@ def test_factor_reproduces_the_pivoted_normal_matrix():
     np.testing.assert_allclose(R.T @ R, N, rtol=0, atol=1e-10 * np.abs(N).max())
     assert sorted(piv.tolist()) == list(range(40))
     assert d[-2:].max() < 1e-10 * d[0]  # the two dependent columns come last
+
+
+def test_exactly_tied_columns_go_to_the_highest_index_whatever_the_rounding():
+    """Column 6 is column 1 again (as a parameter that moves the targets as a registration
+    term does): the one of higher index is determined, the other held, on every row order
+    and under perturbations at the rounding level (LAPACK leaves it to rounding)."""
+    rng = np.random.default_rng(5)
+    A = rng.normal(size=(60, 7))
+    A[:, 1] *= 40.0  # the largest norm: the tie is at the first pivot
+    A[:, 6] = A[:, 1]
+    for trial in range(20):
+        B = A[rng.permutation(60)] * (1.0 + 1e-14 * rng.normal(size=A.shape))
+        R, piv = pivoted_qr(B if trial else A)
+        assert piv[0] == 6
+        assert abs(R[-1, -1]) < 1e-9 * abs(R[0, 0])  # column 1 then has nothing left
+        assert piv[-1] == 1

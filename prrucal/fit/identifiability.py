@@ -97,16 +97,24 @@ def combinations_r(R: np.ndarray, ident: np.ndarray, rest: np.ndarray,
 
 
 def reference_poses(robot: Robot, n: int = 150, seed: int = 12345) -> np.ndarray:
-    """Random (z, α, β) (n,3) spread over the robot's limits, reachable under the nominal model."""
+    """Random (z, α, β) (n,3) spread over the robot's limits, reachable under the nominal model.
+
+    Draws of 4n uniform poses, solved in order a part at a time, until n are reachable.
+    """
     rng = np.random.default_rng(seed)
     model = kin.Model.nominal(robot)
-    out = np.zeros((0, 3))
-    while out.shape[0] < n:
+    found: list[np.ndarray] = []
+    count = 0
+    while count < n:
         zab = np.column_stack([rng.uniform(*robot.z_limits, 4 * n),
                                rng.uniform(-robot.tilt, robot.tilt, (4 * n, 2))])
-        ok = kin.inverse(model, *zab.T).ok
-        out = np.vstack([out, zab[ok]])
-    return out[:n]
+        start = 0
+        while start < zab.shape[0] and count < n:
+            part = zab[start:start + (n - count) + (n - count) // 4 + 8]
+            start += part.shape[0]
+            found.append(part[kin.inverse(model, *part.T).ok])
+            count += found[-1].shape[0]
+    return np.vstack(found)[:n] if found else np.zeros((0, 3))
 
 
 CHUNK_ROWS = 20000
@@ -183,13 +191,27 @@ def _geometry_key(robot: Robot) -> tuple:
             tuple((k, tuple(v)) for k, v in robot.targets.items()))
 
 
+_REFERENCE: dict[tuple, em.Prediction] = {}
+
+
+def _reference_prediction(robot: Robot) -> em.Prediction:
+    """The nominal model's targets and platform error matrix at the reference poses, from
+    their IK (exact for the nominal model: no FK needed); kept per geometry."""
+    key = _geometry_key(robot)
+    if key not in _REFERENCE:
+        model = kin.Model.nominal(robot)
+        ik = kin.inverse(model, *reference_poses(robot).T)
+        _REFERENCE[key] = em.Prediction(
+            ik, em.target_positions(ik.T, robot.target_array),
+            em.platform_error_matrix(model, ik.coords, ik.joints))
+    return _REFERENCE[key]
+
+
 def structural_system(robot: Robot, kind: str, registration: bool) -> tuple[np.ndarray, list[str]]:
     """Scaled Φ_s over the reference poses and the names of its columns (the model kind's
     candidate parameters, then ``REG.*`` when the registration is identified)."""
     model = kin.Model.nominal(robot)
-    zab = reference_poses(robot)
-    d = kin.inverse(model, *zab.T).d
-    pred = em.predict(model, d, robot.target_array)
+    pred = _reference_prediction(robot)
     idx = candidate_parameters(model, kind)
     reg = Registration(np.eye(3), np.zeros(3), registration)
     mask = np.ones(pred.positions.shape[:2], bool)

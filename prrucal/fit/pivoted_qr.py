@@ -7,22 +7,34 @@ norms and the same pivoted factor; then each step moves the remaining column of 
 residual norm to the front and applies one Householder reflection. The residual norms are
 recomputed each step (no downdating, so no cancellation), as LAPACK's xGEQP3 does when its
 downdated norms lose accuracy.
+
+Ties: columns whose residual norms are equal to within :data:`TIE` (exact dependencies,
+such as a parameter that moves the targets as a registration term does) go to the column
+of highest original index, not to rounding. prrucal's layouts put the registration terms
+last, so of two exactly tied unknowns the nuisance term is determined and the machine
+parameter held, the same one on every run.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+TIE = 1e-9
+"""Relative difference of residual norms below which two columns count as tied."""
+
 
 def pivoted_qr(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(R, piv) with A[:, piv] = Q·R, |R_00| ≥ |R_11| ≥ …; R is min(m, n) × n, Q not formed."""
+    """(R, piv) with A[:, piv] = Q·R, |R_00| ≥ |R_11| ≥ … (ties: the highest column index);
+    R is min(m, n) × n, Q not formed."""
     R = np.linalg.qr(np.asarray(A, dtype=float), mode="r") if A.shape[0] > A.shape[1] \
         else np.array(A, dtype=float)
     m, n = R.shape
     piv = np.arange(n)
     for k in range(min(m, n)):
         rest = R[k:, k:]
-        j = k + int(np.argmax(np.einsum("ij,ij->j", rest, rest)))
+        norms = np.einsum("ij,ij->j", rest, rest)
+        tied = np.flatnonzero(norms >= (1.0 - TIE) * norms.max())
+        j = k + int(tied[np.argmax(piv[k + tied])])
         if j != k:
             R[:, [k, j]] = R[:, [j, k]]
             piv[[k, j]] = piv[[j, k]]

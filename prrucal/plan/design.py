@@ -73,10 +73,19 @@ def whitened(robot: Robot, J: np.ndarray, positions: np.ndarray, noise: Noise,
 
 
 def compress(blocks: np.ndarray) -> np.ndarray:
-    """Equivalent blocks with fewer rows: S·Vᵀ of each block's SVD, null rows dropped."""
-    _, s, Vt = np.linalg.svd(blocks, full_matrices=False)
-    keep = max(int(np.max(np.sum(s > 1e-12 * s[:, :1], axis=1))), 1)
-    return s[:, :keep, None] * Vt[:, :keep]
+    """Equivalent blocks (same BᵀB) with fewer rows: each block's non-zero rows first (in
+    order), cut to the most any block has. Zero rows are the targets a pose does not see;
+    blocks of more rows than columns become the L rows of S·Vᵀ (their SVD)."""
+    r, L = blocks.shape[1:]
+    if r > L:
+        _, s, Vt = np.linalg.svd(blocks, full_matrices=False)
+        return s[..., None] * Vt
+    nonzero = np.any(blocks != 0.0, axis=2)
+    keep = max(int(nonzero.sum(axis=1).max(initial=0)), 1)
+    if keep == r:
+        return blocks
+    order = np.argsort(~nonzero, axis=1, kind="stable")[:, :keep]
+    return np.take_along_axis(blocks, order[..., None], axis=1)
 
 
 def workspace_rows(robot: Robot, kind: str, registration: bool,
