@@ -17,8 +17,6 @@ import yaml
 
 from .errors import PrrucalError
 
-Marks = dict[tuple, tuple[int, int]]
-
 
 def read_bytes(path: str | Path) -> bytes:
     """The bytes of ``path`` (``-``: standard input), with located errors."""
@@ -60,9 +58,12 @@ _DECIMAL_FLOAT = re.compile(r"[-+]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][-+]?[0-9]
 
 
 def _yaml_float(text: str) -> float:
-    """A decimal YAML float (``1.5``, ``-2.0e-3``, ``.inf``, ``.nan``) as Python reads it."""
-    return float(text.replace(".inf", "inf").replace(".Inf", "inf").replace(".INF", "inf")
-                 .replace(".nan", "nan").replace(".NaN", "nan").replace(".NAN", "nan"))
+    """A decimal YAML float (``1.5``, ``-2.0e-3``, ``.inf``, ``.nan``: text that
+    _DECIMAL_FLOAT matches) as Python reads it."""
+    try:
+        return float(text)
+    except ValueError:  # .inf, -.inf, .nan: Python spells them without the dot
+        return float(text.replace(".", "", 1))
 
 
 class _Builder:
@@ -71,7 +72,7 @@ class _Builder:
     ``1_000`` or ``1:30`` as numbers: refused), integers within ±:data:`MAX_INT`."""
 
     def __init__(self, path: str, budget: int) -> None:
-        self.path, self.budget, self.marks = path, budget, {}
+        self.path, self.budget = path, budget
         self.scalars = yaml.SafeLoader("")
 
     def fail(self, message: str, node: yaml.Node) -> PrrucalError:
@@ -95,12 +96,11 @@ class _Builder:
             return node.value
         return self.scalars.construct_object(node)
 
-    def build(self, node: yaml.Node, key: tuple) -> Any:
+    def build(self, node: yaml.Node) -> Any:
         self.budget -= 1
         if self.budget < 0:
             raise self.fail("the YAML aliases expand to far more than the file holds "
                             "(an alias bomb?): refused", node)
-        self.marks[key] = (node.start_mark.line + 1, node.start_mark.column + 1)
         if isinstance(node, yaml.MappingNode):
             out: dict[Any, Any] = {}
             for knode, vnode in node.value:
@@ -111,11 +111,50 @@ class _Builder:
                 k = self.scalar(knode)
                 if k in out:
                     raise self.fail(f"duplicate key '{k}'", knode)
-                out[k] = self.build(vnode, (*key, k))
+                out[k] = self.build(vnode)
             return out
         if isinstance(node, yaml.SequenceNode):
-            return [self.build(v, (*key, i)) for i, v in enumerate(node.value)]
+            return [self.build(v) for v in node.value]
         return self.scalar(node)
+
+
+class Marks:
+    """Where each value of a loaded document is: key path (mapping keys and list indices
+    from the root) → (line, column), both from 1. Looked up in the node tree when asked (a
+    calibration has thousands of numbers; an error names one of them)."""
+
+    def __init__(self, root: yaml.Node, builder: _Builder) -> None:
+        self.root, self.builder = root, builder
+
+    def _node(self, key: tuple) -> yaml.Node | None:
+        node = self.root
+        for k in key:
+            if isinstance(node, yaml.MappingNode):
+                node = next((v for kn, v in node.value
+                             if isinstance(kn, yaml.ScalarNode) and self.builder.scalar(kn) == k),
+                            None)
+            elif isinstance(node, yaml.SequenceNode) and isinstance(k, int) and \
+                    0 <= k < len(node.value):
+                node = node.value[k]
+            else:
+                return None
+            if node is None:
+                return None
+        return node
+
+    def __contains__(self, key: object) -> bool:
+        return isinstance(key, tuple) and self._node(key) is not None
+
+    def get(self, key: tuple, default: Any = None) -> Any:
+        node = self._node(key)
+        return default if node is None else (node.start_mark.line + 1,
+                                             node.start_mark.column + 1)
+
+    def __getitem__(self, key: tuple) -> tuple[int, int]:
+        found = self.get(key)
+        if found is None:
+            raise KeyError(key)
+        return found
 
 
 @functools.lru_cache(maxsize=8)
@@ -144,7 +183,7 @@ def load_yaml(path: str | Path, text: str | None = None) -> tuple[Any, Marks]:
         raise PrrucalError("empty YAML file", path)
     builder = _Builder(str(path), ALIAS_FACTOR * len(text) + ALIAS_SLACK)
     try:
-        data = builder.build(node, ())
+        data = builder.build(node)
     except RecursionError:
         raise PrrucalError("not valid here: a YAML alias refers to itself (or nests too "
                            "deeply)", path) from None
@@ -154,9 +193,7 @@ def load_yaml(path: str | Path, text: str | None = None) -> tuple[Any, Marks]:
         raise PrrucalError(f"not valid YAML: {exc.problem}", path, line, col) from None
     except (ValueError, OverflowError) as exc:  # e.g. a date out of range
         raise PrrucalError(f"not valid YAML: {exc}", path) from None
-    finally:
-        builder.scalars.dispose()
-    return data, builder.marks
+    return data, Marks(node, builder)
 
 
 def check_output(path: str | Path) -> Path:

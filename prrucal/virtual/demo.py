@@ -106,17 +106,25 @@ def drive_compensated(workdir: Path, calibrations: Sequence[str] = ("cal-complet
                            rng.uniform(-robot.tilt, robot.tilt, (n, 2)) * 0.8])
     nominal = kin.inverse(kin.Model.nominal(robot), *zab.T)
 
-    def rms(res: kin.KinematicsResult, ok: np.ndarray) -> np.ndarray:
-        T, reached = machine.forward(res.d[ok])
-        err = kin.pose_coords(T[reached])[:, 2:5] - zab[ok][reached]
-        err[:, 1:] = np.degrees(err[:, 1:])
-        return np.sqrt(np.mean(err**2, axis=0))
+    def errors(res: kin.KinematicsResult) -> np.ndarray:
+        """(n, 3) achieved − commanded z, α, β (mm, deg); NaN where not driven."""
+        out = np.full((n, 3), np.nan)
+        T, reached = machine.forward(res.d[res.ok])
+        out[np.flatnonzero(res.ok)[reached]] = kin.pose_coords(T[reached])[:, 2:5] - \
+            zab[res.ok][reached]
+        out[:, 1:] = np.degrees(out[:, 1:])
+        return out
 
+    def rms(err: np.ndarray, ok: np.ndarray) -> np.ndarray:
+        return np.sqrt(np.mean(err[ok] ** 2, axis=0))
+
+    before = errors(nominal)
     out = []
     for name in calibrations:
         corrected = kin.inverse(load_calibration(workdir / name, robot).model, *zab.T)
-        ok = nominal.ok & corrected.ok
-        out.append(Driven(rms(nominal, ok), rms(corrected, ok)))
+        after = errors(corrected)
+        ok = np.isfinite(before).all(axis=1) & np.isfinite(after).all(axis=1)
+        out.append(Driven(rms(before, ok), rms(after, ok)))
     return out
 
 
