@@ -59,6 +59,19 @@ def test_inv_spd_is_the_inverse(spread: float) -> None:
     assert np.all(err < 1e-14 * spread + 1e-14)
 
 
+@pytest.mark.parametrize("spread", [1.0, 1e7])
+def test_logdet_spd_is_the_sum_of_log_eigenvalues(spread: float) -> None:
+    """log det from the stacked Cholesky = Σ log λ of the eigenvalues the matrices were
+    built from, to the accuracy the condition number allows (κ·ε: LAPACK's slogdet is
+    off by as much)."""
+    rng = np.random.default_rng(2)
+    lam = np.geomspace(1.0, spread, 9) * rng.uniform(0.5, 2.0, (40, 1))
+    Q = np.linalg.qr(rng.standard_normal((40, 9, 9)))[0]
+    S = Q @ (lam[:, :, None] * Q.transpose(0, 2, 1))
+    np.testing.assert_allclose(opt._logdet_spd(S), np.log(lam).sum(axis=1), rtol=0,
+                               atol=1e-15 * spread + 1e-13)
+
+
 def test_i_state_from_scratch(problem) -> None:
     blocks, ridge, M = problem
     chosen = [0, 3, 4, 9]

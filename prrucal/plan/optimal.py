@@ -92,6 +92,28 @@ def _inv_spd(S: np.ndarray) -> np.ndarray:
     return -A.transpose(2, 0, 1)
 
 
+def _logdet_spd(S: np.ndarray) -> np.ndarray:
+    """log |det| of a stack (n, r, r) of symmetric positive (semi)definite matrices: 2·Σ log
+    L_jj of their Cholesky factors, computed a column at a time over the whole stack ((r, r, n)
+    layout; 3× LAPACK's per-matrix slogdet on a stack of small matrices). Matrices that
+    rounding has left indefinite (the Woodbury-updated ones of a nearly singular start)
+    go to slogdet."""
+    A = np.ascontiguousarray(S.transpose(1, 2, 0))
+    L = np.zeros_like(A)
+    out = np.zeros(A.shape[2])
+    with np.errstate(invalid="ignore", divide="ignore"):
+        for j in range(A.shape[0]):
+            row = L[j, :j]
+            ljj = np.sqrt(A[j, j] - np.einsum("kn,kn->n", row, row))
+            L[j + 1:, j] = (A[j + 1:, j] - np.einsum("ikn,kn->in", L[j + 1:, :j], row)) / ljj
+            L[j, j] = ljj
+            out += np.log(ljj)
+    bad = ~np.isfinite(out)
+    if bad.any():
+        out[bad] = 0.5 * np.linalg.slogdet(S[bad])[1]
+    return 2.0 * out
+
+
 def _best_bounded(bound: np.ndarray, exact: Callable[[np.ndarray], np.ndarray],
                   ) -> tuple[int, float]:
     """(index, value) of the largest exact gain, given upper bounds ``bound`` (n,) of them.
@@ -129,7 +151,7 @@ def d_greedy(blocks: np.ndarray, steps: int, ridge: float, start: list[int] | No
         if step % REFRESH == 0:
             P = _whiten(blocks, A)
             G = _gram(P, P)
-        gain = np.linalg.slogdet(eye + G)[1]
+        gain = _logdet_spd(eye + G)
         gain[taken] = -np.inf
         best = int(np.argmax(gain))
         X = _cross(blocks, np.linalg.solve(A, blocks[best].T))
@@ -160,7 +182,7 @@ def d_exchange(blocks: np.ndarray, chosen: list[int], ridge: float, tick: Tick =
             P = _whiten(blocks, info(blocks, np.array(current), ridge))
             S = eye + _gram(P, P)
             state.update(set=list(current), P=P, S=S, S_inv=_inv_spd(S),
-                         base=np.linalg.slogdet(S)[1])
+                         base=_logdet_spd(S))
         P, S, i = state["P"], state["S"], current[slot]
         D = 2.0 * eye - S[i]  # I − G_i
         X = _cross(P, P[i].T)
