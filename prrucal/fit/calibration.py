@@ -202,7 +202,7 @@ def predicted_accuracy(result: Result, robot: Robot) -> dict[str, Any]:
     b the prior's bias, with a prior), in {A} (all
     that the covariance holds, base frame included) and, when REG.* were estimated, as the
     tracker sees it through the calibration's registration."""
-    from .uncertainty import workspace_accuracy
+    from . import uncertainty as unc
 
     out: dict[str, Any] = {"note": PREDICTED_NOTE}
     frames = [("base_frame", False)]
@@ -210,9 +210,9 @@ def predicted_accuracy(result: Result, robot: Robot) -> dict[str, Any]:
         frames.append(("tracker_frame", True))
     cov = result.covariance if result.prior_bias is None else (
         result.covariance + np.outer(result.prior_bias, result.prior_bias))
+    J = unc.workspace_jacobian(result.model, result.estimated, robot, registration=True)
     for key, reg in frames:
-        rms, p95, points = workspace_accuracy(result.model, cov, result.estimated, robot,
-                                              registration=reg)
+        rms, p95, points = unc.accuracy(J if reg else unc.in_frame(J, result.estimated), cov)
         out[key] = {"rms": rms, "p95": p95, "points": points}
     return out
 

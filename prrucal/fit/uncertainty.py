@@ -181,6 +181,12 @@ def workspace_jacobian(model: kin.Model, names, robot: Robot, n_poses: int = WOR
     return J.reshape(-1, 3, J.shape[-1])
 
 
+def in_frame(J: np.ndarray, names) -> np.ndarray:
+    """J with the REG.* columns zero: the points in {A}, which the registration does not move
+    (:func:`workspace_jacobian` without ``registration``)."""
+    return np.where(np.isin(names, em.REGISTRATION_NAMES), 0.0, J)
+
+
 def accuracy(J: np.ndarray, cov: np.ndarray) -> tuple[float, float, int]:
     """(RMS, 95th percentile, points) of the 3-D 1-sigma √trace(J·C·Jᵀ) over points J (P,3,k)."""
     s3 = np.sqrt(np.maximum(np.sum((J @ cov) * J, axis=(1, 2)), 0.0))

@@ -101,11 +101,6 @@ def workspace_rows(robot: Robot, kind: str, registration: bool,
                                   registration=True), names
 
 
-def in_frame(J: np.ndarray, names: list[str]) -> np.ndarray:
-    """J with the REG.* columns zero: the points in {A}, which the registration does not move."""
-    return np.where(np.isin(names, em.REGISTRATION_NAMES), 0.0, J)
-
-
 def workspace(robot: Robot, kind: str, registration: bool, J: np.ndarray,
               names: list[str]) -> np.ndarray:
     """M = mean over workspace points of J_wᵀ J_w, in the scaled units of the rows.
@@ -115,7 +110,7 @@ def workspace(robot: Robot, kind: str, registration: bool, J: np.ndarray,
     measures through a file's own base references).
     """
     _, scale, sel = columns(kin.Model.nominal(robot), kind, registration)
-    J = (J if registration else in_frame(J, names)) * scale[sel]
+    J = (J if registration else unc.in_frame(J, names)) * scale[sel]
     return np.einsum("pil,pim->lm", J, J) / J.shape[0]
 
 

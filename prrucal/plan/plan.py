@@ -434,7 +434,7 @@ def _predicted(robot: Robot, problem: _Problem, chosen: list[int], kind: str,
     if registration:
         rms, p95, _ = unc.accuracy(J, cov)
         return rms, p95, None
-    rms, p95, _ = unc.accuracy(ds.in_frame(J, names), cov)
+    rms, p95, _ = unc.accuracy(unc.in_frame(J, names), cov)
     return rms, p95, unc.accuracy(J, cov)[0]
 
 
