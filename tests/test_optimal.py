@@ -199,3 +199,18 @@ def test_exchange_with_every_candidate_chosen_keeps_the_set(problem) -> None:
     every = list(range(N))
     assert opt.i_exchange(blocks, every, ridge, M) == (every, 0)
     assert opt.d_exchange(blocks, every, ridge) == (every, 0)
+
+
+def test_d_greedy_from_a_nearly_singular_start_is_decided_by_the_geometry() -> None:
+    """With a tiny ridge the first poses are chosen while the information is singular but
+    for it (G_c ~ 1/ridge): the same blocks rotated within themselves (Q_c·B_c, the same
+    information) must give the same order, which rank updates of that G did not (the
+    rounding of their cancellation chose the poses)."""
+    rng = np.random.default_rng(8)
+    n, r, unknowns = 300, 4, 40
+    blocks = rng.standard_normal((n, r, unknowns)) * rng.uniform(0.2, 2.0, (n, 1, 1))
+    ridge = 1e-10 * float(np.mean(np.sum(blocks**2, axis=(1, 2)))) / unknowns
+    Q = np.linalg.qr(rng.standard_normal((n, r, r)))[0]
+    order = opt.d_greedy(blocks, 20, ridge)
+    assert opt.d_greedy(Q @ blocks, 20, ridge) == order
+    assert len(set(order)) == 20

@@ -92,6 +92,18 @@ def _inv_spd(S: np.ndarray) -> np.ndarray:
     return -A.transpose(2, 0, 1)
 
 
+FRESH_BELOW = 1e-8
+"""An information matrix whose smallest eigenvalue is below this fraction of its largest (a
+set that does not yet determine every unknown: the ridge holds the rest) is ill-conditioned:
+the Woodbury updates of its huge G_c would cancel, and rounding would choose the poses."""
+
+
+def _ill_conditioned(A: np.ndarray) -> bool:
+    """λ_min(A) < FRESH_BELOW·λ_max(A) (A symmetric)."""
+    lam = np.linalg.eigvalsh(A)
+    return bool(lam[0] < FRESH_BELOW * lam[-1])
+
+
 def _logdet_spd(S: np.ndarray) -> np.ndarray:
     """log |det| of a stack (n, r, r) of symmetric positive (semi)definite matrices: 2·Σ log
     L_jj of their Cholesky factors, computed a column at a time over the whole stack ((r, r, n)
@@ -139,7 +151,8 @@ def d_greedy(blocks: np.ndarray, steps: int, ridge: float, start: list[int] | No
     """Add, one at a time, the candidate with the largest log det(I + G_c), G_c = B_c·A⁻¹·B_cᵀ.
 
     That is the increase of log det(A) when candidate c is added. After adding s,
-    G_c ← G_c − X_c·(I + G_s)⁻¹·X_cᵀ with X_c = B_c·A⁻¹·B_sᵀ (Woodbury).
+    G_c ← G_c − X_c·(I + G_s)⁻¹·X_cᵀ with X_c = B_c·A⁻¹·B_sᵀ (Woodbury), except while A is
+    ill-conditioned (:func:`_ill_conditioned`): G is then computed from scratch at each step.
     """
     chosen = list(start or [])
     taken = np.zeros(blocks.shape[0], bool)
@@ -147,16 +160,22 @@ def d_greedy(blocks: np.ndarray, steps: int, ridge: float, start: list[int] | No
     eye = np.eye(blocks.shape[1])
     A = info(blocks, np.array(chosen, int), ridge)
     G = np.zeros(0)
-    for step in range(min(steps, int((~taken).sum()))):
-        if step % REFRESH == 0:
+    since = REFRESH  # rank updates since G was computed from scratch
+    for _ in range(min(steps, int((~taken).sum()))):
+        if since >= REFRESH:
             P = _whiten(blocks, A)
-            G = _gram(P, P)
+            G, since = _gram(P, P), 0
         gain = _logdet_spd(eye + G)
         gain[taken] = -np.inf
         best = int(np.argmax(gain))
-        X = _cross(blocks, np.linalg.solve(A, blocks[best].T))
-        G = G - (X @ np.linalg.inv(eye + X[best])) @ X.transpose(0, 2, 1)
-        A = A + blocks[best].T @ blocks[best]
+        A_next = A + blocks[best].T @ blocks[best]
+        if _ill_conditioned(A_next):
+            since = REFRESH
+        else:
+            X = _cross(blocks, np.linalg.solve(A, blocks[best].T))
+            G = G - (X @ np.linalg.inv(eye + X[best])) @ X.transpose(0, 2, 1)
+            since += 1
+        A = A_next
         chosen.append(best)
         taken[best] = True
         if tick:
