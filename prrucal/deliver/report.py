@@ -577,7 +577,6 @@ ul.why{font-size:8pt}
 def build(robot: Robot, calibration: Calibration, measurements: str,
           compensation: str | None = None) -> str:
     """The report's HTML text for a measurement file (and a compensation table)."""
-    plots.require()  # fail early
     comp = None if compensation is None else load_table(compensation)
     gs = groups(robot, calibration, measurements)
     held = [g for g in gs if g.key == "held-out"]
