@@ -18,7 +18,6 @@ import yaml
 from helpers_cli import error_line, ok, run
 
 from prrucal.deliver import report as rp
-from prrucal.errors import PrrucalError
 from prrucal.fit.calibration import load_calibration
 from prrucal.model.robot import load_robot
 
@@ -223,16 +222,20 @@ def test_poses_split_as_validate_sees_them(demo, tmp_path):
     assert "RMS over all poses" in " ".join(page.text)
 
 
-def test_missing_matplotlib_is_one_line(demo, tmp_path, monkeypatch):
-    monkeypatch.setitem(sys.modules, "matplotlib", None)
-    robot = load_robot(demo / "robot.yaml")
-    with pytest.raises(PrrucalError, match=r"pip install 'prrucal\[report\]'"):
-        rp.build(robot, load_calibration(demo / "cal-complete.yaml", robot),
-                 str(demo / "measurements.csv"))
-    line = error_line(run("report", "--robot", demo / "robot.yaml", "-c",
-                          demo / "cal-complete.yaml", demo / "measurements.csv",
-                          "-o", tmp_path / "r.html"))
-    assert "pip install 'prrucal[report]'" in line and not (tmp_path / "r.html").exists()
+def test_report_imports_no_matplotlib(demo, tmp_path):
+    """The figures are prrucal's own SVG: the report command loads no plotting library."""
+    args = ["report", "--robot", str(demo / "robot.yaml"), "-c", str(demo / "cal-complete.yaml"),
+            str(demo / "measurements.csv"), "-o", str(tmp_path / "r.html")]
+    probe = ("import json, sys\nfrom prrucal.cli import main\nsys.argv = ['prrucal', *json.loads("
+             "sys.argv[1])]\ntry:\n    main()\nexcept SystemExit as e:\n    assert not e.code, "
+             "e.code\nprint(json.dumps(sorted(m for m in sys.modules if m.split('.')[0] in "
+             "('matplotlib', 'numpy', 'PIL'))), file=sys.stderr)\n")
+    proc = subprocess.run([sys.executable, "-c", probe, json.dumps(args)], capture_output=True,
+                          text=True, timeout=120)
+    loaded = json.loads(proc.stderr.strip().splitlines()[-1])
+    assert "numpy" in loaded  # it did the work (else the probe proves nothing)
+    assert not [m for m in loaded if not m.startswith("numpy")], loaded
+    assert "<svg" in (tmp_path / "r.html").read_text()
 
 
 def test_bad_compensation_file_is_one_line(demo, tmp_path):
@@ -283,12 +286,13 @@ def rendered(report: Path, tmp_path: Path) -> dict:
 
 @pytest.mark.skipif(CHROMIUM is None, reason="chromium is not installed")
 def test_chromium_shows_the_held_out_rms_every_plot_and_nothing_beyond_the_column(demo, tmp_path):
-    import matplotlib.image
+    from PIL import Image  # the test extra's PNG reader (the report itself needs none)
 
     png = tmp_path / "page.png"
     chromium(tmp_path / "profile", f"--screenshot={png}", "--window-size=1200,3000",
              (demo / "report.html").as_uri())
-    pixels = matplotlib.image.imread(png)[:, :, :3]
+    with Image.open(png) as image:
+        pixels = np.asarray(image.convert("RGB"), dtype=float) / 255
     inked = (pixels < 0.9).any(axis=2)
     assert inked[:900].mean() > 0.02    # the first screen is not blank
     assert inked[900:].mean() > 0.02    # and the page goes on beyond it
@@ -342,15 +346,3 @@ def test_a_named_base_reference_set_stays_in_every_group(demo, tmp_path):
     for a, b in zip(plain, named):
         assert b.figures["poses"] == a.figures["poses"]
         assert b.figures["after"]["rms"] == pytest.approx(a.figures["after"]["rms"], abs=1e-12)
-
-
-def test_figures_leave_the_callers_matplotlib_settings_alone():
-    """The report's style (text kept as text in the SVG, 8 pt) holds only while it draws."""
-    matplotlib = pytest.importorskip("matplotlib")
-    from prrucal.deliver import report_plots
-
-    before = matplotlib.rcParams["svg.fonttype"], matplotlib.rcParams["font.size"]
-    svg = report_plots.workspace(np.array([380.0, 420.0]), np.array([2.0, 9.0]), None,
-                                 np.array([0.01, 0.02]), "held-out poses")
-    assert "<text" in svg  # svg.fonttype 'none': labels stay text
-    assert (matplotlib.rcParams["svg.fonttype"], matplotlib.rcParams["font.size"]) == before
