@@ -128,7 +128,7 @@ def report(
 ) -> None:
     """A self-contained HTML report of a calibration.
 
-    One page: errors before/after, where they are, the parameters (needs matplotlib).
+    One page: errors before/after, where they are, the parameters.
     """
     from ..deliver import report as rp
     from ..fit import calibration as cal

@@ -218,9 +218,7 @@ def demo(ctx: typer.Context, workdir: Annotated[Path | None, typer.Option(
                   highlight=False, soft_wrap=True)
         dm.run(folder, invoke, announce)
         err.print(demo_summary(folder, time.perf_counter() - started))
-        report = (f"report: {(folder / dm.REPORT).resolve()}" if dm.has_matplotlib() else
-                  "report: skipped (it needs matplotlib: pip install 'prrucal[report]')")
-        err.print(report, markup=False, soft_wrap=True)
+        err.print(f"report: {(folder / dm.REPORT).resolve()}", markup=False, soft_wrap=True)
         if workdir is None:
             err.print("(the files were in a temporary folder, now removed; use --workdir DIR "
                       "to keep them)")

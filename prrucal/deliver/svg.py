@@ -550,8 +550,8 @@ class Figure:
         cell = height / steps
         ys = _f(top + height - cell * np.arange(1, steps + 1))
         colours = viridis((np.arange(steps) + 0.5) / steps)
-        gradient = '<g class="gradient">' + "".join(
-            f'<rect x="{left:.2f}" y="{y:.2f}" width="{width:.2f}" height="{cell + 0.3:.2f}" '
+        gradient = '<g class="gradient" shape-rendering="crispEdges">' + "".join(
+            f'<rect x="{left:.2f}" y="{y:.2f}" width="{width:.2f}" height="{cell + 0.5:.2f}" '
             f'fill="{c}"/>' for y, c in zip(ys, colours)) + "</g>"
         ax.parts.append(lambda sx, sy: gradient)
         return ax

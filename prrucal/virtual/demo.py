@@ -1,7 +1,7 @@
 """`prrucal demo`: the whole workflow on the sample robot, command by command.
 
 check → plan → ik → simulate → import → identify (complete, u-ignored) → validate →
-compensate → report (when matplotlib is installed) → corrected setpoints measured again on the
+compensate → report → corrected setpoints measured again on the
 same virtual machine (``simulate --machine``) and compared with the commanded poses
 (``validate --commanded``); the summary then drives random poses with nominal and corrected
 setpoints on that machine to show what the user gains.
@@ -9,7 +9,6 @@ setpoints on that machine to show what the user gains.
 
 from __future__ import annotations
 
-import importlib.util
 import os
 import shutil
 from collections.abc import Callable, Sequence
@@ -65,9 +64,9 @@ def steps() -> list[tuple[str, list[str]]]:
         ("compensation table for the controller",
          ["compensate", *r, "--calibration", "cal-complete.yaml", "--grid", GRID,
           "-o", "compensation.yaml"]),
-        *([("calibration report (HTML)",
-            ["report", *r, "--calibration", "cal-complete.yaml", "measurements.csv",
-             "--compensation", "compensation.yaml", "-o", REPORT])] if has_matplotlib() else []),
+        ("calibration report (HTML)",
+         ["report", *r, "--calibration", "cal-complete.yaml", "measurements.csv",
+          "--compensation", "compensation.yaml", "-o", REPORT]),
         ("corrected setpoints of the calibrated model",
          ["ik", *r, "--calibration", "cal-complete.yaml", "poses.csv", "-o", "corrected.csv"]),
         ("drive them on the same virtual machine, measure again (fresh tracker noise)",
@@ -80,11 +79,6 @@ def steps() -> list[tuple[str, list[str]]]:
          ["validate", *r, "--calibration", "cal-complete.yaml", "after.csv",
           "--commanded", "poses.csv"]),
     ]
-
-
-def has_matplotlib() -> bool:
-    """The report needs the optional extra ``prrucal[report]``; the demo skips it without."""
-    return importlib.util.find_spec("matplotlib") is not None
 
 
 @dataclass
