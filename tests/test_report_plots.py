@@ -350,6 +350,25 @@ def test_workspace_without_nominal_errors_has_one_panel():
     assert len(panels(text)) == len(panels(text, colorbar=True)) == 1
 
 
+def test_a_pose_without_an_error_is_an_open_circle_and_equal_errors_a_sensible_bar():
+    z, tilt = np.array([380.0, 400.0, 420.0]), np.array([2.0, 5.0, 9.0])
+    text = rp.workspace(z, tilt, None, np.array([0.01, np.nan, 0.01]), "held-out poses")
+    (ax,), (bar,) = panels(text), panels(text, colorbar=True)
+    assert len(markers(ax)) == 3 and marker_fills(ax)[1] == "#ffffff"
+    fit, _ = scale(bar, "y")
+    _, top, _, bottom = frame(bar)
+    lo, hi = ((b - fit[1]) / fit[0] for b in (bottom, top))
+    assert 0 < lo < 0.01 < hi < 0.011  # around the one value, no negative error
+    assert marker_fills(ax)[0] == marker_fills(ax)[2] == "#21918c"  # viridis(0.5)
+
+
+def test_a_model_with_no_point_gets_no_legend_entry():
+    g = {"title": "t", "pose_ids": ["A", "B"], "before": np.array([0.1, 0.2]),
+         "after": np.full(2, np.nan), "rms_before": 0.15, "rms_after": None}
+    (ax,) = panels(rp.pose_residuals([g]))
+    assert "calibrated model" not in texts(ax) and not len(markers(ax, rp.AFTER))
+
+
 # ---------------------------------------------------------------- parameters
 
 
@@ -448,6 +467,13 @@ def test_viridis_end_points_and_middle():
     mid = svg.viridis(np.array([1 / 32]))[0]  # between the first two anchors
     assert mid == "#{:02x}{:02x}{:02x}".format(*(round((a + b) / 2) for a, b in zip(
         (0x44, 0x01, 0x54), (0x48, 0x18, 0x6a))))
+
+
+def test_value_range_of_a_colour_scale():
+    assert svg.value_range(np.array([0.2, np.nan, 0.5])) == (0.2, 0.5)
+    assert svg.value_range(np.array([2.0, 2.0])) == pytest.approx((1.9, 2.1))
+    assert svg.value_range(np.array([0.0])) == (-0.5, 0.5)
+    assert svg.value_range(np.array([np.nan])) == (0.0, 1.0)
 
 
 def test_escape_keeps_text_as_text():

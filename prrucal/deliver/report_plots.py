@@ -99,7 +99,8 @@ def histograms(groups: list[dict[str, Any]]) -> str:
 def workspace(z: np.ndarray, tilt: np.ndarray, before: np.ndarray | None, after: np.ndarray,
               title: str) -> str:
     """Per-pose 3-D error over the workspace: z (mm) against tilt (deg), coloured by error,
-    each panel with its colour bar (the panel's error range)."""
+    each panel with its colour bar (the panel's error range); a pose without an error (NaN)
+    is an open circle."""
     panels = [(e, n) for e, n in ((before, "nominal model"), (after, "calibrated model"))
               if e is not None]
     fig = svg.Figure(WIDTH, 2.6)
@@ -107,12 +108,11 @@ def workspace(z: np.ndarray, tilt: np.ndarray, before: np.ndarray | None, after:
     boxes = fig.grid(1, len(panels), (0.55, 0.1, 0.45, 0.25, 0, 0.55))[0]
     for (left, top, width, height), (e, name) in zip(boxes, panels):
         e = np.asarray(e, float)
-        shown = e[np.isfinite(e)]
-        lo, hi = (float(shown.min()), float(shown.max())) if shown.size else (0.0, 1.0)
+        lo, hi = svg.value_range(e)
+        colours = [c if np.isfinite(v) else "#ffffff"
+                   for c, v in zip(svg.viridis((e - lo) / (hi - lo)), e)]
         ax = fig.axes((left, top, width - bar, height))
-        span = hi - lo if hi > lo else 1.0
-        ax.markers(tilt, z, svg.viridis((e - lo) / span), size=5.3, edge="#000000",
-                   edge_width=0.3)
+        ax.markers(tilt, z, colours, size=5.3, edge="#000000", edge_width=0.3)
         ax.title = f"{title}: {name}"
         ax.x.label, ax.y.label = "tilt of the platform (deg)", "z (mm)"
         fig.colorbar((left + width - bar + 0.1 * svg.PT, top, 0.12 * svg.PT, height), lo, hi,

@@ -146,6 +146,20 @@ VIRIDIS = ("#440154", "#48186a", "#472d7b", "#424086", "#3b528b", "#33638d", "#2
 _ANCHORS = np.array([[int(c[i:i + 2], 16) for i in (1, 3, 5)] for c in VIRIDIS], float)
 
 
+def value_range(values: np.ndarray) -> tuple[float, float]:
+    """(lo, hi) of the finite values for a colour scale: widened by 5 % of the value when
+    they are all equal, (0, 1) when there are none."""
+    v = np.asarray(values, float)
+    v = v[np.isfinite(v)]
+    if not v.size:
+        return 0.0, 1.0
+    lo, hi = float(v.min()), float(v.max())
+    if hi > lo:
+        return lo, hi
+    pad = 0.05 * abs(lo) or 0.5
+    return lo - pad, hi + pad
+
+
 def viridis(t: np.ndarray) -> list[str]:
     """Hex colours of ``t`` in [0, 1] (clipped; NaN is the lowest colour)."""
     t = np.clip(np.nan_to_num(np.asarray(t, float), nan=0.0), 0.0, 1.0)
@@ -272,7 +286,8 @@ class Axes:
                 size: float = 4.5, edge: str | None = None, edge_width: float = 0.5,
                 label: str | None = None) -> None:
         """Markers of ``size`` pt (circle ``o`` or square ``s``) centred on (x, y), one colour
-        or one per point, in ``<g class="markers">``; not where x or y is not drawable."""
+        or one per point, in ``<g class="markers">``; not where x or y is not drawable (nor
+        their legend entry, when none is)."""
         x, y = self._data(x, y)
         colours = [colour] * len(x) if isinstance(colour, str) else list(colour)
 
@@ -285,7 +300,7 @@ class Axes:
         self.parts.append(draw)
         keep = np.isfinite(x) & np.isfinite(y)
         self.obstacles.append(np.column_stack([x[keep], y[keep]]))
-        if label is not None:
+        if label is not None and keep.any():  # a legend entry for what is drawn
             self.handles.append(Handle("marker", label, colours[0] if colours else INK, shape))
 
     def line(self, x: Any, y: Any, colour: str, *, width: float = 1.0,
@@ -539,11 +554,10 @@ class Figure:
 
     def colorbar(self, box: tuple[float, float, float, float], lo: float, hi: float,
                  label: str, steps: int = 64) -> Axes:
-        """A vertical viridis bar for [lo, hi] with ticks and ``label`` on its right."""
+        """A vertical viridis bar for [lo, hi] (lo < hi, see :func:`value_range`) with ticks
+        and ``label`` on its right."""
         ax = self.axes(box, "panel colorbar")
         left, top, width, height = box
-        if not hi > lo:
-            lo, hi = lo - 0.5, hi + 0.5
         ax.x.lim, ax.y.lim = (0.0, 1.0), (lo, hi)
         ax.x.ticks, ax.x.labels, ax.x.grid, ax.y.grid = np.array([]), [], False, False
         ax.y.side, ax.y.label = "right", label
