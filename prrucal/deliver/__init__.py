@@ -6,7 +6,8 @@
 - ``interpolation``: trilinear look-up in a regular (z, α, β) table
 - ``controller``: what the controller does with a grid table (``ik --compensation``), and
   the strict reader of that table
-- ``report``: the self-contained HTML report; ``report_plots`` draws its figures
+- ``report``: the self-contained HTML report; ``report_plots`` draws its figures with
+  ``svg``, a minimal SVG plotting toolkit
 
 Builds on the model, the measurement and the fit; never on plan.
 """
