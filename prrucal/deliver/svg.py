@@ -211,7 +211,11 @@ class Scale:
 
 @dataclass
 class Axis:
-    """What one axis shows: limits, ticks, their labels, a title, where."""
+    """What one axis shows. ``lim`` (data units), else the data's extent with 5 % margins;
+    ``ticks`` and ``labels``, else decades (log) or 1-2-5 steps; ``minor``: marks without
+    labels; ``label``: the axis title; ``size``: tick label size (pt, default :data:`FONT`);
+    ``rotate``: tick labels reading upwards (x); ``side``: left or right (y); ``grid``: lines
+    at the major ticks; ``extent``: the data values drawn, for the automatic limits."""
 
     log: bool = False
     lim: tuple[float, float] | None = None
