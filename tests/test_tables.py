@@ -286,3 +286,15 @@ def test_fuzz_only_prrucal_errors(tmp_path, head, body):
             assert str(err)
         else:
             assert isinstance(df, pd.DataFrame) and len(df) > 0
+
+
+def test_measurement_environment_columns_are_numbers_or_empty(tmp_path):
+    """temperature, pressure, humidity: read as numbers (NaN where empty); text is refused
+    where it stands, whichever command reads the file."""
+    head = "pose_id,target,d1,d2,d3,x,y,z,temperature,pressure\n"
+    good = put(tmp_path, head + "base,A1,,,,1,2,3,20.5,\nC1,T1,1,2,3,4,5,6,,1013\n")
+    table = read_measurements(good)
+    assert table["temperature"].tolist()[0] == 20.5 and np.isnan(table["temperature"][1])
+    assert table["pressure"].tolist()[1] == 1013.0
+    bad = put(tmp_path, head + "base,A1,,,,1,2,3,warm,1013\n", "bad.csv")
+    fails(read_measurements, bad, line=2, column=9, match="temperature")

@@ -120,13 +120,16 @@ def read_robot(path: Path) -> Robot:
 
 
 def read_measurements(path: str, robot: Robot, subset: str | None,
-                      require_set: bool = False) -> Measurements:
-    """The measurement table, restricted to one ``set`` (base references always kept): see
-    :func:`prrucal.measurement.measurements.select_set`; a note when several sets are used."""
+                      require_set: bool = False, table: Any = None) -> Measurements:
+    """The measurement table (``table``: its :func:`~prrucal.measurement.tables.
+    measurement_columns`, if already read), restricted to one ``set`` (base references
+    always kept): see :func:`prrucal.measurement.measurements.select_set`; a note when
+    several sets are used."""
     from ..measurement import tables
     from ..measurement.measurements import from_table, select_set, table_sets
 
-    df = select_set(tables.measurement_columns(path), subset, path, require_set)
+    whole = tables.measurement_columns(path) if table is None else table
+    df = select_set(whole, subset, path, require_set)
     sets = table_sets(df)
     if subset is None and len(sets) > 1:
         err.print(f"note: using the poses of every set ({', '.join(sets)}); "

@@ -153,6 +153,7 @@ def identify(
     from ..fit import identify as ident
     from ..fit.identifiability import MODELS, parse_sizes
     from ..io import write_text
+    from ..measurement import tables
     from ..measurement.noise import noise_model, parse_tracker_noise
     from ..measurement.weights import measurement_weights
 
@@ -173,8 +174,9 @@ def identify(
         raise PrrucalError("--fix needs at least one parameter name or pattern")
     _, noise = noise_model(rb, None, None if tracker_noise is None
                            else parse_tracker_noise(tracker_noise))  # None: unweighted
-    meas = read_measurements(measurements, rb, subset, require_set=True)
-    env = cal.environment(measurements)  # temperature, pressure, humidity: mean and range
+    table = tables.measurement_columns(measurements)
+    meas = read_measurements(measurements, rb, subset, require_set=True, table=table)
+    env = cal.environment(table)  # temperature, pressure, humidity: mean and range
     try:
         weights = measurement_weights(meas, noise, rb)
         with LazyProgress("identifying", busy=True):  # identify reports no progress (yet)

@@ -26,6 +26,7 @@ from ..model.error_model import REGISTRATION_NAMES
 from ..model.robot import Robot, canonical, content_sha256, differences
 
 if TYPE_CHECKING:
+    from ..measurement.tables import Columns
     from .identify import Result
 
 FORMAT = "prrucal-calibration/1"
@@ -84,18 +85,14 @@ def _parameter_rows(result: Result) -> list[dict[str, Any]]:
     return rows
 
 
-def environment(path: str) -> dict[str, dict[str, float]] | None:
-    """Mean and range of the measurement table's ``temperature`` (°C), ``pressure`` (hPa)
-    and ``humidity`` (%) columns over all its rows, where it has them (None: none, or
-    standard input, which cannot be read twice)."""
-    from ..measurement.tables import read_columns
+def environment(table: Columns) -> dict[str, dict[str, float]] | None:
+    """Mean and range of a measurement table's ``temperature`` (°C), ``pressure`` (hPa) and
+    ``humidity`` (%) columns over all its rows (:func:`~prrucal.measurement.tables.
+    measurement_columns`), where it has them (None: none)."""
+    from ..measurement.tables import ENVIRONMENT_COLUMNS
 
-    if path == "-":
-        return None
-    keys = ("temperature", "pressure", "humidity")
-    table = read_columns(path, [], optional_numeric=keys, allow_empty=lambda row, col: True)
     out = {}
-    for k in (k for k in keys if k in table):
+    for k in (k for k in ENVIRONMENT_COLUMNS if k in table):
         v = np.asarray(table[k], dtype=float)
         v = v[np.isfinite(v)]
         if v.size:

@@ -68,12 +68,9 @@ ROBUST_SV = 1e-2
 STEP_TOL = 1e-6
 """Iteration stops when the largest scaled step is below this (1 nm / 1 nrad), ..."""
 STEP_FRACTION = 0.01
-"""... or when every step is below this fraction of its own standard error and no longer
-shrinking, ..."""
+"""... or every step below this fraction of its standard error and no longer shrinking, ..."""
 STEP_NEGLIGIBLE = 1e-3
-"""... or at once when every step is below this fraction of its own standard error: the next
-one (the steps shrink about a hundredfold each) would move the fit by a hundred-thousandth
-of its uncertainty, and costs a forward kinematics of every pose."""
+"""... or every step below this fraction of its standard error (the next is not worth an FK)."""
 MAX_ITER = 25
 TLS_MARGIN = 0.1
 """TLS weighting: the data column is scaled to at most this fraction of σ_min(Φ_s)."""
@@ -387,10 +384,8 @@ class _Problem:
     def converge(self, st: _State, mask: np.ndarray, sel: np.ndarray, robust: bool = False,
                  ) -> tuple[_State, int, bool, str]:
         """Steps until the largest scaled step is below STEP_TOL or every step below
-        STEP_NEGLIGIBLE of its standard error, at most MAX_ITER; once
-        every step is below STEP_FRACTION of its standard error, steps go on only while they
-        still halve (so a fit that has converged to its own precision stops there, and one
-        that keeps contracting ends where it would without the relative test).
+        STEP_NEGLIGIBLE of its standard error, at most MAX_ITER; below STEP_FRACTION of it,
+        steps go on only while they still halve (a fit converged to its own precision stops).
 
         Returns the state, the number of steps, whether it converged and how it stopped."""
         size = rel = prev = np.inf
@@ -399,8 +394,7 @@ class _Problem:
             if size < STEP_TOL:
                 return st, it, True, f"step below {STEP_TOL:g} (1 nm / 1 nrad)"
             if rel < STEP_NEGLIGIBLE:
-                return st, it, True, (f"every step below {STEP_NEGLIGIBLE:.1%} of its standard "
-                                      f"error (last: {rel:.2g} of it, scaled {size:.2g})")
+                return st, it, True, f"every step below {STEP_NEGLIGIBLE:.1%} of its standard error"
             if rel < STEP_FRACTION and size > 0.5 * prev:
                 return st, it, True, (f"every step below {STEP_FRACTION:.0%} of its standard "
                                       f"error and no longer shrinking (last: {rel:.2g} of "

@@ -491,8 +491,13 @@ def _unreachable_empty(row: dict[str, str], column: str) -> bool:
     return row.get("reachable", "").strip().casefold() == "false"
 
 
+ENVIRONMENT_COLUMNS = ("temperature", "pressure", "humidity")
+"""Optional columns of a measurement table (°C, hPa, %; empty where not recorded), which
+``identify`` summarises in the calibration."""
+
+
 def _base_actuators_empty(row: dict[str, str], column: str) -> bool:
-    if column in SIGMA_COLUMNS:
+    if column in SIGMA_COLUMNS or column in ENVIRONMENT_COLUMNS:
         return True
     return column in ("d1", "d2", "d3") and base_set(row.get("pose_id", "")) is not None
 
@@ -502,9 +507,11 @@ MEASUREMENT_COLUMNS = ["pose_id", "target", "d1", "d2", "d3", "x", "y", "z"]
 
 def measurement_columns(path: str | Path) -> Columns:
     """Measurement CSV: ``pose_id,target,d1,d2,d3,x,y,z``; base-reference rows (``base``,
-    ``base-<tag>``) have empty d1..d3; optional ``sx,sy,sz`` (mm, empty where unknown)."""
+    ``base-<tag>``) have empty d1..d3; optional ``sx,sy,sz`` (mm) and the
+    :data:`ENVIRONMENT_COLUMNS`, numbers or empty."""
     return read_columns(path, MEASUREMENT_COLUMNS, MEASUREMENT_COLUMNS[2:],
-                        key=["pose_id", "target"], optional_numeric=SIGMA_COLUMNS,
+                        key=["pose_id", "target"],
+                        optional_numeric=(*SIGMA_COLUMNS, *ENVIRONMENT_COLUMNS),
                         allow_empty=_base_actuators_empty)
 
 
