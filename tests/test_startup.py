@@ -62,6 +62,29 @@ def test_ik_and_fk_load_neither_pandas_nor_scipy(tmp_path):
         assert loaded == ["numpy"]
 
 
+def test_plan_check_and_identify_load_neither_pandas_nor_scipy(tmp_path):
+    """The planner's table and the fit's measurement file go through numpy columns (the
+    measurements are made first, by other processes: import reads tracker files with
+    pandas)."""
+    robot = str(ROOT / "sample_data" / "robot.yaml")
+    files = {k: str(tmp_path / f"{k}.csv") for k in ("poses", "sp", "tracker", "meas")}
+    ok(run("plan", "--robot", robot, "--count", "15", "--validation", "2", "-o",
+           files["poses"]))
+    ok(run("ik", "--robot", robot, files["poses"], "-o", files["sp"]))
+    ok(run("simulate", "--robot", robot, files["sp"], "-o", files["tracker"]))
+    ok(run("import", files["tracker"], "--setpoints", files["sp"], "--robot", robot, "-o",
+           files["meas"]))
+    seen = _loaded_after([["check", robot],
+                          ["plan", "--robot", robot, "--count", "12", "-o", files["poses"]],
+                          ["identify", "--robot", robot, files["meas"], "--set",
+                           "calibration", "--allow-unconverged", "-o",
+                           str(tmp_path / "cal.yaml")]])
+    assert len(seen) == 3
+    assert (tmp_path / "cal.yaml").read_text().startswith("format: prrucal-calibration/1")
+    for loaded in seen.values():
+        assert loaded == ["numpy"]
+
+
 def test_import_prrucal_is_light():
     code = (f"import sys, prrucal; print([m for m in {HEAVY!r} if m in sys.modules]); "
             "print(len(prrucal.__all__))")

@@ -166,7 +166,7 @@ def plan(
     """
     from ..measurement import tables
     from ..measurement.noise import parse_tracker_noise
-    from ..plan.plan import plan_poses
+    from ..plan.plan import plan_table
 
     outputs_not_inputs(output, robot)
     if noise is not None and tracker_noise is not None:
@@ -174,7 +174,7 @@ def plan(
     rb = read_robot(robot)
     model_noise = parse_tracker_noise(tracker_noise) if tracker_noise is not None else noise
     with LazyProgress("selecting poses") as progress:
-        table, rep = plan_poses(rb, count, validation, model, seed, progress=progress,
+        table, rep = plan_table(rb, count, validation, model, seed, progress=progress,
                                 criterion=criterion, noise=model_noise, accuracy=accuracy,
                                 repeat=repeat)
     tables.write_table(table, output)

@@ -27,19 +27,23 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
-import pandas as pd
 
 from ..errors import PrrucalError
 from ..fit import identifiability as idf
 from ..fit import uncertainty as unc
 from ..measurement.noise import TrackerNoise, noise_model
+from ..measurement.tables import Columns
 from ..measurement.visibility import nest_angles, normals_array, visible_targets
 from ..model import kinematics as kin
 from ..model.robot import Robot
 from . import design as ds
 from . import optimal as opt
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 Progress = Callable[[int, int], None]
 Noise = unc.Noise
@@ -467,17 +471,19 @@ def _ids(chosen: list[int], validation: list[int], repeated: list[int]) -> list[
 
 
 def _table(robot: Robot, problem: _Problem, chosen: list[int], validation: list[int],
-           repeated: list[int]) -> pd.DataFrame:
+           repeated: list[int]) -> Columns:
     """``pose_id,z,alpha,beta,set,targets`` (mm, degrees; visible targets space-separated)."""
     pick = np.array(chosen + validation + repeated, int)
     rows = problem.zab[pick]
     names = np.array(robot.target_names)
-    return pd.DataFrame({
-        "pose_id": _ids(chosen, validation, repeated), "z": rows[:, 0],
-        "alpha": np.degrees(rows[:, 1]), "beta": np.degrees(rows[:, 2]),
-        "set": ["calibration"] * len(chosen) + ["validation"] * (len(validation)
-                                                                 + len(repeated)),
-        "targets": [" ".join(names[v]) for v in problem.visible[pick]]})
+    texts = {"pose_id": _ids(chosen, validation, repeated),
+             "set": ["calibration"] * len(chosen) + ["validation"] * (len(validation)
+                                                                      + len(repeated)),
+             "targets": [" ".join(names[v]) for v in problem.visible[pick]]}
+    return Columns({"pose_id": np.array(texts["pose_id"], dtype=object), "z": rows[:, 0],
+                    "alpha": np.degrees(rows[:, 1]), "beta": np.degrees(rows[:, 2]),
+                    "set": np.array(texts["set"], dtype=object),
+                    "targets": np.array(texts["targets"], dtype=object)})
 
 
 def _check(count: int | None, validation: int, kind: str, criterion: str,
@@ -505,6 +511,18 @@ def plan_poses(robot: Robot, count: int | None, validation: int = 0, kind: str =
                noise: Noise | None = None, accuracy: float | None = None, repeat: int = 0,
                prior: idf.Sizes | str | None = "robot",
                ) -> tuple[pd.DataFrame, PlanReport]:
+    """:func:`plan_table` with the table as a pandas DataFrame."""
+    table, report = plan_table(robot, count, validation, kind, seed, progress, pool,
+                               registration, criterion, noise, accuracy, repeat, prior)
+    return table.frame(), report
+
+
+def plan_table(robot: Robot, count: int | None, validation: int = 0, kind: str = "complete",
+               seed: int = 0, progress: Progress | None = None, pool: int = POOL_SIZE,
+               registration: bool | None = None, criterion: str = "i",
+               noise: Noise | None = None, accuracy: float | None = None, repeat: int = 0,
+               prior: idf.Sizes | str | None = "robot",
+               ) -> tuple[Columns, PlanReport]:
     """Plan calibration poses (``count`` of them, or the fewest whose predicted workspace RMS
     is at most ``accuracy`` mm), ``validation`` spread validation poses and ``repeat`` visits
     of REPEAT_POSES spread poses (ISO 9283; in the validation set, pose ids R<j>-<visit>).
