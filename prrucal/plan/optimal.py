@@ -107,9 +107,8 @@ def _ill_conditioned(A: np.ndarray) -> bool:
 def _logdet_spd(S: np.ndarray) -> np.ndarray:
     """log |det| of a stack (n, r, r) of symmetric positive (semi)definite matrices: 2·Σ log
     L_jj of their Cholesky factors, computed a column at a time over the whole stack ((r, r, n)
-    layout; 3× LAPACK's per-matrix slogdet on a stack of small matrices). Matrices that
-    rounding has left indefinite (the Woodbury-updated ones of a nearly singular start)
-    go to slogdet."""
+    layout; 3× LAPACK's per-matrix slogdet on a stack of small matrices). A matrix that
+    rounding has left indefinite goes to slogdet."""
     A = np.ascontiguousarray(S.transpose(1, 2, 0))
     L = np.zeros_like(A)
     out = np.zeros(A.shape[2])
