@@ -140,20 +140,21 @@ def test_a_rotation_within_the_limit_at_the_base_but_not_at_the_targets_is_refus
     assert 0.05 < shown < 0.1 and "at target" in err.message
 
 
-def test_33000_sets_in_under_a_second(robot):
-    import time
+def test_33000_sets_without_a_matrix_over_pairs_of_sets(robot):
+    """The moved set is found among 33 000 in memory linear in the sets: a distance matrix
+    over pairs of them would take 33 000² × 8 bytes per drift point (bench/drift.py times it)."""
+    import tracemalloc
 
     pts = tracker_points(robot)
     rng = np.random.default_rng(2)
     sets = {"base": pts} | {f"base-{k}": {n: p + rng.normal(0, 0.002, 3) for n, p in
                                           pts.items()} for k in range(33_000)}
     sets["base-17"] = moved(pts, np.eye(3), [0.0, 0.0, 0.4])
-    seconds = []
-    for _ in range(3):  # the best of 3 CPU times: the machine may be shared
-        started = time.process_time()
-        drift = base_drift(robot, sets)
-        seconds.append(time.process_time() - started)
-    assert min(seconds) < 1.0
+    tracemalloc.start()
+    drift = base_drift(robot, sets)
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    assert peak < 200e6  # the sets' arrays and images, a few kB per set
     assert "base-17" in (drift.first, drift.second) and drift.displacement > 0.39
 
 
