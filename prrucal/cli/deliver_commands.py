@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated
+from typing import Annotated
 
 import typer
 
@@ -19,11 +19,6 @@ from .common import (
     read_robot,
     write_report,
 )
-
-if TYPE_CHECKING:  # the CLI imports numpy, pandas and scipy only when a command runs
-
-    pass
-
 
 # ---------------------------------------------------------------- validate / compensate
 

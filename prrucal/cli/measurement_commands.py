@@ -3,7 +3,7 @@ run."""
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Annotated
+from typing import Annotated
 
 import typer
 
@@ -16,10 +16,6 @@ from .common import (
     read_robot,
     write_report,
 )
-
-if TYPE_CHECKING:  # the CLI imports numpy, pandas and scipy only when a command runs
-
-    pass
 
 
 @command
