@@ -75,13 +75,34 @@ def _cross(blocks: np.ndarray, W: np.ndarray) -> np.ndarray:
     return (blocks.reshape(-1, L) @ W).reshape(n, r, W.shape[1])
 
 
+STACK_BLOCK = 256
+"""Matrices per block of :func:`_inv_spd` and :func:`_logdet_spd`: a block's (r, r, block)
+arrays stay in the processor's cache (about twice as fast as the whole stack at once)."""
+
+
+def _by_blocks(fn: Callable[[np.ndarray], np.ndarray], S: np.ndarray) -> np.ndarray:
+    """fn of a stack (n, r, r), :data:`STACK_BLOCK` matrices at a time."""
+    if S.shape[0] <= STACK_BLOCK:
+        return fn(S)
+    first = fn(S[:STACK_BLOCK])
+    out = np.empty((S.shape[0], *first.shape[1:]))
+    out[:STACK_BLOCK] = first
+    for s in range(STACK_BLOCK, S.shape[0], STACK_BLOCK):
+        out[s:s + STACK_BLOCK] = fn(S[s:s + STACK_BLOCK])
+    return out
+
+
 def _inv_spd(S: np.ndarray) -> np.ndarray:
     """S⁻¹ of a stack (n, r, r) of symmetric positive definite matrices.
 
     Gauss–Jordan sweeps on the pivots in turn (stable without pivoting for SPD): sweeping
     pivot k maps a_kk → −1/a_kk, a_ik → a_ik/a_kk, a_ij → a_ij − a_ik·a_kj/a_kk; after all
-    of them the matrix is −S⁻¹. Vectorised over the stack ((r, r, n) layout).
+    of them the matrix is −S⁻¹. Vectorised over the stack ((r, r, n) layout), by blocks.
     """
+    return _by_blocks(_inv_spd_block, S)
+
+
+def _inv_spd_block(S: np.ndarray) -> np.ndarray:
     A = np.ascontiguousarray(S.transpose(1, 2, 0))
     outer = np.empty_like(A)
     for k in range(A.shape[0]):
@@ -106,9 +127,17 @@ def _ill_conditioned(A: np.ndarray) -> bool:
 
 def _logdet_spd(S: np.ndarray) -> np.ndarray:
     """log |det| of a stack (n, r, r) of symmetric positive (semi)definite matrices: 2·Σ log
-    L_jj of their Cholesky factors, computed a column at a time over the whole stack ((r, r, n)
-    layout; 3× LAPACK's per-matrix slogdet on a stack of small matrices). A matrix that
-    rounding has left indefinite goes to slogdet."""
+    L_jj of their Cholesky factors, computed a column at a time over the stack ((r, r, n)
+    layout, by blocks; 3× LAPACK's per-matrix slogdet on a stack of small matrices). A matrix
+    that rounding has left indefinite goes to slogdet."""
+    out = _by_blocks(_logdet_block, S)
+    bad = ~np.isfinite(out)
+    if bad.any():
+        out[bad] = np.linalg.slogdet(S[bad])[1]
+    return out
+
+
+def _logdet_block(S: np.ndarray) -> np.ndarray:
     A = np.ascontiguousarray(S.transpose(1, 2, 0))
     L = np.zeros_like(A)
     out = np.zeros(A.shape[2])
@@ -119,9 +148,6 @@ def _logdet_spd(S: np.ndarray) -> np.ndarray:
             L[j + 1:, j] = (A[j + 1:, j] - np.einsum("ikn,kn->in", L[j + 1:, :j], row)) / ljj
             L[j, j] = ljj
             out += np.log(ljj)
-    bad = ~np.isfinite(out)
-    if bad.any():
-        out[bad] = 0.5 * np.linalg.slogdet(S[bad])[1]
     return 2.0 * out
 
 
