@@ -465,3 +465,25 @@ def test_outlier_test_keeps_the_model_misfit(sample_robot, seed):
     result = identify(sample_robot, meas)
     assert result.outliers == [] and result.converged
     assert result.after.max < 0.01 * result.before.rms
+
+
+def test_stopping_below_a_thousandth_of_the_standard_error_costs_nothing(calibrated, robot4,
+                                                                          monkeypatch):
+    """The fit that stops once every step is below STEP_NEGLIGIBLE of its standard error
+    against the same fit iterated on to 1 nm / 1 nrad (the rule before): every parameter the
+    same to far less than a thousandth of its standard error, and no more steps."""
+    import prrucal.fit.identify as ident
+
+    saved = 0
+    for case in calibrated[:2]:
+        early = case["complete"]
+        monkeypatch.setattr(ident, "STEP_NEGLIGIBLE", 0.0)
+        full = identify(robot4, case["meas"], "complete", "tls")
+        monkeypatch.undo()
+        assert early.iterations <= full.iterations
+        saved += full.iterations - early.iterations
+        k = [p.name for p in early.model.catalogue].index
+        moved = [abs(early.model.deviation[k(n)] - full.model.deviation[k(n)]) /
+                 early.std_errors[n] for n in early.estimated if not n.startswith("REG.")]
+        assert max(moved) < 1e-4
+    assert saved > 0  # the rule did stop a fit earlier
