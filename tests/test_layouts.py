@@ -205,6 +205,26 @@ def _full_pose(rows: pd.DataFrame, robot: Robot) -> str:
     return str(counts[counts == len(robot.targets)].index[0])
 
 
+def test_a_distorted_pose_is_refused_with_its_rigid_misfit(world, robot, tmp_path):
+    """One target of a pose 30 mm off (the tolerance is 10 mm): refused, naming the pose and
+    the misfit of the best rigid fit of robot.yaml's targets to it (computed here by
+    rigid_fit's SVD)."""
+    from prrucal.measurement.registration import rigid_fit
+
+    folder, rows, _ = world
+    pose = _full_pose(rows, robot)
+    bent = rows.copy()
+    at = bent.index[(bent.pose_id == pose) & (bent.target == "T2")][0]
+    bent.loc[at, "z"] += 30.0
+    write_table(bent, tmp_path / "bent.csv", float_format="%.6f")
+    with pytest.raises(PrrucalError) as info:
+        import_tracker(tmp_path / "bent.csv", folder / "sp.csv", robot)
+    mine = bent[bent.pose_id == pose].set_index("target").loc[robot.target_names]
+    misfit = rigid_fit(robot.target_array, mine[["x", "y", "z"]].to_numpy())[2].max()
+    assert f"pose {pose}: its targets do not match robot.yaml's target layout " \
+           f"(misfit {misfit:.3f} mm" in info.value.message
+
+
 def test_a_swapped_pair_of_nests_is_refused_naming_pose_and_both(world, robot, tmp_path):
     folder, rows, _ = world
     pose = _full_pose(rows, robot)

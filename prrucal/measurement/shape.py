@@ -20,6 +20,7 @@ import pandas as pd
 
 from ..errors import PrrucalError
 from ..model.robot import Robot
+from .registration import batch_rigid_fit
 from .tables import column_number, row_lines
 
 MARGIN = np.radians(5.0)
@@ -27,16 +28,11 @@ MARGIN = np.radians(5.0)
 
 
 def _kabsch(src: np.ndarray, dst: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Batch proper rigid fit ``dst ≈ R·src + t`` for src (K,3), dst (n,K,3): (R (n,3,3),
-    misfit (n,) = largest point distance, mm)."""
-    a = src - src.mean(axis=0)
-    cd = dst.mean(axis=1, keepdims=True)
-    u, _, vt = np.linalg.svd(np.einsum("ki,nkj->nij", a, dst - cd))
-    sign = np.sign(np.linalg.det(np.swapaxes(vt, 1, 2) @ np.swapaxes(u, 1, 2)))
-    d = np.ones((len(dst), 3))
-    d[:, 2] = np.where(sign == 0, 1.0, sign)
-    R = np.swapaxes(vt, 1, 2) @ (d[:, :, None] * np.swapaxes(u, 1, 2))
-    fitted = np.einsum("nij,kj->nki", R, a) + cd
+    """Batch proper rigid fit ``dst ≈ R·src + t`` for src (K,3), dst (n,K,3)
+    (:func:`~prrucal.measurement.registration.batch_rigid_fit`): (R (n,3,3), misfit (n,) =
+    largest point distance, mm)."""
+    R, t, _ = batch_rigid_fit(src, dst)
+    fitted = np.einsum("nij,kj->nki", R, src) + t[:, None]
     return R, np.linalg.norm(dst - fitted, axis=2).max(axis=1)
 
 
