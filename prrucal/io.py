@@ -52,9 +52,11 @@ MAX_INT = 2**53
 """Largest |integer| in a YAML file (beyond, no length, angle or count means anything)."""
 _INT_TAG, _FLOAT_TAG = "tag:yaml.org,2002:int", "tag:yaml.org,2002:float"
 _STR_TAG = "tag:yaml.org,2002:str"
+DECIMAL = r"[-+]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][-+]?[0-9]+)?"
+"""A finite decimal number (``12``, ``-1.5``, ``.5``, ``2e-3``): what prrucal's files hold."""
+DECIMAL_NUMBER = re.compile(DECIMAL)
 _DECIMAL_INT = re.compile(r"[-+]?(?:0|[1-9][0-9]*)")
-_DECIMAL_FLOAT = re.compile(r"[-+]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][-+]?[0-9]+)?"
-                            r"|[-+]?\.(?:inf|Inf|INF)|\.(?:nan|NaN|NAN)")
+_DECIMAL_FLOAT = re.compile(DECIMAL + r"|[-+]?\.(?:inf|Inf|INF)|\.(?:nan|NaN|NAN)")
 
 
 def _yaml_float(text: str) -> float:

@@ -34,7 +34,7 @@ import numpy as np
 import pandas as pd
 
 from ..errors import PrrucalError
-from ..io import load_yaml, read_text
+from ..io import DECIMAL_NUMBER, load_yaml, read_text
 from ..model import kinematics as kin
 from ..model.robot import Robot
 from .compensate import (
@@ -73,7 +73,6 @@ SETPOINT_TOL = 1e-6
 corrected against the actuator limits."""
 NODE_TOL = 1e-9
 """A node's z, α, β against the grid's (relative to max(1, |value|))."""
-_DECIMAL = re.compile(r"[-+]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][-+]?[0-9]+)?")
 _YAML_KEY = {"x": ("parasitic", "x"), "y": ("parasitic", "y"), "gamma": ("parasitic", "gamma"),
              **{c: (c[:-3], c[-2:]) for c in SETPOINTS}}
 
@@ -247,7 +246,7 @@ def _csv_row(fields: dict[str, str], fail: Callable[[str, str], PrrucalError]
     row["index"] = int(fields["index"])
     numbers = (*AXES, *SETPOINTS, *PARASITIC) if row["reachable"] else AXES
     for c in numbers:
-        if not _DECIMAL.fullmatch(fields[c]):
+        if not DECIMAL_NUMBER.fullmatch(fields[c]):
             raise fail(c, f"{c} must be a decimal number, not '{fields[c]:.20}'")
         row[c] = float(fields[c])
     for c in (*SETPOINTS, *PARASITIC) if not row["reachable"] else ():

@@ -35,7 +35,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import PrrucalError
-from .tables import NUMBER
+from ..io import DECIMAL_NUMBER
 
 COMMENT = "//"
 MAX_NAMES = 3
@@ -154,7 +154,7 @@ def read_comments(lines: Sequence[str], path: str) -> Comments:
 
 
 def _is_number(text: str) -> bool:
-    return NUMBER.fullmatch(text) is not None and np.isfinite(float(text))
+    return DECIMAL_NUMBER.fullmatch(text) is not None and np.isfinite(float(text))
 
 
 def _xyz_start(fields: list[str], limit: int = MAX_NAMES) -> int | None:

@@ -34,7 +34,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ..errors import PrrucalError
-from ..io import atomic_write, read_text
+from ..io import DECIMAL_NUMBER, atomic_write, read_text
 from ..model.robot import base_set
 
 if TYPE_CHECKING:
@@ -44,7 +44,6 @@ SIGMA_COLUMNS = ("sx", "sy", "sz")
 """Optional per-point 1-sigma columns (tracker frame, mm)."""
 STRING_COLUMNS = ("pose_id", "target")
 SEPARATORS = (",", ";", "\t")
-NUMBER = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?", re.ASCII)
 _NONFINITE = re.compile(r"[+-]?(?:nan|inf|infinity)", re.IGNORECASE)
 _DECIMAL_COMMA = re.compile(r"[+-]?\d*,\d+")
 
@@ -291,7 +290,7 @@ def _bad_number(text: str, name: str) -> str:
     """Why ``text`` is not acceptable in numeric column ``name``."""
     if _NONFINITE.fullmatch(text):
         return f"{_show(text)} in numeric column '{name}' is not a finite number"
-    if NUMBER.fullmatch(text):
+    if DECIMAL_NUMBER.fullmatch(text):
         return f"{_show(text)} in numeric column '{name}' is out of range"
     hint = " (decimal comma? use a point)" if _DECIMAL_COMMA.fullmatch(text) else ""
     return f"{_show(text)} in numeric column '{name}' is not a number{hint}"
@@ -321,7 +320,7 @@ def _numbers(values: list[str], name: str, column: int, ctx: _Context) -> np.nda
                 continue
             raise PrrucalError(f"empty value in numeric column '{name}'", ctx.path,
                                ctx.lines[i], column)
-        value = float(text) if NUMBER.fullmatch(text) else math.nan
+        value = float(text) if DECIMAL_NUMBER.fullmatch(text) else math.nan
         if not math.isfinite(value):
             raise PrrucalError(_bad_number(text, name), ctx.path, ctx.lines[i], column)
         out[i] = value
