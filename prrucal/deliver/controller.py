@@ -47,7 +47,7 @@ from .compensate import (
     outside_limits,
 )
 from .interpolation import TableGrid
-from .table_text import nodes_text
+from .table_text import CSV_PARASITIC, CSV_SETPOINTS, csv_columns, nodes_text
 
 
 @dataclass
@@ -62,10 +62,8 @@ class Compensation:
     source: str
 
 
-SETPOINTS = tuple(f"{g}_d{i}" for g in ("nominal", "corrected", "offset") for i in (1, 2, 3))
-PARASITIC = ("x", "y", "gamma")
-COLUMNS = ("index", *AXES, "reachable", "outside_limits", *SETPOINTS, *PARASITIC, "reason")
-"""The columns of the flat (CSV) grid table, in order."""
+COLUMNS = tuple(csv_columns({}))
+"""The columns of the flat (CSV) grid table, in order (as compensate writes them)."""
 LOOKED_UP = ("offset_d1", "offset_d2", "offset_d3", "x", "y", "gamma")
 """What the controller interpolates, as flat (CSV) columns."""
 SETPOINT_TOL = 1e-6
@@ -74,7 +72,7 @@ corrected against the actuator limits."""
 NODE_TOL = 1e-9
 """A node's z, α, β against the grid's (relative to max(1, |value|))."""
 _YAML_KEY = {"x": ("parasitic", "x"), "y": ("parasitic", "y"), "gamma": ("parasitic", "gamma"),
-             **{c: (c[:-3], c[-2:]) for c in SETPOINTS}}
+             **{c: (c[:-3], c[-2:]) for c in CSV_SETPOINTS}}
 
 Fail = Callable[[int | None, str | None, str], PrrucalError]
 """fail(row k or None, column or None, message): the error, located in the file."""
@@ -181,7 +179,7 @@ def _yaml_row(node: Any, reachable: bool, fail: Callable[[tuple, str], PrrucalEr
         return row
     for column, (group, name) in _YAML_KEY.items():
         values = node[group]
-        want = {"d1", "d2", "d3"} if group != "parasitic" else set(PARASITIC)
+        want = {"d1", "d2", "d3"} if group != "parasitic" else set(CSV_PARASITIC)
         if not isinstance(values, dict) or set(values) != want:
             raise fail((group,), f"{group} must have exactly {', '.join(sorted(want))}")
         row[column] = values[name]
@@ -244,12 +242,12 @@ def _csv_row(fields: dict[str, str], fail: Callable[[str, str], PrrucalError]
     if not re.fullmatch(r"[0-9]{1,9}", fields["index"]):
         raise fail("index", f"index must be a node number, not '{fields['index']:.20}'")
     row["index"] = int(fields["index"])
-    numbers = (*AXES, *SETPOINTS, *PARASITIC) if row["reachable"] else AXES
+    numbers = (*AXES, *CSV_SETPOINTS, *CSV_PARASITIC) if row["reachable"] else AXES
     for c in numbers:
         if not DECIMAL_NUMBER.fullmatch(fields[c]):
             raise fail(c, f"{c} must be a decimal number, not '{fields[c]:.20}'")
         row[c] = float(fields[c])
-    for c in (*SETPOINTS, *PARASITIC) if not row["reachable"] else ():
+    for c in (*CSV_SETPOINTS, *CSV_PARASITIC) if not row["reachable"] else ():
         if fields[c]:
             raise fail(c, f"an unreachable node has no {c}")
     row["reason"] = fields["reason"] if not row["reachable"] else None
@@ -299,7 +297,7 @@ def _values(nodes: np.ndarray, rows: list[dict[str, Any]], seen: np.ndarray, rob
     reach = np.array([r["reachable"] for r in rows])
     if not reach.any():
         raise fail(None, None, "no reachable node: the table cannot compensate anything")
-    columns = (*SETPOINTS, *PARASITIC)
+    columns = (*CSV_SETPOINTS, *CSV_PARASITIC)
     flat = np.full((len(rows), len(columns)), np.nan)
     for i in np.flatnonzero(reach):
         for j, c in enumerate(columns):
@@ -330,7 +328,7 @@ def _values(nodes: np.ndarray, rows: list[dict[str, Any]], seen: np.ndarray, rob
         bad = np.argwhere(np.nan_to_num(err, nan=0.0) > SETPOINT_TOL)
         if bad.size:
             i, j = map(int, bad[0])
-            column = f"{prefix}{j + 1}" if prefix.endswith("_d") else PARASITIC[j]
+            column = f"{prefix}{j + 1}" if prefix.endswith("_d") else CSV_PARASITIC[j]
             raise fail(int(seen[i]), column, f"node {i}: {column} {why}")
     return np.column_stack([off, par - nominal_par])
 
@@ -398,7 +396,7 @@ def interpolated_table(robot: Robot, comp: Compensation, poses: pd.DataFrame,
     for i in range(3):
         out[f"d{i + 1}"] = d[:, i]
     parasitic = np.column_stack([nominal.coords[:, :2], np.degrees(nominal.coords[:, 5])])
-    for i, name in enumerate(PARASITIC):
+    for i, name in enumerate(CSV_PARASITIC):
         out[name] = parasitic[:, i] + looked_up[:, 3 + i]
     out["status"] = controller_status(robot, nominal, zab, d)
     for c in poses.columns:

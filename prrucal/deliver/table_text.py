@@ -67,12 +67,18 @@ def nodes_text(text: str) -> str | None:
 # ---------------------------------------------------------------- CSV
 
 
+CSV_SETPOINTS = tuple(f"{g}_d{i}" for g in ("nominal", "corrected", "offset") for i in (1, 2, 3))
+"""The setpoint columns of the flat table (mm)."""
+CSV_PARASITIC = ("x", "y", "gamma")
+"""Its parasitic-motion columns (mm, mm, deg)."""
+
+
 def csv_columns(table: dict[str, Any]) -> list[str]:
-    """Columns of the flat table: the node fields, nested ones flattened (``offset_d1``)."""
+    """Columns of the flat table: the node fields, nested ones flattened (``offset_d1``);
+    ``pose_id`` after ``index`` for a table of poses."""
     ids = ["pose_id"] if "poses" in table else []
     return ["index", *ids, "z", "alpha", "beta", "reachable", "outside_limits",
-            *(f"{g}_d{i}" for g in ("nominal", "corrected", "offset") for i in (1, 2, 3)),
-            "x", "y", "gamma", "reason"]
+            *CSV_SETPOINTS, *CSV_PARASITIC, "reason"]
 
 
 def csv_row(node: dict[str, Any]) -> dict[str, Any]:
