@@ -51,6 +51,7 @@ from .sa_export import (
     read_rows,
 )
 from .tables import (
+    ENVIRONMENT_COLUMNS,
     SIGMA_COLUMNS,
     LineNumbers,
     column_number,
@@ -71,7 +72,7 @@ NAME_HEADERS = ("target", "point", "name", "point name", "point_name", "pointnam
                 "point id", "point_id", "id", "label")
 """Header names of the name column of a single-name table, in order of preference."""
 SIGMA_HEADERS = (("sx", "sy", "sz"), ("ux", "uy", "uz"))
-CARRIED = ("time", "temperature", "pressure", "humidity")
+CARRIED = ("time", *ENVIRONMENT_COLUMNS)
 """Columns carried into the measurement table where the export has them."""
 FIELD_WORDS = {3: ("collection", "group", "point"), 2: ("group", "point")}
 """``--names`` words of the name fields, by their number."""
@@ -354,8 +355,7 @@ def _headed(path: str, text: str, pattern: str | None, names_opt: str | None
     text, header, unit = _canonical_text(text, path)
     sig = _sigma_headers(header)
     folded = [h.casefold() for h in header]
-    numeric = [*sig, *(c for c in ("u95", "temperature", "pressure", "humidity")
-                       if c in folded)]
+    numeric = [*sig, *(c for c in ("u95", *ENVIRONMENT_COLUMNS) if c in folded)]
     raw = read_table(path, ["x", "y", "z"], ["x", "y", "z"], text=text, skip_prefix="//",
                      optional_numeric=numeric, allow_empty=lambda row, col: col in numeric)
     raw = _checked_sigmas(raw, [*sig, *(["u95"] if "u95" in raw.columns else [])], path)
