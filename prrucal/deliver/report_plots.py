@@ -89,7 +89,8 @@ def histograms(groups: list[dict[str, Any]]) -> str:
                 highest = max(highest, int(counts.max()))
                 ax.steps(bins, counts, colour, alpha=0.55, label=g["title"])
         margin = 0.05 * (bins[-1] - bins[0])
-        ax.x.lim, ax.y.lim = (bins[0] - margin, bins[-1] + margin), (0.0, highest * 1.05)
+        # room above the bars for the legend, as the residual panels leave above the points
+        ax.x.lim, ax.y.lim = (bins[0] - margin, bins[-1] + margin), (0.0, highest * 1.35)
         ax.title = name
         ax.x.label, ax.y.label = "3-D error of a target point (mm)", "points (count)"
         ax.legend("best")
