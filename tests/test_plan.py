@@ -180,3 +180,22 @@ def test_workspace_matrix_from_the_workspace_jacobian(robot: Robot, registration
                                registration=registration) * scale[sel]
     M = ds.workspace(robot, "complete", registration, J_w, names)
     assert np.allclose(M, np.einsum("pil,pim->lm", J, J) / J.shape[0], rtol=1e-12, atol=0)
+
+
+@pytest.mark.parametrize("rows, columns", [(9, 54), (12, 5)])
+def test_compressed_blocks_keep_each_candidates_information(rows: int, columns: int) -> None:
+    """Blocks with the rows of unseen targets zero (and blocks taller than wide): the
+    compressed ones have as few rows as the fullest block needs and the same BᵀB."""
+    from prrucal.plan import design as ds
+
+    rng = np.random.default_rng(6)
+    blocks = rng.standard_normal((40, rows, columns))
+    seen = rng.random((40, rows // 3)) < 0.6
+    seen[0] = [True] * (rows // 3 - 1) + [False]  # the fullest block misses one target
+    seen[:, -1] = False
+    blocks *= np.repeat(seen, 3, axis=1)[..., None]
+    out = ds.compress(blocks)
+    expected_rows = min(columns, int(np.repeat(seen, 3, axis=1).sum(axis=1).max()))
+    assert out.shape == (40, expected_rows, columns)
+    np.testing.assert_allclose(np.einsum("nri,nrj->nij", out, out),
+                               np.einsum("nri,nrj->nij", blocks, blocks), atol=1e-12)
