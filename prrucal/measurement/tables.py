@@ -22,6 +22,7 @@ carries ``attrs``: ``path``, ``lines`` (:class:`LineNumbers`, the file line of e
 from __future__ import annotations
 
 import csv
+import dataclasses
 import difflib
 import io as _io
 import math
@@ -72,6 +73,8 @@ class Columns:
     header_line: int = 1
     numbers: dict[str, int] = field(default_factory=dict)
     """Name → 1-based file column."""
+    notes: dict[str, Any] = field(default_factory=dict)
+    """The file's :data:`NOTE_PREFIX` lines: key → JSON value (e.g. ``drift``)."""
 
     @property
     def columns(self) -> list[str]:
@@ -94,7 +97,7 @@ class Columns:
         """The rows where ``keep`` is True, with their file lines."""
         lines = None if self.lines is None else LineNumbers(np.asarray(self.lines)[keep].tolist())
         return Columns({k: v[keep] for k, v in self.data.items()}, self.path, lines,
-                       self.header_line, self.numbers)
+                       self.header_line, self.numbers, self.notes)
 
     def frame(self) -> pd.DataFrame:
         """The DataFrame, with ``attrs`` as :func:`read_table` gives them."""
@@ -102,7 +105,7 @@ class Columns:
 
         df = pd.DataFrame(self.data)
         df.attrs.update(path=self.path, header_line=self.header_line,
-                        columns=dict(self.numbers))
+                        columns=dict(self.numbers), notes=dict(self.notes))
         if self.lines is not None:
             df.attrs["lines"] = self.lines
         return df
@@ -119,6 +122,45 @@ class _Raw:
     lines: list[int]
     rows: list[list[str]] | None = None
     columns: list[list[str]] | None = None
+
+
+NOTE_PREFIX = "# prrucal "
+"""A measurement table may open with lines ``# prrucal KEY: JSON`` (what ``import`` found
+about the file, e.g. ``drift``), read back into :attr:`Columns.notes`."""
+
+
+def read_notes(text: str, path: str) -> dict[str, Any]:
+    """The leading :data:`NOTE_PREFIX` lines of ``text``: key → parsed JSON value."""
+    import json
+
+    notes: dict[str, Any] = {}
+    for number, line in enumerate(text.split("\n"), start=1):
+        if not line.startswith("#"):
+            if line.strip():
+                break
+            continue
+        if not line.startswith(NOTE_PREFIX):
+            continue
+        key, sep, value = line[len(NOTE_PREFIX):].partition(":")
+        try:
+            if not sep or not key.strip():
+                raise ValueError("no 'KEY: JSON'")
+            notes[key.strip()] = json.loads(value, parse_constant=_no_constant)
+        except ValueError as exc:
+            raise PrrucalError(f"unreadable note line: {exc}", path, number) from None
+    return notes
+
+
+def _no_constant(name: str) -> float:
+    raise ValueError(f"{name} is not a number")
+
+
+def note_lines(notes: dict[str, Any]) -> list[str]:
+    """The :data:`NOTE_PREFIX` lines of ``notes`` (one compact JSON value each)."""
+    import json
+
+    return [f"{NOTE_PREFIX}{key}: {json.dumps(value, allow_nan=False, sort_keys=True)}"
+            for key, value in notes.items()]
 
 
 def numeric_columns(table: Any, names: Sequence[str]) -> np.ndarray:
@@ -508,10 +550,12 @@ def measurement_columns(path: str | Path) -> Columns:
     """Measurement CSV: ``pose_id,target,d1,d2,d3,x,y,z``; base-reference rows (``base``,
     ``base-<tag>``) have empty d1..d3; optional ``sx,sy,sz`` (mm) and the
     :data:`ENVIRONMENT_COLUMNS`, numbers or empty."""
-    return read_columns(path, MEASUREMENT_COLUMNS, MEASUREMENT_COLUMNS[2:],
-                        key=["pose_id", "target"],
-                        optional_numeric=(*SIGMA_COLUMNS, *ENVIRONMENT_COLUMNS),
-                        allow_empty=_base_actuators_empty)
+    text = read_text(path)
+    table = read_columns(path, MEASUREMENT_COLUMNS, MEASUREMENT_COLUMNS[2:],
+                         key=["pose_id", "target"],
+                         optional_numeric=(*SIGMA_COLUMNS, *ENVIRONMENT_COLUMNS),
+                         allow_empty=_base_actuators_empty, text=text, skip_prefix="#")
+    return dataclasses.replace(table, notes=read_notes(text, str(path)))
 
 
 def read_measurements(path: str | Path) -> pd.DataFrame:
@@ -529,10 +573,13 @@ def _cells(values: Any, float_format: str) -> list[str]:
 
 
 def write_table(table: pd.DataFrame | Columns, path: str | Path | None,
-                float_format: str = "%.12g") -> None:
-    """Write a table as CSV (header, commas, ``\\n``) atomically; ``None``/``-``: stdout."""
+                float_format: str = "%.12g", notes: dict[str, Any] | None = None) -> None:
+    """Write a table as CSV (header, commas, ``\\n``) atomically; ``None``/``-``: stdout.
+    ``notes`` become leading :data:`NOTE_PREFIX` lines (measurement tables)."""
     columns = [_cells(table[c], float_format) for c in table.columns]
     with atomic_write(path) as fh:
+        for line in note_lines(notes or {}):
+            fh.write(line + "\n")
         writer = csv.writer(fh, lineterminator="\n")
         writer.writerow([str(c) for c in table.columns])
         writer.writerows(zip(*columns, strict=True))
