@@ -75,8 +75,16 @@ def noise(
     tracker_position: Annotated[str | None, typer.Option(
         help="X,Y,Z of the tracker in the file's frame, mm (default: the frame's origin, "
              "right for exports in the instrument frame)")] = None,
+    fmt: Annotated[str, typer.Option("--format", help="auto, generic or sa (as import)")
+                   ] = "auto",
     units: Annotated[str | None, typer.Option(
         help="length unit of the file: mm, m or in (default: as import)")] = None,
+    columns: Annotated[str | None, typer.Option(
+        help="fields of a headerless export, e.g. 'Collection,Group,Point,X,Y,Z' (as "
+             "import)")] = None,
+    names: Annotated[str | None, typer.Option(
+        help="which name fields are the pose and the target (as import; the names do not "
+             "matter here)")] = None,
     as_json: Annotated[bool, typer.Option("--json", help="write JSON")] = False,
     output: OutOpt = None,
 ) -> None:
@@ -86,6 +94,7 @@ def noise(
     """
     from ..measurement.static import parse_position, read_static
 
+    outputs_not_inputs(output, static)
     origin = [0.0, 0.0, 0.0] if tracker_position is None else parse_position(tracker_position)
-    rep = read_static(static, origin, units)
+    rep = read_static(static, origin, units, fmt, columns, names)
     write_report(output, as_json, rep, lambda r: r.to_json(), lambda r: r.summary())

@@ -448,6 +448,34 @@ def _points(raw: pd.DataFrame, sig: Sequence[str], path: str) -> Points:
                   [""] * len(raw), extra.reset_index(drop=True))
 
 
+MIN_NUMBERED = 3
+"""Rows from which a column of consecutive integers is taken for point numbers."""
+
+
+def numbered_axes(xyz: np.ndarray) -> list[int]:
+    """The coordinates (0, 1, 2) of (M,3) that are point numbers, not lengths: integers
+    that step by +1 from one row to the next on at least half of the rows (SA numbers its
+    points 1, 2, 3…, restarting per group)."""
+    if len(xyz) < MIN_NUMBERED:
+        return []
+    whole = np.all(xyz == np.round(xyz), axis=0)
+    steps = (np.diff(xyz, axis=0) == 1).sum(axis=0)
+    return [a for a in range(3) if whole[a] and steps[a] >= len(xyz) / 2]
+
+
+def _no_point_numbers(found: list[Reading], path: str) -> list[Reading]:
+    """The readings in which no coordinate is a column of point numbers; none: an error."""
+    kept = [r for r in found if not numbered_axes(r.points.xyz)]
+    if kept or not found:
+        return kept
+    r = found[0]
+    axis = "XYZ"[numbered_axes(r.points.xyz)[0]]
+    raise PrrucalError(f"read as {r.label}, {axis} would be a column of consecutive integers "
+                       "(point numbers), not a coordinate: the points have one more name "
+                       "field (give --columns with it, e.g. --columns Point,X,Y,Z)", path,
+                       r.points.lines[0])
+
+
 def readings(path: str, text: str, fmt: str = "auto", units: str | None = None,
              pattern: str | None = None, columns: str | None = None,
              known: Collection[str] = (), names: str | None = None
@@ -477,6 +505,7 @@ def readings(path: str, text: str, fmt: str = "auto", units: str | None = None,
         if not text.strip():
             raise PrrucalError("empty file (no header line)", path)
         out, header_unit = _headed(path, text, pattern, names)
+    out = _no_point_numbers(out, path)
     unit = file_unit(notes, units, path, header_unit)
     scale = unit_scale(unit)
     for r in {id(r.points): r for r in out}.values():
