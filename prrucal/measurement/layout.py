@@ -464,7 +464,8 @@ def numbered_axes(xyz: np.ndarray) -> list[int]:
 
 
 def _no_point_numbers(found: list[Reading], path: str) -> list[Reading]:
-    """The readings in which no coordinate is a column of point numbers; none: an error."""
+    """The headerless readings in which no coordinate is a column of point numbers (a header
+    row names its columns); none: an error."""
     kept = [r for r in found if not numbered_axes(r.points.xyz)]
     if kept or not found:
         return kept
@@ -497,7 +498,9 @@ def readings(path: str, text: str, fmt: str = "auto", units: str | None = None,
         if fmt == "generic" and spaced is None:
             raise PrrucalError("no header row: this looks like a SpatialAnalyzer export (use "
                                "--format sa or auto)", path, first_content_line(lines, "//") + 1)
-        out, header_unit = _headerless(lines, path, pattern, columns, notes, known, names), None
+        out = _no_point_numbers(_headerless(lines, path, pattern, columns, notes, known, names),
+                                path)
+        header_unit = None
     else:
         if columns is not None:
             raise PrrucalError("--columns applies to exports without a header row; this file "
@@ -505,7 +508,6 @@ def readings(path: str, text: str, fmt: str = "auto", units: str | None = None,
         if not text.strip():
             raise PrrucalError("empty file (no header line)", path)
         out, header_unit = _headed(path, text, pattern, names)
-    out = _no_point_numbers(out, path)
     unit = file_unit(notes, units, path, header_unit)
     scale = unit_scale(unit)
     for r in {id(r.points): r for r in out}.values():
