@@ -134,8 +134,9 @@ def test_a_rotation_within_the_limit_at_the_base_but_not_at_the_targets_is_refus
     assert at_base < 0.05
     write_table(tracker, tr)
     first_end = int(np.flatnonzero(end)[0]) + 2
-    err = fails(import_tracker, tr, sp, robot, line=first_end, column=1,
+    err = fails(import_tracker, tr, sp, robot, line=first_end, column=1, max_drift=0.05,
                 match="base-reference sets 'base' and 'base-end' are ")
+    assert "more than --max-drift 0.05 mm" in err.message
     shown = float(re.search(r"are ([0-9.]+) mm apart", err.message)[1])
     assert 0.05 < shown < 0.1 and "at target" in err.message
 
@@ -193,7 +194,7 @@ def test_re_measured_within_noise_is_kept_and_registered(robot, tmp_path):
     assert table["pose_id"].tolist()[:6] == ["base"] * 3 + ["base-end"] * 3
     assert np.isnan(table.loc[:5, ["d1", "d2", "d3"]].to_numpy(float)).all()
     assert report.base_sets == ["base", "base-end"] and report.n_base_references == 6
-    assert report.drift.displacement < 0.05
+    assert report.drift.drift.displacement < 0.05 and report.drift.passed
     assert "base-end/A3" in report.registration_residuals
     assert any("largest displacement" in line for line in report.summary())
     write_table(table, tmp_path / "m.csv")
@@ -206,9 +207,10 @@ def test_tracker_moved_is_refused(robot, tmp_path):
     first_end = int(np.flatnonzero(tracker.pose_id == "Base-End")[0]) + 2
     err = fails(import_tracker, tr, sp, robot, line=first_end, column=1,
                 match="base-reference sets 'base' and 'base-end' are 0.3")
-    assert "more than --max-drift 0.05 mm" in err.message
-    table, report = import_tracker(tr, sp, robot, max_drift=0.5)
-    assert 0.28 < report.drift.displacement < 0.32 and len(table)
+    limit = float(re.search(r"more than the ([0-9.]+) mm their noise explains", err.message)[1])
+    assert 0.05 < limit < 0.2 and "99.9 %" in err.message
+    fails(import_tracker, tr, sp, robot, line=first_end, column=1, max_drift=5.0,
+          match="their noise explains")  # --max-drift only lowers the limit
 
 
 def test_identify_as_before(robot, tmp_path):
@@ -240,9 +242,6 @@ def test_cli_refuses_a_moved_tracker_without_output(robot, tmp_path):
     found = re.search(r"'base' and 'base-end' are (\d\.\d{3}) mm apart", line)
     assert found and 0.28 < float(found[1]) < 0.32, line
     assert not out.exists()
-    result = ok(run("import", tr, "--setpoints", sp, "--robot", SAMPLE, "--max-drift", 0.5,
-                    "-o", out))
-    assert "largest displacement 0.3" in result.stderr and out.exists()
 
 
 def test_cli_set_filter_keeps_every_base_set(robot, tmp_path):

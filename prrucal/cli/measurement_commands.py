@@ -34,7 +34,8 @@ def import_(
     columns: Annotated[str | None, typer.Option(
         help="fields of a headerless export, e.g. 'Group,Target,X,Y,Z,Ux,Uy,Uz'")] = None,
     max_drift: Annotated[float, typer.Option(
-        help="largest displacement (mm) allowed between base-reference sets")] = 0.05,
+        help="absolute upper bound (mm) of the displacement between base-reference sets "
+             "(the limit is what their noise explains at 99.9 %, at most this)")] = 0.5,
     names: Annotated[str | None, typer.Option(
         help="which name fields are the pose and the target, e.g. 'collection,group' "
              "(SA: Collection = pose, Group = target) or 'group,point'")] = None,
@@ -62,7 +63,7 @@ def import_(
                                            max_drift=max_drift, assign=assign,
                                            duplicates=duplicates, names=names,
                                            assign_tolerance=assign_tolerance)
-    tables.write_table(table, output)
+    tables.write_table(table, output, notes=report.table_notes())
     for line in report.summary():
         err.print(line, markup=False, soft_wrap=True)
 

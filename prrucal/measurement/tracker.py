@@ -37,7 +37,8 @@ from .layout import (  # noqa: F401  (re-exported: the reading side's public nam
     readings,
 )
 from .noise import beam_origin
-from .registration import Drift, base_drift, off_fit_notes, register_sets, set_arrays
+from .drift import MAX_DRIFT, DriftCheck, check_sets
+from .registration import off_fit_notes, register_sets, set_arrays
 from .shape import check_shapes
 from .tables import (
     MEASUREMENT_COLUMNS,
@@ -51,8 +52,6 @@ from .tables import (
 )
 from .units import check_target_units, check_units
 
-MAX_DRIFT = 0.05
-"""Default tolerance (mm) of the drift check between base-reference sets."""
 ASSIGN = ("names", "position")
 
 
@@ -99,9 +98,9 @@ class ImportReport:
     note: str = ""
     base_sets: list[str] = field(default_factory=list)
     """The base-reference sets measured (``base``, ``base-<tag>``…)."""
-    drift: Drift | None = None
-    """The largest displacement between two sets after fitting each (two or more sets)."""
-    max_drift: float = MAX_DRIFT
+    drift: DriftCheck | None = None
+    """The largest displacement between two sets after fitting each, and its limit (two or
+    more sets)."""
     notes: list[str] = field(default_factory=list)
     """How the file was read: encoding, reading, assignment, duplicates, beam origin."""
 
@@ -109,6 +108,10 @@ class ImportReport:
     def registration_rms(self) -> float | None:
         r = np.array(list(self.registration_residuals.values()))
         return float(np.sqrt(np.mean(r**2))) if r.size else None
+
+    def table_notes(self) -> dict[str, Any]:
+        """The measurement table's notes: ``drift`` with two or more base-reference sets."""
+        return {} if self.drift is None else {"drift": self.drift.note()}
 
     def summary(self) -> list[str]:
         """Short human-readable lines."""
@@ -119,11 +122,12 @@ class ImportReport:
             out.append(f"base registration: rms {self.registration_rms:.4f} mm, "
                        f"max {worst:.4f} mm")
         if self.drift is not None:
-            d = self.drift
+            d = self.drift.drift
             out.append(f"{len(self.base_sets)} base-reference sets "
                        f"({_first_few(self.base_sets)}): largest displacement "
                        f"{d.displacement:.4f} mm ({d.first} vs {d.second}, at {d.where}; "
-                       f"limit {self.max_drift:g} mm)")
+                       f"limit {self.drift.limit:.3f} mm: {self.drift.test}, at most "
+                       f"--max-drift {self.drift.max_drift:g} mm)")
         if self.poses_without_measurements:
             out.append(f"{len(self.poses_without_measurements)} setpoint poses not measured: "
                        + _first_few(self.poses_without_measurements))
@@ -185,26 +189,39 @@ def _suspect_sets(base: pd.DataFrame, robot: Robot, tol: float) -> list[str]:
     return [s for k, s in enumerate(sets) if s in unknown or off[k]]
 
 
+def _sigma_sets(base: pd.DataFrame) -> dict[str, dict[str, np.ndarray]]:
+    """Base rows' sx,sy,sz as set → name → (3,) (empty without those columns)."""
+    if not set(SIGMA_COLUMNS) <= set(base.columns):
+        return {}
+    sig = base[list(SIGMA_COLUMNS)].to_numpy(dtype=float)
+    out: dict[str, dict[str, np.ndarray]] = {}
+    for pid, name, s in zip(base["pose_id"].tolist(), base["target"].tolist(), sig,
+                            strict=True):
+        out.setdefault(str(pid), {})[str(name)] = s
+    return out
+
+
 def check_drift(base: pd.DataFrame, robot: Robot, path: str,
-                max_drift: float = MAX_DRIFT) -> Drift | None:
-    """Compare the base-reference sets of a tracker table (README).
+                max_drift: float = MAX_DRIFT) -> DriftCheck | None:
+    """Compare the base-reference sets of a tracker table (docs: Tracker files).
 
-
-    Each set (``base``, ``base-<tag>``) is fitted to robot.yaml on its own
-    (:func:`prrucal.measurement.registration.base_drift`); beyond ``max_drift`` mm between two
-    of them it is an error naming both and the displacement (the tracker moved or drifted).
+    Each set (``base``, ``base-<tag>``) is fitted to robot.yaml on its own; a displacement
+    beyond what their noise explains at 99.9 %, or beyond ``max_drift`` mm, is an error
+    naming both sets, the displacement and the limit (:mod:`prrucal.measurement.drift`).
     """
-    drift = base_drift(robot, _sets(base))
-    if drift is not None and drift.displacement > max_drift:
-        first = base["pose_id"].tolist().index(drift.second)
-        raise PrrucalError(f"base-reference sets '{drift.first}' and '{drift.second}' are "
-                           f"{drift.displacement:.3f} mm apart after fitting each to "
-                           f"robot.yaml, at {drift.where} (more than --max-drift "
-                           f"{max_drift:g} mm, judged at the base references and the "
-                           "targets over the workspace): the tracker "
+    check = check_sets(robot, _sets(base), _sigma_sets(base), max_drift)
+    if check is not None and not check.passed:
+        d = check.drift
+        first = base["pose_id"].tolist().index(d.second)
+        bound = (f"--max-drift {max_drift:g} mm" if check.limit == max_drift
+                 else f"the {check.limit:.3f} mm their noise explains: {check.test}")
+        raise PrrucalError(f"base-reference sets '{d.first}' and '{d.second}' are "
+                           f"{d.displacement:.3f} mm apart after fitting each to "
+                           f"robot.yaml, at {d.where} (more than {bound}; judged at the base "
+                           "references and the targets over the workspace): the tracker "
                            "moved or drifted between them", path, row_lines(base)[first],
                            column_number(base, "pose_id"))
-    return drift
+    return check
 
 
 def build_measurements(tracker: pd.DataFrame, setpoints: pd.DataFrame, robot: Robot,
@@ -254,7 +271,7 @@ def build_measurements(tracker: pd.DataFrame, setpoints: pd.DataFrame, robot: Ro
     table = _assemble(*_in_order(base, poses, index, robot), setpoints)
     report = _report(base, poses, sp_ids, robot, tol)
     check_shapes(poses, robot, tracker_path, report.rotation, tol)
-    report.drift, report.max_drift = drift, max_drift
+    report.drift = drift
     return table, report
 
 
