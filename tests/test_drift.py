@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-from helpers_cli import SAMPLE, error_line, ok, run
+from helpers_cli import SAMPLE, error_line, run
 from helpers_sim import setpoints as nominal_setpoints
 from scipy.spatial.transform import Rotation
 from test_tracker import fails

@@ -113,7 +113,7 @@ def test_limit_against_an_independent_monte_carlo(robot):
 def test_own_sigmas_set_the_limit(robot):
     A = robot.base_reference_array
     sets = {"base": dict(zip(["A1", "A2", "A3"], A)),
-            "base-end": dict(zip(["A1", "A2", "A3"], A + [0.03, 0, 0]))}
+            "base-end": dict(zip(["A1", "A2", "A3"], A + np.array([0.03, 0, 0])))}
     small = {s: {n: np.full(3, 0.002) for n in pts} for s, pts in sets.items()}
     tight, loose = check_sets(robot, sets, small), check_sets(robot, sets, {})
     assert not tight.passed and loose.passed

@@ -25,6 +25,7 @@ import pandas as pd
 from ..errors import PrrucalError
 from ..model.robot import BASE, Robot, unknown_name
 from .assign import POSITION_TOL, assign_by_position
+from .drift import MAX_DRIFT, DriftCheck, check_sets
 from .duplicates import DUPLICATES, combine_duplicates
 from .encoding import read_any_text
 from .layout import (  # noqa: F401  (re-exported: the reading side's public names)
@@ -37,7 +38,6 @@ from .layout import (  # noqa: F401  (re-exported: the reading side's public nam
     readings,
 )
 from .noise import beam_origin
-from .drift import MAX_DRIFT, DriftCheck, check_sets
 from .registration import off_fit_notes, register_sets, set_arrays
 from .shape import check_shapes
 from .tables import (
