@@ -12,6 +12,7 @@ imports to it. No layout is ever misread with exit 0.
 from __future__ import annotations
 
 import codecs
+import re
 from pathlib import Path
 
 import numpy as np
@@ -205,12 +206,11 @@ def _full_pose(rows: pd.DataFrame, robot: Robot) -> str:
     return str(counts[counts == len(robot.targets)].index[0])
 
 
-def test_a_distorted_pose_is_refused_with_its_rigid_misfit(world, robot, tmp_path):
-    """One target of a pose 30 mm off (the tolerance is 10 mm): refused, naming the pose and
-    the misfit of the best rigid fit of robot.yaml's targets to it (computed here by
-    rigid_fit's SVD)."""
-    from prrucal.measurement.registration import rigid_fit
-
+def test_a_target_far_off_is_refused_naming_pose_and_target(world, robot, tmp_path):
+    """One target of a pose 30 mm off (beyond the 10 mm position tolerance of the geometry
+    check; a smaller offset is flagged off-shape, tests/test_outliers.py): refused, naming
+    the pose, the target and about 30 mm (the nominal model is within ~1 mm of the
+    simulated machine)."""
     folder, rows, _ = world
     pose = _full_pose(rows, robot)
     bent = rows.copy()
@@ -219,10 +219,9 @@ def test_a_distorted_pose_is_refused_with_its_rigid_misfit(world, robot, tmp_pat
     write_table(bent, tmp_path / "bent.csv", float_format="%.6f")
     with pytest.raises(PrrucalError) as info:
         import_tracker(tmp_path / "bent.csv", folder / "sp.csv", robot)
-    mine = bent[bent.pose_id == pose].set_index("target").loc[robot.target_names]
-    misfit = rigid_fit(robot.target_array, mine[["x", "y", "z"]].to_numpy())[2].max()
-    assert f"pose {pose}: its targets do not match robot.yaml's target layout " \
-           f"(misfit {misfit:.3f} mm" in info.value.message
+    found = re.search(rf"pose {pose}: target T2 is ([0-9.]+) mm from where the nominal model "
+                      "puts it", info.value.message)
+    assert found and 27 < float(found[1]) < 33, info.value.message
 
 
 def test_a_swapped_pair_of_nests_is_refused_naming_pose_and_both(world, robot, tmp_path):

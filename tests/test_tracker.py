@@ -22,6 +22,7 @@ from prrucal.measurement.tracker import (
     import_tracker,
     read_tracker,
 )
+from prrucal.model import kinematics as kin
 from prrucal.model.robot import Robot, load_robot, sample_robot_path
 
 RNG_SEED = 7
@@ -55,13 +56,15 @@ def simulated(robot: Robot, n_poses: int = 4, seed: int = RNG_SEED
     t_ta = rng.uniform(-2000, 2000, 3)
     rows = [("base", n, *(R_ta @ p + t_ta)) for n, p in robot.base_references.items()]
     ids = [f"P{k:03d}" for k in range(1, n_poses + 1)]
-    for pid in ids:
-        R_ab = Rotation.from_euler("XYZ", rng.uniform(-0.2, 0.2, 3)).as_matrix()
-        p_ab = np.array([*rng.uniform(-5, 5, 2), rng.uniform(360, 440)])
+    zab = np.column_stack([rng.uniform(370, 430, n_poses), rng.uniform(-0.15, 0.15, n_poses),
+                           rng.uniform(-0.15, 0.15, n_poses)])
+    ik = kin.inverse(kin.Model.nominal(robot), *zab.T)  # setpoints that give these poses
+    T = kin.pose_matrix(ik.coords)
+    for pid, Tk in zip(ids, T, strict=True):
         for name, b in robot.targets.items():
-            rows.append((pid, name, *(R_ta @ (R_ab @ b + p_ab) + t_ta)))
+            rows.append((pid, name, *(R_ta @ (Tk[:3, :3] @ b + Tk[:3, 3]) + t_ta)))
     tracker = pd.DataFrame(rows, columns=["pose_id", "target", "x", "y", "z"])
-    d = rng.uniform(50, 250, (n_poses, 3))
+    d = ik.d
     setpoints = pd.DataFrame({"pose_id": ids, "d1": d[:, 0], "d2": d[:, 1], "d3": d[:, 2]})
     return tracker, setpoints
 

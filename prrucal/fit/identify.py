@@ -436,7 +436,9 @@ def identify(robot: Robot, meas: Measurements, kind: str = "complete", solver: s
     squares truncated to the well-determined directions) finds the outliers. Then rounds:
     iterate to convergence, re-test every measured point, until the point set is stable.
     The result is always the state fitted to its final point set; ``converged`` says whether
-    the steps became negligible and the point set settled. ``held_tolerance``: the held
+    the steps became negligible and the point set settled. Points the measurement table
+    flags (``off-shape``) are left out of the robust start and re-tested with the others.
+    ``held_tolerance``: the held
     parameters' tolerance for the bias bounds (default: robot.yaml ``tolerances``, else the
     prior, else MANUFACTURING).
     """
@@ -473,6 +475,8 @@ def identify(robot: Robot, meas: Measurements, kind: str = "complete", solver: s
     if outliers:
         screened = mask.copy()
         screened[mask] = ~gross(np.linalg.norm(st.r[mask], axis=1))
+        if meas.flagged is not None:  # flagged off-shape at import: re-tested after the start
+            screened &= ~meas.flagged
         st, iterations, _, _ = pb.converge(st, screened, sel, robust=True)
         mask = pb.inliers(st, sel)
     for rnd in range(MAX_ROUNDS):

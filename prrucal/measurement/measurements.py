@@ -46,6 +46,9 @@ class Measurements:
     base: dict[str, np.ndarray]
     sigmas: np.ndarray | None = None
     base_sigmas: dict[str, dict[str, np.ndarray]] = field(default_factory=dict)
+    flagged: np.ndarray | None = None
+    """(N,K) True where the table's ``flag`` column marks the point (``off-shape``), or
+    None without that column: identify's outlier test starts without them."""
 
     @property
     def n_poses(self) -> int:
@@ -87,7 +90,7 @@ def _check_sigmas(table: pd.DataFrame | Columns, path: str) -> None:
 def from_table(table: pd.DataFrame | Columns, robot: Robot, path: str = "measurements",
                ) -> Measurements:
     """Arrays from a measurement table (:class:`Columns` or DataFrame) with columns
-    pose_id,target,d1,d2,d3,x,y,z (optionally sx,sy,sz); base-reference rows have pose_id
+    pose_id,target,d1,d2,d3,x,y,z (optionally sx,sy,sz, flag); base-reference rows have pose_id
     ``base`` or ``base-<tag>``."""
     names = robot.target_names
     ids = [str(p) for p in np.asarray(table["pose_id"]).tolist()]
@@ -129,6 +132,12 @@ def from_table(table: pd.DataFrame | Columns, robot: Robot, path: str = "measure
     if sig is not None:
         sigmas = np.full_like(points, np.nan)
         sigmas[pi, ti] = sig[rows]
+    flagged = None
+    if "flag" in table.columns:
+        cells = np.array([str(v).strip() if v is not None and v == v else ""
+                          for v in np.asarray(table["flag"], dtype=object).tolist()])
+        flagged = np.zeros(points.shape[:2], bool)
+        flagged[pi, ti] = cells[rows] != ""
     spread = np.abs(setp - d[pi]).max(axis=1) if len(pi) else np.zeros(0)
     bad = np.zeros(len(ids), bool)
     bad[np.flatnonzero(rows)[spread > 1e-9]] = True
@@ -136,7 +145,7 @@ def from_table(table: pd.DataFrame | Columns, robot: Robot, path: str = "measure
         raise _located(table, bad, "d1", f"pose '{np.asarray(ids)[bad][0]}' has rows "
                        "with different setpoints d1..d3", path)
     return Measurements(pose_ids, d, points, np.isfinite(points).all(axis=2), base, sigmas,
-                        base_sigmas)
+                        base_sigmas, flagged)
 
 
 def _set_names(table: Columns) -> np.ndarray:

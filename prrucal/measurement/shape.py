@@ -7,8 +7,13 @@ rotation; with the base registration R ({A} → tracker) the platform's rotation
 Rᵀ·R_fit, which may not turn further than ``√2·limits.tilt + 5°`` from the identity (α and β
 within the tilt limit, γ parasitic). Without a registration the poses are compared with the
 orientation most of them share, within twice that. A pose beyond either bound is refused;
-when exchanging two of its names makes it fit, the message names the pose and both targets.
-With two targets only their distance is checked.
+when exchanging two of its names makes it fit (and there is something to compare its
+orientation with: a registration or other poses), the message names the pose and both
+targets. A pose whose misfit is above the tolerance otherwise is data, not a reason to
+refuse: its target(s) that may be off (those whose removal leaves the rest within the
+tolerance, else all) are flagged ``off-shape`` for identify's outlier test, up to
+:data:`FLAG_MAX` mm; beyond, the pose is refused. With two targets only their distance is
+checked.
 """
 
 from __future__ import annotations
@@ -99,33 +104,56 @@ def _swap(points: np.ndarray, nominal: np.ndarray, reference: np.ndarray | None,
     return None
 
 
+FLAG = "off-shape"
+"""The ``flag`` of a target kept although off its pose's rigid shape."""
+FLAG_MAX = 10.0
+"""Misfit (mm) up to which an off-shape target is flagged; beyond, the pose is refused."""
+
+
+def _suspects(points: np.ndarray, nominal: np.ndarray, tol: float) -> list[int]:
+    """The target slots of one pose (K,3) that may be off: those whose removal leaves the
+    others within ``tol`` of the rigid shape, else every measured one."""
+    seen = np.flatnonzero(np.isfinite(points[:, 0]))
+    fits = []
+    for k in seen:
+        rest = points.copy()
+        rest[k] = np.nan
+        fits.append(_fits(rest[None], nominal)[1][0] <= tol)
+    return [int(k) for k, ok in zip(seen, fits, strict=True) if ok] or seen.tolist()
+
+
 def check_shapes(poses: pd.DataFrame, robot: Robot, path: str,
-                 registration: np.ndarray | None, tol: float) -> None:
-    """Refuse the first pose whose targets are not robot.yaml's rigid layout (module
-    docstring); ``registration`` is R ({A} → tracker) or None, ``tol`` mm."""
+                 registration: np.ndarray | None, tol: float) -> np.ndarray:
+    """Rows of ``poses`` to flag off-shape (bool); refuses the first pose whose targets look
+    exchanged, turned beyond the limits, or off by more than FLAG_MAX (module docstring).
+    ``registration`` is R ({A} → tracker) or None, ``tol`` mm."""
     names = robot.target_names
+    flags = np.zeros(len(poses), bool)
     if poses.empty or len(names) < 2:
-        return
+        return flags
     ids, grid, rows = _grid(poses, names)
     nominal = robot.target_array
     bound = np.sqrt(2.0) * robot.tilt + MARGIN
     R, misfit, fitted = _fits(grid, nominal)
-    bad = np.flatnonzero((misfit > tol) | _off(R, fitted, registration, bound))
-    if not bad.size:
-        return
-    n = int(bad[0])
-    line = row_lines(poses)[int(rows[n][rows[n] >= 0].min())]
-    swap = _swap(grid[n], nominal, registration, bound, tol)
-    if swap is not None:
-        a, b = names[swap[0]], names[swap[1]]
-        raise PrrucalError(f"pose {ids[n]}: targets {a} and {b} look exchanged (with their "
-                           "names swapped the pose fits robot.yaml's targets): correct the "
-                           "names, or import with --assign position", path, line,
-                           column_number(poses, "target"))
-    if misfit[n] > tol:
-        raise PrrucalError(f"pose {ids[n]}: its targets do not match robot.yaml's target "
-                           f"layout (misfit {misfit[n]:.3f} mm, tolerance {tol:g} mm): "
-                           "mislabelled targets, a wrong unit or a misread column?", path, line)
-    raise PrrucalError(f"pose {ids[n]}: the platform would be turned further than "
-                       f"limits.tilt allows ({np.degrees(bound):.0f}° with the parasitic "
-                       "rotation): mislabelled targets?", path, line)
+    turned = _off(R, fitted, registration, bound)
+    compared = registration is not None or fitted.sum() > 1  # swaps need something to compare
+    for n in np.flatnonzero((misfit > tol) | turned):
+        line = row_lines(poses)[int(rows[n][rows[n] >= 0].min())]
+        swap = _swap(grid[n], nominal, registration, bound, tol) if compared else None
+        if swap is not None:
+            a, b = names[swap[0]], names[swap[1]]
+            raise PrrucalError(f"pose {ids[n]}: targets {a} and {b} look exchanged (with "
+                               "their names swapped the pose fits robot.yaml's targets): "
+                               "correct the names, or import with --assign position", path,
+                               line, column_number(poses, "target"))
+        if turned[n]:
+            raise PrrucalError(f"pose {ids[n]}: the platform would be turned further than "
+                               f"limits.tilt allows ({np.degrees(bound):.0f}° with the "
+                               "parasitic rotation): mislabelled targets?", path, line)
+        if misfit[n] > FLAG_MAX:
+            raise PrrucalError(f"pose {ids[n]}: its targets do not match robot.yaml's target "
+                               f"layout (misfit {misfit[n]:.3f} mm, more than {FLAG_MAX:g} "
+                               "mm): mislabelled targets, a wrong unit or a misread column?",
+                               path, line)
+        flags[rows[n][_suspects(grid[n], nominal, tol)]] = True
+    return flags

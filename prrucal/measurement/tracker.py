@@ -28,6 +28,13 @@ from .assign import POSITION_TOL, assign_by_position
 from .drift import MAX_DRIFT, DriftCheck, check_sets
 from .duplicates import DUPLICATES, combine_duplicates
 from .encoding import read_any_text
+from .geometry import (
+    check_handedness,
+    check_nominal,
+    check_setpoints,
+    check_sigmas,
+    nominal_targets,
+)
 from .layout import (  # noqa: F401  (re-exported: the reading side's public names)
     DEFAULT_PATTERN,
     FORMATS,
@@ -39,7 +46,7 @@ from .layout import (  # noqa: F401  (re-exported: the reading side's public nam
 )
 from .noise import beam_origin
 from .registration import off_fit_notes, register_sets, set_arrays
-from .shape import check_shapes
+from .shape import FLAG, check_shapes
 from .tables import (
     MEASUREMENT_COLUMNS,
     SIGMA_COLUMNS,
@@ -101,6 +108,8 @@ class ImportReport:
     drift: DriftCheck | None = None
     """The largest displacement between two sets after fitting each, and its limit (two or
     more sets)."""
+    flagged: list[str] = field(default_factory=list)
+    """``pose target`` of the points flagged off-shape (kept for identify's outlier test)."""
     notes: list[str] = field(default_factory=list)
     """How the file was read: encoding, reading, assignment, duplicates, beam origin."""
 
@@ -128,6 +137,10 @@ class ImportReport:
                        f"{d.displacement:.4f} mm ({d.first} vs {d.second}, at {d.where}; "
                        f"limit {self.drift.limit:.3f} mm: {self.drift.test}, at most "
                        f"--max-drift {self.drift.max_drift:g} mm)")
+        if self.flagged:
+            out.append(f"{len(self.flagged)} target point(s) off their pose's rigid shape, "
+                       f"kept and flagged {FLAG} (identify's outlier test decides): "
+                       + _first_few(self.flagged, 10))
         if self.poses_without_measurements:
             out.append(f"{len(self.poses_without_measurements)} setpoint poses not measured: "
                        + _first_few(self.poses_without_measurements))
@@ -226,8 +239,8 @@ def check_drift(base: pd.DataFrame, robot: Robot, path: str,
 
 def build_measurements(tracker: pd.DataFrame, setpoints: pd.DataFrame, robot: Robot,
                        tracker_path: str | Path, setpoints_path: str | Path, *,
-                       units: str = "mm", tol: float = 0.5, max_drift: float = MAX_DRIFT
-                       ) -> tuple[pd.DataFrame, ImportReport]:
+                       units: str = "mm", tol: float = 0.5, max_drift: float = MAX_DRIFT,
+                       position_tol: float = POSITION_TOL) -> tuple[pd.DataFrame, ImportReport]:
     """Join tracker rows with setpoints by pose_id → the measurement table (README: File formats).
 
     Base rows (every set: ``base`` first, references in robot.yaml order) come first (empty
@@ -237,7 +250,9 @@ def build_measurements(tracker: pd.DataFrame, setpoints: pd.DataFrame, robot: Ro
     unknown target or base reference, base distances off (see :func:`check_units`, per
     set), base-reference sets further apart than ``max_drift`` (see :func:`check_drift`),
     tracker poses without setpoints, no measured pose at all, a pose whose targets are not
-    robot.yaml's rigid layout (:func:`prrucal.measurement.shape.check_shapes`, ``tol`` mm).
+    robot.yaml's rigid layout (:func:`prrucal.measurement.shape.check_shapes`, ``tol`` mm;
+    off-shape targets are flagged), and the geometry checks of
+    :mod:`prrucal.measurement.geometry` (``position_tol`` mm).
     """
     tracker_path, setpoints_path = str(tracker_path), str(setpoints_path)
     if not max_drift >= 0:
@@ -268,9 +283,25 @@ def build_measurements(tracker: pd.DataFrame, setpoints: pd.DataFrame, robot: Ro
                            f"{_first_few([str(p) for p in orphan])}", tracker_path,
                            int(lines[~base_mask][index < 0][0]),
                            column_number(tracker, "pose_id"))
-    table = _assemble(*_in_order(base, poses, index, robot), setpoints)
+    check_setpoints(setpoints, index, robot, setpoints_path)
+    check_sigmas(tracker, tracker_path)
+    nominal = nominal_targets(robot, setpoints[["d1", "d2", "d3"]].to_numpy(dtype=float)[index],
+                              poses["target"].astype(str).tolist())
+    refs = [robot.base_references.get(str(n), np.full(3, np.nan)) for n in base["target"]]
+    check_handedness(np.vstack([np.reshape(refs, (-1, 3)), nominal]),
+                     np.vstack([base[["x", "y", "z"]].to_numpy(dtype=float),
+                                poses[["x", "y", "z"]].to_numpy(dtype=float)]),
+                     position_tol, tracker_path)
     report = _report(base, poses, sp_ids, robot, tol)
-    check_shapes(poses, robot, tracker_path, report.rotation, tol)
+    flags = check_shapes(poses, robot, tracker_path, report.rotation, tol)
+    check_nominal(poses, nominal, report.rotation, report.translation, position_tol,
+                  tracker_path)
+    if flags.any():
+        poses = poses.assign(flag=np.where(flags, FLAG, ""))
+        base = base.assign(flag="")
+        report.flagged = [f"{p} {t}" for p, t in zip(poses["pose_id"][flags],
+                                                     poses["target"][flags], strict=True)]
+    table = _assemble(*_in_order(base, poses, index, robot), setpoints)
     report.drift = drift
     return table, report
 
@@ -386,7 +417,8 @@ def _attempt(r: Reading, by_position: bool, setpoints: pd.DataFrame, robot: Robo
         tracker = r.frame()
     tracker, combined = combine_duplicates(tracker, duplicates, robot, path)
     table, report = build_measurements(tracker, setpoints, robot, path, setpoints_path,
-                                       units=unit, tol=tol, max_drift=max_drift)
+                                       units=unit, tol=tol, max_drift=max_drift,
+                                       position_tol=assign_tolerance)
     if combined:
         report.notes.append(f"{combined} repeated shots combined (--duplicates "
                             f"{duplicates})")
