@@ -61,7 +61,7 @@ from .tables import (
     row_lines,
 )
 from .units import UNITS, unit_scale
-from .vendor import is_reflector, iso_times, read_header
+from .vendor import U95_COLUMNS, is_reflector, iso_times, read_header
 
 TRACKER_COLUMNS = ["pose_id", "target", "x", "y", "z"]
 FORMATS = ("auto", "generic", "sa")
@@ -355,21 +355,19 @@ def _headed(path: str, text: str, pattern: str | None, names_opt: str | None
     text, header, unit = _canonical_text(text, path)
     sig = _sigma_headers(header)
     folded = [h.casefold() for h in header]
-    numeric = [*sig, *(c for c in ("u95", *ENVIRONMENT_COLUMNS) if c in folded)]
+    numeric = [*sig, *(c for c in (*U95_COLUMNS, *ENVIRONMENT_COLUMNS) if c in folded)]
     raw = read_table(path, ["x", "y", "z"], ["x", "y", "z"], text=text, skip_prefix="//",
                      optional_numeric=numeric, allow_empty=lambda row, col: col in numeric)
-    raw = _checked_sigmas(raw, [*sig, *(["u95"] if "u95" in raw.columns else [])], path)
+    raw = _checked_sigmas(raw, [*sig, *(c for c in U95_COLUMNS if c in raw.columns)], path)
     for c in raw.columns:
         if str(c).casefold() == "target" and is_reflector(raw[c].astype(str).tolist()):
             raw = raw.rename(columns={c: "reflector"})
     names = {str(c).casefold(): str(c) for c in raw.columns}
-    points = _points(raw, sig, path)
+    points, notes = _points(raw, sig, path)
     base = Reading("the header row's columns", "--format generic", points, None, None,
                    header_line=raw.attrs.get("header_line"),
                    columns={c: column_number(raw, names[c]) for c in ("x", "y", "z")})
-    if "u95" in names and not sig:
-        base.notes.append("U(95) expanded uncertainties read as 1-sigma sx,sy,sz = U/2 "
-                          "(k = 2, GUM)")
+    base.notes += notes
     if {"pose_id", "target"} <= set(names):
         if pattern is not None:
             raise PrrucalError("a pose/target pattern applies to SpatialAnalyzer exports and "
@@ -429,23 +427,33 @@ def _no_empty(raw: pd.DataFrame, column: str, path: str) -> None:
                            column_number(raw, column))
 
 
-def _points(raw: pd.DataFrame, sig: Sequence[str], path: str) -> Points:
-    """Coordinates and carried columns of a headed table: ``sx,sy,sz`` (U(95)/2 where only
-    the expanded uncertainty is given), ISO time stamps, the environment, the rest as text."""
+def _points(raw: pd.DataFrame, sig: Sequence[str], path: str) -> tuple[Points, list[str]]:
+    """Coordinates and carried columns of a headed table: ``sx,sy,sz`` (U(95)/2 per axis,
+    or of the one U(95), where only expanded uncertainties are given), ISO time stamps (an
+    unreadable time column is left out, with a note), the environment, the rest as text;
+    and the notes on how they were read."""
     lines = row_lines(raw)
     extra = raw.drop(columns=["x", "y", "z", *sig])
+    notes = []
+    per_axis = all(c in raw.columns for c in U95_COLUMNS[1:])
     if sig:
         extra[list(SIGMA_COLUMNS)] = raw[list(sig)].to_numpy(dtype=float)
-    elif "u95" in raw.columns:
-        half = raw["u95"].to_numpy(dtype=float) / 2.0
-        extra[list(SIGMA_COLUMNS)] = np.column_stack([half, half, half])
-    extra = extra.drop(columns=[c for c in ("u95",) if c in extra.columns])
+    elif per_axis or "u95" in raw.columns:
+        cols = list(U95_COLUMNS[1:]) if per_axis else ["u95"] * 3
+        extra[list(SIGMA_COLUMNS)] = raw[cols].to_numpy(dtype=float) / 2.0
+        notes.append(f"U(95) expanded uncertainties {'per axis ' if per_axis else ''}read as "
+                     "1-sigma sx,sy,sz = U/2 (k = 2, GUM)")
+    extra = extra.drop(columns=[c for c in U95_COLUMNS if c in extra.columns])
     if "time" in extra.columns:
-        extra["time"] = iso_times(extra["time"].astype(str).tolist(), path, lines,
-                                  column_number(raw, "time"))[0]
+        try:
+            extra["time"] = iso_times(extra["time"].astype(str).tolist(), path, lines,
+                                      column_number(raw, "time"))[0]
+        except PrrucalError as exc:
+            extra = extra.drop(columns=["time"])
+            notes.append(f"time column left out: {exc}")
     extra.attrs = {"path": path}
     return Points(raw[["x", "y", "z"]].to_numpy(dtype=float), list(lines),
-                  [""] * len(raw), extra.reset_index(drop=True))
+                  [""] * len(raw), extra.reset_index(drop=True)), notes
 
 
 MIN_NUMBERED = 3

@@ -4,7 +4,9 @@ Header names are read case-insensitively after removing a bracketed unit: ``X  [
 ``X (m)`` → ``x`` in that unit (X, Y and Z must agree). Recognised besides the coordinates:
 
 - ``U(95)`` (Leica's expanded uncertainty, k = 2 by GUM) → 1-sigma ``sx = sy = sz = U/2``;
-- ``Time Stamp``/``Timestamp``/``Time``/``Date Time`` → ``time``, written as ISO 8601;
+  ``U(95) X``, ``U(95) Y``, ``U(95) Z`` per axis → ``sx, sy, sz = U/2``;
+- ``Time Stamp``/``Timestamp``/``Time``/``Date Time`` → ``time``, written as ISO 8601 (a
+  leading apostrophe, as Tracker Pilot writes ``'12.02.2025 16:38:29.120``, is dropped);
 - ``Temperature`` (°C), ``Pressure`` (hPa or mbar), ``Humidity`` (%) → ``temperature``,
   ``pressure``, ``humidity``, carried into the measurement table;
 - a ``Target`` column holding reflector types (``TMC 30-B #5320``, ``RRR 1.5in``) is Leica's
@@ -25,6 +27,9 @@ from .sa_export import UNIT_WORDS
 
 _SUFFIX = re.compile(r"^(?P<name>.*?)\s*[\[(]\s*(?P<unit>[^\[\]()]*?)\s*[\])]\s*$")
 _U95 = re.compile(r"^u\s*\(\s*95\s*\)$|^u95$")
+_U95_AXIS = re.compile(r"^u\s*\(?\s*95\s*\)?\s*[-_ ]?\s*([xyz])$|^([xyz])\s*[-_ ]?\s*u\s*\(?\s*95\s*\)?$")
+U95_COLUMNS = ("u95", "u95x", "u95y", "u95z")
+"""Canonical names of Leica's expanded uncertainty: one for all axes, or one per axis."""
 TIME_NAMES = {"time stamp", "timestamp", "time", "date time", "datetime", "date/time",
               "date_time", "time_stamp"}
 ENVIRONMENT = {"temperature": ("temperature", "temp", "air temperature"),
@@ -37,7 +42,7 @@ REFLECTOR = re.compile(r"#\s*\d+|\b(?:RRR|CCR|TBR|TMC|BRR|SMR|CER|RFI)\b", re.IG
 TIME_FORMATS = ("%Y-%m-%d %H:%M:%S.%f", "%Y-%m-%d %H:%M:%S", "%Y-%m-%dT%H:%M:%S.%f",
                 "%Y-%m-%dT%H:%M:%S", "%Y/%m/%d %H:%M:%S.%f", "%Y/%m/%d %H:%M:%S",
                 "%m/%d/%y %H:%M:%S", "%m/%d/%Y %H:%M:%S",
-                "%d.%m.%Y %H:%M:%S", "%d.%m.%y %H:%M:%S", "%m/%d/%Y %I:%M:%S %p",
+                "%d.%m.%Y %H:%M:%S.%f", "%d.%m.%Y %H:%M:%S", "%d.%m.%y %H:%M:%S", "%m/%d/%Y %I:%M:%S %p",
                 "%H:%M:%S.%f", "%H:%M:%S")
 """Time stamp layouts tried in order; slashed dates are month/day/year (SA's US default)."""
 
@@ -55,10 +60,13 @@ def _canonical(name: str) -> tuple[str, str]:
     folded = " ".join(name.split()).casefold()
     unit = ""
     m = _SUFFIX.match(folded)
-    if m and not _U95.match(folded):
+    if m and not _U95.match(folded) and not _U95_AXIS.match(folded):
         folded, unit = m["name"].strip(), m["unit"].strip()
     if _U95.match(folded.replace(" ", "")) or _U95.match(folded):
         return "u95", unit
+    axis = _U95_AXIS.match(folded)
+    if axis:
+        return f"u95{axis[1] or axis[2]}", unit
     if folded in TIME_NAMES:
         return "time", unit
     for key, words in ENVIRONMENT.items():
@@ -104,7 +112,7 @@ def iso_times(values: Sequence[str], path: str, lines: Sequence[int], column: in
               ) -> tuple[list[str], str]:
     """ISO 8601 text of time stamps (empty stays empty) and the layout read, by the first of
     :data:`TIME_FORMATS` that reads every cell; error at the first cell none reads."""
-    cells = [" ".join(v.split()) for v in values]
+    cells = [" ".join(v.split()).lstrip("'") for v in values]  # Excel's text apostrophe
     filled = [c for c in cells if c]
     for fmt in TIME_FORMATS:
         try:
