@@ -27,7 +27,8 @@ from .sa_export import UNIT_WORDS
 
 _SUFFIX = re.compile(r"^(?P<name>.*?)\s*[\[(]\s*(?P<unit>[^\[\]()]*?)\s*[\])]\s*$")
 _U95 = re.compile(r"^u\s*\(\s*95\s*\)$|^u95$")
-_U95_AXIS = re.compile(r"^u\s*\(?\s*95\s*\)?\s*[-_ ]?\s*([xyz])$|^([xyz])\s*[-_ ]?\s*u\s*\(?\s*95\s*\)?$")
+_U95_AXIS = re.compile(r"^u\s*\(?\s*95\s*\)?\s*[-_ ]?\s*([xyz])$"
+                       r"|^([xyz])\s*[-_ ]?\s*u\s*\(?\s*95\s*\)?$")
 U95_COLUMNS = ("u95", "u95x", "u95y", "u95z")
 """Canonical names of Leica's expanded uncertainty: one for all axes, or one per axis."""
 TIME_NAMES = {"time stamp", "timestamp", "time", "date time", "datetime", "date/time",
@@ -42,7 +43,8 @@ REFLECTOR = re.compile(r"#\s*\d+|\b(?:RRR|CCR|TBR|TMC|BRR|SMR|CER|RFI)\b", re.IG
 TIME_FORMATS = ("%Y-%m-%d %H:%M:%S.%f", "%Y-%m-%d %H:%M:%S", "%Y-%m-%dT%H:%M:%S.%f",
                 "%Y-%m-%dT%H:%M:%S", "%Y/%m/%d %H:%M:%S.%f", "%Y/%m/%d %H:%M:%S",
                 "%m/%d/%y %H:%M:%S", "%m/%d/%Y %H:%M:%S",
-                "%d.%m.%Y %H:%M:%S.%f", "%d.%m.%Y %H:%M:%S", "%d.%m.%y %H:%M:%S", "%m/%d/%Y %I:%M:%S %p",
+                "%d.%m.%Y %H:%M:%S.%f", "%d.%m.%Y %H:%M:%S", "%d.%m.%y %H:%M:%S",
+                "%m/%d/%Y %I:%M:%S %p",
                 "%H:%M:%S.%f", "%H:%M:%S")
 """Time stamp layouts tried in order; slashed dates are month/day/year (SA's US default)."""
 
