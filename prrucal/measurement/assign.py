@@ -35,6 +35,7 @@ from ..errors import PrrucalError
 from ..model import kinematics as kin
 from ..model.robot import Robot
 from .registration import rigid_fit
+from .shape import pose_misfits
 from .tables import LineNumbers
 
 POSITION_TOL = 10.0
@@ -202,15 +203,20 @@ def within(xyz: np.ndarray, positions: np.ndarray, radius: float,
             yield cand[bounds[m]:bounds[m + 1]], dist[bounds[m]:bounds[m + 1]]
 
 
-def place(xyz: np.ndarray, slots: Slots, R: np.ndarray, t: np.ndarray, tol: float
-          ) -> list[int] | Failure:
+def place(xyz: np.ndarray, slots: Slots, R: np.ndarray, t: np.ndarray, tol: float,
+          names: list[str] | None = None) -> list[int] | Failure:
     """Slot of every point for the frame ``tracker = R·a + t``, or the failures (a point
-    that cannot be placed is skipped, up to :data:`MAX_ERRORS` of them)."""
+    that cannot be placed is skipped, up to :data:`MAX_ERRORS` of them); ``names``: each
+    point's target or base-reference name, when its exported name is one."""
     predicted = slots.positions @ R.T + t
     filled = np.zeros(len(slots.labels), bool)
+    slot_names = np.array([label[1] for label in slots.labels], dtype=object)
     out, at, gaps, current = [], [], [], -1
     failed = Failure([], [])
     for m, (near, row) in enumerate(within(xyz, predicted, 1.25 * tol)):
+        if names is not None:
+            keep = slot_names[near] == names[m]
+            near, row = near[keep], row[keep]
         slot, why = _candidate(xyz[m], predicted, near, row, slots, current, filled, tol)
         if slot is None:
             failed.indices.append(m)
@@ -258,10 +264,36 @@ def _hypotheses(points: Points, robot: Robot, slots: Slots, tol: float
     return out
 
 
+def known_names(names: list[str], robot: Robot) -> list[str] | None:
+    """Each point's name when every exported name ends (after SA's ``::`` fields) in one of
+    robot.yaml's target or base-reference names (``1``, ``2``, ``3`` for targets so
+    named), else None: then a point can only take a slot of that name."""
+    last = [n.rsplit("::", 1)[-1] for n in names]
+    known = {*robot.target_names, *robot.base_references}
+    return last if last and all(n in known for n in last) else None
+
+
+def _misfit(xyz: np.ndarray, slots: Slots, chosen: tuple[int, ...], robot: Robot) -> float:
+    """The largest rigid-shape misfit (mm) over the poses of an assignment (the mean of
+    repeated shots of a slot)."""
+    chosen_arr = np.asarray(chosen)
+    target = pd.Index(robot.target_names).get_indexer([slots.labels[s][1] for s in chosen])
+    pose = slots.pose[chosen_arr]
+    on = pose >= 0
+    grid = np.full((int(pose.max(initial=-1)) + 1, len(robot.target_names), 3), 0.0)
+    count = np.zeros(grid.shape[:2])
+    np.add.at(grid, (pose[on], target[on]), xyz[on])
+    np.add.at(count, (pose[on], target[on]), 1)
+    grid = np.where(count[..., None] > 0, grid / np.maximum(count, 1)[..., None], np.nan)
+    return float(pose_misfits(grid, robot.target_array).max(initial=0.0))
+
+
 def assign_by_position(points: Points, setpoints: pd.DataFrame, robot: Robot, path: str,
-                       tol: float = POSITION_TOL) -> pd.DataFrame:
+                       tol: float = POSITION_TOL, shape_tol: float = 0.5) -> pd.DataFrame:
     """Tracker rows ``pose_id,target,x,y,z,source_name`` (+ carried columns) placed by
-    position (module docstring); errors name the line of the point that fits nothing."""
+    position (module docstring); errors name the line of the point that fits nothing.
+    Several assignments that place every point are told apart by the rigid shape
+    (``shape_tol`` mm, as import's shape check)."""
     if not tol > 0:
         raise PrrucalError(f"--assign-tolerance must be > 0 mm, not {tol:g}")
     if not len(points.xyz):
@@ -273,12 +305,15 @@ def assign_by_position(points: Points, setpoints: pd.DataFrame, robot: Robot, pa
                            "three base references as in robot.yaml, or shoot the base "
                            "references (or the first pose's targets) first", path,
                            points.lines[0])
-    results = [place(points.xyz, slots, R, t, tol) for R, t in frames]
+    names = known_names(points.names, robot)
+    results = [place(points.xyz, slots, R, t, tol, names) for R, t in frames]
     placed = {tuple(r) for r in results if not isinstance(r, Failure)}
     if not placed:  # the frame that places the most points, then fits them best
         best = min((r for r in results if isinstance(r, Failure)),
                    key=lambda f: (-f.total, f.rms))
         raise best.error(points, path)
+    if len(placed) > 1:  # the rigid shape tells a scalene layout's assignments apart
+        placed = {p for p in placed if _misfit(points.xyz, slots, p, robot) <= shape_tol}
     if len(placed) > 1:
         raise PrrucalError(f"by position: {len(placed)} different assignments fit every "
                            "point (a symmetric layout): name at least three base "

@@ -75,6 +75,11 @@ def _fits(grid: np.ndarray, nominal: np.ndarray) -> tuple[np.ndarray, np.ndarray
     return R, misfit, np.isfinite(R[:, 0, 0])
 
 
+def pose_misfits(grid: np.ndarray, nominal: np.ndarray) -> np.ndarray:
+    """(N,) rigid-shape misfit (mm) of each pose's points (N,K,3, NaN where not measured)."""
+    return _fits(grid, nominal)[1]
+
+
 def _off(R: np.ndarray, fitted: np.ndarray, reference: np.ndarray | None, bound: float
          ) -> np.ndarray:
     """Poses whose platform rotation is beyond ``bound`` from {A} (``reference``: the

@@ -47,6 +47,7 @@ from .layout import (  # noqa: F401  (re-exported: the reading side's public nam
 from .noise import beam_origin
 from .registration import off_fit_notes, register_sets, set_arrays
 from .shape import FLAG, check_shapes
+from .static import MIN_SHOTS, group_shots
 from .tables import (
     MEASUREMENT_COLUMNS,
     SIGMA_COLUMNS,
@@ -60,6 +61,9 @@ from .tables import (
 from .units import check_target_units, check_units
 
 ASSIGN = ("names", "position")
+STATIC_GROUPS = 20
+"""At most this many fixed points shot MIN_SHOTS times or more, nearly all the shots: a
+static run."""
 
 
 def read_tracker(path: str | Path, fmt: str = "auto", units: str | None = None,
@@ -387,10 +391,25 @@ def import_tracker(tracker_path: str | Path, setpoints_path: str | Path, robot: 
                                       placed)))
         except PrrucalError as exc:
             failed.append((r, exc))
-    table, report = _choose(good, failed, path)
+    try:
+        table, report = _choose(good, failed, path)
+    except PrrucalError as exc:
+        raise _static_hint(found, path) or exc from None
     reading = next(r for r, *_ in good)
     report.notes += _notes(encoding, reading, len(found), by_position, robot, report)
     return table, report
+
+
+def _static_hint(found: list[Reading], path: str) -> PrrucalError | None:
+    """The error to give instead when the points are a few fixed targets shot many times."""
+    xyz = found[0].points.xyz
+    counts = np.bincount(group_shots(xyz)) if len(xyz) else np.zeros(0, int)
+    fixed = counts[counts >= MIN_SHOTS]
+    if not fixed.size or fixed.size > STATIC_GROUPS or fixed.sum() < 0.9 * len(xyz):
+        return None
+    return PrrucalError(f"this looks like a static run ({fixed.sum()} shots of {fixed.size} "
+                        f"fixed point(s)), not a calibration campaign: use `prrucal noise "
+                        f"{path}`", path)
 
 
 def _attempt(r: Reading, by_position: bool, setpoints: pd.DataFrame, robot: Robot,
@@ -406,7 +425,7 @@ def _attempt(r: Reading, by_position: bool, setpoints: pd.DataFrame, robot: Robo
         if key not in placed:
             try:
                 placed[key] = assign_by_position(r.points, setpoints, robot, path,
-                                                 assign_tolerance)
+                                                 assign_tolerance, tol)
             except PrrucalError as exc:
                 placed[key] = exc
         if isinstance(placed[key], PrrucalError):
