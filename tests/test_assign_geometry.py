@@ -5,6 +5,8 @@ poses."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -22,7 +24,7 @@ far apart for the 0.5 mm rigid-shape tolerance."""
 
 @pytest.fixture
 def scalene(tmp_path):
-    text = open(SAMPLE).read().split("\n")
+    text = Path(SAMPLE).read_text().split("\n")
     start = next(i for i, line in enumerate(text) if line.startswith("targets:"))
     end = next(i for i, line in enumerate(text) if line.startswith("base_references:"))
     targets = "targets: {" + ", ".join(f"'{k}': {v}" for k, v in SCALENE.items()) + "}"

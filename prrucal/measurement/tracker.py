@@ -61,9 +61,9 @@ from .tables import (
 from .units import check_target_units, check_units
 
 ASSIGN = ("names", "position")
-STATIC_GROUPS = 20
-"""At most this many fixed points shot MIN_SHOTS times or more, nearly all the shots: a
-static run."""
+STATIC_GROUPS, STATIC_SPREAD = 20, 0.5
+"""A static run: at most this many fixed points, each shot MIN_SHOTS times or more within
+this RMS spread (mm)."""
 
 
 def read_tracker(path: str | Path, fmt: str = "auto", units: str | None = None,
@@ -401,15 +401,27 @@ def import_tracker(tracker_path: str | Path, setpoints_path: str | Path, robot: 
 
 
 def _static_hint(found: list[Reading], path: str) -> PrrucalError | None:
-    """The error to give instead when the points are a few fixed targets shot many times."""
+    """The error to give instead when the points are a few fixed targets shot many times:
+    nearly all shots in at most STATIC_GROUPS groups of MIN_SHOTS or more, each far
+    tighter (RMS spread) than STATIC_SPREAD mm and than 1 % of its distance to the next."""
     xyz = found[0].points.xyz
-    counts = np.bincount(group_shots(xyz)) if len(xyz) else np.zeros(0, int)
-    fixed = counts[counts >= MIN_SHOTS]
-    if not fixed.size or fixed.size > STATIC_GROUPS or fixed.sum() < 0.9 * len(xyz):
+    if not len(xyz):
         return None
-    return PrrucalError(f"this looks like a static run ({fixed.sum()} shots of {fixed.size} "
-                        f"fixed point(s)), not a calibration campaign: use `prrucal noise "
-                        f"{path}`", path)
+    groups = group_shots(xyz)
+    counts = np.bincount(groups)
+    fixed = np.flatnonzero(counts >= MIN_SHOTS)
+    if not fixed.size or fixed.size > STATIC_GROUPS or counts[fixed].sum() < 0.9 * len(xyz):
+        return None
+    means = np.array([xyz[groups == g].mean(axis=0) for g in fixed])
+    spread = np.array([np.sqrt(((xyz[groups == g] - m) ** 2).sum(axis=1).mean())
+                       for g, m in zip(fixed, means, strict=True)])
+    apart = np.linalg.norm(means[:, None] - means[None], axis=2) + np.diag(np.full(len(means),
+                                                                                  np.inf))
+    if (spread > np.minimum(STATIC_SPREAD, 0.01 * apart.min(axis=1))).any():
+        return None
+    return PrrucalError(f"this looks like a static run ({counts[fixed].sum()} shots of "
+                        f"{fixed.size} fixed point(s)), not a calibration campaign: use "
+                        f"`prrucal noise {path}`", path)
 
 
 def _attempt(r: Reading, by_position: bool, setpoints: pd.DataFrame, robot: Robot,
