@@ -60,9 +60,9 @@ def main() -> int:
             targets={"T1": np.array([60.0, 0.0, 25.0]),
                      "T2": np.array([60.0 * c, 60.0 * s, 25.0]),
                      "T3": np.array([60.0 * c, -60.0 * s, 25.0])},
-            base_references={"A1": np.array([285.0, 0.0, 0.0]),
-                             "A2": np.array([285.0 * c, 285.0 * s, 0.0]),
-                             "A3": np.array([285.0 * c, -285.0 * s, 0.0])},
+            base_references={"BR1": np.array([285.0, 0.0, 0.0]),
+                             "BR2": np.array([285.0 * c, 285.0 * s, 0.0]),
+                             "BR3": np.array([285.0 * c, -285.0 * s, 0.0])},
             target_normals={k: np.array(v) / np.linalg.norm(v) for k, v in normals.items()},
             tracker=Tracker(np.array([2400.0, -1000.0, 800.0]), math.radians(30.0)),
             sha256="bench-second")

@@ -41,9 +41,9 @@ def other_robot(sample_robot: Robot) -> Robot:
         z_limits=(340.0, 420.0), tilt=math.radians(15.0),
         targets={"T1": np.array([60.0, 0.0, 25.0]), "T2": np.array([60.0 * c, 60.0 * s, 25.0]),
                  "T3": np.array([60.0 * c, -60.0 * s, 25.0])},
-        base_references={"A1": np.array([285.0, 0.0, 0.0]),
-                         "A2": np.array([285.0 * c, 285.0 * s, 0.0]),
-                         "A3": np.array([285.0 * c, -285.0 * s, 0.0])},
+        base_references={"BR1": np.array([285.0, 0.0, 0.0]),
+                         "BR2": np.array([285.0 * c, 285.0 * s, 0.0]),
+                         "BR3": np.array([285.0 * c, -285.0 * s, 0.0])},
         sha256="", source="")
 
 

@@ -279,8 +279,8 @@ def test_unknown_target_name(ws):
 
 def test_unknown_base_reference_name(ws):
     lines = tracker_lines()
-    assert lines[2].startswith("base,A2,")
-    lines[2] = lines[2].replace("base,A2,", "base,B2,")
+    assert lines[2].startswith("base,BR2,")
+    lines[2] = lines[2].replace("base,BR2,", "base,B2,")
     put("tracker2.csv", "\n".join(lines) + "\n")
     bad("import", "tracker2.csv", "--setpoints", "setpoints.csv", *R, file="tracker2.csv",
         line=3, column=2, has=("'B2'",))
@@ -390,8 +390,8 @@ def _robot_variant(kind: str) -> str:
         "quoted-number": t.replace("tilt: 15.0", "tilt: '15'"),
         "short-vector": t.replace("position: [-100.0, 0.0, 30.0]", "position: [-100.0, 0.0]"),
         "nan": t.replace("platform_radius: 150.0", "platform_radius: .nan"),
-        "collinear-references": t.replace("A2: [-150.0, 259.8076, 0.0]", "A2: [100.0, 0, 0]")
-                                 .replace("A3: [-150.0, -259.8076, 0.0]", "A3: [0, 0, 0]"),
+        "collinear-references": t.replace("BR2: [-150.0, 259.8076, 0.0]", "BR2: [100.0, 0, 0]")
+                                 .replace("BR3: [-150.0, -259.8076, 0.0]", "BR3: [0, 0, 0]"),
         "duplicate-key": t + "name: again\n",
     }[kind]
 
@@ -705,12 +705,12 @@ def test_simulate_unreachable_setpoints_names_the_file(ws):
 
 def test_identify_with_a_displaced_base_reference(ws):
     lines = Path("measurements.csv").read_text().splitlines()
-    assert lines[1].startswith("base,A1,")
+    assert lines[1].startswith("base,BR1,")
     f = lines[1].split(",")
     f[5] = "5"
     lines[1] = ",".join(f)
     put("meas2.csv", "\n".join(lines) + "\n")
-    bad("identify", *R, "meas2.csv", file="meas2.csv", has=("A1",))
+    bad("identify", *R, "meas2.csv", file="meas2.csv", has=("BR1",))
 
 
 # ---------------------------------------------------------------- --grid

@@ -159,7 +159,7 @@ def test_simulate_writes_tracker_csv_and_truth(flow):
     tr = read_csv(flow.tracker)
     assert list(tr.columns) == ["pose_id", "target", "x", "y", "z"]
     base = tr[tr["pose_id"] == "base"]
-    assert sorted(base["target"]) == ["A1", "A2", "A3"]
+    assert sorted(base["target"]) == ["BR1", "BR2", "BR3"]
     points = tr[tr["pose_id"] != "base"]
     # the sample robot's tracker sees exactly the targets the plan listed at each pose
     listed = read_csv(flow.poses).set_index("pose_id")["targets"].str.split()

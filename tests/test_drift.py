@@ -53,8 +53,8 @@ def test_joint_fit_of_two_full_sets_is_the_fit_of_their_mean(robot):
     np.testing.assert_allclose(reg.R, R, atol=1e-12)
     np.testing.assert_allclose(reg.t, t, atol=1e-9)
     assert set(reg.residuals) == {*names, *(f"base-end/{n}" for n in names)}
-    a1 = np.linalg.norm(second["A1"] - (R @ robot.base_references["A1"] + t))
-    assert reg.residuals["base-end/A1"] == pytest.approx(a1, abs=1e-9)
+    a1 = np.linalg.norm(second["BR1"] - (R @ robot.base_references["BR1"] + t))
+    assert reg.residuals["base-end/BR1"] == pytest.approx(a1, abs=1e-9)
 
 
 def test_register_base_uses_every_set_of_the_measurements(robot):
@@ -66,7 +66,7 @@ def test_register_base_uses_every_set_of_the_measurements(robot):
     df = pd.DataFrame(rows, columns=["pose_id", "target", "x", "y", "z", "d1"])
     meas = from_table(df.assign(d2=100.0, d3=100.0), robot)
     assert list(meas.base) == list(robot.base_references)
-    np.testing.assert_allclose(meas.base["A1"], pts["A1"])
+    np.testing.assert_allclose(meas.base["BR1"], pts["BR1"])
     assert list(meas.base.sets) == ["base", "base-end"]
     reg = register_base(robot, meas.base)
     # both sets fitted jointly: the translation is half-way between them
@@ -105,7 +105,7 @@ def test_drift_of_a_rotated_set_is_judged_at_the_targets_too(robot):
     t0 = np.array([2500.0, -300.0, 150.0])
     pts = tracker_points(robot)
     R = Rotation.from_rotvec([0.0, 0.0, 2e-4]).as_matrix()
-    centre = pts["A1"]
+    centre = pts["BR1"]
     turned = {n: R @ (p - centre) + centre for n, p in pts.items()}
     drift = base_drift(robot, {"base": pts, "base-mid": turned})
     q = workspace_points(robot) @ R0.T + t0
@@ -160,7 +160,7 @@ def test_33000_sets_without_a_matrix_over_pairs_of_sets(robot):
 
 def test_drift_of_a_small_set_is_point_by_point(robot):
     pts = tracker_points(robot)
-    drift = base_drift(robot, {"base": pts, "base-end": {"A2": pts["A2"] + [0, 0, 0.2]}})
+    drift = base_drift(robot, {"base": pts, "base-end": {"BR2": pts["BR2"] + [0, 0, 0.2]}})
     assert drift.displacement == pytest.approx(0.2, abs=1e-9)
     assert base_drift(robot, {"base": pts}) is None
 
@@ -194,7 +194,7 @@ def test_re_measured_within_noise_is_kept_and_registered(robot, tmp_path):
     assert np.isnan(table.loc[:5, ["d1", "d2", "d3"]].to_numpy(float)).all()
     assert report.base_sets == ["base", "base-end"] and report.n_base_references == 6
     assert report.drift.displacement < 0.05
-    assert "base-end/A3" in report.registration_residuals
+    assert "base-end/BR3" in report.registration_residuals
     assert any("largest displacement" in line for line in report.summary())
     write_table(table, tmp_path / "m.csv")
     meas = from_table(read_measurements(tmp_path / "m.csv"), robot)

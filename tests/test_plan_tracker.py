@@ -282,8 +282,8 @@ targets:
   T1: {{position: [50.0, 86.6025, 30.0], normal: {normal}}}
   T2: [-100.0, 0.0, 30.0]
   T3: [50.0, -86.6025, 30.0]
-base_references: {{A1: [300.0, 0.0, 0.0], A2: [-150.0, 259.8076, 0.0],
-                  A3: [-150.0, -259.8076, 0.0]}}
+base_references: {{BR1: [300.0, 0.0, 0.0], BR2: [-150.0, 259.8076, 0.0],
+                  BR3: [-150.0, -259.8076, 0.0]}}
 tracker:
   position: {position}
   acceptance_angle: {angle}

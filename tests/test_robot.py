@@ -16,15 +16,15 @@ geometry: {base_radius: 200.0, platform_radius: 150.0, link1: 250.0, link2: 40.0
            reference_height: 400.0}
 limits:   {actuator: [20.0, 280.0], z: [360.0, 440.0], tilt: 15.0}
 targets:          {T1: [50.0, 86.6025, 30.0], T2: [-100.0, 0.0, 30.0], T3: [50.0, -86.6025, 30.0]}
-base_references:  {A1: [300.0, 0.0, 0.0], A2: [-150.0, 259.8076, 0.0], A3: [-150.0, -259.8076, 0.0]}
+base_references:  {BR1: [300.0, 0.0, 0.0], BR2: [-150.0, 259.8076, 0.0], BR3: [-150.0, -259.8076, 0.0]}
 """
 
 BLOCK = """\
 # the same robot, block style, keys in another order, other number spellings
 base_references:
-  A3: [-150, -259.8076, 0]
-  A2: [-150, 259.8076, 0]
-  A1: [3.0e+2, 0, 0]
+  BR3: [-150, -259.8076, 0]
+  BR2: [-150, 259.8076, 0]
+  BR1: [3.0e+2, 0, 0]
 name: demo
 limits:
   tilt: 15

@@ -200,8 +200,8 @@ def test_uncertainties_carried_in_mm(tmp_path, robot):
     k = robot.target_names.index(first.target)
     np.testing.assert_allclose(meas.sigmas[0, k], first[["sx", "sy", "sz"]].to_numpy(float),
                                rtol=1e-9)
-    base_a1 = generic[(generic.pose_id == "base") & (generic.target == "A1")]
-    np.testing.assert_allclose(meas.base_sigmas["base"]["A1"],
+    base_a1 = generic[(generic.pose_id == "base") & (generic.target == "BR1")]
+    np.testing.assert_allclose(meas.base_sigmas["base"]["BR1"],
                                base_a1[["sx", "sy", "sz"]].to_numpy(float)[0], rtol=1e-9)
 
 
@@ -261,8 +261,8 @@ def test_random_layouts_round_trip(tmp_path, robot, lay, fmt):
 # --- single names, other vendors' tables -----------------------------------------------------
 
 @pytest.mark.parametrize(("name", "pose", "target"), [
-    ("P012_T1", "P012", "T1"), ("base_A1", "base", "A1"), ("base-end_A1", "base-end", "A1"),
-    ("BASE-End.A2", "base-end", "A2"), ("cal_P012_T3", "cal_P012", "T3"), ("P7.T2", "P7", "T2"),
+    ("P012_T1", "P012", "T1"), ("base_BR1", "base", "BR1"), ("base-end_BR1", "base-end", "BR1"),
+    ("BASE-End.BR2", "base-end", "BR2"), ("cal_P012_T3", "cal_P012", "T3"), ("P7.T2", "P7", "T2"),
 ])
 def test_default_split_of_single_names(tmp_path, name, pose, target):
     df = read_tracker(put(tmp_path, f"{name} 1.0 2.0 3.0\n"))
@@ -275,12 +275,12 @@ def test_single_name_without_pose_part(tmp_path):
 
 
 def test_pattern_on_single_names(tmp_path):
-    text = "// Cartesian, X Y Z, mm\nbase-A1 1 2 3\nP012-T1 1 2 3\nP013-T2 1 2 3\n"
+    text = "// Cartesian, X Y Z, mm\nbase-BR1 1 2 3\nP012-T1 1 2 3\nP013-T2 1 2 3\n"
     df = read_tracker(put(tmp_path, text), pattern=r"(?P<pose>.+)-(?P<target>[^-]+)")
     assert df["pose_id"].tolist() == ["base", "P012", "P013"]
-    assert df["target"].tolist() == ["A1", "T1", "T2"]
+    assert df["target"].tolist() == ["BR1", "T1", "T2"]
     fails(read_tracker, put(tmp_path, text), pattern=r"(?P<pose>P\d+)-(?P<target>T\d)",
-          line=2, column=1, match="'base-A1' does not match the pattern")
+          line=2, column=1, match="'base-BR1' does not match the pattern")
 
 
 @pytest.mark.parametrize("header", ["Point,X,Y,Z", "name;x;y;z", "Point ID,X,Y,Z",
@@ -301,7 +301,7 @@ def test_generic_single_name_column(tmp_path, robot, header):
 
 
 def test_base_names_split_by_default_whatever_the_pattern(tmp_path):
-    df = read_tracker(put(tmp_path, "base_A1 1 2 3\nP012-T1 1 2 3\n"),
+    df = read_tracker(put(tmp_path, "base_BR1 1 2 3\nP012-T1 1 2 3\n"),
                       pattern=r"(?P<pose>P\d+)-(?P<target>T\d)")
     assert df["pose_id"].tolist() == ["base", "P012"]
 
@@ -315,8 +315,8 @@ def test_negative_sigma_in_a_table(tmp_path):
 
 
 def test_group_and_name_columns(tmp_path):
-    df = read_tracker(put(tmp_path, "Group,Name,X,Y,Z\nBase,A1,1,2,3\nP1,T1,4,5,6\n"))
-    assert df["pose_id"].tolist() == ["base", "P1"] and df["target"].tolist() == ["A1", "T1"]
+    df = read_tracker(put(tmp_path, "Group,Name,X,Y,Z\nBase,BR1,1,2,3\nP1,T1,4,5,6\n"))
+    assert df["pose_id"].tolist() == ["base", "P1"] and df["target"].tolist() == ["BR1", "T1"]
 
 
 def test_generic_table_with_sigma_columns_in_metres(tmp_path):
@@ -413,7 +413,7 @@ def test_numeric_target_names_with_a_column_list(tmp_path):
 
 def test_numeric_target_names_settled_by_the_robot(tmp_path):
     text = "P1 1 10 20 30 0.01 0.01 0.01\nP1 2 11 21 31 0.01 0.01 0.01\n"
-    df = read_tracker(put(tmp_path, text), known={"1", "2", "3", "A1"})
+    df = read_tracker(put(tmp_path, text), known={"1", "2", "3", "BR1"})
     assert df["pose_id"].tolist() == ["P1", "P1"] and df["target"].tolist() == ["1", "2"]
     assert df["x"].tolist() == [10.0, 11.0]
     fails(read_tracker, put(tmp_path, text), line=1, column=1, match="'P1' has no pose part")
@@ -451,7 +451,7 @@ def test_parse_columns():
         parse_columns("R Theta Z", strict=True)
 
 
-TOKENS = st.sampled_from(["P1", "T1", "A1", "base", "base-end", "1", "-2.5", "3e2", "1e999",
+TOKENS = st.sampled_from(["P1", "T1", "BR1", "base", "base-end", "1", "-2.5", "3e2", "1e999",
                           ",", " ", "\t", "\n", "//", "// Cartesian, X Y Z, m", "_", ".",
                           "// Group Target X Y Z Ux Uy Uz", "nan", "x", "2026/12/15",
                           "Cylindrical", "\r\n"])
@@ -502,5 +502,5 @@ def test_cli_reads_a_headerless_export_from_stdin(tmp_path, robot):
     text = sa_export(tracker, Layout(names="t", sep=" ", unit="m", trailing=("time",)))
     result = ok(run("import", "-", "--setpoints", tmp_path / "sp.csv", "--robot",
                     sample_robot_path(), input=text))
-    assert result.stdout.startswith("pose_id,target,d1,d2,d3,x,y,z,time\nbase,A1,,,,")
+    assert result.stdout.startswith("pose_id,target,d1,d2,d3,x,y,z,time\nbase,BR1,,,,")
     assert "12 target points in 4 poses, 3 base references" in result.stderr

@@ -196,7 +196,7 @@ def test_single_column_hint(tmp_path):
 
 
 def test_measurements_base_rows(tmp_path):
-    text = ("pose_id,target,d1,d2,d3,x,y,z,extra\nbase,A1,,,,300,0,0,a\n"
+    text = ("pose_id,target,d1,d2,d3,x,y,z,extra\nbase,BR1,,,,300,0,0,a\n"
             "P1,T1,1,2,3,4,5,6,b\n")
     df = read_measurements(put(tmp_path, text))
     assert np.isnan(df.loc[0, ["d1", "d2", "d3"]].to_numpy(dtype=float)).all()
@@ -204,25 +204,25 @@ def test_measurements_base_rows(tmp_path):
 
 
 def test_measurements_empty_actuator_outside_base(tmp_path):
-    text = "pose_id,target,d1,d2,d3,x,y,z\nbase,A1,,,,300,0,0\nP1,T1,1,,3,4,5,6\n"
+    text = "pose_id,target,d1,d2,d3,x,y,z\nbase,BR1,,,,300,0,0\nP1,T1,1,,3,4,5,6\n"
     fails(read_measurements, put(tmp_path, text), line=3, column=4,
           match="empty value in numeric column 'd2'")
 
 
 def test_measurements_base_needs_coordinates(tmp_path):
-    text = "pose_id,target,d1,d2,d3,x,y,z\nbase,A1,,,,300,,0\n"
+    text = "pose_id,target,d1,d2,d3,x,y,z\nbase,BR1,,,,300,,0\n"
     fails(read_measurements, put(tmp_path, text), line=2, column=7, match="'y'")
 
 
 def test_write_read_round_trip(tmp_path):
-    df = pd.DataFrame({"pose_id": ["base", "007"], "target": ["A1", "T1"],
+    df = pd.DataFrame({"pose_id": ["base", "007"], "target": ["BR1", "T1"],
                        "d1": [np.nan, 1.25], "d2": [np.nan, 2.0], "d3": [np.nan, 1 / 3],
                        "x": [300.0, 1e-7], "y": [0.0, -2.5], "z": [0.0, 400.0],
                        "note": ["a,b", "c"]})
     path = tmp_path / "m.csv"
     write_table(df, path)
     raw = path.read_bytes()
-    assert b"\r" not in raw and raw.startswith(b"pose_id,target,d1,d2,d3,x,y,z,note\nbase,A1,,,,")
+    assert b"\r" not in raw and raw.startswith(b"pose_id,target,d1,d2,d3,x,y,z,note\nbase,BR1,,,,")
     back = read_measurements(path)
     assert back["pose_id"].tolist() == ["base", "007"] and back["note"].tolist() == ["a,b", "c"]
     np.testing.assert_allclose(back[["x", "y", "z"]], df[["x", "y", "z"]], rtol=1e-9)
@@ -292,9 +292,9 @@ def test_measurement_environment_columns_are_numbers_or_empty(tmp_path):
     """temperature, pressure, humidity: read as numbers (NaN where empty); text is refused
     where it stands, whichever command reads the file."""
     head = "pose_id,target,d1,d2,d3,x,y,z,temperature,pressure\n"
-    good = put(tmp_path, head + "base,A1,,,,1,2,3,20.5,\nC1,T1,1,2,3,4,5,6,,1013\n")
+    good = put(tmp_path, head + "base,BR1,,,,1,2,3,20.5,\nC1,T1,1,2,3,4,5,6,,1013\n")
     table = read_measurements(good)
     assert table["temperature"].tolist()[0] == 20.5 and np.isnan(table["temperature"][1])
     assert table["pressure"].tolist()[1] == 1013.0
-    bad = put(tmp_path, head + "base,A1,,,,1,2,3,warm,1013\n", "bad.csv")
+    bad = put(tmp_path, head + "base,BR1,,,,1,2,3,warm,1013\n", "bad.csv")
     fails(read_measurements, bad, line=2, column=9, match="temperature")

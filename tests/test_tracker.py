@@ -79,7 +79,7 @@ def to_sa(tracker: pd.DataFrame, scale: float = 1e-3) -> str:
 
 # --- reading ------------------------------------------------------------------------------
 
-GENERIC = "pose_id,target,x,y,z\nBASE,A1,1,2,3\nP1,T1,0.5,0,-1\n"
+GENERIC = "pose_id,target,x,y,z\nBASE,BR1,1,2,3\nP1,T1,0.5,0,-1\n"
 
 
 def test_generic_and_units(tmp_path):
@@ -136,7 +136,7 @@ def test_detect_format():
     assert detect_format("") == "generic"
 
 
-SA = ("// export\nCollection,Group,Point,X,Y,Z\nA,base,A1,1,2,3\nA,Poses,P001_T1,1,2,3\n"
+SA = ("// export\nCollection,Group,Point,X,Y,Z\nA,base,BR1,1,2,3\nA,Poses,P001_T1,1,2,3\n"
       "A,Poses,P002-T1,1,2,3\n")
 
 
@@ -144,7 +144,7 @@ def test_sa_pattern(tmp_path):
     path = put(tmp_path, SA.replace("P002-T1", "P002_T2"))
     df = read_tracker(path, pattern=r"Poses\.(?P<pose>P\d+)_(?P<target>T\d)")
     assert df["pose_id"].tolist() == ["base", "P001", "P002"]
-    assert df["target"].tolist() == ["A1", "T1", "T2"]
+    assert df["target"].tolist() == ["BR1", "T1", "T2"]
     assert list(df.attrs["lines"]) == [3, 4, 5]
 
 
@@ -164,7 +164,7 @@ def test_pattern_on_generic_file(tmp_path):
 
 
 def test_sa_without_collection_column(tmp_path):
-    df = read_tracker(put(tmp_path, "// x\nGroup;Point;X;Y;Z;RMS\nBASE;A1;1;2;3;0.01\n"
+    df = read_tracker(put(tmp_path, "// x\nGroup;Point;X;Y;Z;RMS\nBASE;BR1;1;2;3;0.01\n"
                                     "P7;T1;1.5E+02;2;3;\n"), units="m")
     assert df["pose_id"].tolist() == ["base", "P7"] and df.loc[1, "x"] == 150000.0
 
@@ -285,7 +285,7 @@ def test_build_measurements(tmp_path, robot):
     assert (report.n_poses, report.n_points, report.n_base_references) == (4, 11, 3)
     assert report.poses_without_measurements == ["P999"]
     assert report.poses_missing_targets == {"P001": ["T2"]}
-    assert set(report.registration_residuals) == {"A1", "A2", "A3"}
+    assert set(report.registration_residuals) == {"BR1", "BR2", "BR3"}
     assert report.registration_rms < 1e-6 and report.rotation is not None
     assert report.summary()
     write_table(table, tmp_path / "m.csv")
@@ -336,7 +336,7 @@ def test_only_base_references(tmp_path, robot):
 # --- fuzzing ------------------------------------------------------------------------------
 
 ALPHABET = st.sampled_from(list(",;\t\n\r \"/") + list("CollectionGrupPXYZ") +
-                           list("0123456789.-+eE") + ["//", "base", "T1", "A1", "nan",
+                           list("0123456789.-+eE") + ["//", "base", "T1", "BR1", "nan",
                                                       "Collection,Group,Point,X,Y,Z\n",
                                                       "pose_id,target,x,y,z\n"])
 TEXTS = st.one_of(st.text(max_size=200), st.lists(ALPHABET, max_size=60).map("".join))

@@ -171,7 +171,7 @@ def test_targets_never_fit_the_registration(robot, tmp_path):
     assert va.to_json(rep)["after"]["max_at"] == {"pose_id": "P03", "target": "T2"}
 
 
-@pytest.mark.parametrize("base", [[], ["A1", "A3"]])
+@pytest.mark.parametrize("base", [[], ["BR1", "BR3"]])
 def test_fallback_to_calibration_registration(robot, tmp_path, base):
     truth = deviated(robot, 6)
     d = kin.inverse(truth, *task(robot, 8).T).d
@@ -196,7 +196,7 @@ def test_base_references_take_precedence(robot, tmp_path):
     out = va.to_json(va.validate(robot, calibration(truth, wrong), meas))
     assert out["registration"] == "base references"
     assert out["after"]["max"] < 1e-7
-    assert set(out["registration_residuals"]) == {"A1", "A2", "A3"}
+    assert set(out["registration_residuals"]) == {"BR1", "BR2", "BR3"}
 
 
 def test_fk_failures_are_reported_not_dropped(robot, tmp_path):

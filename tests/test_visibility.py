@@ -28,9 +28,9 @@ def robot() -> Robot:
         name="vis", base_radius=200.0, platform_radius=150.0, link1=250.0, link2=40.0,
         reference_height=400.0, actuator_limits=(20.0, 280.0), z_limits=(360.0, 440.0),
         tilt=np.radians(15.0), targets=targets,
-        base_references={"A1": np.array([300.0, 0.0, 0.0]),
-                         "A2": np.array([-150.0, 259.8076, 0.0]),
-                         "A3": np.array([-150.0, -259.8076, 0.0])},
+        base_references={"BR1": np.array([300.0, 0.0, 0.0]),
+                         "BR2": np.array([-150.0, 259.8076, 0.0]),
+                         "BR3": np.array([-150.0, -259.8076, 0.0])},
         target_normals=normals,
         tracker=Tracker(position=TRACKER, acceptance_angle=ACCEPT),
     )

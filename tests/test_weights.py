@@ -72,8 +72,8 @@ def test_whitening_matches_hand_covariance(sample_robot):
         C = _hand_covariance(meas.points[idx], NOISE)
         np.testing.assert_allclose(W.targets[idx].T @ W.targets[idx], np.linalg.inv(C),
                                    rtol=1e-9)
-    C = _hand_covariance(meas.base["A1"], NOISE)
-    np.testing.assert_allclose(W.base["A1"].T @ W.base["A1"], np.linalg.inv(C), rtol=1e-9)
+    C = _hand_covariance(meas.base["BR1"], NOISE)
+    np.testing.assert_allclose(W.base["BR1"].T @ W.base["BR1"], np.linalg.inv(C), rtol=1e-9)
     s = np.broadcast_to([0.01, 0.02, 0.04], meas.points.shape).copy()
     W = measurement_weights(dataclasses.replace(meas, sigmas=s), None)
     np.testing.assert_allclose(W.targets[1, 1], np.diag([100.0, 50.0, 25.0]), rtol=1e-12)
@@ -84,7 +84,7 @@ def test_sigma_columns_are_read(sample_robot, tmp_path):
     those points take the tracker model."""
     path = tmp_path / "m.csv"
     path.write_text("pose_id,target,d1,d2,d3,x,y,z,sx,sy,sz\n"
-                    "base,A1,,,,1000,0,0,0.01,0.01,0.01\n"
+                    "base,BR1,,,,1000,0,0,0.01,0.01,0.01\n"
                     "P1,T1,100,110,120,2000,0,0,0.02,0.03,0.04\n"
                     "P1,T2,100,110,120,0,3000,0,,,\n")
     meas = from_table(read_measurements(path), sample_robot, str(path))
@@ -95,7 +95,7 @@ def test_sigma_columns_are_read(sample_robot, tmp_path):
     C = _hand_covariance(meas.points[0, 1], NOISE)
     np.testing.assert_allclose(W.targets[0, 1].T @ W.targets[0, 1], np.linalg.inv(C),
                                rtol=1e-9, atol=1e-6)
-    np.testing.assert_allclose(W.base["A1"], np.eye(3) * 100.0, rtol=1e-12)
+    np.testing.assert_allclose(W.base["BR1"], np.eye(3) * 100.0, rtol=1e-12)
 
 
 def test_zero_sigma_refused_at_its_line(sample_robot, tmp_path):

@@ -153,7 +153,7 @@ def _split_name(name: str, rx: re.Pattern[str]) -> tuple[str, str] | None:
 
 
 def _base_name(name: str) -> tuple[str, str] | None:
-    """A base-reference name split by the default rule (``base_A1``) whatever the pattern."""
+    """A base-reference name split by the default rule (``base_BR1``) whatever the pattern."""
     pair = _split_name(name, _DEFAULT)
     return pair if pair is not None and base_set(pair[0]) is not None else None
 
@@ -161,7 +161,7 @@ def _base_name(name: str) -> tuple[str, str] | None:
 def _no_match(name: str, pattern: str | None) -> str:
     if pattern is None:
         return (f"point name '{name}' has no pose part: name the points POSE_TARGET (e.g. "
-                f"P012_T1, base_A1), give --pattern with groups 'pose' and 'target', or "
+                f"P012_T1, base_BR1), give --pattern with groups 'pose' and 'target', or "
                 f"import with --assign position")
     return f"'{name}' does not match the pattern {pattern!r}"
 
