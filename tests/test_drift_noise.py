@@ -53,7 +53,7 @@ def write_session(tmp_path, campaign, rng, shift=(0.0, 0.0, 0.0)):
     sets = []
     for tag, moved in (("base", np.zeros(3)), ("base-end", np.asarray(shift))):
         xyz = exact + rng.normal(0.0, DEFAULT_NOISE, exact.shape) + moved
-        sets.append(pd.DataFrame({"pose_id": tag, "target": ["A1", "A2", "A3"],
+        sets.append(pd.DataFrame({"pose_id": tag, "target": list(robot.base_references),
                                   "x": xyz[:, 0], "y": xyz[:, 1], "z": xyz[:, 2]}))
     table = pd.concat([sets[0], poses, sets[1]], ignore_index=True)[names]
     write_table(table, tmp_path / "tracker.csv")
@@ -112,8 +112,8 @@ def test_limit_against_an_independent_monte_carlo(robot):
 
 def test_own_sigmas_set_the_limit(robot):
     A = robot.base_reference_array
-    sets = {"base": dict(zip(["A1", "A2", "A3"], A)),
-            "base-end": dict(zip(["A1", "A2", "A3"], A + np.array([0.03, 0, 0])))}
+    sets = {"base": dict(zip(list(robot.base_references), A)),
+            "base-end": dict(zip(list(robot.base_references), A + np.array([0.03, 0, 0])))}
     small = {s: {n: np.full(3, 0.002) for n in pts} for s, pts in sets.items()}
     tight, loose = check_sets(robot, sets, small), check_sets(robot, sets, {})
     assert not tight.passed and loose.passed
