@@ -28,6 +28,9 @@ from prrucal.model.robot import Robot, load_robot
 from prrucal.virtual.simulate import make_machine, simulate_tracker
 
 
+NAMES = list(load_robot(SAMPLE).base_references)
+
+
 @pytest.fixture(scope="module")
 def robot() -> Robot:
     return load_robot(SAMPLE)
@@ -53,7 +56,7 @@ def write_session(tmp_path, campaign, rng, shift=(0.0, 0.0, 0.0)):
     sets = []
     for tag, moved in (("base", np.zeros(3)), ("base-end", np.asarray(shift))):
         xyz = exact + rng.normal(0.0, DEFAULT_NOISE, exact.shape) + moved
-        sets.append(pd.DataFrame({"pose_id": tag, "target": list(robot.base_references),
+        sets.append(pd.DataFrame({"pose_id": tag, "target": NAMES,
                                   "x": xyz[:, 0], "y": xyz[:, 1], "z": xyz[:, 2]}))
     table = pd.concat([sets[0], poses, sets[1]], ignore_index=True)[names]
     write_table(table, tmp_path / "tracker.csv")

@@ -393,8 +393,9 @@ def import_tracker(tracker_path: str | Path, setpoints_path: str | Path, robot: 
             failed.append((r, exc))
     try:
         table, report = _choose(good, failed, path)
-    except PrrucalError as exc:
-        raise _static_hint(found, path) or exc from None
+    except PrrucalError as exc:  # a unit found wrong says more than the hint
+        hint = None if "--units" in exc.message else _static_hint(found, path)
+        raise hint or exc from None
     reading = next(r for r, *_ in good)
     report.notes += _notes(encoding, reading, len(found), by_position, robot, report)
     return table, report
