@@ -27,7 +27,6 @@ from prrucal.measurement.tracker import import_tracker
 from prrucal.model.robot import Robot, load_robot
 from prrucal.virtual.simulate import make_machine, simulate_tracker
 
-
 NAMES = list(load_robot(SAMPLE).base_references)
 
 

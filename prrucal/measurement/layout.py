@@ -39,6 +39,7 @@ import numpy as np
 import pandas as pd
 
 from ..errors import PrrucalError
+from ..io import DECIMAL_NUMBER
 from ..model.robot import base_set
 from .assign import Points
 from .sa_export import (
@@ -181,7 +182,8 @@ def map_names(names: Sequence[tuple[str, ...]], lines: Sequence[int], path: str,
             raise PrrucalError(f"empty {labels[j]}", path, line, columns[j])
         if len(fields) == 1:
             shown = fields[0]
-            pair = _split_name(shown, single) or _base_name(shown)
+            number = DECIMAL_NUMBER.fullmatch(shown) is not None  # never split at its point
+            pair = None if number else _split_name(shown, single) or _base_name(shown)
         elif base_set(fields[-2]) is not None or grouped is None:
             shown, pair = "", (fields[-2], fields[-1])
         else:
@@ -287,8 +289,10 @@ def _times(tails: Sequence[Sequence[str]], path: str, lines: Sequence[int]) -> l
 
 
 def _named(reading: Reading, names: Sequence[tuple[str, ...]], path: str,
-           pattern: str | None, columns: Sequence[int | None]) -> Reading:
-    """``reading`` with poses and targets from ``names`` (or the error that gives none)."""
+           pattern: str | None, columns: Sequence[int | None],
+           known: Collection[str] = ()) -> Reading:
+    """``reading`` with poses and targets from ``names`` (or the error that gives none;
+    targets that are SA's running point numbers give none: assignment by position)."""
     if not names or not names[0]:
         reading.name_error = PrrucalError("the points have no names", path,
                                           reading.points.lines[0])
@@ -298,7 +302,23 @@ def _named(reading: Reading, names: Sequence[tuple[str, ...]], path: str,
                                                    pattern, columns)
     except PrrucalError as exc:
         reading.name_error = exc
+        return reading
+    if pattern is None and _numbered(reading.targets, known):
+        reading.poses = reading.targets = None
+        reading.name_error = PrrucalError("the targets are SA's point numbers, not names",
+                                          path, reading.points.lines[0])
     return reading
+
+
+def _numbered(targets: Sequence[str], known: Collection[str]) -> bool:
+    """Are the target names SA's point numbers (integers counting up on at least half of
+    the rows, not all robot.yaml's names)?"""
+    if len(targets) < MIN_NUMBERED or not all(t.isdigit() for t in targets):
+        return False
+    if known and set(targets) <= set(known):
+        return False
+    values = np.array([int(t) for t in targets], dtype=float)
+    return bool((np.diff(values) == 1).sum() >= len(values) / 2)
 
 
 def _source(names: Sequence[tuple[str, ...]]) -> list[str]:
@@ -332,7 +352,7 @@ def _headerless(lines: list[str], path: str, pattern: str | None, columns: str |
             cols = {"pose_id": pair[0] + 1 if k > 1 else 1, "target": pair[-1] + 1 if k else 1,
                     "x": k + 1, "y": k + 2, "z": k + 3}
             out.append(_named(Reading(label, option, points, None, None, columns=cols),
-                              fields, path, pattern, [j + 1 for j in pair]))
+                              fields, path, pattern, [j + 1 for j in pair], known))
     return out
 
 

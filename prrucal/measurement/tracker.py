@@ -404,7 +404,8 @@ def import_tracker(tracker_path: str | Path, setpoints_path: str | Path, robot: 
 def _static_hint(found: list[Reading], path: str) -> PrrucalError | None:
     """The error to give instead when the points are a few fixed targets shot many times:
     nearly all shots in at most STATIC_GROUPS groups of MIN_SHOTS or more, each far
-    tighter (RMS spread) than STATIC_SPREAD mm and than 1 % of its distance to the next."""
+    tighter (RMS spread) than STATIC_SPREAD mm and than 1 % of its distance to the next,
+    and not frozen (no spread at all)."""
     xyz = found[0].points.xyz
     if not len(xyz):
         return None
@@ -418,7 +419,7 @@ def _static_hint(found: list[Reading], path: str) -> PrrucalError | None:
                        for g, m in zip(fixed, means, strict=True)])
     apart = np.linalg.norm(means[:, None] - means[None], axis=2) + np.diag(np.full(len(means),
                                                                                   np.inf))
-    if (spread > np.minimum(STATIC_SPREAD, 0.01 * apart.min(axis=1))).any():
+    if (spread > np.minimum(STATIC_SPREAD, 0.01 * apart.min(axis=1))).any() or not spread.all():
         return None
     return PrrucalError(f"this looks like a static run ({counts[fixed].sum()} shots of "
                         f"{fixed.size} fixed point(s)), not a calibration campaign: use "
