@@ -40,3 +40,8 @@ class PrrucalError(Exception):
             self.line if self.line is not None else line,
             self.column if self.column is not None else column,
         )
+
+
+class OptionError(PrrucalError):
+    """A bad option value or combination (the command exits 2, as for a usage error); the
+    message names the option."""

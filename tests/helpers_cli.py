@@ -28,11 +28,12 @@ def ok(result):
     return result
 
 
-def error_line(result) -> str:
-    """Exit 1 with exactly one ``prrucal: error:`` line and no traceback; returns it."""
+def error_line(result, code: int = 1) -> str:
+    """Exit ``code`` (1: bad data, 2: bad option) with exactly one ``prrucal: error:`` line and
+    no traceback; returns it."""
     assert result.exception is None or isinstance(result.exception, SystemExit), (
         f"uncaught {result.exception!r}")
-    assert result.exit_code == 1, f"exit {result.exit_code}\nstderr: {result.stderr}"
+    assert result.exit_code == code, f"exit {result.exit_code}\nstderr: {result.stderr}"
     assert "Traceback" not in result.stderr + result.stdout
     lines = [line for line in result.stderr.splitlines() if line.strip()]
     assert len(lines) == 1, result.stderr

@@ -1,6 +1,6 @@
 """The package layout: stage folders, imports only downwards, no cycle, no oversized module.
 
-Stages, bottom to top (README: Architecture): the shared base (errors, io, options) ← model ←
+Stages, bottom to top (README: Architecture): the shared base (errors, io, numbers, options) ← model ←
 measurement ← fit ← plan | deliver ← virtual ← cli | api. A module may import its own
 stage and the stages below it; plan and deliver never import each other, nor cli and api.
 """
@@ -17,7 +17,7 @@ import prrucal
 PACKAGE = Path(prrucal.__file__).parent
 RANK = {"base": 0, "model": 1, "measurement": 2, "fit": 3, "plan": 4, "deliver": 4,
         "virtual": 5, "cli": 6, "api": 6, "package": 7}
-BASE_MODULES = {"errors", "io", "options"}
+BASE_MODULES = {"errors", "io", "numbers", "options"}
 MAX_LINES = 600
 
 

@@ -52,7 +52,7 @@ def test_an_output_that_is_an_input_is_refused_by_identity(folder, monkeypatch, 
     if not link.exists():
         link.symlink_to(target)
     before = snapshot(folder)
-    line = error_line(run(*args, "-o", link))
+    line = error_line(run(*args, "-o", link), code=2)
     assert "is the input file" in line and target in line
     assert snapshot(folder) == before
 
@@ -62,9 +62,9 @@ def test_a_hard_link_is_the_same_file_and_truth_is_checked_too(folder, monkeypat
     if not Path("hard-setpoints.csv").exists():
         os.link("setpoints.csv", "hard-setpoints.csv")
     before = snapshot(folder)
-    error_line(run("fk", "setpoints.csv", *R, "-o", "hard-setpoints.csv"))
+    error_line(run("fk", "setpoints.csv", *R, "-o", "hard-setpoints.csv"), code=2)
     line = error_line(run("simulate", "setpoints.csv", *R, "--truth", "robot.yaml",
-                          "-o", "x.csv"))
+                          "-o", "x.csv"), code=2)
     assert "robot.yaml" in line
     assert snapshot(folder) == before
 

@@ -3,17 +3,21 @@ wrapper, progress on terminals, and reading the robot and the measurement table.
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import os
+import stat
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any, TypeVar
 
+import click
 import typer
 from rich.console import Console
 
-from ..errors import PrrucalError
+from ..errors import OptionError, PrrucalError
+from ..numbers import MAX_SEED, Range
 
 if TYPE_CHECKING:  # the CLI imports numpy, pandas and scipy only when a command runs
 
@@ -36,11 +40,15 @@ INTERRUPTED = 130
 
 
 def command(fn: F) -> F:
-    """Run a command; a PrrucalError becomes one line on stderr and exit status 1."""
+    """Run a command; a PrrucalError becomes one line on stderr and exit status 1 (2 for an
+    :class:`~prrucal.errors.OptionError`, as for the option parser's errors)."""
     @functools.wraps(fn)
     def wrapper(*args: Any, **kwargs: Any) -> Any:
         try:
             return fn(*args, **kwargs)
+        except OptionError as exc:
+            err.print(f"prrucal: error: {exc}", markup=False, soft_wrap=True)
+            raise typer.Exit(2) from None
         except PrrucalError as exc:
             err.print(f"prrucal: error: {exc}", markup=False, soft_wrap=True)
             raise typer.Exit(1) from None
@@ -95,21 +103,74 @@ class LazyProgress:
             self.bar.stop()
 
 
+def _file_key(path: str | Path) -> tuple[Any, ...] | None:
+    """What makes two names one file: (device, inode) of an existing file, symlinks
+    followed (a hard link, a symlink, ``./`` or an absolute spelling is the same file), else
+    the resolved path; None for standard input/output and character devices (``/dev/null``,
+    a terminal), which several names may share harmlessly."""
+    if str(path) in ("", "-"):
+        return None
+    try:
+        st = os.stat(path)
+    except OSError:
+        return ("path", os.path.realpath(path))
+    return None if stat.S_ISCHR(st.st_mode) else (st.st_dev, st.st_ino)
+
+
 def outputs_not_inputs(outputs: Any, *inputs: Any) -> None:
-    """Refuse an output that is one of the inputs, by file identity (``os.path.samefile``:
-    a symlink, a hard link or another spelling of an input is that input), before anything
-    is read. ``outputs``: one name or a sequence; None and ``-`` are skipped."""
-    names = [outputs] if outputs is None or isinstance(outputs, (str, Path)) else outputs
-    for out in names:
-        if out is None or str(out) in ("", "-") or not os.path.exists(out):
+    """Refuse an output that is one of the inputs, or two outputs that are one file, by file
+    identity (:func:`_file_key`), before anything is read (exit 2). ``outputs``: one name, a
+    sequence, or a mapping option → name; None and ``-`` are skipped."""
+    if outputs is None or isinstance(outputs, (str, Path)):
+        outputs = {"--output": outputs}
+    elif not isinstance(outputs, dict):
+        outputs = dict(zip(("--output", "--truth"), outputs, strict=False))
+    seen: dict[tuple[Any, ...], str] = {}
+    for option, out in outputs.items():
+        key = None if out is None else _file_key(out)
+        if key is None:
             continue
+        if key in seen:
+            raise OptionError(f"{seen[key]} and {option} name one file '{out}': refused "
+                              "(nothing read, nothing written); give them different names")
+        seen[key] = option
         for src in inputs:
-            if src is None or str(src) == "-" or not os.path.exists(src):
-                continue
-            if os.path.samefile(out, src):
-                raise PrrucalError(f"the output '{out}' is the input file '{src}': refused "
-                                   "(nothing read, nothing written); choose another output "
-                                   "name")
+            if src is not None and _file_key(src) == key:
+                raise OptionError(f"the output '{out}' is the input file '{src}': refused "
+                                  "(nothing read, nothing written); choose another output "
+                                  "name")
+
+
+@contextlib.contextmanager
+def option_value(name: str) -> Iterator[None]:
+    """Errors raised while parsing the value of option ``name`` are usage errors (exit 2)
+    that name it."""
+    try:
+        yield
+    except OptionError:
+        raise
+    except PrrucalError as exc:
+        text, bare = exc.message, name.lstrip("-")
+        if text.startswith(f"{bare}:"):  # "grid: …" → "--grid: …"
+            text = f"{name}{text[len(bare):]}"
+        elif name not in text:
+            text = f"{name}: {text}"
+        raise OptionError(text) from None
+
+
+def within(allowed: Range) -> Callable[[Any, Any, Any], Any]:
+    """An option callback: the parsed float is within ``allowed`` (a
+    :class:`~prrucal.numbers.Range`), checked as the options are parsed, before any work
+    (exit 2 naming the option); None (not given) passes."""
+    def check(ctx: Any, param: Any, value: Any) -> Any:
+        why = None if value is None else allowed.problem(value)
+        if why is not None:
+            raise click.BadParameter(why, ctx, param)
+        return value
+    return check
+
+
+SeedOpt = Annotated[int, typer.Option(min=0, max=MAX_SEED, help="random seed (≥ 0)")]
 
 
 def read_robot(path: Path) -> Robot:

@@ -7,16 +7,19 @@ from typing import Annotated
 
 import typer
 
-from ..errors import PrrucalError
+from ..errors import OptionError
+from ..numbers import NOISE
 from .common import (
     OutOpt,
     RobotOpt,
     SetOpt,
     command,
     err,
+    option_value,
     outputs_not_inputs,
     read_measurements,
     read_robot,
+    within,
     write_report,
 )
 
@@ -70,7 +73,7 @@ def compensate(
         metavar="SPEC", help='grid "z=370:430:30,alpha=-10:10:10,beta=-10:10:10" (start:stop:step, '
              "inclusive; mm, deg)")] = None,
     max_interpolation_error: Annotated[float | None, typer.Option(
-        "--max-interpolation-error", metavar="MM",
+        "--max-interpolation-error", metavar="MM", callback=within(NOISE),
         help="halve grid steps until the trilinear error of the offsets is at most MM")] = None,
     fmt: Annotated[str | None, typer.Option(
         "--format", help="yaml or csv (default: from the -o name, else yaml)")] = None,
@@ -89,14 +92,17 @@ def compensate(
 
     outputs_not_inputs(output, robot, calibration, poses)
     if (poses is None) == (grid is None):
-        raise PrrucalError("give either a poses CSV or --grid, not both or neither")
-    if max_interpolation_error is not None and (grid is None or max_interpolation_error <= 0):
-        raise PrrucalError("--max-interpolation-error needs --grid and a value > 0 (mm)")
-    kind = comp.output_format(fmt, output)
+        raise OptionError("give either a poses CSV or --grid, not both or neither")
+    if max_interpolation_error is not None and grid is None:
+        raise OptionError("--max-interpolation-error needs --grid")
+    with option_value("--format"):
+        kind = comp.output_format(fmt, output)
+    with option_value("--grid"):
+        nodes = None if grid is None else comp.parse_grid(grid)
     rb = read_robot(robot)
     calib = cal.load_calibration(calibration, rb)
-    if grid is not None:
-        table = comp.grid_table(rb, calib, comp.parse_grid(grid), max_interpolation_error)
+    if nodes is not None:
+        table = comp.grid_table(rb, calib, nodes, max_interpolation_error)
     else:
         from ..measurement import tables
 

@@ -8,7 +8,8 @@ from typing import TYPE_CHECKING, Annotated, Any
 import typer
 from rich.table import Table
 
-from ..errors import PrrucalError
+from ..errors import OptionError, PrrucalError
+from ..numbers import NOISE
 from .common import (
     LazyProgress,
     OutOpt,
@@ -16,9 +17,11 @@ from .common import (
     SetOpt,
     command,
     err,
+    option_value,
     outputs_not_inputs,
     read_measurements,
     read_robot,
+    within,
 )
 
 if TYPE_CHECKING:  # the CLI imports numpy, pandas and scipy only when a command runs
@@ -131,7 +134,8 @@ def identify(
         "--tracker-noise", help="weight the points by the tracker's noise: "
         "range=MM,angle=URAD (default: robot.yaml tracker.noise)")] = None,
     actuator_noise: Annotated[float | None, typer.Option(
-        "--actuator-noise", help="1-sigma noise of each actuator reading d1..d3 (mm): "
+        "--actuator-noise", callback=within(NOISE),
+        help="1-sigma noise of each actuator reading d1..d3 (mm): "
         "errors-in-variables weighting; needs a tracker noise model")] = None,
     tolerance: Annotated[str, typer.Option(
         help="a parameter is 'identified' when its standard error is within this: "
@@ -158,22 +162,22 @@ def identify(
     from ..measurement.weights import measurement_weights
 
     outputs_not_inputs(output, measurements, robot)
-    rb = read_robot(robot)
     if model not in MODELS:
-        raise PrrucalError(f"--model must be one of {', '.join(MODELS)}, not '{model}'")
+        raise OptionError(f"--model must be one of {', '.join(MODELS)}, not '{model}'")
     if solver not in ident.SOLVERS:
-        raise PrrucalError(f"--solver must be one of {', '.join(ident.SOLVERS)}, not "
-                           f"'{solver}'")
-    tol = parse_sizes(tolerance, "--tolerance")
-    if actuator_noise is not None and not (0 < actuator_noise < float("inf")):
-        raise PrrucalError(f"--actuator-noise must be a positive number (mm), not "
-                           f"{actuator_noise:g}")
-    pri = _prior(prior, rb)
+        raise OptionError(f"--solver must be one of {', '.join(ident.SOLVERS)}, not "
+                          f"'{solver}'")
+    with option_value("--tolerance"):
+        tol = parse_sizes(tolerance, "--tolerance")
+    with option_value("--tracker-noise"):
+        spherical = None if tracker_noise is None else parse_tracker_noise(tracker_noise)
+    rb = read_robot(robot)
+    with option_value("--prior"):
+        pri = _prior(prior, rb)
     fixed = [] if fix is None else [p.strip() for p in fix.split(",") if p.strip()]
-    if fix is not None and not fixed:
-        raise PrrucalError("--fix needs at least one parameter name or pattern")
-    _, noise = noise_model(rb, None, None if tracker_noise is None
-                           else parse_tracker_noise(tracker_noise))  # None: unweighted
+    with option_value("--fix"):
+        _check_fix(rb, model, fix, fixed)
+    _, noise = noise_model(rb, None, spherical)  # None: unweighted
     table = tables.measurement_columns(measurements)
     meas = read_measurements(measurements, rb, subset, require_set=True, table=table)
     env = cal.environment(table)  # temperature, pressure, humidity: mean and range
@@ -193,6 +197,26 @@ def identify(
     write_text(output, cal.dumps(res, rb, Path(measurements).name, file_sha256(measurements),
                                  subset, predicted, env))
     _print_identify(res, predicted)
+
+
+def _check_fix(rb: Any, kind: str, text: str | None, patterns: list[str]) -> None:
+    """--fix must name parameters (globs) and leave at least one the data could identify."""
+    from ..fit.diagnostics import matched
+    from ..fit.identifiability import candidate_parameters, structural_identifiability
+    from ..model import kinematics as kin
+
+    if text is None:
+        return
+    if not patterns:
+        raise PrrucalError("--fix needs at least one parameter name or pattern")
+    model = kin.Model.nominal(rb)
+    held = matched(patterns, [p.name for p in model.catalogue])
+    names = [model.catalogue[k].name for k in candidate_parameters(model, kind)]
+    free = [names[k] for k in structural_identifiability(rb, kind, False).identified
+            if names[k] not in held]
+    if not free:
+        raise PrrucalError(f"--fix '{text}' holds every parameter the data could identify "
+                           f"({kind} model): nothing left to fit; fix fewer")
 
 
 def _prior(text: str | None, rb: Any) -> Any:

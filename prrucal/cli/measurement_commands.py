@@ -7,13 +7,18 @@ from typing import Annotated
 
 import typer
 
+from ..errors import PrrucalError
+from ..numbers import COORDINATE, LENGTH, NOISE
+from ..options import safe_pattern
 from .common import (
     OutOpt,
     RobotOpt,
     command,
     err,
+    option_value,
     outputs_not_inputs,
     read_robot,
+    within,
     write_report,
 )
 
@@ -34,6 +39,7 @@ def import_(
     columns: Annotated[str | None, typer.Option(
         help="fields of a headerless export, e.g. 'Group,Target,X,Y,Z,Ux,Uy,Uz'")] = None,
     max_drift: Annotated[float, typer.Option(
+        callback=within(NOISE),
         help="largest displacement (mm) allowed between base-reference sets")] = 0.05,
     names: Annotated[str | None, typer.Option(
         help="which name fields are the pose and the target, e.g. 'collection,group' "
@@ -43,6 +49,7 @@ def import_(
              "by where the nominal model puts it (automatic when the names give no "
              "poses)")] = "names",
     assign_tolerance: Annotated[float, typer.Option(
+        callback=within(LENGTH),
         help="largest distance (mm) between a point and its nominal position when "
              "assigning by position")] = 10.0,
     duplicates: Annotated[str, typer.Option(
@@ -56,6 +63,9 @@ def import_(
     from ..measurement import tables, tracker
 
     outputs_not_inputs(output, tracker_csv, setpoints, robot)
+    if pattern is not None:
+        with option_value("--pattern"):
+            safe_pattern(pattern)
     rb = read_robot(robot)
     table, report = tracker.import_tracker(tracker_csv, setpoints, rb, fmt=fmt, units=units,
                                            pattern=pattern, columns=columns,
@@ -86,6 +96,12 @@ def noise(
     """
     from ..measurement.static import parse_position, read_static
 
-    origin = [0.0, 0.0, 0.0] if tracker_position is None else parse_position(tracker_position)
-    rep = read_static(static, origin, units)
+    outputs_not_inputs(output, static)
+    with option_value("--tracker-position"):
+        origin = [0.0, 0.0, 0.0] if tracker_position is None else \
+            [COORDINATE.check(v, "--tracker-position") for v in parse_position(tracker_position)]
+    try:
+        rep = read_static(static, origin, units)
+    except PrrucalError as exc:
+        raise exc.located(static) from None
     write_report(output, as_json, rep, lambda r: r.to_json(), lambda r: r.summary())

@@ -10,7 +10,8 @@ from typing import TYPE_CHECKING, Annotated, Any
 import typer
 from rich.table import Table
 
-from ..errors import PrrucalError
+from ..errors import OptionError, PrrucalError
+from ..numbers import MAX_POSES, MAX_REPEAT, MAX_SEED, NOISE
 from .common import (
     CalOpt,
     LazyProgress,
@@ -18,8 +19,10 @@ from .common import (
     RobotOpt,
     command,
     err,
+    option_value,
     outputs_not_inputs,
     read_robot,
+    within,
     write_report,
 )
 
@@ -140,23 +143,29 @@ def fk(setpoints: Annotated[str, typer.Argument(
 @command
 def plan(
     robot: RobotOpt,
-    count: Annotated[int | None, typer.Option(help="number of calibration poses")] = None,
+    count: Annotated[int | None, typer.Option(min=1, max=MAX_POSES,
+                                              help="number of calibration poses")] = None,
     accuracy: Annotated[float | None, typer.Option(
+        callback=within(NOISE),
         help="instead of --count: the fewest poses whose predicted held-out target RMS "
              "over the workspace is at most this (mm)")] = None,
-    validation: Annotated[int, typer.Option(help="number of validation poses")] = 0,
+    validation: Annotated[int, typer.Option(min=0, max=MAX_POSES,
+                                            help="number of validation poses")] = 0,
     repeat: Annotated[int, typer.Option(
+        min=0, max=MAX_REPEAT,
         help="visits of each of 5 spread poses (ISO 9283 accuracy and repeatability), "
              "in the validation set")] = 0,
     criterion: Annotated[str, typer.Option(
         help="i: I-optimal (predicted workspace RMS); d: D-optimal (log det)")] = "i",
     noise: Annotated[float | None, typer.Option(
+        callback=within(NOISE),
         help="tracker noise σ per coordinate (mm) for the prediction")] = None,
     tracker_noise: Annotated[str | None, typer.Option(
         "--tracker-noise", help="range=MM,angle=URAD (spherical tracker model; default: "
                                 "robot.yaml tracker.noise, else σ = 0.01 mm)")] = None,
     model: Annotated[str, typer.Option(help="complete or u-ignored")] = "complete",
-    seed: Annotated[int, typer.Option(help="random seed of the candidate poses")] = 0,
+    seed: Annotated[int, typer.Option(min=0, max=MAX_SEED,
+                                      help="random seed of the candidate poses")] = 0,
     output: OutOpt = None,
 ) -> None:
     """Measurement poses the tracker can see, optimal for calibration.
@@ -170,9 +179,10 @@ def plan(
 
     outputs_not_inputs(output, robot)
     if noise is not None and tracker_noise is not None:
-        raise PrrucalError("give --noise or --tracker-noise, not both")
+        raise OptionError("give --noise or --tracker-noise, not both")
+    with option_value("--tracker-noise"):
+        model_noise = parse_tracker_noise(tracker_noise) if tracker_noise is not None else noise
     rb = read_robot(robot)
-    model_noise = parse_tracker_noise(tracker_noise) if tracker_noise is not None else noise
     with LazyProgress("selecting poses") as progress:
         table, rep = plan_table(rb, count, validation, model, seed, progress=progress,
                                 criterion=criterion, noise=model_noise, accuracy=accuracy,

@@ -10,7 +10,8 @@ from typing import TYPE_CHECKING, Annotated, Any
 import typer
 from rich.table import Table
 
-from ..errors import PrrucalError
+from ..errors import OptionError, PrrucalError
+from ..numbers import MAX_JOBS, MAX_POSES, MAX_SEED, MAX_TRIALS, NOISE_OR_ZERO, SCALE
 from .common import (
     INTERRUPTED,
     LazyProgress,
@@ -18,8 +19,10 @@ from .common import (
     RobotOpt,
     command,
     err,
+    option_value,
     outputs_not_inputs,
     read_robot,
+    within,
 )
 
 if TYPE_CHECKING:  # the CLI imports numpy, pandas and scipy only when a command runs
@@ -34,15 +37,17 @@ if TYPE_CHECKING:  # the CLI imports numpy, pandas and scipy only when a command
 def simulate(
     setpoints: Annotated[str, typer.Argument(help="setpoints CSV (e.g. from 'prrucal ik')")],
     robot: RobotOpt,
-    seed: Annotated[int, typer.Option(help="random seed of the virtual machine and noise")] = 0,
+    seed: Annotated[int, typer.Option(min=0, max=MAX_SEED,
+                                      help="random seed of the virtual machine and noise")] = 0,
     noise: Annotated[float | None, typer.Option(
+        callback=within(NOISE_OR_ZERO),
         help="isotropic tracker noise, 1-sigma per coordinate (mm); default 0.01, or "
              "robot.yaml tracker.noise when it has one")] = None,
     tracker_noise: Annotated[str | None, typer.Option(
         help="spherical tracker noise range=MM,angle=URAD (1-sigma along the beam, of each "
              "angle); wins over robot.yaml tracker.noise; not with --noise")] = None,
     error_scale: Annotated[float | None, typer.Option(
-        help="scale of the geometric errors (default 1)")] = None,
+        callback=within(SCALE), help="scale of the geometric errors (default 1)")] = None,
     no_u_defects: Annotated[bool, typer.Option("--no-u-defects",
                                                help="perfect U joints")] = False,
     machine: Annotated[Path | None, typer.Option(
@@ -66,16 +71,16 @@ def simulate(
     from ..virtual import simulate as sim
     from ..virtual.truth import load_machine, machine_truth
 
-    outputs_not_inputs((output, truth), setpoints, robot, machine)
-    outputs_not_inputs(truth, output)
-    rb = read_robot(robot)
-    sigma, spherical = noise_model(
-        rb, noise, None if tracker_noise is None else parse_tracker_noise(tracker_noise))
-    if error_scale is not None and error_scale < 0:
-        raise PrrucalError("--error-scale must be ≥ 0")
+    outputs_not_inputs({"--output": output, "--truth": truth}, setpoints, robot, machine)
+    if noise is not None and tracker_noise is not None:
+        raise OptionError("give --noise (isotropic) or --tracker-noise (spherical), not both")
+    with option_value("--tracker-noise"):
+        spherical = None if tracker_noise is None else parse_tracker_noise(tracker_noise)
     if machine is not None and (error_scale is not None or no_u_defects):
-        raise PrrucalError("--machine measures a saved machine: --error-scale and "
+        raise OptionError("--machine measures a saved machine: --error-scale and "
                            "--no-u-defects do not apply")
+    rb = read_robot(robot)
+    sigma, spherical = noise_model(rb, noise, spherical)
     sp = tables.read_setpoints(setpoints)
     if "reachable" in sp.columns:
         bad = sp["pose_id"][sp["reachable"].str.lower() == "false"].tolist()
@@ -126,15 +131,19 @@ def study(
     robot: Annotated[Path | None, typer.Option("--robot", "-r",
                                                help="robot.yaml (default: the sample robot)")
                      ] = None,
-    trials: Annotated[int, typer.Option(help="virtual machines per case")] = 20,
-    seed: Annotated[int, typer.Option(help="random seed")] = 0,
-    poses: Annotated[int, typer.Option(help="calibration poses per trial")] = 60,
-    noise: Annotated[float, typer.Option(help="tracker noise σ per coordinate (mm)")] = 0.01,
-    jobs: Annotated[int, typer.Option(help="parallel processes")] = 1,
+    trials: Annotated[int, typer.Option(min=2, max=MAX_TRIALS,
+                                        help="virtual machines per case")] = 20,
+    seed: Annotated[int, typer.Option(min=0, max=MAX_SEED, help="random seed")] = 0,
+    poses: Annotated[int, typer.Option(min=1, max=MAX_POSES,
+                                       help="calibration poses per trial")] = 60,
+    noise: Annotated[float, typer.Option(callback=within(NOISE_OR_ZERO),
+                                         help="tracker noise σ per coordinate (mm)")] = 0.01,
+    jobs: Annotated[int, typer.Option(min=1, max=MAX_JOBS, help="parallel processes")] = 1,
     scheduler: Annotated[str | None, typer.Option(
         help="run the trials on the Dask cluster of this scheduler (e.g. tcp://host:8786; "
              "needs prrucal[distributed])")] = None,
     u_scale: Annotated[float, typer.Option(
+        callback=within(SCALE),
         help="scale of the U-joint defects (1: ~0.08 mm and ~1 mrad)")] = 1.0,
     output: OutOpt = None,
 ) -> None:
@@ -147,11 +156,8 @@ def study(
     from ..model.robot import sample_robot_path
     from ..virtual import study as st
 
-    if trials < 2 or poses < 1 or noise < 0 or jobs < 1 or u_scale < 0:
-        raise PrrucalError("need --trials ≥ 2, --poses ≥ 1, --noise ≥ 0, --jobs ≥ 1, "
-                           "--u-scale ≥ 0")
     if scheduler is not None and jobs != 1:
-        raise PrrucalError("give --jobs or --scheduler, not both (the cluster has its workers)")
+        raise OptionError("give --jobs or --scheduler, not both (the cluster has its workers)")
     outputs_not_inputs(output, robot)
     if output is not None and output != "-":
         check_output(output)  # before the trials, not after

@@ -37,6 +37,7 @@ from ..fit.calibration import Calibration
 from ..io import load_yaml
 from ..model import kinematics as kin
 from ..model.robot import Robot
+from ..numbers import ANGLE, COORDINATE
 from .interpolation import TableGrid
 from .table_text import (  # noqa: F401  (the table as text: re-exported)
     csv_columns,
@@ -94,14 +95,15 @@ def _parse_axis(part: str) -> tuple[str, dict[str, float]]:
     if name not in AXES:
         raise PrrucalError(f"grid: unknown axis '{m['name']}' in '{part.strip()}' "
                            f"(use {', '.join(AXES)})")
+    allowed = COORDINATE if name == "z" else ANGLE
     if len(fields) == 1:
-        v = _value(fields[0], "value", part.strip())
+        v = allowed.check(_value(fields[0], "value", part.strip()), f"grid: {name}")
         return name, {"start": v, "stop": v, "step": 1.0}
     if len(fields) != 3:
         raise PrrucalError(f"grid: '{part.strip()}' has {len(fields)} numbers after '='; "
                            f"give {name}=start:stop:step (three) or {name}=value (one)")
-    start, stop, step = (_value(f, w, part.strip()) for f, w in
-                         zip(fields, ("start", "stop", "step"), strict=True))
+    start, stop, step = (allowed.check(_value(f, w, part.strip()), f"grid: {w} of {name}")
+                         for f, w in zip(fields, ("start", "stop", "step"), strict=True))
     if step <= 0:
         raise PrrucalError(f"grid: step of {name} must be > 0, got {step:g}")
     if start > stop:
