@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import errno
 import functools
+import math
 import os
 import re
 import sys
@@ -16,12 +17,64 @@ from typing import Any
 import yaml
 
 from .errors import PrrucalError
+from .numbers import ANY_NUMBER, first_non_finite
+
+MAX_INPUT_MB_ENV, MAX_INPUT_MB = "PRRUCAL_MAX_INPUT_MB", 256
+"""Largest input file, in MB (10^6 bytes): a larger one is refused as it is read, unless the
+environment variable raises the limit (docs/trust.md: Bounded reads)."""
+MAX_LINES_ENV, MAX_LINES = "PRRUCAL_MAX_LINES", 2_000_000
+"""Most lines (rows) of an input file, likewise."""
+_CHUNK = 1 << 20
+
+
+def _limit(env: str, default: int) -> int:
+    """The limit set by environment variable ``env`` (a positive number), else ``default``."""
+    text = os.environ.get(env, "").strip()
+    if not text:
+        return default
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and value >= 1):
+        raise PrrucalError(f"environment variable {env}={text!r}: expected a number ≥ 1")
+    return int(value)
+
+
+def _bounded(stream: Any, path: str | Path) -> bytes:
+    """Everything ``stream`` holds, read in chunks and refused as soon as it exceeds the byte
+    or line limit, or (unless it is UTF-16) holds a NUL byte: never after."""
+    max_bytes = _limit(MAX_INPUT_MB_ENV, MAX_INPUT_MB) * 1_000_000
+    max_lines = _limit(MAX_LINES_ENV, MAX_LINES)
+    chunks: list[bytes] = []
+    size = lines = 0
+    while chunk := stream.read(_CHUNK):
+        if not chunks and chunk.startswith((b"\xff\xfe", b"\xfe\xff")):
+            max_nul = math.inf  # UTF-16: NUL bytes are half its ASCII
+        elif not chunks:
+            max_nul = 0
+        if max_nul == 0 and b"\0" in chunk:
+            raise PrrucalError(f"binary data (a NUL byte at byte {size + chunk.index(0) + 1}):"
+                               " not a text file", path)
+        size, lines = size + len(chunk), lines + chunk.count(b"\n")
+        if size > max_bytes:
+            raise PrrucalError(f"larger than the input limit of {max_bytes // 1_000_000} MB: "
+                               f"refused (set {MAX_INPUT_MB_ENV} to raise it)", path)
+        if lines > max_lines:
+            raise PrrucalError(f"more than the input limit of {max_lines:,} lines: refused "
+                               f"(set {MAX_LINES_ENV} to raise it)", path)
+        chunks.append(chunk)
+    return b"".join(chunks)
 
 
 def read_bytes(path: str | Path) -> bytes:
-    """The bytes of ``path`` (``-``: standard input), with located errors."""
+    """The bytes of ``path`` (``-``: standard input), bounded (:func:`_bounded`), with
+    located errors."""
     try:
-        return sys.stdin.buffer.read() if str(path) == "-" else Path(path).read_bytes()
+        if str(path) == "-":
+            return _bounded(sys.stdin.buffer, "-")
+        with open(path, "rb") as fh:
+            return _bounded(fh, path)
     except FileNotFoundError:
         raise PrrucalError("file not found", path) from None
     except IsADirectoryError:
@@ -89,7 +142,11 @@ class _Builder:
                 raise self.fail(f"'{text:.40}' is not a decimal number (no hex, octal, "
                                 "underscores or sexagesimal; quote it if it is text)", node)
             if node.tag == _FLOAT_TAG:
-                return _yaml_float(text)
+                value = _yaml_float(text)
+                why = ANY_NUMBER.problem(value)
+                if why is not None:
+                    raise self.fail(f"{why} (the number policy: docs/trust.md)", node)
+                return value
             if abs(int(text)) > MAX_INT:
                 raise self.fail(f"integer {text[:20]}… is out of range (at most "
                                 f"{MAX_INT:.3g} in size)", node)
@@ -273,6 +330,10 @@ def dump_yaml(data: Any) -> str:
     """YAML text of plain data, keys in the given order: libyaml's C emitter when PyYAML has
     it (5× faster; the same text, except that a long quoted string with escapes may wrap at
     another place), else the pure-Python one."""
+    where = first_non_finite(data)
+    if where is not None:
+        raise PrrucalError(f"'{where}' is not a finite number: nothing written (please report "
+                           "it)")
     dumper = getattr(yaml, "CSafeDumper", yaml.SafeDumper)
     return yaml.dump(data, Dumper=dumper, sort_keys=False, default_flow_style=None, width=100,
                      allow_unicode=True)

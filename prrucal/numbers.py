@@ -81,8 +81,8 @@ ANGLE_SIZE = Range("an angle tolerance", 1e-6, 100.0, "mrad")
 ANGLE = Range("an angle", -360.0, 360.0, "deg", zero=True)
 """An angle in a file or option (a tilt, an orientation)."""
 SCALE = Range("a scale factor", 0.0, 100.0, "", zero=True)
-COVARIANCE = Range("a covariance or derived figure", -1e30, 1e30, "", zero=True)
-"""Any computed figure a file carries (covariances, condition numbers): finite."""
+ANY_NUMBER = Range("a number", -1e300, 1e300, "", zero=True)
+"""Any number of a file (a covariance, a condition number): finite, not a subnormal."""
 
 UNIT_RANGES = {"MM": NOISE, "URAD": ANGLE_NOISE, "MRAD": ANGLE_SIZE}
 """The range of a ``key=VALUE`` option field by the unit its form names (range=MM)."""
@@ -94,3 +94,21 @@ MAX_REPEAT = 100
 """Most visits of each repeated pose (ISO 9283 asks for 30)."""
 MAX_TRIALS = 100_000
 MAX_JOBS = 256
+
+
+def first_non_finite(data: Any, key: str = "") -> str | None:
+    """The key path (``fit.sigma``, ``nodes.3.x``) of the first non-finite float in plain
+    data (mappings, lists, numbers), or None: what a writer checks before writing."""
+    if isinstance(data, float):
+        return None if math.isfinite(data) else (key or "value")
+    if isinstance(data, dict):
+        items: Any = data.items()
+    elif isinstance(data, (list, tuple)):
+        items = enumerate(data)
+    else:
+        return None
+    for k, v in items:
+        found = first_non_finite(v, f"{key}.{k}" if key else str(k))
+        if found is not None:
+            return found
+    return None

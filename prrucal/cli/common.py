@@ -206,8 +206,14 @@ def write_report(output: str | None, as_json: bool, rep: Any,
     import json
 
     from ..io import write_text
+    from ..numbers import first_non_finite
 
     if as_json or (output is not None and output.endswith(".json")):
-        write_text(output, json.dumps(to_json(rep), indent=2) + "\n")
+        data = to_json(rep)
+        where = first_non_finite(data)
+        if where is not None:  # JSON has no inf or NaN: never write invalid JSON
+            raise PrrucalError(f"'{where}' is not a finite number: nothing written (please "
+                               "report it)")
+        write_text(output, json.dumps(data, indent=2, allow_nan=False) + "\n")
     else:
         write_text(output, "\n".join(summary_lines(rep)) + "\n")

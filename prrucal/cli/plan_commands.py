@@ -50,7 +50,10 @@ def check(
     from ..plan import check as ck
 
     outputs_not_inputs(output, robot_file)
-    write_report(output, as_json, ck.check(read_robot(robot_file)), ck.to_json, ck.summary_lines)
+    rb = read_robot(robot_file)
+    write_report(output, as_json, ck.check(rb), ck.to_json, ck.summary_lines)
+    if ck.unit_note(rb):
+        err.print(f"warning: {ck.unit_note(rb)}", markup=False, soft_wrap=True)
 
 
 # ---------------------------------------------------------------- ik / fk

@@ -40,6 +40,7 @@ import pandas as pd
 
 from ..errors import PrrucalError
 from ..model.robot import base_set
+from ..numbers import COORDINATE
 from .assign import Points
 from .sa_export import (
     Comments,
@@ -448,6 +449,17 @@ def _points(raw: pd.DataFrame, sig: Sequence[str], path: str) -> Points:
                   [""] * len(raw), extra.reset_index(drop=True))
 
 
+def _within_reach(points: Points, path: str, unit: str) -> None:
+    """Every coordinate, in mm, within the number policy's :data:`~prrucal.numbers.COORDINATE`
+    range (a tracker's reach): refused naming the line."""
+    bad = COORDINATE.first_bad(points.xyz)
+    if bad is not None:
+        row, axis = divmod(bad, 3)
+        why = COORDINATE.problem(float(points.xyz.ravel()[bad]))
+        raise PrrucalError(f"'{'xyz'[axis]}' in mm (file unit {unit}): {why}", path,
+                           points.lines[row])
+
+
 def readings(path: str, text: str, fmt: str = "auto", units: str | None = None,
              pattern: str | None = None, columns: str | None = None,
              known: Collection[str] = (), names: str | None = None
@@ -481,6 +493,7 @@ def readings(path: str, text: str, fmt: str = "auto", units: str | None = None,
     scale = unit_scale(unit)
     for r in {id(r.points): r for r in out}.values():
         r.points.xyz = r.points.xyz * scale
+        _within_reach(r.points, path, unit)
         for c in SIGMA_COLUMNS:
             if c in r.points.extra.columns:
                 r.points.extra[c] = r.points.extra[c].to_numpy(dtype=float) * scale

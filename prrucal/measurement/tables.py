@@ -6,8 +6,11 @@ line 1 unless preceded by blank or ``//`` lines) and never lets a csv/pandas/num
 Conventions shared by all tables:
 
 - the separator is detected from the header line: comma, semicolon or tab;
-- header names and cells are stripped of surrounding whitespace; required columns are matched
-  case-insensitively and renamed to their canonical spelling; extra columns are kept as text;
+- header names and cells are stripped of surrounding whitespace; the columns prrucal knows
+  (:data:`KNOWN_COLUMNS`, the required ones) are matched case-insensitively and renamed to
+  their canonical spelling (``SET`` is ``set``); extra columns are kept as text;
+- every number is finite and within its column's physical range (:data:`COLUMN_RANGES`,
+  the number policy of :mod:`prrucal.numbers`), refused with its cell named;
 - ``pose_id`` and ``target`` stay text (``007`` stays ``007``); a ``pose_id`` spelled ``base``
   or ``base-<tag>`` in any case is a reserved base-reference set and becomes lower case;
 - rows whose fields are all blank are skipped; trailing blank fields beyond the header and
@@ -37,6 +40,7 @@ import numpy as np
 from ..errors import PrrucalError
 from ..io import DECIMAL_NUMBER, atomic_write, read_text
 from ..model.robot import base_set
+from ..numbers import ANGLE, ANY_NUMBER, COORDINATE, NOISE, Range
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -45,6 +49,18 @@ SIGMA_COLUMNS = ("sx", "sy", "sz")
 """Optional per-point 1-sigma columns (tracker frame, mm)."""
 STRING_COLUMNS = ("pose_id", "target")
 SEPARATORS = (",", ";", "\t")
+KNOWN_COLUMNS = ("pose_id", "target", "d1", "d2", "d3", "x", "y", "z", "alpha", "beta",
+                 "gamma", "set", "flag", "targets", "reachable", "status", "condition",
+                 *SIGMA_COLUMNS, "source_name", "time", "temperature", "pressure", "humidity",
+                 "q0", "q1", "q2", "q3")
+"""Column names prrucal reads or writes: matched in any case."""
+COLUMN_RANGES: dict[str, Range] = {
+    **dict.fromkeys(("d1", "d2", "d3", "x", "y", "z"), COORDINATE),
+    **dict.fromkeys(("alpha", "beta", "gamma"), ANGLE),
+    **dict.fromkeys(SIGMA_COLUMNS, NOISE),
+}
+"""The physical range of a numeric column (in the file's unit); any other numeric column
+holds a finite number within :data:`ANY_NUMBER`."""
 _NONFINITE = re.compile(r"[+-]?(?:nan|inf|infinity)", re.IGNORECASE)
 _DECIMAL_COMMA = re.compile(r"[+-]?\d*,\d+")
 
@@ -309,6 +325,22 @@ def _match_required(raw: _Raw, named: list[int], required: Sequence[str],
     return found
 
 
+def _canonical_names(raw: _Raw, named: list[int], canonical: dict[int, str],
+                     optional: Sequence[str], path: str) -> list[str]:
+    """Every header name, a known one (required, optional or :data:`KNOWN_COLUMNS`) in its
+    canonical spelling; two columns of one name in different case are refused."""
+    known = {n.casefold(): n for n in (*KNOWN_COLUMNS, *optional)}
+    names = [canonical.get(j) or known.get(raw.header[j].casefold(), raw.header[j])
+             for j in range(len(raw.header))]
+    seen: dict[str, int] = {}
+    for j in named:
+        if names[j] in seen:
+            raise PrrucalError(f"duplicate column '{names[j]}' (columns {seen[names[j]] + 1} "
+                               f"and {j + 1}, in any case)", path, raw.header_line, j + 1)
+        seen[names[j]] = j
+    return names
+
+
 def _raise_missing(raw: _Raw, spare: list[int], missing: list[str], path: str) -> None:
     """Error for missing columns, suggesting a misspelled present column if one is close."""
     spare_names = {raw.header[j].casefold(): j for j in spare}
@@ -339,6 +371,18 @@ def _bad_number(text: str, name: str) -> str:
 
 
 def _numbers(values: list[str], name: str, column: int, ctx: _Context) -> np.ndarray:
+    """Floats of one column's cells within the column's range (:data:`COLUMN_RANGES`);
+    located errors for empty, non-numeric, non-finite or out-of-range cells."""
+    out = _floats(values, name, column, ctx)
+    allowed = COLUMN_RANGES.get(name, ANY_NUMBER)
+    bad = allowed.first_bad(out)
+    if bad is not None:
+        raise PrrucalError(f"'{name}': {allowed.problem(float(out[bad]))}", ctx.path,
+                           ctx.lines[bad], column)
+    return out
+
+
+def _floats(values: list[str], name: str, column: int, ctx: _Context) -> np.ndarray:
     """Floats of one column's cells; located errors for empty/non-numeric/non-finite cells."""
     empty = [i for i, text in enumerate(values) if not text] if "" in values else []
     fast = _fast_numbers([v for v in values if v] if empty else values)
@@ -429,7 +473,7 @@ def read_columns(
     raw = _split(read_text(path) if text is None else text, path, skip_prefix)
     named = _check_header(raw, path)
     canonical = _match_required(raw, named, required, path)
-    names = [canonical.get(j, raw.header[j]) for j in range(len(raw.header))]
+    names = _canonical_names(raw, named, canonical, optional_numeric, path)
     if not raw.lines:
         raise PrrucalError("no data rows (the file has only a header)", path, raw.header_line)
     named_set = set(named)
@@ -564,10 +608,11 @@ def read_measurements(path: str | Path) -> pd.DataFrame:
 
 
 def _cells(values: Any, float_format: str) -> list[str]:
-    """Text of a column's cells: floats formatted, NaN/None empty."""
+    """Text of a column's cells: floats formatted, NaN/None empty; a non-finite float is
+    never written (empty: no value)."""
     array = np.asarray(values)
     if array.dtype.kind == "f":
-        return ["" if math.isnan(v) else float_format % v for v in array.tolist()]
+        return [float_format % v if math.isfinite(v) else "" for v in array.tolist()]
     return ["" if v is None or (isinstance(v, float) and math.isnan(v)) else str(v)
             for v in array.tolist()]
 

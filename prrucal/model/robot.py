@@ -19,6 +19,7 @@ import numpy as np
 
 from ..errors import PrrucalError
 from ..io import Marks, load_yaml, read_text
+from ..numbers import LENGTH
 
 BASE = "base"
 """The reserved ``pose_id`` of base-reference rows."""
@@ -401,6 +402,9 @@ def parse_robot(data: Any, marks: Marks, path: str) -> Robot:
         raise r.fail(("name",), "must be a non-empty name")
     g = {k: r.number(("geometry", k), positive=True)
          for k in ("base_radius", "platform_radius", "link1", "link2", "reference_height")}
+    for k, v in g.items():
+        if LENGTH.problem(v) is not None:
+            raise r.fail(("geometry", k), LENGTH.problem(v))
     if g["link1"] <= abs(g["base_radius"] - g["platform_radius"]):
         raise r.fail(("geometry", "link1"),
                      f"must exceed |base_radius − platform_radius| = "

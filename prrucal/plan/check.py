@@ -29,6 +29,12 @@ DEFAULT_SIGMA = 0.01
 SOFT_CUT = 1.5
 """Pivots within this factor of the identifiability threshold make the cut a close call."""
 FLAT_REFERENCES = 0.1
+COLLINEAR_TARGETS = 1e-3
+"""Three or more targets whose second principal spread is below this fraction of the first
+lie on a line (to within a thousandth of their extent): refused, they fix no rotation about it."""
+METRE_LENGTH, INCH_LENGTH = 2.0, 40.0
+"""A robot.yaml whose largest geometry length (mm) is below these reads like metres or inches
+(a laser tracker's nests alone are 12-38 mm across)."""
 """Base references whose second principal spread is below this fraction of the first are
 nearly collinear: they fix the rotation about their line poorly."""
 
@@ -179,8 +185,7 @@ def references(robot: Robot) -> References:
     """Spread of the base references and the 1-sigma error of their rigid fit."""
     p = robot.base_reference_array
     gaps = np.linalg.norm(p[:, None] - p[None], axis=-1)
-    sv = np.linalg.svd(p - p.mean(axis=0), compute_uv=False)
-    flat = float(sv[1] / sv[0]) if sv[0] > 0 else 0.0
+    flat = flatness(p)
     noise, sigma, text = _noise(robot)
     out = References(len(p), float(gaps.max()), flat, text)
     if len(p) < 3 or flat < 1e-9:
@@ -200,7 +205,9 @@ def references(robot: Robot) -> References:
 
 
 def check(robot: Robot) -> CheckReport:
-    """Everything `prrucal check` reports; raises when no pose of the limits is reachable."""
+    """Everything `prrucal check` reports; raises when no pose of the limits is reachable or
+    the targets lie on a line."""
+    _targets_spread(robot)
     solved = solve_grid(robot)
     ws = workspace(robot, solved)
     if ws.reachable == 0:
@@ -213,9 +220,39 @@ def check(robot: Robot) -> CheckReport:
     return report
 
 
+def flatness(points: np.ndarray) -> float:
+    """Second over first principal spread of points about their centroid (0: collinear)."""
+    s = np.linalg.svd(points - points.mean(axis=0), compute_uv=False)
+    return float(s[1] / s[0]) if s[0] > 0 else 0.0
+
+
+def _targets_spread(robot: Robot) -> None:
+    """Refuse three or more targets on a line, by the relative :data:`COLLINEAR_TARGETS`."""
+    if len(robot.targets) < 3:
+        return
+    flat = flatness(robot.target_array)
+    if flat < COLLINEAR_TARGETS:
+        raise PrrucalError(f"'targets': {', '.join(robot.targets)} lie on a line (second over "
+                           f"first principal spread {flat:.2g}, below {COLLINEAR_TARGETS:g}): "
+                           "they fix no rotation about it; place a target off that line",
+                           robot.source)
+
+
+def unit_note(robot: Robot) -> str | None:
+    """A warning when robot.yaml's lengths look like metres or inches, not mm."""
+    largest = max(robot.base_radius, robot.platform_radius, robot.link1, robot.link2,
+                  robot.reference_height)
+    for limit, unit, factor in ((METRE_LENGTH, "metres", 1000), (INCH_LENGTH, "inches", 25.4)):
+        if largest < limit:
+            return (f"the largest geometry length is {largest:g}: robot.yaml looks "
+                    f"like it is in {unit}, and prrucal reads millimetres (multiply every "
+                    f"length by {factor:g})")
+    return None
+
+
 def _notes(robot: Robot, report: CheckReport) -> list[str]:
     """Warnings a user should act on before measuring."""
-    notes = []
+    notes = [n for n in (unit_note(robot),) if n]
     ws, refs = report.workspace, report.references
     if ws.fraction < 0.5:
         notes.append(f"only {100 * ws.fraction:.0f} % of the z × α × β box is reachable: "
