@@ -134,7 +134,7 @@ class _Builder:
         return PrrucalError(message, self.path, node.start_mark.line + 1,
                             node.start_mark.column + 1)
 
-    def scalar(self, node: yaml.ScalarNode) -> Any:
+    def scalar(self, node: yaml.ScalarNode, key: tuple = ()) -> Any:
         if node.tag in (_INT_TAG, _FLOAT_TAG):
             text = node.value.strip()
             pattern = _DECIMAL_INT if node.tag == _INT_TAG else _DECIMAL_FLOAT
@@ -145,7 +145,8 @@ class _Builder:
                 value = _yaml_float(text)
                 why = ANY_NUMBER.problem(value)
                 if why is not None:
-                    raise self.fail(f"{why} (the number policy: docs/trust.md)", node)
+                    name = ".".join(str(k) for k in key) or "value"
+                    raise self.fail(f"'{name}': {why} (the number policy: docs/trust.md)", node)
                 return value
             if abs(int(text)) > MAX_INT:
                 raise self.fail(f"integer {text[:20]}… is out of range (at most "
@@ -155,7 +156,7 @@ class _Builder:
             return node.value
         return self.scalars.construct_object(node)
 
-    def build(self, node: yaml.Node) -> Any:
+    def build(self, node: yaml.Node, key: tuple = ()) -> Any:
         self.budget -= 1
         if self.budget < 0:
             raise self.fail("the YAML aliases expand to far more than the file holds "
@@ -170,11 +171,11 @@ class _Builder:
                 k = self.scalar(knode)
                 if k in out:
                     raise self.fail(f"duplicate key '{k}'", knode)
-                out[k] = self.build(vnode)
+                out[k] = self.build(vnode, (*key, k))
             return out
         if isinstance(node, yaml.SequenceNode):
-            return [self.build(v) for v in node.value]
-        return self.scalar(node)
+            return [self.build(v, (*key, i)) for i, v in enumerate(node.value)]
+        return self.scalar(node, key)
 
 
 class Marks:

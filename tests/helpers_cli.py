@@ -2,13 +2,18 @@
 
 from __future__ import annotations
 
+import contextlib
+import io
 import os
 import shutil
+import sys
 from pathlib import Path
+from types import SimpleNamespace
 
 from typer.testing import CliRunner
 
 from prrucal.cli import app
+from prrucal.cli.app import main
 
 SAMPLE = Path(__file__).resolve().parent.parent / "sample_data" / "robot.yaml"
 runner = CliRunner()
@@ -17,6 +22,26 @@ runner = CliRunner()
 def run(*args: object, input: str | None = None):
     """Invoke ``prrucal ARGS`` in-process; Path arguments are passed as text."""
     return runner.invoke(app, [str(a) for a in args], input=input)
+
+
+def run_main(*args: object, input: str | None = None) -> SimpleNamespace:
+    """``prrucal ARGS`` through the console entry point itself, in-process: the option
+    parser's errors are one line as the user sees them (CliRunner prints click's usage box
+    instead). Returns ``exit_code``, ``stdout``, ``stderr``, ``exception`` (None)."""
+    out, err = io.StringIO(), io.StringIO()
+    stdin = io.TextIOWrapper(io.BytesIO((input or "").encode()), encoding="utf-8")
+    saved = sys.argv, sys.stdin
+    sys.argv, sys.stdin = ["prrucal", *map(str, args)], stdin
+    try:
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            main()
+        code = 0
+    except SystemExit as exc:
+        code = exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
+    finally:
+        sys.argv, sys.stdin = saved
+    return SimpleNamespace(exit_code=code, stdout=out.getvalue(), stderr=err.getvalue(),
+                           exception=None)
 
 
 def ok(result):

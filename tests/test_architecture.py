@@ -1,8 +1,9 @@
 """The package layout: stage folders, imports only downwards, no cycle, no oversized module.
 
-Stages, bottom to top (README: Architecture): the shared base (errors, io, numbers, options) ← model ←
-measurement ← fit ← plan | deliver ← virtual ← cli | api. A module may import its own
-stage and the stages below it; plan and deliver never import each other, nor cli and api.
+Stages, bottom to top (README: Architecture): the shared base (errors, io, numbers,
+options) ← model ← measurement ← fit ← plan | deliver ← virtual ← cli | api. A module may
+import its own stage and the stages below it; plan and deliver never import each other, nor
+cli and api.
 """
 
 from __future__ import annotations

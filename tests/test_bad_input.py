@@ -18,7 +18,7 @@ import tempfile
 from pathlib import Path
 
 import pytest
-from helpers_cli import SAMPLE, error_line, ok, run
+from helpers_cli import SAMPLE, error_line, ok, run, run_main
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -49,10 +49,12 @@ def nothing_written(folder: Path = Path("out")) -> None:
 
 def bad(*args: object, file: str | None = None, line: int | None = None,
         column: int | None = None, has: tuple[str, ...] = (), output: bool = True,
-        input: str | None = None) -> str:
-    """Run a command that must fail on bad input; checks the message and the output folder."""
-    result = run(*args, *(["-o", OUT] if output else []), input=input)
-    message = error_line(result)
+        input: str | None = None, code: int = 1) -> str:
+    """Run a command that must fail on bad input (``code`` 1) or a bad option (2); checks the
+    message and the output folder."""
+    runner = run if code == 1 else run_main
+    result = runner(*args, *(["-o", OUT] if output else []), input=input)
+    message = error_line(result, code)
     if file is not None:
         located(message, file, line, column)
     for text in has:
@@ -547,7 +549,7 @@ def test_unreachable_poses_are_flagged_not_dropped(ws):
 
 
 def test_fk_keeps_setpoints_without_a_pose(ws):
-    put("sp2.csv", "pose_id,d1,d2,d3\nS1,115,115,115\nFAR,1e6,0,0\nS3,120,110,118\n")
+    put("sp2.csv", "pose_id,d1,d2,d3\nS1,115,115,115\nFAR,9000,0,0\nS3,120,110,118\n")
     result = ok(run("fk", *R, "sp2.csv"))
     rows = [line.split(",") for line in result.stdout.splitlines()]
     status = rows[0].index("status")
@@ -628,12 +630,13 @@ def test_message_shows_the_file_name_verbatim(ws):
 
 
 def test_model_bogus(ws):
-    bad("identify", *R, "measurements.csv", "--model", "bogus", has=("bogus", "u-ignored"))
-    bad("plan", *R, "--count", 12, "--model", "bogus", has=("bogus", "u-ignored"))
+    bad("identify", *R, "measurements.csv", "--model", "bogus", has=("bogus", "u-ignored"),
+        code=2)
+    bad("plan", *R, "--count", 12, "--model", "bogus", has=("bogus", "u-ignored"), code=2)
 
 
 def test_solver_bogus(ws):
-    bad("identify", *R, "measurements.csv", "--solver", "bogus", has=("bogus", "tls"))
+    bad("identify", *R, "measurements.csv", "--solver", "bogus", has=("bogus", "tls"), code=2)
 
 
 def test_format_bogus(ws):
@@ -656,7 +659,8 @@ def test_set_that_does_not_exist(ws):
                                   ["plan", "--count", "5", "--validation", "-1"],
                                   ["plan", "--count", "100000"]])
 def test_bad_numeric_options(ws, args):
-    bad(args[0], *R, *args[1:])
+    code = 1 if args[-1] == "100000" else 2  # a count allowed, but more than the workspace has
+    bad(args[0], *R, *args[1:], code=code)
 
 
 def _few_poses(n: int) -> str:
@@ -692,14 +696,14 @@ def test_identify_unreachable_setpoints_names_file_and_pose(ws):
     for line in lines:
         f = line.split(",")
         if f[0] == pid:
-            f[2] = "1000000"
+            f[2] = "9000"
         out.append(",".join(f))
     put("meas2.csv", "\n".join(out) + "\n")
     bad("identify", *R, "meas2.csv", file="meas2.csv", has=(pid,))
 
 
 def test_simulate_unreachable_setpoints_names_the_file(ws):
-    put("sp2.csv", "pose_id,d1,d2,d3\nS1,115,115,115\nFAR,1e6,0,0\n")
+    put("sp2.csv", "pose_id,d1,d2,d3\nS1,115,115,115\nFAR,9000,0,0\n")
     bad("simulate", *R, "sp2.csv", file="sp2.csv", has=("FAR",))
 
 
@@ -725,17 +729,17 @@ def test_identify_with_a_displaced_base_reference(ws):
     "z=380:420:10:5,alpha=0,beta=0", "z=380..420,alpha=0,beta=0", "z:380:420:10",
 ])
 def test_grid_malformed(ws, grid):
-    bad("compensate", *R, "-c", "cal.yaml", "--grid", grid, has=("grid",))
+    bad("compensate", *R, "-c", "cal.yaml", "--grid", grid, has=("--grid",), code=2)
 
 
 def test_grid_with_an_overflowing_range(ws):
     bad("compensate", *R, "-c", "cal.yaml", "--grid", "z=-1e308:1e308:1e307,alpha=0,beta=0",
-        has=("grid",))
+        has=("--grid",), code=2)
 
 
 def test_grid_message_quotes_the_grid_verbatim(ws):
     bad("compensate", *R, "-c", "cal.yaml", "--grid", "z=a:b:c,alpha=0,beta=0",
-        has=("z=a:b:c",))
+        has=("z=a:b:c",), code=2)
 
 
 @pytest.mark.parametrize("case", ["compensate", "validate"])
@@ -754,7 +758,7 @@ def test_no_python_warnings_on_stderr(ws, case):
         args = ["validate", *R, "-c", "cal.yaml", "meas2.csv"]
     proc = subprocess.run([*_console_script(), *args], capture_output=True, text=True,
                           timeout=120)
-    assert proc.returncode in (0, 1), proc.stderr
+    assert proc.returncode in (0, 1, 2), proc.stderr
     assert "Warning" not in proc.stderr, proc.stderr
 
 

@@ -19,7 +19,7 @@ import numpy as np
 import pandas as pd
 import pytest
 import yaml
-from helpers_cli import SAMPLE, error_line, ok, run
+from helpers_cli import SAMPLE, error_line, ok, run, run_main
 
 
 def read_csv(path: Path | str) -> pd.DataFrame:
@@ -146,9 +146,9 @@ def test_ik_keeps_unreachable_poses(tmp_path):
 
 def test_ik_flags_poses_outside_the_workspace_limits(tmp_path):
     poses = tmp_path / "poses.csv"
-    poses.write_text("pose_id,z,alpha,beta\nIN,400,0,0\nA60,400,60,0\nA720,400,720,0\n")
+    poses.write_text("pose_id,z,alpha,beta\nIN,400,0,0\nA60,400,60,0\nA350,400,350,0\n")
     sp = read_csv_text(ok(run("ik", "--robot", SAMPLE, poses)).stdout)
-    assert sp["pose_id"].tolist() == ["IN", "A60", "A720"]
+    assert sp["pose_id"].tolist() == ["IN", "A60", "A350"]
     assert sp["reachable"].tolist() == ["true", "false", "false"]
 
 
@@ -386,7 +386,7 @@ def test_compensate_needs_exactly_one_of_poses_and_grid(flow, tmp_path, how):
     args = ["compensate", "--robot", flow.robot, "-c", flow.cal, "-o", out]
     if how == "both":
         args += [flow.poses, "--grid", "z=400,alpha=0,beta=0"]
-    line = error_line(run(*args))
+    line = error_line(run(*args), code=2)
     assert "--grid" in line
     assert not out.exists()
 
@@ -492,6 +492,6 @@ def test_identify_noise_prior_tolerance_options(flow, tmp_path):
                                     ("--actuator-noise", "-1")])
 def test_identify_bad_sizes_refused(flow, tmp_path, option):
     out = tmp_path / "cal.yaml"
-    line = error_line(run("identify", "--robot", flow.robot, flow.meas, "--set",
-                          "calibration", *option, "-o", out))
+    line = error_line(run_main("identify", "--robot", flow.robot, flow.meas, "--set",
+                               "calibration", *option, "-o", out), code=2)
     assert option[0] in line and not out.exists()

@@ -135,7 +135,7 @@ def test_aliases_within_the_budget_still_work(tmp_path):
 @pytest.mark.parametrize(("value", "match"), [
     ("1" + "0" * 400, "out of range"), ("0x1F", "not a decimal"), ("0o17", "must be a number"),
     ("012", "not a decimal"), ("1_000.5", "not a decimal"), ("1:30", "not a decimal"),
-    ("1.0e+308", "within ±1e+06"), ("'250.0'", "must be a number"),
+    ("1.0e+308", "is outside"), ("'250.0'", "must be a number"),
 ])
 def test_robot_numbers_are_decimal_and_in_range(folder, tmp_path, value, match):
     text = (folder / "robot.yaml").read_text()
@@ -178,4 +178,4 @@ def test_a_sigma_below_a_nanometre_is_refused(folder, tmp_path):
     rows[5] = lines[6] + ",1e-200,0.01,0.01"
     (tmp_path / "m.csv").write_text("\n".join([header, *rows]) + "\n")
     line = error_line(run("identify", tmp_path / "m.csv", "-r", folder / "robot.yaml"))
-    assert ":7:" in line and "sx must be a positive 1-sigma" in line
+    assert ":7:" in line and "'sx': 1e-200 is outside 1e-06..10 mm" in line

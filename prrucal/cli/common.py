@@ -12,7 +12,6 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any, TypeVar
 
-import click
 import typer
 from rich.console import Console
 
@@ -165,7 +164,7 @@ def within(allowed: Range) -> Callable[[Any, Any, Any], Any]:
     def check(ctx: Any, param: Any, value: Any) -> Any:
         why = None if value is None else allowed.problem(value)
         if why is not None:
-            raise click.BadParameter(why, ctx, param)
+            raise typer.BadParameter(why, ctx, param)
         return value
     return check
 

@@ -176,11 +176,16 @@ def plan(
     I-optimal (predicted workspace RMS, the default) or D-optimal (Sun & Hollerbach's O1)
     calibration poses, plus validation and repeated poses.
     """
+    from ..fit.identifiability import MODELS
     from ..measurement import tables
     from ..measurement.noise import parse_tracker_noise
     from ..plan.plan import plan_table
 
     outputs_not_inputs(output, robot)
+    if model not in MODELS:
+        raise OptionError(f"--model must be one of {', '.join(MODELS)}, not '{model}'")
+    if criterion not in ("i", "d"):
+        raise OptionError(f"--criterion must be i or d, not '{criterion}'")
     if noise is not None and tracker_noise is not None:
         raise OptionError("give --noise or --tracker-noise, not both")
     with option_value("--tracker-noise"):

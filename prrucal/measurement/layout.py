@@ -455,9 +455,11 @@ def _within_reach(points: Points, path: str, unit: str) -> None:
     bad = COORDINATE.first_bad(points.xyz)
     if bad is not None:
         row, axis = divmod(bad, 3)
-        why = COORDINATE.problem(float(points.xyz.ravel()[bad]))
-        raise PrrucalError(f"'{'xyz'[axis]}' in mm (file unit {unit}): {why}", path,
-                           points.lines[row])
+        value = float(points.xyz.ravel()[bad])
+        hint = "" if unit == "mm" or COORDINATE.problem(value / UNITS[unit]) else \
+            "; if the file is in mm, give --units mm"
+        raise PrrucalError(f"'{'xyz'[axis]}' in mm (file unit {unit}): "
+                           f"{COORDINATE.problem(value)}{hint}", path, points.lines[row])
 
 
 def readings(path: str, text: str, fmt: str = "auto", units: str | None = None,

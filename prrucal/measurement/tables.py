@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import csv
 import dataclasses
-import difflib
 import io as _io
 import math
 import re
@@ -41,19 +40,19 @@ from ..errors import PrrucalError
 from ..io import DECIMAL_NUMBER, atomic_write, read_text
 from ..model.robot import base_set
 from ..numbers import ANGLE, ANY_NUMBER, COORDINATE, NOISE, Range
+from .headers import (  # noqa: F401  (SIGMA_COLUMNS, KNOWN_COLUMNS: re-exported)
+    KNOWN_COLUMNS,
+    SIGMA_COLUMNS,
+    canonical_names,
+    match_required,
+    named_columns,
+)
 
 if TYPE_CHECKING:
     import pandas as pd
 
-SIGMA_COLUMNS = ("sx", "sy", "sz")
-"""Optional per-point 1-sigma columns (tracker frame, mm)."""
 STRING_COLUMNS = ("pose_id", "target")
 SEPARATORS = (",", ";", "\t")
-KNOWN_COLUMNS = ("pose_id", "target", "d1", "d2", "d3", "x", "y", "z", "alpha", "beta",
-                 "gamma", "set", "flag", "targets", "reachable", "status", "condition",
-                 *SIGMA_COLUMNS, "source_name", "time", "temperature", "pressure", "humidity",
-                 "q0", "q1", "q2", "q3")
-"""Column names prrucal reads or writes: matched in any case."""
 COLUMN_RANGES: dict[str, Range] = {
     **dict.fromkeys(("d1", "d2", "d3", "x", "y", "z"), COORDINATE),
     **dict.fromkeys(("alpha", "beta", "gamma"), ANGLE),
@@ -273,21 +272,6 @@ def _csv_records(lines: list[str], start: int, sep: str, path: str,
     return records
 
 
-def _check_header(raw: _Raw, path: str) -> list[int]:
-    """Indices of named header columns; errors on duplicate names."""
-    seen: dict[str, int] = {}
-    named = []
-    for j, name in enumerate(raw.header):
-        if not name:
-            continue
-        if name in seen:
-            raise PrrucalError(f"duplicate column '{name}' (also column {seen[name] + 1})",
-                               path, raw.header_line, j + 1)
-        seen[name] = j
-        named.append(j)
-    return named
-
-
 def _fit_row(row: list[str], raw: _Raw, named: set[int], line: int, path: str) -> list[str]:
     """The row with exactly one field per header column, or a field-count error."""
     n = len(raw.header)
@@ -304,60 +288,6 @@ def _fit_row(row: list[str], raw: _Raw, named: set[int], line: int, path: str) -
             raise PrrucalError(f"value {_show(cell.strip())} in a column without a name",
                                path, line, j + 1)
     return [f.strip() for f in row]
-
-
-def _match_required(raw: _Raw, named: list[int], required: Sequence[str],
-                    path: str) -> dict[int, str]:
-    """Map header index → canonical name for the required columns (case-insensitive)."""
-    found: dict[int, str] = {}
-    missing = []
-    for name in required:
-        hits = [j for j in named if raw.header[j].casefold() == name.casefold()]
-        if len(hits) > 1:
-            raise PrrucalError(f"duplicate column '{name}' (columns {hits[0] + 1} and "
-                               f"{hits[1] + 1})", path, raw.header_line, hits[1] + 1)
-        if hits:
-            found[hits[0]] = name
-        else:
-            missing.append(name)
-    if missing:
-        _raise_missing(raw, [j for j in named if j not in found], missing, path)
-    return found
-
-
-def _canonical_names(raw: _Raw, named: list[int], canonical: dict[int, str],
-                     optional: Sequence[str], path: str) -> list[str]:
-    """Every header name, a known one (required, optional or :data:`KNOWN_COLUMNS`) in its
-    canonical spelling; two columns of one name in different case are refused."""
-    known = {n.casefold(): n for n in (*KNOWN_COLUMNS, *optional)}
-    names = [canonical.get(j) or known.get(raw.header[j].casefold(), raw.header[j])
-             for j in range(len(raw.header))]
-    seen: dict[str, int] = {}
-    for j in named:
-        if names[j] in seen:
-            raise PrrucalError(f"duplicate column '{names[j]}' (columns {seen[names[j]] + 1} "
-                               f"and {j + 1}, in any case)", path, raw.header_line, j + 1)
-        seen[names[j]] = j
-    return names
-
-
-def _raise_missing(raw: _Raw, spare: list[int], missing: list[str], path: str) -> None:
-    """Error for missing columns, suggesting a misspelled present column if one is close."""
-    spare_names = {raw.header[j].casefold(): j for j in spare}
-    for name in missing:
-        close = difflib.get_close_matches(name.casefold(), list(spare_names), n=1, cutoff=0.6)
-        if close:
-            j = spare_names[close[0]]
-            raise PrrucalError(f"missing column '{name}' (found '{raw.header[j]}' — "
-                               f"misspelled?)", path, raw.header_line, j + 1)
-    names = ", ".join(f"'{m}'" for m in missing)
-    present = ", ".join(h for h in raw.header if h) or "none"
-    hint = ""
-    if len([h for h in raw.header if h]) == 1:
-        hint = "; separate columns with commas, semicolons or tabs"
-    plural = "s" if len(missing) > 1 else ""
-    raise PrrucalError(f"missing column{plural} {names} (found: {present}){hint}", path,
-                       raw.header_line)
 
 
 def _bad_number(text: str, name: str) -> str:
@@ -471,9 +401,10 @@ def read_columns(
     """
     path = str(path)
     raw = _split(read_text(path) if text is None else text, path, skip_prefix)
-    named = _check_header(raw, path)
-    canonical = _match_required(raw, named, required, path)
-    names = _canonical_names(raw, named, canonical, optional_numeric, path)
+    named = named_columns(raw.header, raw.header_line, path)
+    canonical = match_required(raw.header, raw.header_line, named, required, path)
+    names = canonical_names(raw.header, raw.header_line, named, canonical, optional_numeric,
+                            path)
     if not raw.lines:
         raise PrrucalError("no data rows (the file has only a header)", path, raw.header_line)
     named_set = set(named)
