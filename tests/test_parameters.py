@@ -23,6 +23,7 @@ from helpers_sim import held_out_errors, machine_measurements, model_measurement
 from prrucal.deliver.validate import to_json, validate
 from prrucal.errors import PrrucalError
 from prrucal.fit import calibration as cal
+from prrucal.fit import limits as lim
 from prrucal.fit.identifiability import Sizes, candidate_parameters
 from prrucal.fit.identify import identify
 from prrucal.measurement.measurements import Measurements
@@ -60,7 +61,9 @@ def _noisy_base(robot: Robot, machine: sim.VirtualMachine, d: np.ndarray, seed: 
 def test_robot_yaml_tolerances_keep_every_deviation_plausible(robot, tolerance, split):
     """With robot.yaml tolerances as the prior: every deviation within 4 tolerances, and the
     held-out accuracy within 5 % of the unregularised fit's (or better), on hidden machines;
-    the right prior draws no warning."""
+    the right prior draws no warning. Without it, the minimum-norm estimate of the weakly
+    determined directions keeps every deviation within a few tolerances too (the
+    unregularised least-squares values reached 80 tolerances here)."""
     sizes = np.array([tolerance.angle if p.is_angle else tolerance.length
                       for p in kin.Model.nominal(robot).catalogue])
     for seed in (0, 1, 2):
@@ -69,7 +72,7 @@ def test_robot_yaml_tolerances_keep_every_deviation_plausible(robot, tolerance, 
         free = identify(robot, meas)
         map_ = identify(robot, meas, prior=tolerance)
         assert np.all(np.abs(map_.model.deviation) <= 4 * sizes)
-        assert np.abs(free.model.deviation / sizes).max() > 4  # the problem is real
+        assert np.all(np.abs(free.model.deviation) <= 8 * sizes)
         e_free = held_out_errors(free.model, machine, split[1])[0]
         e_map = held_out_errors(map_.model, machine, split[1])[0]
         assert e_map <= 1.05 * e_free
@@ -239,9 +242,12 @@ def test_cli_prior_none_and_fix(tmp_path):
     assert math.isfinite(data["fit"]["sigma"])
 
 
-def test_diverging_fit_names_the_points(robot, split):
+def test_diverging_fit_names_the_points(robot, split, monkeypatch):
     """Issue 20 item 10: half the points grossly wrong (1–50 mm) make the iteration leave the
-    workspace; the refusal names the points with the largest residuals (the ones moved)."""
+    workspace; the refusal names the points with the largest residuals (the ones moved).
+    The minimum-norm steps of a fit without a prior keep this one inside (it converges);
+    plain least-squares steps (no direction weak) still leave it."""
+    monkeypatch.setattr(lim, "WEAK_SE", np.inf)
     machine = sim.make_machine(robot, np.random.default_rng(0))
     meas = machine_measurements(robot, machine, split[0][:40], np.random.default_rng(1), NOISE)
     rng = np.random.default_rng(5)

@@ -18,8 +18,14 @@ from scipy.spatial.transform import Rotation
 from prrucal.deliver import validate as validate_mod
 from prrucal.errors import PrrucalError
 from prrucal.fit import calibration as cal_mod
+from prrucal.fit import limits as lim
 from prrucal.fit import uncertainty as unc
-from prrucal.fit.identifiability import reference_poses
+from prrucal.fit.identifiability import (
+    candidate_parameters,
+    column_scale,
+    reference_poses,
+    structural_identifiability,
+)
 from prrucal.fit.identify import identify
 from prrucal.io import dump_yaml
 from prrucal.measurement.measurements import Measurements, from_table
@@ -209,6 +215,19 @@ def monte_carlo(robot: Robot, reps: int, n_cal: int, n_val: int, noise: float = 
     return (np.array(pose_err), J_pose), (np.array(target_err), J_seen), cov
 
 
+def determined(cov: np.ndarray, robot: Robot) -> tuple[np.ndarray, int]:
+    """``cov`` of the structural unknowns (parameters then REG.*) without its eigen-directions
+    of the scaled unknowns (1 mm, 1 mrad) whose standard error exceeds limits.WEAK_SE, and
+    how many those are."""
+    idx = candidate_parameters(kin.Model.nominal(robot), "complete")
+    scale = column_scale(kin.Model.nominal(robot), idx, True)
+    sel = structural_identifiability(robot, "complete", False).identified
+    s = scale[np.concatenate([sel, idx.size + np.arange(6)])]
+    lam, V = np.linalg.eigh(cov / np.outer(s, s))
+    keep = lam <= lim.WEAK_SE**2
+    return (V[:, keep] * lam[keep]) @ V[:, keep].T * np.outer(s, s), int(np.sum(~keep))
+
+
 def whitened(E: np.ndarray, J: np.ndarray, cov: np.ndarray, rank: int) -> np.ndarray:
     """Errors E (R, n) on the ``rank`` leading eigenvectors of J·C·Jᵀ, each divided by its √λ
     (after checking a gap of more than 100 between those eigenvalues and the rest)."""
@@ -231,13 +250,19 @@ def test_propagated_uncertainty_matches_monte_carlo(sample_robot):
     RMS is only checked within the band 0.7–1.4 of issue 10.
 
     Every target is seen (no tracker section): with 15 poses the weakest combinations stay
-    linear over the noise. Thinned by the sample tracker's visibility, 15 poses are too few
-    for that (mean z² 1.29, the excess in the weakest directions), 25 are enough (1.03).
+    linear over the noise. A few directions have standard errors of 10–125 mm (beyond
+    limits.WEAK_SE): a fit without a prior leaves them at minimum norm, so the estimator's
+    spread is the covariance without them (:func:`determined`) and its errors have a constant
+    part (those directions' true values), removed by centring the repetitions (mean z² then
+    (R − 1)/R of the uncentred one's).
     """
     robot = dataclasses.replace(sample_robot, tracker=None)
     (E, J), (E_seen, J_seen), cov = monte_carlo(robot, reps=16, n_cal=15, n_val=12)
-    assert abs(np.mean(whitened(E, J, cov, 48) ** 2) - 1.0) < 0.15
-    assert abs(np.mean(whitened(E_seen, J_seen, cov, 48) ** 2) - 1.0) < 0.15
+    E, E_seen = E - E.mean(axis=0), E_seen - E_seen.mean(axis=0)
+    cov, weak = determined(cov, sample_robot)
+    cov, rank = cov * 15 / 16, 48 - weak
+    assert abs(np.mean(whitened(E, J, cov, rank) ** 2) - 1.0) < 0.15
+    assert abs(np.mean(whitened(E_seen, J_seen, cov, rank) ** 2) - 1.0) < 0.15
     z_coord = E / np.sqrt(np.diag(J @ cov @ J.T))
     assert 0.7 < np.sqrt(np.mean(z_coord**2)) < 1.4
 

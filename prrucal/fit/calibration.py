@@ -24,6 +24,7 @@ from ..measurement.registration import Registration
 from ..model import kinematics as kin
 from ..model.error_model import REGISTRATION_NAMES
 from ..model.robot import Robot, canonical, content_sha256, differences
+from .limits import MAX_TRANSLATION, MAX_VARIANCE, PSD_TOL, deviation_limit, deviation_ok
 
 if TYPE_CHECKING:
     from ..measurement.tables import Columns
@@ -100,10 +101,27 @@ def environment(table: Columns) -> dict[str, dict[str, float]] | None:
     return out or None
 
 
+def check_writable(result: Result) -> None:
+    """Refuse a result that a reader of calibrations would refuse (:mod:`.limits`): a
+    deviation beyond the limit means robot.yaml does not describe the machine measured."""
+    for p, value in zip(result.model.catalogue, result.model.deviation):
+        unit = "deg" if p.unit == "rad" else p.unit
+        if not deviation_ok(_deg(float(value), p.unit), unit):
+            raise PrrucalError(f"identify found {p.name} {_deg(float(value), p.unit):+.4g} "
+                               f"{unit} from nominal, beyond the {deviation_limit(unit)} a "
+                               "calibration may hold: robot.yaml does not describe this "
+                               "machine (check its geometry, and the measurement's units)")
+    if result.covariance.size and not np.all(np.diag(result.covariance) <= MAX_VARIANCE):
+        raise PrrucalError("identify's covariance has a variance beyond the "
+                           f"{MAX_VARIANCE:g} a calibration may hold; add poses")
+
+
 def to_dict(result: Result, robot: Robot, measurements: str = "", sha256: str | None = None,
             subset: str | None = None, predicted: dict[str, Any] | None = None,
             env: dict[str, Any] | None = None) -> dict[str, Any]:
-    """Plain data for the calibration YAML."""
+    """Plain data for the calibration YAML (refused by :func:`check_writable` when a reader
+    would refuse it)."""
+    check_writable(result)
     reg = result.registration
     tol, prior = result.tolerance, result.prior
     out = {
@@ -307,8 +325,6 @@ def load_calibration(path: str | Path, robot: Robot) -> Calibration:
                        str(path), data, cov, names)
 
 
-MAX_DEVIATION = {"mm": 50.0, "deg": 30.0}
-"""Largest |deviation| accepted (a geometric error beyond this is not a calibration)."""
 
 
 def _finite(value: Any) -> bool:
@@ -320,7 +336,8 @@ def _deviations(params: Any, model: kin.Model, fail: Callable[[tuple, str], Prru
                 ) -> tuple[np.ndarray, dict[str, Any]]:
     """The deviation vector (internal units) and each parameter's status, each row checked
     against the robot's catalogue: known name once, unit and nominal (when given) the
-    robot's, deviation a finite number within :data:`MAX_DEVIATION`, zero when held."""
+    robot's, deviation a finite number within :data:`~prrucal.fit.limits.MAX_DEVIATION`,
+    zero when held."""
     index = {p.name: k for k, p in enumerate(model.catalogue)}
     if not isinstance(params, list):
         raise fail(("parameters",), "'parameters' must be a list")
@@ -344,10 +361,10 @@ def _deviations(params: Any, model: kin.Model, fail: Callable[[tuple, str], Prru
                                                      f"{unit} in robot.yaml, not "
                                                      f"{row['nominal']!r:.20}")
         value = row.get("deviation")
-        if not _finite(value) or abs(value) > MAX_DEVIATION[unit]:
+        if not _finite(value) or not deviation_ok(value, unit):
             raise fail(("parameters", k, "deviation"), f"deviation of parameter {name} must be "
-                                                       f"a finite number within ±"
-                                                       f"{MAX_DEVIATION[unit]:g} {unit}")
+                                                       f"a finite number within "
+                                                       f"{deviation_limit(unit)}")
         status[name] = row.get("status")
         if status[name] == "held" and value != 0:
             raise fail(("parameters", k, "deviation"), f"{name} is held at nominal: its "
@@ -360,12 +377,6 @@ def _deviations(params: Any, model: kin.Model, fail: Callable[[tuple, str], Prru
     return dev, status
 
 
-MAX_TRANSLATION = 1e7
-"""mm: the largest registration translation accepted (10 km)."""
-MAX_VARIANCE = 1e6
-"""Largest variance in the covariance (mm² or rad²): a standard error of 1 m or 1000 rad."""
-PSD_TOL = 1e-8
-"""Smallest eigenvalue accepted of the covariance's correlation matrix: −PSD_TOL (rounding)."""
 
 
 def _covariance(data: dict[str, Any], index: dict[str, int], status: dict[str, Any],

@@ -44,6 +44,7 @@ from ..model import error_model as em
 from ..model import kinematics as kin
 from ..model.robot import Robot
 from . import diagnostics as dg
+from . import limits as lim
 from .identifiability import (
     CHUNK_ROWS,
     DATA_RANK_TOL,
@@ -333,6 +334,14 @@ class _Problem:
         P[np.arange(par.size), par] = self.scale[par] / sp
         return np.column_stack([P[:, cols], -st.model.deviation[self.idx[par]] / sp])
 
+    def scaled_values(self, st: _State, sel: np.ndarray) -> np.ndarray:
+        """The unknowns ``sel`` now, scaled: parameter deviations from nominal; REG.* 0 (the
+        registration is where the step starts from)."""
+        x = np.zeros(sel.size)
+        par = sel < self.idx.size
+        x[par] = st.model.deviation[self.idx[sel[par]]] / self.scale[sel[par]]
+        return x
+
     def m_rows(self, mask: np.ndarray) -> tuple[int, int]:
         """Rows of the targets in ``mask`` and of the base references."""
         return 3 * int(mask.sum()), 3 * len(self.base_names)
@@ -345,7 +354,12 @@ class _Problem:
         own standard error (of the system the step solved: both from one R)."""
         R = triangular(self.rows(st, mask, sel, sel))  # of [A[:, sel] | b]
         st.pred.platform = None  # a state stepped from is never linearised again: release it
-        scaled = _truncated_lstsq(R, ROBUST_SV) if robust else solve_step(R, self.solver)
+        if robust:
+            scaled = _truncated_lstsq(R, ROBUST_SV)
+        elif self.prior is None:
+            scaled = _min_norm_step(R, self.scaled_values(st, sel), self.solver)
+        else:
+            scaled = solve_step(R, self.solver)
         se = np.sqrt(np.diag(normal_inverse(R[:sel.size, :sel.size])))
         for _ in range(8):
             step = np.zeros(len(self.names))
@@ -521,7 +535,7 @@ def _result(pb: _Problem, st: _State, mask: np.ndarray, sel: np.ndarray, kind: s
     R11 = R[:k, :k]
     R_s = R11 if pb.prior is None else triangular([R11, pb.prior_rows(st, sel, sel)[:, :k]])
     C_data = normal_inverse(R11) * inflate
-    C_s = normal_inverse(R_s) * inflate
+    C_s = (normal_inverse(R_s) if pb.prior is not None else capped_inverse(R11)) * inflate
     C = C_s * np.outer(pb.scale[sel], pb.scale[sel])
     se_data = np.sqrt(np.diag(C_data)) * pb.scale[sel]
     alias = dg.alias_matrix(cross, C_s / inflate)
@@ -589,6 +603,28 @@ def _prior_terms(pb: _Problem, st: _State, sel: np.ndarray, C_data_s: np.ndarray
     x_s[par] = x / pb.scale[k]
     return {"prior_check": check,
             "prior_bias": dg.prior_bias(C_data_s, weight, x_s) * pb.scale[sel]}
+
+
+def _min_norm_step(R: np.ndarray, x: np.ndarray, solver: str) -> np.ndarray:
+    """The step of a fit without a prior, from the R of [Φ_s | r] and the scaled unknowns
+    ``x`` now: :func:`solve_step` when every singular direction is determined (standard
+    error 1/σ_i ≤ WEAK_SE); else least squares on the determined directions and, on the weak
+    ones, the step that brings their component of x to zero (the minimum-norm estimate)."""
+    n = R.shape[1] - 1
+    U, s, Vt = np.linalg.svd(R[:n, :n], full_matrices=False)
+    weak = s * lim.WEAK_SE < 1.0
+    if not weak.any():
+        return solve_step(R, solver)
+    keep = ~weak
+    return Vt[keep].T @ ((U[:, keep].T @ R[:n, n]) / s[keep]) - Vt[weak].T @ (Vt[weak] @ x)
+
+
+def capped_inverse(R: np.ndarray) -> np.ndarray:
+    """(RᵀR)⁻¹ with each singular direction's variance at most WEAK_SIGMA² (scaled): the
+    covariance of a fit without a prior, whose weak directions are held at minimum norm."""
+    _, s, Vt = np.linalg.svd(R, full_matrices=False)
+    var = np.minimum(1.0 / np.maximum(s, 1e-300) ** 2, lim.WEAK_SIGMA**2)
+    return (Vt.T * var) @ Vt
 
 
 def _truncated_lstsq(R: np.ndarray, rel: float) -> np.ndarray:

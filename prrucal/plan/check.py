@@ -231,6 +231,11 @@ def _notes(robot: Robot, report: CheckReport) -> list[str]:
     elif refs.flatness < FLAT_REFERENCES:
         notes.append(f"the base references are nearly collinear (flatness "
                      f"{refs.flatness:.3f}): the rotation about their line is poorly fixed")
+    if robot.tolerances is None:
+        notes.append("no 'tolerances' (1-sigma manufacturing tolerance, mm and mrad): "
+                     "identify fits without a prior, and leaves the parameter combinations the "
+                     "poses barely determine at nominal (minimum norm); add tolerances: "
+                     "{length: MM, angle: MRAD} to use them as its prior")
     seen = report.visibility
     if seen is not None and seen.blind > 0:
         notes.append(f"at {100 * seen.blind:.0f} % of the reachable poses the tracker sees no "
