@@ -292,7 +292,12 @@ def check_robot(block: Any, robot: Robot, fail: Callable[[tuple, str], PrrucalEr
 
 def load_calibration(path: str | Path, robot: Robot) -> Calibration:
     """Read a calibration YAML made for ``robot``; refuses one made for another robot.yaml."""
-    data, marks = load_yaml(path)
+    return from_data(*load_yaml(path), path, robot)
+
+
+def from_data(data: Any, marks: dict, path: str | Path, robot: Robot) -> Calibration:
+    """:func:`load_calibration` of the parsed file ``data`` (``marks``: its keys' line and
+    column, for the messages)."""
 
     def fail(key: tuple, message: str) -> PrrucalError:
         line, col = marks.get(key, marks.get(key[:1], (None, None)))
