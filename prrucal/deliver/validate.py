@@ -53,7 +53,7 @@ import numpy as np
 
 from ..errors import PrrucalError
 from ..fit import uncertainty as unc
-from ..fit.calibration import Calibration
+from ..fit.calibration import Calibration, prior_bias
 from ..measurement.measurements import Measurements, from_table
 from ..measurement.registration import Registration, off_fit_notes, register_base
 from ..measurement.tables import Columns, measurement_columns, numeric_columns
@@ -251,11 +251,10 @@ def _predicted(calibration: Calibration, meas: Measurements, reg: Registration, 
         same = mine.keys() == theirs.keys() and all(abs(mine[k] - theirs[k]) <= 1e-9
                                                     for k in mine)
         base = "shared" if same else "own"
-    bias = (calibration.data.get("covariance") or {}).get("prior_bias")
     return unc.held_out_covariance(
         calibration.model, calibration.covariance, calibration.covariance_names, meas, reg,
-        base, unc.calibration_noise(calibration.data),
-        None if bias is None else np.asarray(bias, float))
+        base, unc.calibration_noise(calibration.data), prior_bias(calibration.data),
+        unc.calibration_base_noise(calibration.data))
 
 
 def _measured(meas: Measurements) -> np.ndarray:

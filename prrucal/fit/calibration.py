@@ -143,6 +143,7 @@ def to_dict(result: Result, robot: Robot, measurements: str = "", sha256: str | 
             "iterations": result.iterations,
             "noise_model": result.noise, "chi2_per_dof": result.chi2_dof,
             "sigma": result.sigma,
+            "sigma_base_references": result.base_sigma,
             "tolerance": {"length": tol.length, "angle": math.degrees(tol.angle)},
             "prior": None if prior is None else {"length": prior.length,
                                                  "angle": math.degrees(prior.angle)},
@@ -208,7 +209,22 @@ COVARIANCE_NOTE = (
     "internal units: mm for lengths, rad for angles (REG.rx..rz rad, REG.x..z mm); "
     "standard error = sqrt of the diagonal (the parameter table shows it in deg); prior_bias "
     "(with a prior): estimate minus the data-only estimate, same names and units, the bias a "
-    "too-tight prior leaves")
+    "too-tight prior leaves (counted as an error only when prior_check has a warning)")
+
+
+def _prior_failed(result: Result) -> bool:
+    return result.prior_check is not None and result.prior_check.warning() is not None
+
+
+def prior_bias(data: dict[str, Any]) -> np.ndarray | None:
+    """A calibration's ``covariance.prior_bias`` (k,) when its prior check failed (the data
+    pull parameters beyond what the prior allows: the prior's pull is then an error of the
+    prediction), else None (the prior fits the data: the posterior covariance alone states
+    the uncertainty)."""
+    bias = (data.get("covariance") or {}).get("prior_bias")
+    if bias is None or not (data.get("prior_check") or {}).get("warning"):
+        return None
+    return np.asarray(bias, float)
 
 
 def predicted_accuracy(result: Result, robot: Robot) -> dict[str, Any]:
@@ -223,8 +239,8 @@ def predicted_accuracy(result: Result, robot: Robot) -> dict[str, Any]:
     frames = [("base_frame", False)]
     if any(n.startswith("REG.") for n in result.estimated):
         frames.append(("tracker_frame", True))
-    cov = result.covariance if result.prior_bias is None else (
-        result.covariance + np.outer(result.prior_bias, result.prior_bias))
+    bias = result.prior_bias if _prior_failed(result) else None
+    cov = result.covariance if bias is None else result.covariance + np.outer(bias, bias)
     J = unc.workspace_jacobian(result.model, result.estimated, robot, registration=True)
     for key, reg in frames:
         rms, p95, points = unc.accuracy(J if reg else unc.in_frame(J, result.estimated), cov)
@@ -237,7 +253,8 @@ PREDICTED_NOTE = (
     "from the covariance, over random poses within the robot's limits (mm): RMS and 95th "
     "percentile. base_frame: in {A}, including the base references' uncertainty; "
     "tracker_frame: through the calibration's registration (the base-frame error largely "
-    "cancels). Both include the bias a prior leaves (covariance.prior_bias); neither contains "
+    "cancels). Both include the bias a prior leaves (covariance.prior_bias) when the prior "
+    "check failed (prior_check.warning); neither contains "
     "a later measurement's own noise, nor the error of parameters held at nominal")
 
 

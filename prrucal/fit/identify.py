@@ -15,8 +15,9 @@ given,
   uncertainty; exactly measured references fix the registration;
 - ``prior`` (MAP): a row (δε_k − 0)/σ_prior per estimated parameter.
 
-Unweighted fits pool the noise estimate of targets and base references: one σ̂ over both
-(the references alone have 3M − 6 degrees of freedom, 3 for three of them).
+Unweighted fits estimate the noise of targets and of base references separately (variance
+components) when the references' own scatter has 3M − 6 ≥ BASE_DOF_MIN degrees of freedom
+(four references, or repeated sets); with fewer (three references: 3), one σ̂ over both.
 Statuses, bias bounds, correlations and the prior check: :mod:`prrucal.fit.diagnostics`.
 """
 
@@ -89,6 +90,10 @@ outlier."""
 CHI3_MEDIAN = 1.5382
 BASE_SIGMA_MIN = 1e-9
 """Base references fitting better than this (mm) are exact: they fix the registration."""
+BASE_DOF_MIN = 6
+"""An unweighted fit estimates the base references' σ̂ apart from the targets' when their
+scatter has at least this many degrees of freedom (four references, or repeated sets);
+below, it pools one σ̂ over both."""
 
 
 def solve_step(R: np.ndarray, solver: str) -> np.ndarray:
@@ -222,9 +227,37 @@ class _Problem:
         return int(np.sum(sel < self.idx.size)) if self.nuisance else int(sel.size)
 
     @property
+    def base_dof(self) -> int:
+        """Degrees of freedom of the base references' own scatter: 3M − 6 (M points of every
+        set, the registration's six unknowns)."""
+        return 3 * len(self.base_names) - 6
+
+    @property
     def pooled(self) -> bool:
-        """Unweighted with base references as rows: one σ̂ for targets and references."""
-        return self.weights is None and self.nuisance
+        """Unweighted with base references as rows, too few of them for their own σ̂
+        (3M − 6 < BASE_DOF_MIN): one σ̂ for targets and references."""
+        return self.weights is None and self.nuisance and self.base_dof < BASE_DOF_MIN
+
+    @property
+    def separate(self) -> bool:
+        """Unweighted with base references as rows, enough of them: a σ̂ of their own."""
+        return self.weights is None and self.nuisance and self.base_dof >= BASE_DOF_MIN
+
+    def base_noise(self, st: _State) -> float:
+        """The base references' own σ̂ per coordinate, √(‖r_b‖² / redundancy) (mm; the
+        redundancy starts at 3M − 6, then :meth:`update_redundancy`)."""
+        dof = getattr(self, "base_redundancy", self.base_dof)
+        return float(np.sqrt(np.sum(st.r_base**2) / max(dof, 1.0)))
+
+    def noise_estimate(self) -> str:
+        """How an unweighted fit estimated its noise, for the result's description."""
+        if self.pooled:
+            return (f"; one σ̂ pooled over targets and base references (these have "
+                    f"{self.base_dof} degrees of freedom, {BASE_DOF_MIN} needed for their own)")
+        if self.separate:
+            return (f"; σ̂ of targets and of base references estimated separately (these "
+                    f"with {self.base_dof} degrees of freedom)")
+        return ""
 
     def sigma(self, st: _State, mask: np.ndarray, n: int) -> float:
         """Unweighted noise per coordinate √(‖r‖² / (m − n)) over ``mask`` (mm); pooled with
@@ -261,7 +294,8 @@ class _Problem:
         """(M,3,3) of the base references: their noise model, else 1/σ̂ (pooled σ̂)."""
         if self.base_weighted:
             return np.array([self.weights.base[n] for n in self.base_names]) @ st.reg.R
-        sigma = sigma if self.pooled else self.base_sigma
+        sigma = sigma if self.pooled else self.base_noise(st) if self.separate \
+            else self.base_sigma
         return np.broadcast_to(np.eye(3) / sigma, (len(self.base_names), 3, 3))
 
     def _maps(self, st: _State, mask: np.ndarray, n_par: int | None,
@@ -311,20 +345,33 @@ class _Problem:
         ``mask`` (:meth:`blocks`). The whole system is never held: memory of CHUNK_ROWS
         rows."""
         n_par = self.n_target(sel)
-        first = []
-        if self.base_names:
-            Phi_b = np.zeros((len(self.base_names), 3, len(self.names)))
-            Phi_b[..., self.idx.size:] = (em.point_motion_matrix(self.base_A)
-                                          * self.scale[self.idx.size:])
-            Wb = self._base_whitening(st, max(self.sigma(st, mask, n_par), 1e-12))
-            A = np.einsum("mij,mjn->min", Wb, Phi_b).reshape(-1, len(self.names))
-            first.append(np.column_stack([A[:, cols], np.einsum("mij,mj->mi", Wb,
-                                                                  st.r_base).ravel()]))
+        first = [self.base_rows(st, mask, sel, cols)] if self.base_names else []
         if prior and self.prior is not None:
             first.append(self.prior_rows(st, sel, cols))
         if first:  # first: with them each stack of target rows has full rank (registration)
             yield np.vstack(first)
         yield from self.blocks(st, mask, cols, n_par)
+
+    def base_rows(self, st: _State, mask: np.ndarray, sel: np.ndarray, cols: np.ndarray,
+                  ) -> np.ndarray:
+        """[A_b[:, cols] | b_b]: the whitened rows of the base references (REG.* only)."""
+        Phi_b = np.zeros((len(self.base_names), 3, len(self.names)))
+        Phi_b[..., self.idx.size:] = (em.point_motion_matrix(self.base_A)
+                                      * self.scale[self.idx.size:])
+        Wb = self._base_whitening(st, max(self.sigma(st, mask, self.n_target(sel)), 1e-12))
+        A = np.einsum("mij,mjn->min", Wb, Phi_b).reshape(-1, len(self.names))
+        return np.column_stack([A[:, cols], np.einsum("mij,mj->mi", Wb, st.r_base).ravel()])
+
+    def update_redundancy(self, st: _State, mask: np.ndarray, sel: np.ndarray,
+                          R: np.ndarray) -> None:
+        """The base references' redundancy 3M − tr(H_bb) (H the hat matrix of the system R
+        factors), the degrees of freedom of their own σ̂: what the targets do not already fix
+        of the registration adds to the 3M − 6 of their rigid fit alone."""
+        if not self.separate:
+            return
+        A_b = self.base_rows(st, mask, sel, sel)[:, :-1]
+        X = np.linalg.lstsq(R[:sel.size, :sel.size].T, A_b.T, rcond=None)[0]
+        self.base_redundancy = float(A_b.shape[0] - np.sum(X**2))
 
     def prior_rows(self, st: _State, sel: np.ndarray, cols: np.ndarray) -> np.ndarray:
         """[P[:, cols] | b]: one row (δε_k − 0)/σ_prior per estimated parameter of ``sel``."""
@@ -353,6 +400,7 @@ class _Problem:
         Returns the new state, the largest scaled step and the largest step in units of its
         own standard error (of the system the step solved: both from one R)."""
         R = triangular(self.rows(st, mask, sel, sel))  # of [A[:, sel] | b]
+        self.update_redundancy(st, mask, sel, R)
         st.pred.platform = None  # a state stepped from is never linearised again: release it
         if robust:
             scaled = _truncated_lstsq(R, ROBUST_SV)
@@ -572,8 +620,10 @@ def _result(pb: _Problem, st: _State, mask: np.ndarray, sel: np.ndarray, kind: s
         equations=int(m_data), iterations=iterations, converged=converged, stop_reason=why,
         before=Fit.of(pb.first.r[meas.mask]), after=Fit.of(st.r[mask]),
         sigma=pb.sigma(st, mask, n_par),
+        base_sigma=max(pb.base_noise(st), 1e-12) if pb.separate else None,
         chi2_dof=chi2 if pb.weights is not None else None,
-        noise=(pb.weights.description if pb.weights is not None else "unweighted") + (
+        noise=(pb.weights.description if pb.weights is not None
+               else "unweighted" + pb.noise_estimate()) + (
             f" + actuator noise {pb.actuator_noise:g} mm (errors in variables)"
             if pb.actuator_noise is not None else ""),
         tolerance=tolerance, prior=pb.prior,

@@ -92,6 +92,10 @@ class Result:
     prior_bias: np.ndarray | None = None
     """(k,) x̂ − x_d over ``estimated`` (mm, rad): what the prior holds the estimate from
     the data-only one (:func:`prrucal.fit.diagnostics.prior_bias`)."""
+    base_sigma: float | None = None
+    """Unweighted fit with enough base references (identify.BASE_DOF_MIN): their own noise
+    estimate per coordinate (mm); ``sigma`` is then the targets' alone. None: pooled, or a
+    noise model."""
 
     @property
     def identified(self) -> list[str]:

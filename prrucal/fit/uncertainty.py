@@ -341,7 +341,8 @@ BASE_MODES = ("own", "shared", "calibration")
 
 def held_out_covariance(model: kin.Model, cov: np.ndarray, names, meas: Measurements,
                         registration: Registration, base: str, noise: Noise,
-                        bias: np.ndarray | None = None) -> dict[str, np.ndarray]:
+                        bias: np.ndarray | None = None, base_noise: Noise | None = None,
+                        ) -> dict[str, np.ndarray]:
     """Predicted covariance (N,K,3,3) ({A} axes, mm²) of each validation error y − ŷ, by part.
 
     ``registration`` is the one validation maps the predictions with; ``base`` says what it
@@ -361,7 +362,8 @@ def held_out_covariance(model: kin.Model, cov: np.ndarray, names, meas: Measurem
     - ``prior_bias`` (when ``bias`` (k,) is given, a MAP fit's x̂ − x_d over ``names``):
       (J·b)(J·b)ᵀ, the error a too-tight prior leaves in the prediction.
 
-    NaN where a point is not measured or not predicted.
+    ``base_noise``: the base references' noise model, when not ``noise``. NaN where a point
+    is not measured or not predicted.
     """
     if base not in BASE_MODES:
         raise PrrucalError(f"unknown base mode '{base}' (one of {', '.join(BASE_MODES)})")
@@ -379,7 +381,7 @@ def held_out_covariance(model: kin.Model, cov: np.ndarray, names, meas: Measurem
     parts["noise"][ok] = R.T @ measured_covariance(meas.points[ok], sig, noise) @ R
     parts["registration"] = np.zeros_like(parts["noise"])
     if base != "calibration":
-        src, C_b = _base_points(meas, robot, noise)
+        src, C_b = _base_points(meas, robot, noise if base_noise is None else base_noise)
         C_b = R.T @ C_b @ R
         C_r = registration_covariance(src, C_b)
         if base == "shared":
@@ -426,6 +428,14 @@ def calibration_noise(data: dict) -> Noise:
     if spec:
         return parse_tracker_noise(spec.group(0))
     return float(fit["sigma"])
+
+
+def calibration_base_noise(data: dict) -> Noise:
+    """The base references' noise a calibration was identified with: their own σ̂
+    (``fit.sigma_base_references``, an unweighted fit with enough of them), else
+    :func:`calibration_noise`."""
+    own = (data.get("fit") or {}).get("sigma_base_references")
+    return calibration_noise(data) if own is None else float(own)
 
 
 # ---------------------------------------------------------------- workspace margin
