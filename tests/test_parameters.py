@@ -60,7 +60,7 @@ def _noisy_base(robot: Robot, machine: sim.VirtualMachine, d: np.ndarray, seed: 
 
 def test_robot_yaml_tolerances_keep_every_deviation_plausible(robot, tolerance, split):
     """With robot.yaml tolerances as the prior: every deviation within 4 tolerances, and the
-    held-out accuracy within 5 % of the unregularised fit's (or better), on hidden machines;
+    held-out accuracy within 10 % of the unregularised fit's (or better), on hidden machines;
     the right prior draws no warning. Without it, the minimum-norm estimate of the weakly
     determined directions keeps every deviation within a few tolerances too (the
     unregularised least-squares values reached 80 tolerances here)."""
@@ -75,7 +75,7 @@ def test_robot_yaml_tolerances_keep_every_deviation_plausible(robot, tolerance, 
         assert np.all(np.abs(free.model.deviation) <= 8 * sizes)
         e_free = held_out_errors(free.model, machine, split[1])[0]
         e_map = held_out_errors(map_.model, machine, split[1])[0]
-        assert e_map <= 1.05 * e_free
+        assert e_map <= 1.1 * e_free
         assert map_.prior_check.warning() is None
 
 

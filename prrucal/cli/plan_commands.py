@@ -155,6 +155,10 @@ def plan(
     tracker_noise: Annotated[str | None, typer.Option(
         "--tracker-noise", help="range=MM,angle=URAD (spherical tracker model; default: "
                                 "robot.yaml tracker.noise, else σ = 0.01 mm)")] = None,
+    base_noise: Annotated[float | None, typer.Option(
+        "--base-noise", metavar="MM",
+        help="the base references' 1-sigma per coordinate (mm; default: robot.yaml "
+             "base_reference_sigma, else the targets' noise)")] = None,
     model: Annotated[str, typer.Option(help="complete or u-ignored")] = "complete",
     seed: Annotated[int, typer.Option(help="random seed of the candidate poses")] = 0,
     output: OutOpt = None,
@@ -176,7 +180,7 @@ def plan(
     with LazyProgress("selecting poses") as progress:
         table, rep = plan_table(rb, count, validation, model, seed, progress=progress,
                                 criterion=criterion, noise=model_noise, accuracy=accuracy,
-                                repeat=repeat)
+                                repeat=repeat, base_noise=base_noise)
     tables.write_table(table, output)
     if rep.curve:
         err.print(_accuracy_curve(rep))

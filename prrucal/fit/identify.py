@@ -206,6 +206,9 @@ class _Problem:
         self.names = [model.catalogue[k].name for k in self.idx] + (
             em.REGISTRATION_NAMES if has_reg else [])
         self.first = self.evaluate(model, reg)
+        self.weak: np.ndarray | None = None
+        """Without a prior: the directions held at minimum norm (:func:`weak_directions`),
+        fixed over each round of the fit proper (:meth:`weak_settled`)."""
 
     @property
     def has_registration(self) -> bool:
@@ -381,6 +384,18 @@ class _Problem:
         P[np.arange(par.size), par] = self.scale[par] / sp
         return np.column_stack([P[:, cols], -st.model.deviation[self.idx[par]] / sp])
 
+    def weak_settled(self, st: _State, mask: np.ndarray, sel: np.ndarray) -> bool:
+        """Whether the weak directions of the system at ``st`` are as many as those the fit
+        held (always, with a prior); else they are taken anew, for another round (a noise
+        estimate that fell with the fit determines more)."""
+        if self.prior is not None:
+            return True
+        weak = weak_directions(triangular(self.rows(st, mask, sel, sel)))
+        if self.weak is not None and weak.shape[1] == self.weak.shape[1]:
+            return True
+        self.weak = weak
+        return False
+
     def scaled_values(self, st: _State, sel: np.ndarray) -> np.ndarray:
         """The unknowns ``sel`` now, scaled: parameter deviations from nominal; REG.* 0 (the
         registration is where the step starts from)."""
@@ -405,7 +420,9 @@ class _Problem:
         if robust:
             scaled = _truncated_lstsq(R, ROBUST_SV)
         elif self.prior is None:
-            scaled = _min_norm_step(R, self.scaled_values(st, sel), self.solver)
+            if self.weak is None:
+                self.weak = weak_directions(R)
+            scaled = _min_norm_step(R, self.scaled_values(st, sel), self.weak, self.solver)
         else:
             scaled = solve_step(R, self.solver)
         se = np.sqrt(np.diag(normal_inverse(R[:sel.size, :sel.size])))
@@ -543,7 +560,7 @@ def identify(robot: Robot, meas: Measurements, kind: str = "complete", solver: s
         if not converged:
             break
         new_mask = pb.inliers(st, sel) if outliers else mask
-        if np.array_equal(new_mask, mask):
+        if pb.weak_settled(st, new_mask, sel) and np.array_equal(new_mask, mask):
             why += " and the outlier set stable" if outliers else ""
             break
         if rnd == MAX_ROUNDS - 1:
@@ -655,18 +672,27 @@ def _prior_terms(pb: _Problem, st: _State, sel: np.ndarray, C_data_s: np.ndarray
             "prior_bias": dg.prior_bias(C_data_s, weight, x_s) * pb.scale[sel]}
 
 
-def _min_norm_step(R: np.ndarray, x: np.ndarray, solver: str) -> np.ndarray:
-    """The step of a fit without a prior, from the R of [Φ_s | r] and the scaled unknowns
-    ``x`` now: :func:`solve_step` when every singular direction is determined (standard
-    error 1/σ_i ≤ WEAK_SE); else least squares on the determined directions and, on the weak
-    ones, the step that brings their component of x to zero (the minimum-norm estimate)."""
+def weak_directions(R: np.ndarray) -> np.ndarray:
+    """(n, w) orthonormal directions of the scaled unknowns that the system R of [Φ_s | r]
+    barely determines: right singular vectors with standard error 1/σ_i > WEAK_SE."""
     n = R.shape[1] - 1
-    U, s, Vt = np.linalg.svd(R[:n, :n], full_matrices=False)
-    weak = s * lim.WEAK_SE < 1.0
-    if not weak.any():
+    _, s, Vt = np.linalg.svd(R[:n, :n], full_matrices=False)
+    return Vt[s * lim.WEAK_SE < 1.0].T
+
+
+def _min_norm_step(R: np.ndarray, x: np.ndarray, weak: np.ndarray, solver: str,
+                   ) -> np.ndarray:
+    """The step of a fit without a prior, from the R of [Φ_s | r], the scaled unknowns ``x``
+    now and the ``weak`` directions (fixed over the iteration, so that it converges):
+    :func:`solve_step` when there are none; else least squares over the other directions,
+    and on the weak ones the step that brings x's component to zero (minimum norm)."""
+    if weak.shape[1] == 0:
         return solve_step(R, solver)
-    keep = ~weak
-    return Vt[keep].T @ ((U[:, keep].T @ R[:n, n]) / s[keep]) - Vt[weak].T @ (Vt[weak] @ x)
+    n = R.shape[1] - 1
+    keep = np.linalg.svd(np.eye(n) - weak @ weak.T)[0][:, :n - weak.shape[1]]
+    back = -weak @ (weak.T @ x)
+    z = np.linalg.lstsq(R[:n, :n] @ keep, R[:n, n] - R[:n, :n] @ back, rcond=None)[0]
+    return keep @ z + back
 
 
 def capped_inverse(R: np.ndarray) -> np.ndarray:

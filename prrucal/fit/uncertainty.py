@@ -270,7 +270,8 @@ def design_covariance(robot: Robot, d: np.ndarray | None = None, *,
                       poses: np.ndarray | None = None, visible: np.ndarray | None = None,
                       noise: Noise = 0.01, kind: str = "complete",
                       base_references: bool | None = None, model: kin.Model | None = None,
-                      prior: Sizes | None = None) -> tuple[np.ndarray, list[str]]:
+                      prior: Sizes | None = None, base_noise: Noise | None = None,
+                      ) -> tuple[np.ndarray, list[str]]:
     """Covariance (k,k) and names of what ``identify`` would estimate from a pose design.
 
     The design: setpoints ``d`` (N,3) or poses ``poses`` (z, α, β) (N,3; mm, rad), at
@@ -284,7 +285,8 @@ def design_covariance(robot: Robot, d: np.ndarray | None = None, *,
     identified from the targets alone (its structural set). Noise: isotropic σ (mm) or
     :class:`TrackerNoise` with the tracker at ``robot.tracker.position``, whitening every row
     (W, WᵀW = C⁻¹ of each point). ``prior`` (identifiability.Sizes, as ``identify``'s): one
-    row 1/σ per parameter. Then, with Φ the stacked whitened rows,
+    row 1/σ per parameter. ``base_noise``: the base references' noise when not ``noise``.
+    Then, with Φ the stacked whitened rows,
 
         C = (Φᵀ·Φ)⁻¹     (unscaled to mm and rad).
     """
@@ -306,8 +308,8 @@ def design_covariance(robot: Robot, d: np.ndarray | None = None, *,
         refs = robot.base_reference_array
         Phi_b = np.zeros((refs.shape[0], 3, scale.size))
         Phi_b[..., idx.size:] = em.point_motion_matrix(refs) * scale[idx.size:]
-        rows.append(np.einsum("mij,mjn->min", whitening(noise_covariance(refs, noise, origin)),
-                              Phi_b))
+        rows.append(np.einsum("mij,mjn->min", whitening(noise_covariance(
+            refs, noise if base_noise is None else base_noise, origin)), Phi_b))
     A = np.concatenate(rows).reshape(-1, scale.size)[:, sel]
     info = A.T @ A
     if prior is not None:

@@ -30,7 +30,7 @@ LIMB_AZIMUTHS = np.radians([0.0, 120.0, 240.0])
 
 KEYS: dict[tuple, tuple[str, ...]] = {
     (): ("name", "geometry", "limits", "targets", "base_references", "tracker", "tracker_noise",
-         "tolerances"),
+         "tolerances", "base_reference_sigma"),
     ("geometry",): ("base_radius", "platform_radius", "link1", "link2", "reference_height"),
     ("limits",): ("actuator", "z", "tilt", "u_joint", "condition"),
     ("tracker",): ("position", "acceptance_angle", "noise"),
@@ -135,6 +135,9 @@ class Robot:
     tracker: Tracker | None = None
     tolerances: Tolerances | None = None
     """The prior ``identify`` uses by default; not part of the robot's identity (sha256)."""
+    base_reference_sigma: float | None = None
+    """The base references' 1-sigma per coordinate as measured (mm; e.g. averaged shots), for
+    ``plan`` (``--base-noise`` overrides it); not part of the robot's identity."""
     sha256: str = ""
     """sha256 of :func:`canonical` content (numbers and names; comments and layout do not count)."""
     source: str = ""
@@ -432,6 +435,7 @@ def parse_robot(data: Any, marks: Marks, path: str) -> Robot:
         target_normals=normals,
         tracker=_tracker(r),
         tolerances=_tolerances(r),
+        base_reference_sigma=r.number(("base_reference_sigma",), required=False, positive=True),
         source=str(path),
     )
     if not robot.z_limits[0] < robot.reference_height < robot.z_limits[1]:

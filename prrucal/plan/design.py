@@ -116,7 +116,8 @@ def workspace(robot: Robot, kind: str, registration: bool, J: np.ndarray,
 
 def shared(robot: Robot, kind: str, registration: bool, noise: Noise,
            prior: idf.Sizes | None) -> tuple[np.ndarray, np.ndarray]:
-    """(whitened base-reference rows (r0, L), prior information (L,)) of every pose set."""
+    """(whitened base-reference rows (r0, L), prior information (L,)) of every pose set;
+    ``noise``: the base references'."""
     model = kin.Model.nominal(robot)
     idx, scale, sel = columns(model, kind, registration)
     rows = np.zeros((0, sel.size))

@@ -167,6 +167,18 @@ def resolve_noise(robot: Robot, noise: Noise | None) -> Noise:
     return spherical or sigma
 
 
+def resolve_base_noise(robot: Robot, noise: Noise, base_noise: float | None) -> Noise:
+    """The base references' noise: ``base_noise`` (mm per coordinate) if given, else
+    robot.yaml ``base_reference_sigma``, else ``noise`` (the targets')."""
+    sigma = robot.base_reference_sigma if base_noise is None else base_noise
+    if sigma is None:
+        return noise
+    if not (np.isfinite(sigma) and sigma > 0):
+        raise PrrucalError(f"the base references' noise must be a positive number of mm, "
+                           f"got {sigma}")
+    return float(sigma)
+
+
 def describe_noise(noise: Noise) -> str:
     if isinstance(noise, TrackerNoise):
         return f"tracker {noise.spec()} (mm, µrad)"
@@ -235,8 +247,10 @@ def _clear_of_edge(robot: Robot, T: np.ndarray) -> np.ndarray:
 
 
 def _candidates(robot: Robot, kind: str, registration: bool, noise: Noise,
-                rng: np.random.Generator, pool: int, prior: idf.Sizes | None) -> _Problem:
-    """Feasible candidates that see at least one target, with their visible rows."""
+                rng: np.random.Generator, pool: int, prior: idf.Sizes | None,
+                base_noise: Noise) -> _Problem:
+    """Feasible candidates that see at least one target, with their visible rows (the base
+    references' whitened by ``base_noise``)."""
     zab, coords, joints = _sample(robot, rng, pool)
     if zab.shape[0] == 0:
         raise PrrucalError("no reachable pose in the workspace limits (z, tilt, actuator "
@@ -251,7 +265,7 @@ def _candidates(robot: Robot, kind: str, registration: bool, noise: Noise,
     W, unit = ds.whitened(robot, J[keep], positions[keep], noise)
     W = W * seen[keep][..., None, None]
     blocks = ds.compress(W.reshape(W.shape[0], -1, W.shape[-1]))
-    base_rows, weight = ds.shared(robot, kind, registration, noise, prior)
+    base_rows, weight = ds.shared(robot, kind, registration, base_noise, prior)
     L = blocks.shape[2]
     ridge = RIDGE * float(np.mean(np.sum(blocks**2, axis=(1, 2)))) / L
     J_w, names = ds.workspace_rows(robot, kind, registration)
@@ -425,7 +439,7 @@ def _repeated(robot: Robot, problem: _Problem, free: np.ndarray, visits: int) ->
 
 
 def _predicted(robot: Robot, problem: _Problem, chosen: list[int], kind: str,
-               registration: bool, noise: Noise, prior: idf.Sizes | None,
+               registration: bool, noise: Noise, prior: idf.Sizes | None, base_noise: Noise,
                ) -> tuple[float, float, float | None]:
     """(RMS, p95 of what validate measures; RMS through the calibration's registration, None
     without base references) of uncertainty.design_covariance of the chosen poses, over the
@@ -433,7 +447,7 @@ def _predicted(robot: Robot, problem: _Problem, chosen: list[int], kind: str,
     cov, names = unc.design_covariance(robot, poses=problem.zab[chosen],
                                        visible=problem.visible[chosen], noise=noise,
                                        kind=kind, base_references=not registration,
-                                       prior=prior)
+                                       prior=prior, base_noise=base_noise)
     J = problem.workspace_rows[..., [problem.names.index(n) for n in names]]
     if registration:
         rms, p95, _ = unc.accuracy(J, cov)
@@ -509,11 +523,12 @@ def plan_poses(robot: Robot, count: int | None, validation: int = 0, kind: str =
                seed: int = 0, progress: Progress | None = None, pool: int = POOL_SIZE,
                registration: bool | None = None, criterion: str = "i",
                noise: Noise | None = None, accuracy: float | None = None, repeat: int = 0,
-               prior: idf.Sizes | str | None = "robot",
+               prior: idf.Sizes | str | None = "robot", base_noise: float | None = None,
                ) -> tuple[pd.DataFrame, PlanReport]:
     """:func:`plan_table` with the table as a pandas DataFrame."""
     table, report = plan_table(robot, count, validation, kind, seed, progress, pool,
-                               registration, criterion, noise, accuracy, repeat, prior)
+                               registration, criterion, noise, accuracy, repeat, prior,
+                               base_noise)
     return table.frame(), report
 
 
@@ -521,7 +536,7 @@ def plan_table(robot: Robot, count: int | None, validation: int = 0, kind: str =
                seed: int = 0, progress: Progress | None = None, pool: int = POOL_SIZE,
                registration: bool | None = None, criterion: str = "i",
                noise: Noise | None = None, accuracy: float | None = None, repeat: int = 0,
-               prior: idf.Sizes | str | None = "robot",
+               prior: idf.Sizes | str | None = "robot", base_noise: float | None = None,
                ) -> tuple[Columns, PlanReport]:
     """Plan calibration poses (``count`` of them, or the fewest whose predicted workspace RMS
     is at most ``accuracy`` mm), ``validation`` spread validation poses and ``repeat`` visits
@@ -531,17 +546,20 @@ def plan_table(robot: Robot, count: int | None, validation: int = 0, kind: str =
     registration to the unknowns, as ``identify`` does. ``noise`` (default: robot.yaml
     ``tracker.noise``, else σ = 0.01 mm) weights the rows and sets the predicted RMS.
     ``prior``: the Gaussian prior the identification will use (default ``"robot"``: robot.yaml
-    ``tolerances``, as the identify command; None: none).
+    ``tolerances``, as the identify command; None: none). ``base_noise``: the base
+    references' 1-sigma per coordinate (mm; default robot.yaml ``base_reference_sigma``, else
+    ``noise``), for their rows, the {A} prediction and the accuracy floor.
     Raises :class:`PrrucalError` when ``count`` is below the number of poses the model needs
     for full rank, or when no N up to MAX_POSES reaches ``accuracy``.
     """
     _check(count, validation, kind, criterion, accuracy, repeat)
     noise = resolve_noise(robot, noise)
+    base = resolve_base_noise(robot, noise, base_noise)
     rng = np.random.default_rng(seed)
     registration = _registration(robot, registration)
     if isinstance(prior, str):
         prior = idf.default_prior(robot)
-    problem = _candidates(robot, kind, registration, noise, rng, pool, prior)
+    problem = _candidates(robot, kind, registration, noise, rng, pool, prior, base)
     n = problem.blocks.shape[0]
     extra = validation + (REPEAT_POSES if repeat else 0)
     if (count or 0) + extra > n:
@@ -551,7 +569,7 @@ def plan_table(robot: Robot, count: int | None, validation: int = 0, kind: str =
     if accuracy is not None:
         chosen, swaps, needed, curve = _for_accuracy(
             problem, criterion, accuracy,
-            lambda: 0.0 if registration else ds.base_floor(robot, noise))
+            lambda: 0.0 if registration else ds.base_floor(robot, base))
         total, done = RANDOM_SETS + 1, [0]
     else:
         total, done = count * (1 + opt.EXCHANGE_PASSES) + RANDOM_SETS + 1, [0]
@@ -570,7 +588,8 @@ def plan_table(robot: Robot, count: int | None, validation: int = 0, kind: str =
     repeated = _repeated(robot, problem, free, repeat)
     rnd_index, rnd_cond, rnd_rms = _random_sets(problem, len(chosen), rng, tick)
     sv = ds.singular_values(*_parameter_rows(problem, np.array(chosen)))
-    rms, p95, tracker = _predicted(robot, problem, chosen, kind, registration, noise, prior)
+    rms, p95, tracker = _predicted(robot, problem, chosen, kind, registration, noise, prior,
+                                   base)
     report = PlanReport(
         kind=kind, criterion=criterion, count=len(chosen), validation=validation,
         repeat=repeat, parameters=problem.n_par, candidates=n,
@@ -580,7 +599,9 @@ def plan_table(robot: Robot, count: int | None, validation: int = 0, kind: str =
         random_index_max=float(rnd_index.max()), condition=_condition(sv),
         random_condition_median=float(np.median(rnd_cond)), predicted_rms=rms,
         predicted_p95=p95, predicted_tracker_rms=tracker,
-        random_rms_median=float(np.median(rnd_rms)), noise=describe_noise(noise),
+        random_rms_median=float(np.median(rnd_rms)),
+        noise=describe_noise(noise) + ("" if base is noise or registration else
+                                       f"; base references {describe_noise(base)}"),
         full_rank_count=needed,
         rank=idf.analyse(problem.unit * ds.stacked(*_parameter_rows(problem, np.array(chosen))),
                          idf.DATA_RANK_TOL).rank,
