@@ -82,14 +82,16 @@ def test_every_known_key_is_accepted(tmp_path):
         "tracker_noise: 0.01\n"
         "tracker: {position: [2200.0, 600.0, 700.0], acceptance_angle: 30.0,"
         " noise: {range: 0.005, angle: 6.0}}\n"
-        "tolerances: {length: 0.5, angle: 2.0}\n")
+        "tolerances: {length: 0.5, angle: 2.0}\n"
+        "base_reference_sigma: 0.002\n")
     robot = load(tmp_path, text)
     covered = {("name",), ("geometry",), ("limits",), ("targets",), ("base_references",),
-               ("tracker",), ("tracker_noise",), ("tolerances",)}
+               ("tracker",), ("tracker_noise",), ("tolerances",), ("base_reference_sigma",)}
     assert set(KEYS[()]) == {k[0] for k in covered}
     assert robot.max_condition == 500
     assert robot.u_joint_limit == pytest.approx(math.radians(40))
     assert robot.tracker_noise == 0.01
+    assert robot.base_reference_sigma == 0.002
     assert (robot.tolerances.length, robot.tolerances.angle) == pytest.approx((0.5, 2e-3))
 
 

@@ -236,15 +236,24 @@ class _Problem:
         return 3 * len(self.base_names) - 6
 
     @property
+    def stated(self) -> bool:
+        """Unweighted with base references as rows and robot.yaml ``base_reference_sigma``:
+        their noise is stated, the targets' σ̂ estimated alone."""
+        return self.weights is None and self.nuisance and \
+            self.robot.base_reference_sigma is not None
+
+    @property
     def pooled(self) -> bool:
         """Unweighted with base references as rows, too few of them for their own σ̂
-        (3M − 6 < BASE_DOF_MIN): one σ̂ for targets and references."""
-        return self.weights is None and self.nuisance and self.base_dof < BASE_DOF_MIN
+        (3M − 6 < BASE_DOF_MIN) and none stated: one σ̂ for targets and references."""
+        return self.weights is None and self.nuisance and not self.stated and \
+            self.base_dof < BASE_DOF_MIN
 
     @property
     def separate(self) -> bool:
         """Unweighted with base references as rows, enough of them: a σ̂ of their own."""
-        return self.weights is None and self.nuisance and self.base_dof >= BASE_DOF_MIN
+        return self.weights is None and self.nuisance and not self.stated and \
+            self.base_dof >= BASE_DOF_MIN
 
     def base_noise(self, st: _State) -> float:
         """The base references' own σ̂ per coordinate, √(‖r_b‖² / redundancy) (mm; the
@@ -260,6 +269,9 @@ class _Problem:
         if self.separate:
             return (f"; σ̂ of targets and of base references estimated separately (these "
                     f"with {self.base_dof} degrees of freedom)")
+        if self.stated:
+            return (f"; base references at robot.yaml base_reference_sigma "
+                    f"{self.robot.base_reference_sigma:g} mm, targets' σ̂ estimated")
         return ""
 
     def sigma(self, st: _State, mask: np.ndarray, n: int) -> float:
@@ -297,8 +309,10 @@ class _Problem:
         """(M,3,3) of the base references: their noise model, else 1/σ̂ (pooled σ̂)."""
         if self.base_weighted:
             return np.array([self.weights.base[n] for n in self.base_names]) @ st.reg.R
-        sigma = sigma if self.pooled else self.base_noise(st) if self.separate \
-            else self.base_sigma
+        if self.stated:
+            sigma = float(self.robot.base_reference_sigma)
+        elif not self.pooled:
+            sigma = self.base_noise(st) if self.separate else self.base_sigma
         return np.broadcast_to(np.eye(3) / sigma, (len(self.base_names), 3, 3))
 
     def _maps(self, st: _State, mask: np.ndarray, n_par: int | None,
@@ -637,7 +651,8 @@ def _result(pb: _Problem, st: _State, mask: np.ndarray, sel: np.ndarray, kind: s
         equations=int(m_data), iterations=iterations, converged=converged, stop_reason=why,
         before=Fit.of(pb.first.r[meas.mask]), after=Fit.of(st.r[mask]),
         sigma=pb.sigma(st, mask, n_par),
-        base_sigma=max(pb.base_noise(st), 1e-12) if pb.separate else None,
+        base_sigma=(max(pb.base_noise(st), 1e-12) if pb.separate else
+                    pb.robot.base_reference_sigma if pb.stated else None),
         chi2_dof=chi2 if pb.weights is not None else None,
         noise=(pb.weights.description if pb.weights is not None
                else "unweighted" + pb.noise_estimate()) + (

@@ -94,8 +94,8 @@ class Result:
     the data-only one (:func:`prrucal.fit.diagnostics.prior_bias`)."""
     base_sigma: float | None = None
     """Unweighted fit with enough base references (identify.BASE_DOF_MIN): their own noise
-    estimate per coordinate (mm); ``sigma`` is then the targets' alone. None: pooled, or a
-    noise model."""
+    estimate per coordinate (mm), or robot.yaml ``base_reference_sigma`` when given;
+    ``sigma`` is then the targets' alone. None: pooled, or a noise model."""
 
     @property
     def identified(self) -> list[str]:
