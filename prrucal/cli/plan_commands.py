@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections import Counter
 from collections.abc import Callable
 from pathlib import Path
@@ -143,6 +144,13 @@ def fk(setpoints: Annotated[str, typer.Argument(
 # ---------------------------------------------------------------- plan
 
 
+def _positive_mm(value: float | None) -> float | None:
+    """A length option that must be a positive finite number of mm (exit 2 otherwise)."""
+    if value is not None and not (math.isfinite(value) and value > 0):
+        raise typer.BadParameter(f"must be a positive number of mm, not {value:g}")
+    return value
+
+
 @command
 def plan(
     robot: RobotOpt,
@@ -166,6 +174,10 @@ def plan(
     tracker_noise: Annotated[str | None, typer.Option(
         "--tracker-noise", help="range=MM,angle=URAD (spherical tracker model; default: "
                                 "robot.yaml tracker.noise, else σ = 0.01 mm)")] = None,
+    base_noise: Annotated[float | None, typer.Option(
+        "--base-noise", metavar="MM", callback=_positive_mm,
+        help="the base references' 1-sigma per coordinate (mm; default: robot.yaml "
+             "base_reference_sigma, else the targets' noise)")] = None,
     model: Annotated[str, typer.Option(help="complete or u-ignored")] = "complete",
     seed: Annotated[int, typer.Option(min=0, max=MAX_SEED,
                                       help="random seed of the candidate poses")] = 0,
@@ -194,7 +206,7 @@ def plan(
     with LazyProgress("selecting poses") as progress:
         table, rep = plan_table(rb, count, validation, model, seed, progress=progress,
                                 criterion=criterion, noise=model_noise, accuracy=accuracy,
-                                repeat=repeat)
+                                repeat=repeat, base_noise=base_noise)
     tables.write_table(table, output)
     if rep.curve:
         err.print(_accuracy_curve(rep))
