@@ -2,13 +2,18 @@
 
 from __future__ import annotations
 
+import contextlib
+import io
 import os
 import shutil
+import sys
 from pathlib import Path
+from types import SimpleNamespace
 
 from typer.testing import CliRunner
 
 from prrucal.cli import app
+from prrucal.cli.app import main
 
 SAMPLE = Path(__file__).resolve().parent.parent / "sample_data" / "robot.yaml"
 runner = CliRunner()
@@ -17,6 +22,26 @@ runner = CliRunner()
 def run(*args: object, input: str | None = None):
     """Invoke ``prrucal ARGS`` in-process; Path arguments are passed as text."""
     return runner.invoke(app, [str(a) for a in args], input=input)
+
+
+def run_main(*args: object, input: str | None = None) -> SimpleNamespace:
+    """``prrucal ARGS`` through the console entry point itself, in-process: the option
+    parser's errors are one line as the user sees them (CliRunner prints click's usage box
+    instead). Returns ``exit_code``, ``stdout``, ``stderr``, ``exception`` (None)."""
+    out, err = io.StringIO(), io.StringIO()
+    stdin = io.TextIOWrapper(io.BytesIO((input or "").encode()), encoding="utf-8")
+    saved = sys.argv, sys.stdin
+    sys.argv, sys.stdin = ["prrucal", *map(str, args)], stdin
+    try:
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            main()
+        code = 0
+    except SystemExit as exc:
+        code = exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
+    finally:
+        sys.argv, sys.stdin = saved
+    return SimpleNamespace(exit_code=code, stdout=out.getvalue(), stderr=err.getvalue(),
+                           exception=None)
 
 
 def ok(result):
@@ -28,11 +53,12 @@ def ok(result):
     return result
 
 
-def error_line(result) -> str:
-    """Exit 1 with exactly one ``prrucal: error:`` line and no traceback; returns it."""
+def error_line(result, code: int = 1) -> str:
+    """Exit ``code`` (1: bad data, 2: bad option) with exactly one ``prrucal: error:`` line and
+    no traceback; returns it."""
     assert result.exception is None or isinstance(result.exception, SystemExit), (
         f"uncaught {result.exception!r}")
-    assert result.exit_code == 1, f"exit {result.exit_code}\nstderr: {result.stderr}"
+    assert result.exit_code == code, f"exit {result.exit_code}\nstderr: {result.stderr}"
     assert "Traceback" not in result.stderr + result.stdout
     lines = [line for line in result.stderr.splitlines() if line.strip()]
     assert len(lines) == 1, result.stderr

@@ -7,13 +7,17 @@ from typing import Annotated
 
 import typer
 
+from ..numbers import COORDINATE, LENGTH, NOISE
+from ..options import safe_pattern
 from .common import (
     OutOpt,
     RobotOpt,
     command,
     err,
+    option_value,
     outputs_not_inputs,
     read_robot,
+    within,
     write_report,
 )
 
@@ -34,6 +38,7 @@ def import_(
     columns: Annotated[str | None, typer.Option(
         help="fields of a headerless export, e.g. 'Group,Target,X,Y,Z,Ux,Uy,Uz'")] = None,
     max_drift: Annotated[float, typer.Option(
+        callback=within(NOISE),
         help="absolute upper bound (mm) of the displacement between base-reference sets "
              "(the limit is what their noise explains at 99.9 %, at most this)")] = 0.5,
     names: Annotated[str | None, typer.Option(
@@ -44,6 +49,7 @@ def import_(
              "by where the nominal model puts it (automatic when the names give no "
              "poses)")] = "names",
     assign_tolerance: Annotated[float, typer.Option(
+        callback=within(LENGTH),
         help="largest distance (mm) between a point and its nominal position when "
              "assigning by position")] = 10.0,
     duplicates: Annotated[str, typer.Option(
@@ -57,6 +63,9 @@ def import_(
     from ..measurement import tables, tracker
 
     outputs_not_inputs(output, tracker_csv, setpoints, robot)
+    if pattern is not None:
+        with option_value("--pattern"):
+            safe_pattern(pattern)
     rb = read_robot(robot)
     table, report = tracker.import_tracker(tracker_csv, setpoints, rb, fmt=fmt, units=units,
                                            pattern=pattern, columns=columns,
@@ -96,6 +105,8 @@ def noise(
     from ..measurement.static import parse_position, read_static
 
     outputs_not_inputs(output, static)
-    origin = [0.0, 0.0, 0.0] if tracker_position is None else parse_position(tracker_position)
+    with option_value("--tracker-position"):
+        origin = [0.0, 0.0, 0.0] if tracker_position is None else \
+            [COORDINATE.check(v, "--tracker-position") for v in parse_position(tracker_position)]
     rep = read_static(static, origin, units, fmt, columns, names)
     write_report(output, as_json, rep, lambda r: r.to_json(), lambda r: r.summary())

@@ -2,7 +2,7 @@
 campaign can give is refused, naming the pose or the line.
 
 - a setpoint of a measured pose outside robot.yaml ``limits.actuator``;
-- a per-point 1-sigma ``sx,sy,sz`` (or U(95)/2) outside :data:`SIGMA_RANGE`;
+- a per-point 1-sigma ``sx,sy,sz`` (or U(95)/2) outside :data:`prrucal.numbers.NOISE`;
 - a left-handed export (mirrored, or two axes exchanged): every point (base references and
   targets at their poses' nominal positions) fits robot.yaml much better by a reflection
   than by any rigid motion;
@@ -20,11 +20,10 @@ import pandas as pd
 from ..errors import PrrucalError
 from ..model import kinematics as kin
 from ..model.robot import Robot
+from ..numbers import NOISE
 from .registration import rigid_fit
 from .tables import SIGMA_COLUMNS, column_number, row_lines
 
-SIGMA_RANGE = (1e-6, 10.0)
-"""Accepted per-point 1-sigma at import (mm): a tracker's noise, not a guess."""
 MIRROR_RATIO = 3.0
 """A reflection fitting this many times better than a rigid motion: a left-handed export."""
 
@@ -48,17 +47,16 @@ def check_setpoints(setpoints: pd.DataFrame, index: np.ndarray, robot: Robot, pa
 
 
 def check_sigmas(rows: pd.DataFrame, path: str) -> None:
-    """Refuse the first per-point 1-sigma outside SIGMA_RANGE (empty is "not given")."""
-    lo, hi = SIGMA_RANGE
+    """Refuse the first per-point 1-sigma outside the noise range (empty is "not given")."""
     for c in SIGMA_COLUMNS:
         if c not in rows.columns:
             continue
         v = rows[c].to_numpy(dtype=float)
-        bad = np.flatnonzero((v < lo) | (v > hi))
-        if bad.size:
-            raise PrrucalError(f"1-sigma {c} = {v[bad[0]]:g} mm is outside {lo:g}..{hi:g} mm "
-                               "(for U(95), twice that): not a tracker's uncertainty",
-                               path, row_lines(rows)[bad[0]], column_number(rows, c))
+        bad = NOISE.first_bad(v)
+        if bad is not None:
+            raise PrrucalError(f"1-sigma {c} = {v[bad]:g} mm is outside {NOISE.span()} (for "
+                               "U(95), twice that): not a tracker's uncertainty", path,
+                               row_lines(rows)[bad], column_number(rows, c))
 
 
 def nominal_targets(robot: Robot, d: np.ndarray, targets: list[str]) -> np.ndarray:
