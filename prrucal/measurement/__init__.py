@@ -7,14 +7,16 @@
 - ``encoding``: UTF-8, UTF-16 and cp1252 exports
 - ``sa_export``: SpatialAnalyzer's header-less point exports
 - ``assign``: points matched to poses and targets by position
-- ``shape``: the rigid-shape check of every measured pose
+- ``shape``: the rigid-shape check of every measured pose (off-shape targets flagged)
+- ``geometry``: the geometry checks at import (handedness, nominal positions, limits)
 - ``duplicates``: repeated shots refused, averaged or the last kept
 - ``static``: the tracker's noise from a static run
 - ``tables``: the project's CSV tables, read with located errors and written atomically
 - ``headers``: a CSV header matched to the known columns in any case
 - ``units``: distances between measured points against robot.yaml's (the likely unit)
 - ``measurements``: the measurement table as arrays
-- ``registration``: the tracker-to-base transform from the base references; the drift check
+- ``registration``: the tracker-to-base transform from the base references, each set's fit
+- ``drift``: the drift check between base-reference sets, judged against their noise
 - ``noise``: the tracker's spherical noise model, point covariances
 - ``weights``: each measured point's covariance and whitening for the fit
 - ``visibility``: which targets the tracker sees at a pose

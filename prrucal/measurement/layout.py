@@ -45,6 +45,7 @@ from ..numbers import COORDINATE
 from .assign import Points
 from .sa_export import (
     Comments,
+    data_lines,
     has_number,
     is_data_line,
     name_counts,
@@ -332,9 +333,10 @@ def _headerless(lines: list[str], path: str, pattern: str | None, columns: str |
     listed = (parse_columns(columns, path=path, strict=True) if columns is not None
               else notes.columns)
     out = []
-    for n, k in enumerate(name_counts(lines, path, listed, known)):
+    data = data_lines(lines, path)
+    for n, k in enumerate(name_counts(lines, path, listed, known, data)):
         try:
-            rows = read_rows(lines, path, listed, known, count=k)
+            rows = read_rows(lines, path, listed, known, count=k, data=data)
         except PrrucalError:
             if n == 0:
                 raise

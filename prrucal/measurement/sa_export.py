@@ -28,6 +28,7 @@ the geometry.
 
 from __future__ import annotations
 
+import math
 import re
 from collections.abc import Collection, Sequence
 from dataclasses import dataclass
@@ -154,7 +155,11 @@ def read_comments(lines: Sequence[str], path: str) -> Comments:
 
 
 def _is_number(text: str) -> bool:
-    return DECIMAL_NUMBER.fullmatch(text) is not None and np.isfinite(float(text))
+    try:  # float() first: names fail it fast; it also takes '1_0' and 'nan', the regex not
+        value = float(text)
+    except ValueError:
+        return False
+    return math.isfinite(value) and DECIMAL_NUMBER.fullmatch(text) is not None
 
 
 def _xyz_start(fields: list[str], limit: int = MAX_NAMES) -> int | None:
@@ -180,11 +185,11 @@ def split_line(line: str) -> tuple[str, list[str]]:
         fields = _fields(line, ";")
         if _xyz_start(fields) is not None:
             return ";", fields
-    spaced = _fields(line, None)
     if "," in line:
         fields = _fields(line, ",")
-        if _xyz_start(fields) is not None or _xyz_start(spaced) is None:
+        if _xyz_start(fields) is not None or _xyz_start(_fields(line, None)) is None:
             return ",", fields
+    spaced = _fields(line, None)
     if "\t" in line:
         fields = _fields(line, "\t")
         if _xyz_start(fields) is not None:
@@ -217,9 +222,20 @@ class Rows:
     """Per line: the fields after X Y Z (time stamps, tolerances…)."""
 
 
-def _valid(fields: list[str], k: int) -> bool:
-    """Are there three numbers after ``k`` name fields?"""
-    return len(fields) >= k + 3 and all(_is_number(x) for x in fields[k:k + 3])
+@dataclass
+class DataLines:
+    """The data lines of a headerless export, split once."""
+
+    numbers: list[int]
+    """File line numbers."""
+    split: list[list[str]]
+    sep: str
+    numeric: np.ndarray
+    """(M, MAX_NAMES + 3) bool: is field j of the line a number (False past its end)."""
+
+    def valid(self, k: int) -> np.ndarray:
+        """(M,) are there three numbers after ``k`` name fields?"""
+        return self.numeric[:, k:k + 3].all(axis=1)
 
 
 def _last_name(fields: list[str], k: int) -> str:
@@ -227,12 +243,13 @@ def _last_name(fields: list[str], k: int) -> str:
     return fields[k - 1] if k > 1 else re.split(r"[_.]", fields[0])[-1]
 
 
-def _name_count(split: list[list[str]], columns: Columns | None, path: str,
+def _name_count(data: DataLines, columns: Columns | None, path: str,
                 known: Collection[str]) -> int:
     """Number of name fields: the best-supported layout (several: the one whose last name
     field is a ``known`` name on most lines, then the fewest), or the column list's if every
     line fits it (else an error at the list)."""
-    support = [sum(_valid(f, k) for f in split) for k in range(MAX_NAMES + 1)]
+    split = data.split
+    support = [int(data.valid(k).sum()) for k in range(MAX_NAMES + 1)]
     best = max(support[1:])
     found = 0 if best == 0 and support[0] else 1 + support[1:].index(best)
     if not any(support):  # no line fits: its leading names, for the error message
@@ -240,7 +257,8 @@ def _name_count(split: list[list[str]], columns: Columns | None, path: str,
                              len(split[0])), 1), MAX_NAMES)
     elif found and known:
         tied = [k for k in range(1, MAX_NAMES + 1) if support[k] == best]
-        hits = [sum(_valid(f, k) and _last_name(f, k) in known for f in split) for k in tied]
+        hits = [sum(ok and _last_name(f, k) in known
+                    for f, ok in zip(split, data.valid(k).tolist(), strict=True)) for k in tied]
         found = tied[hits.index(max(hits))]
     if columns is None or columns.names == found:
         return found
@@ -266,8 +284,9 @@ def _layout_error(fields: list[str], k: int, sep: str) -> str:
             f"name contain the separator ({where})?")
 
 
-def _data_lines(lines: Sequence[str], path: str) -> tuple[list[int], list[list[str]], str]:
-    """Line numbers, fields and the separator of the data lines (one separator for all)."""
+def data_lines(lines: Sequence[str], path: str) -> DataLines:
+    """Line numbers, fields and the separator of the data lines (one separator for all),
+    and which of their leading fields are numbers."""
     numbers, split, seps = [], [], []
     for number, raw in enumerate(lines, start=1):
         stripped = raw.strip()
@@ -283,34 +302,39 @@ def _data_lines(lines: Sequence[str], path: str) -> tuple[list[int], list[list[s
         if sep != seps[0]:
             raise PrrucalError(f"mixed separators: this line is not split like line "
                                f"{numbers[0]} ({SEPARATOR_WORDS[seps[0]]})", path, number)
-    return numbers, split, seps[0]
+    width = MAX_NAMES + 3
+    numeric = np.array([[_is_number(f) for f in fields[:width]]
+                        + [False] * (width - len(fields)) for fields in split], dtype=bool)
+    return DataLines(numbers, split, seps[0], numeric.reshape(len(split), width))
 
 
 def name_counts(lines: Sequence[str], path: str, columns: Columns | None = None,
-                known: Collection[str] = ()) -> list[int]:
+                known: Collection[str] = (), data: DataLines | None = None) -> list[int]:
     """The numbers of name fields to try: the best-supported first (module docstring), then
     every other count (0 to 3) after which all lines have three numbers; a column list
-    allows its own only."""
-    _, split, _ = _data_lines(lines, path)
-    best = _name_count(split, columns, path, known)
+    allows its own only. ``data``: the lines already split (:func:`data_lines`)."""
+    data = data or data_lines(lines, path)
+    best = _name_count(data, columns, path, known)
     if columns is not None:
         return [best]
-    return [best] + [k for k in range(MAX_NAMES + 1)
-                     if k != best and all(_valid(f, k) for f in split)]
+    return [best] + [k for k in range(MAX_NAMES + 1) if k != best and data.valid(k).all()]
 
 
 def read_rows(lines: Sequence[str], path: str, columns: Columns | None = None,
-              known: Collection[str] = (), count: int | None = None) -> Rows:
+              known: Collection[str] = (), count: int | None = None,
+              data: DataLines | None = None) -> Rows:
     """Parse the data lines (blank and ``//`` lines skipped) of a headerless export;
     ``known`` target names settle the number of name fields when names look like numbers;
-    ``count`` forces it (0: no names)."""
-    numbers, split, sep = _data_lines(lines, path)
-    k = _name_count(split, columns, path, known) if count is None else count
-    for number, fields in zip(numbers, split, strict=True):
-        if not _valid(fields, k):
-            raise PrrucalError(_layout_error(fields, k, sep), path, number,
-                               min(k, len(fields)) + 1)
-    xyz = np.array([[float(f) for f in fields[k:k + 3]] for fields in split])
+    ``count`` forces it (0: no names); ``data``: the lines already split."""
+    data = data or data_lines(lines, path)
+    numbers, split, sep = data.numbers, data.split, data.sep
+    k = _name_count(data, columns, path, known) if count is None else count
+    bad = np.flatnonzero(~data.valid(k))
+    if bad.size:
+        fields = split[bad[0]]
+        raise PrrucalError(_layout_error(fields, k, sep), path, numbers[bad[0]],
+                           min(k, len(fields)) + 1)
+    xyz = np.array([fields[k:k + 3] for fields in split], dtype=float).reshape(-1, 3)
     sigmas = None
     if columns is not None and columns.sigma_offsets is not None:
         sigmas = _sigmas(split, numbers, k, columns.sigma_offsets, path)
