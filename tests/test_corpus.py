@@ -132,3 +132,12 @@ def test_no_reading_puts_a_point_number_into_a_coordinate(style, restart, sep, n
             assert not np.array_equal(r.points.xyz[:, axis], np.array(numbers, float)), r.label
         assert r.targets is None or not any(re.fullmatch(r"\d+", str(t)) and "." in str(p)
                                             for p, t in zip(r.poses, r.targets, strict=True))
+
+
+def test_point_numbers_alone_are_not_a_coordinate(tmp_path):
+    """Three numbers a line, the first counting 1, 2, 3…: no reading, and no option offered."""
+    path = tmp_path / "n.txt"
+    path.write_text("".join(f"{k},{1000 + k * 0.37:.4f},{-20 - k * 0.11:.4f}\n"
+                            for k in range(1, 30)))
+    line = error_line(run("noise", path))
+    assert "X would be a column of consecutive integers" in line and "--" not in line
