@@ -507,6 +507,19 @@ def _no_point_numbers(found: list[Reading], path: str) -> list[Reading]:
                        "names and X, Y, Z", path, r.points.lines[0])
 
 
+def _within_reach(points: Points, path: str, unit: str) -> None:
+    """Every coordinate, in mm, within the number policy's :data:`~prrucal.numbers.COORDINATE`
+    range (a tracker's reach): refused naming the line."""
+    bad = COORDINATE.first_bad(points.xyz)
+    if bad is not None:
+        row, axis = divmod(bad, 3)
+        value = float(points.xyz.ravel()[bad])
+        hint = "" if unit == "mm" or COORDINATE.problem(value / UNITS[unit]) else \
+            "; if the file is in mm, give --units mm"
+        raise PrrucalError(f"'{'xyz'[axis]}' in mm (file unit {unit}): "
+                           f"{COORDINATE.problem(value)}{hint}", path, points.lines[row])
+
+
 def readings(path: str, text: str, fmt: str = "auto", units: str | None = None,
              pattern: str | None = None, columns: str | None = None,
              known: Collection[str] = (), names: str | None = None

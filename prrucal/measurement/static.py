@@ -189,14 +189,17 @@ def static_noise(xyz: np.ndarray, origin: np.ndarray, times: np.ndarray | None =
                            f"{GROUP_RADIUS:g} mm of each other form one target; "
                            f"{len(xyz)} shots in {counts.size} places: a trajectory, not a "
                            "static run?)")
+    order = np.argsort(groups, kind="stable")  # each group's shots in file order
+    end = np.cumsum(counts)
     sums, dof, dist, drift, rate, moving = np.zeros(3), 0, [], 0.0, [], []
     for g in kept:
-        pts = xyz[groups == g]
+        mine = order[end[g] - counts[g]:end[g]]
+        pts = xyz[mine]
         mean = pts.mean(axis=0)
         if not np.ptp(pts, axis=0).all():
             raise PrrucalError(f"{_where(mean)}: its {len(pts)} shots are identical in at "
                                "least one coordinate (a frozen reading, not a static run)")
-        d_max, d_rate = _drift(pts, None if times is None else times[groups == g])
+        d_max, d_rate = _drift(pts, None if times is None else times[mine])
         step = float(np.sqrt(np.mean(np.sum(np.diff(pts, axis=0) ** 2, axis=1)) / 2))
         if d_max > MOVING_MM and d_max > MOVING_RATIO * step:
             moving.append(f"{_where(mean)}, {len(pts)} shots, its running mean moved "
