@@ -19,7 +19,7 @@ from helpers_sim import setpoints as nominal_setpoints
 from scipy.stats import chi2
 
 from prrucal.errors import PrrucalError
-from prrucal.measurement.drift import ALPHA, check_sets
+from prrucal.measurement.drift import ALPHA, check_sets, chi2_3_beyond
 from prrucal.measurement.noise import DEFAULT_NOISE
 from prrucal.measurement.registration import drift_points
 from prrucal.measurement.tables import measurement_columns, write_table
@@ -143,3 +143,8 @@ def test_max_drift_is_an_upper_bound_and_the_note_is_written(robot, campaign, tm
            "--in-sample"))
     ok(run("report", "--robot", SAMPLE, "--calibration", tmp_path / "cal.yaml", out,
            "-o", tmp_path / "r.html"))
+
+
+@pytest.mark.parametrize("p", [0.5, 1e-3, 1e-6, 1e-12])
+def test_chi_square_quantile_against_scipy(p):
+    assert chi2_3_beyond(p) == pytest.approx(chi2.isf(p, 3), rel=1e-9)

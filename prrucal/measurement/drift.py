@@ -22,6 +22,7 @@ upper bound: the limit used is the smaller of the two.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -111,8 +112,6 @@ def noise_limit(robot: Robot, sets: Mapping[str, Mapping[str, np.ndarray]], C: n
                 ) -> float:
     """The displacement (mm) noise exceeds with probability ALPHA at most (module
     docstring), for the sets present."""
-    from scipy.stats import chi2
-
     A, names = robot.base_reference_array, list(robot.base_references)
     q, _ = drift_points(robot)
     Jq = _jacobian(q)
@@ -125,7 +124,23 @@ def noise_limit(robot: Robot, sets: Mapping[str, Mapping[str, np.ndarray]], C: n
     if len(fitted) < len(patterns):  # point by point: two measurements of one reference
         variance = max(variance, 2 * float(np.linalg.eigvalsh(C)[:, -1].max()))
     pairs = max(len(sets) * (len(sets) - 1) // 2, 1)
-    return float(np.sqrt(variance * chi2.ppf(1 - ALPHA / (len(q) * pairs), 3)))
+    return float(np.sqrt(variance * chi2_3_beyond(ALPHA / (len(q) * pairs))))
+
+
+def chi2_3_beyond(p: float) -> float:
+    """x with P(χ²₃ > x) = p, by bisection on Q(x) = erfc(√(x/2)) + √(2x/π)·e^(−x/2) (no
+    scipy.stats at import's start-up)."""
+    lo, hi = 0.0, 1.0
+    while _chi2_3_tail(hi) > p:
+        hi *= 2
+    for _ in range(100):
+        mid = (lo + hi) / 2
+        lo, hi = (mid, hi) if _chi2_3_tail(mid) > p else (lo, mid)
+    return hi
+
+
+def _chi2_3_tail(x: float) -> float:
+    return math.erfc(math.sqrt(x / 2)) + math.sqrt(2 * x / math.pi) * math.exp(-x / 2)
 
 
 def check_sets(robot: Robot, sets: Mapping[str, Mapping[str, np.ndarray]],
