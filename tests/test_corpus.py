@@ -141,3 +141,17 @@ def test_point_numbers_alone_are_not_a_coordinate(tmp_path):
                             for k in range(1, 30)))
     line = error_line(run("noise", path))
     assert "X would be a column of consecutive integers" in line and "--" not in line
+
+
+def test_a_moving_smr_beside_fixed_ones_is_left_out():
+    """Two fixed SMRs and one carried 1 mm along a line: two fixed targets, one moving."""
+    from corpus import spherical
+
+    from prrucal.measurement.static import static_noise
+
+    rng = np.random.default_rng(8)
+    fixed = spherical(rng, 300, SMRS[:2])
+    carried = spherical(rng, 300, SMRS[2:]) + np.linspace(0, 1, 300)[:, None] * np.array([0.8, 0.6, 0])
+    rep = static_noise(np.vstack([fixed, carried]), np.zeros(3))
+    assert (rep.targets, rep.points, len(rep.moving)) == (2, 600, 1)
+    assert "moved" in rep.moving[0]
