@@ -151,7 +151,8 @@ def test_a_moving_smr_beside_fixed_ones_is_left_out():
 
     rng = np.random.default_rng(8)
     fixed = spherical(rng, 300, SMRS[:2])
-    carried = spherical(rng, 300, SMRS[2:]) + np.linspace(0, 1, 300)[:, None] * np.array([0.8, 0.6, 0])
+    line = np.linspace(0, 1, 300)[:, None] * np.array([0.8, 0.6, 0.0])
+    carried = spherical(rng, 300, SMRS[2:]) + line
     rep = static_noise(np.vstack([fixed, carried]), np.zeros(3))
     assert (rep.targets, rep.points, len(rep.moving)) == (2, 600, 1)
     assert "moved" in rep.moving[0]
