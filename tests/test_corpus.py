@@ -156,3 +156,13 @@ def test_a_moving_smr_beside_fixed_ones_is_left_out():
     rep = static_noise(np.vstack([fixed, carried]), np.zeros(3))
     assert (rep.targets, rep.points, len(rep.moving)) == (2, 600, 1)
     assert "moved" in rep.moving[0]
+
+
+def test_a_number_is_never_split_at_its_decimal_point():
+    """A single name that is a number (``12.5``) gives no pose and target (not P12, T5);
+    ``P12.T5`` still splits."""
+    from prrucal.measurement.layout import map_names
+
+    with pytest.raises(Exception, match="no pose part"):
+        map_names([("12.5",)], [1], "f.txt", None, [1])
+    assert map_names([("P12.T5",)], [1], "f.txt", None, [1]) == (["P12"], ["T5"])
