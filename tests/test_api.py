@@ -25,24 +25,163 @@ ROOT = Path(__file__).resolve().parent.parent
 API_PAGE = ROOT / "docs" / "api.md"
 
 
-def _first_python_block() -> str:
-    return re.search(r"```python\n(.*?)```", API_PAGE.read_text(encoding="utf-8"),
-                     re.DOTALL).group(1)
+def _python_blocks() -> list[str]:
+    return re.findall(r"```python\n(.*?)```", API_PAGE.read_text(encoding="utf-8"), re.DOTALL)
 
 
-def test_docs_example_runs_in_an_empty_folder(tmp_path):
-    proc = subprocess.run([sys.executable, "-c", _first_python_block()], cwd=tmp_path,
-                          capture_output=True, text=True, timeout=300,
-                          env={**os.environ, "PYTHONPATH": str(ROOT)})
+ENV = {**os.environ, "PYTHONPATH": str(ROOT)}
+MAIN = "import sys; from prrucal.cli import main; sys.argv[0] = 'prrucal'; main()"
+STAMP = re.compile(r"\d{4}-\d\d-\d\dT\d\d:\d\d:\d\d\+00:00")
+"""A time stamp (``created``, the report's date): the one thing two runs may differ in."""
+
+
+def _cli(folder: Path, *args: str) -> None:
+    subprocess.run([sys.executable, "-c", MAIN, *args], cwd=folder, env=ENV, check=True,
+                   capture_output=True, timeout=300)
+
+
+@pytest.fixture(scope="module")
+def campaign(tmp_path_factory):
+    """The API page's first example (the README's campaign) run in an empty folder: (folder,
+    what it printed)."""
+    folder = tmp_path_factory.mktemp("api-campaign")
+    proc = subprocess.run([sys.executable, "-c", _python_blocks()[0]], cwd=folder,
+                          capture_output=True, text=True, timeout=300, env=ENV)
     assert proc.returncode == 0, proc.stderr
-    figures = [float(x) for x in re.findall(r"\d+\.\d+", proc.stdout)]
-    assert len(figures) == 3, proc.stdout
+    return folder, proc.stdout
+
+
+def test_docs_example_is_the_readme_campaign_and_prints_what_the_page_says(campaign):
+    folder, printed = campaign
+    figures = [float(x) for x in re.findall(r"\d+\.\d+", printed)]
+    assert len(figures) == 3, printed
     nominal, calibrated, predicted = figures
     assert 0.05 < nominal < 5  # a machine with ~0.2 mm / 1 mrad errors, in mm
     assert calibrated < 0.1 * nominal
-    assert 0.5 < calibrated / predicted < 2  # the in-memory covariance predicts it
-    assert f"{nominal:.3f} mm nominal, {calibrated:.4f} mm calibrated" in \
-        API_PAGE.read_text(encoding="utf-8")  # the page prints what it prints
+    assert 0.5 < calibrated / predicted < 2  # the calibration's covariance predicts it
+    assert f"It prints `{printed.strip()}`" in API_PAGE.read_text(encoding="utf-8")
+    readme = (ROOT / "README.md").read_text(encoding="utf-8")
+    for name in re.findall(r"-o ([\w-]+\.\w+)", readme[readme.index("## Ten minutes"):]):
+        if name != "truth.yaml":  # the virtual machine's own file: the example keeps it
+            assert (folder / name).is_file(), name
+
+
+def _numbers_equal(ours: Path, theirs: Path, rtol: float) -> None:
+    a, b = (pd.read_csv(p, dtype={"pose_id": str}) for p in (ours, theirs))
+    assert list(a.columns) == list(b.columns)
+    for c in a.columns:
+        if a[c].dtype.kind == "f":
+            np.testing.assert_allclose(a[c], b[c], rtol=rtol, atol=1e-9, err_msg=c)
+        else:
+            assert a[c].tolist() == b[c].tolist(), c
+
+
+def test_writers_write_what_the_commands_write(campaign, tmp_path):
+    """Each command on the example's own input files, against the file its writer wrote:
+    the same bytes, apart from time stamps (the setpoints: the command reads the poses as
+    written, to 12 digits: equal to 1e-9 mm or deg)."""
+    folder, _ = campaign
+    robot, out = ("--robot", "robot.yaml"), tmp_path
+    _cli(folder, "ik", *robot, "poses.csv", "-o", str(out / "setpoints.csv"))
+    _cli(folder, "import", "tracker.csv", "--setpoints", "setpoints.csv", *robot, "-o",
+         str(out / "measurements.csv"))
+    _cli(folder, "ik", *robot, "--calibration", "cal.yaml", "poses.csv", "-o",
+         str(out / "corrected.csv"))
+    _cli(folder, "compensate", *robot, "--calibration", "cal.yaml", "--grid",
+         "z=360:440:40,alpha=-15:15:7.5,beta=-15:15:7.5", "-o", str(out / "compensation.yaml"))
+    _cli(folder, "report", *robot, "--calibration", "cal.yaml", "measurements.csv",
+         "--compensation", "compensation.yaml", "-o", str(out / "report.html"))
+    for name in ("measurements.csv", "compensation.yaml", "report.html"):
+        ours, theirs = ((f / name).read_text(encoding="utf-8") for f in (folder, out))
+        assert STAMP.sub("T", ours) == STAMP.sub("T", theirs), name
+    for name in ("setpoints.csv", "corrected.csv"):
+        _numbers_equal(folder / name, out / name, rtol=1e-9)
+
+
+def test_save_calibration_writes_what_identify_o_writes(campaign, tmp_path):
+    folder, _ = campaign
+    _cli(folder, "identify", "--robot", "robot.yaml", "measurements.csv", "--set",
+         "calibration", "-o", str(tmp_path / "cal.yaml"))
+    ours, theirs = ((f / "cal.yaml").read_text(encoding="utf-8") for f in (folder, tmp_path))
+    assert "predicted_accuracy:" in ours and "set: calibration" in ours
+    assert STAMP.sub("T", ours) == STAMP.sub("T", theirs)
+    assert len(STAMP.findall(ours)) == 1  # created: the only difference
+
+
+def test_simulated_tracker_file_is_what_simulate_writes(campaign, tmp_path):
+    folder, _ = campaign
+    _cli(folder, "simulate", "--robot", "robot.yaml", "setpoints.csv", "--seed", "3", "-o",
+         str(tmp_path / "tracker.csv"))
+    assert (folder / "tracker.csv").read_bytes() == (tmp_path / "tracker.csv").read_bytes()
+
+
+IDENTIFY_SCRIPT = """
+import sys, prrucal
+robot = prrucal.load_robot("robot.yaml")
+measured = prrucal.read_measurements("measurements.csv", robot, set_name="calibration")
+result = prrucal.identify_errors(robot, measured, prior=prrucal.default_prior(robot),
+                                 weights=prrucal.measurement_weights(robot, measured))
+prrucal.save_calibration(result, robot, sys.argv[1], "measurements.csv", "calibration")
+print(sorted(m for m in ("pandas", "matplotlib") if m in sys.modules))
+"""
+
+
+def test_an_identify_script_reads_without_pandas_as_the_command(campaign, tmp_path):
+    folder, _ = campaign
+    proc = subprocess.run([sys.executable, "-c", IDENTIFY_SCRIPT, str(tmp_path / "c.yaml")],
+                          cwd=folder, capture_output=True, text=True, env=ENV, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip() == "[]"
+    ours, theirs = (p.read_text() for p in (tmp_path / "c.yaml", folder / "cal.yaml"))
+    assert STAMP.sub("T", ours) == STAMP.sub("T", theirs)
+
+
+def test_measurement_weights_start_the_beam_at_the_robots_tracker(sample_robot):
+    """By default the beam starts at robot.yaml tracker.position mapped by the base
+    registration: the weights do not change when the export frame is moved 2 m away from
+    the instrument, as they do with the beam at the export frame's origin."""
+    import dataclasses
+
+    from prrucal.measurement.weights import measurement_weights as library
+
+    machine = make_machine(sample_robot, np.random.default_rng(1))
+    meas = prrucal.measure(sample_robot, machine, setpoints(sample_robot, 4, seed=2), rng=3)
+    shift = np.array([2000.0, -500.0, 300.0])  # a part frame, not the instrument's
+    moved = dataclasses.replace(meas, points=meas.points + shift,
+                                base={k: v + shift for k, v in meas.base.items()})
+    noise = prrucal.parse_tracker_noise("range=0.005,angle=6")
+    here, there = (prrucal.measurement_weights(sample_robot, m, noise) for m in (meas, moved))
+    np.testing.assert_allclose(there.targets, here.targets, rtol=1e-6, atol=1e-6)
+    assert np.abs(library(moved, noise).targets - here.targets).max() > 10.0  # 1/mm
+    assert prrucal.measurement_weights(sample_robot, meas) is None  # sample: no noise model
+    with pytest.raises(prrucal.PrrucalError, match=r"'robot' must be a Robot, got a "
+                                                   r"Measurements"):
+        prrucal.measurement_weights(meas, noise)  # the old order says what is wrong
+
+
+def test_save_calibration_refuses_an_unconverged_fit(sample_robot, tmp_path, monkeypatch):
+    machine = make_machine(sample_robot, np.random.default_rng(4))
+    meas = prrucal.measure(sample_robot, machine, setpoints(sample_robot, 30, seed=5), rng=6)
+    result = prrucal.identify_errors(sample_robot, meas)
+    monkeypatch.setattr(result, "converged", False)
+    with pytest.raises(prrucal.PrrucalError, match="did not converge"):
+        prrucal.save_calibration(result, sample_robot, tmp_path / "cal.yaml")
+    assert not (tmp_path / "cal.yaml").exists()
+    back = prrucal.save_calibration(result, sample_robot, tmp_path / "cal.yaml",
+                                    allow_unconverged=True)
+    assert back.source == str(tmp_path / "cal.yaml")
+
+
+def test_the_static_names_are_the_exported_ones():
+    """prrucal/__init__.py's TYPE_CHECKING imports (for IDEs and the docs) are _EXPORTS."""
+    import ast
+
+    tree = ast.parse((ROOT / "prrucal" / "__init__.py").read_text(encoding="utf-8"))
+    guarded = next(n for n in tree.body if isinstance(n, ast.If)
+                   and getattr(n.test, "id", "") == "TYPE_CHECKING")
+    static = {a.asname or a.name: (node.module, a.name) for node in guarded.body
+              for a in node.names}
+    assert static == dict(prrucal._EXPORTS.items())
 
 
 def test_every_name_resolves_and_none_is_a_module():

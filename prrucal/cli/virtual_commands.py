@@ -99,7 +99,7 @@ def simulate(
                           sp["pose_id"].tolist(), rng, sigma, spherical)
     except PrrucalError as exc:
         raise exc.located(setpoints) from None
-    tables.write_table(got.rows(), output, float_format="%.6f")
+    tables.write_table(got.rows(), output, float_format=sim.TRACKER_FLOAT_FORMAT)
     if truth is not None:
         write_text(truth, dump_yaml(machine_truth(vm)))
     if got.missing:

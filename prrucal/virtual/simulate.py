@@ -516,6 +516,10 @@ def measure(robot: Robot, machine: VirtualMachine, d: np.ndarray, pose_ids: Sequ
                     dict(zip(robot.base_references, xyz[:len(refs)])))
 
 
+TRACKER_FLOAT_FORMAT = "%.6f"
+"""Coordinates in a written tracker CSV: 1 nm, as a tracker's export gives them."""
+
+
 def simulate_tracker(robot: Robot, machine: VirtualMachine, d: np.ndarray,
                      pose_ids: Sequence[Any], rng: np.random.Generator,
                      noise_mm: float = 0.01,
