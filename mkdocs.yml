@@ -29,6 +29,7 @@ nav:
   - Architecture: architecture.md
 hooks:
   - docs/hooks/cli_reference.py
+  - docs/hooks/docstring_roles.py
 plugins:
   - search
   - mkdocstrings:
@@ -38,7 +39,10 @@ plugins:
           options:
             show_source: false
             show_root_heading: true
-            heading_level: 3
+            show_root_full_path: false
+            separate_signature: true
+            show_signature_annotations: true
+            heading_level: 4
             docstring_style: sphinx
             members_order: source
 markdown_extensions:

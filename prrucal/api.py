@@ -115,7 +115,10 @@ def blas_threads() -> Iterator[None]:
 
 def entry_point(func: Callable[..., Any], name: str | None = None) -> Callable[..., Any]:
     """``func`` as the API exports it (as ``name``, for the messages): arguments bound and
-    type-checked, then run under :func:`blas_threads`. ``__wrapped__`` is ``func`` itself."""
+    type-checked, then run under :func:`blas_threads`.
+
+    :returns: the wrapped function; its ``__wrapped__`` is ``func`` itself.
+    """
     shown = name or func.__name__
     sig = inspect.signature(func)
     checks = {name: names for name, p in sig.parameters.items()
@@ -208,7 +211,9 @@ def calibration_of(result: Result, robot: Robot, measurements: str | Path | None
     (covariance included, so that validation predicts its error), ``source`` ``<memory>``.
 
     :param measurements: the measurement file the result was fitted on (recorded with its
-        sha256, as ``identify`` records it); :param set_name: the ``set`` fitted.
+        sha256, as ``identify`` records it).
+    :param set_name: the ``set`` fitted (``--set``).
+    :returns: the :class:`Calibration`, for validation and compensation without a file.
     """
     return _calibration(result, _record(result, robot, measurements, set_name), "<memory>")
 
@@ -220,15 +225,15 @@ def save_calibration(result: Result, robot: Robot, path: str | Path,
     -o`` writes for the same fit (``predicted_accuracy``, ``measurements.set``, the file's
     sha256 and environment), apart from the time stamp ``created``.
 
-    :param measurements: the measurement file the result was fitted on;
-        :param set_name: the ``set`` fitted (``--set``).
+    :param measurements: the measurement file the result was fitted on.
+    :param set_name: the ``set`` fitted (``--set``).
     :param allow_unconverged: write a fit that did not converge (``--allow-unconverged``);
         otherwise such a fit raises :class:`PrrucalError` and nothing is written.
     :returns: the :class:`Calibration` :func:`load_calibration` reads back from ``path``,
         for validation, compensation and the report (the commands' numbers to the last bit).
 
-    Example: ``cal = prrucal.save_calibration(result, robot, "cal.yaml",
-    "measurements.csv", "calibration")``.
+    Example: ``cal = prrucal.save_calibration(result, robot, "cal.yaml", "measurements.csv",
+    "calibration")``.
     """
     from .fit.calibration import load_calibration
     from .io import dump_yaml

@@ -217,6 +217,37 @@ def test_built_site_has_the_generated_reference_and_the_api(site):
         assert f'id="{name}"' in api, name
 
 
+def test_api_page_has_every_exported_name_under_that_name_and_no_raw_role(site):
+    """One heading per exported callable, titled with the name a user imports (not the
+    library's internal path); the docstrings' Sphinx roles became code or links."""
+    api = (site / "api" / "index.html").read_text()
+    headings = dict(re.findall(r'<h\d id="prrucal\.(\w+)"[^>]*>\s*<span class="doc '
+                               r'doc-object-name[^"]*">([^<]+)</span>', api))
+    names = [n for n in prrucal.__all__ if callable(getattr(prrucal, n))]
+    assert len(names) >= 40
+    assert {n: headings.get(n) for n in names} == {n: n for n in names}
+    assert re.search(r'<a href="#prrucal\.identify_errors"><code>identify_errors</code></a>',
+                     api)  # a role in a docstring, linked to the exported name's section
+    for page in site.rglob("*.html"):
+        raw = re.findall(r":(?:func|class|data|meth|attr|mod|exc|obj):", page.read_text())
+        assert raw == [], page
+
+
+def test_every_exported_function_says_what_it_returns():
+    """A docstring of more than one line; a ``:returns:`` field unless it returns None."""
+    import inspect
+
+    for name in prrucal.__all__:
+        obj = getattr(prrucal, name)
+        if not inspect.isfunction(obj):
+            continue
+        func = getattr(obj, "__wrapped__", obj)
+        doc = inspect.getdoc(func) or ""
+        assert len(doc.splitlines()) > 1, name
+        if inspect.signature(func).return_annotation not in ("None", None):
+            assert ":returns:" in doc, name
+
+
 @pytest.mark.skipif(CHROMIUM is None, reason="chromium is not installed")
 def test_guide_renders_in_chromium_within_the_text_column(site, tmp_path):
     """What a reader sees: the Guide's text and the report screenshot, no line wider than

@@ -110,11 +110,15 @@ def _parse_axis(part: str) -> tuple[str, dict[str, float]]:
 
 
 def parse_grid(text: str) -> dict[str, np.ndarray]:
-    """``"z=350:410:30,alpha=-10:10:10,beta=-10:10:10"`` → {"z": …, "alpha": …, "beta": …}.
+    """A ``--grid`` text: ``"z=350:410:30,alpha=-10:10:10,beta=-10:10:10"`` (start:stop:step,
+    inclusive).
 
     Axes z (mm), alpha, beta (deg), each exactly once, separated by commas or semicolons;
     ``name=value`` is a single value. The stop is included when it falls on the grid
     (float rounding tolerated). At most :data:`MAX_NODES` nodes.
+
+    :returns: {"z": values, "alpha": values, "beta": values} (mm, degrees), for
+        :func:`grid_table`.
     """
     parts = [p for p in re.split(r"[,;]", text or "") if p.strip()]
     if not parts:
@@ -256,15 +260,18 @@ def compensation_table(robot: Robot, calibration: Calibration, zab_deg: np.ndarr
                        source: str | None = None,
                        solutions: Solutions | None = None,
                        interpolation: dict[str, Any] | None = None) -> dict[str, Any]:
-    """Plain data for the compensation YAML at nodes ``zab_deg`` (N,3) = (z mm, α, β deg).
+    """The compensation table at nodes ``zab_deg`` (N, 3) = (z mm, α, β deg), as ``prrucal
+    compensate POSES.csv`` computes it.
 
-    Give ``grid`` (from :func:`parse_grid`, nodes from :func:`grid_nodes`) or ``pose_ids``
+    Give ``grid`` (from :func:`parse_grid`, nodes from ``grid_nodes``) or ``pose_ids``
     and ``source`` (a poses CSV); ``solutions`` at these nodes when already computed, and
-    the grid's ``interpolation`` check (:func:`interpolation_error`). Per reachable node:
-    index, [pose_id], z, alpha, beta, ``outside_limits`` (z or tilt outside robot.yaml's
-    limits: computed all the same), ``nominal`` and ``corrected`` d1..d3 (full precision),
-    ``offset`` = corrected − nominal, ``parasitic`` x, y (mm), gamma (deg) of the calibrated
-    model. Unreachable nodes carry index, [pose_id], z, alpha, beta, outside_limits, reason.
+    the grid's ``interpolation`` check. Per reachable node: index, [pose_id], z, alpha, beta,
+    ``outside_limits`` (z or tilt outside robot.yaml's limits: computed all the same),
+    ``nominal`` and ``corrected`` d1..d3 (full precision), ``offset`` = corrected − nominal,
+    ``parasitic`` x, y (mm), gamma (deg) of the calibrated model. Unreachable nodes carry
+    index, [pose_id], z, alpha, beta, outside_limits, reason.
+
+    :returns: the table as plain data, for :func:`write_compensation`.
     """
     zab = np.atleast_2d(np.asarray(zab_deg, float))
     if zab.ndim != 2 or zab.shape[1] != 3 or zab.shape[0] == 0:
@@ -447,8 +454,16 @@ def refine(robot: Robot, calibration: Calibration, grid: dict[str, np.ndarray],
 
 def grid_table(robot: Robot, calibration: Calibration, grid: dict[str, np.ndarray],
                max_error: float | None = None) -> dict[str, Any]:
-    """The compensation table on a grid (refined to ``max_error`` mm when given), with its
-    ``interpolation`` check."""
+    """What ``prrucal compensate --grid`` computes: the compensation table on a grid (from
+    :func:`parse_grid`), the grid steps halved until the trilinear interpolation error of the
+    offsets is at most ``max_error`` mm when given, with its ``interpolation`` check.
+
+    :returns: the table as plain data (nominal, corrected and offset d1..d3 in mm, parasitic
+        x, y mm and gamma deg per node), for :func:`write_compensation`.
+
+    Example: ``prrucal.grid_table(robot, calibration, prrucal.parse_grid(
+    "z=360:440:40,alpha=-15:15:7.5,beta=-15:15:7.5"))``.
+    """
     grid, sol, check = refine(robot, calibration, grid, max_error)
     return compensation_table(robot, calibration, sol.zab, grid=grid, solutions=sol,
                               interpolation=check)

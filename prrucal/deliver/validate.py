@@ -218,10 +218,16 @@ def _held_out(calibration: Calibration, meas: Measurements, sha256: str | None,
 
 def validate(robot: Robot, calibration: Calibration, meas: Measurements,
              sha256: str | None = None, held_out_only: bool = False) -> ValidationReport:
-    """Errors of the nominal ("before") and calibrated ("after") models at the file's d1..d3.
+    """What ``prrucal validate`` computes: the errors of the nominal ("before") and calibrated
+    ("after") models at the measured d1..d3 of ``meas`` (3-D distances, mm, in the tracker
+    frame registered by the file's own base references), and the error the calibration's
+    covariance predicts for those points.
 
     ``sha256`` of the measurement file identifies the calibration's own poses; with
-    ``held_out_only`` (the CLI without ``--in-sample``) they are refused."""
+    ``held_out_only`` (the CLI without ``--in-sample``) they are refused.
+
+    :returns: a ``ValidationReport``; :func:`validation_figures` gives its plain figures.
+    """
     in_fit = _held_out(calibration, meas, sha256, held_out_only)
     reg, source, notes = choose_registration(robot, meas, calibration)
     before = predict_setpoints(kin.Model.nominal(robot), meas.d, reg, "nominal")
@@ -477,7 +483,13 @@ def iso9283(report: ValidationReport, tol: float = REPEAT_TOL) -> dict[str, Any]
 
 
 def to_json(report: ValidationReport) -> dict[str, Any]:
-    """Plain data (mm): counts, registration, before/after statistics, per target/axis, ISO."""
+    """The figures of ``validate --json`` (mm): counts, registration, ``before``, ``after`` and
+    ``predicted`` statistics (``rms``, ``max``, …), per target and axis, ISO 9283.
+
+    :returns: plain data (dict).
+
+    Example: ``prrucal.validation_figures(report)["after"]["rms"]``.
+    """
     used = report.used
     before = None if report.before is None else _overall(report, report.before)
     after = _overall(report, report.after)

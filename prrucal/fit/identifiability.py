@@ -259,8 +259,13 @@ def parse_sizes(text: str, option: str) -> Sizes:
 
 def default_prior(robot: Robot) -> Sizes | None:
     """The prior ``prrucal identify`` uses when ``--prior`` is not given: robot.yaml
-    ``tolerances`` as 1-sigma about nominal (None without them). Pass it as
-    ``identify_errors(..., prior=default_prior(robot))`` to fit as the command does."""
+    ``tolerances`` as 1-sigma about nominal.
+
+    :returns: the sizes (length mm, angle rad), or None when robot.yaml has no
+        ``tolerances`` (then the fit has no prior, as the command's).
+
+    Example: ``prrucal.identify_errors(robot, measured, prior=prrucal.default_prior(robot))``.
+    """
     t = robot.tolerances
     return None if t is None else Sizes(t.length, t.angle)
 

@@ -25,8 +25,13 @@ from ..options import parse_fields
 
 
 def parse_tracker_noise(text: str) -> TrackerNoise:
-    """Parse ``range=MM,angle=URAD`` or ``range=MM,azimuth=URAD,elevation=URAD`` (all > 0;
-    µrad = µm/m)."""
+    """The tracker's noise model from its ``--tracker-noise`` text: ``range=MM,angle=URAD`` or
+    ``range=MM,azimuth=URAD,elevation=URAD`` (1-sigma, all > 0; µrad = µm/m).
+
+    :returns: a :class:`TrackerNoise` (range in mm, angles in rad).
+
+    Example: ``prrucal.parse_tracker_noise("range=0.005,angle=6")``.
+    """
     if "azimuth" in text or "elevation" in text:
         f = parse_fields(text, "--tracker-noise", ("range", "azimuth", "elevation"),
                          "range=MM,azimuth=URAD,elevation=URAD",
@@ -96,9 +101,14 @@ DEFAULT_NOISE = 0.01
 
 def noise_model(robot: Robot, noise_mm: float | None = None,
                 tracker_noise: TrackerNoise | None = None) -> tuple[float, TrackerNoise | None]:
-    """(σ mm, spherical noise or None) of a measurement, as simulate, plan and identify take
-    it: ``tracker_noise`` if given, else the isotropic ``noise_mm`` if given, else robot.yaml
-    ``tracker.noise``, else isotropic :data:`DEFAULT_NOISE`. Both given is refused."""
+    """The noise of a measurement as ``simulate``, ``plan`` and ``identify`` choose it:
+    ``tracker_noise`` if given, else the isotropic ``noise_mm`` if given, else robot.yaml
+    ``tracker.noise``, else isotropic :data:`DEFAULT_NOISE`. Both given is refused.
+
+    :returns: (σ mm per coordinate, the spherical :class:`TrackerNoise` or None).
+
+    Example: ``sigma, tracker_noise = prrucal.noise_model(robot)``.
+    """
     if noise_mm is not None and tracker_noise is not None:
         raise PrrucalError("give --noise (isotropic) or --tracker-noise (spherical), not both")
     if noise_mm is not None and noise_mm < 0:

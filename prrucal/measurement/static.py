@@ -170,7 +170,13 @@ def parse_position(text: str) -> np.ndarray:
 
 def read_static(path: str | Path, origin: np.ndarray, units: str | None = None
                 ) -> StaticNoise:
-    """:func:`static_noise` of a static-run export in any layout ``import`` reads."""
+    """The tracker's noise from a static run (fixed SMRs shot repeatedly), as ``prrucal noise``
+    estimates it, from an export in any layout ``import`` reads; ``origin`` (3,) mm is where
+    the tracker stands in the file's frame.
+
+    :returns: a ``StaticNoise``: 1-sigma range (mm) and angles (µrad), drift, and
+        ``tracker_noise``, the ``--tracker-noise`` text to use.
+    """
     path = str(path)
     text, _ = read_any_text(path)
     found, _ = readings(path, text, units=units)

@@ -318,8 +318,17 @@ def import_tracker(tracker_path: str | Path, setpoints_path: str | Path, robot: 
                    max_drift: float = MAX_DRIFT, assign: str = "names",
                    duplicates: str = "refuse", names: str | None = None,
                    assign_tolerance: float = POSITION_TOL) -> tuple[pd.DataFrame, ImportReport]:
-    """Read a tracker log and a setpoints file and build the measurement table, keeping the
-    one reading of the log that fits (module docstring)."""
+    """What ``prrucal import`` does: read a tracker export (generic CSV, SpatialAnalyzer, other
+    vendors' layouts; the options are the command's) and the setpoints file it was measured
+    with, and join them into the measurement table, keeping the one reading of the export
+    that fits robot.yaml; the drift check between base-reference sets (``max_drift`` mm).
+
+    :returns: (table, report): the measurement table ``pose_id,target,d1,d2,d3,x,y,z,…``
+        (tracker frame, mm) as a DataFrame, for :func:`write_measurements`, and an
+        ``ImportReport`` (``.summary()``: the lines the command prints).
+
+    Example: ``table, report = prrucal.import_tracker("export.txt", "setpoints.csv", robot)``.
+    """
     if assign not in ASSIGN:
         raise PrrucalError(f"--assign must be names or position, not '{assign}'")
     if duplicates not in DUPLICATES:

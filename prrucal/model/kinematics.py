@@ -454,9 +454,15 @@ def _classify(model: Model, coords: np.ndarray, joints: np.ndarray,
 
 
 def inverse(model: Model, z, alpha, beta) -> KinematicsResult:
-    """Inverse kinematics: (z, α, β) (N,) → d, parasitic x, y, γ, passive angles, status.
+    """Inverse kinematics of a batch: (z, α, β) (N,) in mm and radians → the actuator values d,
+    the parasitic x, y, γ, the passive joint angles and a status per pose.
 
     Nominal geometry is closed form; otherwise Newton from the nominal solution.
+
+    :returns: a ``KinematicsResult``: ``.d`` (N, 3) mm, ``.coords`` (N, 6) = x, y, z (mm),
+        α, β, γ (rad), ``.status`` (``ok``, ``actuator_limit``, …), ``.condition``.
+
+    Example: ``prrucal.inverse(prrucal.Model.nominal(robot), z, np.radians(a), np.radians(b)).d``.
     """
     z, alpha, beta = (np.atleast_1d(np.asarray(v, float)) for v in (z, alpha, beta))
     finite = np.isfinite(z) & np.isfinite(alpha) & np.isfinite(beta)
@@ -481,10 +487,14 @@ def inverse(model: Model, z, alpha, beta) -> KinematicsResult:
 
 
 def forward(model: Model, d: np.ndarray, guess: np.ndarray | None = None) -> KinematicsResult:
-    """Forward kinematics: actuator values d (N,3) → pose by Newton on the closure.
+    """Forward kinematics of a batch: actuator values d (N, 3) mm → the platform pose, by Newton
+    on the closure.
 
-    ``guess`` (N,6) coordinates to start from; by default the reference pose raised by the
+    ``guess`` (N, 6) coordinates to start from; by default the reference pose raised by the
     mean stroke, tilted by a linear estimate from the stroke differences.
+
+    :returns: a ``KinematicsResult``: ``.coords`` (N, 6) = x, y, z (mm), α, β, γ (rad),
+        ``.status`` per pose (``not_converged``, ``singular``, … where it fails).
     """
     d = np.atleast_2d(np.asarray(d, float))
     if guess is None:

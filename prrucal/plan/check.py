@@ -200,7 +200,14 @@ def references(robot: Robot) -> References:
 
 
 def check(robot: Robot) -> CheckReport:
-    """Everything `prrucal check` reports; raises when no pose of the limits is reachable."""
+    """Everything ``prrucal check`` reports about a robot before measuring: the reachable
+    workspace within the limits, the actuator range used, the worst singularity figure, the
+    identifiable parameters, how well the base references fix the base frame, visibility.
+
+    :returns: a ``CheckReport`` (mm and radians); ``summary_lines(report)`` of
+        ``prrucal.plan.check`` gives the command's text. Raises :class:`PrrucalError` when no
+        pose of the limits is reachable.
+    """
     solved = solve_grid(robot)
     ws = workspace(robot, solved)
     if ws.reachable == 0:

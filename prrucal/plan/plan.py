@@ -511,7 +511,19 @@ def plan_poses(robot: Robot, count: int | None, validation: int = 0, kind: str =
                noise: Noise | None = None, accuracy: float | None = None, repeat: int = 0,
                prior: idf.Sizes | str | None = "robot",
                ) -> tuple[pd.DataFrame, PlanReport]:
-    """:func:`plan_table` with the table as a pandas DataFrame."""
+    """Plan measurement poses as ``prrucal plan`` does: ``count`` calibration poses (or, with
+    ``accuracy`` in mm, the fewest that reach it), optimal for the predicted held-out error
+    (``criterion`` ``"i"``; ``"d"``: D-optimal), ``validation`` spread held-out poses and
+    ``repeat`` visits of 5 spread poses, all of them poses the tracker can see.
+
+    ``noise``: σ mm or a :class:`TrackerNoise` for the prediction (default robot.yaml's
+    ``tracker.noise``, else σ = 0.01 mm); ``seed``: the random candidate poses.
+
+    :returns: (poses, report): the table ``pose_id,z,alpha,beta,set,targets`` (mm, degrees) as
+        a pandas DataFrame, and a ``PlanReport`` (predicted RMS in mm, condition number, …).
+
+    Example: ``poses, report = prrucal.plan_poses(robot, count=40, validation=20, seed=1)``.
+    """
     table, report = plan_table(robot, count, validation, kind, seed, progress, pool,
                                registration, criterion, noise, accuracy, repeat, prior)
     return table.frame(), report

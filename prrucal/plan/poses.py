@@ -41,8 +41,17 @@ def _carry(source: Table, out: dict[str, np.ndarray], skip: set[str]) -> Columns
 
 
 def ik_table(model: kin.Model, poses: Table, covariance: Covariance | None = None) -> Columns:
-    """``pose_id,d1,d2,d3,[sd1,sd2,sd3,]x,y,gamma,reachable,status,condition`` + passive
-    angles (deg), then the poses' extra columns."""
+    """The table ``prrucal ik`` writes for a poses table (``pose_id,z,alpha,beta``, mm and
+    degrees, e.g. :func:`plan_poses`'s): ``pose_id,d1,d2,d3,[sd1,sd2,sd3,]x,y,gamma,
+    reachable,status,condition`` + passive angles (mm, degrees), then the poses' extra columns.
+
+    ``model``: ``Model.nominal(robot)`` for the nominal setpoints, ``calibration.model`` for the
+    corrected ones; ``covariance`` = (C, names) adds the 1-sigma ``sd1,sd2,sd3``.
+
+    :returns: a ``Columns`` table (name → array; ``.frame()`` is its DataFrame).
+
+    Example: ``prrucal.write_setpoints(prrucal.ik_table(calibration.model, poses), "c.csv")``.
+    """
     zab = numeric_columns(poses, ("z", "alpha", "beta"))
     zab[:, 1:] = np.radians(zab[:, 1:])
     res = kin.inverse(model, *zab.T)
@@ -71,8 +80,12 @@ def ik_table(model: kin.Model, poses: Table, covariance: Covariance | None = Non
 
 def fk_table(model: kin.Model, setpoints: Table, covariance: Covariance | None = None,
              ) -> Columns:
-    """``pose_id,x,y,z,alpha,beta,gamma,[sx,sy,sz,salpha,sbeta,sgamma,]status,condition``
-    (mm, deg), then the setpoints' extra columns (except what ``ik`` computed)."""
+    """The table ``prrucal fk`` writes for a setpoints table (``pose_id,d1,d2,d3`` mm):
+    ``pose_id,x,y,z,alpha,beta,gamma,[sx,sy,sz,salpha,sbeta,sgamma,]status,condition``
+    (mm, degrees), then the setpoints' extra columns (except what ``ik`` computed).
+
+    :returns: a ``Columns`` table (name → array; ``.frame()`` is its DataFrame).
+    """
     d = numeric_columns(setpoints, ("d1", "d2", "d3"))
     res = kin.forward(model, d)
     solved = res.solved

@@ -380,15 +380,20 @@ def _tracker_pose(rng: np.random.Generator, distance: tuple[float, float],
 def make_machine(robot: Robot, rng: np.random.Generator, error_scale: float = 1.0,
                  u_defects: bool = True, tracker_distance: tuple[float, float] = (2000, 4000),
                  sizes: ErrorSizes | None = None) -> VirtualMachine:
-    """A random machine: the nominal lines moved by errors of ``sizes``·``error_scale``.
+    """A random virtual machine: the nominal joint lines moved by errors of
+    ``sizes``·``error_scale`` (1-sigma 0.2 mm and 1 mrad at scale 1), drawn from ``rng``.
 
     Per limb: P, R1, R2 directions tilted; R1, R2 lines shifted perpendicular to themselves
     (the P line passes through the real R1 point; its position has no kinematic effect); the
     U cross moved rigidly (rotation vector and centre shift); then, if ``u_defects``, U2 is
     shifted along the U1–U2 common normal and turned about it (else U1 and U2 intersect at
     exactly 90°); actuator offset; platform attachment M_i = (R_δ, (0, 0, h) + δp).
-    The tracker pose is random, at ``robot.tracker.position`` when given, see
-    :func:`_tracker_pose`.
+    The tracker pose is random, at ``robot.tracker.position`` when given.
+
+    :returns: a ``VirtualMachine`` (what ``simulate --truth`` saves), to measure with
+        :func:`measure` or :func:`simulate_tracker`.
+
+    Example: ``machine = prrucal.make_machine(robot, np.random.default_rng(3))``.
     """
     sz = sizes or ErrorSizes()
     s = float(error_scale)
@@ -524,7 +529,15 @@ def simulate_tracker(robot: Robot, machine: VirtualMachine, d: np.ndarray,
                      pose_ids: Sequence[Any], rng: np.random.Generator,
                      noise_mm: float = 0.01,
                      tracker_noise: TrackerNoise | None = None) -> pd.DataFrame:
-    """Tracker rows of :func:`measure` (:meth:`Measured.rows`): only the seen targets."""
+    """What ``prrucal simulate`` writes: the virtual tracker's rows for ``machine`` driven to
+    the setpoints d (N, 3) mm (``pose_ids`` their names): the base references (``pose_id``
+    ``base``), then each target it can see, in the tracker frame (mm).
+
+    Noise: σ = ``noise_mm`` per coordinate, or the spherical ``tracker_noise`` (take both from
+    :func:`noise_model`), drawn from ``rng``.
+
+    :returns: a DataFrame ``pose_id,target,x,y,z``, for :func:`write_tracker`.
+    """
     return measure(robot, machine, d, pose_ids, rng, noise_mm, tracker_noise).rows()
 
 
@@ -532,11 +545,17 @@ def measurements_of(robot: Robot, machine: VirtualMachine, d: np.ndarray,
                     rng: np.random.Generator | int | None = None, noise: float = 0.01,
                     pose_ids: Sequence[Any] | None = None,
                     tracker_noise: TrackerNoise | None = None) -> Measurements:
-    """The virtual tracker's measurements of ``machine`` at setpoints d (N,3) mm, as
-    :func:`measure` makes them (tracker frame; targets it cannot see are masked).
+    """The virtual tracker's measurements of ``machine`` at setpoints d (N, 3) mm, in memory:
+    what :func:`read_measurements` gives for the file that ``simulate`` and ``import`` make
+    (tracker frame; targets it cannot see are masked).
 
     Gaussian noise of σ = ``noise`` mm per coordinate, or the spherical ``tracker_noise``,
     drawn from ``rng`` (a Generator or a seed). Pose ids are P000, P001, … unless given.
+
+    :returns: :class:`Measurements`, for :func:`identify_errors` or
+        :func:`validate_calibration`.
+
+    Example: ``measured = prrucal.measure(robot, machine, d, rng=4)``.
     """
     d = np.atleast_2d(np.asarray(d, float))
     ids = [f"P{k:03d}" for k in range(d.shape[0])] if pose_ids is None else list(pose_ids)

@@ -95,13 +95,18 @@ def _trial(robot: Robot, config: StudyConfig, trial: int) -> list[dict]:
 
 def run_study(robot: Robot, config: StudyConfig, jobs: int = 1, progress: Progress | None = None,
               scheduler: str | None = None) -> pd.DataFrame:
-    """All trials; one row per trial, machine and model, in trial order.
+    """What ``prrucal study`` runs: is modelling the U joints' defects worth it? Every trial
+    draws a virtual machine, measures it, identifies it with each model and scores the
+    held-out error.
 
     The trials run here (``jobs`` 1), in ``jobs`` local processes, or on the Dask cluster
     whose scheduler is at ``scheduler`` (e.g. ``tcp://host:8786``). Each trial is seeded by
     its index, so the rows are the same wherever they were computed. ``progress(done,
     total)`` is called after each trial; on an exception (e.g. KeyboardInterrupt) the trials
     not yet started are cancelled.
+
+    :returns: a DataFrame, one row per trial, machine and model, in trial order (held-out RMS
+        before and after, mm), for :func:`summarise`.
     """
     trials = range(config.trials)
     if scheduler is not None:
@@ -151,7 +156,11 @@ def connect(address: str, timeout: float | None = None) -> Any:
 
 
 def summarise(trials: pd.DataFrame) -> pd.DataFrame:
-    """Mean ± std over trials of held-out RMS before/after (mm) and improvement (%)."""
+    """The study's table: mean ± std over the trials of the held-out RMS before and after (mm)
+    and the improvement (%), per machine kind and model.
+
+    :returns: a DataFrame, one row per (machine, model).
+    """
     t = trials.assign(improvement=100.0 * (1.0 - trials["after"] / trials["before"]))
     g = t.groupby(["machine", "model"], sort=False)
     out = g.agg(trials=("trial", "count"),
