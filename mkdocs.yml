@@ -3,6 +3,7 @@ site_description: Kinematic calibration of a 3-PRRU parallel manipulator measure
 docs_dir: docs
 exclude_docs: |
   hooks/
+  machine_drawing.py
 theme:
   name: material
   features:

@@ -171,6 +171,41 @@ def test_robot_yaml_examples_load(tmp_path):
     assert robot.max_condition == 500
 
 
+def _svg_texts(svg: str) -> list[str]:
+    return sorted(re.findall(r"<text[^>]*>([^<]+)</text>", svg))
+
+
+def test_robot_yaml_page_shows_the_sample_machine_with_its_names():
+    """The drawing is on the page, and names the slider axes, U centres, targets and base
+    references of the sample with the sample's lengths."""
+    page = (DOCS / "robot-yaml.md").read_text()
+    assert re.search(r"!\[[^\]]+\]\(machine\.svg\)", page)
+    texts = _svg_texts((DOCS / "machine.svg").read_text(encoding="utf-8"))
+    robot = yaml.safe_load((ROOT / "sample_data" / "robot.yaml").read_text())
+    g = robot["geometry"]
+    for label in (f"r1 = {g['base_radius']:g}", f"r2 = {g['platform_radius']:g}",
+                  f"l1 = {g['link1']:g}", f"l2 = {g['link2']:g}",
+                  f"h = {g['reference_height']:g}", "A1", "A2", "A3", "B2", "B3",
+                  *robot["targets"], "BR1"):
+        assert any(label == t or label in t.split(", ") for t in texts), label
+    assert not set(robot["base_references"]) & {"A1", "A2", "A3"}  # not the slider axes
+
+
+def test_machine_drawing_is_what_its_script_draws():
+    """docs/machine.svg is docs/machine_drawing.py's drawing of the sample robot: the same
+    labels; with the matplotlib version that drew it, the same file."""
+    import matplotlib
+
+    spec = importlib.util.spec_from_file_location("machine_drawing", DOCS / "machine_drawing.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    drawn = module.draw(load_robot(ROOT / "sample_data" / "robot.yaml"))
+    committed = (DOCS / "machine.svg").read_text(encoding="utf-8")
+    assert _svg_texts(drawn) == _svg_texts(committed)
+    if f"Matplotlib v{matplotlib.__version__}," in committed:
+        assert drawn == committed
+
+
 def test_every_page_is_in_the_nav_and_every_file_path_exists():
     config = yaml.safe_load((ROOT / "mkdocs.yml").read_text())
 
