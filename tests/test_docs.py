@@ -171,6 +171,22 @@ def test_robot_yaml_examples_load(tmp_path):
     assert robot.max_condition == 500
 
 
+ISSUE = re.compile(r"\bissues? #?\d+|\bgh-\d+|\bpull request #?\d+", re.IGNORECASE)
+STEP = re.compile(r"\bsteps? (\d+)", re.IGNORECASE)
+
+
+def test_no_page_cites_an_issue_or_a_step_it_does_not_number():
+    """A reader cannot look up an issue number, nor a "step 7" that the page itself does
+    not number (a heading ``## 7.`` or a campaign comment ``# 7.``)."""
+    for page in [*sorted(DOCS.glob("*.md")), ROOT / "README.md"]:
+        text = page.read_text(encoding="utf-8")
+        prose = re.sub(r"```.*?```|`[^`\n]*`", "", text, flags=re.DOTALL)  # not in code
+        assert ISSUE.findall(text) == [], page.name
+        assert re.findall(r"(?<![\w&/])#\d+\b", prose) == [], page.name
+        numbered = set(re.findall(r"^\s*#+\s*(\d+)\.", text, re.MULTILINE))
+        assert [n for n in STEP.findall(text) if n not in numbered] == [], page.name
+
+
 def _svg_texts(svg: str) -> list[str]:
     return sorted(re.findall(r"<text[^>]*>([^<]+)</text>", svg))
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import re
 import shlex
 from pathlib import Path
@@ -68,3 +69,16 @@ def test_example_grids_lie_inside_the_sample_limits():
         nodes = grid_nodes(parse_grid(text))
         assert nodes[:, 0].min() >= robot.z_limits[0] and nodes[:, 0].max() <= robot.z_limits[1]
         assert np.abs(np.radians(nodes[:, 1:])).max() <= robot.tilt
+
+
+def test_its_figures_are_what_the_demo_writes(demo_run):
+    """The held-out figures quoted under "What you get", from the demo's own validation
+    file (what its validate step wrote), to the digits the README shows."""
+    work, _ = demo_run
+    figures = json.loads((work / "validation-complete.json").read_text())
+    quoted = re.search(r"(\d+\.\d+) mm RMS nominal\s+against\s+(\d+\.\d+) mm calibrated\s+"
+                       r"\((\d+\.\d+) mm predicted\)", README)
+    assert quoted, "the README no longer quotes the demo's held-out figures"
+    for shown, key in zip(quoted.groups(), ("before", "after", "predicted")):
+        digits = len(shown.split(".")[1])
+        assert float(shown) == round(figures[key]["rms"], digits), key
