@@ -28,6 +28,8 @@ nav:
   - Validation: validation.md
   - Performance: performance.md
   - Architecture: architecture.md
+extra_css:
+  - stylesheets/extra.css
 hooks:
   - docs/hooks/cli_reference.py
   - docs/hooks/docstring_roles.py

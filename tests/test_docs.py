@@ -299,27 +299,58 @@ def test_every_exported_function_says_what_it_returns():
             assert ":returns:" in doc, name
 
 
+def _probe(site: Path, page: str, measure: str, tmp_path: Path, width: int = 1200
+           ) -> tuple[dict[str, str], str]:
+    """What a reader sees: ``measure`` (JavaScript giving ``name=number`` text) run in the
+    built page by headless Chromium once it has loaded; its values and the page's DOM."""
+    html_page = site / page / "index.html"
+    probe = ("<script>addEventListener('load',()=>{document.body.setAttribute('data-probe',"
+             f"(()=>{{{measure}}})())}})</script>")
+    html = html_page.read_text().replace("</body>", probe + "</body>")
+    (html_page.parent / "probe.html").write_text(html)
+    dom = subprocess.run([CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu",
+                          f"--user-data-dir={tmp_path / 'profile'}",
+                          f"--window-size={width},3000", "--virtual-time-budget=5000",
+                          "--dump-dom", (html_page.parent / "probe.html").as_uri()],
+                         capture_output=True, text=True, timeout=120, check=True).stdout
+    values = re.search(r'data-probe="([^"]*)"', dom).group(1)
+    return dict(re.findall(r"(\w+)=(\d+)", values)), dom
+
+
 @pytest.mark.skipif(CHROMIUM is None, reason="chromium is not installed")
 def test_guide_renders_in_chromium_within_the_text_column(site, tmp_path):
-    """What a reader sees: the Guide's text and the report screenshot, no line wider than
-    the page (the measure runs in the page, its result is printed into the DOM)."""
-    page = site / "guide" / "index.html"
-    probe = ("<script>addEventListener('load',()=>{const w=document.documentElement.clientWidth;"
-             "const wide=[...document.querySelectorAll('article p, article li, article h2')]"
-             ".filter(e=>e.getBoundingClientRect().right>w+1).length;"
-             "const img=[...document.images].filter(i=>i.complete&&i.naturalWidth>0).length;"
-             "document.body.setAttribute('data-probe',`wide=${wide} images=${img}`)})</script>")
-    html = page.read_text().replace("</body>", probe + "</body>")
-    (page.parent / "probe.html").write_text(html)
-    url = (page.parent / "probe.html").as_uri()
-    dom = subprocess.run([CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu",
-                          f"--user-data-dir={tmp_path / 'profile'}", "--window-size=1200,3000",
-                          "--virtual-time-budget=5000", "--dump-dom", url],
-                         capture_output=True, text=True, timeout=120, check=True).stdout
-    probe_values = dict(re.findall(r"(\w+)=(\d+)", re.search(r'data-probe="([^"]*)"',
-                                                             dom).group(1)))
-    assert probe_values == {"wide": "0", "images": "1"}
+    """The Guide's text and the report screenshot, no line wider than the page."""
+    values, dom = _probe(site, "guide", (
+        "const w=document.documentElement.clientWidth;"
+        "const wide=[...document.querySelectorAll('article p, article li, article h2')]"
+        ".filter(e=>e.getBoundingClientRect().right>w+1).length;"
+        "const img=[...document.images].filter(i=>i.complete&&i.naturalWidth>0).length;"
+        "return `wide=${wide} images=${img}`;"), tmp_path)
+    assert values == {"wide": "0", "images": "1"}
     assert "The drift check" in dom and "Identify the geometric errors" in dom
+
+
+LAYOUT = ("const keys=[...document.querySelectorAll('article table td:first-child code')];"
+          "const broken=keys.filter(c=>c.getClientRects().length>1).length;"
+          "const pre=[...document.querySelectorAll('article pre > code')];"
+          "const clipped=pre.filter(c=>c.scrollWidth>c.clientWidth+1).length;"
+          "const img=[...document.images].filter(i=>i.complete&&i.naturalWidth>0).length;"
+          "return `keys=${keys.length} broken=${broken} code=${pre.length} "
+          "clipped=${clipped} images=${img}`;")
+
+
+@pytest.mark.skipif(CHROMIUM is None, reason="chromium is not installed")
+@pytest.mark.parametrize(("page", "images"), [("", 0), ("robot-yaml", 1), ("api", 0)])
+def test_code_and_table_keys_fit_on_a_laptop_screen(site, tmp_path, page, images):
+    """At 1440 px: no code block cut off (the workflow diagram on the home page, the API's
+    examples), no name in a table's first column broken over two lines (robot.yaml's keys,
+    the API's names), and the robot.yaml page shows the machine's drawing."""
+    values, _ = _probe(site, page, LAYOUT, tmp_path, width=1440)
+    assert int(values["code"]) >= 2 and values["clipped"] == "0", values
+    assert values["broken"] == "0", values
+    assert int(values["images"]) == images, values
+    if page:
+        assert int(values["keys"]) >= 15, values
 
 
 def test_help_is_one_screen_in_workflow_order_pointing_to_the_docs():
