@@ -187,6 +187,37 @@ def test_no_page_cites_an_issue_or_a_step_it_does_not_number():
         assert [n for n in STEP.findall(text) if n not in numbered] == [], page.name
 
 
+def test_tracker_files_sample_exports_import_as_the_page_says(tmp_path):
+    """The literal SA and Leica exports of the Tracker files page, saved as the software
+    saves them (the Leica file in cp1252 with CRLF), import with the page's setpoints: the
+    same 9 target points from both, the SA file's two base-reference sets compared, the
+    Leica file's U(95), reflector and weather carried."""
+    from prrucal.measurement.tracker import import_tracker
+
+    text = (DOCS / "tracker-files.md").read_text(encoding="utf-8")
+    setpoints, sa, leica = re.findall(r"```text\n(.*?)```",
+                                      text[text.index("## Sample exports"):], re.DOTALL)
+    (tmp_path / "setpoints.csv").write_text(setpoints)
+    (tmp_path / "export.txt").write_text(sa)
+    (tmp_path / "export.csv").write_bytes(leica.replace("\n", "\r\n").encode("cp1252"))
+    robot = load_robot(ROOT / "sample_data" / "robot.yaml")
+    tables = {}
+    for name in ("export.txt", "export.csv"):
+        table, report = import_tracker(tmp_path / name, tmp_path / "setpoints.csv", robot)
+        poses = table[~table["pose_id"].str.startswith("base")]
+        assert sorted(set(poses["pose_id"])) == ["P001", "P002", "P003"] and len(poses) == 9
+        tables[name] = (poses.sort_values(["pose_id", "target"]), table, report)
+    (sa_poses, sa_table, sa_report), (le_poses, le_table, _) = tables.values()
+    np.testing.assert_array_equal(sa_poses[["x", "y", "z"]].to_numpy(float),
+                                  le_poses[["x", "y", "z"]].to_numpy(float))
+    assert sorted(set(sa_table["pose_id"])) == ["P001", "P002", "P003", "base", "base-end"]
+    assert any("2 base-reference sets (base, base-end)" in line
+               for line in sa_report.summary())
+    np.testing.assert_allclose(le_table[["sx", "sy", "sz"]].to_numpy(float), 0.012)
+    assert set(le_table["reflector"]) == {"TMC 30-B #5320"}
+    assert {"temperature", "pressure", "humidity", "time"} <= set(le_table.columns)
+
+
 def _svg_texts(svg: str) -> list[str]:
     return sorted(re.findall(r"<text[^>]*>([^<]+)</text>", svg))
 
