@@ -148,14 +148,14 @@ def read_measurements(path: str | Path, robot: Robot, set_name: str | None = Non
     """Read a measurement CSV (what :func:`write_measurements` and ``prrucal import`` write)
     into arrays, as ``identify`` and ``validate`` read it (numpy only: no pandas).
 
+    Example: ``prrucal.read_measurements("measurements.csv", robot, set_name="calibration")``.
+
     :param path: ``pose_id,target,d1,d2,d3,x,y,z`` (tracker frame, mm), optionally
         ``sx,sy,sz`` (1-sigma, mm) and ``set``.
     :param set_name: keep the poses of this ``set`` (and every base reference), as
         ``--set NAME``; None or ``"all"`` keeps every pose.
     :returns: :class:`Measurements`: points (N, K, 3) mm in robot.yaml's target order, the
         commanded d (N, 3) mm, the base references by name.
-
-    Example: ``prrucal.read_measurements("measurements.csv", robot, set_name="calibration")``.
     """
     df = select_set(tables.measurement_columns(path), set_name, str(path))
     return from_table(df, robot, str(path))
@@ -225,15 +225,15 @@ def save_calibration(result: Result, robot: Robot, path: str | Path,
     -o`` writes for the same fit (``predicted_accuracy``, ``measurements.set``, the file's
     sha256 and environment), apart from the time stamp ``created``.
 
+    Example: ``cal = prrucal.save_calibration(result, robot, "cal.yaml", "measurements.csv",
+    "calibration")``.
+
     :param measurements: the measurement file the result was fitted on.
     :param set_name: the ``set`` fitted (``--set``).
     :param allow_unconverged: write a fit that did not converge (``--allow-unconverged``);
         otherwise such a fit raises :class:`PrrucalError` and nothing is written.
     :returns: the :class:`Calibration` :func:`load_calibration` reads back from ``path``,
         for validation, compensation and the report (the commands' numbers to the last bit).
-
-    Example: ``cal = prrucal.save_calibration(result, robot, "cal.yaml", "measurements.csv",
-    "calibration")``.
     """
     from .fit.calibration import load_calibration
     from .io import dump_yaml

@@ -458,11 +458,11 @@ def grid_table(robot: Robot, calibration: Calibration, grid: dict[str, np.ndarra
     :func:`parse_grid`), the grid steps halved until the trilinear interpolation error of the
     offsets is at most ``max_error`` mm when given, with its ``interpolation`` check.
 
-    :returns: the table as plain data (nominal, corrected and offset d1..d3 in mm, parasitic
-        x, y mm and gamma deg per node), for :func:`write_compensation`.
-
     Example: ``prrucal.grid_table(robot, calibration, prrucal.parse_grid(
     "z=360:440:40,alpha=-15:15:7.5,beta=-15:15:7.5"))``.
+
+    :returns: the table as plain data (nominal, corrected and offset d1..d3 in mm, parasitic
+        x, y mm and gamma deg per node), for :func:`write_compensation`.
     """
     grid, sol, check = refine(robot, calibration, grid, max_error)
     return compensation_table(robot, calibration, sol.zab, grid=grid, solutions=sol,

@@ -486,9 +486,9 @@ def to_json(report: ValidationReport) -> dict[str, Any]:
     """The figures of ``validate --json`` (mm): counts, registration, ``before``, ``after`` and
     ``predicted`` statistics (``rms``, ``max``, …), per target and axis, ISO 9283.
 
-    :returns: plain data (dict).
-
     Example: ``prrucal.validation_figures(report)["after"]["rms"]``.
+
+    :returns: plain data (dict).
     """
     used = report.used
     before = None if report.before is None else _overall(report, report.before)

@@ -276,10 +276,10 @@ def load_calibration(path: str | Path, robot: Robot) -> Calibration:
     """Read a calibration YAML (what ``identify -o`` and :func:`save_calibration` write) made for
     ``robot``; refuses one made for another robot.yaml, naming the keys that differ.
 
+    Example: ``calibration = prrucal.load_calibration("cal.yaml", robot)``.
+
     :returns: the :class:`Calibration`: ``.model`` (calibrated), ``.registration``,
         ``.covariance``, ``.data`` (the file's content).
-
-    Example: ``calibration = prrucal.load_calibration("cal.yaml", robot)``.
     """
     data, marks = load_yaml(path)
 

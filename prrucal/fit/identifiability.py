@@ -261,10 +261,10 @@ def default_prior(robot: Robot) -> Sizes | None:
     """The prior ``prrucal identify`` uses when ``--prior`` is not given: robot.yaml
     ``tolerances`` as 1-sigma about nominal.
 
+    Example: ``prrucal.identify_errors(robot, measured, prior=prrucal.default_prior(robot))``.
+
     :returns: the sizes (length mm, angle rad), or None when robot.yaml has no
         ``tolerances`` (then the fit has no prior, as the command's).
-
-    Example: ``prrucal.identify_errors(robot, measured, prior=prrucal.default_prior(robot))``.
     """
     t = robot.tolerances
     return None if t is None else Sizes(t.length, t.angle)

@@ -428,27 +428,21 @@ def identify(robot: Robot, meas: Measurements, kind: str = "complete", solver: s
              weights: Weights | None = None, tolerance: Sizes = TOLERANCE,
              prior: Sizes | None = None, actuator_noise: float | None = None,
              fix: Sequence[str] = (), held_tolerance: Sizes | None = None) -> Result:
-    """Identify the geometric errors, as ``prrucal identify`` does (the same defaults, except
-    ``prior``: pass :func:`default_prior` ``(robot)`` for the command's). ``kind``:
-    ``complete`` or ``u-ignored``; ``solver``: ``tls`` or ``ls``; ``weights``: from
-    :func:`measurement_weights`; ``tolerance``: when a parameter counts as identified.
+    """Identify the geometric errors as ``prrucal identify`` does (its defaults; for its
+    prior pass ``prior=default_prior(robot)``): FK → linearize → solve → update until the
+    step is negligible. ``kind``: ``complete`` or ``u-ignored``; ``solver``: ``tls``/``ls``.
 
-    Iterate FK → linearize → solve → update until the step is negligible. The estimated set is
-    the structurally identifiable one (plus REG.*), less the parameters ``fix`` names (glob
-    patterns), held at nominal. With ``outliers``, gross errors of the nominal residuals are
-    screened out, then a robust start (least squares truncated to the well-determined
-    directions) finds the outliers. Then rounds: iterate to convergence, re-test every measured
-    point, until the point set is stable. The result is always the state fitted to its final
-    point set; ``converged`` says whether the steps became negligible and the point set
+    The estimated set is the structurally identifiable one (plus REG.*), less the parameters
+    ``fix`` names (glob patterns), held at nominal. With ``outliers``, gross errors of the
+    nominal residuals are screened out, then a robust start (least squares truncated to the
+    well-determined directions) finds the outliers; rounds re-test every point until the
+    point set is stable. ``converged``: the steps became negligible and the point set
     settled. ``held_tolerance``: the held parameters' tolerance for the bias bounds (default:
     robot.yaml ``tolerances``, else the prior, else MANUFACTURING).
 
-    :returns: a ``Result``: ``.model`` (the calibrated model), ``.registration``, ``.status``
-        and ``.std_errors`` by parameter name (mm, rad), ``.covariance`` over ``.estimated``,
-        ``.before`` / ``.after`` residual RMS and max (mm), ``.converged``; for
-        :func:`save_calibration`.
-
-    Example: ``prrucal.identify_errors(robot, measured, prior=prrucal.default_prior(robot))``.
+    :returns: a ``Result``: ``.model`` (calibrated), ``.registration``, ``.status`` and
+        ``.std_errors`` by name (mm, rad), ``.covariance`` over ``.estimated``, residual
+        ``.before``/``.after`` (mm), ``.converged``; for :func:`save_calibration`.
     """
     if solver not in SOLVERS:
         raise PrrucalError(f"unknown solver '{solver}' (choose tls or ls)")

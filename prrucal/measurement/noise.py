@@ -28,9 +28,9 @@ def parse_tracker_noise(text: str) -> TrackerNoise:
     """The tracker's noise model from its ``--tracker-noise`` text: ``range=MM,angle=URAD`` or
     ``range=MM,azimuth=URAD,elevation=URAD`` (1-sigma, all > 0; µrad = µm/m).
 
-    :returns: a :class:`TrackerNoise` (range in mm, angles in rad).
-
     Example: ``prrucal.parse_tracker_noise("range=0.005,angle=6")``.
+
+    :returns: a :class:`TrackerNoise` (range in mm, angles in rad).
     """
     if "azimuth" in text or "elevation" in text:
         f = parse_fields(text, "--tracker-noise", ("range", "azimuth", "elevation"),
@@ -105,9 +105,9 @@ def noise_model(robot: Robot, noise_mm: float | None = None,
     ``tracker_noise`` if given, else the isotropic ``noise_mm`` if given, else robot.yaml
     ``tracker.noise``, else isotropic :data:`DEFAULT_NOISE`. Both given is refused.
 
-    :returns: (σ mm per coordinate, the spherical :class:`TrackerNoise` or None).
-
     Example: ``sigma, tracker_noise = prrucal.noise_model(robot)``.
+
+    :returns: (σ mm per coordinate, the spherical :class:`TrackerNoise` or None).
     """
     if noise_mm is not None and tracker_noise is not None:
         raise PrrucalError("give --noise (isotropic) or --tracker-noise (spherical), not both")

@@ -323,11 +323,11 @@ def import_tracker(tracker_path: str | Path, setpoints_path: str | Path, robot: 
     with, and join them into the measurement table, keeping the one reading of the export
     that fits robot.yaml; the drift check between base-reference sets (``max_drift`` mm).
 
+    Example: ``table, report = prrucal.import_tracker("export.txt", "setpoints.csv", robot)``.
+
     :returns: (table, report): the measurement table ``pose_id,target,d1,d2,d3,x,y,z,…``
         (tracker frame, mm) as a DataFrame, for :func:`write_measurements`, and an
         ``ImportReport`` (``.summary()``: the lines the command prints).
-
-    Example: ``table, report = prrucal.import_tracker("export.txt", "setpoints.csv", robot)``.
     """
     if assign not in ASSIGN:
         raise PrrucalError(f"--assign must be names or position, not '{assign}'")

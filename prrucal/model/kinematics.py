@@ -459,10 +459,10 @@ def inverse(model: Model, z, alpha, beta) -> KinematicsResult:
 
     Nominal geometry is closed form; otherwise Newton from the nominal solution.
 
+    Example: ``prrucal.inverse(prrucal.Model.nominal(robot), z, np.radians(a), np.radians(b)).d``.
+
     :returns: a ``KinematicsResult``: ``.d`` (N, 3) mm, ``.coords`` (N, 6) = x, y, z (mm),
         α, β, γ (rad), ``.status`` (``ok``, ``actuator_limit``, …), ``.condition``.
-
-    Example: ``prrucal.inverse(prrucal.Model.nominal(robot), z, np.radians(a), np.radians(b)).d``.
     """
     z, alpha, beta = (np.atleast_1d(np.asarray(v, float)) for v in (z, alpha, beta))
     finite = np.isfinite(z) & np.isfinite(alpha) & np.isfinite(beta)

@@ -443,11 +443,11 @@ def parse_robot(data: Any, marks: Marks, path: str) -> Robot:
 def load_robot(path: str | Path) -> Robot:
     """Read and validate a robot.yaml (every key: the robot.yaml page), as ``--robot`` does.
 
+    Example: ``robot = prrucal.load_robot("robot.yaml")``.
+
     :param path: the file; lengths mm, angles degrees.
     :returns: the :class:`Robot`, angles in radians; a bad file raises :class:`PrrucalError`
         with ``file:line:column``.
-
-    Example: ``robot = prrucal.load_robot("robot.yaml")``.
     """
     text = read_text(path)
     data, marks = load_yaml(path, text)
@@ -457,8 +457,8 @@ def load_robot(path: str | Path) -> Robot:
 def sample_robot_path() -> Path:
     """The packaged sample robot.yaml (the README's and the Guide's machine).
 
-    :returns: its path.
-
     Example: ``robot = prrucal.load_robot(prrucal.sample_robot_path())``.
+
+    :returns: its path.
     """
     return Path(__file__).parent.parent / "sample_data" / "robot.yaml"

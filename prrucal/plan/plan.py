@@ -517,12 +517,10 @@ def plan_poses(robot: Robot, count: int | None, validation: int = 0, kind: str =
     ``repeat`` visits of 5 spread poses, all of them poses the tracker can see.
 
     ``noise``: σ mm or a :class:`TrackerNoise` for the prediction (default robot.yaml's
-    ``tracker.noise``, else σ = 0.01 mm); ``seed``: the random candidate poses.
+    ``tracker.noise``, else σ = 0.01 mm). Example: ``plan_poses(robot, 40, 20, seed=1)``.
 
     :returns: (poses, report): the table ``pose_id,z,alpha,beta,set,targets`` (mm, degrees) as
         a pandas DataFrame, and a ``PlanReport`` (predicted RMS in mm, condition number, …).
-
-    Example: ``poses, report = prrucal.plan_poses(robot, count=40, validation=20, seed=1)``.
     """
     table, report = plan_table(robot, count, validation, kind, seed, progress, pool,
                                registration, criterion, noise, accuracy, repeat, prior)

@@ -48,9 +48,9 @@ def ik_table(model: kin.Model, poses: Table, covariance: Covariance | None = Non
     ``model``: ``Model.nominal(robot)`` for the nominal setpoints, ``calibration.model`` for the
     corrected ones; ``covariance`` = (C, names) adds the 1-sigma ``sd1,sd2,sd3``.
 
-    :returns: a ``Columns`` table (name → array; ``.frame()`` is its DataFrame).
-
     Example: ``prrucal.write_setpoints(prrucal.ik_table(calibration.model, poses), "c.csv")``.
+
+    :returns: a ``Columns`` table (name → array; ``.frame()`` is its DataFrame).
     """
     zab = numeric_columns(poses, ("z", "alpha", "beta"))
     zab[:, 1:] = np.radians(zab[:, 1:])

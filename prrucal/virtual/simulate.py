@@ -390,10 +390,10 @@ def make_machine(robot: Robot, rng: np.random.Generator, error_scale: float = 1.
     exactly 90°); actuator offset; platform attachment M_i = (R_δ, (0, 0, h) + δp).
     The tracker pose is random, at ``robot.tracker.position`` when given.
 
+    Example: ``machine = prrucal.make_machine(robot, np.random.default_rng(3))``.
+
     :returns: a ``VirtualMachine`` (what ``simulate --truth`` saves), to measure with
         :func:`measure` or :func:`simulate_tracker`.
-
-    Example: ``machine = prrucal.make_machine(robot, np.random.default_rng(3))``.
     """
     sz = sizes or ErrorSizes()
     s = float(error_scale)
@@ -552,10 +552,10 @@ def measurements_of(robot: Robot, machine: VirtualMachine, d: np.ndarray,
     Gaussian noise of σ = ``noise`` mm per coordinate, or the spherical ``tracker_noise``,
     drawn from ``rng`` (a Generator or a seed). Pose ids are P000, P001, … unless given.
 
+    Example: ``measured = prrucal.measure(robot, machine, d, rng=4)``.
+
     :returns: :class:`Measurements`, for :func:`identify_errors` or
         :func:`validate_calibration`.
-
-    Example: ``measured = prrucal.measure(robot, machine, d, rng=4)``.
     """
     d = np.atleast_2d(np.asarray(d, float))
     ids = [f"P{k:03d}" for k in range(d.shape[0])] if pose_ids is None else list(pose_ids)
