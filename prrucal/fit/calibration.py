@@ -24,6 +24,7 @@ from ..measurement.registration import Registration
 from ..model import kinematics as kin
 from ..model.error_model import REGISTRATION_NAMES
 from ..model.robot import Robot, canonical, content_sha256, differences
+from .limits import MAX_TRANSLATION, MAX_VARIANCE, PSD_TOL, deviation_limit, deviation_ok
 
 if TYPE_CHECKING:
     from ..measurement.tables import Columns
@@ -100,10 +101,27 @@ def environment(table: Columns) -> dict[str, dict[str, float]] | None:
     return out or None
 
 
+def check_writable(result: Result) -> None:
+    """Refuse a result that a reader of calibrations would refuse (:mod:`.limits`): a
+    deviation beyond the limit means robot.yaml does not describe the machine measured."""
+    for p, value in zip(result.model.catalogue, result.model.deviation):
+        unit = "deg" if p.unit == "rad" else p.unit
+        if not deviation_ok(_deg(float(value), p.unit), unit):
+            raise PrrucalError(f"identify found {p.name} {_deg(float(value), p.unit):+.4g} "
+                               f"{unit} from nominal, beyond the {deviation_limit(unit)} a "
+                               "calibration may hold: robot.yaml does not describe this "
+                               "machine (check its geometry, and the measurement's units)")
+    if result.covariance.size and not np.all(np.diag(result.covariance) <= MAX_VARIANCE):
+        raise PrrucalError("identify's covariance has a variance beyond the "
+                           f"{MAX_VARIANCE:g} a calibration may hold; add poses")
+
+
 def to_dict(result: Result, robot: Robot, measurements: str = "", sha256: str | None = None,
             subset: str | None = None, predicted: dict[str, Any] | None = None,
             env: dict[str, Any] | None = None) -> dict[str, Any]:
-    """Plain data for the calibration YAML."""
+    """Plain data for the calibration YAML (refused by :func:`check_writable` when a reader
+    would refuse it)."""
+    check_writable(result)
     reg = result.registration
     tol, prior = result.tolerance, result.prior
     out = {
@@ -125,6 +143,7 @@ def to_dict(result: Result, robot: Robot, measurements: str = "", sha256: str | 
             "iterations": result.iterations,
             "noise_model": result.noise, "chi2_per_dof": result.chi2_dof,
             "sigma": result.sigma,
+            "sigma_base_references": result.base_sigma,
             "tolerance": {"length": tol.length, "angle": math.degrees(tol.angle)},
             "prior": None if prior is None else {"length": prior.length,
                                                  "angle": math.degrees(prior.angle)},
@@ -190,7 +209,22 @@ COVARIANCE_NOTE = (
     "internal units: mm for lengths, rad for angles (REG.rx..rz rad, REG.x..z mm); "
     "standard error = sqrt of the diagonal (the parameter table shows it in deg); prior_bias "
     "(with a prior): estimate minus the data-only estimate, same names and units, the bias a "
-    "too-tight prior leaves")
+    "too-tight prior leaves (counted as an error only when prior_check has a warning)")
+
+
+def _prior_failed(result: Result) -> bool:
+    return result.prior_check is not None and result.prior_check.warning() is not None
+
+
+def prior_bias(data: dict[str, Any]) -> np.ndarray | None:
+    """A calibration's ``covariance.prior_bias`` (k,) when its prior check failed (the data
+    pull parameters beyond what the prior allows: the prior's pull is then an error of the
+    prediction), else None (the prior fits the data: the posterior covariance alone states
+    the uncertainty)."""
+    bias = (data.get("covariance") or {}).get("prior_bias")
+    if bias is None or not (data.get("prior_check") or {}).get("warning"):
+        return None
+    return np.asarray(bias, float)
 
 
 def predicted_accuracy(result: Result, robot: Robot) -> dict[str, Any]:
@@ -205,8 +239,8 @@ def predicted_accuracy(result: Result, robot: Robot) -> dict[str, Any]:
     frames = [("base_frame", False)]
     if any(n.startswith("REG.") for n in result.estimated):
         frames.append(("tracker_frame", True))
-    cov = result.covariance if result.prior_bias is None else (
-        result.covariance + np.outer(result.prior_bias, result.prior_bias))
+    bias = result.prior_bias if _prior_failed(result) else None
+    cov = result.covariance if bias is None else result.covariance + np.outer(bias, bias)
     J = unc.workspace_jacobian(result.model, result.estimated, robot, registration=True)
     for key, reg in frames:
         rms, p95, points = unc.accuracy(J if reg else unc.in_frame(J, result.estimated), cov)
@@ -219,7 +253,8 @@ PREDICTED_NOTE = (
     "from the covariance, over random poses within the robot's limits (mm): RMS and 95th "
     "percentile. base_frame: in {A}, including the base references' uncertainty; "
     "tracker_frame: through the calibration's registration (the base-frame error largely "
-    "cancels). Both include the bias a prior leaves (covariance.prior_bias); neither contains "
+    "cancels). Both include the bias a prior leaves (covariance.prior_bias) when the prior "
+    "check failed (prior_check.warning); neither contains "
     "a later measurement's own noise, nor the error of parameters held at nominal")
 
 
@@ -281,7 +316,12 @@ def load_calibration(path: str | Path, robot: Robot) -> Calibration:
     :returns: the :class:`Calibration`: ``.model`` (calibrated), ``.registration``,
         ``.covariance``, ``.data`` (the file's content).
     """
-    data, marks = load_yaml(path)
+    return from_data(*load_yaml(path), path, robot)
+
+
+def from_data(data: Any, marks: dict, path: str | Path, robot: Robot) -> Calibration:
+    """:func:`load_calibration` of the parsed file ``data`` (``marks``: its keys' line and
+    column, for the messages)."""
 
     def fail(key: tuple, message: str) -> PrrucalError:
         line, col = marks.get(key, marks.get(key[:1], (None, None)))
@@ -314,8 +354,6 @@ def load_calibration(path: str | Path, robot: Robot) -> Calibration:
                        str(path), data, cov, names)
 
 
-MAX_DEVIATION = {"mm": 50.0, "deg": 30.0}
-"""Largest |deviation| accepted (a geometric error beyond this is not a calibration)."""
 
 
 def _finite(value: Any) -> bool:
@@ -327,7 +365,8 @@ def _deviations(params: Any, model: kin.Model, fail: Callable[[tuple, str], Prru
                 ) -> tuple[np.ndarray, dict[str, Any]]:
     """The deviation vector (internal units) and each parameter's status, each row checked
     against the robot's catalogue: known name once, unit and nominal (when given) the
-    robot's, deviation a finite number within :data:`MAX_DEVIATION`, zero when held."""
+    robot's, deviation a finite number within :data:`~prrucal.fit.limits.MAX_DEVIATION`,
+    zero when held."""
     index = {p.name: k for k, p in enumerate(model.catalogue)}
     if not isinstance(params, list):
         raise fail(("parameters",), "'parameters' must be a list")
@@ -351,10 +390,10 @@ def _deviations(params: Any, model: kin.Model, fail: Callable[[tuple, str], Prru
                                                      f"{unit} in robot.yaml, not "
                                                      f"{row['nominal']!r:.20}")
         value = row.get("deviation")
-        if not _finite(value) or abs(value) > MAX_DEVIATION[unit]:
+        if not _finite(value) or not deviation_ok(value, unit):
             raise fail(("parameters", k, "deviation"), f"deviation of parameter {name} must be "
-                                                       f"a finite number within ±"
-                                                       f"{MAX_DEVIATION[unit]:g} {unit}")
+                                                       f"a finite number within "
+                                                       f"{deviation_limit(unit)}")
         status[name] = row.get("status")
         if status[name] == "held" and value != 0:
             raise fail(("parameters", k, "deviation"), f"{name} is held at nominal: its "
@@ -367,12 +406,6 @@ def _deviations(params: Any, model: kin.Model, fail: Callable[[tuple, str], Prru
     return dev, status
 
 
-MAX_TRANSLATION = 1e7
-"""mm: the largest registration translation accepted (10 km)."""
-MAX_VARIANCE = 1e6
-"""Largest variance in the covariance (mm² or rad²): a standard error of 1 m or 1000 rad."""
-PSD_TOL = 1e-8
-"""Smallest eigenvalue accepted of the covariance's correlation matrix: −PSD_TOL (rounding)."""
 
 
 def _covariance(data: dict[str, Any], index: dict[str, int], status: dict[str, Any],

@@ -19,6 +19,7 @@ import numpy as np
 
 from ..errors import PrrucalError
 from ..io import Marks, load_yaml, read_text
+from ..numbers import LENGTH
 
 BASE = "base"
 """The reserved ``pose_id`` of base-reference rows."""
@@ -30,7 +31,7 @@ LIMB_AZIMUTHS = np.radians([0.0, 120.0, 240.0])
 
 KEYS: dict[tuple, tuple[str, ...]] = {
     (): ("name", "geometry", "limits", "targets", "base_references", "tracker", "tracker_noise",
-         "tolerances"),
+         "tolerances", "base_reference_sigma"),
     ("geometry",): ("base_radius", "platform_radius", "link1", "link2", "reference_height"),
     ("limits",): ("actuator", "z", "tilt", "u_joint", "condition"),
     ("tracker",): ("position", "acceptance_angle", "noise"),
@@ -135,6 +136,9 @@ class Robot:
     tracker: Tracker | None = None
     tolerances: Tolerances | None = None
     """The prior ``identify`` uses by default; not part of the robot's identity (sha256)."""
+    base_reference_sigma: float | None = None
+    """The base references' 1-sigma per coordinate as measured (mm; e.g. averaged shots), for
+    ``plan`` (``--base-noise`` overrides it); not part of the robot's identity."""
     sha256: str = ""
     """sha256 of :func:`canonical` content (numbers and names; comments and layout do not count)."""
     source: str = ""
@@ -401,6 +405,9 @@ def parse_robot(data: Any, marks: Marks, path: str) -> Robot:
         raise r.fail(("name",), "must be a non-empty name")
     g = {k: r.number(("geometry", k), positive=True)
          for k in ("base_radius", "platform_radius", "link1", "link2", "reference_height")}
+    for k, v in g.items():
+        if LENGTH.problem(v) is not None:
+            raise r.fail(("geometry", k), LENGTH.problem(v))
     if g["link1"] <= abs(g["base_radius"] - g["platform_radius"]):
         raise r.fail(("geometry", "link1"),
                      f"must exceed |base_radius − platform_radius| = "
@@ -432,6 +439,7 @@ def parse_robot(data: Any, marks: Marks, path: str) -> Robot:
         target_normals=normals,
         tracker=_tracker(r),
         tolerances=_tolerances(r),
+        base_reference_sigma=r.number(("base_reference_sigma",), required=False, positive=True),
         source=str(path),
     )
     if not robot.z_limits[0] < robot.reference_height < robot.z_limits[1]:
