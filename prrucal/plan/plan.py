@@ -525,16 +525,11 @@ def plan_poses(robot: Robot, count: int | None, validation: int = 0, kind: str =
                noise: Noise | None = None, accuracy: float | None = None, repeat: int = 0,
                prior: idf.Sizes | str | None = "robot", base_noise: float | None = None,
                ) -> tuple[pd.DataFrame, PlanReport]:
-    """Plan measurement poses as ``prrucal plan`` does: ``count`` calibration poses (or, with
-    ``accuracy`` in mm, the fewest that reach it), optimal for the predicted held-out error
-    (``criterion`` ``"i"``; ``"d"``: D-optimal), ``validation`` spread held-out poses and
-    ``repeat`` visits of 5 spread poses, all of them poses the tracker can see.
+    """``prrucal plan``'s poses: ``count`` calibration poses (or the fewest that reach
+    ``accuracy`` mm), ``validation`` held-out ones, ``repeat`` visits; the tracker sees them.
 
-    ``noise``: σ mm or a :class:`TrackerNoise` for the prediction (default robot.yaml's
-    ``tracker.noise``, else σ = 0.01 mm). Example: ``plan_poses(robot, 40, 20, seed=1)``.
-
-    :returns: (poses, report): the table ``pose_id,z,alpha,beta,set,targets`` (mm, degrees) as
-        a pandas DataFrame, and a ``PlanReport`` (predicted RMS in mm, condition number, …).
+    :returns: (poses, report): ``pose_id,z,alpha,beta,set,targets`` (mm, degrees) as a
+        DataFrame, and a ``PlanReport`` (predicted held-out RMS in mm, condition, …).
     """
     table, report = plan_table(robot, count, validation, kind, seed, progress, pool,
                                registration, criterion, noise, accuracy, repeat, prior,
