@@ -329,3 +329,35 @@ def test_read_measurements_selects_a_set_as_the_cli_does(sample_robot, tmp_path)
     with pytest.raises(prrucal.PrrucalError, match=r"m\.csv: --set nosuch: no poses in that "
                        r"set \(sets: calibration, validation\)"):
         prrucal.read_measurements(path, sample_robot, set_name="nosuch")
+
+
+def test_write_measurements_keeps_the_tables_notes(campaign, tmp_path):
+    """The note lines travel: a table's own notes (read from a file, or a DataFrame's
+    ``attrs``) and the ones given are written, and read back."""
+    from prrucal.measurement import tables
+
+    folder, _ = campaign
+    table = tables.measurement_columns(folder / "measurements.csv")
+    drift = {"sets": 2, "displacement_mm": 0.004, "passed": True}
+    prrucal.write_measurements(table, tmp_path / "a.csv", notes={"drift": drift})
+    first = tables.measurement_columns(tmp_path / "a.csv")
+    assert first.notes == {**table.notes, "drift": drift}
+    frame = first.frame()  # attrs["notes"] holds them
+    prrucal.write_measurements(frame, tmp_path / "b.csv")
+    assert "\n# prrucal drift: " in "\n" + (tmp_path / "b.csv").read_text()
+    assert tables.measurement_columns(tmp_path / "b.csv").notes == first.notes
+
+
+def test_write_compensation_refuses_unreachable_nodes_as_compensate(campaign, tmp_path):
+    folder, _ = campaign
+    robot = prrucal.load_robot(folder / "robot.yaml")
+    calibration = prrucal.load_calibration(folder / "cal.yaml", robot)
+    table = prrucal.compensation_table(robot, calibration,
+                                       np.array([[400.0, 0.0, 0.0], [900.0, 0.0, 0.0]]),
+                                       pose_ids=["in", "out"], source="poses.csv")
+    with pytest.raises(prrucal.PrrucalError, match=r"1 of 2 node\(s\) unreachable.*nothing "
+                                                   r"written"):
+        prrucal.write_compensation(robot, table, tmp_path / "c.yaml")
+    assert not (tmp_path / "c.yaml").exists()
+    prrucal.write_compensation(robot, table, tmp_path / "c.csv", allow_unreachable=True)
+    assert (tmp_path / "c.csv").read_text().startswith("index,")
