@@ -548,14 +548,21 @@ def _cells(values: Any, float_format: str) -> list[str]:
             for v in array.tolist()]
 
 
+WRITE_BLOCK = 20_000
+"""Rows formatted at a time by :func:`write_table` (a million rows' text is never held)."""
+
+
 def write_table(table: pd.DataFrame | Columns, path: str | Path | None,
                 float_format: str = "%.12g", notes: dict[str, Any] | None = None) -> None:
     """Write a table as CSV (header, commas, ``\\n``) atomically; ``None``/``-``: stdout.
     ``notes`` become leading :data:`NOTE_PREFIX` lines (measurement tables)."""
-    columns = [_cells(table[c], float_format) for c in table.columns]
+    arrays = [np.asarray(table[c]) for c in table.columns]
+    rows = len(arrays[0]) if arrays else 0
     with atomic_write(path) as fh:
         for line in note_lines(notes or {}):
             fh.write(line + "\n")
         writer = csv.writer(fh, lineterminator="\n")
         writer.writerow([str(c) for c in table.columns])
-        writer.writerows(zip(*columns, strict=True))
+        for start in range(0, rows, WRITE_BLOCK):  # the text of a block of rows at a time
+            writer.writerows(zip(*(_cells(a[start:start + WRITE_BLOCK], float_format)
+                                   for a in arrays), strict=True))

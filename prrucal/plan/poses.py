@@ -8,7 +8,9 @@ units), ``ik`` adds the 1-sigma ``sd1,sd2,sd3`` of the corrected setpoints (mm) 
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+import dataclasses
+import math
+from collections.abc import Callable, Mapping
 from typing import Any
 
 import numpy as np
@@ -22,6 +24,9 @@ IK_COLUMNS = ("x", "y", "gamma", "reachable", "status", "condition", *SETPOINT_S
               *(f"L{i}.q{j}" for i in (1, 2, 3) for j in (1, 2, 3, 4)))
 """What ``ik`` computes besides d1..d3 (not carried into ``fk``'s output)."""
 Covariance = tuple[np.ndarray, tuple[str, ...]]
+CHUNK = 50_000
+"""Poses solved at a time: the solver's temporaries stay small whatever the table's length
+(10^6 rows of ik or fk in well under 1 GB, docs/performance.md)."""
 
 
 Table = Mapping[str, Any] | Columns
@@ -40,12 +45,20 @@ def _carry(source: Table, out: dict[str, np.ndarray], skip: set[str]) -> Columns
     return Columns(out)
 
 
+def in_chunks(solve: Callable[[np.ndarray], kin.KinematicsResult], rows: np.ndarray
+              ) -> kin.KinematicsResult:
+    """``solve`` over blocks of :data:`CHUNK` rows of ``rows``, the results joined."""
+    parts = [solve(c) for c in np.array_split(rows, max(1, math.ceil(len(rows) / CHUNK)))]
+    return kin.KinematicsResult(*(np.concatenate([getattr(p, f.name) for p in parts])
+                                  for f in dataclasses.fields(kin.KinematicsResult)))
+
+
 def ik_table(model: kin.Model, poses: Table, covariance: Covariance | None = None) -> Columns:
     """``pose_id,d1,d2,d3,[sd1,sd2,sd3,]x,y,gamma,reachable,status,condition`` + passive
     angles (deg), then the poses' extra columns."""
     zab = numeric_columns(poses, ("z", "alpha", "beta"))
     zab[:, 1:] = np.radians(zab[:, 1:])
-    res = kin.inverse(model, *zab.T)
+    res = in_chunks(lambda c: kin.inverse(model, *c.T), zab)
     solved = res.solved
     out: dict[str, np.ndarray] = {"pose_id": np.asarray(poses["pose_id"])}
     for i in range(3):
@@ -74,7 +87,7 @@ def fk_table(model: kin.Model, setpoints: Table, covariance: Covariance | None =
     """``pose_id,x,y,z,alpha,beta,gamma,[sx,sy,sz,salpha,sbeta,sgamma,]status,condition``
     (mm, deg), then the setpoints' extra columns (except what ``ik`` computed)."""
     d = numeric_columns(setpoints, ("d1", "d2", "d3"))
-    res = kin.forward(model, d)
+    res = in_chunks(lambda c: kin.forward(model, c), d)
     solved = res.solved
     out: dict[str, np.ndarray] = {"pose_id": np.asarray(setpoints["pose_id"])}
     for k, name in enumerate(["x", "y", "z", "alpha", "beta", "gamma"]):
