@@ -222,20 +222,15 @@ def test_poses_split_as_validate_sees_them(demo, tmp_path):
     assert "RMS over all poses" in " ".join(page.text)
 
 
-def test_report_imports_no_matplotlib(demo, tmp_path):
-    """The figures are prrucal's own SVG: the report command loads no plotting library."""
-    args = ["report", "--robot", str(demo / "robot.yaml"), "-c", str(demo / "cal-complete.yaml"),
-            str(demo / "measurements.csv"), "-o", str(tmp_path / "r.html")]
-    probe = ("import json, sys\nfrom prrucal.cli import main\nsys.argv = ['prrucal', *json.loads("
-             "sys.argv[1])]\ntry:\n    main()\nexcept SystemExit as e:\n    assert not e.code, "
-             "e.code\nprint(json.dumps(sorted(m for m in sys.modules if m.split('.')[0] in "
-             "('matplotlib', 'numpy', 'PIL'))), file=sys.stderr)\n")
-    proc = subprocess.run([sys.executable, "-c", probe, json.dumps(args)], capture_output=True,
-                          text=True, timeout=120)
-    loaded = json.loads(proc.stderr.strip().splitlines()[-1])
-    assert "numpy" in loaded  # it did the work (else the probe proves nothing)
-    assert not [m for m in loaded if not m.startswith("numpy")], loaded
-    assert "<svg" in (tmp_path / "r.html").read_text()
+def test_report_draws_its_figures_with_matplotlib_as_text(demo):
+    """Figures by matplotlib, text kept as text, one id per page, every axis with its unit."""
+    text = (demo / "report.html").read_text()
+    ids = re.findall(r' id="([^"]+)"', text)
+    assert len(ids) == len(set(ids))  # one page, no id twice
+    for fid in PLOTS:
+        figure = text[text.index(f'<figure id="{fid}"'):].split("</figure>")[0]
+        assert "<text" in figure and "<path" in figure
+        assert re.search(r"\((mm|mrad|deg)\)", figure), fid
 
 
 def test_bad_compensation_file_is_one_line(demo, tmp_path):
@@ -264,10 +259,16 @@ PROBE = """<script>addEventListener('load', () => {
     const r = e.getBoundingClientRect();
     return r.width > 0 && (r.right > column.right + 1 || r.left < column.left - 1);
   }).map(e => e.tagName + (e.id ? '#' + e.id : ''));
+  const labels = [...document.querySelectorAll('figure g[id*="label-"]')]
+    .filter(g => /-[xy]label-[0-9]+$/.test(g.id)).map(g => {
+      const r = g.getBoundingClientRect();
+      return {id: g.id, text: g.textContent.trim(), w: r.width, h: r.height}; });
+  const axes = [...document.querySelectorAll('figure g[id]')]
+    .filter(g => /-axes_[0-9]+$/.test(g.id)).length;
   const out = document.createElement('pre');
   out.id = 'probe';
   out.textContent = JSON.stringify({figures, wide: wide.slice(0, 5), nwide: wide.length,
-                                    text: document.body.innerText});
+                                    text: document.body.innerText, labels, axes});
   document.body.appendChild(out);
 });</script>"""
 
@@ -303,6 +304,12 @@ def test_chromium_shows_the_held_out_rms_every_plot_and_nothing_beyond_the_colum
     assert len(figures) == len(set(figures)) >= len(PLOTS)  # every plot drawn, once
     assert set(PLOTS) <= set(figures)
     assert seen["nwide"] == 0, seen["wide"]
+    # every axis (colour bars' long axis included) carries a visible label with its unit
+    labelled = [a for a in seen["labels"] if a["text"]]
+    assert len(labelled) >= seen["axes"] >= 2 * len(PLOTS), (len(labelled), seen["axes"])
+    for a in labelled:
+        assert re.search(r"\((mm|mrad|deg|count|id|name)\)", a["text"]), a
+        assert a["w"] > 5 and a["h"] > 5, a  # drawn, not hidden
 
 
 def test_a_pose_without_kinematics_is_listed_not_fatal(demo, tmp_path):

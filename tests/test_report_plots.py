@@ -1,10 +1,11 @@
-"""The report's figures hold what they are given: every pose, point, bar and label, placed
-by its value. Positions are checked against each axis's own ticks, parsed from the SVG (the
-tick marks' positions and the numbers their labels say), never against the drawing code."""
+"""The report's figures (matplotlib) hold what they are given: every pose, point, bar and
+label, placed by its value. Positions are read back from the SVG through each axis's own
+labelled ticks (the tick marks' positions and the numbers their labels say), and compared
+with the inputs or with numpy's own computation (histogram counts), never with the drawing
+code's figures."""
 
 from __future__ import annotations
 
-import math
 import re
 import xml.etree.ElementTree as ET
 
@@ -12,492 +13,291 @@ import numpy as np
 import pytest
 
 from prrucal.deliver import report_plots as rp
-from prrucal.deliver import svg
 
 NS = "{http://www.w3.org/2000/svg}"
-EXPONENT = str.maketrans("⁻⁰¹²³⁴⁵⁶⁷⁸⁹", "-0123456789")
+XLINK = "{http://www.w3.org/1999/xlink}href"
+
 
 # ---------------------------------------------------------------- reading the SVG
 
 
-def root(text: str) -> ET.Element:
-    """The parsed figure (it must be well-formed XML), with its size in pt and a viewBox."""
-    el = ET.fromstring(text)
-    assert el.tag == f"{NS}svg"
-    w, h = (float(el.get(k).removesuffix("pt")) for k in ("width", "height"))
-    assert el.get("width").endswith("pt") and el.get("viewBox") == f"0 0 {w:.2f} {h:.2f}"
+def svg(fig, salt: str = "fig") -> ET.Element:
+    """The figure as the report embeds it, parsed (it must be well-formed XML)."""
+    text = rp.to_svg(fig, salt)
+    assert text.startswith("<svg") and "<text" in text  # text kept as text
+    return ET.fromstring(text)
+
+
+def by_id(root: ET.Element, ident: str) -> ET.Element:
+    (el,) = [e for e in root.iter() if e.get("id") == ident]
     return el
 
 
-def panels(text: str, colorbar: bool | None = False) -> list[ET.Element]:
-    """The figure's panels in drawing order: plots (``colorbar`` False), colour bars (True),
-    or all (None)."""
-    out = [g for g in root(text) if g.tag == f"{NS}g" and "panel" in g.get("class", "").split()]
-    return [g for g in out if colorbar is None
-            or ("colorbar" in g.get("class", "").split()) == colorbar]
+def groups(root: ET.Element, prefix: str) -> list[ET.Element]:
+    return [e for e in root.iter(f"{NS}g") if re.fullmatch(prefix + r"_\d+", e.get("id", ""))]
 
 
-def of_class(el: ET.Element, tag: str, cls: str) -> list[ET.Element]:
-    return [e for e in el.iter(f"{NS}{tag}") if cls in (e.get("class") or "").split()]
+def text_of(el: ET.Element) -> str:
+    return "".join(t.text or "" for t in el.iter(f"{NS}text"))
 
 
-def texts(el: ET.Element) -> list[str]:
-    return [t.text or "" for t in el.iter(f"{NS}text")]
-
-
-def frame(panel: ET.Element) -> tuple[float, float, float, float]:
-    """left, top, right, bottom of the panel's frame."""
-    (r,) = of_class(panel, "rect", "frame")
-    x, y, w, h = (float(r.get(k)) for k in ("x", "y", "width", "height"))
-    return x, y, x + w, y + h
+def ticks(axes: ET.Element, salt: str, axis: str) -> tuple[np.ndarray, list[str]]:
+    """(positions in pt, labels) of the labelled ticks of the x or y axis of a panel."""
+    pos, labels = [], []
+    for tick in groups(axes, f"{salt}-{axis}tick"):
+        label = text_of(tick)
+        use = next(tick.iter(f"{NS}use"), None)
+        if label and use is not None:
+            pos.append(float(use.get("x" if axis == "x" else "y")))
+            labels.append(label)
+    return np.array(pos), labels
 
 
 def number(label: str) -> float:
-    """The value a tick label says: ``−0.2``, ``10⁻²``."""
-    if label.startswith("10") and len(label) > 2 and label[2] in "⁻⁰¹²³⁴⁵⁶⁷⁸⁹":
-        return 10.0 ** int(label[2:].translate(EXPONENT))
     return float(label.replace("\u2212", "-"))
 
 
-def tick_marks(panel: ET.Element, axis: str, minor: bool = False) -> np.ndarray:
-    """Positions of the major (3.5 pt) or minor (2 pt) tick marks of the x or y axis."""
-    out = []
-    for p in of_class(panel, "path", "ticks"):
-        for a, b, d, n in re.findall(r"M([-\d.]+) ([-\d.]+)([hv])([-\d.]+)", p.get("d")):
-            if (d == "v") == (axis == "x") and math.isclose(abs(float(n)), 2 if minor else 3.5):
-                out.append(float(a) if axis == "x" else float(b))
-    return np.array(out)
+def scale(axes: ET.Element, salt: str, axis: str, log: bool = False) -> np.ndarray:
+    """(slope, offset) of pt = slope·value + offset (log10 value on a log axis), fitted to
+    the axis's labelled ticks; the fit must be exact (the ticks say where the values are)."""
+    pos, labels = ticks(axes, salt, axis)
+    assert len(pos) >= 3, labels
+    values = np.array([number(t) for t in labels])
+    fit, residual = np.polyfit(np.log10(values) if log else values, pos, 1, full=True)[:2]
+    assert residual[0] < 1e-3, (labels, pos)
+    return fit
 
 
-def scale(panel: ET.Element, axis: str, log: bool = False) -> tuple[np.ndarray, list[str]]:
-    """(slope, offset) of pixel = slope·value + offset (value in log10 on a log axis), fitted
-    to the axis's labelled tick marks; and the labels. Each label is at its mark."""
-    labels = of_class(panel, "text", f"{axis}tick")
-    marks = tick_marks(panel, axis)
-    assert len(labels) == len(marks) >= 2, (axis, len(labels), len(marks))
-    anchor = np.array([float(t.get("x" if axis == "x" else "y")) for t in labels])
-    assert np.all(np.abs(anchor - marks) < 3)  # the label beside its mark
-    values = np.array([number(t.text) for t in labels])
-    fit, residual = np.polyfit(np.log10(values) if log else values, marks, 1, full=True)[:2]
-    assert not residual.size or residual[0] < 1e-3  # the ticks are evenly spread
-    return fit, [t.text for t in labels]
+def value(fit: np.ndarray, pt: np.ndarray, log: bool = False) -> np.ndarray:
+    v = (pt - fit[1]) / fit[0]
+    return 10 ** v if log else v
 
 
-def place(fit: np.ndarray, values: np.ndarray, log: bool = False) -> np.ndarray:
-    return np.polyval(fit, np.log10(values) if log else values)
+def uses(group: ET.Element) -> np.ndarray:
+    """(n, 2) positions (pt) of the markers drawn in a group."""
+    return np.array([[float(u.get("x")), float(u.get("y"))] for u in group.iter(f"{NS}use")]
+                    ).reshape(-1, 2)
 
 
-def markers(panel: ET.Element, colour: str | None = None) -> np.ndarray:
-    """(n, 2) centres of the panel's data markers (not the legend's samples) of ``colour``
-    (the group's fill, or each marker's own)."""
-    out = []
-    for g in of_class(panel, "g", "markers"):
-        for m in g:
-            fill = m.get("fill") or g.get("fill")
-            if colour is not None and fill != colour:
+def panels(root: ET.Element, salt: str) -> list[ET.Element]:
+    return groups(root, f"{salt}-axes")
+
+
+def labels_with_units(fig) -> None:
+    """Every axis of every panel is labelled with its unit in parentheses."""
+    for ax in fig.axes:
+        for label in (ax.get_xlabel(), ax.get_ylabel()):
+            if ax.get_label() == "<colorbar>" and not label:
                 continue
-            if m.tag == f"{NS}circle":
-                out.append((float(m.get("cx")), float(m.get("cy"))))
-            else:
-                out.append((float(m.get("x")) + float(m.get("width")) / 2,
-                            float(m.get("y")) + float(m.get("height")) / 2))
-    return np.array(out).reshape(-1, 2)
-
-
-def marker_fills(panel: ET.Element) -> list[str]:
-    return [m.get("fill") or g.get("fill") for g in of_class(panel, "g", "markers") for m in g]
-
-
-def legend_box(panel: ET.Element) -> tuple[float, float, float, float]:
-    (g,) = of_class(panel, "g", "legend")
-    r = g.find(f"{NS}rect")
-    x, y, w, h = (float(r.get(k)) for k in ("x", "y", "width", "height"))
-    return x, y, x + w, y + h
-
-
-def inside(points: np.ndarray, box: tuple[float, float, float, float], pad: float = 0.0
-           ) -> np.ndarray:
-    left, top, right, bottom = box
-    return ((points[:, 0] > left - pad) & (points[:, 0] < right + pad)
-            & (points[:, 1] > top - pad) & (points[:, 1] < bottom + pad))
-
-
-def rotated_x(t: ET.Element) -> float:
-    """x of a text turned to read upwards (``rotate(-90 x y)`` about its anchor)."""
-    m = re.fullmatch(r"rotate\(-90 ([-\d.]+) ([-\d.]+)\)", t.get("transform") or "")
-    assert m, t.get("transform")
-    return float(m.group(1))
+            assert re.search(r"\((mm|mrad|deg|count|id|name)\)", label), (ax.get_title(), label)
 
 
 # ---------------------------------------------------------------- residuals per pose
 
 
-def pose_groups(ids: list[list[str]] | None = None) -> list[dict]:
+def pose_groups() -> list[dict]:
     rng = np.random.default_rng(3)
-    ids = ids or [[f"C{i:03d}" for i in range(1, 41)], [f"V{i:03d}" for i in range(1, 21)]]
     out = []
-    for title, pose_ids in zip(("calibration poses", "held-out poses"), ids):
-        before = rng.uniform(0.15, 0.4, len(pose_ids))
-        after = rng.uniform(0.008, 0.035, len(pose_ids))
+    for title, n, first in (("calibration poses", 40, "C"), ("held-out poses", 20, "V")):
+        after = rng.uniform(0.008, 0.035, n)
         after[3] = np.nan  # a pose the calibrated model did not reach: no point
-        out.append({"title": title, "pose_ids": pose_ids, "before": before, "after": after,
+        out.append({"title": title, "pose_ids": [f"{first}{i:03d}" for i in range(1, n + 1)],
+                    "before": rng.uniform(0.15, 0.4, n), "after": after,
                     "rms_before": 0.26, "rms_after": 0.019})
     return out
 
 
-def check_pose_panel(ax: ET.Element, g: dict) -> None:
-    words = texts(ax)
-    assert g["title"] in words and "pose" in words and "3-D error (mm)" in words
-    assert {"nominal model", "calibrated model", "RMS 0.2600 mm", "RMS 0.0190 mm"} <= set(words)
-    fit, labels = scale(ax, "y", log=True)
-    assert {"10⁻²", "10⁻¹"} <= set(labels)  # decades, as plain text
-    assert fit[0] < 0  # up the page as the error grows
-    minor = tick_marks(ax, "y", minor=True)  # 2…9 × each decade, between the decades
-    left, top, right, bottom = frame(ax)
-    assert len(minor) >= 8 and np.all((minor >= top - 0.01) & (minor <= bottom + 0.01))
-    index = {}
-    for key, colour in (("before", rp.BEFORE), ("after", rp.AFTER)):
-        drawn = markers(ax, colour)
-        shown = np.isfinite(g[key])
-        assert len(drawn) == shown.sum(), key  # NaN: no marker
-        assert np.allclose(drawn[:, 1], place(fit, g[key][shown], log=True), atol=0.02)
-        # x linear in the pose index, left to right, the NaN pose's place left empty
-        a, res = np.polyfit(np.flatnonzero(shown), drawn[:, 0], 1, full=True)[:2]
-        assert a[0] > 0 and res[0] < 1e-3
-        assert inside(drawn, frame(ax)).all()
-        assert not inside(drawn, legend_box(ax), pad=2).any()  # the legend covers no point
-        index[key] = drawn[:, 0]
-        rule = [r for r in of_class(ax, "line", "rule") if r.get("stroke") == colour]
-        assert len(rule) == 1 and rule[0].get("stroke-dasharray")  # dashed RMS line
-        y = place(fit, np.array([g[f"rms_{key}"]]), log=True)[0]
-        assert float(rule[0].get("y1")) == float(rule[0].get("y2")) == pytest.approx(y, abs=0.02)
-        assert float(rule[0].get("x1")) == pytest.approx(left)
-        assert float(rule[0].get("x2")) == pytest.approx(right)
-    ids = {t.text: t for t in of_class(ax, "text", "xtick")}
-    assert len(ids) == len(g["pose_ids"])
-    spacing = np.diff(index["before"]).min()
-    for i, pose in enumerate(g["pose_ids"]):  # every id, under its own pose's point
-        t = ids[str(pose)]
-        nearest = np.argmin(np.abs(index["before"] - rotated_x(t)))
-        assert nearest == i and abs(rotated_x(t) - index["before"][i]) < spacing / 3, pose
-        assert t.get("text-anchor") == "end" and float(t.get("y")) > bottom  # reads upwards
-    # the axis label below the longest id (estimated at 0.62 em a character, the widest)
-    pose = next(t for t in of_class(ax, "text", "xlabel") if t.text == "pose")
-    longest = max(len(str(p)) for p in g["pose_ids"])
-    assert float(pose.get("y")) > bottom + 0.5 * 6 * longest
-
-
-def test_pose_residuals_draw_every_pose_under_its_id_on_a_log_scale():
-    groups = pose_groups()
-    axes = panels(rp.pose_residuals(groups))
+def test_pose_residuals_draw_every_pose_at_its_error_on_a_labelled_log_scale():
+    gs = pose_groups()
+    fig = rp.pose_residuals(gs)
+    labels_with_units(fig)
+    root = svg(fig, "res")
+    axes = panels(root, "res")
     assert len(axes) == 2
-    for ax, g in zip(axes, groups):
-        check_pose_panel(ax, g)
-    assert frame(axes[1])[1] > frame(axes[0])[3] + 40  # room for the first panel's ids
+    for k, (ax, g) in enumerate(zip(axes, gs)):
+        assert g["title"] in text_of(ax)
+        fit = scale(ax, "res", "y", log=True)
+        _, ylabels = ticks(ax, "res", "y")
+        minor = [t for t in ylabels if number(t) not in 10.0 ** np.arange(-4, 3)]
+        assert minor, ylabels  # minor ticks between the decades are labelled too
+        xpos, xlabels = ticks(ax, "res", "x")
+        assert xlabels == g["pose_ids"]  # every id under its tick, in order
+        for key in ("before", "after"):
+            drawn = uses(by_id(root, f"res-{key}-{k}"))
+            shown = np.isfinite(g[key])
+            assert len(drawn) == shown.sum()  # NaN: no marker
+            assert np.allclose(value(fit, drawn[:, 1], log=True), g[key][shown], rtol=1e-4)
+            assert np.allclose(drawn[:, 0], xpos[shown], atol=0.01)  # above its pose's id
+    words = text_of(root)
+    for w in ("nominal model", "calibrated model", "RMS 0.2600 mm", "RMS 0.0190 mm",
+              "3-D error (mm)", "pose (id)"):
+        assert w in words
 
 
-def test_long_pose_ids_get_room_below_their_panel():
-    ids = [[f"calibration-pose-{i:04d}" for i in range(40)],
-           [f"held-out-pose-{i:04d}" for i in range(20)]]
-    groups = pose_groups(ids)
-    text = rp.pose_residuals(groups)
-    axes = panels(text)
-    for ax, g in zip(axes, groups):
-        check_pose_panel(ax, g)
-    # the first panel's ids and axis label end above the second panel's title
-    label = next(t for t in of_class(axes[0], "text", "xlabel") if t.text == "pose")
-    title = next(t for t in of_class(axes[1], "text", "title"))
-    assert float(label.get("y")) + 8 < float(title.get("y")) - 9
-    height = float(root(text).get("height").removesuffix("pt"))
-    last = next(t for t in of_class(axes[1], "text", "xlabel") if t.text == "pose")
-    assert float(last.get("y")) + 8 <= height  # nor clipped at the figure's bottom
-
-
-def test_many_poses_label_every_other_pose():
+def test_many_poses_label_every_other_pose_and_a_missing_model_is_left_out():
     ids = [f"P{i:03d}" for i in range(70)]
     g = {"title": "all poses", "pose_ids": ids, "before": np.linspace(0.1, 0.3, 70),
          "after": None, "rms_before": 0.2, "rms_after": None}
-    ax = panels(rp.pose_residuals([g]))[0]
-    drawn = markers(ax, rp.BEFORE)
-    assert len(drawn) == 70 and not len(markers(ax, rp.AFTER))
-    shown = {t.text: rotated_x(t) for t in of_class(ax, "text", "xtick")}
-    assert sorted(shown) == ids[::2]
-    for i in range(0, 70, 2):
-        assert abs(shown[ids[i]] - drawn[i, 0]) < np.diff(drawn[:, 0]).min() / 3
+    fig = rp.pose_residuals([g])
+    root = svg(fig, "m")
+    (ax,) = panels(root, "m")
+    assert ticks(ax, "m", "x")[1] == ids[::2]
+    assert len(uses(by_id(root, "m-before-0"))) == 70
+    assert "calibrated model" not in text_of(root)
 
 
-def test_a_narrow_log_range_still_shows_two_decades():
-    ax = panels(rp.pose_residuals([{"title": "all poses", "pose_ids": ["P1", "P2"],
-                                    "before": None, "after": np.array([0.020, 0.021]),
-                                    "rms_before": None, "rms_after": 0.0205}]))[0]
-    fit, labels = scale(ax, "y", log=True)
-    assert len(labels) >= 2, labels
-    assert "nominal model" not in texts(ax)
-    assert np.allclose(markers(ax, rp.AFTER)[:, 1], place(fit, np.array([0.020, 0.021]), True),
-                       atol=0.02)
+def test_a_narrow_range_still_spans_a_decade():
+    g = {"title": "all poses", "pose_ids": ["P1", "P2"], "before": None,
+         "after": np.array([0.020, 0.021]), "rms_before": None, "rms_after": 0.0205}
+    fig = rp.pose_residuals([g])
+    lo, hi = fig.axes[0].get_ylim()
+    assert hi / lo >= 10
+    root = svg(fig, "n")
+    fit = scale(panels(root, "n")[0], "n", "y", log=True)
+    assert np.allclose(value(fit, uses(by_id(root, "n-after-0"))[:, 1], log=True),
+                       [0.020, 0.021], rtol=1e-4)
 
 
-def test_text_from_users_files_is_escaped():
-    """Pose ids and titles come from users' files: markup characters stay text."""
-    odd = ["<b>&amp;", 'a"b', "x & y", "C\x01D"]
+def test_minor_labels_are_2_and_5_times_a_decade():
+    assert [rp.minor_label(v) for v in (0.02, 0.03, 0.05, 0.09, 2.0, 500.0)] == [
+        "0.02", "", "0.05", "", "2", "500"]
+    assert rp.decimal(0.1) == "0.1" and rp.decimal(1e-3) == "0.001"
+
+
+def test_text_from_users_files_stays_text():
+    """Pose ids and titles come from users' files: markup and TeX characters stay text."""
+    odd = ["<b>&amp;", 'a"b', "x & y", "$x^2$"]
     g = {"title": "poses <&> 'q'", "pose_ids": odd, "before": np.array([0.1, 0.2, 0.3, 0.2]),
          "after": np.array([0.01, 0.02, 0.03, 0.02]), "rms_before": 0.2, "rms_after": 0.02}
-    text = rp.pose_residuals([g])
-    ax = panels(text)[0]  # parses: well-formed
-    words = texts(ax)
-    assert "poses <&> 'q'" in words and {"<b>&amp;", 'a"b', "x & y", "C\ufffdD"} <= set(words)
-    assert "<b>" not in text
-    ws = panels(rp.workspace(np.array([380.0, 420.0]), np.array([2.0, 9.0]), None,
-                             np.array([0.01, 0.02]), "</svg> & more"))[0]
-    assert "</svg> & more: calibrated model" in texts(ws)
+    root = svg(rp.pose_residuals([g]), "t")
+    words = [t.text for t in root.iter(f"{NS}text")]
+    assert "poses <&> 'q'" in words and set(odd) <= set(words)
 
 
-def test_the_same_input_gives_the_same_bytes():
-    assert rp.pose_residuals(pose_groups()) == rp.pose_residuals(pose_groups())
-    assert " id=" not in rp.pose_residuals(pose_groups())  # ids would clash in one page
+def test_the_same_input_gives_the_same_bytes_and_figures_share_no_id():
+    a = rp.to_svg(rp.pose_residuals(pose_groups()), "plot-residuals")
+    assert a == rp.to_svg(rp.pose_residuals(pose_groups()), "plot-residuals")
+    assert "Date" not in a and "dc:date" not in a
+    b = rp.to_svg(rp.pose_residuals(pose_groups()), "plot-other")
+    ids = [re.findall(r' id="([^"]+)"', t) for t in (a, b)]
+    assert len(ids[0]) == len(set(ids[0])) > 10  # no id twice in a figure
+    assert not set(ids[0]) & set(ids[1])  # nor in two figures of one page
+    for ref in re.findall(r'(?:href="#|url\(#)([^")]+)', a):  # every reference resolves
+        assert ref in ids[0], ref
 
 
 # ---------------------------------------------------------------- histograms
 
 
-def test_histograms_draw_each_group_in_each_model():
+def test_histograms_count_each_group_in_equal_bins():
     rng = np.random.default_rng(8)
-    groups = [{"title": "calibration poses", "before": rng.uniform(0, 0.4, 100),
-               "after": rng.uniform(0, 0.04, 100)},
-              {"title": "held-out poses", "before": rng.uniform(0, 0.4, 40),
-               "after": rng.uniform(0, 0.04, 40)}]
-    axes = panels(rp.histograms(groups))
-    assert len(axes) == 2
-    for ax, key, name in zip(axes, ("before", "after"), ("nominal model", "calibrated model")):
-        words = texts(ax)
-        assert {name, "calibration poses", "held-out poses", "points (count)",
-                "3-D error of a target point (mm)"} <= set(words)
-        xfit, _ = scale(ax, "x")
-        yfit, ylabels = scale(ax, "y")
-        assert number(ylabels[0]) == 0 and yfit[0] < 0
-        outlines = of_class(ax, "polygon", "steps")
-        assert [p.get("fill") for p in outlines] == list(rp.GROUP_COLOURS[:2])
-        for g, p in zip(groups, outlines):
-            assert 0 < float(p.get("fill-opacity")) < 1  # the other group shows through
-            xy = np.array([[float(v) for v in pt.split(",")] for pt in p.get("points").split()])
-            x = (xy[:, 0] - xfit[1]) / xfit[0]  # back to mm and counts by the axes' ticks
-            y = (xy[:, 1] - yfit[1]) / yfit[0]
-            tol = 0.011 / abs(xfit[0])  # 0.01 pt, the coordinates' rounding, in mm
-            edges = np.unique(np.round(x / tol)) * tol
-            edges = edges[np.concatenate([[True], np.diff(edges) > 2 * tol])]
-            assert np.allclose(np.diff(edges), np.diff(edges)[0], atol=2 * tol)  # equal bins
+    gs = [{"title": "calibration poses", "before": rng.uniform(0, 0.4, 100),
+           "after": rng.uniform(0, 0.04, 100)},
+          {"title": "held-out poses", "before": rng.uniform(0, 0.4, 40),
+           "after": rng.uniform(0, 0.04, 40)}]
+    fig = rp.histograms(gs)
+    labels_with_units(fig)
+    assert [ax.get_title() for ax in fig.axes] == ["nominal model", "calibrated model"]
+    for ax, key in zip(fig.axes, ("before", "after")):
+        assert [t.get_text() for t in ax.get_legend().get_texts()] == [g["title"] for g in gs]
+        for g, patch in zip(gs, ax.patches):
+            xy = patch.get_path().vertices
+            edges = np.unique(np.round(xy[:, 0], 12))
+            assert np.allclose(np.diff(edges), np.diff(edges)[0])  # equal bins
             assert edges[0] <= g[key].min() and edges[-1] >= g[key].max()
-            # (no point within the rounding of an inner edge: the counts below are unambiguous)
-            assert np.abs(g[key][:, None] - edges[1:-1]).min() > 2 * tol
-            # the outline's runs left to right are the bins' tops: each its count of points
-            runs = [(x[k], x[k + 1], y[k]) for k in range(len(x) - 1)
-                    if abs(y[k] - y[k + 1]) < 1e-6 and x[k + 1] > x[k]]
-            assert np.allclose([r[:2] for r in runs], np.column_stack([edges[:-1], edges[1:]]),
-                               atol=2 * tol)
-            counts = np.histogram(g[key], bins=edges)[0]
-            assert np.allclose([r[2] for r in runs], counts, atol=0.01), (g["title"], key)
-            # and its area (shoelace, in mm × points) is the number of points × bin width
-            area = 0.5 * abs(np.dot(x, np.roll(y, 1)) - np.dot(y, np.roll(x, 1)))
-            assert area == pytest.approx(len(g[key]) * np.diff(edges)[0], rel=1e-3)
+            tops = [xy[i, 1] for i in range(len(xy) - 1)
+                    if xy[i, 1] == xy[i + 1, 1] and xy[i + 1, 0] > xy[i, 0]]
+            assert np.allclose(tops, np.histogram(g[key], bins=edges)[0]), (g["title"], key)
+        assert ax.get_ylim()[1] > max(p.get_path().vertices[:, 1].max() for p in ax.patches)
 
 
 def test_a_model_without_points_leaves_its_panel_out():
     g = [{"title": "all poses", "before": None, "after": np.array([0.01, 0.02, 0.02])}]
-    (ax,) = panels(rp.histograms(g))
-    assert "calibrated model" in texts(ax) and "nominal model" not in texts(ax)
+    fig = rp.histograms(g)
+    assert [ax.get_title() for ax in fig.axes] == ["calibrated model"]
 
 
 # ---------------------------------------------------------------- workspace
 
 
-def test_workspace_colours_every_pose_with_a_scale_beside_each_panel():
+def test_workspace_places_and_colours_every_pose_with_a_bar_beside_each_panel():
     z, tilt = np.array([360.0, 380.0, 400.0, 440.0, 420.0]), np.array([0.0, 5.0, 12.0, 20, 3])
-    errors = {"nominal model": np.array([0.2, 0.3, 0.25, 0.35, 0.31]),
-              "calibrated model": np.array([0.01, 0.02, 0.015, 0.03, 0.012])}
-    text = rp.workspace(z, tilt, errors["nominal model"], errors["calibrated model"],
-                        "held-out poses")
-    plots, bars = panels(text), panels(text, colorbar=True)
-    assert len(plots) == len(bars) == 2  # two panels, each with its colour bar
-    for ax, bar, (name, e) in zip(plots, bars, errors.items()):
-        assert {f"held-out poses: {name}", "z (mm)", "tilt of the platform (deg)"} <= set(
-            texts(ax))
-        assert "3-D error (mm)" in texts(bar)
-        assert frame(bar)[0] > frame(ax)[2]  # beside its panel, on the right
-        drawn = markers(ax)
-        assert len(drawn) == len(z)
-        assert np.allclose(drawn[:, 0], place(scale(ax, "x")[0], tilt), atol=0.02)
-        assert np.allclose(drawn[:, 1], place(scale(ax, "y")[0], z), atol=0.02)
-        # the bar spans the panel's errors, from the first viridis colour to the last
-        fit, _ = scale(bar, "y")
-        _, top, _, bottom = frame(bar)
-        assert (bottom - fit[1]) / fit[0] == pytest.approx(e.min(), abs=1e-4 * np.ptp(e))
-        assert (top - fit[1]) / fit[0] == pytest.approx(e.max(), abs=1e-4 * np.ptp(e))
-        fills = marker_fills(ax)
-        assert fills[int(np.argmin(e))] == "#440154" and fills[int(np.argmax(e))] == "#fde725"
-        green = [int(c[3:5], 16) for c in fills]  # viridis grows greener with the value
-        assert np.array_equal(np.argsort(green), np.argsort(e))
-        cells = sorted(of_class(bar, "g", "gradient")[0], key=lambda r: -float(r.get("y")))
-        assert len({r.get("fill") for r in cells}) > 30  # a smooth scale, bottom to top
-        for cell, end in ((cells[0], "#440154"), (cells[-1], "#fde725")):
-            rgb, want = (np.array([int(c[i:i + 2], 16) for i in (1, 3, 5)]) for c in
-                         (cell.get("fill"), end))
-            assert np.abs(rgb - want).max() <= 8
+    errors = [np.array([0.2, 0.3, 0.25, 0.35, 0.31]), np.array([0.01, np.nan, 0.015, 0.03,
+                                                                 0.012])]
+    fig = rp.workspace(z, tilt, *errors, "held-out poses")
+    labels_with_units(fig)
+    root = svg(fig, "w")
+    axes = [ax for ax in fig.axes if ax.get_label() != "<colorbar>"]
+    bars = [ax for ax in fig.axes if ax.get_label() == "<colorbar>"]
+    assert len(axes) == len(bars) == 2
+    assert all(b.get_ylabel() == "3-D error (mm)" for b in bars)
+    for k, (ax, e) in enumerate(zip(panels(root, "w")[:2], errors)):
+        ok = np.isfinite(e)
+        drawn = uses(by_id(root, f"w-poses-{k}"))
+        xfit, yfit = scale(ax, "w", "x"), scale(ax, "w", "y")
+        assert np.allclose(value(xfit, drawn[:, 0]), tilt[ok], atol=1e-3)
+        assert np.allclose(value(yfit, drawn[:, 1]), z[ok], atol=1e-3)
+        assert len(uses(by_id(root, f"w-no-error-{k}"))) == (~ok).sum()  # open circle
+        dots = axes[k].collections[0]
+        assert np.allclose(dots.get_array(), e[ok])
+        assert dots.get_clim() == (e[ok].min(), e[ok].max())  # the bar spans the errors
+        assert dots.get_cmap().name == "viridis"
 
 
-def test_workspace_without_nominal_errors_has_one_panel():
-    text = rp.workspace(np.array([380.0, 420.0]), np.array([2.0, 9.0]), None,
-                        np.array([0.01, 0.02]), "held-out poses")
-    assert len(panels(text)) == len(panels(text, colorbar=True)) == 1
-
-
-def test_a_pose_without_an_error_is_an_open_circle_and_equal_errors_a_sensible_bar():
-    z, tilt = np.array([380.0, 400.0, 420.0]), np.array([2.0, 5.0, 9.0])
-    text = rp.workspace(z, tilt, None, np.array([0.01, np.nan, 0.01]), "held-out poses")
-    (ax,), (bar,) = panels(text), panels(text, colorbar=True)
-    assert len(markers(ax)) == 3 and marker_fills(ax)[1] == "#ffffff"
-    fit, _ = scale(bar, "y")
-    _, top, _, bottom = frame(bar)
-    lo, hi = ((b - fit[1]) / fit[0] for b in (bottom, top))
-    assert 0 < lo < 0.01 < hi < 0.011  # around the one value, no negative error
-    assert marker_fills(ax)[0] == marker_fills(ax)[2] == "#21918c"  # viridis(0.5)
-
-
-def test_a_model_with_no_point_gets_no_legend_entry():
-    g = {"title": "t", "pose_ids": ["A", "B"], "before": np.array([0.1, 0.2]),
-         "after": np.full(2, np.nan), "rms_before": 0.15, "rms_after": None}
-    (ax,) = panels(rp.pose_residuals([g]))
-    assert "calibrated model" not in texts(ax) and not len(markers(ax, rp.AFTER))
+def test_equal_errors_get_a_sensible_colour_range():
+    fig = rp.workspace(np.array([380.0, 420.0]), np.array([2.0, 9.0]), None,
+                       np.array([0.01, 0.01]), "held-out poses")
+    lo, hi = fig.axes[0].collections[0].get_clim()
+    assert lo < 0.01 < hi and len(fig.axes) == 2
 
 
 # ---------------------------------------------------------------- parameters
 
 
-def test_parameters_draw_each_identified_row_with_its_bar():
+def test_parameters_draw_each_identified_row_with_its_2_sigma_bar():
     rows = [{"label": "L1.B.z", "angle": False, "value": -0.41, "sigma": 0.01},
             {"label": "L2.B.z", "angle": False, "value": 0.25, "sigma": 0.02},
             {"label": "L3.B.z", "angle": False, "value": -0.15, "sigma": 0.04},
             {"label": "L2.P.alpha", "angle": True, "value": -1.1, "sigma": 0.05}]
-    axes = panels(rp.parameters(rows))
-    assert len(axes) == 2
-    for ax, group, unit in ((axes[0], rows[:3], "mm"), (axes[1], rows[3:], "mrad")):
-        words = texts(ax)
-        assert f"identified {'angles' if unit == 'mrad' else 'lengths'} ({unit})" in words
-        assert f"deviation from nominal ({unit}), bars ±2σ" in words
-        fit, labels = scale(ax, "x")
-        assert "0" in labels or "0.0" in labels
-        value, sigma = (np.array([r[k] for r in group]) for k in ("value", "sigma"))
-        points = markers(ax, rp.AFTER)
-        assert len(points) == len(group)
-        assert np.allclose(points[:, 0], place(fit, value), atol=0.02)
-        assert np.all(np.diff(points[:, 1]) > 0)  # top to bottom: the rows in their order
-        bars = of_class(ax, "g", "errorbar")
-        assert len(bars) == len(group)
-        for bar, (px, py), v, s in zip(bars, points, value, sigma):
-            line, *caps = [[float(e.get(k)) for k in ("x1", "y1", "x2", "y2")] for e in bar]
-            assert line[1] == line[3] == pytest.approx(py, abs=0.02)  # through the point
-            assert (line[0] + line[2]) / 2 == pytest.approx(px, abs=0.02)  # centred on it
-            assert np.allclose(place(fit, np.array([v - 2 * s, v + 2 * s])),
-                               [line[0], line[2]], atol=0.02)  # ±2σ, on the panel's scale
-            assert [c[0] for c in caps] == [line[0], line[2]] and all(
-                c[1] < py < c[3] for c in caps)
-        names = of_class(ax, "text", "ytick")
-        assert [t.text for t in names] == [r["label"] for r in group]
-        left = frame(ax)[0]
-        for t, (_, py) in zip(names, points):  # every name at its bar, left of the panel
-            assert abs(float(t.get("y")) - py) < 3 and float(t.get("x")) < left
-            assert t.get("text-anchor") == "end"
+    fig = rp.parameters(rows)
+    labels_with_units(fig)
+    root = svg(fig, "p")
+    for k, (ax, group, unit) in enumerate(zip(panels(root, "p"), (rows[:3], rows[3:]),
+                                              ("mm", "mrad"))):
+        assert f"({unit})" in fig.axes[k].get_title()
+        fit = scale(ax, "p", "x")
+        value_, sigma = (np.array([r[key] for r in group]) for key in ("value", "sigma"))
+        markers = uses(by_id(root, f"p-deviations-{k}"))
+        assert np.allclose(value(fit, markers[:, 0]), value_, atol=1e-4)
+        ypos, names = ticks(ax, "p", "y")
+        assert names == [r["label"] for r in group]
+        assert np.all(np.diff(ypos) > 0)  # the rows in their order, top to bottom
+        assert np.allclose(markers[:, 1], ypos, atol=0.01)  # each at its name
+        for side, sign in (("low", -1), ("high", 1)):  # the caps: v ± 2σ, on the row
+            caps = uses(by_id(root, f"p-bars-{side}-{k}"))
+            assert np.allclose(value(fit, caps[:, 0]), value_ + sign * 2 * sigma, atol=1e-4)
+            assert np.allclose(caps[:, 1], markers[:, 1], atol=0.01)
 
 
-def test_long_parameter_names_fit_left_of_their_panel():
-    rows = [{"label": f"L1.a_rather_long_parameter_name_{i}", "angle": False, "value": 0.1 * i,
-             "sigma": 0.01} for i in range(3)]
-    (ax,) = panels(rp.parameters(rows))
-    longest = max(svg.text_width(r["label"], 6.5) for r in rows)
-    assert frame(ax)[0] - 7 - longest > 0  # the names start inside the figure
+# ---------------------------------------------------------------- coverage
 
 
-# ---------------------------------------------------------------- the toolkit
+def test_coverage_draws_the_limits_the_grid_and_each_planned_pose():
+    poses = np.array([[0.0, 0.0], [12.0, -3.0], [-14.0, 14.0]])
+    covered = np.array([True, False, False])
+    fig = rp.coverage(15.0, (-10.0, 10.0), (-10.0, 5.0), poses, covered)
+    labels_with_units(fig)
+    ax = fig.axes[0]
+    limits, grid = ax.patches
+    assert (limits.get_xy(), limits.get_width(), limits.get_height()) == ((-15, -15), 30, 30)
+    assert (grid.get_xy(), grid.get_width(), grid.get_height()) == ((-10, -10), 20, 15)
+    inside, outside = ax.lines
+    assert np.array_equal(inside.get_xydata(), poses[covered])
+    assert np.array_equal(outside.get_xydata(), poses[~covered])
 
 
-@pytest.mark.parametrize("lo, hi, most", [(0, 1, 5), (-0.47, 0.47, 4), (0.0, 14.7, 6),
-                                          (357, 444, 5), (1e-3, 2.2e-3, 5), (-3e4, 1e5, 7),
-                                          (0.183, 0.379, 6)])
-def test_nice_ticks_are_1_2_5_steps_within_the_range(lo, hi, most):
-    ticks = svg.nice_ticks(lo, hi, most)
-    step = np.diff(ticks)
-    assert np.allclose(step, step[0])
-    mantissa = step[0] / 10.0 ** math.floor(math.log10(step[0]) + 1e-9)
-    assert min(abs(mantissa - m) for m in (1, 2, 5)) < 1e-6
-    assert 3 <= len(ticks) <= most + 1
-    assert ticks[0] >= lo - 1e-9 * abs(lo) and ticks[-1] <= hi + 1e-9 * abs(hi)
-    assert np.allclose(ticks / step[0], np.round(ticks / step[0]))  # multiples of the step
-    assert ticks[0] - step[0] < lo and ticks[-1] + step[0] > hi  # none left out
-
-
-def test_nice_step_is_the_smallest_that_fits():
-    assert svg.nice_step(1.0, 5) == 0.2 and svg.nice_step(1.0, 4) == 0.5
-    assert svg.nice_step(100.0, 10) == 10.0 and svg.nice_step(7.0, 3) == 5.0
-    assert svg.nice_step(0.0, 5) == 1.0  # degenerate: something drawable
-
-
-def test_tick_labels_have_the_step_s_decimals_and_a_true_minus():
-    assert svg.tick_labels(np.array([-0.4, -0.2, 0.0, 0.2])) == ["−0.4", "−0.2", "0.0", "0.2"]
-    assert svg.tick_labels(np.arange(3) * 0.05 + 0.2) == ["0.20", "0.25", "0.30"]
-    assert svg.tick_labels(np.array([-5.0, 0.0, 5.0])) == ["−5", "0", "5"]
-    assert svg.tick_labels(np.array([-1e-17, 0.1])) == ["0.0", "0.1"]  # no −0.0
-
-
-def test_log_decades_and_their_labels():
-    assert np.allclose(svg.decades(0.006, 2.4), [0.01, 0.1, 1.0])
-    assert np.allclose(svg.decades(0.01, 0.1), [0.01, 0.1])
-    assert [svg.decade_label(v) for v in (0.01, 0.1, 1.0, 1000.0)] == ["10⁻²", "10⁻¹", "10⁰",
-                                                                        "10³"]
-    minor = svg.log_minor(0.006, 0.25)
-    assert np.allclose(minor, [0.006, 0.007, 0.008, 0.009, 0.02, 0.03, 0.04, 0.05, 0.06, 0.07,
-                               0.08, 0.09, 0.2])
-    s = svg.Scale(0.01, 1.0, 100.0, 0.0, log=True)
-    assert np.allclose(s(np.array([0.01, 0.1, 1.0])), [100.0, 50.0, 0.0])
-    assert np.isnan(s(np.array([0.0, -1.0, np.nan]))).all()  # not drawable
-
-
-def test_viridis_end_points_and_middle():
-    # the published viridis: 0 → #440154, 0.5 → #21918c, 1 → #fde725
-    assert svg.viridis(np.array([0.0, 0.5, 1.0])) == ["#440154", "#21918c", "#fde725"]
-    assert svg.viridis(np.array([-1.0, 2.0, np.nan])) == ["#440154", "#fde725", "#440154"]
-    mid = svg.viridis(np.array([1 / 32]))[0]  # between the first two anchors
-    assert mid == "#{:02x}{:02x}{:02x}".format(*(round((a + b) / 2) for a, b in zip(
-        (0x44, 0x01, 0x54), (0x48, 0x18, 0x6a))))
-
-
-def test_value_range_of_a_colour_scale():
-    assert svg.value_range(np.array([0.2, np.nan, 0.5])) == (0.2, 0.5)
-    assert svg.value_range(np.array([2.0, 2.0])) == pytest.approx((1.9, 2.1))
-    assert svg.value_range(np.array([0.0])) == (-0.5, 0.5)
-    assert svg.value_range(np.array([np.nan])) == (0.0, 1.0)
-
-
-def test_escape_keeps_text_as_text():
-    assert svg.escape('a<b & "c">') == "a&lt;b &amp; &quot;c&quot;&gt;"
-    assert svg.escape("x\x00y\x1fz\tw") == "x\ufffdy\ufffdz\tw"
-    t = ET.fromstring(svg.text(1, 2, "<&>", rotate=True, anchor="end"))
-    assert t.text == "<&>" and t.get("transform").startswith("rotate(-90 ")
-
-
-def test_text_width_grows_with_text_and_size():
-    assert svg.text_width("", 8) == 0
-    assert svg.text_width("WWW", 8) > svg.text_width("iii", 8)
-    assert svg.text_width("C001", 12) == pytest.approx(1.5 * svg.text_width("C001", 8))
-
-
-def test_a_figure_is_sized_in_points_and_scales():
-    fig = svg.Figure(2.0, 1.0)
-    ax = fig.axes((20.0, 10.0, 100.0, 50.0))
-    ax.markers([0.0, 1.0], [0.0, 1.0], "#123456")
-    el = root(fig.svg())
-    assert el.get("width") == "144.00pt" and el.get("height") == "72.00pt"
-    assert el.get("font-family") == "sans-serif"
-    (p,) = panels(fig.svg())
-    xy = markers(p, "#123456")
-    # automatic limits: the data with 5 % margins on each side
-    assert np.allclose(xy, [[20 + 100 / 1.1 * 0.05, 60 - 50 / 1.1 * 0.05],
-                            [120 - 100 / 1.1 * 0.05, 10 + 50 / 1.1 * 0.05]], atol=0.01)
+@pytest.mark.parametrize("salt", ["a", "plot-x"])
+def test_svg_has_no_xml_declaration_for_inline_html(salt):
+    text = rp.to_svg(rp.histograms([{"title": "t", "before": np.array([0.1, 0.2]),
+                                     "after": None}]), salt)
+    assert not text.startswith("<?xml") and "<!DOCTYPE" not in text

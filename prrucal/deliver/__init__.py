@@ -7,7 +7,7 @@
 - ``controller``: what the controller does with a grid table (``ik --compensation``), and
   the strict reader of that table
 - ``report``: the self-contained HTML report; ``report_plots`` draws its figures with
-  ``svg``, a minimal SVG plotting toolkit
+  matplotlib (imported by the report only)
 
 Builds on the model, the measurement and the fit; never on plan.
 """

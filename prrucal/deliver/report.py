@@ -204,9 +204,10 @@ def _table(head: list[str], rows: list[list[str]], cls: str = "") -> str:
     return f'<table class="{cls}">{thead}<tbody>{body}</tbody></table>'
 
 
-def _figure(fid: str, svg: str, caption: str) -> str:
-    return (f'<figure id="{fid}" class="plot">{svg}<figcaption>{caption}</figcaption>'
-            "</figure>")
+def _figure(fid: str, fig: Any, caption: str) -> str:
+    """A matplotlib figure as inline SVG (its ids prefixed by ``fid``) with its caption."""
+    return (f'<figure id="{fid}" class="plot">{plots.to_svg(fig, fid)}'
+            f"<figcaption>{caption}</figcaption></figure>")
 
 
 # ---------------------------------------------------------------- sections
@@ -332,9 +333,9 @@ def _workspace(calibration: Calibration, gs: list[Group]) -> str:
     tilt = np.degrees(np.arccos(np.clip(np.cos(coords[:, 3]) * np.cos(coords[:, 4]), -1, 1)))
     after, before = _pose_errors(rep, rep.after), _pose_errors(rep, rep.before)
     ok = np.isfinite(after) & np.isfinite(coords).all(axis=1)
-    svg = plots.workspace(coords[ok, 2], tilt[ok], None if before is None else before[ok],
+    fig = plots.workspace(coords[ok, 2], tilt[ok], None if before is None else before[ok],
                           after[ok], held.title)
-    return _figure("plot-workspace", svg,
+    return _figure("plot-workspace", fig,
                    "Error per pose (RMS over its targets) against the platform's height z and "
                    "its tilt (angle of the platform normal from vertical, arccos(cos α·cos "
                    "β)); the pose is the calibrated model's forward kinematics at the "
