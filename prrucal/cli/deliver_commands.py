@@ -65,10 +65,15 @@ def compensate(
     robot: RobotOpt,
     calibration: Annotated[Path, typer.Option("--calibration", "-c", metavar="CAL.yaml",
                                               help="calibration YAML")],
-    poses: Annotated[str | None, typer.Argument(help="poses CSV (or use --grid)")] = None,
+    poses: Annotated[str | None, typer.Argument(
+        help="poses CSV (default: a grid over the robot's limits)")] = None,
     grid: Annotated[str | None, typer.Option(
         metavar="SPEC", help='grid "z=370:430:30,alpha=-10:10:10,beta=-10:10:10" (start:stop:step, '
-             "inclusive; mm, deg)")] = None,
+             "inclusive; mm, deg); default: the robot's limits in steps of at most 20 mm and "
+             "5 deg")] = None,
+    planned: Annotated[str | None, typer.Option(
+        "--planned", metavar="POSES.csv",
+        help="say how many of these poses the grid covers (e.g. plan's output)")] = None,
     max_interpolation_error: Annotated[float | None, typer.Option(
         "--max-interpolation-error", metavar="MM",
         help="halve grid steps until the trilinear error of the offsets is at most MM")] = None,
@@ -86,20 +91,23 @@ def compensate(
     from ..deliver import compensate as comp
     from ..fit import calibration as cal
     from ..io import write_text
+    from ..measurement import tables
 
-    outputs_not_inputs(output, robot, calibration, poses)
-    if (poses is None) == (grid is None):
-        raise PrrucalError("give either a poses CSV or --grid, not both or neither")
-    if max_interpolation_error is not None and (grid is None or max_interpolation_error <= 0):
-        raise PrrucalError("--max-interpolation-error needs --grid and a value > 0 (mm)")
+    outputs_not_inputs(output, robot, calibration, poses, planned)
+    if poses is not None and (grid is not None or planned is not None):
+        raise PrrucalError("give either a poses CSV or a grid (--grid, --planned), not both")
+    if max_interpolation_error is not None and (poses is not None
+                                                or max_interpolation_error <= 0):
+        raise PrrucalError("--max-interpolation-error needs a grid and a value > 0 (mm)")
     kind = comp.output_format(fmt, output)
     rb = read_robot(robot)
     calib = cal.load_calibration(calibration, rb)
-    if grid is not None:
-        table = comp.grid_table(rb, calib, comp.parse_grid(grid), max_interpolation_error)
+    if poses is None:
+        zab = (None if planned is None
+               else tables.pose_columns(planned).numeric(["z", "alpha", "beta"]))
+        table = comp.grid_table(rb, calib, comp.default_grid(rb) if grid is None
+                                else comp.parse_grid(grid), max_interpolation_error, zab)
     else:
-        from ..measurement import tables
-
         listed = tables.pose_columns(poses)
         table = comp.compensation_table(rb, calib, listed.numeric(["z", "alpha", "beta"]),
                                         pose_ids=listed["pose_id"].tolist(), source=poses)
@@ -118,20 +126,36 @@ def report(
                                               help="calibration YAML to report on")],
     compensation: Annotated[str | None, typer.Option(
         "--compensation", metavar="COMP.yaml",
-        help="also report this compensation table's interpolation error")] = None,
+        help="also check this compensation table (YAML or CSV) as ik --compensation reads it, "
+             "its interpolation error and what it covers")] = None,
+    accept: Annotated[str | None, typer.Option(
+        "--accept", metavar="RMS[,MAX]",
+        help="acceptance limits (mm) of the held-out 3-D target errors; default: robot.yaml "
+             "acceptance")] = None,
+    commanded: Annotated[str | None, typer.Option(
+        metavar="POSES.csv",
+        help="MEAS.csv was measured after compensation with the corrected setpoints of these "
+             "poses: report the achieved errors")] = None,
     output: OutOpt = None,
 ) -> None:
     """A self-contained HTML report of a calibration.
 
-    One page: errors before/after, where they are, the parameters.
+    One page: the verdict, errors before/after (or after compensation), where they are, what
+    they are made of, the parameters, the compensation table.
     """
     from ..deliver import report as rp
+    from ..deliver.acceptance import parse_accept
     from ..fit import calibration as cal
     from ..io import write_text
 
-    outputs_not_inputs(output, measurements, robot, calibration, compensation)
+    try:
+        limits = None if accept is None else parse_accept(accept)
+    except PrrucalError as exc:
+        raise typer.BadParameter(str(exc).removeprefix("--accept: "),
+                                 param_hint="--accept") from None
+    outputs_not_inputs(output, measurements, robot, calibration, compensation, commanded)
     rb = read_robot(robot)
     calib = cal.load_calibration(calibration, rb)
-    write_text(output, rp.build(rb, calib, measurements, compensation))
+    write_text(output, rp.build(rb, calib, measurements, compensation, limits, commanded))
     if output not in (None, "-"):
         err.print(f"report written to {output}", markup=False, soft_wrap=True)

@@ -191,7 +191,7 @@ def identify(
         raise PrrucalError(f"the fit did not converge ({res.stop_reason}); nothing written "
                            "(--allow-unconverged writes it anyway)")
     write_text(output, cal.dumps(res, rb, Path(measurements).name, file_sha256(measurements),
-                                 subset, predicted, env))
+                                 subset, predicted, env, drift=table.notes.get("drift")))
     _print_identify(res, predicted)
 
 

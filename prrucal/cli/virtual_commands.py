@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any
@@ -183,45 +184,58 @@ def study_table(summary: pd.DataFrame, config: Any) -> Table:
 
 @command
 def demo(ctx: typer.Context, workdir: Annotated[Path | None, typer.Option(
-        help="folder for the demo's files (default: a temporary folder, removed at the end)")
-        ] = None) -> None:
+        help="folder for the demo's files (default: ./prrucal-demo); a folder with other "
+             "files in it is refused")] = None,
+         verbose: Annotated[bool, typer.Option(
+             "--verbose", help="print every step's output (tables, warnings)")] = False,
+         ) -> None:
     """The whole workflow on the sample robot, command by command.
 
-    check → plan → ik → simulate → import → identify → validate → compensate → re-measure,
-    with a summary.
+    check → plan → ik → simulate → import → identify → validate → compensate → report →
+    re-measure after compensation, with a summary; the files stay in the work folder.
     """
+    import contextlib
+    import io
     import shlex
-    import tempfile
     import time
 
     from ..virtual import demo as dm
 
     click_cmd = ctx.find_root().command  # the whole app, to run each step
     started = time.perf_counter()
+    folder = workdir or Path(dm.FOLDER)
 
     def invoke(args: list[str]) -> int:
-        code = int(click_cmd.main(args=args, prog_name="prrucal", standalone_mode=False) or 0)
-        sys.stdout.flush()  # a step's table (validate) before the next step's messages
+        out = io.StringIO()
+        with contextlib.ExitStack() as quiet:
+            if not verbose:  # keep the step's output, show it only if the step fails
+                quiet.enter_context(contextlib.redirect_stdout(out))
+                quiet.enter_context(contextlib.redirect_stderr(out))
+            code = int(click_cmd.main(args=args, prog_name="prrucal", standalone_mode=False)
+                       or 0)
+            sys.stdout.flush()  # a step's table (validate) before the next step's messages
+        if code and not verbose:
+            err.print(out.getvalue(), markup=False, highlight=False, soft_wrap=True, end="")
         if code == INTERRUPTED:  # Ctrl-C in a step, which said so: stop the demo the same way
             raise typer.Exit(INTERRUPTED)
         return code
 
     def announce(what: str, args: list[str]) -> None:
         """The step and its command, never wrapped, so that it can be copied."""
-        err.print(f"\n# {what}", style="bold", markup=False, highlight=False, soft_wrap=True)
+        if verbose:
+            err.print(f"\n# {what}", style="bold", markup=False, highlight=False,
+                      soft_wrap=True)
         err.print(f"$ prrucal {shlex.join(args)}", markup=False, highlight=False,
                   soft_wrap=True)
 
-    with tempfile.TemporaryDirectory(prefix="prrucal-demo-") as tmp:
-        folder = workdir or Path(tmp)
-        err.print(f"The commands run in {shlex.quote(str(folder.resolve()))}:", markup=False,
-                  highlight=False, soft_wrap=True)
-        dm.run(folder, invoke, announce)
-        err.print(demo_summary(folder, time.perf_counter() - started))
-        err.print(f"report: {(folder / dm.REPORT).resolve()}", markup=False, soft_wrap=True)
-        if workdir is None:
-            err.print("(the files were in a temporary folder, now removed; use --workdir DIR "
-                      "to keep them)")
+    err.print(f"The commands run in {shlex.quote(str(folder.resolve()))}"
+              + (":" if verbose else " (--verbose prints their output):"), markup=False,
+              highlight=False, soft_wrap=True)
+    dm.run(folder, invoke, announce)
+    err.print(demo_summary(folder, time.perf_counter() - started))
+    err.print(f"report: {(folder / dm.REPORT).resolve()}", markup=False, soft_wrap=True)
+    err.print(f"report after compensation: {(folder / dm.REPORT_AFTER).resolve()}",
+              markup=False, soft_wrap=True)
 
 
 def demo_summary(folder: Path, seconds: float) -> Table:
@@ -231,30 +245,33 @@ def demo_summary(folder: Path, seconds: float) -> Table:
 
     seen = dm.seen_points(folder)
     t = Table(title=f"prrucal demo summary ({seconds:.0f} s)",
-              caption=f"the tracker saw {seen.measured} of {seen.total} target points (the "
-                      f"plan's targets column: {seen.planned}); "
-                      f"held-out figures contain the virtual tracker's noise ({dm.TRACKER_NOISE}"
-                      " in mm and µrad: ≈ 0.020 mm in 3-D at the tracker's 2.3 m); virtual "
-                      "machine rows: true errors of 50 poses driven with nominal and with "
-                      "corrected setpoints")
+              caption=f"the tracker saw {seen.measured} of {seen.total} target points "
+                      f"(planned: {seen.planned}); its noise ({dm.TRACKER_NOISE}, mm and µrad) "
+                      "is ≈ 0.020 mm in 3-D at 2.3 m; virtual machine: true errors of 50 poses "
+                      "driven with nominal and with corrected setpoints")
     for c in ("", "nominal", "complete model", "u-ignored model"):
         t.add_column(c)
     v = {k: json.loads((folder / f"validation-{k}.json").read_text())
          for k in ("complete", "u-ignored")}
-    t.add_row("held-out RMS (mm, tracker)", f"{v['complete']['before']['rms']:.4f}",
+    t.add_row("held-out RMS (mm)", f"{v['complete']['before']['rms']:.4f}",
               f"{v['complete']['after']['rms']:.4f}", f"{v['u-ignored']['after']['rms']:.4f}")
     t.add_row("held-out max (mm)", f"{v['complete']['before']['max']:.4f}",
               f"{v['complete']['after']['max']:.4f}", f"{v['u-ignored']['after']['max']:.4f}")
     t.add_row("improvement", "", f"{v['complete']['improvement_percent']:.1f} %",
               f"{v['u-ignored']['improvement_percent']:.1f} %")
+    after = json.loads((folder / "validation-after.json").read_text())
+    t.add_row("after compensation RMS (mm)", "", f"{after['after']['rms']:.4f}", "")
+    if after.get("predicted"):
+        t.add_row("  predicted (mm)", "", f"{after['predicted']['rms']:.4f}", "")
     models = ("complete", "u-ignored")
     driven = dict(zip(models, dm.drive_compensated(folder, [f"cal-{k}.yaml" for k in models]),
                       strict=True))
-    t.add_row("virtual machine: z RMS (mm)", f"{driven['complete'].nominal_rms[0]:.4f}",
+    t.add_row("machine: z RMS (mm)", f"{driven['complete'].nominal_rms[0]:.4f}",
               f"{driven['complete'].corrected_rms[0]:.4f}",
               f"{driven['u-ignored'].corrected_rms[0]:.4f}")
     for k, name in ((1, "α"), (2, "β")):
-        t.add_row(f"virtual machine: {name} RMS (deg)", f"{driven['complete'].nominal_rms[k]:.5f}",
-                  f"{driven['complete'].corrected_rms[k]:.5f}",
-                  f"{driven['u-ignored'].corrected_rms[k]:.5f}")
+        t.add_row(f"machine: {name} RMS (mrad)",
+                  *(f"{math.radians(value) * 1e3:.4f}" for value in (
+                      driven["complete"].nominal_rms[k], driven["complete"].corrected_rms[k],
+                      driven["u-ignored"].corrected_rms[k])))
     return t

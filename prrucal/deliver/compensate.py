@@ -142,6 +142,65 @@ def parse_grid(text: str) -> dict[str, np.ndarray]:
     return {a: axis_values(spec[a]["start"], spec[a]["stop"], spec[a]["step"]) for a in AXES}
 
 
+DEFAULT_STEPS = {"z": 20.0, "alpha": 5.0, "beta": 5.0}
+"""Largest steps (mm, deg) of the default grid, which spans the robot's limits."""
+
+
+def default_grid(robot: Robot) -> dict[str, np.ndarray]:
+    """The grid over robot.yaml's limits: z from limits.z, α and β over ±limits.tilt, each
+    axis in equal steps no larger than :data:`DEFAULT_STEPS`."""
+    return {a: np.round(np.linspace(lo, hi, math.ceil((hi - lo) / DEFAULT_STEPS[a] - 1e-9) + 1),
+                        GRID_DECIMALS) for a, (lo, hi) in limit_spans(robot).items()}
+
+
+def limit_spans(robot: Robot) -> dict[str, tuple[float, float]]:
+    """The robot's limits per axis (mm, deg): z from limits.z, α and β ±limits.tilt."""
+    tilt = math.degrees(robot.tilt)
+    return {"z": robot.z_limits, "alpha": (-tilt, tilt), "beta": (-tilt, tilt)}
+
+
+def coverage(robot: Robot, grid: dict[str, np.ndarray],
+             poses_zab: np.ndarray | None = None) -> dict[str, Any]:
+    """Which share of the robot's limits the grid covers: per axis the covered range and its
+    share of the limit's, ``limits_percent`` the share of the limits' volume (z × α × β);
+    with poses (N, 3) = z mm, α, β deg, ``poses``: how many lie inside the grid (a
+    controller can look them up) of how many."""
+    out: dict[str, Any] = {"axes": {}}
+    share = 1.0
+    for a, (lo, hi) in limit_spans(robot).items():
+        top, bottom = min(hi, float(grid[a][-1])), max(lo, float(grid[a][0]))
+        part = max(0.0, top - bottom) / (hi - lo)
+        share *= part
+        out["axes"][a] = {"grid": [float(grid[a][0]), float(grid[a][-1])],
+                          "limits": [float(lo), float(hi)], "percent": 100.0 * part}
+    out["limits_percent"] = 100.0 * share
+    if poses_zab is not None:
+        inside = poses_inside(grid, poses_zab)
+        out["poses"] = {"inside": int(inside.sum()), "of": len(inside)}
+    return out
+
+
+def poses_inside(grid: dict[str, np.ndarray], zab: np.ndarray) -> np.ndarray:
+    """(N,) poses (z mm, α, β deg) inside the grid's box (to 1e-9 of a value)."""
+    tol = 1e-9 * np.maximum(1.0, np.abs(zab))
+    return np.all([(zab[:, k] >= grid[a][0] - tol[:, k]) & (zab[:, k] <= grid[a][-1] + tol[:, k])
+                   for k, a in enumerate(AXES)], axis=0)
+
+
+def coverage_lines(cov: dict[str, Any], poses: str = "planned poses") -> list[str]:
+    """The coverage as text for people: the share of the limits, per axis, the poses."""
+    axes = ", ".join(f"{a} {v['grid'][0]:g}..{v['grid'][1]:g} of {v['limits'][0]:g}.."
+                     f"{v['limits'][1]:g} ({v['percent']:.0f} %)" for a, v in cov["axes"].items())
+    lines = [f"the grid covers {cov['limits_percent']:.0f} % of the robot's limits ({axes}; "
+             "mm, deg)"]
+    if "poses" in cov:
+        p = cov["poses"]
+        lines.append(f"{p['inside']} of {p['of']} {poses} inside the grid"
+                     + ("" if p["inside"] == p["of"] else
+                        f": the controller cannot look up the other {p['of'] - p['inside']}"))
+    return lines
+
+
 def grid_nodes(grid: dict[str, np.ndarray]) -> np.ndarray:
     """(N,3) (z, α, β) of every node, z slowest and β fastest (C order)."""
     mesh = np.meshgrid(*(grid[a] for a in AXES), indexing="ij")
@@ -446,12 +505,16 @@ def refine(robot: Robot, calibration: Calibration, grid: dict[str, np.ndarray],
 
 
 def grid_table(robot: Robot, calibration: Calibration, grid: dict[str, np.ndarray],
-               max_error: float | None = None) -> dict[str, Any]:
+               max_error: float | None = None, planned: np.ndarray | None = None,
+               ) -> dict[str, Any]:
     """The compensation table on a grid (refined to ``max_error`` mm when given), with its
-    ``interpolation`` check."""
+    ``interpolation`` check and its ``coverage`` of the robot's limits (and of the
+    ``planned`` poses, (N, 3) z mm, α, β deg, when given)."""
     grid, sol, check = refine(robot, calibration, grid, max_error)
-    return compensation_table(robot, calibration, sol.zab, grid=grid, solutions=sol,
-                              interpolation=check)
+    table = compensation_table(robot, calibration, sol.zab, grid=grid, solutions=sol,
+                               interpolation=check)
+    table["coverage"] = coverage(robot, grid, planned)
+    return table
 
 
 # ---------------------------------------------------------------- reading
@@ -512,4 +575,9 @@ def summary_lines(table: dict[str, Any]) -> list[str]:
         if par.get("max") is not None:
             lines.append(f"interpolation error of the parasitic x, y (mm), gamma (deg): max "
                          f"{par['max']:.2g}, RMS {par['rms']:.2g}")
+    if "coverage" in table:
+        cov = coverage_lines(table["coverage"])
+        partial = table["coverage"]["limits_percent"] < 99.999 or any(
+            "controller cannot" in line for line in cov)
+        lines += [("warning: " if partial else "") + line for line in cov]
     return lines

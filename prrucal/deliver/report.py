@@ -28,14 +28,24 @@ import numpy as np
 import pandas as pd
 
 from ..errors import PrrucalError
+from ..fit import uncertainty as unc
 from ..fit.calibration import Calibration
 from ..measurement.measurements import from_table
-from ..measurement.tables import LineNumbers, is_base, read_measurements, row_lines
+from ..measurement.tables import (
+    LineNumbers,
+    is_base,
+    measurement_columns,
+    pose_columns,
+    row_lines,
+)
 from ..model import kinematics as kin
-from ..model.robot import Robot
+from ..model.robot import Acceptance, Robot
+from . import compensate as comp
 from . import report_plots as plots
 from . import validate as val
-from .compensate import AXES, file_sha256, load_table, package_version
+from .acceptance import Verdict, judge
+from .compensate import file_sha256, package_version
+from .controller import load_compensation
 
 CALIBRATION_SET = "calibration"
 
@@ -45,7 +55,8 @@ class Group:
     """One set of poses and validate's figures on it."""
 
     key: str
-    """``calibration``, ``held-out`` or ``all``."""
+    """``calibration``, ``held-out``, ``all`` or ``after`` (a verification run after
+    compensation, against the commanded poses)."""
     title: str
     how: str
     """How its poses were told apart (for the summary)."""
@@ -113,10 +124,20 @@ def split(robot: Robot, calibration: Calibration, df: pd.DataFrame, path: str,
     return out
 
 
-def groups(robot: Robot, calibration: Calibration, path: str) -> list[Group]:
-    """validate's report and JSON figures for each pose group of the measurement file."""
-    df = read_measurements(path)
+def groups(robot: Robot, calibration: Calibration, path: str, commanded: str | None = None,
+           ) -> list[Group]:
+    """validate's report and JSON figures for each pose group of the measurement file; with
+    ``commanded`` (the poses CSV commanded after compensation), the one group of the
+    verification run (``validate --commanded``)."""
+    df = measurement_columns(path).frame()
     sha = file_sha256(path)
+    if commanded is not None:
+        rep = val.validate_commanded(robot, calibration, from_table(df, robot, path),
+                                     pose_columns(commanded), commanded, sha,
+                                     held_out_only=True)
+        return [Group("after", "verification poses (after compensation)",
+                      f"measured after compensation, against the poses of "
+                      f"{Path(commanded).name}", rep, val.to_json(rep))]
     out = []
     for key, title, how, rows in split(robot, calibration, df, path, sha):
         rep = val.validate(robot, calibration, from_table(rows, robot, path), sha)
@@ -213,9 +234,10 @@ def _figure(fid: str, fig: Any, caption: str) -> str:
 # ---------------------------------------------------------------- sections
 
 
-def _summary(robot: Robot, calibration: Calibration, path: str, gs: list[Group]) -> str:
+def _summary(robot: Robot, calibration: Calibration, path: str, gs: list[Group],
+             notes: dict[str, Any]) -> str:
     d = calibration.data
-    fit = d.get("fit") if isinstance(d.get("fit"), dict) else {}
+    fit = _section(d, "fit")
     rows = [
         ["machine", f"{robot.name} ({Path(robot.source).name})"],
         ["robot sha256", robot.sha256],
@@ -228,21 +250,12 @@ def _summary(robot: Robot, calibration: Calibration, path: str, gs: list[Group])
         ["model / solver", f"{d.get('model', '—')} / {d.get('solver', '—')}"],
     ]
     if fit:
-        rows.append(["fit", f"{fit.get('poses', '—')} poses, {fit.get('equations', '—')} "
-                            f"equations, {fit.get('identified', '—')} parameters identified, "
-                            f"rank {fit.get('rank', '—')}, "
-                            f"condition number {_g(fit.get('condition_number'))}, noise "
-                            f"estimate σ {_g(fit.get('sigma'))} mm, {fit.get('iterations', '—')}"
-                            " iterations"])
-        rows.append(["fit residuals", f"RMS {_g(fit.get('rms_before'))} / max "
-                                      f"{_g(fit.get('max_before'))} mm nominal, RMS "
-                                      f"{_g(fit.get('rms_after'))} / max "
-                                      f"{_g(fit.get('max_after'))} mm calibrated; "
-                                         f"{len(fit.get('outliers') or [])} outlier point(s) "
-                                         "excluded"])
-        if "converged" in fit:
-            why = fit.get("stop_reason") or fit.get("reason") or ""
-            rows.append(["converged", f"{fit['converged']}" + (f" ({why})" if why else "")])
+        rows += _fit_rows(fit)
+    rows += _accuracy_rows(d)
+    rows += [["drift, this file", drift_text(notes.get("drift"))]]
+    if _section(d, "measurements").get("file") != Path(path).name or notes.get("drift") is None:
+        rows.append(["drift, calibration data",
+                     drift_text(_section(d, "measurements").get("drift"))])
     rows += other_fields(d)
     rows += [["registration", "; ".join(f"{g.title}: {g.figures['registration']}" for g in gs)],
              ["report", f"{dt.datetime.now(dt.timezone.utc).isoformat(timespec='seconds')}, "
@@ -250,21 +263,95 @@ def _summary(robot: Robot, calibration: Calibration, path: str, gs: list[Group])
     return "<h2>Summary</h2>" + _table(["", ""], rows, "summary")
 
 
+def _fit_rows(fit: dict[str, Any]) -> list[list[str]]:
+    """The fit's figures as sentences, lengths mm and angles mrad."""
+    rows = [["fit", f"{fit.get('poses', '—')} poses, {fit.get('equations', '—')} equations, "
+                    f"{fit.get('estimated', '—')} parameters estimated, "
+                    f"{fit.get('identified', '—')} identified on their own, rank "
+                    f"{fit.get('rank', '—')}, condition number "
+                    f"{_g(fit.get('condition_number'))}, {fit.get('iterations', '—')} "
+                    "iterations"],
+            ["fit residuals", f"RMS {_g(fit.get('rms_before'))} / max "
+                              f"{_g(fit.get('max_before'))} mm nominal, RMS "
+                              f"{_g(fit.get('rms_after'))} / max {_g(fit.get('max_after'))} mm "
+                              f"calibrated; {len(fit.get('outliers') or [])} outlier point(s) "
+                              "excluded"],
+            ["noise", f"{fit.get('noise_model', '—')}; estimate σ {_g(fit.get('sigma'))} mm per "
+                      f"coordinate, χ²/dof {_g(fit.get('chi2_per_dof'))}"]]
+    for key, label, what in (("prior", "prior", "robot tolerances, 1σ about nominal"),
+                             ("tolerance", "identified when", "σ and bias bound within this")):
+        if isinstance(fit.get(key), dict):
+            rows.append([label, f"{_length_angle(fit[key])} ({what})"])
+    if "converged" in fit:
+        why = fit.get("stop_reason") or fit.get("reason") or ""
+        rows.append(["converged", _yes(fit["converged"]) + (f" ({why})" if why else "")])
+    return rows
+
+
+def _length_angle(value: dict[str, Any]) -> str:
+    """``0.5 mm / 2 mrad`` of a calibration's {length: mm, angle: deg}."""
+    angle = value.get("angle")
+    return (f"{_g(value.get('length'))} mm / "
+            + (f"{math.radians(angle) * 1e3:.4g} mrad" if isinstance(angle, (int, float))
+               else "—"))
+
+
+def _accuracy_rows(data: dict[str, Any]) -> list[list[str]]:
+    """identify's two predicted figures, named for what each is compared with."""
+    acc = _section(data, "predicted_accuracy")
+    out = []
+    for key, label, what in (
+            ("base_frame", "predicted accuracy, {A}",
+             "in {A}: what validate's held-out RMS measures"),
+            ("tracker_frame", "predicted, as the tracker sees it",
+             "through the calibration's own registration (its base-frame error cancels): "
+             "what re-measuring with the tracker unmoved would show")):
+        v = acc.get(key)
+        if isinstance(v, dict):
+            out.append([label, f"1σ RMS {_g(v.get('rms'))} mm, 95 % {_g(v.get('p95'))} mm over "
+                               f"{v.get('points', '—')} workspace points, {what}"])
+    return out
+
+
+def drift_text(note: Any) -> str:
+    """import's drift check (the measurement table's ``drift`` note) as a sentence."""
+    if not isinstance(note, dict):
+        return "no drift check (one base-reference set or none)"
+    shown = note.get("displacement_mm")
+    where = f" at {note['at']}" if note.get("at") else ""
+    result = {True: "passed", False: "FAILED: the tracker or the base moved"}.get(
+        note.get("passed"), "result not recorded")
+    return (f"{note.get('sets', '—')} base-reference sets compared: largest displacement "
+            + (f"{shown:.4f} mm" if isinstance(shown, (int, float)) else "—") + where
+            + f", limit {_g(note.get('limit_mm'))} mm"
+            + (f" ({note['test']})" if note.get("test") else "")
+            + (f", at most {_g(note['max_drift_mm'])} mm allowed" if "max_drift_mm" in note
+               else "") + f"; {result}")
+
+
+def _yes(value: Any) -> str:
+    return {True: "yes", False: "no"}.get(value, str(value)) if isinstance(value, bool) \
+        else str(value)
+
+
 KNOWN = {"format", "robot", "created", "measurements", "model", "solver", "units",
          "registration", "unidentifiable_note", "status_note", "unidentifiable", "parameters",
-         "correlations", "prior_check"}
-SHOWN_FIT = {"poses", "equations", "identified", "rank", "condition_number", "sigma",
-             "iterations", "rms_before", "max_before", "rms_after", "max_after", "outliers",
-             "converged", "stop_reason", "reason"}
+         "correlations", "prior_check", "predicted_accuracy", "base_parameters"}
+SHOWN_FIT = {"poses", "equations", "identified", "estimated", "rank", "condition_number",
+             "sigma", "iterations", "rms_before", "max_before", "rms_after", "max_after",
+             "outliers", "converged", "stop_reason", "reason", "noise_model", "chi2_per_dof",
+             "prior", "tolerance", "held_tolerance", "fitted_poses", "fixed"}
 
 
 def _flat(value: Any, depth: int = 0) -> str | None:
-    """Short text of a scalar, or of a mapping of those (two levels; long notes left out);
-    None for anything bigger."""
+    """Short text of a scalar (yes/no for booleans), or of a mapping of those (two levels;
+    long notes left out); None for anything bigger."""
+    if isinstance(value, bool):
+        return _yes(value)
     if isinstance(value, float):
         return f"{value:.4g}"
-    if isinstance(value, (str, int, bool)) or value is None:
-        text = str(value)
+    if isinstance(value, (str, int)) or value is None:
+        text = "—" if value is None else str(value)
         return text if len(text) <= 200 else None
     if isinstance(value, dict) and len(value) <= 12 and depth < 2:
         parts = [(k, _flat(v, depth + 1)) for k, v in value.items()
@@ -297,7 +384,7 @@ def _validation(gs: list[Group]) -> str:
     rows = []
     for g in gs:
         j = g.figures
-        for key, name in (("before", "nominal"), ("after", "calibrated")):
+        for key, name in (("before", "nominal"), ("after", _after_name(g))):
             s = j[key]
             if s is None:
                 continue
@@ -309,20 +396,83 @@ def _validation(gs: list[Group]) -> str:
                          "" if imp is None else f"{imp:.1f} %",
                          _mm(predicted) if key == "after" else "",
                          "" if ratio is None else f"{ratio:.2f}"])
-    targets = []
+    commanded = any(g.key == "after" for g in gs)
+    intro = ("3-D distance between each target measured after compensation and where it "
+             "should be at the commanded pose (z, α, β of the poses file, the calibrated "
+             "model's parasitic x, y, γ), registration by the file's base references (the "
+             "figures of <code>prrucal validate --commanded</code>). No nominal row and no "
+             "improvement: the nominal model at corrected setpoints is not the machine before "
+             "calibration." if commanded else
+             "3-D distance between each measured target and the model's prediction at the "
+             "pose's setpoints, tracker frame, registration by the file's base references "
+             "(the figures of <code>prrucal validate</code>; the same distance in {A}). "
+             "Predicted: the RMS error the calibration's covariance and the tracker noise "
+             "predict for the same points, where the calibration carries a covariance.")
+    return ("<h2>" + ("After compensation" if commanded else "Errors before and after")
+            + f"</h2><p>{intro}</p>" + _table(head, rows, "figures")
+            + _per_target_table(gs) + "".join(_decomposition(g) for g in gs
+                                               if g.key != "calibration"))
+
+
+def _after_name(g: Group) -> str:
+    return "achieved" if g.key == "after" else "calibrated"
+
+
+def _per_target_table(gs: list[Group]) -> str:
+    """Per target: nominal and calibrated (or achieved) RMS, and the predicted RMS."""
+    rows = []
     for g in gs:
+        predicted = _predicted_per_target(g.report)
         for name, t in g.figures["per_target"].items():
-            targets.append([g.title, name, str(t["points"]),
-                            *(_mm(None if t[k] is None else t[k]["rms"]) for k in ("before",
-                                                                                   "after"))])
-    return ("<h2>Errors before and after</h2><p>3-D distance between each measured target "
-            "and the model's prediction at the pose's setpoints, tracker frame, registration "
-            "by the file's base references (the figures of <code>prrucal validate</code>). "
-            "Predicted: the RMS error the calibration's covariance and the tracker noise "
-            "predict for the same points, where the calibration carries a covariance.</p>"
-            + _table(head, rows, "figures")
-            + _table(["poses", "target", "points", "nominal RMS (mm)", "calibrated RMS (mm)"],
-                     targets, "targets"))
+            rows.append([g.title, name, str(t["points"]),
+                         *(_mm(None if t[k] is None else t[k]["rms"]) for k in ("before",
+                                                                                "after")),
+                         _mm(predicted.get(name))])
+    name = "achieved" if any(g.key == "after" for g in gs) else "calibrated"
+    return _table(["poses", "target", "points", "nominal RMS (mm)", f"{name} RMS (mm)",
+                   "predicted RMS (mm)"], rows, "targets")
+
+
+def _predicted_per_target(rep: val.ValidationReport) -> dict[str, float | None]:
+    """The RMS the calibration predicts at each target's used points (none without one)."""
+    if rep.predicted is None:
+        return {}
+    out = {}
+    for k, name in enumerate(rep.target_names):
+        used = rep.used.copy()
+        used[:, np.arange(used.shape[1]) != k] = False
+        out[name] = unc.predicted_rms(rep.predicted, used)["rms"]
+    return out
+
+
+PARTS = (("noise", "tracker noise"), ("registration", "base registration"),
+         ("model", "model uncertainty"), ("prior_bias", "prior bias"))
+"""The parts of validate's predicted error (its JSON ``predicted``), as named for people."""
+
+
+def _decomposition(g: Group) -> str:
+    """What the predicted error is made of: a table of the parts (they add in squares) and
+    one sentence comparing the achieved error with them."""
+    p, after = g.figures.get("predicted"), g.figures["after"]
+    if not p or p.get("rms") is None or after["rms"] is None:
+        return ""
+    parts = [(name, p[key]) for key, name in PARTS if p.get(key) is not None]
+    total = p["rms"] ** 2
+    rows = [[name, _mm(v), f"{100 * v ** 2 / total:.0f} %"] for name, v in parts]
+    rows += [["<th>predicted (root sum of squares)</th>", _mm(p["rms"]), "100 %"],
+             [f"<th>{_after_name(g)}</th>", _mm(after["rms"]), ""]]
+    name, top = max(parts, key=lambda t: t[1])
+    ratio = after["rms"] / p["rms"]
+    verdict = ("as large as noise, registration and model uncertainty explain" if ratio <= 1.3
+               else "larger than these explain: a defect the model lacks, drift, or a noise "
+                    "figure that is too small")
+    sentence = (f"Of the predicted {p['rms']:.4f} mm RMS on the {g.title}, the largest part is "
+                f"{name} ({top:.4f} mm, {100 * top ** 2 / total:.0f} % of the variance); the "
+                f"{_after_name(g)} {after['rms']:.4f} mm is {ratio:.2f} × the prediction: "
+                f"{verdict}.")
+    return (f"<h3>What the error on the {_e(g.title)} is made of</h3>"
+            + _table(["part", "RMS (mm)", "share of the variance"], rows, "decomposition")
+            + f'<p class="decomposition">{_e(sentence)}</p>')
 
 
 def _workspace(calibration: Calibration, gs: list[Group]) -> str:
@@ -362,47 +512,113 @@ def _plots(calibration: Calibration, gs: list[Group]) -> str:
     ])
 
 
+SIGMA_POSTERIOR = "σ posterior (with the prior)"
+SIGMA_DATA = "σ data only"
+"""The two standard errors a calibration carries, named the same wherever printed."""
+
+
 def _parameter_tables(rows: list[dict[str, Any]]) -> str:
     """One compact table per limb, side by side, and why the held ones are held."""
     def cells(r: dict[str, Any]) -> list[str]:
-        bound = r.get("bias_bound")
+        bound, data = r.get("bias_bound"), r.get("std_error_data")
         return [r["name"], "mrad" if r["angle"] else "mm",
                 f"{r['value']:+.4f}" if r["kind"] != "held" else "0 (held)",
                 "—" if r["sigma"] is None or r["kind"] != "measured" else f"{r['sigma']:.4f}",
+                "—" if not isinstance(data, (int, float)) or r["kind"] == "held"
+                else f"{data * r['scale']:.4g}",
                 "—" if not isinstance(bound, (int, float)) else f"{bound * r['scale']:.4f}",
                 str(r.get("status", ""))]
 
-    tables = "".join(_table(["parameter", "unit", "deviation", "σ", "bias bound", "status"],
+    tables = "".join(_table(["parameter", "unit", "deviation", SIGMA_POSTERIOR, SIGMA_DATA,
+                             "bias bound", "status"],
                             [cells(r) for r in limb["rows"]], "params")
                      for limb in _by_limb(rows))
+    return f'<div class="limbs">{tables}</div>' + _held_reasons(rows)
+
+
+def _held_reasons(rows: list[dict[str, Any]]) -> str:
     why: dict[str, list[str]] = {}
     for r in rows:
-        if r.get("held_because"):
-            why.setdefault(str(r["held_because"]), []).append(r["name"])
+        if r["kind"] == "held":
+            why.setdefault(str(r.get("held_because") or "not identifiable from these poses"),
+                           []).append(r["name"])
     reasons = "".join(f"<li>held, {_e(k)}: {_e(', '.join(v))}</li>" for k, v in why.items())
-    return (f'<div class="limbs">{tables}</div>'
-            + (f"<ul class=\"why\">{reasons}</ul>" if reasons else ""))
+    return f'<ul class="why">{reasons}</ul>' if reasons else ""
 
 
 def _parameters(calibration: Calibration) -> str:
+    """The identified parameters drawn and listed with both σ's; the rest summarised (how
+    many and why), their tables in the appendix."""
     rows = _parameter_rows(calibration)
     if not rows:
         return "<h2>Parameters</h2><p>The calibration lists no parameters.</p>"
     counts = {k: sum(r["kind"] == k for r in rows) for k in ("measured", "combination", "held")}
     measured = [r for r in rows if r["kind"] == "measured"]
+    summary = (f"<p>{len(rows)} geometric parameters: <strong>{counts['measured']} "
+               "identified on their own</strong> (standard error and bias bound within the "
+               f"tolerance; drawn and listed below), {counts['combination']} known only in "
+               "combinations (the data fix combinations of them, not each alone: correcting "
+               "the machine by one of them is not justified, but the model uses them all and "
+               f"the held-out figures above are its accuracy), and {counts['held']} held at "
+               "nominal (why: in the appendix). Lengths mm, angles mrad; "
+               f"{SIGMA_POSTERIOR}: the estimate's standard error with the robot's "
+               f"tolerances as a prior; {SIGMA_DATA}: what the measurements alone "
+               "determine.</p>")
     figure = (_figure("plot-parameters", plots.parameters(measured),
                       f"The {counts['measured']} identified deviations from nominal with "
-                      "2-sigma bars, lengths in mm and angles in mrad, each on its own scale. "
-                      f"Not drawn: {counts['combination']} parameters known only in "
-                      f"combinations (the table below says what is known of them) and "
-                      f"{counts['held']} held at nominal.") if measured else
-              "<p>No parameter is identified on its own (standard error and bias bound "
-              "within the tolerance); the table below says what is known.</p>")
-    return ("<h2>Parameters</h2>" + figure + _prior_check(calibration.data)
-            + "<h3>All parameters (lengths mm, angles mrad; σ: standard error of the "
-              "identified ones; bias bound: what the held parameters at their tolerance can "
-              "push into the estimate)</h3>" + _parameter_tables(rows)
-            + _known(calibration, rows) + _correlations(calibration.data))
+                      f"±2σ bars ({SIGMA_POSTERIOR}), lengths in mm and angles in mrad, each "
+                      f"on its own scale. Not drawn: {counts['combination']} parameters known "
+                      f"only in combinations and {counts['held']} held at nominal (see the "
+                      "appendix).")
+              + _identified_table(measured) if measured else
+              "<p>No parameter is identified on its own; the appendix says what is "
+              "known.</p>")
+    return ("<h2>Parameters</h2>" + summary + figure + _prior_check(calibration.data))
+
+
+def _identified_table(rows: list[dict[str, Any]]) -> str:
+    def cells(r: dict[str, Any]) -> list[str]:
+        data, bound = r.get("std_error_data"), r.get("bias_bound")
+        return [r["name"], "mrad" if r["angle"] else "mm", f"{r['value']:+.4f}",
+                f"{r['sigma']:.4f}",
+                "—" if not isinstance(data, (int, float)) else f"{data * r['scale']:.4g}",
+                "—" if not isinstance(bound, (int, float)) else f"{bound * r['scale']:.4f}",
+                str(r.get("meaning") or "")]
+
+    return _table(["parameter", "unit", "deviation", SIGMA_POSTERIOR, SIGMA_DATA,
+                   "bias bound", "meaning"], [cells(r) for r in rows], "identified")
+
+
+def _appendix(calibration: Calibration) -> str:
+    """Every parameter, the combinations (base parameters), correlations, what absorbs the
+    held ones."""
+    rows = _parameter_rows(calibration)
+    if not rows:
+        return ""
+    return ("<h2>Appendix: all parameters</h2><p>Lengths mm, angles mrad; "
+            f"{SIGMA_POSTERIOR} is shown for the identified parameters only; bias bound: what "
+            "the held parameters at their tolerance can push into the estimate.</p>"
+            + _parameter_tables(rows) + _base_parameters(calibration.data)
+            + _known(calibration, rows) + _correlations(calibration.data)
+            + _unidentifiable(calibration))
+
+
+def _base_parameters(data: dict[str, Any]) -> str:
+    """The calibration's ``base_parameters``: each combination the data determine, its
+    terms (|β| ≥ 0.01), value, σ and bias bound."""
+    items = [b for b in data.get("base_parameters") or [] if isinstance(b, dict)]
+    if not items:
+        return ""
+
+    def terms(b: dict[str, Any]) -> str:
+        return " ".join(f"{t.get('beta', 0.0):+.3f}·{t.get('name', '?')}"
+                        for t in b.get("terms") or [] if isinstance(t, dict))
+
+    rows = [[str(b.get("independent", "—")), terms(b), _g(b.get("value")), _g(b.get("sigma")),
+             _g(b.get("bias_bound"))] for b in items]
+    return ("<h3>Base parameters (the combinations the data determine)</h3>"
+            + _table(["independent", "combination", "value", "σ", "bias bound"], rows,
+                     "base"))
 
 
 def _prior_check(data: dict[str, Any]) -> str:
@@ -411,9 +627,8 @@ def _prior_check(data: dict[str, Any]) -> str:
     prior = fit.get("prior") if isinstance(fit, dict) else None
     if not isinstance(prior, dict) or not isinstance(pc, dict):
         return "<p>No prior: the estimate is the data's alone.</p>"
-    text = (f"Prior (robot tolerances, 1σ): {_g(prior.get('length'))} mm, "
-            f"{_g(prior.get('angle'))}°; prior χ² {_g(pc.get('chi2'))} against "
-            f"{_g(pc.get('expected'))} expected.")
+    text = (f"Prior (robot tolerances, 1σ about nominal): {_length_angle(prior)}; prior χ² "
+            f"{_g(pc.get('chi2'))} against {_g(pc.get('expected'))} expected.")
     warn = f" <strong>Warning: {_e(pc['warning'])}</strong>" if pc.get("warning") else ""
     return f"<p>{_e(text)}{warn}</p>"
 
@@ -480,9 +695,9 @@ def _unidentifiable(calibration: Calibration) -> str:
                  if isinstance(r, dict) and parameter_kind(r) == "combination"]
     note = data.get("status_note") or data.get("unidentifiable_note") or ""
     if not rows:
-        return ("<h2>Unidentifiable parameters</h2><p>None: the data determine every "
+        return ("<h3>Unidentifiable parameters</h3><p>None: the data determine every "
                 "parameter.</p>")
-    return ("<h2>Parameters the data do not determine alone, and what absorbs them</h2>"
+    return ("<h3>Parameters the data do not determine alone, and what absorbs them</h3>"
             f"<p>{_e(note)}</p>" + _table(["parameter", "status", "absorbed by / combined "
                                            "with (coefficient per mm or mrad)"], rows,
                                           "absorb"))
@@ -506,39 +721,81 @@ def _iso(gs: list[Group]) -> str:
                       "AP calibrated (mm)", "RP (mm)"], rows, "iso"))
 
 
-def _compensation(path: str | None, table: dict[str, Any] | None,
-                  calibration: Calibration) -> str:
-    if path is None or table is None:
+def _compensation(robot: Robot, calibration: Calibration, path: str | None,
+                  poses: np.ndarray | None) -> str:
+    """The compensation table, read as ``ik --compensation`` reads it (checksum, grid, robot
+    sha256, every node; YAML or CSV), with every figure recomputed against this calibration:
+    whether its offsets are this calibration's, its trilinear error between the nodes, which
+    share of the robot's limits and of the file's poses (``poses``: (N, 3) z mm, α, β deg)
+    it covers."""
+    if path is None:
         return ""
-    check = table.get("interpolation") or {}
-    grid = table.get("grid") or {}
-    counts = table.get("counts") or {}
-    made = _section(table, "calibration")
-    same = made.get("sha256") == file_sha256(calibration.source)
-    rows = [["file", Path(path).name],
-            ["made from", f"{made.get('file', '—')} ("
-                          + ("this calibration" if same else "NOT this calibration: its "
-                             "sha256 differs") + ")"],
-            ["grid", ", ".join(f"{a} {grid[a]['start']:g}…{grid[a]['stop']:g} step "
-                               f"{grid[a]['step']:g} ({grid[a]['count']})" for a in AXES
-                               if a in grid) or "— (a list of poses)"],
-            ["nodes", ", ".join(f"{k.replace('_', ' ')} {v}" for k, v in counts.items())]]
-    if check:
-        rows += [["interpolation", f"{check.get('method', '—')}, checked at "
-                                   f"{check.get('points', '—')} points between the nodes"],
-                 ["max error (mm)", _mm(check.get("max"), 6)],
-                 ["RMS error (mm)", _mm(check.get("rms"), 6)]]
-        for a, v in (check.get("along") or {}).items():
-            rows.append([f"max error along {a} (mm)", _mm(v, 6)])
-        if isinstance(check.get("max_at"), dict):
-            rows.append(["largest at", ", ".join(f"{k} {v:g}" for k, v in
-                                                 check["max_at"].items())])
-        if "tolerance" in check:
-            rows.append(["refined", f"to max ≤ {check['tolerance']:g} mm from steps "
-                                    + _flat(check.get("refined_from") or {})])
-    return ("<h2>Compensation table</h2><p>Error of the setpoint offsets that a controller "
-            "interpolating the table trilinearly makes between the nodes, against the exact "
-            "calibrated model.</p>" + _table(["", ""], rows, "compensation"))
+    table = load_compensation(path, robot)
+    grid = table.grid
+    nodes = comp.grid_nodes(grid)
+    at_nodes = comp.Solutions.at(robot, calibration, nodes)
+    stored = table.table.values.reshape(-1, 6)[:, :3]
+    reachable = np.isfinite(stored).all(axis=1)
+    gap = np.abs(stored[reachable] - at_nodes.offsets[reachable])
+    own = bool(np.isfinite(gap).all() and (gap.max(initial=0.0) <= 1e-6))
+    check = comp.check_points(grid)
+    zab = np.concatenate(list(check.values()))
+    e = np.abs(table.table(zab)[:, :3] - comp.Solutions.at(robot, calibration, zab).offsets)
+    valid = np.isfinite(e).all(axis=1)
+    cov = comp.coverage(robot, grid, poses)
+    rows = [["file", f"{Path(path).name} (read as ik --compensation reads it: checksum, grid, "
+                     "robot sha256 and every node checked)"],
+            ["offsets at the nodes", "this calibration's (to 1e-6 mm)" if own else
+             "NOT this calibration's: they differ by up to "
+             f"{float(np.nanmax(gap, initial=0.0)):.4g} mm (made from another calibration?)"],
+            ["grid", ", ".join(f"{a} {grid[a][0]:g}…{grid[a][-1]:g} ({grid[a].size})"
+                               for a in comp.AXES) + " (mm, deg)"],
+            ["nodes", f"{len(nodes)}, {int(reachable.sum())} reachable"]]
+    if valid.any():
+        rows += [["trilinear error of the offsets, recomputed",
+                  f"max {e[valid].max():.6f} mm, RMS {np.sqrt(np.mean(e[valid] ** 2)):.6f} mm "
+                  f"at {int(valid.sum())} points between the nodes, against this calibration"]]
+    for label, line in zip(("coverage", "poses of this file"),
+                           comp.coverage_lines(cov, "poses of this file")):
+        partial = "cannot" in line or (label == "coverage" and cov["limits_percent"] < 99.999)
+        rows.append([("WARNING: " if partial else "") + label, line])
+    figure = _figure("plot-coverage", plots.coverage(
+        math.degrees(robot.tilt), tuple(grid["alpha"][[0, -1]]), tuple(grid["beta"][[0, -1]]),
+        None if poses is None else poses[:, 1:],
+        None if poses is None else comp.poses_inside(grid, poses)),
+        "The compensation grid's α, β range (shaded) within the robot's limits (frame), and "
+        "the poses of this file: filled where the table covers them (their z too), open "
+        "where a controller could not look them up.")
+    return ("<h2>Compensation table</h2>" + _table(["", ""], rows, "compensation") + figure)
+
+
+def _file_poses(calibration: Calibration, g: Group) -> np.ndarray | None:
+    """(N, 3) z mm, α, β deg of a group's poses: the calibrated model's forward kinematics
+    at their setpoints (NaN rows dropped)."""
+    coords = kin.forward(calibration.model, g.report.d).coords
+    zab = np.column_stack([coords[:, 2], np.degrees(coords[:, 3:5])])
+    zab = zab[np.isfinite(zab).all(axis=1)]
+    return zab if len(zab) else None
+
+
+def _verdict(v: Verdict, g: Group | None, path: str) -> str:
+    """The report's first section: ACCEPTED / NOT ACCEPTED, the limits, the figures, and
+    which measurement they come from."""
+    cls = {True: "accepted", False: "rejected", None: "none"}[v.accepted]
+    rows = [[f"{'RMS' if name == 'rms' else 'max'} 3-D error of a target (mm)",
+             _mm(limit), _mm(value), "holds" if ok else "FAILS"]
+            for name, limit, value, ok in v.checks]
+    table = (_table(["quantity", "limit (mm)", "measured (mm)", ""], rows, "verdict")
+             if rows else "")
+    source = ""
+    if g is not None:
+        j = g.figures
+        source = (f"<p>Measured on the {_e(g.title)} of {_e(Path(path).name)}: {j['poses']} "
+                  f"poses, {j['points']} target points, 3-D error of the "
+                  f"{_after_name(g)} target positions (the same in the tracker frame and in "
+                  f"{{A}}), registration by {_e(j['registration'])}.</p>")
+    return (f'<section id="verdict" class="verdict {cls}"><h2>Verdict: {v.word}</h2>'
+            f"<p>{_e(v.reason)}</p>{table}{source}</section>")
 
 
 def _flagged(figures: dict[str, Any]) -> list[str]:
@@ -570,31 +827,46 @@ h3{font-size:10pt;margin:.8em 0 .2em;break-after:avoid}
 div.limbs{display:flex;flex-wrap:wrap;gap:4px 12px}
 table.params{font-size:7pt;margin:0}table.params td,table.params th{padding:1px 3px}
 ul.why{font-size:8pt}
+section.verdict{border:2px solid #888;padding:.2em .8em;margin:.8em 0}
+section.verdict.accepted{border-color:#2e7d32}section.verdict.rejected{border-color:#c62828}
+section.verdict h2{border:none;margin-top:.3em}
 @page{size:A4;margin:15mm}
 @media print{body{max-width:none;margin:0;padding:0}}
 """
 
 
 def build(robot: Robot, calibration: Calibration, measurements: str,
-          compensation: str | None = None) -> str:
-    """The report's HTML text for a measurement file (and a compensation table)."""
-    comp = None if compensation is None else load_table(compensation)
-    gs = groups(robot, calibration, measurements)
-    held = [g for g in gs if g.key == "held-out"]
-    first = (held or gs)[0].figures
-    headline = ("held-out RMS " if held else "RMS over all poses ") + (
-        f"{first['after']['rms']:.4f} mm (nominal {first['before']['rms']:.4f} mm)"
-        if first["after"]["rms"] is not None and first["before"]["rms"] is not None
-        else "— (no point predicted by both models)")
+          compensation: str | None = None, accept: Acceptance | None = None,
+          commanded: str | None = None) -> str:
+    """The report's HTML text for a measurement file (and a compensation table): the
+    verdict against ``accept`` (else robot.yaml ``acceptance``) first; with ``commanded``,
+    the file is a verification run after compensation (see :func:`groups`)."""
+    gs = groups(robot, calibration, measurements, commanded)
+    notes = measurement_columns(measurements).notes if measurements != "-" else {}
+    judged = next((g for g in gs if g.key in ("after", "held-out")), None)
+    first = (judged or gs[0]).figures
+    headline = (("achieved RMS after compensation " if commanded else "held-out RMS ")
+                if judged else "RMS over all poses ") + (
+        f"{first['after']['rms']:.4f} mm" if first["after"]["rms"] is not None else "—") + (
+        f" (nominal {first['before']['rms']:.4f} mm)"
+        if first["before"] is not None and first["before"]["rms"] is not None else "")
+    verdict = judge(accept or robot.acceptance, None if judged is None else judged.figures,
+                    "" if judged is None else f"{judged.title} of {Path(measurements).name}")
+    if verdict.accepted is not None and judged is not None:
+        verdict.reason = ("every limit holds" if verdict.accepted else "a limit fails") + \
+            f" on the {judged.title} of {Path(measurements).name}"
+    file_poses = None if judged is None else _file_poses(calibration, judged)
     body = [f"<h1>Calibration report: {_e(robot.name)}</h1>",
             f'<p class="headline">{_e(headline)}</p>',
-            _summary(robot, calibration, measurements, gs), _validation(gs),
-            _plots(calibration, gs), _parameters(calibration), _unidentifiable(calibration),
-            _iso(gs), _compensation(compensation, comp, calibration)]
-    notes = [f"{g.title}: {line}" for g in gs for line in _flagged(g.figures)]
-    if notes:
+            _verdict(verdict, judged, measurements),
+            _summary(robot, calibration, measurements, gs, notes), _validation(gs),
+            _plots(calibration, gs), _parameters(calibration),
+            _compensation(robot, calibration, compensation, file_poses), _iso(gs)]
+    flagged = [f"{g.title}: {line}" for g in gs for line in _flagged(g.figures)]
+    if flagged:
         body.append("<h2>Poses left out or flagged, and notes</h2><ul>"
-                    + "".join(f"<li>{_e(n)}</li>" for n in notes) + "</ul>")
+                    + "".join(f"<li>{_e(n)}</li>" for n in flagged) + "</ul>")
+    body.append(_appendix(calibration))
     return ("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
             f"<title>prrucal report: {_e(robot.name)}</title><style>{CSS}</style></head>"
             "<body>" + "".join(body) + "</body></html>\n")

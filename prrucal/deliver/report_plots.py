@@ -18,8 +18,8 @@ from typing import Any
 
 import matplotlib
 import numpy as np
-from matplotlib.patches import Rectangle
 from matplotlib.figure import Figure
+from matplotlib.patches import Rectangle
 from matplotlib.ticker import FuncFormatter, LogLocator, MaxNLocator
 
 WIDTH = 6.7
@@ -267,7 +267,7 @@ def parameters(rows: list[dict[str, Any]]) -> Figure:
 def coverage(tilt_limit: float, alpha: tuple[float, float], beta: tuple[float, float],
              poses: np.ndarray | None, covered: np.ndarray | None) -> Figure:
     """The compensation grid's (α, β) rectangle inside the robot's tilt limit (deg), and the
-    planned poses, filled where the table covers them (z as well), open where not.
+    poses, filled where the table covers them (z as well), open where not.
 
     ``poses``: (n, 2) α, β (deg) or None; ``covered``: (n,) bool.
     """
@@ -285,9 +285,9 @@ def coverage(tilt_limit: float, alpha: tuple[float, float], beta: tuple[float, f
     if poses is not None and len(poses):
         inside = np.asarray(covered, bool)
         ax.plot(poses[inside, 0], poses[inside, 1], "o", color=AFTER, markersize=3,
-                label="planned pose, covered", gid="covered")
+                label="pose, covered", gid="covered")
         ax.plot(poses[~inside, 0], poses[~inside, 1], "o", markerfacecolor="white",
-                color="#c0392b", markersize=3, label="planned pose, not covered",
+                color="#c0392b", markersize=3, label="pose, not covered",
                 gid="uncovered")
     ax.set_xlim(-1.15 * t, 1.15 * t)
     ax.set_ylim(-1.15 * t, 1.15 * t)

@@ -102,8 +102,10 @@ def environment(table: Columns) -> dict[str, dict[str, float]] | None:
 
 def to_dict(result: Result, robot: Robot, measurements: str = "", sha256: str | None = None,
             subset: str | None = None, predicted: dict[str, Any] | None = None,
-            env: dict[str, Any] | None = None) -> dict[str, Any]:
-    """Plain data for the calibration YAML."""
+            env: dict[str, Any] | None = None, *,
+            drift: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Plain data for the calibration YAML; ``drift``: the measurement table's drift note
+    (``import``'s check of repeated base references), kept as ``measurements.drift``."""
     reg = result.registration
     tol, prior = result.tolerance, result.prior
     out = {
@@ -160,7 +162,23 @@ def to_dict(result: Result, robot: Robot, measurements: str = "", sha256: str | 
     }
     if env:
         out["measurements"]["environment"] = env
+    if isinstance(drift, dict):
+        out["measurements"]["drift"] = drift_fields(drift)
     return out
+
+
+DRIFT_KEYS = ("sets", "displacement_mm", "at", "limit_mm", "max_drift_mm", "test", "passed")
+"""The fields of ``import``'s drift note carried into the calibration (others are dropped)."""
+
+
+def drift_fields(note: dict[str, Any]) -> dict[str, Any]:
+    """The drift note's known fields whose values are plain (finite numbers, short text,
+    true/false, null): what a hostile file puts there goes no further."""
+    def plain(v: Any) -> bool:
+        return (v is None or isinstance(v, bool) or (isinstance(v, str) and len(v) <= 200)
+                or (isinstance(v, (int, float)) and math.isfinite(v)))
+
+    return {k: note[k] for k in DRIFT_KEYS if k in note and plain(note[k])}
 
 
 def _prior_check(result: Result) -> dict[str, Any] | None:
@@ -225,8 +243,9 @@ PREDICTED_NOTE = (
 
 def dumps(result: Result, robot: Robot, measurements: str = "", sha256: str | None = None,
           subset: str | None = None, predicted: dict[str, Any] | None = None,
-          env: dict[str, Any] | None = None) -> str:
-    return dump_yaml(to_dict(result, robot, measurements, sha256, subset, predicted, env))
+          env: dict[str, Any] | None = None, *, drift: dict[str, Any] | None = None) -> str:
+    return dump_yaml(to_dict(result, robot, measurements, sha256, subset, predicted, env,
+                             drift=drift))
 
 
 def _shown(value: Any) -> str:

@@ -30,12 +30,13 @@ LIMB_AZIMUTHS = np.radians([0.0, 120.0, 240.0])
 
 KEYS: dict[tuple, tuple[str, ...]] = {
     (): ("name", "geometry", "limits", "targets", "base_references", "tracker", "tracker_noise",
-         "tolerances"),
+         "tolerances", "acceptance"),
     ("geometry",): ("base_radius", "platform_radius", "link1", "link2", "reference_height"),
     ("limits",): ("actuator", "z", "tilt", "u_joint", "condition"),
     ("tracker",): ("position", "acceptance_angle", "noise"),
     ("tracker", "noise"): ("range", "angle", "azimuth", "elevation"),
     ("tolerances",): ("length", "angle"),
+    ("acceptance",): ("rms", "max"),
 }
 """The keys robot.yaml may have, per mapping; anything else is refused (with a close match)."""
 
@@ -97,6 +98,15 @@ class Tolerances:
 
 
 @dataclass(frozen=True)
+class Acceptance:
+    """The machine's acceptance limits (robot.yaml ``acceptance``, mm): RMS and largest 3-D
+    error of the held-out targets in {A}, either or both (the report's verdict)."""
+
+    rms: float | None = None
+    max: float | None = None
+
+
+@dataclass(frozen=True)
 class Tracker:
     """Where the laser tracker stands and how it sees (robot.yaml ``tracker``)."""
 
@@ -135,6 +145,8 @@ class Robot:
     tracker: Tracker | None = None
     tolerances: Tolerances | None = None
     """The prior ``identify`` uses by default; not part of the robot's identity (sha256)."""
+    acceptance: Acceptance | None = None
+    """The report's acceptance limits; not part of the robot's identity (sha256)."""
     sha256: str = ""
     """sha256 of :func:`canonical` content (numbers and names; comments and layout do not count)."""
     source: str = ""
@@ -322,6 +334,19 @@ def _tolerances(r: _Reader) -> Tolerances | None:
     return Tolerances(length, angle * 1e-3)
 
 
+def _acceptance(r: _Reader) -> Acceptance | None:
+    """The optional ``acceptance: {rms: MM, max: MM}`` section (either or both, > 0)."""
+    if r.get(("acceptance",), required=False) is None:
+        return None
+    if not isinstance(r.get(("acceptance",)), dict) or not r.get(("acceptance",)):
+        raise r.fail(("acceptance",), "must be a mapping {rms: MM, max: MM} (either or both)")
+    rms = r.number(("acceptance", "rms"), required=False, positive=True)
+    top = r.number(("acceptance", "max"), required=False, positive=True)
+    if rms is not None and top is not None and top < rms:
+        raise r.fail(("acceptance", "max"), f"max {top:g} mm is below rms {rms:g} mm")
+    return Acceptance(rms, top)
+
+
 def _check_tracker_outside(r: _Reader, robot: Robot) -> None:
     """A tracker inside the machine's working volume cannot be right."""
     t = robot.tracker
@@ -432,6 +457,7 @@ def parse_robot(data: Any, marks: Marks, path: str) -> Robot:
         target_normals=normals,
         tracker=_tracker(r),
         tolerances=_tolerances(r),
+        acceptance=_acceptance(r),
         source=str(path),
     )
     if not robot.z_limits[0] < robot.reference_height < robot.z_limits[1]:

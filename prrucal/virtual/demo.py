@@ -3,8 +3,9 @@
 check → plan → ik → simulate → import → identify (complete, u-ignored) → validate →
 compensate → report → corrected setpoints measured again on the
 same virtual machine (``simulate --machine``) and compared with the commanded poses
-(``validate --commanded``); the summary then drives random poses with nominal and corrected
-setpoints on that machine to show what the user gains.
+(``validate --commanded``, ``report --commanded``); the summary then drives random poses with
+nominal and corrected setpoints on that machine to show what the user gains. The files stay
+in the work folder (``./prrucal-demo`` unless ``--workdir``), marked by :data:`MARKER`.
 """
 
 from __future__ import annotations
@@ -27,11 +28,17 @@ SEED = 7
 """Seed of the virtual machine (and its tracker noise) used by the demo."""
 SEED_AFTER = 8
 """Seed of the tracker noise when the same machine is measured after compensation."""
-GRID = "z=370:430:30,alpha=-10:10:10,beta=-10:10:10"
+ACCEPT = "0.05,0.15"
+"""The acceptance limits the demo's reports judge by: held-out RMS and max 3-D error (mm)."""
 TRACKER_NOISE = "range=0.005,angle=6"
 """The virtual tracker's 1-sigma noise: 5 µm along the beam, 6 µrad across it (a laser tracker
 with an interferometer or ADM, 2–3 m away: 12–18 µm across the beam)."""
 REPORT = "report.html"
+REPORT_AFTER = "report-after.html"
+FOLDER = "prrucal-demo"
+"""The work folder when no ``--workdir`` is given (in the current folder)."""
+MARKER = ".prrucal-demo"
+"""The file that marks a folder the demo wrote (it may write there again)."""
 
 
 def steps() -> list[tuple[str, list[str]]]:
@@ -61,12 +68,12 @@ def steps() -> list[tuple[str, list[str]]]:
         ("validate the u-ignored model on the held-out poses",
          ["validate", *r, "--calibration", "cal-u-ignored.yaml", "measurements.csv",
           "--set", "validation", "-o", "validation-u-ignored.json"]),
-        ("compensation table for the controller",
-         ["compensate", *r, "--calibration", "cal-complete.yaml", "--grid", GRID,
+        ("compensation table for the controller, over the robot's limits",
+         ["compensate", *r, "--calibration", "cal-complete.yaml", "--planned", "poses.csv",
           "-o", "compensation.yaml"]),
-        ("calibration report (HTML)",
+        ("calibration report (HTML), with acceptance limits",
          ["report", *r, "--calibration", "cal-complete.yaml", "measurements.csv",
-          "--compensation", "compensation.yaml", "-o", REPORT]),
+          "--compensation", "compensation.yaml", "--accept", ACCEPT, "-o", REPORT]),
         ("corrected setpoints of the calibrated model",
          ["ik", *r, "--calibration", "cal-complete.yaml", "poses.csv", "-o", "corrected.csv"]),
         ("drive them on the same virtual machine, measure again (fresh tracker noise)",
@@ -77,7 +84,10 @@ def steps() -> list[tuple[str, list[str]]]:
           "after.csv"]),
         ("achieved errors: measured after compensation vs the commanded poses",
          ["validate", *r, "--calibration", "cal-complete.yaml", "after.csv",
-          "--commanded", "poses.csv"]),
+          "--commanded", "poses.csv", "-o", "validation-after.json"]),
+        ("report of the verification run after compensation (HTML)",
+         ["report", *r, "--calibration", "cal-complete.yaml", "after.csv",
+          "--commanded", "poses.csv", "--accept", ACCEPT, "-o", REPORT_AFTER]),
     ]
 
 
@@ -144,8 +154,16 @@ def seen_points(workdir: Path) -> Seen:
 
 
 def prepare(workdir: Path) -> None:
-    """Create the work folder if needed and copy the sample robot.yaml into it."""
+    """Create the work folder if needed, mark it as the demo's and copy the sample robot.yaml
+    into it; refuse a file, or a folder with files the demo did not write (no marker)."""
+    if workdir.exists() and not workdir.is_dir():
+        raise PrrucalError(f"{workdir} is a file, not a folder: give another folder with "
+                           "--workdir DIR")
+    if workdir.is_dir() and any(workdir.iterdir()) and not (workdir / MARKER).exists():
+        raise PrrucalError(f"{workdir} is not empty and not a folder prrucal demo wrote (no "
+                           f"{MARKER} in it): give a new or empty folder with --workdir DIR")
     workdir.mkdir(parents=True, exist_ok=True)
+    (workdir / MARKER).write_text("written by prrucal demo; it may overwrite its files here\n")
     shutil.copy(sample_robot_path(), workdir / "robot.yaml")
 
 
