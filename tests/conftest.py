@@ -52,13 +52,16 @@ DEMO_FOLDER = "a folder with spaces and a rather long name that would wrap/at ei
 
 @pytest.fixture(scope="session")
 def demo_run(tmp_path_factory):
-    """``prrucal demo --workdir`` run once by the installed console script with stdout and
-    stderr redirected (no terminal), in a long folder name with spaces: (folder, result)."""
-    work = tmp_path_factory.mktemp("demo") / DEMO_FOLDER
+    """``prrucal demo`` run once by the installed console script with stdout and stderr
+    redirected (no terminal), in an empty folder with a long name with spaces, as a user runs
+    it (its files go to ./prrucal-demo): (folder, result)."""
+    here = tmp_path_factory.mktemp("demo") / DEMO_FOLDER
+    here.mkdir(parents=True)
     exe = Path(sys.executable).with_name("prrucal")
     cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "prrucal.cli"]
     env = {k: v for k, v in os.environ.items() if k not in ("COLUMNS", "LINES")}
-    res = subprocess.run([*cmd, "demo", "--workdir", str(work)], capture_output=True, text=True,
-                         timeout=600, env=env)
+    res = subprocess.run([*cmd, "demo"], capture_output=True, text=True, timeout=600, env=env,
+                         cwd=here)
+    work = here / "prrucal-demo"
     assert res.returncode == 0, res.stderr
     return work, res

@@ -1,4 +1,5 @@
-"""`prrucal demo` as a user runs it with its output redirected: copyable commands, step 7.
+"""`prrucal demo` as a user runs it with its output redirected, in an empty folder: a short
+summary, copyable commands, its files kept in ./prrucal-demo, the reports where it says.
 
 The run is the session fixture ``demo_run`` (conftest.py), shared with the report tests.
 """
@@ -7,10 +8,43 @@ from __future__ import annotations
 
 import json
 import shlex
+from pathlib import Path
 
+import pytest
 import yaml
+from helpers_cli import error_line, run
 
+from prrucal.errors import PrrucalError
 from prrucal.virtual import demo as dm
+
+
+def test_demo_prints_at_most_40_lines_and_reports_that_exist(demo_run):
+    work, res = demo_run
+    lines = (res.stdout + res.stderr).splitlines()
+    assert len(lines) <= 40, len(lines)
+    assert not res.stdout  # the steps' tables only with --verbose
+    reports = [line.split(": ", 1)[1] for line in lines if line.startswith("report")]
+    assert len(reports) == 2
+    for path in reports:  # the printed paths exist, in the kept folder
+        assert Path(path).is_file() and Path(path).parent == work.resolve(), path
+    assert (work / dm.MARKER).is_file()
+
+
+def test_demo_refuses_a_folder_it_did_not_write(tmp_path):
+    (tmp_path / "mine.txt").write_text("not the demo's\n")
+    with pytest.raises(PrrucalError, match="--workdir DIR"):
+        dm.prepare(tmp_path)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["mine.txt"]  # nothing written
+    line = error_line(run("demo", "--workdir", tmp_path))  # one line, exit 1
+    assert str(tmp_path) in line and "not empty" in line
+    (tmp_path / "file").write_text("x")
+    with pytest.raises(PrrucalError, match="is a file"):
+        dm.prepare(tmp_path / "file")
+    # the hint, followed: a new folder, or one the demo wrote, is taken
+    dm.prepare(tmp_path / "new")
+    (tmp_path / "new" / "poses.csv").write_text("left from a run\n")
+    dm.prepare(tmp_path / "new")
+    assert (tmp_path / "new" / "robot.yaml").is_file()
 
 
 def test_printed_commands_are_whole_lines_that_parse_back(demo_run):
@@ -24,18 +58,21 @@ def test_printed_commands_are_whole_lines_that_parse_back(demo_run):
 def test_work_folder_is_printed_whole_and_quoted(demo_run):
     work, res = demo_run
     line = next(line for line in res.stderr.splitlines() if line.startswith("The commands run"))
-    assert shlex.split(line.removeprefix("The commands run in ").removesuffix(":")) == [
-        str(work.resolve())]
+    assert shlex.split(line.removeprefix("The commands run in ").removesuffix(
+        " (--verbose prints their output):")) == [str(work.resolve())]
 
 
-def test_step_7_re_measures_the_same_machine_and_prints_the_validate_table(demo_run):
+def test_the_demo_re_measures_the_same_machine_after_compensation(demo_run):
     work, res = demo_run
-    for name in ("corrected.csv", "tracker-after.csv", "after.csv", "truth.yaml"):
+    for name in ("corrected.csv", "tracker-after.csv", "after.csv", "truth.yaml",
+                 "validation-after.json", dm.REPORT_AFTER):
         assert (work / name).is_file(), name
     steps = [args for _, args in dm.steps()]
-    assert steps[-3][steps[-3].index("--machine"):][:2] == ["--machine", "truth.yaml"]
-    assert "--commanded" in steps[-1] and "-o" not in steps[-1]
-    assert "achieved " in res.stdout and "per target" in res.stdout   # validate's table
+    assert steps[-4][steps[-4].index("--machine"):][:2] == ["--machine", "truth.yaml"]
+    assert "--commanded" in steps[-2] and "--commanded" in steps[-1]
+    after = json.loads((work / "validation-after.json").read_text())
+    assert after["mode"] == "commanded" and after["before"] is None
+    assert f"{after['after']['rms']:.4f}" in res.stderr  # in the summary
     # fresh noise: the two tracker files differ, the base references only by noise
     before = (work / "tracker.csv").read_text().splitlines()
     after = (work / "tracker-after.csv").read_text().splitlines()

@@ -134,11 +134,43 @@ def test_report_names_the_summary_and_parameters(demo):
     assert unidentifiable and all(name in text for name in unidentifiable)
     assert "ISO 9283" in text and "no setpoint repeats" in text.lower()
     assert "trilinear" in text and "max error (mm)" in text
-    assert "cal-complete.yaml (this calibration)" in text
-    check = yaml.safe_load((demo / "compensation.yaml").read_text())["interpolation"]
-    html = (demo / "report.html").read_text()
-    for key in ("max", "rms"):  # the table's own figures, unrounded in data-value
-        assert f'data-value="{check[key]!r}">{check[key]:.6f}<' in html
+    assert "this calibration's (to 1e-6 mm)" in text
+
+
+def compensation_cells(path: Path) -> dict[str, float]:
+    """The report's recomputed interpolation figures (data-value of their cells)."""
+    html = path.read_text()
+    section = html[html.index("<h2>Compensation table</h2>"):].split("</table>")[0]
+    return {k: float(v) for k, v in re.findall(
+        r'<td>(max|RMS) error \(mm\)</td><td class="num" data-value="([^"]+)"', section)}
+
+
+def test_report_recomputes_the_compensation_table_and_reads_it_strictly(demo, tmp_path):
+    """The interpolation error is recomputed from the nodes (read as ik --compensation reads
+    them) against the calibration: it equals what compensate computed on its own nodes, an
+    edited header is not repeated, a CSV table gives the same, a damaged one is refused."""
+    table = (demo / "compensation.yaml").read_text()
+    check = yaml.safe_load(table)["interpolation"]
+    shown = compensation_cells(demo / "report.html")
+    assert shown["max"] == pytest.approx(check["max"], rel=1e-9, abs=1e-12)
+    assert shown["RMS"] == pytest.approx(check["rms"], rel=1e-9, abs=1e-12)
+    args = ("report", "--robot", demo / "robot.yaml", "-c", demo / "cal-complete.yaml",
+            demo / "measurements.csv", "--compensation")
+    edited = tmp_path / "edited.yaml"  # the header claims a better interpolation
+    edited.write_text(table.replace(f"  max: {check['max']!r}", "  max: 1.0e-09", 1))
+    assert edited.read_text() != table
+    ok(run(*args, edited, "-o", tmp_path / "e.html"))
+    assert compensation_cells(tmp_path / "e.html") == shown
+    flat = tmp_path / "c.csv"
+    ok(run("compensate", "--robot", demo / "robot.yaml", "-c", demo / "cal-complete.yaml",
+           "-o", flat))
+    ok(run(*args, flat, "-o", tmp_path / "c.html"))
+    assert compensation_cells(tmp_path / "c.html") == pytest.approx(shown, rel=1e-9)
+    damaged = tmp_path / "damaged.yaml"  # a node changed: its checksum fails
+    damaged.write_text(table.replace("offset: {d1: ", "offset: {d1: 1", 1))
+    line = error_line(run(*args, damaged, "-o", tmp_path / "d.html"))
+    assert "damaged.yaml" in line and "nodes_sha256" in line
+    assert not (tmp_path / "d.html").exists()
 
 
 def test_parameter_kinds():
@@ -186,12 +218,17 @@ def test_held_and_combination_parameters_are_labelled(demo):
 def test_summary_shows_convergence_and_fields_it_does_not_know(demo):
     cal = yaml.safe_load((demo / "cal-complete.yaml").read_text())
     text = (demo / "report.html").read_text()
-    assert (f"<td>converged</td><td>{cal['fit']['converged']} "
-            f"({cal['fit']['stop_reason']})</td>") in text
+    assert cal["fit"]["converged"] is True
+    assert f"<td>converged</td><td>yes ({cal['fit']['stop_reason']})</td>" in text
+    words = " ".join(parse(demo / "report.html").text)
+    for raw in (" True", " False", "None", "{'", "': "):  # no Python values for people
+        assert raw not in words, raw
+    assert "0.5 mm / 2 mrad" in words  # the prior in mm and mrad, not degrees
     cal["fit"]["new_figure"] = {"rms": 0.0123, "p95": 0.0234}
     cal["new_section"] = {"a": {"x": 1}, "note": "n" * 300, "b": 2.5}
     rows = rp.other_fields(cal)
     assert ["fit: new figure", "rms 0.0123, p95 0.0234"] in rows
+    assert rp._flat({"ok": True, "n": None}) == "ok yes, n —"
     assert ["new section", "a (x 1); b 2.5"] in rows
     assert not [r for r in rows if r[0].startswith(("covariance", "parameters"))]
 
@@ -352,3 +389,108 @@ def test_a_named_base_reference_set_stays_in_every_group(demo, tmp_path):
     for a, b in zip(plain, named):
         assert b.figures["poses"] == a.figures["poses"]
         assert b.figures["after"]["rms"] == pytest.approx(a.figures["after"]["rms"], abs=1e-12)
+
+
+# ---------------------------------------------------------------- sign-off
+
+
+def section(html_text: str, start: str, end: str = "</section>") -> str:
+    return html_text[html_text.index(start):].split(end)[0]
+
+
+DRIFT = {"sets": 2, "displacement_mm": 0.0123, "at": "A2", "limit_mm": 0.0456,
+         "max_drift_mm": 0.1, "test": "noise at 99.9 %", "passed": True}
+
+
+def test_acceptance_verdict_drift_and_coverage_open_the_report(demo, tmp_path):
+    """robot.yaml acceptance {rms: 0.05, max: 0.15}: the first section is the verdict with
+    both limits and the held-out figures validate gives; the drift note of the measurement
+    table goes through identify into the calibration and into the report; the compensation
+    table's coverage is shown."""
+    robot_yaml = tmp_path / "robot.yaml"
+    robot_yaml.write_text((demo / "robot.yaml").read_text()
+                          + "acceptance: {rms: 0.05, max: 0.15}\n")
+    assert load_robot(robot_yaml).sha256 == load_robot(demo / "robot.yaml").sha256
+    meas = tmp_path / "measurements.csv"
+    meas.write_text(f"# prrucal drift: {json.dumps(DRIFT)}\n"
+                    + (demo / "measurements.csv").read_text())
+    R = ("--robot", robot_yaml)
+    ok(run("identify", *R, meas, "--set", "calibration", "--tracker-noise",
+           "range=0.005,angle=6", "-o", tmp_path / "cal.yaml"))
+    cal = yaml.safe_load((tmp_path / "cal.yaml").read_text())
+    assert cal["measurements"]["drift"] == DRIFT
+    ok(run("report", *R, "-c", tmp_path / "cal.yaml", meas, "--compensation",
+           demo / "compensation.yaml", "-o", tmp_path / "r.html"))
+    text = (tmp_path / "r.html").read_text()
+    body = text[text.index("<body>"):]
+    assert body.index('<section id="verdict"') < body.index("<h2>Summary</h2>")
+    verdict = section(text, '<section id="verdict"')
+    expected = json.loads(ok(run("validate", *R, "-c", tmp_path / "cal.yaml", meas, "--set",
+                                 "validation", "--json")).stdout)["after"]
+    assert expected["rms"] <= 0.05 and expected["max"] <= 0.15
+    assert "Verdict: ACCEPTED" in verdict and "held-out poses of measurements.csv" in verdict
+    for limit, value in ((0.05, expected["rms"]), (0.15, expected["max"])):
+        assert f'data-value="{limit!r}">{limit:.4f}<' in verdict
+        assert f'data-value="{value!r}">{value:.4f}<' in verdict
+    words = " ".join(parse(tmp_path / "r.html").text)
+    assert ("2 base-reference sets compared: largest displacement 0.0123 mm at A2, limit "
+            "0.0456 mm (noise at 99.9 %)") in words and "passed" in words
+    assert "the grid covers 100 % of the robot's limits" in words
+    assert "20 of 20 poses of this file inside the grid" in words
+    assert 'id="plot-coverage"' in text
+    # --accept overrides robot.yaml: a tighter limit fails, and says which
+    ok(run("report", *R, "-c", tmp_path / "cal.yaml", meas, "--accept", "0.01",
+           "-o", tmp_path / "tight.html"))
+    tight = section((tmp_path / "tight.html").read_text(), '<section id="verdict"')
+    assert "Verdict: NOT ACCEPTED" in tight and "FAILS" in tight and "0.1500" not in tight
+
+
+def test_without_limits_the_report_says_none_were_given(demo):
+    verdict = section((demo / "report.html").read_text().replace("--accept", ""),
+                      '<section id="verdict"')
+    assert "Verdict: ACCEPTED" in verdict  # the demo passes --accept 0.05,0.15
+    from prrucal.deliver import acceptance as acc
+
+    none = acc.judge(None, {"after": {"rms": 0.01, "max": 0.02}}, "x")
+    assert none.accepted is None and "no acceptance limits were given" in none.reason
+    assert none.word == "NO VERDICT"
+    only_max = acc.judge(acc.Acceptance(None, 0.015), {"after": {"rms": 0.01, "max": 0.02}}, "x")
+    assert only_max.accepted is False and only_max.checks == [("max", 0.015, 0.02, False)]
+    no_data = acc.judge(acc.Acceptance(0.05, None), None, "calibration poses")
+    assert no_data.accepted is False and "no held-out point" in no_data.reason
+
+
+@pytest.mark.parametrize("bad", ["x", "0", "-1", "0.1,0.05", "1,2,3", "nan", "inf"])
+def test_a_bad_accept_option_is_exit_2_naming_it(demo, bad, tmp_path):
+    res = run("report", "--robot", demo / "robot.yaml", "-c", demo / "cal-complete.yaml",
+              demo / "measurements.csv", "--accept", bad, "-o", tmp_path / "r.html")
+    assert res.exit_code == 2 and "--accept" in res.stderr and "Traceback" not in res.stderr
+    assert not (tmp_path / "r.html").exists()
+
+
+def test_a_bad_acceptance_in_robot_yaml_is_one_line(demo, tmp_path):
+    bad = tmp_path / "robot.yaml"
+    bad.write_text((demo / "robot.yaml").read_text() + "acceptance: {rms: 0.2, max: 0.1}\n")
+    line = error_line(run("check", bad))
+    assert "robot.yaml" in line and "acceptance.max" in line
+
+
+def test_report_commanded_reports_the_verification_run(demo):
+    """report --commanded: the demo's after-compensation measurement against the commanded
+    poses, the figures of validate --commanded, achieved vs predicted per target, and no
+    improvement figure (the nominal model at corrected setpoints is no 'before')."""
+    expected = json.loads((demo / "validation-after.json").read_text())
+    page = parse(demo / "report-after.html")
+    text = (demo / "report-after.html").read_text()
+    assert "<h2>After compensation</h2>" in text and "improvement" not in " ".join(page.text)
+    cells = page.rows["after-after"]
+    assert cells[0][1] == "achieved" and cells[1][1] == str(expected["after"]["points"])
+    for (value, _), stat in zip(cells[2:5], ("rms", "mean", "max")):
+        assert float(value) == expected["after"][stat]
+    assert float(cells[6][0]) == expected["predicted"]["rms"]
+    assert "after-before" not in page.rows
+    targets = section(text, '<table class="targets">', "</table>")
+    for name, t in expected["per_target"].items():
+        assert f'data-value="{t["after"]["rms"]!r}"' in targets, name
+    verdict = section(text, '<section id="verdict"')
+    assert "verification poses (after compensation) of after.csv" in verdict

@@ -117,6 +117,18 @@ def compensate(
         err.print(line, markup=False, soft_wrap=True)
 
 
+def _accept_option(value: str | None) -> str | None:
+    """--accept checked while the options are parsed: a bad value is exit 2, naming it."""
+    from ..deliver.acceptance import parse_accept
+
+    if value is not None:
+        try:
+            parse_accept(value)
+        except PrrucalError as exc:
+            raise typer.BadParameter(str(exc).removeprefix("--accept: ")) from None
+    return value
+
+
 @command
 def report(
     measurements: Annotated[str, typer.Argument(
@@ -129,7 +141,7 @@ def report(
         help="also check this compensation table (YAML or CSV) as ik --compensation reads it, "
              "its interpolation error and what it covers")] = None,
     accept: Annotated[str | None, typer.Option(
-        "--accept", metavar="RMS[,MAX]",
+        "--accept", metavar="RMS[,MAX]", callback=_accept_option,
         help="acceptance limits (mm) of the held-out 3-D target errors; default: robot.yaml "
              "acceptance")] = None,
     commanded: Annotated[str | None, typer.Option(
@@ -148,11 +160,7 @@ def report(
     from ..fit import calibration as cal
     from ..io import write_text
 
-    try:
-        limits = None if accept is None else parse_accept(accept)
-    except PrrucalError as exc:
-        raise typer.BadParameter(str(exc).removeprefix("--accept: "),
-                                 param_hint="--accept") from None
+    limits = None if accept is None else parse_accept(accept)
     outputs_not_inputs(output, measurements, robot, calibration, compensation, commanded)
     rb = read_robot(robot)
     calib = cal.load_calibration(calibration, rb)

@@ -228,6 +228,7 @@ def demo(ctx: typer.Context, workdir: Annotated[Path | None, typer.Option(
         err.print(f"$ prrucal {shlex.join(args)}", markup=False, highlight=False,
                   soft_wrap=True)
 
+    dm.prepare(folder)
     err.print(f"The commands run in {shlex.quote(str(folder.resolve()))}"
               + (":" if verbose else " (--verbose prints their output):"), markup=False,
               highlight=False, soft_wrap=True)

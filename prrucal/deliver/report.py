@@ -379,8 +379,10 @@ def _g(v: Any) -> str:
 
 
 def _validation(gs: list[Group]) -> str:
-    head = ["poses", "model", "points", "RMS (mm)", "mean (mm)", "max (mm)", "improvement",
-            "predicted RMS (mm)", "achieved / predicted"]
+    commanded = any(g.key == "after" for g in gs)
+    head = ["poses", "model", "points", "RMS (mm)", "mean (mm)", "max (mm)",
+            *([] if commanded else ["improvement"]), "predicted RMS (mm)",
+            "achieved / predicted"]
     rows = []
     for g in gs:
         j = g.figures
@@ -393,10 +395,9 @@ def _validation(gs: list[Group]) -> str:
             ratio = j.get("ratio") if key == "after" else None
             rows.append([f'<th id="{g.key}-{key}">{_e(g.title)}</th>', name, str(s["points"]),
                          _mm(s["rms"]), _mm(s["mean"]), _mm(s["max"]),
-                         "" if imp is None else f"{imp:.1f} %",
+                         *([] if commanded else ["" if imp is None else f"{imp:.1f} %"]),
                          _mm(predicted) if key == "after" else "",
                          "" if ratio is None else f"{ratio:.2f}"])
-    commanded = any(g.key == "after" for g in gs)
     intro = ("3-D distance between each target measured after compensation and where it "
              "should be at the commanded pose (z, α, β of the poses file, the calibrated "
              "model's parasitic x, y, γ), registration by the file's base references (the "
@@ -420,16 +421,17 @@ def _after_name(g: Group) -> str:
 
 def _per_target_table(gs: list[Group]) -> str:
     """Per target: nominal and calibrated (or achieved) RMS, and the predicted RMS."""
+    commanded = any(g.key == "after" for g in gs)
+    keys = ("after",) if commanded else ("before", "after")
+    names = ("achieved",) if commanded else ("nominal", "calibrated")
     rows = []
     for g in gs:
         predicted = _predicted_per_target(g.report)
         for name, t in g.figures["per_target"].items():
             rows.append([g.title, name, str(t["points"]),
-                         *(_mm(None if t[k] is None else t[k]["rms"]) for k in ("before",
-                                                                                "after")),
+                         *(_mm(None if t[k] is None else t[k]["rms"]) for k in keys),
                          _mm(predicted.get(name))])
-    name = "achieved" if any(g.key == "after" for g in gs) else "calibrated"
-    return _table(["poses", "target", "points", "nominal RMS (mm)", f"{name} RMS (mm)",
+    return _table(["poses", "target", "points", *(f"{n} RMS (mm)" for n in names),
                    "predicted RMS (mm)"], rows, "targets")
 
 
@@ -752,9 +754,12 @@ def _compensation(robot: Robot, calibration: Calibration, path: str | None,
                                for a in comp.AXES) + " (mm, deg)"],
             ["nodes", f"{len(nodes)}, {int(reachable.sum())} reachable"]]
     if valid.any():
-        rows += [["trilinear error of the offsets, recomputed",
-                  f"max {e[valid].max():.6f} mm, RMS {np.sqrt(np.mean(e[valid] ** 2)):.6f} mm "
-                  f"at {int(valid.sum())} points between the nodes, against this calibration"]]
+        rows += [["trilinear error of the offsets", f"recomputed against this calibration at "
+                                                    f"{int(valid.sum())} points between the "
+                                                    "nodes (what a controller interpolating "
+                                                    "the table misses)"],
+                 ["max error (mm)", _mm(float(e[valid].max()), 6)],
+                 ["RMS error (mm)", _mm(float(np.sqrt(np.mean(e[valid] ** 2))), 6)]]
     for label, line in zip(("coverage", "poses of this file"),
                            comp.coverage_lines(cov, "poses of this file")):
         partial = "cannot" in line or (label == "coverage" and cov["limits_percent"] < 99.999)

@@ -169,8 +169,8 @@ def prepare(workdir: Path) -> None:
 
 def run(workdir: Path, invoke: Callable[[list[str]], int],
         announce: Callable[[str, list[str]], None]) -> None:
-    """Run every step through ``invoke`` (the CLI), announcing each command first."""
-    prepare(workdir)
+    """Run every step through ``invoke`` (the CLI) in ``workdir`` (:func:`prepare` it
+    first), announcing each command first."""
     here = Path.cwd()
     os.chdir(workdir)
     try:
