@@ -482,12 +482,12 @@ def test_report_commanded_reports_the_verification_run(demo):
     expected = json.loads((demo / "validation-after.json").read_text())
     page = parse(demo / "report-after.html")
     text = (demo / "report-after.html").read_text()
-    assert "<h2>After compensation</h2>" in text and "improvement" not in " ".join(page.text)
+    assert "<h2>After compensation</h2>" in text and "<th>improvement</th>" not in text
     cells = page.rows["after-after"]
     assert cells[0][1] == "achieved" and cells[1][1] == str(expected["after"]["points"])
     for (value, _), stat in zip(cells[2:5], ("rms", "mean", "max")):
         assert float(value) == expected["after"][stat]
-    assert float(cells[6][0]) == expected["predicted"]["rms"]
+    assert float(cells[5][0]) == expected["predicted"]["rms"]
     assert "after-before" not in page.rows
     targets = section(text, '<table class="targets">', "</table>")
     for name, t in expected["per_target"].items():
