@@ -38,7 +38,7 @@ def identify_report(res: ident.Result) -> Table:
     n = {s: sum(v == s for v in res.status.values()) for s in ("identified", "combination",
                                                                 "held")}
     tol = res.tolerance
-    t.add_row("parameters", f"{n['identified']} identified (standard error and bias bound ≤ "
+    t.add_row("parameters", f"{n['identified']} identified (σ data only and bias bound ≤ "
               f"{tol.length:g} mm / {tol.angle * 1e3:g} mrad), {n['combination']} only in "
               f"combinations, {n['held']} held at nominal"
               + (f" ({len(res.fixed)} fixed by --fix)" if res.fixed else ""))
@@ -77,26 +77,32 @@ def identify_report(res: ident.Result) -> Table:
 
 
 def standard_error_table(res: ident.Result) -> Table:
-    """Deviation ± standard error of every estimated parameter (mm, mrad), with status."""
-    t = Table(title="estimated parameters (± 1 standard error; bias bound: what the held "
-                    "parameters at their tolerance can push into it)")
-    for c in ("parameter", "deviation", "± std error", "bias bound", "unit", "status"):
-        t.add_column(c, justify="right" if c in ("deviation", "± std error", "bias bound")
-                     else "left")
+    """Deviation and both standard errors of every estimated parameter (mm, mrad), with
+    status: σ posterior (with the prior) and σ data only (the measurements alone)."""
+    from ..fit.calibration import SIGMA_DATA, SIGMA_POSTERIOR
+
+    t = Table(title="estimated parameters (1σ posterior, with the prior; 1σ data only, from "
+                    "the measurements alone; bias bound: what the held parameters at their "
+                    "tolerance can push into it)")
+    numbers = ("deviation", SIGMA_POSTERIOR, SIGMA_DATA, "bias bound")
+    for c in ("parameter", *numbers, "unit", "status"):
+        t.add_column(c, justify="right" if c in numbers else "left")
     cat = {p.name: (k, p) for k, p in enumerate(res.model.catalogue)}
     for name, status in res.status.items():
         if status == "held":
             continue
         k, p = cat[name]
         f = 1e3 if p.is_angle else 1.0
+        data = res.data_std_errors.get(name, res.std_errors[name])
         t.add_row(name, f"{res.model.deviation[k] * f:+.4f}", f"{res.std_errors[name] * f:.4f}",
-                  f"{res.bias_bound.get(name, 0.0) * f:.4f}", "mrad" if p.is_angle else "mm",
-                  status)
+                  f"{data * f:.4g}", f"{res.bias_bound.get(name, 0.0) * f:.4f}",
+                  "mrad" if p.is_angle else "mm", status)
     return t
 
 
 def not_identified_warnings(res: ident.Result) -> list[str]:
     """Warnings for actuator offsets and link lengths that are not individually identified."""
+    from ..fit.calibration import SIGMA_DATA, SIGMA_POSTERIOR
     from ..fit.identifiability import ACTIONABLE
 
     out = []
@@ -111,8 +117,10 @@ def not_identified_warnings(res: ident.Result) -> list[str]:
                        "nothing about the machine")
         else:
             with_ = ", ".join(n for n, _ in res.combination.get(name, [])[:3])
-            out.append(f"warning: {name} is not individually identified (standard error "
-                       f"{res.data_std_errors[name]:.3g} mm, bias bound "
+            data = res.data_std_errors.get(name, res.std_errors[name])
+            out.append(f"warning: {name} is not individually identified ({SIGMA_DATA} "
+                       f"{data:.3g} mm, {SIGMA_POSTERIOR} {res.std_errors[name]:.3g} mm, "
+                       "bias bound "
                        f"{res.bias_bound[name]:.3g} mm; known only with {with_}): do not "
                        "correct the machine by its value")
     return out

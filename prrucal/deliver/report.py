@@ -29,7 +29,7 @@ import pandas as pd
 
 from ..errors import PrrucalError
 from ..fit import uncertainty as unc
-from ..fit.calibration import Calibration
+from ..fit.calibration import SIGMA_DATA, SIGMA_POSTERIOR, Calibration
 from ..measurement.measurements import from_table
 from ..measurement.tables import (
     LineNumbers,
@@ -278,8 +278,9 @@ def _fit_rows(fit: dict[str, Any]) -> list[list[str]]:
                               "excluded"],
             ["noise", f"{fit.get('noise_model', '—')}; estimate σ {_g(fit.get('sigma'))} mm per "
                       f"coordinate, χ²/dof {_g(fit.get('chi2_per_dof'))}"]]
-    for key, label, what in (("prior", "prior", "robot tolerances, 1σ about nominal"),
-                             ("tolerance", "identified when", "σ and bias bound within this")):
+    for key, label, what in (
+            ("prior", "prior", "robot tolerances, 1σ about nominal"),
+            ("tolerance", "identified when", f"{SIGMA_DATA} and bias bound within this")):
         if isinstance(fit.get(key), dict):
             rows.append([label, f"{_length_angle(fit[key])} ({what})"])
     if "converged" in fit:
@@ -514,11 +515,6 @@ def _plots(calibration: Calibration, gs: list[Group]) -> str:
     ])
 
 
-SIGMA_POSTERIOR = "σ posterior (with the prior)"
-SIGMA_DATA = "σ data only"
-"""The two standard errors a calibration carries, named the same wherever printed."""
-
-
 def _parameter_tables(rows: list[dict[str, Any]]) -> str:
     """One compact table per limb, side by side, and why the held ones are held."""
     def cells(r: dict[str, Any]) -> list[str]:
@@ -557,7 +553,7 @@ def _parameters(calibration: Calibration) -> str:
     counts = {k: sum(r["kind"] == k for r in rows) for k in ("measured", "combination", "held")}
     measured = [r for r in rows if r["kind"] == "measured"]
     summary = (f"<p>{len(rows)} geometric parameters: <strong>{counts['measured']} "
-               "identified on their own</strong> (standard error and bias bound within the "
+               f"identified on their own</strong> ({SIGMA_DATA} and bias bound within the "
                f"tolerance; drawn and listed below), {counts['combination']} known only in "
                "combinations (the data fix combinations of them, not each alone: correcting "
                "the machine by one of them is not justified, but the model uses them all and "

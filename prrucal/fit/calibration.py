@@ -190,6 +190,9 @@ def _prior_check(result: Result) -> dict[str, Any] | None:
             "pulls": {n: round(z, 3) for n, z in pc.beyond_3}, "warning": pc.warning()}
 
 
+SIGMA_POSTERIOR, SIGMA_DATA = "σ posterior (with the prior)", "σ data only"
+"""The two standard errors of a parameter (``std_error``, ``std_error_data``), as printed for
+people wherever either appears (identify's table and warnings, the report)."""
 COMBINATION_TERMS = 8
 COMBINATION_MIN = 0.01
 """The YAML lists a combination's largest terms (at most 8, |coefficient| ≥ 0.01); the
