@@ -4,10 +4,13 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
+import re
 
 import numpy as np
 import pandas as pd
 import pytest
+from helpers_cli import ok, run
 from helpers_sim import machine_measurements, setpoints
 from scipy.spatial.transform import Rotation
 
@@ -378,3 +381,17 @@ def test_fitted_poses_counted_and_refused(robot):
     assert va.validate(robot, cal, meas, sha256="other", held_out_only=True).poses_in_fit == 0
     with pytest.raises(PrrucalError, match=r"3 of the 6 poses.*--in-sample"):
         va.validate(robot, cal, meas, sha256="abc", held_out_only=True)
+
+
+def test_the_printed_prediction_is_its_parts_added_in_squares(demo_run):
+    """validate's output names the four parts of the predicted held-out error, and the
+    printed total is their root sum of squares (to the printed rounding)."""
+    work, _ = demo_run
+    res = ok(run("validate", "--robot", work / "robot.yaml", "-c", work / "cal-complete.yaml",
+                 work / "measurements.csv", "--set", "validation"))
+    line = next(x for x in res.stdout.splitlines() if x.startswith("predicted"))
+    names = re.findall(r"([a-z ]+) (\d\.\d{4})", line.split("=", 1)[1])
+    assert [n.strip() for n, _ in names] == ["tracker noise", "base registration",
+                                             "model uncertainty", "prior bias"]
+    total = float(line.split()[1])
+    assert math.sqrt(sum(float(v) ** 2 for _, v in names)) == pytest.approx(total, abs=2e-4)

@@ -448,18 +448,13 @@ def _predicted_per_target(rep: val.ValidationReport) -> dict[str, float | None]:
     return out
 
 
-PARTS = (("noise", "tracker noise"), ("registration", "base registration"),
-         ("model", "model uncertainty"), ("prior_bias", "prior bias"))
-"""The parts of validate's predicted error (its JSON ``predicted``), as named for people."""
-
-
 def _decomposition(g: Group) -> str:
     """What the predicted error is made of: a table of the parts (they add in squares) and
     one sentence comparing the achieved error with them."""
     p, after = g.figures.get("predicted"), g.figures["after"]
     if not p or p.get("rms") is None or after["rms"] is None:
         return ""
-    parts = [(name, p[key]) for key, name in PARTS if p.get(key) is not None]
+    parts = [(name, p[key]) for key, name in val.PREDICTED_PARTS if p.get(key) is not None]
     total = p["rms"] ** 2
     rows = [[name, _mm(v), f"{100 * v ** 2 / total:.0f} %"] for name, v in parts]
     rows += [["<th>predicted (root sum of squares)</th>", _mm(p["rms"]), "100 %"],

@@ -515,6 +515,11 @@ def to_json(report: ValidationReport) -> dict[str, Any]:
     }
 
 
+PREDICTED_PARTS = (("noise", "tracker noise"), ("registration", "base registration"),
+                   ("model", "model uncertainty"), ("prior_bias", "prior bias"))
+"""The parts of the predicted held-out error (JSON ``predicted``), as named for people."""
+
+
 def _f(value: float | None, width: int = 9, digits: int = 4) -> str:
     """A right-aligned number with at least one space before it ("—" for None)."""
     w = max(width - 1, 0)
@@ -545,10 +550,10 @@ def summary_lines(report: ValidationReport | dict[str, Any]) -> list[str]:
         lines.append(f"{'improvement':<16}{j['improvement_percent']:8.1f} %")
     p = j.get("predicted")
     if p is not None and p["rms"] is not None:
-        lines.append(f"{'predicted':<16}{_f(p['rms'])}   = model {p['model']:.4f} ⊕ tracker "
-                     f"noise {p['noise']:.4f} ⊕ base registration {p['registration']:.4f}"
-                     + (f" ⊕ prior bias {p['prior_bias']:.4f}" if p.get("prior_bias") is not None
-                        else ""))
+        parts = [(name, p[key]) for key, name in PREDICTED_PARTS if p.get(key) is not None]
+        lines.append(f"{'predicted':<16}{_f(p['rms'])}   = "
+                     + " ⊕ ".join(f"{name} {v:.4f}" for name, v in parts)
+                     + " (⊕: added in squares)")
         lines.append(f"{names['after'] + '/predicted':<16}{j['ratio']:9.2f}")
     keys = [k for k in ("before", "after") if j[k] is not None]
     lines += ["", f"{'per target':<16}" + "".join(f"{names[k] + ' RMS':>16}{'max':>9}"
