@@ -460,7 +460,7 @@ def test_cli_refusals_are_one_line(files, tmp_path):
     assert "list of poses" in line and "poses.yaml" in line
     line = error_line(run("compensate", *R, tmp_path / "p.csv",
                           "--max-interpolation-error", "0.001"))
-    assert "--max-interpolation-error needs --grid" in line
+    assert "--max-interpolation-error needs a grid" in line
     line = error_line(run("ik", *R, "--compensation", tmp_path / "poses.yaml",
                           tmp_path / "p.csv"))
     assert "not both" in line
@@ -483,3 +483,54 @@ def test_a_grid_in_metres_or_with_unreachable_nodes_is_refused(robot, files, tmp
     ok(run("compensate", *R, "--grid", grid, "--allow-unreachable", "-o", out))
     table = yaml.safe_load(out.read_text())
     assert [n["z"] for n in table["unreachable"]] == [1000.0]
+
+
+# ---------------------------------------------------------------- coverage
+
+
+def test_the_default_grid_spans_the_limits_in_bounded_steps(robot):
+    grid = co.default_grid(robot)
+    tilt = np.degrees(robot.tilt)
+    for axis, (lo, hi) in (("z", robot.z_limits), ("alpha", (-tilt, tilt)),
+                           ("beta", (-tilt, tilt))):
+        v = grid[axis]
+        assert v[0] == pytest.approx(lo) and v[-1] == pytest.approx(hi)
+        step = np.diff(v)
+        assert np.allclose(step, step[0]) and step[0] <= co.DEFAULT_STEPS[axis] + 1e-9
+        assert step[0] > co.DEFAULT_STEPS[axis] / 2  # not finer than needed
+    assert co.coverage(robot, grid)["limits_percent"] == pytest.approx(100.0)
+
+
+def test_coverage_is_the_share_of_the_limits_box_and_of_the_poses(robot):
+    """The sample robot: z 360..440 mm, |α|, |β| ≤ 15°; a grid over z 370..430 and ±10°
+    covers 60/80 · 20/30 · 20/30 of that box; poses count by where they lie."""
+    grid = co.parse_grid("z=370:430:30,alpha=-10:10:10,beta=-10:10:10")
+    poses = np.array([[400.0, 0.0, 0.0], [430.0, 10.0, -10.0], [440.0, 0.0, 0.0],
+                      [400.0, 12.0, 0.0]])
+    cov = co.coverage(robot, grid, poses)
+    assert cov["limits_percent"] == pytest.approx(100 * (60 / 80) * (20 / 30) ** 2)
+    assert cov["axes"]["z"]["percent"] == pytest.approx(75.0)
+    assert cov["poses"] == {"inside": 2, "of": 4}
+    lines = co.coverage_lines(cov)
+    assert lines[0].startswith("the grid covers 33 % of the robot's limits")
+    assert lines[1] == "2 of 4 planned poses inside the grid: the controller cannot look up " \
+                       "the other 2"
+    wider = co.parse_grid("z=300:500:100,alpha=-20:20:20,beta=-20:20:20")
+    assert co.coverage(robot, wider)["limits_percent"] == pytest.approx(100.0)  # clipped
+
+
+def test_cli_compensate_defaults_to_the_limits_and_warns_on_a_partial_grid(files, tmp_path):
+    R = ("--robot", SAMPLE, "-c", files)
+    (tmp_path / "p.csv").write_text("pose_id,z,alpha,beta\nA,400,0,0\nB,440,15,-15\n")
+    res = ok(run("compensate", *R, "--planned", tmp_path / "p.csv", "-o", tmp_path / "a.yaml"))
+    table = yaml.safe_load((tmp_path / "a.yaml").read_text())
+    assert table["coverage"]["limits_percent"] == pytest.approx(100.0)
+    assert table["coverage"]["poses"] == {"inside": 2, "of": 2}
+    assert "warning" not in res.stderr and "2 of 2 planned poses inside the grid" in res.stderr
+    ok(run("ik", "--robot", SAMPLE, "--compensation", tmp_path / "a.yaml", tmp_path / "p.csv"))
+    res = ok(run("compensate", *R, "--grid", "z=370:430:30,alpha=-10:10:10,beta=-10:10:10",
+                 "--planned", tmp_path / "p.csv", "-o", tmp_path / "b.yaml"))
+    assert "warning: the grid covers 33 % of the robot's limits" in res.stderr
+    assert "warning: 1 of 2 planned poses inside the grid" in res.stderr
+    line = error_line(run("compensate", *R, tmp_path / "p.csv", "--planned", tmp_path / "p.csv"))
+    assert "not both" in line

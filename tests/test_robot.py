@@ -82,15 +82,30 @@ def test_every_known_key_is_accepted(tmp_path):
         "tracker_noise: 0.01\n"
         "tracker: {position: [2200.0, 600.0, 700.0], acceptance_angle: 30.0,"
         " noise: {range: 0.005, angle: 6.0}}\n"
-        "tolerances: {length: 0.5, angle: 2.0}\n")
+        "tolerances: {length: 0.5, angle: 2.0}\n"
+        "acceptance: {rms: 0.05, max: 0.15}\n")
     robot = load(tmp_path, text)
     covered = {("name",), ("geometry",), ("limits",), ("targets",), ("base_references",),
-               ("tracker",), ("tracker_noise",), ("tolerances",)}
+               ("tracker",), ("tracker_noise",), ("tolerances",), ("acceptance",)}
     assert set(KEYS[()]) == {k[0] for k in covered}
     assert robot.max_condition == 500
     assert robot.u_joint_limit == pytest.approx(math.radians(40))
     assert robot.tracker_noise == 0.01
     assert (robot.tolerances.length, robot.tolerances.angle) == pytest.approx((0.5, 2e-3))
+    assert (robot.acceptance.rms, robot.acceptance.max) == (0.05, 0.15)
+    only_rms = load(tmp_path, SAMPLE + "acceptance: {rms: 0.05}\n")
+    assert (only_rms.acceptance.rms, only_rms.acceptance.max) == (0.05, None)
+    assert only_rms.sha256 == load(tmp_path, SAMPLE).sha256  # not part of the identity
+
+
+@pytest.mark.parametrize("text, message", [
+    ("acceptance: 0.05", "must be a mapping"), ("acceptance: {}", "must be a mapping"),
+    ("acceptance: {rms: -1}", "must be > 0"), ("acceptance: {rms: 0.2, max: 0.1}", "below rms"),
+    ("acceptance: {rms: 0.05, mean: 0.1}", "unknown key")])
+def test_bad_acceptance_is_refused_at_its_key(tmp_path, text, message):
+    with pytest.raises(PrrucalError, match=message) as exc:
+        load(tmp_path, SAMPLE + text + "\n")
+    assert "acceptance" in str(exc.value)
 
 
 def test_tracker_section_units(tmp_path):
