@@ -482,7 +482,8 @@ def _workspace(calibration: Calibration, gs: list[Group]) -> str:
     after, before = _pose_errors(rep, rep.after), _pose_errors(rep, rep.before)
     ok = np.isfinite(after) & np.isfinite(coords).all(axis=1)
     fig = plots.workspace(coords[ok, 2], tilt[ok], None if before is None else before[ok],
-                          after[ok], held.title)
+                          after[ok], held.title, "achieved (after compensation)"
+                          if held.key == "after" else "calibrated model")
     return _figure("plot-workspace", fig,
                    "Error per pose (RMS over its targets) against the platform's height z and "
                    "its tilt (angle of the platform normal from vertical, arccos(cos α·cos "
@@ -491,6 +492,8 @@ def _workspace(calibration: Calibration, gs: list[Group]) -> str:
 
 
 def _plots(calibration: Calibration, gs: list[Group]) -> str:
+    named = ("achieved (after compensation)" if any(g.key == "after" for g in gs)
+             else "calibrated model")
     per_pose = [{"title": g.title, "pose_ids": g.report.pose_ids,
                  "before": _pose_errors(g.report, g.report.before),
                  "after": _pose_errors(g.report, g.report.after),
@@ -500,11 +503,11 @@ def _plots(calibration: Calibration, gs: list[Group]) -> str:
                "after": _point_errors(g.report, g.report.after)} for g in gs]
     return "".join([
         "<h2>Residuals per pose</h2>",
-        _figure("plot-residuals", plots.pose_residuals(per_pose),
+        _figure("plot-residuals", plots.pose_residuals(per_pose, named),
                 "3-D error of each pose (RMS over its targets, log scale) with the nominal "
                 "and the calibrated model; dashed: the RMS over all points (the table above)."),
         "<h2>Distribution of the errors</h2>",
-        _figure("plot-histograms", plots.histograms(points),
+        _figure("plot-histograms", plots.histograms(points, named),
                 "Histograms of the 3-D error of every measured target point."),
         "<h2>Where in the workspace</h2>", _workspace(calibration, gs),
     ])

@@ -124,11 +124,12 @@ def _log_limits(values: Sequence[np.ndarray | None]) -> tuple[float, float]:
 
 
 @styled
-def pose_residuals(groups: list[dict[str, Any]]) -> Figure:
+def pose_residuals(groups: list[dict[str, Any]], after: str = "calibrated model") -> Figure:
     """3-D error per pose (RMS over its targets), before and after, one panel per group.
 
     Each group: ``title``, ``pose_ids`` (n,), ``before`` and ``after`` (n,) or None, and the
-    validation ``rms_before`` / ``rms_after`` drawn as dashed lines.
+    validation ``rms_before`` / ``rms_after`` drawn as dashed lines; ``after`` names the
+    second model (``achieved`` for a run after compensation).
     """
     longest = max((len(str(p)) for g in groups for p in g["pose_ids"]), default=0)
     fig = figure((1.9 + 0.055 * longest) * len(groups))
@@ -136,7 +137,7 @@ def pose_residuals(groups: list[dict[str, Any]]) -> Figure:
         n = len(g["pose_ids"])
         x = np.arange(n)
         for key, colour, shape, name in (("before", BEFORE, "s", "nominal model"),
-                                         ("after", AFTER, "o", "calibrated model")):
+                                         ("after", AFTER, "o", after)):
             if g[key] is None or not np.isfinite(g[key]).any():
                 continue
             ax.plot(x, g[key], shape, color=colour, markersize=3.5, label=name, gid=f"{key}-{k}")
@@ -162,14 +163,14 @@ def pose_residuals(groups: list[dict[str, Any]]) -> Figure:
 
 
 @styled
-def histograms(groups: list[dict[str, Any]]) -> Figure:
+def histograms(groups: list[dict[str, Any]], after: str = "calibrated model") -> Figure:
     """Histograms of the 3-D point errors, nominal (left) and calibrated (right), 24 equal
     bins from 0 to the largest error of the panel.
 
     Each group: ``title``, ``before`` and ``after`` arrays of point errors (mm) or None.
     """
     panels = [(key, name) for key, name in (("before", "nominal model"),
-                                            ("after", "calibrated model"))
+                                            ("after", after))
               if any(g[key] is not None and g[key].size for g in groups)]
     fig = figure(2.4)
     for ax, (key, name) in zip(fig.subplots(1, max(len(panels), 1), squeeze=False)[0], panels):
@@ -197,11 +198,11 @@ def histograms(groups: list[dict[str, Any]]) -> Figure:
 
 @styled
 def workspace(z: np.ndarray, tilt: np.ndarray, before: np.ndarray | None, after: np.ndarray,
-              title: str) -> Figure:
+              title: str, after_name: str = "calibrated model") -> Figure:
     """Per-pose 3-D error over the workspace: z (mm) against tilt (deg), coloured by error
     (viridis), each panel with its colour bar; a pose without an error (NaN) is an open
     circle."""
-    panels = [(e, n) for e, n in ((before, "nominal model"), (after, "calibrated model"))
+    panels = [(e, n) for e, n in ((before, "nominal model"), (after, after_name))
               if e is not None]
     fig = figure(2.6)
     for k, (ax, (e, name)) in enumerate(zip(fig.subplots(1, len(panels), squeeze=False)[0],
