@@ -7,16 +7,19 @@ from typing import Annotated
 
 import typer
 
-from ..errors import PrrucalError
+from ..errors import OptionError
+from ..numbers import NOISE
 from .common import (
     OutOpt,
     RobotOpt,
     SetOpt,
     command,
     err,
+    option_value,
     outputs_not_inputs,
     read_measurements,
     read_robot,
+    within,
     write_report,
 )
 
@@ -75,7 +78,7 @@ def compensate(
         "--planned", metavar="POSES.csv",
         help="say how many of these poses the grid covers (e.g. plan's output)")] = None,
     max_interpolation_error: Annotated[float | None, typer.Option(
-        "--max-interpolation-error", metavar="MM",
+        "--max-interpolation-error", metavar="MM", callback=within(NOISE),
         help="halve grid steps until the trilinear error of the offsets is at most MM")] = None,
     fmt: Annotated[str | None, typer.Option(
         "--format", help="yaml or csv (default: from the -o name, else yaml)")] = None,
@@ -95,18 +98,20 @@ def compensate(
 
     outputs_not_inputs(output, robot, calibration, poses, planned)
     if poses is not None and (grid is not None or planned is not None):
-        raise PrrucalError("give either a poses CSV or a grid (--grid, --planned), not both")
-    if max_interpolation_error is not None and (poses is not None
-                                                or max_interpolation_error <= 0):
-        raise PrrucalError("--max-interpolation-error needs a grid and a value > 0 (mm)")
-    kind = comp.output_format(fmt, output)
+        raise OptionError("give either a poses CSV or a grid (--grid, --planned), not both")
+    if max_interpolation_error is not None and poses is not None:
+        raise OptionError("--max-interpolation-error needs a grid")
+    with option_value("--format"):
+        kind = comp.output_format(fmt, output)
+    with option_value("--grid"):
+        nodes = None if grid is None else comp.parse_grid(grid)
     rb = read_robot(robot)
     calib = cal.load_calibration(calibration, rb)
     if poses is None:
         zab = (None if planned is None
                else tables.pose_columns(planned).numeric(["z", "alpha", "beta"]))
-        table = comp.grid_table(rb, calib, comp.default_grid(rb) if grid is None
-                                else comp.parse_grid(grid), max_interpolation_error, zab)
+        table = comp.grid_table(rb, calib, comp.default_grid(rb) if nodes is None else nodes,
+                                max_interpolation_error, zab)
     else:
         listed = tables.pose_columns(poses)
         table = comp.compensation_table(rb, calib, listed.numeric(["z", "alpha", "beta"]),

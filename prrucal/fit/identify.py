@@ -15,8 +15,9 @@ given,
   uncertainty; exactly measured references fix the registration;
 - ``prior`` (MAP): a row (δε_k − 0)/σ_prior per estimated parameter.
 
-Unweighted fits pool the noise estimate of targets and base references: one σ̂ over both
-(the references alone have 3M − 6 degrees of freedom, 3 for three of them).
+Unweighted fits estimate the noise of targets and of base references separately (variance
+components) when the references' own scatter has 3M − 6 ≥ BASE_DOF_MIN degrees of freedom
+(four references, or repeated sets); with fewer (three references: 3), one σ̂ over both.
 Statuses, bias bounds, correlations and the prior check: :mod:`prrucal.fit.diagnostics`.
 """
 
@@ -44,6 +45,7 @@ from ..model import error_model as em
 from ..model import kinematics as kin
 from ..model.robot import Robot
 from . import diagnostics as dg
+from . import limits as lim
 from .identifiability import (
     CHUNK_ROWS,
     DATA_RANK_TOL,
@@ -88,6 +90,10 @@ outlier."""
 CHI3_MEDIAN = 1.5382
 BASE_SIGMA_MIN = 1e-9
 """Base references fitting better than this (mm) are exact: they fix the registration."""
+BASE_DOF_MIN = 6
+"""An unweighted fit estimates the base references' σ̂ apart from the targets' when their
+scatter has at least this many degrees of freedom (four references, or repeated sets);
+below, it pools one σ̂ over both."""
 
 
 def solve_step(R: np.ndarray, solver: str) -> np.ndarray:
@@ -200,6 +206,9 @@ class _Problem:
         self.names = [model.catalogue[k].name for k in self.idx] + (
             em.REGISTRATION_NAMES if has_reg else [])
         self.first = self.evaluate(model, reg)
+        self.weak: np.ndarray | None = None
+        """Without a prior: the directions held at minimum norm (:func:`weak_directions`),
+        fixed over each round of the fit proper (:meth:`weak_settled`)."""
 
     @property
     def has_registration(self) -> bool:
@@ -221,9 +230,49 @@ class _Problem:
         return int(np.sum(sel < self.idx.size)) if self.nuisance else int(sel.size)
 
     @property
+    def base_dof(self) -> int:
+        """Degrees of freedom of the base references' own scatter: 3M − 6 (M points of every
+        set, the registration's six unknowns)."""
+        return 3 * len(self.base_names) - 6
+
+    @property
+    def stated(self) -> bool:
+        """Unweighted with base references as rows and robot.yaml ``base_reference_sigma``:
+        their noise is stated, the targets' σ̂ estimated alone."""
+        return self.weights is None and self.nuisance and \
+            self.robot.base_reference_sigma is not None
+
+    @property
     def pooled(self) -> bool:
-        """Unweighted with base references as rows: one σ̂ for targets and references."""
-        return self.weights is None and self.nuisance
+        """Unweighted with base references as rows, too few of them for their own σ̂
+        (3M − 6 < BASE_DOF_MIN) and none stated: one σ̂ for targets and references."""
+        return self.weights is None and self.nuisance and not self.stated and \
+            self.base_dof < BASE_DOF_MIN
+
+    @property
+    def separate(self) -> bool:
+        """Unweighted with base references as rows, enough of them: a σ̂ of their own."""
+        return self.weights is None and self.nuisance and not self.stated and \
+            self.base_dof >= BASE_DOF_MIN
+
+    def base_noise(self, st: _State) -> float:
+        """The base references' own σ̂ per coordinate, √(‖r_b‖² / redundancy) (mm; the
+        redundancy starts at 3M − 6, then :meth:`update_redundancy`)."""
+        dof = getattr(self, "base_redundancy", self.base_dof)
+        return float(np.sqrt(np.sum(st.r_base**2) / max(dof, 1.0)))
+
+    def noise_estimate(self) -> str:
+        """How an unweighted fit estimated its noise, for the result's description."""
+        if self.pooled:
+            return (f"; one σ̂ pooled over targets and base references (these have "
+                    f"{self.base_dof} degrees of freedom, {BASE_DOF_MIN} needed for their own)")
+        if self.separate:
+            return (f"; σ̂ of targets and of base references estimated separately (these "
+                    f"with {self.base_dof} degrees of freedom)")
+        if self.stated:
+            return (f"; base references at robot.yaml base_reference_sigma "
+                    f"{self.robot.base_reference_sigma:g} mm, targets' σ̂ estimated")
+        return ""
 
     def sigma(self, st: _State, mask: np.ndarray, n: int) -> float:
         """Unweighted noise per coordinate √(‖r‖² / (m − n)) over ``mask`` (mm); pooled with
@@ -260,7 +309,10 @@ class _Problem:
         """(M,3,3) of the base references: their noise model, else 1/σ̂ (pooled σ̂)."""
         if self.base_weighted:
             return np.array([self.weights.base[n] for n in self.base_names]) @ st.reg.R
-        sigma = sigma if self.pooled else self.base_sigma
+        if self.stated:
+            sigma = float(self.robot.base_reference_sigma)
+        elif not self.pooled:
+            sigma = self.base_noise(st) if self.separate else self.base_sigma
         return np.broadcast_to(np.eye(3) / sigma, (len(self.base_names), 3, 3))
 
     def _maps(self, st: _State, mask: np.ndarray, n_par: int | None,
@@ -310,20 +362,33 @@ class _Problem:
         ``mask`` (:meth:`blocks`). The whole system is never held: memory of CHUNK_ROWS
         rows."""
         n_par = self.n_target(sel)
-        first = []
-        if self.base_names:
-            Phi_b = np.zeros((len(self.base_names), 3, len(self.names)))
-            Phi_b[..., self.idx.size:] = (em.point_motion_matrix(self.base_A)
-                                          * self.scale[self.idx.size:])
-            Wb = self._base_whitening(st, max(self.sigma(st, mask, n_par), 1e-12))
-            A = np.einsum("mij,mjn->min", Wb, Phi_b).reshape(-1, len(self.names))
-            first.append(np.column_stack([A[:, cols], np.einsum("mij,mj->mi", Wb,
-                                                                  st.r_base).ravel()]))
+        first = [self.base_rows(st, mask, sel, cols)] if self.base_names else []
         if prior and self.prior is not None:
             first.append(self.prior_rows(st, sel, cols))
         if first:  # first: with them each stack of target rows has full rank (registration)
             yield np.vstack(first)
         yield from self.blocks(st, mask, cols, n_par)
+
+    def base_rows(self, st: _State, mask: np.ndarray, sel: np.ndarray, cols: np.ndarray,
+                  ) -> np.ndarray:
+        """[A_b[:, cols] | b_b]: the whitened rows of the base references (REG.* only)."""
+        Phi_b = np.zeros((len(self.base_names), 3, len(self.names)))
+        Phi_b[..., self.idx.size:] = (em.point_motion_matrix(self.base_A)
+                                      * self.scale[self.idx.size:])
+        Wb = self._base_whitening(st, max(self.sigma(st, mask, self.n_target(sel)), 1e-12))
+        A = np.einsum("mij,mjn->min", Wb, Phi_b).reshape(-1, len(self.names))
+        return np.column_stack([A[:, cols], np.einsum("mij,mj->mi", Wb, st.r_base).ravel()])
+
+    def update_redundancy(self, st: _State, mask: np.ndarray, sel: np.ndarray,
+                          R: np.ndarray) -> None:
+        """The base references' redundancy 3M − tr(H_bb) (H the hat matrix of the system R
+        factors), the degrees of freedom of their own σ̂: what the targets do not already fix
+        of the registration adds to the 3M − 6 of their rigid fit alone."""
+        if not self.separate:
+            return
+        A_b = self.base_rows(st, mask, sel, sel)[:, :-1]
+        X = np.linalg.lstsq(R[:sel.size, :sel.size].T, A_b.T, rcond=None)[0]
+        self.base_redundancy = float(A_b.shape[0] - np.sum(X**2))
 
     def prior_rows(self, st: _State, sel: np.ndarray, cols: np.ndarray) -> np.ndarray:
         """[P[:, cols] | b]: one row (δε_k − 0)/σ_prior per estimated parameter of ``sel``."""
@@ -332,6 +397,26 @@ class _Problem:
         P = np.zeros((par.size, len(self.names)))
         P[np.arange(par.size), par] = self.scale[par] / sp
         return np.column_stack([P[:, cols], -st.model.deviation[self.idx[par]] / sp])
+
+    def weak_settled(self, st: _State, mask: np.ndarray, sel: np.ndarray) -> bool:
+        """Whether the weak directions of the system at ``st`` are as many as those the fit
+        held (always, with a prior); else they are taken anew, for another round (a noise
+        estimate that fell with the fit determines more)."""
+        if self.prior is not None:
+            return True
+        weak = weak_directions(triangular(self.rows(st, mask, sel, sel)))
+        if self.weak is not None and weak.shape[1] == self.weak.shape[1]:
+            return True
+        self.weak = weak
+        return False
+
+    def scaled_values(self, st: _State, sel: np.ndarray) -> np.ndarray:
+        """The unknowns ``sel`` now, scaled: parameter deviations from nominal; REG.* 0 (the
+        registration is where the step starts from)."""
+        x = np.zeros(sel.size)
+        par = sel < self.idx.size
+        x[par] = st.model.deviation[self.idx[sel[par]]] / self.scale[sel[par]]
+        return x
 
     def m_rows(self, mask: np.ndarray) -> tuple[int, int]:
         """Rows of the targets in ``mask`` and of the base references."""
@@ -344,8 +429,16 @@ class _Problem:
         Returns the new state, the largest scaled step and the largest step in units of its
         own standard error (of the system the step solved: both from one R)."""
         R = triangular(self.rows(st, mask, sel, sel))  # of [A[:, sel] | b]
+        self.update_redundancy(st, mask, sel, R)
         st.pred.platform = None  # a state stepped from is never linearised again: release it
-        scaled = _truncated_lstsq(R, ROBUST_SV) if robust else solve_step(R, self.solver)
+        if robust:
+            scaled = _truncated_lstsq(R, ROBUST_SV)
+        elif self.prior is None:
+            if self.weak is None:
+                self.weak = weak_directions(R)
+            scaled = _min_norm_step(R, self.scaled_values(st, sel), self.weak, self.solver)
+        else:
+            scaled = solve_step(R, self.solver)
         se = np.sqrt(np.diag(normal_inverse(R[:sel.size, :sel.size])))
         for _ in range(8):
             step = np.zeros(len(self.names))
@@ -481,7 +574,7 @@ def identify(robot: Robot, meas: Measurements, kind: str = "complete", solver: s
         if not converged:
             break
         new_mask = pb.inliers(st, sel) if outliers else mask
-        if np.array_equal(new_mask, mask):
+        if pb.weak_settled(st, new_mask, sel) and np.array_equal(new_mask, mask):
             why += " and the outlier set stable" if outliers else ""
             break
         if rnd == MAX_ROUNDS - 1:
@@ -521,7 +614,7 @@ def _result(pb: _Problem, st: _State, mask: np.ndarray, sel: np.ndarray, kind: s
     R11 = R[:k, :k]
     R_s = R11 if pb.prior is None else triangular([R11, pb.prior_rows(st, sel, sel)[:, :k]])
     C_data = normal_inverse(R11) * inflate
-    C_s = normal_inverse(R_s) * inflate
+    C_s = (normal_inverse(R_s) if pb.prior is not None else capped_inverse(R11)) * inflate
     C = C_s * np.outer(pb.scale[sel], pb.scale[sel])
     se_data = np.sqrt(np.diag(C_data)) * pb.scale[sel]
     alias = dg.alias_matrix(cross, C_s / inflate)
@@ -558,8 +651,11 @@ def _result(pb: _Problem, st: _State, mask: np.ndarray, sel: np.ndarray, kind: s
         equations=int(m_data), iterations=iterations, converged=converged, stop_reason=why,
         before=Fit.of(pb.first.r[meas.mask]), after=Fit.of(st.r[mask]),
         sigma=pb.sigma(st, mask, n_par),
+        base_sigma=(max(pb.base_noise(st), 1e-12) if pb.separate else
+                    pb.robot.base_reference_sigma if pb.stated else None),
         chi2_dof=chi2 if pb.weights is not None else None,
-        noise=(pb.weights.description if pb.weights is not None else "unweighted") + (
+        noise=(pb.weights.description if pb.weights is not None
+               else "unweighted" + pb.noise_estimate()) + (
             f" + actuator noise {pb.actuator_noise:g} mm (errors in variables)"
             if pb.actuator_noise is not None else ""),
         tolerance=tolerance, prior=pb.prior,
@@ -589,6 +685,37 @@ def _prior_terms(pb: _Problem, st: _State, sel: np.ndarray, C_data_s: np.ndarray
     x_s[par] = x / pb.scale[k]
     return {"prior_check": check,
             "prior_bias": dg.prior_bias(C_data_s, weight, x_s) * pb.scale[sel]}
+
+
+def weak_directions(R: np.ndarray) -> np.ndarray:
+    """(n, w) orthonormal directions of the scaled unknowns that the system R of [Φ_s | r]
+    barely determines: right singular vectors with standard error 1/σ_i > WEAK_SE."""
+    n = R.shape[1] - 1
+    _, s, Vt = np.linalg.svd(R[:n, :n], full_matrices=False)
+    return Vt[s * lim.WEAK_SE < 1.0].T
+
+
+def _min_norm_step(R: np.ndarray, x: np.ndarray, weak: np.ndarray, solver: str,
+                   ) -> np.ndarray:
+    """The step of a fit without a prior, from the R of [Φ_s | r], the scaled unknowns ``x``
+    now and the ``weak`` directions (fixed over the iteration, so that it converges):
+    :func:`solve_step` when there are none; else least squares over the other directions,
+    and on the weak ones the step that brings x's component to zero (minimum norm)."""
+    if weak.shape[1] == 0:
+        return solve_step(R, solver)
+    n = R.shape[1] - 1
+    keep = np.linalg.svd(np.eye(n) - weak @ weak.T)[0][:, :n - weak.shape[1]]
+    back = -weak @ (weak.T @ x)
+    z = np.linalg.lstsq(R[:n, :n] @ keep, R[:n, n] - R[:n, :n] @ back, rcond=None)[0]
+    return keep @ z + back
+
+
+def capped_inverse(R: np.ndarray) -> np.ndarray:
+    """(RᵀR)⁻¹ with each singular direction's variance at most WEAK_SIGMA² (scaled): the
+    covariance of a fit without a prior, whose weak directions are held at minimum norm."""
+    _, s, Vt = np.linalg.svd(R, full_matrices=False)
+    var = np.minimum(1.0 / np.maximum(s, 1e-300) ** 2, lim.WEAK_SIGMA**2)
+    return (Vt.T * var) @ Vt
 
 
 def _truncated_lstsq(R: np.ndarray, rel: float) -> np.ndarray:

@@ -270,7 +270,8 @@ def design_covariance(robot: Robot, d: np.ndarray | None = None, *,
                       poses: np.ndarray | None = None, visible: np.ndarray | None = None,
                       noise: Noise = 0.01, kind: str = "complete",
                       base_references: bool | None = None, model: kin.Model | None = None,
-                      prior: Sizes | None = None) -> tuple[np.ndarray, list[str]]:
+                      prior: Sizes | None = None, base_noise: Noise | None = None,
+                      ) -> tuple[np.ndarray, list[str]]:
     """Covariance (k,k) and names of what ``identify`` would estimate from a pose design.
 
     The design: setpoints ``d`` (N,3) or poses ``poses`` (z, α, β) (N,3; mm, rad), at
@@ -284,7 +285,8 @@ def design_covariance(robot: Robot, d: np.ndarray | None = None, *,
     identified from the targets alone (its structural set). Noise: isotropic σ (mm) or
     :class:`TrackerNoise` with the tracker at ``robot.tracker.position``, whitening every row
     (W, WᵀW = C⁻¹ of each point). ``prior`` (identifiability.Sizes, as ``identify``'s): one
-    row 1/σ per parameter. Then, with Φ the stacked whitened rows,
+    row 1/σ per parameter. ``base_noise``: the base references' noise when not ``noise``.
+    Then, with Φ the stacked whitened rows,
 
         C = (Φᵀ·Φ)⁻¹     (unscaled to mm and rad).
     """
@@ -306,8 +308,8 @@ def design_covariance(robot: Robot, d: np.ndarray | None = None, *,
         refs = robot.base_reference_array
         Phi_b = np.zeros((refs.shape[0], 3, scale.size))
         Phi_b[..., idx.size:] = em.point_motion_matrix(refs) * scale[idx.size:]
-        rows.append(np.einsum("mij,mjn->min", whitening(noise_covariance(refs, noise, origin)),
-                              Phi_b))
+        rows.append(np.einsum("mij,mjn->min", whitening(noise_covariance(
+            refs, noise if base_noise is None else base_noise, origin)), Phi_b))
     A = np.concatenate(rows).reshape(-1, scale.size)[:, sel]
     info = A.T @ A
     if prior is not None:
@@ -341,7 +343,8 @@ BASE_MODES = ("own", "shared", "calibration")
 
 def held_out_covariance(model: kin.Model, cov: np.ndarray, names, meas: Measurements,
                         registration: Registration, base: str, noise: Noise,
-                        bias: np.ndarray | None = None) -> dict[str, np.ndarray]:
+                        bias: np.ndarray | None = None, base_noise: Noise | None = None,
+                        ) -> dict[str, np.ndarray]:
     """Predicted covariance (N,K,3,3) ({A} axes, mm²) of each validation error y − ŷ, by part.
 
     ``registration`` is the one validation maps the predictions with; ``base`` says what it
@@ -361,7 +364,8 @@ def held_out_covariance(model: kin.Model, cov: np.ndarray, names, meas: Measurem
     - ``prior_bias`` (when ``bias`` (k,) is given, a MAP fit's x̂ − x_d over ``names``):
       (J·b)(J·b)ᵀ, the error a too-tight prior leaves in the prediction.
 
-    NaN where a point is not measured or not predicted.
+    ``base_noise``: the base references' noise model, when not ``noise``. NaN where a point
+    is not measured or not predicted.
     """
     if base not in BASE_MODES:
         raise PrrucalError(f"unknown base mode '{base}' (one of {', '.join(BASE_MODES)})")
@@ -379,7 +383,7 @@ def held_out_covariance(model: kin.Model, cov: np.ndarray, names, meas: Measurem
     parts["noise"][ok] = R.T @ measured_covariance(meas.points[ok], sig, noise) @ R
     parts["registration"] = np.zeros_like(parts["noise"])
     if base != "calibration":
-        src, C_b = _base_points(meas, robot, noise)
+        src, C_b = _base_points(meas, robot, noise if base_noise is None else base_noise)
         C_b = R.T @ C_b @ R
         C_r = registration_covariance(src, C_b)
         if base == "shared":
@@ -426,6 +430,14 @@ def calibration_noise(data: dict) -> Noise:
     if spec:
         return parse_tracker_noise(spec.group(0))
     return float(fit["sigma"])
+
+
+def calibration_base_noise(data: dict) -> Noise:
+    """The base references' noise a calibration was identified with: their own σ̂
+    (``fit.sigma_base_references``, an unweighted fit with enough of them), else
+    :func:`calibration_noise`."""
+    own = (data.get("fit") or {}).get("sigma_base_references")
+    return calibration_noise(data) if own is None else float(own)
 
 
 # ---------------------------------------------------------------- workspace margin
