@@ -400,7 +400,7 @@ def test_cli_compensate_csv_and_ik_compensation(robot, files, tmp_path):
     assert len(flat) == len(table["nodes"]) == table["counts"]["nodes"]
     assert flat["offset_d2"].tolist() == [n["offset"]["d2"] for n in table["nodes"]]
     bad = error_line(run("compensate", *R, "--grid", grid, "--format", "csv",
-                         "-o", tmp_path / "x.yaml"))
+                         "-o", tmp_path / "x.yaml"), 2)
     assert "contradicts" in bad and not (tmp_path / "x.yaml").exists()
 
     rng = np.random.default_rng(2)
@@ -459,7 +459,7 @@ def test_cli_refusals_are_one_line(files, tmp_path):
                           tmp_path / "p.csv"))
     assert "list of poses" in line and "poses.yaml" in line
     line = error_line(run("compensate", *R, tmp_path / "p.csv",
-                          "--max-interpolation-error", "0.001"))
+                          "--max-interpolation-error", "0.001"), 2)
     assert "--max-interpolation-error needs a grid" in line
     line = error_line(run("ik", *R, "--compensation", tmp_path / "poses.yaml",
                           tmp_path / "p.csv"))
@@ -532,5 +532,6 @@ def test_cli_compensate_defaults_to_the_limits_and_warns_on_a_partial_grid(files
                  "--planned", tmp_path / "p.csv", "-o", tmp_path / "b.yaml"))
     assert "warning: the grid covers 33 % of the robot's limits" in res.stderr
     assert "warning: 1 of 2 planned poses inside the grid" in res.stderr
-    line = error_line(run("compensate", *R, tmp_path / "p.csv", "--planned", tmp_path / "p.csv"))
+    line = error_line(run("compensate", *R, tmp_path / "p.csv", "--planned", tmp_path / "p.csv"),
+                      2)
     assert "not both" in line

@@ -122,18 +122,6 @@ def compensate(
         err.print(line, markup=False, soft_wrap=True)
 
 
-def _accept_option(value: str | None) -> str | None:
-    """--accept checked while the options are parsed: a bad value is exit 2, naming it."""
-    from ..deliver.acceptance import parse_accept
-
-    if value is not None:
-        try:
-            parse_accept(value)
-        except PrrucalError as exc:
-            raise typer.BadParameter(str(exc).removeprefix("--accept: ")) from None
-    return value
-
-
 @command
 def report(
     measurements: Annotated[str, typer.Argument(
@@ -146,7 +134,7 @@ def report(
         help="also check this compensation table (YAML or CSV) as ik --compensation reads it, "
              "its interpolation error and what it covers")] = None,
     accept: Annotated[str | None, typer.Option(
-        "--accept", metavar="RMS[,MAX]", callback=_accept_option,
+        "--accept", metavar="RMS[,MAX]",
         help="acceptance limits (mm) of the held-out 3-D target errors; default: robot.yaml "
              "acceptance")] = None,
     commanded: Annotated[str | None, typer.Option(
@@ -165,7 +153,8 @@ def report(
     from ..fit import calibration as cal
     from ..io import write_text
 
-    limits = None if accept is None else parse_accept(accept)
+    with option_value("--accept"):
+        limits = None if accept is None else parse_accept(accept)
     outputs_not_inputs(output, measurements, robot, calibration, compensation, commanded)
     rb = read_robot(robot)
     calib = cal.load_calibration(calibration, rb)
