@@ -530,8 +530,10 @@ def identify(robot: Robot, meas: Measurements, kind: str = "complete", solver: s
     nominal residuals are screened out, then a robust start (least squares truncated to the
     well-determined directions) finds the outliers; rounds re-test every point until the
     point set is stable. ``converged``: the steps became negligible and the point set
-    settled. ``held_tolerance``: the held parameters' tolerance for the bias bounds (default:
-    robot.yaml ``tolerances``, else the prior, else MANUFACTURING).
+    settled. Points the measurement table flags (``off-shape``) are left out of the robust
+    start and re-tested with the others. ``held_tolerance``: the held parameters' tolerance
+    for the bias bounds (default: robot.yaml ``tolerances``, else the prior, else
+    MANUFACTURING).
 
     :returns: a ``Result``: ``.model`` (calibrated), ``.registration``, ``.status`` and
         ``.std_errors`` by name (mm, rad), ``.covariance`` over ``.estimated``, residual
@@ -570,6 +572,8 @@ def identify(robot: Robot, meas: Measurements, kind: str = "complete", solver: s
     if outliers:
         screened = mask.copy()
         screened[mask] = ~gross(np.linalg.norm(st.r[mask], axis=1))
+        if meas.flagged is not None:  # flagged off-shape at import: re-tested after the start
+            screened &= ~meas.flagged
         st, iterations, _, _ = pb.converge(st, screened, sel, robust=True)
         mask = pb.inliers(st, sel)
     for rnd in range(MAX_ROUNDS):
