@@ -295,11 +295,22 @@ def write_compensation(robot: Robot, table: dict[str, Any], path: str | Path | N
 
 
 def write_report(robot: Robot, calibration: Calibration, measurements: str | Path,
-                 path: str | Path | None, compensation: str | Path | None = None) -> None:
+                 path: str | Path | None, compensation: str | Path | None = None,
+                 accept: str | None = None, commanded: str | Path | None = None) -> None:
     """Write the HTML report of a calibration on a measurement file (its ``set`` column
-    separates the held-out poses), and optionally a compensation table's file, as
-    ``prrucal report -o`` does: one self-contained page."""
-    from .deliver import report
+    separates the held-out poses) as ``prrucal report -o`` does: one self-contained page.
 
+    :param compensation: a compensation table's file, checked as ``ik --compensation``
+        reads it (``--compensation``).
+    :param accept: the acceptance limits ``"RMS[,MAX]"`` (mm) of the held-out 3-D errors
+        (``--accept``; default robot.yaml ``acceptance``).
+    :param commanded: the poses file whose corrected setpoints ``measurements`` was
+        measured with (``--commanded``): the report gives the achieved errors.
+    """
+    from .deliver import report
+    from .deliver.acceptance import parse_accept
+
+    limits = None if accept is None else parse_accept(accept)
     write_text(path, report.build(robot, calibration, str(measurements),
-                                  None if compensation is None else str(compensation)))
+                                  None if compensation is None else str(compensation), limits,
+                                  None if commanded is None else str(commanded)))
