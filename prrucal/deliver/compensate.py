@@ -112,11 +112,15 @@ def _parse_axis(part: str) -> tuple[str, dict[str, float]]:
 
 
 def parse_grid(text: str) -> dict[str, np.ndarray]:
-    """``"z=350:410:30,alpha=-10:10:10,beta=-10:10:10"`` → {"z": …, "alpha": …, "beta": …}.
+    """A ``--grid`` text: ``"z=350:410:30,alpha=-10:10:10,beta=-10:10:10"`` (start:stop:step,
+    inclusive).
 
     Axes z (mm), alpha, beta (deg), each exactly once, separated by commas or semicolons;
     ``name=value`` is a single value. The stop is included when it falls on the grid
     (float rounding tolerated). At most :data:`MAX_NODES` nodes.
+
+    :returns: {"z": values, "alpha": values, "beta": values} (mm, degrees), for
+        :func:`grid_table`.
     """
     parts = [p for p in re.split(r"[,;]", text or "") if p.strip()]
     if not parts:
@@ -142,6 +146,65 @@ def parse_grid(text: str) -> dict[str, np.ndarray]:
         raise PrrucalError(f"grid: {total:,} nodes ({' × '.join(str(counts[a]) for a in AXES)})"
                            f" exceeds the limit of {MAX_NODES:,}; use larger steps")
     return {a: axis_values(spec[a]["start"], spec[a]["stop"], spec[a]["step"]) for a in AXES}
+
+
+DEFAULT_STEPS = {"z": 20.0, "alpha": 5.0, "beta": 5.0}
+"""Largest steps (mm, deg) of the default grid, which spans the robot's limits."""
+
+
+def default_grid(robot: Robot) -> dict[str, np.ndarray]:
+    """The grid over robot.yaml's limits: z from limits.z, α and β over ±limits.tilt, each
+    axis in equal steps no larger than :data:`DEFAULT_STEPS`."""
+    return {a: np.round(np.linspace(lo, hi, math.ceil((hi - lo) / DEFAULT_STEPS[a] - 1e-9) + 1),
+                        GRID_DECIMALS) for a, (lo, hi) in limit_spans(robot).items()}
+
+
+def limit_spans(robot: Robot) -> dict[str, tuple[float, float]]:
+    """The robot's limits per axis (mm, deg): z from limits.z, α and β ±limits.tilt."""
+    tilt = math.degrees(robot.tilt)
+    return {"z": robot.z_limits, "alpha": (-tilt, tilt), "beta": (-tilt, tilt)}
+
+
+def coverage(robot: Robot, grid: dict[str, np.ndarray],
+             poses_zab: np.ndarray | None = None) -> dict[str, Any]:
+    """Which share of the robot's limits the grid covers: per axis the covered range and its
+    share of the limit's, ``limits_percent`` the share of the limits' volume (z × α × β);
+    with poses (N, 3) = z mm, α, β deg, ``poses``: how many lie inside the grid (a
+    controller can look them up) of how many."""
+    out: dict[str, Any] = {"axes": {}}
+    share = 1.0
+    for a, (lo, hi) in limit_spans(robot).items():
+        top, bottom = min(hi, float(grid[a][-1])), max(lo, float(grid[a][0]))
+        part = max(0.0, top - bottom) / (hi - lo)
+        share *= part
+        out["axes"][a] = {"grid": [float(grid[a][0]), float(grid[a][-1])],
+                          "limits": [float(lo), float(hi)], "percent": 100.0 * part}
+    out["limits_percent"] = 100.0 * share
+    if poses_zab is not None:
+        inside = poses_inside(grid, poses_zab)
+        out["poses"] = {"inside": int(inside.sum()), "of": len(inside)}
+    return out
+
+
+def poses_inside(grid: dict[str, np.ndarray], zab: np.ndarray) -> np.ndarray:
+    """(N,) poses (z mm, α, β deg) inside the grid's box (to 1e-9 of a value)."""
+    tol = 1e-9 * np.maximum(1.0, np.abs(zab))
+    return np.all([(zab[:, k] >= grid[a][0] - tol[:, k]) & (zab[:, k] <= grid[a][-1] + tol[:, k])
+                   for k, a in enumerate(AXES)], axis=0)
+
+
+def coverage_lines(cov: dict[str, Any], poses: str = "planned poses") -> list[str]:
+    """The coverage as text for people: the share of the limits, per axis, the poses."""
+    axes = ", ".join(f"{a} {v['grid'][0]:g}..{v['grid'][1]:g} of {v['limits'][0]:g}.."
+                     f"{v['limits'][1]:g} ({v['percent']:.0f} %)" for a, v in cov["axes"].items())
+    lines = [f"the grid covers {cov['limits_percent']:.0f} % of the robot's limits ({axes}; "
+             "mm, deg)"]
+    if "poses" in cov:
+        p = cov["poses"]
+        lines.append(f"{p['inside']} of {p['of']} {poses} inside the grid"
+                     + ("" if p["inside"] == p["of"] else
+                        f": the controller cannot look up the other {p['of'] - p['inside']}"))
+    return lines
 
 
 def grid_nodes(grid: dict[str, np.ndarray]) -> np.ndarray:
@@ -258,15 +321,18 @@ def compensation_table(robot: Robot, calibration: Calibration, zab_deg: np.ndarr
                        source: str | None = None,
                        solutions: Solutions | None = None,
                        interpolation: dict[str, Any] | None = None) -> dict[str, Any]:
-    """Plain data for the compensation YAML at nodes ``zab_deg`` (N,3) = (z mm, α, β deg).
+    """The compensation table at nodes ``zab_deg`` (N, 3) = (z mm, α, β deg), as ``prrucal
+    compensate POSES.csv`` computes it.
 
-    Give ``grid`` (from :func:`parse_grid`, nodes from :func:`grid_nodes`) or ``pose_ids``
+    Give ``grid`` (from :func:`parse_grid`, nodes from ``grid_nodes``) or ``pose_ids``
     and ``source`` (a poses CSV); ``solutions`` at these nodes when already computed, and
-    the grid's ``interpolation`` check (:func:`interpolation_error`). Per reachable node:
-    index, [pose_id], z, alpha, beta, ``outside_limits`` (z or tilt outside robot.yaml's
-    limits: computed all the same), ``nominal`` and ``corrected`` d1..d3 (full precision),
-    ``offset`` = corrected − nominal, ``parasitic`` x, y (mm), gamma (deg) of the calibrated
-    model. Unreachable nodes carry index, [pose_id], z, alpha, beta, outside_limits, reason.
+    the grid's ``interpolation`` check. Per reachable node: index, [pose_id], z, alpha, beta,
+    ``outside_limits`` (z or tilt outside robot.yaml's limits: computed all the same),
+    ``nominal`` and ``corrected`` d1..d3 (full precision), ``offset`` = corrected − nominal,
+    ``parasitic`` x, y (mm), gamma (deg) of the calibrated model. Unreachable nodes carry
+    index, [pose_id], z, alpha, beta, outside_limits, reason.
+
+    :returns: the table as plain data, for :func:`write_compensation`.
     """
     zab = np.atleast_2d(np.asarray(zab_deg, float))
     if zab.ndim != 2 or zab.shape[1] != 3 or zab.shape[0] == 0:
@@ -448,12 +514,25 @@ def refine(robot: Robot, calibration: Calibration, grid: dict[str, np.ndarray],
 
 
 def grid_table(robot: Robot, calibration: Calibration, grid: dict[str, np.ndarray],
-               max_error: float | None = None) -> dict[str, Any]:
-    """The compensation table on a grid (refined to ``max_error`` mm when given), with its
-    ``interpolation`` check."""
+               max_error: float | None = None, planned: np.ndarray | None = None,
+               ) -> dict[str, Any]:
+    """What ``prrucal compensate --grid`` computes: the compensation table on a grid (from
+    :func:`parse_grid`), the grid steps halved until the trilinear interpolation error of the
+    offsets is at most ``max_error`` mm when given, with its ``interpolation`` check and its
+    ``coverage`` of the robot's limits (and of the ``planned`` poses, (N, 3) z mm, α, β deg,
+    when given).
+
+    Example: ``prrucal.grid_table(robot, calibration, prrucal.parse_grid(
+    "z=360:440:40,alpha=-15:15:7.5,beta=-15:15:7.5"))``.
+
+    :returns: the table as plain data (nominal, corrected and offset d1..d3 in mm, parasitic
+        x, y mm and gamma deg per node), for :func:`write_compensation`.
+    """
     grid, sol, check = refine(robot, calibration, grid, max_error)
-    return compensation_table(robot, calibration, sol.zab, grid=grid, solutions=sol,
-                              interpolation=check)
+    table = compensation_table(robot, calibration, sol.zab, grid=grid, solutions=sol,
+                               interpolation=check)
+    table["coverage"] = coverage(robot, grid, planned)
+    return table
 
 
 # ---------------------------------------------------------------- reading
@@ -514,4 +593,9 @@ def summary_lines(table: dict[str, Any]) -> list[str]:
         if par.get("max") is not None:
             lines.append(f"interpolation error of the parasitic x, y (mm), gamma (deg): max "
                          f"{par['max']:.2g}, RMS {par['rms']:.2g}")
+    if "coverage" in table:
+        cov = coverage_lines(table["coverage"])
+        partial = table["coverage"]["limits_percent"] < 99.999 or any(
+            "controller cannot" in line for line in cov)
+        lines += [("warning: " if partial else "") + line for line in cov]
     return lines

@@ -218,10 +218,16 @@ def _held_out(calibration: Calibration, meas: Measurements, sha256: str | None,
 
 def validate(robot: Robot, calibration: Calibration, meas: Measurements,
              sha256: str | None = None, held_out_only: bool = False) -> ValidationReport:
-    """Errors of the nominal ("before") and calibrated ("after") models at the file's d1..d3.
+    """What ``prrucal validate`` computes: the errors of the nominal ("before") and calibrated
+    ("after") models at the measured d1..d3 of ``meas`` (3-D distances, mm, in the tracker
+    frame registered by the file's own base references), and the error the calibration's
+    covariance predicts for those points.
 
     ``sha256`` of the measurement file identifies the calibration's own poses; with
-    ``held_out_only`` (the CLI without ``--in-sample``) they are refused."""
+    ``held_out_only`` (the CLI without ``--in-sample``) they are refused.
+
+    :returns: a ``ValidationReport``; :func:`validation_figures` gives its plain figures.
+    """
     in_fit = _held_out(calibration, meas, sha256, held_out_only)
     reg, source, notes = choose_registration(robot, meas, calibration)
     before = predict_setpoints(kin.Model.nominal(robot), meas.d, reg, "nominal")
@@ -476,7 +482,13 @@ def iso9283(report: ValidationReport, tol: float = REPEAT_TOL) -> dict[str, Any]
 
 
 def to_json(report: ValidationReport) -> dict[str, Any]:
-    """Plain data (mm): counts, registration, before/after statistics, per target/axis, ISO."""
+    """The figures of ``validate --json`` (mm): counts, registration, ``before``, ``after`` and
+    ``predicted`` statistics (``rms``, ``max``, …), per target and axis, ISO 9283.
+
+    Example: ``prrucal.validation_figures(report)["after"]["rms"]``.
+
+    :returns: plain data (dict).
+    """
     used = report.used
     before = None if report.before is None else _overall(report, report.before)
     after = _overall(report, report.after)
@@ -514,6 +526,11 @@ def to_json(report: ValidationReport) -> dict[str, Any]:
     }
 
 
+PREDICTED_PARTS = (("noise", "tracker noise"), ("registration", "base registration"),
+                   ("model", "model uncertainty"), ("prior_bias", "prior bias"))
+"""The parts of the predicted held-out error (JSON ``predicted``), as named for people."""
+
+
 def _f(value: float | None, width: int = 9, digits: int = 4) -> str:
     """A right-aligned number with at least one space before it ("—" for None)."""
     w = max(width - 1, 0)
@@ -544,10 +561,10 @@ def summary_lines(report: ValidationReport | dict[str, Any]) -> list[str]:
         lines.append(f"{'improvement':<16}{j['improvement_percent']:8.1f} %")
     p = j.get("predicted")
     if p is not None and p["rms"] is not None:
-        lines.append(f"{'predicted':<16}{_f(p['rms'])}   = model {p['model']:.4f} ⊕ tracker "
-                     f"noise {p['noise']:.4f} ⊕ base registration {p['registration']:.4f}"
-                     + (f" ⊕ prior bias {p['prior_bias']:.4f}" if p.get("prior_bias") is not None
-                        else ""))
+        parts = [(name, p[key]) for key, name in PREDICTED_PARTS if p.get(key) is not None]
+        lines.append(f"{'predicted':<16}{_f(p['rms'])}   = "
+                     + " ⊕ ".join(f"{name} {v:.4f}" for name, v in parts)
+                     + " (⊕: added in squares)")
         lines.append(f"{names['after'] + '/predicted':<16}{j['ratio']:9.2f}")
     keys = [k for k in ("before", "after") if j[k] is not None]
     lines += ["", f"{'per target':<16}" + "".join(f"{names[k] + ' RMS':>16}{'max':>9}"

@@ -267,8 +267,14 @@ def _one_run(found: list[Reading], path: str, origin: np.ndarray) -> StaticNoise
 def read_static(path: str | Path, origin: np.ndarray, units: str | None = None,
                 fmt: str = "auto", columns: str | None = None, names: str | None = None
                 ) -> StaticNoise:
-    """:func:`static_noise` of a static-run export in any layout ``import`` reads, with its
-    options; every error names the file."""
+    """The tracker's noise from a static run (fixed SMRs shot repeatedly), as ``prrucal noise``
+    estimates it, from an export in any layout ``import`` reads (``fmt``, ``columns``,
+    ``names``: its options); ``origin`` (3,) mm is where the tracker stands in the file's
+    frame. Every error names the file.
+
+    :returns: a ``StaticNoise``: 1-sigma range (mm) and angles (µrad), drift, and
+        ``tracker_noise``, the ``--tracker-noise`` text to use.
+    """
     path = str(path)
     text, _ = read_any_text(path)
     try:

@@ -31,12 +31,13 @@ LIMB_AZIMUTHS = np.radians([0.0, 120.0, 240.0])
 
 KEYS: dict[tuple, tuple[str, ...]] = {
     (): ("name", "geometry", "limits", "targets", "base_references", "tracker", "tracker_noise",
-         "tolerances", "base_reference_sigma"),
+         "tolerances", "base_reference_sigma", "acceptance"),
     ("geometry",): ("base_radius", "platform_radius", "link1", "link2", "reference_height"),
     ("limits",): ("actuator", "z", "tilt", "u_joint", "condition"),
     ("tracker",): ("position", "acceptance_angle", "noise"),
     ("tracker", "noise"): ("range", "angle", "azimuth", "elevation"),
     ("tolerances",): ("length", "angle"),
+    ("acceptance",): ("rms", "max"),
 }
 """The keys robot.yaml may have, per mapping; anything else is refused (with a close match)."""
 
@@ -98,6 +99,15 @@ class Tolerances:
 
 
 @dataclass(frozen=True)
+class Acceptance:
+    """The machine's acceptance limits (robot.yaml ``acceptance``, mm): RMS and largest 3-D
+    error of the held-out targets in {A}, either or both (the report's verdict)."""
+
+    rms: float | None = None
+    max: float | None = None
+
+
+@dataclass(frozen=True)
 class Tracker:
     """Where the laser tracker stands and how it sees (robot.yaml ``tracker``)."""
 
@@ -139,6 +149,8 @@ class Robot:
     base_reference_sigma: float | None = None
     """The base references' 1-sigma per coordinate as measured (mm; e.g. averaged shots), for
     ``plan`` (``--base-noise`` overrides it); not part of the robot's identity."""
+    acceptance: Acceptance | None = None
+    """The report's acceptance limits; not part of the robot's identity (sha256)."""
     sha256: str = ""
     """sha256 of :func:`canonical` content (numbers and names; comments and layout do not count)."""
     source: str = ""
@@ -326,6 +338,19 @@ def _tolerances(r: _Reader) -> Tolerances | None:
     return Tolerances(length, angle * 1e-3)
 
 
+def _acceptance(r: _Reader) -> Acceptance | None:
+    """The optional ``acceptance: {rms: MM, max: MM}`` section (either or both, > 0)."""
+    if r.get(("acceptance",), required=False) is None:
+        return None
+    if not isinstance(r.get(("acceptance",)), dict) or not r.get(("acceptance",)):
+        raise r.fail(("acceptance",), "must be a mapping {rms: MM, max: MM} (either or both)")
+    rms = r.number(("acceptance", "rms"), required=False, positive=True)
+    top = r.number(("acceptance", "max"), required=False, positive=True)
+    if rms is not None and top is not None and top < rms:
+        raise r.fail(("acceptance", "max"), f"max {top:g} mm is below rms {rms:g} mm")
+    return Acceptance(rms, top)
+
+
 def _check_tracker_outside(r: _Reader, robot: Robot) -> None:
     """A tracker inside the machine's working volume cannot be right."""
     t = robot.tracker
@@ -440,6 +465,7 @@ def parse_robot(data: Any, marks: Marks, path: str) -> Robot:
         tracker=_tracker(r),
         tolerances=_tolerances(r),
         base_reference_sigma=r.number(("base_reference_sigma",), required=False, positive=True),
+        acceptance=_acceptance(r),
         source=str(path),
     )
     if not robot.z_limits[0] < robot.reference_height < robot.z_limits[1]:
@@ -449,12 +475,24 @@ def parse_robot(data: Any, marks: Marks, path: str) -> Robot:
 
 
 def load_robot(path: str | Path) -> Robot:
-    """Read and validate robot.yaml."""
+    """Read and validate a robot.yaml (every key: the robot.yaml page), as ``--robot`` does.
+
+    Example: ``robot = prrucal.load_robot("robot.yaml")``.
+
+    :param path: the file; lengths mm, angles degrees.
+    :returns: the :class:`Robot`, angles in radians; a bad file raises :class:`PrrucalError`
+        with ``file:line:column``.
+    """
     text = read_text(path)
     data, marks = load_yaml(path, text)
     return parse_robot(data, marks, str(path))
 
 
 def sample_robot_path() -> Path:
-    """The packaged sample robot.yaml."""
+    """The packaged sample robot.yaml (the README's and the Guide's machine).
+
+    Example: ``robot = prrucal.load_robot(prrucal.sample_robot_path())``.
+
+    :returns: its path.
+    """
     return Path(__file__).parent.parent / "sample_data" / "robot.yaml"
