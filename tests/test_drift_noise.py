@@ -148,3 +148,14 @@ def test_max_drift_is_an_upper_bound_and_the_note_is_written(robot, campaign, tm
 @pytest.mark.parametrize("p", [0.5, 1e-3, 1e-6, 1e-12])
 def test_chi_square_quantile_against_scipy(p):
     assert chi2_3_beyond(p) == pytest.approx(chi2.isf(p, 3), rel=1e-9)
+
+
+def test_base_reference_sigma_of_robot_yaml_sets_the_limit(robot):
+    import dataclasses
+
+    A = robot.base_reference_array
+    sets = {s: dict(zip(NAMES, A)) for s in ("base", "base-end")}
+    precise = dataclasses.replace(robot, base_reference_sigma=0.002)
+    tight, loose = check_sets(precise, sets, {}), check_sets(robot, sets, {})
+    assert "base_reference_sigma" in tight.test
+    assert tight.noise_limit == pytest.approx(loose.noise_limit / 5)

@@ -15,8 +15,9 @@ over the drift points and the pairs of sets, so
 (conservative: a drift-free session is refused less often than ALPHA). A set of fewer than
 three references is compared point by point: Σ = its point's covariance plus the fitted
 set's image there. The references' covariance is, in this order: the base rows' own
-``sx,sy,sz`` (their scatter, e.g. ``--duplicates mean``), robot.yaml ``tracker.noise`` (the
-beam from ``tracker.position``), the isotropic default. ``--max-drift`` is an absolute
+``sx,sy,sz`` (their scatter, e.g. ``--duplicates mean``), robot.yaml
+``base_reference_sigma``, robot.yaml ``tracker.noise`` (the beam from ``tracker.position``),
+the isotropic default. ``--max-drift`` is an absolute
 upper bound: the limit used is the smaller of the two.
 """
 
@@ -99,6 +100,9 @@ def reference_covariance(robot: Robot, sets: Mapping[str, Mapping[str, np.ndarra
         diag = np.array([np.max(g, axis=0) ** 2 for g in given])
         C = np.einsum("ji,kj,jl->kil", R, diag, R)  # Rᵀ diag R: tracker axes → {A}
         return C, "the base references' own sx,sy,sz"
+    if robot.base_reference_sigma is not None:
+        C = np.broadcast_to(robot.base_reference_sigma**2 * np.eye(3), (len(names), 3, 3))
+        return C.copy(), "robot.yaml base_reference_sigma"
     if robot.tracker is not None and robot.tracker.noise is not None and reg is not None:
         origin, _ = beam_origin(robot, reg.R, reg.t)
         C = point_covariance(reg.to_tracker(robot.base_reference_array), origin,
