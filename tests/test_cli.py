@@ -380,15 +380,15 @@ def test_compensate_poses_csv(flow, tmp_path):
         assert first["corrected"][d] == pytest.approx(float(row[d]), abs=1e-6)
 
 
-@pytest.mark.parametrize("how", ["both", "neither"])
-def test_compensate_needs_exactly_one_of_poses_and_grid(flow, tmp_path, how):
+def test_compensate_takes_poses_or_a_grid_not_both(flow, tmp_path):
+    """Both: refused; neither: the default grid, over the robot's limits."""
     out = tmp_path / "comp.yaml"
     args = ["compensate", "--robot", flow.robot, "-c", flow.cal, "-o", out]
-    if how == "both":
-        args += [flow.poses, "--grid", "z=400,alpha=0,beta=0"]
-    line = error_line(run(*args), code=2)
+    line = error_line(run(*args, flow.poses, "--grid", "z=400,alpha=0,beta=0"), code=2)
     assert "--grid" in line
     assert not out.exists()
+    ok(run(*args))
+    assert yaml.safe_load(out.read_text())["coverage"]["limits_percent"] == pytest.approx(100)
 
 
 # ---------------------------------------------------------------- the robot.yaml check

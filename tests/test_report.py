@@ -17,6 +17,7 @@ import yaml
 from helpers_cli import error_line, ok, run
 
 from prrucal.deliver import report as rp
+from prrucal.deliver import report_parameters
 from prrucal.fit.calibration import load_calibration
 from prrucal.model.robot import load_robot
 
@@ -174,7 +175,7 @@ def test_report_recomputes_the_compensation_table_and_reads_it_strictly(demo, tm
 
 
 def test_parameter_kinds():
-    kind = rp.parameter_kind
+    kind = report_parameters.parameter_kind
     assert kind({"status": "identified", "std_error": 0.01}) == "measured"
     assert kind({"status": "identified", "std_error": None}) == "held"
     assert kind({"status": "combination", "std_error": 0.3}) == "combination"

@@ -7,7 +7,9 @@
 - ``controller``: what the controller does with a grid table (``ik --compensation``), and
   the strict reader of that table
 - ``report``: the self-contained HTML report; ``report_plots`` draws its figures with
-  matplotlib (imported by the report only)
+  matplotlib (imported by the report only), ``report_html`` holds its HTML pieces,
+  ``report_parameters`` its parameter sections and appendix
+- ``acceptance``: the verdict of a measurement against the acceptance limits
 
 Builds on the model, the measurement and the fit; never on plan.
 """

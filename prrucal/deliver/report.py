@@ -1,9 +1,15 @@
-"""The calibration report (README): one self-contained HTML page.
+"""The calibration report (README): one self-contained HTML page a person can accept a
+machine on.
 
-It shows what :mod:`prrucal.deliver.validate` computes — the same functions, so every figure equals
-``validate --json`` on the same poses — for the calibration poses and the held-out poses of a
-measurement file, and what the calibration YAML says about the parameters. Figures are
-inline SVG (:mod:`prrucal.deliver.report_plots`); nothing is fetched, nothing runs in the page.
+It opens with the verdict against the acceptance limits (:mod:`prrucal.deliver.acceptance`),
+then shows what :mod:`prrucal.deliver.validate` computes — the same functions, so every
+figure equals ``validate --json`` on the same poses — for the calibration poses and the
+held-out poses of a measurement file (or a verification run after compensation, with
+``commanded``), what the held-out error is made of, import's drift check, what the
+calibration YAML says about the parameters, and a compensation table read as
+``ik --compensation`` reads it, every figure of it recomputed. Figures are inline SVG drawn
+by matplotlib (:mod:`prrucal.deliver.report_plots`); nothing is fetched, nothing runs in the
+page.
 
 Which poses are which: as validate decides (:func:`prrucal.deliver.validate.poses_in_fit`), the
 calibration's fitted pose ids where the YAML records them (for the file it was fitted on),
@@ -18,7 +24,6 @@ YAML as written, field by field, so older and newer files both work.
 from __future__ import annotations
 
 import datetime as dt
-import html
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -29,7 +34,7 @@ import pandas as pd
 
 from ..errors import PrrucalError
 from ..fit import uncertainty as unc
-from ..fit.calibration import SIGMA_DATA, SIGMA_POSTERIOR, Calibration
+from ..fit.calibration import SIGMA_DATA, Calibration
 from ..measurement.measurements import from_table
 from ..measurement.tables import (
     LineNumbers,
@@ -46,6 +51,8 @@ from . import validate as val
 from .acceptance import Verdict, judge
 from .compensate import file_sha256, package_version
 from .controller import load_compensation
+from .report_html import CSS, esc, html_figure, html_table, length_angle, mm_cell, num, part
+from .report_parameters import appendix, parameters_section
 
 CALIBRATION_SET = "calibration"
 
@@ -68,14 +75,11 @@ class Group:
 # ---------------------------------------------------------------- data
 
 
-def _section(data: Any, key: str) -> dict[str, Any]:
-    value = data.get(key) if isinstance(data, dict) else None
-    return value if isinstance(value, dict) else {}
 
 
 def fitted_pose_ids(calibration: Calibration) -> set[str] | None:
     """The pose ids the calibration was fitted on (``measurements.pose_ids``), if recorded."""
-    ids = _section(calibration.data, "measurements").get("pose_ids")
+    ids = part(calibration.data, "measurements").get("pose_ids")
     return {str(i) for i in ids} if isinstance(ids, list) else None
 
 
@@ -161,83 +165,13 @@ def _point_errors(rep: val.ValidationReport, p: val.Prediction | None) -> np.nda
     return None if p is None else np.linalg.norm(rep.residuals(p), axis=2)[rep.used]
 
 
-# ---------------------------------------------------------------- parameters
-
-
-def parameter_kind(row: dict[str, Any]) -> str:
-    """``measured`` (identified, with a standard error), ``combination`` or ``held``."""
-    status = str(row.get("status", "")).lower()
-    if status.startswith("combination"):
-        return "combination"
-    if status.startswith("identified") and isinstance(row.get("std_error"), (int, float)):
-        return "measured"
-    return "held"
-
-
-def _parameter_rows(calibration: Calibration) -> list[dict[str, Any]]:
-    """The YAML's parameter rows (minus passive offsets, never identified), plot units."""
-    passive = {p.name for p in calibration.model.catalogue if p.passive_offset}
-    out = []
-    for row in calibration.data.get("parameters") or []:
-        if not isinstance(row, dict) or row.get("name") in passive:
-            continue
-        angle = row.get("unit") == "deg"
-        scale = math.pi / 180 * 1e3 if angle else 1.0
-        sigma = row.get("std_error")
-        out.append({**row, "angle": angle, "kind": parameter_kind(row), "scale": scale,
-                    "value": float(row.get("deviation") or 0.0) * scale,
-                    "sigma": None if not isinstance(sigma, (int, float)) else sigma * scale,
-                    "label": str(row["name"])})
-    return out
-
-
-def _by_limb(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    limbs: dict[str, list[dict[str, Any]]] = {}
-    for r in rows:
-        limbs.setdefault(str(r["name"]).split(".", 1)[0], []).append(r)
-    return [{"title": f"limb {name[1:]}" if name[:1] == "L" else name, "rows": rows}
-            for name, rows in limbs.items()]
-
-
-# ---------------------------------------------------------------- HTML helpers
-
-
-def _e(value: Any) -> str:
-    return html.escape(str(value), quote=True)
-
-
-def _mm(value: float | None, digits: int = 4) -> str:
-    """A table cell of a length (mm) with its exact value in ``data-value``."""
-    if value is None:
-        return "<td>—</td>"
-    return f'<td class="num" data-value="{value!r}">{value:.{digits}f}</td>'
-
-
-def _table(head: list[str], rows: list[list[str]], cls: str = "") -> str:
-    """Rows are lists of ready ``<td>``/``<th>`` cells or plain text (escaped); no header
-    row when every ``head`` is empty."""
-    def cell(c: str) -> str:
-        return c if c.startswith(("<td", "<th")) else f"<td>{_e(c)}</td>"
-
-    thead = ("<thead><tr>" + "".join(f"<th>{_e(h)}</th>" for h in head) + "</tr></thead>"
-             if any(head) else "")
-    body = "".join("<tr>" + "".join(map(cell, r)) + "</tr>" for r in rows)
-    return f'<table class="{cls}">{thead}<tbody>{body}</tbody></table>'
-
-
-def _figure(fid: str, fig: Any, caption: str) -> str:
-    """A matplotlib figure as inline SVG (its ids prefixed by ``fid``) with its caption."""
-    return (f'<figure id="{fid}" class="plot">{plots.to_svg(fig, fid)}'
-            f"<figcaption>{caption}</figcaption></figure>")
-
-
 # ---------------------------------------------------------------- sections
 
 
 def _summary(robot: Robot, calibration: Calibration, path: str, gs: list[Group],
              notes: dict[str, Any]) -> str:
     d = calibration.data
-    fit = _section(d, "fit")
+    fit = part(d, "fit")
     rows = [
         ["machine", f"{robot.name} ({Path(robot.source).name})"],
         ["robot sha256", robot.sha256],
@@ -253,14 +187,14 @@ def _summary(robot: Robot, calibration: Calibration, path: str, gs: list[Group],
         rows += _fit_rows(fit)
     rows += _accuracy_rows(d)
     rows += [["drift, this file", drift_text(notes.get("drift"))]]
-    if _section(d, "measurements").get("file") != Path(path).name or notes.get("drift") is None:
+    if part(d, "measurements").get("file") != Path(path).name or notes.get("drift") is None:
         rows.append(["drift, calibration data",
-                     drift_text(_section(d, "measurements").get("drift"))])
+                     drift_text(part(d, "measurements").get("drift"))])
     rows += other_fields(d)
     rows += [["registration", "; ".join(f"{g.title}: {g.figures['registration']}" for g in gs)],
              ["report", f"{dt.datetime.now(dt.timezone.utc).isoformat(timespec='seconds')}, "
                         f"prrucal {package_version() or '—'}"]]
-    return "<h2>Summary</h2>" + _table(["", ""], rows, "summary")
+    return "<h2>Summary</h2>" + html_table(["", ""], rows, "summary")
 
 
 def _fit_rows(fit: dict[str, Any]) -> list[list[str]]:
@@ -269,37 +203,30 @@ def _fit_rows(fit: dict[str, Any]) -> list[list[str]]:
                     f"{fit.get('estimated', '—')} parameters estimated, "
                     f"{fit.get('identified', '—')} identified on their own, rank "
                     f"{fit.get('rank', '—')}, condition number "
-                    f"{_g(fit.get('condition_number'))}, {fit.get('iterations', '—')} "
+                    f"{num(fit.get('condition_number'))}, {fit.get('iterations', '—')} "
                     "iterations"],
-            ["fit residuals", f"RMS {_g(fit.get('rms_before'))} / max "
-                              f"{_g(fit.get('max_before'))} mm nominal, RMS "
-                              f"{_g(fit.get('rms_after'))} / max {_g(fit.get('max_after'))} mm "
-                              f"calibrated; {len(fit.get('outliers') or [])} outlier point(s) "
-                              "excluded"],
-            ["noise", f"{fit.get('noise_model', '—')}; estimate σ {_g(fit.get('sigma'))} mm per "
-                      f"coordinate, χ²/dof {_g(fit.get('chi2_per_dof'))}"]]
+            ["fit residuals", f"RMS {num(fit.get('rms_before'))} / max "
+                              f"{num(fit.get('max_before'))} mm nominal, RMS "
+                              f"{num(fit.get('rms_after'))} / max {num(fit.get('max_after'))} mm "
+                              f"calibrated, on the fitted poses themselves (the held-out "
+                              f"figures below are the ones to judge by); "
+                              f"{len(fit.get('outliers') or [])} outlier point(s) excluded"],
+            ["noise", f"{fit.get('noise_model', '—')}; estimate σ {num(fit.get('sigma'))} mm per "
+                      f"coordinate, χ²/dof {num(fit.get('chi2_per_dof'))}"]]
     for key, label, what in (
             ("prior", "prior", "robot tolerances, 1σ about nominal"),
             ("tolerance", "identified when", f"{SIGMA_DATA} and bias bound within this")):
         if isinstance(fit.get(key), dict):
-            rows.append([label, f"{_length_angle(fit[key])} ({what})"])
+            rows.append([label, f"{length_angle(fit[key])} ({what})"])
     if "converged" in fit:
         why = fit.get("stop_reason") or fit.get("reason") or ""
         rows.append(["converged", _yes(fit["converged"]) + (f" ({why})" if why else "")])
     return rows
 
 
-def _length_angle(value: dict[str, Any]) -> str:
-    """``0.5 mm / 2 mrad`` of a calibration's {length: mm, angle: deg}."""
-    angle = value.get("angle")
-    return (f"{_g(value.get('length'))} mm / "
-            + (f"{math.radians(angle) * 1e3:.4g} mrad" if isinstance(angle, (int, float))
-               else "—"))
-
-
 def _accuracy_rows(data: dict[str, Any]) -> list[list[str]]:
     """identify's two predicted figures, named for what each is compared with."""
-    acc = _section(data, "predicted_accuracy")
+    acc = part(data, "predicted_accuracy")
     out = []
     for key, label, what in (
             ("base_frame", "predicted accuracy, {A}",
@@ -309,7 +236,7 @@ def _accuracy_rows(data: dict[str, Any]) -> list[list[str]]:
              "what re-measuring with the tracker unmoved would show")):
         v = acc.get(key)
         if isinstance(v, dict):
-            out.append([label, f"1σ RMS {_g(v.get('rms'))} mm, 95 % {_g(v.get('p95'))} mm over "
+            out.append([label, f"1σ RMS {num(v.get('rms'))} mm, 95 % {num(v.get('p95'))} mm over "
                                f"{v.get('points', '—')} workspace points, {what}"])
     return out
 
@@ -324,9 +251,9 @@ def drift_text(note: Any) -> str:
         note.get("passed"), "result not recorded")
     return (f"{note.get('sets', '—')} base-reference sets compared: largest displacement "
             + (f"{shown:.4f} mm" if isinstance(shown, (int, float)) else "—") + where
-            + f", limit {_g(note.get('limit_mm'))} mm"
+            + f", limit {num(note.get('limit_mm'))} mm"
             + (f" ({note['test']})" if note.get("test") else "")
-            + (f", at most {_g(note['max_drift_mm'])} mm allowed" if "max_drift_mm" in note
+            + (f", at most {num(note['max_drift_mm'])} mm allowed" if "max_drift_mm" in note
                else "") + f"; {result}")
 
 
@@ -375,10 +302,6 @@ def other_fields(data: dict[str, Any]) -> list[list[str]]:
             if v is not None and (text := _flat(v)) is not None]
 
 
-def _g(v: Any) -> str:
-    return f"{v:.4g}" if isinstance(v, (int, float)) else "—"
-
-
 def _validation(gs: list[Group]) -> str:
     commanded = any(g.key == "after" for g in gs)
     head = ["poses", "model", "points", "RMS (mm)", "mean (mm)", "max (mm)",
@@ -394,10 +317,10 @@ def _validation(gs: list[Group]) -> str:
             imp = j["improvement_percent"] if key == "after" else None
             predicted = (j.get("predicted") or {}).get("rms") if key == "after" else None
             ratio = j.get("ratio") if key == "after" else None
-            rows.append([f'<th id="{g.key}-{key}">{_e(g.title)}</th>', name, str(s["points"]),
-                         _mm(s["rms"]), _mm(s["mean"]), _mm(s["max"]),
+            rows.append([f'<th id="{g.key}-{key}">{esc(g.title)}</th>', name, str(s["points"]),
+                         mm_cell(s["rms"]), mm_cell(s["mean"]), mm_cell(s["max"]),
                          *([] if commanded else ["" if imp is None else f"{imp:.1f} %"]),
-                         _mm(predicted) if key == "after" else "",
+                         mm_cell(predicted) if key == "after" else "",
                          "" if ratio is None else f"{ratio:.2f}"])
     intro = ("3-D distance between each target measured after compensation and where it "
              "should be at the commanded pose (z, α, β of the poses file, the calibrated "
@@ -411,7 +334,7 @@ def _validation(gs: list[Group]) -> str:
              "Predicted: the RMS error the calibration's covariance and the tracker noise "
              "predict for the same points, where the calibration carries a covariance.")
     return ("<h2>" + ("After compensation" if commanded else "Errors before and after")
-            + f"</h2><p>{intro}</p>" + _table(head, rows, "figures")
+            + f"</h2><p>{intro}</p>" + html_table(head, rows, "figures")
             + _per_target_table(gs) + "".join(_decomposition(g) for g in gs
                                                if g.key != "calibration"))
 
@@ -430,9 +353,9 @@ def _per_target_table(gs: list[Group]) -> str:
         predicted = _predicted_per_target(g.report)
         for name, t in g.figures["per_target"].items():
             rows.append([g.title, name, str(t["points"]),
-                         *(_mm(None if t[k] is None else t[k]["rms"]) for k in keys),
-                         _mm(predicted.get(name))])
-    return _table(["poses", "target", "points", *(f"{n} RMS (mm)" for n in names),
+                         *(mm_cell(None if t[k] is None else t[k]["rms"]) for k in keys),
+                         mm_cell(predicted.get(name))])
+    return html_table(["poses", "target", "points", *(f"{n} RMS (mm)" for n in names),
                    "predicted RMS (mm)"], rows, "targets")
 
 
@@ -456,9 +379,9 @@ def _decomposition(g: Group) -> str:
         return ""
     parts = [(name, p[key]) for key, name in val.PREDICTED_PARTS if p.get(key) is not None]
     total = p["rms"] ** 2
-    rows = [[name, _mm(v), f"{100 * v ** 2 / total:.0f} %"] for name, v in parts]
-    rows += [["<th>predicted (root sum of squares)</th>", _mm(p["rms"]), "100 %"],
-             [f"<th>{_after_name(g)}</th>", _mm(after["rms"]), ""]]
+    rows = [[name, mm_cell(v), f"{100 * v ** 2 / total:.0f} %"] for name, v in parts]
+    rows += [["<th>predicted (root sum of squares)</th>", mm_cell(p["rms"]), "100 %"],
+             [f"<th>{_after_name(g)}</th>", mm_cell(after["rms"]), ""]]
     name, top = max(parts, key=lambda t: t[1])
     ratio = after["rms"] / p["rms"]
     verdict = ("as large as noise, registration and model uncertainty explain" if ratio <= 1.3
@@ -468,9 +391,9 @@ def _decomposition(g: Group) -> str:
                 f"{name} ({top:.4f} mm, {100 * top ** 2 / total:.0f} % of the variance); the "
                 f"{_after_name(g)} {after['rms']:.4f} mm is {ratio:.2f} × the prediction: "
                 f"{verdict}.")
-    return (f"<h3>What the error on the {_e(g.title)} is made of</h3>"
-            + _table(["part", "RMS (mm)", "share of the variance"], rows, "decomposition")
-            + f'<p class="decomposition">{_e(sentence)}</p>')
+    return (f"<h3>What the error on the {esc(g.title)} is made of</h3>"
+            + html_table(["part", "RMS (mm)", "share of the variance"], rows, "decomposition")
+            + f'<p class="decomposition">{esc(sentence)}</p>')
 
 
 def _workspace(calibration: Calibration, gs: list[Group]) -> str:
@@ -484,7 +407,7 @@ def _workspace(calibration: Calibration, gs: list[Group]) -> str:
     fig = plots.workspace(coords[ok, 2], tilt[ok], None if before is None else before[ok],
                           after[ok], held.title, "achieved (after compensation)"
                           if held.key == "after" else "calibrated model")
-    return _figure("plot-workspace", fig,
+    return html_figure("plot-workspace", fig,
                    "Error per pose (RMS over its targets) against the platform's height z and "
                    "its tilt (angle of the platform normal from vertical, arccos(cos α·cos "
                    "β)); the pose is the calibrated model's forward kinematics at the "
@@ -503,200 +426,14 @@ def _plots(calibration: Calibration, gs: list[Group]) -> str:
                "after": _point_errors(g.report, g.report.after)} for g in gs]
     return "".join([
         "<h2>Residuals per pose</h2>",
-        _figure("plot-residuals", plots.pose_residuals(per_pose, named),
+        html_figure("plot-residuals", plots.pose_residuals(per_pose, named),
                 "3-D error of each pose (RMS over its targets, log scale) with the nominal "
                 "and the calibrated model; dashed: the RMS over all points (the table above)."),
         "<h2>Distribution of the errors</h2>",
-        _figure("plot-histograms", plots.histograms(points, named),
+        html_figure("plot-histograms", plots.histograms(points, named),
                 "Histograms of the 3-D error of every measured target point."),
         "<h2>Where in the workspace</h2>", _workspace(calibration, gs),
     ])
-
-
-def _parameter_tables(rows: list[dict[str, Any]]) -> str:
-    """One compact table per limb, side by side, and why the held ones are held."""
-    def cells(r: dict[str, Any]) -> list[str]:
-        bound, data = r.get("bias_bound"), r.get("std_error_data")
-        return [r["name"], "mrad" if r["angle"] else "mm",
-                f"{r['value']:+.4f}" if r["kind"] != "held" else "0 (held)",
-                "—" if r["sigma"] is None or r["kind"] != "measured" else f"{r['sigma']:.4f}",
-                "—" if not isinstance(data, (int, float)) or r["kind"] == "held"
-                else f"{data * r['scale']:.4g}",
-                "—" if not isinstance(bound, (int, float)) else f"{bound * r['scale']:.4f}",
-                str(r.get("status", ""))]
-
-    tables = "".join(_table(["parameter", "unit", "deviation", SIGMA_POSTERIOR, SIGMA_DATA,
-                             "bias bound", "status"],
-                            [cells(r) for r in limb["rows"]], "params")
-                     for limb in _by_limb(rows))
-    return f'<div class="limbs">{tables}</div>' + _held_reasons(rows)
-
-
-def _held_reasons(rows: list[dict[str, Any]]) -> str:
-    why: dict[str, list[str]] = {}
-    for r in rows:
-        if r["kind"] == "held":
-            why.setdefault(str(r.get("held_because") or "not identifiable from these poses"),
-                           []).append(r["name"])
-    reasons = "".join(f"<li>held, {_e(k)}: {_e(', '.join(v))}</li>" for k, v in why.items())
-    return f'<ul class="why">{reasons}</ul>' if reasons else ""
-
-
-def _parameters(calibration: Calibration) -> str:
-    """The identified parameters drawn and listed with both σ's; the rest summarised (how
-    many and why), their tables in the appendix."""
-    rows = _parameter_rows(calibration)
-    if not rows:
-        return "<h2>Parameters</h2><p>The calibration lists no parameters.</p>"
-    counts = {k: sum(r["kind"] == k for r in rows) for k in ("measured", "combination", "held")}
-    measured = [r for r in rows if r["kind"] == "measured"]
-    summary = (f"<p>{len(rows)} geometric parameters: <strong>{counts['measured']} "
-               f"identified on their own</strong> ({SIGMA_DATA} and bias bound within the "
-               f"tolerance; drawn and listed below), {counts['combination']} known only in "
-               "combinations (the data fix combinations of them, not each alone: correcting "
-               "the machine by one of them is not justified, but the model uses them all and "
-               f"the held-out figures above are its accuracy), and {counts['held']} held at "
-               "nominal (why: in the appendix). Lengths mm, angles mrad; "
-               f"{SIGMA_POSTERIOR}: the estimate's standard error with the robot's "
-               f"tolerances as a prior; {SIGMA_DATA}: what the measurements alone "
-               "determine.</p>")
-    figure = (_figure("plot-parameters", plots.parameters(measured),
-                      f"The {counts['measured']} identified deviations from nominal with "
-                      f"±2σ bars ({SIGMA_POSTERIOR}), lengths in mm and angles in mrad, each "
-                      f"on its own scale. Not drawn: {counts['combination']} parameters known "
-                      f"only in combinations and {counts['held']} held at nominal (see the "
-                      "appendix).")
-              + _identified_table(measured) if measured else
-              "<p>No parameter is identified on its own; the appendix says what is "
-              "known.</p>")
-    return ("<h2>Parameters</h2>" + summary + figure + _prior_check(calibration.data))
-
-
-def _identified_table(rows: list[dict[str, Any]]) -> str:
-    def cells(r: dict[str, Any]) -> list[str]:
-        data, bound = r.get("std_error_data"), r.get("bias_bound")
-        return [r["name"], "mrad" if r["angle"] else "mm", f"{r['value']:+.4f}",
-                f"{r['sigma']:.4f}",
-                "—" if not isinstance(data, (int, float)) else f"{data * r['scale']:.4g}",
-                "—" if not isinstance(bound, (int, float)) else f"{bound * r['scale']:.4f}",
-                str(r.get("meaning") or "")]
-
-    return _table(["parameter", "unit", "deviation", SIGMA_POSTERIOR, SIGMA_DATA,
-                   "bias bound", "meaning"], [cells(r) for r in rows], "identified")
-
-
-def _appendix(calibration: Calibration) -> str:
-    """Every parameter, the combinations (base parameters), correlations, what absorbs the
-    held ones."""
-    rows = _parameter_rows(calibration)
-    if not rows:
-        return ""
-    return ("<h2>Appendix: all parameters</h2><p>Lengths mm, angles mrad; "
-            f"{SIGMA_POSTERIOR} is shown for the identified parameters only; bias bound: what "
-            "the held parameters at their tolerance can push into the estimate.</p>"
-            + _parameter_tables(rows) + _base_parameters(calibration.data)
-            + _known(calibration, rows) + _correlations(calibration.data)
-            + _unidentifiable(calibration))
-
-
-def _base_parameters(data: dict[str, Any]) -> str:
-    """The calibration's ``base_parameters``: each combination the data determine, its
-    terms (|β| ≥ 0.01), value, σ and bias bound."""
-    items = [b for b in data.get("base_parameters") or [] if isinstance(b, dict)]
-    if not items:
-        return ""
-
-    def terms(b: dict[str, Any]) -> str:
-        return " ".join(f"{t.get('beta', 0.0):+.3f}·{t.get('name', '?')}"
-                        for t in b.get("terms") or [] if isinstance(t, dict))
-
-    rows = [[str(b.get("independent", "—")), terms(b), _g(b.get("value")), _g(b.get("sigma")),
-             _g(b.get("bias_bound"))] for b in items]
-    return ("<h3>Base parameters (the combinations the data determine)</h3>"
-            + _table(["independent", "combination", "value", "σ", "bias bound"], rows,
-                     "base"))
-
-
-def _prior_check(data: dict[str, Any]) -> str:
-    """The prior and its check against the data, when the fit had one."""
-    fit, pc = data.get("fit") or {}, data.get("prior_check")
-    prior = fit.get("prior") if isinstance(fit, dict) else None
-    if not isinstance(prior, dict) or not isinstance(pc, dict):
-        return "<p>No prior: the estimate is the data's alone.</p>"
-    text = (f"Prior (robot tolerances, 1σ about nominal): {_length_angle(prior)}; prior χ² "
-            f"{_g(pc.get('chi2'))} against {_g(pc.get('expected'))} expected.")
-    warn = f" <strong>Warning: {_e(pc['warning'])}</strong>" if pc.get("warning") else ""
-    return f"<p>{_e(text)}{warn}</p>"
-
-
-def _known(calibration: Calibration, rows: list[dict[str, Any]]) -> str:
-    """Per combination parameter: the combination the data know best, its value and 1σ
-    (diagnostics.combination_table of the YAML's covariance, the prior taken out)."""
-    from ..fit.diagnostics import combination_table
-
-    names, by_name = list(calibration.covariance_names), {r["name"]: r for r in rows}
-    par = [k for k, n in enumerate(names) if n in by_name]
-    combos = [r["name"] for r in rows if r["kind"] == "combination" and r["name"] in names]
-    if not combos or calibration.covariance is None:
-        return ""
-    pn = [names[k] for k in par]
-    angle = np.array([by_name[n]["angle"] for n in pn])
-    prior = (calibration.data.get("fit") or {}).get("prior")
-    table = combination_table(
-        calibration.covariance[np.ix_(par, par)], pn, angle,
-        np.array([by_name[n]["value"] for n in pn]) * np.where(angle, 1e-3, 1.0),
-        (prior["length"], math.radians(prior["angle"])) if isinstance(prior, dict) else None,
-        combos, TERMS)
-    out = [[n, n + " " + " ".join(f"{c:+.3f}·{m}" for c, m in terms), f"{v:+.4f}",
-            f"{s:.4f}", "mrad" if by_name[n]["angle"] else "mm"] for n, terms, v, s in table]
-    return ("<h3>What is known of the combinations</h3><p>For each parameter known only in "
-            "combination: the combination of it and the others (coefficients per mm or mrad) "
-            "the data determine best, its value and 1-sigma from the data alone.</p>"
-            + _table(["parameter", "known combination", "value", "± 1σ", "unit"], out,
-                     "known"))
-
-
-def _correlations(data: dict[str, Any]) -> str:
-    items = [c for c in data.get("correlations") or [] if isinstance(c, dict)]
-    if not items:
-        return ""
-    rows = [[str(c.get("a")), str(c.get("b")), f"{c.get('rho', 0.0):+.3f}"] for c in items[:20]]
-    more = f" (the 20 strongest of {len(items)})" if len(items) > 20 else ""
-    return (f"<h3>Strongest correlations (|ρ| > 0.9){more}</h3>"
-            + _table(["parameter", "parameter", "ρ"], rows, "correlations"))
-
-
-TERMS = 6
-"""At most this many terms of a combination are shown (the largest |coefficient|)."""
-
-
-def _terms(items: Any) -> str:
-    """``+0.865 × L1.R2.beta, …`` of a list of {with, coefficient}: the largest terms."""
-    terms = sorted((c for c in items or [] if isinstance(c, dict)),
-                   key=lambda c: -abs(c.get("coefficient", 0.0)))
-    text = ", ".join(f"{c.get('coefficient', 0.0):+.3f} × {c.get('with', '?')}"
-                     for c in terms[:TERMS])
-    more = f", and {len(terms) - TERMS} smaller" if len(terms) > TERMS else ""
-    return text + more if text else "—"
-
-
-def _unidentifiable(calibration: Calibration) -> str:
-    """The held parameters and what absorbs them; the combinations with their terms."""
-    data = calibration.data
-    rows = [[name, "held", _terms(items)]
-            for name, items in _section(data, "unidentifiable").items()]
-    if calibration.covariance is None:  # else "What is known of the combinations" has them
-        rows += [[r["name"], "combination", _terms(r.get("combination"))]
-                 for r in data.get("parameters") or []
-                 if isinstance(r, dict) and parameter_kind(r) == "combination"]
-    note = data.get("status_note") or data.get("unidentifiable_note") or ""
-    if not rows:
-        return ("<h3>Unidentifiable parameters</h3><p>None: the data determine every "
-                "parameter.</p>")
-    return ("<h3>Parameters the data do not determine alone, and what absorbs them</h3>"
-            f"<p>{_e(note)}</p>" + _table(["parameter", "status", "absorbed by / combined "
-                                           "with (coefficient per mm or mrad)"], rows,
-                                          "absorb"))
 
 
 def _iso(gs: list[Group]) -> str:
@@ -706,14 +443,14 @@ def _iso(gs: list[Group]) -> str:
         for grp in (iso or {}).get("groups", []):
             for target, t in grp["targets"].items():
                 rows.append([g.title, ", ".join(grp["pose_ids"]), target, str(t["n"]),
-                             _mm(t["ap_before"]), _mm(t["ap_after"]), _mm(t["rp"])])
+                             mm_cell(t["ap_before"]), mm_cell(t["ap_after"]), mm_cell(t["rp"])])
     if not rows:
         return ("<h2>ISO 9283</h2><p>No setpoint repeats in the file, so pose accuracy and "
                 "repeatability (ISO 9283 §7.2) cannot be given; measure poses more than once "
                 "to get them.</p>")
     return ("<h2>ISO 9283 pose accuracy and repeatability</h2><p>AP<sub>p</sub> = |mean "
             "attained − commanded position|; RP<sub>l</sub> = l̄ + 3·S<sub>l</sub>.</p>"
-            + _table(["poses", "repeated", "target", "n", "AP nominal (mm)",
+            + html_table(["poses", "repeated", "target", "n", "AP nominal (mm)",
                       "AP calibrated (mm)", "RP (mm)"], rows, "iso"))
 
 
@@ -752,20 +489,20 @@ def _compensation(robot: Robot, calibration: Calibration, path: str | None,
                                                     f"{int(valid.sum())} points between the "
                                                     "nodes (what a controller interpolating "
                                                     "the table misses)"],
-                 ["max error (mm)", _mm(float(e[valid].max()), 6)],
-                 ["RMS error (mm)", _mm(float(np.sqrt(np.mean(e[valid] ** 2))), 6)]]
+                 ["max error (mm)", mm_cell(float(e[valid].max()), 6)],
+                 ["RMS error (mm)", mm_cell(float(np.sqrt(np.mean(e[valid] ** 2))), 6)]]
     for label, line in zip(("coverage", "poses of this file"),
                            comp.coverage_lines(cov, "poses of this file")):
         partial = "cannot" in line or (label == "coverage" and cov["limits_percent"] < 99.999)
         rows.append([("WARNING: " if partial else "") + label, line])
-    figure = _figure("plot-coverage", plots.coverage(
+    figure = html_figure("plot-coverage", plots.coverage(
         math.degrees(robot.tilt), tuple(grid["alpha"][[0, -1]]), tuple(grid["beta"][[0, -1]]),
         None if poses is None else poses[:, 1:],
         None if poses is None else comp.poses_inside(grid, poses)),
         "The compensation grid's α, β range (shaded) within the robot's limits (frame), and "
         "the poses of this file: filled where the table covers them (their z too), open "
         "where a controller could not look them up.")
-    return ("<h2>Compensation table</h2>" + _table(["", ""], rows, "compensation") + figure)
+    return ("<h2>Compensation table</h2>" + html_table(["", ""], rows, "compensation") + figure)
 
 
 def _file_poses(calibration: Calibration, g: Group) -> np.ndarray | None:
@@ -782,19 +519,19 @@ def _verdict(v: Verdict, g: Group | None, path: str) -> str:
     which measurement they come from."""
     cls = {True: "accepted", False: "rejected", None: "none"}[v.accepted]
     rows = [[f"{'RMS' if name == 'rms' else 'max'} 3-D error of a target (mm)",
-             _mm(limit), _mm(value), "holds" if ok else "FAILS"]
+             mm_cell(limit), mm_cell(value), "holds" if ok else "FAILS"]
             for name, limit, value, ok in v.checks]
-    table = (_table(["quantity", "limit (mm)", "measured (mm)", ""], rows, "verdict")
+    table = (html_table(["quantity", "limit (mm)", "measured (mm)", ""], rows, "verdict")
              if rows else "")
     source = ""
     if g is not None:
         j = g.figures
-        source = (f"<p>Measured on the {_e(g.title)} of {_e(Path(path).name)}: {j['poses']} "
+        source = (f"<p>Measured on the {esc(g.title)} of {esc(Path(path).name)}: {j['poses']} "
                   f"poses, {j['points']} target points, 3-D error of the "
                   f"{_after_name(g)} target positions (the same in the tracker frame and in "
-                  f"{{A}}), registration by {_e(j['registration'])}.</p>")
+                  f"{{A}}), registration by {esc(j['registration'])}.</p>")
     return (f'<section id="verdict" class="verdict {cls}"><h2>Verdict: {v.word}</h2>'
-            f"<p>{_e(v.reason)}</p>{table}{source}</section>")
+            f"<p>{esc(v.reason)}</p>{table}{source}</section>")
 
 
 def _flagged(figures: dict[str, Any]) -> list[str]:
@@ -809,29 +546,6 @@ def _flagged(figures: dict[str, Any]) -> list[str]:
                        f"({model} model)" + (", not in the statistics" if kind == "failed"
                                              else "") + f": {', '.join(ids)}")
     return out + [f"note: {n}" for n in figures["notes"]]
-
-
-CSS = """
-body{font-family:system-ui,Helvetica,Arial,sans-serif;font-size:10pt;max-width:180mm;
-margin:1em auto;padding:0 1em;color:#111}
-h1{font-size:16pt;margin-bottom:.2em}h2{font-size:12pt;border-bottom:1px solid #ccc;
-margin-top:1.4em;break-after:avoid}
-table{border-collapse:collapse;margin:.6em 0;font-size:8.5pt;break-inside:avoid}
-td,th{border:1px solid #ddd;padding:2px 6px;text-align:left;vertical-align:top}
-td.num{text-align:right;font-variant-numeric:tabular-nums}
-table.summary td:first-child{font-weight:600;white-space:nowrap}
-figure{margin:.6em 0;break-inside:avoid}figure svg{width:100%;height:auto}
-figcaption{font-size:8.5pt;color:#444}
-h3{font-size:10pt;margin:.8em 0 .2em;break-after:avoid}
-div.limbs{display:flex;flex-wrap:wrap;gap:4px 12px}
-table.params{font-size:7pt;margin:0}table.params td,table.params th{padding:1px 3px}
-ul.why{font-size:8pt}
-section.verdict{border:2px solid #888;padding:.2em .8em;margin:.8em 0}
-section.verdict.accepted{border-color:#2e7d32}section.verdict.rejected{border-color:#c62828}
-section.verdict h2{border:none;margin-top:.3em}
-@page{size:A4;margin:15mm}
-@media print{body{max-width:none;margin:0;padding:0}}
-"""
 
 
 def build(robot: Robot, calibration: Calibration, measurements: str,
@@ -855,17 +569,17 @@ def build(robot: Robot, calibration: Calibration, measurements: str,
         verdict.reason = ("every limit holds" if verdict.accepted else "a limit fails") + \
             f" on the {judged.title} of {Path(measurements).name}"
     file_poses = None if judged is None else _file_poses(calibration, judged)
-    body = [f"<h1>Calibration report: {_e(robot.name)}</h1>",
-            f'<p class="headline">{_e(headline)}</p>',
+    body = [f"<h1>Calibration report: {esc(robot.name)}</h1>",
+            f'<p class="headline">{esc(headline)}</p>',
             _verdict(verdict, judged, measurements),
             _summary(robot, calibration, measurements, gs, notes), _validation(gs),
-            _plots(calibration, gs), _parameters(calibration),
+            _plots(calibration, gs), parameters_section(calibration),
             _compensation(robot, calibration, compensation, file_poses), _iso(gs)]
     flagged = [f"{g.title}: {line}" for g in gs for line in _flagged(g.figures)]
     if flagged:
         body.append("<h2>Poses left out or flagged, and notes</h2><ul>"
-                    + "".join(f"<li>{_e(n)}</li>" for n in flagged) + "</ul>")
-    body.append(_appendix(calibration))
+                    + "".join(f"<li>{esc(n)}</li>" for n in flagged) + "</ul>")
+    body.append(appendix(calibration))
     return ("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
-            f"<title>prrucal report: {_e(robot.name)}</title><style>{CSS}</style></head>"
+            f"<title>prrucal report: {esc(robot.name)}</title><style>{CSS}</style></head>"
             "<body>" + "".join(body) + "</body></html>\n")
