@@ -171,6 +171,88 @@ def test_robot_yaml_examples_load(tmp_path):
     assert robot.max_condition == 500
 
 
+ISSUE = re.compile(r"\bissues? #?\d+|\bgh-\d+|\bpull request #?\d+", re.IGNORECASE)
+STEP = re.compile(r"\bsteps? (\d+)", re.IGNORECASE)
+
+
+def test_no_page_cites_an_issue_or_a_step_it_does_not_number():
+    """A reader cannot look up an issue number, nor a "step 7" that the page itself does
+    not number (a heading ``## 7.`` or a campaign comment ``# 7.``)."""
+    for page in [*sorted(DOCS.glob("*.md")), ROOT / "README.md"]:
+        text = page.read_text(encoding="utf-8")
+        prose = re.sub(r"```.*?```|`[^`\n]*`", "", text, flags=re.DOTALL)  # not in code
+        assert ISSUE.findall(text) == [], page.name
+        assert re.findall(r"(?<![\w&/])#\d+\b", prose) == [], page.name
+        numbered = set(re.findall(r"^\s*#+\s*(\d+)\.", text, re.MULTILINE))
+        assert [n for n in STEP.findall(text) if n not in numbered] == [], page.name
+
+
+def test_tracker_files_sample_exports_import_as_the_page_says(tmp_path):
+    """The literal SA and Leica exports of the Tracker files page, saved as the software
+    saves them (the Leica file in cp1252 with CRLF), import with the page's setpoints: the
+    same 9 target points from both, the SA file's two base-reference sets compared, the
+    Leica file's U(95), reflector and weather carried."""
+    from prrucal.measurement.tracker import import_tracker
+
+    text = (DOCS / "tracker-files.md").read_text(encoding="utf-8")
+    setpoints, sa, leica = re.findall(r"```text\n(.*?)```",
+                                      text[text.index("## Sample exports"):], re.DOTALL)
+    (tmp_path / "setpoints.csv").write_text(setpoints)
+    (tmp_path / "export.txt").write_text(sa)
+    (tmp_path / "export.csv").write_bytes(leica.replace("\n", "\r\n").encode("cp1252"))
+    robot = load_robot(ROOT / "sample_data" / "robot.yaml")
+    tables = {}
+    for name in ("export.txt", "export.csv"):
+        table, report = import_tracker(tmp_path / name, tmp_path / "setpoints.csv", robot)
+        poses = table[~table["pose_id"].str.startswith("base")]
+        assert sorted(set(poses["pose_id"])) == ["P001", "P002", "P003"] and len(poses) == 9
+        tables[name] = (poses.sort_values(["pose_id", "target"]), table, report)
+    (sa_poses, sa_table, sa_report), (le_poses, le_table, _) = tables.values()
+    np.testing.assert_array_equal(sa_poses[["x", "y", "z"]].to_numpy(float),
+                                  le_poses[["x", "y", "z"]].to_numpy(float))
+    assert sorted(set(sa_table["pose_id"])) == ["P001", "P002", "P003", "base", "base-end"]
+    assert any("2 base-reference sets (base, base-end)" in line
+               for line in sa_report.summary())
+    np.testing.assert_allclose(le_table[["sx", "sy", "sz"]].to_numpy(float), 0.012)
+    assert set(le_table["reflector"]) == {"TMC 30-B #5320"}
+    assert {"temperature", "pressure", "humidity", "time"} <= set(le_table.columns)
+
+
+def _svg_texts(svg: str) -> list[str]:
+    return sorted(re.findall(r"<text[^>]*>([^<]+)</text>", svg))
+
+
+def test_robot_yaml_page_shows_the_sample_machine_with_its_names():
+    """The drawing is on the page, and names the slider axes, U centres, targets and base
+    references of the sample with the sample's lengths."""
+    page = (DOCS / "robot-yaml.md").read_text()
+    assert re.search(r"!\[[^\]]+\]\(machine\.svg\)", page)
+    texts = _svg_texts((DOCS / "machine.svg").read_text(encoding="utf-8"))
+    robot = yaml.safe_load((ROOT / "sample_data" / "robot.yaml").read_text())
+    g = robot["geometry"]
+    for label in (f"r1 = {g['base_radius']:g}", f"r2 = {g['platform_radius']:g}",
+                  f"l1 = {g['link1']:g}", f"l2 = {g['link2']:g}",
+                  f"h = {g['reference_height']:g}", "A1", "A2", "A3", "B2", "B3",
+                  *robot["targets"], "BR1"):
+        assert any(label == t or label in t.split(", ") for t in texts), label
+    assert not set(robot["base_references"]) & {"A1", "A2", "A3"}  # not the slider axes
+
+
+def test_machine_drawing_is_what_its_script_draws():
+    """docs/machine.svg is docs/machine_drawing.py's drawing of the sample robot: the same
+    labels; with the matplotlib version that drew it, the same file."""
+    import matplotlib
+
+    spec = importlib.util.spec_from_file_location("machine_drawing", DOCS / "machine_drawing.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    drawn = module.draw(load_robot(ROOT / "sample_data" / "robot.yaml"))
+    committed = (DOCS / "machine.svg").read_text(encoding="utf-8")
+    assert _svg_texts(drawn) == _svg_texts(committed)
+    if f"Matplotlib v{matplotlib.__version__}," in committed:
+        assert drawn == committed
+
+
 def test_every_page_is_in_the_nav_and_every_file_path_exists():
     config = yaml.safe_load((ROOT / "mkdocs.yml").read_text())
 
@@ -217,27 +299,89 @@ def test_built_site_has_the_generated_reference_and_the_api(site):
         assert f'id="{name}"' in api, name
 
 
+def test_api_page_has_every_exported_name_under_that_name_and_no_raw_role(site):
+    """One heading per exported callable, titled with the name a user imports (not the
+    library's internal path); the docstrings' Sphinx roles became code or links."""
+    api = (site / "api" / "index.html").read_text()
+    headings = dict(re.findall(r'<h\d id="prrucal\.(\w+)"[^>]*>\s*<span class="doc '
+                               r'doc-object-name[^"]*">([^<]+)</span>', api))
+    names = [n for n in prrucal.__all__ if callable(getattr(prrucal, n))]
+    assert len(names) >= 40
+    assert {n: headings.get(n) for n in names} == {n: n for n in names}
+    assert re.search(r'<a href="#prrucal\.identify_errors"><code>identify_errors</code></a>',
+                     api)  # a role in a docstring, linked to the exported name's section
+    for page in site.rglob("*.html"):
+        raw = re.findall(r":(?:func|class|data|meth|attr|mod|exc|obj):", page.read_text())
+        assert raw == [], page
+
+
+def test_every_exported_function_says_what_it_returns():
+    """A docstring of more than one line; a ``:returns:`` field unless it returns None."""
+    import inspect
+
+    for name in prrucal.__all__:
+        obj = getattr(prrucal, name)
+        if not inspect.isfunction(obj):
+            continue
+        func = getattr(obj, "__wrapped__", obj)
+        doc = inspect.getdoc(func) or ""
+        assert len(doc.splitlines()) > 1, name
+        if inspect.signature(func).return_annotation not in ("None", None):
+            assert ":returns:" in doc, name
+
+
+def _probe(site: Path, page: str, measure: str, tmp_path: Path, width: int = 1200
+           ) -> tuple[dict[str, str], str]:
+    """What a reader sees: ``measure`` (JavaScript giving ``name=number`` text) run in the
+    built page by headless Chromium once it has loaded; its values and the page's DOM."""
+    html_page = site / page / "index.html"
+    probe = ("<script>addEventListener('load',()=>{document.body.setAttribute('data-probe',"
+             f"(()=>{{{measure}}})())}})</script>")
+    html = html_page.read_text().replace("</body>", probe + "</body>")
+    (html_page.parent / "probe.html").write_text(html)
+    dom = subprocess.run([CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu",
+                          f"--user-data-dir={tmp_path / 'profile'}",
+                          f"--window-size={width},3000", "--virtual-time-budget=5000",
+                          "--dump-dom", (html_page.parent / "probe.html").as_uri()],
+                         capture_output=True, text=True, timeout=120, check=True).stdout
+    values = re.search(r'data-probe="([^"]*)"', dom).group(1)
+    return dict(re.findall(r"(\w+)=(\d+)", values)), dom
+
+
 @pytest.mark.skipif(CHROMIUM is None, reason="chromium is not installed")
 def test_guide_renders_in_chromium_within_the_text_column(site, tmp_path):
-    """What a reader sees: the Guide's text and the report screenshot, no line wider than
-    the page (the measure runs in the page, its result is printed into the DOM)."""
-    page = site / "guide" / "index.html"
-    probe = ("<script>addEventListener('load',()=>{const w=document.documentElement.clientWidth;"
-             "const wide=[...document.querySelectorAll('article p, article li, article h2')]"
-             ".filter(e=>e.getBoundingClientRect().right>w+1).length;"
-             "const img=[...document.images].filter(i=>i.complete&&i.naturalWidth>0).length;"
-             "document.body.setAttribute('data-probe',`wide=${wide} images=${img}`)})</script>")
-    html = page.read_text().replace("</body>", probe + "</body>")
-    (page.parent / "probe.html").write_text(html)
-    url = (page.parent / "probe.html").as_uri()
-    dom = subprocess.run([CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu",
-                          f"--user-data-dir={tmp_path / 'profile'}", "--window-size=1200,3000",
-                          "--virtual-time-budget=5000", "--dump-dom", url],
-                         capture_output=True, text=True, timeout=120, check=True).stdout
-    probe_values = dict(re.findall(r"(\w+)=(\d+)", re.search(r'data-probe="([^"]*)"',
-                                                             dom).group(1)))
-    assert probe_values == {"wide": "0", "images": "1"}
+    """The Guide's text and the report screenshot, no line wider than the page."""
+    values, dom = _probe(site, "guide", (
+        "const w=document.documentElement.clientWidth;"
+        "const wide=[...document.querySelectorAll('article p, article li, article h2')]"
+        ".filter(e=>e.getBoundingClientRect().right>w+1).length;"
+        "const img=[...document.images].filter(i=>i.complete&&i.naturalWidth>0).length;"
+        "return `wide=${wide} images=${img}`;"), tmp_path)
+    assert values == {"wide": "0", "images": "1"}
     assert "The drift check" in dom and "Identify the geometric errors" in dom
+
+
+LAYOUT = ("const keys=[...document.querySelectorAll('article table td:first-child code')];"
+          "const broken=keys.filter(c=>c.getClientRects().length>1).length;"
+          "const pre=[...document.querySelectorAll('article pre > code')];"
+          "const clipped=pre.filter(c=>c.scrollWidth>c.clientWidth+1).length;"
+          "const img=[...document.images].filter(i=>i.complete&&i.naturalWidth>0).length;"
+          "return `keys=${keys.length} broken=${broken} code=${pre.length} "
+          "clipped=${clipped} images=${img}`;")
+
+
+@pytest.mark.skipif(CHROMIUM is None, reason="chromium is not installed")
+@pytest.mark.parametrize(("page", "images"), [("", 0), ("robot-yaml", 1), ("api", 0)])
+def test_code_and_table_keys_fit_on_a_laptop_screen(site, tmp_path, page, images):
+    """At 1440 px: no code block cut off (the workflow diagram on the home page, the API's
+    examples), no name in a table's first column broken over two lines (robot.yaml's keys,
+    the API's names), and the robot.yaml page shows the machine's drawing."""
+    values, _ = _probe(site, page, LAYOUT, tmp_path, width=1440)
+    assert int(values["code"]) >= 2 and values["clipped"] == "0", values
+    assert values["broken"] == "0", values
+    assert int(values["images"]) == images, values
+    if page:
+        assert int(values["keys"]) >= 15, values
 
 
 def test_help_is_one_screen_in_workflow_order_pointing_to_the_docs():

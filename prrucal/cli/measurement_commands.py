@@ -7,7 +7,6 @@ from typing import Annotated
 
 import typer
 
-from ..errors import PrrucalError
 from ..numbers import COORDINATE, LENGTH, NOISE
 from ..options import safe_pattern
 from .common import (
@@ -40,7 +39,8 @@ def import_(
         help="fields of a headerless export, e.g. 'Group,Target,X,Y,Z,Ux,Uy,Uz'")] = None,
     max_drift: Annotated[float, typer.Option(
         callback=within(NOISE),
-        help="largest displacement (mm) allowed between base-reference sets")] = 0.05,
+        help="absolute upper bound (mm) of the displacement between base-reference sets "
+             "(the limit is what their noise explains at 99.9 %, at most this)")] = 0.5,
     names: Annotated[str | None, typer.Option(
         help="which name fields are the pose and the target, e.g. 'collection,group' "
              "(SA: Collection = pose, Group = target) or 'group,point'")] = None,
@@ -72,7 +72,7 @@ def import_(
                                            max_drift=max_drift, assign=assign,
                                            duplicates=duplicates, names=names,
                                            assign_tolerance=assign_tolerance)
-    tables.write_table(table, output)
+    tables.write_table(table, output, notes=report.table_notes())
     for line in report.summary():
         err.print(line, markup=False, soft_wrap=True)
 
@@ -85,8 +85,16 @@ def noise(
     tracker_position: Annotated[str | None, typer.Option(
         help="X,Y,Z of the tracker in the file's frame, mm (default: the frame's origin, "
              "right for exports in the instrument frame)")] = None,
+    fmt: Annotated[str, typer.Option("--format", help="auto, generic or sa (as import)")
+                   ] = "auto",
     units: Annotated[str | None, typer.Option(
         help="length unit of the file: mm, m or in (default: as import)")] = None,
+    columns: Annotated[str | None, typer.Option(
+        help="fields of a headerless export, e.g. 'Collection,Group,Point,X,Y,Z' (as "
+             "import)")] = None,
+    names: Annotated[str | None, typer.Option(
+        help="which name fields are the pose and the target (as import; the names do not "
+             "matter here)")] = None,
     as_json: Annotated[bool, typer.Option("--json", help="write JSON")] = False,
     output: OutOpt = None,
 ) -> None:
@@ -100,8 +108,5 @@ def noise(
     with option_value("--tracker-position"):
         origin = [0.0, 0.0, 0.0] if tracker_position is None else \
             [COORDINATE.check(v, "--tracker-position") for v in parse_position(tracker_position)]
-    try:
-        rep = read_static(static, origin, units)
-    except PrrucalError as exc:
-        raise exc.located(static) from None
+    rep = read_static(static, origin, units, fmt, columns, names)
     write_report(output, as_json, rep, lambda r: r.to_json(), lambda r: r.summary())

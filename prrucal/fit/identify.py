@@ -521,17 +521,23 @@ def identify(robot: Robot, meas: Measurements, kind: str = "complete", solver: s
              weights: Weights | None = None, tolerance: Sizes = TOLERANCE,
              prior: Sizes | None = None, actuator_noise: float | None = None,
              fix: Sequence[str] = (), held_tolerance: Sizes | None = None) -> Result:
-    """Iterate FK → linearize → solve → update until the step is negligible (README: "The model").
+    """Identify the geometric errors as ``prrucal identify`` does (its defaults; for its
+    prior pass ``prior=default_prior(robot)``): FK → linearize → solve → update until the
+    step is negligible. ``kind``: ``complete`` or ``u-ignored``; ``solver``: ``tls``/``ls``.
 
     The estimated set is the structurally identifiable one (plus REG.*), less the parameters
-    ``fix`` names (glob patterns), held at nominal. With ``outliers``,
-    gross errors of the nominal residuals are screened out, then a robust start (least
-    squares truncated to the well-determined directions) finds the outliers. Then rounds:
-    iterate to convergence, re-test every measured point, until the point set is stable.
-    The result is always the state fitted to its final point set; ``converged`` says whether
-    the steps became negligible and the point set settled. ``held_tolerance``: the held
-    parameters' tolerance for the bias bounds (default: robot.yaml ``tolerances``, else the
-    prior, else MANUFACTURING).
+    ``fix`` names (glob patterns), held at nominal. With ``outliers``, gross errors of the
+    nominal residuals are screened out, then a robust start (least squares truncated to the
+    well-determined directions) finds the outliers; rounds re-test every point until the
+    point set is stable. ``converged``: the steps became negligible and the point set
+    settled. Points the measurement table flags (``off-shape``) are left out of the robust
+    start and re-tested with the others. ``held_tolerance``: the held parameters' tolerance
+    for the bias bounds (default: robot.yaml ``tolerances``, else the prior, else
+    MANUFACTURING).
+
+    :returns: a ``Result``: ``.model`` (calibrated), ``.registration``, ``.status`` and
+        ``.std_errors`` by name (mm, rad), ``.covariance`` over ``.estimated``, residual
+        ``.before``/``.after`` (mm), ``.converged``; for :func:`save_calibration`.
     """
     if solver not in SOLVERS:
         raise PrrucalError(f"unknown solver '{solver}' (choose tls or ls)")
@@ -566,6 +572,8 @@ def identify(robot: Robot, meas: Measurements, kind: str = "complete", solver: s
     if outliers:
         screened = mask.copy()
         screened[mask] = ~gross(np.linalg.norm(st.r[mask], axis=1))
+        if meas.flagged is not None:  # flagged off-shape at import: re-tested after the start
+            screened &= ~meas.flagged
         st, iterations, _, _ = pb.converge(st, screened, sel, robust=True)
         mask = pb.inliers(st, sel)
     for rnd in range(MAX_ROUNDS):

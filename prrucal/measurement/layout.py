@@ -39,6 +39,7 @@ import numpy as np
 import pandas as pd
 
 from ..errors import PrrucalError
+from ..io import DECIMAL_NUMBER
 from ..model.robot import base_set
 from ..numbers import COORDINATE
 from .assign import Points
@@ -62,7 +63,7 @@ from .tables import (
     row_lines,
 )
 from .units import UNITS, unit_scale
-from .vendor import is_reflector, iso_times, read_header
+from .vendor import U95_COLUMNS, is_reflector, iso_times, read_header
 
 TRACKER_COLUMNS = ["pose_id", "target", "x", "y", "z"]
 FORMATS = ("auto", "generic", "sa")
@@ -182,7 +183,8 @@ def map_names(names: Sequence[tuple[str, ...]], lines: Sequence[int], path: str,
             raise PrrucalError(f"empty {labels[j]}", path, line, columns[j])
         if len(fields) == 1:
             shown = fields[0]
-            pair = _split_name(shown, single) or _base_name(shown)
+            number = DECIMAL_NUMBER.fullmatch(shown) is not None  # never split at its point
+            pair = None if number else _split_name(shown, single) or _base_name(shown)
         elif base_set(fields[-2]) is not None or grouped is None:
             shown, pair = "", (fields[-2], fields[-1])
         else:
@@ -288,8 +290,10 @@ def _times(tails: Sequence[Sequence[str]], path: str, lines: Sequence[int]) -> l
 
 
 def _named(reading: Reading, names: Sequence[tuple[str, ...]], path: str,
-           pattern: str | None, columns: Sequence[int | None]) -> Reading:
-    """``reading`` with poses and targets from ``names`` (or the error that gives none)."""
+           pattern: str | None, columns: Sequence[int | None],
+           known: Collection[str] = ()) -> Reading:
+    """``reading`` with poses and targets from ``names`` (or the error that gives none;
+    targets that are SA's running point numbers give none: assignment by position)."""
     if not names or not names[0]:
         reading.name_error = PrrucalError("the points have no names", path,
                                           reading.points.lines[0])
@@ -299,7 +303,23 @@ def _named(reading: Reading, names: Sequence[tuple[str, ...]], path: str,
                                                    pattern, columns)
     except PrrucalError as exc:
         reading.name_error = exc
+        return reading
+    if pattern is None and _numbered(reading.targets, known):
+        reading.poses = reading.targets = None
+        reading.name_error = PrrucalError("the targets are SA's point numbers, not names",
+                                          path, reading.points.lines[0])
     return reading
+
+
+def _numbered(targets: Sequence[str], known: Collection[str]) -> bool:
+    """Are the target names SA's point numbers (integers counting up on at least half of
+    the rows, not all robot.yaml's names)?"""
+    if len(targets) < MIN_NUMBERED or not all(t.isdigit() for t in targets):
+        return False
+    if known and set(targets) <= set(known):
+        return False
+    values = np.array([int(t) for t in targets], dtype=float)
+    return bool((np.diff(values) == 1).sum() >= len(values) / 2)
 
 
 def _source(names: Sequence[tuple[str, ...]]) -> list[str]:
@@ -333,7 +353,7 @@ def _headerless(lines: list[str], path: str, pattern: str | None, columns: str |
             cols = {"pose_id": pair[0] + 1 if k > 1 else 1, "target": pair[-1] + 1 if k else 1,
                     "x": k + 1, "y": k + 2, "z": k + 3}
             out.append(_named(Reading(label, option, points, None, None, columns=cols),
-                              fields, path, pattern, [j + 1 for j in pair]))
+                              fields, path, pattern, [j + 1 for j in pair], known))
     return out
 
 
@@ -356,21 +376,19 @@ def _headed(path: str, text: str, pattern: str | None, names_opt: str | None
     text, header, unit = _canonical_text(text, path)
     sig = _sigma_headers(header)
     folded = [h.casefold() for h in header]
-    numeric = [*sig, *(c for c in ("u95", *ENVIRONMENT_COLUMNS) if c in folded)]
+    numeric = [*sig, *(c for c in (*U95_COLUMNS, *ENVIRONMENT_COLUMNS) if c in folded)]
     raw = read_table(path, ["x", "y", "z"], ["x", "y", "z"], text=text, skip_prefix="//",
                      optional_numeric=numeric, allow_empty=lambda row, col: col in numeric)
-    raw = _checked_sigmas(raw, [*sig, *(["u95"] if "u95" in raw.columns else [])], path)
+    raw = _checked_sigmas(raw, [*sig, *(c for c in U95_COLUMNS if c in raw.columns)], path)
     for c in raw.columns:
         if str(c).casefold() == "target" and is_reflector(raw[c].astype(str).tolist()):
             raw = raw.rename(columns={c: "reflector"})
     names = {str(c).casefold(): str(c) for c in raw.columns}
-    points = _points(raw, sig, path)
+    points, notes = _points(raw, sig, path)
     base = Reading("the header row's columns", "--format generic", points, None, None,
                    header_line=raw.attrs.get("header_line"),
                    columns={c: column_number(raw, names[c]) for c in ("x", "y", "z")})
-    if "u95" in names and not sig:
-        base.notes.append("U(95) expanded uncertainties read as 1-sigma sx,sy,sz = U/2 "
-                          "(k = 2, GUM)")
+    base.notes += notes
     if {"pose_id", "target"} <= set(names):
         if pattern is not None:
             raise PrrucalError("a pose/target pattern applies to SpatialAnalyzer exports and "
@@ -430,23 +448,62 @@ def _no_empty(raw: pd.DataFrame, column: str, path: str) -> None:
                            column_number(raw, column))
 
 
-def _points(raw: pd.DataFrame, sig: Sequence[str], path: str) -> Points:
-    """Coordinates and carried columns of a headed table: ``sx,sy,sz`` (U(95)/2 where only
-    the expanded uncertainty is given), ISO time stamps, the environment, the rest as text."""
+def _points(raw: pd.DataFrame, sig: Sequence[str], path: str) -> tuple[Points, list[str]]:
+    """Coordinates and carried columns of a headed table: ``sx,sy,sz`` (U(95)/2 per axis,
+    or of the one U(95), where only expanded uncertainties are given), ISO time stamps (an
+    unreadable time column is left out, with a note), the environment, the rest as text;
+    and the notes on how they were read."""
     lines = row_lines(raw)
     extra = raw.drop(columns=["x", "y", "z", *sig])
+    notes = []
+    per_axis = all(c in raw.columns for c in U95_COLUMNS[1:])
     if sig:
         extra[list(SIGMA_COLUMNS)] = raw[list(sig)].to_numpy(dtype=float)
-    elif "u95" in raw.columns:
-        half = raw["u95"].to_numpy(dtype=float) / 2.0
-        extra[list(SIGMA_COLUMNS)] = np.column_stack([half, half, half])
-    extra = extra.drop(columns=[c for c in ("u95",) if c in extra.columns])
+    elif per_axis or "u95" in raw.columns:
+        cols = list(U95_COLUMNS[1:]) if per_axis else ["u95"] * 3
+        extra[list(SIGMA_COLUMNS)] = raw[cols].to_numpy(dtype=float) / 2.0
+        notes.append(f"U(95) expanded uncertainties {'per axis ' if per_axis else ''}read as "
+                     "1-sigma sx,sy,sz = U/2 (k = 2, GUM)")
+    extra = extra.drop(columns=[c for c in U95_COLUMNS if c in extra.columns])
     if "time" in extra.columns:
-        extra["time"] = iso_times(extra["time"].astype(str).tolist(), path, lines,
-                                  column_number(raw, "time"))[0]
+        try:
+            extra["time"] = iso_times(extra["time"].astype(str).tolist(), path, lines,
+                                      column_number(raw, "time"))[0]
+        except PrrucalError as exc:
+            extra = extra.drop(columns=["time"])
+            notes.append(f"time column left out: {exc}")
     extra.attrs = {"path": path}
     return Points(raw[["x", "y", "z"]].to_numpy(dtype=float), list(lines),
-                  [""] * len(raw), extra.reset_index(drop=True))
+                  [""] * len(raw), extra.reset_index(drop=True)), notes
+
+
+MIN_NUMBERED = 3
+"""Rows from which a column of consecutive integers is taken for point numbers."""
+
+
+def numbered_axes(xyz: np.ndarray) -> list[int]:
+    """The coordinates (0, 1, 2) of (M,3) that are point numbers, not lengths: integers
+    that step by +1 from one row to the next on at least half of the rows (SA numbers its
+    points 1, 2, 3…, restarting per group)."""
+    if len(xyz) < MIN_NUMBERED:
+        return []
+    whole = np.all(xyz == np.round(xyz), axis=0)
+    steps = (np.diff(xyz, axis=0) == 1).sum(axis=0)
+    return [a for a in range(3) if whole[a] and steps[a] >= len(xyz) / 2]
+
+
+def _no_point_numbers(found: list[Reading], path: str) -> list[Reading]:
+    """The headerless readings in which no coordinate is a column of point numbers (a header
+    row names its columns); none: an error."""
+    kept = [r for r in found if not numbered_axes(r.points.xyz)]
+    if kept or not found:
+        return kept
+    r = found[0]
+    axis = "XYZ"[numbered_axes(r.points.xyz)[0]]
+    raise PrrucalError(f"read as {r.label}, {axis} would be a column of consecutive integers "
+                       "(point numbers), not a coordinate: the points have one more name "
+                       "field (give --columns with it, e.g. --columns Point,X,Y,Z)", path,
+                       r.points.lines[0])
 
 
 def _within_reach(points: Points, path: str, unit: str) -> None:
@@ -483,7 +540,9 @@ def readings(path: str, text: str, fmt: str = "auto", units: str | None = None,
         if fmt == "generic" and spaced is None:
             raise PrrucalError("no header row: this looks like a SpatialAnalyzer export (use "
                                "--format sa or auto)", path, first_content_line(lines, "//") + 1)
-        out, header_unit = _headerless(lines, path, pattern, columns, notes, known, names), None
+        out = _no_point_numbers(_headerless(lines, path, pattern, columns, notes, known, names),
+                                path)
+        header_unit = None
     else:
         if columns is not None:
             raise PrrucalError("--columns applies to exports without a header row; this file "

@@ -525,7 +525,12 @@ def plan_poses(robot: Robot, count: int | None, validation: int = 0, kind: str =
                noise: Noise | None = None, accuracy: float | None = None, repeat: int = 0,
                prior: idf.Sizes | str | None = "robot", base_noise: float | None = None,
                ) -> tuple[pd.DataFrame, PlanReport]:
-    """:func:`plan_table` with the table as a pandas DataFrame."""
+    """``prrucal plan``'s poses: ``count`` calibration poses (or the fewest that reach
+    ``accuracy`` mm), ``validation`` held-out ones, ``repeat`` visits; the tracker sees them.
+
+    :returns: (poses, report): ``pose_id,z,alpha,beta,set,targets`` (mm, degrees) as a
+        DataFrame, and a ``PlanReport`` (predicted held-out RMS in mm, condition, …).
+    """
     table, report = plan_table(robot, count, validation, kind, seed, progress, pool,
                                registration, criterion, noise, accuracy, repeat, prior,
                                base_noise)
