@@ -18,7 +18,7 @@ from helpers_cli import error_line, ok, run
 
 from prrucal.deliver import report as rp
 from prrucal.deliver import report_parameters
-from prrucal.fit.calibration import load_calibration
+from prrucal.fit.calibration import drift_fields, load_calibration
 from prrucal.model.robot import load_robot
 
 PLOTS = ("plot-residuals", "plot-histograms", "plot-workspace", "plot-parameters")
@@ -399,8 +399,9 @@ def section(html_text: str, start: str, end: str = "</section>") -> str:
     return html_text[html_text.index(start):].split(end)[0]
 
 
-DRIFT = {"sets": 2, "displacement_mm": 0.0123, "at": "A2", "limit_mm": 0.0456,
-         "max_drift_mm": 0.1, "test": "noise at 99.9 %", "passed": True}
+DRIFT = {"sets": 2, "displacement_mm": 0.0123, "at": "BR2", "limit_mm": 0.0456,
+         "max_drift_mm": 0.1, "test": "noise at 99.9 %", "passed": True,
+         "between": ["base", "base-end"]}
 
 
 def test_acceptance_verdict_drift_and_coverage_open_the_report(demo, tmp_path):
@@ -434,8 +435,11 @@ def test_acceptance_verdict_drift_and_coverage_open_the_report(demo, tmp_path):
         assert f'data-value="{limit!r}">{limit:.4f}<' in verdict
         assert f'data-value="{value!r}">{value:.4f}<' in verdict
     words = " ".join(parse(tmp_path / "r.html").text)
-    assert ("2 base-reference sets compared: largest displacement 0.0123 mm at A2, limit "
-            "0.0456 mm (noise at 99.9 %)") in words and "passed" in words
+    assert ("2 base-reference sets compared (base and base-end): largest displacement 0.0123 "
+            "mm at BR2, limit 0.0456 mm (noise at 99.9 %)") in words and "passed" in words
+    hostile = dict(DRIFT, test="x" * 500, extra={"a": 1}, between=[{"a": 1}])
+    assert drift_fields(hostile) == {k: v for k, v in DRIFT.items()
+                                                  if k not in ("test", "between")}
     assert "the grid covers 100 % of the robot's limits" in words
     assert "20 of 20 poses of this file inside the grid" in words
     assert 'id="plot-coverage"' in text

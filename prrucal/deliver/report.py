@@ -249,7 +249,10 @@ def drift_text(note: Any) -> str:
     where = f" at {note['at']}" if note.get("at") else ""
     result = {True: "passed", False: "FAILED: the tracker or the base moved"}.get(
         note.get("passed"), "result not recorded")
-    return (f"{note.get('sets', '—')} base-reference sets compared: largest displacement "
+    between = note.get("between")
+    sets = (f" ({' and '.join(map(str, between))})" if isinstance(between, list) and between
+            else "")
+    return (f"{note.get('sets', '—')} base-reference sets compared{sets}: largest displacement "
             + (f"{shown:.4f} mm" if isinstance(shown, (int, float)) else "—") + where
             + f", limit {num(note.get('limit_mm'))} mm"
             + (f" ({note['test']})" if note.get("test") else "")
