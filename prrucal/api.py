@@ -40,6 +40,7 @@ if TYPE_CHECKING:
 
     from .fit.calibration import Calibration
     from .fit.identify import Result
+    from .measurement.tracker import ImportReport
     from .measurement.weights import Weights
 
     Table = pd.DataFrame | tables.Columns
@@ -184,17 +185,18 @@ def measurement_weights(robot: Robot, measurements: Measurements,
 def _record(result: Result, robot: Robot, measurements: str | Path | None,
             set_name: str | None) -> dict[str, Any]:
     """The calibration YAML's content, as ``identify -o`` makes it: the measurement file's
-    name, sha256 and environment (temperature, pressure, humidity), and the predicted
-    accuracy."""
+    name, sha256, environment (temperature, pressure, humidity) and drift note, and the
+    predicted accuracy."""
     from .deliver.compensate import file_sha256
     from .fit import calibration as cal
 
     predicted = cal.predicted_accuracy(result, robot)
     if measurements is None:
         return cal.to_dict(result, robot, "", None, set_name, predicted)
-    env = cal.environment(tables.measurement_columns(measurements))
+    table = tables.measurement_columns(measurements)
     return cal.to_dict(result, robot, Path(measurements).name, file_sha256(str(measurements)),
-                       set_name, predicted, env)
+                       set_name, predicted, cal.environment(table),
+                       drift=table.notes.get("drift"))
 
 
 def _calibration(result: Result, data: dict[str, Any], source: str) -> Calibration:
@@ -269,15 +271,20 @@ def write_tracker(rows: Table, path: str | Path | None) -> None:
 
 
 def write_measurements(table: Table, path: str | Path | None,
+                       report: ImportReport | None = None,
                        notes: dict[str, Any] | None = None) -> None:
     """Write a measurement table (as :func:`import_tracker` returns it) as ``prrucal import
-    -o`` does, with its note lines ``# prrucal KEY: JSON`` (e.g. the drift check's ``drift``).
+    -o`` does, with its note lines ``# prrucal KEY: JSON``: the import ``report``'s (the
+    drift check of repeated base references, ``drift``), the table's own (a DataFrame's
+    ``attrs["notes"]``, a table read from a file's
+    :attr:`~prrucal.measurement.tables.Columns.notes`) and ``notes``.
 
-    :param notes: notes to add to the table's own (a DataFrame's ``attrs["notes"]``, a
-        table read from a file's :attr:`~prrucal.measurement.tables.Columns.notes`).
+    Example: ``table, report = prrucal.import_tracker(...)``, then
+    ``prrucal.write_measurements(table, "measurements.csv", report)``.
     """
     own = table.notes if isinstance(table, tables.Columns) else table.attrs.get("notes", {})
-    tables.write_table(table, path, notes={**(own or {}), **(notes or {})})
+    found = {} if report is None else report.table_notes()
+    tables.write_table(table, path, notes={**(own or {}), **found, **(notes or {})})
 
 
 def write_compensation(robot: Robot, table: dict[str, Any], path: str | Path | None,

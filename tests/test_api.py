@@ -361,3 +361,31 @@ def test_write_compensation_refuses_unreachable_nodes_as_compensate(campaign, tm
     assert not (tmp_path / "c.yaml").exists()
     prrucal.write_compensation(robot, table, tmp_path / "c.csv", allow_unreachable=True)
     assert (tmp_path / "c.csv").read_text().startswith("index,")
+
+
+def test_with_a_drift_check_the_files_are_the_commands_too(campaign, tmp_path):
+    """Base references measured again at the end (``base-end``): write_measurements writes
+    the drift note import writes, and save_calibration carries it as identify -o does."""
+    folder, _ = campaign
+    rows = (folder / "tracker.csv").read_text().splitlines(keepends=True)
+    again = [r.replace("base,", "base-end,", 1) for r in rows if r.startswith("base,")]
+    (tmp_path / "tracker.csv").write_text("".join(rows + again))
+    for name in ("robot.yaml", "setpoints.csv"):
+        (tmp_path / name).write_bytes((folder / name).read_bytes())
+    robot = prrucal.load_robot(tmp_path / "robot.yaml")
+    table, report = prrucal.import_tracker(tmp_path / "tracker.csv",
+                                           tmp_path / "setpoints.csv", robot)
+    prrucal.write_measurements(table, tmp_path / "m.csv", report)
+    _cli(tmp_path, "import", "tracker.csv", "--setpoints", "setpoints.csv", "--robot",
+         "robot.yaml", "-o", "m-cli.csv")
+    ours = (tmp_path / "m.csv").read_text()
+    assert ours.startswith("# prrucal drift: ") and ours == (tmp_path / "m-cli.csv").read_text()
+    measured = prrucal.read_measurements(tmp_path / "m.csv", robot, set_name="calibration")
+    result = prrucal.identify_errors(robot, measured, prior=prrucal.default_prior(robot))
+    prrucal.save_calibration(result, robot, tmp_path / "cal.yaml", tmp_path / "m.csv",
+                             "calibration")
+    _cli(tmp_path, "identify", "--robot", "robot.yaml", "m.csv", "--set", "calibration", "-o",
+         "cal-cli.yaml")
+    text = (tmp_path / "cal.yaml").read_text()
+    assert re.search(r"^  drift: ", text, re.MULTILINE)  # measurements.drift
+    assert STAMP.sub("T", text) == STAMP.sub("T", (tmp_path / "cal-cli.yaml").read_text())
