@@ -24,6 +24,7 @@ from ..measurement.registration import Registration
 from ..model import kinematics as kin
 from ..model.error_model import REGISTRATION_NAMES
 from ..model.robot import Robot, canonical, content_sha256, differences
+from .base_parameters import BaseParameter
 from .limits import MAX_TRANSLATION, MAX_VARIANCE, PSD_TOL, deviation_limit, deviation_ok
 
 if TYPE_CHECKING:
@@ -170,6 +171,8 @@ def to_dict(result: Result, robot: Robot, measurements: str = "", sha256: str | 
         "correlations": [{"a": a, "b": b, "rho": round(rho, 6)}
                          for a, b, rho in result.correlations],
         "prior_check": _prior_check(result),
+        "base_parameters_note": BASE_NOTE,
+        "base_parameters": [base_parameter_row(b) for b in result.base_parameters],
         "covariance": {
             "note": COVARIANCE_NOTE, "names": list(result.estimated),
             "matrix": [[float(f"{v:.12g}") for v in row] for row in result.covariance],
@@ -191,6 +194,34 @@ def _prior_check(result: Result) -> dict[str, Any] | None:
             "pulls": {n: round(z, 3) for n, z in pc.beyond_3}, "warning": pc.warning()}
 
 
+def base_parameter_row(b: BaseParameter) -> dict[str, Any]:
+    """One ``base_parameters`` entry of the calibration YAML."""
+    return {"independent": b.independent,
+            "terms": [{"name": n, "beta": float(f"{beta:.12g}")} for n, beta in b.terms],
+            "value": b.value, "sigma": b.sigma, "bias_bound": b.bias_bound,
+            "unlisted": b.unlisted}
+
+
+def base_parameters(data: dict[str, Any]) -> list[BaseParameter]:
+    """A calibration's base parameters (its YAML data, e.g. ``Calibration.data``), for the
+    report; [] when it has none (made by an older prrucal)."""
+    out = []
+    for row in data.get("base_parameters") or []:
+        out.append(BaseParameter(str(row["independent"]),
+                                 [(str(t["name"]), float(t["beta"])) for t in row["terms"]],
+                                 float(row["value"]), float(row["sigma"]),
+                                 float(row["bias_bound"]), int(row.get("unlisted", 0))))
+    return out
+
+
+BASE_NOTE = (
+    "what the data determine, each as one independent parameter plus the sum of beta x "
+    "each listed dependent: value = deviation(independent) + sum(beta x deviation(name)), "
+    "with the parameter table's deviations (mm, deg; beta in the independent's unit per the "
+    "dependent's; held parameters are 0); sigma: its standard error from the data; "
+    "bias_bound: the unlisted terms (|beta| < 0.01 per mm or mrad) at the held tolerance, "
+    "plus what a prior moved it; the true value lies within value ± 3(sigma + bias_bound) "
+    "(docs/parameters.md: base parameters)")
 COMBINATION_TERMS = 8
 COMBINATION_MIN = 0.01
 """The YAML lists a combination's largest terms (at most 8, |coefficient| ≥ 0.01); the

@@ -44,6 +44,7 @@ from ..measurement.weights import Weights, covariances, pose_whitening, with_act
 from ..model import error_model as em
 from ..model import kinematics as kin
 from ..model.robot import Robot
+from . import base_parameters as bp
 from . import diagnostics as dg
 from . import limits as lim
 from .identifiability import (
@@ -634,6 +635,10 @@ def _result(pb: _Problem, st: _State, mask: np.ndarray, sel: np.ndarray, kind: s
             combination[names[k]] = [(sel_names[i], c) for i, c in confounded_with(C_data, j)]
     combos = combinations_r(triangular(pb.blocks(st, mask, np.concatenate([sel, rest]))),
                             sel, rest)
+    prior = _prior_terms(pb, st, sel, C_data / inflate, C)
+    base = _base_parameters(pb, st, mask, sel, held, C_data * np.outer(pb.scale[sel],
+                                                                       pb.scale[sel]),
+                            prior["prior_bias"])
     for j in held:
         status[names[j]] = "held"
     e = np.linalg.norm(st.r, axis=2)
@@ -665,7 +670,29 @@ def _result(pb: _Problem, st: _State, mask: np.ndarray, sel: np.ndarray, kind: s
         bias_bound=bias, held_tolerance=pb.held_tolerance,
         correlations=dg.correlations(C[np.ix_(par, par)],
                                      [n for n, p in zip(sel_names, par) if p]),
-        **_prior_terms(pb, st, sel, C_data / inflate, C))
+        base_parameters=base, **prior)
+
+
+def _base_parameters(pb: _Problem, st: _State, mask: np.ndarray, sel: np.ndarray,
+                     held: np.ndarray, C_data: np.ndarray, prior_bias: np.ndarray | None,
+                     ) -> list[bp.BaseParameter]:
+    """:func:`~prrucal.fit.base_parameters.base_parameters` of the fit: the whitened target
+    rows over the estimated parameters (pivoted) and the held ones; ``C_data`` over ``sel``
+    (mm, rad)."""
+    n_par = pb.n_target(sel)
+    est = sel[sel < pb.idx.size]
+
+    def R_of(cols: np.ndarray) -> np.ndarray:
+        return triangular(B[:, :-1] for B in pb.blocks(st, mask, cols, n_par))
+
+    piv, r = bp.pivot_order(R_of(est))
+    order = np.concatenate([est[piv], held])
+    where = np.searchsorted(sel, est[piv])  # sel is sorted: positions in the covariance
+    return bp.base_parameters(
+        R_of(order), r, [pb.names[k] for k in order], pb.is_angle[order],
+        st.model.deviation[pb.idx[order]], np.arange(order.size) < est.size,
+        C_data[np.ix_(where, where)], pb.held_tolerance.of(pb.is_angle[order]),
+        None if prior_bias is None else prior_bias[where])
 
 
 def _prior_terms(pb: _Problem, st: _State, sel: np.ndarray, C_data_s: np.ndarray,

@@ -92,6 +92,8 @@ class Result:
     prior_bias: np.ndarray | None = None
     """(k,) x̂ − x_d over ``estimated`` (mm, rad): what the prior holds the estimate from
     the data-only one (:func:`prrucal.fit.diagnostics.prior_bias`)."""
+    base_parameters: list = field(default_factory=list)
+    """The :class:`~prrucal.fit.base_parameters.BaseParameter` list of the fit."""
     base_sigma: float | None = None
     """Unweighted fit with enough base references (identify.BASE_DOF_MIN): their own noise
     estimate per coordinate (mm), or robot.yaml ``base_reference_sigma`` when given;
