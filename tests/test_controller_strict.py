@@ -234,9 +234,11 @@ def test_parasitic_motion_within_the_stated_error(sample_robot, cal, table, yaml
     out = controller.interpolated_table(sample_robot, comp, poses)
     exact = kin.inverse(cal.model, zab[:, 0], *np.radians(zab[:, 1:]).T).coords
     exact = np.column_stack([exact[:, :2], np.degrees(exact[:, 5])])
-    error = np.abs(out[["x", "y", "gamma"]].to_numpy() - exact).max()
-    stated = table["interpolation"]["parasitic"]["max"]
-    assert error <= 2 * stated
+    error = np.abs(out[["x", "y", "gamma"]].to_numpy() - exact)
+    par = table["interpolation"]["parasitic"]
+    assert error[:, :2].max() <= 2 * par["length"]["max"]
+    assert error[:, 2].max() <= 2 * par["angle"]["max"]
+    stated = max(par["length"]["max"], par["angle"]["max"])
     nodes = co.grid_nodes(co.parse_grid(GRID))
     at_nodes = kin.inverse(cal.model, nodes[:, 0], *np.radians(nodes[:, 1:]).T).coords
     values = np.column_stack([at_nodes[:, :2], np.degrees(at_nodes[:, 5])])

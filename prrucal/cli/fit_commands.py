@@ -151,7 +151,7 @@ def identify(
     from ..deliver.compensate import file_sha256
     from ..fit import calibration as cal
     from ..fit import identify as ident
-    from ..fit.identifiability import MODELS, parse_sizes
+    from ..fit.identifiability import MODELS, parse_sizes, prior_option
     from ..io import write_text
     from ..measurement import tables
     from ..measurement.noise import noise_model, parse_tracker_noise
@@ -168,7 +168,7 @@ def identify(
     if actuator_noise is not None and not (0 < actuator_noise < float("inf")):
         raise PrrucalError(f"--actuator-noise must be a positive number (mm), not "
                            f"{actuator_noise:g}")
-    pri = _prior(prior, rb)
+    pri = prior_option(prior, rb)
     fixed = [] if fix is None else [p.strip() for p in fix.split(",") if p.strip()]
     if fix is not None and not fixed:
         raise PrrucalError("--fix needs at least one parameter name or pattern")
@@ -193,17 +193,6 @@ def identify(
     write_text(output, cal.dumps(res, rb, Path(measurements).name, file_sha256(measurements),
                                  subset, predicted, env))
     _print_identify(res, predicted)
-
-
-def _prior(text: str | None, rb: Any) -> Any:
-    """--prior: 'none', length=MM,angle=MRAD, or (absent) robot.yaml ``tolerances``."""
-    from ..fit.identifiability import default_prior, parse_sizes
-
-    if text is not None and text.strip().lower() == "none":
-        return None
-    if text is not None:
-        return parse_sizes(text, "--prior")
-    return default_prior(rb)
 
 
 def _print_identify(res: ident.Result, predicted: dict[str, Any]) -> None:

@@ -136,12 +136,16 @@ def study(
              "needs prrucal[distributed])")] = None,
     u_scale: Annotated[float, typer.Option(
         help="scale of the U-joint defects (1: ~0.08 mm and ~1 mrad)")] = 1.0,
+    prior: Annotated[str | None, typer.Option(
+        help="the fits' Gaussian prior, length=MM,angle=MRAD, or 'none' (default: "
+             "robot.yaml tolerances, as identify)")] = None,
     output: OutOpt = None,
 ) -> None:
     """Monte Carlo: complete vs u-ignored model.
 
     Virtual machines with and without U-joint defects, held-out errors of both models.
     """
+    from ..fit.identifiability import prior_option
     from ..io import check_output
     from ..measurement import tables
     from ..model.robot import sample_robot_path
@@ -157,7 +161,7 @@ def study(
         check_output(output)  # before the trials, not after
     rb = read_robot(robot or sample_robot_path())
     config = st.StudyConfig(trials=trials, seed=seed, poses=poses, noise=noise,
-                            u_scale=u_scale)
+                            u_scale=u_scale, prior=prior_option(prior, rb))
     with LazyProgress("trials") as progress:
         rows = st.run_study(rb, config, jobs, progress, scheduler)
     summary = st.summarise(rows)
@@ -167,8 +171,10 @@ def study(
 
 def study_table(summary: pd.DataFrame, config: Any) -> Table:
     """Rich table of the study summary (µm, %)."""
+    p = config.prior
+    prior = "no prior" if p is None else (f"prior {p.length:g} mm / {p.angle * 1e3:g} mrad")
     t = Table(title=f"held-out target error, {config.trials} trials × {config.poses} poses, "
-                    f"σ = {config.noise} mm, U defects × {config.u_scale:g}")
+                    f"σ = {config.noise} mm, U defects × {config.u_scale:g}, {prior}")
     for c in ("machine", "model", "before (µm)", "after (µm)", "improvement (%)"):
         t.add_column(c)
     for r in summary.itertuples():

@@ -393,15 +393,20 @@ def parasitic_error(grid: dict[str, np.ndarray], solutions: Solutions, zab: np.n
     """Error of the controller's parasitic x, y, γ at the check points ``zab``: nominal
     closed form + trilinear(calibrated − nominal at the nodes) − calibrated model.
 
-    ``rms``, ``max`` over x, y (mm) and gamma (deg) together, each in its unit, like the
-    offsets'; ``components``: max |e| of each."""
+    ``length``: ``rms``, ``max`` of x and y (mm); ``angle``: of gamma (deg); ``components``:
+    max |e| of each."""
     shape = tuple(grid[a].size for a in AXES)
     table = TableGrid(tuple(grid[a] for a in AXES), solutions.parasitic.reshape(*shape, 3))
     e = np.abs(table(zab) - at_points.parasitic)
     valid = np.isfinite(e).all(axis=1)
     if not valid.any():
-        return {"rms": None, "max": None, "components": None}
-    return {"rms": float(np.sqrt(np.mean(e[valid] ** 2))), "max": float(e[valid].max()),
+        return {"length": None, "angle": None, "components": None}
+
+    def stats(v: np.ndarray, unit: str) -> dict[str, Any]:
+        return {"rms": float(np.sqrt(np.mean(v**2))), "max": float(v.max()), "unit": unit}
+
+    return {"length": {**stats(e[valid, :2], "mm"), "of": "x, y"},
+            "angle": {**stats(e[valid, 2], "deg"), "of": "gamma"},
             "components": dict(zip(("x", "y", "gamma"), e[valid].max(axis=0).tolist(),
                                    strict=True)),
             "of": "parasitic x, y (mm), gamma (deg): nominal closed form + trilinear "
@@ -509,7 +514,9 @@ def summary_lines(table: dict[str, Any]) -> list[str]:
             "points between the nodes" if check["max"] is not None else
             "not checked (no point between reachable nodes)"))
         par = check.get("parasitic") or {}
-        if par.get("max") is not None:
-            lines.append(f"interpolation error of the parasitic x, y (mm), gamma (deg): max "
-                         f"{par['max']:.2g}, RMS {par['rms']:.2g}")
+        if par.get("length") is not None:
+            lines.append(f"interpolation error of the parasitic x, y: max "
+                         f"{par['length']['max']:.2g} mm, RMS {par['length']['rms']:.2g} mm; "
+                         f"gamma: max {par['angle']['max']:.2g}°, RMS "
+                         f"{par['angle']['rms']:.2g}°")
     return lines

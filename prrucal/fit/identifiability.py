@@ -265,6 +265,16 @@ def default_prior(robot: Robot) -> Sizes | None:
     return None if t is None else Sizes(t.length, t.angle)
 
 
+def prior_option(text: str | None, robot: Robot) -> Sizes | None:
+    """The prior of a ``--prior`` option: 'none', length=MM,angle=MRAD, or (absent)
+    :func:`default_prior` (robot.yaml ``tolerances``), as ``identify`` and ``study`` use."""
+    if text is not None and text.strip().lower() == "none":
+        return None
+    if text is not None:
+        return parse_sizes(text, "--prior")
+    return default_prior(robot)
+
+
 CHOLESKY_RCOND = 1e-6
 """A block whose Cholesky factor (columns scaled to unit norm) has σ_min/σ_max below this is
 factored by Householder instead: Cholesky QR twice is as accurate up to κ ≈ 1e7."""

@@ -24,7 +24,7 @@ from threadpoolctl import threadpool_limits
 from ..deliver.validate import predict_setpoints
 from ..errors import PrrucalError
 from ..fit import identify as ident
-from ..fit.identifiability import MODELS, reference_poses
+from ..fit.identifiability import MODELS, Sizes, reference_poses
 from ..measurement.registration import Registration, register_base
 from ..model import error_model as em
 from ..model import kinematics as kin
@@ -47,6 +47,9 @@ class StudyConfig:
     solver: str = "tls"
     u_scale: float = 1.0
     """Scale of the U-joint defects (1: ~0.08 mm and ~1 mrad)."""
+    prior: Sizes | None = None
+    """The identification's prior (``identify``'s default is robot.yaml ``tolerances``:
+    :func:`~prrucal.fit.identifiability.prior_option`); None: none."""
 
 
 def held_out_rms(model: kin.Model, reg: Registration, machine: sim.VirtualMachine,
@@ -82,7 +85,7 @@ def _trial(robot: Robot, config: StudyConfig, trial: int) -> list[dict]:
         meas = sim.measurements_of(robot, machine, d_cal, rng, config.noise)
         before_reg = register_base(robot, meas.base)
         for kind in MODELS:
-            res = ident.identify(robot, meas, kind, config.solver)
+            res = ident.identify(robot, meas, kind, config.solver, prior=config.prior)
             reg = before_reg or res.registration
             rows.append({
                 "trial": trial, "machine": machine_kind, "model": kind,
