@@ -53,4 +53,4 @@ def test_what_survives_absorption_grows_with_the_cube_of_the_tilt(sample_robot):
         A = J[:, [names.index(n) for n in keep]]
         left.append(np.sqrt(np.mean((a - A @ np.linalg.lstsq(A, a, rcond=None)[0]) ** 2)))
     slopes = np.log2(np.array(left[:-1]) / np.array(left[1:]))
-    assert np.all((2.6 < slopes) & (slopes < 3.4)), (left, slopes)
+    assert np.all((slopes > 2.6) & (slopes < 3.4)), (left, slopes)
