@@ -52,7 +52,7 @@ def test_an_output_that_is_an_input_is_refused_by_identity(folder, monkeypatch, 
     if not link.exists():
         link.symlink_to(target)
     before = snapshot(folder)
-    line = error_line(run(*args, "-o", link))
+    line = error_line(run(*args, "-o", link), code=2)
     assert "is the input file" in line and target in line
     assert snapshot(folder) == before
 
@@ -62,9 +62,9 @@ def test_a_hard_link_is_the_same_file_and_truth_is_checked_too(folder, monkeypat
     if not Path("hard-setpoints.csv").exists():
         os.link("setpoints.csv", "hard-setpoints.csv")
     before = snapshot(folder)
-    error_line(run("fk", "setpoints.csv", *R, "-o", "hard-setpoints.csv"))
+    error_line(run("fk", "setpoints.csv", *R, "-o", "hard-setpoints.csv"), code=2)
     line = error_line(run("simulate", "setpoints.csv", *R, "--truth", "robot.yaml",
-                          "-o", "x.csv"))
+                          "-o", "x.csv"), code=2)
     assert "robot.yaml" in line
     assert snapshot(folder) == before
 
@@ -135,7 +135,7 @@ def test_aliases_within_the_budget_still_work(tmp_path):
 @pytest.mark.parametrize(("value", "match"), [
     ("1" + "0" * 400, "out of range"), ("0x1F", "not a decimal"), ("0o17", "must be a number"),
     ("012", "not a decimal"), ("1_000.5", "not a decimal"), ("1:30", "not a decimal"),
-    ("1.0e+308", "within ±1e+06"), ("'250.0'", "must be a number"),
+    ("1.0e+308", "is outside"), ("'250.0'", "must be a number"),
 ])
 def test_robot_numbers_are_decimal_and_in_range(folder, tmp_path, value, match):
     text = (folder / "robot.yaml").read_text()
@@ -178,4 +178,4 @@ def test_a_sigma_below_a_nanometre_is_refused(folder, tmp_path):
     rows[5] = lines[6] + ",1e-200,0.01,0.01"
     (tmp_path / "m.csv").write_text("\n".join([header, *rows]) + "\n")
     line = error_line(run("identify", tmp_path / "m.csv", "-r", folder / "robot.yaml"))
-    assert ":7:" in line and "sx must be a positive 1-sigma" in line
+    assert ":7:" in line and "'sx': 1e-200 is outside 1e-06..10 mm" in line

@@ -6,8 +6,11 @@ line 1 unless preceded by blank or ``//`` lines) and never lets a csv/pandas/num
 Conventions shared by all tables:
 
 - the separator is detected from the header line: comma, semicolon or tab;
-- header names and cells are stripped of surrounding whitespace; required columns are matched
-  case-insensitively and renamed to their canonical spelling; extra columns are kept as text;
+- header names and cells are stripped of surrounding whitespace; the columns prrucal knows
+  (:data:`KNOWN_COLUMNS`, the required ones) are matched case-insensitively and renamed to
+  their canonical spelling (``SET`` is ``set``); extra columns are kept as text;
+- every number is finite and within its column's physical range (:data:`COLUMN_RANGES`,
+  the number policy of :mod:`prrucal.numbers`), refused with its cell named;
 - ``pose_id`` and ``target`` stay text (``007`` stays ``007``); a ``pose_id`` spelled ``base``
   or ``base-<tag>`` in any case is a reserved base-reference set and becomes lower case;
 - rows whose fields are all blank are skipped; trailing blank fields beyond the header and
@@ -23,7 +26,6 @@ from __future__ import annotations
 
 import csv
 import dataclasses
-import difflib
 import io as _io
 import math
 import re
@@ -37,14 +39,27 @@ import numpy as np
 from ..errors import PrrucalError
 from ..io import DECIMAL_NUMBER, atomic_write, read_text
 from ..model.robot import base_set
+from ..numbers import ANGLE, ANY_NUMBER, COORDINATE, NOISE, Range
+from .headers import (  # noqa: F401  (SIGMA_COLUMNS, KNOWN_COLUMNS: re-exported)
+    KNOWN_COLUMNS,
+    SIGMA_COLUMNS,
+    canonical_names,
+    match_required,
+    named_columns,
+)
 
 if TYPE_CHECKING:
     import pandas as pd
 
-SIGMA_COLUMNS = ("sx", "sy", "sz")
-"""Optional per-point 1-sigma columns (tracker frame, mm)."""
 STRING_COLUMNS = ("pose_id", "target")
 SEPARATORS = (",", ";", "\t")
+COLUMN_RANGES: dict[str, Range] = {
+    **dict.fromkeys(("d1", "d2", "d3", "x", "y", "z"), COORDINATE),
+    **dict.fromkeys(("alpha", "beta", "gamma"), ANGLE),
+    **dict.fromkeys(SIGMA_COLUMNS, NOISE),
+}
+"""The physical range of a numeric column (in the file's unit); any other numeric column
+holds a finite number within :data:`ANY_NUMBER`."""
 _NONFINITE = re.compile(r"[+-]?(?:nan|inf|infinity)", re.IGNORECASE)
 _DECIMAL_COMMA = re.compile(r"[+-]?\d*,\d+")
 
@@ -257,21 +272,6 @@ def _csv_records(lines: list[str], start: int, sep: str, path: str,
     return records
 
 
-def _check_header(raw: _Raw, path: str) -> list[int]:
-    """Indices of named header columns; errors on duplicate names."""
-    seen: dict[str, int] = {}
-    named = []
-    for j, name in enumerate(raw.header):
-        if not name:
-            continue
-        if name in seen:
-            raise PrrucalError(f"duplicate column '{name}' (also column {seen[name] + 1})",
-                               path, raw.header_line, j + 1)
-        seen[name] = j
-        named.append(j)
-    return named
-
-
 def _fit_row(row: list[str], raw: _Raw, named: set[int], line: int, path: str) -> list[str]:
     """The row with exactly one field per header column, or a field-count error."""
     n = len(raw.header)
@@ -290,44 +290,6 @@ def _fit_row(row: list[str], raw: _Raw, named: set[int], line: int, path: str) -
     return [f.strip() for f in row]
 
 
-def _match_required(raw: _Raw, named: list[int], required: Sequence[str],
-                    path: str) -> dict[int, str]:
-    """Map header index → canonical name for the required columns (case-insensitive)."""
-    found: dict[int, str] = {}
-    missing = []
-    for name in required:
-        hits = [j for j in named if raw.header[j].casefold() == name.casefold()]
-        if len(hits) > 1:
-            raise PrrucalError(f"duplicate column '{name}' (columns {hits[0] + 1} and "
-                               f"{hits[1] + 1})", path, raw.header_line, hits[1] + 1)
-        if hits:
-            found[hits[0]] = name
-        else:
-            missing.append(name)
-    if missing:
-        _raise_missing(raw, [j for j in named if j not in found], missing, path)
-    return found
-
-
-def _raise_missing(raw: _Raw, spare: list[int], missing: list[str], path: str) -> None:
-    """Error for missing columns, suggesting a misspelled present column if one is close."""
-    spare_names = {raw.header[j].casefold(): j for j in spare}
-    for name in missing:
-        close = difflib.get_close_matches(name.casefold(), list(spare_names), n=1, cutoff=0.6)
-        if close:
-            j = spare_names[close[0]]
-            raise PrrucalError(f"missing column '{name}' (found '{raw.header[j]}' — "
-                               f"misspelled?)", path, raw.header_line, j + 1)
-    names = ", ".join(f"'{m}'" for m in missing)
-    present = ", ".join(h for h in raw.header if h) or "none"
-    hint = ""
-    if len([h for h in raw.header if h]) == 1:
-        hint = "; separate columns with commas, semicolons or tabs"
-    plural = "s" if len(missing) > 1 else ""
-    raise PrrucalError(f"missing column{plural} {names} (found: {present}){hint}", path,
-                       raw.header_line)
-
-
 def _bad_number(text: str, name: str) -> str:
     """Why ``text`` is not acceptable in numeric column ``name``."""
     if _NONFINITE.fullmatch(text):
@@ -339,6 +301,18 @@ def _bad_number(text: str, name: str) -> str:
 
 
 def _numbers(values: list[str], name: str, column: int, ctx: _Context) -> np.ndarray:
+    """Floats of one column's cells within the column's range (:data:`COLUMN_RANGES`);
+    located errors for empty, non-numeric, non-finite or out-of-range cells."""
+    out = _floats(values, name, column, ctx)
+    allowed = COLUMN_RANGES.get(name, ANY_NUMBER)
+    bad = allowed.first_bad(out)
+    if bad is not None:
+        raise PrrucalError(f"'{name}': {allowed.problem(float(out[bad]))}", ctx.path,
+                           ctx.lines[bad], column)
+    return out
+
+
+def _floats(values: list[str], name: str, column: int, ctx: _Context) -> np.ndarray:
     """Floats of one column's cells; located errors for empty/non-numeric/non-finite cells."""
     empty = [i for i, text in enumerate(values) if not text] if "" in values else []
     fast = _fast_numbers([v for v in values if v] if empty else values)
@@ -427,9 +401,10 @@ def read_columns(
     """
     path = str(path)
     raw = _split(read_text(path) if text is None else text, path, skip_prefix)
-    named = _check_header(raw, path)
-    canonical = _match_required(raw, named, required, path)
-    names = [canonical.get(j, raw.header[j]) for j in range(len(raw.header))]
+    named = named_columns(raw.header, raw.header_line, path)
+    canonical = match_required(raw.header, raw.header_line, named, required, path)
+    names = canonical_names(raw.header, raw.header_line, named, canonical, optional_numeric,
+                            path)
     if not raw.lines:
         raise PrrucalError("no data rows (the file has only a header)", path, raw.header_line)
     named_set = set(named)
@@ -564,10 +539,11 @@ def read_measurements(path: str | Path) -> pd.DataFrame:
 
 
 def _cells(values: Any, float_format: str) -> list[str]:
-    """Text of a column's cells: floats formatted, NaN/None empty."""
+    """Text of a column's cells: floats formatted, NaN/None empty; a non-finite float is
+    never written (empty: no value)."""
     array = np.asarray(values)
     if array.dtype.kind == "f":
-        return ["" if math.isnan(v) else float_format % v for v in array.tolist()]
+        return [float_format % v if math.isfinite(v) else "" for v in array.tolist()]
     return ["" if v is None or (isinstance(v, float) and math.isnan(v)) else str(v)
             for v in array.tolist()]
 
