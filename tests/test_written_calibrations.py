@@ -5,6 +5,8 @@ reads it with the same loader)."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -99,3 +101,13 @@ def test_every_written_calibration_is_read(robot, pose_sets, tmp_path):
         path.write_text(dump_yaml(data))
         _readers(robot, cal.load_calibration(path, robot), meas)
     assert written >= 0.9 * FITS, (written, refused)
+
+
+def test_check_says_when_there_is_no_prior(robot):
+    """Without robot.yaml tolerances, check says that identify fits without a prior (and
+    how to give one); with them it says nothing of it."""
+    from prrucal.plan.check import check
+
+    bare = dataclasses.replace(robot, tolerances=None)
+    assert any("no 'tolerances'" in n and "minimum norm" in n for n in check(bare).notes)
+    assert not any("tolerances" in n for n in check(robot).notes)
