@@ -50,7 +50,8 @@ def identify_report(res: ident.Result) -> Table:
         t.add_row("prior (MAP)", f"σ {res.prior.length:g} mm / {res.prior.angle * 1e3:g} mrad "
                   f"about nominal; prior χ² {pc.chi2:.1f} (expected {pc.expected:.1f})")
     else:
-        t.add_row("prior", "none (unregularised: combinations may take any value)")
+        t.add_row("prior", "none: the combinations the poses barely determine are left at "
+                  "nominal (minimum norm)")
     t.add_row("condition number (scaled)", f"{res.condition:.3g}")
     reg = res.registration
     t.add_row("registration", "identified with the parameters (fewer than 3 usable base "
@@ -64,7 +65,9 @@ def identify_report(res: ident.Result) -> Table:
     t.add_row("noise model", res.noise)
     t.add_row("residual RMS / max before", f"{res.before.rms:.4f} / {res.before.max:.4f} mm")
     t.add_row("residual RMS / max after", f"{res.after.rms:.4f} / {res.after.max:.4f} mm")
-    t.add_row("noise estimate σ", f"{res.sigma:.4f} mm per coordinate")
+    t.add_row("noise estimate σ", f"{res.sigma:.4f} mm per coordinate" + (
+        "" if res.base_sigma is None else
+        f" (targets); base references {res.base_sigma:.4f} mm"))
     if res.chi2_dof is not None:
         t.add_row("χ²/dof (whitened)", f"{res.chi2_dof:.3f}")
     t.add_row("converged", f"{'yes' if res.converged else 'NO'}: {res.stop_reason} "

@@ -3,6 +3,10 @@
 - ``identifiability``: which parameters a pose set determines, and what absorbs the others
 - ``pivoted_qr``: column-pivoted QR in numpy (the order in which columns are determined)
 - ``identify``: the iterative identification (TLS or LS), outliers, convergence
+- ``steps``: one solver step (TLS, LS, truncated, minimum norm) and a prior-less covariance
+- ``base_noise``: variance components, the base references' noise in an unweighted fit
+- ``limits``: what a calibration may hold, for the writer and every reader
+- ``base_parameters``: what the data determine, as independent + Σ β·dependent
 - ``result``: what an identification returns (estimate, statuses, statistics)
 - ``diagnostics``: bias bounds, correlations, the prior check, a divergence's cause
 - ``uncertainty``: first-order propagation of the covariance to poses and setpoints

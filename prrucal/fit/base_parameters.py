@@ -18,6 +18,7 @@ prior, what the prior moved it (|aᵀ·prior bias|).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -84,3 +85,21 @@ def base_parameters(R: np.ndarray, r: int, names: list[str], is_angle: np.ndarra
                                                   * file[i]),
             bound * float(file[i]), int(rest.size)))
     return out
+
+
+def of_fit(R_of: Callable[[np.ndarray], np.ndarray], sel: np.ndarray, held: np.ndarray,
+           names: list[str], is_angle: np.ndarray, deviation: np.ndarray,
+           tolerance: np.ndarray, C_data: np.ndarray, prior_bias: np.ndarray | None,
+           ) -> list[BaseParameter]:
+    """:func:`base_parameters` of a fit: ``R_of(cols)`` is the R of its whitened target rows
+    over the unknowns ``cols``; ``sel`` the estimated unknowns (sorted; parameters, then
+    REG.*), ``held`` the held parameters; ``names``, ``is_angle``, ``deviation``,
+    ``tolerance`` per parameter; ``C_data`` (mm, rad) and ``prior_bias`` over ``sel``."""
+    est = sel[sel < len(is_angle)]
+    piv, r = pivot_order(R_of(est))
+    order = np.concatenate([est[piv], held])
+    where = np.searchsorted(sel, est[piv])  # positions in the covariance
+    return base_parameters(
+        R_of(order), r, [names[k] for k in order], is_angle[order], deviation[order],
+        np.arange(order.size) < est.size, C_data[np.ix_(where, where)], tolerance[order],
+        None if prior_bias is None else prior_bias[where])

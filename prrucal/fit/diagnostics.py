@@ -19,10 +19,14 @@ from __future__ import annotations
 import fnmatch
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..errors import PrrucalError
+
+if TYPE_CHECKING:
+    from ..measurement.measurements import Measurements
 
 CORRELATION_MIN = 0.9
 """Correlations listed: |ρ| above this."""
@@ -169,3 +173,18 @@ def combination_table(C: np.ndarray, names: Sequence[str], is_angle: np.ndarray,
         out.append((name, [(float(c[k]), names[k]) for k in order],
                     float(a[j] @ deviation / u[j]), float(sigma[j] / u[j])))
     return out
+
+
+def max_rank(meas: Measurements) -> int:
+    """Most independent equations the poses can give: ≤ 6 per pose, ≤ 3 per point."""
+    return int(np.minimum(6, 3 * meas.mask.sum(axis=1)).sum())
+
+
+def needed_poses(n_unknowns: int, meas: Measurements, rank: int) -> str:
+    per_pose = min(6, 3 * int(meas.mask.sum(axis=1).max()))
+    have = meas.n_poses
+    need = max(int(np.ceil(n_unknowns / per_pose)) - have, int(np.ceil((n_unknowns - rank)
+                                                                      / per_pose)), 1)
+    return (f"the {have} poses determine only {rank} of {n_unknowns} identifiable parameter "
+            f"combinations; add at least {need} more poses spread over the workspace "
+            f"(z, α and β all varied; see 'prrucal plan')")

@@ -15,9 +15,8 @@ given,
   uncertainty; exactly measured references fix the registration;
 - ``prior`` (MAP): a row (δε_k − 0)/σ_prior per estimated parameter.
 
-Unweighted fits estimate the noise of targets and of base references separately (variance
-components) when the references' own scatter has 3M − 6 ≥ BASE_DOF_MIN degrees of freedom
-(four references, or repeated sets); with fewer (three references: 3), one σ̂ over both.
+Unweighted fits weigh targets and base references by separate σ̂ when the references have
+the degrees of freedom, else by one (variance components: :mod:`prrucal.fit.base_noise`).
 Statuses, bias bounds, correlations and the prior check: :mod:`prrucal.fit.diagnostics`.
 """
 
@@ -46,7 +45,7 @@ from ..model import kinematics as kin
 from ..model.robot import Robot
 from . import base_parameters as bp
 from . import diagnostics as dg
-from . import limits as lim
+from .base_noise import BaseNoise
 from .identifiability import (
     CHUNK_ROWS,
     DATA_RANK_TOL,
@@ -64,10 +63,16 @@ from .identifiability import (
     triangular,
 )
 from .result import MANUFACTURING, Fit, Result
+from .steps import (
+    ROBUST_SV,
+    SOLVERS,
+    capped_inverse,
+    min_norm_step,
+    solve_step,
+    truncated_lstsq,
+    weak_directions,
+)
 
-SOLVERS = ("tls", "ls")
-ROBUST_SV = 1e-2
-"""Robust start: singular values below this fraction of the largest are truncated."""
 STEP_TOL = 1e-6
 """Iteration stops when the largest scaled step is below this (1 nm / 1 nrad), ..."""
 STEP_FRACTION = 0.01
@@ -75,8 +80,6 @@ STEP_FRACTION = 0.01
 STEP_NEGLIGIBLE = 1e-3
 """... or every step below this fraction of its standard error (the next is not worth an FK)."""
 MAX_ITER = 25
-TLS_MARGIN = 0.1
-"""TLS weighting: the data column is scaled to at most this fraction of σ_min(Φ_s)."""
 MAX_ROUNDS = 6
 """Rounds of (iterate to convergence, re-test the outliers)."""
 OUTLIER_SIGMAS = 10.0
@@ -91,39 +94,6 @@ outlier."""
 CHI3_MEDIAN = 1.5382
 BASE_SIGMA_MIN = 1e-9
 """Base references fitting better than this (mm) are exact: they fix the registration."""
-BASE_DOF_MIN = 6
-"""An unweighted fit estimates the base references' σ̂ apart from the targets' when their
-scatter has at least this many degrees of freedom (four references, or repeated sets);
-below, it pools one σ̂ over both."""
-
-
-def solve_step(R: np.ndarray, solver: str) -> np.ndarray:
-    """Scaled step δ with Φ_s·δ ≈ r: (generalised) total least squares, or least squares, both
-    from the R of [Φ_s | r] (n + 1 columns, :func:`~prrucal.fit.identifiability.triangular`).
-
-    TLS: with v the last right singular vector of [Φ_s | w·r], δ = −v[:n] / (w·v[n]).
-    w = 1 is plain TLS; when ‖r‖ exceeds TLS_MARGIN times the smallest
-    singular value of Φ_s that problem is ill posed or nearly so, so the data column is
-    down-weighted to w = TLS_MARGIN·σ_min / ‖r‖. Either way the iteration stops where
-    r ⟂ range(Φ_s): the fixed point is the (weighted) least-squares estimate, not an
-    errors-in-variables one. LS: min ‖R[:n, :n]·δ − (Qᵀr)[:n]‖, the same as min ‖Φ_s·δ − r‖.
-    [Φ_s | w·r] = Q·R·diag(1, …, 1, w) and ‖r‖ = ‖R[:, n]‖.
-    """
-    if solver not in SOLVERS:
-        raise PrrucalError(f"unknown solver '{solver}' (choose tls or ls)")
-    n = R.shape[1] - 1
-    if solver == "ls":
-        return np.linalg.lstsq(R[:n, :n], R[:n, n], rcond=None)[0]
-    norm = float(np.linalg.norm(R[:, n]))
-    if norm == 0.0:
-        return np.zeros(n)
-    s_min = np.linalg.svd(R[:, :n], compute_uv=False)[-1]
-    w = min(1.0, TLS_MARGIN * s_min / norm)
-    v = np.linalg.svd(R * np.append(np.ones(n), w), full_matrices=False)[2][-1]
-    if abs(v[-1]) < 1e-12:
-        raise PrrucalError("total least squares has no solution for these data (the residual "
-                           "is orthogonal to the data column); use --solver ls")
-    return -v[:-1] / (w * v[-1])
 
 
 def _apply(model: kin.Model, reg: Registration, idx: np.ndarray, step: np.ndarray,
@@ -136,21 +106,6 @@ def _apply(model: kin.Model, reg: Registration, idx: np.ndarray, step: np.ndarra
         reg = Registration(reg.R @ kin.rotvec_matrix(dphi), reg.t + reg.R @ dt,
                            reg.identified, reg.residuals)
     return model.with_deviation(dev), reg
-
-
-def _max_rank(meas: Measurements) -> int:
-    """Most independent equations the poses can give: ≤ 6 per pose, ≤ 3 per point."""
-    return int(np.minimum(6, 3 * meas.mask.sum(axis=1)).sum())
-
-
-def _needed(n_unknowns: int, meas: Measurements, rank: int) -> str:
-    per_pose = min(6, 3 * int(meas.mask.sum(axis=1).max()))
-    have = meas.n_poses
-    need = max(int(np.ceil(n_unknowns / per_pose)) - have, int(np.ceil((n_unknowns - rank)
-                                                                      / per_pose)), 1)
-    return (f"the {have} poses determine only {rank} of {n_unknowns} identifiable parameter "
-            f"combinations; add at least {need} more poses spread over the workspace "
-            f"(z, α and β all varied; see 'prrucal plan')")
 
 
 @dataclass
@@ -202,6 +157,9 @@ class _Problem:
                                               or self.base_sigma > BASE_SIGMA_MIN)
         if not self.nuisance:
             self.base_names, self.base_A, self.base_y = [], np.zeros((0, 3)), np.zeros((0, 3))
+        self.base_noise = BaseNoise.of(weights is None, self.base_weighted,
+                                       len(self.base_names), robot.base_reference_sigma,
+                                       self.base_sigma)
         has_reg = reg.identified or self.nuisance
         self.scale = column_scale(model, self.idx, has_reg)
         self.names = [model.catalogue[k].name for k in self.idx] + (
@@ -230,57 +188,12 @@ class _Problem:
         REG.* when the base references' rows fit them (their scatter has its own 3M − 6)."""
         return int(np.sum(sel < self.idx.size)) if self.nuisance else int(sel.size)
 
-    @property
-    def base_dof(self) -> int:
-        """Degrees of freedom of the base references' own scatter: 3M − 6 (M points of every
-        set, the registration's six unknowns)."""
-        return 3 * len(self.base_names) - 6
-
-    @property
-    def stated(self) -> bool:
-        """Unweighted with base references as rows and robot.yaml ``base_reference_sigma``:
-        their noise is stated, the targets' σ̂ estimated alone."""
-        return self.weights is None and self.nuisance and \
-            self.robot.base_reference_sigma is not None
-
-    @property
-    def pooled(self) -> bool:
-        """Unweighted with base references as rows, too few of them for their own σ̂
-        (3M − 6 < BASE_DOF_MIN) and none stated: one σ̂ for targets and references."""
-        return self.weights is None and self.nuisance and not self.stated and \
-            self.base_dof < BASE_DOF_MIN
-
-    @property
-    def separate(self) -> bool:
-        """Unweighted with base references as rows, enough of them: a σ̂ of their own."""
-        return self.weights is None and self.nuisance and not self.stated and \
-            self.base_dof >= BASE_DOF_MIN
-
-    def base_noise(self, st: _State) -> float:
-        """The base references' own σ̂ per coordinate, √(‖r_b‖² / redundancy) (mm; the
-        redundancy starts at 3M − 6, then :meth:`update_redundancy`)."""
-        dof = getattr(self, "base_redundancy", self.base_dof)
-        return float(np.sqrt(np.sum(st.r_base**2) / max(dof, 1.0)))
-
-    def noise_estimate(self) -> str:
-        """How an unweighted fit estimated its noise, for the result's description."""
-        if self.pooled:
-            return (f"; one σ̂ pooled over targets and base references (these have "
-                    f"{self.base_dof} degrees of freedom, {BASE_DOF_MIN} needed for their own)")
-        if self.separate:
-            return (f"; σ̂ of targets and of base references estimated separately (these "
-                    f"with {self.base_dof} degrees of freedom)")
-        if self.stated:
-            return (f"; base references at robot.yaml base_reference_sigma "
-                    f"{self.robot.base_reference_sigma:g} mm, targets' σ̂ estimated")
-        return ""
-
     def sigma(self, st: _State, mask: np.ndarray, n: int) -> float:
         """Unweighted noise per coordinate √(‖r‖² / (m − n)) over ``mask`` (mm); pooled with
         the base references' residuals (and their 3M − 6 degrees of freedom)."""
         r = st.r[mask]
         ss, dof = float(np.sum(r**2)), r.size - n
-        if self.pooled:
+        if self.base_names and self.base_noise.mode == "pooled":
             ss, dof = ss + float(np.sum(st.r_base**2)), dof + st.r_base.size - 6
         return float(np.sqrt(ss / max(dof, 1)))
 
@@ -307,13 +220,11 @@ class _Problem:
         return np.broadcast_to(np.eye(3) / sigma, (int(mask.sum()), 3, 3))
 
     def _base_whitening(self, st: _State, sigma: float) -> np.ndarray:
-        """(M,3,3) of the base references: their noise model, else 1/σ̂ (pooled σ̂)."""
+        """(M,3,3) of the base references: their noise model, else 1/σ
+        (:meth:`~prrucal.fit.base_noise.BaseNoise.sigma`; ``sigma`` the pooled σ̂)."""
         if self.base_weighted:
             return np.array([self.weights.base[n] for n in self.base_names]) @ st.reg.R
-        if self.stated:
-            sigma = float(self.robot.base_reference_sigma)
-        elif not self.pooled:
-            sigma = self.base_noise(st) if self.separate else self.base_sigma
+        sigma = self.base_noise.sigma(st.r_base, sigma)
         return np.broadcast_to(np.eye(3) / sigma, (len(self.base_names), 3, 3))
 
     def _maps(self, st: _State, mask: np.ndarray, n_par: int | None,
@@ -380,17 +291,6 @@ class _Problem:
         A = np.einsum("mij,mjn->min", Wb, Phi_b).reshape(-1, len(self.names))
         return np.column_stack([A[:, cols], np.einsum("mij,mj->mi", Wb, st.r_base).ravel()])
 
-    def update_redundancy(self, st: _State, mask: np.ndarray, sel: np.ndarray,
-                          R: np.ndarray) -> None:
-        """The base references' redundancy 3M − tr(H_bb) (H the hat matrix of the system R
-        factors), the degrees of freedom of their own σ̂: what the targets do not already fix
-        of the registration adds to the 3M − 6 of their rigid fit alone."""
-        if not self.separate:
-            return
-        A_b = self.base_rows(st, mask, sel, sel)[:, :-1]
-        X = np.linalg.lstsq(R[:sel.size, :sel.size].T, A_b.T, rcond=None)[0]
-        self.base_redundancy = float(A_b.shape[0] - np.sum(X**2))
-
     def prior_rows(self, st: _State, sel: np.ndarray, cols: np.ndarray) -> np.ndarray:
         """[P[:, cols] | b]: one row (δε_k − 0)/σ_prior per estimated parameter of ``sel``."""
         par = sel[sel < self.idx.size]
@@ -430,14 +330,16 @@ class _Problem:
         Returns the new state, the largest scaled step and the largest step in units of its
         own standard error (of the system the step solved: both from one R)."""
         R = triangular(self.rows(st, mask, sel, sel))  # of [A[:, sel] | b]
-        self.update_redundancy(st, mask, sel, R)
+        if self.base_names:
+            self.base_noise.update(self.base_rows(st, mask, sel, sel)[:, :-1],
+                                   R[:sel.size, :sel.size])
         st.pred.platform = None  # a state stepped from is never linearised again: release it
         if robust:
-            scaled = _truncated_lstsq(R, ROBUST_SV)
+            scaled = truncated_lstsq(R, ROBUST_SV)
         elif self.prior is None:
             if self.weak is None:
                 self.weak = weak_directions(R)
-            scaled = _min_norm_step(R, self.scaled_values(st, sel), self.weak, self.solver)
+            scaled = min_norm_step(R, self.scaled_values(st, sel), self.weak, self.solver)
         else:
             scaled = solve_step(R, self.solver)
         se = np.sqrt(np.diag(normal_inverse(R[:sel.size, :sel.size])))
@@ -553,13 +455,13 @@ def identify(robot: Robot, meas: Measurements, kind: str = "complete", solver: s
     if pb.nuisance:
         sel = np.concatenate([sel, pb.idx.size + np.arange(6)])
     mask = meas.mask.copy()
-    max_rank = _max_rank(meas)
+    max_rank = dg.max_rank(meas)
     if max_rank < n_struct:
-        raise PrrucalError(_needed(n_struct, meas, max_rank))
+        raise PrrucalError(dg.needed_poses(n_struct, meas, max_rank))
     data = analyse(triangular(pb.blocks(pb.first, mask, sel[:n_struct])),
                    DATA_RANK_TOL, rows=pb.m_rows(mask)[0])
     if data.rank < n_struct:
-        raise PrrucalError(_needed(n_struct, meas, data.rank))
+        raise PrrucalError(dg.needed_poses(n_struct, meas, data.rank))
     st, iterations = pb.first, 0
     # the start keeps only residuals (its Jacobian goes with the first step's state)
     pb.first = _State(st.model, st.reg, em.Prediction(st.pred.fk, st.pred.positions, None),
@@ -636,9 +538,10 @@ def _result(pb: _Problem, st: _State, mask: np.ndarray, sel: np.ndarray, kind: s
     combos = combinations_r(triangular(pb.blocks(st, mask, np.concatenate([sel, rest]))),
                             sel, rest)
     prior = _prior_terms(pb, st, sel, C_data / inflate, C)
-    base = _base_parameters(pb, st, mask, sel, held, C_data * np.outer(pb.scale[sel],
-                                                                       pb.scale[sel]),
-                            prior["prior_bias"])
+    base = bp.of_fit(lambda cols: triangular(B[:, :-1] for B in pb.blocks(
+        st, mask, cols, pb.n_target(sel))), sel, held, pb.names, pb.is_angle,
+        st.model.deviation[pb.idx], pb.held_tolerance.of(pb.is_angle),
+        C_data * np.outer(pb.scale[sel], pb.scale[sel]), prior["prior_bias"])
     for j in held:
         status[names[j]] = "held"
     e = np.linalg.norm(st.r, axis=2)
@@ -656,11 +559,10 @@ def _result(pb: _Problem, st: _State, mask: np.ndarray, sel: np.ndarray, kind: s
         equations=int(m_data), iterations=iterations, converged=converged, stop_reason=why,
         before=Fit.of(pb.first.r[meas.mask]), after=Fit.of(st.r[mask]),
         sigma=pb.sigma(st, mask, n_par),
-        base_sigma=(max(pb.base_noise(st), 1e-12) if pb.separate else
-                    pb.robot.base_reference_sigma if pb.stated else None),
+        base_sigma=pb.base_noise.result_sigma(st.r_base),
         chi2_dof=chi2 if pb.weights is not None else None,
         noise=(pb.weights.description if pb.weights is not None
-               else "unweighted" + pb.noise_estimate()) + (
+               else "unweighted" + pb.base_noise.describe()) + (
             f" + actuator noise {pb.actuator_noise:g} mm (errors in variables)"
             if pb.actuator_noise is not None else ""),
         tolerance=tolerance, prior=pb.prior,
@@ -671,28 +573,6 @@ def _result(pb: _Problem, st: _State, mask: np.ndarray, sel: np.ndarray, kind: s
         correlations=dg.correlations(C[np.ix_(par, par)],
                                      [n for n, p in zip(sel_names, par) if p]),
         base_parameters=base, **prior)
-
-
-def _base_parameters(pb: _Problem, st: _State, mask: np.ndarray, sel: np.ndarray,
-                     held: np.ndarray, C_data: np.ndarray, prior_bias: np.ndarray | None,
-                     ) -> list[bp.BaseParameter]:
-    """:func:`~prrucal.fit.base_parameters.base_parameters` of the fit: the whitened target
-    rows over the estimated parameters (pivoted) and the held ones; ``C_data`` over ``sel``
-    (mm, rad)."""
-    n_par = pb.n_target(sel)
-    est = sel[sel < pb.idx.size]
-
-    def R_of(cols: np.ndarray) -> np.ndarray:
-        return triangular(B[:, :-1] for B in pb.blocks(st, mask, cols, n_par))
-
-    piv, r = bp.pivot_order(R_of(est))
-    order = np.concatenate([est[piv], held])
-    where = np.searchsorted(sel, est[piv])  # sel is sorted: positions in the covariance
-    return bp.base_parameters(
-        R_of(order), r, [pb.names[k] for k in order], pb.is_angle[order],
-        st.model.deviation[pb.idx[order]], np.arange(order.size) < est.size,
-        C_data[np.ix_(where, where)], pb.held_tolerance.of(pb.is_angle[order]),
-        None if prior_bias is None else prior_bias[where])
 
 
 def _prior_terms(pb: _Problem, st: _State, sel: np.ndarray, C_data_s: np.ndarray,
@@ -712,43 +592,3 @@ def _prior_terms(pb: _Problem, st: _State, sel: np.ndarray, C_data_s: np.ndarray
     x_s[par] = x / pb.scale[k]
     return {"prior_check": check,
             "prior_bias": dg.prior_bias(C_data_s, weight, x_s) * pb.scale[sel]}
-
-
-def weak_directions(R: np.ndarray) -> np.ndarray:
-    """(n, w) orthonormal directions of the scaled unknowns that the system R of [Φ_s | r]
-    barely determines: right singular vectors with standard error 1/σ_i > WEAK_SE."""
-    n = R.shape[1] - 1
-    _, s, Vt = np.linalg.svd(R[:n, :n], full_matrices=False)
-    return Vt[s * lim.WEAK_SE < 1.0].T
-
-
-def _min_norm_step(R: np.ndarray, x: np.ndarray, weak: np.ndarray, solver: str,
-                   ) -> np.ndarray:
-    """The step of a fit without a prior, from the R of [Φ_s | r], the scaled unknowns ``x``
-    now and the ``weak`` directions (fixed over the iteration, so that it converges):
-    :func:`solve_step` when there are none; else least squares over the other directions,
-    and on the weak ones the step that brings x's component to zero (minimum norm)."""
-    if weak.shape[1] == 0:
-        return solve_step(R, solver)
-    n = R.shape[1] - 1
-    keep = np.linalg.svd(np.eye(n) - weak @ weak.T)[0][:, :n - weak.shape[1]]
-    back = -weak @ (weak.T @ x)
-    z = np.linalg.lstsq(R[:n, :n] @ keep, R[:n, n] - R[:n, :n] @ back, rcond=None)[0]
-    return keep @ z + back
-
-
-def capped_inverse(R: np.ndarray) -> np.ndarray:
-    """(RᵀR)⁻¹ with each singular direction's variance at most WEAK_SIGMA² (scaled): the
-    covariance of a fit without a prior, whose weak directions are held at minimum norm."""
-    _, s, Vt = np.linalg.svd(R, full_matrices=False)
-    var = np.minimum(1.0 / np.maximum(s, 1e-300) ** 2, lim.WEAK_SIGMA**2)
-    return (Vt.T * var) @ Vt
-
-
-def _truncated_lstsq(R: np.ndarray, rel: float) -> np.ndarray:
-    """Least squares on the singular directions with σ_i ≥ rel·σ_max (the rest left at 0),
-    from the R of [Φ_s | r] (R[:, :n] has Φ_s's SVD directions, R[:, n] = Qᵀr)."""
-    n = R.shape[1] - 1
-    U, s, Vt = np.linalg.svd(R[:n, :n], full_matrices=False)
-    keep = s >= rel * s[0]
-    return Vt[keep].T @ ((U[:, keep].T @ R[:n, n]) / s[keep])

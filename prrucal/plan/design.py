@@ -12,9 +12,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..errors import PrrucalError
 from ..fit import identifiability as idf
 from ..fit import uncertainty as unc
-from ..measurement.noise import whitening
+from ..measurement.noise import TrackerNoise, noise_model, whitening
 from ..model import error_model as em
 from ..model import kinematics as kin
 from ..model.robot import Robot
@@ -177,3 +178,30 @@ def base_floor(robot: Robot, noise: Noise) -> float:
     J = unc.workspace_jacobian(kin.Model.nominal(robot), em.REGISTRATION_NAMES, robot,
                                WORKSPACE_POSES, registration=True)
     return unc.accuracy(J, C_r)[0]
+
+
+def resolve_noise(robot: Robot, noise: Noise | None) -> Noise:
+    """``noise`` if given, else robot.yaml ``tracker.noise``, else σ = 0.01 mm (as simulate)."""
+    spherical = noise if isinstance(noise, TrackerNoise) else None
+    sigma, spherical = noise_model(robot, None if spherical else noise, spherical)
+    if spherical is None and not sigma > 0:
+        raise PrrucalError(f"the noise must be a positive number of mm, got {sigma}")
+    return spherical or sigma
+
+
+def resolve_base_noise(robot: Robot, noise: Noise, base_noise: float | None) -> Noise:
+    """The base references' noise: ``base_noise`` (mm per coordinate) if given, else
+    robot.yaml ``base_reference_sigma``, else ``noise`` (the targets')."""
+    sigma = robot.base_reference_sigma if base_noise is None else base_noise
+    if sigma is None:
+        return noise
+    if not (np.isfinite(sigma) and sigma > 0):
+        raise PrrucalError(f"the base references' noise must be a positive number of mm, "
+                           f"got {sigma}")
+    return float(sigma)
+
+
+def describe_noise(noise: Noise) -> str:
+    if isinstance(noise, TrackerNoise):
+        return f"tracker {noise.spec()} (mm, µrad)"
+    return f"σ = {noise:g} mm per coordinate"

@@ -34,7 +34,6 @@ import numpy as np
 from ..errors import PrrucalError
 from ..fit import identifiability as idf
 from ..fit import uncertainty as unc
-from ..measurement.noise import TrackerNoise, noise_model
 from ..measurement.tables import Columns
 from ..measurement.visibility import nest_angles, normals_array, visible_targets
 from ..model import kinematics as kin
@@ -156,38 +155,6 @@ class _Problem:
 def _registration(robot: Robot, registration: bool | None) -> bool:
     """Whether the tracker registration is identified (fewer than 3 base references)."""
     return len(robot.base_references) < 3 if registration is None else bool(registration)
-
-
-def resolve_noise(robot: Robot, noise: Noise | None) -> Noise:
-    """``noise`` if given, else robot.yaml ``tracker.noise``, else σ = 0.01 mm (as simulate)."""
-    spherical = noise if isinstance(noise, TrackerNoise) else None
-    sigma, spherical = noise_model(robot, None if spherical else noise, spherical)
-    if spherical is None and not sigma > 0:
-        raise PrrucalError(f"the noise must be a positive number of mm, got {sigma}")
-    return spherical or sigma
-
-
-def resolve_base_noise(robot: Robot, noise: Noise, base_noise: float | None) -> Noise:
-    """The base references' noise: ``base_noise`` (mm per coordinate) if given, else
-    robot.yaml ``base_reference_sigma``, else ``noise`` (the targets')."""
-    sigma = robot.base_reference_sigma if base_noise is None else base_noise
-    if sigma is None:
-        return noise
-    if not (np.isfinite(sigma) and sigma > 0):
-        raise PrrucalError(f"the base references' noise must be a positive number of mm, "
-                           f"got {sigma}")
-    return float(sigma)
-
-
-def describe_noise(noise: Noise) -> str:
-    if isinstance(noise, TrackerNoise):
-        return f"tracker {noise.spec()} (mm, µrad)"
-    return f"σ = {noise:g} mm per coordinate"
-
-
-
-
-
 
 
 def _box(robot: Robot) -> tuple[np.ndarray, np.ndarray]:
@@ -553,8 +520,8 @@ def plan_table(robot: Robot, count: int | None, validation: int = 0, kind: str =
     for full rank, or when no N up to MAX_POSES reaches ``accuracy``.
     """
     _check(count, validation, kind, criterion, accuracy, repeat)
-    noise = resolve_noise(robot, noise)
-    base = resolve_base_noise(robot, noise, base_noise)
+    noise = ds.resolve_noise(robot, noise)
+    base = ds.resolve_base_noise(robot, noise, base_noise)
     rng = np.random.default_rng(seed)
     registration = _registration(robot, registration)
     if isinstance(prior, str):
@@ -600,8 +567,8 @@ def plan_table(robot: Robot, count: int | None, validation: int = 0, kind: str =
         random_condition_median=float(np.median(rnd_cond)), predicted_rms=rms,
         predicted_p95=p95, predicted_tracker_rms=tracker,
         random_rms_median=float(np.median(rnd_rms)),
-        noise=describe_noise(noise) + ("" if base is noise or registration else
-                                       f"; base references {describe_noise(base)}"),
+        noise=ds.describe_noise(noise) + ("" if base is noise or registration else
+                                       f"; base references {ds.describe_noise(base)}"),
         full_rank_count=needed,
         rank=idf.analyse(problem.unit * ds.stacked(*_parameter_rows(problem, np.array(chosen))),
                          idf.DATA_RANK_TOL).rank,
