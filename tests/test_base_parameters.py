@@ -51,3 +51,15 @@ def test_base_parameters_cover_the_truth(robot):
             inside += abs(b.value - true) <= 3 * (b.sigma + b.bias_bound)
             total += 1
     assert total > 100 and inside >= 0.95 * total, (inside, total)
+
+
+def test_malformed_base_parameters_are_refused():
+    """A hostile calibration's base_parameters: a one-line refusal, never a traceback."""
+    from prrucal.errors import PrrucalError
+
+    assert cal.base_parameters({}) == []
+    for bad in ([{"independent": "L1.P.a"}], "text", [{"independent": "x", "terms": [],
+                                                        "value": float("nan"), "sigma": 1,
+                                                        "bias_bound": 0}]):
+        with pytest.raises(PrrucalError, match="base_parameters entry 1"):
+            cal.base_parameters({"base_parameters": bad})

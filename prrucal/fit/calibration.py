@@ -204,13 +204,21 @@ def base_parameter_row(b: BaseParameter) -> dict[str, Any]:
 
 def base_parameters(data: dict[str, Any]) -> list[BaseParameter]:
     """A calibration's base parameters (its YAML data, e.g. ``Calibration.data``), for the
-    report; [] when it has none (made by an older prrucal)."""
+    report; [] when it has none (made by an older prrucal). A malformed entry is refused."""
+    rows = data.get("base_parameters") or []
     out = []
-    for row in data.get("base_parameters") or []:
-        out.append(BaseParameter(str(row["independent"]),
-                                 [(str(t["name"]), float(t["beta"])) for t in row["terms"]],
-                                 float(row["value"]), float(row["sigma"]),
-                                 float(row["bias_bound"]), int(row.get("unlisted", 0))))
+    for k, row in enumerate(rows if isinstance(rows, list) else [None]):
+        try:
+            b = BaseParameter(str(row["independent"]),
+                              [(str(t["name"]), float(t["beta"])) for t in row["terms"]],
+                              float(row["value"]), float(row["sigma"]),
+                              float(row["bias_bound"]), int(row.get("unlisted", 0)))
+        except (KeyError, TypeError, ValueError, AttributeError):
+            raise PrrucalError(f"base_parameters entry {k + 1} is not {{independent, terms: "
+                               "[{name, beta}], value, sigma, bias_bound}") from None
+        if not np.all(np.isfinite([b.value, b.sigma, b.bias_bound, *(t[1] for t in b.terms)])):
+            raise PrrucalError(f"base_parameters entry {k + 1} has a number that is not finite")
+        out.append(b)
     return out
 
 
