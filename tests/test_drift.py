@@ -213,7 +213,9 @@ def test_tracker_moved_is_refused(robot, tmp_path):
 
 def test_identify_as_before(robot, tmp_path):
     """Re-measured base references within the noise: the same calibration, to noise level;
-    an exact copy of the first set: the same calibration exactly."""
+    an exact copy of the first set: the same calibration to 1 % of a standard error (two
+    sets give the references a σ̂ of their own, three points a pooled one: the weights
+    differ a little)."""
     _, sp, tracker = session(robot, tmp_path)
     single = tracker[tracker.pose_id != "Base-End"]
     copy = pd.concat([single, single[single.pose_id == "base"].assign(pose_id="base-end")])
@@ -223,7 +225,8 @@ def test_identify_as_before(robot, tmp_path):
         table, _ = import_tracker(tmp_path / f"{name}.csv", sp, robot)
         results[name] = identify(robot, from_table(table, robot))
     a, b, c = results["single"], results["copy"], results["re-measured"]
-    np.testing.assert_allclose(b.model.deviation, a.model.deviation, rtol=0, atol=1e-8)
+    se = np.array([a.std_errors.get(p.name, 0.0) for p in a.model.catalogue])
+    assert np.all(np.abs(b.model.deviation - a.model.deviation) <= 0.01 * se + 1e-12)
     assert c.identified == a.identified
     assert c.after.rms == pytest.approx(a.after.rms, rel=0.1)
     names = a.unknowns

@@ -13,6 +13,7 @@ import pytest
 from helpers_sim import machine_measurements, setpoints
 
 import prrucal.fit.identify as ident
+import prrucal.fit.limits as lim
 from prrucal.fit.identifiability import Sizes
 from prrucal.measurement.measurements import Measurements, from_table
 from prrucal.measurement.noise import TrackerNoise
@@ -113,10 +114,14 @@ def machine(sample_robot):
     return make_machine(sample_robot, np.random.default_rng(61))
 
 
-def test_isotropic_weights_agree_with_unweighted(sample_robot, machine):
+def test_isotropic_weights_agree_with_unweighted(sample_robot, machine, monkeypatch):
     """σ = 0.01 mm isotropic noise, weighted by sx=sy=sz=0.01: the same estimate as the
     unweighted fit (to 1 % of a standard error); standard errors those of the unweighted
-    fit with its σ̂ replaced by the stated 0.01 (to 1 %); χ²/dof = (σ̂/0.01)²."""
+    fit with its σ̂ replaced by the stated 0.01 (to 1 %); χ²/dof = (σ̂/0.01)². Least squares
+    in every direction (no direction held at minimum norm: which are weak depends on the σ
+    that whitens the rows, σ̂ or the stated one), and no variance capped."""
+    monkeypatch.setattr(lim, "WEAK_SE", np.inf)
+    monkeypatch.setattr(lim, "WEAK_SIGMA", np.inf)
     d = setpoints(sample_robot, 60, 3)
     meas = machine_measurements(sample_robot, machine, d, np.random.default_rng(1), 0.01)
     plain = ident.identify(sample_robot, meas, solver="ls")
@@ -195,9 +200,11 @@ def test_statuses_and_combinations(sample_robot, machine):
             assert seen < 0.1 * np.linalg.norm(J @ alone)
 
 
-def test_prior_shrinks_towards_nominal(sample_robot, machine):
+def test_prior_shrinks_towards_nominal(sample_robot, machine, monkeypatch):
     """--prior: a tight prior keeps the estimate near nominal with posterior standard errors
-    ≤ the prior σ; a very wide one changes nothing (values, statuses)."""
+    ≤ the prior σ; a very wide one changes nothing (values, statuses) against the plain
+    least-squares fit (no direction held at minimum norm, as a fit without prior does)."""
+    monkeypatch.setattr(lim, "WEAK_SE", np.inf)
     d = setpoints(sample_robot, 60, 3)
     meas = machine_measurements(sample_robot, machine, d, np.random.default_rng(2), 0.01)
     free = ident.identify(sample_robot, meas, solver="ls")

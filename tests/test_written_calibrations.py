@@ -25,7 +25,8 @@ from prrucal.plan import poses as poses_mod
 from prrucal.plan.plan import plan_poses
 from prrucal.virtual import simulate as sim
 
-FITS = int(__import__("os").environ.get("FITS", 200))
+FITS, CHUNKS = 200, 4
+"""Fits in all, in chunks (test cases the suite's workers share)."""
 GRID = {"z": np.array([365.0, 435.0]), "alpha": np.array([-14.0, 14.0]),
         "beta": np.array([-14.0, 14.0])}
 """The compensation grid: the corners of the robot's limits (mm, deg)."""
@@ -39,12 +40,12 @@ def robot() -> Robot:
 @pytest.fixture(scope="module")
 def pose_sets(robot: Robot) -> list[tuple[str, np.ndarray]]:
     """(kind, (z, α, β) in mm, rad): the fewest poses plan accepts, a planned set, random
-    sets of 12–20 poses."""
+    sets of 12–16 poses."""
     out = []
-    for n in (9, 14):
+    for n in (9, 12):
         zab = plan_poses(robot, n, pool=300)[0][["z", "alpha", "beta"]].to_numpy(float)
         out.append((f"planned {n}", np.column_stack([zab[:, 0], np.radians(zab[:, 1:])])))
-    for n, seed in ((12, 1), (12, 2), (16, 3), (20, 4)):
+    for n, seed in ((12, 1), (12, 2), (14, 3), (16, 4)):
         out.append((f"random {n}", reference_poses(robot, n, seed)))
     assert all(kin.inverse(kin.Model.nominal(robot), *zab.T).ok.all() for _, zab in out)
     return out
@@ -70,24 +71,27 @@ def _compensate(robot: Robot, calib: cal.Calibration) -> None:
     comp.check_reachable(comp.grid_table(robot, calib, GRID), robot, False)
 
 
-def test_every_written_calibration_is_read(robot, pose_sets, tmp_path):
+@pytest.mark.parametrize("chunk", range(CHUNKS))
+def test_every_written_calibration_is_read(robot, pose_sets, tmp_path, chunk):
     """FITS fits; each either refused by identify (nothing written) or written and then
     read: every one by the readers' loader (:func:`~prrucal.fit.calibration.from_data`, what
     load_calibration does after parsing the YAML) and the compensation table's reachability
     check (the one reader that refuses a model, not a file), every tenth written to a file
     and used by fk, ik, validate and compensate. Most are written (a refusal here would be a
-    needless one). 200 fits take ~40 s on a busy 2-core machine; the property needs
-    that many draws (the runaway of issue 30 was 1 in 30)."""
+    needless one). The property needs that many draws (a runaway value was seen in 1 of
+    30 fits): 200 fits of 9–16 poses, ~0.15 s each (outlier screening in every tenth), ~40 s
+    in all, in CHUNKS cases the suite's workers share."""
     priors = (None, default_prior(robot))
     written = refused = 0
-    for trial in range(FITS):
+    for trial in range(chunk, FITS, CHUNKS):
         rng = np.random.default_rng(trial)
         kind, zab = pose_sets[trial % len(pose_sets)]
         machine = sim.make_machine(robot, rng)
         d = kin.inverse(kin.Model.nominal(robot), *zab.T).d
         meas = machine_measurements(robot, machine, d, rng, 0.01, exact_base=False)
         try:
-            res = identify(robot, meas, prior=priors[trial // len(pose_sets) % 2])
+            res = identify(robot, meas, prior=priors[trial // len(pose_sets) % 2],
+                           outliers=trial % 10 == 0)
             data = cal.to_dict(res, robot)
         except PrrucalError as exc:
             assert "determine only" in str(exc), (kind, exc)  # too few poses: plan's hint
@@ -100,7 +104,7 @@ def test_every_written_calibration_is_read(robot, pose_sets, tmp_path):
         path = tmp_path / "cal.yaml"
         path.write_text(dump_yaml(data))
         _readers(robot, cal.load_calibration(path, robot), meas)
-    assert written >= 0.9 * FITS, (written, refused)
+    assert written >= 0.9 * FITS / CHUNKS, (written, refused)
 
 
 def test_check_says_when_there_is_no_prior(robot):
