@@ -71,16 +71,22 @@ def _compensate(robot: Robot, calib: cal.Calibration) -> None:
     comp.check_reachable(comp.grid_table(robot, calib, GRID), robot, False)
 
 
+def _reachable(calib: cal.Calibration) -> None:
+    """What compensate refuses a model for, quickly: a grid node it cannot reach."""
+    corners = np.array(np.meshgrid(*GRID.values(), indexing="ij")).reshape(3, -1).T
+    assert kin.inverse(calib.model, corners[:, 0], *np.radians(corners[:, 1:]).T).ok.all()
+
+
 @pytest.mark.parametrize("chunk", range(CHUNKS))
 def test_every_written_calibration_is_read(robot, pose_sets, tmp_path, chunk):
     """FITS fits; each either refused by identify (nothing written) or written and then
     read: every one by the readers' loader (:func:`~prrucal.fit.calibration.from_data`, what
-    load_calibration does after parsing the YAML) and the compensation table's reachability
-    check (the one reader that refuses a model, not a file), every tenth written to a file
-    and used by fk, ik, validate and compensate. Most are written (a refusal here would be a
+    load_calibration does after parsing the YAML) and its model's IK at the compensation
+    grid's nodes (compensate refuses a model that cannot reach one), every tenth written to
+    a file and used by fk, ik, validate and compensate. Most are written (a refusal here would be a
     needless one). The property needs that many draws (a runaway value was seen in 1 of
-    30 fits): 200 fits of 9–16 poses, ~0.15 s each (outlier screening in every tenth), ~40 s
-    in all, in CHUNKS cases the suite's workers share."""
+    30 fits): 200 fits of 9–16 poses, ~0.2 s of CPU each (outlier screening in every tenth),
+    ~50 s in all, in CHUNKS cases the suite's workers share."""
     priors = (None, default_prior(robot))
     written = refused = 0
     for trial in range(chunk, FITS, CHUNKS):
@@ -99,7 +105,7 @@ def test_every_written_calibration_is_read(robot, pose_sets, tmp_path, chunk):
             continue
         written += 1
         if trial % 10:
-            _compensate(robot, cal.from_data(data, {}, "cal.yaml", robot))
+            _reachable(cal.from_data(data, {}, "cal.yaml", robot))
             continue
         path = tmp_path / "cal.yaml"
         path.write_text(dump_yaml(data))
