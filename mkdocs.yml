@@ -3,6 +3,7 @@ site_description: Kinematic calibration of a 3-PRRU parallel manipulator measure
 docs_dir: docs
 exclude_docs: |
   hooks/
+  machine_drawing.py
 theme:
   name: material
   features:
@@ -27,8 +28,11 @@ nav:
   - Validation: validation.md
   - Performance: performance.md
   - Architecture: architecture.md
+extra_css:
+  - stylesheets/extra.css
 hooks:
   - docs/hooks/cli_reference.py
+  - docs/hooks/docstring_roles.py
 plugins:
   - search
   - mkdocstrings:
@@ -38,7 +42,10 @@ plugins:
           options:
             show_source: false
             show_root_heading: true
-            heading_level: 3
+            show_root_full_path: false
+            separate_signature: true
+            show_signature_annotations: true
+            heading_level: 4
             docstring_style: sphinx
             members_order: source
 markdown_extensions:
