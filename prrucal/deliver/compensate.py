@@ -469,12 +469,11 @@ def parasitic_error(grid: dict[str, np.ndarray], solutions: Solutions, zab: np.n
     valid = np.isfinite(e).all(axis=1)
     if not valid.any():
         return {"length": None, "angle": None, "components": None}
-
-    def stats(v: np.ndarray, unit: str) -> dict[str, Any]:
-        return {"rms": float(np.sqrt(np.mean(v**2))), "max": float(v.max()), "unit": unit}
-
-    return {"length": {**stats(e[valid, :2], "mm"), "of": "x, y"},
-            "angle": {**stats(e[valid, 2], "deg"), "of": "gamma"},
+    xy, g = e[valid, :2], e[valid, 2]
+    return {"length": {"rms": float(np.sqrt(np.mean(xy**2))), "max": float(xy.max()),
+                       "unit": "mm", "of": "x, y"},
+            "angle": {"rms": float(np.sqrt(np.mean(g**2))), "max": float(g.max()),
+                      "unit": "deg", "of": "gamma"},
             "components": dict(zip(("x", "y", "gamma"), e[valid].max(axis=0).tolist(),
                                    strict=True)),
             "of": "parasitic x, y (mm), gamma (deg): nominal closed form + trilinear "

@@ -165,9 +165,7 @@ class _Problem:
         self.names = [model.catalogue[k].name for k in self.idx] + (
             em.REGISTRATION_NAMES if has_reg else [])
         self.first = self.evaluate(model, reg)
-        self.weak: np.ndarray | None = None
-        """Without a prior: the directions held at minimum norm (:func:`weak_directions`),
-        fixed over each round of the fit proper (:meth:`weak_settled`)."""
+        self.weak: np.ndarray | None = None  # no prior: held at minimum norm (weak_settled)
 
     @property
     def has_registration(self) -> bool:
@@ -330,9 +328,9 @@ class _Problem:
         Returns the new state, the largest scaled step and the largest step in units of its
         own standard error (of the system the step solved: both from one R)."""
         R = triangular(self.rows(st, mask, sel, sel))  # of [A[:, sel] | b]
-        if self.base_names:
-            self.base_noise.update(self.base_rows(st, mask, sel, sel)[:, :-1],
-                                   R[:sel.size, :sel.size])
+        if self.base_names:  # variance components: the base references' redundancy
+            k = sel.size
+            self.base_noise.update(self.base_rows(st, mask, sel, sel)[:, :-1], R[:k, :k])
         st.pred.platform = None  # a state stepped from is never linearised again: release it
         if robust:
             scaled = truncated_lstsq(R, ROBUST_SV)
