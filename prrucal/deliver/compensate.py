@@ -469,11 +469,9 @@ def parasitic_error(grid: dict[str, np.ndarray], solutions: Solutions, zab: np.n
     valid = np.isfinite(e).all(axis=1)
     if not valid.any():
         return {"length": None, "angle": None, "components": None}
-    xy, g = e[valid, :2], e[valid, 2]
-    return {"length": {"rms": float(np.sqrt(np.mean(xy**2))), "max": float(xy.max()),
-                       "unit": "mm", "of": "x, y"},
-            "angle": {"rms": float(np.sqrt(np.mean(g**2))), "max": float(g.max()),
-                      "unit": "deg", "of": "gamma"},
+    part = {key: {"rms": float(np.sqrt(np.mean(v**2))), "max": float(v.max()), "unit": unit}
+            for key, v, unit in (("length", e[valid, :2], "mm"), ("angle", e[valid, 2], "deg"))}
+    return {**part,
             "components": dict(zip(("x", "y", "gamma"), e[valid].max(axis=0).tolist(),
                                    strict=True)),
             "of": "parasitic x, y (mm), gamma (deg): nominal closed form + trilinear "
