@@ -6,6 +6,7 @@ import math
 from typing import Any
 
 from .errors import PrrucalError
+from .io import DECIMAL_NUMBER
 from .numbers import UNIT_RANGES
 
 
@@ -23,10 +24,9 @@ def parse_fields(text: str, option: str, keys: tuple[str, ...], form: str,
         key = key.strip().lower()
         if not sep or key not in keys or key in fields:
             raise PrrucalError(f"{option} '{text}': expected {form} (e.g. {example})")
-        try:
-            fields[key] = float(value)
-        except ValueError:
-            raise PrrucalError(f"{option} '{text}': '{value.strip()}' is not a number") from None
+        if not DECIMAL_NUMBER.fullmatch(value.strip()):
+            raise PrrucalError(f"{option} '{text}': '{value.strip()}' is not a number")
+        fields[key] = float(value)
         if not (math.isfinite(fields[key]) and fields[key] > 0):
             raise PrrucalError(f"{option} '{text}': {key} must be a positive number")
         allowed = UNIT_RANGES.get(units.get(key, ""))
