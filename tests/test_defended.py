@@ -304,3 +304,48 @@ def test_one_column_twice_in_two_cases_is_refused(folder, monkeypatch):
     Path("p-twice.csv").write_text("pose_id,z,alpha,beta,set,SET\nA,400,0,0,x,y\n")
     line = refused(("ik", "p-twice.csv", *R), 1, "p-twice.csv:1:6")
     assert "duplicate column 'set'" in line
+
+
+# ---------------------------------------------------------------- clearer refusals
+
+
+def test_a_measurement_file_in_metres_names_the_unit(folder, monkeypatch):
+    """Not "too few poses": the unit, and the import that fixes it."""
+    monkeypatch.chdir(folder)
+    lines = Path("measurements.csv").read_text().splitlines()
+    out = [lines[0]]
+    for row in lines[1:]:
+        cells = row.split(",")
+        if cells[0] == "base":
+            continue  # no base references: nothing else tells the unit
+        cells[5:8] = [f"{float(c) / 1000:.9f}" for c in cells[5:8]]
+        out.append(",".join(cells))
+    Path("m-metres.csv").write_text("\n".join(out) + "\n")
+    for command in ("identify", "validate"):
+        extra = ("-c", "cal.yaml") if command == "validate" else ()
+        line = refused((command, "m-metres.csv", *R, *extra, "-o", "o.txt"), 1, "m-metres.csv")
+        assert "in m, not mm" in line and "'prrucal import' again with --units m" in line
+
+
+def test_a_diverged_fit_names_the_cell_of_its_worst_point(folder, monkeypatch):
+    from prrucal.cli.fit_commands import _worst_cell
+    from prrucal.errors import PrrucalError
+    from prrucal.measurement.tables import measurement_columns
+
+    monkeypatch.chdir(folder)
+    lines = Path("measurements.csv").read_text().splitlines()
+    k, row = next((k, r) for k, r in enumerate(lines) if r.startswith(("C003,T2", "C004,T2")))
+    pose, target = row.split(",")[:2]
+    exc = PrrucalError("identification diverged: forward kinematics fails at pose(s) C001 for "
+                       f"every step length; largest residuals {pose}/{target} 4.2 mm, …")
+    header = lines[0].split(",")
+    assert _worst_cell(exc, measurement_columns("measurements.csv")) == (k + 1,
+                                                                         header.index("x") + 1)
+
+
+def test_noise_errors_name_the_file(folder, monkeypatch):
+    monkeypatch.chdir(folder)
+    Path("st-few.csv").write_text("X,Y,Z\n1,2,3\n1,2,3\n")
+    refused(("noise", "st-few.csv"), 1, "st-few.csv")
+    Path("st-bad.csv").write_text("X,Y\n1,2\n")
+    refused(("noise", "st-bad.csv", "--json"), 1, "st-bad.csv:1")

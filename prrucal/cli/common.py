@@ -194,7 +194,24 @@ def read_measurements(path: str, robot: Robot, subset: str | None,
     if subset is None and len(sets) > 1:
         err.print(f"note: using the poses of every set ({', '.join(sets)}); "
                   f"--set NAME selects one", markup=False, soft_wrap=True)
-    return from_table(df, robot, path)
+    meas = from_table(df, robot, path)
+    _same_unit(df, robot, path)
+    return meas
+
+
+def _same_unit(table: Any, robot: Robot, path: str) -> None:
+    """A measurement file whose targets sit 1000 (or 25.4) times too close together is in
+    metres (inches): said so, with the way to fix it, before the fit calls it too few poses."""
+    from ..measurement.tables import is_base
+    from ..measurement.units import check_target_units
+
+    frame = table.frame()
+    try:
+        check_target_units(frame[~is_base(frame["pose_id"])], robot, path)
+    except PrrucalError as exc:
+        message = exc.message.replace("the tracker file looks", "the measurement file looks")
+        message = message.replace("(use --units", "(run 'prrucal import' again with --units")
+        raise PrrucalError(message, exc.path, exc.line, exc.column) from None
 
 
 def write_report(output: str | None, as_json: bool, rep: Any,

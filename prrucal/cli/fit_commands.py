@@ -188,7 +188,7 @@ def identify(
                                  weights=weights, tolerance=tol, prior=pri,
                                  actuator_noise=actuator_noise, fix=fixed)
     except PrrucalError as exc:
-        raise exc.located(measurements) from None
+        raise exc.located(measurements, *_worst_cell(exc, table)) from None
     predicted = cal.predicted_accuracy(res, rb)
     if not res.converged and not allow_unconverged:
         _print_identify(res, predicted)
@@ -197,6 +197,21 @@ def identify(
     write_text(output, cal.dumps(res, rb, Path(measurements).name, file_sha256(measurements),
                                  subset, predicted, env))
     _print_identify(res, predicted)
+
+
+def _worst_cell(exc: PrrucalError, table: Any) -> tuple[int | None, int | None]:
+    """(line, column) of the x cell of the point a diverged fit names first ("largest
+    residuals POSE/TARGET …"), or (None, None)."""
+    import re
+
+    from ..measurement.tables import column_number, row_lines
+
+    found = re.search(r"largest residuals (\S+)/(\S+) ", exc.message)
+    if found is None:
+        return None, None
+    rows = [k for k, (p, t) in enumerate(zip(table["pose_id"], table["target"], strict=True))
+            if (p, t) == found.groups()]
+    return (row_lines(table)[rows[0]], column_number(table, "x")) if rows else (None, None)
 
 
 def _check_fix(rb: Any, kind: str, text: str | None, patterns: list[str]) -> None:
