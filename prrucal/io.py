@@ -48,12 +48,10 @@ def _bounded(stream: Any, path: str | Path) -> bytes:
     max_lines = _limit(MAX_LINES_ENV, MAX_LINES)
     chunks: list[bytes] = []
     size = lines = 0
+    utf16 = False  # UTF-16 (its byte-order mark first): NUL bytes are half its ASCII
     while chunk := stream.read(_CHUNK):
-        if not chunks and chunk.startswith((b"\xff\xfe", b"\xfe\xff")):
-            max_nul = math.inf  # UTF-16: NUL bytes are half its ASCII
-        elif not chunks:
-            max_nul = 0
-        if max_nul == 0 and b"\0" in chunk:
+        utf16 = utf16 or (not chunks and chunk.startswith((b"\xff\xfe", b"\xfe\xff")))
+        if not utf16 and b"\0" in chunk:
             raise PrrucalError(f"binary data (a NUL byte at byte {size + chunk.index(0) + 1}):"
                                " not a text file", path)
         size, lines = size + len(chunk), lines + chunk.count(b"\n")

@@ -400,7 +400,7 @@ def test_cli_compensate_csv_and_ik_compensation(robot, files, tmp_path):
     assert len(flat) == len(table["nodes"]) == table["counts"]["nodes"]
     assert flat["offset_d2"].tolist() == [n["offset"]["d2"] for n in table["nodes"]]
     bad = error_line(run("compensate", *R, "--grid", grid, "--format", "csv",
-                         "-o", tmp_path / "x.yaml"))
+                         "-o", tmp_path / "x.yaml"), code=2)
     assert "contradicts" in bad and not (tmp_path / "x.yaml").exists()
 
     rng = np.random.default_rng(2)

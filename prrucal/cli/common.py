@@ -16,7 +16,7 @@ import typer
 from rich.console import Console
 
 from ..errors import OptionError, PrrucalError
-from ..numbers import MAX_SEED, Range
+from ..numbers import Range
 
 if TYPE_CHECKING:  # the CLI imports numpy, pandas and scipy only when a command runs
 
@@ -118,12 +118,10 @@ def _file_key(path: str | Path) -> tuple[Any, ...] | None:
 
 def outputs_not_inputs(outputs: Any, *inputs: Any) -> None:
     """Refuse an output that is one of the inputs, or two outputs that are one file, by file
-    identity (:func:`_file_key`), before anything is read (exit 2). ``outputs``: one name, a
-    sequence, or a mapping option → name; None and ``-`` are skipped."""
-    if outputs is None or isinstance(outputs, (str, Path)):
+    identity (:func:`_file_key`), before anything is read (exit 2). ``outputs``: the -o name,
+    or a mapping option → name; None and ``-`` are skipped."""
+    if not isinstance(outputs, dict):
         outputs = {"--output": outputs}
-    elif not isinstance(outputs, dict):
-        outputs = dict(zip(("--output", "--truth"), outputs, strict=False))
     seen: dict[tuple[Any, ...], str] = {}
     for option, out in outputs.items():
         key = None if out is None else _file_key(out)
@@ -167,9 +165,6 @@ def within(allowed: Range) -> Callable[[Any, Any, Any], Any]:
             raise typer.BadParameter(why, ctx, param)
         return value
     return check
-
-
-SeedOpt = Annotated[int, typer.Option(min=0, max=MAX_SEED, help="random seed (≥ 0)")]
 
 
 def read_robot(path: Path) -> Robot:
