@@ -349,3 +349,11 @@ def test_noise_errors_name_the_file(folder, monkeypatch):
     refused(("noise", "st-few.csv"), 1, "st-few.csv")
     Path("st-bad.csv").write_text("X,Y\n1,2\n")
     refused(("noise", "st-bad.csv", "--json"), 1, "st-bad.csv:1")
+
+
+def test_a_nul_byte_never_becomes_part_of_an_id(folder, monkeypatch):
+    monkeypatch.chdir(folder)
+    text = Path("tracker.csv").read_text().replace(",T1,", ",T\0 1,", 1)
+    Path("t-nul.csv").write_text(text)
+    refused(("import", "t-nul.csv", "--setpoints", "setpoints.csv", *R, "-o", "m.csv"), 1,
+            "t-nul.csv: binary data (a NUL byte")

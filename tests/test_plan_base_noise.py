@@ -8,7 +8,7 @@ import dataclasses
 
 import numpy as np
 import pytest
-from helpers_cli import SAMPLE, error_line, ok, run
+from helpers_cli import SAMPLE, error_line, ok, run, run_main
 from helpers_sim import machine_measurements
 from test_stated_accuracy import achieved_rms
 
@@ -80,5 +80,5 @@ def test_base_noise_option(tmp_path):
               str(tmp_path / "p.csv"))
     ok(res)
     assert "base references σ = 0.002 mm" in " ".join(res.stderr.replace("│", " ").split())
-    bad = run("plan", "--count", "12", "--robot", str(SAMPLE), "--base-noise", "-1")
-    assert bad.exit_code == 2 and "base-noise" in error_line(bad)
+    bad = run_main("plan", "--count", "12", "--robot", str(SAMPLE), "--base-noise", "-1")
+    assert "base-noise" in error_line(bad, code=2)

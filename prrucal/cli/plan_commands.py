@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from collections import Counter
 from collections.abc import Callable
 from pathlib import Path
@@ -144,13 +143,6 @@ def fk(setpoints: Annotated[str, typer.Argument(
 # ---------------------------------------------------------------- plan
 
 
-def _positive_mm(value: float | None) -> float | None:
-    """A length option that must be a positive finite number of mm (exit 2 otherwise)."""
-    if value is not None and not (math.isfinite(value) and value > 0):
-        raise typer.BadParameter(f"must be a positive number of mm, not {value:g}")
-    return value
-
-
 @command
 def plan(
     robot: RobotOpt,
@@ -175,7 +167,7 @@ def plan(
         "--tracker-noise", help="range=MM,angle=URAD (spherical tracker model; default: "
                                 "robot.yaml tracker.noise, else σ = 0.01 mm)")] = None,
     base_noise: Annotated[float | None, typer.Option(
-        "--base-noise", metavar="MM", callback=_positive_mm,
+        "--base-noise", metavar="MM", callback=within(NOISE),
         help="the base references' 1-sigma per coordinate (mm; default: robot.yaml "
              "base_reference_sigma, else the targets' noise)")] = None,
     model: Annotated[str, typer.Option(help="complete or u-ignored")] = "complete",
