@@ -70,8 +70,8 @@ class Range:
 
 LENGTH = Range("a length", 1e-3, 1e5, "mm")
 """A size of the machine (radius, link length), a grid step, a tolerance on a position."""
-COORDINATE = Range("a coordinate", -1e5, 1e5, "mm", zero=True)
-"""A position, an actuator value, a height: within 100 m of the origin (a tracker's reach)."""
+COORDINATE = Range("a coordinate", -1e6, 1e6, "mm", zero=True)
+"""A position, an actuator value, a height: within 1 km of the origin (beyond any tracker)."""
 NOISE = Range("a noise 1-sigma or tolerance", 1e-6, 10.0, "mm")
 """A 1-sigma of a length measurement (tracker noise, actuator noise, a tolerance)."""
 NOISE_OR_ZERO = Range("a noise 1-sigma, or 0 for none", 1e-6, 10.0, "mm", zero=True)

@@ -459,7 +459,7 @@ def test_cli_refusals_are_one_line(files, tmp_path):
                           tmp_path / "p.csv"))
     assert "list of poses" in line and "poses.yaml" in line
     line = error_line(run("compensate", *R, tmp_path / "p.csv",
-                          "--max-interpolation-error", "0.001"))
+                          "--max-interpolation-error", "0.001"), code=2)
     assert "--max-interpolation-error needs --grid" in line
     line = error_line(run("ik", *R, "--compensation", tmp_path / "poses.yaml",
                           tmp_path / "p.csv"))

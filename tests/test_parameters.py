@@ -237,7 +237,7 @@ def test_cli_prior_none_and_fix(tmp_path):
     assert rows["L1.U1.a"]["status"] == "held" and rows["L1.U1.a"]["held_because"] == "fixed"
     assert all("bias_bound" in p for p in data["parameters"] if p["status"] != "held")
     bad = run("identify", meas, *r, "--fix", "L7.*", "-o", tmp_path / "x.yaml")
-    assert bad.exit_code == 1 and "matches no parameter" in error_line(bad)
+    assert "matches no parameter" in error_line(bad, code=2)
     assert not (tmp_path / "x.yaml").exists()
     assert math.isfinite(data["fit"]["sigma"])
 

@@ -8,6 +8,7 @@ import pytest
 import yaml
 from scipy.spatial.transform import Rotation
 
+from prrucal.errors import PrrucalError
 from prrucal.fit import identifiability as idf
 from prrucal.fit import identify as ident
 from prrucal.io import dump_yaml
@@ -199,12 +200,15 @@ def test_truncated_lstsq_drops_the_weak_direction() -> None:
 def test_dump_yaml_round_trips_and_keeps_the_pure_python_text() -> None:
     data = {"model": "complete", "parameters": [{"name": "L1.P.a", "nominal": 0.0,
                                                   "deviation": -1.234e-05, "unit": "mm"}],
-            "note": "σ 0.01 mm — µrad ≤ 1", "matrix": [[1.0, 2.5e-17], [float("inf"), None]],
+            "note": "σ 0.01 mm — µrad ≤ 1", "matrix": [[1.0, 2.5e-17], [-3.0, None]],
             "sha256": "ab" * 32, "flag": True}
     text = dump_yaml(data)
     assert yaml.safe_load(text) == data
     assert text == yaml.safe_dump(data, sort_keys=False, default_flow_style=None, width=100,
                                   allow_unicode=True)
+    data["matrix"][1][1] = float("inf")  # never written: the number policy
+    with pytest.raises(PrrucalError, match=r"'matrix\.1\.1' is not a finite number"):
+        dump_yaml(data)
 
 
 def test_close_pair_sweep_agrees_with_all_pairs() -> None:

@@ -9,7 +9,7 @@ import numpy as np
 import pandas as pd
 import pytest
 import yaml
-from helpers_cli import error_line, ok, run
+from helpers_cli import error_line, ok, run, run_main
 from reference_geometry import reference_ik
 from scipy.spatial.transform import Rotation
 
@@ -481,7 +481,8 @@ def test_cli_machine_remeasures_the_saved_machine(cli_dir):
     (["--machine", "nope.yaml"], "nope.yaml"),
 ])
 def test_cli_bad_options_one_line(cli_dir, args, has):
-    line = error_line(run("simulate", "--robot", "robot.yaml", "sp.csv", *args))
+    res = run_main("simulate", "--robot", "robot.yaml", "sp.csv", *args)
+    line = error_line(res, code=1 if has == "nope.yaml" else 2)
     assert has in line
 
 

@@ -80,7 +80,8 @@ def test_scheduler_without_distributed_is_one_line(monkeypatch):
 
 
 def test_jobs_and_scheduler_exclude_each_other():
-    assert "not both" in error_line(run(*STUDY, "--jobs", "2", "--scheduler", "tcp://x:1"))
+    assert "not both" in error_line(run(*STUDY, "--jobs", "2", "--scheduler", "tcp://x:1"),
+                                    code=2)
 
 
 # ---------------------------------------------------------------- progress and Ctrl-C

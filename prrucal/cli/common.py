@@ -190,23 +190,28 @@ def read_measurements(path: str, robot: Robot, subset: str | None,
         err.print(f"note: using the poses of every set ({', '.join(sets)}); "
                   f"--set NAME selects one", markup=False, soft_wrap=True)
     meas = from_table(df, robot, path)
-    _same_unit(df, robot, path)
+    _same_unit(meas, robot, df, path)
     return meas
 
 
-def _same_unit(table: Any, robot: Robot, path: str) -> None:
+def _same_unit(meas: Measurements, robot: Robot, table: Any, path: str) -> None:
     """A measurement file whose targets sit 1000 (or 25.4) times too close together is in
     metres (inches): said so, with the way to fix it, before the fit calls it too few poses."""
-    from ..measurement.tables import is_base
-    from ..measurement.units import check_target_units
+    import numpy as np
 
-    frame = table.frame()
-    try:
-        check_target_units(frame[~is_base(frame["pose_id"])], robot, path)
-    except PrrucalError as exc:
-        message = exc.message.replace("the tracker file looks", "the measurement file looks")
-        message = message.replace("(use --units", "(run 'prrucal import' again with --units")
-        raise PrrucalError(message, exc.path, exc.line, exc.column) from None
+    from ..measurement.tables import is_base, row_lines
+    from ..measurement.units import target_unit
+
+    found = target_unit(meas.points, robot)
+    if found is not None:
+        ratio, unit = found
+        how = f"{ratio:.4g} times farther apart" if ratio > 1 else \
+            f"{1 / ratio:.4g} times closer together"
+        first = int(np.flatnonzero(~is_base(table["pose_id"]))[0])
+        raise PrrucalError(f"targets of the same pose are {how} than in robot.yaml: the "
+                           f"measurement file looks like it is in {unit}, not mm (run "
+                           f"'prrucal import' again with --units {unit})", path,
+                           row_lines(table)[first])
 
 
 def write_report(output: str | None, as_json: bool, rep: Any,

@@ -189,7 +189,7 @@ def plan(
     if model not in MODELS:
         raise OptionError(f"--model must be one of {', '.join(MODELS)}, not '{model}'")
     if criterion not in ("i", "d"):
-        raise OptionError(f"--criterion must be i or d, not '{criterion}'")
+        raise OptionError(f"unknown criterion '{criterion}' (--criterion i or d)")
     if noise is not None and tracker_noise is not None:
         raise OptionError("give --noise or --tracker-noise, not both")
     with option_value("--tracker-noise"):

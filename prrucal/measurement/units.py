@@ -98,6 +98,25 @@ def _unit_message(what: str, ratio: float, unit: str, units: str) -> str:
             f"{unit}, not {units} (use --units {unit})")
 
 
+def target_unit(grid: np.ndarray, robot: Robot, units: str = "mm") -> tuple[float, str] | None:
+    """(ratio, likely unit) when the distances between targets of one pose (``grid``
+    (N, K, 3) in ``robot.target_names`` order, NaN where missing) against robot.yaml's are
+    explained by a unit conversion; else None."""
+    names = robot.target_names
+    if len(names) < 2 or not grid.size:
+        return None
+    i, j = np.triu_indices(len(names), k=1)
+    nominal = np.linalg.norm(robot.target_array[i] - robot.target_array[j], axis=1)
+    ratios = np.linalg.norm(grid[:, i] - grid[:, j], axis=2) / np.where(nominal > 0,
+                                                                           nominal, np.nan)
+    ratios = ratios[np.isfinite(ratios) & (ratios > 0)]
+    if not ratios.size:
+        return None
+    ratio = float(np.median(ratios))
+    unit = _unit_hint(ratio, float(np.median(np.abs(ratios / ratio - 1))), units)
+    return None if unit is None else (ratio, unit)
+
+
 def check_target_units(poses: pd.DataFrame, robot: Robot, path: str | Path | None = None,
                        units: str = "mm") -> None:
     """Error if distances between targets of the same pose reveal a wrong length unit.
@@ -113,15 +132,7 @@ def check_target_units(poses: pd.DataFrame, robot: Robot, path: str | Path | Non
     slot = np.array([names.index(t) for t in poses["target"].tolist()])
     grid = np.full((codes.max() + 1, len(names), 3), np.nan)
     grid[codes, slot] = poses[["x", "y", "z"]].to_numpy(dtype=float)
-    i, j = np.triu_indices(len(names), k=1)
-    nominal = np.linalg.norm(robot.target_array[i] - robot.target_array[j], axis=1)
-    ratios = np.linalg.norm(grid[:, i] - grid[:, j], axis=2) / np.where(nominal > 0,
-                                                                           nominal, np.nan)
-    ratios = ratios[np.isfinite(ratios) & (ratios > 0)]
-    if not ratios.size:
-        return
-    ratio = float(np.median(ratios))
-    unit = _unit_hint(ratio, float(np.median(np.abs(ratios / ratio - 1))), units)
-    if unit is not None:
-        raise PrrucalError(_unit_message("targets of the same pose", ratio, unit, units), path,
+    found = target_unit(grid, robot, units)
+    if found is not None:
+        raise PrrucalError(_unit_message("targets of the same pose", *found, units), path,
                            row_lines(poses)[0])
