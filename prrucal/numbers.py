@@ -38,6 +38,8 @@ class Range:
             return f"{value:g} is too small to be a number (a subnormal float)"
         if self.zero and value == 0:
             return None
+        if value <= 0 < self.low:
+            return f"{value:g} is not a positive number ({self.what}: {self.span()})"
         if not self.low <= value <= self.high:
             return f"{value:g} is outside {self.span()} ({self.what})"
         return None

@@ -311,7 +311,7 @@ def test_negative_sigma_in_a_table(tmp_path):
           line=2, column=6, match="negative uncertainty -0.2 in column 'Uy'")
     # a zero 1-sigma would have infinite weight in identify: refused here, with its place
     fails(read_tracker, put(tmp_path, "pose_id,target,x,y,z,sx,sy,sz\nP1,T1,1,2,3,0.1,,0\n"),
-          line=2, column=8, match="'sz': 0 is outside 1e-06..10 mm")
+          line=2, column=8, match="'sz': 0 is not a positive number")
 
 
 def test_group_and_name_columns(tmp_path):

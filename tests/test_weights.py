@@ -104,7 +104,7 @@ def test_zero_sigma_refused_at_its_line(sample_robot, tmp_path):
     path.write_text("pose_id,target,d1,d2,d3,x,y,z,sx,sy,sz\n"
                     "P1,T1,100,110,120,2000,0,0,0.02,0.03,0.04\n"
                     "P1,T2,100,110,120,0,3000,0,0.02,0,0.04\n")
-    with pytest.raises(ident.PrrucalError, match=r"m\.csv:3:10: 'sy': 0 is outside"):
+    with pytest.raises(ident.PrrucalError, match=r"m\.csv:3:10: 'sy': 0 is not a positive number"):
         from_table(read_measurements(path), sample_robot, str(path))
 
 

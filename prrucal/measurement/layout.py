@@ -457,7 +457,7 @@ def _within_reach(points: Points, path: str, unit: str) -> None:
         row, axis = divmod(bad, 3)
         value = float(points.xyz.ravel()[bad])
         hint = "" if unit == "mm" or COORDINATE.problem(value / UNITS[unit]) else \
-            "; if the file is in mm, give --units mm"
+            f": the file looks like it is in mm, not {unit} (use --units mm)"
         raise PrrucalError(f"'{'xyz'[axis]}' in mm (file unit {unit}): "
                            f"{COORDINATE.problem(value)}{hint}", path, points.lines[row])
 
