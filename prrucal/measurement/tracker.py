@@ -25,8 +25,16 @@ import pandas as pd
 from ..errors import PrrucalError
 from ..model.robot import BASE, Robot, unknown_name
 from .assign import POSITION_TOL, assign_by_position
+from .drift import MAX_DRIFT, DriftCheck, check_sets
 from .duplicates import DUPLICATES, combine_duplicates
 from .encoding import read_any_text
+from .geometry import (
+    check_handedness,
+    check_nominal,
+    check_setpoints,
+    check_sigmas,
+    nominal_targets,
+)
 from .layout import (  # noqa: F401  (re-exported: the reading side's public names)
     DEFAULT_PATTERN,
     FORMATS,
@@ -37,8 +45,9 @@ from .layout import (  # noqa: F401  (re-exported: the reading side's public nam
     readings,
 )
 from .noise import beam_origin
-from .registration import Drift, base_drift, off_fit_notes, register_sets, set_arrays
-from .shape import check_shapes
+from .registration import off_fit_notes, register_sets, set_arrays
+from .shape import FLAG, check_shapes
+from .static import MIN_SHOTS, group_shots
 from .tables import (
     MEASUREMENT_COLUMNS,
     SIGMA_COLUMNS,
@@ -51,9 +60,10 @@ from .tables import (
 )
 from .units import check_target_units, check_units
 
-MAX_DRIFT = 0.05
-"""Default tolerance (mm) of the drift check between base-reference sets."""
 ASSIGN = ("names", "position")
+STATIC_GROUPS, STATIC_SPREAD = 20, 0.5
+"""A static run: at most this many fixed points, each shot MIN_SHOTS times or more within
+this RMS spread (mm)."""
 
 
 def read_tracker(path: str | Path, fmt: str = "auto", units: str | None = None,
@@ -99,9 +109,11 @@ class ImportReport:
     note: str = ""
     base_sets: list[str] = field(default_factory=list)
     """The base-reference sets measured (``base``, ``base-<tag>``…)."""
-    drift: Drift | None = None
-    """The largest displacement between two sets after fitting each (two or more sets)."""
-    max_drift: float = MAX_DRIFT
+    drift: DriftCheck | None = None
+    """The largest displacement between two sets after fitting each, and its limit (two or
+    more sets)."""
+    flagged: list[str] = field(default_factory=list)
+    """``pose target`` of the points flagged off-shape (kept for identify's outlier test)."""
     notes: list[str] = field(default_factory=list)
     """How the file was read: encoding, reading, assignment, duplicates, beam origin."""
 
@@ -109,6 +121,10 @@ class ImportReport:
     def registration_rms(self) -> float | None:
         r = np.array(list(self.registration_residuals.values()))
         return float(np.sqrt(np.mean(r**2))) if r.size else None
+
+    def table_notes(self) -> dict[str, Any]:
+        """The measurement table's notes: ``drift`` with two or more base-reference sets."""
+        return {} if self.drift is None else {"drift": self.drift.note()}
 
     def summary(self) -> list[str]:
         """Short human-readable lines."""
@@ -119,11 +135,16 @@ class ImportReport:
             out.append(f"base registration: rms {self.registration_rms:.4f} mm, "
                        f"max {worst:.4f} mm")
         if self.drift is not None:
-            d = self.drift
+            d = self.drift.drift
             out.append(f"{len(self.base_sets)} base-reference sets "
                        f"({_first_few(self.base_sets)}): largest displacement "
                        f"{d.displacement:.4f} mm ({d.first} vs {d.second}, at {d.where}; "
-                       f"limit {self.max_drift:g} mm)")
+                       f"limit {self.drift.limit:.3f} mm: {self.drift.test}, at most "
+                       f"--max-drift {self.drift.max_drift:g} mm)")
+        if self.flagged:
+            out.append(f"{len(self.flagged)} target point(s) off their pose's rigid shape, "
+                       f"kept and flagged {FLAG} (identify's outlier test decides): "
+                       + _first_few(self.flagged, 10))
         if self.poses_without_measurements:
             out.append(f"{len(self.poses_without_measurements)} setpoint poses not measured: "
                        + _first_few(self.poses_without_measurements))
@@ -185,32 +206,45 @@ def _suspect_sets(base: pd.DataFrame, robot: Robot, tol: float) -> list[str]:
     return [s for k, s in enumerate(sets) if s in unknown or off[k]]
 
 
+def _sigma_sets(base: pd.DataFrame) -> dict[str, dict[str, np.ndarray]]:
+    """Base rows' sx,sy,sz as set → name → (3,) (empty without those columns)."""
+    if not set(SIGMA_COLUMNS) <= set(base.columns):
+        return {}
+    sig = base[list(SIGMA_COLUMNS)].to_numpy(dtype=float)
+    out: dict[str, dict[str, np.ndarray]] = {}
+    for pid, name, s in zip(base["pose_id"].tolist(), base["target"].tolist(), sig,
+                            strict=True):
+        out.setdefault(str(pid), {})[str(name)] = s
+    return out
+
+
 def check_drift(base: pd.DataFrame, robot: Robot, path: str,
-                max_drift: float = MAX_DRIFT) -> Drift | None:
-    """Compare the base-reference sets of a tracker table (README).
+                max_drift: float = MAX_DRIFT) -> DriftCheck | None:
+    """Compare the base-reference sets of a tracker table (docs: Tracker files).
 
-
-    Each set (``base``, ``base-<tag>``) is fitted to robot.yaml on its own
-    (:func:`prrucal.measurement.registration.base_drift`); beyond ``max_drift`` mm between two
-    of them it is an error naming both and the displacement (the tracker moved or drifted).
+    Each set (``base``, ``base-<tag>``) is fitted to robot.yaml on its own; a displacement
+    beyond what their noise explains at 99.9 %, or beyond ``max_drift`` mm, is an error
+    naming both sets, the displacement and the limit (:mod:`prrucal.measurement.drift`).
     """
-    drift = base_drift(robot, _sets(base))
-    if drift is not None and drift.displacement > max_drift:
-        first = base["pose_id"].tolist().index(drift.second)
-        raise PrrucalError(f"base-reference sets '{drift.first}' and '{drift.second}' are "
-                           f"{drift.displacement:.3f} mm apart after fitting each to "
-                           f"robot.yaml, at {drift.where} (more than --max-drift "
-                           f"{max_drift:g} mm, judged at the base references and the "
-                           "targets over the workspace): the tracker "
+    check = check_sets(robot, _sets(base), _sigma_sets(base), max_drift)
+    if check is not None and not check.passed:
+        d = check.drift
+        first = base["pose_id"].tolist().index(d.second)
+        bound = (f"--max-drift {max_drift:g} mm" if check.limit == max_drift
+                 else f"the {check.limit:.3f} mm their noise explains: {check.test}")
+        raise PrrucalError(f"base-reference sets '{d.first}' and '{d.second}' are "
+                           f"{d.displacement:.3f} mm apart after fitting each to "
+                           f"robot.yaml, at {d.where} (more than {bound}; judged at the base "
+                           "references and the targets over the workspace): the tracker "
                            "moved or drifted between them", path, row_lines(base)[first],
                            column_number(base, "pose_id"))
-    return drift
+    return check
 
 
 def build_measurements(tracker: pd.DataFrame, setpoints: pd.DataFrame, robot: Robot,
                        tracker_path: str | Path, setpoints_path: str | Path, *,
-                       units: str = "mm", tol: float = 0.5, max_drift: float = MAX_DRIFT
-                       ) -> tuple[pd.DataFrame, ImportReport]:
+                       units: str = "mm", tol: float = 0.5, max_drift: float = MAX_DRIFT,
+                       position_tol: float = POSITION_TOL) -> tuple[pd.DataFrame, ImportReport]:
     """Join tracker rows with setpoints by pose_id → the measurement table (README: File formats).
 
     Base rows (every set: ``base`` first, references in robot.yaml order) come first (empty
@@ -220,7 +254,9 @@ def build_measurements(tracker: pd.DataFrame, setpoints: pd.DataFrame, robot: Ro
     unknown target or base reference, base distances off (see :func:`check_units`, per
     set), base-reference sets further apart than ``max_drift`` (see :func:`check_drift`),
     tracker poses without setpoints, no measured pose at all, a pose whose targets are not
-    robot.yaml's rigid layout (:func:`prrucal.measurement.shape.check_shapes`, ``tol`` mm).
+    robot.yaml's rigid layout (:func:`prrucal.measurement.shape.check_shapes`, ``tol`` mm;
+    off-shape targets are flagged), and the geometry checks of
+    :mod:`prrucal.measurement.geometry` (``position_tol`` mm).
     """
     tracker_path, setpoints_path = str(tracker_path), str(setpoints_path)
     if not max_drift >= 0:
@@ -251,10 +287,26 @@ def build_measurements(tracker: pd.DataFrame, setpoints: pd.DataFrame, robot: Ro
                            f"{_first_few([str(p) for p in orphan])}", tracker_path,
                            int(lines[~base_mask][index < 0][0]),
                            column_number(tracker, "pose_id"))
-    table = _assemble(*_in_order(base, poses, index, robot), setpoints)
+    check_setpoints(setpoints, index, robot, setpoints_path)
+    check_sigmas(tracker, tracker_path)
+    nominal = nominal_targets(robot, setpoints[["d1", "d2", "d3"]].to_numpy(dtype=float)[index],
+                              poses["target"].astype(str).tolist())
+    refs = [robot.base_references.get(str(n), np.full(3, np.nan)) for n in base["target"]]
+    check_handedness(np.vstack([np.reshape(refs, (-1, 3)), nominal]),
+                     np.vstack([base[["x", "y", "z"]].to_numpy(dtype=float),
+                                poses[["x", "y", "z"]].to_numpy(dtype=float)]),
+                     position_tol, tracker_path)
     report = _report(base, poses, sp_ids, robot, tol)
-    check_shapes(poses, robot, tracker_path, report.rotation, tol)
-    report.drift, report.max_drift = drift, max_drift
+    flags = check_shapes(poses, robot, tracker_path, report.rotation, tol)
+    check_nominal(poses, nominal, report.rotation, report.translation, position_tol,
+                  tracker_path)
+    if flags.any():
+        poses = poses.assign(flag=np.where(flags, FLAG, ""))
+        base = base.assign(flag="")
+        report.flagged = [f"{p} {t}" for p, t in zip(poses["pose_id"][flags],
+                                                     poses["target"][flags], strict=True)]
+    table = _assemble(*_in_order(base, poses, index, robot), setpoints)
+    report.drift = drift
     return table, report
 
 
@@ -318,8 +370,17 @@ def import_tracker(tracker_path: str | Path, setpoints_path: str | Path, robot: 
                    max_drift: float = MAX_DRIFT, assign: str = "names",
                    duplicates: str = "refuse", names: str | None = None,
                    assign_tolerance: float = POSITION_TOL) -> tuple[pd.DataFrame, ImportReport]:
-    """Read a tracker log and a setpoints file and build the measurement table, keeping the
-    one reading of the log that fits (module docstring)."""
+    """What ``prrucal import`` does: read a tracker export (generic CSV, SpatialAnalyzer, other
+    vendors' layouts; the options are the command's) and the setpoints file it was measured
+    with, and join them into the measurement table, keeping the one reading of the export
+    that fits robot.yaml; the drift check between base-reference sets (``max_drift`` mm).
+
+    Example: ``table, report = prrucal.import_tracker("export.txt", "setpoints.csv", robot)``.
+
+    :returns: (table, report): the measurement table ``pose_id,target,d1,d2,d3,x,y,z,…``
+        (tracker frame, mm) as a DataFrame, for :func:`write_measurements`, and an
+        ``ImportReport`` (``.summary()``: the lines the command prints).
+    """
     if assign not in ASSIGN:
         raise PrrucalError(f"--assign must be names or position, not '{assign}'")
     if duplicates not in DUPLICATES:
@@ -339,10 +400,39 @@ def import_tracker(tracker_path: str | Path, setpoints_path: str | Path, robot: 
                                       placed)))
         except PrrucalError as exc:
             failed.append((r, exc))
-    table, report = _choose(good, failed, path)
+    try:
+        table, report = _choose(good, failed, path)
+    except PrrucalError as exc:  # a unit found wrong says more than the hint
+        hint = None if "--units" in exc.message else _static_hint(found, path)
+        raise hint or exc from None
     reading = next(r for r, *_ in good)
     report.notes += _notes(encoding, reading, len(found), by_position, robot, report)
     return table, report
+
+
+def _static_hint(found: list[Reading], path: str) -> PrrucalError | None:
+    """The error to give instead when the points are a few fixed targets shot many times:
+    nearly all shots in at most STATIC_GROUPS groups of MIN_SHOTS or more, each far
+    tighter (RMS spread) than STATIC_SPREAD mm and than 1 % of its distance to the next,
+    and not frozen (no spread at all)."""
+    xyz = found[0].points.xyz
+    if not len(xyz):
+        return None
+    groups = group_shots(xyz)
+    counts = np.bincount(groups)
+    fixed = np.flatnonzero(counts >= MIN_SHOTS)
+    if not fixed.size or fixed.size > STATIC_GROUPS or counts[fixed].sum() < 0.9 * len(xyz):
+        return None
+    means = np.array([xyz[groups == g].mean(axis=0) for g in fixed])
+    spread = np.array([np.sqrt(((xyz[groups == g] - m) ** 2).sum(axis=1).mean())
+                       for g, m in zip(fixed, means, strict=True)])
+    apart = np.linalg.norm(means[:, None] - means[None], axis=2) + np.diag(np.full(len(means),
+                                                                                  np.inf))
+    if (spread > np.minimum(STATIC_SPREAD, 0.01 * apart.min(axis=1))).any() or not spread.all():
+        return None
+    return PrrucalError(f"this looks like a static run ({counts[fixed].sum()} shots of "
+                        f"{fixed.size} fixed point(s)), not a calibration campaign: use "
+                        f"`prrucal noise {path}`", path)
 
 
 def _attempt(r: Reading, by_position: bool, setpoints: pd.DataFrame, robot: Robot,
@@ -358,7 +448,7 @@ def _attempt(r: Reading, by_position: bool, setpoints: pd.DataFrame, robot: Robo
         if key not in placed:
             try:
                 placed[key] = assign_by_position(r.points, setpoints, robot, path,
-                                                 assign_tolerance)
+                                                 assign_tolerance, tol)
             except PrrucalError as exc:
                 placed[key] = exc
         if isinstance(placed[key], PrrucalError):
@@ -369,7 +459,8 @@ def _attempt(r: Reading, by_position: bool, setpoints: pd.DataFrame, robot: Robo
         tracker = r.frame()
     tracker, combined = combine_duplicates(tracker, duplicates, robot, path)
     table, report = build_measurements(tracker, setpoints, robot, path, setpoints_path,
-                                       units=unit, tol=tol, max_drift=max_drift)
+                                       units=unit, tol=tol, max_drift=max_drift,
+                                       position_tol=assign_tolerance)
     if combined:
         report.notes.append(f"{combined} repeated shots combined (--duplicates "
                             f"{duplicates})")
