@@ -50,7 +50,8 @@ def identify_report(res: ident.Result) -> Table:
         t.add_row("prior (MAP)", f"σ {res.prior.length:g} mm / {res.prior.angle * 1e3:g} mrad "
                   f"about nominal; prior χ² {pc.chi2:.1f} (expected {pc.expected:.1f})")
     else:
-        t.add_row("prior", "none (unregularised: combinations may take any value)")
+        t.add_row("prior", "none: the combinations the poses barely determine are left at "
+                  "nominal (minimum norm)")
     t.add_row("condition number (scaled)", f"{res.condition:.3g}")
     reg = res.registration
     t.add_row("registration", "identified with the parameters (fewer than 3 usable base "
@@ -64,7 +65,9 @@ def identify_report(res: ident.Result) -> Table:
     t.add_row("noise model", res.noise)
     t.add_row("residual RMS / max before", f"{res.before.rms:.4f} / {res.before.max:.4f} mm")
     t.add_row("residual RMS / max after", f"{res.after.rms:.4f} / {res.after.max:.4f} mm")
-    t.add_row("noise estimate σ", f"{res.sigma:.4f} mm per coordinate")
+    t.add_row("noise estimate σ", f"{res.sigma:.4f} mm per coordinate" + (
+        "" if res.base_sigma is None else
+        f" (targets); base references {res.base_sigma:.4f} mm"))
     if res.chi2_dof is not None:
         t.add_row("χ²/dof (whitened)", f"{res.chi2_dof:.3f}")
     t.add_row("converged", f"{'yes' if res.converged else 'NO'}: {res.stop_reason} "
@@ -163,7 +166,7 @@ def identify(
     from ..deliver.compensate import file_sha256
     from ..fit import calibration as cal
     from ..fit import identify as ident
-    from ..fit.identifiability import MODELS, parse_sizes
+    from ..fit.identifiability import MODELS, parse_sizes, prior_option
     from ..io import write_text
     from ..measurement import tables
     from ..measurement.noise import noise_model, parse_tracker_noise
@@ -181,7 +184,7 @@ def identify(
         spherical = None if tracker_noise is None else parse_tracker_noise(tracker_noise)
     rb = read_robot(robot)
     with option_value("--prior"):
-        pri = _prior(prior, rb)
+        pri = prior_option(prior, rb)
     fixed = [] if fix is None else [p.strip() for p in fix.split(",") if p.strip()]
     with option_value("--fix"):
         _check_fix(rb, model, fix, fixed)
@@ -196,7 +199,7 @@ def identify(
                                  weights=weights, tolerance=tol, prior=pri,
                                  actuator_noise=actuator_noise, fix=fixed)
     except PrrucalError as exc:
-        raise exc.located(measurements) from None
+        raise exc.located(measurements, *_worst_cell(exc, table)) from None
     predicted = cal.predicted_accuracy(res, rb)
     if not res.converged and not allow_unconverged:
         _print_identify(res, predicted)
@@ -205,6 +208,21 @@ def identify(
     write_text(output, cal.dumps(res, rb, Path(measurements).name, file_sha256(measurements),
                                  subset, predicted, env, drift=table.notes.get("drift")))
     _print_identify(res, predicted)
+
+
+def _worst_cell(exc: PrrucalError, table: Any) -> tuple[int | None, int | None]:
+    """(line, column) of the x cell of the point a diverged fit names first ("largest
+    residuals POSE/TARGET …"), or (None, None)."""
+    import re
+
+    from ..measurement.tables import column_number, row_lines
+
+    found = re.search(r"largest residuals (\S+)/(\S+) ", exc.message)
+    if found is None:
+        return None, None
+    rows = [k for k, (p, t) in enumerate(zip(table["pose_id"], table["target"], strict=True))
+            if (p, t) == found.groups()]
+    return (row_lines(table)[rows[0]], column_number(table, "x")) if rows else (None, None)
 
 
 def _check_fix(rb: Any, kind: str, text: str | None, patterns: list[str]) -> None:
@@ -225,17 +243,6 @@ def _check_fix(rb: Any, kind: str, text: str | None, patterns: list[str]) -> Non
     if not free:
         raise PrrucalError(f"--fix '{text}' holds every parameter the data could identify "
                            f"({kind} model): nothing left to fit; fix fewer")
-
-
-def _prior(text: str | None, rb: Any) -> Any:
-    """--prior: 'none', length=MM,angle=MRAD, or (absent) robot.yaml ``tolerances``."""
-    from ..fit.identifiability import default_prior, parse_sizes
-
-    if text is not None and text.strip().lower() == "none":
-        return None
-    if text is not None:
-        return parse_sizes(text, "--prior")
-    return default_prior(rb)
 
 
 def _print_identify(res: ident.Result, predicted: dict[str, Any]) -> None:
