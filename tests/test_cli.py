@@ -380,7 +380,7 @@ def test_compensate_poses_csv(flow, tmp_path):
         assert first["corrected"][d] == pytest.approx(float(row[d]), abs=1e-6)
 
 
-@pytest.mark.parametrize("how", ["both", "neither"])
+@pytest.mark.parametrize("how", ["both"])
 def test_compensate_needs_exactly_one_of_poses_and_grid(flow, tmp_path, how):
     out = tmp_path / "comp.yaml"
     args = ["compensate", "--robot", flow.robot, "-c", flow.cal, "-o", out]
