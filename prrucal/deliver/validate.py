@@ -565,6 +565,10 @@ def summary_lines(report: ValidationReport | dict[str, Any]) -> list[str]:
         lines.append(f"{'predicted':<16}{_f(p['rms'])}   = "
                      + " ⊕ ".join(f"{name} {v:.4f}" for name, v in parts)
                      + " (⊕: added in squares)")
+        if p["rms"] and parts:
+            name, top = max(parts, key=lambda t: t[1])
+            lines.append(f"{'':<16}largest part: {name}, {100 * top ** 2 / p['rms'] ** 2:.0f} % "
+                         "of the predicted variance")
         lines.append(f"{names['after'] + '/predicted':<16}{j['ratio']:9.2f}")
     keys = [k for k in ("before", "after") if j[k] is not None]
     lines += ["", f"{'per target':<16}" + "".join(f"{names[k] + ' RMS':>16}{'max':>9}"
