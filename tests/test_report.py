@@ -461,6 +461,7 @@ def test_without_limits_the_report_says_none_were_given(demo):
     assert none.word == "NO VERDICT"
     only_max = acc.judge(acc.Acceptance(None, 0.015), {"after": {"rms": 0.01, "max": 0.02}}, "x")
     assert only_max.accepted is False and only_max.checks == [("max", 0.015, 0.02, False)]
+    assert only_max.reason == "a limit fails on the x"
     no_data = acc.judge(acc.Acceptance(0.05, None), None, "calibration poses")
     assert no_data.accepted is False and "no held-out point" in no_data.reason
 

@@ -62,4 +62,6 @@ def judge(limits: Acceptance | None, figures: dict[str, Any] | None, what: str) 
     if figures is None or stats.get("rms") is None:
         return Verdict(False, checks, f"{what}: no held-out point to judge on (measure poses "
                                       "the fit did not use)")
-    return Verdict(all(ok for *_, ok in checks), checks, what)
+    accepted = all(ok for *_, ok in checks)
+    return Verdict(accepted, checks, ("every limit holds" if accepted else "a limit fails")
+                   + f" on the {what}")

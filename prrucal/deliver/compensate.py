@@ -167,10 +167,8 @@ def limit_spans(robot: Robot) -> dict[str, tuple[float, float]]:
 
 def coverage(robot: Robot, grid: dict[str, np.ndarray],
              poses_zab: np.ndarray | None = None) -> dict[str, Any]:
-    """Which share of the robot's limits the grid covers: per axis the covered range and its
-    share of the limit's, ``limits_percent`` the share of the limits' volume (z × α × β);
-    with poses (N, 3) = z mm, α, β deg, ``poses``: how many lie inside the grid (a
-    controller can look them up) of how many."""
+    """Which share of the robot's limits the grid covers, per axis and of the limits' volume
+    (``limits_percent``); with poses (N, 3) = z mm, α, β deg, how many lie inside it."""
     out: dict[str, Any] = {"axes": {}}
     share = 1.0
     for a, (lo, hi) in limit_spans(robot).items():

@@ -568,9 +568,6 @@ def build(robot: Robot, calibration: Calibration, measurements: str,
         if first["before"] is not None and first["before"]["rms"] is not None else "")
     verdict = judge(accept or robot.acceptance, None if judged is None else judged.figures,
                     "" if judged is None else f"{judged.title} of {Path(measurements).name}")
-    if verdict.accepted is not None and judged is not None:
-        verdict.reason = ("every limit holds" if verdict.accepted else "a limit fails") + \
-            f" on the {judged.title} of {Path(measurements).name}"
     file_poses = None if judged is None else _file_poses(calibration, judged)
     body = [f"<h1>Calibration report: {esc(robot.name)}</h1>",
             f'<p class="headline">{esc(headline)}</p>',
