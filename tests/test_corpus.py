@@ -132,3 +132,37 @@ def test_no_reading_puts_a_point_number_into_a_coordinate(style, restart, sep, n
             assert not np.array_equal(r.points.xyz[:, axis], np.array(numbers, float)), r.label
         assert r.targets is None or not any(re.fullmatch(r"\d+", str(t)) and "." in str(p)
                                             for p, t in zip(r.poses, r.targets, strict=True))
+
+
+def test_point_numbers_alone_are_not_a_coordinate(tmp_path):
+    """Three numbers a line, the first counting 1, 2, 3…: no reading, and no option offered."""
+    path = tmp_path / "n.txt"
+    path.write_text("".join(f"{k},{1000 + k * 0.37:.4f},{-20 - k * 0.11:.4f}\n"
+                            for k in range(1, 30)))
+    line = error_line(run("noise", path))
+    assert "X would be a column of consecutive integers" in line and "--" not in line
+
+
+def test_a_moving_smr_beside_fixed_ones_is_left_out():
+    """Two fixed SMRs and one carried 1 mm along a line: two fixed targets, one moving."""
+    from corpus import spherical
+
+    from prrucal.measurement.static import static_noise
+
+    rng = np.random.default_rng(8)
+    fixed = spherical(rng, 300, SMRS[:2])
+    line = np.linspace(0, 1, 300)[:, None] * np.array([0.8, 0.6, 0.0])
+    carried = spherical(rng, 300, SMRS[2:]) + line
+    rep = static_noise(np.vstack([fixed, carried]), np.zeros(3))
+    assert (rep.targets, rep.points, len(rep.moving)) == (2, 600, 1)
+    assert "moved" in rep.moving[0]
+
+
+def test_a_number_is_never_split_at_its_decimal_point():
+    """A single name that is a number (``12.5``) gives no pose and target (not P12, T5);
+    ``P12.T5`` still splits."""
+    from prrucal.measurement.layout import map_names
+
+    with pytest.raises(Exception, match="no pose part"):
+        map_names([("12.5",)], [1], "f.txt", None, [1])
+    assert map_names([("P12.T5",)], [1], "f.txt", None, [1]) == (["P12"], ["T5"])
