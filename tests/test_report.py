@@ -420,7 +420,7 @@ def test_acceptance_verdict_drift_and_coverage_open_the_report(demo, tmp_path):
     ok(run("identify", *R, meas, "--set", "calibration", "--tracker-noise",
            "range=0.005,angle=6", "-o", tmp_path / "cal.yaml"))
     cal = yaml.safe_load((tmp_path / "cal.yaml").read_text())
-    assert cal["measurements"]["drift"] == DRIFT
+    assert cal["measurements"]["drift"] == {k: v for k, v in DRIFT.items() if k != "between"}
     ok(run("report", *R, "-c", tmp_path / "cal.yaml", meas, "--compensation",
            demo / "compensation.yaml", "-o", tmp_path / "r.html"))
     text = (tmp_path / "r.html").read_text()

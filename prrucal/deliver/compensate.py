@@ -153,8 +153,7 @@ DEFAULT_STEPS = {"z": 20.0, "alpha": 5.0, "beta": 5.0}
 
 
 def default_grid(robot: Robot) -> dict[str, np.ndarray]:
-    """The grid over robot.yaml's limits: z from limits.z, α and β over ±limits.tilt, each
-    axis in equal steps no larger than :data:`DEFAULT_STEPS`."""
+    """The grid over the robot's limits in equal steps of at most :data:`DEFAULT_STEPS`."""
     return {a: np.round(np.linspace(lo, hi, math.ceil((hi - lo) / DEFAULT_STEPS[a] - 1e-9) + 1),
                         GRID_DECIMALS) for a, (lo, hi) in limit_spans(robot).items()}
 
@@ -518,9 +517,8 @@ def grid_table(robot: Robot, calibration: Calibration, grid: dict[str, np.ndarra
                ) -> dict[str, Any]:
     """What ``prrucal compensate --grid`` computes: the compensation table on a grid (from
     :func:`parse_grid`), the grid steps halved until the trilinear interpolation error of the
-    offsets is at most ``max_error`` mm when given, with its ``interpolation`` check and its
-    ``coverage`` of the robot's limits (and of the ``planned`` poses, (N, 3) z mm, α, β deg,
-    when given).
+    offsets is at most ``max_error`` mm when given, with its ``interpolation`` check and
+    ``coverage`` (of the ``planned`` poses, (N, 3) z mm, α, β deg, too).
 
     Example: ``prrucal.grid_table(robot, calibration, prrucal.parse_grid(
     "z=360:440:40,alpha=-15:15:7.5,beta=-15:15:7.5"))``.
@@ -529,10 +527,8 @@ def grid_table(robot: Robot, calibration: Calibration, grid: dict[str, np.ndarra
         x, y mm and gamma deg per node), for :func:`write_compensation`.
     """
     grid, sol, check = refine(robot, calibration, grid, max_error)
-    table = compensation_table(robot, calibration, sol.zab, grid=grid, solutions=sol,
-                               interpolation=check)
-    table["coverage"] = coverage(robot, grid, planned)
-    return table
+    return {**compensation_table(robot, calibration, sol.zab, grid=grid, solutions=sol,
+                                 interpolation=check), "coverage": coverage(robot, grid, planned)}
 
 
 # ---------------------------------------------------------------- reading

@@ -189,17 +189,14 @@ def to_dict(result: Result, robot: Robot, measurements: str = "", sha256: str | 
     return out
 
 
-DRIFT_KEYS = ("sets", "displacement_mm", "at", "limit_mm", "max_drift_mm", "test", "passed",
-              "between")
+DRIFT_KEYS = ("sets", "displacement_mm", "at", "limit_mm", "max_drift_mm", "test", "passed")
 """The fields of ``import``'s drift note carried into the calibration (others are dropped)."""
 
 
 def drift_fields(note: dict[str, Any]) -> dict[str, Any]:
     """The drift note's known fields whose values are plain (finite numbers, short text,
-    true/false, null, a few short names): what a hostile file puts there goes no further."""
+    true/false, null): what a hostile file puts there goes no further."""
     def plain(v: Any) -> bool:
-        if isinstance(v, list):
-            return len(v) <= 10 and all(isinstance(x, str) and len(x) <= 200 for x in v)
         return (v is None or isinstance(v, bool) or (isinstance(v, str) and len(v) <= 200)
                 or (isinstance(v, (int, float)) and math.isfinite(v)))
 
