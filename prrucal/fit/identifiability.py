@@ -148,23 +148,26 @@ def scaled_columns(jacobian: np.ndarray, positions: np.ndarray, idx: np.ndarray,
 
 
 def platform_rows(T: np.ndarray, platform: np.ndarray, idx: np.ndarray, scale: np.ndarray,
-                  cols: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+                  cols: np.ndarray, out: np.ndarray | None = None,
+                  extra: np.ndarray | None = None) -> np.ndarray:
     """(B,R,c) scaled columns ``cols`` of the unknowns (parameters ``idx``, then the six
     registration terms) for rows that see the platform twist δX through T (B,R,6) per pose:
     T·M[:, idx[j]] for a parameter j, M (B,6,72) the platform error matrix
     (:mod:`prrucal.model.error_model`), T[:, :, j − idx.size] for a registration term, times
     scale[j]; into ``out`` if given. With T = W·P(p), P(p) = [−[p]×, I] (δp = δv + δω × p)
     of each point of a pose, these are the pose's whitened rows of the target Jacobian,
-    which is never formed."""
+    which is never formed. ``extra`` (B,R,E): the rows of the unknowns after the parameters
+    when they are not just the registration's (a 6-D probe's mounting angles)."""
+    X = T if extra is None else extra
     k = idx.size
     par = cols < k
     n_par = int(par.sum())
     out = np.empty((*T.shape[:2], cols.size)) if out is None else out
     if par[:n_par].all():  # the parameters first, as the estimated set is ordered
         np.matmul(T, platform[:, :, idx[cols[:n_par]]], out=out[..., :n_par])
-        out[..., n_par:] = T[..., cols[n_par:] - k]
+        out[..., n_par:] = X[..., cols[n_par:] - k]
     else:  # both, then in the order of cols
-        both = np.concatenate([T @ platform[:, :, idx[cols[par]]], T[..., cols[~par] - k]],
+        both = np.concatenate([T @ platform[:, :, idx[cols[par]]], X[..., cols[~par] - k]],
                               axis=-1)
         out[...] = both[..., np.where(par, np.cumsum(par) - 1, n_par + np.cumsum(~par) - 1)]
     out *= scale[cols]

@@ -45,6 +45,7 @@ from ..model import kinematics as kin
 from ..model.robot import Robot
 from . import diagnostics as dg
 from .identifiability import (
+    ANGLE_SCALE,
     CHUNK_ROWS,
     DATA_RANK_TOL,
     TOLERANCE,
@@ -60,6 +61,7 @@ from .identifiability import (
     structural_identifiability,
     triangular,
 )
+from .probe_rows import AXES, ProbeRows
 from .result import MANUFACTURING, Fit, Result
 
 SOLVERS = ("tls", "ls")
@@ -132,18 +134,29 @@ def _apply(model: kin.Model, reg: Registration, idx: np.ndarray, step: np.ndarra
 
 
 def _max_rank(meas: Measurements) -> int:
-    """Most independent equations the poses can give: ≤ 6 per pose, ≤ 3 per point."""
-    return int(np.minimum(6, 3 * meas.mask.sum(axis=1)).sum())
+    """Most independent equations the poses can give: ≤ 6 per pose, ≤ 3 per point and 3
+    per orientation."""
+    rows = 3 * meas.mask.sum(axis=1) + 3 * meas.orientation_mask.sum(axis=1)
+    return int(np.minimum(6, rows).sum())
 
 
 def _needed(n_unknowns: int, meas: Measurements, rank: int) -> str:
-    per_pose = min(6, 3 * int(meas.mask.sum(axis=1).max()))
+    per_pose = min(6, int((3 * meas.mask.sum(axis=1)
+                           + 3 * meas.orientation_mask.sum(axis=1)).max()))
     have = meas.n_poses
     need = max(int(np.ceil(n_unknowns / per_pose)) - have, int(np.ceil((n_unknowns - rank)
                                                                       / per_pose)), 1)
     return (f"the {have} poses determine only {rank} of {n_unknowns} identifiable parameter "
             f"combinations; add at least {need} more poses spread over the workspace "
             f"(z, α and β all varied; see 'prrucal plan')")
+
+
+def _unknown_mounting(pb: _Problem) -> str:
+    names = ", ".join(pb.probes.names[j] for j in pb.probes.free)
+    return (f"the measurements cannot tell the mounting of 6-D probe {names} on the platform "
+            "from the platform's own orientation: give the probe's orientation in robot.yaml "
+            "(targets: NAME: {position: [...], six_dof: true, orientation: [rx, ry, rz]}), or "
+            "measure SMR targets as well")
 
 
 @dataclass
@@ -157,6 +170,12 @@ class _State:
     """(N,K,3) residuals in {A}."""
     r_base: np.ndarray
     """(M,3) residuals of the base references in {A} (M = 0 unless they are rows)."""
+    mounts: np.ndarray | None = None
+    """(J,3,3) the 6-D probes' mountings R_BP (:mod:`prrucal.fit.probe_rows`)."""
+    R_AP: np.ndarray | None = None
+    """(N,J,3,3) the probes' predicted orientations in {A}."""
+    e: np.ndarray | None = None
+    """(N,J,3) the orientation residuals (rad, zero where not measured)."""
 
 
 class _Problem:
@@ -165,7 +184,8 @@ class _Problem:
     def __init__(self, robot: Robot, meas: Measurements, kind: str, solver: str,
                  start: kin.Model | None, weights: Weights | None, prior: Sizes | None,
                  actuator_noise: float | None = None,
-                 held_tolerance: Sizes = MANUFACTURING) -> None:
+                 held_tolerance: Sizes = MANUFACTURING,
+                 orientation_noise: float | None = None) -> None:
         self.robot, self.meas, self.solver = robot, meas, solver
         self.weights, self.prior, self.actuator_noise = weights, prior, actuator_noise
         self.held_tolerance = held_tolerance
@@ -196,24 +216,44 @@ class _Problem:
         if not self.nuisance:
             self.base_names, self.base_A, self.base_y = [], np.zeros((0, 3)), np.zeros((0, 3))
         has_reg = reg.identified or self.nuisance
-        self.scale = column_scale(model, self.idx, has_reg)
+        self.n_reg = 6 if has_reg else 0
+        self.probes = ProbeRows(robot, meas, orientation_noise)
+        n_free = len(self.probes.unknowns)
+        self.scale = np.concatenate([column_scale(model, self.idx, has_reg),
+                                     np.full(n_free, ANGLE_SCALE)])
         self.names = [model.catalogue[k].name for k in self.idx] + (
-            em.REGISTRATION_NAMES if has_reg else [])
+            em.REGISTRATION_NAMES if has_reg else []) + self.probes.unknowns
+        self.probe_columns = self.idx.size + self.n_reg + np.arange(n_free)
         self.first = self.evaluate(model, reg)
 
     @property
     def has_registration(self) -> bool:
-        return len(self.names) > self.idx.size
+        return self.n_reg > 0
 
     def evaluate(self, model: kin.Model, reg: Registration,
-                 start: kin.KinematicsResult | None = None) -> _State | None:
+                 start: kin.KinematicsResult | None = None,
+                 mounts: np.ndarray | None = None) -> _State | None:
         """Prediction and residuals, or None when FK fails at some pose; FK from ``start``
-        (the poses of a nearby model) when given."""
+        (the poses of a nearby model) when given; the probes' mountings ``mounts`` (first:
+        :meth:`ProbeRows.start`)."""
         pred = em.predict(model, self.meas.d, self.robot.target_array, start=start)
         if not pred.fk.solved.all():
             return None
+        R_AB = pred.fk.T[:, :3, :3]
+        mounts = self.probes.start(R_AB, reg) if mounts is None else mounts
+        R_AP, e = self.probes.residuals(R_AB, reg, mounts)
         return _State(model, reg, pred, reg.to_base(self.meas.points) - pred.positions,
-                      reg.to_base(self.base_y) - self.base_A)
+                      reg.to_base(self.base_y) - self.base_A, mounts, R_AP, e)
+
+    def _probe_rows(self, st: _State, mask: np.ndarray, whitened: bool,
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The orientation rows of the points in ``mask`` (:meth:`ProbeRows.rows`) and which
+        rows they keep (N,3J). Unwhitened, they are in mm as the points': times
+        ``platform_radius``, how far an SMR at the platform's rim would move."""
+        sel = self.probes.measured_in(mask)
+        sigma = self.probes.noise(st.e, sel) if whitened else 1.0 / self.robot.platform_radius
+        T, b, cols = self.probes.rows(st.R_AP, st.e, sel, sigma)
+        return T, b, cols, np.repeat(sel, 3, axis=1)
 
     def n_target(self, sel: np.ndarray) -> int:
         """Unknowns the target rows pay for in σ̂'s degrees of freedom: all of ``sel``, less
@@ -285,19 +325,32 @@ class _Problem:
     def blocks(self, st: _State, mask: np.ndarray, cols: np.ndarray,
                 n_par: int | None = None) -> Iterator[np.ndarray]:
         """The rows of the points in ``mask`` over the unknowns ``cols`` (:meth:`_maps`:
-        unwhitened without ``n_par``, else whitened and with b as the last column), by blocks
-        of about CHUNK_ROWS rows: the poses of a block in order, so M is never gathered."""
+        unwhitened without ``n_par``, else whitened and with b as the last column), then the
+        6-D probes' orientation rows (whitened only), by blocks of about CHUNK_ROWS rows: the
+        poses of a block in order, so M is never gathered."""
         T, b = self._maps(st, mask, n_par)
-        N, K = mask.shape
-        per = max(CHUNK_ROWS // (3 * K), 1)
+        keep_all = np.repeat(mask, 3, axis=1)
+        extra = None  # the columns after the parameters: the registration's are T's own
+        if self.probes.active:
+            T_o, b_o, free, keep_o = self._probe_rows(st, mask, n_par is not None)
+            extra = np.concatenate([*([T] if self.n_reg else []), np.zeros((*T.shape[:2],
+                                                                            free.shape[-1]))],
+                                   axis=-1)
+            extra = np.concatenate([extra, np.concatenate(
+                [*([T_o] if self.n_reg else []), free], axis=-1)], axis=1)
+            T = np.concatenate([T, T_o], axis=1)
+            b = None if b is None else np.concatenate([b, b_o], axis=1)
+            keep_all = np.concatenate([keep_all, keep_o], axis=1)
+        N = mask.shape[0]
+        per = max(CHUNK_ROWS // T.shape[1], 1)
         for s in range(0, N, per):
             part = slice(s, s + per)
-            keep = np.repeat(mask[part], 3, axis=1).ravel()
+            keep = keep_all[part].ravel()
             if not keep.any():
                 continue
             out = np.empty((*T[part].shape[:2], cols.size + (b is not None)))
             platform_rows(T[part], st.pred.platform[part], self.idx, self.scale, cols,
-                          out[..., :cols.size])
+                          out[..., :cols.size], None if extra is None else extra[part])
             if b is not None:
                 out[..., -1] = b[part]
             yield out.reshape(-1, out.shape[-1])[keep]
@@ -313,8 +366,8 @@ class _Problem:
         first = []
         if self.base_names:
             Phi_b = np.zeros((len(self.base_names), 3, len(self.names)))
-            Phi_b[..., self.idx.size:] = (em.point_motion_matrix(self.base_A)
-                                          * self.scale[self.idx.size:])
+            reg = slice(self.idx.size, self.idx.size + 6)
+            Phi_b[..., reg] = em.point_motion_matrix(self.base_A) * self.scale[reg]
             Wb = self._base_whitening(st, max(self.sigma(st, mask, n_par), 1e-12))
             A = np.einsum("mij,mjn->min", Wb, Phi_b).reshape(-1, len(self.names))
             first.append(np.column_stack([A[:, cols], np.einsum("mij,mj->mi", Wb,
@@ -334,8 +387,10 @@ class _Problem:
         return np.column_stack([P[:, cols], -st.model.deviation[self.idx[par]] / sp])
 
     def m_rows(self, mask: np.ndarray) -> tuple[int, int]:
-        """Rows of the targets in ``mask`` and of the base references."""
-        return 3 * int(mask.sum()), 3 * len(self.base_names)
+        """Rows of the targets in ``mask`` (with their orientations) and of the base
+        references."""
+        return (3 * int(mask.sum()) + 3 * int(self.probes.measured_in(mask).sum()),
+                3 * len(self.base_names))
 
     def step(self, st: _State, mask: np.ndarray, sel: np.ndarray, robust: bool,
              ) -> tuple[_State, float, float]:
@@ -347,10 +402,13 @@ class _Problem:
         st.pred.platform = None  # a state stepped from is never linearised again: release it
         scaled = _truncated_lstsq(R, ROBUST_SV) if robust else solve_step(R, self.solver)
         se = np.sqrt(np.diag(normal_inverse(R[:sel.size, :sel.size])))
+        main = self.idx.size + self.n_reg
         for _ in range(8):
             step = np.zeros(len(self.names))
             step[sel] = scaled * self.scale[sel]
-            new = self.evaluate(*_apply(st.model, st.reg, self.idx, step), start=st.pred.fk)
+            new = self.evaluate(*_apply(st.model, st.reg, self.idx, step[:main]),
+                                start=st.pred.fk,
+                                mounts=self.probes.stepped(st.mounts, step[main:]))
             if new is not None:
                 return new, float(np.max(np.abs(scaled))), float(np.max(np.abs(scaled) / se))
             scaled = scaled / 2
@@ -358,7 +416,8 @@ class _Problem:
 
     def _diverged(self, st: _State, mask: np.ndarray, step: np.ndarray) -> str:
         """The refusal of a diverging fit: where FK fails, and its likely cause."""
-        bad = ~em.predict(_apply(st.model, st.reg, self.idx, step)[0], self.meas.d,
+        bad = ~em.predict(_apply(st.model, st.reg, self.idx, step[:self.idx.size])[0],
+                          self.meas.d,
                           self.robot.target_array, jacobian=False).fk.solved
         ids = ", ".join(self.meas.pose_ids[k] for k in np.flatnonzero(bad)[:5])
         e = np.linalg.norm(self.first.r, axis=2)[self.meas.mask]
@@ -420,14 +479,30 @@ class _Problem:
             s = max(s, 1.0)
         e = np.linalg.norm(np.where(measured[..., None], st.r, 0.0), axis=2)
         floor = MISFIT_FRACTION * Fit.of(self.first.r[measured]).rms
-        return measured & ((w <= OUTLIER_SIGMAS * s) | (e <= floor))
+        return measured & ((w <= OUTLIER_SIGMAS * s) | (e <= floor)) & self._turned(st)
+
+    def _turned(self, st: _State) -> np.ndarray:
+        """(N,K) False at a 6-D point whose orientation residual exceeds OUTLIER_SIGMAS
+        noise σ (robust, as the positions'), or MISFIT_FRACTION of the first RMS."""
+        out = np.ones(self.meas.mask.shape, bool)
+        seen = self.probes.measured
+        if not seen.any():
+            return out
+        a = np.linalg.norm(st.e, axis=-1) / self.probes.noise(st.e, seen)
+        s = float(np.median(a[seen])) / CHI3_MEDIAN
+        s = max(s, 1.0) if self.probes.sigma is not None else s
+        floor = MISFIT_FRACTION * float(np.sqrt(np.mean(np.sum(self.first.e[seen] ** 2, -1))))
+        bad = seen & (a > OUTLIER_SIGMAS * s) & (np.linalg.norm(st.e, axis=-1) > floor)
+        out[:, self.probes.cols] = ~bad
+        return out
 
 
 def identify(robot: Robot, meas: Measurements, kind: str = "complete", solver: str = "tls",
              outliers: bool = True, start: kin.Model | None = None,
              weights: Weights | None = None, tolerance: Sizes = TOLERANCE,
              prior: Sizes | None = None, actuator_noise: float | None = None,
-             fix: Sequence[str] = (), held_tolerance: Sizes | None = None) -> Result:
+             fix: Sequence[str] = (), held_tolerance: Sizes | None = None,
+             orientation_noise: float | None = None) -> Result:
     """Iterate FK → linearize → solve → update until the step is negligible (README: "The model").
 
     The estimated set is the structurally identifiable one (plus REG.*), less the parameters
@@ -438,14 +513,18 @@ def identify(robot: Robot, meas: Measurements, kind: str = "complete", solver: s
     The result is always the state fitted to its final point set; ``converged`` says whether
     the steps became negligible and the point set settled. ``held_tolerance``: the held
     parameters' tolerance for the bias bounds (default: robot.yaml ``tolerances``, else the
-    prior, else MANUFACTURING).
+    prior, else MANUFACTURING). ``orientation_noise``: the 1-sigma (rad) of a 6-D probe's
+    orientation rows (default: robot.yaml ``tracker.noise.orientation``, else estimated).
     """
     if solver not in SOLVERS:
         raise PrrucalError(f"unknown solver '{solver}' (choose tls or ls)")
     if len(meas.base) >= 2:
         check_units(meas.base, robot)
     held_tol = held_tolerance or default_prior(robot) or prior or MANUFACTURING
-    pb = _Problem(robot, meas, kind, solver, start, weights, prior, actuator_noise, held_tol)
+    if orientation_noise is None and robot.tracker is not None and robot.tracker.noise:
+        orientation_noise = robot.tracker.noise.orientation
+    pb = _Problem(robot, meas, kind, solver, start, weights, prior, actuator_noise, held_tol,
+                  orientation_noise)
     if pb.first is None:
         fk = kin.forward(start or kin.Model.nominal(robot), meas.d)
         bad = [f"{meas.pose_ids[k]} ({fk.status[k].replace('_', ' ')})"
@@ -458,18 +537,24 @@ def identify(robot: Robot, meas: Measurements, kind: str = "complete", solver: s
     n_struct = sel.size
     if pb.nuisance:
         sel = np.concatenate([sel, pb.idx.size + np.arange(6)])
+    sel = np.concatenate([sel, pb.probe_columns])
     mask = meas.mask.copy()
     max_rank = _max_rank(meas)
     if max_rank < n_struct:
         raise PrrucalError(_needed(n_struct, meas, max_rank))
-    data = analyse(triangular(pb.blocks(pb.first, mask, sel[:n_struct])),
+    checked = np.concatenate([sel[:n_struct], pb.probe_columns])
+    data = analyse(triangular(pb.blocks(pb.first, mask, checked)),
                    DATA_RANK_TOL, rows=pb.m_rows(mask)[0])
-    if data.rank < n_struct:
-        raise PrrucalError(_needed(n_struct, meas, data.rank))
+    if data.rank < checked.size:
+        if pb.probe_columns.size and analyse(triangular(pb.blocks(
+                pb.first, mask, sel[:n_struct])), DATA_RANK_TOL,
+                rows=pb.m_rows(mask)[0]).rank == n_struct:
+            raise PrrucalError(_unknown_mounting(pb))
+        raise PrrucalError(_needed(checked.size, meas, data.rank))
     st, iterations = pb.first, 0
     # the start keeps only residuals (its Jacobian goes with the first step's state)
     pb.first = _State(st.model, st.reg, em.Prediction(st.pred.fk, st.pred.positions, None),
-                      st.r, st.r_base)
+                      st.r, st.r_base, st.mounts, st.R_AP, st.e)
     if outliers:
         screened = mask.copy()
         screened[mask] = ~gross(np.linalg.norm(st.r[mask], axis=1))
@@ -491,6 +576,34 @@ def identify(robot: Robot, meas: Measurements, kind: str = "complete", solver: s
         mask = new_mask
     res = _result(pb, st, mask, sel, kind, iterations, converged, why, tolerance)
     res.fixed = fixed
+    return _with_probes(res, pb, st, mask)
+
+
+def _with_probes(res: Result, pb: _Problem, st: _State, mask: np.ndarray) -> Result:
+    """The result with its 6-D probes in ``probes`` and their mounting unknowns
+    (``PROBE.*``) taken out of the estimated set, covariance and combinations: the
+    parameters' covariance is the marginal one, the mountings being nuisance unknowns."""
+    if not pb.probes.names:
+        return res
+    keep = [k for k, n in enumerate(res.estimated) if not n.startswith("PROBE.")]
+    se = res.std_errors
+    seen = pb.probes.measured_in(mask)
+    for j, name in enumerate(pb.probes.names):
+        e = st.e[seen[:, j], j]
+        res.probes[name] = {
+            "R": st.mounts[j], "given": pb.probes.given[j] is not None,
+            "sigma": [se[f"PROBE.{name}.{a}"] for a in AXES] if j in pb.probes.free else None,
+            "orientations": int(seen[:, j].sum()),
+            "rms": float(np.sqrt(np.mean(np.sum(e**2, -1)))) if e.size else None}
+    res.probe_noise = pb.probes.noise(st.e, seen)
+    res.covariance = res.covariance[np.ix_(keep, keep)]
+    res.estimated = [res.estimated[k] for k in keep]
+    res.unknowns = [n for n in res.unknowns if not n.startswith("PROBE.")]
+    for d in (res.std_errors, res.data_std_errors):
+        for n in [n for n in d if n.startswith("PROBE.")]:
+            del d[n]
+    res.combination = {n: [(m, c) for m, c in combo if not m.startswith("PROBE.")]
+                       for n, combo in res.combination.items()}
     return res
 
 

@@ -89,6 +89,12 @@ class Result:
     correlations: list[tuple[str, str, float]] = field(default_factory=list)
     """(a, b, ρ) of estimated parameters with |ρ| > 0.9, strongest first."""
     prior_check: PriorCheck | None = None
+    probes: dict[str, dict] = field(default_factory=dict)
+    """Per 6-D probe: ``R`` its mounting R_BP (3×3), ``given`` (robot.yaml's) or estimated
+    with its 1-sigma ``sigma`` (rad, per axis of ψ), ``orientations`` fitted and the
+    orientation residuals' ``rms`` (rad, per measurement: ‖e‖)."""
+    probe_noise: float | None = None
+    """The orientation rows' 1-sigma (rad): given, or estimated by an unweighted fit."""
     prior_bias: np.ndarray | None = None
     """(k,) x̂ − x_d over ``estimated`` (mm, rad): what the prior holds the estimate from
     the data-only one (:func:`prrucal.fit.diagnostics.prior_bias`)."""

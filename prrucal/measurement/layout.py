@@ -41,6 +41,7 @@ import pandas as pd
 from ..errors import PrrucalError
 from ..model.robot import base_set
 from .assign import Points
+from .orientation import quaternions
 from .sa_export import (
     Comments,
     has_number,
@@ -52,6 +53,7 @@ from .sa_export import (
 )
 from .tables import (
     ENVIRONMENT_COLUMNS,
+    QUATERNION_COLUMNS,
     SIGMA_COLUMNS,
     LineNumbers,
     column_number,
@@ -355,10 +357,12 @@ def _headed(path: str, text: str, pattern: str | None, names_opt: str | None
     text, header, unit = _canonical_text(text, path)
     sig = _sigma_headers(header)
     folded = [h.casefold() for h in header]
-    numeric = [*sig, *(c for c in ("u95", *ENVIRONMENT_COLUMNS) if c in folded)]
+    numeric = [*sig, *(c for c in ("u95", *ENVIRONMENT_COLUMNS, *QUATERNION_COLUMNS)
+                       if c in folded)]
     raw = read_table(path, ["x", "y", "z"], ["x", "y", "z"], text=text, skip_prefix="//",
                      optional_numeric=numeric, allow_empty=lambda row, col: col in numeric)
     raw = _checked_sigmas(raw, [*sig, *(["u95"] if "u95" in raw.columns else [])], path)
+    quaternions(raw, path)  # all four or none, unit norm: refused here, at the export's line
     for c in raw.columns:
         if str(c).casefold() == "target" and is_reflector(raw[c].astype(str).tolist()):
             raw = raw.rename(columns={c: "reflector"})

@@ -9,6 +9,7 @@ import numpy as np
 
 from ..errors import PrrucalError
 from ..model.robot import BASE, Robot, base_set
+from .orientation import probe_orientations
 from .tables import SIGMA_COLUMNS, Columns, column_number, is_base, numeric_columns, row_lines
 
 if TYPE_CHECKING:
@@ -46,6 +47,16 @@ class Measurements:
     base: dict[str, np.ndarray]
     sigmas: np.ndarray | None = None
     base_sigmas: dict[str, dict[str, np.ndarray]] = field(default_factory=dict)
+    orientations: np.ndarray | None = None
+    """(N,K,3,3) a 6-D probe's measured R_TP (tracker frame) from ``q0..q3``, NaN where not
+    measured, or None without those columns."""
+
+    @property
+    def orientation_mask(self) -> np.ndarray:
+        """(N,K) the measured points that have an orientation too (6-D)."""
+        if self.orientations is None:
+            return np.zeros(self.mask.shape, bool)
+        return self.mask & np.isfinite(self.orientations).all(axis=(2, 3))
 
     @property
     def n_poses(self) -> int:
@@ -136,7 +147,8 @@ def from_table(table: pd.DataFrame | Columns, robot: Robot, path: str = "measure
         raise _located(table, bad, "d1", f"pose '{np.asarray(ids)[bad][0]}' has rows "
                        "with different setpoints d1..d3", path)
     return Measurements(pose_ids, d, points, np.isfinite(points).all(axis=2), base, sigmas,
-                        base_sigmas)
+                        base_sigmas, probe_orientations(table, robot, path, rows, (pi, ti),
+                                                        points.shape[:2]))
 
 
 def _set_names(table: Columns) -> np.ndarray:

@@ -43,6 +43,9 @@ if TYPE_CHECKING:
 
 SIGMA_COLUMNS = ("sx", "sy", "sz")
 """Optional per-point 1-sigma columns (tracker frame, mm)."""
+QUATERNION_COLUMNS = ("q0", "q1", "q2", "q3")
+"""Optional orientation of a 6-D probe's rows (unit quaternion, scalar first, tracker frame;
+:mod:`prrucal.measurement.orientation`)."""
 STRING_COLUMNS = ("pose_id", "target")
 SEPARATORS = (",", ";", "\t")
 _NONFINITE = re.compile(r"[+-]?(?:nan|inf|infinity)", re.IGNORECASE)
@@ -538,7 +541,7 @@ ENVIRONMENT_COLUMNS = ("temperature", "pressure", "humidity")
 
 
 def _base_actuators_empty(row: dict[str, str], column: str) -> bool:
-    if column in SIGMA_COLUMNS or column in ENVIRONMENT_COLUMNS:
+    if column in SIGMA_COLUMNS or column in ENVIRONMENT_COLUMNS or column in QUATERNION_COLUMNS:
         return True
     return column in ("d1", "d2", "d3") and base_set(row.get("pose_id", "")) is not None
 
@@ -549,11 +552,12 @@ MEASUREMENT_COLUMNS = ["pose_id", "target", "d1", "d2", "d3", "x", "y", "z"]
 def measurement_columns(path: str | Path) -> Columns:
     """Measurement CSV: ``pose_id,target,d1,d2,d3,x,y,z``; base-reference rows (``base``,
     ``base-<tag>``) have empty d1..d3; optional ``sx,sy,sz`` (mm) and the
-    :data:`ENVIRONMENT_COLUMNS`, numbers or empty."""
+    :data:`ENVIRONMENT_COLUMNS` and a 6-D probe's ``q0,q1,q2,q3``, numbers or empty."""
     text = read_text(path)
     table = read_columns(path, MEASUREMENT_COLUMNS, MEASUREMENT_COLUMNS[2:],
                          key=["pose_id", "target"],
-                         optional_numeric=(*SIGMA_COLUMNS, *ENVIRONMENT_COLUMNS),
+                         optional_numeric=(*SIGMA_COLUMNS, *ENVIRONMENT_COLUMNS,
+                                           *QUATERNION_COLUMNS),
                          allow_empty=_base_actuators_empty, text=text, skip_prefix="#")
     return dataclasses.replace(table, notes=read_notes(text, str(path)))
 

@@ -3,6 +3,7 @@
 Header names are read case-insensitively after removing a bracketed unit: ``X  [mm]``,
 ``X (m)`` → ``x`` in that unit (X, Y and Z must agree). Recognised besides the coordinates:
 
+- ``Q0..Q3`` (a 6-D probe's orientation, e.g. Leica's T-Mac) → ``q0..q3``;
 - ``U(95)`` (Leica's expanded uncertainty, k = 2 by GUM) → 1-sigma ``sx = sy = sz = U/2``;
 - ``Time Stamp``/``Timestamp``/``Time``/``Date Time`` → ``time``, written as ISO 8601;
 - ``Temperature`` (°C), ``Pressure`` (hPa or mbar), ``Humidity`` (%) → ``temperature``,
@@ -22,6 +23,7 @@ import numpy as np
 
 from ..errors import PrrucalError
 from .sa_export import UNIT_WORDS
+from .tables import QUATERNION_COLUMNS
 
 _SUFFIX = re.compile(r"^(?P<name>.*?)\s*[\[(]\s*(?P<unit>[^\[\]()]*?)\s*[\])]\s*$")
 _U95 = re.compile(r"^u\s*\(\s*95\s*\)$|^u95$")
@@ -64,7 +66,7 @@ def _canonical(name: str) -> tuple[str, str]:
     for key, words in ENVIRONMENT.items():
         if folded in words:
             return key, unit
-    if folded in ("x", "y", "z"):
+    if folded in ("x", "y", "z", *QUATERNION_COLUMNS):
         return folded, unit
     raw = _SUFFIX.match(name.strip()) if unit else None
     return (raw["name"].strip() if raw else name.strip()), unit

@@ -34,7 +34,7 @@ KEYS: dict[tuple, tuple[str, ...]] = {
     ("geometry",): ("base_radius", "platform_radius", "link1", "link2", "reference_height"),
     ("limits",): ("actuator", "z", "tilt", "u_joint", "condition"),
     ("tracker",): ("position", "acceptance_angle", "noise"),
-    ("tracker", "noise"): ("range", "angle", "azimuth", "elevation"),
+    ("tracker", "noise"): ("range", "angle", "azimuth", "elevation", "orientation"),
     ("tolerances",): ("length", "angle"),
 }
 """The keys robot.yaml may have, per mapping; anything else is refused (with a close match)."""
@@ -50,6 +50,8 @@ class TrackerNoise:
     angle: float | None = None
     azimuth: float | None = None
     elevation: float | None = None
+    orientation: float | None = None
+    """A 6-D probe's orientation noise (rad, 1-sigma per axis), if given."""
 
     def __post_init__(self) -> None:
         if self.azimuth is None or self.elevation is None:
@@ -62,11 +64,13 @@ class TrackerNoise:
                                math.sqrt((self.azimuth**2 + self.elevation**2) / 2))
 
     def spec(self) -> str:
-        """The command-line form ``range=MM,angle=URAD`` (or ``azimuth=…,elevation=…``)."""
+        """The command-line form ``range=MM,angle=URAD`` (or ``azimuth=…,elevation=…``;
+        ``,orientation=URAD`` when given)."""
+        tail = "" if self.orientation is None else f",orientation={self.orientation * 1e6:g}"
         if self.azimuth == self.elevation:
-            return f"range={self.range:g},angle={self.angle * 1e6:g}"
+            return f"range={self.range:g},angle={self.angle * 1e6:g}{tail}"
         return (f"range={self.range:g},azimuth={self.azimuth * 1e6:g},"
-                f"elevation={self.elevation * 1e6:g}")
+                f"elevation={self.elevation * 1e6:g}{tail}")
 
 
 def base_set(pose_id: str) -> str | None:
@@ -135,6 +139,9 @@ class Robot:
     tracker: Tracker | None = None
     tolerances: Tolerances | None = None
     """The prior ``identify`` uses by default; not part of the robot's identity (sha256)."""
+    probes: dict[str, np.ndarray | None] = field(default_factory=dict)
+    """6-D probes (targets with ``six_dof: true``): name → the probe frame's orientation in
+    {B} (3×3, from ``orientation: [rx, ry, rz]``, deg, XYZ), or None when unknown."""
     sha256: str = ""
     """sha256 of :func:`canonical` content (numbers and names; comments and layout do not count)."""
     source: str = ""
@@ -257,7 +264,7 @@ class _Reader:
                 raise self.fail((*key, name), "'base' and 'base-…' are reserved for "
                                               "base-reference rows")
             if with_normals and isinstance(value[name], dict):
-                self.known_keys((*key, name), ("position", "normal"))
+                self.known_keys((*key, name), ("position", "normal", "six_dof", "orientation"))
                 out[name] = self.vector((*key, name, "position"), 3)
                 if "normal" in value[name]:
                     n = self.vector((*key, name, "normal"), 3)
@@ -267,6 +274,35 @@ class _Reader:
             else:
                 out[name] = self.vector((*key, name), 3)
         return out, normals
+
+
+def _probes(r: _Reader) -> dict[str, np.ndarray | None]:
+    """The targets with ``six_dof: true`` → their frame's orientation in {B} (``orientation:
+    [rx, ry, rz]``, deg, intrinsic XYZ as R_AB) or None (unknown: identified with the fit)."""
+    out: dict[str, np.ndarray | None] = {}
+    for name, spec in r.get(("targets",)).items():
+        if not isinstance(spec, dict):
+            continue
+        six = spec.get("six_dof", False)
+        if not isinstance(six, bool):
+            raise r.fail(("targets", name, "six_dof"), f"must be true or false, got {six!r}")
+        if "orientation" in spec and not six:
+            raise r.fail(("targets", name, "orientation"), "an orientation needs six_dof: true "
+                         "(only a 6-D probe measures its orientation)")
+        if six:
+            angles = (r.vector(("targets", name, "orientation"), 3)
+                      if "orientation" in spec else None)
+            if angles is not None and np.abs(angles).max() > 360:
+                raise r.fail(("targets", name, "orientation"), "angles must be within ±360 deg")
+            out[name] = None if angles is None else _xyz_matrix(np.radians(angles))
+    return out
+
+
+def _xyz_matrix(angles: np.ndarray) -> np.ndarray:
+    """Rx(a)·Ry(b)·Rz(c) (rad), the convention of R_AB (DESIGN: frames)."""
+    from scipy.spatial.transform import Rotation
+
+    return Rotation.from_euler("XYZ", angles).as_matrix()
 
 
 def _check_spread(r: _Reader, key: tuple, pts: dict[str, np.ndarray], minimum: int) -> None:
@@ -307,8 +343,23 @@ def _noise(r: _Reader) -> TrackerNoise:
             raise r.fail((*key, "angle"), "give angle, or azimuth and elevation, not both")
         az = r.number((*key, "azimuth"), positive=True)
         el = r.number((*key, "elevation"), positive=True)
-        return TrackerNoise(range=rng, azimuth=az * 1e-6, elevation=el * 1e-6)
-    return TrackerNoise(range=rng, angle=r.number((*key, "angle"), positive=True) * 1e-6)
+        return TrackerNoise(range=rng, azimuth=az * 1e-6, elevation=el * 1e-6,
+                            orientation=_orientation_noise(r))
+    return TrackerNoise(range=rng, angle=r.number((*key, "angle"), positive=True) * 1e-6,
+                        orientation=_orientation_noise(r))
+
+
+MAX_ORIENTATION_NOISE = 0.1
+"""Largest accepted ``tracker.noise.orientation`` (rad; 100 000 µrad = 5.7°)."""
+
+
+def _orientation_noise(r: _Reader) -> float | None:
+    """``tracker.noise.orientation`` (µrad, 1-sigma per axis of a 6-D probe) → rad."""
+    key = ("tracker", "noise", "orientation")
+    value = r.number(key, required=False, positive=True)
+    if value is not None and value * 1e-6 > MAX_ORIENTATION_NOISE:
+        raise r.fail(key, f"must be at most {MAX_ORIENTATION_NOISE * 1e6:g} µrad, got {value:g}")
+    return None if value is None else value * 1e-6
 
 
 def _tolerances(r: _Reader) -> Tolerances | None:
@@ -350,6 +401,11 @@ def canonical(robot: Robot) -> dict[str, Any]:
         out[f"targets.{name}"] = [float(v) for v in p]
         if name in robot.target_normals:
             out[f"targets.{name}.normal"] = [float(v) for v in robot.target_normals[name]]
+        if name in robot.probes:
+            R = robot.probes[name]
+            out[f"targets.{name}.six_dof"] = True
+            if R is not None:
+                out[f"targets.{name}.orientation"] = [float(v) for v in R.ravel()]
     for name, p in robot.base_references.items():
         out[f"base_references.{name}"] = [float(v) for v in p]
     t = robot.tracker
@@ -365,6 +421,8 @@ def canonical(robot: Robot) -> dict[str, Any]:
             else:
                 out["tracker.noise.azimuth"] = t.noise.azimuth * 1e6
                 out["tracker.noise.elevation"] = t.noise.elevation * 1e6
+            if t.noise.orientation is not None:
+                out["tracker.noise.orientation"] = t.noise.orientation * 1e6
     if robot.tracker_noise is not None:
         out["tracker_noise"] = robot.tracker_noise
     return {k: _rounded(v) for k, v in out.items()}
@@ -432,6 +490,7 @@ def parse_robot(data: Any, marks: Marks, path: str) -> Robot:
         target_normals=normals,
         tracker=_tracker(r),
         tolerances=_tolerances(r),
+        probes=_probes(r),
         source=str(path),
     )
     if not robot.z_limits[0] < robot.reference_height < robot.z_limits[1]:

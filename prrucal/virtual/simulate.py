@@ -37,6 +37,7 @@ import pandas as pd
 from ..errors import PrrucalError
 from ..measurement.measurements import Measurements
 from ..measurement.noise import TrackerNoise, point_covariance
+from ..measurement.tables import QUATERNION_COLUMNS
 from ..measurement.visibility import normals_array, visible
 from ..model.robot import LIMB_AZIMUTHS, Robot
 from .screws import adjoint, exp_rotation, exp_twist, pose_error, pose_from_task
@@ -436,6 +437,9 @@ class Measured:
     points: np.ndarray
     seen: np.ndarray
     base: dict[str, np.ndarray]
+    quaternions: np.ndarray | None = None
+    """(N, T, 4) the 6-D probes' orientations R_TP (unit quaternions, scalar first, tracker
+    frame), NaN for the other targets and the unseen; None without probes."""
 
     @property
     def missing(self) -> int:
@@ -464,6 +468,9 @@ class Measured:
         xyz = np.concatenate([np.array(list(self.base.values())).reshape(-1, 3),
                               self.points[self.seen]])
         frame[["x", "y", "z"]] = xyz
+        if self.quaternions is not None:
+            frame[list(QUATERNION_COLUMNS)] = np.concatenate(
+                [np.full((len(self.base), 4), np.nan), self.quaternions[self.seen]])
         return frame
 
 
@@ -480,6 +487,42 @@ def point_noise(points: np.ndarray, rng: np.random.Generator, noise_mm: float = 
         return rng.normal(0.0, noise_mm, points.shape)
     L = np.linalg.cholesky(point_covariance(points, np.zeros(3), tracker_noise))
     return np.einsum("mij,mj->mi", L, rng.standard_normal(points.shape))
+
+
+DEFAULT_ORIENTATION_NOISE = 150e-6
+"""A virtual 6-D probe's orientation 1-sigma per axis (rad) when neither ``tracker_noise``
+nor robot.yaml gives one: about a Leica T-Mac's specified ±0.01°."""
+
+
+def orientation_sigma(robot: Robot, tracker_noise: TrackerNoise | None) -> float:
+    """The virtual probe's orientation noise (rad): ``tracker_noise``'s, robot.yaml's, or
+    DEFAULT_ORIENTATION_NOISE."""
+    for noise in (tracker_noise, robot.tracker.noise if robot.tracker else None):
+        if noise is not None and noise.orientation is not None:
+            return noise.orientation
+    return DEFAULT_ORIENTATION_NOISE
+
+
+def probe_quaternions(robot: Robot, R_TB: np.ndarray, rng: np.random.Generator,
+                      sigma: float) -> np.ndarray | None:
+    """(N, T, 4) scalar-first quaternions of R_TP = exp([n]×)·R_TB·R_BP for the 6-D probes
+    (robot.yaml's mounting R_BP, the identity where it gives none; noise n ~ N(0, σ²I) in
+    the tracker frame, drawn after the points' noise), NaN for the other targets; None
+    without probes. scipy's rotations: independent of the model's conversions."""
+    from scipy.spatial.transform import Rotation
+
+    names = list(robot.targets)
+    probes = [k for k, n in enumerate(names) if n in robot.probes]
+    if not probes:
+        return None
+    out = np.full((R_TB.shape[0], len(names), 4), np.nan)
+    for k in probes:
+        R_BP = robot.probes[names[k]]
+        R_TP = R_TB @ (np.eye(3) if R_BP is None else R_BP)
+        noisy = Rotation.from_rotvec(rng.normal(0.0, sigma, (R_TB.shape[0], 3))) * \
+            Rotation.from_matrix(R_TP)
+        out[:, k] = noisy.as_quat(scalar_first=True)
+    return out
 
 
 def measure(robot: Robot, machine: VirtualMachine, d: np.ndarray, pose_ids: Sequence[Any],
@@ -512,8 +555,12 @@ def measure(robot: Robot, machine: VirtualMachine, d: np.ndarray, pose_ids: Sequ
                    machine.tracker_position, acceptance)
     points = xyz[len(refs):].reshape(pts.shape)
     points[~seen] = np.nan
+    quats = probe_quaternions(robot, Rt @ T[:, :3, :3], rng,
+                              orientation_sigma(robot, tracker_noise))
+    if quats is not None:
+        quats[~seen] = np.nan
     return Measured(ids, list(robot.targets), points, seen,
-                    dict(zip(robot.base_references, xyz[:len(refs)])))
+                    dict(zip(robot.base_references, xyz[:len(refs)])), quats)
 
 
 def simulate_tracker(robot: Robot, machine: VirtualMachine, d: np.ndarray,
@@ -537,4 +584,12 @@ def measurements_of(robot: Robot, machine: VirtualMachine, d: np.ndarray,
     d = np.atleast_2d(np.asarray(d, float))
     ids = [f"P{k:03d}" for k in range(d.shape[0])] if pose_ids is None else list(pose_ids)
     m = measure(robot, machine, d, ids, np.random.default_rng(rng), noise, tracker_noise)
-    return Measurements(m.pose_ids, d, m.points, m.seen, m.base)
+    R = None
+    if m.quaternions is not None:
+        from scipy.spatial.transform import Rotation
+
+        R = np.full((*m.seen.shape, 3, 3), np.nan)
+        R[m.seen & np.isfinite(m.quaternions).all(-1)] = Rotation.from_quat(
+            m.quaternions[m.seen & np.isfinite(m.quaternions).all(-1)],
+            scalar_first=True).as_matrix()
+    return Measurements(m.pose_ids, d, m.points, m.seen, m.base, orientations=R)
