@@ -31,6 +31,8 @@ if TYPE_CHECKING:  # the CLI imports numpy, pandas and scipy only when a command
 
 def identify_report(res: ident.Result) -> Table:
     """A short Rich table of an identification result."""
+    from ..fit.probe_rows import probe_summary
+
     t = Table(title=f"identification: {res.kind} model, {res.solver} solver", show_header=False)
     t.add_column("item")
     t.add_column("value")
@@ -59,6 +61,8 @@ def identify_report(res: ident.Result) -> Table:
                                                          for k, v in reg.residuals.items())
                   + " mm")
     t.add_row("noise model", res.noise)
+    for line in probe_summary(res.probes, res.probe_noise, res.probe_noise_given):
+        t.add_row("6-D probe", line)
     t.add_row("residual RMS / max before", f"{res.before.rms:.4f} / {res.before.max:.4f} mm")
     t.add_row("residual RMS / max after", f"{res.after.rms:.4f} / {res.after.max:.4f} mm")
     t.add_row("noise estimate σ", f"{res.sigma:.4f} mm per coordinate")
@@ -182,7 +186,9 @@ def identify(
         with LazyProgress("identifying", busy=True):  # identify reports no progress (yet)
             res = ident.identify(rb, meas, model, solver, outliers=not no_outliers,
                                  weights=weights, tolerance=tol, prior=pri,
-                                 actuator_noise=actuator_noise, fix=fixed)
+                                 actuator_noise=actuator_noise, fix=fixed,
+                                 orientation_noise=None if noise is None
+                                 else noise.orientation)
     except PrrucalError as exc:
         raise exc.located(measurements) from None
     predicted = cal.predicted_accuracy(res, rb)

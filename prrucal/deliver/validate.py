@@ -60,6 +60,7 @@ from ..measurement.tables import Columns, measurement_columns, numeric_columns
 from ..model import kinematics as kin
 from ..model.error_model import target_positions
 from ..model.robot import Robot
+from .orientation import orientation_errors, orientation_lines
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -108,6 +109,8 @@ class ValidationReport:
     predicted: dict[str, np.ndarray] | None = None
     """Predicted error covariances by part (uncertainty.held_out_covariance), or None when
     the calibration has no covariance."""
+    orientation: dict[str, Any] = field(default_factory=dict)
+    """6-D probes' orientation errors (:func:`prrucal.deliver.orientation.orientation_errors`)."""
 
     @property
     def predictions(self) -> list[Prediction]:
@@ -233,7 +236,8 @@ def validate(robot: Robot, calibration: Calibration, meas: Measurements,
     return ValidationReport("setpoints", list(meas.pose_ids), robot.target_names,
                             _measured(meas), meas.d.copy(), reg, source, before, after,
                             calibration.source, notes, poses_in_fit=in_fit,
-                            predicted=_predicted(calibration, meas, reg, source))
+                            predicted=_predicted(calibration, meas, reg, source),
+                            orientation=orientation_errors(robot, calibration, meas, reg))
 
 
 def _predicted(calibration: Calibration, meas: Measurements, reg: Registration, source: str,
@@ -511,6 +515,7 @@ def to_json(report: ValidationReport) -> dict[str, Any]:
         "failures": report.failures(),
         "warnings": report.warnings(),
         "setpoint_mismatch": report.setpoint_mismatch,
+        "orientation": report.orientation,
         "notes": list(report.notes),
     }
 
@@ -571,5 +576,6 @@ def summary_lines(report: ValidationReport | dict[str, Any]) -> list[str]:
         words = kin.STATUS_WORDS.get(item["status"], item["status"])
         lines.append(f"{kind}: pose {item['pose_id']}: {words} ({item['model']} model)"
                      + (", not in the statistics" if kind == "failed" else ""))
+    lines += orientation_lines(j.get("orientation") or {})
     lines += [f"note: {n}" for n in j["notes"]]
     return lines

@@ -12,7 +12,7 @@ import datetime as dt
 import hashlib
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -24,6 +24,7 @@ from ..measurement.registration import Registration
 from ..model import kinematics as kin
 from ..model.error_model import REGISTRATION_NAMES
 from ..model.robot import Robot, canonical, content_sha256, differences
+from .probe_rows import mounting_angles, mounting_matrix
 
 if TYPE_CHECKING:
     from ..measurement.tables import Columns
@@ -45,6 +46,9 @@ class Calibration:
     """Covariance (k, k) of the estimated unknowns, internal units (mm, rad), or None."""
     covariance_names: tuple[str, ...] = ()
     """The k unknowns: parameter names of the catalogue and ``REG.*`` registration terms."""
+    probe_mounts: dict[str, np.ndarray] = field(default_factory=dict)
+    """The 6-D probes' mountings R_BP (3,3) known to the calibration (robot.yaml's or
+    identified), by name."""
 
 
 def _deg(value: float, unit: str) -> float:
@@ -100,6 +104,43 @@ def environment(table: Columns) -> dict[str, dict[str, float]] | None:
     return out or None
 
 
+def _probes(result: Result) -> dict[str, Any]:
+    """The ``probes`` block of a fit with 6-D probes: each one's mounting R_BP as robot.yaml
+    writes it (deg, XYZ), whether it was given, its 1-sigma (mrad) and the fit's orientation
+    residuals."""
+    if not result.probes:
+        return {}
+    noise = result.probe_noise
+    return {"probes": {
+        name: {"orientation": mounting_angles(p["R"]), "given": p["given"],
+               "sigma_mrad": None if p["sigma"] is None else [s * 1e3 for s in p["sigma"]],
+               "orientations": p["orientations"],
+               "residual_rms_mrad": None if p["rms"] is None else p["rms"] * 1e3}
+        for name, p in result.probes.items()},
+        "probe_noise_mrad": None if noise is None else noise * 1e3}
+
+
+def _mountings(data: dict[str, Any], robot: Robot, fail: Any) -> dict[str, np.ndarray]:
+    """The calibration's 6-D probe mountings R_BP, robot.yaml's where it gives them."""
+    out = {n: R for n, R in robot.probes.items() if R is not None}
+    block = data.get("probes") or {}
+    if not isinstance(block, dict):
+        raise fail(("probes",), "probes must be a mapping NAME: {orientation: [rx, ry, rz]}")
+    for name, p in block.items():
+        if name not in robot.probes:
+            raise fail(("probes",), f"probe '{name}' is not a 6-D probe of robot.yaml")
+        try:
+            angles = np.array(p["orientation"], float).reshape(3)
+        except (KeyError, TypeError, ValueError):
+            raise fail(("probes",), f"probes.{name}.orientation must be [rx, ry, rz] (deg)"
+                       ) from None
+        if not (np.all(np.isfinite(angles)) and np.abs(angles).max() <= 360):
+            raise fail(("probes",), f"probes.{name}.orientation must be finite angles within "
+                       "±360 deg")
+        out.setdefault(name, mounting_matrix(angles.tolist()))
+    return out
+
+
 def to_dict(result: Result, robot: Robot, measurements: str = "", sha256: str | None = None,
             subset: str | None = None, predicted: dict[str, Any] | None = None,
             env: dict[str, Any] | None = None) -> dict[str, Any]:
@@ -144,6 +185,7 @@ def to_dict(result: Result, robot: Robot, measurements: str = "", sha256: str | 
             "R": reg.R.tolist(), "t": reg.t.tolist(),
             "base_reference_residuals": reg.residuals,
         },
+        **_probes(result),
         "status_note": STATUS_NOTE,
         "unidentifiable": {name: [{"with": n, "coefficient": c} for n, c in combo]
                            for name, combo in result.unidentifiable.items()},
@@ -304,7 +346,7 @@ def load_calibration(path: str | Path, robot: Robot) -> Calibration:
     cov, names = _covariance(data, {p.name: k for k, p in enumerate(model.catalogue)}, status,
                              fail)
     return Calibration(model.with_deviation(dev), registration, str(data.get("model")),
-                       str(path), data, cov, names)
+                       str(path), data, cov, names, _mountings(data, robot, fail))
 
 
 MAX_DEVIATION = {"mm": 50.0, "deg": 30.0}

@@ -596,6 +596,7 @@ def _with_probes(res: Result, pb: _Problem, st: _State, mask: np.ndarray) -> Res
             "orientations": int(seen[:, j].sum()),
             "rms": float(np.sqrt(np.mean(np.sum(e**2, -1)))) if e.size else None}
     res.probe_noise = pb.probes.noise(st.e, seen)
+    res.probe_noise_given = pb.probes.sigma is not None
     res.covariance = res.covariance[np.ix_(keep, keep)]
     res.estimated = [res.estimated[k] for k in keep]
     res.unknowns = [n for n in res.unknowns if not n.startswith("PROBE.")]

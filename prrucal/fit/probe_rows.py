@@ -14,7 +14,7 @@ import numpy as np
 from ..measurement.measurements import Measurements
 from ..measurement.registration import Registration
 from ..model import orientation as ori
-from ..model.kinematics import rotvec_matrix
+from ..model.kinematics import euler_angles, euler_matrix, rotvec_matrix
 from ..model.robot import Robot
 
 AXES = ("rx", "ry", "rz")
@@ -89,3 +89,29 @@ class ProbeRows:
         for f, j in enumerate(self.free):
             out[j] = mounts[j] @ rotvec_matrix(step[3 * f:3 * f + 3])
         return out
+
+
+def probe_summary(probes: dict[str, dict], noise: float | None, given: bool) -> list[str]:
+    """One line per 6-D probe of a result (``Result.probes``): orientations fitted, their
+    residual RMS against the noise, and where the mounting comes from."""
+    out = []
+    for name, p in probes.items():
+        rms = "—" if p["rms"] is None else f"{p['rms'] * 1e3:.3f} mrad"
+        sigma = "" if noise is None else (f" (noise {noise * 1e3:.3f} mrad per axis, "
+                                          f"{'given' if given else 'estimated'})")
+        mount = ("mounting from robot.yaml" if p["given"] else "mounting estimated ± " + ", "
+                 .join(f"{s * 1e3:.3f}" for s in p["sigma"]) + " mrad"
+                 if p["sigma"] is not None else "mounting unknown (no orientation fitted)")
+        out.append(f"{name}: {p['orientations']} orientations, residual RMS {rms}{sigma}; "
+                   f"{mount}")
+    return out
+
+
+def mounting_angles(R: np.ndarray) -> list[float]:
+    """[rx, ry, rz] (deg, XYZ as robot.yaml's ``orientation``) of a mounting R_BP."""
+    return [float(v) for v in np.degrees(euler_angles(R[None])[0])]
+
+
+def mounting_matrix(angles: list[float]) -> np.ndarray:
+    """R_BP (3,3) of [rx, ry, rz] (deg, XYZ)."""
+    return euler_matrix(np.radians(np.asarray(angles, float))[None])[0]

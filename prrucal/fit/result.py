@@ -95,6 +95,7 @@ class Result:
     orientation residuals' ``rms`` (rad, per measurement: ‖e‖)."""
     probe_noise: float | None = None
     """The orientation rows' 1-sigma (rad): given, or estimated by an unweighted fit."""
+    probe_noise_given: bool = False
     prior_bias: np.ndarray | None = None
     """(k,) x̂ − x_d over ``estimated`` (mm, rad): what the prior holds the estimate from
     the data-only one (:func:`prrucal.fit.diagnostics.prior_bias`)."""

@@ -26,16 +26,23 @@ from ..options import parse_fields
 
 def parse_tracker_noise(text: str) -> TrackerNoise:
     """Parse ``range=MM,angle=URAD`` or ``range=MM,azimuth=URAD,elevation=URAD`` (all > 0;
-    µrad = µm/m)."""
-    if "azimuth" in text or "elevation" in text:
-        f = parse_fields(text, "--tracker-noise", ("range", "azimuth", "elevation"),
-                         "range=MM,azimuth=URAD,elevation=URAD",
+    µrad = µm/m), either with an optional ``orientation=URAD`` (a 6-D probe's, per axis)."""
+    parts = text.split(",")
+    is_ori = [p.partition("=")[0].strip().lower() == "orientation" for p in parts]
+    rest = ",".join(p for p, o in zip(parts, is_ori, strict=True) if not o)
+    given = ",".join(p for p, o in zip(parts, is_ori, strict=True) if o)
+    ori = None if not given else parse_fields(
+        given, "--tracker-noise", ("orientation",), "orientation=URAD",
+        "orientation=150")["orientation"] * 1e-6
+    if "azimuth" in rest or "elevation" in rest:
+        f = parse_fields(rest, "--tracker-noise", ("range", "azimuth", "elevation"),
+                         "range=MM,azimuth=URAD,elevation=URAD[,orientation=URAD]",
                          "range=0.005,azimuth=6,elevation=4")
         return TrackerNoise(range=f["range"], azimuth=f["azimuth"] * 1e-6,
-                            elevation=f["elevation"] * 1e-6)
-    f = parse_fields(text, "--tracker-noise", ("range", "angle"), "range=MM,angle=URAD",
-                     "range=0.005,angle=6")
-    return TrackerNoise(range=f["range"], angle=f["angle"] * 1e-6)
+                            elevation=f["elevation"] * 1e-6, orientation=ori)
+    f = parse_fields(rest, "--tracker-noise", ("range", "angle"),
+                     "range=MM,angle=URAD[,orientation=URAD]", "range=0.005,angle=6")
+    return TrackerNoise(range=f["range"], angle=f["angle"] * 1e-6, orientation=ori)
 
 
 def point_covariance(points: np.ndarray, origin: np.ndarray, noise: TrackerNoise) -> np.ndarray:
