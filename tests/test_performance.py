@@ -10,6 +10,7 @@ from scipy.spatial.transform import Rotation
 
 from prrucal.fit import identifiability as idf
 from prrucal.fit import identify as ident
+from prrucal.fit import solvers
 from prrucal.io import dump_yaml
 from prrucal.model import error_model as em
 from prrucal.model import kinematics as kin
@@ -178,7 +179,7 @@ def test_solve_step_from_the_r_of_blocks_equals_the_whole_system(monkeypatch,
         expected = np.linalg.lstsq(A[:, cols], b, rcond=None)[0]
     else:  # the docstring's formula on the whole system
         s_min = np.linalg.svd(A[:, cols], compute_uv=False)[-1]
-        w = min(1.0, ident.TLS_MARGIN * s_min / np.linalg.norm(b))
+        w = min(1.0, solvers.TLS_MARGIN * s_min / np.linalg.norm(b))
         v = np.linalg.svd(np.column_stack([A[:, cols], w * b]), full_matrices=False)[2][-1]
         expected = -v[:-1] / (w * v[-1])
     np.testing.assert_allclose(whole, expected, rtol=1e-9)
@@ -187,12 +188,12 @@ def test_solve_step_from_the_r_of_blocks_equals_the_whole_system(monkeypatch,
 def test_truncated_lstsq_drops_the_weak_direction() -> None:
     A = _tall(300, 5, 8)
     b = A @ np.ones(5)
-    full = ident._truncated_lstsq(idf.reduced(A, None, b), 1e-12)
+    full = solvers.truncated_lstsq(idf.reduced(A, None, b), 1e-12)
     np.testing.assert_allclose(full, np.ones(5), rtol=1e-8)
     U, s, Vt = np.linalg.svd(A, full_matrices=False)
     keep = s >= 1e-2 * s[0]
     expected = Vt[keep].T @ ((U[:, keep].T @ b) / s[keep])
-    np.testing.assert_allclose(ident._truncated_lstsq(idf.reduced(A, None, b), 1e-2),
+    np.testing.assert_allclose(solvers.truncated_lstsq(idf.reduced(A, None, b), 1e-2),
                                expected, rtol=1e-8)
 
 

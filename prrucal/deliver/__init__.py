@@ -1,6 +1,7 @@
 """Stage 4b, delivery: what a calibration gives the user and the controller.
 
 - ``validate``: the calibration checked on held-out measurements
+- ``orientation``: a 6-D probe's held-out orientation error
 - ``compensate``: the compensation table (corrected setpoints on a grid or at poses);
   ``table_text`` writes it as YAML and CSV
 - ``interpolation``: trilinear look-up in a regular (z, α, β) table

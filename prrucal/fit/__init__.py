@@ -3,6 +3,8 @@
 - ``identifiability``: which parameters a pose set determines, and what absorbs the others
 - ``pivoted_qr``: column-pivoted QR in numpy (the order in which columns are determined)
 - ``identify``: the iterative identification (TLS or LS), outliers, convergence
+- ``solvers``: one step's total or ordinary least squares, the robust start's truncated one
+- ``probe_rows``: a 6-D probe's orientation rows and mounting unknowns in the fit
 - ``result``: what an identification returns (estimate, statuses, statistics)
 - ``diagnostics``: bias bounds, correlations, the prior check, a divergence's cause
 - ``uncertainty``: first-order propagation of the covariance to poses and setpoints

@@ -61,12 +61,10 @@ from .identifiability import (
     structural_identifiability,
     triangular,
 )
-from .probe_rows import AXES, ProbeRows
+from .probe_rows import ProbeRows, pose_rows, with_probes
 from .result import MANUFACTURING, Fit, Result
+from .solvers import ROBUST_SV, SOLVERS, solve_step, truncated_lstsq
 
-SOLVERS = ("tls", "ls")
-ROBUST_SV = 1e-2
-"""Robust start: singular values below this fraction of the largest are truncated."""
 STEP_TOL = 1e-6
 """Iteration stops when the largest scaled step is below this (1 nm / 1 nrad), ..."""
 STEP_FRACTION = 0.01
@@ -74,8 +72,6 @@ STEP_FRACTION = 0.01
 STEP_NEGLIGIBLE = 1e-3
 """... or every step below this fraction of its standard error (the next is not worth an FK)."""
 MAX_ITER = 25
-TLS_MARGIN = 0.1
-"""TLS weighting: the data column is scaled to at most this fraction of σ_min(Φ_s)."""
 MAX_ROUNDS = 6
 """Rounds of (iterate to convergence, re-test the outliers)."""
 OUTLIER_SIGMAS = 10.0
@@ -92,35 +88,6 @@ BASE_SIGMA_MIN = 1e-9
 """Base references fitting better than this (mm) are exact: they fix the registration."""
 
 
-def solve_step(R: np.ndarray, solver: str) -> np.ndarray:
-    """Scaled step δ with Φ_s·δ ≈ r: (generalised) total least squares, or least squares, both
-    from the R of [Φ_s | r] (n + 1 columns, :func:`~prrucal.fit.identifiability.triangular`).
-
-    TLS: with v the last right singular vector of [Φ_s | w·r], δ = −v[:n] / (w·v[n]).
-    w = 1 is plain TLS; when ‖r‖ exceeds TLS_MARGIN times the smallest
-    singular value of Φ_s that problem is ill posed or nearly so, so the data column is
-    down-weighted to w = TLS_MARGIN·σ_min / ‖r‖. Either way the iteration stops where
-    r ⟂ range(Φ_s): the fixed point is the (weighted) least-squares estimate, not an
-    errors-in-variables one. LS: min ‖R[:n, :n]·δ − (Qᵀr)[:n]‖, the same as min ‖Φ_s·δ − r‖.
-    [Φ_s | w·r] = Q·R·diag(1, …, 1, w) and ‖r‖ = ‖R[:, n]‖.
-    """
-    if solver not in SOLVERS:
-        raise PrrucalError(f"unknown solver '{solver}' (choose tls or ls)")
-    n = R.shape[1] - 1
-    if solver == "ls":
-        return np.linalg.lstsq(R[:n, :n], R[:n, n], rcond=None)[0]
-    norm = float(np.linalg.norm(R[:, n]))
-    if norm == 0.0:
-        return np.zeros(n)
-    s_min = np.linalg.svd(R[:, :n], compute_uv=False)[-1]
-    w = min(1.0, TLS_MARGIN * s_min / norm)
-    v = np.linalg.svd(R * np.append(np.ones(n), w), full_matrices=False)[2][-1]
-    if abs(v[-1]) < 1e-12:
-        raise PrrucalError("total least squares has no solution for these data (the residual "
-                           "is orthogonal to the data column); use --solver ls")
-    return -v[:-1] / (w * v[-1])
-
-
 def _apply(model: kin.Model, reg: Registration, idx: np.ndarray, step: np.ndarray,
            ) -> tuple[kin.Model, Registration]:
     dev = model.deviation.copy()
@@ -134,29 +101,19 @@ def _apply(model: kin.Model, reg: Registration, idx: np.ndarray, step: np.ndarra
 
 
 def _max_rank(meas: Measurements) -> int:
-    """Most independent equations the poses can give: ≤ 6 per pose, ≤ 3 per point and 3
-    per orientation."""
-    rows = 3 * meas.mask.sum(axis=1) + 3 * meas.orientation_mask.sum(axis=1)
-    return int(np.minimum(6, rows).sum())
+    """Most independent equations the poses can give: ≤ 6 per pose, 3 per point and 3 per
+    orientation."""
+    return int(np.minimum(6, pose_rows(meas)).sum())
 
 
 def _needed(n_unknowns: int, meas: Measurements, rank: int) -> str:
-    per_pose = min(6, int((3 * meas.mask.sum(axis=1)
-                           + 3 * meas.orientation_mask.sum(axis=1)).max()))
+    per_pose = min(6, int(pose_rows(meas).max()))
     have = meas.n_poses
     need = max(int(np.ceil(n_unknowns / per_pose)) - have, int(np.ceil((n_unknowns - rank)
                                                                       / per_pose)), 1)
     return (f"the {have} poses determine only {rank} of {n_unknowns} identifiable parameter "
             f"combinations; add at least {need} more poses spread over the workspace "
             f"(z, α and β all varied; see 'prrucal plan')")
-
-
-def _unknown_mounting(pb: _Problem) -> str:
-    names = ", ".join(pb.probes.names[j] for j in pb.probes.free)
-    return (f"the measurements cannot tell the mounting of 6-D probe {names} on the platform "
-            "from the platform's own orientation: give the probe's orientation in robot.yaml "
-            "(targets: NAME: {position: [...], six_dof: true, orientation: [rx, ry, rz]}), or "
-            "measure SMR targets as well")
 
 
 @dataclass
@@ -171,11 +128,10 @@ class _State:
     r_base: np.ndarray
     """(M,3) residuals of the base references in {A} (M = 0 unless they are rows)."""
     mounts: np.ndarray | None = None
-    """(J,3,3) the 6-D probes' mountings R_BP (:mod:`prrucal.fit.probe_rows`)."""
+    """The 6-D probes' mountings R_BP (J,3,3), predicted R_AP (N,J,3,3) and orientation
+    residuals e (N,J,3; rad, zero where not measured): :mod:`prrucal.fit.probe_rows`."""
     R_AP: np.ndarray | None = None
-    """(N,J,3,3) the probes' predicted orientations in {A}."""
     e: np.ndarray | None = None
-    """(N,J,3) the orientation residuals (rad, zero where not measured)."""
 
 
 class _Problem:
@@ -244,16 +200,6 @@ class _Problem:
         R_AP, e = self.probes.residuals(R_AB, reg, mounts)
         return _State(model, reg, pred, reg.to_base(self.meas.points) - pred.positions,
                       reg.to_base(self.base_y) - self.base_A, mounts, R_AP, e)
-
-    def _probe_rows(self, st: _State, mask: np.ndarray, whitened: bool,
-                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """The orientation rows of the points in ``mask`` (:meth:`ProbeRows.rows`) and which
-        rows they keep (N,3J). Unwhitened, they are in mm as the points': times
-        ``platform_radius``, how far an SMR at the platform's rim would move."""
-        sel = self.probes.measured_in(mask)
-        sigma = self.probes.noise(st.e, sel) if whitened else 1.0 / self.robot.platform_radius
-        T, b, cols = self.probes.rows(st.R_AP, st.e, sel, sigma)
-        return T, b, cols, np.repeat(sel, 3, axis=1)
 
     def n_target(self, sel: np.ndarray) -> int:
         """Unknowns the target rows pay for in σ̂'s degrees of freedom: all of ``sel``, less
@@ -329,18 +275,11 @@ class _Problem:
         6-D probes' orientation rows (whitened only), by blocks of about CHUNK_ROWS rows: the
         poses of a block in order, so M is never gathered."""
         T, b = self._maps(st, mask, n_par)
-        keep_all = np.repeat(mask, 3, axis=1)
-        extra = None  # the columns after the parameters: the registration's are T's own
+        keep_all, extra = np.repeat(mask, 3, axis=1), None  # extra: the registration's is T
         if self.probes.active:
-            T_o, b_o, free, keep_o = self._probe_rows(st, mask, n_par is not None)
-            extra = np.concatenate([*([T] if self.n_reg else []), np.zeros((*T.shape[:2],
-                                                                            free.shape[-1]))],
-                                   axis=-1)
-            extra = np.concatenate([extra, np.concatenate(
-                [*([T_o] if self.n_reg else []), free], axis=-1)], axis=1)
-            T = np.concatenate([T, T_o], axis=1)
-            b = None if b is None else np.concatenate([b, b_o], axis=1)
-            keep_all = np.concatenate([keep_all, keep_o], axis=1)
+            T, b, keep_all, extra = self.probes.stacked(
+                T, b, keep_all, st.R_AP, st.e, mask, n_par is not None, self.n_reg,
+                self.robot.platform_radius)
         N = mask.shape[0]
         per = max(CHUNK_ROWS // T.shape[1], 1)
         for s in range(0, N, per):
@@ -400,7 +339,7 @@ class _Problem:
         own standard error (of the system the step solved: both from one R)."""
         R = triangular(self.rows(st, mask, sel, sel))  # of [A[:, sel] | b]
         st.pred.platform = None  # a state stepped from is never linearised again: release it
-        scaled = _truncated_lstsq(R, ROBUST_SV) if robust else solve_step(R, self.solver)
+        scaled = truncated_lstsq(R, ROBUST_SV) if robust else solve_step(R, self.solver)
         se = np.sqrt(np.diag(normal_inverse(R[:sel.size, :sel.size])))
         main = self.idx.size + self.n_reg
         for _ in range(8):
@@ -417,8 +356,7 @@ class _Problem:
     def _diverged(self, st: _State, mask: np.ndarray, step: np.ndarray) -> str:
         """The refusal of a diverging fit: where FK fails, and its likely cause."""
         bad = ~em.predict(_apply(st.model, st.reg, self.idx, step[:self.idx.size])[0],
-                          self.meas.d,
-                          self.robot.target_array, jacobian=False).fk.solved
+                          self.meas.d, self.robot.target_array, jacobian=False).fk.solved
         ids = ", ".join(self.meas.pose_ids[k] for k in np.flatnonzero(bad)[:5])
         e = np.linalg.norm(self.first.r, axis=2)[self.meas.mask]
         labels = [f"{self.meas.pose_ids[p]}/{self.robot.target_names[k]}"
@@ -479,22 +417,8 @@ class _Problem:
             s = max(s, 1.0)
         e = np.linalg.norm(np.where(measured[..., None], st.r, 0.0), axis=2)
         floor = MISFIT_FRACTION * Fit.of(self.first.r[measured]).rms
-        return measured & ((w <= OUTLIER_SIGMAS * s) | (e <= floor)) & self._turned(st)
-
-    def _turned(self, st: _State) -> np.ndarray:
-        """(N,K) False at a 6-D point whose orientation residual exceeds OUTLIER_SIGMAS
-        noise σ (robust, as the positions'), or MISFIT_FRACTION of the first RMS."""
-        out = np.ones(self.meas.mask.shape, bool)
-        seen = self.probes.measured
-        if not seen.any():
-            return out
-        a = np.linalg.norm(st.e, axis=-1) / self.probes.noise(st.e, seen)
-        s = float(np.median(a[seen])) / CHI3_MEDIAN
-        s = max(s, 1.0) if self.probes.sigma is not None else s
-        floor = MISFIT_FRACTION * float(np.sqrt(np.mean(np.sum(self.first.e[seen] ** 2, -1))))
-        bad = seen & (a > OUTLIER_SIGMAS * s) & (np.linalg.norm(st.e, axis=-1) > floor)
-        out[:, self.probes.cols] = ~bad
-        return out
+        return measured & ((w <= OUTLIER_SIGMAS * s) | (e <= floor)) & self.probes.inliers(
+            st.e, self.first.e, measured.shape, (OUTLIER_SIGMAS, CHI3_MEDIAN, MISFIT_FRACTION))
 
 
 def identify(robot: Robot, meas: Measurements, kind: str = "complete", solver: str = "tls",
@@ -549,7 +473,7 @@ def identify(robot: Robot, meas: Measurements, kind: str = "complete", solver: s
         if pb.probe_columns.size and analyse(triangular(pb.blocks(
                 pb.first, mask, sel[:n_struct])), DATA_RANK_TOL,
                 rows=pb.m_rows(mask)[0]).rank == n_struct:
-            raise PrrucalError(_unknown_mounting(pb))
+            raise PrrucalError(pb.probes.unknown_mounting())
         raise PrrucalError(_needed(checked.size, meas, data.rank))
     st, iterations = pb.first, 0
     # the start keeps only residuals (its Jacobian goes with the first step's state)
@@ -576,36 +500,7 @@ def identify(robot: Robot, meas: Measurements, kind: str = "complete", solver: s
         mask = new_mask
     res = _result(pb, st, mask, sel, kind, iterations, converged, why, tolerance)
     res.fixed = fixed
-    return _with_probes(res, pb, st, mask)
-
-
-def _with_probes(res: Result, pb: _Problem, st: _State, mask: np.ndarray) -> Result:
-    """The result with its 6-D probes in ``probes`` and their mounting unknowns
-    (``PROBE.*``) taken out of the estimated set, covariance and combinations: the
-    parameters' covariance is the marginal one, the mountings being nuisance unknowns."""
-    if not pb.probes.names:
-        return res
-    keep = [k for k, n in enumerate(res.estimated) if not n.startswith("PROBE.")]
-    se = res.std_errors
-    seen = pb.probes.measured_in(mask)
-    for j, name in enumerate(pb.probes.names):
-        e = st.e[seen[:, j], j]
-        res.probes[name] = {
-            "R": st.mounts[j], "given": pb.probes.given[j] is not None,
-            "sigma": [se[f"PROBE.{name}.{a}"] for a in AXES] if j in pb.probes.free else None,
-            "orientations": int(seen[:, j].sum()),
-            "rms": float(np.sqrt(np.mean(np.sum(e**2, -1)))) if e.size else None}
-    res.probe_noise = pb.probes.noise(st.e, seen)
-    res.probe_noise_given = pb.probes.sigma is not None
-    res.covariance = res.covariance[np.ix_(keep, keep)]
-    res.estimated = [res.estimated[k] for k in keep]
-    res.unknowns = [n for n in res.unknowns if not n.startswith("PROBE.")]
-    for d in (res.std_errors, res.data_std_errors):
-        for n in [n for n in d if n.startswith("PROBE.")]:
-            del d[n]
-    res.combination = {n: [(m, c) for m, c in combo if not m.startswith("PROBE.")]
-                       for n, combo in res.combination.items()}
-    return res
+    return with_probes(res, pb.probes, st.e, st.mounts, mask)
 
 
 def _result(pb: _Problem, st: _State, mask: np.ndarray, sel: np.ndarray, kind: str,
@@ -703,12 +598,3 @@ def _prior_terms(pb: _Problem, st: _State, sel: np.ndarray, C_data_s: np.ndarray
     x_s[par] = x / pb.scale[k]
     return {"prior_check": check,
             "prior_bias": dg.prior_bias(C_data_s, weight, x_s) * pb.scale[sel]}
-
-
-def _truncated_lstsq(R: np.ndarray, rel: float) -> np.ndarray:
-    """Least squares on the singular directions with σ_i ≥ rel·σ_max (the rest left at 0),
-    from the R of [Φ_s | r] (R[:, :n] has Φ_s's SVD directions, R[:, n] = Qᵀr)."""
-    n = R.shape[1] - 1
-    U, s, Vt = np.linalg.svd(R[:n, :n], full_matrices=False)
-    keep = s >= rel * s[0]
-    return Vt[keep].T @ ((U[:, keep].T @ R[:n, n]) / s[keep])

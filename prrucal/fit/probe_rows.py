@@ -16,6 +16,7 @@ from ..measurement.registration import Registration
 from ..model import orientation as ori
 from ..model.kinematics import euler_angles, euler_matrix, rotvec_matrix
 from ..model.robot import Robot
+from .result import Result
 
 AXES = ("rx", "ry", "rz")
 SIGMA_FLOOR = 1e-9
@@ -83,12 +84,91 @@ class ProbeRows:
             cols[:, j, :, 3 * f:3 * f + 3] = np.where(sel[:, j, None, None], L[:, j], 0.0)
         return T.reshape(N, 3 * J, 6), b.reshape(N, 3 * J), cols.reshape(N, 3 * J, -1)
 
+    def stacked(self, T: np.ndarray, b: np.ndarray | None, keep: np.ndarray,
+                R_AP: np.ndarray, e: np.ndarray, mask: np.ndarray, whitened: bool, n_reg: int,
+                radius: float) -> tuple[np.ndarray, np.ndarray | None, np.ndarray, np.ndarray]:
+        """A fit's point rows (maps T (N,R,6), residuals b, kept rows ``keep`` (N,R)) with
+        the orientation rows of the points in ``mask`` after them, and the rows of the
+        unknowns after the parameters (N,R+3J,E): the registration's (``n_reg`` 6: T's own),
+        then the mountings'. Unwhitened (``b`` None) they are in mm as the points': times
+        ``radius``, how far an SMR at the platform's rim would move."""
+        sel = self.measured_in(mask)
+        T_o, b_o, free = self.rows(R_AP, e, sel, self.noise(e, sel) if whitened else 1 / radius)
+        reg = [T, T_o] if n_reg else [T[..., :0], T_o[..., :0]]
+        extra = np.concatenate([np.concatenate([reg[0], np.zeros((*T.shape[:2], free.shape[-1]))],
+                                               axis=-1),
+                                np.concatenate([reg[1], free], axis=-1)], axis=1)
+        return (np.concatenate([T, T_o], axis=1),
+                None if b is None else np.concatenate([b, b_o], axis=1),
+                np.concatenate([keep, np.repeat(sel, 3, axis=1)], axis=1), extra)
+
+    def inliers(self, e: np.ndarray, first: np.ndarray, shape: tuple[int, int],
+                limits: tuple[float, float, float]) -> np.ndarray:
+        """(N,K) False at a 6-D point whose orientation residual ‖e‖ exceeds ``sigmas``
+        robust noise σ (median/``chi3_median``, at least the given noise), unless below
+        ``fraction`` of the first fit's RMS; ``limits`` = (sigmas, chi3_median, fraction)."""
+        sigmas, chi3_median, fraction = limits
+        out = np.ones(shape, bool)
+        if not self.active:
+            return out
+        seen = self.measured
+        norm = np.linalg.norm(e, axis=-1)
+        a = norm / self.noise(e, seen)
+        s = float(np.median(a[seen])) / chi3_median
+        s = max(s, 1.0) if self.sigma is not None else s
+        floor = fraction * float(np.sqrt(np.mean(np.sum(first[seen] ** 2, -1))))
+        out[:, self.cols] = ~(seen & (a > sigmas * s) & (norm > floor))
+        return out
+
+    def unknown_mounting(self) -> str:
+        """The refusal of probes whose mounting the data cannot tell from the platform's."""
+        names = ", ".join(self.names[j] for j in self.free)
+        return (f"the measurements cannot tell the mounting of 6-D probe {names} on the "
+                "platform from the platform's own orientation: give the probe's orientation "
+                "in robot.yaml (targets: NAME: {position: [...], six_dof: true, orientation: "
+                "[rx, ry, rz]}), or measure SMR targets as well")
+
     def stepped(self, mounts: np.ndarray, step: np.ndarray) -> np.ndarray:
         """The mountings after a step ψ (3F,) of the free ones: R_BP ← R_BP·exp(ψ)."""
         out = mounts.copy()
         for f, j in enumerate(self.free):
             out[j] = mounts[j] @ rotvec_matrix(step[3 * f:3 * f + 3])
         return out
+
+
+def pose_rows(meas: Measurements) -> np.ndarray:
+    """(N,) equations per pose: 3 per point, 3 per orientation."""
+    return 3 * meas.mask.sum(axis=1) + 3 * meas.orientation_mask.sum(axis=1)
+
+
+def with_probes(res: Result, probes: ProbeRows, e: np.ndarray, mounts: np.ndarray,
+                mask: np.ndarray) -> Result:
+    """The result with its 6-D probes in ``probes`` (e, mounts: the final state's) and their
+    mounting unknowns (``PROBE.*``) taken out of the estimated set, covariance and
+    combinations: the parameters' covariance is the marginal one, the mountings being
+    nuisance unknowns."""
+    if not probes.names:
+        return res
+    keep = [k for k, n in enumerate(res.estimated) if not n.startswith("PROBE.")]
+    se = res.std_errors
+    seen = probes.measured_in(mask)
+    for j, name in enumerate(probes.names):
+        ej = e[seen[:, j], j]
+        res.probes[name] = {
+            "R": mounts[j], "given": probes.given[j] is not None,
+            "sigma": [se[f"PROBE.{name}.{a}"] for a in AXES] if j in probes.free else None,
+            "orientations": int(seen[:, j].sum()),
+            "rms": float(np.sqrt(np.mean(np.sum(ej**2, -1)))) if ej.size else None}
+    res.probe_noise, res.probe_noise_given = probes.noise(e, seen), probes.sigma is not None
+    res.covariance = res.covariance[np.ix_(keep, keep)]
+    res.estimated = [res.estimated[k] for k in keep]
+    res.unknowns = [n for n in res.unknowns if not n.startswith("PROBE.")]
+    for d in (res.std_errors, res.data_std_errors):
+        for n in [n for n in d if n.startswith("PROBE.")]:
+            del d[n]
+    res.combination = {n: [(m, c) for m, c in combo if not m.startswith("PROBE.")]
+                       for n, combo in res.combination.items()}
+    return res
 
 
 def probe_summary(probes: dict[str, dict], noise: float | None, given: bool) -> list[str]:

@@ -11,6 +11,7 @@
 - ``duplicates``: repeated shots refused, averaged or the last kept
 - ``static``: the tracker's noise from a static run
 - ``tables``: the project's CSV tables, read with located errors and written atomically
+- ``orientation``: a 6-D probe's quaternion columns q0..q3, checked
 - ``units``: distances between measured points against robot.yaml's (the likely unit)
 - ``measurements``: the measurement table as arrays
 - ``registration``: the tracker-to-base transform from the base references; the drift check

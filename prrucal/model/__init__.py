@@ -6,6 +6,7 @@
 - ``kinematics``: batch inverse and forward kinematics of any parameter vector
 - ``closure``: the loop closure's small-matrix algebra with the batch on the last axis (fast)
 - ``error_model``: parameter errors → platform and target errors (passive-joint elimination)
+- ``orientation``: a 6-D probe's quaternions, rotation error and its exact Jacobians
 
 Imports nothing above it: measurement, fit, plan, deliver, virtual and cli build on it.
 """
