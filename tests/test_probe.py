@@ -26,7 +26,7 @@ from prrucal.measurement.noise import parse_tracker_noise
 from prrucal.measurement.tables import QUATERNION_COLUMNS, measurement_columns, write_table
 from prrucal.measurement.tracker import import_tracker
 from prrucal.measurement.weights import measurement_weights
-from prrucal.model.robot import load_robot
+from prrucal.model.robot import TrackerNoise, load_robot
 from prrucal.virtual.simulate import make_machine, simulate_tracker
 from tests.helpers_cli import run
 from tests.helpers_sim import held_out_errors, setpoints
@@ -323,3 +323,46 @@ def test_validate_reports_the_probe_orientation_error(campaign, tmp_path):
     assert o["points"] == 15
     assert o["calibrated"]["rms"] < 0.5 * o["nominal"]["rms"]
     assert o["calibrated"]["rms"] < 3 * 0.15 * math.sqrt(3)
+
+
+# ---------------------------------------------------------------- plan and check
+
+
+def _probe_only(folder: Path, six_dof: bool = True):
+    """robot.yaml with the probe as its only target (as a 3-D point without ``six_dof``)."""
+    text = "\n".join(line for line in (ROBOT % MOUNT).split("\n")
+                     if not line.startswith(tuple(f"  {t}:" for t in SMRS)))
+    if not six_dof:
+        text = text.replace(", six_dof: true" + MOUNT, "")
+    path = folder / ("tmac.yaml" if six_dof else "point.yaml")
+    path.write_text(text)
+    return load_robot(path)
+
+
+def test_the_probe_alone_determines_what_three_smrs_do(tmp_path):
+    """Structural identifiability counts the orientation rows: the probe alone determines
+    the 48 combinations four SMRs do; its position alone determines fewer."""
+    from prrucal.fit.identifiability import structural_identifiability
+
+    smrs = load_robot(_robot_file(tmp_path))
+    four = structural_identifiability(smrs, "complete", False).rank
+    assert structural_identifiability(_probe_only(tmp_path), "complete", False).rank == four
+    assert structural_identifiability(_probe_only(tmp_path, False), "complete", False).rank \
+        < four
+
+
+def test_plan_counts_the_orientation_rows(tmp_path):
+    """The probe alone: the plan is feasible (its position alone cannot determine every
+    combination, see above), and its design matrix follows the orientation noise: ten times
+    the noise, a worse-conditioned plan. (The predicted RMS, of the probe's own point only,
+    hardly depends on it.)"""
+    from prrucal.plan.plan import plan_table
+
+    robot = _probe_only(tmp_path)
+    cond = {}
+    for sigma in (150e-6, 1500e-6):
+        noise = TrackerNoise(range=0.005, angle=6e-6, orientation=sigma)
+        rep = plan_table(robot, 30, seed=2, pool=300, noise=noise)[1]
+        assert rep.predicted_rms < 0.05
+        cond[sigma] = rep.condition
+    assert cond[1500e-6] > 2 * cond[150e-6]

@@ -191,7 +191,8 @@ def _geometry_key(robot: Robot) -> tuple:
     return (robot.base_radius, robot.platform_radius, robot.link1, robot.link2,
             robot.reference_height, robot.actuator_limits, robot.z_limits, robot.tilt,
             robot.u_joint_limit, robot.max_condition,
-            tuple((k, tuple(v)) for k, v in robot.targets.items()))
+            tuple((k, tuple(v)) for k, v in robot.targets.items()),
+            tuple((k, None if R is None else tuple(R.ravel())) for k, R in robot.probes.items()))
 
 
 _REFERENCE: dict[tuple, em.Prediction] = {}
@@ -210,6 +211,20 @@ def _reference_prediction(robot: Robot) -> em.Prediction:
     return _REFERENCE[key]
 
 
+def structural_orientation_rows(robot: Robot, R_AB: np.ndarray, M: np.ndarray,
+                                scale: np.ndarray, registration: bool) -> np.ndarray:
+    """(3·n·J, k) the scaled orientation rows (:mod:`prrucal.model.orientation`, e = 0) of
+    the J 6-D probes at n poses R_AB (n,3,3), M (n,6,k) the parameters' platform columns;
+    then the registration's when identified."""
+    out = []
+    for R in robot.probes.values():
+        R_AP = R_AB if R is None else R_AB @ R
+        T = np.zeros((R_AB.shape[0], 3, 6))
+        T[..., :3] = np.swapaxes(R_AP, -1, -2)
+        out.append(np.concatenate([T @ M, *([T] if registration else [])], -1) * scale)
+    return np.concatenate(out).reshape(-1, scale.size)
+
+
 def structural_system(robot: Robot, kind: str, registration: bool) -> tuple[np.ndarray, list[str]]:
     """Scaled Φ_s over the reference poses and the names of its columns (the model kind's
     candidate parameters, then ``REG.*`` when the registration is identified)."""
@@ -218,8 +233,12 @@ def structural_system(robot: Robot, kind: str, registration: bool) -> tuple[np.n
     idx = candidate_parameters(model, kind)
     reg = Registration(np.eye(3), np.zeros(3), registration)
     mask = np.ones(pred.positions.shape[:2], bool)
-    Phi_s, _ = identification_system(pred, pred.positions * 0, mask, idx,
-                                     column_scale(model, idx, registration), reg)
+    scale = column_scale(model, idx, registration)
+    Phi_s, _ = identification_system(pred, pred.positions * 0, mask, idx, scale, reg)
+    if robot.probes:  # a 6-D probe's orientation rows, in mm at the platform's rim
+        rows = structural_orientation_rows(robot, pred.fk.T[:, :3, :3], pred.platform[:, :, idx],
+                                           scale, registration)
+        Phi_s = np.vstack([Phi_s, robot.platform_radius * rows])
     names = [model.catalogue[k].name for k in idx]
     return Phi_s, names + (em.REGISTRATION_NAMES if registration else [])
 

@@ -24,9 +24,22 @@ from __future__ import annotations
 import numpy as np
 
 from .error_model import skew
+from .robot import Robot, TrackerNoise
 
+DEFAULT_NOISE = 150e-6
+"""A 6-D probe's orientation 1-sigma per axis (rad) where nothing gives one (planning, the
+virtual probe): about a Leica T-Mac's specified ±0.01°."""
 SMALL_ANGLE = 1e-6
 """Below this rotation angle (rad) the series forms replace the closed forms."""
+
+
+def orientation_noise(robot: Robot, noise: object = None) -> float:
+    """A 6-D probe's orientation 1-sigma (rad): ``noise``'s (a
+    :class:`~prrucal.model.robot.TrackerNoise`), robot.yaml's, else DEFAULT_NOISE."""
+    for n in (noise, robot.tracker.noise if robot.tracker else None):
+        if isinstance(n, TrackerNoise) and n.orientation is not None:
+            return n.orientation
+    return DEFAULT_NOISE
 
 
 def quaternion_matrix(q: np.ndarray) -> np.ndarray:

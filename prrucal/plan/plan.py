@@ -41,6 +41,7 @@ from ..model import kinematics as kin
 from ..model.robot import Robot
 from . import design as ds
 from . import optimal as opt
+from . import probes as pr
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -249,8 +250,11 @@ def _candidates(robot: Robot, kind: str, registration: bool, noise: Noise,
                            "acceptance cone's edge); check tracker.position, "
                            "tracker.acceptance_angle and the targets' normals")
     W, unit = ds.whitened(robot, J[keep], positions[keep], noise)
-    W = W * seen[keep][..., None, None]
-    blocks = ds.compress(W.reshape(W.shape[0], -1, W.shape[-1]))
+    W = (W * seen[keep][..., None, None]).reshape(W.shape[0], -1, W.shape[-1])
+    if robot.probes:
+        W = pr.with_orientation_rows(robot, W, seen[keep], coords[keep], joints[keep], kind,
+                                     registration, noise)
+    blocks = ds.compress(W)
     base_rows, weight = ds.shared(robot, kind, registration, noise, prior)
     L = blocks.shape[2]
     ridge = RIDGE * float(np.mean(np.sum(blocks**2, axis=(1, 2)))) / L

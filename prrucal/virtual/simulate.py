@@ -39,6 +39,7 @@ from ..measurement.measurements import Measurements
 from ..measurement.noise import TrackerNoise, point_covariance
 from ..measurement.tables import QUATERNION_COLUMNS
 from ..measurement.visibility import normals_array, visible
+from ..model.orientation import orientation_noise
 from ..model.robot import LIMB_AZIMUTHS, Robot
 from .screws import adjoint, exp_rotation, exp_twist, pose_error, pose_from_task
 
@@ -489,20 +490,6 @@ def point_noise(points: np.ndarray, rng: np.random.Generator, noise_mm: float = 
     return np.einsum("mij,mj->mi", L, rng.standard_normal(points.shape))
 
 
-DEFAULT_ORIENTATION_NOISE = 150e-6
-"""A virtual 6-D probe's orientation 1-sigma per axis (rad) when neither ``tracker_noise``
-nor robot.yaml gives one: about a Leica T-Mac's specified ±0.01°."""
-
-
-def orientation_sigma(robot: Robot, tracker_noise: TrackerNoise | None) -> float:
-    """The virtual probe's orientation noise (rad): ``tracker_noise``'s, robot.yaml's, or
-    DEFAULT_ORIENTATION_NOISE."""
-    for noise in (tracker_noise, robot.tracker.noise if robot.tracker else None):
-        if noise is not None and noise.orientation is not None:
-            return noise.orientation
-    return DEFAULT_ORIENTATION_NOISE
-
-
 def probe_quaternions(robot: Robot, R_TB: np.ndarray, rng: np.random.Generator,
                       sigma: float) -> np.ndarray | None:
     """(N, T, 4) scalar-first quaternions of R_TP = exp([n]×)·R_TB·R_BP for the 6-D probes
@@ -556,7 +543,7 @@ def measure(robot: Robot, machine: VirtualMachine, d: np.ndarray, pose_ids: Sequ
     points = xyz[len(refs):].reshape(pts.shape)
     points[~seen] = np.nan
     quats = probe_quaternions(robot, Rt @ T[:, :3, :3], rng,
-                              orientation_sigma(robot, tracker_noise))
+                              orientation_noise(robot, tracker_noise))
     if quats is not None:
         quats[~seen] = np.nan
     return Measured(ids, list(robot.targets), points, seen,
