@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections import Counter
 from collections.abc import Callable
 from pathlib import Path
@@ -10,7 +11,8 @@ from typing import TYPE_CHECKING, Annotated, Any
 import typer
 from rich.table import Table
 
-from ..errors import PrrucalError
+from ..errors import OptionError, PrrucalError
+from ..numbers import MAX_POSES, MAX_REPEAT, MAX_SEED, NOISE
 from .common import (
     CalOpt,
     LazyProgress,
@@ -18,8 +20,10 @@ from .common import (
     RobotOpt,
     command,
     err,
+    option_value,
     outputs_not_inputs,
     read_robot,
+    within,
     write_report,
 )
 
@@ -47,7 +51,10 @@ def check(
     from ..plan import check as ck
 
     outputs_not_inputs(output, robot_file)
-    write_report(output, as_json, ck.check(read_robot(robot_file)), ck.to_json, ck.summary_lines)
+    rb = read_robot(robot_file)
+    write_report(output, as_json, ck.check(rb), ck.to_json, ck.summary_lines)
+    if ck.unit_note(rb):
+        err.print(f"warning: {ck.unit_note(rb)}", markup=False, soft_wrap=True)
 
 
 # ---------------------------------------------------------------- ik / fk
@@ -137,26 +144,43 @@ def fk(setpoints: Annotated[str, typer.Argument(
 # ---------------------------------------------------------------- plan
 
 
+def _positive_mm(value: float | None) -> float | None:
+    """A length option that must be a positive finite number of mm (exit 2 otherwise)."""
+    if value is not None and not (math.isfinite(value) and value > 0):
+        raise typer.BadParameter(f"must be a positive number of mm, not {value:g}")
+    return value
+
+
 @command
 def plan(
     robot: RobotOpt,
-    count: Annotated[int | None, typer.Option(help="number of calibration poses")] = None,
+    count: Annotated[int | None, typer.Option(min=1, max=MAX_POSES,
+                                              help="number of calibration poses")] = None,
     accuracy: Annotated[float | None, typer.Option(
+        callback=within(NOISE),
         help="instead of --count: the fewest poses whose predicted held-out target RMS "
              "over the workspace is at most this (mm)")] = None,
-    validation: Annotated[int, typer.Option(help="number of validation poses")] = 0,
+    validation: Annotated[int, typer.Option(min=0, max=MAX_POSES,
+                                            help="number of validation poses")] = 0,
     repeat: Annotated[int, typer.Option(
+        min=0, max=MAX_REPEAT,
         help="visits of each of 5 spread poses (ISO 9283 accuracy and repeatability), "
              "in the validation set")] = 0,
     criterion: Annotated[str, typer.Option(
         help="i: I-optimal (predicted workspace RMS); d: D-optimal (log det)")] = "i",
     noise: Annotated[float | None, typer.Option(
+        callback=within(NOISE),
         help="tracker noise σ per coordinate (mm) for the prediction")] = None,
     tracker_noise: Annotated[str | None, typer.Option(
         "--tracker-noise", help="range=MM,angle=URAD (spherical tracker model; default: "
                                 "robot.yaml tracker.noise, else σ = 0.01 mm)")] = None,
+    base_noise: Annotated[float | None, typer.Option(
+        "--base-noise", metavar="MM", callback=_positive_mm,
+        help="the base references' 1-sigma per coordinate (mm; default: robot.yaml "
+             "base_reference_sigma, else the targets' noise)")] = None,
     model: Annotated[str, typer.Option(help="complete or u-ignored")] = "complete",
-    seed: Annotated[int, typer.Option(help="random seed of the candidate poses")] = 0,
+    seed: Annotated[int, typer.Option(min=0, max=MAX_SEED,
+                                      help="random seed of the candidate poses")] = 0,
     output: OutOpt = None,
 ) -> None:
     """Measurement poses the tracker can see, optimal for calibration.
@@ -164,19 +188,25 @@ def plan(
     I-optimal (predicted workspace RMS, the default) or D-optimal (Sun & Hollerbach's O1)
     calibration poses, plus validation and repeated poses.
     """
+    from ..fit.identifiability import MODELS
     from ..measurement import tables
     from ..measurement.noise import parse_tracker_noise
     from ..plan.plan import plan_table
 
     outputs_not_inputs(output, robot)
+    if model not in MODELS:
+        raise OptionError(f"--model must be one of {', '.join(MODELS)}, not '{model}'")
+    if criterion not in ("i", "d"):
+        raise OptionError(f"--criterion must be i or d, not '{criterion}'")
     if noise is not None and tracker_noise is not None:
-        raise PrrucalError("give --noise or --tracker-noise, not both")
+        raise OptionError("give --noise or --tracker-noise, not both")
+    with option_value("--tracker-noise"):
+        model_noise = parse_tracker_noise(tracker_noise) if tracker_noise is not None else noise
     rb = read_robot(robot)
-    model_noise = parse_tracker_noise(tracker_noise) if tracker_noise is not None else noise
     with LazyProgress("selecting poses") as progress:
         table, rep = plan_table(rb, count, validation, model, seed, progress=progress,
                                 criterion=criterion, noise=model_noise, accuracy=accuracy,
-                                repeat=repeat)
+                                repeat=repeat, base_noise=base_noise)
     tables.write_table(table, output)
     if rep.curve:
         err.print(_accuracy_curve(rep))
