@@ -19,7 +19,7 @@ import pytest
 import yaml
 
 from prrucal.errors import PrrucalError
-from prrucal.fit.identifiability import default_prior
+from prrucal.fit.identifiability import default_prior, reference_poses
 from prrucal.fit.identify import identify
 from prrucal.measurement.measurements import from_table
 from prrucal.measurement.noise import parse_tracker_noise
@@ -366,3 +366,27 @@ def test_plan_counts_the_orientation_rows(tmp_path):
         assert rep.predicted_rms < 0.05
         cond[sigma] = rep.condition
     assert cond[1500e-6] > 2 * cond[150e-6]
+
+
+def test_the_probe_has_its_own_acceptance_cone(tmp_path):
+    """A probe's ``acceptance_angle`` replaces the tracker's (an SMR's) for it: the probe
+    and an SMR on the same axis, 20° for the SMR and 60° for the probe; the probe is seen
+    wherever the SMR is, and at poses where the SMR is not."""
+    from prrucal.measurement.visibility import visible_targets
+    from prrucal.model import kinematics as kin
+
+    text = (ROBOT % MOUNT).replace(
+        "T4: [0.0, 0.0, 60.0]", "T4: {position: [20.0, 10.0, 80.0], normal: [1.0, 0.3, 0.2]}"
+    ).replace("six_dof: true" + MOUNT, "six_dof: true" + MOUNT + ", normal: [1.0, 0.3, 0.2], "
+              "acceptance_angle: 60.0").replace("position: [2200.0, 600.0, 700.0]",
+                                                "position: [2200.0, 600.0, 700.0]\n"
+                                                "  acceptance_angle: 20.0")
+    path = tmp_path / "cone.yaml"
+    path.write_text(text)
+    robot = load_robot(path)
+    assert robot.target_acceptance == {"TM": pytest.approx(math.radians(60.0))}
+    fk = kin.inverse(kin.Model.nominal(robot), *reference_poses(robot, 60, 4).T)
+    seen = visible_targets(robot, fk.T[fk.ok])
+    smr, probe = seen[:, 3], seen[:, 4]
+    assert (probe | ~smr).all() and (probe & ~smr).any()
+

@@ -26,6 +26,16 @@ def normals_array(robot: Robot) -> np.ndarray:
     return np.array([robot.target_normals.get(k, nan) for k in robot.targets], dtype=float)
 
 
+def acceptance_angles(robot: Robot) -> np.ndarray | None:
+    """(T,) acceptance half-angles (rad) in the order of ``robot.targets``: a target's own
+    (a 6-D probe's cone), else ``tracker.acceptance_angle``, NaN where neither (always
+    visible); None when no target has one."""
+    tr = robot.tracker
+    default = np.nan if tr is None or tr.acceptance_angle is None else tr.acceptance_angle
+    out = np.array([robot.target_acceptance.get(k, default) for k in robot.targets], float)
+    return None if np.isnan(out).all() else out
+
+
 def nest_angles(R: np.ndarray, p: np.ndarray, targets: np.ndarray, normals: np.ndarray,
                 tracker_position: np.ndarray) -> np.ndarray:
     """(N, T) angle (rad) between each target's rotated nest axis and its beam to the tracker.
@@ -46,7 +56,8 @@ def visible(R: np.ndarray, p: np.ndarray, targets: np.ndarray, normals: np.ndarr
     """(N, T) bool: target t visible at pose n (see the module docstring for the formula).
 
     All True without ``tracker_position`` or ``acceptance``; True for targets whose normal
-    row is NaN. A NaN pose sees none of the targets that have a normal.
+    row is NaN, or whose acceptance is NaN (``acceptance``: one angle, or one per target).
+    A NaN pose sees none of the targets that have a normal.
     """
     n = np.asarray(R).shape[0]
     has_normal = np.all(np.isfinite(np.asarray(normals, float)), axis=1)
@@ -54,7 +65,7 @@ def visible(R: np.ndarray, p: np.ndarray, targets: np.ndarray, normals: np.ndarr
         return np.ones((n, len(has_normal)), dtype=bool)
     with np.errstate(invalid="ignore"):
         within = nest_angles(R, p, targets, normals, tracker_position) <= acceptance
-    return within | ~has_normal
+    return within | ~has_normal | np.isnan(acceptance)
 
 
 def visible_targets(robot: Robot, T: np.ndarray) -> np.ndarray:
@@ -63,5 +74,4 @@ def visible_targets(robot: Robot, T: np.ndarray) -> np.ndarray:
     T = np.asarray(T, float)
     tr = robot.tracker
     return visible(T[:, :3, :3], T[:, :3, 3], robot.target_array, normals_array(robot),
-                   None if tr is None else tr.position,
-                   None if tr is None else tr.acceptance_angle)
+                   None if tr is None else tr.position, acceptance_angles(robot))

@@ -140,6 +140,9 @@ class Robot:
     tracker: Tracker | None = None
     tolerances: Tolerances | None = None
     """The prior ``identify`` uses by default; not part of the robot's identity (sha256)."""
+    target_acceptance: dict[str, float] = field(default_factory=dict)
+    """Targets' own acceptance half-angles (rad; a 6-D probe's cone), where given: instead of
+    ``tracker.acceptance_angle`` for them."""
     probes: dict[str, np.ndarray | None] = field(default_factory=dict)
     """6-D probes (targets with ``six_dof: true``): name → the probe frame's orientation in
     {B} (3×3, from ``orientation: [rx, ry, rz]``, deg, XYZ), or None when unknown."""
@@ -268,7 +271,8 @@ class _Reader:
                 raise self.fail((*key, name), "'base' and 'base-…' are reserved for "
                                               "base-reference rows")
             if with_normals and isinstance(value[name], dict):
-                self.known_keys((*key, name), ("position", "normal", "six_dof", "orientation"))
+                self.known_keys((*key, name), ("position", "normal", "six_dof", "orientation",
+                                               "acceptance_angle"))
                 out[name] = self.vector((*key, name, "position"), 3)
                 if "normal" in value[name]:
                     n = self.vector((*key, name, "normal"), 3)
@@ -299,6 +303,19 @@ def _probes(r: _Reader) -> dict[str, np.ndarray | None]:
             if angles is not None and np.abs(angles).max() > 360:
                 raise r.fail(("targets", name, "orientation"), "angles must be within ±360 deg")
             out[name] = None if angles is None else _xyz_matrix(np.radians(angles))
+    return out
+
+
+def _acceptances(r: _Reader) -> dict[str, float]:
+    """Targets' own ``acceptance_angle`` (deg, in (0, 90]) → rad."""
+    out = {}
+    for name, spec in r.get(("targets",)).items():
+        if isinstance(spec, dict) and "acceptance_angle" in spec:
+            key = ("targets", name, "acceptance_angle")
+            value = r.number(key, positive=True)
+            if value > 90:
+                raise r.fail(key, f"must be in (0, 90] degrees, got {value}")
+            out[name] = math.radians(value)
     return out
 
 
@@ -405,6 +422,8 @@ def canonical(robot: Robot) -> dict[str, Any]:
         out[f"targets.{name}"] = [float(v) for v in p]
         if name in robot.target_normals:
             out[f"targets.{name}.normal"] = [float(v) for v in robot.target_normals[name]]
+        if name in robot.target_acceptance:
+            out[f"targets.{name}.acceptance_angle"] = math.degrees(robot.target_acceptance[name])
         if name in robot.probes:
             R = robot.probes[name]
             out[f"targets.{name}.six_dof"] = True
@@ -498,6 +517,7 @@ def parse_robot(data: Any, marks: Marks, path: str) -> Robot:
         tracker=_tracker(r),
         tolerances=_tolerances(r),
         probes=_probes(r),
+        target_acceptance=_acceptances(r),
         base_reference_sigma=r.number(("base_reference_sigma",), required=False, positive=True),
         source=str(path),
     )

@@ -36,7 +36,7 @@ from ..fit import identifiability as idf
 from ..fit import uncertainty as unc
 from ..measurement.noise import TrackerNoise, noise_model
 from ..measurement.tables import Columns
-from ..measurement.visibility import nest_angles, normals_array, visible_targets
+from ..measurement.visibility import acceptance_angles, nest_angles, normals_array, visible_targets
 from ..model import kinematics as kin
 from ..model.robot import Robot
 from . import design as ds
@@ -237,12 +237,12 @@ def _sample(robot: Robot, rng: np.random.Generator, pool: int,
 
 def _clear_of_edge(robot: Robot, T: np.ndarray) -> np.ndarray:
     """(n,) no nest axis within EDGE_MARGIN of the acceptance angle at the poses T (n, 4, 4)."""
-    tr = robot.tracker
-    if tr is None or tr.position is None or tr.acceptance_angle is None:
+    tr, acceptance = robot.tracker, acceptance_angles(robot)
+    if tr is None or tr.position is None or acceptance is None:
         return np.ones(T.shape[0], bool)
     angle = nest_angles(T[:, :3, :3], T[:, :3, 3], robot.target_array, normals_array(robot),
                         tr.position)
-    near = np.abs(np.nan_to_num(angle, nan=np.inf) - tr.acceptance_angle) < EDGE_MARGIN
+    near = np.abs(np.nan_to_num(angle - acceptance, nan=np.inf)) < EDGE_MARGIN
     return ~near.any(axis=1)
 
 

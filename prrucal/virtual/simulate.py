@@ -38,7 +38,7 @@ from ..errors import PrrucalError
 from ..measurement.measurements import Measurements
 from ..measurement.noise import TrackerNoise, point_covariance
 from ..measurement.tables import QUATERNION_COLUMNS
-from ..measurement.visibility import normals_array, visible
+from ..measurement.visibility import acceptance_angles, normals_array, visible
 from ..model.orientation import orientation_noise
 from ..model.robot import LIMB_AZIMUTHS, Robot
 from .screws import adjoint, exp_rotation, exp_twist, pose_error, pose_from_task
@@ -537,9 +537,8 @@ def measure(robot: Robot, machine: VirtualMachine, d: np.ndarray, pose_ids: Sequ
                     + T[:, None, :3, 3]) + pt
     xyz = np.concatenate([refs @ Rt.T + pt, pts.reshape(-1, 3)])
     xyz = xyz + point_noise(xyz, rng, noise_mm, tracker_noise)
-    acceptance = None if robot.tracker is None else robot.tracker.acceptance_angle
     seen = visible(T[:, :3, :3], T[:, :3, 3], tgt, normals_array(robot),
-                   machine.tracker_position, acceptance)
+                   machine.tracker_position, acceptance_angles(robot))
     points = xyz[len(refs):].reshape(pts.shape)
     points[~seen] = np.nan
     quats = probe_quaternions(robot, Rt @ T[:, :3, :3], rng,
