@@ -390,3 +390,29 @@ def test_the_probe_has_its_own_acceptance_cone(tmp_path):
     smr, probe = seen[:, 3], seen[:, 4]
     assert (probe | ~smr).all() and (probe & ~smr).any()
 
+
+
+def test_noise_reports_the_orientation_of_a_static_probe(tmp_path):
+    """A static run of two fixed probes, 40 shots each, orientation noise 150 µrad per axis
+    drawn with scipy's rotations: ``prrucal noise`` finds it (and the point noise still)."""
+    from scipy.spatial.transform import Rotation
+
+    rng = np.random.default_rng(5)
+    rows = []
+    for name, centre in (("TM", [2500.0, 300.0, 100.0]), ("TN", [2300.0, -400.0, 50.0])):
+        R0 = Rotation.from_rotvec(rng.normal(0, 1.0, 3))
+        turns = Rotation.from_rotvec(rng.normal(0, 150e-6, (40, 3))) * R0
+        xyz = np.asarray(centre) + rng.normal(0, 0.01, (40, 3))
+        for p, q in zip(xyz, turns.as_quat(scalar_first=True), strict=True):
+            rows.append(f"{name},{p[0]:.6f},{p[1]:.6f},{p[2]:.6f},"
+                        + ",".join(f"{v:.10f}" for v in q))
+    path = tmp_path / "static.csv"
+    path.write_text("target,x,y,z,q0,q1,q2,q3\n" + "\n".join(rows) + "\n")
+    r = run("noise", path, "--json")
+    assert r.exit_code == 0, r.stderr
+    j = json.loads(r.stdout)
+    assert j["points"] == 80 and j["targets"] == 2
+    assert j["orientation"] == pytest.approx(150.0, rel=0.15)
+    assert "orientation=" in j["tracker_noise"]
+    assert parse_tracker_noise(j["tracker_noise"]).orientation == pytest.approx(
+        j["orientation"] * 1e-6, rel=0.05)

@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..errors import PrrucalError
-from ..model.orientation import quaternion_matrix
+from ..model.orientation import mean_rotation, quaternion_matrix, rotation_log
 from ..model.robot import Robot
 from .tables import QUATERNION_COLUMNS, Columns, column_number, numeric_columns, row_lines
 
@@ -85,3 +85,18 @@ def probe_orientations(table: pd.DataFrame | Columns, robot: Robot, path: str,
     out = np.full((*shape, 3, 3), np.nan)
     out[at] = quaternion_matrix(q[rows])
     return out
+
+
+def pooled_sigma(groups: list[np.ndarray], minimum: int) -> float | None:
+    """The orientation 1-sigma per axis (rad) of fixed probes' shots, rotations (n,3,3) per
+    group (NaN rows: shots without orientation, left out): the rotation vectors of the shots
+    about each group's chordal mean, pooled, √(Σ‖e‖² / (3·Σ(n − 1))); None when no group
+    has ``minimum`` oriented shots."""
+    ss, dof = 0.0, 0
+    for R in groups:
+        R = R[np.isfinite(R).all(axis=(1, 2))]
+        if len(R) < minimum:
+            continue
+        e = rotation_log(np.swapaxes(mean_rotation(R), -1, -2) @ R)
+        ss, dof = ss + float(np.sum(e**2)), dof + len(R) - 1
+    return float(np.sqrt(ss / (3 * dof))) if dof else None

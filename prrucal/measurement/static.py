@@ -25,8 +25,10 @@ from typing import Any
 import numpy as np
 
 from ..errors import PrrucalError
+from ..model.orientation import quaternion_matrix
 from .encoding import read_any_text
 from .layout import readings
+from .orientation import has_quaternions, pooled_sigma, quaternions
 from .vendor import hours
 
 GROUP_RADIUS = 1.0
@@ -47,6 +49,8 @@ class StaticNoise:
     drift_per_hour: float | None
     left_out: int
     """Shots in groups smaller than MIN_SHOTS."""
+    orientation: float | None = None
+    """A 6-D probe's orientation 1-sigma per axis (rad), from the shots' q0..q3, or None."""
 
     @property
     def angle(self) -> float:
@@ -54,14 +58,16 @@ class StaticNoise:
 
     def spec(self) -> str:
         """The ``--tracker-noise`` value (range mm, angles µrad, 2 significant digits)."""
+        tail = "" if self.orientation is None else f",orientation={self.orientation * 1e6:.2g}"
         return (f"range={self.range:.2g},azimuth={self.azimuth * 1e6:.2g},"
-                f"elevation={self.elevation * 1e6:.2g}")
+                f"elevation={self.elevation * 1e6:.2g}{tail}")
 
     def to_json(self) -> dict[str, Any]:
         return {"points": self.points, "targets": self.targets, "distance": self.distance,
                 "range": self.range, "azimuth": self.azimuth * 1e6,
                 "elevation": self.elevation * 1e6, "angle": self.angle * 1e6,
                 "drift": {"max": self.drift_max, "per_hour": self.drift_per_hour},
+                "orientation": None if self.orientation is None else self.orientation * 1e6,
                 "tracker_noise": self.spec()}
 
     def summary(self) -> list[str]:
@@ -73,6 +79,9 @@ class StaticNoise:
                f"drift: largest displacement of the running mean {self.drift_max * 1e3:.1f} µm"
                + ("" if self.drift_per_hour is None
                   else f", {self.drift_per_hour * 1e3:.1f} µm per hour"),
+               *([] if self.orientation is None else [
+                   f"orientation (6-D probe) 1-sigma per axis: {self.orientation * 1e6:.1f} µrad "
+                   "(robot.yaml tracker.noise.orientation)"]),
                f"use: --tracker-noise {self.spec()}"]
         if self.left_out:
             out.append(f"{self.left_out} shot(s) in groups of fewer than {MIN_SHOTS} left out")
@@ -126,9 +135,10 @@ def _drift(points: np.ndarray, t: np.ndarray | None) -> tuple[float, float | Non
     return largest, float(np.linalg.norm(slope))
 
 
-def static_noise(xyz: np.ndarray, origin: np.ndarray, times: np.ndarray | None = None
-                 ) -> StaticNoise:
-    """The noise of a static run: shots (M,3) mm, tracker at ``origin``, times in hours."""
+def static_noise(xyz: np.ndarray, origin: np.ndarray, times: np.ndarray | None = None,
+                 rotations: np.ndarray | None = None) -> StaticNoise:
+    """The noise of a static run: shots (M,3) mm, tracker at ``origin``, times in hours,
+    a 6-D probe's orientations (M,3,3; NaN where a shot has none) if any."""
     groups = group_shots(xyz)
     counts = np.bincount(groups)
     kept = np.flatnonzero(counts >= MIN_SHOTS)
@@ -152,7 +162,9 @@ def static_noise(xyz: np.ndarray, origin: np.ndarray, times: np.ndarray | None =
     per_hour = None if any(r is None for r in rate) else float(max(rate))
     return StaticNoise(int(counts[kept].sum()), int(kept.size), float(np.mean(dist)),
                        float(sigma[0]), float(sigma[1]), float(sigma[2]), drift, per_hour,
-                       int(len(xyz) - counts[kept].sum()))
+                       int(len(xyz) - counts[kept].sum()),
+                       None if rotations is None else pooled_sigma(
+                           [rotations[groups == g] for g in kept], MIN_SHOTS))
 
 
 def parse_position(text: str) -> np.ndarray:
@@ -178,4 +190,6 @@ def read_static(path: str | Path, origin: np.ndarray, units: str | None = None
     times = None
     if "time" in points.extra.columns:
         times = hours(points.extra["time"].astype(str).tolist())
-    return static_noise(points.xyz, np.asarray(origin, float), times)
+    q = quaternions(points.extra, path) if has_quaternions(points.extra) else None
+    return static_noise(points.xyz, np.asarray(origin, float), times,
+                        None if q is None else quaternion_matrix(q))
