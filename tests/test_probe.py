@@ -416,3 +416,13 @@ def test_noise_reports_the_orientation_of_a_static_probe(tmp_path):
     assert "orientation=" in j["tracker_noise"]
     assert parse_tracker_noise(j["tracker_noise"]).orientation == pytest.approx(
         j["orientation"] * 1e-6, rel=0.05)
+
+
+def test_a_table_with_some_quaternion_columns_is_refused(campaign, tmp_path):
+    folder, robot, *_ = campaign
+    text = (folder / "meas.csv").read_text().replace(",q3,", ",note,", 1)
+    path = tmp_path / "three.csv"
+    path.write_text(text)
+    with pytest.raises(PrrucalError, match="column q0 without q3") as info:
+        from_table(measurement_columns(path), robot, str(path))
+    assert (info.value.line, info.value.column) == (1, 9)

@@ -39,10 +39,11 @@ def quaternions(table: pd.DataFrame | Columns, path: str) -> np.ndarray | None:
         present = [c for c in QUATERNION_COLUMNS if c in table.columns]
         if present:
             missing = [c for c in QUATERNION_COLUMNS if c not in table.columns]
+            line = (table.header_line if isinstance(table, Columns)
+                    else table.attrs.get("header_line"))
             raise PrrucalError(f"column {present[0]} without {', '.join(missing)}: an "
-                               "orientation needs all four of q0,q1,q2,q3", path,
-                               getattr(table, "header_line", None) or table.attrs.get(
-                                   "header_line"), column_number(table, present[0]))
+                               "orientation needs all four of q0,q1,q2,q3", path, line,
+                               column_number(table, present[0]))
         return None
     q = numeric_columns(table, QUATERNION_COLUMNS).astype(float)
     given = np.isfinite(q)
