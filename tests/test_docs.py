@@ -17,7 +17,7 @@ import pytest
 import yaml
 
 import prrucal
-from prrucal.model.robot import KEYS, load_robot
+from prrucal.model.robot import KEYS, TARGET_KEYS, load_robot
 
 ROOT = Path(__file__).resolve().parent.parent
 DOCS = ROOT / "docs"
@@ -139,8 +139,8 @@ def _leaf_keys() -> set[str]:
             full = (*prefix, k)
             if full not in KEYS:
                 out.add(".".join(full))
-    return out - {"targets", "base_references"} | {
-        "targets.NAME", "targets.NAME.position", "targets.NAME.normal", "base_references.NAME"}
+    return out - {"targets", "base_references"} | {"targets.NAME", "base_references.NAME"} | {
+        f"targets.NAME.{k}" for k in TARGET_KEYS}
 
 
 def test_robot_yaml_reference_documents_every_key_and_no_other():

@@ -420,7 +420,9 @@ def test_noise_reports_the_orientation_of_a_static_probe(tmp_path):
 
 def test_a_table_with_some_quaternion_columns_is_refused(campaign, tmp_path):
     folder, robot, *_ = campaign
-    text = (folder / "meas.csv").read_text().replace(",q3,", ",note,", 1)
+    head, body = (folder / "meas.csv").read_text().split("\n", 1)
+    assert head.endswith(",q0,q1,q2,q3")
+    text = head.replace(",q3", ",note") + "\n" + body
     path = tmp_path / "three.csv"
     path.write_text(text)
     with pytest.raises(PrrucalError, match="column q0 without q3") as info:

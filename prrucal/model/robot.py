@@ -39,6 +39,8 @@ KEYS: dict[tuple, tuple[str, ...]] = {
     ("tolerances",): ("length", "angle"),
 }
 """The keys robot.yaml may have, per mapping; anything else is refused (with a close match)."""
+TARGET_KEYS = ("position", "normal", "six_dof", "orientation", "acceptance_angle")
+"""The keys of a target given as a mapping ``NAME: {position: [...], …}``."""
 
 
 @dataclass(frozen=True)
@@ -271,8 +273,7 @@ class _Reader:
                 raise self.fail((*key, name), "'base' and 'base-…' are reserved for "
                                               "base-reference rows")
             if with_normals and isinstance(value[name], dict):
-                self.known_keys((*key, name), ("position", "normal", "six_dof", "orientation",
-                                               "acceptance_angle"))
+                self.known_keys((*key, name), TARGET_KEYS)
                 out[name] = self.vector((*key, name, "position"), 3)
                 if "normal" in value[name]:
                     n = self.vector((*key, name, "normal"), 3)
