@@ -157,9 +157,11 @@ def check_writable(result: Result) -> None:
 
 def to_dict(result: Result, robot: Robot, measurements: str = "", sha256: str | None = None,
             subset: str | None = None, predicted: dict[str, Any] | None = None,
-            env: dict[str, Any] | None = None) -> dict[str, Any]:
+            env: dict[str, Any] | None = None, *,
+            drift: dict[str, Any] | None = None) -> dict[str, Any]:
     """Plain data for the calibration YAML (refused by :func:`check_writable` when a reader
-    would refuse it)."""
+    would refuse it); ``drift``: the measurement table's drift note (``import``'s check of
+    repeated base references), kept as ``measurements.drift``."""
     check_writable(result)
     reg = result.registration
     tol, prior = result.tolerance, result.prior
@@ -219,7 +221,23 @@ def to_dict(result: Result, robot: Robot, measurements: str = "", sha256: str | 
     }
     if env:
         out["measurements"]["environment"] = env
+    if isinstance(drift, dict):
+        out["measurements"]["drift"] = drift_fields(drift)
     return out
+
+
+DRIFT_KEYS = ("sets", "displacement_mm", "at", "limit_mm", "max_drift_mm", "test", "passed")
+"""The fields of ``import``'s drift note carried into the calibration (others are dropped)."""
+
+
+def drift_fields(note: dict[str, Any]) -> dict[str, Any]:
+    """The drift note's known fields whose values are plain (finite numbers, short text,
+    true/false, null): what a hostile file puts there goes no further."""
+    def plain(v: Any) -> bool:
+        return (v is None or isinstance(v, bool) or (isinstance(v, str) and len(v) <= 200)
+                or (isinstance(v, (int, float)) and math.isfinite(v)))
+
+    return {k: note[k] for k in DRIFT_KEYS if k in note and plain(note[k])}
 
 
 def _prior_check(result: Result) -> dict[str, Any] | None:
@@ -231,6 +249,9 @@ def _prior_check(result: Result) -> dict[str, Any] | None:
             "pulls": {n: round(z, 3) for n, z in pc.beyond_3}, "warning": pc.warning()}
 
 
+SIGMA_POSTERIOR, SIGMA_DATA = "σ posterior (with the prior)", "σ data only"
+"""The two standard errors of a parameter (``std_error``, ``std_error_data``), as printed for
+people wherever either appears (identify's table and warnings, the report)."""
 COMBINATION_TERMS = 8
 COMBINATION_MIN = 0.01
 """The YAML lists a combination's largest terms (at most 8, |coefficient| ≥ 0.01); the
@@ -300,8 +321,9 @@ PREDICTED_NOTE = (
 
 def dumps(result: Result, robot: Robot, measurements: str = "", sha256: str | None = None,
           subset: str | None = None, predicted: dict[str, Any] | None = None,
-          env: dict[str, Any] | None = None) -> str:
-    return dump_yaml(to_dict(result, robot, measurements, sha256, subset, predicted, env))
+          env: dict[str, Any] | None = None, *, drift: dict[str, Any] | None = None) -> str:
+    return dump_yaml(to_dict(result, robot, measurements, sha256, subset, predicted, env,
+                             drift=drift))
 
 
 def _shown(value: Any) -> str:
@@ -348,7 +370,14 @@ def check_robot(block: Any, robot: Robot, fail: Callable[[tuple, str], PrrucalEr
 
 
 def load_calibration(path: str | Path, robot: Robot) -> Calibration:
-    """Read a calibration YAML made for ``robot``; refuses one made for another robot.yaml."""
+    """Read a calibration YAML (what ``identify -o`` and :func:`save_calibration` write) made for
+    ``robot``; refuses one made for another robot.yaml, naming the keys that differ.
+
+    Example: ``calibration = prrucal.load_calibration("cal.yaml", robot)``.
+
+    :returns: the :class:`Calibration`: ``.model`` (calibrated), ``.registration``,
+        ``.covariance``, ``.data`` (the file's content).
+    """
     return from_data(*load_yaml(path), path, robot)
 
 
