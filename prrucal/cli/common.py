@@ -16,7 +16,7 @@ import typer
 from rich.console import Console
 
 from ..errors import OptionError, PrrucalError
-from ..numbers import MAX_SEED, Range
+from ..numbers import Range
 
 if TYPE_CHECKING:  # the CLI imports numpy, pandas and scipy only when a command runs
 
@@ -118,12 +118,10 @@ def _file_key(path: str | Path) -> tuple[Any, ...] | None:
 
 def outputs_not_inputs(outputs: Any, *inputs: Any) -> None:
     """Refuse an output that is one of the inputs, or two outputs that are one file, by file
-    identity (:func:`_file_key`), before anything is read (exit 2). ``outputs``: one name, a
-    sequence, or a mapping option → name; None and ``-`` are skipped."""
-    if outputs is None or isinstance(outputs, (str, Path)):
+    identity (:func:`_file_key`), before anything is read (exit 2). ``outputs``: the -o name,
+    or a mapping option → name; None and ``-`` are skipped."""
+    if not isinstance(outputs, dict):
         outputs = {"--output": outputs}
-    elif not isinstance(outputs, dict):
-        outputs = dict(zip(("--output", "--truth"), outputs, strict=False))
     seen: dict[tuple[Any, ...], str] = {}
     for option, out in outputs.items():
         key = None if out is None else _file_key(out)
@@ -169,9 +167,6 @@ def within(allowed: Range) -> Callable[[Any, Any, Any], Any]:
     return check
 
 
-SeedOpt = Annotated[int, typer.Option(min=0, max=MAX_SEED, help="random seed (≥ 0)")]
-
-
 def read_robot(path: Path) -> Robot:
     """robot.yaml, checked (:func:`prrucal.model.robot.load_robot`)."""
     from ..model.robot import load_robot
@@ -194,7 +189,29 @@ def read_measurements(path: str, robot: Robot, subset: str | None,
     if subset is None and len(sets) > 1:
         err.print(f"note: using the poses of every set ({', '.join(sets)}); "
                   f"--set NAME selects one", markup=False, soft_wrap=True)
-    return from_table(df, robot, path)
+    meas = from_table(df, robot, path)
+    _same_unit(meas, robot, df, path)
+    return meas
+
+
+def _same_unit(meas: Measurements, robot: Robot, table: Any, path: str) -> None:
+    """A measurement file whose targets sit 1000 (or 25.4) times too close together is in
+    metres (inches): said so, with the way to fix it, before the fit calls it too few poses."""
+    import numpy as np
+
+    from ..measurement.tables import is_base, row_lines
+    from ..measurement.units import target_unit
+
+    found = target_unit(meas.points, robot)
+    if found is not None:
+        ratio, unit = found
+        how = f"{ratio:.4g} times farther apart" if ratio > 1 else \
+            f"{1 / ratio:.4g} times closer together"
+        first = int(np.flatnonzero(~is_base(table["pose_id"]))[0])
+        raise PrrucalError(f"targets of the same pose are {how} than in robot.yaml: the "
+                           f"measurement file looks like it is in {unit}, not mm (run "
+                           f"'prrucal import' again with --units {unit})", path,
+                           row_lines(table)[first])
 
 
 def write_report(output: str | None, as_json: bool, rep: Any,

@@ -136,11 +136,6 @@ class ProbeRows:
         return out
 
 
-def pose_rows(meas: Measurements) -> np.ndarray:
-    """(N,) equations per pose: 3 per point, 3 per orientation."""
-    return 3 * meas.mask.sum(axis=1) + 3 * meas.orientation_mask.sum(axis=1)
-
-
 def with_probes(res: Result, probes: ProbeRows, e: np.ndarray, mounts: np.ndarray,
                 mask: np.ndarray) -> Result:
     """The result with its 6-D probes in ``probes`` (e, mounts: the final state's) and their

@@ -46,6 +46,7 @@ from .assign import Points
 from .orientation import quaternions
 from .sa_export import (
     Comments,
+    data_lines,
     has_number,
     is_data_line,
     name_counts,
@@ -334,9 +335,10 @@ def _headerless(lines: list[str], path: str, pattern: str | None, columns: str |
     listed = (parse_columns(columns, path=path, strict=True) if columns is not None
               else notes.columns)
     out = []
-    for n, k in enumerate(name_counts(lines, path, listed, known)):
+    data = data_lines(lines, path)
+    for n, k in enumerate(name_counts(lines, path, listed, known, data)):
         try:
-            rows = read_rows(lines, path, listed, known, count=k)
+            rows = read_rows(lines, path, listed, known, count=k, data=data)
         except PrrucalError:
             if n == 0:
                 raise
@@ -505,9 +507,8 @@ def _no_point_numbers(found: list[Reading], path: str) -> list[Reading]:
     r = found[0]
     axis = "XYZ"[numbered_axes(r.points.xyz)[0]]
     raise PrrucalError(f"read as {r.label}, {axis} would be a column of consecutive integers "
-                       "(point numbers), not a coordinate: the points have one more name "
-                       "field (give --columns with it, e.g. --columns Point,X,Y,Z)", path,
-                       r.points.lines[0])
+                       "(point numbers), not a coordinate: export the points with their "
+                       "names and X, Y, Z", path, r.points.lines[0])
 
 
 def _within_reach(points: Points, path: str, unit: str) -> None:
@@ -518,7 +519,7 @@ def _within_reach(points: Points, path: str, unit: str) -> None:
         row, axis = divmod(bad, 3)
         value = float(points.xyz.ravel()[bad])
         hint = "" if unit == "mm" or COORDINATE.problem(value / UNITS[unit]) else \
-            "; if the file is in mm, give --units mm"
+            f": the file looks like it is in mm, not {unit} (use --units mm)"
         raise PrrucalError(f"'{'xyz'[axis]}' in mm (file unit {unit}): "
                            f"{COORDINATE.problem(value)}{hint}", path, points.lines[row])
 

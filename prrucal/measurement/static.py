@@ -199,14 +199,17 @@ def static_noise(xyz: np.ndarray, origin: np.ndarray, times: np.ndarray | None =
                            f"{GROUP_RADIUS:g} mm of each other form one target; "
                            f"{len(xyz)} shots in {counts.size} places: a trajectory, not a "
                            "static run?)")
+    order = np.argsort(groups, kind="stable")  # each group's shots in file order
+    end = np.cumsum(counts)
     sums, dof, dist, drift, rate, moving, used = np.zeros(3), 0, [], 0.0, [], [], []
     for g in kept:
-        pts = xyz[groups == g]
+        mine = order[end[g] - counts[g]:end[g]]
+        pts = xyz[mine]
         mean = pts.mean(axis=0)
         if not np.ptp(pts, axis=0).all():
             raise PrrucalError(f"{_where(mean)}: its {len(pts)} shots are identical in at "
                                "least one coordinate (a frozen reading, not a static run)")
-        d_max, d_rate = _drift(pts, None if times is None else times[groups == g])
+        d_max, d_rate = _drift(pts, None if times is None else times[mine])
         step = float(np.sqrt(np.mean(np.sum(np.diff(pts, axis=0) ** 2, axis=1)) / 2))
         if d_max > MOVING_MM and d_max > MOVING_RATIO * step:
             moving.append(f"{_where(mean)}, {len(pts)} shots, its running mean moved "
@@ -220,7 +223,7 @@ def static_noise(xyz: np.ndarray, origin: np.ndarray, times: np.ndarray | None =
         dist.append(rho)
         drift = max(drift, d_max)
         rate.append(d_rate)
-        used.append(g)
+        used.append(mine)
     if not dist:
         raise PrrucalError(f"every target was moving ({'; '.join(moving[:3])}): a "
                            "trajectory, not a static run of fixed SMRs")
@@ -232,7 +235,7 @@ def static_noise(xyz: np.ndarray, origin: np.ndarray, times: np.ndarray | None =
                        float(max(rates)) if rates else None,
                        int(len(xyz) - counts[kept].sum()), moving,
                        orientation=None if rotations is None else pooled_sigma(
-                           [rotations[groups == g] for g in used], MIN_SHOTS))
+                           [rotations[m] for m in used], MIN_SHOTS))
 
 
 def parse_position(text: str) -> np.ndarray:
