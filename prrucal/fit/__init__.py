@@ -3,6 +3,7 @@
 - ``identifiability``: which parameters a pose set determines, and what absorbs the others
 - ``pivoted_qr``: column-pivoted QR in numpy (the order in which columns are determined)
 - ``identify``: the iterative identification (TLS or LS), outliers, convergence
+- ``state``: the iteration's state, and one step applied to it
 - ``probe_rows``: a 6-D probe's orientation rows and mounting unknowns in the fit
 - ``steps``: one solver step (TLS, LS, truncated, minimum norm) and a prior-less covariance
 - ``base_noise``: variance components, the base references' noise in an unweighted fit

@@ -19,7 +19,7 @@ from __future__ import annotations
 import fnmatch
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -194,3 +194,23 @@ def needed_poses(n_unknowns: int, meas: Measurements, rank: int) -> str:
     return (f"the {have} poses determine only {rank} of {n_unknowns} identifiable parameter "
             f"combinations; add at least {need} more poses spread over the workspace "
             f"(z, α and β all varied; see 'prrucal plan')")
+
+
+def prior_terms(pb: Any, model: Any, sel: np.ndarray, C_data_s: np.ndarray, C: np.ndarray,
+                ) -> dict:
+    """``prior_check`` and ``prior_bias`` of a MAP fit of identify's problem ``pb`` at
+    ``model`` (both None without a prior)."""
+    if pb.prior is None:
+        return {"prior_check": None, "prior_bias": None}
+    par = sel < pb.idx.size
+    k = sel[par]
+    sigma = pb.prior.of(pb.is_angle[k])
+    x = model.deviation[pb.idx[k]]
+    se = np.sqrt(np.diag(C))[par]
+    check = prior_check(x / sigma, se / sigma, [pb.names[j] for j in k])
+    weight = np.zeros(sel.size)
+    weight[par] = (pb.scale[k] / sigma) ** 2
+    x_s = np.zeros(sel.size)
+    x_s[par] = x / pb.scale[k]
+    return {"prior_check": check,
+            "prior_bias": prior_bias(C_data_s, weight, x_s) * pb.scale[sel]}

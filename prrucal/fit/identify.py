@@ -23,7 +23,6 @@ Statuses, bias bounds, correlations and the prior check: :mod:`prrucal.fit.diagn
 from __future__ import annotations
 
 from collections.abc import Iterator, Sequence
-from dataclasses import dataclass
 
 import numpy as np
 
@@ -65,6 +64,8 @@ from .identifiability import (
 )
 from .probe_rows import ProbeRows, with_probes
 from .result import MANUFACTURING, Fit, Result
+from .state import State as _State
+from .state import apply_step as _apply
 from .steps import (
     ROBUST_SV,
     SOLVERS,
@@ -96,36 +97,6 @@ outlier."""
 CHI3_MEDIAN = 1.5382
 BASE_SIGMA_MIN = 1e-9
 """Base references fitting better than this (mm) are exact: they fix the registration."""
-
-
-def _apply(model: kin.Model, reg: Registration, idx: np.ndarray, step: np.ndarray,
-           ) -> tuple[kin.Model, Registration]:
-    dev = model.deviation.copy()
-    dev[idx] += step[:idx.size]
-    if step.size > idx.size:
-        # measured in {A}: Rᵀ(y − t) = exp(δφ)·p + δt, so R ← R·exp(δφ), t ← t + R·δt
-        dphi, dt = step[idx.size:idx.size + 3], step[idx.size + 3:]
-        reg = Registration(reg.R @ kin.rotvec_matrix(dphi), reg.t + reg.R @ dt,
-                           reg.identified, reg.residuals)
-    return model.with_deviation(dev), reg
-
-
-@dataclass
-class _State:
-    """The iteration's current estimate and its linearisation."""
-
-    model: kin.Model
-    reg: Registration
-    pred: em.Prediction
-    r: np.ndarray
-    """(N,K,3) residuals in {A}."""
-    r_base: np.ndarray
-    """(M,3) residuals of the base references in {A} (M = 0 unless they are rows)."""
-    mounts: np.ndarray | None = None
-    """The 6-D probes' mountings R_BP (J,3,3), predicted R_AP (N,J,3,3) and orientation
-    residuals e (N,J,3; rad, zero where not measured): :mod:`prrucal.fit.probe_rows`."""
-    R_AP: np.ndarray | None = None
-    e: np.ndarray | None = None
 
 
 class _Problem:
@@ -188,8 +159,7 @@ class _Problem:
                  start: kin.KinematicsResult | None = None,
                  mounts: np.ndarray | None = None) -> _State | None:
         """Prediction and residuals, or None when FK fails at some pose; FK from ``start``
-        (the poses of a nearby model) when given; the probes' mountings ``mounts`` (first:
-        :meth:`ProbeRows.start`)."""
+        (the poses of a nearby model) when given; the probes' mountings ``mounts``."""
         pred = em.predict(model, self.meas.d, self.robot.target_array, start=start)
         if not pred.fk.solved.all():
             return None
@@ -342,8 +312,7 @@ class _Problem:
         return x
 
     def m_rows(self, mask: np.ndarray) -> tuple[int, int]:
-        """Rows of the targets in ``mask`` (with their orientations) and of the base
-        references."""
+        """Rows of the targets in ``mask`` (and their orientations), of the base references."""
         return (3 * int(mask.sum()) + 3 * int(self.probes.measured_in(mask).sum()),
                 3 * len(self.base_names))
 
@@ -477,8 +446,6 @@ def identify(robot: Robot, meas: Measurements, kind: str = "complete", solver: s
     if len(meas.base) >= 2:
         check_units(meas.base, robot)
     held_tol = held_tolerance or default_prior(robot) or prior or MANUFACTURING
-    if orientation_noise is None and robot.tracker is not None and robot.tracker.noise:
-        orientation_noise = robot.tracker.noise.orientation
     pb = _Problem(robot, meas, kind, solver, start, weights, prior, actuator_noise, held_tol,
                   orientation_noise)
     if pb.first is None:
@@ -584,7 +551,7 @@ def _result(pb: _Problem, st: _State, mask: np.ndarray, sel: np.ndarray, kind: s
             combination[names[k]] = [(sel_names[i], c) for i, c in confounded_with(C_data, j)]
     combos = combinations_r(triangular(pb.blocks(st, mask, np.concatenate([sel, rest]))),
                             sel, rest)
-    prior = _prior_terms(pb, st, sel, C_data / inflate, C)
+    prior = dg.prior_terms(pb, st.model, sel, C_data / inflate, C)
     base = bp.of_fit(lambda cols: triangular(B[:, :-1] for B in pb.blocks(
         st, mask, cols, pb.n_target(sel))), sel, held, pb.names, pb.is_angle,
         st.model.deviation[pb.idx], pb.held_tolerance.of(pb.is_angle),
@@ -620,22 +587,3 @@ def _result(pb: _Problem, st: _State, mask: np.ndarray, sel: np.ndarray, kind: s
         correlations=dg.correlations(C[np.ix_(par, par)],
                                      [n for n, p in zip(sel_names, par) if p]),
         base_parameters=base, **prior)
-
-
-def _prior_terms(pb: _Problem, st: _State, sel: np.ndarray, C_data_s: np.ndarray,
-                 C: np.ndarray) -> dict:
-    """``prior_check`` and ``prior_bias`` of a MAP fit (both None without a prior)."""
-    if pb.prior is None:
-        return {"prior_check": None, "prior_bias": None}
-    par = sel < pb.idx.size
-    k = sel[par]
-    sigma = pb.prior.of(pb.is_angle[k])
-    x = st.model.deviation[pb.idx[k]]
-    se = np.sqrt(np.diag(C))[par]
-    check = dg.prior_check(x / sigma, se / sigma, [pb.names[j] for j in k])
-    weight = np.zeros(sel.size)
-    weight[par] = (pb.scale[k] / sigma) ** 2
-    x_s = np.zeros(sel.size)
-    x_s[par] = x / pb.scale[k]
-    return {"prior_check": check,
-            "prior_bias": dg.prior_bias(C_data_s, weight, x_s) * pb.scale[sel]}

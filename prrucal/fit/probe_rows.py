@@ -32,7 +32,8 @@ class ProbeRows:
         self.measured = meas.orientation_mask[:, self.cols]
         self.active = bool(self.measured.any())
         self.R_T = meas.orientations[:, self.cols] if self.active else None
-        self.sigma = sigma
+        noise = robot.tracker.noise if robot.tracker else None
+        self.sigma = sigma if sigma is not None or noise is None else noise.orientation
         self.given = [robot.probes[n] for n in self.names]
         self.free = [j for j, R in enumerate(self.given)
                      if R is None and self.measured[:, j].any()]

@@ -3,6 +3,7 @@
 - ``simulate``: a virtual 3-PRRU machine with geometric errors the model did not generate
   (perturbed joint axes), measured by a tracker with real noise and visibility
 - ``screws``: the simulator's screw and rigid-motion helpers
+- ``probe``: the virtual tracker's 6-D probe orientations, with noise
 - ``truth``: the truth YAML of a virtual machine, written and read back
 - ``study``: the paper's U-joint question by Monte Carlo
 - ``demo``: the whole workflow on the sample robot, command by command

@@ -41,6 +41,7 @@ from ..measurement.tables import QUATERNION_COLUMNS
 from ..measurement.visibility import acceptance_angles, normals_array, visible
 from ..model.orientation import orientation_noise
 from ..model.robot import LIMB_AZIMUTHS, Robot
+from .probe import probe_quaternions
 from .screws import adjoint, exp_rotation, exp_twist, pose_error, pose_from_task
 
 JOINTS = ("P", "R1", "R2", "U1", "U2")
@@ -493,28 +494,6 @@ def point_noise(points: np.ndarray, rng: np.random.Generator, noise_mm: float = 
         return rng.normal(0.0, noise_mm, points.shape)
     L = np.linalg.cholesky(point_covariance(points, np.zeros(3), tracker_noise))
     return np.einsum("mij,mj->mi", L, rng.standard_normal(points.shape))
-
-
-def probe_quaternions(robot: Robot, R_TB: np.ndarray, rng: np.random.Generator,
-                      sigma: float) -> np.ndarray | None:
-    """(N, T, 4) scalar-first quaternions of R_TP = exp([n]×)·R_TB·R_BP for the 6-D probes
-    (robot.yaml's mounting R_BP, the identity where it gives none; noise n ~ N(0, σ²I) in
-    the tracker frame, drawn after the points' noise), NaN for the other targets; None
-    without probes. scipy's rotations: independent of the model's conversions."""
-    from scipy.spatial.transform import Rotation
-
-    names = list(robot.targets)
-    probes = [k for k, n in enumerate(names) if n in robot.probes]
-    if not probes:
-        return None
-    out = np.full((R_TB.shape[0], len(names), 4), np.nan)
-    for k in probes:
-        R_BP = robot.probes[names[k]]
-        R_TP = R_TB @ (np.eye(3) if R_BP is None else R_BP)
-        noisy = Rotation.from_rotvec(rng.normal(0.0, sigma, (R_TB.shape[0], 3))) * \
-            Rotation.from_matrix(R_TP)
-        out[:, k] = noisy.as_quat(scalar_first=True)
-    return out
 
 
 def measure(robot: Robot, machine: VirtualMachine, d: np.ndarray, pose_ids: Sequence[Any],
