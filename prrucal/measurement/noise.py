@@ -42,12 +42,12 @@ def parse_tracker_noise(text: str) -> TrackerNoise:
         "orientation=150")["orientation"] * 1e-6
     if "azimuth" in rest or "elevation" in rest:
         f = parse_fields(rest, "--tracker-noise", ("range", "azimuth", "elevation"),
-                         "range=MM,azimuth=URAD,elevation=URAD[,orientation=URAD]",
+                         "range=MM,azimuth=URAD,elevation=URAD",
                          "range=0.005,azimuth=6,elevation=4")
         return TrackerNoise(range=f["range"], azimuth=f["azimuth"] * 1e-6,
                             elevation=f["elevation"] * 1e-6, orientation=ori)
     f = parse_fields(rest, "--tracker-noise", ("range", "angle"),
-                     "range=MM,angle=URAD[,orientation=URAD]", "range=0.005,angle=6")
+                     "range=MM,angle=URAD", "range=0.005,angle=6")
     return TrackerNoise(range=f["range"], angle=f["angle"] * 1e-6, orientation=ori)
 
 
