@@ -148,23 +148,26 @@ def scaled_columns(jacobian: np.ndarray, positions: np.ndarray, idx: np.ndarray,
 
 
 def platform_rows(T: np.ndarray, platform: np.ndarray, idx: np.ndarray, scale: np.ndarray,
-                  cols: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+                  cols: np.ndarray, out: np.ndarray | None = None,
+                  extra: np.ndarray | None = None) -> np.ndarray:
     """(B,R,c) scaled columns ``cols`` of the unknowns (parameters ``idx``, then the six
     registration terms) for rows that see the platform twist δX through T (B,R,6) per pose:
     T·M[:, idx[j]] for a parameter j, M (B,6,72) the platform error matrix
     (:mod:`prrucal.model.error_model`), T[:, :, j − idx.size] for a registration term, times
     scale[j]; into ``out`` if given. With T = W·P(p), P(p) = [−[p]×, I] (δp = δv + δω × p)
     of each point of a pose, these are the pose's whitened rows of the target Jacobian,
-    which is never formed."""
+    which is never formed. ``extra`` (B,R,E): the rows of the unknowns after the parameters
+    when they are not just the registration's (a 6-D probe's mounting angles)."""
+    X = T if extra is None else extra
     k = idx.size
     par = cols < k
     n_par = int(par.sum())
     out = np.empty((*T.shape[:2], cols.size)) if out is None else out
     if par[:n_par].all():  # the parameters first, as the estimated set is ordered
         np.matmul(T, platform[:, :, idx[cols[:n_par]]], out=out[..., :n_par])
-        out[..., n_par:] = T[..., cols[n_par:] - k]
+        out[..., n_par:] = X[..., cols[n_par:] - k]
     else:  # both, then in the order of cols
-        both = np.concatenate([T @ platform[:, :, idx[cols[par]]], T[..., cols[~par] - k]],
+        both = np.concatenate([T @ platform[:, :, idx[cols[par]]], X[..., cols[~par] - k]],
                               axis=-1)
         out[...] = both[..., np.where(par, np.cumsum(par) - 1, n_par + np.cumsum(~par) - 1)]
     out *= scale[cols]
@@ -188,7 +191,8 @@ def _geometry_key(robot: Robot) -> tuple:
     return (robot.base_radius, robot.platform_radius, robot.link1, robot.link2,
             robot.reference_height, robot.actuator_limits, robot.z_limits, robot.tilt,
             robot.u_joint_limit, robot.max_condition,
-            tuple((k, tuple(v)) for k, v in robot.targets.items()))
+            tuple((k, tuple(v)) for k, v in robot.targets.items()),
+            tuple((k, None if R is None else tuple(R.ravel())) for k, R in robot.probes.items()))
 
 
 _REFERENCE: dict[tuple, em.Prediction] = {}
@@ -207,6 +211,20 @@ def _reference_prediction(robot: Robot) -> em.Prediction:
     return _REFERENCE[key]
 
 
+def structural_orientation_rows(robot: Robot, R_AB: np.ndarray, M: np.ndarray,
+                                scale: np.ndarray, registration: bool) -> np.ndarray:
+    """(3·n·J, k) the scaled orientation rows (:mod:`prrucal.model.orientation`, e = 0) of
+    the J 6-D probes at n poses R_AB (n,3,3), M (n,6,k) the parameters' platform columns;
+    then the registration's when identified."""
+    out = []
+    for R in robot.probes.values():
+        R_AP = R_AB if R is None else R_AB @ R
+        T = np.zeros((R_AB.shape[0], 3, 6))
+        T[..., :3] = np.swapaxes(R_AP, -1, -2)
+        out.append(np.concatenate([T @ M, *([T] if registration else [])], -1) * scale)
+    return np.concatenate(out).reshape(-1, scale.size)
+
+
 def structural_system(robot: Robot, kind: str, registration: bool) -> tuple[np.ndarray, list[str]]:
     """Scaled Φ_s over the reference poses and the names of its columns (the model kind's
     candidate parameters, then ``REG.*`` when the registration is identified)."""
@@ -215,8 +233,12 @@ def structural_system(robot: Robot, kind: str, registration: bool) -> tuple[np.n
     idx = candidate_parameters(model, kind)
     reg = Registration(np.eye(3), np.zeros(3), registration)
     mask = np.ones(pred.positions.shape[:2], bool)
-    Phi_s, _ = identification_system(pred, pred.positions * 0, mask, idx,
-                                     column_scale(model, idx, registration), reg)
+    scale = column_scale(model, idx, registration)
+    Phi_s, _ = identification_system(pred, pred.positions * 0, mask, idx, scale, reg)
+    if robot.probes:  # a 6-D probe's orientation rows, in mm at the platform's rim
+        rows = structural_orientation_rows(robot, pred.fk.T[:, :3, :3], pred.platform[:, :, idx],
+                                           scale, registration)
+        Phi_s = np.vstack([Phi_s, robot.platform_radius * rows])
     names = [model.catalogue[k].name for k in idx]
     return Phi_s, names + (em.REGISTRATION_NAMES if registration else [])
 

@@ -23,7 +23,6 @@ Statuses, bias bounds, correlations and the prior check: :mod:`prrucal.fit.diagn
 from __future__ import annotations
 
 from collections.abc import Iterator, Sequence
-from dataclasses import dataclass
 
 import numpy as np
 
@@ -47,6 +46,7 @@ from . import base_parameters as bp
 from . import diagnostics as dg
 from .base_noise import BaseNoise
 from .identifiability import (
+    ANGLE_SCALE,
     CHUNK_ROWS,
     DATA_RANK_TOL,
     TOLERANCE,
@@ -62,7 +62,10 @@ from .identifiability import (
     structural_identifiability,
     triangular,
 )
+from .probe_rows import ProbeRows, with_probes
 from .result import MANUFACTURING, Fit, Result
+from .state import State as _State
+from .state import apply_step as _apply
 from .steps import (
     ROBUST_SV,
     SOLVERS,
@@ -96,38 +99,14 @@ BASE_SIGMA_MIN = 1e-9
 """Base references fitting better than this (mm) are exact: they fix the registration."""
 
 
-def _apply(model: kin.Model, reg: Registration, idx: np.ndarray, step: np.ndarray,
-           ) -> tuple[kin.Model, Registration]:
-    dev = model.deviation.copy()
-    dev[idx] += step[:idx.size]
-    if step.size > idx.size:
-        # measured in {A}: Rᵀ(y − t) = exp(δφ)·p + δt, so R ← R·exp(δφ), t ← t + R·δt
-        dphi, dt = step[idx.size:idx.size + 3], step[idx.size + 3:]
-        reg = Registration(reg.R @ kin.rotvec_matrix(dphi), reg.t + reg.R @ dt,
-                           reg.identified, reg.residuals)
-    return model.with_deviation(dev), reg
-
-
-@dataclass
-class _State:
-    """The iteration's current estimate and its linearisation."""
-
-    model: kin.Model
-    reg: Registration
-    pred: em.Prediction
-    r: np.ndarray
-    """(N,K,3) residuals in {A}."""
-    r_base: np.ndarray
-    """(M,3) residuals of the base references in {A} (M = 0 unless they are rows)."""
-
-
 class _Problem:
     """Fixed data of one identification: unknowns, scaling, weights, measurements."""
 
     def __init__(self, robot: Robot, meas: Measurements, kind: str, solver: str,
                  start: kin.Model | None, weights: Weights | None, prior: Sizes | None,
                  actuator_noise: float | None = None,
-                 held_tolerance: Sizes = MANUFACTURING) -> None:
+                 held_tolerance: Sizes = MANUFACTURING,
+                 orientation_noise: float | None = None) -> None:
         self.robot, self.meas, self.solver = robot, meas, solver
         self.weights, self.prior, self.actuator_noise = weights, prior, actuator_noise
         self.held_tolerance = held_tolerance
@@ -161,25 +140,34 @@ class _Problem:
                                        len(self.base_names), robot.base_reference_sigma,
                                        self.base_sigma)
         has_reg = reg.identified or self.nuisance
-        self.scale = column_scale(model, self.idx, has_reg)
+        self.n_reg = 6 if has_reg else 0
+        self.probes = ProbeRows(robot, meas, orientation_noise)
+        n_free = len(self.probes.unknowns)
+        self.scale = np.concatenate([column_scale(model, self.idx, has_reg),
+                                     np.full(n_free, ANGLE_SCALE)])
         self.names = [model.catalogue[k].name for k in self.idx] + (
-            em.REGISTRATION_NAMES if has_reg else [])
+            em.REGISTRATION_NAMES if has_reg else []) + self.probes.unknowns
+        self.probe_columns = self.idx.size + self.n_reg + np.arange(n_free)
         self.first = self.evaluate(model, reg)
         self.weak: np.ndarray | None = None  # no prior: held at minimum norm (weak_settled)
 
     @property
     def has_registration(self) -> bool:
-        return len(self.names) > self.idx.size
+        return self.n_reg > 0
 
     def evaluate(self, model: kin.Model, reg: Registration,
-                 start: kin.KinematicsResult | None = None) -> _State | None:
+                 start: kin.KinematicsResult | None = None,
+                 mounts: np.ndarray | None = None) -> _State | None:
         """Prediction and residuals, or None when FK fails at some pose; FK from ``start``
-        (the poses of a nearby model) when given."""
+        (the poses of a nearby model) when given; the probes' mountings ``mounts``."""
         pred = em.predict(model, self.meas.d, self.robot.target_array, start=start)
         if not pred.fk.solved.all():
             return None
+        R_AB = pred.fk.T[:, :3, :3]
+        mounts = self.probes.start(R_AB, reg) if mounts is None else mounts
+        R_AP, e = self.probes.residuals(R_AB, reg, mounts)
         return _State(model, reg, pred, reg.to_base(self.meas.points) - pred.positions,
-                      reg.to_base(self.base_y) - self.base_A)
+                      reg.to_base(self.base_y) - self.base_A, mounts, R_AP, e)
 
     def n_target(self, sel: np.ndarray) -> int:
         """Unknowns the target rows pay for in σ̂'s degrees of freedom: all of ``sel``, less
@@ -247,19 +235,25 @@ class _Problem:
     def blocks(self, st: _State, mask: np.ndarray, cols: np.ndarray,
                 n_par: int | None = None) -> Iterator[np.ndarray]:
         """The rows of the points in ``mask`` over the unknowns ``cols`` (:meth:`_maps`:
-        unwhitened without ``n_par``, else whitened and with b as the last column), by blocks
-        of about CHUNK_ROWS rows: the poses of a block in order, so M is never gathered."""
+        unwhitened without ``n_par``, else whitened and with b as the last column), then the
+        6-D probes' orientation rows (whitened only), by blocks of about CHUNK_ROWS rows: the
+        poses of a block in order, so M is never gathered."""
         T, b = self._maps(st, mask, n_par)
-        N, K = mask.shape
-        per = max(CHUNK_ROWS // (3 * K), 1)
+        keep_all, extra = np.repeat(mask, 3, axis=1), None  # extra: the registration's is T
+        if self.probes.active:
+            T, b, keep_all, extra = self.probes.stacked(
+                T, b, keep_all, st.R_AP, st.e, mask, n_par is not None, self.n_reg,
+                self.robot.platform_radius)
+        N = mask.shape[0]
+        per = max(CHUNK_ROWS // T.shape[1], 1)
         for s in range(0, N, per):
             part = slice(s, s + per)
-            keep = np.repeat(mask[part], 3, axis=1).ravel()
+            keep = keep_all[part].ravel()
             if not keep.any():
                 continue
             out = np.empty((*T[part].shape[:2], cols.size + (b is not None)))
             platform_rows(T[part], st.pred.platform[part], self.idx, self.scale, cols,
-                          out[..., :cols.size])
+                          out[..., :cols.size], None if extra is None else extra[part])
             if b is not None:
                 out[..., -1] = b[part]
             yield out.reshape(-1, out.shape[-1])[keep]
@@ -283,8 +277,8 @@ class _Problem:
                   ) -> np.ndarray:
         """[A_b[:, cols] | b_b]: the whitened rows of the base references (REG.* only)."""
         Phi_b = np.zeros((len(self.base_names), 3, len(self.names)))
-        Phi_b[..., self.idx.size:] = (em.point_motion_matrix(self.base_A)
-                                      * self.scale[self.idx.size:])
+        reg = slice(self.idx.size, self.idx.size + 6)  # (6-D probes' mountings after it)
+        Phi_b[..., reg] = em.point_motion_matrix(self.base_A) * self.scale[reg]
         Wb = self._base_whitening(st, max(self.sigma(st, mask, self.n_target(sel)), 1e-12))
         A = np.einsum("mij,mjn->min", Wb, Phi_b).reshape(-1, len(self.names))
         return np.column_stack([A[:, cols], np.einsum("mij,mj->mi", Wb, st.r_base).ravel()])
@@ -318,8 +312,9 @@ class _Problem:
         return x
 
     def m_rows(self, mask: np.ndarray) -> tuple[int, int]:
-        """Rows of the targets in ``mask`` and of the base references."""
-        return 3 * int(mask.sum()), 3 * len(self.base_names)
+        """Rows of the targets in ``mask`` (and their orientations), of the base references."""
+        return (3 * int(mask.sum()) + 3 * int(self.probes.measured_in(mask).sum()),
+                3 * len(self.base_names))
 
     def step(self, st: _State, mask: np.ndarray, sel: np.ndarray, robust: bool,
              ) -> tuple[_State, float, float]:
@@ -341,10 +336,13 @@ class _Problem:
         else:
             scaled = solve_step(R, self.solver)
         se = np.sqrt(np.diag(normal_inverse(R[:sel.size, :sel.size])))
+        main = self.idx.size + self.n_reg
         for _ in range(8):
             step = np.zeros(len(self.names))
             step[sel] = scaled * self.scale[sel]
-            new = self.evaluate(*_apply(st.model, st.reg, self.idx, step), start=st.pred.fk)
+            new = self.evaluate(*_apply(st.model, st.reg, self.idx, step[:main]),
+                                start=st.pred.fk,
+                                mounts=self.probes.stepped(st.mounts, step[main:]))
             if new is not None:
                 return new, float(np.max(np.abs(scaled))), float(np.max(np.abs(scaled) / se))
             scaled = scaled / 2
@@ -352,8 +350,8 @@ class _Problem:
 
     def _diverged(self, st: _State, mask: np.ndarray, step: np.ndarray) -> str:
         """The refusal of a diverging fit: where FK fails, and its likely cause."""
-        bad = ~em.predict(_apply(st.model, st.reg, self.idx, step)[0], self.meas.d,
-                          self.robot.target_array, jacobian=False).fk.solved
+        bad = ~em.predict(_apply(st.model, st.reg, self.idx, step[:self.idx.size])[0],
+                          self.meas.d, self.robot.target_array, jacobian=False).fk.solved
         ids = ", ".join(self.meas.pose_ids[k] for k in np.flatnonzero(bad)[:5])
         e = np.linalg.norm(self.first.r, axis=2)[self.meas.mask]
         labels = [f"{self.meas.pose_ids[p]}/{self.robot.target_names[k]}"
@@ -414,14 +412,16 @@ class _Problem:
             s = max(s, 1.0)
         e = np.linalg.norm(np.where(measured[..., None], st.r, 0.0), axis=2)
         floor = MISFIT_FRACTION * Fit.of(self.first.r[measured]).rms
-        return measured & ((w <= OUTLIER_SIGMAS * s) | (e <= floor))
+        return measured & ((w <= OUTLIER_SIGMAS * s) | (e <= floor)) & self.probes.inliers(
+            st.e, self.first.e, measured.shape, (OUTLIER_SIGMAS, CHI3_MEDIAN, MISFIT_FRACTION))
 
 
 def identify(robot: Robot, meas: Measurements, kind: str = "complete", solver: str = "tls",
              outliers: bool = True, start: kin.Model | None = None,
              weights: Weights | None = None, tolerance: Sizes = TOLERANCE,
              prior: Sizes | None = None, actuator_noise: float | None = None,
-             fix: Sequence[str] = (), held_tolerance: Sizes | None = None) -> Result:
+             fix: Sequence[str] = (), held_tolerance: Sizes | None = None,
+             orientation_noise: float | None = None) -> Result:
     """Identify the geometric errors as ``prrucal identify`` does (its defaults; for its
     prior pass ``prior=default_prior(robot)``): FK → linearize → solve → update until the
     step is negligible. ``kind``: ``complete`` or ``u-ignored``; ``solver``: ``tls``/``ls``.
@@ -434,7 +434,8 @@ def identify(robot: Robot, meas: Measurements, kind: str = "complete", solver: s
     settled. Points the measurement table flags (``off-shape``) are left out of the robust
     start and re-tested with the others. ``held_tolerance``: the held parameters' tolerance
     for the bias bounds (default: robot.yaml ``tolerances``, else the prior, else
-    MANUFACTURING).
+    MANUFACTURING). ``orientation_noise``: the 1-sigma (rad) of a 6-D probe's orientation
+    rows (default: robot.yaml ``tracker.noise.orientation``, else estimated).
 
     :returns: a ``Result``: ``.model`` (calibrated), ``.registration``, ``.status`` and
         ``.std_errors`` by name (mm, rad), ``.covariance`` over ``.estimated``, residual
@@ -445,7 +446,8 @@ def identify(robot: Robot, meas: Measurements, kind: str = "complete", solver: s
     if len(meas.base) >= 2:
         check_units(meas.base, robot)
     held_tol = held_tolerance or default_prior(robot) or prior or MANUFACTURING
-    pb = _Problem(robot, meas, kind, solver, start, weights, prior, actuator_noise, held_tol)
+    pb = _Problem(robot, meas, kind, solver, start, weights, prior, actuator_noise, held_tol,
+                  orientation_noise)
     if pb.first is None:
         fk = kin.forward(start or kin.Model.nominal(robot), meas.d)
         bad = [f"{meas.pose_ids[k]} ({fk.status[k].replace('_', ' ')})"
@@ -458,18 +460,24 @@ def identify(robot: Robot, meas: Measurements, kind: str = "complete", solver: s
     n_struct = sel.size
     if pb.nuisance:
         sel = np.concatenate([sel, pb.idx.size + np.arange(6)])
+    sel = np.concatenate([sel, pb.probe_columns])
     mask = meas.mask.copy()
     max_rank = dg.max_rank(meas)
     if max_rank < n_struct:
         raise PrrucalError(dg.needed_poses(n_struct, meas, max_rank))
-    data = analyse(triangular(pb.blocks(pb.first, mask, sel[:n_struct])),
+    checked = np.concatenate([sel[:n_struct], pb.probe_columns])
+    data = analyse(triangular(pb.blocks(pb.first, mask, checked)),
                    DATA_RANK_TOL, rows=pb.m_rows(mask)[0])
-    if data.rank < n_struct:
-        raise PrrucalError(dg.needed_poses(n_struct, meas, data.rank))
+    if data.rank < checked.size:
+        if pb.probe_columns.size and analyse(triangular(pb.blocks(
+                pb.first, mask, sel[:n_struct])), DATA_RANK_TOL,
+                rows=pb.m_rows(mask)[0]).rank == n_struct:
+            raise PrrucalError(pb.probes.unknown_mounting())
+        raise PrrucalError(dg.needed_poses(checked.size, meas, data.rank))
     st, iterations = pb.first, 0
     # the start keeps only residuals (its Jacobian goes with the first step's state)
     pb.first = _State(st.model, st.reg, em.Prediction(st.pred.fk, st.pred.positions, None),
-                      st.r, st.r_base)
+                      st.r, st.r_base, st.mounts, st.R_AP, st.e)
     if outliers:
         screened = mask.copy()
         screened[mask] = ~gross(np.linalg.norm(st.r[mask], axis=1))
@@ -493,7 +501,7 @@ def identify(robot: Robot, meas: Measurements, kind: str = "complete", solver: s
         mask = new_mask
     res = _result(pb, st, mask, sel, kind, iterations, converged, why, tolerance)
     res.fixed = fixed
-    return res
+    return with_probes(res, pb.probes, st.e, st.mounts, mask)
 
 
 def _result(pb: _Problem, st: _State, mask: np.ndarray, sel: np.ndarray, kind: str,
@@ -543,7 +551,7 @@ def _result(pb: _Problem, st: _State, mask: np.ndarray, sel: np.ndarray, kind: s
             combination[names[k]] = [(sel_names[i], c) for i, c in confounded_with(C_data, j)]
     combos = combinations_r(triangular(pb.blocks(st, mask, np.concatenate([sel, rest]))),
                             sel, rest)
-    prior = _prior_terms(pb, st, sel, C_data / inflate, C)
+    prior = dg.prior_terms(pb, st.model, sel, C_data / inflate, C)
     base = bp.of_fit(lambda cols: triangular(B[:, :-1] for B in pb.blocks(
         st, mask, cols, pb.n_target(sel))), sel, held, pb.names, pb.is_angle,
         st.model.deviation[pb.idx], pb.held_tolerance.of(pb.is_angle),
@@ -579,22 +587,3 @@ def _result(pb: _Problem, st: _State, mask: np.ndarray, sel: np.ndarray, kind: s
         correlations=dg.correlations(C[np.ix_(par, par)],
                                      [n for n, p in zip(sel_names, par) if p]),
         base_parameters=base, **prior)
-
-
-def _prior_terms(pb: _Problem, st: _State, sel: np.ndarray, C_data_s: np.ndarray,
-                 C: np.ndarray) -> dict:
-    """``prior_check`` and ``prior_bias`` of a MAP fit (both None without a prior)."""
-    if pb.prior is None:
-        return {"prior_check": None, "prior_bias": None}
-    par = sel < pb.idx.size
-    k = sel[par]
-    sigma = pb.prior.of(pb.is_angle[k])
-    x = st.model.deviation[pb.idx[k]]
-    se = np.sqrt(np.diag(C))[par]
-    check = dg.prior_check(x / sigma, se / sigma, [pb.names[j] for j in k])
-    weight = np.zeros(sel.size)
-    weight[par] = (pb.scale[k] / sigma) ** 2
-    x_s = np.zeros(sel.size)
-    x_s[par] = x / pb.scale[k]
-    return {"prior_check": check,
-            "prior_bias": dg.prior_bias(C_data_s, weight, x_s) * pb.scale[sel]}

@@ -10,10 +10,13 @@ from ..errors import PrrucalError
 
 SIGMA_COLUMNS = ("sx", "sy", "sz")
 """Optional per-point 1-sigma columns (tracker frame, mm)."""
+QUATERNION_COLUMNS = ("q0", "q1", "q2", "q3")
+"""Optional orientation of a 6-D probe's rows (unit quaternion, scalar first, tracker frame;
+:mod:`prrucal.measurement.orientation`)."""
 KNOWN_COLUMNS = ("pose_id", "target", "d1", "d2", "d3", "x", "y", "z", "alpha", "beta",
                  "gamma", "set", "flag", "targets", "reachable", "status", "condition",
                  *SIGMA_COLUMNS, "source_name", "time", "temperature", "pressure", "humidity",
-                 "q0", "q1", "q2", "q3")
+                 *QUATERNION_COLUMNS)
 """Column names prrucal reads or writes: matched in any case."""
 
 

@@ -34,8 +34,10 @@ from typing import Any
 import numpy as np
 
 from ..errors import PrrucalError
+from ..model.orientation import quaternion_matrix
 from .encoding import read_any_text
 from .layout import Reading, readings
+from .orientation import has_quaternions, pooled_sigma, quaternions
 from .vendor import hours
 
 GROUP_RADIUS = 1.0
@@ -65,6 +67,8 @@ class StaticNoise:
     moving: list[str] = field(default_factory=list)
     """The groups left out as moving SMRs: where, how many shots, how far they moved."""
     notes: list[str] = field(default_factory=list)
+    orientation: float | None = None
+    """A 6-D probe's orientation 1-sigma per axis (rad), from the shots' q0..q3, or None."""
 
     @property
     def angle(self) -> float:
@@ -72,8 +76,9 @@ class StaticNoise:
 
     def spec(self) -> str:
         """The ``--tracker-noise`` value (range mm, angles µrad, 2 significant digits)."""
+        tail = "" if self.orientation is None else f",orientation={self.orientation * 1e6:.2g}"
         return (f"range={self.range:.2g},azimuth={self.azimuth * 1e6:.2g},"
-                f"elevation={self.elevation * 1e6:.2g}")
+                f"elevation={self.elevation * 1e6:.2g}{tail}")
 
     def to_json(self) -> dict[str, Any]:
         return {"points": self.points, "targets": self.targets, "distance": self.distance,
@@ -81,6 +86,7 @@ class StaticNoise:
                 "elevation": self.elevation * 1e6, "angle": self.angle * 1e6,
                 "drift": {"max": self.drift_max, "per_hour": self.drift_per_hour},
                 "moving": self.moving, "left_out": self.left_out, "notes": self.notes,
+                "orientation": None if self.orientation is None else self.orientation * 1e6,
                 "tracker_noise": self.spec()}
 
     def summary(self) -> list[str]:
@@ -93,6 +99,9 @@ class StaticNoise:
                f"{self.angle * 1e6:.2f} µrad)",
                f"drift: largest displacement of the running mean {self.drift_max * 1e3:.1f} µm"
                f", per hour {rate}",
+               *([] if self.orientation is None else [
+                   f"orientation (6-D probe) 1-sigma per axis: {self.orientation * 1e6:.1f} µrad "
+                   "(robot.yaml tracker.noise.orientation)"]),
                f"use: --tracker-noise {self.spec()}"]
         if self.left_out:
             out.append(f"{self.left_out} shot(s) in groups of fewer than {MIN_SHOTS} left out")
@@ -178,9 +187,10 @@ def _check_distance(distance: float) -> None:
                        "at the frame's origin (give --tracker-position X,Y,Z)")
 
 
-def static_noise(xyz: np.ndarray, origin: np.ndarray, times: np.ndarray | None = None
-                 ) -> StaticNoise:
-    """The noise of a static run: shots (M,3) mm, tracker at ``origin``, times in hours."""
+def static_noise(xyz: np.ndarray, origin: np.ndarray, times: np.ndarray | None = None,
+                 rotations: np.ndarray | None = None) -> StaticNoise:
+    """The noise of a static run: shots (M,3) mm, tracker at ``origin``, times in hours,
+    a 6-D probe's orientations (M,3,3; NaN where a shot has none) if any."""
     groups = group_shots(xyz)
     counts = np.bincount(groups)
     kept = np.flatnonzero(counts >= MIN_SHOTS)
@@ -191,7 +201,7 @@ def static_noise(xyz: np.ndarray, origin: np.ndarray, times: np.ndarray | None =
                            "static run?)")
     order = np.argsort(groups, kind="stable")  # each group's shots in file order
     end = np.cumsum(counts)
-    sums, dof, dist, drift, rate, moving = np.zeros(3), 0, [], 0.0, [], []
+    sums, dof, dist, drift, rate, moving, used = np.zeros(3), 0, [], 0.0, [], [], []
     for g in kept:
         mine = order[end[g] - counts[g]:end[g]]
         pts = xyz[mine]
@@ -213,6 +223,7 @@ def static_noise(xyz: np.ndarray, origin: np.ndarray, times: np.ndarray | None =
         dist.append(rho)
         drift = max(drift, d_max)
         rate.append(d_rate)
+        used.append(mine)
     if not dist:
         raise PrrucalError(f"every target was moving ({'; '.join(moving[:3])}): a "
                            "trajectory, not a static run of fixed SMRs")
@@ -222,7 +233,9 @@ def static_noise(xyz: np.ndarray, origin: np.ndarray, times: np.ndarray | None =
     return StaticNoise(dof + len(dist), len(dist), float(np.mean(dist)), float(sigma[0]),
                        float(sigma[1]), float(sigma[2]), drift,
                        float(max(rates)) if rates else None,
-                       int(len(xyz) - counts[kept].sum()), moving)
+                       int(len(xyz) - counts[kept].sum()), moving,
+                       orientation=None if rotations is None else pooled_sigma(
+                           [rotations[m] for m in used], MIN_SHOTS))
 
 
 def parse_position(text: str) -> np.ndarray:
@@ -249,8 +262,10 @@ def _one_run(found: list[Reading], path: str, origin: np.ndarray) -> StaticNoise
         times = None
         if "time" in r.points.extra.columns:
             times = hours(r.points.extra["time"].astype(str).tolist())
+        q = quaternions(r.points.extra, path) if has_quaternions(r.points.extra) else None
         try:
-            good.append((r, static_noise(r.points.xyz, origin, times)))
+            good.append((r, static_noise(r.points.xyz, origin, times,
+                                         None if q is None else quaternion_matrix(q))))
         except PrrucalError as exc:
             failed.append((r, exc))
     if len(good) == 1:

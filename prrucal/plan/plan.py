@@ -35,11 +35,12 @@ from ..errors import PrrucalError
 from ..fit import identifiability as idf
 from ..fit import uncertainty as unc
 from ..measurement.tables import Columns
-from ..measurement.visibility import nest_angles, normals_array, visible_targets
+from ..measurement.visibility import acceptance_angles, nest_angles, normals_array, visible_targets
 from ..model import kinematics as kin
 from ..model.robot import Robot
 from . import design as ds
 from . import optimal as opt
+from . import probes as pr
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -203,12 +204,12 @@ def _sample(robot: Robot, rng: np.random.Generator, pool: int,
 
 def _clear_of_edge(robot: Robot, T: np.ndarray) -> np.ndarray:
     """(n,) no nest axis within EDGE_MARGIN of the acceptance angle at the poses T (n, 4, 4)."""
-    tr = robot.tracker
-    if tr is None or tr.position is None or tr.acceptance_angle is None:
+    tr, acceptance = robot.tracker, acceptance_angles(robot)
+    if tr is None or tr.position is None or acceptance is None:
         return np.ones(T.shape[0], bool)
     angle = nest_angles(T[:, :3, :3], T[:, :3, 3], robot.target_array, normals_array(robot),
                         tr.position)
-    near = np.abs(np.nan_to_num(angle, nan=np.inf) - tr.acceptance_angle) < EDGE_MARGIN
+    near = np.abs(np.nan_to_num(angle - acceptance, nan=np.inf)) < EDGE_MARGIN
     return ~near.any(axis=1)
 
 
@@ -230,8 +231,11 @@ def _candidates(robot: Robot, kind: str, registration: bool, noise: Noise,
                            "acceptance cone's edge); check tracker.position, "
                            "tracker.acceptance_angle and the targets' normals")
     W, unit = ds.whitened(robot, J[keep], positions[keep], noise)
-    W = W * seen[keep][..., None, None]
-    blocks = ds.compress(W.reshape(W.shape[0], -1, W.shape[-1]))
+    W = (W * seen[keep][..., None, None]).reshape(W.shape[0], -1, W.shape[-1])
+    if robot.probes:
+        W = pr.with_orientation_rows(robot, W, seen[keep], coords[keep], joints[keep], kind,
+                                     registration, noise)
+    blocks = ds.compress(W)
     base_rows, weight = ds.shared(robot, kind, registration, base_noise, prior)
     L = blocks.shape[2]
     ridge = RIDGE * float(np.mean(np.sum(blocks**2, axis=(1, 2)))) / L

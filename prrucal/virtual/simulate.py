@@ -37,8 +37,11 @@ import pandas as pd
 from ..errors import PrrucalError
 from ..measurement.measurements import Measurements
 from ..measurement.noise import TrackerNoise, point_covariance
-from ..measurement.visibility import normals_array, visible
+from ..measurement.tables import QUATERNION_COLUMNS
+from ..measurement.visibility import acceptance_angles, normals_array, visible
+from ..model.orientation import orientation_noise
 from ..model.robot import LIMB_AZIMUTHS, Robot
+from .probe import probe_quaternions
 from .screws import adjoint, exp_rotation, exp_twist, pose_error, pose_from_task
 
 JOINTS = ("P", "R1", "R2", "U1", "U2")
@@ -441,6 +444,9 @@ class Measured:
     points: np.ndarray
     seen: np.ndarray
     base: dict[str, np.ndarray]
+    quaternions: np.ndarray | None = None
+    """(N, T, 4) the 6-D probes' orientations R_TP (unit quaternions, scalar first, tracker
+    frame), NaN for the other targets and the unseen; None without probes."""
 
     @property
     def missing(self) -> int:
@@ -469,6 +475,9 @@ class Measured:
         xyz = np.concatenate([np.array(list(self.base.values())).reshape(-1, 3),
                               self.points[self.seen]])
         frame[["x", "y", "z"]] = xyz
+        if self.quaternions is not None:
+            frame[list(QUATERNION_COLUMNS)] = np.concatenate(
+                [np.full((len(self.base), 4), np.nan), self.quaternions[self.seen]])
         return frame
 
 
@@ -512,13 +521,16 @@ def measure(robot: Robot, machine: VirtualMachine, d: np.ndarray, pose_ids: Sequ
                     + T[:, None, :3, 3]) + pt
     xyz = np.concatenate([refs @ Rt.T + pt, pts.reshape(-1, 3)])
     xyz = xyz + point_noise(xyz, rng, noise_mm, tracker_noise)
-    acceptance = None if robot.tracker is None else robot.tracker.acceptance_angle
     seen = visible(T[:, :3, :3], T[:, :3, 3], tgt, normals_array(robot),
-                   machine.tracker_position, acceptance)
+                   machine.tracker_position, acceptance_angles(robot))
     points = xyz[len(refs):].reshape(pts.shape)
     points[~seen] = np.nan
+    quats = probe_quaternions(robot, Rt @ T[:, :3, :3], rng,
+                              orientation_noise(robot, tracker_noise))
+    if quats is not None:
+        quats[~seen] = np.nan
     return Measured(ids, list(robot.targets), points, seen,
-                    dict(zip(robot.base_references, xyz[:len(refs)])))
+                    dict(zip(robot.base_references, xyz[:len(refs)])), quats)
 
 
 TRACKER_FLOAT_FORMAT = "%.6f"
@@ -560,4 +572,12 @@ def measurements_of(robot: Robot, machine: VirtualMachine, d: np.ndarray,
     d = np.atleast_2d(np.asarray(d, float))
     ids = [f"P{k:03d}" for k in range(d.shape[0])] if pose_ids is None else list(pose_ids)
     m = measure(robot, machine, d, ids, np.random.default_rng(rng), noise, tracker_noise)
-    return Measurements(m.pose_ids, d, m.points, m.seen, m.base)
+    R = None
+    if m.quaternions is not None:
+        from scipy.spatial.transform import Rotation
+
+        R = np.full((*m.seen.shape, 3, 3), np.nan)
+        R[m.seen & np.isfinite(m.quaternions).all(-1)] = Rotation.from_quat(
+            m.quaternions[m.seen & np.isfinite(m.quaternions).all(-1)],
+            scalar_first=True).as_matrix()
+    return Measurements(m.pose_ids, d, m.points, m.seen, m.base, orientations=R)
