@@ -228,7 +228,6 @@ def validate(robot: Robot, calibration: Calibration, meas: Measurements,
 
     ``sha256`` of the measurement file identifies the calibration's own poses; with
     ``held_out_only`` (the CLI without ``--in-sample``) they are refused.
-
     :returns: a ``ValidationReport``; :func:`validation_figures` gives its plain figures.
     """
     in_fit = _held_out(calibration, meas, sha256, held_out_only)
@@ -248,9 +247,8 @@ def validate(robot: Robot, calibration: Calibration, meas: Measurements,
 
 def _predicted(calibration: Calibration, meas: Measurements, reg: Registration, source: str,
                ) -> dict[str, np.ndarray] | None:
-    """What the calibration's covariance predicts for these errors (None without one).
-
-    The file's base references are the calibration's own when their fit has the same
+    """What the calibration's covariance predicts for these errors (None without one):
+    the file's base references are the calibration's own when their fit has the same
     residuals (to 1e-9 mm), as when calibration and validation poses share one file.
     """
     if calibration.covariance is None:
