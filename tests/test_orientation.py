@@ -12,6 +12,7 @@ import math
 
 import numpy as np
 import pytest
+from helpers_sim import setpoints
 
 from prrucal.fit.identify import _apply, _Problem
 from prrucal.fit.result import MANUFACTURING
@@ -20,7 +21,6 @@ from prrucal.measurement.registration import Registration
 from prrucal.model import kinematics as kin
 from prrucal.model import orientation as ori
 from prrucal.model.robot import parse_robot
-from tests.helpers_sim import setpoints
 
 ROBOT = {
     "name": "probe",

@@ -17,6 +17,8 @@ import numpy as np
 import pandas as pd
 import pytest
 import yaml
+from helpers_cli import run
+from helpers_sim import held_out_errors, setpoints
 
 from prrucal.errors import PrrucalError
 from prrucal.fit.identifiability import default_prior, reference_poses
@@ -28,8 +30,6 @@ from prrucal.measurement.tracker import import_tracker
 from prrucal.measurement.weights import measurement_weights
 from prrucal.model.robot import TrackerNoise, load_robot
 from prrucal.virtual.simulate import make_machine, simulate_tracker
-from tests.helpers_cli import run
-from tests.helpers_sim import held_out_errors, setpoints
 
 ROBOT = """\
 name: probe
