@@ -13,6 +13,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from prrucal.errors import PrrucalError
+from prrucal.measurement import tables
 from prrucal.measurement.tables import (
     Columns,
     pose_columns,
@@ -20,6 +21,7 @@ from prrucal.measurement.tables import (
     read_poses,
     read_setpoints,
     read_table,
+    setpoint_columns,
     write_table,
 )
 
@@ -168,6 +170,66 @@ def test_setpoints_ik_columns_numeric(tmp_path):
     df = read_setpoints(put(tmp_path, "pose_id,d1,d2,d3,x,y,gamma,reachable\n"
                                       "P1,1,2,3,0.1,0.2,0.3,true\n"))
     assert df["gamma"].dtype == float and df.loc[0, "reachable"] == "true"
+
+
+def ik_like(faults: dict[tuple[int, str], str] | None = None) -> tuple[str, list[int]]:
+    """Setpoints as ik writes them, 11 rows (every 4th unreachable, its x, y, γ empty), blank
+    lines, padded and non-ASCII cells; ``faults`` replace (row, column) cells. Returns the
+    text and each row's file line."""
+    head = ["pose_id", "d1", "d2", "d3", "x", "y", "gamma", "reachable", "set"]
+    text, lines = ",".join(head) + "\n\n", []
+    for i in range(11):
+        reach = i % 4 != 3
+        cells = dict(zip(head, [f"P{i}", f" {i}.5 ", str(2 * i), f"-{i}",
+                                f"0.{i}" if reach else "", f"{i}e-3" if reach else "",
+                                f"-{i}" if reach else "", str(reach).lower(), f"é{i}"],
+                         strict=True))
+        cells.update({c: v for (row, c), v in (faults or {}).items() if row == i})
+        lines.append(text.count("\n") + 1)
+        text += ",".join(cells[c] for c in head) + "\n" + ("\n" if i == 5 else "")
+    return text, lines
+
+
+def test_blocks_read_as_one(tmp_path, monkeypatch):
+    text, lines = ik_like()
+    whole = setpoint_columns(put(tmp_path, text))
+    monkeypatch.setattr(tables, "READ_BLOCK", 3)
+    blocks = setpoint_columns(put(tmp_path, text))
+    assert list(blocks.lines) == list(whole.lines) == lines
+    assert lines[:3] == [3, 4, 5] and lines[6] == 10  # blank lines after the header, row 5
+    assert (blocks.columns, blocks.numbers, blocks.header_line) == (
+        whole.columns, whole.numbers, whole.header_line)
+    for name in whole.columns:
+        assert blocks[name].dtype == whole[name].dtype
+        np.testing.assert_array_equal(blocks[name], whole[name])
+    assert blocks["d1"][10] == 10.5 and np.isnan(blocks["x"][7]) and blocks["set"][9] == "é9"
+
+
+@pytest.mark.parametrize("faults, row, column, match", [
+    ({(9, "d1"): "zz", (1, "d3"): "inf"}, 9, 2, "'zz'"),  # the first column's, not block's
+    ({(1, "d1"): "1e9", (9, "d1"): "zz"}, 9, 2, "'zz'"),  # a non-number before a range
+    ({(1, "x"): "", (8, "d2"): "1e999"}, 8, 3, "out of range"),
+    ({(2, "pose_id"): "P10"}, 10, 1, "duplicate pose_id"),
+])
+def test_blocks_find_the_first_error_as_one(tmp_path, monkeypatch, faults, row, column,
+                                            match):
+    text, lines = ik_like(faults)
+    path = put(tmp_path, text)
+    for block in (tables.READ_BLOCK, 3, 1):
+        monkeypatch.setattr(tables, "READ_BLOCK", block)
+        fails(setpoint_columns, path, line=lines[row], column=column, match=match)
+
+
+def test_dropped_columns_are_not_read(tmp_path, monkeypatch):
+    monkeypatch.setattr(tables, "READ_BLOCK", 4)
+    text, _ = ik_like({(5, "x"): "zz", (6, "gamma"): "nan"})
+    table = setpoint_columns(put(tmp_path, text), drop=("x", "gamma", "reachable"))
+    assert table.columns == ["pose_id", "d1", "d2", "d3", "y", "set"]
+    assert table.numbers == {"pose_id": 1, "d1": 2, "d2": 3, "d3": 4, "y": 6, "set": 9}
+    assert np.isnan(table["y"][3])  # empty where the dropped 'reachable' is false
+    text, lines = ik_like({(4, "set"): "a,b"})
+    fails(setpoint_columns, put(tmp_path, text), ("x",), line=lines[4], column=10,
+          match="10 fields, the header has 9")
 
 
 def test_base_pose_reserved(tmp_path):

@@ -136,7 +136,8 @@ def fk(setpoints: Annotated[str, typer.Argument(
 
     outputs_not_inputs(output, setpoints, robot, calibration)
     _kinematics_table(robot, calibration, uncertainty, output,
-                      lambda m, c: poses_mod.fk_table(m, tables.setpoint_columns(setpoints), c),
+                      lambda m, c: poses_mod.fk_table(
+                          m, tables.setpoint_columns(setpoints, drop=poses_mod.IK_COLUMNS), c),
                       "setpoints gave no pose within the limits")
 
 

@@ -130,14 +130,17 @@ class Columns:
 @dataclass
 class _Raw:
     """Split text: header fields, the data rows' (first) physical line numbers and their
-    fields, by row (csv module) or, where every line has one field per header field, by
-    column (stripped)."""
+    fields by row (csv module), or, where every line has one field per header field and no
+    quotes, the data lines themselves (split by :func:`_block_columns`)."""
 
     header: list[str]
     header_line: int
     lines: list[int]
     rows: list[list[str]] | None = None
-    columns: list[list[str]] | None = None
+    data: list[str] | None = None
+    sep: str = ","
+    strip: bool = True
+    """Whether the plain fields need stripping (the text has non-ASCII or blank characters)."""
 
 
 NOTE_PREFIX = "# prrucal "
@@ -247,12 +250,22 @@ def _plain_split(text: str, lines: list[str], start: int, sep: str) -> _Raw | No
     data = [lines[i] for i in body[1:]]
     if any(line.count(sep) != len(header) - 1 for line in data):
         return None
-    flat = sep.join(data).split(sep) if data else []
-    columns = [flat[j::len(header)] for j in range(len(header))]
-    if not (text.isascii() and not any(c in text for c in _BLANKS if c != sep)):
-        columns = [[f.strip() for f in col] for col in columns]
+    strip = not (text.isascii() and not any(c in text for c in _BLANKS if c != sep))
     return _Raw([h.strip() for h in header], body[0] + 1, [i + 1 for i in body[1:]],
-                columns=columns)
+                data=data, sep=sep, strip=strip)
+
+
+READ_BLOCK = 50_000
+"""Data lines split into fields and converted at a time by :func:`read_columns` (plain
+files): a million rows' fields are never all held as strings at once."""
+
+
+def _block_columns(raw: _Raw, block: slice) -> list[list[str]]:
+    """The fields of the data lines ``raw.data[block]``, by column."""
+    n = len(raw.header)
+    flat = raw.sep.join(raw.data[block]).split(raw.sep)  # type: ignore[index]
+    columns = [flat[j::n] for j in range(n)]
+    return [[f.strip() for f in c] for c in columns] if raw.strip else columns
 
 
 def _csv_records(lines: list[str], start: int, sep: str, path: str,
@@ -391,6 +404,7 @@ def read_columns(
     *,
     text: str | None = None,
     skip_prefix: str | None = None,
+    drop: Sequence[str] = (),
 ) -> Columns:
     """Read a CSV table strictly (see the module docstring for the rules).
 
@@ -398,7 +412,8 @@ def read_columns(
     ``optional_numeric`` columns are converted to finite floats (empty only where
     ``allow_empty(row, column)`` says so → NaN); ``key`` columns must be unique together.
     ``text`` is the file's content if already read; ``skip_prefix`` skips leading comment
-    lines (``//`` for SpatialAnalyzer exports).
+    lines (``//`` for SpatialAnalyzer exports). ``drop`` names columns the caller will not
+    use: ``allow_empty`` sees them, but they are neither checked nor returned.
     """
     path = str(path)
     raw = _split(read_text(path) if text is None else text, path, skip_prefix)
@@ -408,26 +423,61 @@ def read_columns(
                             path)
     if not raw.lines:
         raise PrrucalError("no data rows (the file has only a header)", path, raw.header_line)
-    named_set = set(named)
-    columns = raw.columns
-    if columns is None or len(named) < len(raw.header):  # by row: counts, unnamed columns
-        rows = raw.rows if raw.rows is not None else [list(r) for r in zip(*columns)]
-        columns = list(map(list, zip(*[_fit_row(r, raw, named_set, line, path)
-                                        for r, line in zip(rows, raw.lines, strict=True)])))
-    ctx = _Context(path, names, columns, raw.lines, allow_empty)
+    kept = [j for j in named if names[j] not in set(drop)]
     to_float = set(numeric) | (set(optional_numeric) & set(names))
+
+    def convert(columns: list[list[str]], lines: list[int]) -> dict[str, np.ndarray]:
+        return _converted(columns, lines, names, kept, to_float,
+                          _Context(path, names, columns, lines, allow_empty))
+
+    if raw.data is not None and len(named) == len(raw.header):
+        data = _by_blocks(raw, convert)
+    else:  # by row: field counts, unnamed columns
+        named_set = set(named)
+        rows = raw.rows if raw.rows is not None else [line.split(raw.sep) for line in raw.data]
+        data = convert(list(map(list, zip(*[_fit_row(r, raw, named_set, line, path)
+                                            for r, line in zip(rows, raw.lines, strict=True)]))),
+                       raw.lines)
+    table = Columns(data, path, LineNumbers(raw.lines), raw.header_line,
+                    {names[j]: j + 1 for j in kept})
+    if key:
+        check_unique(table, key, path)
+    return table
+
+
+Convert = Callable[[list[list[str]], list[int]], dict[str, np.ndarray]]
+
+
+def _converted(columns: list[list[str]], lines: list[int], names: list[str],
+               kept: list[int], to_float: set[str], ctx: _Context) -> dict[str, np.ndarray]:
+    """The kept columns' cells as floats (``to_float``) or text, first error by column."""
     data: dict[str, np.ndarray] = {}
-    for j in named:
+    for j in kept:
         name, values = names[j], columns[j]
         if name in to_float:
             data[name] = _numbers(values, name, j + 1, ctx)
         else:
             data[name] = np.array(_texts(values, name, j + 1, ctx), dtype=object)
-    table = Columns(data, path, LineNumbers(raw.lines), raw.header_line,
-                    {names[j]: j + 1 for j in named})
-    if key:
-        check_unique(table, key, path)
-    return table
+    return data
+
+
+def _by_blocks(raw: _Raw, convert: Convert) -> dict[str, np.ndarray]:
+    """``convert`` over blocks of :data:`READ_BLOCK` data lines, joined. A faulty file is
+    converted again in one block: its error is the one the whole columns give first."""
+    starts = range(0, len(raw.lines), READ_BLOCK)
+    error: PrrucalError | None = None
+    try:
+        parts = [convert(_block_columns(raw, slice(s, s + READ_BLOCK)),
+                         raw.lines[s:s + READ_BLOCK]) for s in starts]
+    except PrrucalError as exc:
+        error = exc
+    if error is not None:
+        if len(starts) > 1:
+            convert(_block_columns(raw, slice(None)), raw.lines)
+        raise error
+    if len(parts) == 1:
+        return parts[0]
+    return {name: np.concatenate([p[name] for p in parts]) for name in parts[0]}
 
 
 def read_table(path: str | Path, required: Sequence[str], numeric: Sequence[str] = (),
@@ -483,14 +533,15 @@ def pose_columns(path: str | Path) -> Columns:
     return _no_base(table, path)
 
 
-def setpoint_columns(path: str | Path) -> Columns:
+def setpoint_columns(path: str | Path, drop: Sequence[str] = ()) -> Columns:
     """Setpoints CSV: ``pose_id,d1,d2,d3`` (mm); ``x,y,gamma`` from ``ik`` read as numbers.
 
     Rows that ``ik`` marked ``reachable=false`` may have empty values (they stay NaN).
+    ``drop``: columns not read (see :func:`read_columns`).
     """
     table = read_columns(path, ["pose_id", "d1", "d2", "d3"], ["d1", "d2", "d3"],
                          key=["pose_id"], optional_numeric=["x", "y", "gamma"],
-                         allow_empty=_unreachable_empty)
+                         allow_empty=_unreachable_empty, drop=drop)
     return _no_base(table, path)
 
 
