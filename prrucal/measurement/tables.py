@@ -423,7 +423,8 @@ def read_columns(
                             path)
     if not raw.lines:
         raise PrrucalError("no data rows (the file has only a header)", path, raw.header_line)
-    kept = [j for j in named if names[j] not in set(drop)]
+    dropped = set(drop)
+    kept = [j for j in named if names[j] not in dropped]
     to_float = set(numeric) | (set(optional_numeric) & set(names))
 
     def convert(columns: list[list[str]], lines: list[int]) -> dict[str, np.ndarray]:
