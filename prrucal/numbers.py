@@ -83,6 +83,8 @@ ANGLE_SIZE = Range("an angle tolerance", 1e-6, 100.0, "mrad")
 ANGLE = Range("an angle", -360.0, 360.0, "deg", zero=True)
 """An angle in a file or option (a tilt, an orientation)."""
 SCALE = Range("a scale factor", 0.0, 100.0, "", zero=True)
+DISPLACEMENT = Range("a displacement, or 0 for none", 1e-6, 100.0, "mm", zero=True)
+"""A rigid displacement between measurements (a simulated tracker drift)."""
 ANY_NUMBER = Range("a number", -1e300, 1e300, "", zero=True)
 """Any number of a file (a covariance, a condition number): finite, not a subnormal."""
 

@@ -12,7 +12,15 @@ import typer
 from rich.table import Table
 
 from ..errors import OptionError, PrrucalError
-from ..numbers import MAX_JOBS, MAX_POSES, MAX_SEED, MAX_TRIALS, NOISE_OR_ZERO, SCALE
+from ..numbers import (
+    DISPLACEMENT,
+    MAX_JOBS,
+    MAX_POSES,
+    MAX_SEED,
+    MAX_TRIALS,
+    NOISE_OR_ZERO,
+    SCALE,
+)
 from .common import (
     INTERRUPTED,
     LazyProgress,
@@ -54,6 +62,12 @@ def simulate(
     machine: Annotated[Path | None, typer.Option(
         help="measure this saved machine (a --truth YAML) again, fresh noise from --seed")] = None,
     truth: Annotated[Path | None, typer.Option(help="write the true errors to this YAML")] = None,
+    base_again: Annotated[str | None, typer.Option(
+        metavar="TAG", help="measure the base references again at the end (fresh noise), "
+                            "as the set base-TAG, for import's drift check")] = None,
+    base_drift: Annotated[float, typer.Option(
+        metavar="MM", callback=within(DISPLACEMENT),
+        help="the tracker moves by MM (random direction) before --base-again's set")] = 0.0,
     output: OutOpt = None,
 ) -> None:
     """Measure a virtual machine: writes a generic tracker CSV.
@@ -62,7 +76,8 @@ def simulate(
     a saved one again). Noise: --tracker-noise or --noise (not both); without either,
     robot.yaml tracker.noise. The virtual tracker stands at robot.yaml tracker.position, when
     given; only the targets it sees are written (nest normal within tracker.acceptance_angle
-    of it).
+    of it). --base-again TAG measures the base references again at the end (base-TAG), so
+    that import checks the drift; --base-drift MM moves the tracker in between.
     """
     import numpy as np
 
@@ -70,6 +85,7 @@ def simulate(
     from ..measurement import tables
     from ..measurement.noise import noise_model, parse_tracker_noise
     from ..virtual import simulate as sim
+    from ..virtual.base_again import set_name
     from ..virtual.truth import load_machine, machine_truth
 
     outputs_not_inputs({"--output": output, "--truth": truth}, setpoints, robot, machine)
@@ -80,6 +96,12 @@ def simulate(
     if machine is not None and (error_scale is not None or no_u_defects):
         raise OptionError("--machine measures a saved machine: --error-scale and "
                            "--no-u-defects do not apply")
+    if base_drift and base_again is None:
+        raise OptionError("--base-drift moves the tracker before --base-again's set: give "
+                          "--base-again TAG too")
+    if base_again is not None:
+        with option_value("--base-again"):
+            set_name(base_again)
     rb = read_robot(robot)
     sigma, spherical = noise_model(rb, noise, spherical)
     sp = tables.read_setpoints(setpoints)
@@ -102,7 +124,7 @@ def simulate(
                   f"tracker.position {placed.tolist()}", markup=False, soft_wrap=True)
     try:
         got = sim.measure(rb, vm, sp[["d1", "d2", "d3"]].to_numpy(float),
-                          sp["pose_id"].tolist(), rng, sigma, spherical)
+                          sp["pose_id"].tolist(), rng, sigma, spherical, base_again, base_drift)
     except PrrucalError as exc:
         raise exc.located(setpoints) from None
     tables.write_table(got.rows(), output, float_format=sim.TRACKER_FLOAT_FORMAT)

@@ -41,6 +41,7 @@ from ..measurement.tables import QUATERNION_COLUMNS
 from ..measurement.visibility import acceptance_angles, normals_array, visible
 from ..model.orientation import orientation_noise
 from ..model.robot import LIMB_AZIMUTHS, Robot
+from .base_again import moved_references, set_name
 from .probe import probe_quaternions
 from .screws import adjoint, exp_rotation, exp_twist, pose_error, pose_from_task
 
@@ -447,6 +448,8 @@ class Measured:
     quaternions: np.ndarray | None = None
     """(N, T, 4) the 6-D probes' orientations R_TP (unit quaternions, scalar first, tracker
     frame), NaN for the other targets and the unseen; None without probes."""
+    later: dict[str, dict[str, np.ndarray]] = field(default_factory=dict)
+    """Base-reference sets measured again at the end: ``base-<tag>`` → name → point."""
 
     @property
     def missing(self) -> int:
@@ -466,7 +469,8 @@ class Measured:
 
     def rows(self) -> pd.DataFrame:
         """Tracker rows ``pose_id, target, x, y, z``: base references first ("base"), then
-        the seen targets pose by pose (README: File formats, generic tracker CSV)."""
+        the seen targets pose by pose, then the :attr:`later` sets (README: File formats,
+        generic tracker CSV)."""
         n, k = self.seen.shape
         pose = np.repeat(np.array(self.pose_ids, dtype=object), k)[self.seen.ravel()]
         name = np.tile(np.array(self.targets, dtype=object), n)[self.seen.ravel()]
@@ -478,7 +482,10 @@ class Measured:
         if self.quaternions is not None:
             frame[list(QUATERNION_COLUMNS)] = np.concatenate(
                 [np.full((len(self.base), 4), np.nan), self.quaternions[self.seen]])
-        return frame
+        later = [pd.DataFrame({"pose_id": key, "target": list(refs),
+                               **dict(zip("xyz", np.array(list(refs.values())).T))})
+                 for key, refs in self.later.items()]
+        return pd.concat([frame, *later], ignore_index=True)
 
 
 def point_noise(points: np.ndarray, rng: np.random.Generator, noise_mm: float = 0.01,
@@ -498,13 +505,16 @@ def point_noise(points: np.ndarray, rng: np.random.Generator, noise_mm: float = 
 
 def measure(robot: Robot, machine: VirtualMachine, d: np.ndarray, pose_ids: Sequence[Any],
             rng: np.random.Generator, noise_mm: float = 0.01,
-            tracker_noise: TrackerNoise | None = None) -> Measured:
+            tracker_noise: TrackerNoise | None = None, base_again: str | None = None,
+            base_drift: float = 0.0) -> Measured:
     """Measure ``robot``'s base references and, at setpoints d (N, 3), its targets.
 
     A target point is tracker·T·p_B (T from :meth:`VirtualMachine.forward`), plus
     :func:`point_noise`; it is seen when :func:`visibility.visible` says so for the tracker at
     :attr:`VirtualMachine.tracker_position` and ``robot.tracker.acceptance_angle`` (noise is
     drawn for every point, seen or not, so visibility does not change the others' noise).
+    ``base_again`` TAG measures the base references again at the end (set ``base-TAG``, fresh
+    noise, the tracker moved by ``base_drift`` mm, :mod:`.base_again`).
     Raises :class:`PrrucalError` naming the poses where forward kinematics failed.
     """
     d = _as_batch(d, 3, "d")
@@ -529,8 +539,13 @@ def measure(robot: Robot, machine: VirtualMachine, d: np.ndarray, pose_ids: Sequ
                               orientation_noise(robot, tracker_noise))
     if quats is not None:
         quats[~seen] = np.nan
+    later = {}
+    if base_again is not None:
+        moved = moved_references(robot, machine.tracker, rng, base_drift)
+        later[set_name(base_again)] = dict(zip(robot.base_references, moved + point_noise(
+            moved, rng, noise_mm, tracker_noise)))
     return Measured(ids, list(robot.targets), points, seen,
-                    dict(zip(robot.base_references, xyz[:len(refs)])), quats)
+                    dict(zip(robot.base_references, xyz[:len(refs)])), quats, later)
 
 
 TRACKER_FLOAT_FORMAT = "%.6f"
