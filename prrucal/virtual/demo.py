@@ -1,6 +1,7 @@
 """`prrucal demo`: the whole workflow on the sample robot, command by command.
 
-check → plan → ik → simulate → import → identify (complete, u-ignored) → validate →
+check → plan → ik → simulate (base references again at the end) → import (drift check) →
+identify (complete, u-ignored) → validate →
 compensate → report → corrected setpoints measured again on the
 same virtual machine (``simulate --machine``) and compared with the commanded poses
 (``validate --commanded``, ``report --commanded``); the summary then drives random poses with
@@ -50,10 +51,11 @@ def steps() -> list[tuple[str, list[str]]]:
          ["plan", *r, "--count", "40", "--validation", "20", "--seed", "1",
           "--tracker-noise", TRACKER_NOISE, "-o", "poses.csv"]),
         ("setpoints of the nominal model", ["ik", *r, "poses.csv", "-o", "setpoints.csv"]),
-        ("measure a virtual machine with a virtual tracker",
-         ["simulate", *r, "setpoints.csv", "--seed", str(SEED), "--tracker-noise",
-          TRACKER_NOISE, "--truth", "truth.yaml", "-o", "tracker.csv"]),
-        ("join tracker points with setpoints",
+        ("measure a virtual machine with a virtual tracker, the base references again at "
+         "the end", ["simulate", *r, "setpoints.csv", "--seed", str(SEED), "--tracker-noise",
+                     TRACKER_NOISE, "--base-again", "end", "--truth", "truth.yaml", "-o",
+                     "tracker.csv"]),
+        ("join tracker points with setpoints, check the drift between the base sets",
          ["import", "tracker.csv", "--setpoints", "setpoints.csv", *r, "-o",
           "measurements.csv"]),
         ("identify, complete model",
