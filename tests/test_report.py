@@ -234,10 +234,15 @@ def test_summary_shows_convergence_and_fields_it_does_not_know(demo):
     assert not [r for r in rows if r[0].startswith(("covariance", "parameters"))]
 
 
+def table_lines(path: Path) -> list[str]:
+    """The lines of a measurement table without its ``# prrucal`` note lines (the drift)."""
+    return [line for line in path.read_text().splitlines() if not line.startswith("#")]
+
+
 def test_poses_split_as_validate_sees_them(demo, tmp_path):
     """Another file (its sha256 differs) is all held out; without recorded pose ids and set
     column, all poses form one group."""
-    lines = (demo / "measurements.csv").read_text().splitlines()
+    lines = table_lines(demo / "measurements.csv")
     assert lines[0].endswith(",set")
     (tmp_path / "m.csv").write_text("\n".join(line.rsplit(",", 1)[0] for line in lines) + "\n")
     robot = load_robot(demo / "robot.yaml")
@@ -350,7 +355,7 @@ def test_chromium_shows_the_held_out_rms_every_plot_and_nothing_beyond_the_colum
 
 
 def test_a_pose_without_kinematics_is_listed_not_fatal(demo, tmp_path):
-    lines = (demo / "measurements.csv").read_text().splitlines()
+    lines = table_lines(demo / "measurements.csv")
     header = lines[0].split(",")
     out = [lines[0]]
     for line in lines[1:]:
@@ -415,7 +420,7 @@ def test_acceptance_verdict_drift_and_coverage_open_the_report(demo, tmp_path):
     assert load_robot(robot_yaml).sha256 == load_robot(demo / "robot.yaml").sha256
     meas = tmp_path / "measurements.csv"
     meas.write_text(f"# prrucal drift: {json.dumps(DRIFT)}\n"
-                    + (demo / "measurements.csv").read_text())
+                    + "\n".join(table_lines(demo / "measurements.csv")) + "\n")
     R = ("--robot", robot_yaml)
     ok(run("identify", *R, meas, "--set", "calibration", "--tracker-noise",
            "range=0.005,angle=6", "-o", tmp_path / "cal.yaml"))
