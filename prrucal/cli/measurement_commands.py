@@ -54,6 +54,10 @@ def import_(
              "assigning by position")] = 10.0,
     duplicates: Annotated[str, typer.Option(
         help="repeated shots of one (pose, target): refuse, mean or last")] = "refuse",
+    tracker_noise: Annotated[str | None, typer.Option(
+        "--tracker-noise", help="the tracker's noise range=MM,angle=URAD, for the drift "
+        "check's limit when the base rows have no sx,sy,sz (default: robot.yaml "
+        "tracker.noise)")] = None,
     output: OutOpt = None,
 ) -> None:
     """Join a tracker log with its setpoints.
@@ -61,12 +65,17 @@ def import_(
     Writes the measurement CSV that identify and validate read.
     """
     from ..measurement import tables, tracker
+    from ..measurement.noise import parse_tracker_noise
+    from ..model.robot import with_tracker_noise
 
     outputs_not_inputs(output, tracker_csv, setpoints, robot)
     if pattern is not None:
         with option_value("--pattern"):
             safe_pattern(pattern)
-    rb = read_robot(robot)
+    with option_value("--tracker-noise"):
+        spherical = None if tracker_noise is None else parse_tracker_noise(tracker_noise)
+    rb = read_robot(robot) if spherical is None else with_tracker_noise(read_robot(robot),
+                                                                        spherical)
     table, report = tracker.import_tracker(tracker_csv, setpoints, rb, fmt=fmt, units=units,
                                            pattern=pattern, columns=columns,
                                            max_drift=max_drift, assign=assign,

@@ -107,7 +107,8 @@ def reference_covariance(robot: Robot, sets: Mapping[str, Mapping[str, np.ndarra
         origin, _ = beam_origin(robot, reg.R, reg.t)
         C = point_covariance(reg.to_tracker(robot.base_reference_array), origin,
                              robot.tracker.noise)
-        return np.einsum("ji,kjm,ml->kil", R, C, R), "robot.yaml tracker.noise"
+        return (np.einsum("ji,kjm,ml->kil", R, C, R),
+                "the tracker's noise (--tracker-noise or robot.yaml tracker.noise)")
     C = np.broadcast_to(DEFAULT_NOISE**2 * np.eye(3), (len(names), 3, 3))
     return C.copy(), f"the default isotropic {DEFAULT_NOISE:g} mm"
 

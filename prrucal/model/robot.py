@@ -576,3 +576,9 @@ def sample_robot_path() -> Path:
     :returns: its path.
     """
     return Path(__file__).parent.parent / "sample_data" / "robot.yaml"
+
+
+def with_tracker_noise(robot: Robot, noise: TrackerNoise) -> Robot:
+    """``robot`` with ``noise`` as its tracker's (``--tracker-noise`` over robot.yaml's)."""
+    tracker = dataclasses.replace(robot.tracker or Tracker(), noise=noise)
+    return dataclasses.replace(robot, tracker=tracker)
