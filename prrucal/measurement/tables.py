@@ -48,6 +48,7 @@ from .headers import (  # noqa: F401  (SIGMA_COLUMNS, KNOWN_COLUMNS: re-exported
     match_required,
     named_columns,
 )
+from .notes import NOTE_PREFIX, note_lines, read_notes  # noqa: F401  (re-exported)
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -141,45 +142,6 @@ class _Raw:
     sep: str = ","
     strip: bool = True
     """Whether the plain fields need stripping (the text has non-ASCII or blank characters)."""
-
-
-NOTE_PREFIX = "# prrucal "
-"""A measurement table may open with lines ``# prrucal KEY: JSON`` (what ``import`` found
-about the file, e.g. ``drift``), read back into :attr:`Columns.notes`."""
-
-
-def read_notes(text: str, path: str) -> dict[str, Any]:
-    """The leading :data:`NOTE_PREFIX` lines of ``text``: key → parsed JSON value."""
-    import json
-
-    notes: dict[str, Any] = {}
-    for number, line in enumerate(text.split("\n"), start=1):
-        if not line.startswith("#"):
-            if line.strip():
-                break
-            continue
-        if not line.startswith(NOTE_PREFIX):
-            continue
-        key, sep, value = line[len(NOTE_PREFIX):].partition(":")
-        try:
-            if not sep or not key.strip():
-                raise ValueError("no 'KEY: JSON'")
-            notes[key.strip()] = json.loads(value, parse_constant=_no_constant)
-        except ValueError as exc:
-            raise PrrucalError(f"unreadable note line: {exc}", path, number) from None
-    return notes
-
-
-def _no_constant(name: str) -> float:
-    raise ValueError(f"{name} is not a number")
-
-
-def note_lines(notes: dict[str, Any]) -> list[str]:
-    """The :data:`NOTE_PREFIX` lines of ``notes`` (one compact JSON value each)."""
-    import json
-
-    return [f"{NOTE_PREFIX}{key}: {json.dumps(value, allow_nan=False, sort_keys=True)}"
-            for key, value in notes.items()]
 
 
 def numeric_columns(table: Any, names: Sequence[str]) -> np.ndarray:
