@@ -274,7 +274,7 @@ def write_measurements(table: Table, path: str | Path | None,
                        report: ImportReport | None = None,
                        notes: dict[str, Any] | None = None) -> None:
     """Write a measurement table (as :func:`import_tracker` returns it) as ``prrucal import
-    -o`` does, with its note lines ``# prrucal KEY: JSON``: the import ``report``'s (the
+    -o`` does, with its note lines ``# KEY: {JSON}``: the import ``report``'s (the
     drift check of repeated base references, ``drift``), the table's own (a DataFrame's
     ``attrs["notes"]``, a table read from a file's
     :attr:`~prrucal.measurement.tables.Columns.notes`) and ``notes``.

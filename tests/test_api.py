@@ -338,13 +338,13 @@ def test_write_measurements_keeps_the_tables_notes(campaign, tmp_path):
 
     folder, _ = campaign
     table = tables.measurement_columns(folder / "measurements.csv")
-    drift = {"sets": 2, "displacement_mm": 0.004, "passed": True}
+    drift = {"sets": ["base", "base-end"], "compared": 2, "displacement": 0.004, "passed": True}
     prrucal.write_measurements(table, tmp_path / "a.csv", notes={"drift": drift})
     first = tables.measurement_columns(tmp_path / "a.csv")
     assert first.notes == {**table.notes, "drift": drift}
     frame = first.frame()  # attrs["notes"] holds them
     prrucal.write_measurements(frame, tmp_path / "b.csv")
-    assert "\n# prrucal drift: " in "\n" + (tmp_path / "b.csv").read_text()
+    assert "\n# drift: " in "\n" + (tmp_path / "b.csv").read_text()
     assert tables.measurement_columns(tmp_path / "b.csv").notes == first.notes
 
 
@@ -379,7 +379,7 @@ def test_with_a_drift_check_the_files_are_the_commands_too(campaign, tmp_path):
     _cli(tmp_path, "import", "tracker.csv", "--setpoints", "setpoints.csv", "--robot",
          "robot.yaml", "-o", "m-cli.csv")
     ours = (tmp_path / "m.csv").read_text()
-    assert ours.startswith("# prrucal drift: ") and ours == (tmp_path / "m-cli.csv").read_text()
+    assert ours.startswith("# drift: ") and ours == (tmp_path / "m-cli.csv").read_text()
     measured = prrucal.read_measurements(tmp_path / "m.csv", robot, set_name="calibration")
     result = prrucal.identify_errors(robot, measured, prior=prrucal.default_prior(robot))
     prrucal.save_calibration(result, robot, tmp_path / "cal.yaml", tmp_path / "m.csv",
@@ -387,5 +387,5 @@ def test_with_a_drift_check_the_files_are_the_commands_too(campaign, tmp_path):
     _cli(tmp_path, "identify", "--robot", "robot.yaml", "m.csv", "--set", "calibration", "-o",
          "cal-cli.yaml")
     text = (tmp_path / "cal.yaml").read_text()
-    assert re.search(r"^  drift: ", text, re.MULTILINE)  # measurements.drift
+    assert re.search(r"^  drift:", text, re.MULTILINE)  # measurements.drift
     assert STAMP.sub("T", text) == STAMP.sub("T", (tmp_path / "cal-cli.yaml").read_text())

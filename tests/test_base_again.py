@@ -121,17 +121,17 @@ def test_the_demo_checks_the_drift_and_carries_it_to_the_report(demo_run):
     rows = pd.read_csv(work / "tracker.csv")
     assert set(rows.pose_id[rows.pose_id.str.startswith("base")]) == {"base", "base-end"}
     note = measurement_columns(work / "measurements.csv").notes["drift"]
-    assert note["sets"] == 2 and note["passed"] is True
-    assert 0 < note["displacement_mm"] < note["limit_mm"] < 0.2
+    assert note["compared"] == 2 and note["sets"] == ["base", "base-end"] and note["passed"] is True
+    assert 0 < note["displacement"] < note["limit"] < 0.2
     cal = yaml.safe_load((work / "cal-complete.yaml").read_text())
-    assert cal["measurements"]["drift"]["displacement_mm"] == note["displacement_mm"]
-    assert cal["measurements"]["drift"]["limit_mm"] == note["limit_mm"]
+    assert cal["measurements"]["drift"]["displacement"] == note["displacement"]
+    assert cal["measurements"]["drift"]["limit"] == note["limit"]
     text = re.sub(r"<[^>]+>", " ", (work / "report.html").read_text())
-    assert "2 base-reference sets compared (base and base-end)" in text
-    assert f"largest displacement {note['displacement_mm']:.4f} mm" in text
+    assert "2 base-reference sets compared (largest between base and base-end)" in text
+    assert f"largest displacement {note['displacement']:.4f} mm" in text
     shown = re.search(r"base-end\): largest displacement [^;]*?, limit (\d+\.\d+) mm", text)
     assert shown, "the limit is not shown"
-    assert float(shown.group(1)) == pytest.approx(note["limit_mm"], rel=1e-3)
+    assert float(shown.group(1)) == pytest.approx(note["limit"], rel=1e-3)
     assert "no drift check" not in text
 
 

@@ -133,8 +133,8 @@ def test_max_drift_is_an_upper_bound_and_the_note_is_written(robot, campaign, tm
     assert "more than --max-drift 0.01 mm" in line and not out.exists()
     ok(run("import", tr, "--setpoints", sp, "--robot", SAMPLE, "-o", out))
     note = measurement_columns(out).notes["drift"]
-    assert note["sets"] == 2 and note["passed"] is True and note["max_drift_mm"] == 0.5
-    assert 0.02 < note["displacement_mm"] < note["limit_mm"] < 0.2
+    assert note["compared"] == 2 and note["passed"] is True and note["max_drift"] == 0.5
+    assert 0.02 < note["displacement"] < note["limit"] < 0.2
     assert note["at"] and "99.9 %" in note["test"]
     json.dumps(note, allow_nan=False)
     for cmd in (["identify", "--robot", SAMPLE, out, "-o", tmp_path / "cal.yaml"],):

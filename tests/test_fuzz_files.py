@@ -89,7 +89,7 @@ def _table(path: str | Path) -> list[dict[str, str]]:
     """An independent reading of a CSV: note lines skipped, names and cells stripped, names
     lower case, blank rows skipped."""
     text = "\n".join(x for x in Path(path).read_text().splitlines()
-                     if not x.startswith("# prrucal "))
+                     if not x.startswith("# "))
     rows = [[c.strip() for c in r] for r in csv.reader(io.StringIO(text)) if any(
         c.strip() for c in r)]
     names = [n.lower() for n in rows[0]]

@@ -404,9 +404,8 @@ def section(html_text: str, start: str, end: str = "</section>") -> str:
     return html_text[html_text.index(start):].split(end)[0]
 
 
-DRIFT = {"sets": 2, "displacement_mm": 0.0123, "at": "BR2", "limit_mm": 0.0456,
-         "max_drift_mm": 0.1, "test": "noise at 99.9 %", "passed": True,
-         "between": ["base", "base-end"]}
+DRIFT = {"sets": ["base", "base-end"], "compared": 2, "displacement": 0.0123, "at": "BR2",
+         "limit": 0.0456, "max_drift": 0.1, "test": "noise at 99.9 %", "passed": True}
 
 
 def test_acceptance_verdict_drift_and_coverage_open_the_report(demo, tmp_path):
@@ -419,13 +418,13 @@ def test_acceptance_verdict_drift_and_coverage_open_the_report(demo, tmp_path):
                           + "acceptance: {rms: 0.05, max: 0.15}\n")
     assert load_robot(robot_yaml).sha256 == load_robot(demo / "robot.yaml").sha256
     meas = tmp_path / "measurements.csv"
-    meas.write_text(f"# prrucal drift: {json.dumps(DRIFT)}\n"
+    meas.write_text(f"# drift: {json.dumps(DRIFT)}\n"
                     + "\n".join(table_lines(demo / "measurements.csv")) + "\n")
     R = ("--robot", robot_yaml)
     ok(run("identify", *R, meas, "--set", "calibration", "--tracker-noise",
            "range=0.005,angle=6", "-o", tmp_path / "cal.yaml"))
     cal = yaml.safe_load((tmp_path / "cal.yaml").read_text())
-    assert cal["measurements"]["drift"] == {k: v for k, v in DRIFT.items() if k != "between"}
+    assert cal["measurements"]["drift"] == DRIFT
     ok(run("report", *R, "-c", tmp_path / "cal.yaml", meas, "--compensation",
            demo / "compensation.yaml", "-o", tmp_path / "r.html"))
     text = (tmp_path / "r.html").read_text()
@@ -440,11 +439,11 @@ def test_acceptance_verdict_drift_and_coverage_open_the_report(demo, tmp_path):
         assert f'data-value="{limit!r}">{limit:.4f}<' in verdict
         assert f'data-value="{value!r}">{value:.4f}<' in verdict
     words = " ".join(parse(tmp_path / "r.html").text)
-    assert ("2 base-reference sets compared (base and base-end): largest displacement 0.0123 "
+    assert ("2 base-reference sets compared (largest between base and base-end): largest "
+            "displacement 0.0123 "
             "mm at BR2, limit 0.0456 mm (noise at 99.9 %)") in words and "passed" in words
-    hostile = dict(DRIFT, test="x" * 500, extra={"a": 1}, between=[{"a": 1}])
-    assert drift_fields(hostile) == {k: v for k, v in DRIFT.items()
-                                                  if k not in ("test", "between")}
+    hostile = dict(DRIFT, test="x" * 500, extra={"a": 1}, sets=[{"a": 1}])
+    assert drift_fields(hostile) == {k: v for k, v in DRIFT.items() if k not in ("test", "sets")}
     assert "the grid covers 100 % of the robot's limits" in words
     assert "20 of 20 poses of this file inside the grid" in words
     assert 'id="plot-coverage"' in text

@@ -245,18 +245,18 @@ def drift_text(note: Any) -> str:
     """import's drift check (the measurement table's ``drift`` note) as a sentence."""
     if not isinstance(note, dict):
         return "no drift check (one base-reference set or none)"
-    shown = note.get("displacement_mm")
+    shown = note.get("displacement")
     where = f" at {note['at']}" if note.get("at") else ""
     result = {True: "passed", False: "FAILED: the tracker or the base moved"}.get(
         note.get("passed"), "result not recorded")
-    between = note.get("between")
-    sets = (f" ({' and '.join(map(str, between))})" if isinstance(between, list) and between
-            else "")
-    return (f"{note.get('sets', '—')} base-reference sets compared{sets}: largest displacement "
-            + (f"{shown:.4f} mm" if isinstance(shown, (int, float)) else "—") + where
-            + f", limit {num(note.get('limit_mm'))} mm"
+    pair = note.get("sets")
+    sets = (f" (largest between {' and '.join(map(str, pair))})"
+            if isinstance(pair, list) and pair else "")
+    return (f"{note.get('compared', '—')} base-reference sets compared{sets}: largest "
+            "displacement " + (f"{shown:.4f} mm" if isinstance(shown, (int, float)) else "—")
+            + where + f", limit {num(note.get('limit'))} mm"
             + (f" ({note['test']})" if note.get("test") else "")
-            + (f", at most {num(note['max_drift_mm'])} mm allowed" if "max_drift_mm" in note
+            + (f", at most {num(note['max_drift'])} mm allowed" if "max_drift" in note
                else "") + f"; {result}")
 
 

@@ -229,7 +229,7 @@ def to_dict(result: Result, robot: Robot, measurements: str = "", sha256: str | 
     return out
 
 
-DRIFT_KEYS = ("sets", "displacement_mm", "at", "limit_mm", "max_drift_mm", "test", "passed")
+DRIFT_KEYS = ("sets", "displacement", "at", "limit", "max_drift", "test", "passed", "compared")
 """The fields of ``import``'s drift note carried into the calibration (others are dropped)."""
 
 
@@ -238,7 +238,9 @@ def drift_fields(note: dict[str, Any]) -> dict[str, Any]:
     true/false, null): what a hostile file puts there goes no further."""
     def plain(v: Any) -> bool:
         return (v is None or isinstance(v, bool) or (isinstance(v, str) and len(v) <= 200)
-                or (isinstance(v, (int, float)) and math.isfinite(v)))
+                or (isinstance(v, (int, float)) and math.isfinite(v))
+                or (isinstance(v, list) and len(v) <= 2 and all(isinstance(x, str)
+                                                                and len(x) <= 200 for x in v)))
 
     return {k: note[k] for k in DRIFT_KEYS if k in note and plain(note[k])}
 

@@ -14,7 +14,7 @@
 - ``tables``: the project's CSV tables, read with located errors and written atomically
 - ``orientation``: a 6-D probe's quaternion columns q0..q3, checked
 - ``headers``: a CSV header matched to the known columns in any case
-- ``notes``: a measurement table's leading ``# prrucal KEY: JSON`` lines
+- ``notes``: a measurement table's leading ``# KEY: {JSON}`` lines
 - ``units``: distances between measured points against robot.yaml's (the likely unit)
 - ``measurements``: the measurement table as arrays
 - ``registration``: the tracker-to-base transform from the base references, each set's fit

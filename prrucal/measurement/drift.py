@@ -58,10 +58,11 @@ class DriftCheck:
 
     def note(self) -> dict[str, Any]:
         """The ``drift`` note of the measurement table."""
-        return {"sets": self.sets, "displacement_mm": round(self.drift.displacement, 6),
-                "at": self.drift.where or None, "limit_mm": round(self.limit, 6),
-                "max_drift_mm": self.max_drift, "test": self.test, "passed": self.passed,
-                "between": [self.drift.first, self.drift.second]}
+        return {"sets": [self.drift.first, self.drift.second],
+                "displacement": round(self.drift.displacement, 6),
+                "at": self.drift.where or None, "limit": round(self.limit, 6),
+                "max_drift": self.max_drift, "test": self.test, "passed": self.passed,
+                "compared": self.sets}
 
 
 def _skew(q: np.ndarray) -> np.ndarray:

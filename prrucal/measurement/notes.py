@@ -1,15 +1,17 @@
-"""The note lines a measurement table may open with: ``# prrucal KEY: JSON`` (what
-``import`` found about the file, e.g. ``drift``)."""
+"""The note lines a measurement table may open with: ``# KEY: {JSON object}`` (what
+``import`` found about the file, e.g. ``drift``); other leading ``#`` lines are comments."""
 
 from __future__ import annotations
 
+import re
 from typing import Any
 
 from ..errors import PrrucalError
 
-NOTE_PREFIX = "# prrucal "
-"""A measurement table may open with lines ``# prrucal KEY: JSON`` (what ``import`` found
+NOTE_PREFIX = "# "
+"""A measurement table may open with lines ``# KEY: {JSON object}`` (what ``import`` found
 about the file, e.g. ``drift``), read back into ``tables.Columns.notes``."""
+_NOTE = re.compile(r"# ([A-Za-z_][A-Za-z0-9_]*): *(\{.*)")
 
 
 def read_notes(text: str, path: str) -> dict[str, Any]:
@@ -22,13 +24,11 @@ def read_notes(text: str, path: str) -> dict[str, Any]:
             if line.strip():
                 break
             continue
-        if not line.startswith(NOTE_PREFIX):
-            continue
-        key, sep, value = line[len(NOTE_PREFIX):].partition(":")
+        found = _NOTE.fullmatch(line.rstrip())
+        if found is None:
+            continue  # a comment
         try:
-            if not sep or not key.strip():
-                raise ValueError("no 'KEY: JSON'")
-            notes[key.strip()] = json.loads(value, parse_constant=_no_constant)
+            notes[found.group(1)] = json.loads(found.group(2), parse_constant=_no_constant)
         except ValueError as exc:
             raise PrrucalError(f"unreadable note line: {exc}", path, number) from None
     return notes
